@@ -1,0 +1,376 @@
+// tee-cli: the headless front end of the TEE trainer core (simulate, plan, cohort, bench).
+
+#include "anatomy/cohort.h"
+#include "anatomy/nifti_io.h"
+#include "anatomy/tissue_table.h"
+#include "cli_args.h"
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "common/json_util.h"
+#include "probe/kinematics.h"
+#include "usim/benchmark.h"
+#include "usim/image_io.h"
+#include "usim/simulator.h"
+#include "views/view_planner.h"
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include <sys/resource.h>
+
+namespace fs = std::filesystem;
+using namespace teesim;
+
+namespace {
+
+const char* kMainUsage =
+    "usage: tee-cli <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  simulate   render a B-mode image, its label image and the pose JSON\n"
+    "  plan       the standard-view table of a patient\n"
+    "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
+    "  bench      simulation speed figures\n"
+    "\n"
+    "Run 'tee-cli <command> --help' for the options of a command.\n";
+
+const char* kPatientOptions =
+    "  --cohort NAME       default (929 patients) or laa (26, LAA labelled) [default]\n"
+    "  --patient ID        a cohort patient, e.g. P001 [the cohort's first test patient]\n"
+    "  --nifti PATH        a label map (.nii/.nii.gz) instead of a cohort patient\n";
+
+const char* kSimulateUsage =
+    "usage: tee-cli simulate [patient options] (--view ID | --all-views | --state A,R,O,F,L) [options]\n"
+    "\n"
+    "Renders the simulated TEE image at a standard view or an explicit probe state and writes\n"
+    "<prefix>_bmode.png, <prefix>_labels.png (pixel = label ID), <prefix>_overlay.png and <prefix>.json.\n"
+    "\n"
+    "patient options:\n%s"
+    "options:\n"
+    "  --view ID           me_4ch, me_5ch, me_2ch, me_lax, me_av_sax, me_laa (or 'ME 4CH', ...)\n"
+    "  --all-views         every standard view, plus a montage (views.png)\n"
+    "  --state A,R,O,F,L   advance mm, rotation deg, omniplane deg, anteflex deg, lateral flex deg\n"
+    "  --size WxH          output size, 64..512 each [256x256]\n"
+    "  --seed N            noise seed [0]\n"
+    "  --out DIR           output folder [out/simulate]\n"
+    "  --prefix NAME       file-name prefix [the view id, or 'state']\n";
+
+const char* kPlanUsage =
+    "usage: tee-cli plan [patient options] [--json PATH]\n"
+    "\n"
+    "Finds each standard view's probe state and prints state, residual and visible structures.\n"
+    "\n"
+    "patient options:\n%s"
+    "options:\n"
+    "  --json PATH         also write the table as JSON\n";
+
+const char* kCohortUsage =
+    "usage: tee-cli cohort list [--cohort NAME] [--split train|val|test]\n"
+    "       tee-cli cohort info [--cohort NAME] [--patient ID]\n"
+    "       tee-cli cohort export [--cohort NAME] [--patient ID] --out PATH.nii.gz\n"
+    "\n"
+    "list prints patient IDs with their split; info prints a patient's structure volumes and\n"
+    "generation cost; export writes the label map as NIfTI plus a landmark sidecar JSON.\n";
+
+const char* kBenchUsage =
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S]\n"
+    "\n"
+    "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
+    "and the patient's generation time and size.\n";
+
+std::string withPatientOptions(const char* usage) {
+    char buf[4096];
+    std::snprintf(buf, sizeof buf, usage, kPatientOptions);
+    return buf;
+}
+
+struct LoadedPatient {
+    anatomy::PatientPtr patient;
+    std::string source;
+};
+
+LoadedPatient loadPatient(const app::Args& args) {
+    if (args.has("nifti")) {
+        if (args.has("patient")) throw UsageError("give either --patient or --nifti, not both");
+        const std::string path = args.get("nifti");
+        anatomy::LabelVolume v = anatomy::readNiftiLabels(path);
+        auto lm = anatomy::readLandmarkSidecar(path);
+        std::string id = fs::path(path).filename().string();
+        return {anatomy::Patient::fromLabelVolume(id, std::move(v), lm), path};
+    }
+    auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
+    const std::string id = args.get("patient", cohort->defaultPatientId());
+    return {cohort->patient(id), "cohort " + cohort->config().name};
+}
+
+probe::ProbeState parseState(const std::string& text) {
+    std::array<double, probe::ProbeState::kDof> a{};
+    std::stringstream ss(text);
+    std::string item;
+    int n = 0;
+    while (std::getline(ss, item, ',')) {
+        if (n >= probe::ProbeState::kDof) throw UsageError("--state takes 5 comma-separated numbers");
+        char* end = nullptr;
+        a[n] = std::strtod(item.c_str(), &end);
+        if (end == item.c_str() || *end != '\0') throw UsageError("--state: '" + item + "' is not a number");
+        ++n;
+    }
+    if (n != probe::ProbeState::kDof) throw UsageError("--state takes 5 comma-separated numbers (advance,rotation,omniplane,anteflex,lateral)");
+    return probe::ProbeState::fromArray(a);
+}
+
+Json stateJson(const probe::ProbeState& s) {
+    return {{"advance_mm", s.advanceMm}, {"rotation_deg", s.rotationDeg}, {"omniplane_deg", s.omniplaneDeg},
+            {"anteflex_deg", s.anteflexDeg}, {"lateral_flex_deg", s.lateralFlexDeg}};
+}
+
+Json planeJson(const probe::ImagePlane& p) {
+    auto v = [](const Vec3& x) { return Json::array({x.x(), x.y(), x.z()}); };
+    return {{"origin_mm", v(p.originMm)}, {"lateral", v(p.lateral())}, {"axial", v(p.axial())}, {"elevation", v(p.elevation())}};
+}
+
+std::string visibleList(const views::Coverage& cov, double minFraction) {
+    const auto& t = anatomy::TissueTable::defaultTable();
+    std::string out;
+    for (const auto& e : t.entries()) {
+        if (e.id == anatomy::labels::kSoftTissue || e.id == anatomy::labels::kBackground) continue;
+        if (cov[e.id] >= minFraction) out += (out.empty() ? "" : ", ") + e.display;
+    }
+    return out;
+}
+
+int cmdSimulate(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"cohort", "patient", "nifti", "view", "state", "size", "seed", "out", "prefix"},
+                         {"all-views", "help"});
+    if (args.has("help")) {
+        std::cout << withPatientOptions(kSimulateUsage);
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    const int modes = int(args.has("view")) + int(args.has("all-views")) + int(args.has("state"));
+    if (modes != 1) throw UsageError("give exactly one of --view, --all-views or --state");
+    int width = 256, height = 256;
+    if (args.has("size")) app::parseSize(args.get("size"), width, height, 64, 512);
+    const uint64_t seed = uint64_t(args.getInt("seed", 0, 0, 1L << 62));
+    const std::string outDir = args.get("out", "out/simulate");
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    std::vector<const views::ViewDefinition*> wanted;
+    if (args.has("view")) wanted.push_back(&catalogue.find(args.get("view")));
+    if (args.has("all-views"))
+        for (const auto& v : catalogue.views()) wanted.push_back(&v);
+    const probe::ProbeState explicitState = args.has("state") ? parseState(args.get("state")) : probe::ProbeState{};
+
+    const LoadedPatient lp = loadPatient(args);
+    fs::create_directories(outDir);
+    const usim::Simulator sim(lp.patient);
+    const views::ViewPlanner planner(*lp.patient);
+    const auto& tissues = anatomy::TissueTable::defaultTable();
+
+    struct Job {
+        std::string prefix, viewId, caption;
+        probe::ProbeState state;
+    };
+    std::vector<Job> jobs;
+    for (const auto* v : wanted) {
+        const views::PlannedView pv = planner.plan(*v);
+        jobs.push_back({args.get("prefix", "") .empty() || wanted.size() > 1 ? v->id : args.get("prefix"), v->id, v->name, pv.state});
+    }
+    if (args.has("state")) {
+        const probe::ProbeState s = planner.kinematics().limits().clamp(explicitState);
+        if (!(s == explicitState)) std::cerr << "tee-cli: note: state clamped to the probe limits: " << probe::toString(s) << "\n";
+        jobs.push_back({args.get("prefix", "state"), "", "state", s});
+    }
+    std::vector<cv::Mat> tiles;
+    std::vector<std::string> captions;
+    for (const Job& job : jobs) {
+        const probe::ProbePose pose = planner.kinematics().forward(job.state);
+        const usim::UltrasoundImage img = sim.render(pose.plane, width, height, seed);
+        const cv::Mat overlay = usim::labelOverlay(img.bmode, img.labels, tissues);
+        const std::string base = (fs::path(outDir) / job.prefix).string();
+        usim::writePngAtomic(base + "_bmode.png", img.bmode);
+        usim::writePngAtomic(base + "_labels.png", img.labels);
+        usim::writePngAtomic(base + "_overlay.png", overlay);
+        const usim::SectorLayout layout = usim::SectorLayout::make(sim.config().sector, width, height);
+        Json j = {{"patient", lp.patient->id()}, {"source", lp.source}, {"view", job.viewId}, {"state", stateJson(job.state)},
+                  {"plane", planeJson(pose.plane)}, {"pressed_on_wall", pose.pressedOnWall},
+                  {"image", {{"width", width}, {"height", height}, {"mm_per_pixel", layout.mmPerPixel},
+                             {"sector_angle_deg", sim.config().sector.sectorAngleDeg}, {"depth_mm", sim.config().sector.depthMm},
+                             {"seed", seed}}},
+                  {"files", {{"bmode", base + "_bmode.png"}, {"labels", base + "_labels.png"}, {"overlay", base + "_overlay.png"}}}};
+        writeFileAtomic(base + ".json", j.dump(2) + "\n");
+        std::cout << (job.viewId.empty() ? "state" : job.caption) << ": " << base << "_bmode.png, _labels.png, _overlay.png, .json\n";
+        cv::Mat bgr;
+        cv::cvtColor(img.bmode, bgr, cv::COLOR_GRAY2BGR);
+        tiles.push_back(bgr);
+        tiles.push_back(overlay);
+        captions.push_back(job.caption + " B-mode");
+        captions.push_back(job.caption + " labels");
+    }
+    if (jobs.size() > 1) {
+        const std::string path = (fs::path(outDir) / "views.png").string();
+        usim::writePngAtomic(path, usim::montage(tiles, captions, 4));
+        std::cout << "montage of " << jobs.size() << " views: " << path << "\n";
+    }
+    return 0;
+}
+
+int cmdPlan(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"cohort", "patient", "nifti", "json"}, {"help"});
+    if (args.has("help")) {
+        std::cout << withPatientOptions(kPlanUsage);
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    const LoadedPatient lp = loadPatient(args);
+    const views::ViewPlanner planner(*lp.patient);
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    Json out = Json::array();
+    std::printf("Standard views of %s (%s)\n\n", lp.patient->id().c_str(), lp.source.c_str());
+    std::printf("| view | advance mm | rotation deg | omniplane deg | anteflex deg | lateral deg | residual mm | checks | visible structures |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|\n");
+    for (const auto& v : catalogue.views()) {
+        const views::PlannedView pv = planner.plan(v);
+        std::string checks = pv.showsRequired() ? "ok" : "";
+        for (const auto& m : pv.missing) checks += (checks.empty() ? "" : "; ") + ("missing " + m);
+        for (const auto& m : pv.unexpected) checks += (checks.empty() ? "" : "; ") + ("shows " + m);
+        const std::string vis = visibleList(pv.coverage, v.minFraction);
+        std::printf("| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %s | %s |\n", v.name.c_str(), pv.state.advanceMm,
+                    pv.state.rotationDeg, pv.state.omniplaneDeg, pv.state.anteflexDeg, pv.state.lateralFlexDeg, pv.residualMm,
+                    checks.c_str(), vis.c_str());
+        Json visible = Json::object();
+        for (const auto& e : anatomy::TissueTable::defaultTable().entries())
+            if (pv.coverage[e.id] >= v.minFraction) visible[e.name] = pv.coverage[e.id];
+        out.push_back({{"view", v.id}, {"name", v.name}, {"state", stateJson(pv.state)}, {"residual_mm", pv.residualMm},
+                       {"normal_residual_deg", pv.normalResidualDeg}, {"plane", planeJson(pv.plane)},
+                       {"shows_required", pv.showsRequired()}, {"missing", pv.missing}, {"unexpected", pv.unexpected},
+                       {"visible", visible}});
+    }
+    if (args.has("json")) {
+        writeFileAtomic(args.get("json"), Json{{"patient", lp.patient->id()}, {"views", out}}.dump(2) + "\n");
+        std::printf("\nwritten: %s\n", args.get("json").c_str());
+    }
+    return 0;
+}
+
+int cmdCohort(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"cohort", "patient", "split", "out"}, {"help"});
+    if (args.has("help")) {
+        std::cout << kCohortUsage;
+        return 0;
+    }
+    if (args.positional().size() != 1) throw UsageError("cohort needs one action: list, info or export");
+    const std::string action = args.positional().front();
+    auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
+    if (action == "list") {
+        std::vector<anatomy::CohortEntry> entries = cohort->entries();
+        if (args.has("split")) entries = cohort->split(anatomy::parseSplit(args.get("split")));
+        const auto& c = cohort->config();
+        std::printf("# cohort %s: %d train / %d val / %d test; default patient %s\n", c.name.c_str(), c.trainCount,
+                    c.validationCount, c.testCount, cohort->defaultPatientId().c_str());
+        for (const auto& e : entries) std::printf("%s %s\n", e.id.c_str(), anatomy::toString(e.split));
+        return 0;
+    }
+    const std::string id = args.get("patient", cohort->defaultPatientId());
+    if (action == "info") {
+        const auto t0 = std::chrono::steady_clock::now();
+        anatomy::Phantom ph = cohort->phantom(id);
+        const auto t1 = std::chrono::steady_clock::now();
+        auto p = anatomy::Patient::fromLabelVolume(id, ph.volume, ph.landmarks);
+        const auto t2 = std::chrono::steady_clock::now();
+        const auto h = ph.volume.histogram();
+        std::printf("patient %s (%s split)\n", id.c_str(), anatomy::toString(cohort->entry(id).split));
+        std::printf("volume %dx%dx%d voxels of %.2f mm; %zu triangles; %.1f MB\n", ph.volume.dims.x(), ph.volume.dims.y(),
+                    ph.volume.dims.z(), ph.volume.spacingMm.x(), p->triangleCount(), p->memoryBytes() / 1e6);
+        std::printf("label map %.3f s, meshes + centreline %.3f s\n", std::chrono::duration<double>(t1 - t0).count(),
+                    std::chrono::duration<double>(t2 - t1).count());
+        for (const auto& e : anatomy::TissueTable::defaultTable().entries())
+            if (h[e.id]) std::printf("  %-24s %8.1f mL\n", e.name.c_str(), h[e.id] * ph.volume.voxelVolumeMl());
+        return 0;
+    }
+    if (action == "export") {
+        if (!args.has("out")) throw UsageError("cohort export needs --out PATH.nii.gz");
+        const std::string out = args.get("out");
+        const anatomy::Phantom ph = cohort->phantom(id);
+        if (fs::path(out).has_parent_path()) fs::create_directories(fs::path(out).parent_path());
+        anatomy::writeNiftiLabels(out, ph.volume);
+        anatomy::writeLandmarkSidecar(out, ph.landmarks);
+        std::printf("%s: label map written to %s (landmarks: %s)\n", id.c_str(), out.c_str(),
+                    anatomy::landmarkSidecarPath(out).c_str());
+        return 0;
+    }
+    throw UsageError("unknown cohort action '" + action + "' (expected list, info or export)");
+}
+
+int cmdBench(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"cohort", "patient", "seconds"}, {"help"});
+    if (args.has("help")) {
+        std::cout << kBenchUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    const double seconds = args.getDouble("seconds", 3.0);
+    if (!(seconds > 0 && seconds <= 600)) throw UsageError("--seconds must be in (0, 600]");
+    auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
+    const std::string id = args.get("patient", cohort->defaultPatientId());
+
+    const auto t0 = std::chrono::steady_clock::now();
+    anatomy::Phantom ph = cohort->phantom(id);
+    const auto t1 = std::chrono::steady_clock::now();
+    auto patient = anatomy::Patient::fromLabelVolume(id, std::move(ph.volume), ph.landmarks);
+    const auto t2 = std::chrono::steady_clock::now();
+    const usim::Simulator sim(patient);
+    const auto t3 = std::chrono::steady_clock::now();
+    struct rusage ru {};
+    getrusage(RUSAGE_SELF, &ru);
+
+    const views::ViewPlanner planner(*patient);
+    std::vector<probe::ImagePlane> planes;
+    for (const auto& pv : planner.planAll()) planes.push_back(pv.plane);
+    const usim::SimBenchFigures f = usim::benchmarkSimulator(sim, planes, seconds);
+    std::printf("patient %s: label map %.3f s, meshes %.3f s, ray-tracing scene %.3f s; %d triangles; "
+                "patient data %.1f MB; peak resident %.0f MB\n",
+                id.c_str(), std::chrono::duration<double>(t1 - t0).count(), std::chrono::duration<double>(t2 - t1).count(),
+                std::chrono::duration<double>(t3 - t2).count(), f.triangles, patient->memoryBytes() / 1e6, ru.ru_maxrss / 1024.0);
+    std::printf("simulation, one thread, %d standard-view planes, %d scan lines:\n", int(planes.size()), sim.config().sector.scanLines);
+    std::printf("  128x128: %8.1f images/s (%.3f ms/image)\n", f.imagesPerSec128, f.msPer128);
+    std::printf("  512x512: %8.1f frames/s (%.3f ms/frame)\n", f.framesPerSec512, f.msPer512);
+    return 0;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    std::vector<std::string> args(argv + 1, argv + argc);
+    if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
+        std::cout << kMainUsage;
+        return args.empty() ? 2 : 0;
+    }
+    const std::map<std::string, std::pair<std::function<int(const std::vector<std::string>&)>, std::string>> commands = {
+        {"simulate", {cmdSimulate, withPatientOptions(kSimulateUsage)}},
+        {"plan", {cmdPlan, withPatientOptions(kPlanUsage)}},
+        {"cohort", {cmdCohort, kCohortUsage}},
+        {"bench", {cmdBench, kBenchUsage}}};
+    auto it = commands.find(args[0]);
+    if (it == commands.end()) {
+        std::cerr << "tee-cli: unknown command '" << args[0] << "'\n\n" << kMainUsage;
+        return 2;
+    }
+    const std::vector<std::string> rest(args.begin() + 1, args.end());
+    try {
+        return it->second.first(rest);
+    } catch (const UsageError& e) {
+        std::cerr << "tee-cli " << args[0] << ": " << e.what() << "\n\n" << it->second.second;
+        return 2;
+    } catch (const Error& e) {
+        std::cerr << "tee-cli: " << e.what() << "\n";
+        return 1;
+    } catch (const std::exception& e) {
+        std::cerr << "tee-cli: unexpected error: " << e.what() << "\n";
+        return 1;
+    }
+}

@@ -1,0 +1,5 @@
+add_subdirectory(common)
+add_subdirectory(anatomy)
+add_subdirectory(probe)
+add_subdirectory(usim)
+add_subdirectory(views)

@@ -1,0 +1,207 @@
+#include "anatomy/nifti_io.h"
+
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "common/json_util.h"
+
+#include <vtkCallbackCommand.h>
+#include <vtkCommand.h>
+#include <vtkDataArray.h>
+#include <vtkImageData.h>
+#include <vtkMatrix4x4.h>
+#include <vtkNIFTIImageReader.h>
+#include <vtkNIFTIImageWriter.h>
+#include <vtkOutputWindow.h>
+#include <vtkPointData.h>
+#include <vtkSmartPointer.h>
+#include <vtkUnsignedCharArray.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+namespace teesim::anatomy {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Collects VTK error events of one algorithm so they become teesim::Error, not console noise.
+struct ErrorCatcher {
+    std::string message;
+    vtkSmartPointer<vtkCallbackCommand> command = vtkSmartPointer<vtkCallbackCommand>::New();
+    explicit ErrorCatcher(vtkObject* obj) {
+        command->SetClientData(this);
+        command->SetCallback([](vtkObject*, unsigned long, void* client, void* data) {
+            auto* self = static_cast<ErrorCatcher*>(client);
+            if (self->message.empty() && data) self->message = static_cast<const char*>(data);
+        });
+        obj->AddObserver(vtkCommand::ErrorEvent, command);
+        obj->AddObserver(vtkCommand::WarningEvent, command);
+    }
+};
+
+std::string firstLine(std::string s) {
+    const auto nl = s.find('\n');
+    if (nl != std::string::npos) s = s.substr(0, nl);
+    while (!s.empty() && (s.back() == '\r' || s.back() == ' ')) s.pop_back();
+    return s;
+}
+
+bool hasNiftiExtension(const std::string& path) {
+    auto ends = [&](const char* e) {
+        const std::string ext(e);
+        return path.size() >= ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0;
+    };
+    return ends(".nii") || ends(".nii.gz");
+}
+
+} // namespace
+
+LabelVolume readNiftiLabels(const std::string& path) {
+    if (!fs::exists(path)) throw Error(path + ": no such file");
+    if (!fs::is_regular_file(path)) throw Error(path + ": not a regular file");
+    if (!hasNiftiExtension(path)) throw Error(path + ": not a NIfTI file (expected .nii or .nii.gz)");
+    if (fs::file_size(path) < 348 && path.size() > 4 && path.substr(path.size() - 4) == ".nii")
+        throw Error(path + ": truncated NIfTI file (shorter than its 348-byte header)");
+
+    auto reader = vtkSmartPointer<vtkNIFTIImageReader>::New();
+    if (!reader->CanReadFile(path.c_str())) throw Error(path + ": not a readable NIfTI-1 file (bad header)");
+    ErrorCatcher errors(reader);
+    reader->SetFileName(path.c_str());
+    reader->Update();
+    if (!errors.message.empty()) throw Error(path + ": cannot read NIfTI (" + firstLine(errors.message) + ")");
+    vtkImageData* img = reader->GetOutput();
+    int d[3];
+    img->GetDimensions(d);
+    vtkDataArray* scalars = img->GetPointData() ? img->GetPointData()->GetScalars() : nullptr;
+    const vtkIdType expected = vtkIdType(d[0]) * d[1] * d[2];
+    if (!scalars || expected <= 0 || scalars->GetNumberOfTuples() != expected)
+        throw Error(path + ": truncated or empty NIfTI data");
+    if (scalars->GetNumberOfComponents() != 1)
+        throw Error(path + ": expected one label per voxel, found " + std::to_string(scalars->GetNumberOfComponents()) + " components");
+    if (reader->GetTimeDimension() > 1) throw Error(path + ": 4D images are not label maps");
+
+    double sp[3], org[3];
+    img->GetSpacing(sp);
+    img->GetOrigin(org);
+    vtkMatrix4x4* m = reader->GetSFormMatrix() ? reader->GetSFormMatrix() : reader->GetQFormMatrix();
+    Eigen::Matrix4d worldFromVtk = Eigen::Matrix4d::Identity();
+    if (m)
+        for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) worldFromVtk(r, c) = m->GetElement(r, c);
+
+    // The 3x3 part must be a signed permutation: each data axis maps to one RAS axis.
+    int axisOf[3];
+    int signOf[3];
+    for (int c = 0; c < 3; ++c) {
+        int best = 0;
+        for (int r = 1; r < 3; ++r)
+            if (std::abs(worldFromVtk(r, c)) > std::abs(worldFromVtk(best, c))) best = r;
+        const Eigen::Vector3d col = worldFromVtk.block<3, 1>(0, c);
+        if (std::abs(std::abs(col[best]) - 1.0) > 1e-3 || (col.norm() - std::abs(col[best])) > 1e-3)
+            throw Error(path + ": oblique orientation is not supported (the image axes must be aligned with RAS)");
+        axisOf[c] = best;
+        signOf[c] = col[best] > 0 ? 1 : -1;
+    }
+    if (axisOf[0] == axisOf[1] || axisOf[1] == axisOf[2] || axisOf[0] == axisOf[2])
+        throw Error(path + ": degenerate orientation matrix");
+    for (int c = 0; c < 3; ++c)
+        if (!(sp[c] > 0) || !std::isfinite(sp[c])) throw Error(path + ": invalid voxel spacing");
+
+    LabelVolume v;
+    int srcDimOfAxis[3];
+    for (int c = 0; c < 3; ++c) {
+        v.dims[axisOf[c]] = d[c];
+        v.spacingMm[axisOf[c]] = sp[c];
+        srcDimOfAxis[axisOf[c]] = c;
+    }
+    // World position of data index 0 along each axis, then the RAS-minimum corner.
+    Eigen::Vector4d p0 = worldFromVtk * Eigen::Vector4d(org[0], org[1], org[2], 1.0);
+    for (int a = 0; a < 3; ++a) {
+        const int c = srcDimOfAxis[a];
+        v.originMm[a] = signOf[c] > 0 ? p0[a] : p0[a] - (d[c] - 1) * sp[c];
+    }
+    v.voxels.assign(size_t(expected), 0);
+    for (vtkIdType k = 0; k < d[2]; ++k)
+        for (vtkIdType j = 0; j < d[1]; ++j)
+            for (vtkIdType i = 0; i < d[0]; ++i) {
+                const double value = scalars->GetComponent((k * d[1] + j) * d[0] + i, 0);
+                if (value < 0 || value > 255 || value != std::floor(value))
+                    throw Error(path + ": voxel value " + std::to_string(value) + " is not a label in 0..255");
+                const vtkIdType src[3] = {i, j, k};
+                int dst[3];
+                for (int c = 0; c < 3; ++c) {
+                    const int a = axisOf[c];
+                    dst[a] = signOf[c] > 0 ? int(src[c]) : int(d[c] - 1 - src[c]);
+                }
+                v.at(dst[0], dst[1], dst[2]) = static_cast<uint8_t>(value);
+            }
+    return v;
+}
+
+void writeNiftiLabels(const std::string& path, const LabelVolume& volume) {
+    if (!hasNiftiExtension(path)) throw Error(path + ": output must end in .nii or .nii.gz");
+    auto image = vtkSmartPointer<vtkImageData>::New();
+    image->SetDimensions(volume.dims.x(), volume.dims.y(), volume.dims.z());
+    image->SetSpacing(volume.spacingMm.x(), volume.spacingMm.y(), volume.spacingMm.z());
+    image->SetOrigin(0, 0, 0);
+    auto data = vtkSmartPointer<vtkUnsignedCharArray>::New();
+    data->SetNumberOfTuples(vtkIdType(volume.voxels.size()));
+    std::copy(volume.voxels.begin(), volume.voxels.end(), data->GetPointer(0));
+    image->GetPointData()->SetScalars(data);
+
+    auto m = vtkSmartPointer<vtkMatrix4x4>::New();
+    m->Identity();
+    for (int a = 0; a < 3; ++a) m->SetElement(a, 3, volume.originMm[a]);
+
+    // Temp file keeps the extension so the writer picks the same compression.
+    const fs::path target(path);
+    const std::string ext = path.size() > 7 && path.substr(path.size() - 7) == ".nii.gz" ? ".nii.gz" : ".nii";
+    const std::string tmp = (target.parent_path() / ("." + target.filename().string() + ".tmp" + ext)).string();
+    auto writer = vtkSmartPointer<vtkNIFTIImageWriter>::New();
+    ErrorCatcher errors(writer);
+    writer->SetInputData(image);
+    writer->SetFileName(tmp.c_str());
+    writer->SetQFormMatrix(m);
+    writer->SetSFormMatrix(m);
+    writer->Write();
+    if (!errors.message.empty() || !fs::exists(tmp)) {
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        throw Error(path + ": cannot write NIfTI (" + firstLine(errors.message.empty() ? "write failed" : errors.message) + ")");
+    }
+    commitAtomic(tmp, path);
+}
+
+std::string landmarkSidecarPath(const std::string& niftiPath) {
+    std::string stem = niftiPath;
+    for (const char* ext : {".nii.gz", ".nii"}) {
+        const std::string e(ext);
+        if (stem.size() > e.size() && stem.compare(stem.size() - e.size(), e.size(), e) == 0) {
+            stem.resize(stem.size() - e.size());
+            break;
+        }
+    }
+    return stem + ".landmarks.json";
+}
+
+void writeLandmarkSidecar(const std::string& niftiPath, const Landmarks& landmarks) {
+    Json j;
+    j["format"] = "tee-landmarks";
+    j["version"] = 1;
+    j["frame"] = "RAS mm";
+    j["landmarks"] = landmarks.toJson();
+    writeFileAtomic(landmarkSidecarPath(niftiPath), j.dump(2) + "\n");
+}
+
+std::optional<Landmarks> readLandmarkSidecar(const std::string& niftiPath) {
+    const std::string path = landmarkSidecarPath(niftiPath);
+    if (!fs::exists(path)) return std::nullopt;
+    const Json j = loadJsonFile(path);
+    if (!j.is_object() || j.value("format", "") != "tee-landmarks")
+        throw Error(path + ": not a landmark file (field 'format' must be \"tee-landmarks\")");
+    return Landmarks::fromJson(requireField<Json>(j, "landmarks", path), path);
+}
+
+} // namespace teesim::anatomy

@@ -1,0 +1,219 @@
+#include "anatomy/patient.h"
+
+#include "anatomy/tissue_table.h"
+#include "common/error.h"
+
+#include <vtkCellArray.h>
+#include <vtkCellArrayIterator.h>
+#include <vtkFlyingEdges3D.h>
+#include <vtkFloatArray.h>
+#include <vtkImageData.h>
+#include <vtkImageGaussianSmooth.h>
+#include <vtkPointData.h>
+#include <vtkPoints.h>
+#include <vtkPolyData.h>
+#include <vtkQuadricClustering.h>
+#include <vtkSmartPointer.h>
+
+#include <algorithm>
+#include <map>
+
+namespace teesim::anatomy {
+
+void MeshOptions::validate() const {
+    if (!(smoothingSigmaVoxels >= 0.3 && smoothingSigmaVoxels <= 3))
+        throw Error("MeshOptions: field 'smoothingSigmaVoxels' must be in [0.3, 3]");
+    if (!(clusterSpacingMm >= 0 && clusterSpacingMm <= 10))
+        throw Error("MeshOptions: field 'clusterSpacingMm' must be in [0, 10] (0 = no decimation)");
+    if (keepBelowTriangles < 0) throw Error("MeshOptions: field 'keepBelowTriangles' must be >= 0");
+}
+
+const std::vector<uint8_t>& requiredStructures() {
+    static const std::vector<uint8_t> required = {labels::kEsophagus, labels::kAtriumLeft, labels::kAtriumRight,
+                                                  labels::kVentricleLeft, labels::kVentricleRight, labels::kAorta};
+    return required;
+}
+
+Patient::Patient(std::string id, LabelVolume volume, std::vector<TriangleMesh> meshes, Centreline oesophagus,
+                 Landmarks landmarks)
+    : m_id(std::move(id)), m_volume(std::move(volume)), m_meshes(std::move(meshes)),
+      m_oesophagus(std::move(oesophagus)), m_landmarks(landmarks) {
+    TEE_CHECK_EQ(m_volume.voxels.size(), size_t(m_volume.dims.x()) * m_volume.dims.y() * m_volume.dims.z());
+    const auto hist = m_volume.histogram();
+    for (int i = 0; i < 256; ++i) m_present[i] = hist[i] > 0;
+}
+
+size_t Patient::triangleCount() const {
+    size_t n = 0;
+    for (const auto& m : m_meshes) n += m.triangles.size();
+    return n;
+}
+
+size_t Patient::memoryBytes() const {
+    size_t bytes = m_volume.voxels.size();
+    for (const auto& m : m_meshes)
+        bytes += m.verticesMm.size() * sizeof(Vec3f) + m.triangles.size() * sizeof(Eigen::Vector3i);
+    return bytes;
+}
+
+std::shared_ptr<const Patient> Patient::fromLabelVolume(std::string id, LabelVolume volume,
+                                                        std::optional<Landmarks> landmarks,
+                                                        const MeshOptions& meshOptions) {
+    meshOptions.validate();
+    if (volume.dims.minCoeff() < 8) throw Error(id + ": label map is too small (" + std::to_string(volume.dims.x()) + "x" +
+                                                std::to_string(volume.dims.y()) + "x" + std::to_string(volume.dims.z()) + ")");
+    const auto hist = volume.histogram();
+    std::string missing;
+    const double minMl = 1.0;
+    for (uint8_t label : requiredStructures()) {
+        if (hist[label] * volume.voxelVolumeMl() < minMl) {
+            if (!missing.empty()) missing += ", ";
+            missing += TissueTable::defaultTable()[label].name;
+        }
+    }
+    if (!missing.empty()) throw Error(id + ": label map lacks required structure(s): " + missing);
+    Centreline centreline = extractCentreline(volume);
+    Landmarks lm = landmarks ? *landmarks : deriveLandmarks(volume);
+    std::vector<TriangleMesh> meshes = extractMeshes(volume, meshOptions);
+    return std::make_shared<const Patient>(std::move(id), std::move(volume), std::move(meshes), std::move(centreline), lm);
+}
+
+Centreline extractCentreline(const LabelVolume& v) {
+    // Centroid of the oesophagus per axial slice, superior first.
+    struct Slice {
+        Vec3 centroid;
+        size_t count;
+    };
+    std::vector<Slice> slices;
+    std::vector<size_t> counts;
+    for (int k = v.dims.z() - 1; k >= 0; --k) {
+        Vec3 sum = Vec3::Zero();
+        size_t n = 0;
+        for (int j = 0; j < v.dims.y(); ++j)
+            for (int i = 0; i < v.dims.x(); ++i)
+                if (v.at(i, j, k) == labels::kEsophagus) {
+                    sum += v.worldOf(i, j, k);
+                    ++n;
+                }
+        if (n >= 4) slices.push_back({sum / double(n), n});
+    }
+    if (slices.size() < 10)
+        throw Error("label map: the oesophagus (esophagus) label spans too few slices for a centreline");
+    for (const auto& s : slices) counts.push_back(s.count);
+    std::nth_element(counts.begin(), counts.begin() + counts.size() / 2, counts.end());
+    const double areaMm2 = counts[counts.size() / 2] * v.spacingMm.x() * v.spacingMm.y();
+    const double outerRadius = std::sqrt(areaMm2 / kPi);
+    const double lumenRadius = std::max(4.0, outerRadius - 3.0);
+
+    // Moving-average smoothing, then resampling every 2 mm of arc length.
+    std::vector<Vec3> smooth(slices.size());
+    const int halfWindow = std::max(1, int(std::round(4.0 / v.spacingMm.z())));
+    for (size_t i = 0; i < slices.size(); ++i) {
+        Vec3 sum = Vec3::Zero();
+        int n = 0;
+        for (int d = -halfWindow; d <= halfWindow; ++d) {
+            const long j = long(i) + d;
+            if (j < 0 || j >= long(slices.size())) continue;
+            sum += slices[j].centroid;
+            ++n;
+        }
+        smooth[i] = sum / n;
+    }
+    Centreline raw(smooth, lumenRadius);
+    std::vector<Vec3> resampled;
+    for (double s = 0; s < raw.lengthMm(); s += 2.0) resampled.push_back(raw.pointAt(s));
+    resampled.push_back(raw.pointAt(raw.lengthMm()));
+    return Centreline(std::move(resampled), lumenRadius);
+}
+
+std::vector<TriangleMesh> extractMeshes(const LabelVolume& v, const MeshOptions& options) {
+    // Bounding boxes of every label in one pass.
+    std::array<Vec3i, 256> lo, hi;
+    lo.fill(Vec3i::Constant(INT32_MAX));
+    hi.fill(Vec3i::Constant(-1));
+    for (int k = 0; k < v.dims.z(); ++k)
+        for (int j = 0; j < v.dims.y(); ++j)
+            for (int i = 0; i < v.dims.x(); ++i) {
+                const uint8_t l = v.at(i, j, k);
+                lo[l] = lo[l].cwiseMin(Vec3i(i, j, k));
+                hi[l] = hi[l].cwiseMax(Vec3i(i, j, k));
+            }
+
+    std::vector<TriangleMesh> meshes;
+    for (int label = 2; label < 256; ++label) {
+        if (hi[label].x() < 0) continue;
+        const int pad = 2;
+        const Vec3i a = (lo[label] - Vec3i::Constant(pad));
+        const Vec3i b = (hi[label] + Vec3i::Constant(pad));
+        const Vec3i n = b - a + Vec3i::Ones();
+        auto image = vtkSmartPointer<vtkImageData>::New();
+        image->SetDimensions(n.x(), n.y(), n.z());
+        image->SetSpacing(v.spacingMm.x(), v.spacingMm.y(), v.spacingMm.z());
+        const Vec3 origin = v.worldOf(a.x(), a.y(), a.z());
+        image->SetOrigin(origin.x(), origin.y(), origin.z());
+        auto scalars = vtkSmartPointer<vtkFloatArray>::New();
+        scalars->SetNumberOfTuples(vtkIdType(n.x()) * n.y() * n.z());
+        float* out = scalars->GetPointer(0);
+        size_t idx = 0;
+        for (int k = a.z(); k <= b.z(); ++k)
+            for (int j = a.y(); j <= b.y(); ++j)
+                for (int i = a.x(); i <= b.x(); ++i)
+                    out[idx++] = (v.inside(i, j, k) && v.at(i, j, k) == label) ? 1.0f : 0.0f;
+        image->GetPointData()->SetScalars(scalars);
+
+        auto smooth = vtkSmartPointer<vtkImageGaussianSmooth>::New();
+        smooth->SetInputData(image);
+        const double s = options.smoothingSigmaVoxels;
+        smooth->SetStandardDeviations(s, s, s);
+        smooth->SetRadiusFactors(1.6, 1.6, 1.6);
+        auto iso = vtkSmartPointer<vtkFlyingEdges3D>::New();
+        iso->SetInputConnection(smooth->GetOutputPort());
+        iso->SetValue(0, 0.5);
+        iso->ComputeNormalsOff();
+        iso->ComputeGradientsOff();
+        iso->ComputeScalarsOff();
+        iso->Update();
+        vtkPolyData* surface = iso->GetOutput();
+        if (surface->GetNumberOfPolys() == 0) continue;
+        vtkSmartPointer<vtkPolyData> result = surface;
+        if (options.clusterSpacingMm > 0 && surface->GetNumberOfPolys() > options.keepBelowTriangles) {
+            // Quadric clustering: one representative vertex per cell of a clusterSpacingMm
+            // grid; linear time (quadric edge collapse took ~4 s per patient here).
+            auto decimate = vtkSmartPointer<vtkQuadricClustering>::New();
+            decimate->SetInputData(surface);
+            decimate->AutoAdjustNumberOfDivisionsOff();
+            double bounds[6];
+            surface->GetBounds(bounds);
+            const double cs = options.clusterSpacingMm;
+            decimate->SetNumberOfDivisions(std::max(2, int(std::ceil((bounds[1] - bounds[0]) / cs)) + 1),
+                                           std::max(2, int(std::ceil((bounds[3] - bounds[2]) / cs)) + 1),
+                                           std::max(2, int(std::ceil((bounds[5] - bounds[4]) / cs)) + 1));
+            decimate->UseInputPointsOff();
+            decimate->UseFeatureEdgesOff();
+            decimate->Update();
+            result = decimate->GetOutput();
+        }
+        TriangleMesh mesh;
+        mesh.label = static_cast<uint8_t>(label);
+        vtkPoints* pts = result->GetPoints();
+        mesh.verticesMm.resize(pts->GetNumberOfPoints());
+        for (vtkIdType p = 0; p < pts->GetNumberOfPoints(); ++p) {
+            double x[3];
+            pts->GetPoint(p, x);
+            mesh.verticesMm[p] = Vec3f(float(x[0]), float(x[1]), float(x[2]));
+        }
+        vtkCellArray* polys = result->GetPolys();
+        mesh.triangles.reserve(polys->GetNumberOfCells());
+        auto iter = vtk::TakeSmartPointer(polys->NewIterator());
+        for (iter->GoToFirstCell(); !iter->IsDoneWithTraversal(); iter->GoToNextCell()) {
+            vtkIdType count;
+            const vtkIdType* ids;
+            iter->GetCurrentCell(count, ids);
+            if (count == 3) mesh.triangles.emplace_back(int(ids[0]), int(ids[1]), int(ids[2]));
+        }
+        meshes.push_back(std::move(mesh));
+    }
+    return meshes;
+}
+
+} // namespace teesim::anatomy

@@ -1,0 +1,14 @@
+#include "common/error.h"
+
+#include <cstdio>
+#include <cstdlib>
+
+namespace teesim {
+
+void checkFailed(const char* file, int line, const std::string& what) {
+    std::fprintf(stderr, "%s:%d: internal check failed: %s\n", file, line, what.c_str());
+    std::fflush(stderr);
+    std::abort();
+}
+
+} // namespace teesim

@@ -1,0 +1,26 @@
+#include "common/json_util.h"
+
+#include "common/error.h"
+
+#include <fstream>
+#include <sstream>
+
+namespace teesim {
+
+Json loadJsonFile(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw Error(path + ": cannot open file");
+    std::stringstream buffer;
+    buffer << in.rdbuf();
+    try {
+        return Json::parse(buffer.str());
+    } catch (const nlohmann::json::parse_error& e) {
+        throw Error(path + ": malformed JSON (" + e.what() + ")");
+    }
+}
+
+void throwFieldError(const std::string& context, const std::string& key, const std::string& problem) {
+    throw Error(context + ": field '" + key + "' " + problem);
+}
+
+} // namespace teesim

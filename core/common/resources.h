@@ -1,0 +1,13 @@
+#pragma once
+// Locating the read-only resources/ folder (tissue table, view catalogue, configs).
+
+#include <string>
+
+namespace teesim {
+
+// Search order: $TEE_RESOURCE_DIR; <exe>/../share/tee-trainer/resources (installed);
+// the source tree's resources/ (build tree). Throws teesim::Error when none exists.
+std::string resourceDir();
+std::string resourcePath(const std::string& relative);
+
+} // namespace teesim

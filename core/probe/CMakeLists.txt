@@ -1,0 +1,3 @@
+tee_module(probe
+  SOURCES probe_state.cpp kinematics.cpp
+  LINKS tee_anatomy)

@@ -1,0 +1,652 @@
+#include "usim/simulator.h"
+
+#include "common/error.h"
+#include "common/rng.h"
+#include "usim/embree_scene.h"
+#include "usim/speckle_field.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <utility>
+#include <vector>
+
+namespace teesim::usim {
+
+namespace {
+
+constexpr int kMinImageSize = 64;
+constexpr int kMaxImageSize = 512;
+constexpr double kTopMarginPx = 2.0;        // rows above the sector apex
+constexpr float kMergeMm = 0.5f;            // crossings closer than this are one interface
+constexpr int kMaxHitsPerRay = 128;
+constexpr double kIncidencePower = 2.0;     // echo ~ |cos|^p: oblique specular interfaces return less
+constexpr double kHardReflection = 0.9;     // least R entering air (lung, outside) or bone
+constexpr double kAirImpedanceMRayl = 0.5;  // below: air-like (near-total reflection)
+constexpr double kBoneImpedanceMRayl = 4.0; // above: bone-like (near-total reflection)
+constexpr double kInterfaceGain = 1000.0;    // specular echo scale relative to tissue speckle
+constexpr double kWhiteDb = 12.0;           // echo level (10 log10 of intensity) shown white at 0 dB gain
+constexpr double kNoiseDb = kWhiteDb - 52.0;// electronic noise floor (intensity, dB)
+constexpr double kSpeckleCellMm5Mhz = 0.5;  // speckle cell at 5 MHz; scales with the wavelength
+constexpr double kPulseSigmaMm5Mhz = 0.25;  // axial point-spread sigma at 5 MHz
+constexpr double kRefineStepMm = 3.0;       // label sampling inside long segments (mesh-less boundaries)
+constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
+constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
+constexpr float kCellOffset = 65536.0f;     // keeps speckle cell coordinates positive (multiple of 128)
+
+std::string fmt(double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+}
+
+void requireRange(const char* config, const char* field, double v, double lo, double hi) {
+    if (!(v >= lo && v <= hi))
+        throw Error(std::string(config) + ": field '" + field + "' = " + fmt(v) + " must be in [" + fmt(lo) +
+                    ", " + fmt(hi) + "]");
+}
+
+void checkImageSize(int width, int height) {
+    if (width < kMinImageSize || width > kMaxImageSize || height < kMinImageSize || height > kMaxImageSize)
+        throw Error("ultrasound image size " + std::to_string(width) + "x" + std::to_string(height) +
+                    ": width and height must each be in [" + std::to_string(kMinImageSize) + ", " +
+                    std::to_string(kMaxImageSize) + "]");
+}
+
+// Fast log2 for positive normal floats (|error| < 1e-4): log compression of every polar sample.
+inline float fastLog2(float x) {
+    uint32_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    const float e = static_cast<float>(static_cast<int>(bits >> 23) - 127);
+    bits = (bits & 0x007FFFFFu) | 0x3F800000u;
+    float m;
+    std::memcpy(&m, &bits, sizeof m);
+    const float p = -1.7417939f + (2.8212026f + (-1.4699568f + (0.44717955f - 0.056570851f * m) * m) * m) * m;
+    return e + p;
+}
+
+int oddKernel(double sigma) {
+    if (sigma < 0.3) return 1;
+    return 2 * static_cast<int>(std::ceil(2.5 * sigma)) + 1;
+}
+
+// Precomputed per output size: polar grid, sector spans and the scan-conversion maps.
+struct FrameGeometry {
+    SectorLayout layout;
+    int lines = 0;                       // scan lines of the polar image (rows)
+    int samples = 0;                     // samples per line (columns)
+    double drMm = 0.0;                   // axial sample spacing
+    std::vector<double> lineAngleRad;    // [lines], from -half to +half
+    std::vector<float> subLatFrac;       // [lines * subRays], lateral jitter (fraction of beam width)
+    std::vector<float> subElevFrac;      // [lines * subRays], elevation jitter (fraction of thickness)
+    std::vector<std::pair<int, int>> rowSpan; // [height], pixels [first, last) inside the sector
+    cv::Mat map1, map2;                  // fixed-point remap polar -> sector
+
+    // Point-spread function, separable in the polar grid. Axial: one kernel. Lateral: the
+    // beam width grows with depth while the lines spread apart, so depth bands get their own.
+    cv::Mat kAxial;                      // [k, 1] float, normalised
+    double axialPeak = 1.0;              // centre value of kAxial
+    double axialEnergy = 1.0;            // sum of squares of kAxial
+    struct Band {
+        int j0 = 0, j1 = 0;              // samples [j0, j1)
+        cv::Mat kEcho;                   // lateral kernel for speckle amplitude (unit energy)
+        cv::Mat kIface;                  // lateral kernel for interface intensity (unit sum)
+    };
+    std::vector<Band> bands;
+};
+
+} // namespace
+
+// ---------------------------------------------------------------------------------------
+// Configs
+
+void SectorConfig::validate() const {
+    requireRange("SectorConfig", "sectorAngleDeg", sectorAngleDeg, 10.0, 180.0);
+    requireRange("SectorConfig", "depthMm", depthMm, 20.0, 300.0);
+    requireRange("SectorConfig", "scanLines", scanLines, 128, 1024);
+    requireRange("SectorConfig", "samplesPerLine", samplesPerLine, 128, 4096);
+    requireRange("SectorConfig", "frequencyMhz", frequencyMhz, 1.0, 15.0);
+}
+
+void EchoConfig::validate() const {
+    requireRange("EchoConfig", "gainDb", gainDb, -60.0, 60.0);
+    requireRange("EchoConfig", "dynamicRangeDb", dynamicRangeDb, 10.0, 120.0);
+    requireRange("EchoConfig", "tgcDbPerCm", tgcDbPerCm, -10.0, 10.0);
+    requireRange("EchoConfig", "subRays", subRays, 1, 16);
+    requireRange("EchoConfig", "beamWidthMm", beamWidthMm, 0.0, 10.0);
+    requireRange("EchoConfig", "elevationThicknessMm", elevationThicknessMm, 0.0, 10.0);
+    requireRange("EchoConfig", "interfaceStrength", interfaceStrength, 0.0, 100.0);
+    requireRange("EchoConfig", "scatterStrength", scatterStrength, 0.0, 100.0);
+    requireRange("EchoConfig", "blurSigmaPx", blurSigmaPx, 0.0, 5.0);
+}
+
+void SimulatorConfig::validate() const {
+    sector.validate();
+    echo.validate();
+}
+
+// ---------------------------------------------------------------------------------------
+// Sector layout
+
+SectorLayout SectorLayout::make(const SectorConfig& sector, int width, int height) {
+    if (width < 2 || height < 2 + static_cast<int>(kTopMarginPx))
+        throw Error("SectorLayout: image size " + std::to_string(width) + "x" + std::to_string(height) +
+                    " is too small");
+    const double half = degToRad(sector.sectorAngleDeg) * 0.5;
+    const double sectorWidthMm = 2.0 * sector.depthMm * std::sin(std::min(half, kPi / 2));
+    SectorLayout l;
+    l.width = width;
+    l.height = height;
+    l.apexXPx = 0.5 * (width - 1);
+    l.apexYPx = kTopMarginPx;
+    l.mmPerPixel = std::max(sectorWidthMm / (width - 1), sector.depthMm / (height - 1 - kTopMarginPx));
+    return l;
+}
+
+void SectorLayout::pixelToPlane(double px, double py, double& xMm, double& depthMm) const {
+    xMm = (px - apexXPx) * mmPerPixel;
+    depthMm = (py - apexYPx) * mmPerPixel;
+}
+
+bool SectorLayout::insideSector(const SectorConfig& sector, double px, double py) const {
+    double x, d;
+    pixelToPlane(px, py, x, d);
+    const double r2 = x * x + d * d;
+    if (r2 > sector.depthMm * sector.depthMm) return false;
+    if (r2 == 0.0) return true;
+    const double half = degToRad(sector.sectorAngleDeg) * 0.5;
+    return std::atan2(std::abs(x), d) <= half + 1e-12;
+}
+
+// ---------------------------------------------------------------------------------------
+// Implementation
+
+namespace sim_detail {
+struct Scratch;
+struct WalkParams;
+} // namespace sim_detail
+
+struct Simulator::Impl {
+    std::unique_ptr<EmbreeScene> scene;
+    const SpeckleField* speckle = nullptr;
+    const NoiseTable* noise = nullptr;
+
+    // Per-label parameters (index = label ID).
+    std::array<float, 256> impedance{};
+    std::array<float, 256> attDbPerMm{};       // two-way, at the centre frequency
+    std::array<float, 256> scatterMean{};
+    std::array<float, 256> scatterSpread{};
+    std::array<int, 256> scatterThreshold{};   // cell holds a scatterer when its u7 < this
+    std::array<bool, 256> hard{};              // air- or bone-like: near-total reflection
+    float tgcCapDbPerMm = 0.0f;                // soft-tissue two-way attenuation (TGC cap)
+
+    std::mutex cacheMutex;
+    std::map<std::pair<int, int>, std::shared_ptr<const FrameGeometry>> cache;
+
+    std::shared_ptr<const FrameGeometry> geometry(const SimulatorConfig& cfg, int width, int height);
+    std::shared_ptr<FrameGeometry> buildGeometry(const SimulatorConfig& cfg, int width, int height) const;
+    // One ray: speckle amplitude into `row`, interface intensity into `ifRow`.
+    void walkRay(const sim_detail::WalkParams& wp, const float org[3], const float dir[3], sim_detail::Scratch& s,
+                 float* row, float* ifRow, bool doSpeckle, bool doTgc) const;
+};
+
+std::shared_ptr<const FrameGeometry> Simulator::Impl::geometry(const SimulatorConfig& cfg, int width, int height) {
+    const auto key = std::make_pair(width, height);
+    {
+        std::lock_guard<std::mutex> lock(cacheMutex);
+        if (auto it = cache.find(key); it != cache.end()) return it->second;
+    }
+    // Built outside the lock (a few ms at 512x512); a race only builds it twice.
+    std::shared_ptr<const FrameGeometry> built = buildGeometry(cfg, width, height);
+    std::lock_guard<std::mutex> lock(cacheMutex);
+    auto [it, inserted] = cache.emplace(key, built);
+    return it->second;
+}
+
+std::shared_ptr<FrameGeometry> Simulator::Impl::buildGeometry(const SimulatorConfig& cfg, int width, int height) const {
+    const SectorConfig& sc = cfg.sector;
+    auto g = std::make_shared<FrameGeometry>();
+    g->layout = SectorLayout::make(sc, width, height);
+    const double half = degToRad(sc.sectorAngleDeg) * 0.5;
+
+    // Polar resolution follows the output: about 2 samples per output pixel of depth and
+    // enough lines for the width, within the configured maxima (>= 128 lines).
+    const double depthPx = sc.depthMm / g->layout.mmPerPixel;
+    g->samples = std::clamp(static_cast<int>(std::lround(2.0 * depthPx)), 128, sc.samplesPerLine);
+    g->lines = std::clamp(static_cast<int>(std::lround(0.375 * width)), 128, sc.scanLines);
+    g->drMm = sc.depthMm / g->samples;
+    g->lineAngleRad.resize(g->lines);
+    for (int i = 0; i < g->lines; ++i) g->lineAngleRad[i] = -half + 2.0 * half * i / (g->lines - 1);
+
+    // Sub-ray jitter: the first two at opposite quarter offsets (they also carry the
+    // speckle, two elevation planes); the rest spread by a fixed hash.
+    const int K = cfg.echo.subRays;
+    g->subLatFrac.resize(static_cast<size_t>(g->lines) * K);
+    g->subElevFrac.resize(static_cast<size_t>(g->lines) * K);
+    for (int i = 0; i < g->lines; ++i) {
+        for (int k = 0; k < K; ++k) {
+            float lat = 0.0f, elev = 0.0f;
+            if (K >= 2 && k < 2) {
+                lat = k == 0 ? -0.25f : 0.25f;
+                elev = k == 0 ? -0.25f : 0.25f;
+            } else if (k >= 2) {
+                lat = static_cast<float>(hash3(i, k, 1, 0xbea3u) * 0x1.0p-32 - 0.5);
+                elev = static_cast<float>(hash3(i, k, 2, 0xbea3u) * 0x1.0p-32 - 0.5);
+            }
+            g->subLatFrac[static_cast<size_t>(i) * K + k] = lat;
+            g->subElevFrac[static_cast<size_t>(i) * K + k] = elev;
+        }
+    }
+
+    // Point-spread function. It acts on the signed speckle amplitude, so scatterers within a
+    // resolution cell interfere: that interference is the speckle. Axially the pulse, but at
+    // least half an output pixel (speckle finer than a pixel would alias in the scan
+    // conversion); laterally the beam (FWHM beamWidthMm at 50 mm, growing with depth), again
+    // at least half an output pixel.
+    {
+        const double axSigmaMm = std::max(kPulseSigmaMm5Mhz * 5.0 / sc.frequencyMhz, 0.5 * g->layout.mmPerPixel);
+        const double axSigma = axSigmaMm / g->drMm;
+        const int axK = oddKernel(axSigma);
+        g->kAxial = cv::getGaussianKernel(axK, std::max(axSigma, 0.01), CV_32F);
+        g->axialPeak = g->kAxial.at<float>(axK / 2);
+        g->axialEnergy = g->kAxial.dot(g->kAxial);
+        const double beamAngleRad = cfg.echo.beamWidthMm / kBeamReferenceDepthMm;
+        const double lineStepRad = 2.0 * half / (g->lines - 1);
+        const double edgesMm[] = {0.0, 8.0, 16.0, 28.0, 45.0, 70.0, 110.0, 1e9};
+        for (size_t b = 0; b + 1 < std::size(edgesMm); ++b) {
+            FrameGeometry::Band band;
+            band.j0 = std::clamp(static_cast<int>(std::lround(edgesMm[b] / g->drMm)), 0, g->samples);
+            band.j1 = std::clamp(static_cast<int>(std::lround(edgesMm[b + 1] / g->drMm)), 0, g->samples);
+            if (band.j0 >= band.j1) continue;
+            const double r = std::sqrt(std::max(edgesMm[b], 4.0) * std::min(edgesMm[b + 1], sc.depthMm));
+            const double sigmaMm = std::max(beamAngleRad / 2.355 * r, 0.5 * g->layout.mmPerPixel);
+            const double sigmaLines = sigmaMm / (r * lineStepRad);
+            const int k = oddKernel(sigmaLines);
+            band.kIface = cv::getGaussianKernel(k, std::max(sigmaLines, 0.01), CV_32F);
+            band.kEcho = band.kIface / std::sqrt(band.kIface.dot(band.kIface));
+            g->bands.push_back(band);
+        }
+    }
+
+    // Sector spans per row and the scan-conversion maps.
+    g->rowSpan.assign(height, {0, 0});
+    cv::Mat mapX(height, width, CV_32FC1, cv::Scalar(-16.0f));
+    cv::Mat mapY(height, width, CV_32FC1, cv::Scalar(-16.0f));
+    const float maxCol = static_cast<float>(g->samples - 1);
+    const float maxRow = static_cast<float>(g->lines - 1);
+    for (int y = 0; y < height; ++y) {
+        int first = -1, last = -1;
+        float* mx = mapX.ptr<float>(y);
+        float* my = mapY.ptr<float>(y);
+        for (int x = 0; x < width; ++x) {
+            if (!g->layout.insideSector(sc, x, y)) continue;
+            if (first < 0) first = x;
+            last = x;
+            double xm, dm;
+            g->layout.pixelToPlane(x, y, xm, dm);
+            const double r = std::hypot(xm, dm);
+            const double theta = r > 0 ? std::atan2(xm, dm) : 0.0;
+            mx[x] = std::clamp(static_cast<float>(r / g->drMm - 0.5), 0.0f, maxCol);
+            my[x] = std::clamp(static_cast<float>((theta + half) / (2.0 * half) * (g->lines - 1)), 0.0f, maxRow);
+        }
+        // For sector angles <= 180 degrees each row's inside part is one interval.
+        if (first >= 0) g->rowSpan[y] = {first, last + 1};
+    }
+    cv::convertMaps(mapX, mapY, g->map1, g->map2, CV_16SC2, false);
+    return g;
+}
+
+Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues)
+    : m_patient(std::move(patient)), m_config(config), m_impl(std::make_unique<Impl>()) {
+    if (!m_patient) throw Error("Simulator: no patient");
+    m_config.validate();
+    const auto& vol = m_patient->labels();
+    if (vol.dims.x() <= 0 || vol.dims.y() <= 0 || vol.dims.z() <= 0 ||
+        vol.voxels.size() != static_cast<size_t>(vol.dims.x()) * vol.dims.y() * vol.dims.z())
+        throw Error("Simulator: patient '" + m_patient->id() + "' has an empty or malformed label volume");
+
+    Impl& im = *m_impl;
+    const double f = m_config.sector.frequencyMhz;
+    for (int id = 0; id < 256; ++id) {
+        const anatomy::TissueProperties& t = tissues[id];
+        im.impedance[id] = static_cast<float>(t.impedanceMRayl);
+        im.attDbPerMm[id] = static_cast<float>(2.0 * t.attenuationDbPerCmMhz * f / 10.0);
+        im.scatterMean[id] = static_cast<float>(t.scatterMean);
+        im.scatterSpread[id] = static_cast<float>(t.scatterSpread);
+        im.scatterThreshold[id] = static_cast<int>(std::clamp(std::lround(t.scatterDensity * 128.0), 0l, 128l));
+        im.hard[id] = t.impedanceMRayl < kAirImpedanceMRayl || t.impedanceMRayl > kBoneImpedanceMRayl;
+    }
+    im.tgcCapDbPerMm = im.attDbPerMm[anatomy::labels::kSoftTissue];
+    im.speckle = &SpeckleField::instance();
+    im.noise = &NoiseTable::instance();
+    im.scene = std::make_unique<EmbreeScene>(m_patient->meshes());
+}
+
+Simulator::~Simulator() = default;
+
+namespace sim_detail {
+
+// Per-thread scratch buffers, reused between frames.
+struct Scratch {
+    cv::Mat echo;               // [lines, samples] float, speckle amplitude (signed: scatterers interfere)
+    cv::Mat iface;              // [lines, samples] float, specular interface intensity
+    cv::Mat polar8;             // [lines, samples] uint8, log-compressed
+    std::vector<float> tgcSum;  // [samples], sum over lines of the capped attenuation (dB)
+    std::vector<float> gain;    // [samples], linear TGC gain
+    std::vector<float> pieceT;  // medium pieces along a ray: start distance
+    std::vector<uint8_t> pieceLabel;
+    std::vector<float> pieceCos;// |cos| of the interface at the piece start (1 if implicit)
+};
+
+Scratch& scratch() {
+    thread_local Scratch s;
+    return s;
+}
+
+} // namespace sim_detail
+using sim_detail::Scratch;
+using sim_detail::scratch;
+
+cv::Mat Simulator::renderLabels(const probe::ImagePlane& plane, int width, int height) const {
+    checkImageSize(width, height);
+    const auto geo = m_impl->geometry(m_config, width, height);
+    const SectorLayout& L = geo->layout;
+    const anatomy::LabelVolume& vol = m_patient->labels();
+    cv::Mat out(height, width, CV_8UC1, cv::Scalar(0));
+
+    // Voxel coordinates are affine in the pixel coordinates: walk each row.
+    const Vec3 inv(1.0 / vol.spacingMm.x(), 1.0 / vol.spacingMm.y(), 1.0 / vol.spacingMm.z());
+    const Vec3 stepX = (L.mmPerPixel * plane.lateral()).cwiseProduct(inv);
+    const int nx = vol.dims.x(), ny = vol.dims.y(), nz = vol.dims.z();
+    const uint8_t* vox = vol.voxels.data();
+    for (int y = 0; y < height; ++y) {
+        const auto [x0, x1] = geo->rowSpan[y];
+        if (x0 >= x1) continue;
+        double xm, dm;
+        L.pixelToPlane(0.0, y, xm, dm);
+        const Vec3 base = (plane.worldOf(xm, dm) - vol.originMm).cwiseProduct(inv);
+        uint8_t* row = out.ptr<uint8_t>(y);
+        for (int x = x0; x < x1; ++x) {
+            // Nearest voxel, the same rounding as LabelVolume::atWorld (lround).
+            const double vx = base.x() + x * stepX.x();
+            const double vy = base.y() + x * stepX.y();
+            const double vz = base.z() + x * stepX.z();
+            if (!(vx > -0.5 && vy > -0.5 && vz > -0.5)) continue;
+            const int i = static_cast<int>(vx + 0.5), j = static_cast<int>(vy + 0.5), k = static_cast<int>(vz + 0.5);
+            if (i >= nx || j >= ny || k >= nz) continue;
+            row[x] = vox[(static_cast<size_t>(k) * ny + j) * nx + i];
+        }
+    }
+    return out;
+}
+
+namespace sim_detail {
+
+// Everything one ray walk needs, fixed for a frame.
+struct WalkParams {
+    float dr = 0.0f;           // axial sample spacing, mm
+    float depth = 0.0f;        // imaging depth, mm
+    int samples = 0;
+    float invCell = 0.0f;      // speckle cells per mm
+    float ifScale = 0.0f;      // interface intensity per R cos^p A, incl. 1/K and the PSF peak
+    float scatterAmpScale = 0.0f; // speckle amplitude scale, incl. PSF energy and 1/sqrt(rays)
+};
+
+} // namespace sim_detail
+using sim_detail::WalkParams;
+
+namespace {
+
+// Medium pieces along one ray: media between interfaces (the label at each segment's
+// midpoint); segments longer than kRefineStepMm are sampled piecewise and a label change
+// inside is located by bisection, so boundaries without a mesh (soft tissue / outside the
+// body) still change the medium.
+void buildMedia(const anatomy::LabelVolume& vol, const Vec3& org, const Vec3& dir, const RayHit* hits, int nh,
+                float depth, Scratch& s) {
+    s.pieceT.clear();
+    s.pieceLabel.clear();
+    s.pieceCos.clear();
+    auto labelAt = [&](double t) { return vol.atWorld(org + t * dir, anatomy::labels::kBackground); };
+    auto addPiece = [&](float t, uint8_t label, float cosInc) {
+        if (!s.pieceLabel.empty() && s.pieceLabel.back() == label) return;
+        s.pieceT.push_back(t);
+        s.pieceLabel.push_back(label);
+        s.pieceCos.push_back(cosInc);
+    };
+    float t0 = 0.0f, c0 = 1.0f;
+    for (int h = 0; h <= nh; ++h) {
+        const float t1 = h < nh ? std::min(hits[h].tMm, depth) : depth;
+        const double len = t1 - t0;
+        const int pieces = std::max(1, static_cast<int>(len / kRefineStepMm));
+        double prevMid = t0;
+        for (int p = 0; p < pieces; ++p) {
+            const double mid = t0 + (p + 0.5) * len / pieces;
+            const uint8_t label = labelAt(mid);
+            if (p == 0) {
+                addPiece(t0, label, c0);
+            } else if (label != s.pieceLabel.back()) {
+                // A boundary without a mesh between prevMid and mid: bisect to ~0.2 mm. Its
+                // normal is unknown: take it as facing the beam.
+                const uint8_t before = s.pieceLabel.back();
+                double lo = prevMid, hi = mid;
+                for (int it = 0; it < 4; ++it) {
+                    const double m = 0.5 * (lo + hi);
+                    (labelAt(m) == before ? lo : hi) = m;
+                }
+                addPiece(static_cast<float>(0.5 * (lo + hi)), label, 1.0f);
+            }
+            prevMid = mid;
+        }
+        if (h < nh) {
+            t0 = t1;
+            c0 = hits[h].cosIncidence;
+        }
+    }
+}
+
+} // namespace
+
+UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int height, uint64_t seed) const {
+    checkImageSize(width, height);
+    const auto geo = m_impl->geometry(m_config, width, height);
+    const Impl& im = *m_impl;
+    const SectorConfig& sc = m_config.sector;
+    const EchoConfig& ec = m_config.echo;
+    const anatomy::LabelVolume& vol = m_patient->labels();
+
+    const int nLines = geo->lines, nSamples = geo->samples;
+    Scratch& s = scratch();
+    s.echo.create(nLines, nSamples, CV_32FC1);
+    s.echo.setTo(0.0f);
+    s.iface.create(nLines, nSamples, CV_32FC1);
+    s.iface.setTo(0.0f);
+    s.tgcSum.assign(nSamples, 0.0f);
+
+    const int K = ec.subRays;
+    const int speckleRays = std::min(K, 2);
+    const double beamAngleRad = ec.beamWidthMm / kBeamReferenceDepthMm;
+
+    WalkParams wp;
+    wp.dr = static_cast<float>(geo->drMm);
+    wp.depth = static_cast<float>(sc.depthMm);
+    wp.samples = nSamples;
+    wp.invCell = static_cast<float>(sc.frequencyMhz / (5.0 * kSpeckleCellMm5Mhz));
+    // An interface (continuous across lines) keeps its peak intensity through the blur. The
+    // sub-rays of a line add their interface echoes incoherently: on an oblique surface they
+    // hit at different depths and the echo spreads out and weakens.
+    wp.ifScale = static_cast<float>(kInterfaceGain * ec.interfaceStrength / geo->axialPeak / K);
+    // Incoherent scatterers keep their mean intensity through the blur (the lateral kernels
+    // have unit energy already).
+    wp.scatterAmpScale = static_cast<float>(std::sqrt(ec.scatterStrength / (geo->axialEnergy * speckleRays)));
+
+    const Vec3 ax = plane.axial(), lat = plane.lateral(), elev = plane.elevation();
+    RayHit hits[kMaxHitsPerRay];
+    for (int i = 0; i < nLines; ++i) {
+        float* row = s.echo.ptr<float>(i);
+        float* ifRow = s.iface.ptr<float>(i);
+        for (int k = 0; k < K; ++k) {
+            const size_t jk = static_cast<size_t>(i) * K + k;
+            const double theta = geo->lineAngleRad[i] + geo->subLatFrac[jk] * beamAngleRad;
+            const Vec3 dirD = std::cos(theta) * ax + std::sin(theta) * lat;
+            const Vec3 orgD = plane.originMm + (geo->subElevFrac[jk] * ec.elevationThicknessMm) * elev;
+            const float org[3] = {float(orgD.x()), float(orgD.y()), float(orgD.z())};
+            const float dir[3] = {float(dirD.x()), float(dirD.y()), float(dirD.z())};
+            const int nh = im.scene->traceAll(org, dir, wp.depth, kMergeMm, hits, kMaxHitsPerRay);
+            buildMedia(vol, orgD, dirD, hits, nh, wp.depth, s);
+            im.walkRay(wp, org, dir, s, row, ifRow, k < speckleRays, k == 0);
+        }
+    }
+
+    // Point-spread function: axial over the whole polar image, lateral per depth band.
+    {
+        const cv::Mat one(1, 1, CV_32F, cv::Scalar(1.0f));
+        if (geo->kAxial.rows > 1) {
+            cv::sepFilter2D(s.echo, s.echo, CV_32F, geo->kAxial, one, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+            cv::sepFilter2D(s.iface, s.iface, CV_32F, geo->kAxial, one, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+        }
+        for (const auto& band : geo->bands) {
+            if (band.kIface.rows <= 1) continue;
+            cv::Mat e = s.echo.colRange(band.j0, band.j1), f = s.iface.colRange(band.j0, band.j1);
+            cv::sepFilter2D(e, e, CV_32F, one, band.kEcho, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+            cv::sepFilter2D(f, f, CV_32F, one, band.kIface, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+        }
+    }
+
+    // Automatic TGC: per depth, the mean two-way attenuation over the lines (each capped at
+    // soft tissue's, so shadows do not blow up the gain), plus the user's dB/cm.
+    s.gain.resize(nSamples);
+    for (int j = 0; j < nSamples; ++j) {
+        const double rCm = (j + 0.5) * geo->drMm / 10.0;
+        const double db = s.tgcSum[j] / nLines + ec.tgcDbPerCm * rCm;
+        s.gain[j] = static_cast<float>(std::pow(10.0, db / 10.0));
+    }
+
+    // Envelope (speckle intensity = amplitude^2) plus interfaces, TGC, electronic noise, gain, log compression.
+    s.polar8.create(nLines, nSamples, CV_8UC1);
+    const float* noise = im.noise->data();
+    const float noiseLin = static_cast<float>(std::pow(10.0, kNoiseDb / 10.0));
+    const float a = static_cast<float>(255.0 * 10.0 * std::log10(2.0) / ec.dynamicRangeDb);
+    const float b = static_cast<float>(255.0 * (ec.gainDb - (kWhiteDb - ec.dynamicRangeDb)) / ec.dynamicRangeDb);
+    const auto seedLo = static_cast<int32_t>(seed & 0xFFFFFFFFu);
+    const auto seedHi = static_cast<int32_t>(seed >> 32);
+    for (int i = 0; i < nLines; ++i) {
+        const float* e = s.echo.ptr<float>(i);
+        const float* f = s.iface.ptr<float>(i);
+        uint8_t* o = s.polar8.ptr<uint8_t>(i);
+        const uint32_t off = hash3(i, seedLo, seedHi, 0x0e1ec7u);
+        for (int j = 0; j < nSamples; ++j) {
+            const float v = std::max((e[j] * e[j] + f[j]) * s.gain[j] + noiseLin * noise[(off + j) & NoiseTable::kMask], 1e-30f);
+            const float pix = a * fastLog2(v) + b;
+            o[j] = static_cast<uint8_t>(std::clamp(pix, 0.0f, 255.0f) + 0.5f); // 255.5 truncates to 255
+        }
+    }
+
+    // Scan conversion, output blur, sector mask.
+    UltrasoundImage img;
+    cv::remap(s.polar8, img.bmode, geo->map1, geo->map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    const double outSigma = ec.blurSigmaPx * std::min(width, height) / 256.0;
+    const int outKernel = oddKernel(outSigma);
+    if (outKernel > 1)
+        cv::GaussianBlur(img.bmode, img.bmode, cv::Size(outKernel, outKernel), outSigma, outSigma, cv::BORDER_REPLICATE);
+    for (int y = 0; y < height; ++y) {
+        uint8_t* row = img.bmode.ptr<uint8_t>(y);
+        const auto [x0, x1] = geo->rowSpan[y];
+        if (x0 >= x1) {
+            std::memset(row, 0, width);
+            continue;
+        }
+        std::memset(row, 0, x0);
+        std::memset(row + x1, 0, width - x1);
+    }
+    img.labels = renderLabels(plane, width, height);
+    return img;
+}
+
+// One ray through its medium pieces: interface echoes, transmission loss, attenuation,
+// speckle (signed amplitudes), and the attenuation the TGC compensates.
+void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const float dir[3], Scratch& s, float* row,
+                              float* ifRow, bool doSpeckle, bool doTgc) const {
+    const float dr = wp.dr;
+    const int nSamples = wp.samples;
+    const uint16_t* field = speckle->data();
+    constexpr int S = SpeckleField::kSizeLog2;
+    constexpr int M = SpeckleField::kMask;
+
+    float A = 1.0f;      // two-way intensity factor (transmission x attenuation) at t
+    float attDb = 0.0f;  // two-way attenuation by the media (dB) at t, for the TGC
+    int jNext = 0;       // next sample not yet walked
+    const size_t nPieces = s.pieceLabel.size();
+    for (size_t p = 0; p < nPieces && A > 0.0f; ++p) {
+        const uint8_t m = s.pieceLabel[p];
+        const float ta = s.pieceT[p];
+        const float tb = p + 1 < nPieces ? s.pieceT[p + 1] : wp.depth;
+        if (p > 0) {
+            const uint8_t prev = s.pieceLabel[p - 1];
+            const float z1 = impedance[prev], z2 = impedance[m];
+            float R = (z1 + z2) > 0.0f ? (z1 - z2) / (z1 + z2) : 0.0f;
+            R *= R;
+            if (hard[m] && m != prev) R = std::max(R, static_cast<float>(kHardReflection));
+            if (R > 0.0f) {
+                // Specular echo: R scaled by the incidence, received through everything in front.
+                const float c = s.pieceCos[p];
+                const float v = wp.ifScale * R * std::pow(c, static_cast<float>(kIncidencePower)) * A;
+                const float sPos = ta / dr - 0.5f;
+                const int j0 = static_cast<int>(std::floor(sPos));
+                const float fr = sPos - j0;
+                if (j0 >= 0 && j0 < nSamples) ifRow[j0] += v * (1.0f - fr);
+                if (j0 + 1 >= 0 && j0 + 1 < nSamples) ifRow[j0 + 1] += v * fr;
+                A *= (1.0f - R);
+            }
+        }
+        // Samples with their centre in [ta, tb).
+        const int jEnd = std::min(nSamples, static_cast<int>(std::ceil(tb / dr - 0.5f)));
+        const float kAtt = attDbPerMm[m];
+        if (jNext < jEnd) {
+            const float r0 = (jNext + 0.5f) * dr;
+            if (doTgc) {
+                for (int j = jNext; j < jEnd; ++j) {
+                    const float r = (j + 0.5f) * dr;
+                    s.tgcSum[j] += std::min(attDb + kAtt * (r - ta), tgcCapDbPerMm * r);
+                }
+            }
+            const int thr = scatterThreshold[m];
+            // Amplitude ~ sqrt(intensity factor): decays by 10^(-dB/20) per sample.
+            float ampA = std::sqrt(A) * std::pow(10.0f, -kAtt * (r0 - ta) / 20.0f);
+            if (doSpeckle && thr > 0 && ampA * ampA > kDeadIntensity) {
+                const float qa = std::pow(10.0f, -kAtt * dr / 20.0f);
+                const float mu0 = scatterMean[m] * wp.scatterAmpScale;
+                const float sg = scatterSpread[m] * SpeckleField::kGaussianScale * wp.scatterAmpScale;
+                const float cs = wp.invCell;
+                const float cx0 = (org[0] + r0 * dir[0]) * cs + kCellOffset;
+                const float cy0 = (org[1] + r0 * dir[1]) * cs + kCellOffset;
+                const float cz0 = (org[2] + r0 * dir[2]) * cs + kCellOffset;
+                const float sx = dir[0] * dr * cs, sy = dir[1] * dr * cs, sz = dir[2] * dr * cs;
+                for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
+                    const int cx = static_cast<int>(cx0 + n * sx) & M;
+                    const int cy = static_cast<int>(cy0 + n * sy) & M;
+                    const int cz = static_cast<int>(cz0 + n * sz) & M;
+                    const uint32_t cell = field[(cz << (2 * S)) | (cy << S) | cx];
+                    const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
+                    const float signedAmp = (cell & 0x100u) ? -amp : amp;
+                    row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
+                    ampA *= qa;
+                }
+            }
+            jNext = jEnd;
+        }
+        A *= std::pow(10.0f, -kAtt * (tb - ta) / 10.0f);
+        attDb += kAtt * (tb - ta);
+        if (A < kDeadIntensity) A = 0.0f;
+    }
+    // A shadowed tail counts as fully attenuated soft tissue for the TGC.
+    if (doTgc)
+        for (int j = jNext; j < nSamples; ++j) s.tgcSum[j] += tgcCapDbPerMm * (j + 0.5f) * dr;
+}
+
+} // namespace teesim::usim

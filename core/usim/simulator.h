@@ -1,0 +1,89 @@
+#pragma once
+// Ray-traced B-mode simulation of a phased-array TEE sector (DESIGN.md section 4).
+//
+// One Embree scene per patient (built once, in the constructor) holds every structure's
+// mesh; each scan line is traced through all interfaces; between interfaces the medium
+// comes from the label volume. render() is const and thread-safe: many threads may render
+// one patient at once.
+
+#include "anatomy/patient.h"
+#include "anatomy/tissue_table.h"
+#include "probe/kinematics.h"
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <memory>
+
+namespace teesim::usim {
+
+struct SectorConfig {
+    double sectorAngleDeg = 90.0;     // full opening angle of the sector
+    double depthMm = 140.0;           // imaging depth
+    int scanLines = 192;              // lines across the sector (>= 128)
+    int samplesPerLine = 512;         // axial samples of the polar image
+    double frequencyMhz = 5.0;        // centre frequency (attenuation, speckle size)
+    void validate() const;
+};
+
+struct EchoConfig {
+    double gainDb = 0.0;              // overall gain
+    double dynamicRangeDb = 55.0;     // log-compression range
+    double tgcDbPerCm = 0.0;          // extra time-gain compensation (on top of the automatic one)
+    int subRays = 3;                  // jittered sub-rays per line (beam width / elevation)
+    double beamWidthMm = 1.2;         // lateral jitter of the sub-rays at 50 mm
+    double elevationThicknessMm = 2.0;// elevation jitter of the sub-rays
+    double interfaceStrength = 1.0;   // scale of specular reflections
+    double scatterStrength = 1.0;     // scale of tissue speckle
+    double blurSigmaPx = 0.7;         // point-spread blur of the output image, pixels at 256 px
+    void validate() const;
+};
+
+struct SimulatorConfig {
+    SectorConfig sector;
+    EchoConfig echo;
+    void validate() const;
+};
+
+struct UltrasoundImage {
+    cv::Mat bmode;   // CV_8UC1, the scan-converted sector; 0 outside the sector
+    cv::Mat labels;  // CV_8UC1, label ID per pixel; 0 outside the sector
+};
+
+// Pixel geometry of a sector image: the apex is at the top centre, depth grows downward,
+// pixels are square. Shared by the simulator and the UI (depth scale, overlays).
+struct SectorLayout {
+    int width = 0, height = 0;
+    double mmPerPixel = 1.0;
+    double apexXPx = 0.0, apexYPx = 0.0;
+    static SectorLayout make(const SectorConfig& sector, int width, int height);
+    // In-plane mm (x lateral, depth) of a pixel centre.
+    void pixelToPlane(double px, double py, double& xMm, double& depthMm) const;
+    bool insideSector(const SectorConfig& sector, double px, double py) const;
+};
+
+class Simulator {
+public:
+    Simulator(anatomy::PatientPtr patient, SimulatorConfig config = {},
+              const anatomy::TissueTable& tissues = anatomy::TissueTable::defaultTable());
+    ~Simulator();
+    Simulator(const Simulator&) = delete;
+    Simulator& operator=(const Simulator&) = delete;
+
+    // A B-mode image and its label image of width x height (64..512 each) for a plane.
+    // `seed` drives the per-frame electronic noise only; speckle is anchored in the patient.
+    UltrasoundImage render(const probe::ImagePlane& plane, int width, int height, uint64_t seed = 0) const;
+    // The label image alone (cheaper: no echo model).
+    cv::Mat renderLabels(const probe::ImagePlane& plane, int width, int height) const;
+
+    const SimulatorConfig& config() const { return m_config; }
+    const anatomy::Patient& patient() const { return *m_patient; }
+
+private:
+    struct Impl;
+    anatomy::PatientPtr m_patient;
+    SimulatorConfig m_config;
+    std::unique_ptr<Impl> m_impl;
+};
+
+} // namespace teesim::usim

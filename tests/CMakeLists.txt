@@ -1,0 +1,6 @@
+add_subdirectory(core/common)
+add_subdirectory(core/anatomy)
+add_subdirectory(core/probe)
+add_subdirectory(core/usim)
+add_subdirectory(core/views)
+add_subdirectory(app)

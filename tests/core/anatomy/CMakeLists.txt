@@ -1,0 +1,2 @@
+tee_test(test_phantom SOURCE test_phantom.cpp LINKS tee_anatomy)
+tee_test(test_nifti SOURCE test_nifti.cpp LINKS tee_anatomy)

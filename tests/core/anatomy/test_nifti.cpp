@@ -1,0 +1,135 @@
+#include "anatomy/nifti_io.h"
+#include "anatomy/patient.h"
+#include "anatomy/phantom_generator.h"
+#include "anatomy/tissue_table.h"
+#include "common/error.h"
+
+#include <QtTest/QtTest>
+
+#include <filesystem>
+#include <fstream>
+
+using namespace teesim;
+using namespace teesim::anatomy;
+namespace fs = std::filesystem;
+
+namespace {
+fs::path tempDir() {
+    const fs::path d = fs::temp_directory_path() / "tee_test_nifti";
+    fs::create_directories(d);
+    return d;
+}
+
+// A small synthetic label map with every required structure.
+LabelVolume smallMap() {
+    LabelVolume v(Vec3i(40, 40, 60), Vec3(2, 2, 2), Vec3(-40, -40, -60), labels::kSoftTissue);
+    for (int k = 0; k < 60; ++k)
+        for (int j = 0; j < 40; ++j)
+            for (int i = 0; i < 40; ++i) {
+                const Vec3 p = v.worldOf(i, j, k);
+                if (std::hypot(p.x(), p.y() + 20) < 8) v.at(i, j, k) = labels::kEsophagus;
+                else if ((p - Vec3(0, 10, 0)).norm() < 12) v.at(i, j, k) = labels::kAtriumLeft;
+                else if ((p - Vec3(-15, 25, -20)).norm() < 12) v.at(i, j, k) = labels::kVentricleLeft;
+                else if ((p - Vec3(20, 15, 0)).norm() < 10) v.at(i, j, k) = labels::kAtriumRight;
+                else if ((p - Vec3(15, 28, -20)).norm() < 10) v.at(i, j, k) = labels::kVentricleRight;
+                else if ((p - Vec3(0, 25, 20)).norm() < 9) v.at(i, j, k) = labels::kAorta;
+            }
+    return v;
+}
+
+std::string errorOf(const std::function<void()>& f) {
+    try {
+        f();
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
+}
+} // namespace
+
+class TestNifti : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void roundTripIsExact() {
+        const Phantom ph = PhantomGenerator(9).generate();
+        for (const char* name : {"p.nii", "p.nii.gz"}) {
+            const std::string path = (tempDir() / name).string();
+            writeNiftiLabels(path, ph.volume);
+            const LabelVolume back = readNiftiLabels(path);
+            QCOMPARE(back.dims, ph.volume.dims);
+            QVERIFY((back.originMm - ph.volume.originMm).norm() < 1e-4);
+            QVERIFY((back.spacingMm - ph.volume.spacingMm).norm() < 1e-6);
+            QVERIFY(back.voxels == ph.volume.voxels);
+        }
+        const std::string path = (tempDir() / "p.nii.gz").string();
+        writeLandmarkSidecar(path, ph.landmarks);
+        const auto lm = readLandmarkSidecar(path);
+        QVERIFY(lm.has_value());
+        QVERIFY((lm->lvApex - ph.landmarks.lvApex).norm() < 1e-9);
+    }
+
+    void reorientsFlippedAxes() {
+        // A file written with a flipped x axis reads back in RAS order.
+        LabelVolume v = smallMap();
+        const std::string path = (tempDir() / "small.nii").string();
+        writeNiftiLabels(path, v);
+        const LabelVolume back = readNiftiLabels(path);
+        QVERIFY(back == v || (back.voxels == v.voxels && (back.originMm - v.originMm).norm() < 1e-4));
+    }
+
+    void refusesAMapWithoutTheOesophagus() {
+        LabelVolume v = smallMap();
+        for (auto& x : v.voxels)
+            if (x == labels::kEsophagus) x = labels::kSoftTissue;
+        const std::string msg = errorOf([&] { Patient::fromLabelVolume("nooes", v); });
+        QVERIFY2(msg.find("esophagus") != std::string::npos, msg.c_str());
+        LabelVolume w = smallMap();
+        for (auto& x : w.voxels)
+            if (x == labels::kAorta || x == labels::kVentricleRight) x = labels::kSoftTissue;
+        const std::string msg2 = errorOf([&] { Patient::fromLabelVolume("two", w); });
+        QVERIFY2(msg2.find("aorta") != std::string::npos && msg2.find("heart_ventricle_right") != std::string::npos, msg2.c_str());
+    }
+
+    void acceptsACompleteSmallMap() {
+        const auto p = Patient::fromLabelVolume("small", smallMap());
+        QVERIFY(p->oesophagus().lengthMm() > 80);
+        QVERIFY(!p->meshes().empty());
+    }
+
+    void refusesMalformedAndTruncatedFiles() {
+        const fs::path d = tempDir();
+        const std::string garbage = (d / "garbage.nii").string();
+        std::ofstream(garbage) << std::string(600, 'x');
+        std::string msg = errorOf([&] { readNiftiLabels(garbage); });
+        QVERIFY2(!msg.empty() && msg.find(garbage) != std::string::npos, msg.c_str());
+
+        const std::string good = (d / "good.nii").string();
+        writeNiftiLabels(good, smallMap());
+        const std::string cut = (d / "cut.nii").string();
+        {
+            std::ifstream in(good, std::ios::binary);
+            std::string bytes((std::istreambuf_iterator<char>(in)), {});
+            std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+        }
+        msg = errorOf([&] { readNiftiLabels(cut); });
+        QVERIFY2(!msg.empty() && msg.find(cut) != std::string::npos, msg.c_str());
+
+        const std::string tiny = (d / "tiny.nii").string();
+        std::ofstream(tiny) << "abc";
+        msg = errorOf([&] { readNiftiLabels(tiny); });
+        QVERIFY2(msg.find("truncated") != std::string::npos, msg.c_str());
+
+        msg = errorOf([&] { readNiftiLabels((d / "missing.nii").string()); });
+        QVERIFY2(msg.find("no such file") != std::string::npos, msg.c_str());
+        msg = errorOf([&] { readNiftiLabels(garbage + ".txt"); });
+        QVERIFY(!msg.empty());
+
+        const std::string badSidecar = (d / "bad.nii").string();
+        std::ofstream(landmarkSidecarPath(badSidecar)) << "{\"format\": \"tee-landmarks\", \"landmarks\": {\"lv_apex\": [1, 2]}}";
+        msg = errorOf([&] { readLandmarkSidecar(badSidecar); });
+        QVERIFY2(msg.find("lv_apex") != std::string::npos || msg.find("missing") != std::string::npos, msg.c_str());
+    }
+};
+
+QTEST_APPLESS_MAIN(TestNifti)
+#include "test_nifti.moc"

@@ -1,0 +1,89 @@
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "common/json_util.h"
+#include "common/rng.h"
+
+#include <QtTest/QtTest>
+
+#include <filesystem>
+#include <fstream>
+
+using namespace teesim;
+namespace fs = std::filesystem;
+
+class TestCommon : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void rngIsDeterministicAndSeedSensitive() {
+        Rng a(7), b(7), c(8);
+        bool differs = false;
+        for (int i = 0; i < 100; ++i) {
+            const uint64_t x = a.nextU64();
+            QCOMPARE(x, b.nextU64());
+            differs |= x != c.nextU64();
+        }
+        QVERIFY(differs);
+    }
+    void rngNormalHasUnitMoments() {
+        Rng r(3);
+        double s = 0, s2 = 0;
+        const int n = 200000;
+        for (int i = 0; i < n; ++i) {
+            const double x = r.normal();
+            s += x;
+            s2 += x * x;
+        }
+        QVERIFY(std::abs(s / n) < 0.01);
+        QVERIFY(std::abs(s2 / n - 1.0) < 0.02);
+    }
+    void rngStateRoundTrips() {
+        Rng a(11);
+        a.normal();
+        const auto st = a.state();
+        const double expect = a.normal();
+        Rng b(0);
+        b.setState(st);
+        QCOMPARE(b.normal(), expect);
+    }
+    void jsonErrorsNameFileAndField() {
+        const fs::path dir = fs::temp_directory_path() / "tee_test_common";
+        fs::create_directories(dir);
+        const std::string bad = (dir / "bad.json").string();
+        std::ofstream(bad) << "{ \"a\": 1, ";
+        try {
+            loadJsonFile(bad);
+            QFAIL("no error for malformed JSON");
+        } catch (const Error& e) {
+            QVERIFY(std::string(e.what()).find(bad) != std::string::npos);
+        }
+        const Json j = Json::parse(R"({"n": "text"})");
+        try {
+            requireField<int>(j, "n", "cfg.json");
+            QFAIL("no error for wrong type");
+        } catch (const Error& e) {
+            QVERIFY(std::string(e.what()).find("'n'") != std::string::npos);
+        }
+        try {
+            requireField<int>(j, "missing", "cfg.json");
+            QFAIL("no error for a missing field");
+        } catch (const Error& e) {
+            QVERIFY(std::string(e.what()).find("missing") != std::string::npos);
+        }
+    }
+    void atomicWriteReplacesWholeFile() {
+        const fs::path dir = fs::temp_directory_path() / "tee_test_common";
+        fs::create_directories(dir);
+        const std::string path = (dir / "out.txt").string();
+        writeFileAtomic(path, std::string("first version, long"));
+        writeFileAtomic(path, std::string("second"));
+        std::ifstream in(path);
+        std::string s((std::istreambuf_iterator<char>(in)), {});
+        QCOMPARE(s, std::string("second"));
+        for (const auto& e : fs::directory_iterator(dir))
+            QVERIFY2(e.path().string().find(".tmp.") == std::string::npos, "temporary file left behind");
+        QVERIFY_THROWS_EXCEPTION(Error, writeFileAtomic((dir / "no_such_dir" / "x.txt").string(), std::string("x")));
+    }
+};
+
+QTEST_APPLESS_MAIN(TestCommon)
+#include "test_common.moc"
