@@ -13,6 +13,8 @@
 #include "usim/simulator.h"
 #include "views/view_planner.h"
 
+#include <opencv2/imgproc.hpp>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>

@@ -26,16 +26,19 @@ constexpr int kMaxImageSize = 512;
 constexpr double kTopMarginPx = 2.0;        // rows above the sector apex
 constexpr float kMergeMm = 0.5f;            // crossings closer than this are one interface
 constexpr int kMaxHitsPerRay = 128;
-constexpr double kIncidencePower = 2.0;     // echo ~ |cos|^p: oblique specular interfaces return less
+constexpr int kIncidencePower = 2;         // echo ~ |cos|^p: oblique specular interfaces return less
 constexpr double kHardReflection = 0.9;     // least R entering air (lung, outside) or bone
 constexpr double kAirImpedanceMRayl = 0.5;  // below: air-like (near-total reflection)
 constexpr double kBoneImpedanceMRayl = 4.0; // above: bone-like (near-total reflection)
 constexpr double kInterfaceGain = 1000.0;    // specular echo scale relative to tissue speckle
-constexpr double kWhiteDb = 12.0;           // echo level (10 log10 of intensity) shown white at 0 dB gain
+constexpr double kWhiteDb = 15.0;           // echo level (10 log10 of intensity) shown white at 0 dB gain
 constexpr double kNoiseDb = kWhiteDb - 52.0;// electronic noise floor (intensity, dB)
 constexpr double kSpeckleCellMm5Mhz = 0.5;  // speckle cell at 5 MHz; scales with the wavelength
+constexpr double kSpeckleCellFraction = 0.8; // speckle cell at least this many output pixels
+constexpr double kTwoSpeckleRaysBelowMmPerPx = 1.0; // coarser outputs sample the speckle on one sub-ray
 constexpr double kPulseSigmaMm5Mhz = 0.25;  // axial point-spread sigma at 5 MHz
-constexpr double kRefineStepMm = 3.0;       // label sampling inside long segments (mesh-less boundaries)
+constexpr double kRefineStepMm = 8.0;       // label sampling inside long segments (mesh-less boundaries);
+                                            // each lookup is a likely cache miss in a large volume
 constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
 constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
 constexpr float kCellOffset = 65536.0f;     // keeps speckle cell coordinates positive (multiple of 128)
@@ -70,6 +73,35 @@ inline float fastLog2(float x) {
     const float p = -1.7417939f + (2.8212026f + (-1.4699568f + (0.44717955f - 0.056570851f * m) * m) * m) * m;
     return e + p;
 }
+
+inline float incidenceFactor(float cosInc) {
+    float f = 1.0f;
+    for (int i = 0; i < kIncidencePower; ++i) f *= cosInc;
+    return f;
+}
+inline float dbToIntensity(float db) { return std::exp2(db * 0.33219281f); }  // 10^(dB/10)
+inline float dbToAmplitude(float db) { return std::exp2(db * 0.16609640f); }  // 10^(dB/20)
+
+// Nearest-voxel labels along a ray, the same rounding as LabelVolume::atWorld (lround) but
+// without its libm calls; outside the volume: background.
+struct VoxelRay {
+    VoxelRay(const anatomy::LabelVolume& vol, const Vec3& org, const Vec3& dir)
+        : v(vol.voxels.data()), nx(vol.dims.x()), ny(vol.dims.y()), nz(vol.dims.z()) {
+        const Vec3 inv(1.0 / vol.spacingMm.x(), 1.0 / vol.spacingMm.y(), 1.0 / vol.spacingMm.z());
+        o = (org - vol.originMm).cwiseProduct(inv);
+        d = dir.cwiseProduct(inv);
+    }
+    uint8_t at(double t) const {
+        const double x = o.x() + t * d.x(), y = o.y() + t * d.y(), z = o.z() + t * d.z();
+        if (!(x > -0.5 && y > -0.5 && z > -0.5)) return anatomy::labels::kBackground;
+        const int i = static_cast<int>(x + 0.5), j = static_cast<int>(y + 0.5), k = static_cast<int>(z + 0.5);
+        if (i >= nx || j >= ny || k >= nz) return anatomy::labels::kBackground;
+        return v[(static_cast<size_t>(k) * ny + j) * nx + i];
+    }
+    const uint8_t* v;
+    int nx, ny, nz;
+    Vec3 o, d;
+};
 
 int oddKernel(double sigma) {
     if (sigma < 0.3) return 1;
@@ -412,7 +444,8 @@ void buildMedia(const anatomy::LabelVolume& vol, const Vec3& org, const Vec3& di
     s.pieceT.clear();
     s.pieceLabel.clear();
     s.pieceCos.clear();
-    auto labelAt = [&](double t) { return vol.atWorld(org + t * dir, anatomy::labels::kBackground); };
+    const VoxelRay voxels(vol, org, dir);
+    auto labelAt = [&](double t) { return voxels.at(t); };
     auto addPiece = [&](float t, uint8_t label, float cosInc) {
         if (!s.pieceLabel.empty() && s.pieceLabel.back() == label) return;
         s.pieceT.push_back(t);
@@ -431,11 +464,11 @@ void buildMedia(const anatomy::LabelVolume& vol, const Vec3& org, const Vec3& di
             if (p == 0) {
                 addPiece(t0, label, c0);
             } else if (label != s.pieceLabel.back()) {
-                // A boundary without a mesh between prevMid and mid: bisect to ~0.2 mm. Its
+                // A boundary without a mesh between prevMid and mid: bisect to ~0.25 mm. Its
                 // normal is unknown: take it as facing the beam.
                 const uint8_t before = s.pieceLabel.back();
                 double lo = prevMid, hi = mid;
-                for (int it = 0; it < 4; ++it) {
+                for (int it = 0; it < 5; ++it) {
                     const double m = 0.5 * (lo + hi);
                     (labelAt(m) == before ? lo : hi) = m;
                 }
@@ -469,14 +502,20 @@ UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int
     s.tgcSum.assign(nSamples, 0.0f);
 
     const int K = ec.subRays;
-    const int speckleRays = std::min(K, 2);
+    // Speckle over two elevation offsets; small outputs (pixels >= ~1 mm, far coarser than
+    // the elevation offsets) use one, which saves a quarter of a 128x128 frame.
+    const int speckleRays = std::min(K, geo->layout.mmPerPixel < kTwoSpeckleRaysBelowMmPerPx ? 2 : 1);
     const double beamAngleRad = ec.beamWidthMm / kBeamReferenceDepthMm;
 
     WalkParams wp;
     wp.dr = static_cast<float>(geo->drMm);
     wp.depth = static_cast<float>(sc.depthMm);
     wp.samples = nSamples;
-    wp.invCell = static_cast<float>(sc.frequencyMhz / (5.0 * kSpeckleCellMm5Mhz));
+    // Scatterer cells: a fixed size for a given output size (so the speckle is anchored in the
+    // patient), not below kSpeckleCellFraction of a pixel: the scan lines and samples must
+    // sample several points per cell, or the speckle changes when the probe moves.
+    wp.invCell = static_cast<float>(
+        1.0 / std::max(kSpeckleCellMm5Mhz * 5.0 / sc.frequencyMhz, kSpeckleCellFraction * geo->layout.mmPerPixel));
     // An interface (continuous across lines) keeps its peak intensity through the blur. The
     // sub-rays of a line add their interface echoes incoherently: on an oblique surface they
     // hit at different depths and the echo spreads out and weakens.
@@ -575,8 +614,6 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
     const float dr = wp.dr;
     const int nSamples = wp.samples;
     const uint16_t* field = speckle->data();
-    constexpr int S = SpeckleField::kSizeLog2;
-    constexpr int M = SpeckleField::kMask;
 
     float A = 1.0f;      // two-way intensity factor (transmission x attenuation) at t
     float attDb = 0.0f;  // two-way attenuation by the media (dB) at t, for the TGC
@@ -595,7 +632,7 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
             if (R > 0.0f) {
                 // Specular echo: R scaled by the incidence, received through everything in front.
                 const float c = s.pieceCos[p];
-                const float v = wp.ifScale * R * std::pow(c, static_cast<float>(kIncidencePower)) * A;
+                const float v = wp.ifScale * R * incidenceFactor(c) * A;
                 const float sPos = ta / dr - 0.5f;
                 const int j0 = static_cast<int>(std::floor(sPos));
                 const float fr = sPos - j0;
@@ -617,9 +654,9 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
             }
             const int thr = scatterThreshold[m];
             // Amplitude ~ sqrt(intensity factor): decays by 10^(-dB/20) per sample.
-            float ampA = std::sqrt(A) * std::pow(10.0f, -kAtt * (r0 - ta) / 20.0f);
+            float ampA = std::sqrt(A) * dbToAmplitude(-kAtt * (r0 - ta));
             if (doSpeckle && thr > 0 && ampA * ampA > kDeadIntensity) {
-                const float qa = std::pow(10.0f, -kAtt * dr / 20.0f);
+                const float qa = dbToAmplitude(-kAtt * dr);
                 const float mu0 = scatterMean[m] * wp.scatterAmpScale;
                 const float sg = scatterSpread[m] * SpeckleField::kGaussianScale * wp.scatterAmpScale;
                 const float cs = wp.invCell;
@@ -628,10 +665,9 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
                 const float cz0 = (org[2] + r0 * dir[2]) * cs + kCellOffset;
                 const float sx = dir[0] * dr * cs, sy = dir[1] * dr * cs, sz = dir[2] * dr * cs;
                 for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
-                    const int cx = static_cast<int>(cx0 + n * sx) & M;
-                    const int cy = static_cast<int>(cy0 + n * sy) & M;
-                    const int cz = static_cast<int>(cz0 + n * sz) & M;
-                    const uint32_t cell = field[(cz << (2 * S)) | (cy << S) | cx];
+                    const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
+                                                                    static_cast<int>(cy0 + n * sy),
+                                                                    static_cast<int>(cz0 + n * sz))];
                     const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
                     const float signedAmp = (cell & 0x100u) ? -amp : amp;
                     row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
@@ -640,7 +676,7 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
             }
             jNext = jEnd;
         }
-        A *= std::pow(10.0f, -kAtt * (tb - ta) / 10.0f);
+        A *= dbToIntensity(-kAtt * (tb - ta));
         attDb += kAtt * (tb - ta);
         if (A < kDeadIntensity) A = 0.0f;
     }

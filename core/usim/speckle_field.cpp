@@ -9,6 +9,7 @@ namespace teesim::usim {
 
 SpeckleField::SpeckleField() : m_cells(static_cast<size_t>(kSize) * kSize * kSize) {
     // A fixed seed: the field is part of the simulator's definition, identical in every run.
+    // Cells are i.i.d., so the storage order (bricks) does not change the statistics.
     Rng rng(0x5bec1e5eedull);
     for (auto& c : m_cells) {
         const double g = std::clamp(std::lround(rng.normal() / kGaussianScale), -127l, 127l);

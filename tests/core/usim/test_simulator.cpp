@@ -303,12 +303,21 @@ private Q_SLOTS:
         const double mirror = meanWhere(img.bmode, L, region(-42, -28));
         QVERIFY2(shadow < 12, qPrintable(QString("behind the lung: %1").arg(shadow)));
         QVERIFY2(mirror > 60, qPrintable(QString("mirror region: %1").arg(mirror)));
-        // The lung surface itself is a bright, near-total reflection.
-        const double surface = meanWhere(img.bmode, L, [](double x, double d) {
-            const double a = polarAngleDeg(x, d);
-            return a > 34 && a < 40 && d > 13.5 && d < 16.5;
-        });
-        QVERIFY2(surface > 200, qPrintable(QString("lung surface: %1").arg(surface)));
+        // The lung surface itself is a bright, near-total reflection: along each line that
+        // meets its front face, the brightest pixel near the face is (nearly) white.
+        int lines = 0, whiteLines = 0;
+        for (double a = 35; a <= 43; a += 1.0) {
+            int best = 0;
+            for (double d = 12.5; d < 17.5; d += 0.25) {
+                const double x = d * std::tan(degToRad(a));
+                const int px = static_cast<int>(std::lround(L.apexXPx + x / L.mmPerPixel));
+                const int py = static_cast<int>(std::lround(L.apexYPx + d / L.mmPerPixel));
+                best = std::max(best, int(img.bmode.at<uint8_t>(py, px)));
+            }
+            ++lines;
+            whiteLines += best >= 230;
+        }
+        QVERIFY2(whiteLines == lines, qPrintable(QString("%1 of %2 lines show the lung surface").arg(whiteLines).arg(lines)));
     }
 
     void deterministic() {
@@ -328,12 +337,12 @@ private Q_SLOTS:
     }
 
     void speckleAnchoredInPatient() {
-        const int w = 256, h = 256;
+        const int w = 512, h = 512;
         const SectorLayout L = SectorLayout::make(m_sim->config().sector, w, h);
-        const int shiftPx = 2;
+        const int shiftPx = 3;
         probe::ImagePlane a = basePlane();
         probe::ImagePlane b = a;
-        b.originMm += shiftPx * L.mmPerPixel * a.lateral();  // about 1.5 mm
+        b.originMm += shiftPx * L.mmPerPixel * a.lateral();  // about 1.2 mm
         const cv::Mat ia = m_sim->render(a, w, h, 11).bmode;
         const cv::Mat ib = m_sim->render(b, w, h, 11).bmode;
         // A tissue patch in front of the sphere: 12 mm left to 4 mm right, 18..34 mm deep.
@@ -345,7 +354,7 @@ private Q_SLOTS:
         const double probeFixed = correlation(ia(ra), ib(ra));
         qInfo("speckle correlation: same world points %.3f, same pixels %.3f", anchored, probeFixed);
         QVERIFY2(anchored > 0.7, qPrintable(QString("anchored %1").arg(anchored)));
-        QVERIFY2(anchored > probeFixed + 0.2, qPrintable(QString("anchored %1, probe-fixed %2").arg(anchored).arg(probeFixed)));
+        QVERIFY2(anchored > probeFixed + 0.3, qPrintable(QString("anchored %1, probe-fixed %2").arg(anchored).arg(probeFixed)));
     }
 
     void duplicateSurfacesMerge() {

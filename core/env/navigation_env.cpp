@@ -1,0 +1,86 @@
+#include "env/navigation_env.h"
+
+#include "common/error.h"
+
+#include <algorithm>
+
+namespace teesim::env {
+
+void EnvConfig::validate() const {
+    if (observationSize < 64 || observationSize > 512) throw Error("EnvConfig: field 'observationSize' must be in 64..512");
+    if (episodeLength < 1) throw Error("EnvConfig: field 'episodeLength' must be >= 1");
+    if (startViews.empty()) throw Error("EnvConfig: field 'startViews' must name at least one view");
+    for (const auto& p : {startPerturbation.toArray(), goalPerturbation.toArray()})
+        for (double x : p)
+            if (!(x >= 0)) throw Error("EnvConfig: perturbation half-widths must be >= 0");
+    actionScale.validate();
+    if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
+}
+
+NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds,
+                             EnvConfig config, uint64_t seed)
+    : m_bank(std::move(bank)), m_patientIds(std::move(patientIds)), m_config(std::move(config)), m_rng(seed) {
+    m_config.validate();
+    if (m_patientIds.empty()) throw Error("NavigationEnv: no patients to train on");
+    for (const auto& id : m_patientIds) m_bank->cohort().entry(id);  // throws for unknown IDs
+}
+
+EpisodeSpec NavigationEnv::sampleEpisode() {
+    EpisodeSpec spec;
+    spec.patientId = m_patientIds[m_rng.below(m_patientIds.size())];
+    spec.startView = m_config.startViews[m_rng.below(m_config.startViews.size())];
+    const PatientContextPtr ctx = m_bank->get(spec.patientId);
+    auto it = ctx->viewStates.find(spec.startView);
+    if (it == ctx->viewStates.end()) throw Error("NavigationEnv: unknown start view '" + spec.startView + "'");
+    auto perturb = [&](const probe::ProbeState& s, const Perturbation& p) {
+        auto a = s.toArray();
+        const auto r = p.toArray();
+        for (int i = 0; i < probe::ProbeState::kDof; ++i) a[i] += m_rng.uniform(-r[i], r[i]);
+        return ctx->limits.clamp(probe::ProbeState::fromArray(a));
+    };
+    spec.start = perturb(it->second, m_config.startPerturbation);
+    spec.goal = perturb(spec.start, m_config.goalPerturbation);
+    return spec;
+}
+
+StepResult NavigationEnv::reset() { return reset(sampleEpisode()); }
+
+StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
+    m_ctx = m_bank->get(spec.patientId);
+    m_episode = spec;
+    m_episode.start = m_ctx->limits.clamp(spec.start);
+    m_episode.goal = m_ctx->limits.clamp(spec.goal);
+    m_step = 0;
+    const Observation goal = observe(m_episode.goal, m_rng.nextU64());
+    m_goalImage = goal.image;
+    m_goalPlane = goal.plane;
+    m_state = m_episode.start;
+    return result(observe(m_state, m_rng.nextU64()));
+}
+
+StepResult NavigationEnv::step(const std::array<double, probe::ProbeState::kDof>& action) {
+    TEE_CHECK(m_ctx != nullptr);
+    m_state = probe::applyAction(m_state, action, m_config.actionScale, m_ctx->limits);
+    ++m_step;
+    return result(observe(m_state, m_rng.nextU64()));
+}
+
+Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed) const {
+    Observation o;
+    o.state = s;
+    o.plane = m_ctx->kinematics->forward(s).plane;
+    o.image = m_ctx->simulator->render(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed).bmode;
+    return o;
+}
+
+StepResult NavigationEnv::result(Observation obs) const {
+    StepResult r;
+    r.error = probe::poseError(obs.plane, m_goalPlane);
+    r.observation = std::move(obs);
+    r.step = m_step;
+    r.reached = r.error.positionMm <= m_config.successPositionMm && r.error.angleDeg <= m_config.successAngleDeg;
+    r.truncated = m_step >= m_config.episodeLength;
+    return r;
+}
+
+} // namespace teesim::env

@@ -1,0 +1,108 @@
+#pragma once
+// The goal-conditioned TEE navigation environment (DESIGN.md section 6).
+//
+// reset() picks a patient (from the configured list) and a start view, perturbs the view's
+// probe state randomly, and perturbs it again for the goal pose. step(action) applies a
+// 5-DOF action in [-1, 1]^5 and returns the new observation, the pose and the errors to the
+// goal. Observations are square B-mode images of observationSize pixels.
+
+#include "common/rng.h"
+#include "env/patient_bank.h"
+#include "probe/kinematics.h"
+
+#include <opencv2/core.hpp>
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace teesim::env {
+
+// Half-widths of a uniform perturbation per DOF.
+struct Perturbation {
+    double advanceMm = 10.0;
+    double rotationDeg = 15.0;
+    double omniplaneDeg = 20.0;
+    double anteflexDeg = 15.0;
+    double lateralFlexDeg = 10.0;
+    std::array<double, probe::ProbeState::kDof> toArray() const {
+        return {advanceMm, rotationDeg, omniplaneDeg, anteflexDeg, lateralFlexDeg};
+    }
+};
+
+struct EnvConfig {
+    // 64x64: the CRL critic's image encoder dominates CPU training cost and scales with the
+    // pixel count; 64x64 keeps the heart's chambers and valves recognisable (the sector is
+    // ~3 mm/pixel) while a 2-core learner still runs several updates per second.
+    int observationSize = 64;
+    int episodeLength = 50;                 // steps before truncation
+    std::vector<std::string> startViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};  // never ME 5CH in training
+    Perturbation startPerturbation;         // start = view state + U(-p, p)
+    Perturbation goalPerturbation;          // goal = start + U(-p, p)
+    probe::ActionScale actionScale;         // step per DOF for an action of +-1
+    double successPositionMm = 5.0;         // "reached" thresholds, reported in StepResult
+    double successAngleDeg = 10.0;
+    void validate() const;
+};
+
+struct Observation {
+    cv::Mat image;              // CV_8UC1, observationSize^2
+    probe::ProbeState state;
+    probe::ImagePlane plane;
+};
+
+struct StepResult {
+    Observation observation;
+    probe::PoseError error;     // to the goal pose
+    int step = 0;               // steps taken in this episode
+    bool reached = false;       // within the success thresholds
+    bool truncated = false;     // episode length reached
+};
+
+struct EpisodeSpec {
+    std::string patientId;
+    std::string startView;
+    probe::ProbeState start;
+    probe::ProbeState goal;
+};
+
+class NavigationEnv {
+public:
+    NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds, EnvConfig config,
+                  uint64_t seed);
+
+    // A random episode: patient, start view, start and goal perturbations.
+    StepResult reset();
+    // A given episode (evaluation, tests).
+    StepResult reset(const EpisodeSpec& spec);
+    StepResult step(const std::array<double, probe::ProbeState::kDof>& action);
+
+    const EpisodeSpec& episode() const { return m_episode; }
+    const cv::Mat& goalImage() const { return m_goalImage; }
+    const probe::ImagePlane& goalPlane() const { return m_goalPlane; }
+    const EnvConfig& config() const { return m_config; }
+    const PatientContext& context() const { return *m_ctx; }
+    // Samples an episode without starting it (same distribution as reset()).
+    EpisodeSpec sampleEpisode();
+
+    Rng::State rngState() const { return m_rng.state(); }
+    void setRngState(const Rng::State& s) { m_rng.setState(s); }
+
+private:
+    Observation observe(const probe::ProbeState& s, uint64_t noiseSeed) const;
+    StepResult result(Observation obs) const;
+
+    std::shared_ptr<const PatientBank> m_bank;
+    std::vector<std::string> m_patientIds;
+    EnvConfig m_config;
+    Rng m_rng;
+    PatientContextPtr m_ctx;
+    EpisodeSpec m_episode;
+    probe::ProbeState m_state;
+    cv::Mat m_goalImage;
+    probe::ImagePlane m_goalPlane;
+    int m_step = 0;
+    uint64_t m_frame = 0;
+};
+
+} // namespace teesim::env

@@ -1,0 +1,44 @@
+#pragma once
+// What an environment needs per patient, built once and shared by every environment that
+// visits the patient: the patient, its simulator (ray-tracing scene), its kinematics and the
+// probe states of its standard views. Thread-safe, with a bounded LRU of built patients.
+
+#include "anatomy/cohort.h"
+#include "probe/kinematics.h"
+#include "usim/simulator.h"
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace teesim::env {
+
+struct PatientContext {
+    anatomy::PatientPtr patient;
+    std::unique_ptr<usim::Simulator> simulator;
+    std::unique_ptr<probe::Kinematics> kinematics;
+    probe::ProbeLimits limits;
+    std::map<std::string, probe::ProbeState> viewStates;  // view id -> planned state
+};
+using PatientContextPtr = std::shared_ptr<const PatientContext>;
+
+class PatientBank {
+public:
+    PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig = {}, size_t capacity = 16);
+
+    // Builds (or returns the cached) context; throws teesim::Error for an unknown patient.
+    PatientContextPtr get(const std::string& patientId) const;
+    const anatomy::Cohort& cohort() const { return *m_cohort; }
+
+private:
+    std::shared_ptr<anatomy::Cohort> m_cohort;
+    usim::SimulatorConfig m_simConfig;
+    size_t m_capacity;
+    mutable std::mutex m_mutex;
+    mutable std::vector<std::pair<std::string, PatientContextPtr>> m_lru;  // most recent last
+    mutable std::map<std::string, std::shared_ptr<std::mutex>> m_building;
+};
+
+} // namespace teesim::env

@@ -1,0 +1,32 @@
+#pragma once
+// Many navigation environments stepped in parallel on worker threads. Each environment has
+// its own seed (derived from the base seed and its index), so results do not depend on the
+// number of threads or on scheduling.
+
+#include "common/thread_pool.h"
+#include "env/navigation_env.h"
+
+#include <memory>
+#include <vector>
+
+namespace teesim::env {
+
+class VectorEnv {
+public:
+    VectorEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds, EnvConfig config,
+              int count, uint64_t seed, int threads);
+
+    int size() const { return int(m_envs.size()); }
+    NavigationEnv& env(int i) { return *m_envs[size_t(i)]; }
+    std::vector<StepResult> resetAll();
+    // actions.size() == size(); environments whose episode ended are reset automatically
+    // after their final result is returned (the next call starts a new episode).
+    std::vector<StepResult> stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions);
+
+private:
+    std::vector<std::unique_ptr<NavigationEnv>> m_envs;
+    std::vector<bool> m_needsReset;
+    ThreadPool m_pool;
+};
+
+} // namespace teesim::env

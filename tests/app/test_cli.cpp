@@ -1,0 +1,138 @@
+// End-to-end tests of tee-cli: argument errors, bad files, outputs, NIfTI round trip.
+
+#include <QtTest/QtTest>
+
+#include <QDir>
+#include <QFile>
+#include <QImage>
+#include <QJsonDocument>
+#include <QJsonObject>
+#include <QProcess>
+#include <QTemporaryDir>
+
+namespace {
+struct Result {
+    int code;
+    QString out, err;
+};
+
+Result run(const QStringList& args) {
+    QProcess p;
+    p.start(TEE_CLI_PATH, args);
+    p.waitForFinished(600000);
+    return {p.exitStatus() == QProcess::NormalExit ? p.exitCode() : -1, QString::fromUtf8(p.readAllStandardOutput()),
+            QString::fromUtf8(p.readAllStandardError())};
+}
+
+QByteArray readAll(const QString& path) {
+    QFile f(path);
+    return f.open(QIODevice::ReadOnly) ? f.readAll() : QByteArray();
+}
+} // namespace
+
+class TestCli : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void badArgumentsGiveUsageAndExitCode2() {
+        for (const QStringList& args : {QStringList{}, QStringList{"nonsense"}, QStringList{"simulate", "--bogus"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--size", "10x10"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--size", "big"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--state", "1,2,3,4,5"},
+                                        QStringList{"simulate", "--state", "1,2,x,4,5"},
+                                        QStringList{"simulate", "--view"},
+                                        QStringList{"bench", "--seconds", "-1"}, QStringList{"cohort"},
+                                        QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"}}) {
+            const Result r = run(args);
+            QVERIFY2(r.code == 2, qPrintable(args.join(' ') + " -> " + QString::number(r.code) + " " + r.err));
+            QVERIFY2(r.err.contains("usage") || r.out.contains("usage"), qPrintable(args.join(' ')));
+        }
+    }
+
+    void everySubcommandHasHelp() {
+        for (const char* cmd : {"simulate", "plan", "cohort", "bench"}) {
+            const Result r = run({cmd, "--help"});
+            QCOMPARE(r.code, 0);
+            QVERIFY(r.out.startsWith("usage: tee-cli"));
+        }
+    }
+
+    void badFilesGiveAOneLineErrorNamingTheFile() {
+        QTemporaryDir dir;
+        const QString missing = dir.filePath("missing.nii.gz");
+        Result r = run({"simulate", "--nifti", missing, "--view", "me_4ch", "--out", dir.path()});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains(missing));
+        QCOMPARE(r.err.trimmed().count('\n'), 0);
+        const QString garbage = dir.filePath("garbage.nii");
+        QFile f(garbage);
+        QVERIFY(f.open(QIODevice::WriteOnly));
+        f.write(QByteArray(1000, 'z'));
+        f.close();
+        r = run({"plan", "--nifti", garbage});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains(garbage));
+        r = run({"simulate", "--patient", "P99999", "--view", "me_4ch", "--out", dir.path()});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("P99999"));
+    }
+
+    void simulateWritesImagesAndPose() {
+        QTemporaryDir dir;
+        const Result r = run({"simulate", "--view", "me_4ch", "--size", "160x128", "--out", dir.path()});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QImage b(dir.filePath("me_4ch_bmode.png")), l(dir.filePath("me_4ch_labels.png"));
+        QCOMPARE(b.size(), QSize(160, 128));
+        QCOMPARE(l.size(), QSize(160, 128));
+        QVERIFY(QFile::exists(dir.filePath("me_4ch_overlay.png")));
+        const QJsonObject j = QJsonDocument::fromJson(readAll(dir.filePath("me_4ch.json"))).object();
+        QCOMPARE(j["view"].toString(), QString("me_4ch"));
+        QVERIFY(j["state"].toObject()["omniplane_deg"].toDouble() <= 20.0);
+        QCOMPARE(j["image"].toObject()["width"].toInt(), 160);
+        // The label image holds the four chambers (IDs 3..6).
+        QSet<int> ids;
+        const QImage g = l.convertToFormat(QImage::Format_Grayscale8);
+        for (int y = 0; y < g.height(); ++y)
+            for (int x = 0; x < g.width(); ++x) ids.insert(g.pixelColor(x, y).red());
+        for (int id : {3, 4, 5, 6}) QVERIFY2(ids.contains(id), qPrintable(QString("label %1 missing").arg(id)));
+    }
+
+    void explicitStateRenders() {
+        QTemporaryDir dir;
+        const Result r = run({"simulate", "--state", "70,0,30,-10,0", "--size", "64x64", "--out", dir.path()});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(QFile::exists(dir.filePath("state_bmode.png")));
+        const QJsonObject j = QJsonDocument::fromJson(readAll(dir.filePath("state.json"))).object();
+        QCOMPARE(j["state"].toObject()["omniplane_deg"].toDouble(), 30.0);
+    }
+
+    void niftiRoundTripGivesTheSameImages() {
+        QTemporaryDir dir;
+        const QString nifti = dir.filePath("p.nii.gz");
+        Result r = run({"cohort", "export", "--out", nifti});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        r = run({"simulate", "--view", "me_lax", "--size", "128x128", "--out", dir.filePath("a")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        r = run({"simulate", "--nifti", nifti, "--view", "me_lax", "--size", "128x128", "--out", dir.filePath("b")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        for (const char* name : {"me_lax_bmode.png", "me_lax_labels.png"}) {
+            const QByteArray a = readAll(dir.filePath(QString("a/") + name)), b = readAll(dir.filePath(QString("b/") + name));
+            QVERIFY(!a.isEmpty());
+            QVERIFY2(a == b, name);
+        }
+    }
+
+    void planAndCohortPrintTables() {
+        Result r = run({"plan"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        for (const char* v : {"ME 4CH", "ME 5CH", "ME 2CH", "ME LAX", "ME AV SAX", "ME LAA"}) QVERIFY(r.out.contains(v));
+        r = run({"cohort", "list", "--split", "test"});
+        QCOMPARE(r.code, 0);
+        QCOMPARE(r.out.count(" test\n"), 140);
+        r = run({"cohort", "list", "--cohort", "laa"});
+        QCOMPARE(r.code, 0);
+        QCOMPARE(r.out.count(" train\n"), 21);
+    }
+};
+
+QTEST_APPLESS_MAIN(TestCli)
+#include "test_cli.moc"
