@@ -23,7 +23,7 @@
 #include <map>
 #include <sstream>
 
-#include <sys/resource.h>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 using namespace teesim;
@@ -308,6 +308,16 @@ int cmdCohort(const std::vector<std::string>& argv) {
     throw UsageError("unknown cohort action '" + action + "' (expected list, info or export)");
 }
 
+// Resident set size of this process, MB (from /proc/self/statm).
+double residentMb() {
+    long pages = 0, resident = 0;
+    if (FILE* f = std::fopen("/proc/self/statm", "r")) {
+        if (std::fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0;
+        std::fclose(f);
+    }
+    return resident * double(sysconf(_SC_PAGESIZE)) / 1e6;
+}
+
 int cmdBench(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"cohort", "patient", "seconds"}, {"help"});
     if (args.has("help")) {
@@ -320,6 +330,8 @@ int cmdBench(const std::vector<std::string>& argv) {
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
     const std::string id = args.get("patient", cohort->defaultPatientId());
 
+    anatomy::TissueTable::defaultTable();  // loaded before the baseline
+    const double rssBefore = residentMb();
     const auto t0 = std::chrono::steady_clock::now();
     anatomy::Phantom ph = cohort->phantom(id);
     const auto t1 = std::chrono::steady_clock::now();
@@ -327,17 +339,17 @@ int cmdBench(const std::vector<std::string>& argv) {
     const auto t2 = std::chrono::steady_clock::now();
     const usim::Simulator sim(patient);
     const auto t3 = std::chrono::steady_clock::now();
-    struct rusage ru {};
-    getrusage(RUSAGE_SELF, &ru);
+    const double rssPatient = residentMb() - rssBefore;
 
     const views::ViewPlanner planner(*patient);
     std::vector<probe::ImagePlane> planes;
     for (const auto& pv : planner.planAll()) planes.push_back(pv.plane);
     const usim::SimBenchFigures f = usim::benchmarkSimulator(sim, planes, seconds);
-    std::printf("patient %s: label map %.3f s, meshes %.3f s, ray-tracing scene %.3f s; %d triangles; "
-                "patient data %.1f MB; peak resident %.0f MB\n",
-                id.c_str(), std::chrono::duration<double>(t1 - t0).count(), std::chrono::duration<double>(t2 - t1).count(),
-                std::chrono::duration<double>(t3 - t2).count(), f.triangles, patient->memoryBytes() / 1e6, ru.ru_maxrss / 1024.0);
+    std::printf("patient %s: generation %.3f s (label map %.3f s, meshes %.3f s, ray-tracing scene %.3f s)\n", id.c_str(),
+                std::chrono::duration<double>(t3 - t0).count(), std::chrono::duration<double>(t1 - t0).count(),
+                std::chrono::duration<double>(t2 - t1).count(), std::chrono::duration<double>(t3 - t2).count());
+    std::printf("patient %s: %d triangles; volume + meshes %.1f MB; resident growth with BVH %.1f MB\n", id.c_str(),
+                f.triangles, patient->memoryBytes() / 1e6, rssPatient);
     std::printf("simulation, one thread, %d standard-view planes, %d scan lines:\n", int(planes.size()), sim.config().sector.scanLines);
     std::printf("  128x128: %8.1f images/s (%.3f ms/image)\n", f.imagesPerSec128, f.msPer128);
     std::printf("  512x512: %8.1f frames/s (%.3f ms/frame)\n", f.framesPerSec512, f.msPer512);

@@ -24,7 +24,7 @@ struct Landmarks {
     Vec3 laCentre{0, 0, 0};           // LA cavity centroid
     Vec3 rvCentre{0, 0, 0};           // RV cavity centroid
 
-    // A landmark by its JSON name ("lv_apex", "mitral_centre", ...); throws tee::Error if unknown.
+    // A landmark by its JSON name ("lv_apex", "mitral_centre", ...); throws teesim::Error if unknown.
     Vec3 byName(const std::string& name) const;
     static const std::vector<std::string>& names();
 

@@ -30,6 +30,7 @@ namespace {
 struct ErrorCatcher {
     std::string message;
     vtkSmartPointer<vtkCallbackCommand> command = vtkSmartPointer<vtkCallbackCommand>::New();
+    vtkSmartPointer<vtkCallbackCommand> ignore = vtkSmartPointer<vtkCallbackCommand>::New();
     explicit ErrorCatcher(vtkObject* obj) {
         command->SetClientData(this);
         command->SetCallback([](vtkObject*, unsigned long, void* client, void* data) {
@@ -37,7 +38,9 @@ struct ErrorCatcher {
             if (self->message.empty() && data) self->message = static_cast<const char*>(data);
         });
         obj->AddObserver(vtkCommand::ErrorEvent, command);
-        obj->AddObserver(vtkCommand::WarningEvent, command);
+        // Warnings (e.g. "sform flipped compared to qform") are not failures: observed, so
+        // VTK does not print them, and dropped.
+        obj->AddObserver(vtkCommand::WarningEvent, ignore);
     }
 };
 

@@ -29,12 +29,12 @@ struct ViewDefinition {
 
 class ViewCatalogue {
 public:
-    // Loads and validates; throws tee::Error naming the file, the view and the field.
+    // Loads and validates; throws teesim::Error naming the file, the view and the field.
     static ViewCatalogue load(const std::string& path);
     static const ViewCatalogue& defaultCatalogue();
 
     const std::vector<ViewDefinition>& views() const { return m_views; }
-    // Throws tee::Error for an unknown view, listing the known ones. Accepts the id
+    // Throws teesim::Error for an unknown view, listing the known ones. Accepts the id
     // ("me_4ch") or the name ("ME 4CH", case-insensitive).
     const ViewDefinition& find(const std::string& idOrName) const;
 

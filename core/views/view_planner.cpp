@@ -92,7 +92,8 @@ double ViewPlanner::cost(const ViewDefinition& view, const ProbeState& s) const 
     }
     for (const auto& [name, maxMm] : view.level) c += hinge(std::abs(lm.byName(name).z() - pl.originMm.z()) - maxMm);
     for (const auto& [name, maxMm] : view.near) c += hinge((lm.byName(name) - pl.originMm).norm() - maxMm);
-    c += 0.002 * (s.anteflexDeg * s.anteflexDeg + s.lateralFlexDeg * s.lateralFlexDeg) + 0.001 * s.rotationDeg * s.rotationDeg;
+    // Sonographers flex sideways least of all: lateral flexion costs the most.
+    c += 0.002 * s.anteflexDeg * s.anteflexDeg + 0.008 * s.lateralFlexDeg * s.lateralFlexDeg + 0.001 * s.rotationDeg * s.rotationDeg;
     return c;
 }
 

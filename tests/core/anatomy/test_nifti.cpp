@@ -69,12 +69,30 @@ private Q_SLOTS:
     }
 
     void reorientsFlippedAxes() {
-        // A file written with a flipped x axis reads back in RAS order.
-        LabelVolume v = smallMap();
-        const std::string path = (tempDir() / "small.nii").string();
+        // Rewrite the sform of a written file so that the data's x axis runs right -> left;
+        // the reader must give back the same RAS volume with the voxels mirrored in x.
+        const LabelVolume v = smallMap();
+        const std::string path = (tempDir() / "flipped.nii").string();
         writeNiftiLabels(path, v);
+        std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+        const float srowX[4] = {-float(v.spacingMm.x()), 0.0f, 0.0f,
+                                float(v.originMm.x() + (v.dims.x() - 1) * v.spacingMm.x())};
+        f.seekp(280);
+        f.write(reinterpret_cast<const char*>(srowX), sizeof srowX);
+        const short sformCode = 1;
+        f.seekp(254);
+        f.write(reinterpret_cast<const char*>(&sformCode), sizeof sformCode);
+        f.close();
         const LabelVolume back = readNiftiLabels(path);
-        QVERIFY(back == v || (back.voxels == v.voxels && (back.originMm - v.originMm).norm() < 1e-4));
+        QCOMPARE(back.dims, v.dims);
+        QVERIFY((back.originMm - v.originMm).norm() < 1e-3);
+        bool mirrored = true;
+        for (int k = 0; k < v.dims.z() && mirrored; ++k)
+            for (int j = 0; j < v.dims.y(); ++j)
+                for (int i = 0; i < v.dims.x(); ++i)
+                    if (back.at(i, j, k) != v.at(v.dims.x() - 1 - i, j, k)) mirrored = false;
+        QVERIFY(mirrored);
+        QVERIFY(!(back.voxels == v.voxels));  // the map is not symmetric, so this tests something
     }
 
     void refusesAMapWithoutTheOesophagus() {
