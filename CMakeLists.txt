@@ -28,6 +28,8 @@ find_package(VTK 9 REQUIRED COMPONENTS
   CommonCore CommonDataModel CommonExecutionModel CommonTransforms
   FiltersCore FiltersGeneral FiltersModeling ImagingCore ImagingGeneral IOImage)
 find_package(Qt6 6.4 REQUIRED COMPONENTS Core Gui Test)
+# libtorch: linked only by core/rl (its imported targets must be visible to the tests too).
+find_package(Torch REQUIRED)
 
 # Where the app finds resources/ when run from the build tree.
 set(TEE_SOURCE_RESOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/resources")

@@ -1,0 +1,275 @@
+#include "rl/crl_agent.h"
+
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "rl/losses.h"
+#include "rl/networks.h"
+#include "rl/replay_buffer.h"
+
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace teesim::rl {
+
+namespace F = torch::nn::functional;
+
+struct CrlAgent::Impl {
+    torch::Device device{torch::kCPU};
+    Encoder encPhi{nullptr}, encPsi{nullptr};
+    torch::nn::Sequential phiMlp{nullptr}, psiMlp{nullptr};
+    Actor actor{nullptr};
+    torch::Tensor logTemperature, logAlpha;
+    std::unique_ptr<torch::optim::Adam> criticOpt, actorOpt, alphaOpt;
+    torch::Generator gen;
+    int64_t updates = 0;
+
+    // All learnable parts under one module tree, for saving and counting.
+    std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
+
+    torch::Tensor images(const std::vector<uint8_t>& bytes, int64_t n, int64_t side) const {
+        TEE_CHECK_EQ(int64_t(bytes.size()), n * side * side);
+        auto t = torch::from_blob(const_cast<uint8_t*>(bytes.data()), {n, 1, side, side}, torch::kUInt8);
+        return t.to(device, torch::kFloat).div_(255.0);
+    }
+    torch::Tensor image(const uint8_t* bytes, int64_t side) const {
+        auto t = torch::from_blob(const_cast<uint8_t*>(bytes), {1, 1, side, side}, torch::kUInt8);
+        return t.to(device, torch::kFloat).div_(255.0);
+    }
+    torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
+    torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
+        return phiMlp->forward(torch::cat({features, actions}, 1));
+    }
+};
+
+CrlAgent::CrlAgent(CrlConfig config, const std::string& device, uint64_t seed) : m_config(std::move(config)), m_impl(std::make_unique<Impl>()) {
+    m_config.validate();
+    Impl& m = *m_impl;
+    if (device == "cuda") {
+        if (!torch::cuda::is_available()) throw Error("--device cuda: this libtorch build has no usable CUDA device");
+        m.device = torch::Device(torch::kCUDA);
+    } else if (device != "cpu") {
+        throw Error("unknown device '" + device + "' (expected cpu or cuda)");
+    }
+    torch::manual_seed(seed);
+    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+    const auto& c = m_config;
+    m.encPhi = m.root->register_module("enc_phi", Encoder(c));
+    m.encPsi = m.root->register_module("enc_psi", Encoder(c));
+    m.phiMlp = m.root->register_module("phi", mlp(c.featureDim + 5, c.hiddenDim, c.reprDim));
+    m.psiMlp = m.root->register_module("psi", mlp(c.featureDim, c.hiddenDim, c.reprDim));
+    m.actor = m.root->register_module("actor", Actor(2 * c.featureDim, c.hiddenDim, 5));
+    m.logTemperature = m.root->register_parameter("log_temperature", torch::full({1}, std::log(c.initialTemperature)));
+    m.logAlpha = m.root->register_parameter("log_alpha", torch::full({1}, std::log(0.1)));
+    m.root->to(m.device);
+
+    std::vector<torch::Tensor> criticParams;
+    for (auto* mod : {static_cast<torch::nn::Module*>(m.encPhi.get()), static_cast<torch::nn::Module*>(m.encPsi.get()),
+                      static_cast<torch::nn::Module*>(m.phiMlp.get()), static_cast<torch::nn::Module*>(m.psiMlp.get())})
+        for (auto& p : mod->parameters()) criticParams.push_back(p);
+    criticParams.push_back(m.logTemperature);
+    m.criticOpt = std::make_unique<torch::optim::Adam>(criticParams, torch::optim::AdamOptions(c.criticLr));
+    m.actorOpt = std::make_unique<torch::optim::Adam>(m.actor->parameters(), torch::optim::AdamOptions(c.actorLr));
+    m.alphaOpt = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.logAlpha}, torch::optim::AdamOptions(c.alphaLr));
+}
+
+CrlAgent::~CrlAgent() = default;
+
+int64_t CrlAgent::updates() const { return m_impl->updates; }
+
+int64_t CrlAgent::parameterCount() const {
+    int64_t n = 0;
+    for (const auto& p : m_impl->root->parameters()) n += p.numel();
+    return n;
+}
+
+Metrics CrlAgent::update(const CrlBatch& batch) {
+    Impl& m = *m_impl;
+    const auto& c = m_config;
+    const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
+    TEE_CHECK_GE(n, 2);
+    const auto obs = m.images(batch.observations, n, side);                       // [N, 1, S, S]
+    const auto goals = m.images(batch.goals, n, side);                            // [N, 1, S, S]
+    const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(m.device);
+
+    // --- Critic: K random shifts of o and g; logits averaged over the K^2 pairs; InfoNCE.
+    std::vector<torch::Tensor> phis, psis;
+    torch::Tensor featObs0, featGoal0;
+    for (int k = 0; k < c.augmentations; ++k) {
+        const auto o = c.augmentations > 1 ? randomShift(obs, c.shiftPixels, m.gen) : obs;
+        const auto g = c.augmentations > 1 ? randomShift(goals, c.shiftPixels, m.gen) : goals;
+        const auto fo = m.encPhi->forward(o), fg = m.encPsi->forward(g);          // [N, F]
+        if (k == 0) featObs0 = fo, featGoal0 = fg;
+        phis.push_back(m.phi(fo, acts));                                          // [N, D]
+        psis.push_back(m.psi(fg));                                                // [N, D], unit rows
+    }
+    const auto temperature = m.logTemperature.exp();
+    const auto logits = augmentedLogits(phis, psis) / temperature;               // [N, N], diagonal = positives
+    torch::Tensor l2 = torch::zeros({}, logits.options());
+    for (const auto& p : phis) l2 = l2 + p.pow(2).sum(1).mean();
+    const auto criticLoss = infoNceLoss(logits) + c.reprL2 * l2 / double(phis.size());
+    m.criticOpt->zero_grad();
+    criticLoss.backward();
+    m.criticOpt->step();
+
+    // --- Actor: maximise f(o, pi(o, g'), g') for goals g' from other rows (shuffled), on
+    // detached encoder features; entropy bonus with the tuned alpha.
+    const auto fo = featObs0.detach();
+    const auto perm = torch::randperm(n, m.gen, torch::TensorOptions().dtype(torch::kLong)).to(m.device);
+    const auto fg = featGoal0.detach().index_select(0, perm);
+    auto [a, logp] = m.actor->sample(torch::cat({fo, fg}, 1), false, m.gen);
+    const auto psiG = m.psi(fg).detach();
+    const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
+    const auto alpha = m.logAlpha.exp().detach();
+    const auto actorLoss = (alpha * logp - q).mean();
+    m.actorOpt->zero_grad();
+    actorLoss.backward();
+    m.actorOpt->step();
+    // The actor's backward also reached phi/psi parameters; their grads are cleared by the
+    // critic optimiser's zero_grad before the next critic step.
+
+    const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
+    m.alphaOpt->zero_grad();
+    alphaLoss.backward();
+    m.alphaOpt->step();
+    ++m.updates;
+
+    torch::NoGradGuard ng;
+    const auto diag = logits.diagonal();
+    const double offMean = ((logits.sum() - diag.sum()) / double(n * (n - 1))).item<double>();
+    return {{"critic/loss", criticLoss.item<double>()},
+            {"critic/accuracy", criticAccuracy(logits)},
+            {"critic/logits_pos", diag.mean().item<double>()},
+            {"critic/logits_neg", offMean},
+            {"critic/temperature", temperature.item<double>()},
+            {"actor/loss", actorLoss.item<double>()},
+            {"actor/entropy", -logp.mean().item<double>()},
+            {"actor/alpha", m.logAlpha.exp().item<double>()}};
+}
+
+std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const int64_t side = m_config.observationSize;
+    const auto fo = m.encPhi->forward(m.image(observation, side));
+    const auto fg = m.encPsi->forward(m.image(goal, side));
+    const auto a = m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first.to(torch::kCPU);
+    std::array<float, 5> out;
+    std::memcpy(out.data(), a.data_ptr<float>(), sizeof out);
+    return out;
+}
+
+double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const int64_t side = m_config.observationSize;
+    const auto fo = m.encPhi->forward(m.image(observation, side));
+    const auto fg = m.encPsi->forward(m.image(goal, side));
+    const auto a = torch::from_blob(const_cast<float*>(action.data()), {1, 5}, torch::kFloat).to(m.device);
+    return ((m.phi(fo, a) * m.psi(fg)).sum(1) / m.logTemperature.exp()).item<double>();
+}
+
+// ---- Files -------------------------------------------------------------------------------
+
+namespace {
+
+constexpr char kMagic[8] = {'T', 'E', 'E', 'M', 'O', 'D', 'E', 'L'};
+
+std::string headerBytes(const Json& header) {
+    const std::string json = header.dump();
+    std::string out(kMagic, sizeof kMagic);
+    const uint32_t version = kModelFormatVersion, len = uint32_t(json.size());
+    out.append(reinterpret_cast<const char*>(&version), 4);
+    out.append(reinterpret_cast<const char*>(&len), 4);
+    out += json;
+    return out;
+}
+
+// Splits a file into its validated header and the torch archive bytes.
+Json parseFile(const std::string& path, std::string* archive) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error(path + ": cannot open model file");
+    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    if (bytes.size() < 16 || std::memcmp(bytes.data(), kMagic, 8) != 0) throw Error(path + ": not a TEE trainer model file");
+    uint32_t version, len;
+    std::memcpy(&version, bytes.data() + 8, 4);
+    std::memcpy(&len, bytes.data() + 12, 4);
+    if (version != kModelFormatVersion)
+        throw Error(path + ": model format version " + std::to_string(version) + ", this build reads version " +
+                    std::to_string(kModelFormatVersion));
+    if (bytes.size() < 16 + size_t(len)) throw Error(path + ": truncated model file (header)");
+    Json header;
+    try {
+        header = Json::parse(bytes.substr(16, len));
+    } catch (const std::exception&) {
+        throw Error(path + ": corrupt model header");
+    }
+    if (archive) *archive = bytes.substr(16 + len);
+    return header;
+}
+
+} // namespace
+
+void CrlAgent::write(const std::string& path, const Json& extra, bool checkpoint) const {
+    const Impl& m = *m_impl;
+    const CrlConfig& config = m_config;
+    torch::serialize::OutputArchive archive;
+    m.root->save(archive);
+    if (checkpoint) {
+        torch::serialize::OutputArchive c, a, al;
+        m.criticOpt->save(c);
+        m.actorOpt->save(a);
+        m.alphaOpt->save(al);
+        archive.write("opt_critic", c);
+        archive.write("opt_actor", a);
+        archive.write("opt_alpha", al);
+        archive.write("updates", torch::tensor({m.updates}, torch::kLong));
+        archive.write("generator", m.gen.get_state());
+    }
+    std::ostringstream body;
+    archive.save_to(body);
+    const Json header = {{"kind", checkpoint ? "checkpoint" : "model"}, {"config", config.toJson()}, {"extra", extra}};
+    writeFileAtomic(path, headerBytes(header) + body.str());
+}
+
+void CrlAgent::saveCheckpoint(const std::string& path, const Json& extra) const { write(path, extra, true); }
+void CrlAgent::saveModel(const std::string& path, const Json& extra) const { write(path, extra, false); }
+
+Json CrlAgent::readHeader(const std::string& path) { return parseFile(path, nullptr); }
+
+Json CrlAgent::load(const std::string& path) {
+    std::string archiveBytes;
+    const Json header = parseFile(path, &archiveBytes);
+    const CrlConfig fileConfig = CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
+    // The network shapes must match this agent's.
+    for (const char* key : {"observation_size", "encoder", "encoder_channels", "feature_dim", "hidden_dim", "repr_dim"})
+        if (fileConfig.toJson()[key] != m_config.toJson()[key])
+            throw Error(path + ": model has " + key + " = " + fileConfig.toJson()[key].dump() + ", expected " +
+                        m_config.toJson()[key].dump());
+    Impl& m = *m_impl;
+    try {
+        std::istringstream body(archiveBytes);
+        torch::serialize::InputArchive archive;
+        archive.load_from(body, m.device);
+        m.root->load(archive);
+        if (header.value("kind", "") == "checkpoint") {
+            torch::serialize::InputArchive c, a, al;
+            archive.read("opt_critic", c);
+            archive.read("opt_actor", a);
+            archive.read("opt_alpha", al);
+            m.criticOpt->load(c);
+            m.actorOpt->load(a);
+            m.alphaOpt->load(al);
+            torch::Tensor updates, gen;
+            archive.read("updates", updates);
+            archive.read("generator", gen);
+            m.updates = updates.item<int64_t>();
+            m.gen.set_state(gen);
+        }
+    } catch (const c10::Error& e) {
+        throw Error(path + ": truncated or corrupt model weights");
+    }
+    return header.value("extra", Json::object());
+}
+
+} // namespace teesim::rl

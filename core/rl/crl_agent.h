@@ -1,0 +1,64 @@
+#pragma once
+// The Contrastive RL agent (Amadou et al., MICCAI 2024; Eysenbach et al. 2022): critic
+// f(o, a, g) = <phi(o, a), psi(g)> / temperature with normalised psi, InfoNCE over the N x N
+// batch matrix, optional K^2-augmented logits, and a tanh-Gaussian actor maximising f with
+// automatic entropy tuning. The header is free of libtorch (pimpl): the app and UI include it.
+
+#include "common/json_util.h"
+#include "rl/crl_config.h"
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+
+namespace teesim::rl {
+
+struct CrlBatch;
+
+// Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
+using Metrics = std::map<std::string, double>;
+
+// Model file format: "TEEMODEL" magic, format version, a JSON header (config, kind, extra)
+// and the torch archive.
+constexpr uint32_t kModelFormatVersion = 1;
+
+class CrlAgent {
+public:
+    // device: "cpu" or "cuda" (throws teesim::Error when CUDA is unavailable).
+    CrlAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    ~CrlAgent();
+    CrlAgent(const CrlAgent&) = delete;
+    CrlAgent& operator=(const CrlAgent&) = delete;
+
+    // One critic + actor + temperature update on a batch sampled by the replay buffer.
+    Metrics update(const CrlBatch& batch);
+
+    // The policy's action for an observation and a goal image (observationSize^2 bytes each).
+    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true);
+    // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
+    double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
+
+    // Whole learner state (networks, optimisers, update counter) or the inference model only.
+    // Both atomic. `extra` is stored in the header (action scaling, step counters, ...).
+    void saveCheckpoint(const std::string& path, const Json& extra = {}) const;
+    void saveModel(const std::string& path, const Json& extra = {}) const;
+    // Loads weights (and, for a checkpoint, optimisers) into this agent; throws
+    // teesim::Error for a foreign, truncated or mismatched file. Returns the header's extra.
+    Json load(const std::string& path);
+    // Reads only the header of a model or checkpoint file (validating it).
+    static Json readHeader(const std::string& path);
+
+    const CrlConfig& config() const { return m_config; }
+    int64_t updates() const;
+    int64_t parameterCount() const;
+
+private:
+    void write(const std::string& path, const Json& extra, bool checkpoint) const;
+    struct Impl;
+    CrlConfig m_config;
+    std::unique_ptr<Impl> m_impl;
+};
+
+} // namespace teesim::rl

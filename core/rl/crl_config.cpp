@@ -1,0 +1,77 @@
+#include "rl/crl_config.h"
+
+#include "common/error.h"
+
+namespace teesim::rl {
+
+CrlConfig CrlConfig::fromPreset(const std::string& name) {
+    CrlConfig c;
+    c.preset = name;
+    if (name == "crl-d") {
+        c.patientsPerBatch = 0;
+        c.augmentations = 1;
+    } else if (name == "crl-b") {
+        c.patientsPerBatch = 2;
+        c.augmentations = 1;
+    } else if (name == "crl-ba") {
+        c.patientsPerBatch = 2;
+        c.augmentations = 2;
+    } else {
+        throw Error("unknown preset '" + name + "' (expected crl-d, crl-b or crl-ba)");
+    }
+    return c;
+}
+
+void CrlConfig::validate() const {
+    auto bad = [](const char* field, const std::string& why) { throw Error(std::string("CrlConfig: field '") + field + "' " + why); };
+    if (observationSize < 32 || observationSize > 256) bad("observationSize", "must be in 32..256");
+    if (batchSize < 2) bad("batchSize", "must be >= 2");
+    if (patientsPerBatch < 0) bad("patientsPerBatch", "must be >= 0");
+    if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0) bad("patientsPerBatch", "must divide batchSize");
+    if (augmentations < 1 || augmentations > 8) bad("augmentations", "must be in 1..8");
+    if (shiftPixels < 0 || shiftPixels > observationSize / 4) bad("shiftPixels", "must be in 0..observationSize/4");
+    if (encoderChannels < 4 || featureDim < 8 || hiddenDim < 8 || reprDim < 2) bad("encoderChannels", "network sizes too small");
+    if (!(gamma > 0 && gamma < 1)) bad("gamma", "must be in (0, 1)");
+    if (!(criticLr > 0 && actorLr > 0 && alphaLr > 0)) bad("criticLr", "learning rates must be > 0");
+    if (!(initialTemperature > 0)) bad("initialTemperature", "must be > 0");
+    if (!(reprL2 >= 0)) bad("reprL2", "must be >= 0");
+    if (encoder != "cnn" && encoder != "resnet18") bad("encoder", "must be cnn or resnet18");
+}
+
+Json CrlConfig::toJson() const {
+    return {{"preset", preset}, {"observation_size", observationSize}, {"batch_size", batchSize},
+            {"patients_per_batch", patientsPerBatch}, {"augmentations", augmentations}, {"shift_pixels", shiftPixels},
+            {"encoder_channels", encoderChannels}, {"feature_dim", featureDim}, {"hidden_dim", hiddenDim},
+            {"repr_dim", reprDim}, {"gamma", gamma}, {"critic_lr", criticLr}, {"actor_lr", actorLr},
+            {"alpha_lr", alphaLr}, {"initial_temperature", initialTemperature}, {"repr_l2", reprL2},
+            {"target_entropy", targetEntropy}, {"encoder", encoder}};
+}
+
+CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
+    CrlConfig c = fromPreset(requireField<std::string>(j, "preset", context));
+    optionalField(j, "observation_size", c.observationSize, context);
+    optionalField(j, "batch_size", c.batchSize, context);
+    optionalField(j, "patients_per_batch", c.patientsPerBatch, context);
+    optionalField(j, "augmentations", c.augmentations, context);
+    optionalField(j, "shift_pixels", c.shiftPixels, context);
+    optionalField(j, "encoder_channels", c.encoderChannels, context);
+    optionalField(j, "feature_dim", c.featureDim, context);
+    optionalField(j, "hidden_dim", c.hiddenDim, context);
+    optionalField(j, "repr_dim", c.reprDim, context);
+    optionalField(j, "gamma", c.gamma, context);
+    optionalField(j, "critic_lr", c.criticLr, context);
+    optionalField(j, "actor_lr", c.actorLr, context);
+    optionalField(j, "alpha_lr", c.alphaLr, context);
+    optionalField(j, "initial_temperature", c.initialTemperature, context);
+    optionalField(j, "repr_l2", c.reprL2, context);
+    optionalField(j, "target_entropy", c.targetEntropy, context);
+    optionalField(j, "encoder", c.encoder, context);
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw Error(context + ": " + e.what());
+    }
+    return c;
+}
+
+} // namespace teesim::rl

@@ -1,0 +1,37 @@
+#pragma once
+// Configuration of the Contrastive RL agent and its named presets (no torch here).
+
+#include "common/json_util.h"
+
+#include <string>
+
+namespace teesim::rl {
+
+struct CrlConfig {
+    std::string preset = "crl-ba";    // name of the preset this config started from
+    int observationSize = 64;         // square B-mode input, pixels
+    int batchSize = 256;              // N: rows of the N x N contrastive matrix
+    int patientsPerBatch = 2;         // contrastive patient batching: N / P rows per patient; 0 = random batches (CRL-D)
+    int augmentations = 2;            // K random shifts of observation and goal; 1 = no augmented loss
+    int shiftPixels = 4;              // largest random shift, pixels
+    int encoderChannels = 32;         // channels of the image encoder's first layers
+    int featureDim = 256;             // encoder output size
+    int hiddenDim = 256;              // MLP width
+    int reprDim = 64;                 // dimension of phi(o, a) and psi(g)
+    double gamma = 0.99;              // discount: future goal offset T - t ~ Geom(1 - gamma)
+    double criticLr = 3e-4;           // Adam learning rates
+    double actorLr = 3e-4;
+    double alphaLr = 3e-4;
+    double initialTemperature = 1.0;  // learned temperature dividing the logits
+    double reprL2 = 1e-3;             // L2 regularisation of phi(o, a)
+    double targetEntropy = -5.0;      // automatic entropy tuning target (-|A|)
+    std::string encoder = "cnn";      // "cnn" (CPU default) or "resnet18"
+
+    // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss).
+    static CrlConfig fromPreset(const std::string& name);
+    void validate() const;
+    Json toJson() const;
+    static CrlConfig fromJson(const Json& j, const std::string& context);
+};
+
+} // namespace teesim::rl

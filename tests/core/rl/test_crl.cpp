@@ -1,0 +1,205 @@
+#include "common/error.h"
+#include "common/rng.h"
+#include "rl/crl_agent.h"
+#include "rl/losses.h"
+#include "rl/networks.h"
+#include "rl/replay_buffer.h"
+
+#include <QtTest/QtTest>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+using namespace teesim;
+using namespace teesim::rl;
+namespace fs = std::filesystem;
+
+namespace {
+CrlConfig smallConfig() {
+    CrlConfig c = CrlConfig::fromPreset("crl-ba");
+    c.batchSize = 16;
+    c.encoderChannels = 8;
+    c.featureDim = 32;
+    c.hiddenDim = 32;
+    c.reprDim = 16;
+    return c;
+}
+
+CrlBatch randomBatch(const CrlConfig& c, uint64_t seed) {
+    Rng rng(seed);
+    CrlBatch b;
+    const int n = c.batchSize, s = c.observationSize;
+    b.size = n;
+    b.imageSide = s;
+    b.observations.resize(size_t(n) * s * s);
+    b.goals.resize(size_t(n) * s * s);
+    for (auto& x : b.observations) x = uint8_t(rng.below(256));
+    for (auto& x : b.goals) x = uint8_t(rng.below(256));
+    b.actions.resize(size_t(n) * 5);
+    for (auto& x : b.actions) x = float(rng.uniform(-1, 1));
+    b.patient.assign(size_t(n), 0);
+    b.trajectory.assign(size_t(n), 0);
+    b.t.assign(size_t(n), 0);
+    b.T.assign(size_t(n), 1);
+    return b;
+}
+
+std::string tempPath(const char* name) {
+    const fs::path d = fs::temp_directory_path() / "tee_test_crl";
+    fs::create_directories(d);
+    return (d / name).string();
+}
+
+std::string errorOf(const std::function<void()>& f) {
+    try {
+        f();
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
+}
+} // namespace
+
+class TestCrl : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void initTestCase() { torch::set_num_threads(1); }
+
+    void infoNceOnAHandBuiltMatrix() {
+        // rows: CE([1,2], 0) = log(1+e), CE([0,3], 1) = log(1+e^-3);
+        // cols: CE([1,0], 0) = log(1+e^-1), CE([2,3], 1) = log(1+e^-1).
+        const auto logits = torch::tensor({{1.0f, 2.0f}, {0.0f, 3.0f}});
+        const double rows = 0.5 * (std::log(1 + std::exp(1.0)) + std::log(1 + std::exp(-3.0)));
+        const double cols = std::log(1 + std::exp(-1.0));
+        QVERIFY(std::abs(infoNceLoss(logits).item<double>() - 0.5 * (rows + cols)) < 1e-5);
+        // A confident diagonal gives a small loss, and the accuracy counts diagonal argmaxes.
+        const auto good = 10.0 * torch::eye(4);
+        QVERIFY(infoNceLoss(good).item<double>() < 1e-3);
+        QCOMPARE(criticAccuracy(good), 1.0);
+        QCOMPARE(criticAccuracy(logits), 0.5);
+    }
+
+    void augmentedLogitsAverageTheKSquaredMatrices() {
+        torch::manual_seed(1);
+        std::vector<torch::Tensor> phis, psis;
+        for (int k = 0; k < 3; ++k) {
+            phis.push_back(torch::randn({5, 4}));
+            psis.push_back(torch::randn({5, 4}));
+        }
+        torch::Tensor expect = torch::zeros({5, 5});
+        for (const auto& p : phis)
+            for (const auto& q : psis) expect += torch::mm(p, q.t());
+        expect /= 9.0;
+        QVERIFY(torch::allclose(augmentedLogits(phis, psis), expect, 1e-5, 1e-5));
+        // K = 1 is the plain product.
+        QVERIFY(torch::allclose(augmentedLogits({phis[0]}, {psis[0]}), torch::mm(phis[0], psis[0].t())));
+    }
+
+    void randomShiftsAreCropsOfThePaddedImage() {
+        auto gen = torch::make_generator<torch::CPUGeneratorImpl>(3);
+        const auto img = torch::arange(2 * 8 * 8, torch::kFloat).view({2, 1, 8, 8});
+        QVERIFY(torch::equal(randomShift(img, 0, gen), img));
+        const auto out = randomShift(img, 2, gen);
+        QCOMPARE(out.sizes(), img.sizes());
+        const auto padded = torch::nn::functional::pad(img, torch::nn::functional::PadFuncOptions({2, 2, 2, 2}).mode(torch::kReplicate));
+        for (int i = 0; i < 2; ++i) {
+            bool found = false;
+            for (int dy = 0; dy <= 4 && !found; ++dy)
+                for (int dx = 0; dx <= 4 && !found; ++dx)
+                    found = torch::equal(out[i], padded[i].slice(1, dy, dy + 8).slice(2, dx, dx + 8));
+            QVERIFY(found);
+        }
+    }
+
+    void actorActionsStayInsideTheBounds() {
+        Actor actor(6, 16, 5);
+        auto gen = torch::make_generator<torch::CPUGeneratorImpl>(4);
+        for (double scale : {1.0, 1e3, -1e3}) {
+            const auto f = scale * torch::randn({64, 6});
+            for (bool det : {false, true}) {
+                auto [a, logp] = actor->sample(f, det, gen);
+                QVERIFY(a.abs().max().item<double>() <= 1.0);
+                QVERIFY(torch::isfinite(logp).all().item<bool>());
+            }
+        }
+    }
+
+    void presetsDiffer() {
+        QCOMPARE(CrlConfig::fromPreset("crl-d").patientsPerBatch, 0);
+        QCOMPARE(CrlConfig::fromPreset("crl-b").patientsPerBatch, 2);
+        QCOMPARE(CrlConfig::fromPreset("crl-b").augmentations, 1);
+        QCOMPARE(CrlConfig::fromPreset("crl-ba").augmentations, 2);
+        QVERIFY_THROWS_EXCEPTION(Error, CrlConfig::fromPreset("crl-x"));
+    }
+
+    void updateReducesTheLossOnAFixedBatch() {
+        CrlConfig c = smallConfig();
+        c.augmentations = 1;
+        c.criticLr = 1e-3;
+        CrlAgent agent(c, "cpu", 1);
+        const CrlBatch b = randomBatch(c, 2);
+        const double first = agent.update(b).at("critic/loss");
+        Metrics m;
+        for (int i = 0; i < 150; ++i) m = agent.update(b);
+        QVERIFY2(m.at("critic/loss") < 0.5 * first, qPrintable(QString("%1 -> %2").arg(first).arg(m.at("critic/loss"))));
+        QVERIFY(m.at("critic/accuracy") > 0.8);
+        for (const auto& [k, v] : m) QVERIFY2(std::isfinite(v), k.c_str());
+        QCOMPARE(agent.updates(), int64_t(151));
+    }
+
+    void checkpointResumesExactly() {
+        const CrlConfig c = smallConfig();
+        CrlAgent a(c, "cpu", 7);
+        a.update(randomBatch(c, 1));
+        a.update(randomBatch(c, 2));
+        const std::string path = tempPath("ckpt.teemodel");
+        a.saveCheckpoint(path, {{"env_steps", 123}});
+        CrlAgent b(c, "cpu", 99);
+        const Json extra = b.load(path);
+        QCOMPARE(extra.at("env_steps").get<int>(), 123);
+        QCOMPARE(b.updates(), a.updates());
+        const CrlBatch next = randomBatch(c, 3);
+        const Metrics ma = a.update(next), mb = b.update(next);
+        for (const auto& [k, v] : ma) QVERIFY2(v == mb.at(k), k.c_str());
+        const auto& obs = next.observations;
+        const auto actA = a.act(obs.data(), next.goals.data(), false), actB = b.act(obs.data(), next.goals.data(), false);
+        QVERIFY(actA == actB);
+    }
+
+    void badModelFilesAreRefused() {
+        const CrlConfig c = smallConfig();
+        CrlAgent a(c, "cpu", 1);
+        const std::string good = tempPath("model.teemodel");
+        a.saveModel(good);
+        std::string bytes;
+        {
+            std::ifstream in(good, std::ios::binary);
+            bytes.assign((std::istreambuf_iterator<char>(in)), {});
+        }
+        auto writeBytes = [&](const char* name, const std::string& b) {
+            const std::string p = tempPath(name);
+            std::ofstream(p, std::ios::binary) << b;
+            return p;
+        };
+        CrlAgent b(c, "cpu", 2);
+        const std::string truncated = writeBytes("truncated.teemodel", bytes.substr(0, bytes.size() / 2));
+        QVERIFY(errorOf([&] { b.load(truncated); }).find("truncated") != std::string::npos);
+        const std::string foreign = writeBytes("foreign.teemodel", std::string(4096, 'q'));
+        QVERIFY(errorOf([&] { b.load(foreign); }).find("not a TEE trainer model") != std::string::npos);
+        std::string versioned = bytes;
+        versioned[8] = char(42);
+        const std::string future = writeBytes("future.teemodel", versioned);
+        QVERIFY(errorOf([&] { b.load(future); }).find("version 42") != std::string::npos);
+        CrlConfig other = c;
+        other.featureDim = 48;
+        CrlAgent mismatched(other, "cpu", 3);
+        QVERIFY(errorOf([&] { mismatched.load(good); }).find("feature_dim") != std::string::npos);
+        QVERIFY(!errorOf([&] { b.load(tempPath("does_not_exist.teemodel")); }).empty());
+        // A failed load leaves the agent usable and the good file loads.
+        b.load(good);
+    }
+};
+
+QTEST_APPLESS_MAIN(TestCrl)
+#include "test_crl.moc"
