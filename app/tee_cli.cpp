@@ -8,6 +8,8 @@
 #include "common/error.h"
 #include "common/json_util.h"
 #include "probe/kinematics.h"
+#include "rl/crl_agent.h"
+#include "rl/trainer.h"
 #include "usim/benchmark.h"
 #include "usim/image_io.h"
 #include "usim/simulator.h"
@@ -21,6 +23,7 @@
 #include <functional>
 #include <iostream>
 #include <map>
+#include <csignal>
 #include <sstream>
 
 #include <unistd.h>
@@ -37,7 +40,8 @@ const char* kMainUsage =
     "  simulate   render a B-mode image, its label image and the pose JSON\n"
     "  plan       the standard-view table of a patient\n"
     "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
-    "  bench      simulation speed figures\n"
+    "  train      train a CRL policy (crl-d, crl-b, crl-ba) headless\n"
+    "  bench      simulation and learner speed figures\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
 
@@ -79,11 +83,39 @@ const char* kCohortUsage =
     "list prints patient IDs with their split; info prints a patient's structure volumes and\n"
     "generation cost; export writes the label map as NIfTI plus a landmark sidecar JSON.\n";
 
+const char* kTrainUsage =
+    "usage: tee-cli train --out DIR [options]\n"
+    "       tee-cli train --resume DIR\n"
+    "\n"
+    "Trains a goal-conditioned Contrastive RL policy. Writes DIR/config.json, DIR/metrics.jsonl,\n"
+    "DIR/learning_curve.png, DIR/checkpoint.teemodel + DIR/replay.bin (atomic, at episode\n"
+    "boundaries) and DIR/model.teemodel (the policy alone). Ctrl-C stops; --resume continues.\n"
+    "\n"
+    "options:\n"
+    "  --preset NAME       crl-d, crl-b or crl-ba [crl-ba]\n"
+    "  --cohort NAME       default or laa [default]\n"
+    "  --split NAME        train, val or test [train]\n"
+    "  --patients N        use the first N patients of the split [all]\n"
+    "  --steps N           environment steps [100000]\n"
+    "  --envs N            parallel environments [8]\n"
+    "  --threads N         environment worker threads [2]\n"
+    "  --batch N           batch size (rows of the contrastive matrix) [256]\n"
+    "  --episode-length N  steps per episode [50]\n"
+    "  --updates-per-step X learner updates per environment step [0.125]\n"
+    "  --learning-starts N random-action steps before learning [2000]\n"
+    "  --replay N          replay capacity in steps [50000]\n"
+    "  --log-every N       progress / metrics interval in steps [2000]\n"
+    "  --checkpoint-every N checkpoint interval in steps [20000]\n"
+    "  --device NAME       cpu or cuda [cpu]\n"
+    "  --seed N            run seed [1]\n"
+    "  --init MODEL        start from a model's weights (fine-tuning)\n";
+
 const char* kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner] [--preset NAME] [--encoder E] [--threads N]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
-    "and the patient's generation time and size.\n";
+    "and the patient's generation time and size. --learner measures CRL learner updates per\n"
+    "second instead (batch 256, the given preset, N torch threads).\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -319,7 +351,7 @@ double residentMb() {
 }
 
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds"}, {"help"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder"}, {"help", "learner"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -327,6 +359,18 @@ int cmdBench(const std::vector<std::string>& argv) {
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
     const double seconds = args.getDouble("seconds", 3.0);
     if (!(seconds > 0 && seconds <= 600)) throw UsageError("--seconds must be in (0, 600]");
+    if (args.has("learner")) {
+        rl::CrlConfig cfg = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
+        cfg.encoder = args.get("encoder", cfg.encoder);
+        cfg.validate();
+        const int threads = int(args.getInt("threads", 1, 1, 64));
+        const rl::LearnerBenchFigures f = rl::benchmarkLearner(cfg, threads, seconds);
+        std::printf("learner %s, %s encoder, batch %d, %dx%d observations, K = %d, %d torch thread(s), %lld parameters:\n",
+                    cfg.preset.c_str(), cfg.encoder.c_str(), cfg.batchSize, cfg.observationSize, cfg.observationSize, cfg.augmentations, threads,
+                    (long long)f.parameters);
+        std::printf("  %.2f updates/s (%.0f ms/update over %d updates)\n", f.updatesPerSec, 1000.0 / f.updatesPerSec, f.updates);
+        return 0;
+    }
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
     const std::string id = args.get("patient", cohort->defaultPatientId());
 
@@ -358,6 +402,60 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 } // namespace
 
+volatile std::sig_atomic_t g_stop = 0;
+
+int cmdTrain(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"preset", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "episode-length",
+                                "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
+                                "seed", "init", "out", "resume"},
+                         {"help"});
+    if (args.has("help")) {
+        std::cout << kTrainUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    std::signal(SIGINT, [](int) { g_stop = 1; });
+    std::signal(SIGTERM, [](int) { g_stop = 1; });
+    auto print = [](const std::string& line) { std::printf("%s\n", line.c_str()); std::fflush(stdout); };
+    if (args.has("resume")) {
+        if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
+        rl::Trainer t = rl::Trainer::resume(args.get("resume"));
+        std::printf("resuming %s\n", args.get("resume").c_str());
+        t.run([] { return g_stop != 0; }, print);
+        return 0;
+    }
+    if (!args.has("out")) throw UsageError("train needs --out DIR (or --resume DIR)");
+    rl::TrainConfig c;
+    c.crl = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
+    c.cohort = args.get("cohort", c.cohort);
+    anatomy::Cohort::byName(c.cohort);
+    c.split = args.get("split", c.split);
+    anatomy::parseSplit(c.split);
+    c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
+    c.totalSteps = args.getInt("steps", c.totalSteps, 1, 1L << 40);
+    c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));
+    c.threads = int(args.getInt("threads", c.threads, 1, 64));
+    c.crl.batchSize = int(args.getInt("batch", c.crl.batchSize, 2, 65536));
+    c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 2, 100000));
+    c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
+    c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
+    c.replayCapacity = size_t(args.getInt("replay", long(c.replayCapacity), 2, 1L << 32));
+    c.logEverySteps = args.getInt("log-every", c.logEverySteps, 1, 1L << 40);
+    c.checkpointEverySteps = args.getInt("checkpoint-every", c.checkpointEverySteps, 1, 1L << 40);
+    c.device = args.get("device", c.device);
+    c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    rl::Trainer t(c, args.get("out"), args.get("init", ""));
+    std::printf("training %s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(), c.cohort.c_str(),
+                c.split.c_str(), (long long)c.totalSteps, c.numEnvs, args.get("out").c_str());
+    t.run([] { return g_stop != 0; }, print);
+    return 0;
+}
+
 int main(int argc, char** argv) {
     std::vector<std::string> args(argv + 1, argv + argc);
     if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
@@ -368,6 +466,7 @@ int main(int argc, char** argv) {
         {"simulate", {cmdSimulate, withPatientOptions(kSimulateUsage)}},
         {"plan", {cmdPlan, withPatientOptions(kPlanUsage)}},
         {"cohort", {cmdCohort, kCohortUsage}},
+        {"train", {cmdTrain, kTrainUsage}},
         {"bench", {cmdBench, kBenchUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

@@ -21,6 +21,16 @@ std::vector<StepResult> VectorEnv::resetAll() {
     return out;
 }
 
+void VectorEnv::resetSome(const std::vector<bool>& which, std::vector<StepResult>& results) {
+    TEE_CHECK_EQ(which.size(), m_envs.size());
+    TEE_CHECK_EQ(results.size(), m_envs.size());
+    m_pool.parallelFor(size(), [&](int i) {
+        if (which[size_t(i)]) results[size_t(i)] = m_envs[size_t(i)]->reset();
+    });
+    for (size_t k = 0; k < which.size(); ++k)
+        if (which[k]) m_needsReset[k] = false;
+}
+
 std::vector<StepResult> VectorEnv::stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions) {
     TEE_CHECK_EQ(actions.size(), m_envs.size());
     std::vector<StepResult> out(m_envs.size());

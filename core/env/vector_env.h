@@ -21,6 +21,9 @@ public:
     std::vector<StepResult> resetAll();
     // actions.size() == size(); environments whose episode ended are reset automatically
     // after their final result is returned (the next call starts a new episode).
+    // Resets the environments flagged in `which` (in parallel) and returns their first
+    // results in place of the given ones; clears their pending automatic reset.
+    void resetSome(const std::vector<bool>& which, std::vector<StepResult>& results);
     std::vector<StepResult> stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions);
 
 private:

@@ -2,10 +2,12 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/rng.h"
 #include "rl/losses.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
 
+#include <chrono>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -76,6 +78,8 @@ CrlAgent::CrlAgent(CrlConfig config, const std::string& device, uint64_t seed) :
 CrlAgent::~CrlAgent() = default;
 
 int64_t CrlAgent::updates() const { return m_impl->updates; }
+
+void CrlAgent::setThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }
 
 int64_t CrlAgent::parameterCount() const {
     int64_t n = 0;
@@ -270,6 +274,35 @@ Json CrlAgent::load(const std::string& path) {
         throw Error(path + ": truncated or corrupt model weights");
     }
     return header.value("extra", Json::object());
+}
+
+LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds) {
+    CrlAgent::setThreads(threads);
+    CrlAgent agent(config, "cpu", 1);
+    Rng rng(1);
+    CrlBatch b;
+    const int n = config.batchSize, s = config.observationSize;
+    b.size = n;
+    b.imageSide = s;
+    b.observations.resize(size_t(n) * s * s);
+    b.goals.resize(size_t(n) * s * s);
+    for (auto& x : b.observations) x = uint8_t(rng.below(256));
+    for (auto& x : b.goals) x = uint8_t(rng.below(256));
+    b.actions.resize(size_t(n) * 5);
+    for (auto& x : b.actions) x = float(rng.uniform(-1, 1));
+    b.patient.assign(size_t(n), 0);
+    for (int i = 0; i < 2; ++i) agent.update(b);
+    LearnerBenchFigures f;
+    f.parameters = agent.parameterCount();
+    const auto t0 = std::chrono::steady_clock::now();
+    double elapsed = 0;
+    while (elapsed < seconds || f.updates < 3) {
+        agent.update(b);
+        ++f.updates;
+        elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    f.updatesPerSec = f.updates / elapsed;
+    return f;
 }
 
 } // namespace teesim::rl

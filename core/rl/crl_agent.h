@@ -51,6 +51,9 @@ public:
     static Json readHeader(const std::string& path);
 
     const CrlConfig& config() const { return m_config; }
+    // libtorch's intra-op threads for this process (set explicitly: on a shared 2-core
+    // machine more threads can be slower).
+    static void setThreads(int threads);
     int64_t updates() const;
     int64_t parameterCount() const;
 
@@ -60,5 +63,13 @@ private:
     CrlConfig m_config;
     std::unique_ptr<Impl> m_impl;
 };
+
+struct LearnerBenchFigures {
+    double updatesPerSec = 0;
+    int updates = 0;
+    int64_t parameters = 0;
+};
+// Updates per second of a CRL agent on synthetic batches (after two warm-up updates).
+LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds);
 
 } // namespace teesim::rl

@@ -35,7 +35,8 @@ void CrlConfig::validate() const {
     if (!(criticLr > 0 && actorLr > 0 && alphaLr > 0)) bad("criticLr", "learning rates must be > 0");
     if (!(initialTemperature > 0)) bad("initialTemperature", "must be > 0");
     if (!(reprL2 >= 0)) bad("reprL2", "must be >= 0");
-    if (encoder != "cnn" && encoder != "resnet18") bad("encoder", "must be cnn or resnet18");
+    if (encoder != "cnn" && encoder != "conv3x3" && encoder != "resnet18") bad("encoder", "must be cnn, conv3x3 or resnet18");
+    if (encoder == "cnn" && observationSize % 16 != 0) bad("observationSize", "must be a multiple of 16 for the cnn encoder");
 }
 
 Json CrlConfig::toJson() const {

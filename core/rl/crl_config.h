@@ -25,7 +25,7 @@ struct CrlConfig {
     double initialTemperature = 1.0;  // learned temperature dividing the logits
     double reprL2 = 1e-3;             // L2 regularisation of phi(o, a)
     double targetEntropy = -5.0;      // automatic entropy tuning target (-|A|)
-    std::string encoder = "cnn";      // "cnn" (CPU default) or "resnet18"
+    std::string encoder = "cnn";      // "cnn" (patch-merging CNN, CPU default), "conv3x3" or "resnet18"
 
     // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss).
     static CrlConfig fromPreset(const std::string& name);

@@ -31,9 +31,21 @@ TORCH_MODULE(BasicBlock);
 
 } // namespace
 
-EncoderImpl::EncoderImpl(const CrlConfig& c) {
+EncoderImpl::EncoderImpl(const CrlConfig& c) : kind(c.encoder) {
     int64_t flat = 0;
-    if (c.encoder == "resnet18") {
+    if (c.encoder == "cnn") {
+        // Stages: 4x4 patches -> C, then 2x2 merges -> 2C, 2C. S must be divisible by 16.
+        const int64_t ch = c.encoderChannels;
+        const int64_t stages[3][3] = {{4, 1, ch}, {2, ch, 2 * ch}, {2, 2 * ch, 2 * ch}};  // patch, in, out
+        for (int i = 0; i < 3; ++i) {
+            const int64_t p = stages[i][0], in = stages[i][1], out = stages[i][2];
+            patchLayers.push_back(register_module("patch" + std::to_string(i), nn::Linear(p * p * in, out)));
+            patchSizes.push_back(p);
+        }
+        const int64_t side = c.observationSize / 16;
+        flat = 2 * ch * side * side;
+        body = nn::Sequential();
+    } else if (c.encoder == "resnet18") {
         body = nn::Sequential(nn::Conv2d(nn::Conv2dOptions(1, 64, 7).stride(2).padding(3).bias(false)), nn::BatchNorm2d(64),
                               nn::ReLU(), nn::MaxPool2d(nn::MaxPool2dOptions(3).stride(2).padding(1)));
         int64_t in = 64;
@@ -61,6 +73,17 @@ EncoderImpl::EncoderImpl(const CrlConfig& c) {
 }
 
 torch::Tensor EncoderImpl::forward(torch::Tensor x) {
+    if (kind == "cnn") {
+        // NHWC patch merging: [N, H, W, C] -> [N, H/p, W/p, p*p*C] -> linear -> ReLU.
+        const int64_t n = x.size(0);
+        x = x.permute({0, 2, 3, 1});  // [N, S, S, 1]
+        for (size_t i = 0; i < patchLayers.size(); ++i) {
+            const int64_t p = patchSizes[i], h = x.size(1), w = x.size(2), ch = x.size(3);
+            x = x.reshape({n, h / p, p, w / p, p, ch}).permute({0, 1, 3, 2, 4, 5}).reshape({n, h / p, w / p, p * p * ch});
+            x = torch::relu(patchLayers[i]->forward(x));
+        }
+        return torch::tanh(norm(head(x.reshape({n, -1}))));
+    }
     x = x.contiguous(torch::MemoryFormat::ChannelsLast);
     return torch::tanh(norm(head(body->forward(x))));
 }

@@ -1,0 +1,309 @@
+#include "rl/trainer.h"
+
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "env/vector_env.h"
+#include "rl/crl_agent.h"
+#include "rl/replay_buffer.h"
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace teesim::rl {
+
+namespace fs = std::filesystem;
+
+void TrainConfig::validate() const {
+    crl.validate();
+    env::EnvConfig e = env;
+    e.observationSize = crl.observationSize;
+    e.validate();
+    auto bad = [](const char* f, const char* why) { throw Error(std::string("TrainConfig: field '") + f + "' " + why); };
+    if (totalSteps < 1) bad("totalSteps", "must be >= 1");
+    if (numEnvs < 1 || numEnvs > 256) bad("numEnvs", "must be in 1..256");
+    if (threads < 1 || threads > 64) bad("threads", "must be in 1..64");
+    if (learnerThreads < 1 || learnerThreads > 64) bad("learnerThreads", "must be in 1..64");
+    if (learningStarts < 0) bad("learningStarts", "must be >= 0");
+    if (!(updatesPerStep > 0 && updatesPerStep <= 16)) bad("updatesPerStep", "must be in (0, 16]");
+    if (replayCapacity < size_t(2 * env.episodeLength)) bad("replayCapacity", "must hold at least two episodes");
+    if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
+    if (maxPatients < 0) bad("maxPatients", "must be >= 0");
+    if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
+        bad("maxPatients", "must be at least patientsPerBatch");
+}
+
+Json TrainConfig::toJson() const {
+    const auto& p = env.startPerturbation;
+    const auto& g = env.goalPerturbation;
+    const auto& a = env.actionScale;
+    return {{"crl", crl.toJson()},
+            {"env", {{"episode_length", env.episodeLength}, {"start_views", env.startViews},
+                     {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
+                     {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg}}},
+            {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
+            {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
+            {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
+            {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}};
+}
+
+TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
+    TrainConfig c;
+    c.crl = CrlConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
+    const Json e = requireField<Json>(j, "env", ctx);
+    optionalField(e, "episode_length", c.env.episodeLength, ctx);
+    optionalField(e, "start_views", c.env.startViews, ctx);
+    auto arr = [&](const char* key, auto setter) {
+        if (!e.contains(key)) return;
+        const auto v = requireField<std::vector<double>>(e, key, ctx);
+        if (v.size() != 5) throwFieldError(ctx, key, "must have 5 entries");
+        setter(v);
+    };
+    arr("start_perturbation", [&](const std::vector<double>& v) { c.env.startPerturbation = {v[0], v[1], v[2], v[3], v[4]}; });
+    arr("goal_perturbation", [&](const std::vector<double>& v) { c.env.goalPerturbation = {v[0], v[1], v[2], v[3], v[4]}; });
+    arr("action_scale", [&](const std::vector<double>& v) { c.env.actionScale = {v[0], v[1], v[2], v[3], v[4]}; });
+    optionalField(e, "success_position_mm", c.env.successPositionMm, ctx);
+    optionalField(e, "success_angle_deg", c.env.successAngleDeg, ctx);
+    optionalField(j, "cohort", c.cohort, ctx);
+    optionalField(j, "split", c.split, ctx);
+    optionalField(j, "max_patients", c.maxPatients, ctx);
+    optionalField(j, "total_steps", c.totalSteps, ctx);
+    optionalField(j, "num_envs", c.numEnvs, ctx);
+    optionalField(j, "threads", c.threads, ctx);
+    optionalField(j, "learner_threads", c.learnerThreads, ctx);
+    optionalField(j, "learning_starts", c.learningStarts, ctx);
+    optionalField(j, "updates_per_step", c.updatesPerStep, ctx);
+    optionalField(j, "replay_capacity", c.replayCapacity, ctx);
+    optionalField(j, "log_every_steps", c.logEverySteps, ctx);
+    optionalField(j, "checkpoint_every_steps", c.checkpointEverySteps, ctx);
+    optionalField(j, "device", c.device, ctx);
+    optionalField(j, "seed", c.seed, ctx);
+    try {
+        c.validate();
+    } catch (const Error& err) {
+        throw Error(ctx + ": " + err.what());
+    }
+    return c;
+}
+
+Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
+    : m_config(std::move(config)), m_dir(std::move(outDir)), m_init(std::move(initModel)) {
+    m_config.env.observationSize = m_config.crl.observationSize;
+    m_config.validate();
+    if (fs::exists(RunFiles::checkpoint(m_dir)))
+        throw Error(m_dir + ": already holds a training run (use --resume to continue it)");
+    fs::create_directories(m_dir);
+    writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+}
+
+Trainer Trainer::resume(const std::string& outDir) {
+    if (!fs::exists(RunFiles::checkpoint(outDir))) throw Error(outDir + ": no checkpoint to resume from");
+    Trainer t;
+    t.m_dir = outDir;
+    t.m_config = TrainConfig::fromJson(loadJsonFile(RunFiles::config(outDir)), RunFiles::config(outDir));
+    t.m_resume = true;
+    return t;
+}
+
+namespace {
+
+void poseOf(const probe::ImagePlane& p, float out[kPoseDim]) {
+    for (int i = 0; i < 3; ++i) out[i] = float(p.originMm[i]);
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) out[3 + 3 * r + c] = float(p.rotation(r, c));
+}
+
+// A small learning-curve plot: one panel per key, x = environment steps.
+void plotCurves(const std::vector<Json>& records, const std::vector<std::string>& keys, const std::string& path) {
+    const int w = 640, panelH = 180;
+    cv::Mat img(panelH * int(keys.size()), w, CV_8UC3, cv::Scalar(255, 255, 255));
+    if (records.size() < 2) return;
+    const double xMax = records.back().value("env_steps", 1.0);
+    for (size_t k = 0; k < keys.size(); ++k) {
+        std::vector<cv::Point2d> pts;
+        double lo = 1e300, hi = -1e300;
+        for (const auto& r : records)
+            if (r.contains(keys[k])) {
+                const double y = r[keys[k]].get<double>();
+                pts.emplace_back(r.value("env_steps", 0.0), y);
+                lo = std::min(lo, y);
+                hi = std::max(hi, y);
+            }
+        const int top = int(k) * panelH;
+        cv::rectangle(img, {50, top + 20}, {w - 10, top + panelH - 25}, cv::Scalar(200, 200, 200));
+        char label[128];
+        std::snprintf(label, sizeof label, "%s  [%.3g, %.3g]", keys[k].c_str(), lo, hi);
+        cv::putText(img, label, {55, top + 15}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+        if (pts.size() < 2 || hi <= lo) continue;
+        std::vector<cv::Point> poly;
+        for (const auto& p : pts)
+            poly.emplace_back(50 + int((w - 60) * p.x / std::max(1.0, xMax)),
+                              top + panelH - 25 - int((panelH - 45) * (p.y - lo) / (hi - lo)));
+        cv::polylines(img, poly, false, cv::Scalar(180, 90, 20), 2, cv::LINE_AA);
+    }
+    cv::putText(img, "environment steps", {w / 2 - 60, int(keys.size()) * panelH - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    std::vector<unsigned char> bytes;
+    cv::imencode(".png", img, bytes);
+    writeFileAtomic(path, bytes);
+}
+
+} // namespace
+
+void Trainer::run(const std::function<bool()>& stop, const std::function<void(const std::string&)>& progress) {
+    const TrainConfig& C = m_config;
+    auto cohort = anatomy::Cohort::byName(C.cohort);
+    std::vector<std::string> ids;
+    for (const auto& e : cohort->split(anatomy::parseSplit(C.split))) ids.push_back(e.id);
+    if (C.maxPatients > 0 && int(ids.size()) > C.maxPatients) ids.resize(size_t(C.maxPatients));
+    if (ids.empty()) throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'");
+    std::map<std::string, int> patientIndex;
+    for (size_t i = 0; i < ids.size(); ++i) patientIndex[ids[i]] = int(i);
+
+    usim::SimulatorConfig sim;
+    auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::max<size_t>(16, size_t(C.numEnvs) * 2));
+    env::VectorEnv venv(bank, ids, C.env, C.numEnvs, C.seed, C.threads);
+    CrlAgent::setThreads(C.learnerThreads);
+    CrlAgent agent(C.crl, C.device, C.seed);
+    ReplayBuffer replay(ReplayConfig{C.crl.observationSize, C.replayCapacity});
+    Rng rng(C.seed ^ 0xC0FFEEull);
+    int64_t envSteps = 0;
+    std::vector<Json> records;
+
+    if (m_resume) {
+        const Json extra = agent.load(RunFiles::checkpoint(m_dir));
+        envSteps = extra.at("env_steps").get<int64_t>();
+        std::ifstream in(RunFiles::replay(m_dir), std::ios::binary);
+        if (!in) throw Error(RunFiles::replay(m_dir) + ": missing replay buffer of the checkpoint");
+        replay = ReplayBuffer::load(in);
+        const auto st = extra.at("rng");
+        rng.setState({{st[0], st[1], st[2], st[3]}, st[4].get<double>(), st[5].get<bool>()});
+        const auto& envRng = extra.at("env_rng");
+        for (int i = 0; i < venv.size(); ++i) {
+            const auto& s = envRng.at(size_t(i));
+            venv.env(i).setRngState({{s[0], s[1], s[2], s[3]}, s[4].get<double>(), s[5].get<bool>()});
+        }
+        if (fs::exists(RunFiles::metrics(m_dir))) {
+            std::ifstream m(RunFiles::metrics(m_dir));
+            std::string line;
+            while (std::getline(m, line))
+                if (!line.empty()) {
+                    Json r = Json::parse(line);
+                    if (r.value("env_steps", int64_t(0)) <= envSteps) records.push_back(r);
+                }
+        }
+    } else if (!m_init.empty()) {
+        agent.load(m_init);
+    }
+
+    auto stateJson = [](const Rng::State& s) { return Json::array({s.s[0], s.s[1], s.s[2], s.s[3], s.spare, s.hasSpare}); };
+    auto checkpoint = [&] {
+        Json envRng = Json::array();
+        for (int i = 0; i < venv.size(); ++i) envRng.push_back(stateJson(venv.env(i).rngState()));
+        std::ostringstream buf(std::ios::binary);
+        replay.save(buf);
+        writeFileAtomic(RunFiles::replay(m_dir), buf.str());
+        agent.saveCheckpoint(RunFiles::checkpoint(m_dir),
+                             {{"env_steps", envSteps}, {"rng", stateJson(rng.state())}, {"env_rng", envRng}});
+        agent.saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
+                                                 {"cohort", C.cohort}, {"train_config", C.toJson()}});
+    };
+
+    const auto t0 = std::chrono::steady_clock::now();
+    const int64_t stepsAtStart = envSteps, updatesAtStart = agent.updates();
+    int64_t nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
+    int64_t nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+    Metrics last;
+    std::vector<env::StepResult> res = venv.resetAll();
+    std::vector<uint64_t> traj(size_t(venv.size()));
+    auto begin = [&](int i) {
+        float goalPose[kPoseDim];
+        poseOf(venv.env(i).goalPlane(), goalPose);
+        traj[size_t(i)] = replay.beginTrajectory(patientIndex.at(venv.env(i).episode().patientId),
+                                                 venv.env(i).goalImage().data, goalPose);
+    };
+    for (int i = 0; i < venv.size(); ++i) begin(i);
+
+    while (envSteps < C.totalSteps && !(stop && stop())) {
+        std::vector<std::array<double, 5>> actions(size_t(venv.size()));
+        for (int i = 0; i < venv.size(); ++i) {
+            std::array<float, 5> a;
+            if (envSteps < C.learningStarts) {
+                for (auto& x : a) x = float(rng.uniform(-1, 1));
+            } else {
+                a = agent.act(res[size_t(i)].observation.image.data, venv.env(i).goalImage().data, false);
+            }
+            float pose[kPoseDim];
+            poseOf(res[size_t(i)].observation.plane, pose);
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a.data(), pose);
+            for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(d)];
+        }
+        res = venv.stepAll(actions);
+        envSteps += venv.size();
+
+        std::vector<bool> ended(size_t(venv.size()), false);
+        bool anyEnded = false;
+        for (int i = 0; i < venv.size(); ++i)
+            if (res[size_t(i)].truncated) {
+                float pose[kPoseDim];
+                poseOf(res[size_t(i)].observation.plane, pose);
+                const float zero[5] = {0, 0, 0, 0, 0};
+                replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose);
+                replay.endTrajectory(traj[size_t(i)]);
+                ended[size_t(i)] = anyEnded = true;
+            }
+        // Learner updates, paced by the environment steps.
+        if (envSteps >= C.learningStarts && replay.size() > 0 &&
+            (C.crl.patientsPerBatch == 0 || int(replay.patientCount()) >= C.crl.patientsPerBatch)) {
+            const int64_t due = int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep);
+            while (agent.updates() < due) last = agent.update(replay.sample(C.crl.batchSize, C.crl.patientsPerBatch, C.crl.gamma, rng));
+        }
+        // Checkpoints at episode boundaries, so a resume restarts from identical states.
+        const bool allEnded = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
+        if (allEnded && (envSteps >= nextCheckpoint || envSteps >= C.totalSteps)) {
+            checkpoint();
+            nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+        }
+        if (anyEnded) {
+            venv.resetSome(ended, res);
+            for (int i = 0; i < venv.size(); ++i)
+                if (ended[size_t(i)]) begin(i);
+        }
+        if (envSteps >= nextLog || envSteps >= C.totalSteps) {
+            nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
+            const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            const double stepsPerSec = double(envSteps - stepsAtStart) / std::max(secs, 1e-9);
+            const double updatesPerSec = double(agent.updates() - updatesAtStart) / std::max(secs, 1e-9);
+            double errPos = 0, errAng = 0;
+            for (const auto& r : res) errPos += r.error.positionMm, errAng += r.error.angleDeg;
+            Json rec = {{"env_steps", envSteps}, {"updates", agent.updates()}, {"time_s", secs},
+                        {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec},
+                        {"env/position_error_mm", errPos / res.size()}, {"env/angle_error_deg", errAng / res.size()}};
+            for (const auto& [k, v] : last) rec[k] = v;
+            records.push_back(rec);
+            std::string lines;
+            for (const auto& r : records) lines += r.dump() + "\n";
+            writeFileAtomic(RunFiles::metrics(m_dir), lines);
+            plotCurves(records, {"critic/loss", "critic/accuracy", "env/position_error_mm", "env/angle_error_deg"},
+                       RunFiles::curve(m_dir));
+            const double eta = stepsPerSec > 0 ? double(C.totalSteps - envSteps) / stepsPerSec : 0;
+            char line[400];
+            std::snprintf(line, sizeof line,
+                          "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s  critic loss %.3f acc %.3f  "
+                          "actor loss %.3f  alpha %.3f  ETA %.0f s",
+                          (long long)envSteps, (long long)C.totalSteps, (long long)agent.updates(), updatesPerSec, stepsPerSec,
+                          last.count("critic/loss") ? last["critic/loss"] : NAN,
+                          last.count("critic/accuracy") ? last["critic/accuracy"] : NAN,
+                          last.count("actor/loss") ? last["actor/loss"] : NAN, last.count("actor/alpha") ? last["actor/alpha"] : NAN,
+                          eta);
+            if (progress) progress(line);
+        }
+    }
+}
+
+} // namespace teesim::rl

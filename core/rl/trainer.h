@@ -1,0 +1,70 @@
+#pragma once
+// Headless CRL training: parallel environments collect with the current policy, a replay
+// buffer tagged by patient and trajectory feeds the learner, metrics and checkpoints go to
+// the run directory (atomically), and a run resumes exactly from its last checkpoint.
+// Free of libtorch (the agent hides it).
+
+#include "env/navigation_env.h"
+#include "rl/crl_config.h"
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+namespace teesim::rl {
+
+struct TrainConfig {
+    CrlConfig crl = CrlConfig::fromPreset("crl-ba");  // agent and loss settings
+    env::EnvConfig env;                 // environment (observation size follows crl.observationSize)
+    std::string cohort = "default";     // cohort name
+    std::string split = "train";        // patients to train on
+    int maxPatients = 0;                // use only the first N patients of the split (0 = all)
+    int64_t totalSteps = 100000;        // environment steps to collect
+    int numEnvs = 8;                    // parallel environments
+    int threads = 2;                    // worker threads for the environments
+    int learnerThreads = 1;             // libtorch intra-op threads of the learner
+    int64_t learningStarts = 2000;      // random actions until this many steps are stored
+    double updatesPerStep = 0.125;      // learner updates per environment step
+    size_t replayCapacity = 50000;      // steps kept in the replay buffer
+    int64_t logEverySteps = 2000;       // progress line + metrics record interval
+    int64_t checkpointEverySteps = 20000; // checkpoint interval (taken at the next episode boundary)
+    std::string device = "cpu";         // "cpu" or "cuda"
+    uint64_t seed = 1;                  // makes the run reproducible
+    void validate() const;
+    Json toJson() const;
+    static TrainConfig fromJson(const Json& j, const std::string& context);
+};
+
+// Files in a run directory.
+struct RunFiles {
+    static std::string config(const std::string& dir) { return dir + "/config.json"; }
+    static std::string checkpoint(const std::string& dir) { return dir + "/checkpoint.teemodel"; }
+    static std::string replay(const std::string& dir) { return dir + "/replay.bin"; }
+    static std::string model(const std::string& dir) { return dir + "/model.teemodel"; }
+    static std::string metrics(const std::string& dir) { return dir + "/metrics.jsonl"; }
+    static std::string curve(const std::string& dir) { return dir + "/learning_curve.png"; }
+};
+
+class Trainer {
+public:
+    // A new run in `outDir` (created; refused if it already holds a run). `initModel`
+    // (optional) starts from a model's weights, for fine-tuning.
+    Trainer(TrainConfig config, std::string outDir, std::string initModel = "");
+    // Continues the run in `outDir` from its checkpoint.
+    static Trainer resume(const std::string& outDir);
+
+    // Trains until totalSteps or until `stop()` returns true (checked every iteration);
+    // `progress` receives each progress line.
+    void run(const std::function<bool()>& stop = {}, const std::function<void(const std::string&)>& progress = {});
+
+    const TrainConfig& config() const { return m_config; }
+
+private:
+    Trainer() = default;
+    TrainConfig m_config;
+    std::string m_dir;
+    std::string m_init;
+    bool m_resume = false;
+};
+
+} // namespace teesim::rl
