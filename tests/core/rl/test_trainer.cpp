@@ -1,0 +1,109 @@
+// Tiny-budget end-to-end training runs: outputs, exact resume, refusals.
+
+#include "common/error.h"
+#include "common/json_util.h"
+#include "rl/crl_agent.h"
+#include "rl/trainer.h"
+
+#include <QtTest/QtTest>
+
+#include <filesystem>
+#include <fstream>
+
+using namespace teesim;
+using namespace teesim::rl;
+namespace fs = std::filesystem;
+
+namespace {
+TrainConfig tinyConfig() {
+    TrainConfig c;
+    c.crl = CrlConfig::fromPreset("crl-ba");
+    c.crl.batchSize = 16;
+    c.crl.encoderChannels = 8;
+    c.crl.featureDim = 32;
+    c.crl.hiddenDim = 32;
+    c.crl.reprDim = 16;
+    c.maxPatients = 2;
+    c.totalSteps = 160;
+    c.numEnvs = 2;
+    c.threads = 2;
+    c.env.episodeLength = 8;
+    c.learningStarts = 32;
+    c.updatesPerStep = 0.1;
+    c.replayCapacity = 1000;
+    c.logEverySteps = 32;
+    c.checkpointEverySteps = 80;
+    return c;
+}
+
+std::string freshDir(const char* name) {
+    const fs::path d = fs::temp_directory_path() / "tee_test_trainer" / name;
+    fs::remove_all(d);
+    return d.string();
+}
+
+std::array<float, 5> probeAction(const std::string& model) {
+    const Json h = CrlAgent::readHeader(model);
+    CrlAgent agent(CrlConfig::fromJson(h.at("config"), model), "cpu", 0);
+    agent.load(model);
+    std::vector<uint8_t> obs(64 * 64), goal(64 * 64);
+    for (size_t i = 0; i < obs.size(); ++i) obs[i] = uint8_t(i * 7), goal[i] = uint8_t(i * 13);
+    return agent.act(obs.data(), goal.data(), true);
+}
+} // namespace
+
+class TestTrainer : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void tinyRunWritesItsFiles() {
+        const std::string dir = freshDir("a");
+        Trainer t(tinyConfig(), dir);
+        std::vector<std::string> lines;
+        t.run({}, [&](const std::string& l) { lines.push_back(l); });
+        for (const auto& f : {RunFiles::config(dir), RunFiles::checkpoint(dir), RunFiles::replay(dir), RunFiles::model(dir),
+                              RunFiles::metrics(dir), RunFiles::curve(dir)})
+            QVERIFY2(fs::exists(f), f.c_str());
+        QVERIFY(!lines.empty());
+        QVERIFY(lines.back().find("steps 160/160") != std::string::npos);
+        QVERIFY(lines.back().find("critic loss") != std::string::npos && lines.back().find("ETA") != std::string::npos);
+        // Metrics: namespaced keys, one record per interval.
+        std::ifstream in(RunFiles::metrics(dir));
+        std::string line, lastLine;
+        int n = 0;
+        while (std::getline(in, line)) ++n, lastLine = line;
+        QCOMPARE(n, 5);
+        const Json last = Json::parse(lastLine);
+        QVERIFY(last.contains("critic/loss") && last.contains("critic/accuracy") && last.contains("actor/loss"));
+        QVERIFY(last.at("updates").get<int>() > 0);
+        // The model file carries its config, the action scaling and the format header.
+        const Json h = CrlAgent::readHeader(RunFiles::model(dir));
+        QCOMPARE(h.at("kind").get<std::string>(), std::string("model"));
+        QCOMPARE(h.at("config").at("observation_size").get<int>(), 64);
+        QCOMPARE(h.at("extra").at("action_scale").size(), size_t(5));
+        QVERIFY(fs::file_size(RunFiles::model(dir)) < 20u * 1000 * 1000);
+        // A second run in the same folder is refused.
+        QVERIFY_THROWS_EXCEPTION(Error, Trainer(tinyConfig(), dir));
+    }
+
+    void resumeContinuesExactly() {
+        const std::string full = freshDir("full"), split = freshDir("split");
+        Trainer(tinyConfig(), full).run();
+        {
+            // Killed mid-way: the stop comes after the checkpoint at 80 steps.
+            Trainer t(tinyConfig(), split);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(split));
+        QCOMPARE(ck.at("extra").at("env_steps").get<int>(), 80);
+        Trainer::resume(split).run();
+        QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
+        const Json a = CrlAgent::readHeader(RunFiles::checkpoint(full)), b = CrlAgent::readHeader(RunFiles::checkpoint(split));
+        QCOMPARE(a.at("extra").at("env_steps").get<int>(), 160);
+        QCOMPARE(b.at("extra").at("env_steps").get<int>(), 160);
+        QVERIFY_THROWS_EXCEPTION(Error, Trainer::resume(freshDir("nothing")));
+    }
+};
+
+QTEST_APPLESS_MAIN(TestTrainer)
+#include "test_trainer.moc"
