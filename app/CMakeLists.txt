@@ -3,4 +3,4 @@ target_link_libraries(tee_cli_args PUBLIC tee_common PRIVATE tee_warnings)
 target_include_directories(tee_cli_args PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_executable(tee-cli tee_cli.cpp)
-target_link_libraries(tee-cli PRIVATE tee_cli_args tee_usim tee_views tee_rl tee_warnings)
+target_link_libraries(tee-cli PRIVATE tee_cli_args tee_usim tee_views tee_rl tee_eval tee_warnings)

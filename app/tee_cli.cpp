@@ -7,6 +7,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "eval/evaluator.h"
 #include "probe/kinematics.h"
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
@@ -23,6 +24,7 @@
 #include <functional>
 #include <iostream>
 #include <map>
+#include <mutex>
 #include <csignal>
 #include <sstream>
 
@@ -41,6 +43,7 @@ const char* kMainUsage =
     "  plan       the standard-view table of a patient\n"
     "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
     "  train      train a CRL policy (crl-d, crl-b, crl-ba) headless\n"
+    "  eval       the seed paper's evaluation protocol on the test split\n"
     "  bench      simulation and learner speed figures\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
@@ -109,6 +112,25 @@ const char* kTrainUsage =
     "  --device NAME       cpu or cuda [cpu]\n"
     "  --seed N            run seed [1]\n"
     "  --init MODEL        start from a model's weights (fine-tuning)\n";
+
+const char* kEvalUsage =
+    "usage: tee-cli eval [--model PATH] --out DIR [options]\n"
+    "\n"
+    "Runs the evaluation protocol: for each test patient and goal, N episodes from random starts;\n"
+    "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
+    "and two trivial policies (stay still, uniformly random) on the same episodes; writes\n"
+    "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
+    "\n"
+    "options:\n"
+    "  --model PATH        a model file (tee-cli train writes DIR/model.teemodel); without it only the trivial policies\n"
+    "  --cohort NAME       default or laa [default]\n"
+    "  --split NAME        [test]\n"
+    "  --patients N        the first N patients of the split [all]\n"
+    "  --runs N            episodes per patient and goal [10]\n"
+    "  --goals LIST        comma-separated: patient, 5ch, template, laa [patient,5ch,template; laa for --cohort laa]\n"
+    "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
+    "  --threads N         episodes in parallel [2]\n"
+    "  --seed N            [2024]\n";
 
 const char* kBenchUsage =
     "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner] [--preset NAME] [--encoder E] [--threads N]\n"
@@ -402,6 +424,78 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 } // namespace
 
+int cmdEval(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"model", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out"},
+                         {"help"});
+    if (args.has("help")) {
+        std::cout << kEvalUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("out")) throw UsageError("eval needs --out DIR");
+    eval::EvalConfig c;
+    c.cohort = args.get("cohort", "default");
+    anatomy::Cohort::byName(c.cohort);
+    c.split = args.get("split", "test");
+    anatomy::parseSplit(c.split);
+    c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
+    c.runs = int(args.getInt("runs", 10, 1, 10000));
+    c.threads = int(args.getInt("threads", 2, 1, 64));
+    c.seed = uint64_t(args.getInt("seed", 2024, 0, 1L << 62));
+    if (c.cohort == "laa") c.goalTypes = {"laa"};
+    if (args.has("goals")) {
+        c.goalTypes.clear();
+        std::stringstream ss(args.get("goals"));
+        std::string g;
+        while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
+    }
+    std::vector<eval::NamedPolicy> policies;
+    std::shared_ptr<rl::CrlAgent> agent;
+    std::shared_ptr<std::mutex> agentMutex = std::make_shared<std::mutex>();
+    if (args.has("model")) {
+        const std::string path = args.get("model");
+        const Json header = rl::CrlAgent::readHeader(path);
+        const rl::CrlConfig mc = rl::CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
+        rl::CrlAgent::setThreads(1);
+        agent = std::make_shared<rl::CrlAgent>(mc, "cpu", 0);
+        const Json extra = agent->load(path);
+        c.env.observationSize = mc.observationSize;
+        if (extra.contains("train_config")) {
+            const Json e = extra["train_config"].value("env", Json::object());
+            c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
+            if (e.contains("action_scale")) {
+                const auto a = e["action_scale"].get<std::vector<double>>();
+                if (a.size() == 5) c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+            }
+        }
+        policies.push_back({mc.preset, [agent, agentMutex](uint64_t) {
+                                return eval::PolicyFn([agent, agentMutex](const cv::Mat& o, const cv::Mat& g) {
+                                    std::lock_guard lock(*agentMutex);
+                                    const auto a = agent->act(o.data, g.data, true);
+                                    return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+                                });
+                            }});
+    }
+    c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
+    policies.push_back(eval::stayStillPolicy());
+    policies.push_back(eval::randomPolicy());
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    const std::string out = args.get("out");
+    fs::create_directories(out);
+    const eval::EvalResult r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
+    const std::string md = r.markdown();
+    std::printf("\n%s", md.c_str());
+    writeFileAtomic(out + "/results.md", md);
+    writeFileAtomic(out + "/episodes.csv", r.csv());
+    r.writePlots(out + "/errors_");
+    std::printf("\nwritten: %s/results.md, %s/episodes.csv, %s/errors_*.png\n", out.c_str(), out.c_str(), out.c_str());
+    return 0;
+}
+
 volatile std::sig_atomic_t g_stop = 0;
 
 int cmdTrain(const std::vector<std::string>& argv) {
@@ -467,6 +561,7 @@ int main(int argc, char** argv) {
         {"plan", {cmdPlan, withPatientOptions(kPlanUsage)}},
         {"cohort", {cmdCohort, kCohortUsage}},
         {"train", {cmdTrain, kTrainUsage}},
+        {"eval", {cmdEval, kEvalUsage}},
         {"bench", {cmdBench, kBenchUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

@@ -17,6 +17,13 @@ void EnvConfig::validate() const {
     if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
 }
 
+probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng) {
+    auto a = s.toArray();
+    const auto r = p.toArray();
+    for (int i = 0; i < probe::ProbeState::kDof; ++i) a[i] += rng.uniform(-r[i], r[i]);
+    return limits.clamp(probe::ProbeState::fromArray(a));
+}
+
 NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds,
                              EnvConfig config, uint64_t seed)
     : m_bank(std::move(bank)), m_patientIds(std::move(patientIds)), m_config(std::move(config)), m_rng(seed) {
@@ -32,14 +39,8 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     const PatientContextPtr ctx = m_bank->get(spec.patientId);
     auto it = ctx->viewStates.find(spec.startView);
     if (it == ctx->viewStates.end()) throw Error("NavigationEnv: unknown start view '" + spec.startView + "'");
-    auto perturb = [&](const probe::ProbeState& s, const Perturbation& p) {
-        auto a = s.toArray();
-        const auto r = p.toArray();
-        for (int i = 0; i < probe::ProbeState::kDof; ++i) a[i] += m_rng.uniform(-r[i], r[i]);
-        return ctx->limits.clamp(probe::ProbeState::fromArray(a));
-    };
-    spec.start = perturb(it->second, m_config.startPerturbation);
-    spec.goal = perturb(spec.start, m_config.goalPerturbation);
+    spec.start = perturb(it->second, m_config.startPerturbation, ctx->limits, m_rng);
+    spec.goal = perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng);
     return spec;
 }
 
@@ -52,8 +53,9 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     m_episode.goal = m_ctx->limits.clamp(spec.goal);
     m_step = 0;
     const Observation goal = observe(m_episode.goal, m_rng.nextU64());
-    m_goalImage = goal.image;
+    m_goalImage = spec.goalImageOverride.empty() ? goal.image : spec.goalImageOverride;
     m_goalPlane = goal.plane;
+    TEE_CHECK(m_goalImage.rows == m_config.observationSize && m_goalImage.cols == m_config.observationSize);
     m_state = m_episode.start;
     return result(observe(m_state, m_rng.nextU64()));
 }

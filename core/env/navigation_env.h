@@ -30,6 +30,9 @@ struct Perturbation {
     }
 };
 
+// s + U(-p, p) per DOF, clamped to the limits.
+probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng);
+
 struct EnvConfig {
     // 64x64: the CRL critic's image encoder dominates CPU training cost and scales with the
     // pixel count; 64x64 keeps the heart's chambers and valves recognisable (the sector is
@@ -64,6 +67,9 @@ struct EpisodeSpec {
     std::string startView;
     probe::ProbeState start;
     probe::ProbeState goal;
+    // Optional goal image shown instead of this patient's image at `goal` (Template goals:
+    // the view as seen in another patient); errors are still measured against `goal`.
+    cv::Mat goalImageOverride;
 };
 
 class NavigationEnv {

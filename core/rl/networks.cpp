@@ -101,8 +101,9 @@ std::pair<torch::Tensor, torch::Tensor> ActorImpl::sample(torch::Tensor features
     const auto mean = out.slice(1, 0, actions);
     const auto logStd = out.slice(1, actions, 2 * actions).clamp(-5.0, 2.0);
     const auto std = logStd.exp();
-    const auto noise = torch::randn(mean.sizes(), gen, torch::TensorOptions().dtype(mean.dtype())).to(mean.device());
-    const auto u = deterministic ? mean : mean + std * noise;
+    // No noise drawn for the deterministic action: the generator is left untouched.
+    const auto u = deterministic ? mean
+                                 : mean + std * torch::randn(mean.sizes(), gen, torch::TensorOptions().dtype(mean.dtype())).to(mean.device());
     const auto a = torch::tanh(u);
     // Gaussian log-density of u, minus the log-Jacobian of tanh (numerically stable form).
     const double logSqrt2Pi = 0.5 * std::log(2.0 * M_PI);

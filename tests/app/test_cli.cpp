@@ -16,7 +16,9 @@ struct Result {
     QString out, err;
 };
 
-Result run(const QStringList& args) {
+Result run_(const QStringList& args);
+Result run(const QStringList& args) { return run_(args); }
+Result run_(const QStringList& args) {
     QProcess p;
     p.start(TEE_CLI_PATH, args);
     p.waitForFinished(600000);
@@ -119,6 +121,33 @@ private Q_SLOTS:
             QVERIFY(!a.isEmpty());
             QVERIFY2(a == b, name);
         }
+    }
+
+    void tinyTrainThenEvalSmokeRun() {
+        QTemporaryDir dir;
+        const QString run = dir.filePath("run");
+        Result r = run_({"train", "--out", run, "--patients", "2", "--steps", "64", "--envs", "2", "--batch", "16",
+                         "--episode-length", "8", "--learning-starts", "16", "--log-every", "32", "--checkpoint-every", "32"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(r.out.contains("steps 64/64"));
+        QVERIFY(QFile::exists(run + "/model.teemodel") && QFile::exists(run + "/learning_curve.png"));
+        // A second run into the same folder is refused; --resume of a finished run is a no-op.
+        r = run_({"train", "--out", run, "--steps", "64"});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("--resume"));
+        r = run_({"train", "--resume", run});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QString ev = dir.filePath("eval");
+        r = run_({"eval", "--model", run + "/model.teemodel", "--patients", "1", "--runs", "1", "--goals", "patient,5ch",
+                  "--out", ev});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        for (const char* p : {"crl-ba", "stay still", "random"}) QVERIFY(r.out.contains(QString("| ") + p + " |"));
+        QVERIFY(QFile::exists(ev + "/results.md") && QFile::exists(ev + "/episodes.csv"));
+        QVERIFY(QFile::exists(ev + "/errors_patient_position.png"));
+        // A file that is not a model is refused with its name.
+        r = run_({"eval", "--model", ev + "/results.md", "--out", ev});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("results.md"));
     }
 
     void planAndCohortPrintTables() {

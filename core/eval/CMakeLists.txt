@@ -1,0 +1,3 @@
+tee_module(eval
+  SOURCES evaluator.cpp
+  LINKS tee_env opencv_imgcodecs)

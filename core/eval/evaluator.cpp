@@ -1,0 +1,232 @@
+#include "eval/evaluator.h"
+
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "common/thread_pool.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <set>
+
+namespace teesim::eval {
+
+void EvalConfig::validate() const {
+    if (runs < 1) throw Error("EvalConfig: field 'runs' must be >= 1");
+    if (maxPatients < 0) throw Error("EvalConfig: field 'maxPatients' must be >= 0");
+    if (threads < 1) throw Error("EvalConfig: field 'threads' must be >= 1");
+    static const std::set<std::string> known = {"patient", "5ch", "template", "laa"};
+    if (goalTypes.empty()) throw Error("EvalConfig: no goal types");
+    for (const auto& g : goalTypes)
+        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template or laa)");
+    env.validate();
+}
+
+NamedPolicy stayStillPolicy() {
+    return {"stay still", [](uint64_t) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); }};
+}
+
+NamedPolicy randomPolicy() {
+    return {"random", [](uint64_t seed) {
+                auto rng = std::make_shared<Rng>(seed);
+                return PolicyFn([rng](const cv::Mat&, const cv::Mat&) {
+                    std::array<double, 5> a;
+                    for (auto& x : a) x = rng->uniform(-1, 1);
+                    return a;
+                });
+            }};
+}
+
+EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
+                    const std::function<void(const std::string&)>& progress) {
+    config.validate();
+    auto cohort = anatomy::Cohort::byName(config.cohort);
+    std::vector<std::string> ids;
+    for (const auto& e : cohort->split(anatomy::parseSplit(config.split))) ids.push_back(e.id);
+    if (config.maxPatients > 0 && int(ids.size()) > config.maxPatients) ids.resize(size_t(config.maxPatients));
+    if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
+
+    auto bank = std::make_shared<const env::PatientBank>(cohort, usim::SimulatorConfig{}, 8);
+
+    // Template goal images: the template patient's views, rendered once.
+    std::map<std::string, cv::Mat> templateImages;
+    if (std::count(config.goalTypes.begin(), config.goalTypes.end(), "template")) {
+        std::string tid = config.templatePatient;
+        if (tid.empty()) {
+            const auto val = cohort->split(anatomy::Split::Validation);
+            tid = val.empty() ? cohort->split(anatomy::Split::Train).front().id : val.front().id;
+        }
+        env::NavigationEnv tmpl(bank, {tid}, config.env, config.seed);
+        for (const char* v : {"me_2ch", "me_4ch"}) {
+            const auto ctx = bank->get(tid);
+            tmpl.reset({tid, v, ctx->viewStates.at(v), ctx->viewStates.at(v), {}});
+            templateImages[v] = tmpl.goalImage().clone();
+        }
+    }
+
+    // The episode list: identical for every policy.
+    struct Job {
+        std::string goalType, view, patient;
+        int run;
+        env::EpisodeSpec spec;
+    };
+    std::vector<Job> jobs;
+    Rng rng(config.seed);
+    for (const auto& pid : ids) {
+        const auto ctx = bank->get(pid);
+        for (const auto& type : config.goalTypes) {
+            std::vector<std::string> goalViews;
+            if (type == "patient") goalViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};
+            if (type == "5ch") goalViews = {"me_5ch"};
+            if (type == "template") goalViews = {"me_2ch", "me_4ch"};
+            if (type == "laa") goalViews = {"me_laa"};
+            for (const auto& view : goalViews)
+                for (int r = 0; r < config.runs; ++r) {
+                    // A random start around the goal view (the training start distribution).
+                    env::EpisodeSpec spec;
+                    spec.patientId = pid;
+                    spec.startView = view;
+                    spec.goal = ctx->viewStates.at(view);
+                    spec.start = env::perturb(spec.goal, config.env.startPerturbation, ctx->limits, rng);
+                    if (type == "template") spec.goalImageOverride = templateImages.at(view);
+                    jobs.push_back({type, view, pid, r, spec});
+                }
+        }
+    }
+
+    EvalResult result;
+    ThreadPool pool(std::max(0, config.threads - 1));
+    for (const auto& policy : policies) {
+        std::vector<EpisodeRecord> recs(jobs.size());
+        pool.parallelFor(int(jobs.size()), [&](int j) {
+            const Job& job = jobs[size_t(j)];
+            env::NavigationEnv e(bank, {job.patient}, config.env, config.seed + uint64_t(j));
+            PolicyFn act = policy.make(config.seed * 31 + uint64_t(j));
+            env::StepResult r = e.reset(job.spec);
+            EpisodeRecord rec{policy.name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
+                              r.error.positionMm, r.error.angleDeg, false};
+            while (!r.truncated) r = e.step(act(r.observation.image, e.goalImage()));
+            rec.positionMm = r.error.positionMm;
+            rec.angleDeg = r.error.angleDeg;
+            rec.reached = r.reached;
+            recs[size_t(j)] = rec;
+        });
+        result.episodes.insert(result.episodes.end(), recs.begin(), recs.end());
+        if (progress) progress("evaluated " + policy.name + ": " + std::to_string(jobs.size()) + " episodes");
+    }
+    return result;
+}
+
+namespace {
+struct Stats {
+    double meanP = 0, stdP = 0, meanA = 0, stdA = 0, reached = 0;
+    size_t n = 0;
+};
+Stats statsOf(const std::vector<const EpisodeRecord*>& rs) {
+    Stats s;
+    s.n = rs.size();
+    if (rs.empty()) return s;
+    for (const auto* r : rs) s.meanP += r->positionMm, s.meanA += r->angleDeg, s.reached += r->reached;
+    s.meanP /= s.n, s.meanA /= s.n, s.reached /= s.n;
+    for (const auto* r : rs) s.stdP += std::pow(r->positionMm - s.meanP, 2), s.stdA += std::pow(r->angleDeg - s.meanA, 2);
+    s.stdP = std::sqrt(s.stdP / s.n), s.stdA = std::sqrt(s.stdA / s.n);
+    return s;
+}
+const char* goalTitle(const std::string& t) {
+    if (t == "patient") return "Standard views (ME AV SAX, 2CH, 4CH, LAX), Patient goals";
+    if (t == "5ch") return "ME 5CH (unseen), Patient goals";
+    if (t == "template") return "ME 2CH / 4CH, Template goals";
+    return "ME LAA";
+}
+} // namespace
+
+std::string EvalResult::markdown() const {
+    std::vector<std::string> types, policies, views;
+    for (const auto& e : episodes) {
+        if (std::find(types.begin(), types.end(), e.goalType) == types.end()) types.push_back(e.goalType);
+        if (std::find(policies.begin(), policies.end(), e.policy) == policies.end()) policies.push_back(e.policy);
+        if (std::find(views.begin(), views.end(), e.view) == views.end()) views.push_back(e.view);
+    }
+    std::string md;
+    char buf[512];
+    for (const auto& t : types) {
+        md += std::string("### ") + goalTitle(t) + "\n\n| policy | angle error (deg) | position error (mm) | reached | episodes |\n|---|---|---|---|---|\n";
+        for (const auto& p : policies) {
+            std::vector<const EpisodeRecord*> rs;
+            for (const auto& e : episodes)
+                if (e.goalType == t && e.policy == p) rs.push_back(&e);
+            const Stats s = statsOf(rs);
+            std::snprintf(buf, sizeof buf, "| %s | %.2f ± %.2f | %.2f ± %.2f | %.0f %% | %zu |\n", p.c_str(), s.meanA, s.stdA, s.meanP,
+                          s.stdP, 100 * s.reached, s.n);
+            md += buf;
+        }
+        md += "\n";
+    }
+    md += "### Per view\n\n| goal type | view | policy | angle error (deg) | position error (mm) |\n|---|---|---|---|---|\n";
+    for (const auto& t : types)
+        for (const auto& v : views)
+            for (const auto& p : policies) {
+                std::vector<const EpisodeRecord*> rs;
+                for (const auto& e : episodes)
+                    if (e.goalType == t && e.view == v && e.policy == p) rs.push_back(&e);
+                if (rs.empty()) continue;
+                const Stats s = statsOf(rs);
+                std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.2f ± %.2f | %.2f ± %.2f |\n", t.c_str(), v.c_str(), p.c_str(), s.meanA,
+                              s.stdA, s.meanP, s.stdP);
+                md += buf;
+            }
+    return md;
+}
+
+std::string EvalResult::csv() const {
+    std::string out = "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached\n";
+    char buf[512];
+    for (const auto& e : episodes) {
+        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d\n", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
+                      e.patient.c_str(), e.startView.c_str(), e.run, e.startPositionMm, e.startAngleDeg, e.positionMm, e.angleDeg,
+                      int(e.reached));
+        out += buf;
+    }
+    return out;
+}
+
+void EvalResult::writePlots(const std::string& pathPrefix) const {
+    std::vector<std::string> policies, types;
+    for (const auto& e : episodes) {
+        if (std::find(policies.begin(), policies.end(), e.policy) == policies.end()) policies.push_back(e.policy);
+        if (std::find(types.begin(), types.end(), e.goalType) == types.end()) types.push_back(e.goalType);
+    }
+    const cv::Scalar colours[] = {{180, 90, 20}, {40, 40, 200}, {40, 160, 40}, {160, 40, 160}, {0, 140, 200}};
+    for (const auto& t : types)
+        for (int metric = 0; metric < 2; ++metric) {
+            const int w = 560, h = 300, bins = 20;
+            const double maxV = metric == 0 ? 40.0 : 60.0;  // mm / deg shown; larger values fall in the last bin
+            cv::Mat img(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
+            cv::rectangle(img, {50, 30}, {w - 10, h - 40}, cv::Scalar(200, 200, 200));
+            for (size_t p = 0; p < policies.size(); ++p) {
+                std::vector<double> hist(bins, 0);
+                double n = 0;
+                for (const auto& e : episodes)
+                    if (e.goalType == t && e.policy == policies[p]) {
+                        const double v = metric == 0 ? e.positionMm : e.angleDeg;
+                        hist[size_t(std::min(bins - 1, int(v / maxV * bins)))] += 1;
+                        n += 1;
+                    }
+                std::vector<cv::Point> poly;
+                for (int b = 0; b < bins; ++b)
+                    poly.emplace_back(50 + (w - 60) * (2 * b + 1) / (2 * bins), h - 40 - int((h - 75) * (n > 0 ? hist[size_t(b)] / n : 0)));
+                cv::polylines(img, poly, false, colours[p % 5], 2, cv::LINE_AA);
+                cv::putText(img, policies[p], {w - 150, 50 + 18 * int(p)}, cv::FONT_HERSHEY_SIMPLEX, 0.45, colours[p % 5], 1, cv::LINE_AA);
+            }
+            const std::string title = std::string(goalTitle(t)).substr(0, 40) + (metric == 0 ? ": final position error, mm (0-40)" : ": final angle error, deg (0-60)");
+            cv::putText(img, title, {52, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+            std::vector<unsigned char> bytes;
+            cv::imencode(".png", img, bytes);
+            writeFileAtomic(pathPrefix + t + (metric == 0 ? "_position.png" : "_angle.png"), bytes);
+        }
+}
+
+} // namespace teesim::eval

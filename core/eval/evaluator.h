@@ -1,0 +1,66 @@
+#pragma once
+// The seed paper's evaluation protocol (Amadou et al. 2024): on the test split, for each
+// patient and goal, `runs` episodes from random starts (the goal view's pose perturbed as
+// training starts are); final position (mm) and angle (deg)
+// errors as mean +- std, per goal type and per view, for the trained policy and two trivial
+// policies (stay still, uniformly random) on the same episodes.
+
+#include "env/navigation_env.h"
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace teesim::eval {
+
+// A policy: (observation, goal image) -> action in [-1, 1]^5.
+using PolicyFn = std::function<std::array<double, 5>(const cv::Mat& observation, const cv::Mat& goal)>;
+
+struct NamedPolicy {
+    std::string name;
+    // Makes an independent instance (one per worker thread).
+    std::function<PolicyFn(uint64_t seed)> make;
+};
+
+struct EvalConfig {
+    std::string cohort = "default";
+    std::string split = "test";
+    int maxPatients = 0;              // first N patients of the split (0 = all 140)
+    int runs = 10;                    // episodes per patient and goal
+    // Goal types: "patient" (ME 4CH, 2CH, LAX, AV SAX of the same patient), "5ch" (ME 5CH,
+    // unseen as a training start), "template" (ME 2CH / 4CH images of a template patient),
+    // "laa" (ME LAA; use with the LAA cohort).
+    std::vector<std::string> goalTypes = {"patient", "5ch", "template"};
+    std::string templatePatient;      // template for "template" goals ("" = first validation patient)
+    env::EnvConfig env;               // episode length, start perturbation, observation size
+    int threads = 2;                  // episodes evaluated in parallel
+    uint64_t seed = 2024;             // the same episodes for every policy
+    void validate() const;
+};
+
+struct EpisodeRecord {
+    std::string policy, goalType, view, patient, startView;
+    int run = 0;
+    double positionMm = 0, angleDeg = 0;           // final errors
+    double startPositionMm = 0, startAngleDeg = 0; // errors at the start
+    bool reached = false;
+};
+
+struct EvalResult {
+    std::vector<EpisodeRecord> episodes;
+    // Markdown tables: per goal type (rows = policies) and per view.
+    std::string markdown() const;
+    std::string csv() const;
+    // Histograms of final position / angle errors per policy, for one goal type.
+    void writePlots(const std::string& pathPrefix) const;
+};
+
+EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
+                    const std::function<void(const std::string&)>& progress = {});
+
+// The two trivial policies.
+NamedPolicy stayStillPolicy();
+NamedPolicy randomPolicy();
+
+} // namespace teesim::eval
