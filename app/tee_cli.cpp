@@ -7,6 +7,8 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/rng.h"
+#include "env/vector_env.h"
 #include "eval/evaluator.h"
 #include "probe/kinematics.h"
 #include "rl/crl_agent.h"
@@ -91,8 +93,9 @@ const char* kTrainUsage =
     "       tee-cli train --resume DIR\n"
     "\n"
     "Trains a goal-conditioned Contrastive RL policy. Writes DIR/config.json, DIR/metrics.jsonl,\n"
-    "DIR/learning_curve.png, DIR/checkpoint.teemodel + DIR/replay.bin (atomic, at episode\n"
-    "boundaries) and DIR/model.teemodel (the policy alone). Ctrl-C stops; --resume continues.\n"
+    "DIR/learning_curve.png, DIR/checkpoint.teemodel + DIR/replay-<steps>.bin (atomic, at episode\n"
+    "boundaries; the run ends on one) and DIR/model.teemodel (the policy alone, ~4 MB). Ctrl-C\n"
+    "stops (the checkpoint stays at the last boundary); --resume continues exactly.\n"
     "\n"
     "options:\n"
     "  --preset NAME       crl-d, crl-b or crl-ba [crl-ba]\n"
@@ -133,11 +136,12 @@ const char* kEvalUsage =
     "  --seed N            [2024]\n";
 
 const char* kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner] [--preset NAME] [--encoder E] [--threads N]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N]] [--env]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
     "and the patient's generation time and size. --learner measures CRL learner updates per\n"
-    "second instead (batch 256, the given preset, N torch threads).\n";
+    "second instead (batch 256, the given preset, N torch threads); --env measures environment\n"
+    "steps per second on one and on two threads.\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -373,7 +377,7 @@ double residentMb() {
 }
 
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder"}, {"help", "learner"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder"}, {"help", "learner", "env"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -381,6 +385,33 @@ int cmdBench(const std::vector<std::string>& argv) {
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
     const double seconds = args.getDouble("seconds", 3.0);
     if (!(seconds > 0 && seconds <= 600)) throw UsageError("--seconds must be in (0, 600]");
+    if (args.has("env")) {
+        // Environment steps per second: 8 environments on 2 training patients, random actions,
+        // 64x64 observations, after the patients are built (building is not timed).
+        auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
+        const auto train = cohort->split(anatomy::Split::Train);
+        const std::vector<std::string> ids = {train.at(0).id, train.at(1).id};
+        auto bank = std::make_shared<const env::PatientBank>(cohort);
+        for (const auto& id : ids) bank->get(id);
+        for (int threads : {1, 2}) {
+            env::VectorEnv venv(bank, ids, env::EnvConfig{}, 8, 1, threads);
+            venv.resetAll();
+            Rng rng(1);
+            std::vector<std::array<double, 5>> acts(8);
+            long steps = 0;
+            const auto t0 = std::chrono::steady_clock::now();
+            double elapsed = 0;
+            while (elapsed < seconds) {
+                for (auto& a : acts)
+                    for (auto& x : a) x = rng.uniform(-1, 1);
+                venv.stepAll(acts);
+                steps += 8;
+                elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            }
+            std::printf("environment, 8 envs, 64x64 observations, %d thread(s): %.0f steps/s\n", threads, steps / elapsed);
+        }
+        return 0;
+    }
     if (args.has("learner")) {
         rl::CrlConfig cfg = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
         cfg.encoder = args.get("encoder", cfg.encoder);

@@ -51,14 +51,19 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
 
     auto bank = std::make_shared<const env::PatientBank>(cohort, usim::SimulatorConfig{}, 8);
 
-    // Template goal images: the template patient's views, rendered once.
+    // Template goal images: the template patient's views, rendered once. The template is
+    // never one of the evaluated patients.
     std::map<std::string, cv::Mat> templateImages;
     if (std::count(config.goalTypes.begin(), config.goalTypes.end(), "template")) {
         std::string tid = config.templatePatient;
-        if (tid.empty()) {
-            const auto val = cohort->split(anatomy::Split::Validation);
-            tid = val.empty() ? cohort->split(anatomy::Split::Train).front().id : val.front().id;
-        }
+        if (tid.empty())
+            for (anatomy::Split s : {anatomy::Split::Validation, anatomy::Split::Train, anatomy::Split::Test})
+                for (const auto& e : cohort->split(s))
+                    if (tid.empty() && std::find(ids.begin(), ids.end(), e.id) == ids.end()) tid = e.id;
+        if (tid.empty()) throw Error("no template patient outside the evaluated ones");
+        cohort->entry(tid);
+        ids.erase(std::remove(ids.begin(), ids.end(), tid), ids.end());
+        if (ids.empty()) throw Error("the only evaluated patient is the template patient");
         env::NavigationEnv tmpl(bank, {tid}, config.env, config.seed);
         for (const char* v : {"me_2ch", "me_4ch"}) {
             const auto ctx = bank->get(tid);

@@ -89,6 +89,7 @@ int64_t CrlAgent::parameterCount() const {
 
 Metrics CrlAgent::update(const CrlBatch& batch) {
     Impl& m = *m_impl;
+    m.root->train();
     const auto& c = m_config;
     const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
     TEE_CHECK_GE(n, 2);
@@ -119,8 +120,9 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     // --- Actor: maximise f(o, pi(o, g'), g') for goals g' from other rows (shuffled), on
     // detached encoder features; entropy bonus with the tuned alpha.
     const auto fo = featObs0.detach();
-    const auto perm = torch::randperm(n, m.gen, torch::TensorOptions().dtype(torch::kLong)).to(m.device);
-    const auto fg = featGoal0.detach().index_select(0, perm);
+    // Rolling by s in [1, N-1] gives every row another row's goal (a permutation may keep some).
+    const int64_t shift = torch::randint(1, n, {1}, m.gen, torch::TensorOptions().dtype(torch::kLong)).item<int64_t>();
+    const auto fg = torch::roll(featGoal0.detach(), shift, 0);
     auto [a, logp] = m.actor->sample(torch::cat({fo, fg}, 1), false, m.gen);
     const auto psiG = m.psi(fg).detach();
     const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
@@ -154,6 +156,7 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
 std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
+    m.root->eval();  // batch statistics of one image are meaningless (ResNet's BatchNorm)
     const int64_t side = m_config.observationSize;
     const auto fo = m.encPhi->forward(m.image(observation, side));
     const auto fg = m.encPsi->forward(m.image(goal, side));
@@ -166,6 +169,7 @@ std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* go
 double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
+    m.root->eval();
     const int64_t side = m_config.observationSize;
     const auto fo = m.encPhi->forward(m.image(observation, side));
     const auto fg = m.encPsi->forward(m.image(goal, side));
@@ -241,7 +245,7 @@ void CrlAgent::saveModel(const std::string& path, const Json& extra) const { wri
 
 Json CrlAgent::readHeader(const std::string& path) { return parseFile(path, nullptr); }
 
-Json CrlAgent::load(const std::string& path) {
+Json CrlAgent::load(const std::string& path, bool weightsOnly) {
     std::string archiveBytes;
     const Json header = parseFile(path, &archiveBytes);
     const CrlConfig fileConfig = CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
@@ -256,7 +260,7 @@ Json CrlAgent::load(const std::string& path) {
         torch::serialize::InputArchive archive;
         archive.load_from(body, m.device);
         m.root->load(archive);
-        if (header.value("kind", "") == "checkpoint") {
+        if (!weightsOnly && header.value("kind", "") == "checkpoint") {
             torch::serialize::InputArchive c, a, al;
             archive.read("opt_critic", c);
             archive.read("opt_actor", a);
@@ -268,7 +272,7 @@ Json CrlAgent::load(const std::string& path) {
             archive.read("updates", updates);
             archive.read("generator", gen);
             m.updates = updates.item<int64_t>();
-            m.gen.set_state(gen);
+            m.gen.set_state(gen.to(torch::kCPU));
         }
     } catch (const c10::Error& e) {
         throw Error(path + ": truncated or corrupt model weights");

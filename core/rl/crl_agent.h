@@ -44,9 +44,10 @@ public:
     // Both atomic. `extra` is stored in the header (action scaling, step counters, ...).
     void saveCheckpoint(const std::string& path, const Json& extra = {}) const;
     void saveModel(const std::string& path, const Json& extra = {}) const;
-    // Loads weights (and, for a checkpoint, optimisers) into this agent; throws
-    // teesim::Error for a foreign, truncated or mismatched file. Returns the header's extra.
-    Json load(const std::string& path);
+    // Loads weights (and, for a checkpoint unless weightsOnly, optimisers, update counter and
+    // RNG) into this agent; throws teesim::Error for a foreign, truncated or mismatched
+    // file. Returns the header's extra. Fine-tuning (--init) loads weights only.
+    Json load(const std::string& path, bool weightsOnly = false);
     // Reads only the header of a model or checkpoint file (validating it).
     static Json readHeader(const std::string& path);
 

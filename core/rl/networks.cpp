@@ -6,6 +6,24 @@ namespace teesim::rl {
 
 namespace nn = torch::nn;
 
+// ReLU as clamp_min: in this libtorch build torch::relu runs ~70x slower than clamp_min on
+// CPU (25 ms vs 0.36 ms for 2M floats, measured), and the encoder applies it to every
+// activation.
+namespace {
+torch::Tensor fastRelu(const torch::Tensor& x) { return x.clamp_min(0.0); }
+} // namespace
+
+nn::Functional reluModule() { return nn::Functional([](torch::Tensor x) { return fastRelu(x); }); }
+
+// Linear over the last dimension, computed on a 2-D view: the same product on a 4-D tensor
+// took 23x longer here (33 ms vs 1.5 ms).
+torch::Tensor linearLastDim(nn::Linear& layer, const torch::Tensor& x) {
+    auto sizes = x.sizes().vec();
+    const auto flat = layer->forward(x.reshape({-1, sizes.back()}));
+    sizes.back() = flat.size(1);
+    return flat.view(sizes);
+}
+
 namespace {
 
 struct BasicBlockImpl : nn::Module {
@@ -19,9 +37,9 @@ struct BasicBlockImpl : nn::Module {
                                                           nn::BatchNorm2d(out)));
     }
     torch::Tensor forward(torch::Tensor x) {
-        auto y = torch::relu(b1(c1(x)));
+        auto y = fastRelu(b1(c1(x)));
         y = b2(c2(y));
-        return torch::relu(y + (down ? down->forward(x) : x));
+        return fastRelu(y + (down ? down->forward(x) : x));
     }
     nn::Conv2d c1{nullptr}, c2{nullptr};
     nn::BatchNorm2d b1{nullptr}, b2{nullptr};
@@ -47,7 +65,7 @@ EncoderImpl::EncoderImpl(const CrlConfig& c) : kind(c.encoder) {
         body = nn::Sequential();
     } else if (c.encoder == "resnet18") {
         body = nn::Sequential(nn::Conv2d(nn::Conv2dOptions(1, 64, 7).stride(2).padding(3).bias(false)), nn::BatchNorm2d(64),
-                              nn::ReLU(), nn::MaxPool2d(nn::MaxPool2dOptions(3).stride(2).padding(1)));
+                              reluModule(), nn::MaxPool2d(nn::MaxPool2dOptions(3).stride(2).padding(1)));
         int64_t in = 64;
         for (int64_t out : {64, 128, 256, 512}) {
             body->push_back(BasicBlock(in, out, out == 64 ? 1 : 2));
@@ -59,10 +77,10 @@ EncoderImpl::EncoderImpl(const CrlConfig& c) : kind(c.encoder) {
         flat = 512;
     } else {
         const int64_t ch = c.encoderChannels;
-        body = nn::Sequential(nn::Conv2d(nn::Conv2dOptions(1, ch, 3).stride(2).padding(1)), nn::ReLU(),
-                              nn::Conv2d(nn::Conv2dOptions(ch, ch, 3).stride(2).padding(1)), nn::ReLU(),
-                              nn::Conv2d(nn::Conv2dOptions(ch, 2 * ch, 3).stride(2).padding(1)), nn::ReLU(),
-                              nn::Conv2d(nn::Conv2dOptions(2 * ch, 2 * ch, 3).stride(2).padding(1)), nn::ReLU(),
+        body = nn::Sequential(nn::Conv2d(nn::Conv2dOptions(1, ch, 3).stride(2).padding(1)), reluModule(),
+                              nn::Conv2d(nn::Conv2dOptions(ch, ch, 3).stride(2).padding(1)), reluModule(),
+                              nn::Conv2d(nn::Conv2dOptions(ch, 2 * ch, 3).stride(2).padding(1)), reluModule(),
+                              nn::Conv2d(nn::Conv2dOptions(2 * ch, 2 * ch, 3).stride(2).padding(1)), reluModule(),
                               nn::Flatten());
         const int64_t side = (c.observationSize + 15) / 16;
         flat = 2 * ch * side * side;
@@ -80,7 +98,7 @@ torch::Tensor EncoderImpl::forward(torch::Tensor x) {
         for (size_t i = 0; i < patchLayers.size(); ++i) {
             const int64_t p = patchSizes[i], h = x.size(1), w = x.size(2), ch = x.size(3);
             x = x.reshape({n, h / p, p, w / p, p, ch}).permute({0, 1, 3, 2, 4, 5}).reshape({n, h / p, w / p, p * p * ch});
-            x = torch::relu(patchLayers[i]->forward(x));
+            x = fastRelu(linearLastDim(patchLayers[i], x));
         }
         return torch::tanh(norm(head(x.reshape({n, -1}))));
     }
@@ -89,7 +107,7 @@ torch::Tensor EncoderImpl::forward(torch::Tensor x) {
 }
 
 nn::Sequential mlp(int64_t in, int64_t hidden, int64_t out) {
-    return nn::Sequential(nn::Linear(in, hidden), nn::ReLU(), nn::Linear(hidden, hidden), nn::ReLU(), nn::Linear(hidden, out));
+    return nn::Sequential(nn::Linear(in, hidden), reluModule(), nn::Linear(hidden, hidden), reluModule(), nn::Linear(hidden, out));
 }
 
 ActorImpl::ActorImpl(int64_t in, int64_t hidden, int64_t a) : actions(a) {

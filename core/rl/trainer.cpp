@@ -166,7 +166,9 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     for (size_t i = 0; i < ids.size(); ++i) patientIndex[ids[i]] = int(i);
 
     usim::SimulatorConfig sim;
-    auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::max<size_t>(16, size_t(C.numEnvs) * 2));
+    // Keeps up to 64 patients built (~60 MB each with their ray-tracing scenes); beyond that
+    // resets rebuild patients (~1.5 s each): --patients bounds the working set.
+    auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));
     env::VectorEnv venv(bank, ids, C.env, C.numEnvs, C.seed, C.threads);
     CrlAgent::setThreads(C.learnerThreads);
     CrlAgent agent(C.crl, C.device, C.seed);
@@ -178,8 +180,9 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     if (m_resume) {
         const Json extra = agent.load(RunFiles::checkpoint(m_dir));
         envSteps = extra.at("env_steps").get<int64_t>();
-        std::ifstream in(RunFiles::replay(m_dir), std::ios::binary);
-        if (!in) throw Error(RunFiles::replay(m_dir) + ": missing replay buffer of the checkpoint");
+        const std::string replayPath = m_dir + "/" + extra.at("replay_file").get<std::string>();
+        std::ifstream in(replayPath, std::ios::binary);
+        if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
         replay = ReplayBuffer::load(in);
         const auto st = extra.at("rng");
         rng.setState({{st[0], st[1], st[2], st[3]}, st[4].get<double>(), st[5].get<bool>()});
@@ -198,20 +201,30 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
                 }
         }
     } else if (!m_init.empty()) {
-        agent.load(m_init);
+        agent.load(m_init, /*weightsOnly=*/true);
     }
 
+    auto saveModel = [&] {
+        agent.saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
+                                                 {"cohort", C.cohort}, {"train_config", C.toJson()}});
+    };
     auto stateJson = [](const Rng::State& s) { return Json::array({s.s[0], s.s[1], s.s[2], s.s[3], s.spare, s.hasSpare}); };
     auto checkpoint = [&] {
         Json envRng = Json::array();
         for (int i = 0; i < venv.size(); ++i) envRng.push_back(stateJson(venv.env(i).rngState()));
+        // The replay file is named by its step and referenced by the checkpoint, which is
+        // renamed into place last: a kill in between leaves the previous pair intact.
+        const std::string replayName = "replay-" + std::to_string(envSteps) + ".bin";
         std::ostringstream buf(std::ios::binary);
         replay.save(buf);
-        writeFileAtomic(RunFiles::replay(m_dir), buf.str());
-        agent.saveCheckpoint(RunFiles::checkpoint(m_dir),
-                             {{"env_steps", envSteps}, {"rng", stateJson(rng.state())}, {"env_rng", envRng}});
-        agent.saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
-                                                 {"cohort", C.cohort}, {"train_config", C.toJson()}});
+        writeFileAtomic(m_dir + "/" + replayName, buf.str());
+        std::string previous;
+        if (fs::exists(RunFiles::checkpoint(m_dir)))
+            previous = CrlAgent::readHeader(RunFiles::checkpoint(m_dir)).value("extra", Json::object()).value("replay_file", "");
+        agent.saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", stateJson(rng.state())},
+                                                           {"env_rng", envRng}, {"replay_file", replayName}});
+        if (!previous.empty() && previous != replayName) fs::remove(m_dir + "/" + previous);
+        saveModel();
     };
 
     const auto t0 = std::chrono::steady_clock::now();
@@ -229,7 +242,12 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     };
     for (int i = 0; i < venv.size(); ++i) begin(i);
 
-    while (envSteps < C.totalSteps && !(stop && stop())) {
+    // Runs on past totalSteps to the end of the current episodes, so the final checkpoint
+    // falls on an episode boundary (the only states a resume can restart from exactly).
+    bool atBoundary = true;
+    double finalPos = 0, finalAng = 0, finalReached = 0;
+    int finals = 0;
+    while ((envSteps < C.totalSteps || !atBoundary) && !(stop && stop())) {
         std::vector<std::array<double, 5>> actions(size_t(venv.size()));
         for (int i = 0; i < venv.size(); ++i) {
             std::array<float, 5> a;
@@ -256,6 +274,10 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
                 replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose);
                 replay.endTrajectory(traj[size_t(i)]);
                 ended[size_t(i)] = anyEnded = true;
+                finalPos += res[size_t(i)].error.positionMm;
+                finalAng += res[size_t(i)].error.angleDeg;
+                finalReached += res[size_t(i)].reached;
+                ++finals;
             }
         // Learner updates, paced by the environment steps.
         if (envSteps >= C.learningStarts && replay.size() > 0 &&
@@ -265,6 +287,7 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         }
         // Checkpoints at episode boundaries, so a resume restarts from identical states.
         const bool allEnded = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
+        atBoundary = allEnded;
         if (allEnded && (envSteps >= nextCheckpoint || envSteps >= C.totalSteps)) {
             checkpoint();
             nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
@@ -274,22 +297,28 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
             for (int i = 0; i < venv.size(); ++i)
                 if (ended[size_t(i)]) begin(i);
         }
-        if (envSteps >= nextLog || envSteps >= C.totalSteps) {
+        const bool finishing = envSteps >= C.totalSteps && atBoundary;
+        if (envSteps >= nextLog || finishing) {
             nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
             const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             const double stepsPerSec = double(envSteps - stepsAtStart) / std::max(secs, 1e-9);
             const double updatesPerSec = double(agent.updates() - updatesAtStart) / std::max(secs, 1e-9);
-            double errPos = 0, errAng = 0;
-            for (const auto& r : res) errPos += r.error.positionMm, errAng += r.error.angleDeg;
             Json rec = {{"env_steps", envSteps}, {"updates", agent.updates()}, {"time_s", secs},
-                        {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec},
-                        {"env/position_error_mm", errPos / res.size()}, {"env/angle_error_deg", errAng / res.size()}};
+                        {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec}};
+            if (finals > 0) {
+                // Errors at the end of the episodes that ended since the last record.
+                rec["env/final_position_error_mm"] = finalPos / finals;
+                rec["env/final_angle_error_deg"] = finalAng / finals;
+                rec["env/reached"] = finalReached / finals;
+                finalPos = finalAng = finalReached = 0;
+                finals = 0;
+            }
             for (const auto& [k, v] : last) rec[k] = v;
             records.push_back(rec);
             std::string lines;
             for (const auto& r : records) lines += r.dump() + "\n";
             writeFileAtomic(RunFiles::metrics(m_dir), lines);
-            plotCurves(records, {"critic/loss", "critic/accuracy", "env/position_error_mm", "env/angle_error_deg"},
+            plotCurves(records, {"critic/loss", "critic/accuracy", "env/final_position_error_mm", "env/final_angle_error_deg"},
                        RunFiles::curve(m_dir));
             const double eta = stepsPerSec > 0 ? double(C.totalSteps - envSteps) / stepsPerSec : 0;
             char line[400];
@@ -304,6 +333,9 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
             if (progress) progress(line);
         }
     }
+    // The latest weights, also after a stop between checkpoints (the checkpoint itself stays
+    // at the last episode boundary).
+    saveModel();
 }
 
 } // namespace teesim::rl

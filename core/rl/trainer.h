@@ -27,7 +27,7 @@ struct TrainConfig {
     double updatesPerStep = 0.125;      // learner updates per environment step
     size_t replayCapacity = 50000;      // steps kept in the replay buffer
     int64_t logEverySteps = 2000;       // progress line + metrics record interval
-    int64_t checkpointEverySteps = 20000; // checkpoint interval (taken at the next episode boundary)
+    int64_t checkpointEverySteps = 20000; // checkpoint interval (taken at the next episode boundary; the run also ends on one)
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
     void validate() const;
@@ -39,7 +39,6 @@ struct TrainConfig {
 struct RunFiles {
     static std::string config(const std::string& dir) { return dir + "/config.json"; }
     static std::string checkpoint(const std::string& dir) { return dir + "/checkpoint.teemodel"; }
-    static std::string replay(const std::string& dir) { return dir + "/replay.bin"; }
     static std::string model(const std::string& dir) { return dir + "/model.teemodel"; }
     static std::string metrics(const std::string& dir) { return dir + "/metrics.jsonl"; }
     static std::string curve(const std::string& dir) { return dir + "/learning_curve.png"; }

@@ -24,7 +24,7 @@ TrainConfig tinyConfig() {
     c.crl.hiddenDim = 32;
     c.crl.reprDim = 16;
     c.maxPatients = 2;
-    c.totalSteps = 160;
+    c.totalSteps = 150;  // not on an episode boundary (16 steps): the run ends at 160
     c.numEnvs = 2;
     c.threads = 2;
     c.env.episodeLength = 8;
@@ -60,11 +60,17 @@ private Q_SLOTS:
         Trainer t(tinyConfig(), dir);
         std::vector<std::string> lines;
         t.run({}, [&](const std::string& l) { lines.push_back(l); });
-        for (const auto& f : {RunFiles::config(dir), RunFiles::checkpoint(dir), RunFiles::replay(dir), RunFiles::model(dir),
-                              RunFiles::metrics(dir), RunFiles::curve(dir)})
+        for (const auto& f : {RunFiles::config(dir), RunFiles::checkpoint(dir), RunFiles::model(dir), RunFiles::metrics(dir),
+                              RunFiles::curve(dir)})
             QVERIFY2(fs::exists(f), f.c_str());
+        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(dir));
+        QCOMPARE(ck.at("extra").at("env_steps").get<int>(), 160);
+        QVERIFY(fs::exists(dir + "/" + ck.at("extra").at("replay_file").get<std::string>()));
+        int replays = 0;
+        for (const auto& e : fs::directory_iterator(dir)) replays += e.path().filename().string().rfind("replay-", 0) == 0;
+        QCOMPARE(replays, 1);  // older replay files are removed
         QVERIFY(!lines.empty());
-        QVERIFY(lines.back().find("steps 160/160") != std::string::npos);
+        QVERIFY(lines.back().find("steps 160/150") != std::string::npos);
         QVERIFY(lines.back().find("critic loss") != std::string::npos && lines.back().find("ETA") != std::string::npos);
         // Metrics: namespaced keys, one record per interval.
         std::ifstream in(RunFiles::metrics(dir));
@@ -74,6 +80,7 @@ private Q_SLOTS:
         QCOMPARE(n, 5);
         const Json last = Json::parse(lastLine);
         QVERIFY(last.contains("critic/loss") && last.contains("critic/accuracy") && last.contains("actor/loss"));
+        QVERIFY(last.contains("env/final_position_error_mm") && last.contains("env/final_angle_error_deg"));
         QVERIFY(last.at("updates").get<int>() > 0);
         // The model file carries its config, the action scaling and the format header.
         const Json h = CrlAgent::readHeader(RunFiles::model(dir));
