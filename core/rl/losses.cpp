@@ -32,19 +32,22 @@ torch::Tensor randomShift(const torch::Tensor& images, int pad, torch::Generator
     TEE_CHECK_EQ(images.dim(), 4);
     if (pad <= 0) return images;
     const int64_t n = images.size(0), h = images.size(2), w = images.size(3);
-    namespace F = torch::nn::functional;
-    const auto padded = F::pad(images, F::PadFuncOptions({pad, pad, pad, pad}).mode(torch::kReplicate));
-    // Integer shifts as a gather: per-image row and column offsets.
-    // Offsets drawn on the CPU generator (reproducible on any device), then moved.
+    // Offsets drawn on the CPU generator (reproducible on any device). Each image is cropped
+    // from its edge-replicated extension by clamped row/column indices, one image at a time:
+    // batched pad and gather kernels took 10-20 ms per call in this libtorch build, the
+    // per-image index_select loop ~3 ms.
     const auto cpuLong = torch::TensorOptions().dtype(torch::kLong);
-    const auto opts = cpuLong.device(images.device());
-    const auto dy = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong).to(images.device());
-    const auto dx = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong).to(images.device());
-    const auto rows = (torch::arange(h, opts).view({1, h}) + dy.view({n, 1}));  // [N, H]
-    const auto cols = (torch::arange(w, opts).view({1, w}) + dx.view({n, 1}));  // [N, W]
-    const int64_t c = images.size(1), hp = padded.size(2), wp = padded.size(3);
-    auto out = padded.gather(2, rows.view({n, 1, h, 1}).expand({n, c, h, wp}));   // [N, C, H, Wp]
-    out = out.gather(3, cols.view({n, 1, 1, w}).expand({n, c, h, w}));            // [N, C, H, W]
+    const auto dy = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);
+    const auto dx = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);
+    const auto ay = dy.accessor<int64_t, 1>(), ax = dx.accessor<int64_t, 1>();
+    const auto idxOpts = cpuLong.device(images.device());
+    const auto baseRows = torch::arange(h, idxOpts), baseCols = torch::arange(w, idxOpts);
+    auto out = torch::empty_like(images);
+    for (int64_t i = 0; i < n; ++i) {
+        const auto rows = (baseRows + (ay[i] - pad)).clamp(0, h - 1);
+        const auto cols = (baseCols + (ax[i] - pad)).clamp(0, w - 1);
+        out[i].copy_(images[i].index_select(1, rows).index_select(2, cols));
+    }
     return out;
 }
 

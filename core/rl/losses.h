@@ -18,8 +18,8 @@ double criticAccuracy(const torch::Tensor& logits);
 // returns the mean over all K^2 pairs of phis[k] psis[l]^T, [N, N] (Amadou et al. 2024, eq. 3).
 torch::Tensor augmentedLogits(const std::vector<torch::Tensor>& phis, const std::vector<torch::Tensor>& psis);
 
-// Random shifts (DrQ-style): pad each image by `pad` pixels (edge replicate) and crop back at a
-// random offset in [0, 2 pad], independently per image. images: [N, C, H, W].
+// Random shifts (DrQ-style): each image shifted by a random offset in [-pad, pad] per axis with
+// edge replication (= a crop of the edge-padded image at [0, 2 pad]). images: [N, C, H, W].
 torch::Tensor randomShift(const torch::Tensor& images, int pad, torch::Generator& gen);
 
 } // namespace teesim::rl
