@@ -16,6 +16,7 @@ function(tee_test name)
   cmake_parse_arguments(T "" "SOURCE" "LINKS" ${ARGN})
   add_executable(${name} ${T_SOURCE})
   target_link_libraries(${name} PRIVATE Qt6::Test ${T_LINKS} tee_warnings)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
   set_target_properties(${name} PROPERTIES AUTOMOC ON)
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES

@@ -280,10 +280,8 @@ Json CrlAgent::load(const std::string& path, bool weightsOnly) {
     return header.value("extra", Json::object());
 }
 
-LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds) {
-    CrlAgent::setThreads(threads);
-    CrlAgent agent(config, "cpu", 1);
-    Rng rng(1);
+CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed) {
+    Rng rng(seed);
     CrlBatch b;
     const int n = config.batchSize, s = config.observationSize;
     b.size = n;
@@ -295,6 +293,16 @@ LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, doubl
     b.actions.resize(size_t(n) * 5);
     for (auto& x : b.actions) x = float(rng.uniform(-1, 1));
     b.patient.assign(size_t(n), 0);
+    b.trajectory.assign(size_t(n), 0);
+    b.t.assign(size_t(n), 0);
+    b.T.assign(size_t(n), 1);
+    return b;
+}
+
+LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds) {
+    CrlAgent::setThreads(threads);
+    CrlAgent agent(config, "cpu", 1);
+    const CrlBatch b = syntheticBatch(config, 1);
     for (int i = 0; i < 2; ++i) agent.update(b);
     LearnerBenchFigures f;
     f.parameters = agent.parameterCount();

@@ -70,6 +70,9 @@ struct LearnerBenchFigures {
     int updates = 0;
     int64_t parameters = 0;
 };
+// A batch of uniform-noise images and random actions (benchmarks, tests).
+CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed);
+
 // Updates per second of a CRL agent on synthetic batches (after two warm-up updates).
 LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds);
 

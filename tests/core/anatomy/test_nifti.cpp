@@ -3,6 +3,7 @@
 #include "anatomy/phantom_generator.h"
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
+#include "test_util.h"
 
 #include <QtTest/QtTest>
 
@@ -11,6 +12,7 @@
 
 using namespace teesim;
 using namespace teesim::anatomy;
+using teesim::testing::errorOf;
 namespace fs = std::filesystem;
 
 namespace {
@@ -37,14 +39,6 @@ LabelVolume smallMap() {
     return v;
 }
 
-std::string errorOf(const std::function<void()>& f) {
-    try {
-        f();
-    } catch (const Error& e) {
-        return e.what();
-    }
-    return "";
-}
 } // namespace
 
 class TestNifti : public QObject {

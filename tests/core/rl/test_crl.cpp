@@ -4,6 +4,7 @@
 #include "rl/losses.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
+#include "test_util.h"
 
 #include <QtTest/QtTest>
 
@@ -13,6 +14,7 @@
 
 using namespace teesim;
 using namespace teesim::rl;
+using teesim::testing::errorOf;
 namespace fs = std::filesystem;
 
 namespace {
@@ -26,24 +28,7 @@ CrlConfig smallConfig() {
     return c;
 }
 
-CrlBatch randomBatch(const CrlConfig& c, uint64_t seed) {
-    Rng rng(seed);
-    CrlBatch b;
-    const int n = c.batchSize, s = c.observationSize;
-    b.size = n;
-    b.imageSide = s;
-    b.observations.resize(size_t(n) * s * s);
-    b.goals.resize(size_t(n) * s * s);
-    for (auto& x : b.observations) x = uint8_t(rng.below(256));
-    for (auto& x : b.goals) x = uint8_t(rng.below(256));
-    b.actions.resize(size_t(n) * 5);
-    for (auto& x : b.actions) x = float(rng.uniform(-1, 1));
-    b.patient.assign(size_t(n), 0);
-    b.trajectory.assign(size_t(n), 0);
-    b.t.assign(size_t(n), 0);
-    b.T.assign(size_t(n), 1);
-    return b;
-}
+CrlBatch randomBatch(const CrlConfig& c, uint64_t seed) { return syntheticBatch(c, seed); }
 
 std::string tempPath(const char* name) {
     const fs::path d = fs::temp_directory_path() / "tee_test_crl";
@@ -51,14 +36,6 @@ std::string tempPath(const char* name) {
     return (d / name).string();
 }
 
-std::string errorOf(const std::function<void()>& f) {
-    try {
-        f();
-    } catch (const Error& e) {
-        return e.what();
-    }
-    return "";
-}
 } // namespace
 
 class TestCrl : public QObject {
