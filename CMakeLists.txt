@@ -38,5 +38,6 @@ set(TEE_SOURCE_RESOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/resources")
 enable_testing()
 
 add_subdirectory(core)
+add_subdirectory(ui)
 add_subdirectory(app)
 add_subdirectory(tests)

@@ -4,3 +4,6 @@ target_include_directories(tee_cli_args PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_executable(tee-cli tee_cli.cpp)
 target_link_libraries(tee-cli PRIVATE tee_cli_args tee_usim tee_views tee_rl tee_eval tee_warnings)
+
+add_executable(tee-trainer tee_trainer.cpp)
+target_link_libraries(tee-trainer PRIVATE tee_ui tee_warnings)

@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds, and runs the main job: renders the default patient's six
-# standard views (B-mode beside the label overlay) to PNG files and says where they are.
+# Installs what is missing, builds, and runs the main job: the trainer window on the default
+# cohort's default patient. Without a display it renders that patient's six standard views
+# (B-mode beside the label overlay) to PNG files instead and says where they are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash packaging/build.sh
-./build/app/tee-cli simulate --all-views --size 256x256 --out out/views "$@"
+if [ -n "${DISPLAY:-}${WAYLAND_DISPLAY:-}" ]; then
+  exec ./build/app/tee-trainer "$@"
+fi
+echo "run-trainer: no display; rendering the six standard views instead"
+./build/app/tee-cli simulate --all-views --size 256x256 --out out/views

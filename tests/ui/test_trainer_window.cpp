@@ -1,0 +1,105 @@
+// The trainer window, headless (offscreen platform): it starts on the default patient, keys
+// and sliders move the probe and change the image, goals show their image and errors, the
+// teaching overlay colours the structures. Saves a screenshot.
+
+#include "anatomy/cohort.h"
+#include "ui/trainer_window.h"
+#include "views/view_planner.h"
+
+#include <QSlider>
+#include <QtTest/QtTest>
+
+using namespace teesim;
+
+class TestTrainerWindow : public QObject {
+    Q_OBJECT
+private:
+    std::unique_ptr<ui::TrainerWindow> m_window;
+
+    void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, 60000); }
+    // Waits until the renders queued by the last change are shown (the last one matches the state).
+    void settle() {
+        int seen = -1;
+        while (seen != m_window->framesShown()) {
+            seen = m_window->framesShown();
+            QTest::qWait(150);
+        }
+    }
+
+private Q_SLOTS:
+    void initTestCase() {
+        auto cohort = anatomy::Cohort::byName("default");
+        auto bank = std::make_shared<const env::PatientBank>(cohort);
+        m_window = std::make_unique<ui::TrainerWindow>(bank, cohort->defaultPatientId());
+        m_window->show();
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), 60000);
+        waitForNewFrame(0);
+        QVERIFY(!m_window->liveImage().isNull());
+    }
+
+    void keysMoveTheProbeAndChangeTheImage() {
+        settle();
+        const probe::ProbeState before = m_window->state();
+        const QImage imageBefore = m_window->liveImage();
+        const int frames = m_window->framesShown();
+        QTest::keyClick(m_window.get(), Qt::Key_W);
+        QCOMPARE(m_window->state().advanceMm, before.advanceMm + probe::ActionScale{}.advanceMm);
+        QTest::keyClick(m_window.get(), Qt::Key_E);
+        QCOMPARE(m_window->state().omniplaneDeg, before.omniplaneDeg + probe::ActionScale{}.omniplaneDeg);
+        waitForNewFrame(frames);
+        settle();
+        QVERIFY(m_window->liveImage() != imageBefore);
+    }
+
+    void slidersMoveTheProbe() {
+        settle();
+        auto* slider = m_window->findChild<QSlider*>("slider_rotation");
+        QVERIFY(slider);
+        const int frames = m_window->framesShown();
+        slider->setValue(slider->value() + 100);  // +10 deg
+        QVERIFY(std::abs(m_window->state().rotationDeg - slider->value() / 10.0) < 1e-9);
+        waitForNewFrame(frames);
+    }
+
+    void goalsShowTheirImageAndErrors() {
+        for (const char* view : {"me_4ch", "me_2ch", "me_lax", "me_av_sax", "me_5ch", "me_laa"}) {
+            m_window->selectGoal(view);
+            QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+            QVERIFY2(m_window->errorText().contains("mm"), qPrintable(m_window->errorText()));
+        }
+        m_window->selectGoal("");
+        QVERIFY(m_window->goalImage().isNull());
+    }
+
+    void reachingTheGoalIsAnnounced() {
+        m_window->selectGoal("me_2ch");
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        settle();
+        QVERIFY(!m_window->errorText().contains("reached"));
+        // Drive to the goal state exactly.
+        auto cohort = anatomy::Cohort::byName("default");
+        const views::ViewPlanner planner(*cohort->patient(cohort->defaultPatientId()));
+        const int frames = m_window->framesShown();
+        m_window->setState(planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_2ch")).state);
+        waitForNewFrame(frames);
+        settle();
+        QVERIFY2(m_window->errorText().contains("reached"), qPrintable(m_window->errorText()));
+    }
+
+    void teachingOverlayColoursTheImage() {
+        settle();
+        QVERIFY(m_window->liveImage().isGrayscale());
+        const int frames = m_window->framesShown();
+        m_window->setTeachingOverlay(true);
+        waitForNewFrame(frames);
+        settle();
+        QVERIFY(!m_window->liveImage().isGrayscale());
+        const QString dir = QDir::currentPath();
+        QVERIFY(m_window->grab().save(dir + "/trainer_window.png"));
+        m_window->setTeachingOverlay(false);
+        settle();
+    }
+};
+
+QTEST_MAIN(TestTrainerWindow)
+#include "test_trainer_window.moc"

@@ -1,0 +1,65 @@
+#include "ui/sector_view.h"
+
+#include <QPainter>
+#include <QtMath>
+
+namespace teesim::ui {
+
+SectorView::SectorView(const QString& title, QWidget* parent) : QWidget(parent), m_title(title) {
+    setMinimumSize(260, 220);
+    setAutoFillBackground(false);
+}
+
+void SectorView::setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg) {
+    m_image = image;
+    m_mmPerPixel = mmPerPixel;
+    m_depthMm = depthMm;
+    m_omniplaneDeg = omniplaneDeg;
+    m_message.clear();
+    update();
+}
+
+void SectorView::setMessage(const QString& message) {
+    m_message = message;
+    update();
+}
+
+void SectorView::paintEvent(QPaintEvent*) {
+    QPainter p(this);
+    p.fillRect(rect(), Qt::black);
+    p.setRenderHint(QPainter::Antialiasing);
+    p.setPen(QColor(200, 200, 200));
+    p.drawText(QRect(8, 4, width() - 16, 18), Qt::AlignLeft | Qt::AlignVCenter, m_title);
+    if (m_image.isNull()) {
+        p.drawText(rect(), Qt::AlignCenter, m_message.isEmpty() ? QStringLiteral("No image") : m_message);
+        return;
+    }
+    const QRect area = rect().adjusted(8, 24, -48, -8);
+    const QSize scaled = m_image.size().scaled(area.size(), Qt::KeepAspectRatio);
+    const QRect target(area.x() + (area.width() - scaled.width()) / 2, area.y(), scaled.width(), scaled.height());
+    p.drawImage(target, m_image);
+
+    // Depth scale: a tick per centimetre down the right side, labelled every 2 cm.
+    const double pxPerMm = double(target.height()) / (m_image.height() * m_mmPerPixel);
+    const int x = target.right() + 6;
+    p.setPen(QColor(120, 200, 255));
+    for (int cm = 0; cm * 10 <= m_depthMm; ++cm) {
+        const int y = target.top() + 2 + int(cm * 10 * pxPerMm);
+        p.drawLine(x, y, x + (cm % 2 == 0 ? 8 : 4), y);
+        if (cm % 2 == 0 && cm > 0) p.drawText(x + 10, y + 4, QString::number(cm));
+    }
+    p.drawText(x, target.top() + int(m_depthMm * pxPerMm) + 18, QStringLiteral("cm"));
+
+    // Omniplane dial (top right): a half circle with the plane's angle, 0 deg to the right.
+    const QPointF c(target.right() - 30, target.top() + 34);
+    const double r = 20;
+    p.setPen(QPen(QColor(230, 230, 230), 1.5));
+    p.drawArc(QRectF(c.x() - r, c.y() - r, 2 * r, 2 * r), 0, 180 * 16);
+    const double a = qDegreesToRadians(m_omniplaneDeg);
+    p.setPen(QPen(QColor(255, 210, 80), 2.5));
+    p.drawLine(c, c + QPointF(r * std::cos(a), -r * std::sin(a)));
+    p.setPen(QColor(255, 210, 80));
+    p.drawText(QRectF(c.x() - 30, c.y() + 2, 60, 16), Qt::AlignCenter, QString::number(qRound(m_omniplaneDeg)) + QChar(0xB0));
+}
+
+} // namespace teesim::ui
