@@ -1,5 +1,7 @@
 #include "ui/trainer_window.h"
 
+#include "rl/crl_agent.h"
+#include "ui/guidance_view.h"
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
 #include "usim/image_io.h"
@@ -12,6 +14,7 @@
 #include <QKeyEvent>
 #include <QLabel>
 #include <QMessageBox>
+#include <QPushButton>
 #include <QSlider>
 #include <QSplitter>
 #include <QVBoxLayout>
@@ -77,12 +80,30 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_errors = new QLabel(QStringLiteral("Pick a goal view to see the errors."), panel);
     m_errors->setWordWrap(true);
     form->addRow(QStringLiteral("To the goal"), m_errors);
+    m_policyLabel = new QLabel(QStringLiteral("No guidance model loaded: manual training."), panel);
+    m_policyLabel->setWordWrap(true);
+    form->addRow(QStringLiteral("Policy"), m_policyLabel);
+    m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (from the known goal pose — teaching aid, not the policy)"), panel);
+    m_exactHintBox->setFocusPolicy(Qt::NoFocus);
+    form->addRow(m_exactHintBox);
+    connect(m_exactHintBox, &QCheckBox::toggled, this, [this](bool on) { setExactHint(on); });
+    m_guidance = new GuidanceView(panel);
+    m_guidance->clear(QStringLiteral("Pick a goal view for guidance."));
+    form->addRow(m_guidance);
+    m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), panel);
+    m_autopilotButton->setCheckable(true);
+    m_autopilotButton->setFocusPolicy(Qt::NoFocus);
+    form->addRow(m_autopilotButton);
+    connect(m_autopilotButton, &QPushButton::toggled, this, [this](bool on) { setAutopilot(on); });
+    m_autoTimer.setInterval(120);
+    connect(&m_autoTimer, &QTimer::timeout, this, &TrainerWindow::autopilotStep);
+    connect(&m_guideWatcher, &QFutureWatcher<std::array<double, 5>>::finished, this, &TrainerWindow::onGuidanceFinished);
     auto* help = new QLabel(shortcutHelp(), panel);
     help->setWordWrap(true);
     form->addRow(help);
     layout->addWidget(panel);
     setCentralWidget(central);
-    resize(1200, 520);
+    resize(1240, 640);
 
     connect(&m_loadWatcher, &QFutureWatcher<env::PatientContextPtr>::finished, this, &TrainerWindow::onPatientLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
@@ -99,6 +120,103 @@ TrainerWindow::~TrainerWindow() {
     m_loadWatcher.waitForFinished();
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
+    m_guideWatcher.waitForFinished();
+}
+
+bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
+    try {
+        const Json header = rl::CrlAgent::readHeader(path.toStdString());
+        const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), path.toStdString() + ": config");
+        auto agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
+        agent->load(path.toStdString(), true);
+        m_guideWatcher.waitForFinished();
+        m_agent = agent;
+        m_policyLabel->setText(QStringLiteral("%1 policy from %2").arg(QString::fromStdString(cfg.preset), path));
+        requestGuidance();
+        return true;
+    } catch (const std::exception& e) {
+        m_agent.reset();
+        m_policyLabel->setText(QStringLiteral("No usable guidance model (%1): manual training.").arg(QString::fromUtf8(e.what())));
+        if (error) *error = QString::fromUtf8(e.what());
+        return false;
+    }
+}
+
+void TrainerWindow::setExactHint(bool on) {
+    if (m_exactHintBox->isChecked() != on) {
+        const QSignalBlocker block(m_exactHintBox);
+        m_exactHintBox->setChecked(on);
+    }
+    m_exactHint = on;
+    requestGuidance();
+}
+
+bool TrainerWindow::hasGuidance() const { return m_guidance->hasGuidance(); }
+std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->action(); }
+
+void TrainerWindow::requestGuidance() {
+    if (!m_ctx || !m_goalState) {
+        m_guidance->clear(QStringLiteral("Pick a goal view for guidance."));
+        return;
+    }
+    if (m_exactHint) {
+        // Steps towards the goal state per DOF, scaled by the action step (a teaching aid).
+        const auto cur = m_state.toArray(), goal = m_goalState->toArray(), step = m_step.toArray();
+        std::array<double, 5> a;
+        for (int i = 0; i < 5; ++i) a[i] = std::clamp((goal[i] - cur[i]) / step[i], -1.0, 1.0);
+        m_guidance->setGuidance(a, QStringLiteral("exact hint"));
+        ++m_guidanceUpdates;
+        return;
+    }
+    if (!m_agent) {
+        m_guidance->clear(QStringLiteral("No guidance model loaded. Tick \"Exact hint\" for a teaching hint."));
+        return;
+    }
+    if (m_guideWatcher.isRunning()) {
+        m_guidancePending = true;
+        return;
+    }
+    m_guidancePending = false;
+    const probe::ProbeState s = m_state, g = *m_goalState;
+    auto ctx = m_ctx;
+    auto agent = m_agent;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, agent, s, g] {
+        const int side = agent->config().observationSize;
+        auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+        auto goal = ctx->simulator->render(ctx->kinematics->forward(g).plane, side, side, 0).bmode;
+        const auto a = agent->act(obs.data, goal.data, true);
+        return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+    }));
+}
+
+void TrainerWindow::onGuidanceFinished() {
+    if (m_agent && !m_exactHint && m_goalState) {
+        m_guidance->setGuidance(m_guideWatcher.result(), QStringLiteral("policy"));
+        ++m_guidanceUpdates;
+    }
+    if (m_guidancePending) requestGuidance();
+}
+
+void TrainerWindow::setAutopilot(bool on) {
+    if (m_autopilotButton->isChecked() != on) {
+        const QSignalBlocker block(m_autopilotButton);
+        m_autopilotButton->setChecked(on);
+    }
+    m_autoSteps = 0;
+    if (on) m_autoTimer.start();
+    else m_autoTimer.stop();
+}
+
+void TrainerWindow::autopilotStep() {
+    // One animated step per tick along the current guidance; stops at the goal, after 300
+    // steps, or when the trainee moves the probe.
+    const bool reached = m_goalState && m_lastError.positionMm <= 5.0 && m_lastError.angleDeg <= 10.0 && m_framesShown > 0;
+    if (!m_ctx || !m_goalState || reached || ++m_autoSteps > 300) {
+        setAutopilot(false);
+        return;
+    }
+    if (!m_guidance->hasGuidance() || m_renderWatcher.isRunning() || m_guideWatcher.isRunning()) return;
+    setState(probe::applyAction(m_state, m_guidance->action(), m_step, m_ctx->limits));
 }
 
 QString TrainerWindow::shortcutHelp() {
@@ -166,6 +284,7 @@ void TrainerWindow::onRenderFinished() {
     m_live->setImage(f.image, f.mmPerPixel, m_ctx->simulator->config().sector.depthMm, f.state.omniplaneDeg);
     ++m_framesShown;
     updateErrors();
+    requestGuidance();
     Q_EMIT frameShown();
     if (m_renderPending) requestRender();
 }
@@ -177,12 +296,16 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     }
     if (viewId.isEmpty() || !m_ctx) {
         m_goalPlane.reset();
+        m_goalState.reset();
+        setAutopilot(false);
+        requestGuidance();
         m_goal->setImage({}, 1, 140, 0);
         m_goal->setMessage(QStringLiteral("No goal selected"));
         updateErrors();
         return;
     }
     const probe::ProbeState goal = m_ctx->viewStates.at(viewId.toStdString());
+    m_goalState = goal;
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
     m_goalWatcher.setFuture(QtConcurrent::run([this, goal] { return renderNow(goal, false); }));
@@ -204,6 +327,7 @@ void TrainerWindow::updateErrors() {
         return;
     }
     const probe::PoseError e = probe::poseError(m_livePlane, *m_goalPlane);
+    m_lastError = e;
     const bool reached = e.positionMm <= 5.0 && e.angleDeg <= 10.0;
     m_errors->setText(QStringLiteral("Position %1 mm · angle %2°%3")
                           .arg(e.positionMm, 0, 'f', 1)
@@ -217,6 +341,7 @@ const QImage& TrainerWindow::goalImage() const { return m_goal->image(); }
 
 void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     if (!m_ctx) return QMainWindow::keyPressEvent(event);
+    setAutopilot(false);  // the trainee takes over
     std::array<double, 5> a{};
     switch (event->key()) {
     case Qt::Key_W: a[0] = 1; break;

@@ -9,6 +9,7 @@
 
 #include <QFutureWatcher>
 #include <QMainWindow>
+#include <QTimer>
 
 #include <array>
 #include <memory>
@@ -16,10 +17,16 @@
 class QCheckBox;
 class QComboBox;
 class QLabel;
+class QPushButton;
 class QSlider;
+
+namespace teesim::rl {
+class CrlAgent;
+}
 
 namespace teesim::ui {
 
+class GuidanceView;
 class SectorView;
 
 struct RenderedFrame {
@@ -47,6 +54,21 @@ public:
     void selectGoal(const QString& viewId);  // "" = no goal
     void setTeachingOverlay(bool on);
 
+    // Loads the guidance policy (a tee-cli train model file). On failure returns false with
+    // the reason and keeps working without guidance (manual training).
+    bool loadPolicy(const QString& path, QString* error = nullptr);
+    bool hasPolicy() const { return m_agent != nullptr; }
+    // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
+    void setExactHint(bool on);
+    void setAutopilot(bool on);
+    bool autopilotRunning() const { return m_autoTimer.isActive(); }
+    bool hasGuidance() const;
+    std::array<double, 5> guidance() const;
+    // Guidance results computed so far (a test hook).
+    int guidanceUpdates() const { return m_guidanceUpdates; }
+    double positionErrorMm() const { return m_lastError.positionMm; }
+    double angleErrorDeg() const { return m_lastError.angleDeg; }
+
     static constexpr int kImageSize = 256;
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
@@ -65,6 +87,9 @@ private:
     void updateErrors();
     void syncSliders();
     RenderedFrame renderNow(const probe::ProbeState& s, bool overlay) const;
+    void requestGuidance();
+    void onGuidanceFinished();
+    void autopilotStep();
 
     std::shared_ptr<const env::PatientBank> m_bank;
     std::string m_patientId;
@@ -87,6 +112,20 @@ private:
     QFutureWatcher<env::PatientContextPtr> m_loadWatcher;
     QFutureWatcher<RenderedFrame> m_renderWatcher;
     QFutureWatcher<RenderedFrame> m_goalWatcher;
+
+    std::shared_ptr<rl::CrlAgent> m_agent;
+    std::optional<probe::ProbeState> m_goalState;
+    bool m_exactHint = false;
+    bool m_guidancePending = false;
+    int m_guidanceUpdates = 0;
+    probe::PoseError m_lastError;
+    GuidanceView* m_guidance = nullptr;
+    QCheckBox* m_exactHintBox = nullptr;
+    QPushButton* m_autopilotButton = nullptr;
+    QLabel* m_policyLabel = nullptr;
+    QTimer m_autoTimer;
+    int m_autoSteps = 0;
+    QFutureWatcher<std::array<double, 5>> m_guideWatcher;
 };
 
 } // namespace teesim::ui

@@ -3,6 +3,7 @@
 // teaching overlay colours the structures. Saves a screenshot.
 
 #include "anatomy/cohort.h"
+#include "rl/crl_agent.h"
 #include "ui/trainer_window.h"
 #include "views/view_planner.h"
 
@@ -86,6 +87,51 @@ private Q_SLOTS:
         QVERIFY2(m_window->errorText().contains("reached"), qPrintable(m_window->errorText()));
     }
 
+    void exactHintAutopilotReachesTheGoal() {
+        settle();
+        m_window->setState(m_window->state());  // refresh
+        m_window->selectGoal("me_4ch");
+        m_window->setExactHint(true);
+        QVERIFY(m_window->hasGuidance());
+        settle();
+        // The README's screenshot: teaching overlay and exact-hint arrows.
+        m_window->setTeachingOverlay(true);
+        settle();
+        QVERIFY(m_window->grab().save(QDir::currentPath() + "/trainer_window.png"));
+        m_window->setTeachingOverlay(false);
+        settle();
+        const double startError = m_window->positionErrorMm() + m_window->angleErrorDeg();
+        QVERIFY(startError > 5.0);
+        m_window->setAutopilot(true);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), 120000);
+        settle();
+        QVERIFY(m_window->positionErrorMm() + m_window->angleErrorDeg() < 0.5 * startError);
+        QVERIFY2(m_window->errorText().contains("reached"), qPrintable(m_window->errorText()));
+        m_window->setExactHint(false);
+    }
+
+    void policyGuidanceAppearsAndBadModelsAreRefused() {
+        QString why;
+        QVERIFY(!m_window->loadPolicy(QDir::currentPath() + "/no_such_model.teemodel", &why));
+        QVERIFY(!why.isEmpty());
+        QVERIFY(!m_window->hasPolicy());
+        // A small, untrained policy: the arrows must appear and follow the state.
+        rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
+        c.encoderChannels = 8;
+        c.featureDim = 32;
+        c.hiddenDim = 32;
+        c.reprDim = 16;
+        const QString path = QDir::currentPath() + "/ui_test_policy.teemodel";
+        rl::CrlAgent(c, "cpu", 5).saveModel(path.toStdString());
+        QVERIFY2(m_window->loadPolicy(path, &why), qPrintable(why));
+        m_window->selectGoal("me_lax");
+        const int before = m_window->guidanceUpdates();
+        QTest::keyClick(m_window.get(), Qt::Key_Q);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QVERIFY(m_window->hasGuidance());
+        for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
+    }
+
     void teachingOverlayColoursTheImage() {
         settle();
         QVERIFY(m_window->liveImage().isGrayscale());
@@ -94,8 +140,6 @@ private Q_SLOTS:
         waitForNewFrame(frames);
         settle();
         QVERIFY(!m_window->liveImage().isGrayscale());
-        const QString dir = QDir::currentPath();
-        QVERIFY(m_window->grab().save(dir + "/trainer_window.png"));
         m_window->setTeachingOverlay(false);
         settle();
     }

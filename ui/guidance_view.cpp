@@ -1,0 +1,68 @@
+#include "ui/guidance_view.h"
+
+#include <QPainter>
+#include <QPainterPath>
+
+namespace teesim::ui {
+
+namespace {
+// Negative / positive direction of each DOF in sonographer's words.
+const char* kWords[5][2] = {{"withdraw", "advance"},
+                            {"counter-clockwise", "clockwise"},
+                            {"omniplane −", "omniplane +"},
+                            {"retroflex", "anteflex"},
+                            {"flex left", "flex right"}};
+} // namespace
+
+GuidanceView::GuidanceView(QWidget* parent) : QWidget(parent) { setMinimumHeight(140); }
+
+void GuidanceView::setGuidance(const std::array<double, 5>& action, const QString& source) {
+    m_action = action;
+    m_valid = true;
+    m_source = source;
+    update();
+}
+
+void GuidanceView::clear(const QString& message) {
+    m_valid = false;
+    m_message = message;
+    update();
+}
+
+void GuidanceView::paintEvent(QPaintEvent*) {
+    QPainter p(this);
+    p.setRenderHint(QPainter::Antialiasing);
+    p.fillRect(rect(), QColor(30, 30, 34));
+    p.setPen(QColor(220, 220, 220));
+    if (!m_valid) {
+        p.drawText(rect().adjusted(8, 8, -8, -8), Qt::AlignCenter | Qt::TextWordWrap, m_message);
+        return;
+    }
+    p.drawText(QRect(8, 2, width() - 16, 18), Qt::AlignLeft | Qt::AlignVCenter, QStringLiteral("Guidance (%1)").arg(m_source));
+    const int rowH = (height() - 24) / 5, mid = width() / 2, half = width() / 2 - 120;
+    for (int i = 0; i < 5; ++i) {
+        const double a = std::clamp(m_action[i], -1.0, 1.0);
+        const int y = 24 + i * rowH + rowH / 2;
+        p.setPen(QColor(90, 90, 100));
+        p.drawLine(mid - half, y, mid + half, y);
+        const bool strong = std::abs(a) > 0.15;
+        const QColor c = strong ? QColor(80, 220, 120) : QColor(120, 120, 130);
+        const int tip = mid + int(a * half);
+        p.setPen(QPen(c, 4, Qt::SolidLine, Qt::RoundCap));
+        p.drawLine(mid, y, tip, y);
+        if (std::abs(tip - mid) > 6) {
+            const int dir = tip > mid ? 1 : -1;
+            QPainterPath head;
+            head.moveTo(tip + dir * 8, y);
+            head.lineTo(tip - dir * 2, y - 7);
+            head.lineTo(tip - dir * 2, y + 7);
+            head.closeSubpath();
+            p.fillPath(head, c);
+        }
+        p.setPen(QColor(200, 200, 200));
+        p.drawText(QRect(4, y - 9, mid - half - 8, 18), Qt::AlignRight | Qt::AlignVCenter, kWords[i][0]);
+        p.drawText(QRect(mid + half + 8, y - 9, 110, 18), Qt::AlignLeft | Qt::AlignVCenter, kWords[i][1]);
+    }
+}
+
+} // namespace teesim::ui
