@@ -7,7 +7,15 @@
 #include "usim/image_io.h"
 #include "views/view_catalogue.h"
 
+#include "anatomy/nifti_io.h"
+#include "common/atomic_file.h"
+
 #include <QCheckBox>
+#include <QFileDialog>
+#include <QFileInfo>
+#include <QHeaderView>
+#include <QLineEdit>
+#include <QTableWidget>
 #include <QComboBox>
 #include <QFormLayout>
 #include <QHBoxLayout>
@@ -42,6 +50,27 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
 
     auto* panel = new QWidget(central);
     auto* form = new QFormLayout(panel);
+    {
+        auto* row = new QWidget(panel);
+        auto* h = new QHBoxLayout(row);
+        h->setContentsMargins(0, 0, 0, 0);
+        m_patientEdit = new QLineEdit(QString::fromStdString(patientId), row);
+        m_patientEdit->setObjectName("patient");
+        auto* open = new QPushButton(QStringLiteral("Open"), row);
+        auto* nifti = new QPushButton(QStringLiteral("Label map…"), row);
+        for (auto* b : {open, nifti}) b->setFocusPolicy(Qt::NoFocus);
+        h->addWidget(m_patientEdit, 1);
+        h->addWidget(open);
+        h->addWidget(nifti);
+        form->addRow(QStringLiteral("Patient"), row);
+        connect(open, &QPushButton::clicked, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
+        connect(m_patientEdit, &QLineEdit::returnPressed, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
+        connect(nifti, &QPushButton::clicked, this, [this] {
+            const QString path = QFileDialog::getOpenFileName(this, QStringLiteral("Open a label map"), QString(),
+                                                              QStringLiteral("NIfTI label maps (*.nii *.nii.gz)"));
+            if (!path.isEmpty()) openNifti(path);
+        });
+    }
     const auto& names = probe::dofNames();
     const auto& units = probe::dofUnits();
     const char* labels[5] = {"Advance", "Rotation", "Omniplane", "Ante/retroflex", "Lateral flex"};
@@ -98,6 +127,26 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_autoTimer.setInterval(120);
     connect(&m_autoTimer, &QTimer::timeout, this, &TrainerWindow::autopilotStep);
     connect(&m_guideWatcher, &QFutureWatcher<std::array<double, 5>>::finished, this, &TrainerWindow::onGuidanceFinished);
+    m_sessionTable = new QTableWidget(0, 8, panel);
+    m_sessionTable->setHorizontalHeaderLabels({"Patient", "Goal", "Time s", "Path mm", "Moves", "Position mm", "Angle °", "Result"});
+    m_sessionTable->horizontalHeader()->setSectionResizeMode(QHeaderView::ResizeToContents);
+    m_sessionTable->setEditTriggers(QAbstractItemView::NoEditTriggers);
+    m_sessionTable->setFocusPolicy(Qt::NoFocus);
+    m_sessionTable->setMinimumHeight(110);
+    form->addRow(m_sessionTable);
+    auto* exportButton = new QPushButton(QStringLiteral("Export session…"), panel);
+    exportButton->setFocusPolicy(Qt::NoFocus);
+    form->addRow(exportButton);
+    connect(exportButton, &QPushButton::clicked, this, [this] {
+        const QString path = QFileDialog::getSaveFileName(this, QStringLiteral("Export the session"), QStringLiteral("session.csv"),
+                                                          QStringLiteral("CSV (*.csv);;JSON (*.json)"));
+        if (path.isEmpty()) return;
+        try {
+            exportSession(path);
+        } catch (const std::exception& e) {
+            showError(QStringLiteral("Cannot export the session"), QString::fromUtf8(e.what()));
+        }
+    });
     auto* help = new QLabel(shortcutHelp(), panel);
     help->setWordWrap(true);
     form->addRow(help);
@@ -105,7 +154,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     setCentralWidget(central);
     resize(1240, 640);
 
-    connect(&m_loadWatcher, &QFutureWatcher<env::PatientContextPtr>::finished, this, &TrainerWindow::onPatientLoaded);
+    connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
     connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
         const RenderedFrame f = m_goalWatcher.result();
@@ -113,7 +162,101 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     });
     auto b = m_bank;
     auto id = m_patientId;
-    m_loadWatcher.setFuture(QtConcurrent::run([b, id] { return b->get(id); }));
+    loadPatientAsync(id, [b, id] { return b->get(id); });
+}
+
+void TrainerWindow::loadPatientAsync(std::string name, std::function<env::PatientContextPtr()> load) {
+    if (m_loadWatcher.isRunning()) return;
+    m_loadingName = std::move(name);
+    // Errors travel back as text: QtConcurrent would wrap a foreign exception and lose it.
+    m_loadWatcher.setFuture(QtConcurrent::run([load = std::move(load)]() -> Loaded {
+        try {
+            return {load(), {}};
+        } catch (const std::exception& e) {
+            return {nullptr, e.what()};
+        }
+    }));
+}
+
+void TrainerWindow::showError(const QString& title, const QString& message) {
+    m_lastError2 = message;
+    // Window-modal and non-blocking: the trainer keeps running behind it.
+    auto* box = new QMessageBox(QMessageBox::Warning, title, message, QMessageBox::Ok, this);
+    box->setAttribute(Qt::WA_DeleteOnClose);
+    box->open();
+}
+
+void TrainerWindow::openCohortPatient(const QString& id) {
+    try {
+        m_bank->cohort().entry(id.toStdString());
+    } catch (const std::exception& e) {
+        showError(QStringLiteral("Unknown patient"), QString::fromUtf8(e.what()));
+        return;
+    }
+    auto b = m_bank;
+    const std::string pid = id.toStdString();
+    loadPatientAsync(pid, [b, pid] { return b->get(pid); });
+}
+
+void TrainerWindow::openNifti(const QString& path) {
+    const std::string p = path.toStdString();
+    loadPatientAsync(QFileInfo(path).fileName().toStdString(), [p] {
+        anatomy::LabelVolume v = anatomy::readNiftiLabels(p);
+        auto lm = anatomy::readLandmarkSidecar(p);
+        return env::buildContext(anatomy::Patient::fromLabelVolume(QFileInfo(QString::fromStdString(p)).fileName().toStdString(),
+                                                                   std::move(v), lm));
+    });
+}
+
+void TrainerWindow::finishAttempt(bool reached) {
+    if (!m_attempt) return;
+    Attempt a = *m_attempt;
+    a.seconds = m_attemptClock.elapsed() / 1000.0;
+    a.finalPositionMm = m_lastError.positionMm;
+    a.finalAngleDeg = m_lastError.angleDeg;
+    a.reached = reached;
+    m_attempts.push_back(a);
+    m_attempt.reset();
+    refreshSessionTable();
+}
+
+void TrainerWindow::refreshSessionTable() {
+    m_sessionTable->setRowCount(int(m_attempts.size()));
+    for (int r = 0; r < int(m_attempts.size()); ++r) {
+        const Attempt& a = m_attempts[size_t(r)];
+        const QStringList cells = {a.patient, a.goal, QString::number(a.seconds, 'f', 1), QString::number(a.pathMm, 'f', 1),
+                                   QString::number(a.moves), QString::number(a.finalPositionMm, 'f', 1),
+                                   QString::number(a.finalAngleDeg, 'f', 1),
+                                   a.reached ? (a.autopilot ? QStringLiteral("reached (autopilot)") : QStringLiteral("reached"))
+                                             : QStringLiteral("abandoned")};
+        for (int c = 0; c < cells.size(); ++c) m_sessionTable->setItem(r, c, new QTableWidgetItem(cells[c]));
+    }
+}
+
+void TrainerWindow::exportSession(const QString& path) const {
+    std::string out;
+    if (path.endsWith(".json", Qt::CaseInsensitive)) {
+        Json rows = Json::array();
+        for (const auto& a : m_attempts)
+            rows.push_back({{"patient", a.patient.toStdString()}, {"goal", a.goal.toStdString()}, {"seconds", a.seconds},
+                            {"path_mm", a.pathMm}, {"moves", a.moves}, {"final_position_mm", a.finalPositionMm},
+                            {"final_angle_deg", a.finalAngleDeg}, {"reached", a.reached}, {"autopilot", a.autopilot}});
+        out = Json{{"format", "tee-training-session"}, {"version", 1}, {"attempts", rows}}.dump(2) + "\n";
+    } else {
+        out = "patient,goal,seconds,path_mm,moves,final_position_mm,final_angle_deg,reached,autopilot\n";
+        for (const auto& a : m_attempts)
+            out += QString("%1,%2,%3,%4,%5,%6,%7,%8,%9\n")
+                       .arg(a.patient, a.goal)
+                       .arg(a.seconds, 0, 'f', 3)
+                       .arg(a.pathMm, 0, 'f', 3)
+                       .arg(a.moves)
+                       .arg(a.finalPositionMm, 0, 'f', 3)
+                       .arg(a.finalAngleDeg, 0, 'f', 3)
+                       .arg(int(a.reached))
+                       .arg(int(a.autopilot))
+                       .toStdString();
+    }
+    writeFileAtomic(path.toStdString(), out);
 }
 
 TrainerWindow::~TrainerWindow() {
@@ -225,13 +368,24 @@ QString TrainerWindow::shortcutHelp() {
 }
 
 void TrainerWindow::onPatientLoaded() {
-    try {
-        m_ctx = m_loadWatcher.result();
-    } catch (const std::exception& e) {
-        QMessageBox::critical(this, QStringLiteral("Cannot load patient"), QString::fromUtf8(e.what()));
-        m_live->setMessage(QString::fromUtf8(e.what()));
+    const Loaded loaded = m_loadWatcher.result();
+    if (!loaded.ctx) {
+        showError(QStringLiteral("Cannot load the patient"), QString::fromStdString(loaded.error));
+        if (!m_ctx) m_live->setMessage(QString::fromStdString(loaded.error));
         return;
     }
+    const env::PatientContextPtr ctx = loaded.ctx;
+    finishAttempt(false);
+    setAutopilot(false);
+    m_renderWatcher.waitForFinished();
+    m_goalWatcher.waitForFinished();
+    m_guideWatcher.waitForFinished();
+    m_ctx = ctx;
+    m_patientId = m_loadingName;
+    m_patientEdit->setText(QString::fromStdString(m_patientId));
+    setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(m_patientId)));
+    m_lastOrigin.reset();
+    selectGoal(QString());
     const auto lo = m_ctx->limits.lower(), hi = m_ctx->limits.upper();
     for (int i = 0; i < 5; ++i) {
         m_sliders[i]->setRange(int(std::ceil(lo[i] * kSliderScale)), int(std::floor(hi[i] * kSliderScale)));
@@ -242,7 +396,12 @@ void TrainerWindow::onPatientLoaded() {
 
 void TrainerWindow::setState(const probe::ProbeState& s) {
     if (!m_ctx) return;
-    m_state = m_ctx->limits.clamp(s);
+    const probe::ProbeState next = m_ctx->limits.clamp(s);
+    if (m_attempt && !(next == m_state)) {
+        ++m_attempt->moves;
+        m_attempt->autopilot |= m_autoTimer.isActive();
+    }
+    m_state = next;
     syncSliders();
     requestRender();
 }
@@ -281,6 +440,8 @@ void TrainerWindow::requestRender() {
 void TrainerWindow::onRenderFinished() {
     const RenderedFrame f = m_renderWatcher.result();
     m_livePlane = f.plane;
+    if (m_attempt && m_lastOrigin) m_attempt->pathMm += (f.plane.originMm - *m_lastOrigin).norm();
+    m_lastOrigin = f.plane.originMm;
     m_live->setImage(f.image, f.mmPerPixel, m_ctx->simulator->config().sector.depthMm, f.state.omniplaneDeg);
     ++m_framesShown;
     updateErrors();
@@ -294,6 +455,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         const QSignalBlocker block(m_goalBox);
         m_goalBox->setCurrentIndex(std::max(0, m_goalBox->findData(viewId)));
     }
+    finishAttempt(false);
     if (viewId.isEmpty() || !m_ctx) {
         m_goalPlane.reset();
         m_goalState.reset();
@@ -306,6 +468,11 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     }
     const probe::ProbeState goal = m_ctx->viewStates.at(viewId.toStdString());
     m_goalState = goal;
+    Attempt a;
+    a.patient = QString::fromStdString(m_patientId);
+    a.goal = viewId;
+    m_attempt = a;
+    m_attemptClock.start();
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
     m_goalWatcher.setFuture(QtConcurrent::run([this, goal] { return renderNow(goal, false); }));
@@ -333,6 +500,7 @@ void TrainerWindow::updateErrors() {
                           .arg(e.positionMm, 0, 'f', 1)
                           .arg(e.angleDeg, 0, 'f', 1)
                           .arg(reached ? QStringLiteral(" — goal reached!") : QString()));
+    if (reached && m_attempt && m_renderWatcher.isFinished() && !m_renderPending) finishAttempt(true);
 }
 
 QString TrainerWindow::errorText() const { return m_errors->text(); }

@@ -7,6 +7,7 @@
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
 
+#include <QElapsedTimer>
 #include <QFutureWatcher>
 #include <QMainWindow>
 #include <QTimer>
@@ -17,8 +18,10 @@
 class QCheckBox;
 class QComboBox;
 class QLabel;
+class QLineEdit;
 class QPushButton;
 class QSlider;
+class QTableWidget;
 
 namespace teesim::rl {
 class CrlAgent;
@@ -28,6 +31,17 @@ namespace teesim::ui {
 
 class GuidanceView;
 class SectorView;
+
+// One attempt of a training session: from picking a goal to reaching it (or giving up).
+struct Attempt {
+    QString patient, goal;
+    double seconds = 0;        // time to goal (or until abandoned)
+    double pathMm = 0;         // distance travelled by the transducer
+    int moves = 0;             // probe moves (keys, sliders, autopilot steps)
+    double finalPositionMm = 0, finalAngleDeg = 0;
+    bool reached = false;
+    bool autopilot = false;    // the autopilot moved the probe during the attempt
+};
 
 struct RenderedFrame {
     QImage image;
@@ -69,6 +83,17 @@ public:
     double positionErrorMm() const { return m_lastError.positionMm; }
     double angleErrorDeg() const { return m_lastError.angleDeg; }
 
+    // Patients: a cohort patient by ID, or a label map from disk. Errors (unknown ID, bad
+    // file) are shown in a dialog and the current patient stays.
+    void openCohortPatient(const QString& id);
+    void openNifti(const QString& path);
+    QString patientName() const { return QString::fromStdString(m_patientId); }
+    QString lastError() const { return m_lastError2; }
+
+    // The session's attempts, and their export as .csv or .json (atomic write).
+    const std::vector<Attempt>& attempts() const { return m_attempts; }
+    void exportSession(const QString& path) const;
+
     static constexpr int kImageSize = 256;
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
@@ -82,6 +107,14 @@ protected:
 
 private:
     void onPatientLoaded();
+    void loadPatientAsync(std::string name, std::function<env::PatientContextPtr()> load);
+    struct Loaded {
+        env::PatientContextPtr ctx;
+        std::string error;  // what went wrong, when ctx is null
+    };
+    void showError(const QString& title, const QString& message);
+    void finishAttempt(bool reached);
+    void refreshSessionTable();
     void requestRender();
     void onRenderFinished();
     void updateErrors();
@@ -109,7 +142,7 @@ private:
     QComboBox* m_goalBox = nullptr;
     QCheckBox* m_overlayBox = nullptr;
     QLabel* m_errors = nullptr;
-    QFutureWatcher<env::PatientContextPtr> m_loadWatcher;
+    QFutureWatcher<Loaded> m_loadWatcher;
     QFutureWatcher<RenderedFrame> m_renderWatcher;
     QFutureWatcher<RenderedFrame> m_goalWatcher;
 
@@ -126,6 +159,15 @@ private:
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     QFutureWatcher<std::array<double, 5>> m_guideWatcher;
+
+    QString m_lastError2;
+    std::string m_loadingName;
+    QLineEdit* m_patientEdit = nullptr;
+    QTableWidget* m_sessionTable = nullptr;
+    std::vector<Attempt> m_attempts;
+    std::optional<Attempt> m_attempt;
+    QElapsedTimer m_attemptClock;
+    std::optional<Vec3> m_lastOrigin;
 };
 
 } // namespace teesim::ui

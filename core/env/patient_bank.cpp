@@ -4,6 +4,17 @@
 
 namespace teesim::env {
 
+PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::SimulatorConfig& simConfig) {
+    auto ctx = std::make_shared<PatientContext>();
+    ctx->patient = std::move(patient);
+    ctx->simulator = std::make_unique<usim::Simulator>(ctx->patient, simConfig);
+    ctx->kinematics = std::make_unique<probe::Kinematics>(ctx->patient->oesophagus());
+    ctx->limits = ctx->kinematics->limits();
+    const views::ViewPlanner planner(*ctx->patient);
+    for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) ctx->viewStates[v.id] = planner.plan(v).state;
+    return ctx;
+}
+
 PatientBank::PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig, size_t capacity)
     : m_cohort(std::move(cohort)), m_simConfig(simConfig), m_capacity(std::max<size_t>(1, capacity)) {
     m_simConfig.validate();
@@ -31,13 +42,7 @@ PatientContextPtr PatientBank::get(const std::string& patientId) const {
         for (const auto& e : m_lru)
             if (e.first == patientId) return e.second;
     }
-    auto ctx = std::make_shared<PatientContext>();
-    ctx->patient = m_cohort->patient(patientId);
-    ctx->simulator = std::make_unique<usim::Simulator>(ctx->patient, m_simConfig);
-    ctx->kinematics = std::make_unique<probe::Kinematics>(ctx->patient->oesophagus());
-    ctx->limits = ctx->kinematics->limits();
-    const views::ViewPlanner planner(*ctx->patient);
-    for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) ctx->viewStates[v.id] = planner.plan(v).state;
+    PatientContextPtr ctx = buildContext(m_cohort->patient(patientId), m_simConfig);
     std::lock_guard lock(m_mutex);
     m_lru.emplace_back(patientId, ctx);
     if (m_lru.size() > m_capacity) m_lru.erase(m_lru.begin());

@@ -24,6 +24,10 @@ struct PatientContext {
 };
 using PatientContextPtr = std::shared_ptr<const PatientContext>;
 
+// Builds a context for any patient (a cohort's or one loaded from a label map): simulator,
+// kinematics and the planned standard views.
+PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::SimulatorConfig& simConfig = {});
+
 class PatientBank {
 public:
     PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig = {}, size_t capacity = 16);

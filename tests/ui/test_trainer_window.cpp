@@ -3,11 +3,15 @@
 // teaching overlay colours the structures. Saves a screenshot.
 
 #include "anatomy/cohort.h"
+#include "anatomy/nifti_io.h"
+#include "common/json_util.h"
 #include "rl/crl_agent.h"
 #include "ui/trainer_window.h"
 #include "views/view_planner.h"
 
+#include <QFile>
 #include <QSlider>
+#include <QTemporaryDir>
 #include <QtTest/QtTest>
 
 using namespace teesim;
@@ -132,6 +136,34 @@ private Q_SLOTS:
         for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
     }
 
+    void sessionRecordsAttemptsAndExportRoundTrips() {
+        // Earlier tests reached ME 2CH (set directly) and ME 4CH (autopilot).
+        const auto& attempts = m_window->attempts();
+        QVERIFY(attempts.size() >= 2);
+        bool reached2ch = false, autopilot4ch = false;
+        for (const auto& a : attempts) {
+            reached2ch |= a.goal == "me_2ch" && a.reached;
+            autopilot4ch |= a.goal == "me_4ch" && a.reached && a.autopilot && a.moves > 1 && a.pathMm > 0;
+            QVERIFY(a.seconds >= 0);
+        }
+        QVERIFY(reached2ch && autopilot4ch);
+        QTemporaryDir dir;
+        m_window->exportSession(dir.filePath("s.json"));
+        m_window->exportSession(dir.filePath("s.csv"));
+        QFile f(dir.filePath("s.json"));
+        QVERIFY(f.open(QIODevice::ReadOnly));
+        const Json j = Json::parse(f.readAll().toStdString());
+        QCOMPARE(j.at("attempts").size(), attempts.size());
+        for (size_t i = 0; i < attempts.size(); ++i) {
+            QCOMPARE(QString::fromStdString(j["attempts"][i]["goal"].get<std::string>()), attempts[i].goal);
+            QCOMPARE(j["attempts"][i]["reached"].get<bool>(), attempts[i].reached);
+            QCOMPARE(j["attempts"][i]["moves"].get<int>(), attempts[i].moves);
+        }
+        QFile csv(dir.filePath("s.csv"));
+        QVERIFY(csv.open(QIODevice::ReadOnly));
+        QCOMPARE(csv.readAll().count('\n'), qsizetype(attempts.size() + 1));
+    }
+
     void teachingOverlayColoursTheImage() {
         settle();
         QVERIFY(m_window->liveImage().isGrayscale());
@@ -142,6 +174,40 @@ private Q_SLOTS:
         QVERIFY(!m_window->liveImage().isGrayscale());
         m_window->setTeachingOverlay(false);
         settle();
+    }
+
+    void badPatientsGiveADialogAndTheTrainerKeepsRunning() {
+        const QString before = m_window->patientName();
+        m_window->openCohortPatient("P99999");
+        QVERIFY(m_window->lastError().contains("P99999"));
+        QTemporaryDir dir;
+        const QString garbage = dir.filePath("garbage.nii");
+        QFile f(garbage);
+        QVERIFY(f.open(QIODevice::WriteOnly));
+        f.write(QByteArray(2000, 'x'));
+        f.close();
+        m_window->openNifti(garbage);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains(garbage), 30000);
+        QCOMPARE(m_window->patientName(), before);
+        const double adv = m_window->state().advanceMm;
+        QTest::keyClick(m_window.get(), Qt::Key_S);
+        QVERIFY(m_window->state().advanceMm < adv);
+    }
+
+    void aLabelMapFromDiskBecomesThePatient() {
+        QTemporaryDir dir;
+        auto cohort = anatomy::Cohort::byName("default");
+        const anatomy::Phantom ph = cohort->phantom(cohort->split(anatomy::Split::Test).at(1).id);
+        const QString path = dir.filePath("other.nii.gz");
+        anatomy::writeNiftiLabels(path.toStdString(), ph.volume);
+        anatomy::writeLandmarkSidecar(path.toStdString(), ph.landmarks);
+        const int frames = m_window->framesShown();
+        m_window->openNifti(path);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "other.nii.gz", 60000);
+        waitForNewFrame(frames);
+        QVERIFY(!m_window->liveImage().isNull());
+        m_window->selectGoal("me_av_sax");
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
     }
 };
 
