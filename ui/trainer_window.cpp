@@ -210,6 +210,10 @@ void TrainerWindow::openNifti(const QString& path) {
 
 void TrainerWindow::finishAttempt(bool reached) {
     if (!m_attempt) return;
+    if (!reached && m_attempt->moves == 0) {  // a goal looked at and left untouched is no attempt
+        m_attempt.reset();
+        return;
+    }
     Attempt a = *m_attempt;
     a.seconds = m_attemptClock.elapsed() / 1000.0;
     a.finalPositionMm = m_lastError.positionMm;
