@@ -102,6 +102,20 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_goalBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(QStringLiteral("Goal view"), m_goalBox);
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
+    m_templateBox = new QComboBox(panel);
+    m_templateBox->setObjectName("goal_source");
+    m_templateBox->setFocusPolicy(Qt::NoFocus);
+    m_templateBox->addItem(QStringLiteral("This patient"), QString());
+    {
+        int n = 0;
+        for (const auto& e : m_bank->cohort().split(anatomy::Split::Validation)) {
+            if (++n > 8) break;
+            m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(e.id)), QString::fromStdString(e.id));
+        }
+    }
+    form->addRow(QStringLiteral("Goal image from"), m_templateBox);
+    connect(m_templateBox, &QComboBox::currentIndexChanged, this,
+            [this](int) { setTemplatePatient(m_templateBox->currentData().toString()); });
     m_overlayBox = new QCheckBox(QStringLiteral("Teaching overlay (name the structures)"), panel);
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_overlayBox);
@@ -324,13 +338,17 @@ void TrainerWindow::requestGuidance() {
         return;
     }
     m_guidancePending = false;
-    const probe::ProbeState s = m_state, g = *m_goalState;
+    const probe::ProbeState s = m_state;
     auto ctx = m_ctx;
     auto agent = m_agent;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, agent, s, g] {
+    // The goal image the trainee sees: this patient's, or the template patient's view.
+    auto goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
+    const probe::ProbeState g =
+        m_templateCtx ? m_templateCtx->viewStates.at(m_goalBox->currentData().toString().toStdString()) : *m_goalState;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goalCtx, agent, s, g] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        auto goal = ctx->simulator->render(ctx->kinematics->forward(g).plane, side, side, 0).bmode;
+        auto goal = goalCtx->simulator->render(goalCtx->kinematics->forward(g).plane, side, side, 0).bmode;
         const auto a = agent->act(obs.data, goal.data, true);
         return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
     }));
@@ -479,8 +497,44 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     m_attemptClock.start();
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
-    m_goalWatcher.setFuture(QtConcurrent::run([this, goal] { return renderNow(goal, false); }));
+    if (m_templateCtx) {
+        // The template patient's own pose for the view gives the goal image.
+        auto tctx = m_templateCtx;
+        const probe::ProbeState tgoal = tctx->viewStates.at(viewId.toStdString());
+        m_goalWatcher.setFuture(QtConcurrent::run([tctx, tgoal] {
+            RenderedFrame f;
+            f.state = tgoal;
+            f.plane = tctx->kinematics->forward(tgoal).plane;
+            f.image = toQImage(tctx->simulator->render(f.plane, kImageSize, kImageSize, 0).bmode);
+            f.mmPerPixel = usim::SectorLayout::make(tctx->simulator->config().sector, kImageSize, kImageSize).mmPerPixel;
+            return f;
+        }));
+    } else {
+        m_goalWatcher.setFuture(QtConcurrent::run([this, goal] { return renderNow(goal, false); }));
+    }
     updateErrors();
+}
+
+void TrainerWindow::setTemplatePatient(const QString& id) {
+    if (m_templateBox->currentData().toString() != id) {
+        const QSignalBlocker block(m_templateBox);
+        const int i = m_templateBox->findData(id);
+        if (i < 0) m_templateBox->addItem(QStringLiteral("Template patient %1").arg(id), id);
+        m_templateBox->setCurrentIndex(m_templateBox->findData(id));
+    }
+    if (id.isEmpty()) {
+        m_templateId.clear();
+        m_templateCtx.reset();
+    } else {
+        try {
+            m_templateCtx = m_bank->get(id.toStdString());  // cached after the first use
+            m_templateId = id.toStdString();
+        } catch (const std::exception& e) {
+            showError(QStringLiteral("Unknown template patient"), QString::fromUtf8(e.what()));
+            return;
+        }
+    }
+    selectGoal(m_goalBox->currentData().toString());
 }
 
 void TrainerWindow::setTeachingOverlay(bool on) {

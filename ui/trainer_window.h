@@ -66,6 +66,10 @@ public:
     const QImage& goalImage() const;
     QString errorText() const;
     void selectGoal(const QString& viewId);  // "" = no goal
+    // Template goals: the goal image shows the view in another (template) patient; the errors
+    // are measured against this patient's own pose for the view. "" = this patient's images.
+    void setTemplatePatient(const QString& id);
+    QString templatePatient() const { return QString::fromStdString(m_templateId); }
     void setTeachingOverlay(bool on);
 
     // Loads the guidance policy (a tee-cli train model file). On failure returns false with
@@ -161,6 +165,9 @@ private:
     QFutureWatcher<std::array<double, 5>> m_guideWatcher;
 
     QString m_lastError2;
+    std::string m_templateId;
+    env::PatientContextPtr m_templateCtx;
+    QComboBox* m_templateBox = nullptr;
     std::string m_loadingName;
     QLineEdit* m_patientEdit = nullptr;
     QTableWidget* m_sessionTable = nullptr;

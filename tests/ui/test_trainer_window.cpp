@@ -76,6 +76,23 @@ private Q_SLOTS:
         QVERIFY(m_window->goalImage().isNull());
     }
 
+    void templateGoalsShowAnotherPatientsView() {
+        m_window->selectGoal("me_2ch");
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        m_window->setTemplatePatient("");
+        settle();
+        const QImage own = m_window->goalImage();
+        const QString ownError = m_window->errorText();
+        auto cohort = anatomy::Cohort::byName("default");
+        const QString tid = QString::fromStdString(cohort->split(anatomy::Split::Validation).front().id);
+        m_window->setTemplatePatient(tid);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() != own, 60000);
+        // The errors are still measured against this patient's own ME 2CH pose.
+        QCOMPARE(m_window->errorText(), ownError);
+        m_window->setTemplatePatient("");
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() == own, 30000);
+    }
+
     void reachingTheGoalIsAnnounced() {
         m_window->selectGoal("me_2ch");
         QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
