@@ -63,7 +63,7 @@ private Q_SLOTS:
         NavigationEnv env(bank(), twoPatients(), cfg, 2);
         const auto ids = twoPatients();
         const auto ctx = bank()->get(ids[0]);
-        EpisodeSpec spec{ids[0], "me_4ch", ctx->viewStates.at("me_4ch"), ctx->viewStates.at("me_4ch")};
+        EpisodeSpec spec{ids[0], "me_4ch", ctx->viewStates.at("me_4ch"), ctx->viewStates.at("me_4ch"), {}};
         spec.start.advanceMm -= 4.0;
         StepResult r = env.reset(spec);
         QCOMPARE(r.observation.image.rows, cfg.observationSize);
