@@ -10,6 +10,7 @@
 #include "anatomy/nifti_io.h"
 #include "common/atomic_file.h"
 
+#include <QAbstractButton>
 #include <QCheckBox>
 #include <QFileDialog>
 #include <QFileInfo>
@@ -32,7 +33,14 @@ namespace teesim::ui {
 
 namespace {
 constexpr double kSliderScale = 10.0;  // slider units per mm or degree
+
+// Reflects a state set from code in its check box / button without re-entering its handler.
+void setCheckedQuietly(QAbstractButton* b, bool on) {
+    if (b->isChecked() == on) return;
+    const QSignalBlocker block(b);
+    b->setChecked(on);
 }
+} // namespace
 
 TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const std::string& patientId, QWidget* parent)
     : QMainWindow(parent), m_bank(std::move(bank)), m_patientId(patientId) {
@@ -304,10 +312,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
 }
 
 void TrainerWindow::setExactHint(bool on) {
-    if (m_exactHintBox->isChecked() != on) {
-        const QSignalBlocker block(m_exactHintBox);
-        m_exactHintBox->setChecked(on);
-    }
+    setCheckedQuietly(m_exactHintBox, on);
     m_exactHint = on;
     requestGuidance();
 }
@@ -363,10 +368,7 @@ void TrainerWindow::onGuidanceFinished() {
 }
 
 void TrainerWindow::setAutopilot(bool on) {
-    if (m_autopilotButton->isChecked() != on) {
-        const QSignalBlocker block(m_autopilotButton);
-        m_autopilotButton->setChecked(on);
-    }
+    setCheckedQuietly(m_autopilotButton, on);
     m_autoSteps = 0;
     if (on) m_autoTimer.start();
     else m_autoTimer.stop();
@@ -438,13 +440,13 @@ void TrainerWindow::syncSliders() {
     }
 }
 
-RenderedFrame TrainerWindow::renderNow(const probe::ProbeState& s, bool overlay) const {
+RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay) {
     RenderedFrame f;
     f.state = s;
-    f.plane = m_ctx->kinematics->forward(s).plane;
-    const usim::UltrasoundImage img = m_ctx->simulator->render(f.plane, kImageSize, kImageSize, 0);
+    f.plane = ctx.kinematics->forward(s).plane;
+    const usim::UltrasoundImage img = ctx.simulator->render(f.plane, kImageSize, kImageSize, 0);
     f.image = toQImage(overlay ? usim::labelOverlay(img.bmode, img.labels, anatomy::TissueTable::defaultTable()) : img.bmode);
-    f.mmPerPixel = usim::SectorLayout::make(m_ctx->simulator->config().sector, kImageSize, kImageSize).mmPerPixel;
+    f.mmPerPixel = usim::SectorLayout::make(ctx.simulator->config().sector, kImageSize, kImageSize).mmPerPixel;
     return f;
 }
 
@@ -456,7 +458,8 @@ void TrainerWindow::requestRender() {
     m_renderPending = false;
     const probe::ProbeState s = m_state;
     const bool overlay = m_overlay;
-    m_renderWatcher.setFuture(QtConcurrent::run([this, s, overlay] { return renderNow(s, overlay); }));
+    auto ctx = m_ctx;
+    m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay] { return renderFrame(*ctx, s, overlay); }));
 }
 
 void TrainerWindow::onRenderFinished() {
@@ -497,21 +500,10 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     m_attemptClock.start();
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
-    if (m_templateCtx) {
-        // The template patient's own pose for the view gives the goal image.
-        auto tctx = m_templateCtx;
-        const probe::ProbeState tgoal = tctx->viewStates.at(viewId.toStdString());
-        m_goalWatcher.setFuture(QtConcurrent::run([tctx, tgoal] {
-            RenderedFrame f;
-            f.state = tgoal;
-            f.plane = tctx->kinematics->forward(tgoal).plane;
-            f.image = toQImage(tctx->simulator->render(f.plane, kImageSize, kImageSize, 0).bmode);
-            f.mmPerPixel = usim::SectorLayout::make(tctx->simulator->config().sector, kImageSize, kImageSize).mmPerPixel;
-            return f;
-        }));
-    } else {
-        m_goalWatcher.setFuture(QtConcurrent::run([this, goal] { return renderNow(goal, false); }));
-    }
+    // The goal image: this patient's view, or the template patient's own pose for the view.
+    auto imageCtx = m_templateCtx ? m_templateCtx : m_ctx;
+    const probe::ProbeState imageState = m_templateCtx ? m_templateCtx->viewStates.at(viewId.toStdString()) : goal;
+    m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState] { return renderFrame(*imageCtx, imageState, false); }));
     updateErrors();
 }
 
@@ -538,10 +530,7 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
 }
 
 void TrainerWindow::setTeachingOverlay(bool on) {
-    if (m_overlayBox->isChecked() != on) {
-        const QSignalBlocker block(m_overlayBox);
-        m_overlayBox->setChecked(on);
-    }
+    setCheckedQuietly(m_overlayBox, on);
     m_overlay = on;
     requestRender();
 }

@@ -123,7 +123,7 @@ private:
     void onRenderFinished();
     void updateErrors();
     void syncSliders();
-    RenderedFrame renderNow(const probe::ProbeState& s, bool overlay) const;
+    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay);
     void requestGuidance();
     void onGuidanceFinished();
     void autopilotStep();

@@ -112,6 +112,11 @@ Trainer Trainer::resume(const std::string& outDir) {
 
 namespace {
 
+Json rngToJson(const Rng::State& s) { return Json::array({s.s[0], s.s[1], s.s[2], s.s[3], s.spare, s.hasSpare}); }
+Rng::State rngFromJson(const Json& j) {
+    return {{j.at(0), j.at(1), j.at(2), j.at(3)}, j.at(4).get<double>(), j.at(5).get<bool>()};
+}
+
 void poseOf(const probe::ImagePlane& p, float out[kPoseDim]) {
     for (int i = 0; i < 3; ++i) out[i] = float(p.originMm[i]);
     for (int r = 0; r < 3; ++r)
@@ -184,13 +189,9 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         std::ifstream in(replayPath, std::ios::binary);
         if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
         replay = ReplayBuffer::load(in);
-        const auto st = extra.at("rng");
-        rng.setState({{st[0], st[1], st[2], st[3]}, st[4].get<double>(), st[5].get<bool>()});
+        rng.setState(rngFromJson(extra.at("rng")));
         const auto& envRng = extra.at("env_rng");
-        for (int i = 0; i < venv.size(); ++i) {
-            const auto& s = envRng.at(size_t(i));
-            venv.env(i).setRngState({{s[0], s[1], s[2], s[3]}, s[4].get<double>(), s[5].get<bool>()});
-        }
+        for (int i = 0; i < venv.size(); ++i) venv.env(i).setRngState(rngFromJson(envRng.at(size_t(i))));
         if (fs::exists(RunFiles::metrics(m_dir))) {
             std::ifstream m(RunFiles::metrics(m_dir));
             std::string line;
@@ -208,10 +209,9 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         agent.saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
                                                  {"cohort", C.cohort}, {"train_config", C.toJson()}});
     };
-    auto stateJson = [](const Rng::State& s) { return Json::array({s.s[0], s.s[1], s.s[2], s.s[3], s.spare, s.hasSpare}); };
     auto checkpoint = [&] {
         Json envRng = Json::array();
-        for (int i = 0; i < venv.size(); ++i) envRng.push_back(stateJson(venv.env(i).rngState()));
+        for (int i = 0; i < venv.size(); ++i) envRng.push_back(rngToJson(venv.env(i).rngState()));
         // The replay file is named by its step and referenced by the checkpoint, which is
         // renamed into place last: a kill in between leaves the previous pair intact.
         const std::string replayName = "replay-" + std::to_string(envSteps) + ".bin";
@@ -221,7 +221,7 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         std::string previous;
         if (fs::exists(RunFiles::checkpoint(m_dir)))
             previous = CrlAgent::readHeader(RunFiles::checkpoint(m_dir)).value("extra", Json::object()).value("replay_file", "");
-        agent.saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", stateJson(rng.state())},
+        agent.saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", rngToJson(rng.state())},
                                                            {"env_rng", envRng}, {"replay_file", replayName}});
         if (!previous.empty() && previous != replayName) fs::remove(m_dir + "/" + previous);
         saveModel();
