@@ -27,7 +27,9 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(embree 3 REQUIRED)
 find_package(VTK 9 REQUIRED COMPONENTS
   CommonCore CommonDataModel CommonExecutionModel CommonTransforms
-  FiltersCore FiltersGeneral FiltersModeling ImagingCore ImagingGeneral IOImage)
+  FiltersCore FiltersGeneral FiltersModeling ImagingCore ImagingGeneral IOImage
+  # Rendering: for the UI's 3D view only (core never links these).
+  RenderingCore RenderingOpenGL2 FiltersSources)
 find_package(Qt6 6.4 REQUIRED COMPONENTS Core Gui Test)
 # libtorch: linked only by core/rl (its imported targets must be visible to the tests too).
 find_package(Torch REQUIRED)

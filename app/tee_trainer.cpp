@@ -2,13 +2,107 @@
 
 #include "anatomy/cohort.h"
 #include "common/error.h"
+#include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 
 #include <QApplication>
 #include <QCommandLineParser>
+#include <QElapsedTimer>
+#include <QEventLoop>
 #include <QMessageBox>
+#include <QTimer>
 
+#include <algorithm>
+#include <cstdio>
 #include <iostream>
+#include <vector>
+
+namespace {
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+// Waits in the event loop until `done` holds (or the timeout passes); false on timeout.
+template <class F>
+bool waitFor(F done, int timeoutMs) {
+    QElapsedTimer clock;
+    clock.start();
+    while (!done()) {
+        if (clock.elapsed() > timeoutMs) return false;
+        QApplication::processEvents(QEventLoop::AllEvents, 5);
+    }
+    return true;
+}
+
+// --bench: the window's responsiveness figures (median ms), printed as a Markdown table.
+int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& bank, const std::string& id, int n,
+             const QString& screenshot) {
+    using namespace teesim;
+    if (!waitFor([&] { return window.patientReady() && window.framesShown() > 0; }, 120000)) {
+        std::cerr << "tee-trainer --bench: the patient did not load\n";
+        return 1;
+    }
+    ui::AnatomyView* view = window.anatomyView();
+    waitFor([&] { return !view->available() || view->anatomyReady(); }, 60000);
+    waitFor([] { return false; }, 300);  // let the first renders settle
+    std::printf("| figure | median | runs |\n|---|---|---|\n");
+    if (view->available()) {
+        std::vector<double> ms;
+        view->renderNow();  // warm-up (shader compilation)
+        for (int i = 0; i < n; ++i) {
+            view->orbitCamera(360.0 / n, 0.0);
+            view->renderNow();
+            ms.push_back(view->lastRenderMs());
+        }
+        std::printf("| 3D view render at %dx%d (%d display triangles + probes, sectors) | %.1f ms | %d |\n", view->width(),
+                    view->height(), view->displayTriangles(), median(ms), n);
+    } else {
+        std::printf("| 3D view | no X display | |\n");
+    }
+    // A probe move redrawing the live image: the simulator's 256x256 render plus the
+    // conversion to a QImage, on this (one) thread.
+    const env::PatientContextPtr ctx = bank.get(id);
+    const probe::ProbeState start = ctx->viewStates.at("me_4ch");
+    const probe::ActionScale step;
+    std::vector<double> frameMs;
+    for (int i = 0; i < n; ++i) {
+        std::array<double, 5> a{};
+        a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
+        const probe::ProbeState s = probe::applyAction(start, a, step, ctx->limits);
+        QElapsedTimer clock;
+        clock.start();
+        const ui::RenderedFrame f = ui::TrainerWindow::renderFrame(*ctx, s, false);
+        frameMs.push_back(double(clock.nsecsElapsed()) / 1e6);
+        if (f.image.isNull()) return 1;
+    }
+    std::printf("| probe move -> new %dx%d live image (simulation + conversion, one core) | %.1f ms | %d |\n",
+                ui::TrainerWindow::kImageSize, ui::TrainerWindow::kImageSize, median(frameMs), n);
+    // The same through the window: a key-press-sized move until the new frame is shown
+    // (worker thread, hand-over, painting), and the 3D view's redraw for it.
+    std::vector<double> shownMs, view3dMs;
+    probe::ProbeState s = start;
+    for (int i = 0; i < n; ++i) {
+        std::array<double, 5> a{};
+        a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
+        s = probe::applyAction(s, a, step, ctx->limits);
+        const int frames = window.framesShown();
+        const int renders = view->renderCount();
+        QElapsedTimer clock;
+        clock.start();
+        window.setState(s);
+        waitFor([&] { return window.framesShown() > frames && (!view->available() || view->renderCount() > renders); },
+                10000);
+        shownMs.push_back(double(clock.nsecsElapsed()) / 1e6);
+        view3dMs.push_back(view->lastRenderMs());
+    }
+    std::printf("| probe move -> live image and 3D view both redrawn in the window | %.1f ms | %d |\n", median(shownMs), n);
+    if (!screenshot.isEmpty()) window.grab().save(screenshot);
+    return 0;
+}
+
+} // namespace
 
 int main(int argc, char** argv) {
     QApplication app(argc, argv);
@@ -19,6 +113,8 @@ int main(int argc, char** argv) {
     parser.addOption({"cohort", "Cohort: default or laa.", "name", "default"});
     parser.addOption({"patient", "Patient ID (default: the cohort's first test patient).", "id"});
     parser.addOption({"model", "Guidance policy (a model file from tee-cli train).", "path"});
+    parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
+    parser.addOption({"screenshot", "With --bench: save a picture of the window here.", "png"});
     parser.process(app);
     try {
         auto cohort = teesim::anatomy::Cohort::byName(parser.value("cohort").toStdString());
@@ -27,6 +123,15 @@ int main(int argc, char** argv) {
         auto bank = std::make_shared<const teesim::env::PatientBank>(cohort);
         teesim::ui::TrainerWindow window(bank, id);
         window.show();
+        if (parser.isSet("bench")) {
+            bool ok = false;
+            const int n = parser.value("bench").toInt(&ok);
+            if (!ok || n < 1) {
+                std::cerr << "tee-trainer: --bench needs a positive number of runs\n";
+                return 2;
+            }
+            return runBench(window, *bank, id, n, parser.value("screenshot"));
+        }
         if (parser.isSet("model")) {
             QString why;
             if (!window.loadPolicy(parser.value("model"), &why))

@@ -11,14 +11,22 @@ function(tee_module name)
   target_link_libraries(tee_${name} PUBLIC ${M_LINKS} PRIVATE tee_warnings)
 endfunction()
 
-# tee_test(<name> SOURCE file LINKS ...): one Qt Test executable per test file.
+find_program(TEE_XVFB_RUN xvfb-run)
+
+# tee_test(<name> SOURCE file LINKS ... [XVFB]): one Qt Test executable per test file. XVFB
+# runs it under a virtual X server (VTK's offscreen rendering needs an X display; Qt itself
+# uses the offscreen platform).
 function(tee_test name)
-  cmake_parse_arguments(T "" "SOURCE" "LINKS" ${ARGN})
+  cmake_parse_arguments(T "XVFB" "SOURCE" "LINKS" ${ARGN})
   add_executable(${name} ${T_SOURCE})
   target_link_libraries(${name} PRIVATE Qt6::Test ${T_LINKS} tee_warnings)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
   set_target_properties(${name} PROPERTIES AUTOMOC ON)
-  add_test(NAME ${name} COMMAND ${name})
+  if(T_XVFB AND TEE_XVFB_RUN)
+    add_test(NAME ${name} COMMAND ${TEE_XVFB_RUN} -a -s "-screen 0 1920x1080x24" $<TARGET_FILE:${name}>)
+  else()
+    add_test(NAME ${name} COMMAND ${name})
+  endif()
   set_tests_properties(${name} PROPERTIES
     ENVIRONMENT "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources;QT_QPA_PLATFORM=offscreen"
     TIMEOUT 900)

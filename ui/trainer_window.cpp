@@ -1,6 +1,7 @@
 #include "ui/trainer_window.h"
 
 #include "rl/crl_agent.h"
+#include "ui/anatomy_view.h"
 #include "ui/guidance_view.h"
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
@@ -52,8 +53,11 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_goal = new SectorView(QStringLiteral("Goal"), images);
     m_live->setMessage(QStringLiteral("Loading patient %1…").arg(QString::fromStdString(patientId)));
     m_goal->setMessage(QStringLiteral("No goal selected"));
+    m_anatomy = new AnatomyView(images);
     images->addWidget(m_live);
     images->addWidget(m_goal);
+    images->addWidget(m_anatomy);
+    images->setSizes({400, 400, 560});
     layout->addWidget(images, 1);
 
     auto* panel = new QWidget(central);
@@ -139,7 +143,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     form->addRow(m_exactHintBox);
     connect(m_exactHintBox, &QCheckBox::toggled, this, [this](bool on) { setExactHint(on); });
     m_guidance = new GuidanceView(panel);
-    m_guidance->clear(QStringLiteral("Pick a goal view for guidance."));
+    clearGuidance(QStringLiteral("Pick a goal view for guidance."));
     form->addRow(m_guidance);
     m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), panel);
     m_autopilotButton->setCheckable(true);
@@ -174,7 +178,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     form->addRow(help);
     layout->addWidget(panel);
     setCentralWidget(central);
-    resize(1240, 640);
+    resize(1680, 680);
 
     connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
@@ -322,7 +326,7 @@ std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->actio
 
 void TrainerWindow::requestGuidance() {
     if (!m_ctx || !m_goalState) {
-        m_guidance->clear(QStringLiteral("Pick a goal view for guidance."));
+        clearGuidance(QStringLiteral("Pick a goal view for guidance."));
         return;
     }
     if (m_exactHint) {
@@ -330,12 +334,12 @@ void TrainerWindow::requestGuidance() {
         const auto cur = m_state.toArray(), goal = m_goalState->toArray(), step = m_step.toArray();
         std::array<double, 5> a;
         for (int i = 0; i < 5; ++i) a[i] = std::clamp((goal[i] - cur[i]) / step[i], -1.0, 1.0);
-        m_guidance->setGuidance(a, QStringLiteral("exact hint"));
+        showGuidance(a, QStringLiteral("exact hint"));
         ++m_guidanceUpdates;
         return;
     }
     if (!m_agent) {
-        m_guidance->clear(QStringLiteral("No guidance model loaded. Tick \"Exact hint\" for a teaching hint."));
+        clearGuidance(QStringLiteral("No guidance model loaded. Tick \"Exact hint\" for a teaching hint."));
         return;
     }
     if (m_guideWatcher.isRunning()) {
@@ -359,9 +363,19 @@ void TrainerWindow::requestGuidance() {
     }));
 }
 
+void TrainerWindow::showGuidance(const std::array<double, 5>& action, const QString& source) {
+    m_guidance->setGuidance(action, source);
+    m_anatomy->setGuidance(action);
+}
+
+void TrainerWindow::clearGuidance(const QString& message) {
+    m_guidance->clear(message);
+    m_anatomy->setGuidance(std::nullopt);
+}
+
 void TrainerWindow::onGuidanceFinished() {
     if (m_agent && !m_exactHint && m_goalState) {
-        m_guidance->setGuidance(m_guideWatcher.result(), QStringLiteral("policy"));
+        showGuidance(m_guideWatcher.result(), QStringLiteral("policy"));
         ++m_guidanceUpdates;
     }
     if (m_guidancePending) requestGuidance();
@@ -409,6 +423,7 @@ void TrainerWindow::onPatientLoaded() {
     m_patientEdit->setText(QString::fromStdString(m_patientId));
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(m_patientId)));
     m_lastOrigin.reset();
+    m_anatomy->setPatient(m_ctx);
     selectGoal(QString());
     const auto lo = m_ctx->limits.lower(), hi = m_ctx->limits.upper();
     for (int i = 0; i < 5; ++i) {
@@ -427,6 +442,7 @@ void TrainerWindow::setState(const probe::ProbeState& s) {
     }
     m_state = next;
     syncSliders();
+    m_anatomy->setProbe(m_state);
     requestRender();
 }
 
@@ -484,6 +500,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     if (viewId.isEmpty() || !m_ctx) {
         m_goalPlane.reset();
         m_goalState.reset();
+        m_anatomy->setGoal(std::nullopt);
         setAutopilot(false);
         requestGuidance();
         m_goal->setImage({}, 1, 140, 0);
@@ -493,6 +510,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     }
     const probe::ProbeState goal = m_ctx->viewStates.at(viewId.toStdString());
     m_goalState = goal;
+    m_anatomy->setGoal(goal);
     Attempt a;
     a.patient = QString::fromStdString(m_patientId);
     a.goal = viewId;

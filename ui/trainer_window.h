@@ -29,6 +29,7 @@ class CrlAgent;
 
 namespace teesim::ui {
 
+class AnatomyView;
 class GuidanceView;
 class SectorView;
 
@@ -98,7 +99,13 @@ public:
     const std::vector<Attempt>& attempts() const { return m_attempts; }
     void exportSession(const QString& path) const;
 
+    // The 3D anatomy view (a test and benchmark hook).
+    AnatomyView* anatomyView() const { return m_anatomy; }
+
     static constexpr int kImageSize = 256;
+    // One live frame: the simulated image of a state (the label overlay in teaching mode) as
+    // shown in the window. Thread-safe; what a probe move costs before painting.
+    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay);
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
     static QString shortcutHelp();
@@ -123,7 +130,8 @@ private:
     void onRenderFinished();
     void updateErrors();
     void syncSliders();
-    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay);
+    void showGuidance(const std::array<double, 5>& action, const QString& source);
+    void clearGuidance(const QString& message);
     void requestGuidance();
     void onGuidanceFinished();
     void autopilotStep();
@@ -157,6 +165,7 @@ private:
     int m_guidanceUpdates = 0;
     probe::PoseError m_lastError;
     GuidanceView* m_guidance = nullptr;
+    AnatomyView* m_anatomy = nullptr;
     QCheckBox* m_exactHintBox = nullptr;
     QPushButton* m_autopilotButton = nullptr;
     QLabel* m_policyLabel = nullptr;

@@ -1,1 +1,1 @@
-tee_test(test_trainer_window SOURCE test_trainer_window.cpp LINKS tee_ui)
+tee_test(test_trainer_window SOURCE test_trainer_window.cpp LINKS tee_ui XVFB)

@@ -1,20 +1,60 @@
 // The trainer window, headless (offscreen platform): it starts on the default patient, keys
 // and sliders move the probe and change the image, goals show their image and errors, the
-// teaching overlay colours the structures. Saves a screenshot.
+// teaching overlay colours the structures; the 3D view shows the anatomy, the probe, the goal
+// probe and the guidance arrows and follows the mouse. Saves a screenshot.
 
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
 #include "common/json_util.h"
 #include "rl/crl_agent.h"
+#include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 #include "views/view_planner.h"
 
 #include <QFile>
 #include <QSlider>
 #include <QTemporaryDir>
+#include <QToolButton>
 #include <QtTest/QtTest>
 
 using namespace teesim;
+
+namespace {
+// Pixel classes of the 3D view (hue in degrees, saturation and value 0-255).
+bool isBackground(QColor c) { return std::abs(c.red() - 23) + std::abs(c.green() - 26) + std::abs(c.blue() - 33) < 12; }
+bool isReddish(QColor c) { return (c.hsvHue() <= 20 || c.hsvHue() >= 340) && c.hsvSaturation() > 90 && c.value() > 60; }
+bool isBluish(QColor c) { return c.hsvHue() >= 200 && c.hsvHue() <= 250 && c.hsvSaturation() > 90 && c.value() > 60; }
+bool isGoalGreen(QColor c) { return c.hsvHue() >= 115 && c.hsvHue() <= 150 && c.hsvSaturation() > 150 && c.value() > 80; }
+bool isArrowOrange(QColor c) { return c.hsvHue() >= 15 && c.hsvHue() <= 40 && c.hsvSaturation() > 180 && c.value() > 150; }
+
+template <class Pred>
+int countPixels(const QImage& image, Pred pred) {
+    int n = 0;
+    for (int y = 0; y < image.height(); ++y)
+        for (int x = 0; x < image.width(); ++x) n += pred(image.pixelColor(x, y)) ? 1 : 0;
+    return n;
+}
+
+// Pixels that changed from `before` to `after` and now fall in a class.
+template <class Pred>
+int countChanged(const QImage& before, const QImage& after, Pred pred) {
+    if (before.size() != after.size()) return -1;
+    int n = 0;
+    for (int y = 0; y < after.height(); ++y)
+        for (int x = 0; x < after.width(); ++x) {
+            const QColor a = before.pixelColor(x, y), b = after.pixelColor(x, y);
+            const int d = std::abs(a.red() - b.red()) + std::abs(a.green() - b.green()) + std::abs(a.blue() - b.blue());
+            n += d > 30 && pred(b) ? 1 : 0;
+        }
+    return n;
+}
+
+void sendMouse(QWidget* w, QEvent::Type type, QPoint pos, Qt::MouseButton button) {
+    QMouseEvent e(type, QPointF(pos), QPointF(w->mapToGlobal(pos)), button,
+                  type == QEvent::MouseButtonRelease ? Qt::NoButton : Qt::MouseButtons(button), Qt::NoModifier);
+    QApplication::sendEvent(w, &e);
+}
+} // namespace
 
 class TestTrainerWindow : public QObject {
     Q_OBJECT
@@ -29,6 +69,13 @@ private:
             seen = m_window->framesShown();
             QTest::qWait(150);
         }
+        auto* view = m_window->anatomyView();
+        QTRY_VERIFY_WITH_TIMEOUT(!view->renderPending(), 10000);
+    }
+    // Settles and returns the 3D view's latest image.
+    QImage view3d() {
+        settle();
+        return m_window->anatomyView()->renderedImage();
     }
 
 private Q_SLOTS:
@@ -40,6 +87,81 @@ private Q_SLOTS:
         QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), 60000);
         waitForNewFrame(0);
         QVERIFY(!m_window->liveImage().isNull());
+    }
+
+    void anatomyViewShowsTheHeartProbeGoalAndArrows() {
+        ui::AnatomyView* view = m_window->anatomyView();
+        if (!view->available()) QSKIP("VTK needs an X display: run the test under xvfb-run");
+        QTRY_VERIFY_WITH_TIMEOUT(view->anatomyReady(), 60000);
+        const QImage first = view3d();
+        QVERIFY(view->renderCount() > 0);
+        QCOMPARE(first.size(), view->size());
+        // Decimated for a software renderer, and still the whole heart.
+        QVERIFY2(view->displayTriangles() > 5000 && view->displayTriangles() < 40000, qPrintable(QString::number(view->displayTriangles())));
+        const double pixels = double(first.width()) * first.height();
+        const double foreground = countPixels(first, [](QColor c) { return !isBackground(c); }) / pixels;
+        const double red = countPixels(first, isReddish) / pixels, blue = countPixels(first, isBluish) / pixels;
+        qInfo("3D view %dx%d: %.1f %% drawn, %.2f %% left-heart red, %.2f %% right-heart blue", first.width(),
+              first.height(), 100 * foreground, 100 * red, 100 * blue);
+        QVERIFY(foreground > 0.12);
+        QVERIFY(red > 0.005);
+        QVERIFY(blue > 0.003);
+        QVERIFY(!view->goalProbeVisible());
+        QCOMPARE(countPixels(first, isGoalGreen), 0);
+
+        // Picking a goal draws the goal probe and its sector in the goal colour.
+        m_window->selectGoal("me_2ch");
+        QVERIFY(view->goalProbeVisible());
+        const QImage withGoal = view3d();
+        const int green = countChanged(first, withGoal, isGoalGreen);
+        QVERIFY2(green > 200, qPrintable(QString::number(green)));
+
+        // Moving the probe redraws the 3D view.
+        const int renders = view->renderCount();
+        QTest::keyClick(m_window.get(), Qt::Key_W);
+        const QImage moved = view3d();
+        QVERIFY(view->renderCount() > renders);
+        QVERIFY(moved != withGoal);
+
+        // Guidance arrows on the probe.
+        QCOMPARE(view->guidanceArrowCount(), 0);
+        m_window->setExactHint(true);
+        QVERIFY(view->guidanceArrowCount() > 0);
+        const QImage arrows = view3d();
+        const int orange = countChanged(moved, arrows, isArrowOrange);
+        QVERIFY2(orange > 50, qPrintable(QString::number(orange)));
+        m_window->setExactHint(false);
+        QCOMPARE(view->guidanceArrowCount(), 0);
+
+        // Mouse: left drag rotates, the wheel zooms, right drag pans; reset restores the view.
+        auto* reset = view->findChild<QToolButton*>("reset_camera");
+        QVERIFY(reset);
+        reset->click();
+        const QImage home = view3d();
+        const QPoint c = view->rect().center();
+        sendMouse(view, QEvent::MouseButtonPress, c, Qt::LeftButton);
+        sendMouse(view, QEvent::MouseMove, c + QPoint(80, 30), Qt::LeftButton);
+        sendMouse(view, QEvent::MouseButtonRelease, c + QPoint(80, 30), Qt::LeftButton);
+        const QImage rotated = view3d();
+        QVERIFY(rotated != home);
+        QWheelEvent wheel(QPointF(c), QPointF(view->mapToGlobal(c)), QPoint(), QPoint(0, 240), Qt::NoButton, Qt::NoModifier,
+                          Qt::NoScrollPhase, false);
+        QApplication::sendEvent(view, &wheel);
+        const QImage zoomed = view3d();
+        QVERIFY(zoomed != rotated);
+        QVERIFY(countPixels(zoomed, [](QColor q) { return !isBackground(q); }) >
+                countPixels(rotated, [](QColor q) { return !isBackground(q); }));
+        sendMouse(view, QEvent::MouseButtonPress, c, Qt::RightButton);
+        sendMouse(view, QEvent::MouseMove, c + QPoint(40, 0), Qt::RightButton);
+        sendMouse(view, QEvent::MouseButtonRelease, c + QPoint(40, 0), Qt::RightButton);
+        QVERIFY(view3d() != zoomed);
+        reset->click();
+        QCOMPARE(view3d(), home);
+
+        m_window->selectGoal("");
+        QVERIFY(!view->goalProbeVisible());
+        QTest::keyClick(m_window.get(), Qt::Key_S);
+        settle();
     }
 
     void keysMoveTheProbeAndChangeTheImage() {
@@ -71,6 +193,7 @@ private Q_SLOTS:
             m_window->selectGoal(view);
             QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
             QVERIFY2(m_window->errorText().contains("mm"), qPrintable(m_window->errorText()));
+            QVERIFY(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available());
         }
         m_window->selectGoal("");
         QVERIFY(m_window->goalImage().isNull());
@@ -87,6 +210,7 @@ private Q_SLOTS:
         const QString tid = QString::fromStdString(cohort->split(anatomy::Split::Validation).front().id);
         m_window->setTemplatePatient(tid);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() != own, 60000);
+        QVERIFY(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available());
         // The errors are still measured against this patient's own ME 2CH pose.
         QCOMPARE(m_window->errorText(), ownError);
         m_window->setTemplatePatient("");
