@@ -43,3 +43,5 @@ add_subdirectory(core)
 add_subdirectory(ui)
 add_subdirectory(app)
 add_subdirectory(tests)
+
+include(TeePackaging)

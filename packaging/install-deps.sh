@@ -12,6 +12,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-openmp
   libeigen3-dev nlohmann-json3-dev
   xvfb xauth
+  desktop-file-utils
 )
 
 missing=()

@@ -1,0 +1,47 @@
+# Install layout and the Debian package (CPack DEB).
+#
+#   bin/tee-trainer, bin/tee-cli
+#   share/tee-trainer/resources/   found by the binaries as <exe>/../share/tee-trainer/resources
+#   share/tee-trainer/models/      shipped policies (when models/ holds any)
+#   share/applications/org.teesim.TeeTrainer.desktop, share/icons/hicolor/scalable/apps/tee-trainer.svg,
+#   share/metainfo/org.teesim.TeeTrainer.metainfo.xml, share/doc/tee-trainer/README.md
+#
+# Build the package: cmake --build build --target package (or: cd build && cpack -G DEB).
+
+include(GNUInstallDirs)
+
+install(TARGETS tee-trainer tee-cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/resources/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/resources)
+if(EXISTS ${PROJECT_SOURCE_DIR}/models)
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/models
+          PATTERN ".git*" EXCLUDE)
+endif()
+install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.desktop
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/applications RENAME org.teesim.TeeTrainer.desktop)
+install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.svg
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/icons/hicolor/scalable/apps)
+install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.metainfo.xml
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/metainfo RENAME org.teesim.TeeTrainer.metainfo.xml)
+install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/tee-trainer)
+
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME tee-trainer)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_VENDOR "TEE trainer project")
+set(CPACK_PACKAGE_CONTACT "TEE trainer maintainers <tee-trainer@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Transesophageal echocardiography navigation trainer")
+set(CPACK_PACKAGE_DESCRIPTION "A desktop trainer for TEE: steer a simulated probe to the standard heart \
+views, with a 3D view of the anatomy and guidance from a goal-conditioned reinforcement-learning policy. \
+tee-cli simulates, trains and evaluates headless.")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_STRIP_FILES ON)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_HOMEPAGE "https://localhost/tee-trainer")
+set(CPACK_DEBIAN_COMPRESSION_TYPE gzip)  # fast; the package is small
+# Debian 12 runtime libraries (the -dev packages' runtime halves). libqt6gui6 carries the xcb
+# platform plugin; VTK's offscreen 3D view needs an X display (Xvfb when headless).
+set(CPACK_DEBIAN_PACKAGE_DEPENDS
+    "libc6 (>= 2.36), libstdc++6 (>= 12), libgcc-s1, libqt6core6 (>= 6.4), libqt6gui6 (>= 6.4), libqt6widgets6 (>= 6.4), libqt6concurrent6 (>= 6.4), libvtk9.1, libembree3-3, libtorch1.13, libopencv-core406, libopencv-imgproc406, libopencv-imgcodecs406, libopenblas0-openmp | libopenblas0, libgl1")
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libgl1-mesa-dri, xvfb, xauth")
+include(CPack)
