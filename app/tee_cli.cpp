@@ -11,6 +11,7 @@
 #include "env/vector_env.h"
 #include "eval/evaluator.h"
 #include "probe/kinematics.h"
+#include "rl/agent.h"
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
 #include "usim/benchmark.h"
@@ -27,6 +28,7 @@
 #include <iostream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <csignal>
 #include <sstream>
 
@@ -44,7 +46,7 @@ const char* kMainUsage =
     "  simulate   render a B-mode image, its label image and the pose JSON\n"
     "  plan       the standard-view table of a patient\n"
     "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
-    "  train      train a CRL policy (crl-d, crl-b, crl-ba) headless\n"
+    "  train      train a CRL policy (crl-d, crl-b, crl-ba) or a per-view baseline (sac, rl-tee) headless\n"
     "  eval       the seed paper's evaluation protocol on the test split\n"
     "  bench      simulation and learner speed figures\n"
     "\n"
@@ -92,13 +94,16 @@ const char* kTrainUsage =
     "usage: tee-cli train --out DIR [options]\n"
     "       tee-cli train --resume DIR\n"
     "\n"
-    "Trains a goal-conditioned Contrastive RL policy. Writes DIR/config.json, DIR/metrics.jsonl,\n"
+    "Trains a goal-conditioned Contrastive RL policy, or a per-view baseline (--preset sac or rl-tee\n"
+    "with --view: one model per view, started around that view and rewarded for moving towards it).\n"
+    "Writes DIR/config.json, DIR/metrics.jsonl,\n"
     "DIR/learning_curve.png, DIR/checkpoint.teemodel + DIR/replay-<steps>.bin (atomic, at episode\n"
     "boundaries; the run ends on one) and DIR/model.teemodel (the policy alone, ~4 MB). Ctrl-C\n"
     "stops (the checkpoint stays at the last boundary); --resume continues exactly.\n"
     "\n"
     "options:\n"
-    "  --preset NAME       crl-d, crl-b or crl-ba [crl-ba]\n"
+    "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n"
+    "  --view NAME         the view a per-view baseline learns: me_4ch, me_2ch, me_lax or me_av_sax\n"
     "  --cohort NAME       default or laa [default]\n"
     "  --split NAME        train, val or test [train]\n"
     "  --patients N        use the first N patients of the split [all]\n"
@@ -106,6 +111,7 @@ const char* kTrainUsage =
     "  --envs N            parallel environments [8]\n"
     "  --threads N         environment worker threads [2]\n"
     "  --batch N           batch size (rows of the contrastive matrix) [256]\n"
+    "  --gamma X           discount; CRL's positive goals lie Geom(1 - gamma) steps ahead [0.99]\n"
     "  --episode-length N  steps per episode [50]\n"
     "  --updates-per-step X learner updates per environment step [0.125]\n"
     "  --learning-starts N random-action steps before learning [2000]\n"
@@ -117,7 +123,7 @@ const char* kTrainUsage =
     "  --init MODEL        start from a model's weights (fine-tuning)\n";
 
 const char* kEvalUsage =
-    "usage: tee-cli eval [--model PATH] --out DIR [options]\n"
+    "usage: tee-cli eval [--model PATH] [--baselines FILES] --out DIR [options]\n"
     "\n"
     "Runs the evaluation protocol: for each test patient and goal, N episodes from random starts;\n"
     "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
@@ -125,7 +131,10 @@ const char* kEvalUsage =
     "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
     "\n"
     "options:\n"
-    "  --model PATH        a model file (tee-cli train writes DIR/model.teemodel); without it only the trivial policies\n"
+    "  --model PATH        a goal-conditioned model file (tee-cli train writes DIR/model.teemodel);\n"
+    "                      without it (and without --baselines) only the trivial policies\n"
+    "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
+    "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "  --cohort NAME       default or laa [default]\n"
     "  --split NAME        [test]\n"
     "  --patients N        the first N patients of the split [all]\n"
@@ -456,7 +465,7 @@ int cmdBench(const std::vector<std::string>& argv) {
 } // namespace
 
 int cmdEval(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out"},
+    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out"},
                          {"help"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
@@ -481,31 +490,73 @@ int cmdEval(const std::vector<std::string>& argv) {
         while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
     }
     std::vector<eval::NamedPolicy> policies;
-    std::shared_ptr<rl::CrlAgent> agent;
-    std::shared_ptr<std::mutex> agentMutex = std::make_shared<std::mutex>();
-    if (args.has("model")) {
-        const std::string path = args.get("model");
-        const Json header = rl::CrlAgent::readHeader(path);
-        const rl::CrlConfig mc = rl::CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
-        rl::CrlAgent::setThreads(1);
-        agent = std::make_shared<rl::CrlAgent>(mc, "cpu", 0);
-        const Json extra = agent->load(path);
-        c.env.observationSize = mc.observationSize;
-        if (extra.contains("train_config")) {
-            const Json e = extra["train_config"].value("env", Json::object());
-            c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
-            if (e.contains("action_scale")) {
-                const auto a = e["action_scale"].get<std::vector<double>>();
-                if (a.size() == 5) c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+    rl::setTorchThreads(1);
+    // The environment of the first model's training run (episode length, action scale); every
+    // model compared on the same episodes must share the action scale.
+    std::optional<std::array<double, 5>> actionScale;
+    bool haveEnv = false;
+    auto load = [&](const std::string& path) {
+        Json extra;
+        std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &extra);
+        const Json e = extra.value("train_config", Json::object()).value("env", Json::object());
+        if (e.contains("action_scale")) {
+            const auto a = e["action_scale"].get<std::vector<double>>();
+            if (a.size() == 5) {
+                const std::array<double, 5> scale{a[0], a[1], a[2], a[3], a[4]};
+                if (actionScale && *actionScale != scale)
+                    throw Error(path + ": trained with another action scale than the other models; they cannot share episodes");
+                actionScale = scale;
+                c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
             }
         }
-        policies.push_back({mc.preset, [agent, agentMutex](uint64_t) {
-                                return eval::PolicyFn([agent, agentMutex](const cv::Mat& o, const cv::Mat& g) {
-                                    std::lock_guard lock(*agentMutex);
-                                    const auto a = agent->act(o.data, g.data, true);
-                                    return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
-                                });
-                            }});
+        if (!haveEnv) {
+            c.env.observationSize = agent->config().observationSize;
+            c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
+            haveEnv = true;
+        } else if (agent->config().observationSize != c.env.observationSize) {
+            throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
+        }
+        return std::make_pair(agent, extra);
+    };
+    // One agent used by all worker threads in turn (inference is cheap next to simulation).
+    auto policyOf = [](std::shared_ptr<rl::Agent> agent) {
+        auto mutex = std::make_shared<std::mutex>();
+        return eval::PolicyFn([agent, mutex](const cv::Mat& o, const cv::Mat& g) {
+            std::lock_guard lock(*mutex);
+            const auto a = agent->act(o.data, g.data, true);
+            return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+        });
+    };
+    if (args.has("model")) {
+        const std::string path = args.get("model");
+        auto [agent, extra] = load(path);
+        if (!agent->goalConditioned())
+            throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
+        const eval::PolicyFn fn = policyOf(agent);
+        policies.push_back({agent->config().preset, [fn](uint64_t, const std::string&) { return fn; }});
+    }
+    if (args.has("baselines")) {
+        std::map<std::string, std::map<std::string, eval::PolicyFn>> byKind;  // kind -> view -> policy
+        std::vector<std::string> order;
+        std::stringstream ss(args.get("baselines"));
+        std::string path;
+        while (std::getline(ss, path, ',')) {
+            if (path.empty()) continue;
+            auto [agent, extra] = load(path);
+            const std::string kind = agent->config().preset, view = extra.value("view", "");
+            if (agent->goalConditioned() || view.empty())
+                throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
+            if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
+            if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
+            byKind[kind][view] = policyOf(agent);
+        }
+        for (const auto& kind : order) {
+            const auto views = byKind[kind];
+            policies.push_back({kind, [views](uint64_t, const std::string& view) {
+                                    const auto it = views.find(view);
+                                    return it == views.end() ? eval::PolicyFn() : it->second;
+                                }});
+        }
     }
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
     policies.push_back(eval::stayStillPolicy());
@@ -530,7 +581,7 @@ int cmdEval(const std::vector<std::string>& argv) {
 volatile std::sig_atomic_t g_stop = 0;
 
 int cmdTrain(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"preset", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "episode-length",
+    const app::Args args(argv, {"preset", "view", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume"},
                          {"help"});
@@ -551,7 +602,12 @@ int cmdTrain(const std::vector<std::string>& argv) {
     }
     if (!args.has("out")) throw UsageError("train needs --out DIR (or --resume DIR)");
     rl::TrainConfig c;
-    c.crl = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
+    try {
+        c.crl = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    c.view = args.get("view", "");
     c.cohort = args.get("cohort", c.cohort);
     anatomy::Cohort::byName(c.cohort);
     c.split = args.get("split", c.split);
@@ -561,6 +617,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));
     c.threads = int(args.getInt("threads", c.threads, 1, 64));
     c.crl.batchSize = int(args.getInt("batch", c.crl.batchSize, 2, 65536));
+    c.crl.gamma = args.getDouble("gamma", c.crl.gamma);
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 2, 100000));
     c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
     c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
@@ -575,8 +632,10 @@ int cmdTrain(const std::vector<std::string>& argv) {
         throw UsageError(e.what());
     }
     rl::Trainer t(c, args.get("out"), args.get("init", ""));
-    std::printf("training %s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(), c.cohort.c_str(),
-                c.split.c_str(), (long long)c.totalSteps, c.numEnvs, args.get("out").c_str());
+    std::printf("training %s%s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(),
+                c.view.empty() ? "" : (" for " + c.view).c_str(), c.cohort.c_str(), c.split.c_str(), (long long)c.totalSteps,
+                c.numEnvs, args.get("out").c_str());
+    std::fflush(stdout);
     t.run([] { return g_stop != 0; }, print);
     return 0;
 }

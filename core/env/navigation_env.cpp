@@ -39,8 +39,13 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     const PatientContextPtr ctx = m_bank->get(spec.patientId);
     auto it = ctx->viewStates.find(spec.startView);
     if (it == ctx->viewStates.end()) throw Error("NavigationEnv: unknown start view '" + spec.startView + "'");
-    spec.start = perturb(it->second, m_config.startPerturbation, ctx->limits, m_rng);
-    spec.goal = perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng);
+    if (m_config.goalAtView) {
+        spec.goal = it->second;
+        spec.start = perturb(spec.goal, m_config.startPerturbation, ctx->limits, m_rng);
+    } else {
+        spec.start = perturb(it->second, m_config.startPerturbation, ctx->limits, m_rng);
+        spec.goal = perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng);
+    }
     return spec;
 }
 

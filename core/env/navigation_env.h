@@ -43,6 +43,9 @@ struct EnvConfig {
     Perturbation startPerturbation;         // start = view state + U(-p, p)
     Perturbation goalPerturbation;          // goal = start + U(-p, p)
     probe::ActionScale actionScale;         // step per DOF for an action of +-1
+    // Per-view agents (the SAC and RL-TEE baselines): the goal is the start view's own pose
+    // and the start its perturbation by startPerturbation, as in the evaluation's episodes.
+    bool goalAtView = false;
     double successPositionMm = 5.0;         // "reached" thresholds, reported in StepResult
     double successAngleDeg = 10.0;
     void validate() const;

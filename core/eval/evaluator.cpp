@@ -26,11 +26,11 @@ void EvalConfig::validate() const {
 }
 
 NamedPolicy stayStillPolicy() {
-    return {"stay still", [](uint64_t) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); }};
+    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); }};
 }
 
 NamedPolicy randomPolicy() {
-    return {"random", [](uint64_t seed) {
+    return {"random", [](uint64_t seed, const std::string&) {
                 auto rng = std::make_shared<Rng>(seed);
                 return PolicyFn([rng](const cv::Mat&, const cv::Mat&) {
                     std::array<double, 5> a;
@@ -106,10 +106,13 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     ThreadPool pool(std::max(0, config.threads - 1));
     for (const auto& policy : policies) {
         std::vector<EpisodeRecord> recs(jobs.size());
+        std::vector<char> ran(jobs.size(), 0);
         pool.parallelFor(int(jobs.size()), [&](int j) {
             const Job& job = jobs[size_t(j)];
+            PolicyFn act = policy.make(config.seed * 31 + uint64_t(j), job.view);
+            if (!act) return;
+            ran[size_t(j)] = 1;
             env::NavigationEnv e(bank, {job.patient}, config.env, config.seed + uint64_t(j));
-            PolicyFn act = policy.make(config.seed * 31 + uint64_t(j));
             env::StepResult r = e.reset(job.spec);
             EpisodeRecord rec{policy.name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
                               r.error.positionMm, r.error.angleDeg, false};
@@ -119,8 +122,10 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
             rec.reached = r.reached;
             recs[size_t(j)] = rec;
         });
-        result.episodes.insert(result.episodes.end(), recs.begin(), recs.end());
-        if (progress) progress("evaluated " + policy.name + ": " + std::to_string(jobs.size()) + " episodes");
+        size_t count = 0;
+        for (size_t j = 0; j < jobs.size(); ++j)
+            if (ran[j]) result.episodes.push_back(recs[j]), ++count;
+        if (progress) progress("evaluated " + policy.name + ": " + std::to_string(count) + " episodes");
     }
     return result;
 }

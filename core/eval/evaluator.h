@@ -19,8 +19,10 @@ using PolicyFn = std::function<std::array<double, 5>(const cv::Mat& observation,
 
 struct NamedPolicy {
     std::string name;
-    // Makes an independent instance (one per worker thread).
-    std::function<PolicyFn(uint64_t seed)> make;
+    // Makes an independent instance for one episode towards `goalView`; an empty PolicyFn
+    // means the policy has no model for that view (per-view baselines), and the episode is
+    // left out of its rows.
+    std::function<PolicyFn(uint64_t seed, const std::string& goalView)> make;
 };
 
 struct EvalConfig {

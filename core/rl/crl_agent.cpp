@@ -4,6 +4,8 @@
 #include "common/error.h"
 #include "common/rng.h"
 #include "rl/losses.h"
+#include "rl/model_file.h"
+#include "rl/torch_state.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
 
@@ -31,21 +33,18 @@ struct CrlAgent::Impl {
 
     torch::Tensor images(const std::vector<uint8_t>& bytes, int64_t n, int64_t side) const {
         TEE_CHECK_EQ(int64_t(bytes.size()), n * side * side);
-        auto t = torch::from_blob(const_cast<uint8_t*>(bytes.data()), {n, 1, side, side}, torch::kUInt8);
-        return t.to(device, torch::kFloat).div_(255.0);
+        return imagesToTensor(bytes.data(), n, side, device);
     }
-    torch::Tensor image(const uint8_t* bytes, int64_t side) const {
-        auto t = torch::from_blob(const_cast<uint8_t*>(bytes), {1, 1, side, side}, torch::kUInt8);
-        return t.to(device, torch::kFloat).div_(255.0);
-    }
+    torch::Tensor image(const uint8_t* bytes, int64_t side) const { return imagesToTensor(bytes, 1, side, device); }
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
     torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
         return phiMlp->forward(torch::cat({features, actions}, 1));
     }
 };
 
-CrlAgent::CrlAgent(CrlConfig config, const std::string& device, uint64_t seed) : m_config(std::move(config)), m_impl(std::make_unique<Impl>()) {
+CrlAgent::CrlAgent(CrlConfig config, const std::string& device, uint64_t seed) : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
     m_config.validate();
+    if (agentFamily(m_config.preset) != "crl") throw Error("CrlAgent: preset '" + m_config.preset + "' is not a CRL preset");
     Impl& m = *m_impl;
     if (device == "cuda") {
         if (!torch::cuda::is_available()) throw Error("--device cuda: this libtorch build has no usable CUDA device");
@@ -79,7 +78,14 @@ CrlAgent::~CrlAgent() = default;
 
 int64_t CrlAgent::updates() const { return m_impl->updates; }
 
-void CrlAgent::setThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }
+void CrlAgent::copyPolicyFrom(const Agent& other) {
+    const auto* o = dynamic_cast<const CrlAgent*>(&other);
+    if (!o) throw Error("CrlAgent::copyPolicyFrom: not a CRL agent");
+    hardCopy(*o->m_impl->root, *m_impl->root);
+}
+
+void CrlAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
+
 
 int64_t CrlAgent::parameterCount() const {
     int64_t n = 0;
@@ -117,12 +123,15 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     criticLoss.backward();
     m.criticOpt->step();
 
-    // --- Actor: maximise f(o, pi(o, g'), g') for goals g' from other rows (shuffled), on
-    // detached encoder features; entropy bonus with the tuned alpha.
+    // --- Actor: maximise f(o, pi(o, g'), g') on detached encoder features, with g' another
+    // row's goal (random) for a share actorRandomGoals of the rows and the row's own future
+    // goal for the rest; entropy bonus with the tuned alpha.
     const auto fo = featObs0.detach();
     // Rolling by s in [1, N-1] gives every row another row's goal (a permutation may keep some).
     const int64_t shift = torch::randint(1, n, {1}, m.gen, torch::TensorOptions().dtype(torch::kLong)).item<int64_t>();
-    const auto fg = torch::roll(featGoal0.detach(), shift, 0);
+    const auto own = featGoal0.detach();
+    const auto randomRows = (torch::rand({n, 1}, m.gen) < c.actorRandomGoals).to(m.device);
+    const auto fg = torch::where(randomRows, torch::roll(own, shift, 0), own);
     auto [a, logp] = m.actor->sample(torch::cat({fo, fg}, 1), false, m.gen);
     const auto psiG = m.psi(fg).detach();
     const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
@@ -180,104 +189,24 @@ double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& a
 // ---- Files -------------------------------------------------------------------------------
 
 namespace {
-
-constexpr char kMagic[8] = {'T', 'E', 'E', 'M', 'O', 'D', 'E', 'L'};
-
-std::string headerBytes(const Json& header) {
-    const std::string json = header.dump();
-    std::string out(kMagic, sizeof kMagic);
-    const uint32_t version = kModelFormatVersion, len = uint32_t(json.size());
-    out.append(reinterpret_cast<const char*>(&version), 4);
-    out.append(reinterpret_cast<const char*>(&len), 4);
-    out += json;
-    return out;
+TorchState stateOf(CrlAgent::Impl& m) {
+    return {m.root.get(), {{"opt_critic", m.criticOpt.get()}, {"opt_actor", m.actorOpt.get()}, {"opt_alpha", m.alphaOpt.get()}},
+            &m.updates, &m.gen};
 }
-
-// Splits a file into its validated header and the torch archive bytes.
-Json parseFile(const std::string& path, std::string* archive) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error(path + ": cannot open model file");
-    std::string bytes((std::istreambuf_iterator<char>(in)), {});
-    if (bytes.size() < 16 || std::memcmp(bytes.data(), kMagic, 8) != 0) throw Error(path + ": not a TEE trainer model file");
-    uint32_t version, len;
-    std::memcpy(&version, bytes.data() + 8, 4);
-    std::memcpy(&len, bytes.data() + 12, 4);
-    if (version != kModelFormatVersion)
-        throw Error(path + ": model format version " + std::to_string(version) + ", this build reads version " +
-                    std::to_string(kModelFormatVersion));
-    if (bytes.size() < 16 + size_t(len)) throw Error(path + ": truncated model file (header)");
-    Json header;
-    try {
-        header = Json::parse(bytes.substr(16, len));
-    } catch (const std::exception&) {
-        throw Error(path + ": corrupt model header");
-    }
-    if (archive) *archive = bytes.substr(16 + len);
-    return header;
-}
-
 } // namespace
 
 void CrlAgent::write(const std::string& path, const Json& extra, bool checkpoint) const {
-    const Impl& m = *m_impl;
-    const CrlConfig& config = m_config;
-    torch::serialize::OutputArchive archive;
-    m.root->save(archive);
-    if (checkpoint) {
-        torch::serialize::OutputArchive c, a, al;
-        m.criticOpt->save(c);
-        m.actorOpt->save(a);
-        m.alphaOpt->save(al);
-        archive.write("opt_critic", c);
-        archive.write("opt_actor", a);
-        archive.write("opt_alpha", al);
-        archive.write("updates", torch::tensor({m.updates}, torch::kLong));
-        archive.write("generator", m.gen.get_state());
-    }
-    std::ostringstream body;
-    archive.save_to(body);
-    const Json header = {{"kind", checkpoint ? "checkpoint" : "model"}, {"config", config.toJson()}, {"extra", extra}};
-    writeFileAtomic(path, headerBytes(header) + body.str());
+    saveAgentFile(path, m_config, stateOf(*m_impl), extra, checkpoint);
 }
 
 void CrlAgent::saveCheckpoint(const std::string& path, const Json& extra) const { write(path, extra, true); }
 void CrlAgent::saveModel(const std::string& path, const Json& extra) const { write(path, extra, false); }
 
-Json CrlAgent::readHeader(const std::string& path) { return parseFile(path, nullptr); }
+Json CrlAgent::readHeader(const std::string& path) { return parseModelFile(path, nullptr); }
 
 Json CrlAgent::load(const std::string& path, bool weightsOnly) {
-    std::string archiveBytes;
-    const Json header = parseFile(path, &archiveBytes);
-    const CrlConfig fileConfig = CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
-    // The network shapes must match this agent's.
-    for (const char* key : {"observation_size", "encoder", "encoder_channels", "feature_dim", "hidden_dim", "repr_dim"})
-        if (fileConfig.toJson()[key] != m_config.toJson()[key])
-            throw Error(path + ": model has " + key + " = " + fileConfig.toJson()[key].dump() + ", expected " +
-                        m_config.toJson()[key].dump());
-    Impl& m = *m_impl;
-    try {
-        std::istringstream body(archiveBytes);
-        torch::serialize::InputArchive archive;
-        archive.load_from(body, m.device);
-        m.root->load(archive);
-        if (!weightsOnly && header.value("kind", "") == "checkpoint") {
-            torch::serialize::InputArchive c, a, al;
-            archive.read("opt_critic", c);
-            archive.read("opt_actor", a);
-            archive.read("opt_alpha", al);
-            m.criticOpt->load(c);
-            m.actorOpt->load(a);
-            m.alphaOpt->load(al);
-            torch::Tensor updates, gen;
-            archive.read("updates", updates);
-            archive.read("generator", gen);
-            m.updates = updates.item<int64_t>();
-            m.gen.set_state(gen.to(torch::kCPU));
-        }
-    } catch (const c10::Error& e) {
-        throw Error(path + ": truncated or corrupt model weights");
-    }
-    return header.value("extra", Json::object());
+    TorchState st = stateOf(*m_impl);
+    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
 }
 
 CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed) {

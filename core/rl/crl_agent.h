@@ -5,6 +5,7 @@
 // automatic entropy tuning. The header is free of libtorch (pimpl): the app and UI include it.
 
 #include "common/json_util.h"
+#include "rl/agent.h"
 #include "rl/crl_config.h"
 
 #include <array>
@@ -15,53 +16,47 @@
 
 namespace teesim::rl {
 
-struct CrlBatch;
-
-// Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
-using Metrics = std::map<std::string, double>;
-
-// Model file format: "TEEMODEL" magic, format version, a JSON header (config, kind, extra)
-// and the torch archive.
-constexpr uint32_t kModelFormatVersion = 1;
-
-class CrlAgent {
+class CrlAgent : public Agent {
 public:
     // device: "cpu" or "cuda" (throws teesim::Error when CUDA is unavailable).
     CrlAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
-    ~CrlAgent();
+    ~CrlAgent() override;
     CrlAgent(const CrlAgent&) = delete;
     CrlAgent& operator=(const CrlAgent&) = delete;
 
     // One critic + actor + temperature update on a batch sampled by the replay buffer.
-    Metrics update(const CrlBatch& batch);
+    Metrics update(const CrlBatch& batch) override;
 
     // The policy's action for an observation and a goal image (observationSize^2 bytes each).
-    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true);
+    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
     double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
 
     // Whole learner state (networks, optimisers, update counter) or the inference model only.
     // Both atomic. `extra` is stored in the header (action scaling, step counters, ...).
-    void saveCheckpoint(const std::string& path, const Json& extra = {}) const;
-    void saveModel(const std::string& path, const Json& extra = {}) const;
+    void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
+    void saveModel(const std::string& path, const Json& extra = {}) const override;
     // Loads weights (and, for a checkpoint unless weightsOnly, optimisers, update counter and
     // RNG) into this agent; throws teesim::Error for a foreign, truncated or mismatched
     // file. Returns the header's extra. Fine-tuning (--init) loads weights only.
-    Json load(const std::string& path, bool weightsOnly = false);
+    Json load(const std::string& path, bool weightsOnly = false) override;
     // Reads only the header of a model or checkpoint file (validating it).
     static Json readHeader(const std::string& path);
 
-    const CrlConfig& config() const { return m_config; }
-    // libtorch's intra-op threads for this process (set explicitly: on a shared 2-core
-    // machine more threads can be slower).
-    static void setThreads(int threads);
-    int64_t updates() const;
-    int64_t parameterCount() const;
+    int samplePatients() const override { return m_config.patientsPerBatch; }
+    double sampleGamma() const override { return m_config.gamma; }
+    bool goalConditioned() const override { return true; }
+    // libtorch's intra-op threads for this process (= setTorchThreads).
+    static void setThreads(int threads) { setTorchThreads(threads); }
+    int64_t updates() const override;
+    int64_t parameterCount() const override;
+    void copyPolicyFrom(const Agent& other) override;
+    void reseed(uint64_t seed) override;
+
+    struct Impl;  // the libtorch state (opaque outside core/rl)
 
 private:
     void write(const std::string& path, const Json& extra, bool checkpoint) const;
-    struct Impl;
-    CrlConfig m_config;
     std::unique_ptr<Impl> m_impl;
 };
 

@@ -16,8 +16,14 @@ CrlConfig CrlConfig::fromPreset(const std::string& name) {
     } else if (name == "crl-ba") {
         c.patientsPerBatch = 2;
         c.augmentations = 2;
+    } else if (name == "sac" || name == "rl-tee") {
+        // Per-view baselines: uniform batches of (o_t, a_t, o_t+1) transitions, TD targets
+        // discounted by gamma over the short navigation episodes.
+        c.patientsPerBatch = 0;
+        c.augmentations = 1;
+        c.gamma = 0.95;
     } else {
-        throw Error("unknown preset '" + name + "' (expected crl-d, crl-b or crl-ba)");
+        throw Error("unknown preset '" + name + "' (expected crl-d, crl-b, crl-ba, sac or rl-tee)");
     }
     return c;
 }
@@ -35,6 +41,7 @@ void CrlConfig::validate() const {
     if (!(criticLr > 0 && actorLr > 0 && alphaLr > 0)) bad("criticLr", "learning rates must be > 0");
     if (!(initialTemperature > 0)) bad("initialTemperature", "must be > 0");
     if (!(reprL2 >= 0)) bad("reprL2", "must be >= 0");
+    if (!(actorRandomGoals >= 0 && actorRandomGoals <= 1)) bad("actorRandomGoals", "must be in [0, 1]");
     if (encoder != "cnn" && encoder != "conv3x3" && encoder != "resnet18") bad("encoder", "must be cnn, conv3x3 or resnet18");
     if (encoder == "cnn" && observationSize % 16 != 0) bad("observationSize", "must be a multiple of 16 for the cnn encoder");
 }
@@ -45,7 +52,7 @@ Json CrlConfig::toJson() const {
             {"encoder_channels", encoderChannels}, {"feature_dim", featureDim}, {"hidden_dim", hiddenDim},
             {"repr_dim", reprDim}, {"gamma", gamma}, {"critic_lr", criticLr}, {"actor_lr", actorLr},
             {"alpha_lr", alphaLr}, {"initial_temperature", initialTemperature}, {"repr_l2", reprL2},
-            {"target_entropy", targetEntropy}, {"encoder", encoder}};
+            {"target_entropy", targetEntropy}, {"actor_random_goals", actorRandomGoals}, {"encoder", encoder}};
 }
 
 CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
@@ -66,6 +73,7 @@ CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
     optionalField(j, "initial_temperature", c.initialTemperature, context);
     optionalField(j, "repr_l2", c.reprL2, context);
     optionalField(j, "target_entropy", c.targetEntropy, context);
+    optionalField(j, "actor_random_goals", c.actorRandomGoals, context);
     optionalField(j, "encoder", c.encoder, context);
     try {
         c.validate();

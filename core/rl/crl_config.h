@@ -25,9 +25,15 @@ struct CrlConfig {
     double initialTemperature = 1.0;  // learned temperature dividing the logits
     double reprL2 = 1e-3;             // L2 regularisation of phi(o, a)
     double targetEntropy = -5.0;      // automatic entropy tuning target (-|A|)
+    // Share of actor-training rows whose goal is another row's (a random goal); the rest use
+    // their own future goal, as in the reference CRL implementation (Eysenbach et al. 2022).
+    // With only random goals the actor never sees nearby goals and learns large moves.
+    double actorRandomGoals = 0.5;
     std::string encoder = "cnn";      // "cnn" (patch-merging CNN, CPU default), "conv3x3" or "resnet18"
 
-    // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss).
+    // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss);
+    // the baselines "sac" and "rl-tee" share the encoder, MLP and optimiser settings
+    // (criticLr for their Q networks; gamma is their TD discount).
     static CrlConfig fromPreset(const std::string& name);
     void validate() const;
     Json toJson() const;

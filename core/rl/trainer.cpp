@@ -3,7 +3,9 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "env/vector_env.h"
+#include "rl/agent.h"
 #include "rl/crl_agent.h"
+#include "rl/model_file.h"
 #include "rl/replay_buffer.h"
 
 #include <opencv2/imgproc.hpp>
@@ -13,6 +15,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <sstream>
 
 namespace teesim::rl {
@@ -36,6 +39,9 @@ void TrainConfig::validate() const {
     if (maxPatients < 0) bad("maxPatients", "must be >= 0");
     if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
         bad("maxPatients", "must be at least patientsPerBatch");
+    const bool perView = agentFamily(crl.preset) != "crl";
+    if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
+    if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
 }
 
 Json TrainConfig::toJson() const {
@@ -45,8 +51,9 @@ Json TrainConfig::toJson() const {
     return {{"crl", crl.toJson()},
             {"env", {{"episode_length", env.episodeLength}, {"start_views", env.startViews},
                      {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
-                     {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg}}},
-            {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
+                     {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
+                     {"goal_at_view", env.goalAtView}}},
+            {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
             {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}};
@@ -69,6 +76,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     arr("action_scale", [&](const std::vector<double>& v) { c.env.actionScale = {v[0], v[1], v[2], v[3], v[4]}; });
     optionalField(e, "success_position_mm", c.env.successPositionMm, ctx);
     optionalField(e, "success_angle_deg", c.env.successAngleDeg, ctx);
+    optionalField(e, "goal_at_view", c.env.goalAtView, ctx);
+    optionalField(j, "view", c.view, ctx);
     optionalField(j, "cohort", c.cohort, ctx);
     optionalField(j, "split", c.split, ctx);
     optionalField(j, "max_patients", c.maxPatients, ctx);
@@ -94,6 +103,10 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
 Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     : m_config(std::move(config)), m_dir(std::move(outDir)), m_init(std::move(initModel)) {
     m_config.env.observationSize = m_config.crl.observationSize;
+    if (!m_config.view.empty()) {
+        m_config.env.startViews = {m_config.view};
+        m_config.env.goalAtView = true;
+    }
     m_config.validate();
     if (fs::exists(RunFiles::checkpoint(m_dir)))
         throw Error(m_dir + ": already holds a training run (use --resume to continue it)");
@@ -175,21 +188,25 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     // resets rebuild patients (~1.5 s each): --patients bounds the working set.
     auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));
     env::VectorEnv venv(bank, ids, C.env, C.numEnvs, C.seed, C.threads);
-    CrlAgent::setThreads(C.learnerThreads);
-    CrlAgent agent(C.crl, C.device, C.seed);
+    setTorchThreads(C.learnerThreads);
+    // The learner, and the actors' copy of its policy (refreshed after every learner phase).
+    std::unique_ptr<Agent> agent = makeAgent(C.crl, C.device, C.seed);
+    std::unique_ptr<Agent> actor = makeAgent(C.crl, C.device, C.seed + 1);
     ReplayBuffer replay(ReplayConfig{C.crl.observationSize, C.replayCapacity});
-    Rng rng(C.seed ^ 0xC0FFEEull);
+    Rng rng(C.seed ^ 0xC0FFEEull);            // actors: random phase, exploration seeds
+    Rng learnerRng(C.seed ^ 0x1EA4E4ull);     // learner: batch sampling
     int64_t envSteps = 0;
     std::vector<Json> records;
 
     if (m_resume) {
-        const Json extra = agent.load(RunFiles::checkpoint(m_dir));
+        const Json extra = agent->load(RunFiles::checkpoint(m_dir));
         envSteps = extra.at("env_steps").get<int64_t>();
         const std::string replayPath = m_dir + "/" + extra.at("replay_file").get<std::string>();
         std::ifstream in(replayPath, std::ios::binary);
         if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
         replay = ReplayBuffer::load(in);
         rng.setState(rngFromJson(extra.at("rng")));
+        if (extra.contains("learner_rng")) learnerRng.setState(rngFromJson(extra.at("learner_rng")));
         const auto& envRng = extra.at("env_rng");
         for (int i = 0; i < venv.size(); ++i) venv.env(i).setRngState(rngFromJson(envRng.at(size_t(i))));
         if (fs::exists(RunFiles::metrics(m_dir))) {
@@ -202,12 +219,13 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
                 }
         }
     } else if (!m_init.empty()) {
-        agent.load(m_init, /*weightsOnly=*/true);
+        agent->load(m_init, /*weightsOnly=*/true);
     }
+    actor->copyPolicyFrom(*agent);
 
     auto saveModel = [&] {
-        agent.saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
-                                                 {"cohort", C.cohort}, {"train_config", C.toJson()}});
+        agent->saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
+                                                  {"cohort", C.cohort}, {"view", C.view}, {"train_config", C.toJson()}});
     };
     auto checkpoint = [&] {
         Json envRng = Json::array();
@@ -220,15 +238,16 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         writeFileAtomic(m_dir + "/" + replayName, buf.str());
         std::string previous;
         if (fs::exists(RunFiles::checkpoint(m_dir)))
-            previous = CrlAgent::readHeader(RunFiles::checkpoint(m_dir)).value("extra", Json::object()).value("replay_file", "");
-        agent.saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", rngToJson(rng.state())},
-                                                           {"env_rng", envRng}, {"replay_file", replayName}});
+            previous = parseModelFile(RunFiles::checkpoint(m_dir), nullptr).value("extra", Json::object()).value("replay_file", "");
+        agent->saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", rngToJson(rng.state())},
+                                                            {"learner_rng", rngToJson(learnerRng.state())},
+                                                            {"env_rng", envRng}, {"replay_file", replayName}});
         if (!previous.empty() && previous != replayName) fs::remove(m_dir + "/" + previous);
         saveModel();
     };
 
     const auto t0 = std::chrono::steady_clock::now();
-    const int64_t stepsAtStart = envSteps, updatesAtStart = agent.updates();
+    const int64_t stepsAtStart = envSteps, updatesAtStart = agent->updates();
     int64_t nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
     int64_t nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
     Metrics last;
@@ -248,20 +267,39 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     double finalPos = 0, finalAng = 0, finalReached = 0;
     int finals = 0;
     while ((envSteps < C.totalSteps || !atBoundary) && !(stop && stop())) {
+        // Learner phase, concurrent with the actors' phase below: the updates due for the
+        // steps stored so far. The actors only touch open trajectories, which sampling never
+        // sees, and act with their own copy of the policy, so the schedule is deterministic.
+        const int samplePatients = agent->samplePatients();
+        const bool learn = envSteps >= C.learningStarts && replay.size() > 0 &&
+                           (samplePatients == 0 || int(replay.patientCount()) >= samplePatients);
+        const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
+        std::future<void> learner;
+        if (learn && agent->updates() < due)
+            learner = std::async(std::launch::async, [&, due, samplePatients] {
+                while (agent->updates() < due)
+                    last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
+            });
+
         std::vector<std::array<double, 5>> actions(size_t(venv.size()));
-        for (int i = 0; i < venv.size(); ++i) {
-            std::array<float, 5> a;
-            if (envSteps < C.learningStarts) {
-                for (auto& x : a) x = float(rng.uniform(-1, 1));
-            } else {
-                a = agent.act(res[size_t(i)].observation.image.data, venv.env(i).goalImage().data, false);
+        try {
+            actor->reseed(rng.nextU64());
+            for (int i = 0; i < venv.size(); ++i) {
+                const std::array<float, 5> a = envSteps < C.learningStarts
+                                                   ? actor->randomAction(rng)
+                                                   : actor->act(res[size_t(i)].observation.image.data, venv.env(i).goalImage().data, false);
+                float pose[kPoseDim];
+                poseOf(res[size_t(i)].observation.plane, pose);
+                replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a.data(), pose);
+                for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(d)];
             }
-            float pose[kPoseDim];
-            poseOf(res[size_t(i)].observation.plane, pose);
-            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a.data(), pose);
-            for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(d)];
+            res = venv.stepAll(actions);
+        } catch (...) {
+            if (learner.valid()) learner.wait();
+            throw;
         }
-        res = venv.stepAll(actions);
+        if (learner.valid()) learner.get();
+        actor->copyPolicyFrom(*agent);
         envSteps += venv.size();
 
         std::vector<bool> ended(size_t(venv.size()), false);
@@ -279,12 +317,6 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
                 finalReached += res[size_t(i)].reached;
                 ++finals;
             }
-        // Learner updates, paced by the environment steps.
-        if (envSteps >= C.learningStarts && replay.size() > 0 &&
-            (C.crl.patientsPerBatch == 0 || int(replay.patientCount()) >= C.crl.patientsPerBatch)) {
-            const int64_t due = int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep);
-            while (agent.updates() < due) last = agent.update(replay.sample(C.crl.batchSize, C.crl.patientsPerBatch, C.crl.gamma, rng));
-        }
         // Checkpoints at episode boundaries, so a resume restarts from identical states.
         const bool allEnded = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
         atBoundary = allEnded;
@@ -302,8 +334,8 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
             nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
             const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             const double stepsPerSec = double(envSteps - stepsAtStart) / std::max(secs, 1e-9);
-            const double updatesPerSec = double(agent.updates() - updatesAtStart) / std::max(secs, 1e-9);
-            Json rec = {{"env_steps", envSteps}, {"updates", agent.updates()}, {"time_s", secs},
+            const double updatesPerSec = double(agent->updates() - updatesAtStart) / std::max(secs, 1e-9);
+            Json rec = {{"env_steps", envSteps}, {"updates", agent->updates()}, {"time_s", secs},
                         {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec}};
             if (finals > 0) {
                 // Errors at the end of the episodes that ended since the last record.
@@ -325,7 +357,7 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
             std::snprintf(line, sizeof line,
                           "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s  critic loss %.3f acc %.3f  "
                           "actor loss %.3f  alpha %.3f  ETA %.0f s",
-                          (long long)envSteps, (long long)C.totalSteps, (long long)agent.updates(), updatesPerSec, stepsPerSec,
+                          (long long)envSteps, (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec,
                           last.count("critic/loss") ? last["critic/loss"] : NAN,
                           last.count("critic/accuracy") ? last["critic/accuracy"] : NAN,
                           last.count("actor/loss") ? last["actor/loss"] : NAN, last.count("actor/alpha") ? last["actor/alpha"] : NAN,

@@ -1,8 +1,9 @@
 #pragma once
-// Headless CRL training: parallel environments collect with the current policy, a replay
-// buffer tagged by patient and trajectory feeds the learner, metrics and checkpoints go to
-// the run directory (atomically), and a run resumes exactly from its last checkpoint.
-// Free of libtorch (the agent hides it).
+// Headless training of the CRL agents and the per-view baselines: parallel environments
+// collect with a copy of the current policy while the learner trains (asynchronous, in
+// lock-step phases so a seed makes the run reproducible), a replay buffer tagged by patient
+// and trajectory feeds the learner, metrics and checkpoints go to the run directory
+// (atomically), and a run resumes exactly from its last checkpoint. Free of libtorch.
 
 #include "env/navigation_env.h"
 #include "rl/crl_config.h"
@@ -14,7 +15,8 @@
 namespace teesim::rl {
 
 struct TrainConfig {
-    CrlConfig crl = CrlConfig::fromPreset("crl-ba");  // agent and loss settings
+    CrlConfig crl = CrlConfig::fromPreset("crl-ba");  // agent and loss settings (preset sac / rl-tee: a baseline)
+    std::string view;                   // per-view baselines: the view they learn to reach (start = its perturbation)
     env::EnvConfig env;                 // environment (observation size follows crl.observationSize)
     std::string cohort = "default";     // cohort name
     std::string split = "train";        // patients to train on

@@ -148,6 +148,30 @@ private Q_SLOTS:
         r = run_({"eval", "--model", ev + "/results.md", "--out", ev});
         QCOMPARE(r.code, 1);
         QVERIFY(r.err.contains("results.md"));
+
+        // A per-view SAC baseline: trained for one view, evaluated on that view's goals only,
+        // in the same tables as the goal-conditioned model.
+        const QString sac = dir.filePath("sac");
+        r = run_({"train", "--preset", "sac", "--out", sac, "--patients", "2", "--steps", "64", "--envs", "2", "--batch", "16",
+                  "--episode-length", "8", "--learning-starts", "16", "--log-every", "32", "--checkpoint-every", "32"});
+        QCOMPARE(r.code, 2);  // no --view
+        QVERIFY(r.err.contains("view"));
+        r = run_({"train", "--preset", "sac", "--view", "me_lax", "--out", sac, "--patients", "2", "--steps", "64", "--envs", "2",
+                  "--batch", "16", "--episode-length", "8", "--learning-starts", "16", "--log-every", "32", "--checkpoint-every", "32"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QString ev2 = dir.filePath("eval2");
+        r = run_({"eval", "--model", run + "/model.teemodel", "--baselines", sac + "/model.teemodel", "--patients", "1", "--runs",
+                  "2", "--goals", "patient", "--out", ev2});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(r.out.contains("| sac | "));
+        QVERIFY(r.out.contains("evaluated sac: 2 episodes"));       // me_lax only
+        QVERIFY(r.out.contains("evaluated crl-ba: 8 episodes"));    // all four views
+        QVERIFY(r.out.contains("| patient | me_lax | sac |"));
+        QVERIFY(!r.out.contains("| patient | me_4ch | sac |"));
+        // A baseline passed as the goal-conditioned model is refused with a hint.
+        r = run_({"eval", "--model", sac + "/model.teemodel", "--out", ev2});
+        QCOMPARE(r.code, 2);
+        QVERIFY(r.err.contains("--baselines"));
     }
 
     void planAndCohortPrintTables() {

@@ -1,0 +1,84 @@
+#pragma once
+// The interface every trainable navigation agent implements (CRL and the per-view baselines),
+// so that one trainer, one evaluator and one model-file format serve them all. Free of
+// libtorch: the app and the UI include it.
+
+#include "common/json_util.h"
+#include "common/rng.h"
+#include "rl/crl_config.h"
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+
+namespace teesim::rl {
+
+struct CrlBatch;
+
+// Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
+using Metrics = std::map<std::string, double>;
+
+// Model file format: "TEEMODEL" magic, format version, a JSON header (kind, config, extra)
+// and the torch archive.
+constexpr uint32_t kModelFormatVersion = 1;
+
+class Agent {
+public:
+    virtual ~Agent() = default;
+
+    // One learner update on a batch sampled by the replay buffer with samplePatients() and
+    // sampleGamma().
+    virtual Metrics update(const CrlBatch& batch) = 0;
+    // The action for an observation and a goal image (observationSize^2 bytes each; per-view
+    // agents ignore the goal: theirs is fixed). Stochastic actions explore (training).
+    virtual std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;
+    // An action of the initial random-exploration phase, in this agent's action space.
+    virtual std::array<float, 5> randomAction(Rng& rng) const;
+
+    // How the trainer samples this agent's batches: patients per batch (0 = uniform) and the
+    // geometric goal offset (0 = the next observation, as the TD baselines need).
+    virtual int samplePatients() const = 0;
+    virtual double sampleGamma() const = 0;
+    // Goal-conditioned agents take any goal image; per-view agents know one view only.
+    virtual bool goalConditioned() const = 0;
+
+    // Whole learner state (networks, optimisers, update counter, RNG) or the inference model
+    // only. Atomic. `extra` goes into the header (action scaling, step counters, view, ...).
+    virtual void saveCheckpoint(const std::string& path, const Json& extra = {}) const = 0;
+    virtual void saveModel(const std::string& path, const Json& extra = {}) const = 0;
+    // Loads weights (and, for a checkpoint unless weightsOnly, the learner state) into this
+    // agent; throws teesim::Error for a foreign, truncated or mismatched file. Returns the
+    // header's extra.
+    virtual Json load(const std::string& path, bool weightsOnly = false) = 0;
+
+    // Asynchronous collection: actors act with a copy of the learner's policy, refreshed
+    // from it between learner phases, with exploration noise drawn from a seed the trainer
+    // sets (so a run stays reproducible). `other` must be the same kind of agent.
+    virtual void copyPolicyFrom(const Agent& other) = 0;
+    virtual void reseed(uint64_t seed) = 0;
+
+    virtual int64_t updates() const = 0;
+    virtual int64_t parameterCount() const = 0;
+    const CrlConfig& config() const { return m_config; }
+
+protected:
+    explicit Agent(CrlConfig config) : m_config(std::move(config)) {}
+    CrlConfig m_config;
+};
+
+// The agent class for a config's preset: crl-d / crl-b / crl-ba -> CrlAgent, sac -> SacAgent,
+// rl-tee -> RlTeeAgent.
+std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& device = "cpu", uint64_t seed = 0);
+
+// Reads a model or checkpoint file's header (validated) and builds the matching agent with
+// its weights loaded (inference; optimiser state skipped). Throws teesim::Error naming the
+// problem for a bad file.
+std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra = nullptr);
+
+// libtorch's intra-op threads for this process (set explicitly: on a shared 2-core machine
+// more threads can be slower).
+void setTorchThreads(int threads);
+
+} // namespace teesim::rl

@@ -1,0 +1,359 @@
+#include "rl/baselines.h"
+
+#include "common/error.h"
+#include "rl/crl_agent.h"
+#include "rl/model_file.h"
+#include "rl/networks.h"
+#include "rl/replay_buffer.h"
+#include "rl/rewards.h"
+#include "rl/torch_state.h"
+
+#include <cstring>
+
+namespace teesim::rl {
+
+namespace F = torch::nn::functional;
+
+namespace {
+
+constexpr double kTau = 0.01;  // Polyak rate of the target networks
+
+torch::Device deviceOf(const std::string& device) {
+    if (device == "cuda") {
+        if (!torch::cuda::is_available()) throw Error("--device cuda: this libtorch build has no usable CUDA device");
+        return torch::Device(torch::kCUDA);
+    }
+    if (device != "cpu") throw Error("unknown device '" + device + "' (expected cpu or cuda)");
+    return torch::Device(torch::kCPU);
+}
+
+// Rewards of a batch of (o_t, a_t, o_t+1) rows (sampled with gamma = 0: the goal columns hold
+// o_t+1), from the stored poses.
+torch::Tensor batchRewards(const CrlBatch& b, torch::Device device) {
+    std::vector<float> r(static_cast<size_t>(b.size));
+    for (int i = 0; i < b.size; ++i)
+        r[size_t(i)] = float(improvementReward(&b.poses[size_t(i) * kPoseDim], &b.nextPoses[size_t(i) * kPoseDim],
+                                               &b.goalPoses[size_t(i) * kPoseDim]));
+    return torch::tensor(r).to(device);
+}
+
+void checkTransitions(const CrlBatch& b) {
+    TEE_CHECK_GE(b.size, 2);
+    for (int i = 0; i < b.size; ++i)
+        if (b.T[size_t(i)] != b.t[size_t(i)] + 1)
+            throw Error("baseline update: the batch must hold one-step transitions (sample with gamma = 0)");
+}
+
+int64_t countParameters(torch::nn::Module& m) {
+    int64_t n = 0;
+    for (const auto& p : m.parameters()) n += p.numel();
+    return n;
+}
+
+void copyAction(const torch::Tensor& a, std::array<float, 5>& out) {
+    const auto c = a.to(torch::kCPU).contiguous();
+    std::memcpy(out.data(), c.data_ptr<float>(), sizeof out);
+}
+
+} // namespace
+
+// ---- SAC ---------------------------------------------------------------------------------
+
+struct SacAgent::Impl {
+    torch::Device device{torch::kCPU};
+    std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
+    Encoder enc{nullptr}, encTarget{nullptr};
+    torch::nn::Sequential q1{nullptr}, q2{nullptr}, q1Target{nullptr}, q2Target{nullptr};
+    Actor actor{nullptr};
+    torch::Tensor logAlpha;
+    std::unique_ptr<torch::optim::Adam> criticOpt, actorOpt, alphaOpt;
+    torch::Generator gen;
+    int64_t updates = 0;
+
+    TorchState state() {
+        return {root.get(), {{"opt_critic", criticOpt.get()}, {"opt_actor", actorOpt.get()}, {"opt_alpha", alphaOpt.get()}},
+                &updates, &gen};
+    }
+    torch::Tensor q(torch::nn::Sequential& net, const torch::Tensor& f, const torch::Tensor& a) {
+        return net->forward(torch::cat({f, a}, 1)).squeeze(1);
+    }
+};
+
+SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed) : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
+    m_config.validate();
+    if (m_config.preset != "sac") throw Error("SacAgent: preset '" + m_config.preset + "' is not sac");
+    Impl& m = *m_impl;
+    m.device = deviceOf(device);
+    torch::manual_seed(seed);
+    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+    const auto& c = m_config;
+    m.enc = m.root->register_module("enc", Encoder(c));
+    m.encTarget = m.root->register_module("enc_target", Encoder(c));
+    m.q1 = m.root->register_module("q1", mlp(c.featureDim + 5, c.hiddenDim, 1));
+    m.q2 = m.root->register_module("q2", mlp(c.featureDim + 5, c.hiddenDim, 1));
+    m.q1Target = m.root->register_module("q1_target", mlp(c.featureDim + 5, c.hiddenDim, 1));
+    m.q2Target = m.root->register_module("q2_target", mlp(c.featureDim + 5, c.hiddenDim, 1));
+    m.actor = m.root->register_module("actor", Actor(c.featureDim, c.hiddenDim, 5));
+    m.logAlpha = m.root->register_parameter("log_alpha", torch::full({1}, std::log(0.1)));
+    m.root->to(m.device);
+    hardCopy(*m.enc, *m.encTarget);
+    hardCopy(*m.q1, *m.q1Target);
+    hardCopy(*m.q2, *m.q2Target);
+    std::vector<torch::Tensor> criticParams;
+    for (auto* mod : {static_cast<torch::nn::Module*>(m.enc.get()), static_cast<torch::nn::Module*>(m.q1.get()),
+                      static_cast<torch::nn::Module*>(m.q2.get())})
+        for (auto& p : mod->parameters()) criticParams.push_back(p);
+    m.criticOpt = std::make_unique<torch::optim::Adam>(criticParams, torch::optim::AdamOptions(c.criticLr));
+    m.actorOpt = std::make_unique<torch::optim::Adam>(m.actor->parameters(), torch::optim::AdamOptions(c.actorLr));
+    m.alphaOpt = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.logAlpha}, torch::optim::AdamOptions(c.alphaLr));
+}
+
+SacAgent::~SacAgent() = default;
+
+Metrics SacAgent::update(const CrlBatch& batch) {
+    checkTransitions(batch);
+    Impl& m = *m_impl;
+    m.root->train();
+    const auto& c = m_config;
+    const int64_t n = batch.size, side = c.observationSize;
+    const auto obs = imagesToTensor(batch.observations.data(), n, side, m.device);
+    const auto next = imagesToTensor(batch.goals.data(), n, side, m.device);  // o_t+1
+    const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(m.device);
+    const auto reward = batchRewards(batch, m.device);
+    const auto alpha = m.logAlpha.exp().detach();
+
+    // Critic: soft TD targets from the target networks (truncated episodes: always bootstrap).
+    torch::Tensor target;
+    {
+        torch::NoGradGuard ng;
+        const auto fNext = m.encTarget->forward(next);
+        auto [aNext, logpNext] = m.actor->sample(fNext, false, m.gen);
+        const auto qNext = torch::min(m.q(m.q1Target, fNext, aNext), m.q(m.q2Target, fNext, aNext));
+        target = reward + c.gamma * (qNext - alpha * logpNext);
+    }
+    const auto feat = m.enc->forward(obs);
+    const auto q1 = m.q(m.q1, feat, acts), q2 = m.q(m.q2, feat, acts);
+    const auto criticLoss = F::mse_loss(q1, target) + F::mse_loss(q2, target);
+    m.criticOpt->zero_grad();
+    criticLoss.backward();
+    m.criticOpt->step();
+
+    // Actor on detached features; its backward reaches q1/q2 too, whose grads the critic
+    // optimiser clears before its next step.
+    const auto fd = feat.detach();
+    auto [a, logp] = m.actor->sample(fd, false, m.gen);
+    const auto qPi = torch::min(m.q(m.q1, fd, a), m.q(m.q2, fd, a));
+    const auto actorLoss = (alpha * logp - qPi).mean();
+    m.actorOpt->zero_grad();
+    actorLoss.backward();
+    m.actorOpt->step();
+
+    const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
+    m.alphaOpt->zero_grad();
+    alphaLoss.backward();
+    m.alphaOpt->step();
+
+    polyakUpdate(*m.enc, *m.encTarget, kTau);
+    polyakUpdate(*m.q1, *m.q1Target, kTau);
+    polyakUpdate(*m.q2, *m.q2Target, kTau);
+    ++m.updates;
+    return {{"critic/loss", criticLoss.item<double>()},
+            {"critic/q_mean", q1.mean().item<double>()},
+            {"critic/reward_mean", reward.mean().item<double>()},
+            {"actor/loss", actorLoss.item<double>()},
+            {"actor/entropy", -logp.mean().item<double>()},
+            {"actor/alpha", m.logAlpha.exp().item<double>()}};
+}
+
+std::array<float, 5> SacAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    m.root->eval();
+    const auto f = m.enc->forward(imagesToTensor(observation, 1, m_config.observationSize, m.device));
+    std::array<float, 5> out;
+    copyAction(m.actor->sample(f, deterministic, m.gen).first, out);
+    return out;
+}
+
+void SacAgent::saveCheckpoint(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_impl->state(), extra, true);
+}
+void SacAgent::saveModel(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_impl->state(), extra, false);
+}
+Json SacAgent::load(const std::string& path, bool weightsOnly) {
+    TorchState st = m_impl->state();
+    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
+}
+void SacAgent::copyPolicyFrom(const Agent& other) {
+    const auto* o = dynamic_cast<const SacAgent*>(&other);
+    if (!o) throw Error("SacAgent::copyPolicyFrom: not a SAC agent");
+    hardCopy(*o->m_impl->root, *m_impl->root);
+}
+void SacAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
+int64_t SacAgent::updates() const { return m_impl->updates; }
+int64_t SacAgent::parameterCount() const { return countParameters(*m_impl->root); }
+
+// ---- RL-TEE style (dueling double DQN, 3 DOF) --------------------------------------------
+
+std::array<float, 5> RlTeeAgent::actionVector(int index) {
+    TEE_CHECK(index >= 0 && index < kActions);
+    std::array<float, 5> a{0, 0, 0, 0, 0};
+    if (index > 0) a[size_t((index - 1) / 2)] = (index % 2 == 1) ? 1.0f : -1.0f;  // DOF 0 advance, 1 rotation, 2 omniplane
+    return a;
+}
+
+int RlTeeAgent::actionIndex(const float* action) {
+    int best = 0;
+    double bestD = 1e300;
+    for (int k = 0; k < kActions; ++k) {
+        const auto v = actionVector(k);
+        double d = 0;
+        for (int i = 0; i < 5; ++i) d += (double(action[i]) - v[size_t(i)]) * (double(action[i]) - v[size_t(i)]);
+        if (d < bestD) bestD = d, best = k;
+    }
+    return best;
+}
+
+struct RlTeeAgent::Impl {
+    torch::Device device{torch::kCPU};
+    std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
+    Encoder enc{nullptr}, encTarget{nullptr};
+    torch::nn::Sequential head{nullptr}, headTarget{nullptr};  // -> [value, advantages]
+    std::unique_ptr<torch::optim::Adam> opt;
+    torch::Generator gen;
+    int64_t updates = 0;
+
+    TorchState state() { return {root.get(), {{"opt_q", opt.get()}}, &updates, &gen}; }
+    static torch::Tensor dueling(const torch::Tensor& out) {
+        const auto v = out.slice(1, 0, 1), adv = out.slice(1, 1, 1 + kActions);
+        return v + adv - adv.mean(1, true);
+    }
+};
+
+RlTeeAgent::RlTeeAgent(CrlConfig config, const std::string& device, uint64_t seed)
+    : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
+    m_config.validate();
+    if (m_config.preset != "rl-tee") throw Error("RlTeeAgent: preset '" + m_config.preset + "' is not rl-tee");
+    Impl& m = *m_impl;
+    m.device = deviceOf(device);
+    torch::manual_seed(seed);
+    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+    const auto& c = m_config;
+    m.enc = m.root->register_module("enc", Encoder(c));
+    m.encTarget = m.root->register_module("enc_target", Encoder(c));
+    m.head = m.root->register_module("q", mlp(c.featureDim, c.hiddenDim, 1 + kActions));
+    m.headTarget = m.root->register_module("q_target", mlp(c.featureDim, c.hiddenDim, 1 + kActions));
+    m.root->to(m.device);
+    hardCopy(*m.enc, *m.encTarget);
+    hardCopy(*m.head, *m.headTarget);
+    std::vector<torch::Tensor> params;
+    for (auto& p : m.enc->parameters()) params.push_back(p);
+    for (auto& p : m.head->parameters()) params.push_back(p);
+    m.opt = std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(c.criticLr));
+}
+
+RlTeeAgent::~RlTeeAgent() = default;
+
+double RlTeeAgent::epsilon() const {
+    const double f = std::min(1.0, double(m_impl->updates) / kEpsilonUpdates);
+    return 1.0 + f * (kFinalEpsilon - 1.0);
+}
+
+Metrics RlTeeAgent::update(const CrlBatch& batch) {
+    checkTransitions(batch);
+    Impl& m = *m_impl;
+    m.root->train();
+    const auto& c = m_config;
+    const int64_t n = batch.size, side = c.observationSize;
+    const auto obs = imagesToTensor(batch.observations.data(), n, side, m.device);
+    const auto next = imagesToTensor(batch.goals.data(), n, side, m.device);  // o_t+1
+    std::vector<int64_t> idx(static_cast<size_t>(n));
+    for (int64_t i = 0; i < n; ++i) idx[size_t(i)] = actionIndex(&batch.actions[size_t(i) * 5]);
+    const auto actions = torch::tensor(idx, torch::kLong).to(m.device).unsqueeze(1);
+    const auto reward = batchRewards(batch, m.device);
+
+    torch::Tensor target;
+    {
+        // Double DQN: the online network picks the next action, the target network values it.
+        torch::NoGradGuard ng;
+        const auto best = Impl::dueling(m.head->forward(m.enc->forward(next))).argmax(1, true);
+        const auto qNext = Impl::dueling(m.headTarget->forward(m.encTarget->forward(next))).gather(1, best).squeeze(1);
+        target = reward + c.gamma * qNext;
+    }
+    const auto q = Impl::dueling(m.head->forward(m.enc->forward(obs)));
+    const auto qa = q.gather(1, actions).squeeze(1);
+    const auto loss = F::smooth_l1_loss(qa, target);
+    m.opt->zero_grad();
+    loss.backward();
+    m.opt->step();
+    polyakUpdate(*m.enc, *m.encTarget, kTau);
+    polyakUpdate(*m.head, *m.headTarget, kTau);
+    ++m.updates;
+    return {{"critic/loss", loss.item<double>()},
+            {"critic/q_mean", qa.mean().item<double>()},
+            {"critic/reward_mean", reward.mean().item<double>()},
+            {"actor/epsilon", epsilon()}};
+}
+
+std::array<float, 5> RlTeeAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    if (!deterministic) {
+        const double u = torch::rand({1}, m.gen).item<double>();
+        if (u < epsilon()) return actionVector(int(torch::randint(0, kActions, {1}, m.gen).item<int64_t>()));
+    }
+    m.root->eval();
+    const auto f = m.enc->forward(imagesToTensor(observation, 1, m_config.observationSize, m.device));
+    return actionVector(int(Impl::dueling(m.head->forward(f)).argmax(1).item<int64_t>()));
+}
+
+std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVector(int(rng.below(kActions))); }
+
+void RlTeeAgent::saveCheckpoint(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_impl->state(), extra, true);
+}
+void RlTeeAgent::saveModel(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_impl->state(), extra, false);
+}
+Json RlTeeAgent::load(const std::string& path, bool weightsOnly) {
+    TorchState st = m_impl->state();
+    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
+}
+void RlTeeAgent::copyPolicyFrom(const Agent& other) {
+    const auto* o = dynamic_cast<const RlTeeAgent*>(&other);
+    if (!o) throw Error("RlTeeAgent::copyPolicyFrom: not an RL-TEE agent");
+    hardCopy(*o->m_impl->root, *m_impl->root);
+    m_impl->updates = o->m_impl->updates;  // epsilon follows the learner's schedule
+}
+void RlTeeAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
+int64_t RlTeeAgent::updates() const { return m_impl->updates; }
+int64_t RlTeeAgent::parameterCount() const { return countParameters(*m_impl->root); }
+
+// ---- Factory -----------------------------------------------------------------------------
+
+std::array<float, 5> Agent::randomAction(Rng& rng) const {
+    std::array<float, 5> a;
+    for (auto& x : a) x = float(rng.uniform(-1, 1));
+    return a;
+}
+
+std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& device, uint64_t seed) {
+    const std::string family = agentFamily(config.preset);
+    if (family == "sac") return std::make_unique<SacAgent>(config, device, seed);
+    if (family == "rl-tee") return std::make_unique<RlTeeAgent>(config, device, seed);
+    return std::make_unique<CrlAgent>(config, device, seed);
+}
+
+std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra) {
+    const Json header = parseModelFile(path, nullptr);
+    const CrlConfig config = CrlConfig::fromJson(header["config"], path + ": config");
+    auto agent = makeAgent(config, "cpu", 0);
+    const Json e = agent->load(path, /*weightsOnly=*/true);
+    if (extra) *extra = e;
+    return agent;
+}
+
+void setTorchThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }
+
+} // namespace teesim::rl

@@ -1,0 +1,73 @@
+#pragma once
+// The per-view baselines of the seed paper's tables (one model per standard view; the goal is
+// that view, so the goal image is not an input). Free of libtorch.
+//
+//  SacAgent — Soft Actor-Critic (Haarnoja et al. 2018) on images: twin Q networks on a
+//    shared encoder trained by the critic loss, Polyak-averaged targets, a tanh-Gaussian
+//    actor on detached features, automatic entropy tuning; all 5 DOF. Reward: rewards.h.
+//  RlTeeAgent — after RL-TEE (Li et al. 2023): one model per view controlling 3 of the 5
+//    DOF (advance/withdraw, rotation, omniplane; the flexions stay where they start) with
+//    discrete steps, learned by a dueling double DQN with Polyak targets and epsilon-greedy
+//    exploration. RL-TEE's attention modules and its exact reward are not reproduced: the
+//    encoder is the common one and the reward is rewards.h's.
+
+#include "rl/agent.h"
+
+namespace teesim::rl {
+
+class SacAgent : public Agent {
+public:
+    SacAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    ~SacAgent() override;
+    Metrics update(const CrlBatch& batch) override;
+    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    int samplePatients() const override { return 0; }
+    double sampleGamma() const override { return 0.0; }
+    bool goalConditioned() const override { return false; }
+    void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
+    void saveModel(const std::string& path, const Json& extra = {}) const override;
+    Json load(const std::string& path, bool weightsOnly = false) override;
+    int64_t updates() const override;
+    int64_t parameterCount() const override;
+    void copyPolicyFrom(const Agent& other) override;
+    void reseed(uint64_t seed) override;
+    struct Impl;
+
+private:
+    std::unique_ptr<Impl> m_impl;
+};
+
+class RlTeeAgent : public Agent {
+public:
+    // Discrete actions: 0 = hold still, then +/- one step of advance, rotation, omniplane.
+    static constexpr int kActions = 7;
+    static std::array<float, 5> actionVector(int index);
+    // The discrete action nearest to a stored action vector.
+    static int actionIndex(const float* action);
+    // Exploration: epsilon falls linearly from 1 to kFinalEpsilon over kEpsilonUpdates updates.
+    static constexpr double kFinalEpsilon = 0.05;
+    static constexpr int kEpsilonUpdates = 4000;
+
+    RlTeeAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    ~RlTeeAgent() override;
+    Metrics update(const CrlBatch& batch) override;
+    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    std::array<float, 5> randomAction(Rng& rng) const override;
+    int samplePatients() const override { return 0; }
+    double sampleGamma() const override { return 0.0; }
+    bool goalConditioned() const override { return false; }
+    void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
+    void saveModel(const std::string& path, const Json& extra = {}) const override;
+    Json load(const std::string& path, bool weightsOnly = false) override;
+    int64_t updates() const override;
+    int64_t parameterCount() const override;
+    void copyPolicyFrom(const Agent& other) override;
+    void reseed(uint64_t seed) override;
+    double epsilon() const;
+    struct Impl;
+
+private:
+    std::unique_ptr<Impl> m_impl;
+};
+
+} // namespace teesim::rl
