@@ -29,9 +29,11 @@ template <class F>
 bool waitFor(F done, int timeoutMs) {
     QElapsedTimer clock;
     clock.start();
+    QTimer wake;  // sleeps between events instead of spinning a core the workers need
+    wake.start(20);
     while (!done()) {
         if (clock.elapsed() > timeoutMs) return false;
-        QApplication::processEvents(QEventLoop::AllEvents, 5);
+        QApplication::processEvents(QEventLoop::AllEvents | QEventLoop::WaitForMoreEvents);
     }
     return true;
 }
@@ -81,7 +83,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
                 ui::TrainerWindow::kImageSize, ui::TrainerWindow::kImageSize, median(frameMs), n);
     // The same through the window: a key-press-sized move until the new frame is shown
     // (worker thread, hand-over, painting), and the 3D view's redraw for it.
-    std::vector<double> shownMs, view3dMs;
+    std::vector<double> liveMs, bothMs;
     probe::ProbeState s = start;
     for (int i = 0; i < n; ++i) {
         std::array<double, 5> a{};
@@ -92,12 +94,20 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
         QElapsedTimer clock;
         clock.start();
         window.setState(s);
-        waitFor([&] { return window.framesShown() > frames && (!view->available() || view->renderCount() > renders); },
-                10000);
-        shownMs.push_back(double(clock.nsecsElapsed()) / 1e6);
-        view3dMs.push_back(view->lastRenderMs());
+        double live = -1;
+        waitFor(
+            [&] {
+                if (live < 0 && window.framesShown() > frames) live = double(clock.nsecsElapsed()) / 1e6;
+                return live >= 0 && (!view->available() || view->renderCount() > renders);
+            },
+            10000);
+        liveMs.push_back(live);
+        bothMs.push_back(double(clock.nsecsElapsed()) / 1e6);
+        waitFor([] { return false; }, 20);  // idle between moves, as between key presses
     }
-    std::printf("| probe move -> live image and 3D view both redrawn in the window | %.1f ms | %d |\n", median(shownMs), n);
+    std::printf("| probe move in the window -> new live image shown (worker thread, hand-over) | %.1f ms | %d |\n",
+                median(liveMs), n);
+    std::printf("| probe move in the window -> 3D view redrawn too | %.1f ms | %d |\n", median(bothMs), n);
     if (!screenshot.isEmpty()) window.grab().save(screenshot);
     return 0;
 }

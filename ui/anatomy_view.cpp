@@ -264,6 +264,7 @@ AnatomyView::AnatomyView(QWidget* parent) : QWidget(parent), d(std::make_unique<
     m_prepareWatcher = std::make_unique<QFutureWatcher<std::shared_ptr<Prepared>>>();
     connect(m_prepareWatcher.get(), &QFutureWatcher<std::shared_ptr<Prepared>>::finished, this,
             &AnatomyView::onMeshesPrepared);
+    // Coalesces the changes of one event-loop pass (mouse moves, probe + guidance) into one render.
     m_renderTimer.setSingleShot(true);
     m_renderTimer.setInterval(0);
     connect(&m_renderTimer, &QTimer::timeout, this, [this] {

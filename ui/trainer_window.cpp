@@ -442,7 +442,6 @@ void TrainerWindow::setState(const probe::ProbeState& s) {
     }
     m_state = next;
     syncSliders();
-    m_anatomy->setProbe(m_state);
     requestRender();
 }
 
@@ -484,6 +483,9 @@ void TrainerWindow::onRenderFinished() {
     if (m_attempt && m_lastOrigin) m_attempt->pathMm += (f.plane.originMm - *m_lastOrigin).norm();
     m_lastOrigin = f.plane.originMm;
     m_live->setImage(f.image, f.mmPerPixel, m_ctx->simulator->config().sector.depthMm, f.state.omniplaneDeg);
+    // The 3D probe follows the shown image: both show the same state, and the live image of a
+    // move reaches the screen before the 3D view's render takes the GUI thread.
+    m_anatomy->setProbe(f.state);
     ++m_framesShown;
     updateErrors();
     requestGuidance();
