@@ -102,30 +102,35 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
         }
     }
 
+    // Every policy runs each job's episode in turn, so a patient is built once for all of
+    // them (jobs are ordered by patient; the bank keeps the few patients in flight).
     EvalResult result;
     ThreadPool pool(std::max(0, config.threads - 1));
-    for (const auto& policy : policies) {
-        std::vector<EpisodeRecord> recs(jobs.size());
-        std::vector<char> ran(jobs.size(), 0);
-        pool.parallelFor(int(jobs.size()), [&](int j) {
-            const Job& job = jobs[size_t(j)];
-            PolicyFn act = policy.make(config.seed * 31 + uint64_t(j), job.view);
-            if (!act) return;
-            ran[size_t(j)] = 1;
+    const size_t np = policies.size();
+    std::vector<EpisodeRecord> recs(jobs.size() * np);
+    std::vector<char> ran(jobs.size() * np, 0);
+    pool.parallelFor(int(jobs.size()), [&](int j) {
+        const Job& job = jobs[size_t(j)];
+        for (size_t p = 0; p < np; ++p) {
+            PolicyFn act = policies[p].make(config.seed * 31 + uint64_t(j), job.view);
+            if (!act) continue;
             env::NavigationEnv e(bank, {job.patient}, config.env, config.seed + uint64_t(j));
             env::StepResult r = e.reset(job.spec);
-            EpisodeRecord rec{policy.name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
+            EpisodeRecord rec{policies[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
                               r.error.positionMm, r.error.angleDeg, false};
             while (!r.truncated) r = e.step(act(r.observation.image, e.goalImage()));
             rec.positionMm = r.error.positionMm;
             rec.angleDeg = r.error.angleDeg;
             rec.reached = r.reached;
-            recs[size_t(j)] = rec;
-        });
+            recs[size_t(j) * np + p] = rec;
+            ran[size_t(j) * np + p] = 1;
+        }
+    });
+    for (size_t p = 0; p < np; ++p) {
         size_t count = 0;
         for (size_t j = 0; j < jobs.size(); ++j)
-            if (ran[j]) result.episodes.push_back(recs[j]), ++count;
-        if (progress) progress("evaluated " + policy.name + ": " + std::to_string(count) + " episodes");
+            if (ran[j * np + p]) result.episodes.push_back(recs[j * np + p]), ++count;
+        if (progress) progress("evaluated " + policies[p].name + ": " + std::to_string(count) + " episodes");
     }
     return result;
 }
