@@ -107,7 +107,8 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     }
     std::printf("| probe move in the window -> new live image shown (worker thread, hand-over) | %.1f ms | %d |\n",
                 median(liveMs), n);
-    std::printf("| probe move in the window -> 3D view redrawn too | %.1f ms | %d |\n", median(bothMs), n);
+    if (view->available())
+        std::printf("| probe move in the window -> 3D view redrawn too | %.1f ms | %d |\n", median(bothMs), n);
     if (!screenshot.isEmpty()) window.grab().save(screenshot);
     return 0;
 }

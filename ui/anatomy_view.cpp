@@ -1,6 +1,7 @@
 #include "ui/anatomy_view.h"
 
 #include "anatomy/tissue_table.h"
+#include "ui/x_display.h"
 
 #include <QElapsedTimer>
 #include <QMouseEvent>
@@ -29,7 +30,6 @@
 #include <vtkUnsignedCharArray.h>
 
 #include <cmath>
-#include <cstdlib>
 
 VTK_MODULE_INIT(vtkRenderingOpenGL2);
 
@@ -276,9 +276,10 @@ AnatomyView::AnatomyView(QWidget* parent) : QWidget(parent), d(std::make_unique<
     m_resetButton->setFocusPolicy(Qt::NoFocus);
     connect(m_resetButton, &QToolButton::clicked, this, &AnatomyView::resetCamera);
 
-    // VTK's X render window aborts without a display; check first.
-    const char* display = std::getenv("DISPLAY");
-    m_available = display && *display;
+    // VTK's X render window aborts the process without a display; check first.
+    std::string why;
+    m_available = xDisplayAvailable(&why);
+    m_unavailableReason = QString::fromStdString(why);
     if (!m_available) return;
     d->renderer = vtkSmartPointer<vtkRenderer>::New();
     d->renderer->SetBackground(kBackground[0], kBackground[1], kBackground[2]);
@@ -556,7 +557,7 @@ void AnatomyView::paintEvent(QPaintEvent*) {
     p.setPen(QColor(220, 220, 220));
     if (!m_available) {
         p.drawText(rect().adjusted(10, 10, -10, -10), Qt::AlignCenter | Qt::TextWordWrap,
-                   QStringLiteral("The 3D view needs an X display (DISPLAY is not set)."));
+                   QStringLiteral("The 3D view needs an X display (%1).").arg(m_unavailableReason));
         return;
     }
     if (!m_image.isNull()) p.drawImage(QPoint(0, 0), m_image);

@@ -82,6 +82,7 @@ private:
 
     std::unique_ptr<Impl> d;
     bool m_available = false;
+    QString m_unavailableReason;
     bool m_anatomyReady = false;
     bool m_cameraSet = false;
     env::PatientContextPtr m_ctx;
