@@ -12,7 +12,6 @@ PACKAGES=(
   libtorch-dev libopenblas0-openmp
   libeigen3-dev nlohmann-json3-dev
   xvfb xauth
-  desktop-file-utils
 )
 
 missing=()
