@@ -9,6 +9,7 @@
 #include <QCommandLineParser>
 #include <QElapsedTimer>
 #include <QEventLoop>
+#include <QIcon>
 #include <QMessageBox>
 #include <QTimer>
 
@@ -118,6 +119,8 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
 int main(int argc, char** argv) {
     QApplication app(argc, argv);
     QApplication::setApplicationName("tee-trainer");
+    QApplication::setDesktopFileName("org.teesim.TeeTrainer");
+    QApplication::setWindowIcon(QIcon::fromTheme("tee-trainer"));  // found once the package is installed
     QCommandLineParser parser;
     parser.setApplicationDescription("TEE navigation trainer: steer a simulated TEE probe to the standard views.");
     parser.addHelpOption();

@@ -3,7 +3,7 @@
 #   bin/tee-trainer, bin/tee-cli
 #   share/tee-trainer/resources/   found by the binaries as <exe>/../share/tee-trainer/resources
 #   share/tee-trainer/models/      shipped policies (when models/ holds any)
-#   share/applications/org.teesim.TeeTrainer.desktop, share/icons/hicolor/scalable/apps/tee-trainer.svg,
+#   share/applications/org.teesim.TeeTrainer.desktop, share/icons/hicolor/{scalable,256x256}/apps/tee-trainer.{svg,png},
 #   share/metainfo/org.teesim.TeeTrainer.metainfo.xml, share/doc/tee-trainer/README.md
 #
 # Build the package: cmake --build build --target package (or: cd build && cpack -G DEB).
@@ -20,6 +20,9 @@ install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.desktop
         DESTINATION ${CMAKE_INSTALL_DATADIR}/applications RENAME org.teesim.TeeTrainer.desktop)
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.svg
         DESTINATION ${CMAKE_INSTALL_DATADIR}/icons/hicolor/scalable/apps)
+# The same icon rasterised (rsvg-convert -w 256 -h 256) for themes and toolkits without SVG.
+install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer-256.png
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/icons/hicolor/256x256/apps RENAME tee-trainer.png)
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.metainfo.xml
         DESTINATION ${CMAKE_INSTALL_DATADIR}/metainfo RENAME org.teesim.TeeTrainer.metainfo.xml)
 install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/tee-trainer)

@@ -33,6 +33,8 @@ for f in usr/share/tee-trainer/resources/tissues.json usr/share/tee-trainer/reso
 done
 [ -d "$root/usr/share/tee-trainer/models" ] || fail "missing usr/share/tee-trainer/models"
 grep -q '<svg' "$root/usr/share/icons/hicolor/scalable/apps/tee-trainer.svg" || fail "the icon is not an SVG"
+png="$root/usr/share/icons/hicolor/256x256/apps/tee-trainer.png"
+[ "$(head -c 8 "$png" 2>/dev/null | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "missing or bad 256x256 PNG icon"
 
 # The desktop entry: required keys, Exec names a packaged binary, Icon a packaged icon.
 desktop="$root/usr/share/applications/org.teesim.TeeTrainer.desktop"
