@@ -114,6 +114,7 @@ private Q_SLOTS:
         QVERIFY(view->goalProbeVisible());
         const QImage withGoal = view3d();
         const int green = countChanged(first, withGoal, isGoalGreen);
+        qInfo("goal probe and sector: %d green pixels", green);
         QVERIFY2(green > 200, qPrintable(QString::number(green)));
 
         // Moving the probe redraws the 3D view.
@@ -129,6 +130,7 @@ private Q_SLOTS:
         QVERIFY(view->guidanceArrowCount() > 0);
         const QImage arrows = view3d();
         const int orange = countChanged(moved, arrows, isArrowOrange);
+        qInfo("guidance arrows: %d orange pixels", orange);
         QVERIFY2(orange > 50, qPrintable(QString::number(orange)));
         m_window->setExactHint(false);
         QCOMPARE(view->guidanceArrowCount(), 0);
