@@ -2,6 +2,7 @@
 
 #include "anatomy/cohort.h"
 #include "common/error.h"
+#include "common/resources.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 
@@ -126,7 +127,8 @@ int main(int argc, char** argv) {
     parser.addHelpOption();
     parser.addOption({"cohort", "Cohort: default or laa.", "name", "default"});
     parser.addOption({"patient", "Patient ID (default: the cohort's first test patient).", "id"});
-    parser.addOption({"model", "Guidance policy (a model file from tee-cli train).", "path"});
+    parser.addOption({"model", "Guidance policy (a model file from tee-cli train; default: the shipped models/crl-ba.teemodel).", "path"});
+    parser.addOption({"no-model", "Start without a guidance policy (manual training)."});
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
     parser.addOption({"screenshot", "With --bench: save a picture of the window here.", "png"});
     parser.process(app);
@@ -151,6 +153,8 @@ int main(int argc, char** argv) {
             if (!window.loadPolicy(parser.value("model"), &why))
                 QMessageBox::warning(&window, "Guidance model", "Cannot use the guidance model:\n" + why +
                                                                      "\n\nThe trainer works without guidance (manual training).");
+        } else if (!parser.isSet("no-model")) {
+            window.loadShippedPolicy();
         }
         return app.exec();
     } catch (const teesim::Error& e) {

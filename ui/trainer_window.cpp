@@ -1,5 +1,8 @@
 #include "ui/trainer_window.h"
 
+#include "common/error.h"
+#include "common/resources.h"
+
 #include "rl/crl_agent.h"
 #include "ui/anatomy_view.h"
 #include "ui/guidance_view.h"
@@ -300,6 +303,8 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
     try {
         const Json header = rl::CrlAgent::readHeader(path.toStdString());
         const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), path.toStdString() + ": config");
+        if (cfg.preset.rfind("crl", 0) != 0)
+            throw Error(path.toStdString() + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned guidance policy");
         auto agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
         agent->load(path.toStdString(), true);
         m_guideWatcher.waitForFinished();
@@ -313,6 +318,16 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         if (error) *error = QString::fromUtf8(e.what());
         return false;
     }
+}
+
+bool TrainerWindow::loadShippedPolicy() {
+    const QString path = QString::fromStdString(shippedModelPath());
+    if (!QFileInfo::exists(path)) {
+        m_agent.reset();
+        m_policyLabel->setText(QStringLiteral("No shipped guidance model (%1): manual training.").arg(path));
+        return false;
+    }
+    return loadPolicy(path);
 }
 
 void TrainerWindow::setExactHint(bool on) {

@@ -76,6 +76,9 @@ public:
     // Loads the guidance policy (a tee-cli train model file). On failure returns false with
     // the reason and keeps working without guidance (manual training).
     bool loadPolicy(const QString& path, QString* error = nullptr);
+    // The shipped policy (models/crl-ba.teemodel); without it the window says so and runs
+    // manual training. Returns whether a policy was loaded.
+    bool loadShippedPolicy();
     bool hasPolicy() const { return m_agent != nullptr; }
     // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
     void setExactHint(bool on);

@@ -29,4 +29,8 @@ std::string resourcePath(const std::string& relative) {
     return (fs::path(resourceDir()) / relative).string();
 }
 
+std::string shippedModelPath() {
+    return (fs::path(resourceDir()).parent_path() / "models" / "crl-ba.teemodel").lexically_normal().string();
+}
+
 } // namespace teesim

@@ -10,4 +10,8 @@ namespace teesim {
 std::string resourceDir();
 std::string resourcePath(const std::string& relative);
 
+// The shipped guidance policy: models/crl-ba.teemodel beside resources/ (source tree and
+// installed layout alike). The file may be missing; callers check.
+std::string shippedModelPath();
+
 } // namespace teesim
