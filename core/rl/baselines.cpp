@@ -9,6 +9,7 @@
 #include "rl/torch_state.h"
 
 #include <cstring>
+#include <typeinfo>
 
 namespace teesim::rl {
 
@@ -57,38 +58,74 @@ void copyAction(const torch::Tensor& a, std::array<float, 5>& out) {
 
 } // namespace
 
-// ---- SAC ---------------------------------------------------------------------------------
+// ---- Shared baseline plumbing --------------------------------------------------------------
 
-struct SacAgent::Impl {
+struct BaselineAgent::State {
+    virtual ~State() = default;
     torch::Device device{torch::kCPU};
     std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
+    torch::Generator gen;
+    int64_t updates = 0;
     Encoder enc{nullptr}, encTarget{nullptr};
+    virtual std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() = 0;
+    TorchState torchState() { return {root.get(), optimizers(), &updates, &gen}; }
+};
+
+BaselineAgent::BaselineAgent(CrlConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
+                             uint64_t seed)
+    : Agent(std::move(config)), m_state(std::move(state)) {
+    m_config.validate();
+    if (m_config.preset != preset) throw Error("the " + preset + " agent got a '" + m_config.preset + "' config");
+    State& m = *m_state;
+    m.device = deviceOf(device);
+    torch::manual_seed(seed);
+    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+    m.enc = m.root->register_module("enc", Encoder(m_config));
+    m.encTarget = m.root->register_module("enc_target", Encoder(m_config));
+}
+BaselineAgent::~BaselineAgent() = default;
+
+void BaselineAgent::saveCheckpoint(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_state->torchState(), extra, true);
+}
+void BaselineAgent::saveModel(const std::string& path, const Json& extra) const {
+    saveAgentFile(path, m_config, m_state->torchState(), extra, false);
+}
+Json BaselineAgent::load(const std::string& path, bool weightsOnly) {
+    TorchState st = m_state->torchState();
+    return loadAgentFile(path, m_config, st, m_state->device, weightsOnly);
+}
+void BaselineAgent::copyPolicyFrom(const Agent& other) {
+    const auto* o = dynamic_cast<const BaselineAgent*>(&other);
+    if (!o || typeid(*o) != typeid(*this) || o->m_config.toJson() != m_config.toJson())
+        throw Error("copyPolicyFrom: not an agent of the same kind and config");
+    hardCopy(*o->m_state->root, *m_state->root);
+    m_state->updates = o->m_state->updates;  // schedules that follow the learner (epsilon)
+}
+void BaselineAgent::reseed(uint64_t seed) { m_state->gen.set_current_seed(seed); }
+int64_t BaselineAgent::updates() const { return m_state->updates; }
+int64_t BaselineAgent::parameterCount() const { return countParameters(*m_state->root); }
+
+// ---- SAC ---------------------------------------------------------------------------------
+
+struct SacAgent::Impl : BaselineAgent::State {
     torch::nn::Sequential q1{nullptr}, q2{nullptr}, q1Target{nullptr}, q2Target{nullptr};
     Actor actor{nullptr};
     torch::Tensor logAlpha;
     std::unique_ptr<torch::optim::Adam> criticOpt, actorOpt, alphaOpt;
-    torch::Generator gen;
-    int64_t updates = 0;
 
-    TorchState state() {
-        return {root.get(), {{"opt_critic", criticOpt.get()}, {"opt_actor", actorOpt.get()}, {"opt_alpha", alphaOpt.get()}},
-                &updates, &gen};
+    std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override {
+        return {{"opt_critic", criticOpt.get()}, {"opt_actor", actorOpt.get()}, {"opt_alpha", alphaOpt.get()}};
     }
     torch::Tensor q(torch::nn::Sequential& net, const torch::Tensor& f, const torch::Tensor& a) {
         return net->forward(torch::cat({f, a}, 1)).squeeze(1);
     }
 };
 
-SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed) : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
-    m_config.validate();
-    if (m_config.preset != "sac") throw Error("SacAgent: preset '" + m_config.preset + "' is not sac");
-    Impl& m = *m_impl;
-    m.device = deviceOf(device);
-    torch::manual_seed(seed);
-    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed)
+    : BaselineAgent(std::move(config), std::make_unique<Impl>(), "sac", device, seed) {
+    Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
-    m.enc = m.root->register_module("enc", Encoder(c));
-    m.encTarget = m.root->register_module("enc_target", Encoder(c));
     m.q1 = m.root->register_module("q1", mlp(c.featureDim + 5, c.hiddenDim, 1));
     m.q2 = m.root->register_module("q2", mlp(c.featureDim + 5, c.hiddenDim, 1));
     m.q1Target = m.root->register_module("q1_target", mlp(c.featureDim + 5, c.hiddenDim, 1));
@@ -108,11 +145,9 @@ SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed) :
     m.alphaOpt = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.logAlpha}, torch::optim::AdamOptions(c.alphaLr));
 }
 
-SacAgent::~SacAgent() = default;
-
 Metrics SacAgent::update(const CrlBatch& batch) {
     checkTransitions(batch);
-    Impl& m = *m_impl;
+    Impl& m = static_cast<Impl&>(*m_state);
     m.root->train();
     const auto& c = m_config;
     const int64_t n = batch.size, side = c.observationSize;
@@ -134,9 +169,7 @@ Metrics SacAgent::update(const CrlBatch& batch) {
     const auto feat = m.enc->forward(obs);
     const auto q1 = m.q(m.q1, feat, acts), q2 = m.q(m.q2, feat, acts);
     const auto criticLoss = F::mse_loss(q1, target) + F::mse_loss(q2, target);
-    m.criticOpt->zero_grad();
-    criticLoss.backward();
-    m.criticOpt->step();
+    minimise(*m.criticOpt, criticLoss);
 
     // Actor on detached features; its backward reaches q1/q2 too, whose grads the critic
     // optimiser clears before its next step.
@@ -144,14 +177,10 @@ Metrics SacAgent::update(const CrlBatch& batch) {
     auto [a, logp] = m.actor->sample(fd, false, m.gen);
     const auto qPi = torch::min(m.q(m.q1, fd, a), m.q(m.q2, fd, a));
     const auto actorLoss = (alpha * logp - qPi).mean();
-    m.actorOpt->zero_grad();
-    actorLoss.backward();
-    m.actorOpt->step();
+    minimise(*m.actorOpt, actorLoss);
 
     const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
-    m.alphaOpt->zero_grad();
-    alphaLoss.backward();
-    m.alphaOpt->step();
+    minimise(*m.alphaOpt, alphaLoss);
 
     polyakUpdate(*m.enc, *m.encTarget, kTau);
     polyakUpdate(*m.q1, *m.q1Target, kTau);
@@ -166,7 +195,7 @@ Metrics SacAgent::update(const CrlBatch& batch) {
 }
 
 std::array<float, 5> SacAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
-    Impl& m = *m_impl;
+    Impl& m = static_cast<Impl&>(*m_state);
     torch::NoGradGuard ng;
     m.root->eval();
     const auto f = m.enc->forward(imagesToTensor(observation, 1, m_config.observationSize, m.device));
@@ -174,25 +203,6 @@ std::array<float, 5> SacAgent::act(const uint8_t* observation, const uint8_t*, b
     copyAction(m.actor->sample(f, deterministic, m.gen).first, out);
     return out;
 }
-
-void SacAgent::saveCheckpoint(const std::string& path, const Json& extra) const {
-    saveAgentFile(path, m_config, m_impl->state(), extra, true);
-}
-void SacAgent::saveModel(const std::string& path, const Json& extra) const {
-    saveAgentFile(path, m_config, m_impl->state(), extra, false);
-}
-Json SacAgent::load(const std::string& path, bool weightsOnly) {
-    TorchState st = m_impl->state();
-    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
-}
-void SacAgent::copyPolicyFrom(const Agent& other) {
-    const auto* o = dynamic_cast<const SacAgent*>(&other);
-    if (!o) throw Error("SacAgent::copyPolicyFrom: not a SAC agent");
-    hardCopy(*o->m_impl->root, *m_impl->root);
-}
-void SacAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
-int64_t SacAgent::updates() const { return m_impl->updates; }
-int64_t SacAgent::parameterCount() const { return countParameters(*m_impl->root); }
 
 // ---- RL-TEE style (dueling double DQN, 3 DOF) --------------------------------------------
 
@@ -215,16 +225,11 @@ int RlTeeAgent::actionIndex(const float* action) {
     return best;
 }
 
-struct RlTeeAgent::Impl {
-    torch::Device device{torch::kCPU};
-    std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
-    Encoder enc{nullptr}, encTarget{nullptr};
+struct RlTeeAgent::Impl : BaselineAgent::State {
     torch::nn::Sequential head{nullptr}, headTarget{nullptr};  // -> [value, advantages]
     std::unique_ptr<torch::optim::Adam> opt;
-    torch::Generator gen;
-    int64_t updates = 0;
 
-    TorchState state() { return {root.get(), {{"opt_q", opt.get()}}, &updates, &gen}; }
+    std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override { return {{"opt_q", opt.get()}}; }
     static torch::Tensor dueling(const torch::Tensor& out) {
         const auto v = out.slice(1, 0, 1), adv = out.slice(1, 1, 1 + kActions);
         return v + adv - adv.mean(1, true);
@@ -232,16 +237,9 @@ struct RlTeeAgent::Impl {
 };
 
 RlTeeAgent::RlTeeAgent(CrlConfig config, const std::string& device, uint64_t seed)
-    : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
-    m_config.validate();
-    if (m_config.preset != "rl-tee") throw Error("RlTeeAgent: preset '" + m_config.preset + "' is not rl-tee");
-    Impl& m = *m_impl;
-    m.device = deviceOf(device);
-    torch::manual_seed(seed);
-    m.gen = torch::make_generator<torch::CPUGeneratorImpl>(seed);
+    : BaselineAgent(std::move(config), std::make_unique<Impl>(), "rl-tee", device, seed) {
+    Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
-    m.enc = m.root->register_module("enc", Encoder(c));
-    m.encTarget = m.root->register_module("enc_target", Encoder(c));
     m.head = m.root->register_module("q", mlp(c.featureDim, c.hiddenDim, 1 + kActions));
     m.headTarget = m.root->register_module("q_target", mlp(c.featureDim, c.hiddenDim, 1 + kActions));
     m.root->to(m.device);
@@ -253,16 +251,14 @@ RlTeeAgent::RlTeeAgent(CrlConfig config, const std::string& device, uint64_t see
     m.opt = std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(c.criticLr));
 }
 
-RlTeeAgent::~RlTeeAgent() = default;
-
 double RlTeeAgent::epsilon() const {
-    const double f = std::min(1.0, double(m_impl->updates) / kEpsilonUpdates);
+    const double f = std::min(1.0, double(m_state->updates) / kEpsilonUpdates);
     return 1.0 + f * (kFinalEpsilon - 1.0);
 }
 
 Metrics RlTeeAgent::update(const CrlBatch& batch) {
     checkTransitions(batch);
-    Impl& m = *m_impl;
+    Impl& m = static_cast<Impl&>(*m_state);
     m.root->train();
     const auto& c = m_config;
     const int64_t n = batch.size, side = c.observationSize;
@@ -284,9 +280,7 @@ Metrics RlTeeAgent::update(const CrlBatch& batch) {
     const auto q = Impl::dueling(m.head->forward(m.enc->forward(obs)));
     const auto qa = q.gather(1, actions).squeeze(1);
     const auto loss = F::smooth_l1_loss(qa, target);
-    m.opt->zero_grad();
-    loss.backward();
-    m.opt->step();
+    minimise(*m.opt, loss);
     polyakUpdate(*m.enc, *m.encTarget, kTau);
     polyakUpdate(*m.head, *m.headTarget, kTau);
     ++m.updates;
@@ -297,7 +291,7 @@ Metrics RlTeeAgent::update(const CrlBatch& batch) {
 }
 
 std::array<float, 5> RlTeeAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
-    Impl& m = *m_impl;
+    Impl& m = static_cast<Impl&>(*m_state);
     torch::NoGradGuard ng;
     if (!deterministic) {
         const double u = torch::rand({1}, m.gen).item<double>();
@@ -309,26 +303,6 @@ std::array<float, 5> RlTeeAgent::act(const uint8_t* observation, const uint8_t*,
 }
 
 std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVector(int(rng.below(kActions))); }
-
-void RlTeeAgent::saveCheckpoint(const std::string& path, const Json& extra) const {
-    saveAgentFile(path, m_config, m_impl->state(), extra, true);
-}
-void RlTeeAgent::saveModel(const std::string& path, const Json& extra) const {
-    saveAgentFile(path, m_config, m_impl->state(), extra, false);
-}
-Json RlTeeAgent::load(const std::string& path, bool weightsOnly) {
-    TorchState st = m_impl->state();
-    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
-}
-void RlTeeAgent::copyPolicyFrom(const Agent& other) {
-    const auto* o = dynamic_cast<const RlTeeAgent*>(&other);
-    if (!o) throw Error("RlTeeAgent::copyPolicyFrom: not an RL-TEE agent");
-    hardCopy(*o->m_impl->root, *m_impl->root);
-    m_impl->updates = o->m_impl->updates;  // epsilon follows the learner's schedule
-}
-void RlTeeAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
-int64_t RlTeeAgent::updates() const { return m_impl->updates; }
-int64_t RlTeeAgent::parameterCount() const { return countParameters(*m_impl->root); }
 
 // ---- Factory -----------------------------------------------------------------------------
 

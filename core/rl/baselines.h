@@ -15,29 +15,40 @@
 
 namespace teesim::rl {
 
-class SacAgent : public Agent {
+// What the per-view baselines share: one-step TD batches, no goal input, and the model files,
+// policy copies and counters of their libtorch state.
+class BaselineAgent : public Agent {
 public:
-    SacAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
-    ~SacAgent() override;
-    Metrics update(const CrlBatch& batch) override;
-    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    ~BaselineAgent() override;
     int samplePatients() const override { return 0; }
     double sampleGamma() const override { return 0.0; }
     bool goalConditioned() const override { return false; }
     void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
     void saveModel(const std::string& path, const Json& extra = {}) const override;
     Json load(const std::string& path, bool weightsOnly = false) override;
-    int64_t updates() const override;
-    int64_t parameterCount() const override;
     void copyPolicyFrom(const Agent& other) override;
     void reseed(uint64_t seed) override;
-    struct Impl;
+    int64_t updates() const override;
+    int64_t parameterCount() const override;
+    struct State;  // the libtorch state (opaque outside core/rl)
 
-private:
-    std::unique_ptr<Impl> m_impl;
+protected:
+    // Validates the config (its preset must be `preset`), picks the device, seeds, and builds
+    // the image encoder and its target copy.
+    BaselineAgent(CrlConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
+                  uint64_t seed);
+    std::unique_ptr<State> m_state;
 };
 
-class RlTeeAgent : public Agent {
+class SacAgent : public BaselineAgent {
+public:
+    SacAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    Metrics update(const CrlBatch& batch) override;
+    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    struct Impl;
+};
+
+class RlTeeAgent : public BaselineAgent {
 public:
     // Discrete actions: 0 = hold still, then +/- one step of advance, rotation, omniplane.
     static constexpr int kActions = 7;
@@ -49,25 +60,11 @@ public:
     static constexpr int kEpsilonUpdates = 4000;
 
     RlTeeAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
-    ~RlTeeAgent() override;
     Metrics update(const CrlBatch& batch) override;
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     std::array<float, 5> randomAction(Rng& rng) const override;
-    int samplePatients() const override { return 0; }
-    double sampleGamma() const override { return 0.0; }
-    bool goalConditioned() const override { return false; }
-    void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
-    void saveModel(const std::string& path, const Json& extra = {}) const override;
-    Json load(const std::string& path, bool weightsOnly = false) override;
-    int64_t updates() const override;
-    int64_t parameterCount() const override;
-    void copyPolicyFrom(const Agent& other) override;
-    void reseed(uint64_t seed) override;
     double epsilon() const;
     struct Impl;
-
-private:
-    std::unique_ptr<Impl> m_impl;
 };
 
 } // namespace teesim::rl

@@ -119,9 +119,7 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     torch::Tensor l2 = torch::zeros({}, logits.options());
     for (const auto& p : phis) l2 = l2 + p.pow(2).sum(1).mean();
     const auto criticLoss = infoNceLoss(logits) + c.reprL2 * l2 / double(phis.size());
-    m.criticOpt->zero_grad();
-    criticLoss.backward();
-    m.criticOpt->step();
+    minimise(*m.criticOpt, criticLoss);
 
     // --- Actor: maximise f(o, pi(o, g'), g') on detached encoder features, with g' another
     // row's goal (random) for a share actorRandomGoals of the rows and the row's own future
@@ -137,16 +135,12 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
     const auto alpha = m.logAlpha.exp().detach();
     const auto actorLoss = (alpha * logp - q).mean();
-    m.actorOpt->zero_grad();
-    actorLoss.backward();
-    m.actorOpt->step();
+    minimise(*m.actorOpt, actorLoss);
     // The actor's backward also reached phi/psi parameters; their grads are cleared by the
     // critic optimiser's zero_grad before the next critic step.
 
     const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
-    m.alphaOpt->zero_grad();
-    alphaLoss.backward();
-    m.alphaOpt->step();
+    minimise(*m.alphaOpt, alphaLoss);
     ++m.updates;
 
     torch::NoGradGuard ng;

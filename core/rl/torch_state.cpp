@@ -29,6 +29,12 @@ void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau) {
     for (size_t i = 0; i < sp.size(); ++i) dp[i].mul_(1.0 - tau).add_(sp[i], tau);
 }
 
+void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss) {
+    optimizer.zero_grad();
+    loss.backward();
+    optimizer.step();
+}
+
 void saveAgentFile(const std::string& path, const CrlConfig& config, const TorchState& s, const Json& extra, bool checkpoint) {
     torch::serialize::OutputArchive archive;
     s.root->save(archive);

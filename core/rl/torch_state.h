@@ -21,6 +21,9 @@ torch::Tensor imagesToTensor(const uint8_t* bytes, int64_t n, int64_t side, torc
 void hardCopy(const torch::nn::Module& src, torch::nn::Module& dst);
 void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau);
 
+// One optimiser step on a loss: zero the gradients, backward, step.
+void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss);
+
 // What an agent saves: its module tree, and for checkpoints its optimisers (by name), its
 // update counter and its generator.
 struct TorchState {
