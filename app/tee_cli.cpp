@@ -133,6 +133,8 @@ const char* kEvalUsage =
     "options:\n"
     "  --model PATH        a goal-conditioned model file (tee-cli train writes DIR/model.teemodel);\n"
     "                      without it (and without --baselines) only the trivial policies\n"
+    "  --search            also evaluate the model with critic-guided action selection (best critic score\n"
+    "                      among holding still and single-DOF moves of +-1/4, +-1/2, +-1 steps)\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "  --cohort NAME       default or laa [default]\n"
@@ -466,7 +468,7 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out"},
-                         {"help"});
+                         {"help", "search"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
         return 0;
@@ -527,6 +529,7 @@ int cmdEval(const std::vector<std::string>& argv) {
             return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
         });
     };
+    if (args.has("search") && !args.has("model")) throw UsageError("--search needs --model");
     if (args.has("model")) {
         const std::string path = args.get("model");
         auto [agent, extra] = load(path);
@@ -534,6 +537,16 @@ int cmdEval(const std::vector<std::string>& argv) {
             throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
         const eval::PolicyFn fn = policyOf(agent);
         policies.push_back({agent->config().preset, [fn](uint64_t, const std::string&) { return fn; }});
+        if (args.has("search")) {
+            auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(agent);
+            auto mutex = std::make_shared<std::mutex>();
+            const eval::PolicyFn search([crl, mutex](const cv::Mat& o, const cv::Mat& g) {
+                std::lock_guard lock(*mutex);
+                const auto a = crl->actBySearch(o.data, g.data);
+                return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+            });
+            policies.push_back({agent->config().preset + " + critic search", [search](uint64_t, const std::string&) { return search; }});
+        }
     }
     if (args.has("baselines")) {
         std::map<std::string, std::map<std::string, eval::PolicyFn>> byKind;  // kind -> view -> policy

@@ -169,6 +169,32 @@ std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* go
     return out;
 }
 
+std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    m.root->eval();
+    const int64_t side = m_config.observationSize;
+    const auto fo = m.encPhi->forward(m.image(observation, side));
+    const auto fg = m.encPsi->forward(m.image(goal, side));
+    // The actor's own action is not a candidate: the actor maximises the critic, which
+    // overrates exactly those actions while it is still learning (measured: with it, the
+    // search ended 24 deg / 10 mm from the goals, without it 17 deg / 6 mm).
+    std::vector<float> cand(5, 0.0f);  // holding still
+    for (int d = 0; d < 5; ++d)
+        for (float v : {-1.0f, -0.5f, -0.25f, 0.25f, 0.5f, 1.0f}) {
+            std::array<float, 5> a{0, 0, 0, 0, 0};
+            a[size_t(d)] = v;
+            cand.insert(cand.end(), a.begin(), a.end());
+        }
+    const int64_t k = int64_t(cand.size() / 5);
+    const auto acts = torch::from_blob(cand.data(), {k, 5}, torch::kFloat).to(m.device);
+    const auto scores = (m.phi(fo.expand({k, -1}), acts) * m.psi(fg)).sum(1);
+    const int64_t best = scores.argmax().item<int64_t>();
+    std::array<float, 5> out;
+    std::copy(cand.begin() + best * 5, cand.begin() + best * 5 + 5, out.begin());
+    return out;
+}
+
 double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;

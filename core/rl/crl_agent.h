@@ -29,6 +29,10 @@ public:
 
     // The policy's action for an observation and a goal image (observationSize^2 bytes each).
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    // Critic-guided action selection (an inference-time option, not the seed's policy): the
+    // candidate with the highest critic score among holding still and single-DOF moves of
+    // +-1/4, +-1/2 and +-1.
+    std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal);
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
     double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
 

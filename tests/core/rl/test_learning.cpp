@@ -77,7 +77,7 @@ private Q_SLOTS:
         QVERIFY2(m.at("critic/accuracy") > 0.2, qPrintable(QString("critic accuracy %1").arg(m.at("critic/accuracy"))));
 
         // Goal reaching: the policy against uniformly random actions on the same episodes.
-        double policyDist = 0, randomDist = 0, startDist = 0;
+        double policyDist = 0, randomDist = 0, startDist = 0, searchDist = 0;
         const int episodes = 60;
         for (int ep = 0; ep < episodes; ++ep) {
             const double sx = rng.uniform(0.1, 0.9), sy = rng.uniform(0.1, 0.9);
@@ -85,20 +85,25 @@ private Q_SLOTS:
             std::vector<uint8_t> goal;
             render(gx, gy, goal);
             startDist += std::hypot(sx - gx, sy - gy);
-            for (int policy = 0; policy < 2; ++policy) {
+            for (int policy = 0; policy < 3; ++policy) {
                 double x = sx, y = sy;
                 for (int t = 0; t < 15; ++t) {
                     render(x, y, img);
-                    std::array<float, 5> a = policy == 0 ? agent.act(img.data(), goal.data(), true)
-                                                         : std::array<float, 5>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
+                    std::array<float, 5> a =
+                        policy == 0   ? agent.act(img.data(), goal.data(), true)
+                        : policy == 1 ? std::array<float, 5>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0}
+                                      : agent.actBySearch(img.data(), goal.data());
                     move(x, y, a);
                 }
-                (policy == 0 ? policyDist : randomDist) += std::hypot(x - gx, y - gy);
+                (policy == 0 ? policyDist : policy == 1 ? randomDist : searchDist) += std::hypot(x - gx, y - gy);
             }
         }
-        policyDist /= episodes, randomDist /= episodes, startDist /= episodes;
-        qInfo("mean distance to the goal: start %.3f, random %.3f, CRL %.3f", startDist, randomDist, policyDist);
+        policyDist /= episodes, randomDist /= episodes, startDist /= episodes, searchDist /= episodes;
+        qInfo("mean distance to the goal: start %.3f, random %.3f, CRL %.3f, CRL critic search %.3f", startDist, randomDist,
+              policyDist, searchDist);
         QVERIFY2(policyDist < 0.5 * randomDist, qPrintable(QString("CRL %1 vs random %2").arg(policyDist).arg(randomDist)));
+        // The critic alone (greedy search over single-axis moves) also steers to the goals.
+        QVERIFY2(searchDist < 0.5 * randomDist, qPrintable(QString("search %1 vs random %2").arg(searchDist).arg(randomDist)));
     }
 };
 
