@@ -141,6 +141,13 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_policyLabel = new QLabel(QStringLiteral("No guidance model loaded: manual training."), panel);
     m_policyLabel->setWordWrap(true);
     form->addRow(QStringLiteral("Policy"), m_policyLabel);
+    m_guideModeBox = new QComboBox(panel);
+    m_guideModeBox->setFocusPolicy(Qt::NoFocus);
+    m_guideModeBox->addItem(QStringLiteral("One move at a time (the critic's best single-DOF move)"), true);
+    m_guideModeBox->addItem(QStringLiteral("The policy's 5-DOF action (actor)"), false);
+    form->addRow(QStringLiteral("Guidance"), m_guideModeBox);
+    connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
+            [this](int) { setCriticSearch(m_guideModeBox->currentData().toBool()); });
     m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (from the known goal pose — teaching aid, not the policy)"), panel);
     m_exactHintBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_exactHintBox);
@@ -336,6 +343,16 @@ void TrainerWindow::setExactHint(bool on) {
     requestGuidance();
 }
 
+void TrainerWindow::setCriticSearch(bool on) {
+    m_criticSearch = on;
+    const int index = m_guideModeBox->findData(on);
+    if (index >= 0 && index != m_guideModeBox->currentIndex()) {
+        const QSignalBlocker block(m_guideModeBox);
+        m_guideModeBox->setCurrentIndex(index);
+    }
+    requestGuidance();
+}
+
 bool TrainerWindow::hasGuidance() const { return m_guidance->hasGuidance(); }
 std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->action(); }
 
@@ -369,11 +386,12 @@ void TrainerWindow::requestGuidance() {
     auto goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
     const probe::ProbeState g =
         m_templateCtx ? m_templateCtx->viewStates.at(m_goalBox->currentData().toString().toStdString()) : *m_goalState;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goalCtx, agent, s, g] {
+    const bool search = m_criticSearch;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goalCtx, agent, s, g, search] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
         auto goal = goalCtx->simulator->render(goalCtx->kinematics->forward(g).plane, side, side, 0).bmode;
-        const auto a = agent->act(obs.data, goal.data, true);
+        const auto a = search ? agent->actBySearch(obs.data, goal.data) : agent->act(obs.data, goal.data, true);
         return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
     }));
 }
@@ -390,7 +408,7 @@ void TrainerWindow::clearGuidance(const QString& message) {
 
 void TrainerWindow::onGuidanceFinished() {
     if (m_agent && !m_exactHint && m_goalState) {
-        showGuidance(m_guideWatcher.result(), QStringLiteral("policy"));
+        showGuidance(m_guideWatcher.result(), m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
         ++m_guidanceUpdates;
     }
     if (m_guidancePending) requestGuidance();

@@ -82,6 +82,11 @@ public:
     bool hasPolicy() const { return m_agent != nullptr; }
     // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
     void setExactHint(bool on);
+    // How the model guides: by default the move its critic scores best among holding still
+    // and single-DOF moves (one instruction at a time; measured closer to the goals for the
+    // shipped model, see models/README.md), or the actor's 5-DOF action.
+    void setCriticSearch(bool on);
+    bool criticSearch() const { return m_criticSearch; }
     void setAutopilot(bool on);
     bool autopilotRunning() const { return m_autoTimer.isActive(); }
     bool hasGuidance() const;
@@ -164,6 +169,8 @@ private:
     std::shared_ptr<rl::CrlAgent> m_agent;
     std::optional<probe::ProbeState> m_goalState;
     bool m_exactHint = false;
+    bool m_criticSearch = true;
+    QComboBox* m_guideModeBox = nullptr;
     bool m_guidancePending = false;
     int m_guidanceUpdates = 0;
     probe::PoseError m_lastError;
