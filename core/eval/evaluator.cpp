@@ -7,9 +7,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <mutex>
 #include <set>
 
 namespace teesim::eval {
@@ -109,6 +111,9 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     const size_t np = policies.size();
     std::vector<EpisodeRecord> recs(jobs.size() * np);
     std::vector<char> ran(jobs.size() * np, 0);
+    std::atomic<size_t> done{0};
+    std::mutex progressMutex;
+    const size_t every = std::max<size_t>(1, jobs.size() / 20);
     pool.parallelFor(int(jobs.size()), [&](int j) {
         const Job& job = jobs[size_t(j)];
         for (size_t p = 0; p < np; ++p) {
@@ -124,6 +129,12 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
             rec.reached = r.reached;
             recs[size_t(j) * np + p] = rec;
             ran[size_t(j) * np + p] = 1;
+        }
+        const size_t n = ++done;
+        if (progress && (n % every == 0 || n == jobs.size())) {
+            std::lock_guard lock(progressMutex);
+            progress("episodes " + std::to_string(n) + "/" + std::to_string(jobs.size()) + " (each for " + std::to_string(np) +
+                     " policies)");
         }
     });
     for (size_t p = 0; p < np; ++p) {
