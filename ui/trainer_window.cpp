@@ -422,10 +422,10 @@ void TrainerWindow::setAutopilot(bool on) {
 }
 
 void TrainerWindow::autopilotStep() {
-    // One animated step per tick along the current guidance; stops at the goal, after 300
-    // steps, or when the trainee moves the probe.
+    // One animated step per tick along the current guidance; stops at the goal, after the
+    // step limit, or when the trainee moves the probe.
     const bool reached = m_goalState && m_lastError.positionMm <= 5.0 && m_lastError.angleDeg <= 10.0 && m_framesShown > 0;
-    if (!m_ctx || !m_goalState || reached || ++m_autoSteps > 300) {
+    if (!m_ctx || !m_goalState || reached || ++m_autoSteps > m_autoLimit) {
         setAutopilot(false);
         return;
     }

@@ -88,6 +88,8 @@ public:
     void setCriticSearch(bool on);
     bool criticSearch() const { return m_criticSearch; }
     void setAutopilot(bool on);
+    // The autopilot stops at the goal or after this many steps (default 300).
+    void setAutopilotStepLimit(int steps) { m_autoLimit = steps; }
     bool autopilotRunning() const { return m_autoTimer.isActive(); }
     bool hasGuidance() const;
     std::array<double, 5> guidance() const;
@@ -181,6 +183,7 @@ private:
     QLabel* m_policyLabel = nullptr;
     QTimer m_autoTimer;
     int m_autoSteps = 0;
+    int m_autoLimit = 300;
     QFutureWatcher<std::array<double, 5>> m_guideWatcher;
 
     QString m_lastError2;

@@ -9,6 +9,7 @@
 #include "rl/crl_agent.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
+#include "common/resources.h"
 #include "views/view_planner.h"
 
 #include <QFile>
@@ -60,6 +61,7 @@ class TestTrainerWindow : public QObject {
     Q_OBJECT
 private:
     std::unique_ptr<ui::TrainerWindow> m_window;
+    std::shared_ptr<const env::PatientBank> m_bank;
 
     void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, 60000); }
     // Waits until the renders queued by the last change are shown (the last one matches the state).
@@ -81,8 +83,8 @@ private:
 private Q_SLOTS:
     void initTestCase() {
         auto cohort = anatomy::Cohort::byName("default");
-        auto bank = std::make_shared<const env::PatientBank>(cohort);
-        m_window = std::make_unique<ui::TrainerWindow>(bank, cohort->defaultPatientId());
+        m_bank = std::make_shared<const env::PatientBank>(cohort);
+        m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
         m_window->show();
         QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), 60000);
         waitForNewFrame(0);
@@ -277,6 +279,41 @@ private Q_SLOTS:
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
         QVERIFY(m_window->hasGuidance());
         for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
+    }
+
+    void shippedPolicyGuidesAndItsAutopilotLowersTheError() {
+        const QString shipped = QString::fromStdString(shippedModelPath());
+        if (!QFileInfo::exists(shipped)) QSKIP("no shipped model in models/");
+        QVERIFY(m_window->loadShippedPolicy());
+        QVERIFY(m_window->hasPolicy());
+        QVERIFY(m_window->criticSearch());
+        // Fixed starts around each standard view of this test patient (never trained on), as
+        // in the evaluation: the autopilot's 32 steps (the model's episode length) must end
+        // closer to the goals than they started, on average.
+        const auto ctx = m_bank->get(m_window->patientName().toStdString());
+        const std::array<std::array<double, 5>, 2> offsets = {{{6, -8, 12, 6, 4}, {-6, 10, -12, -8, -5}}};
+        double startSum = 0, endSum = 0;
+        m_window->setAutopilotStepLimit(32);
+        for (const char* view : {"me_4ch", "me_2ch", "me_lax", "me_av_sax"})
+            for (const auto& off : offsets) {
+                auto a = ctx->viewStates.at(view).toArray();
+                for (int i = 0; i < 5; ++i) a[size_t(i)] += off[size_t(i)];
+                const int before = m_window->guidanceUpdates();
+                m_window->setState(ctx->limits.clamp(probe::ProbeState::fromArray(a)));
+                m_window->selectGoal(view);
+                settle();
+                QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+                QVERIFY(m_window->hasGuidance());  // the arrows
+                startSum += m_window->positionErrorMm() / 5.0 + m_window->angleErrorDeg() / 10.0;
+                m_window->setAutopilot(true);
+                QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), 120000);
+                settle();
+                endSum += m_window->positionErrorMm() / 5.0 + m_window->angleErrorDeg() / 10.0;
+            }
+        qInfo("shipped policy autopilot: mean normalised error %.2f -> %.2f", startSum / 8, endSum / 8);
+        QVERIFY2(endSum < startSum, qPrintable(QString("error %1 -> %2").arg(startSum / 8).arg(endSum / 8)));
+        m_window->setAutopilotStepLimit(300);
+        m_window->selectGoal("");
     }
 
     void sessionRecordsAttemptsAndExportRoundTrips() {
