@@ -38,11 +38,18 @@ torch::Tensor batchRewards(const CrlBatch& b, torch::Device device) {
     return torch::tensor(r).to(device);
 }
 
-void checkTransitions(const CrlBatch& b) {
+// A batch's one-step transitions as tensors: o_t, o_t+1 (the goal columns of a batch sampled
+// with gamma = 0) and the rewards. Throws for a batch of longer goal offsets.
+struct Transitions {
+    torch::Tensor obs, next, reward;
+};
+Transitions transitionsOf(const CrlBatch& b, int64_t side, torch::Device device) {
     TEE_CHECK_GE(b.size, 2);
     for (int i = 0; i < b.size; ++i)
         if (b.T[size_t(i)] != b.t[size_t(i)] + 1)
             throw Error("baseline update: the batch must hold one-step transitions (sample with gamma = 0)");
+    return {imagesToTensor(b.observations.data(), b.size, side, device), imagesToTensor(b.goals.data(), b.size, side, device),
+            batchRewards(b, device)};
 }
 
 int64_t countParameters(torch::nn::Module& m) {
@@ -146,15 +153,12 @@ SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed)
 }
 
 Metrics SacAgent::update(const CrlBatch& batch) {
-    checkTransitions(batch);
     Impl& m = static_cast<Impl&>(*m_state);
-    m.root->train();
     const auto& c = m_config;
-    const int64_t n = batch.size, side = c.observationSize;
-    const auto obs = imagesToTensor(batch.observations.data(), n, side, m.device);
-    const auto next = imagesToTensor(batch.goals.data(), n, side, m.device);  // o_t+1
+    const auto [obs, next, reward] = transitionsOf(batch, c.observationSize, m.device);
+    m.root->train();
+    const int64_t n = batch.size;
     const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(m.device);
-    const auto reward = batchRewards(batch, m.device);
     const auto alpha = m.logAlpha.exp().detach();
 
     // Critic: soft TD targets from the target networks (truncated episodes: always bootstrap).
@@ -257,17 +261,14 @@ double RlTeeAgent::epsilon() const {
 }
 
 Metrics RlTeeAgent::update(const CrlBatch& batch) {
-    checkTransitions(batch);
     Impl& m = static_cast<Impl&>(*m_state);
-    m.root->train();
     const auto& c = m_config;
-    const int64_t n = batch.size, side = c.observationSize;
-    const auto obs = imagesToTensor(batch.observations.data(), n, side, m.device);
-    const auto next = imagesToTensor(batch.goals.data(), n, side, m.device);  // o_t+1
+    const auto [obs, next, reward] = transitionsOf(batch, c.observationSize, m.device);
+    m.root->train();
+    const int64_t n = batch.size;
     std::vector<int64_t> idx(static_cast<size_t>(n));
     for (int64_t i = 0; i < n; ++i) idx[size_t(i)] = actionIndex(&batch.actions[size_t(i) * 5]);
     const auto actions = torch::tensor(idx, torch::kLong).to(m.device).unsqueeze(1);
-    const auto reward = batchRewards(batch, m.device);
 
     torch::Tensor target;
     {

@@ -36,6 +36,12 @@ struct CrlAgent::Impl {
         return imagesToTensor(bytes.data(), n, side, device);
     }
     torch::Tensor image(const uint8_t* bytes, int64_t side) const { return imagesToTensor(bytes, 1, side, device); }
+    // Encoder features of one observation and one goal image, in eval mode (batch statistics
+    // of one image are meaningless: ResNet's BatchNorm). Call under a NoGradGuard.
+    std::pair<torch::Tensor, torch::Tensor> inferenceFeatures(const uint8_t* observation, const uint8_t* goal, int64_t side) {
+        root->eval();
+        return {encPhi->forward(image(observation, side)), encPsi->forward(image(goal, side))};
+    }
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
     torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
         return phiMlp->forward(torch::cat({features, actions}, 1));
@@ -159,10 +165,7 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
 std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
-    m.root->eval();  // batch statistics of one image are meaningless (ResNet's BatchNorm)
-    const int64_t side = m_config.observationSize;
-    const auto fo = m.encPhi->forward(m.image(observation, side));
-    const auto fg = m.encPsi->forward(m.image(goal, side));
+    const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto a = m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first.to(torch::kCPU);
     std::array<float, 5> out;
     std::memcpy(out.data(), a.data_ptr<float>(), sizeof out);
@@ -172,10 +175,7 @@ std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* go
 std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
-    m.root->eval();
-    const int64_t side = m_config.observationSize;
-    const auto fo = m.encPhi->forward(m.image(observation, side));
-    const auto fg = m.encPsi->forward(m.image(goal, side));
+    const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     // The actor's own action is not a candidate: the actor maximises the critic, which
     // overrates exactly those actions while it is still learning (measured: with it, the
     // search ended 24 deg / 10 mm from the goals, without it 17 deg / 6 mm).
@@ -198,10 +198,7 @@ std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uin
 double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
-    m.root->eval();
-    const int64_t side = m_config.observationSize;
-    const auto fo = m.encPhi->forward(m.image(observation, side));
-    const auto fg = m.encPsi->forward(m.image(goal, side));
+    const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto a = torch::from_blob(const_cast<float*>(action.data()), {1, 5}, torch::kFloat).to(m.device);
     return ((m.phi(fo, a) * m.psi(fg)).sum(1) / m.logTemperature.exp()).item<double>();
 }
