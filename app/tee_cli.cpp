@@ -48,6 +48,7 @@ const char* kMainUsage =
     "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
     "  train      train a CRL policy (crl-d, crl-b, crl-ba) or a per-view baseline (sac, rl-tee) headless\n"
     "  eval       the seed paper's evaluation protocol on the test split\n"
+    "  average    average the weights of checkpoints of one run into a model\n"
     "  bench      simulation and learner speed figures\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
@@ -123,7 +124,7 @@ const char* kTrainUsage =
     "  --init MODEL        start from a model's weights (fine-tuning)\n";
 
 const char* kEvalUsage =
-    "usage: tee-cli eval [--model PATH] [--baselines FILES] --out DIR [options]\n"
+    "usage: tee-cli eval [--model FILES] [--baselines FILES] --out DIR [options]\n"
     "\n"
     "Runs the evaluation protocol: for each test patient and goal, N episodes from random starts;\n"
     "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
@@ -131,7 +132,8 @@ const char* kEvalUsage =
     "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
     "\n"
     "options:\n"
-    "  --model PATH        a goal-conditioned model file (tee-cli train writes DIR/model.teemodel);\n"
+    "  --model FILES       comma-separated goal-conditioned model files (tee-cli train writes\n"
+    "                      DIR/model.teemodel), one row each (named by file when more than one);\n"
     "                      without it (and without --baselines) only the trivial policies\n"
     "  --search            also evaluate the model with critic-guided action selection (best critic score\n"
     "                      among holding still and single-DOF moves of +-1/4, +-1/2, +-1 steps)\n"
@@ -145,6 +147,14 @@ const char* kEvalUsage =
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
     "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [2024]\n";
+
+const char* kAverageUsage =
+    "usage: tee-cli average --out MODEL INPUT...\n"
+    "\n"
+    "Writes the element-wise mean of the weights of the INPUT model or checkpoint files (one agent\n"
+    "kind and config, e.g. checkpoints taken late in one training run: stochastic weight averaging)\n"
+    "as a model file. Its header records the inputs and their environment steps. Refuses inputs\n"
+    "whose config, view or action scale differ.\n";
 
 const char* kBenchUsage =
     "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N]] [--env]\n"
@@ -531,21 +541,30 @@ int cmdEval(const std::vector<std::string>& argv) {
     };
     if (args.has("search") && !args.has("model")) throw UsageError("--search needs --model");
     if (args.has("model")) {
-        const std::string path = args.get("model");
-        auto [agent, extra] = load(path);
-        if (!agent->goalConditioned())
-            throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
-        const eval::PolicyFn fn = policyOf(agent);
-        policies.push_back({agent->config().preset, [fn](uint64_t, const std::string&) { return fn; }});
-        if (args.has("search")) {
-            auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(agent);
-            auto mutex = std::make_shared<std::mutex>();
-            const eval::PolicyFn search([crl, mutex](const cv::Mat& o, const cv::Mat& g) {
-                std::lock_guard lock(*mutex);
-                const auto a = crl->actBySearch(o.data, g.data);
-                return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
-            });
-            policies.push_back({agent->config().preset + " + critic search", [search](uint64_t, const std::string&) { return search; }});
+        std::vector<std::string> paths;
+        std::stringstream ss(args.get("model"));
+        for (std::string p; std::getline(ss, p, ',');)
+            if (!p.empty()) paths.push_back(p);
+        if (paths.empty()) throw UsageError("--model needs a file");
+        for (const auto& path : paths) {
+            auto [agent, extra] = load(path);
+            if (!agent->goalConditioned())
+                throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
+            // Several models: each row names its file.
+            const std::string name =
+                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string());
+            const eval::PolicyFn fn = policyOf(agent);
+            policies.push_back({name, [fn](uint64_t, const std::string&) { return fn; }});
+            if (args.has("search")) {
+                auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(agent);
+                auto mutex = std::make_shared<std::mutex>();
+                const eval::PolicyFn search([crl, mutex](const cv::Mat& o, const cv::Mat& g) {
+                    std::lock_guard lock(*mutex);
+                    const auto a = crl->actBySearch(o.data, g.data);
+                    return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+                });
+                policies.push_back({name + " + critic search", [search](uint64_t, const std::string&) { return search; }});
+            }
         }
     }
     if (args.has("baselines")) {
@@ -588,6 +607,21 @@ int cmdEval(const std::vector<std::string>& argv) {
     writeFileAtomic(out + "/episodes.csv", r.csv());
     r.writePlots(out + "/errors_");
     std::printf("\nwritten: %s/results.md, %s/episodes.csv, %s/errors_*.png\n", out.c_str(), out.c_str(), out.c_str());
+    return 0;
+}
+
+int cmdAverage(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"out"}, {"help"});
+    if (args.has("help")) {
+        std::cout << kAverageUsage;
+        return 0;
+    }
+    if (!args.has("out")) throw UsageError("average needs --out MODEL");
+    if (args.positional().empty()) throw UsageError("average needs at least one input model");
+    for (const auto& p : args.positional())
+        if (fs::absolute(p) == fs::absolute(args.get("out"))) throw UsageError(p + " is both an input and the output");
+    rl::averageModelFiles(args.positional(), args.get("out"));
+    std::printf("averaged %zu models -> %s\n", args.positional().size(), args.get("out").c_str());
     return 0;
 }
 
@@ -665,6 +699,7 @@ int main(int argc, char** argv) {
         {"cohort", {cmdCohort, kCohortUsage}},
         {"train", {cmdTrain, kTrainUsage}},
         {"eval", {cmdEval, kEvalUsage}},
+        {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

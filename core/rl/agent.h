@@ -12,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace teesim::rl {
 
@@ -57,6 +58,9 @@ public:
     // from it between learner phases, with exploration noise drawn from a seed the trainer
     // sets (so a run stays reproducible). `other` must be the same kind of agent.
     virtual void copyPolicyFrom(const Agent& other) = 0;
+    // Weight averaging: this agent's weights become the mean of `agents`' weights (each of
+    // this agent's kind and config, e.g. checkpoints of one run).
+    virtual void averageOf(const std::vector<const Agent*>& agents) = 0;
     virtual void reseed(uint64_t seed) = 0;
 
     virtual int64_t updates() const = 0;
@@ -76,6 +80,13 @@ std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& dev
 // its weights loaded (inference; optimiser state skipped). Throws teesim::Error naming the
 // problem for a bad file.
 std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra = nullptr);
+
+// Averages the weights of model or checkpoint files of one agent kind and config (checkpoints
+// late in one run: stochastic weight averaging) and writes the result to `out` as a model
+// (atomically). The header's extra is the last input's, plus "averaged_from" (each input's
+// file name, environment steps and updates). Throws teesim::Error naming the file that does
+// not match the first, or a bad file.
+Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out);
 
 // libtorch's intra-op threads for this process (set explicitly: on a shared 2-core machine
 // more threads can be slower).

@@ -9,6 +9,7 @@
 #include "rl/torch_state.h"
 
 #include <cstring>
+#include <filesystem>
 #include <typeinfo>
 
 namespace teesim::rl {
@@ -108,6 +109,16 @@ void BaselineAgent::copyPolicyFrom(const Agent& other) {
         throw Error("copyPolicyFrom: not an agent of the same kind and config");
     hardCopy(*o->m_state->root, *m_state->root);
     m_state->updates = o->m_state->updates;  // schedules that follow the learner (epsilon)
+}
+void BaselineAgent::averageOf(const std::vector<const Agent*>& agents) {
+    std::vector<const torch::nn::Module*> roots;
+    for (const Agent* a : agents) {
+        const auto* o = dynamic_cast<const BaselineAgent*>(a);
+        if (!o || typeid(*o) != typeid(*this) || o->m_config.toJson() != m_config.toJson())
+            throw Error("averageOf: not an agent of the same kind and config");
+        roots.push_back(o->m_state->root.get());
+    }
+    averageInto(roots, *m_state->root);
 }
 void BaselineAgent::reseed(uint64_t seed) { m_state->gen.set_current_seed(seed); }
 int64_t BaselineAgent::updates() const { return m_state->updates; }
@@ -327,6 +338,39 @@ std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra) {
     const Json e = agent->load(path, /*weightsOnly=*/true);
     if (extra) *extra = e;
     return agent;
+}
+
+namespace fs = std::filesystem;
+
+Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out) {
+    if (inputs.empty()) throw Error("averaging needs at least one model file");
+    std::vector<std::unique_ptr<Agent>> agents;
+    // The output's extra: what describes the policy's environment, which every input that
+    // records it must agree on (checkpoints of older runs may lack it), and the latest step.
+    Json extra = Json::object(), from = Json::array();
+    int64_t envSteps = -1;
+    for (const auto& path : inputs) {
+        Json e;
+        agents.push_back(loadAgent(path, &e));
+        if (agents.back()->config().toJson() != agents.front()->config().toJson())
+            throw Error(path + ": its config differs from " + inputs.front() + "'s (only models of one kind and config can be averaged)");
+        for (const char* key : {"action_scale", "cohort", "view", "train_config"})
+            if (e.contains(key)) {
+                if (extra.contains(key) && extra[key] != e[key])
+                    throw Error(path + ": its " + std::string(key) + " differs from the other inputs'");
+                extra[key] = e[key];
+            }
+        if (e.contains("env_steps")) envSteps = std::max(envSteps, e["env_steps"].get<int64_t>());
+        from.push_back({{"file", fs::path(path).filename().string()}, {"env_steps", e.value("env_steps", Json())}});
+    }
+    std::vector<const Agent*> raw;
+    for (const auto& a : agents) raw.push_back(a.get());
+    auto result = makeAgent(agents.front()->config(), "cpu", 0);
+    result->averageOf(raw);
+    if (envSteps >= 0) extra["env_steps"] = envSteps;
+    extra["averaged_from"] = from;
+    result->saveModel(out, extra);
+    return extra;
 }
 
 void setTorchThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }

@@ -27,6 +27,7 @@ public:
     void saveModel(const std::string& path, const Json& extra = {}) const override;
     Json load(const std::string& path, bool weightsOnly = false) override;
     void copyPolicyFrom(const Agent& other) override;
+    void averageOf(const std::vector<const Agent*>& agents) override;
     void reseed(uint64_t seed) override;
     int64_t updates() const override;
     int64_t parameterCount() const override;

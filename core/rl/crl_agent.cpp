@@ -90,6 +90,16 @@ void CrlAgent::copyPolicyFrom(const Agent& other) {
     hardCopy(*o->m_impl->root, *m_impl->root);
 }
 
+void CrlAgent::averageOf(const std::vector<const Agent*>& agents) {
+    std::vector<const torch::nn::Module*> roots;
+    for (const Agent* a : agents) {
+        const auto* o = dynamic_cast<const CrlAgent*>(a);
+        if (!o || o->m_config.toJson() != m_config.toJson()) throw Error("averageOf: not a CRL agent of the same config");
+        roots.push_back(o->m_impl->root.get());
+    }
+    averageInto(roots, *m_impl->root);
+}
+
 void CrlAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
 
 

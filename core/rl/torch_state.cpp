@@ -22,6 +22,29 @@ void hardCopy(const torch::nn::Module& src, torch::nn::Module& dst) {
     for (size_t i = 0; i < sb.size(); ++i) db[i].copy_(sb[i]);
 }
 
+void averageInto(const std::vector<const torch::nn::Module*>& srcs, torch::nn::Module& dst) {
+    TEE_CHECK(!srcs.empty());
+    torch::NoGradGuard ng;
+    auto mean = [&](std::vector<torch::Tensor> d, auto of) {
+        std::vector<std::vector<torch::Tensor>> s;
+        for (const auto* m : srcs) {
+            s.push_back(of(*m));
+            TEE_CHECK_EQ(s.back().size(), d.size());
+        }
+        for (size_t i = 0; i < d.size(); ++i) {
+            if (!d[i].is_floating_point()) {
+                d[i].copy_(s[0][i]);
+                continue;
+            }
+            auto acc = torch::zeros_like(d[i], torch::kDouble);
+            for (const auto& t : s) acc.add_(t[i].to(torch::kDouble));
+            d[i].copy_(acc / double(s.size()));
+        }
+    };
+    mean(dst.parameters(), [](const torch::nn::Module& m) { return m.parameters(); });
+    mean(dst.buffers(), [](const torch::nn::Module& m) { return m.buffers(); });
+}
+
 void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau) {
     torch::NoGradGuard ng;
     const auto sp = src.parameters(), dp = dst.parameters();

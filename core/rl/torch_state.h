@@ -20,6 +20,9 @@ torch::Tensor imagesToTensor(const uint8_t* bytes, int64_t n, int64_t side, torc
 // dst <- src (parameters and buffers), and dst <- (1 - tau) dst + tau src (parameters).
 void hardCopy(const torch::nn::Module& src, torch::nn::Module& dst);
 void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau);
+// dst <- the element-wise mean of srcs' parameters and floating-point buffers (integer
+// buffers are copied from the first); all modules must have the same structure.
+void averageInto(const std::vector<const torch::nn::Module*>& srcs, torch::nn::Module& dst);
 
 // One optimiser step on a loss: zero the gradients, backward, step.
 void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss);

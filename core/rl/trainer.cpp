@@ -223,10 +223,13 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     }
     actor->copyPolicyFrom(*agent);
 
-    auto saveModel = [&] {
-        agent->saveModel(RunFiles::model(m_dir), {{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()},
-                                                  {"cohort", C.cohort}, {"view", C.view}, {"train_config", C.toJson()}});
+    // What a policy file records of its run (checkpoints too, so that any of them can be
+    // evaluated or averaged on its own).
+    auto policyExtra = [&] {
+        return Json{{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()}, {"cohort", C.cohort}, {"view", C.view},
+                    {"train_config", C.toJson()}};
     };
+    auto saveModel = [&] { agent->saveModel(RunFiles::model(m_dir), policyExtra()); };
     auto checkpoint = [&] {
         Json envRng = Json::array();
         for (int i = 0; i < venv.size(); ++i) envRng.push_back(rngToJson(venv.env(i).rngState()));
@@ -239,9 +242,10 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
         std::string previous;
         if (fs::exists(RunFiles::checkpoint(m_dir)))
             previous = parseModelFile(RunFiles::checkpoint(m_dir), nullptr).value("extra", Json::object()).value("replay_file", "");
-        agent->saveCheckpoint(RunFiles::checkpoint(m_dir), {{"env_steps", envSteps}, {"rng", rngToJson(rng.state())},
-                                                            {"learner_rng", rngToJson(learnerRng.state())},
-                                                            {"env_rng", envRng}, {"replay_file", replayName}});
+        Json extra = policyExtra();
+        extra.update({{"rng", rngToJson(rng.state())}, {"learner_rng", rngToJson(learnerRng.state())}, {"env_rng", envRng},
+                      {"replay_file", replayName}});
+        agent->saveCheckpoint(RunFiles::checkpoint(m_dir), extra);
         if (!previous.empty() && previous != replayName) fs::remove(m_dir + "/" + previous);
         saveModel();
     };

@@ -43,7 +43,8 @@ private Q_SLOTS:
                                         QStringList{"simulate", "--state", "1,2,x,4,5"},
                                         QStringList{"simulate", "--view"},
                                         QStringList{"bench", "--seconds", "-1"}, QStringList{"cohort"},
-                                        QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"}}) {
+                                        QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
+                                        QStringList{"average", "--out", "x.teemodel"}}) {
             const Result r = run(args);
             QVERIFY2(r.code == 2, qPrintable(args.join(' ') + " -> " + QString::number(r.code) + " " + r.err));
             QVERIFY2(r.err.contains("usage") || r.out.contains("usage"), qPrintable(args.join(' ')));
@@ -51,7 +52,7 @@ private Q_SLOTS:
     }
 
     void everySubcommandHasHelp() {
-        for (const char* cmd : {"simulate", "plan", "cohort", "bench"}) {
+        for (const char* cmd : {"simulate", "plan", "cohort", "train", "eval", "average", "bench"}) {
             const Result r = run({cmd, "--help"});
             QCOMPARE(r.code, 0);
             QVERIFY(r.out.startsWith("usage: tee-cli"));
@@ -172,6 +173,19 @@ private Q_SLOTS:
         r = run_({"eval", "--model", sac + "/model.teemodel", "--out", ev2});
         QCOMPARE(r.code, 2);
         QVERIFY(r.err.contains("--baselines"));
+
+        // Weight averaging of a run's checkpoint and model; two models in one table, one row each.
+        const QString avg = dir.filePath("avg.teemodel");
+        r = run_({"average", "--out", avg, run + "/checkpoint.teemodel", run + "/model.teemodel"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(r.out.contains("averaged 2 models"));
+        r = run_({"average", "--out", avg, run + "/model.teemodel", sac + "/model.teemodel"});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains(sac + "/model.teemodel: its config differs"));
+        r = run_({"eval", "--model", run + "/model.teemodel," + avg, "--patients", "1", "--runs", "1", "--goals", "patient",
+                  "--out", ev2});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(r.out.contains("| crl-ba [model] |") && r.out.contains("| crl-ba [avg] |"));
     }
 
     void planAndCohortPrintTables() {

@@ -4,6 +4,7 @@
 #include "rl/losses.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
+#include "rl/torch_state.h"
 #include "test_util.h"
 
 #include <QtTest/QtTest>
@@ -142,6 +143,48 @@ private Q_SLOTS:
         const auto& obs = next.observations;
         const auto actA = a.act(obs.data(), next.goals.data(), false), actB = b.act(obs.data(), next.goals.data(), false);
         QVERIFY(actA == actB);
+    }
+
+    void weightAveragingTakesTheMean() {
+        torch::nn::Linear x(3, 2), y(3, 2), avg(3, 2);
+        averageInto({x.get(), y.get()}, *avg);
+        QVERIFY(torch::allclose(avg->weight, (x->weight + y->weight) / 2));
+        QVERIFY(torch::allclose(avg->bias, (x->bias + y->bias) / 2));
+
+        const CrlConfig c = smallConfig();
+        CrlAgent a(c, "cpu", 1), b(c, "cpu", 2);
+        const std::string pa = tempPath("avg_a.teemodel"), pb = tempPath("avg_b.teemodel"), out = tempPath("avg.teemodel");
+        a.saveModel(pa, {{"env_steps", 100}, {"view", ""}});
+        b.saveModel(pb, {{"env_steps", 200}, {"view", ""}});
+        const CrlBatch probe = randomBatch(c, 5);
+        const uint8_t *o = probe.observations.data(), *g = probe.goals.data();
+        // The mean of a model with itself is that model.
+        averageModelFiles({pa, pa}, out);
+        QVERIFY(loadAgent(out)->act(o, g) == a.act(o, g));
+        // Two different models: a third policy, and the header lists both inputs.
+        const Json extra = averageModelFiles({pa, pb}, out);
+        QCOMPARE(extra.at("averaged_from").size(), size_t(2));
+        QCOMPARE(extra.at("averaged_from")[1].at("env_steps").get<int>(), 200);
+        QCOMPARE(extra.at("env_steps").get<int>(), 200);
+        const auto mixed = loadAgent(out)->act(o, g);
+        QVERIFY(mixed != a.act(o, g) && mixed != b.act(o, g));
+        // Models of another config or view are refused by name, and the output is untouched.
+        const auto before = fs::last_write_time(out);
+        CrlConfig other = c;
+        other.featureDim = 48;
+        const std::string po = tempPath("avg_other.teemodel");
+        CrlAgent(other, "cpu", 3).saveModel(po, {{"view", ""}});
+        QVERIFY(errorOf([&] { averageModelFiles({pa, po}, out); }).find("avg_other.teemodel: its config differs") != std::string::npos);
+        const std::string pv = tempPath("avg_view.teemodel");
+        a.saveModel(pv, {{"view", "me_4ch"}});
+        QVERIFY(errorOf([&] { averageModelFiles({pa, pv}, out); }).find("avg_view.teemodel: its view differs") != std::string::npos);
+        QVERIFY(fs::last_write_time(out) == before);
+        // An input without the run's description (an older checkpoint) takes it from the others.
+        const std::string pc = tempPath("avg_ckpt.teemodel");
+        b.saveCheckpoint(pc, {{"env_steps", 300}});
+        const Json merged = averageModelFiles({pc, pa}, out);
+        QCOMPARE(merged.at("env_steps").get<int>(), 300);
+        QCOMPARE(merged.at("view").get<std::string>(), std::string());
     }
 
     void badModelFilesAreRefused() {
