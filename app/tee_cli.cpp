@@ -106,6 +106,8 @@ const char* kTrainUsage =
     "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n"
     "  --view NAME         the view a per-view baseline learns: me_4ch, me_2ch, me_lax or me_av_sax\n"
     "  --cohort NAME       default or laa [default]\n"
+    "  --start-views LIST  comma-separated views episodes start (and goals lie) around; never me_5ch\n"
+    "                      [me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa]\n"
     "  --split NAME        train, val or test [train]\n"
     "  --patients N        use the first N patients of the split [all]\n"
     "  --steps N           environment steps [100000]\n"
@@ -628,7 +630,7 @@ int cmdAverage(const std::vector<std::string>& argv) {
 volatile std::sig_atomic_t g_stop = 0;
 
 int cmdTrain(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"preset", "view", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
+    const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume"},
                          {"help"});
@@ -659,6 +661,15 @@ int cmdTrain(const std::vector<std::string>& argv) {
     anatomy::Cohort::byName(c.cohort);
     c.split = args.get("split", c.split);
     anatomy::parseSplit(c.split);
+    if (args.has("start-views")) {
+        c.env.startViews.clear();
+        std::stringstream ss(args.get("start-views"));
+        for (std::string v; std::getline(ss, v, ',');)
+            if (!v.empty()) c.env.startViews.push_back(v);
+    } else if (c.cohort == "laa") {
+        // Fine-tuning on the LAA cohort: the LAA view joins the standard start views.
+        c.env.startViews.push_back("me_laa");
+    }
     c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
     c.totalSteps = args.getInt("steps", c.totalSteps, 1, 1L << 40);
     c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));

@@ -7,6 +7,7 @@
 #include "rl/crl_agent.h"
 #include "rl/model_file.h"
 #include "rl/replay_buffer.h"
+#include "views/view_catalogue.h"
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -42,6 +43,16 @@ void TrainConfig::validate() const {
     const bool perView = agentFamily(crl.preset) != "crl";
     if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
     if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
+    for (const auto& v : env.startViews) {
+        std::string id;
+        try {
+            id = views::ViewCatalogue::defaultCatalogue().find(v).id;
+        } catch (const Error& e) {
+            throw Error(std::string("TrainConfig: field 'env.startViews': ") + e.what());
+        }
+        if (id != v) bad("env.startViews", ("names '" + v + "': use view ids such as me_4ch").c_str());
+        if (v == "me_5ch") bad("env.startViews", "must not include me_5ch (held out of training: the unseen-view test)");
+    }
 }
 
 Json TrainConfig::toJson() const {
@@ -356,16 +367,22 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
             writeFileAtomic(RunFiles::metrics(m_dir), lines);
             plotCurves(records, {"critic/loss", "critic/accuracy", "env/final_position_error_mm", "env/final_angle_error_deg"},
                        RunFiles::curve(m_dir));
-            const double eta = stepsPerSec > 0 ? double(C.totalSteps - envSteps) / stepsPerSec : 0;
-            char line[400];
-            std::snprintf(line, sizeof line,
-                          "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s  critic loss %.3f acc %.3f  "
-                          "actor loss %.3f  alpha %.3f  ETA %.0f s",
-                          (long long)envSteps, (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec,
-                          last.count("critic/loss") ? last["critic/loss"] : NAN,
-                          last.count("critic/accuracy") ? last["critic/accuracy"] : NAN,
-                          last.count("actor/loss") ? last["actor/loss"] : NAN, last.count("actor/alpha") ? last["actor/alpha"] : NAN,
-                          eta);
+            const double eta = stepsPerSec > 0 ? std::max(0.0, double(C.totalSteps - envSteps) / stepsPerSec) : 0;
+            char buf[160];
+            std::snprintf(buf, sizeof buf, "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s",
+                          (long long)envSteps, (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec);
+            std::string line = buf;
+            // The metrics this agent reports (the baselines have no critic accuracy, RL-TEE no actor).
+            for (const auto& [key, label] : std::vector<std::pair<std::string, std::string>>{
+                     {"critic/loss", "critic loss"}, {"critic/accuracy", "acc"}, {"actor/loss", "actor loss"},
+                     {"actor/alpha", "alpha"}, {"actor/epsilon", "epsilon"}, {"env/final_angle_error_deg", "final deg"},
+                     {"env/final_position_error_mm", "final mm"}})
+                if (rec.contains(key)) {
+                    std::snprintf(buf, sizeof buf, "  %s %.3f", label.c_str(), rec[key].get<double>());
+                    line += buf;
+                }
+            std::snprintf(buf, sizeof buf, "  ETA %.0f s", eta);
+            line += buf;
             if (progress) progress(line);
         }
     }

@@ -44,7 +44,9 @@ private Q_SLOTS:
                                         QStringList{"simulate", "--view"},
                                         QStringList{"bench", "--seconds", "-1"}, QStringList{"cohort"},
                                         QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
-                                        QStringList{"average", "--out", "x.teemodel"}}) {
+                                        QStringList{"average", "--out", "x.teemodel"},
+                                        QStringList{"train", "--out", "x", "--start-views", "me_4ch,me_5ch"},
+                                        QStringList{"train", "--out", "x", "--start-views", "me_9ch"}}) {
             const Result r = run(args);
             QVERIFY2(r.code == 2, qPrintable(args.join(' ') + " -> " + QString::number(r.code) + " " + r.err));
             QVERIFY2(r.err.contains("usage") || r.out.contains("usage"), qPrintable(args.join(' ')));
