@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
     parser.addHelpOption();
     parser.addOption({"cohort", "Cohort: default or laa.", "name", "default"});
     parser.addOption({"patient", "Patient ID (default: the cohort's first test patient).", "id"});
-    parser.addOption({"model", "Guidance policy (a model file from tee-cli train; default: the shipped models/crl-ba.teemodel).", "path"});
+    parser.addOption({"model", "Guidance policy (a model file from tee-cli train; default: the shipped models/crl-ba.teemodel; crl-ba-laa.teemodel on the laa cohort).", "path"});
     parser.addOption({"no-model", "Start without a guidance policy (manual training)."});
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
     parser.addOption({"screenshot", "With --bench: save a picture of the window here.", "png"});

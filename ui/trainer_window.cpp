@@ -328,7 +328,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
 }
 
 bool TrainerWindow::loadShippedPolicy() {
-    const QString path = QString::fromStdString(shippedModelPath());
+    const QString path = QString::fromStdString(shippedModelPath(m_bank->cohort().config().name));
     if (!QFileInfo::exists(path)) {
         m_agent.reset();
         m_policyLabel->setText(QStringLiteral("No shipped guidance model (%1): manual training.").arg(path));

@@ -29,8 +29,10 @@ std::string resourcePath(const std::string& relative) {
     return (fs::path(resourceDir()) / relative).string();
 }
 
-std::string shippedModelPath() {
-    return (fs::path(resourceDir()).parent_path() / "models" / "crl-ba.teemodel").lexically_normal().string();
+std::string shippedModelPath(const std::string& cohort) {
+    const fs::path dir = fs::path(resourceDir()).parent_path() / "models";
+    if (cohort == "laa" && fs::exists(dir / "crl-ba-laa.teemodel")) return (dir / "crl-ba-laa.teemodel").lexically_normal().string();
+    return (dir / "crl-ba.teemodel").lexically_normal().string();
 }
 
 } // namespace teesim

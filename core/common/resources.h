@@ -10,8 +10,9 @@ namespace teesim {
 std::string resourceDir();
 std::string resourcePath(const std::string& relative);
 
-// The shipped guidance policy: models/crl-ba.teemodel beside resources/ (source tree and
-// installed layout alike). The file may be missing; callers check.
-std::string shippedModelPath();
+// The shipped guidance policy for a cohort, in models/ beside resources/ (source tree and
+// installed layout alike): crl-ba-laa.teemodel (fine-tuned on the LAA cohort) for "laa" when
+// it exists, else crl-ba.teemodel. The file may be missing; callers check.
+std::string shippedModelPath(const std::string& cohort = "default");
 
 } // namespace teesim

@@ -1,6 +1,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/resources.h"
 #include "common/rng.h"
 
 #include <QtTest/QtTest>
@@ -82,6 +83,23 @@ private Q_SLOTS:
         for (const auto& e : fs::directory_iterator(dir))
             QVERIFY2(e.path().string().find(".tmp.") == std::string::npos, "temporary file left behind");
         QVERIFY_THROWS_EXCEPTION(Error, writeFileAtomic((dir / "no_such_dir" / "x.txt").string(), std::string("x")));
+    }
+
+    void shippedModelFollowsTheCohort() {
+        // A resources/ folder with models/ beside it, as in the source tree and the package.
+        const std::filesystem::path root = std::filesystem::temp_directory_path() / "tee_test_shipped";
+        std::filesystem::remove_all(root);
+        std::filesystem::create_directories(root / "resources");
+        std::filesystem::create_directories(root / "models");
+        qputenv("TEE_RESOURCE_DIR", (root / "resources").string().c_str());
+        const std::string base = (root / "models" / "crl-ba.teemodel").string(), laa = (root / "models" / "crl-ba-laa.teemodel").string();
+        QCOMPARE(teesim::shippedModelPath(), base);
+        QCOMPARE(teesim::shippedModelPath("laa"), base);  // no LAA model: the general one
+        std::ofstream(laa) << "x";
+        QCOMPARE(teesim::shippedModelPath("laa"), laa);
+        QCOMPARE(teesim::shippedModelPath("default"), base);
+        qunsetenv("TEE_RESOURCE_DIR");
+        std::filesystem::remove_all(root);
     }
 };
 
