@@ -33,7 +33,7 @@ void CohortConfig::validate() const {
     phantom.validate();
 }
 
-Cohort::Cohort(CohortConfig config) : m_config(std::move(config)) {
+Cohort::Cohort(CohortConfig config) : m_config(std::move(config)), m_cache(std::make_unique<LruCache<PatientPtr>>(m_config.cacheCapacity)) {
     m_config.validate();
     const int n = m_config.trainCount + m_config.validationCount + m_config.testCount;
     const int digits = n > 1000 ? 4 : (n > 100 ? 3 : 2);
@@ -101,24 +101,10 @@ Phantom Cohort::phantom(const std::string& id) const {
 
 PatientPtr Cohort::patient(const std::string& id) const {
     const CohortEntry& e = entry(id);
-    {
-        std::lock_guard lock(m_mutex);
-        for (size_t i = 0; i < m_cache.size(); ++i)
-            if (m_cache[i].first == id) {
-                auto hit = m_cache[i];
-                m_cache.erase(m_cache.begin() + long(i));
-                m_cache.push_back(hit);
-                return hit.second;
-            }
-    }
-    Phantom ph = PhantomGenerator(e.seed, m_config.phantom).generate();
-    PatientPtr p = Patient::fromLabelVolume(e.id, std::move(ph.volume), ph.landmarks);
-    std::lock_guard lock(m_mutex);
-    for (const auto& c : m_cache)
-        if (c.first == id) return c.second;  // another thread won the race
-    m_cache.emplace_back(id, p);
-    if (m_cache.size() > m_config.cacheCapacity) m_cache.erase(m_cache.begin());
-    return p;
+    return m_cache->get(id, [&] {
+        Phantom ph = PhantomGenerator(e.seed, m_config.phantom).generate();
+        return Patient::fromLabelVolume(e.id, std::move(ph.volume), ph.landmarks);
+    });
 }
 
 } // namespace teesim::anatomy

@@ -4,6 +4,7 @@
 
 #include "anatomy/patient.h"
 #include "anatomy/phantom_generator.h"
+#include "common/lru_cache.h"
 
 #include <cstdint>
 #include <map>
@@ -61,8 +62,7 @@ private:
     std::vector<CohortEntry> m_entries;
     std::map<std::string, size_t> m_index;
     std::string m_defaultId;
-    mutable std::mutex m_mutex;
-    mutable std::vector<std::pair<std::string, PatientPtr>> m_cache;  // most recent last
+    std::unique_ptr<LruCache<PatientPtr>> m_cache;
 };
 
 } // namespace teesim::anatomy

@@ -4,6 +4,7 @@
 // probe states of its standard views. Thread-safe, with a bounded LRU of built patients.
 
 #include "anatomy/cohort.h"
+#include "common/lru_cache.h"
 #include "probe/kinematics.h"
 #include "usim/simulator.h"
 
@@ -39,10 +40,7 @@ public:
 private:
     std::shared_ptr<anatomy::Cohort> m_cohort;
     usim::SimulatorConfig m_simConfig;
-    size_t m_capacity;
-    mutable std::mutex m_mutex;
-    mutable std::vector<std::pair<std::string, PatientContextPtr>> m_lru;  // most recent last
-    mutable std::map<std::string, std::shared_ptr<std::mutex>> m_building;
+    std::unique_ptr<LruCache<PatientContextPtr>> m_cache;
 };
 
 } // namespace teesim::env

@@ -1,6 +1,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/lru_cache.h"
 #include "common/resources.h"
 #include "common/rng.h"
 
@@ -8,6 +9,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
+#include <thread>
 
 using namespace teesim;
 namespace fs = std::filesystem;
@@ -100,6 +104,37 @@ private Q_SLOTS:
         QCOMPARE(teesim::shippedModelPath("default"), base);
         qunsetenv("TEE_RESOURCE_DIR");
         std::filesystem::remove_all(root);
+    }
+
+    void lruCacheBuildsOnceAndEvictsTheLeastRecent() {
+        teesim::LruCache<std::shared_ptr<int>> cache(2);
+        std::map<std::string, int> builds;
+        std::mutex m;
+        auto get = [&](const std::string& k) {
+            return cache.get(k, [&] {
+                std::lock_guard lock(m);
+                ++builds[k];
+                return std::make_shared<int>(int(k[0]));
+            });
+        };
+        QCOMPARE(*get("a"), int('a'));
+        get("b");
+        get("a");  // a is now the most recent
+        get("c");  // evicts b
+        QCOMPARE(cache.keys(), (std::vector<std::string>{"a", "c"}));
+        get("b");
+        QCOMPARE(builds["a"], 1);
+        QCOMPARE(builds["b"], 2);
+        // Concurrent requests for one key share one build.
+        std::vector<std::thread> threads;
+        std::vector<std::shared_ptr<int>> got(8);
+        for (int t = 0; t < 8; ++t) threads.emplace_back([&, t] { got[size_t(t)] = get("d"); });
+        for (auto& t : threads) t.join();
+        QCOMPARE(builds["d"], 1);
+        for (const auto& g : got) QVERIFY(g == got[0]);
+        // A failed build caches nothing and the next request builds again.
+        QVERIFY_THROWS_EXCEPTION(std::runtime_error, cache.get("e", []() -> std::shared_ptr<int> { throw std::runtime_error("x"); }));
+        QCOMPARE(*cache.get("e", [] { return std::make_shared<int>(5); }), 5);
     }
 };
 
