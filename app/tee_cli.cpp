@@ -151,12 +151,14 @@ const char* kEvalUsage =
     "  --seed N            [2024]\n";
 
 const char* kAverageUsage =
-    "usage: tee-cli average --out MODEL INPUT...\n"
+    "usage: tee-cli average --out MODEL [--described-by MODEL] INPUT...\n"
     "\n"
     "Writes the element-wise mean of the weights of the INPUT model or checkpoint files (one agent\n"
     "kind and config, e.g. checkpoints taken late in one training run: stochastic weight averaging)\n"
     "as a model file. Its header records the inputs and their environment steps. Refuses inputs\n"
-    "whose config, view or action scale differ.\n";
+    "whose config, view or action scale differ. --described-by: a model of the same run (its\n"
+    "DIR/model.teemodel) that supplies the run's description (action scale, episode length, ...)\n"
+    "to checkpoints written before checkpoints recorded it.\n";
 
 const char* kBenchUsage =
     "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N]] [--env]\n"
@@ -613,7 +615,7 @@ int cmdEval(const std::vector<std::string>& argv) {
 }
 
 int cmdAverage(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"out"}, {"help"});
+    const app::Args args(argv, {"out", "described-by"}, {"help"});
     if (args.has("help")) {
         std::cout << kAverageUsage;
         return 0;
@@ -622,7 +624,7 @@ int cmdAverage(const std::vector<std::string>& argv) {
     if (args.positional().empty()) throw UsageError("average needs at least one input model");
     for (const auto& p : args.positional())
         if (fs::absolute(p) == fs::absolute(args.get("out"))) throw UsageError(p + " is both an input and the output");
-    rl::averageModelFiles(args.positional(), args.get("out"));
+    rl::averageModelFiles(args.positional(), args.get("out"), args.get("described-by", ""));
     std::printf("averaged %zu models -> %s\n", args.positional().size(), args.get("out").c_str());
     return 0;
 }

@@ -342,26 +342,35 @@ std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra) {
 
 namespace fs = std::filesystem;
 
-Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out) {
+Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out, const std::string& describedBy) {
     if (inputs.empty()) throw Error("averaging needs at least one model file");
     std::vector<std::unique_ptr<Agent>> agents;
     // The output's extra: what describes the policy's environment, which every input that
     // records it must agree on (checkpoints of older runs may lack it), and the latest step.
     Json extra = Json::object(), from = Json::array();
     int64_t envSteps = -1;
-    for (const auto& path : inputs) {
-        Json e;
-        agents.push_back(loadAgent(path, &e));
-        if (agents.back()->config().toJson() != agents.front()->config().toJson())
-            throw Error(path + ": its config differs from " + inputs.front() + "'s (only models of one kind and config can be averaged)");
+    auto describe = [&](const std::string& path, const Json& e) {
         for (const char* key : {"action_scale", "cohort", "view", "train_config"})
             if (e.contains(key)) {
                 if (extra.contains(key) && extra[key] != e[key])
                     throw Error(path + ": its " + std::string(key) + " differs from the other inputs'");
                 extra[key] = e[key];
             }
+    };
+    for (const auto& path : inputs) {
+        Json e;
+        agents.push_back(loadAgent(path, &e));
+        if (agents.back()->config().toJson() != agents.front()->config().toJson())
+            throw Error(path + ": its config differs from " + inputs.front() + "'s (only models of one kind and config can be averaged)");
+        describe(path, e);
         if (e.contains("env_steps")) envSteps = std::max(envSteps, e["env_steps"].get<int64_t>());
         from.push_back({{"file", fs::path(path).filename().string()}, {"env_steps", e.value("env_steps", Json())}});
+    }
+    if (!describedBy.empty()) {
+        const Json header = parseModelFile(describedBy, nullptr);
+        if (CrlConfig::fromJson(header["config"], describedBy + ": config").toJson() != agents.front()->config().toJson())
+            throw Error(describedBy + ": its config differs from " + inputs.front() + "'s");
+        describe(describedBy, header.value("extra", Json::object()));
     }
     std::vector<const Agent*> raw;
     for (const auto& a : agents) raw.push_back(a.get());

@@ -185,6 +185,11 @@ private Q_SLOTS:
         const Json merged = averageModelFiles({pc, pa}, out);
         QCOMPARE(merged.at("env_steps").get<int>(), 300);
         QCOMPARE(merged.at("view").get<std::string>(), std::string());
+        // ... or from a model of the same run named for that.
+        const Json described = averageModelFiles({pc}, out, pa);
+        QCOMPARE(described.at("view").get<std::string>(), std::string());
+        QVERIFY(!averageModelFiles({pc}, out).contains("view"));
+        QVERIFY(errorOf([&] { averageModelFiles({pc}, out, po); }).find("avg_other.teemodel: its config differs") != std::string::npos);
     }
 
     void badModelFilesAreRefused() {
