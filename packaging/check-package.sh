@@ -33,6 +33,7 @@ for f in usr/share/tee-trainer/resources/tissues.json usr/share/tee-trainer/reso
 done
 [ -s "$root/usr/share/tee-trainer/models/crl-ba.teemodel" ] || fail "missing the shipped policy usr/share/tee-trainer/models/crl-ba.teemodel"
 [ -s "$root/usr/share/tee-trainer/models/README.md" ] || fail "missing the model card usr/share/tee-trainer/models/README.md"
+[ -s "$root/usr/share/tee-trainer/models/crl-ba-laa.teemodel" ] || fail "missing the LAA policy usr/share/tee-trainer/models/crl-ba-laa.teemodel"
 grep -q '<svg' "$root/usr/share/icons/hicolor/scalable/apps/tee-trainer.svg" || fail "the icon is not an SVG"
 png="$root/usr/share/icons/hicolor/256x256/apps/tee-trainer.png"
 [ "$(head -c 8 "$png" 2>/dev/null | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "missing or bad 256x256 PNG icon"

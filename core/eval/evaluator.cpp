@@ -184,6 +184,7 @@ std::string EvalResult::markdown() const {
             std::vector<const EpisodeRecord*> rs;
             for (const auto& e : episodes)
                 if (e.goalType == t && e.policy == p) rs.push_back(&e);
+            if (rs.empty()) continue;  // a per-view policy without a model for these goals
             const Stats s = statsOf(rs);
             std::snprintf(buf, sizeof buf, "| %s | %.2f ± %.2f | %.2f ± %.2f | %.0f %% | %zu |\n", p.c_str(), s.meanA, s.stdA, s.meanP,
                           s.stdP, 100 * s.reached, s.n);

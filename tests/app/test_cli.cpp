@@ -164,11 +164,15 @@ private Q_SLOTS:
         QVERIFY2(r.code == 0, qPrintable(r.err));
         const QString ev2 = dir.filePath("eval2");
         r = run_({"eval", "--model", run + "/model.teemodel", "--baselines", sac + "/model.teemodel", "--patients", "1", "--runs",
-                  "2", "--goals", "patient", "--out", ev2});
+                  "2", "--goals", "patient,5ch", "--out", ev2});
         QVERIFY2(r.code == 0, qPrintable(r.err));
         QVERIFY(r.out.contains("| sac | "));
+        // No ME 5CH model: no sac row in that table (nor an empty one).
+        const qsizetype from = r.out.indexOf("### ME 5CH"), to = r.out.indexOf("###", from + 3);
+        const QString fiveCh = r.out.mid(from, to - from);
+        QVERIFY(from >= 0 && to > from && fiveCh.contains("| crl-ba |") && !fiveCh.contains("| sac |"));
         QVERIFY(r.out.contains("evaluated sac: 2 episodes"));       // me_lax only
-        QVERIFY(r.out.contains("evaluated crl-ba: 8 episodes"));    // all four views
+        QVERIFY(r.out.contains("evaluated crl-ba: 10 episodes"));   // all four views and ME 5CH
         QVERIFY(r.out.contains("| patient | me_lax | sac |"));
         QVERIFY(!r.out.contains("| patient | me_4ch | sac |"));
         // A baseline passed as the goal-conditioned model is refused with a hint.
