@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <sstream>
 
 namespace teesim::app {
 
@@ -38,6 +39,14 @@ Args::Args(const std::vector<std::string>& argv, const std::set<std::string>& op
 std::string Args::get(const std::string& key, const std::string& fallback) const {
     auto it = m_values.find(key);
     return it == m_values.end() ? fallback : it->second;
+}
+
+std::vector<std::string> Args::getList(const std::string& key) const {
+    std::vector<std::string> items;
+    std::stringstream ss(get(key));
+    for (std::string item; std::getline(ss, item, ',');)
+        if (!item.empty()) items.push_back(item);
+    return items;
 }
 
 double Args::getDouble(const std::string& key, double fallback) const {

@@ -20,6 +20,8 @@ public:
     std::string get(const std::string& key, const std::string& fallback = "") const;
     double getDouble(const std::string& key, double fallback) const;
     long getInt(const std::string& key, long fallback, long lo, long hi) const;
+    // A comma-separated value as its items, empty items skipped ("a,,b," -> a, b); none when unset.
+    std::vector<std::string> getList(const std::string& key) const;
     const std::vector<std::string>& positional() const { return m_positional; }
 
 private:

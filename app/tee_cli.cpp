@@ -545,10 +545,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     };
     if (args.has("search") && !args.has("model")) throw UsageError("--search needs --model");
     if (args.has("model")) {
-        std::vector<std::string> paths;
-        std::stringstream ss(args.get("model"));
-        for (std::string p; std::getline(ss, p, ',');)
-            if (!p.empty()) paths.push_back(p);
+        const std::vector<std::string> paths = args.getList("model");
         if (paths.empty()) throw UsageError("--model needs a file");
         for (const auto& path : paths) {
             auto [agent, extra] = load(path);
@@ -574,10 +571,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     if (args.has("baselines")) {
         std::map<std::string, std::map<std::string, eval::PolicyFn>> byKind;  // kind -> view -> policy
         std::vector<std::string> order;
-        std::stringstream ss(args.get("baselines"));
-        std::string path;
-        while (std::getline(ss, path, ',')) {
-            if (path.empty()) continue;
+        for (const auto& path : args.getList("baselines")) {
             auto [agent, extra] = load(path);
             const std::string kind = agent->config().preset, view = extra.value("view", "");
             if (agent->goalConditioned() || view.empty())
@@ -664,10 +658,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.split = args.get("split", c.split);
     anatomy::parseSplit(c.split);
     if (args.has("start-views")) {
-        c.env.startViews.clear();
-        std::stringstream ss(args.get("start-views"));
-        for (std::string v; std::getline(ss, v, ',');)
-            if (!v.empty()) c.env.startViews.push_back(v);
+        c.env.startViews = args.getList("start-views");
     } else if (c.cohort == "laa") {
         // Fine-tuning on the LAA cohort: the LAA view joins the standard start views.
         c.env.startViews.push_back("me_laa");

@@ -33,7 +33,7 @@ void CohortConfig::validate() const {
     phantom.validate();
 }
 
-Cohort::Cohort(CohortConfig config) : m_config(std::move(config)), m_cache(std::make_unique<LruCache<PatientPtr>>(m_config.cacheCapacity)) {
+Cohort::Cohort(CohortConfig config) : m_config(std::move(config)), m_cache(m_config.cacheCapacity) {
     m_config.validate();
     const int n = m_config.trainCount + m_config.validationCount + m_config.testCount;
     const int digits = n > 1000 ? 4 : (n > 100 ? 3 : 2);
@@ -101,7 +101,7 @@ Phantom Cohort::phantom(const std::string& id) const {
 
 PatientPtr Cohort::patient(const std::string& id) const {
     const CohortEntry& e = entry(id);
-    return m_cache->get(id, [&] {
+    return m_cache.get(id, [&] {
         Phantom ph = PhantomGenerator(e.seed, m_config.phantom).generate();
         return Patient::fromLabelVolume(e.id, std::move(ph.volume), ph.landmarks);
     });

@@ -62,7 +62,7 @@ private:
     std::vector<CohortEntry> m_entries;
     std::map<std::string, size_t> m_index;
     std::string m_defaultId;
-    std::unique_ptr<LruCache<PatientPtr>> m_cache;
+    mutable LruCache<PatientPtr> m_cache;
 };
 
 } // namespace teesim::anatomy

@@ -16,12 +16,12 @@ PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::Simulato
 }
 
 PatientBank::PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig, size_t capacity)
-    : m_cohort(std::move(cohort)), m_simConfig(simConfig), m_cache(std::make_unique<LruCache<PatientContextPtr>>(capacity)) {
+    : m_cohort(std::move(cohort)), m_simConfig(simConfig), m_cache(capacity) {
     m_simConfig.validate();
 }
 
 PatientContextPtr PatientBank::get(const std::string& patientId) const {
-    return m_cache->get(patientId, [&] { return buildContext(m_cohort->patient(patientId), m_simConfig); });
+    return m_cache.get(patientId, [&] { return buildContext(m_cohort->patient(patientId), m_simConfig); });
 }
 
 } // namespace teesim::env

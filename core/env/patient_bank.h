@@ -40,7 +40,7 @@ public:
 private:
     std::shared_ptr<anatomy::Cohort> m_cohort;
     usim::SimulatorConfig m_simConfig;
-    std::unique_ptr<LruCache<PatientContextPtr>> m_cache;
+    mutable LruCache<PatientContextPtr> m_cache;
 };
 
 } // namespace teesim::env

@@ -83,11 +83,12 @@ std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra = nullptr)
 
 // Averages the weights of model or checkpoint files of one agent kind and config (checkpoints
 // late in one run: stochastic weight averaging) and writes the result to `out` as a model
-// (atomically). The header's extra is the last input's, plus "averaged_from" (each input's
-// file name, environment steps and updates). Throws teesim::Error naming the file that does
-// not match the first, or a bad file. `describedBy` (optional): a model of the same run whose
-// run description (action scale, cohort, view, training config) fills in what the inputs lack
-// (checkpoints written before checkpoints carried it).
+// (atomically). The header's extra: the run description (action scale, cohort, view,
+// training config) the inputs record, which they must agree on; the latest input's
+// environment steps; and "averaged_from" (each input's file name and environment steps).
+// `describedBy` (optional): a model of the same run whose description fills in what the
+// inputs lack (checkpoints written before checkpoints carried it). Returns that extra. Throws
+// teesim::Error naming the file that does not match the others, or a bad file.
 Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out, const std::string& describedBy = "");
 
 // libtorch's intra-op threads for this process (set explicitly: on a shared 2-core machine
