@@ -161,12 +161,15 @@ const char* kAverageUsage =
     "to checkpoints written before checkpoints recorded it.\n";
 
 const char* kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N]] [--env]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
     "and the patient's generation time and size. --learner measures CRL learner updates per\n"
-    "second instead (batch 256, the given preset, N torch threads); --env measures environment\n"
-    "steps per second on one and on two threads.\n";
+    "second instead (batch 256, the given preset, N torch threads), with the FLOPs of one update,\n"
+    "the GFLOP/s achieved and this machine's GEMM peak on the encoder's largest product (the\n"
+    "roofline); --profile prints a per-op table of where an update's time goes; --reference\n"
+    "also times the previous implementation of the critic pass first. --env measures\n"
+    "environment steps per second on one and on two threads.\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -402,7 +405,7 @@ double residentMb() {
 }
 
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder"}, {"help", "learner", "env"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates"}, {"help", "learner", "env", "profile", "reference"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -442,11 +445,27 @@ int cmdBench(const std::vector<std::string>& argv) {
         cfg.encoder = args.get("encoder", cfg.encoder);
         cfg.validate();
         const int threads = int(args.getInt("threads", 1, 1, 64));
+        if (args.has("profile")) {
+            std::fputs(rl::profileLearner(cfg, threads, int(args.getInt("updates", 10, 1, 1000))).c_str(), stdout);
+            return 0;
+        }
+        if (args.has("reference")) {
+            // The previous critic pass on the same settings first, for a comparison in one run.
+            const rl::LearnerBenchFigures r = rl::benchmarkLearner(cfg, threads, seconds, true);
+            std::printf("previous implementation: %.2f updates/s (%.0f ms/update over %d updates)\n", r.updatesPerSec,
+                        1000.0 / r.updatesPerSec, r.updates);
+        }
         const rl::LearnerBenchFigures f = rl::benchmarkLearner(cfg, threads, seconds);
         std::printf("learner %s, %s encoder, batch %d, %dx%d observations, K = %d, %d torch thread(s), %lld parameters:\n",
                     cfg.preset.c_str(), cfg.encoder.c_str(), cfg.batchSize, cfg.observationSize, cfg.observationSize, cfg.augmentations, threads,
                     (long long)f.parameters);
         std::printf("  %.2f updates/s (%.0f ms/update over %d updates)\n", f.updatesPerSec, 1000.0 / f.updatesPerSec, f.updates);
+        if (f.flopsPerUpdate > 0) {
+            std::printf("  %.2f GFLOP per update (forward + backward, from the layer shapes): %.1f GFLOP/s achieved\n",
+                        f.flopsPerUpdate / 1e9, f.achievedGflops);
+            std::printf("  GEMM peak %.1f GFLOP/s (torch::mm %s, %d thread(s)): %.0f %% of the roofline\n", f.gemmPeakGflops,
+                        f.gemmShape.c_str(), threads, 100.0 * f.achievedGflops / std::max(f.gemmPeakGflops, 1e-9));
+        }
         return 0;
     }
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));

@@ -2,6 +2,6 @@ tee_module(rl_data SOURCES replay_buffer.cpp LINKS tee_common)
 
 # The learning core: the only module that includes libtorch (few translation units).
 tee_module(rl
-  SOURCES crl_config.cpp losses.cpp networks.cpp model_file.cpp torch_state.cpp crl_agent.cpp baselines.cpp trainer.cpp
+  SOURCES crl_config.cpp losses.cpp networks.cpp model_file.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp baselines.cpp trainer.cpp
   LINKS tee_rl_data tee_env opencv_imgcodecs ${TORCH_LIBRARIES})
 target_compile_options(tee_rl PRIVATE -Wno-sign-compare)

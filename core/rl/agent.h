@@ -94,5 +94,9 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
 // libtorch's intra-op threads for this process (set explicitly: on a shared 2-core machine
 // more threads can be slower).
 void setTorchThreads(int threads);
+// Makes libtorch keep freed large CPU blocks for reuse instead of returning them to the
+// system (cpu_allocator.cpp: fresh pages made an update 3x slower). Idempotent; called by
+// setTorchThreads.
+void installCachingCpuAllocator();
 
 } // namespace teesim::rl

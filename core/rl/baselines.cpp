@@ -382,6 +382,9 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
     return extra;
 }
 
-void setTorchThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }
+void setTorchThreads(int threads) {
+    installCachingCpuAllocator();
+    torch::set_num_threads(std::max(1, threads));
+}
 
 } // namespace teesim::rl

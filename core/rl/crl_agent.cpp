@@ -27,6 +27,7 @@ struct CrlAgent::Impl {
     std::unique_ptr<torch::optim::Adam> criticOpt, actorOpt, alphaOpt;
     torch::Generator gen;
     int64_t updates = 0;
+    bool referenceCriticPass = false;  // benchmarks: time the previous implementation
 
     // All learnable parts under one module tree, for saving and counting.
     std::shared_ptr<torch::nn::Module> root = std::make_shared<torch::nn::Module>();
@@ -42,6 +43,13 @@ struct CrlAgent::Impl {
         root->eval();
         return {encPhi->forward(image(observation, side)), encPsi->forward(image(goal, side))};
     }
+    // The critic's forward pass on a batch: InfoNCE loss with L2 on phi, the logits, and the
+    // first augmentation's encoder features (the actor's inputs). `reference`: the previous
+    // implementation, for the equivalence test; both draw the same shifts.
+    struct CriticPass {
+        torch::Tensor loss, logits, temperature, featObs0, featGoal0;
+    };
+    CriticPass criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference);
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
     torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
         return phiMlp->forward(torch::cat({features, actions}, 1));
@@ -109,32 +117,97 @@ int64_t CrlAgent::parameterCount() const {
     return n;
 }
 
+namespace {
+// Offsets of one random shift of n images, drawn as randomShift draws them (same generator
+// calls, so the fast and the reference critic passes see the same shifts).
+std::pair<torch::Tensor, torch::Tensor> shiftOffsets(int64_t n, int pad, torch::Generator& gen) {
+    const auto cpuLong = torch::TensorOptions().dtype(torch::kLong);
+    auto dy = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);
+    auto dx = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);
+    return {dy, dx};
+}
+} // namespace
+
+CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference) {
+    const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
+    TEE_CHECK_GE(n, 2);
+    TEE_CHECK_EQ(int64_t(batch.observations.size()), n * side * side);
+    TEE_CHECK_EQ(int64_t(batch.goals.size()), n * side * side);
+    const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(device);
+    const int K = c.augmentations;
+    const bool shift = K > 1 && c.shiftPixels > 0;
+    CriticPass out;
+    torch::Tensor products, l2;  // [N, N] averaged inner products, L2 of phi
+    if (reference) {
+        // The previous implementation: per augmentation, shift the float images and run each
+        // encoder on N images.
+        const auto obs = images(batch.observations, n, side), goals = images(batch.goals, n, side);
+        std::vector<torch::Tensor> phis, psis;
+        for (int k = 0; k < K; ++k) {
+            const auto o = K > 1 ? randomShift(obs, c.shiftPixels, gen) : obs;
+            const auto g = K > 1 ? randomShift(goals, c.shiftPixels, gen) : goals;
+            const auto fo = encPhi->forwardReference(o), fg = encPsi->forwardReference(g);  // [N, F]
+            if (k == 0) out.featObs0 = fo, out.featGoal0 = fg;
+            phis.push_back(phi(fo, acts));                                                   // [N, D]
+            psis.push_back(psi(fg));                                                         // [N, D], unit rows
+        }
+        products = augmentedLogits(phis, psis);
+        l2 = torch::zeros({}, products.options());
+        for (const auto& p : phis) l2 = l2 + p.pow(2).sum(1).mean();
+        l2 = l2 / double(K);
+    } else {
+        // All K shifted copies of the batch through each encoder at once ([K N] rows), the
+        // shift, byte-to-float conversion and first patch cut fused into one pass.
+        std::vector<int64_t> dyO(size_t(K * n), c.shiftPixels), dxO(dyO), dyG(dyO), dxG(dyO);
+        for (int k = 0; k < K && shift; ++k) {
+            const auto [oy, ox] = shiftOffsets(n, c.shiftPixels, gen);
+            const auto [gy, gx] = shiftOffsets(n, c.shiftPixels, gen);
+            std::copy_n(oy.data_ptr<int64_t>(), n, dyO.begin() + k * n);
+            std::copy_n(ox.data_ptr<int64_t>(), n, dxO.begin() + k * n);
+            std::copy_n(gy.data_ptr<int64_t>(), n, dyG.begin() + k * n);
+            std::copy_n(gx.data_ptr<int64_t>(), n, dxG.begin() + k * n);
+        }
+        auto encode = [&](Encoder& enc, const std::vector<uint8_t>& bytes, const std::vector<int64_t>& dy,
+                          const std::vector<int64_t>& dx) {
+            std::vector<uint8_t> all;  // the batch repeated K times (each copy gets its own shift)
+            all.reserve(bytes.size() * size_t(K));
+            for (int k = 0; k < K; ++k) all.insert(all.end(), bytes.begin(), bytes.end());
+            const int64_t rows = int64_t(K) * n;
+            if (enc->kind == "cnn")
+                return enc->forwardPatchRows(cnnPatchRows(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
+            return enc->forward(shiftedImages(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
+        };
+        const auto fo = encode(encPhi, batch.observations, dyO, dxO);                        // [K N, F]
+        const auto fg = encode(encPsi, batch.goals, dyG, dxG);                               // [K N, F]
+        out.featObs0 = fo.slice(0, 0, n);
+        out.featGoal0 = fg.slice(0, 0, n);
+        const auto phis = phi(fo, acts.repeat({K, 1}));                                      // [K N, D]
+        const auto psis = psi(fg);                                                           // [K N, D], unit rows
+        // Data-augmented logits: mean_k,l phi_k psi_l^T = (mean_k phi_k)(mean_l psi_l)^T
+        // (bilinear), one product instead of K^2.
+        products = torch::mm(phis.view({K, n, -1}).mean(0), psis.view({K, n, -1}).mean(0).t());
+        l2 = phis.pow(2).sum(1).mean();  // = the mean over k of each copy's mean squared norm
+    }
+    out.temperature = logTemperature.exp();
+    out.logits = products / out.temperature;  // [N, N], diagonal = positives
+    out.loss = infoNceLoss(out.logits) + c.reprL2 * l2;
+    return out;
+}
+
 Metrics CrlAgent::update(const CrlBatch& batch) {
     Impl& m = *m_impl;
     m.root->train();
     const auto& c = m_config;
-    const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
-    TEE_CHECK_GE(n, 2);
-    const auto obs = m.images(batch.observations, n, side);                       // [N, 1, S, S]
-    const auto goals = m.images(batch.goals, n, side);                            // [N, 1, S, S]
+    const int64_t n = int64_t(batch.patient.size());
     const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(m.device);
 
     // --- Critic: K random shifts of o and g; logits averaged over the K^2 pairs; InfoNCE.
-    std::vector<torch::Tensor> phis, psis;
-    torch::Tensor featObs0, featGoal0;
-    for (int k = 0; k < c.augmentations; ++k) {
-        const auto o = c.augmentations > 1 ? randomShift(obs, c.shiftPixels, m.gen) : obs;
-        const auto g = c.augmentations > 1 ? randomShift(goals, c.shiftPixels, m.gen) : goals;
-        const auto fo = m.encPhi->forward(o), fg = m.encPsi->forward(g);          // [N, F]
-        if (k == 0) featObs0 = fo, featGoal0 = fg;
-        phis.push_back(m.phi(fo, acts));                                          // [N, D]
-        psis.push_back(m.psi(fg));                                                // [N, D], unit rows
-    }
-    const auto temperature = m.logTemperature.exp();
-    const auto logits = augmentedLogits(phis, psis) / temperature;               // [N, N], diagonal = positives
-    torch::Tensor l2 = torch::zeros({}, logits.options());
-    for (const auto& p : phis) l2 = l2 + p.pow(2).sum(1).mean();
-    const auto criticLoss = infoNceLoss(logits) + c.reprL2 * l2 / double(phis.size());
+    const Impl::CriticPass cp = m.criticPass(c, batch, m.referenceCriticPass);
+    const auto& logits = cp.logits;
+    const auto& criticLoss = cp.loss;
+    const auto& temperature = cp.temperature;
+    const auto& featObs0 = cp.featObs0;
+    const auto& featGoal0 = cp.featGoal0;
     minimise(*m.criticOpt, criticLoss);
 
     // --- Actor: maximise f(o, pi(o, g'), g') on detached encoder features, with g' another
@@ -170,6 +243,24 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
             {"actor/loss", actorLoss.item<double>()},
             {"actor/entropy", -logp.mean().item<double>()},
             {"actor/alpha", m.logAlpha.exp().item<double>()}};
+}
+
+void CrlAgent::useReferenceCriticPass(bool reference) { m_impl->referenceCriticPass = reference; }
+
+std::pair<double, std::vector<float>> CrlAgent::criticLossAndGradients(const CrlBatch& batch, bool reference) {
+    Impl& m = *m_impl;
+    m.root->train();
+    m.criticOpt->zero_grad();
+    const auto cp = m.criticPass(m_config, batch, reference);
+    cp.loss.backward();
+    std::vector<float> grads;
+    for (const auto& group : m.criticOpt->param_groups())
+        for (const auto& p : group.params()) {
+            const auto g = p.grad().defined() ? p.grad().to(torch::kCPU).contiguous() : torch::zeros_like(p).to(torch::kCPU);
+            grads.insert(grads.end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
+        }
+    m.criticOpt->zero_grad();
+    return {cp.loss.item<double>(), grads};
 }
 
 std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
@@ -253,24 +344,6 @@ CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed) {
     b.t.assign(size_t(n), 0);
     b.T.assign(size_t(n), 1);
     return b;
-}
-
-LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds) {
-    CrlAgent::setThreads(threads);
-    CrlAgent agent(config, "cpu", 1);
-    const CrlBatch b = syntheticBatch(config, 1);
-    for (int i = 0; i < 2; ++i) agent.update(b);
-    LearnerBenchFigures f;
-    f.parameters = agent.parameterCount();
-    const auto t0 = std::chrono::steady_clock::now();
-    double elapsed = 0;
-    while (elapsed < seconds || f.updates < 3) {
-        agent.update(b);
-        ++f.updates;
-        elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    }
-    f.updatesPerSec = f.updates / elapsed;
-    return f;
 }
 
 } // namespace teesim::rl

@@ -13,6 +13,8 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace teesim::rl {
 
@@ -26,6 +28,14 @@ public:
 
     // One critic + actor + temperature update on a batch sampled by the replay buffer.
     Metrics update(const CrlBatch& batch) override;
+
+    // The critic's loss on a batch and the gradient of every critic parameter (flattened in
+    // optimiser order), without a step. `reference` computes it with the previous
+    // implementation of the critic pass; both draw the same random shifts from the agent's
+    // generator (reseed between the two calls to compare them).
+    std::pair<double, std::vector<float>> criticLossAndGradients(const CrlBatch& batch, bool reference);
+    // update() with the previous implementation of the critic pass (benchmarks compare both).
+    void useReferenceCriticPass(bool reference);
 
     // The policy's action for an observation and a goal image (observationSize^2 bytes each).
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
@@ -69,11 +79,23 @@ struct LearnerBenchFigures {
     double updatesPerSec = 0;
     int updates = 0;
     int64_t parameters = 0;
+    double flopsPerUpdate = 0;   // forward + backward, counted from the layer shapes (0: not counted, resnet18)
+    double achievedGflops = 0;   // flopsPerUpdate x updatesPerSec
+    std::string gemmShape;       // the encoder's largest GEMM, "[M x K] x [K x N]"
+    double gemmPeakGflops = 0;   // torch::mm of that shape on the same threads: the roofline
 };
 // A batch of uniform-noise images and random actions (benchmarks, tests).
 CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed);
 
-// Updates per second of a CRL agent on synthetic batches (after two warm-up updates).
-LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds);
+// Updates per second of a CRL agent on synthetic batches (after two warm-up updates), with
+// the FLOPs of an update and the GEMM roofline measured on the same threads.
+LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds, bool reference = false);
+// FLOPs of one CRL update (forward and backward of every matrix product; elementwise ops,
+// the optimiser and the loss's softmax not counted), from the layer shapes.
+double updateFlops(const CrlConfig& config);
+// GFLOP/s of torch::mm on the encoder's largest GEMM shape, `threads` intra-op threads.
+double measureGemmPeakGflops(const CrlConfig& config, int threads, double seconds);
+// A per-op table (self and total ms per update, calls) from libtorch's autograd profiler.
+std::string profileLearner(const CrlConfig& config, int threads, int updates);
 
 } // namespace teesim::rl

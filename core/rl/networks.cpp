@@ -1,16 +1,20 @@
 #include "rl/networks.h"
 
+#include "common/error.h"
+
+#include <algorithm>
 #include <cmath>
 
 namespace teesim::rl {
 
 namespace nn = torch::nn;
 
-// ReLU as clamp_min: in this libtorch build torch::relu runs ~70x slower than clamp_min on
-// CPU (25 ms vs 0.36 ms for 2M floats, measured), and the encoder applies it to every
-// activation.
+// ReLU as torch::relu, whose backward is threshold_backward: 0.47 ms for 4.2M floats on 2
+// threads, where clamp_min's backward (ge + where) took 10.6 ms (measured). The 25 ms that
+// torch::relu once took here were page faults on freshly mapped memory, which the caching
+// CPU allocator (cpu_allocator.cpp) removed.
 namespace {
-torch::Tensor fastRelu(const torch::Tensor& x) { return x.clamp_min(0.0); }
+torch::Tensor fastRelu(const torch::Tensor& x) { return torch::relu(x); }
 } // namespace
 
 nn::Functional reluModule() { return nn::Functional([](torch::Tensor x) { return fastRelu(x); }); }
@@ -90,7 +94,98 @@ EncoderImpl::EncoderImpl(const CrlConfig& c) : kind(c.encoder) {
     norm = register_module("norm", nn::LayerNorm(nn::LayerNormOptions({c.featureDim})));
 }
 
+namespace {
+
+constexpr int64_t kFirstPatch = 4;  // the cnn's first stage: 4x4 patches, then two 2x2 merges
+
+// Source pixel of output pixel v (row or column) under a shift s in [-pad, pad], edge replicated.
+inline int64_t clampedSource(int64_t v, int64_t s, int64_t side) { return std::clamp<int64_t>(v + s, 0, side - 1); }
+
+} // namespace
+
+torch::Tensor cnnPatchRows(const uint8_t* bytes, int64_t n, int64_t side, const int64_t* dy, const int64_t* dx, int pad) {
+    TEE_CHECK_EQ(side % 16, 0);
+    const int64_t side3 = side / 16, patchesPerImage = (side / kFirstPatch) * (side / kFirstPatch);
+    auto out = torch::empty({n * patchesPerImage, kFirstPatch * kFirstPatch});
+    float* o = out.data_ptr<float>();
+    constexpr float kScale = 1.0f / 255.0f;
+    std::vector<int64_t> rowOf(static_cast<size_t>(side)), colOf(static_cast<size_t>(side));
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t sy = dy ? dy[i] - pad : 0, sx = dx ? dx[i] - pad : 0;
+        for (int64_t v = 0; v < side; ++v) {
+            rowOf[size_t(v)] = clampedSource(v, sy, side);
+            colOf[size_t(v)] = clampedSource(v, sx, side);
+        }
+        const uint8_t* img = bytes + i * side * side;
+        float* oi = o + i * patchesPerImage * kFirstPatch * kFirstPatch;
+        // Row r of this image = ((((Y3 * side3 + X3) * 2 + y2) * 2 + x2) * 2 + y1) * 2 + x1.
+        int64_t r = 0;
+        for (int64_t Y3 = 0; Y3 < side3; ++Y3)
+            for (int64_t X3 = 0; X3 < side3; ++X3)
+                for (int64_t y2 = 0; y2 < 2; ++y2)
+                    for (int64_t x2 = 0; x2 < 2; ++x2)
+                        for (int64_t y1 = 0; y1 < 2; ++y1)
+                            for (int64_t x1 = 0; x1 < 2; ++x1, ++r) {
+                                const int64_t py = ((Y3 * 2 + y2) * 2 + y1) * kFirstPatch;
+                                const int64_t px = ((X3 * 2 + x2) * 2 + x1) * kFirstPatch;
+                                float* dst = oi + r * kFirstPatch * kFirstPatch;
+                                for (int64_t a = 0; a < kFirstPatch; ++a) {
+                                    const uint8_t* src = img + rowOf[size_t(py + a)] * side;
+                                    for (int64_t b = 0; b < kFirstPatch; ++b) dst[a * kFirstPatch + b] = float(src[colOf[size_t(px + b)]]) * kScale;
+                                }
+                            }
+    }
+    return out;
+}
+
+torch::Tensor shiftedImages(const uint8_t* bytes, int64_t n, int64_t side, const int64_t* dy, const int64_t* dx, int pad) {
+    auto out = torch::empty({n, 1, side, side});
+    float* o = out.data_ptr<float>();
+    constexpr float kScale = 1.0f / 255.0f;
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t sy = dy ? dy[i] - pad : 0, sx = dx ? dx[i] - pad : 0;
+        const uint8_t* img = bytes + i * side * side;
+        for (int64_t y = 0; y < side; ++y) {
+            const uint8_t* src = img + clampedSource(y, sy, side) * side;
+            float* dst = o + (i * side + y) * side;
+            for (int64_t x = 0; x < side; ++x) dst[x] = float(src[clampedSource(x, sx, side)]) * kScale;
+        }
+    }
+    return out;
+}
+
+torch::Tensor EncoderImpl::forwardPatchRows(const torch::Tensor& rows) {
+    TEE_CHECK(kind == "cnn");
+    // Rows of stage i hold (image, ..., y_i, x_i): merging the 2x2 children of a patch is a
+    // view of four consecutive rows as one, in the (py, px, channel) order of the weights.
+    auto x = fastRelu(patchLayers[0]->forward(rows));  // [N (S/4)^2, C]
+    for (size_t i = 1; i < patchLayers.size(); ++i) {
+        const int64_t p = patchSizes[i];
+        x = fastRelu(patchLayers[i]->forward(x.reshape({-1, p * p * x.size(1)})));
+    }
+    // Last stage rows are (image, Y3, X3): the head's input per image is (Y3, X3, channel).
+    const int64_t features = head->weight.size(1);
+    return torch::tanh(norm(head(x.reshape({-1, features}))));
+}
+
 torch::Tensor EncoderImpl::forward(torch::Tensor x) {
+    if (kind == "cnn") {
+        // Images [N, 1, S, S] -> hierarchical 4x4 patch rows (one copy of the input), then the
+        // copy-free stages.
+        const int64_t n = x.size(0), s = x.size(2), s3 = s / 16;
+        TEE_CHECK_EQ(s % 16, 0);
+        // y = ((Y3 * 2 + y2) * 2 + y1) * 4 + a, likewise x: split each axis into its digits.
+        auto rows = x.reshape({n, s3, 2, 2, kFirstPatch, s3, 2, 2, kFirstPatch})
+                        //      0   1  2  3  4            5  6  7  8
+                        .permute({0, 1, 5, 2, 6, 3, 7, 4, 8})  // n, Y3, X3, y2, x2, y1, x1, a, b
+                        .reshape({-1, kFirstPatch * kFirstPatch});
+        return forwardPatchRows(rows);
+    }
+    x = x.contiguous(torch::MemoryFormat::ChannelsLast);
+    return torch::tanh(norm(head(body->forward(x))));
+}
+
+torch::Tensor EncoderImpl::forwardReference(torch::Tensor x) {
     if (kind == "cnn") {
         // NHWC patch merging: [N, H, W, C] -> [N, H/p, W/p, p*p*C] -> linear -> ReLU.
         const int64_t n = x.size(0);

@@ -17,6 +17,13 @@ namespace teesim::rl {
 struct EncoderImpl : torch::nn::Module {
     explicit EncoderImpl(const CrlConfig& c);
     torch::Tensor forward(torch::Tensor x);
+    // "cnn" only: the same network on its first layer's input as produced by cnnPatchRows,
+    // [N * (S/4)^2, 16] rows in hierarchical patch order. Every later patch merge is then a
+    // free view (no permute copies forward or backward).
+    torch::Tensor forwardPatchRows(const torch::Tensor& rows);
+    // The previous implementation of forward (permute copies between the stages), kept to
+    // show that the fast path computes the same function and gradients.
+    torch::Tensor forwardReference(torch::Tensor x);
     std::string kind;
     std::vector<torch::nn::Linear> patchLayers;  // "cnn": one per stage
     std::vector<int64_t> patchSizes;
@@ -25,6 +32,16 @@ struct EncoderImpl : torch::nn::Module {
     torch::nn::LayerNorm norm{nullptr};
 };
 TORCH_MODULE(Encoder);
+
+// The "cnn" encoder's first-layer input for n uint8 images [n, side, side]: each image shifted
+// by (dy[i] - pad, dx[i] - pad) pixels with edge replication (dy, dx in [0, 2 pad]; null: no
+// shift), scaled to [0, 1], and cut into 4x4 patches whose rows are ordered hierarchically,
+// (image, Y3, X3, y2, x2, y1, x1) with Y = (Y3 * 2 + y2) * 2 + y1 the 4x4 patch's row, so
+// the 2x2 merges of the later stages take four consecutive rows. One pass over the bytes
+// replaces the shift, the conversion and the first permute.
+torch::Tensor cnnPatchRows(const uint8_t* bytes, int64_t n, int64_t side, const int64_t* dy, const int64_t* dx, int pad);
+// The same images as float [n, 1, side, side] in [0, 1], shifted as above (other encoders).
+torch::Tensor shiftedImages(const uint8_t* bytes, int64_t n, int64_t side, const int64_t* dy, const int64_t* dx, int pad);
 
 torch::nn::Sequential mlp(int64_t in, int64_t hidden, int64_t out);
 

@@ -90,6 +90,85 @@ private Q_SLOTS:
         }
     }
 
+    void fastCriticPassEqualsTheReferenceImplementation() {
+        // The fused shift / patch-row input, the batched K augmentations and the copy-free
+        // patch merges compute the same loss and gradients as the previous implementation,
+        // for every encoder and with and without the augmented loss; at the shipped size
+        // (64x64, 32 channels) too.
+        for (const std::string encoder : {"cnn", "conv3x3"})
+            for (const std::string preset : {"crl-ba", "crl-b"})
+                for (int size : {32, 64}) {
+                    CrlConfig c = CrlConfig::fromPreset(preset);
+                    c.encoder = encoder;
+                    c.observationSize = size;
+                    c.batchSize = 24;
+                    c.encoderChannels = size == 64 ? 32 : 8;
+                    const CrlBatch b = randomBatch(c, 11);
+                    CrlAgent agent(c, "cpu", 5);
+                    agent.reseed(77);
+                    const auto [lossRef, gradRef] = agent.criticLossAndGradients(b, true);
+                    agent.reseed(77);
+                    const auto [lossFast, gradFast] = agent.criticLossAndGradients(b, false);
+                    const QByteArray what = QByteArray::fromStdString(encoder + " " + preset + " " + std::to_string(size));
+                    QVERIFY2(std::abs(lossRef - lossFast) < 1e-5 * std::max(1.0, std::abs(lossRef)), what);
+                    QCOMPARE(gradFast.size(), gradRef.size());
+                    double maxDiff = 0, maxRef = 0;
+                    for (size_t i = 0; i < gradRef.size(); ++i) {
+                        maxDiff = std::max(maxDiff, double(std::abs(gradFast[i] - gradRef[i])));
+                        maxRef = std::max(maxRef, double(std::abs(gradRef[i])));
+                    }
+                    QVERIFY2(maxRef > 0, what);
+                    QVERIFY2(maxDiff <= 1e-4 * maxRef, (what + " max grad diff " + QByteArray::number(maxDiff) + " of " +
+                                                        QByteArray::number(maxRef)));
+                    // Another shift draw changes the gradients: the test compares like with like.
+                    agent.reseed(78);
+                    if (c.augmentations > 1) {
+                        const auto other = agent.criticLossAndGradients(b, false).second;
+                        double otherDiff = 0;
+                        for (size_t i = 0; i < gradRef.size(); ++i) otherDiff = std::max(otherDiff, double(std::abs(other[i] - gradRef[i])));
+                        QVERIFY2(otherDiff > 100 * maxDiff, what);
+                    }
+                }
+    }
+
+    void encoderForwardEqualsTheReference() {
+        // Inference and the baselines call forward() on image tensors: the same function as the
+        // previous implementation, at 32 and 64 pixels.
+        for (int size : {32, 64}) {
+            CrlConfig c = CrlConfig::fromPreset("crl-ba");
+            c.observationSize = size;
+            Encoder enc(c);
+            const auto x = torch::rand({5, 1, size, size});
+            const auto a = enc->forward(x), b = enc->forwardReference(x);
+            QVERIFY(torch::allclose(a, b, 1e-5, 1e-6));
+            QVERIFY(a.abs().max().item<double>() > 0.1);
+        }
+    }
+
+    void patchRowsAreTheShiftedImagesIn4x4Patches() {
+        // cnnPatchRows == shiftedImages cut into 4x4 patches in hierarchical order.
+        const int64_t n = 3, side = 32;
+        std::vector<uint8_t> bytes(size_t(n * side * side));
+        Rng rng(3);
+        for (auto& x : bytes) x = uint8_t(rng.below(256));
+        const std::vector<int64_t> dy = {0, 4, 8}, dx = {8, 4, 1};
+        const auto rows = cnnPatchRows(bytes.data(), n, side, dy.data(), dx.data(), 4);
+        const auto img = shiftedImages(bytes.data(), n, side, dy.data(), dx.data(), 4);
+        QCOMPARE(rows.size(0), n * 64);
+        // Image 2, the patch at (Y, X) = (5, 2) of the 8x8 grid of 4x4 patches: Y = 4 Y3 + 2 y2 + y1
+        // gives Y3 1, y2 0, y1 1; X = 2 gives X3 0, x2 1, x1 0; with side / 16 = 2 the row is
+        // ((((Y3 2 + X3) 2 + y2) 2 + x2) 2 + y1) 2 + x1 = 38.
+        const auto expect = img[2][0].slice(0, 20, 24).slice(1, 8, 12).reshape({16});
+        QVERIFY(torch::equal(rows[2 * 64 + 38], expect));
+        // The first four rows are the 2x2 block that the second stage merges.
+        QVERIFY(torch::equal(rows[1], img[0][0].slice(0, 0, 4).slice(1, 4, 8).reshape({16})));
+        QVERIFY(torch::equal(rows[2], img[0][0].slice(0, 4, 8).slice(1, 0, 4).reshape({16})));
+        // Output (y, x) reads source (y + dy - pad, x + dx - pad), edge replicated: image 0 reads
+        // 4 rows up (clamped at the top) and 4 columns right (clamped at the right edge).
+        QCOMPARE(img[0][0][0][0].item<float>(), float(bytes[4]) / 255.0f);
+        QCOMPARE(img[0][0][31][31].item<float>(), float(bytes[size_t(27 * side + 31)]) / 255.0f);
+    }
+
     void actorActionsStayInsideTheBounds() {
         Actor actor(6, 16, 5);
         auto gen = torch::make_generator<torch::CPUGeneratorImpl>(4);
