@@ -463,7 +463,7 @@ int cmdBench(const std::vector<std::string>& argv) {
         if (f.flopsPerUpdate > 0) {
             std::printf("  %.2f GFLOP per update (forward + backward, from the layer shapes): %.1f GFLOP/s achieved\n",
                         f.flopsPerUpdate / 1e9, f.achievedGflops);
-            std::printf("  GEMM peak %.1f GFLOP/s (torch::mm %s, %d thread(s)): %.0f %% of the roofline\n", f.gemmPeakGflops,
+            std::printf("  GEMM peak %.1f GFLOP/s (torch::mm %s on %d thread(s)): %.0f %% of the roofline\n", f.gemmPeakGflops,
                         f.gemmShape.c_str(), threads, 100.0 * f.achievedGflops / std::max(f.gemmPeakGflops, 1e-9));
         }
         return 0;

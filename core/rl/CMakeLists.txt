@@ -5,3 +5,6 @@ tee_module(rl
   SOURCES crl_config.cpp losses.cpp networks.cpp model_file.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp baselines.cpp trainer.cpp
   LINKS tee_rl_data tee_env opencv_imgcodecs ${TORCH_LIBRARIES})
 target_compile_options(tee_rl PRIVATE -Wno-sign-compare)
+# ATen's parallel_for is an OpenMP region compiled in the caller's translation unit.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+target_link_libraries(tee_rl PRIVATE OpenMP::OpenMP_CXX)

@@ -13,6 +13,7 @@
 #include <c10/core/CPUAllocator.h>
 #include <c10/core/alignment.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <map>
 #include <mutex>
@@ -22,67 +23,75 @@ namespace teesim::rl {
 
 namespace {
 
-constexpr size_t kCachedFromBytes = size_t(1) << 20;    // smaller blocks go to the default allocator
+constexpr size_t kCachedFromBytes = size_t(1) << 20;    // smaller blocks are freed at once
 constexpr size_t kRoundBytes = size_t(1) << 16;         // cached sizes are rounded up to 64 KiB
 constexpr size_t kMaxCachedBytes = size_t(4) << 30;     // beyond this freed blocks are released
+constexpr size_t kHeaderBytes = c10::gAlignment;        // a block's size, stored in front of its data
 
+// Every block carries its size in a header, so the one deleter (raw_deleter: libtorch's
+// raw_allocate/raw_deallocate users need it) knows where a block goes back to.
 class CachingCpuAllocator final : public c10::Allocator {
 public:
     c10::DataPtr allocate(size_t n) const override {
-        if (n < kCachedFromBytes) return c10::GetDefaultCPUAllocator()->allocate(n);
-        const size_t size = (n + kRoundBytes - 1) / kRoundBytes * kRoundBytes;
-        void* p = nullptr;
-        {
+        void* data = allocateRaw(n);
+        return {data, data, &CachingCpuAllocator::release, c10::Device(c10::DeviceType::CPU)};
+    }
+    c10::DeleterFnPtr raw_deleter() const override { return &CachingCpuAllocator::release; }
+    static CachingCpuAllocator& instance() {
+        // Never destroyed: tensors may be freed during static destruction.
+        static CachingCpuAllocator* a = new CachingCpuAllocator;
+        return *a;
+    }
+
+private:
+    static size_t blockBytes(size_t n) {
+        const size_t round = n >= kCachedFromBytes ? kRoundBytes : c10::gAlignment;
+        return (std::max<size_t>(n, 1) + round - 1) / round * round + kHeaderBytes;
+    }
+    void* allocateRaw(size_t n) const {
+        const size_t size = blockBytes(n);
+        void* base = nullptr;
+        if (size >= kCachedFromBytes) {
             std::lock_guard<std::mutex> lock(m_mutex);
             auto it = m_free.find(size);
             if (it != m_free.end() && !it->second.empty()) {
-                p = it->second.back();
+                base = it->second.back();
                 it->second.pop_back();
                 m_cachedBytes -= size;
             }
         }
-        if (!p) {
-            p = std::aligned_alloc(c10::gAlignment, size);
-            if (!p) throw std::bad_alloc();
+        if (!base) {
+            base = std::aligned_alloc(c10::gAlignment, size);
+            if (!base) throw std::bad_alloc();
+            *static_cast<size_t*>(base) = size;
         }
-        auto* block = new Block{p, size, this};
-        return {p, block, &CachingCpuAllocator::release, c10::Device(c10::DeviceType::CPU)};
+        return static_cast<char*>(base) + kHeaderBytes;
     }
-
-private:
-    struct Block {
-        void* ptr;
-        size_t size;
-        const CachingCpuAllocator* owner;
-    };
-    static void release(void* ctx) {
-        auto* b = static_cast<Block*>(ctx);
-        b->owner->giveBack(b->ptr, b->size);
-        delete b;
-    }
-    void giveBack(void* p, size_t size) const {
-        {
-            std::lock_guard<std::mutex> lock(m_mutex);
-            if (m_cachedBytes + size <= kMaxCachedBytes) {
-                m_free[size].push_back(p);
-                m_cachedBytes += size;
+    static void release(void* data) {
+        if (!data) return;
+        void* base = static_cast<char*>(data) - kHeaderBytes;
+        const size_t size = *static_cast<size_t*>(base);
+        if (size >= kCachedFromBytes) {
+            CachingCpuAllocator& a = instance();
+            std::lock_guard<std::mutex> lock(a.m_mutex);
+            if (a.m_cachedBytes + size <= kMaxCachedBytes) {
+                a.m_free[size].push_back(base);
+                a.m_cachedBytes += size;
                 return;
             }
         }
-        std::free(p);
+        std::free(base);
     }
     mutable std::mutex m_mutex;
-    mutable std::map<size_t, std::vector<void*>> m_free;  // freed blocks by rounded size
+    mutable std::map<size_t, std::vector<void*>> m_free;  // freed blocks (their bases) by size
     mutable size_t m_cachedBytes = 0;
 };
 
 } // namespace
 
 void installCachingCpuAllocator() {
-    // Never destroyed: tensors may be freed during static destruction.
-    static CachingCpuAllocator* allocator = new CachingCpuAllocator;
     static std::once_flag once;
-    std::call_once(once, [] { c10::SetCPUAllocator(allocator, /*priority=*/1); });
+    std::call_once(once, [] { c10::SetCPUAllocator(&CachingCpuAllocator::instance(), /*priority=*/1); });
 }
 
 } // namespace teesim::rl

@@ -48,8 +48,11 @@ struct CrlAgent::Impl {
     // implementation, for the equivalence test; both draw the same shifts.
     struct CriticPass {
         torch::Tensor loss, logits, temperature, featObs0, featGoal0;
+        torch::Tensor phis, psis, phisLeaf, psisLeaf;  // fast pass: branch outputs and the loss's detached copies
     };
     CriticPass criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference);
+    // Gradients of the critic's loss into every critic parameter.
+    void backwardCritic(const CriticPass& cp);
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
     torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
         return phiMlp->forward(torch::cat({features, actions}, 1));
@@ -118,6 +121,21 @@ int64_t CrlAgent::parameterCount() const {
 }
 
 namespace {
+// f(0) and f(1) at once on two of libtorch's intra-op threads when it has them and
+// `concurrent` (each runs its operations single-threaded inside the parallel region), else one
+// after the other. Only for GEMM encoders: oneDNN's convolutions stalled inside the region.
+template <class F>
+void runBranches(bool concurrent, const F& f) {
+    if (!concurrent) {
+        f(0);
+        f(1);
+        return;
+    }
+    at::parallel_for(0, 2, 1, [&](int64_t begin, int64_t end) {
+        for (int64_t i = begin; i < end; ++i) f(int(i));
+    });
+}
+
 // Offsets of one random shift of n images, drawn as randomShift draws them (same generator
 // calls, so the fast and the reference critic passes see the same shifts).
 std::pair<torch::Tensor, torch::Tensor> shiftOffsets(int64_t n, int pad, torch::Generator& gen) {
@@ -127,6 +145,17 @@ std::pair<torch::Tensor, torch::Tensor> shiftOffsets(int64_t n, int pad, torch::
     return {dy, dx};
 }
 } // namespace
+
+void CrlAgent::Impl::backwardCritic(const CriticPass& cp) {
+    cp.loss.backward();  // the reference pass: everything; the fast one: the loss's part
+    if (!cp.phis.defined()) return;
+    runBranches(encPhi->kind == "cnn", [&](int branch) {
+        if (branch == 0)
+            cp.phis.backward(cp.phisLeaf.grad());
+        else
+            cp.psis.backward(cp.psisLeaf.grad());
+    });
+}
 
 CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference) {
     const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
@@ -177,16 +206,28 @@ CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const 
                 return enc->forwardPatchRows(cnnPatchRows(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
             return enc->forward(shiftedImages(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
         };
-        const auto fo = encode(encPhi, batch.observations, dyO, dxO);                        // [K N, F]
-        const auto fg = encode(encPsi, batch.goals, dyG, dxG);                               // [K N, F]
+        // The two branches of the critic, phi(enc_phi(o), a) and psi(enc_psi(g)), share no
+        // parameters: each runs on its own thread (one BLAS thread each, which beats two
+        // threads per product on these mid-sized GEMMs), and the loss is built on detached
+        // copies of their outputs so that backwardCritic can run their backward passes apart.
+        torch::Tensor fo, fg;
+        runBranches(encPhi->kind == "cnn", [&](int branch) {
+            if (branch == 0) {
+                fo = encode(encPhi, batch.observations, dyO, dxO);  // [K N, F]
+                out.phis = phi(fo, acts.repeat({K, 1}));           // [K N, D]
+            } else {
+                fg = encode(encPsi, batch.goals, dyG, dxG);         // [K N, F]
+                out.psis = psi(fg);                                 // [K N, D], unit rows
+            }
+        });
         out.featObs0 = fo.slice(0, 0, n);
         out.featGoal0 = fg.slice(0, 0, n);
-        const auto phis = phi(fo, acts.repeat({K, 1}));                                      // [K N, D]
-        const auto psis = psi(fg);                                                           // [K N, D], unit rows
+        out.phisLeaf = out.phis.detach().requires_grad_(true);
+        out.psisLeaf = out.psis.detach().requires_grad_(true);
         // Data-augmented logits: mean_k,l phi_k psi_l^T = (mean_k phi_k)(mean_l psi_l)^T
         // (bilinear), one product instead of K^2.
-        products = torch::mm(phis.view({K, n, -1}).mean(0), psis.view({K, n, -1}).mean(0).t());
-        l2 = phis.pow(2).sum(1).mean();  // = the mean over k of each copy's mean squared norm
+        products = torch::mm(out.phisLeaf.view({K, n, -1}).mean(0), out.psisLeaf.view({K, n, -1}).mean(0).t());
+        l2 = out.phisLeaf.pow(2).sum(1).mean();  // = the mean over k of each copy's mean squared norm
     }
     out.temperature = logTemperature.exp();
     out.logits = products / out.temperature;  // [N, N], diagonal = positives
@@ -208,7 +249,9 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     const auto& temperature = cp.temperature;
     const auto& featObs0 = cp.featObs0;
     const auto& featGoal0 = cp.featGoal0;
-    minimise(*m.criticOpt, criticLoss);
+    m.criticOpt->zero_grad();
+    m.backwardCritic(cp);
+    m.criticOpt->step();
 
     // --- Actor: maximise f(o, pi(o, g'), g') on detached encoder features, with g' another
     // row's goal (random) for a share actorRandomGoals of the rows and the row's own future
@@ -252,7 +295,7 @@ std::pair<double, std::vector<float>> CrlAgent::criticLossAndGradients(const Crl
     m.root->train();
     m.criticOpt->zero_grad();
     const auto cp = m.criticPass(m_config, batch, reference);
-    cp.loss.backward();
+    m.backwardCritic(cp);
     std::vector<float> grads;
     for (const auto& group : m.criticOpt->param_groups())
         for (const auto& p : group.params()) {

@@ -82,7 +82,7 @@ struct LearnerBenchFigures {
     double flopsPerUpdate = 0;   // forward + backward, counted from the layer shapes (0: not counted, resnet18)
     double achievedGflops = 0;   // flopsPerUpdate x updatesPerSec
     std::string gemmShape;       // the encoder's largest GEMM, "[M x K] x [K x N]"
-    double gemmPeakGflops = 0;   // torch::mm of that shape on the same threads: the roofline
+    double gemmPeakGflops = 0;   // torch::mm of that shape on the same threads (measureGemmPeakGflops): the roofline
 };
 // A batch of uniform-noise images and random actions (benchmarks, tests).
 CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed);
@@ -93,7 +93,8 @@ LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, doubl
 // FLOPs of one CRL update (forward and backward of every matrix product; elementwise ops,
 // the optimiser and the loss's softmax not counted), from the layer shapes.
 double updateFlops(const CrlConfig& config);
-// GFLOP/s of torch::mm on the encoder's largest GEMM shape, `threads` intra-op threads.
+// GFLOP/s of torch::mm on the encoder's largest GEMM shape with `threads` intra-op threads:
+// the faster of one product on all threads and one single-threaded product per thread.
 double measureGemmPeakGflops(const CrlConfig& config, int threads, double seconds);
 // A per-op table (self and total ms per update, calls) from libtorch's autograd profiler.
 std::string profileLearner(const CrlConfig& config, int threads, int updates);

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
 #include <cstdio>
 #include <map>
 #include <sstream>
@@ -105,14 +106,27 @@ double measureGemmPeakGflops(const CrlConfig& config, int threads, double second
     const auto x = torch::rand({int64_t(g.m), int64_t(g.k)});
     const auto w = torch::rand({int64_t(g.n), int64_t(g.k)});
     torch::NoGradGuard ng;
-    for (int i = 0; i < 3; ++i) torch::mm(x, w.t());
-    const auto t0 = std::chrono::steady_clock::now();
-    int reps = 0;
-    while (secondsSince(t0) < seconds || reps < 5) {
-        torch::mm(x, w.t());
-        ++reps;
-    }
-    return 2.0 * g.m * g.k * g.n * reps / secondsSince(t0) / 1e9;
+    const double flops = 2.0 * g.m * g.k * g.n;
+    auto rate = [&](const std::function<void()>& once, double perCall) {
+        for (int i = 0; i < 3; ++i) once();
+        const auto t0 = std::chrono::steady_clock::now();
+        int reps = 0;
+        while (secondsSince(t0) < seconds / 2 || reps < 5) {
+            once();
+            ++reps;
+        }
+        return perCall * reps / secondsSince(t0) / 1e9;
+    };
+    // One product on all threads, and one single-threaded product per thread at once (how the
+    // critic's two branches run): the faster is the roofline.
+    const double shared = rate([&] { torch::mm(x, w.t()); }, flops);
+    const double apart = threads < 2 ? 0.0
+                                     : rate([&] {
+                                           at::parallel_for(0, threads, 1, [&](int64_t b, int64_t e) {
+                                               for (int64_t i = b; i < e; ++i) torch::mm(x, w.t());
+                                           });
+                                       }, flops * threads);
+    return std::max(shared, apart);
 }
 
 std::string largestGemmShape(const CrlConfig& config) {

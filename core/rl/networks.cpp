@@ -158,10 +158,12 @@ torch::Tensor EncoderImpl::forwardPatchRows(const torch::Tensor& rows) {
     TEE_CHECK(kind == "cnn");
     // Rows of stage i hold (image, ..., y_i, x_i): merging the 2x2 children of a patch is a
     // view of four consecutive rows as one, in the (py, px, channel) order of the weights.
-    auto x = fastRelu(patchLayers[0]->forward(rows));  // [N (S/4)^2, C]
+    // ReLU in place on each product (its backward needs the product's inputs, not its
+    // output): one pass less over the largest activations.
+    auto x = patchLayers[0]->forward(rows).relu_();  // [N (S/4)^2, C]
     for (size_t i = 1; i < patchLayers.size(); ++i) {
         const int64_t p = patchSizes[i];
-        x = fastRelu(patchLayers[i]->forward(x.reshape({-1, p * p * x.size(1)})));
+        x = patchLayers[i]->forward(x.reshape({-1, p * p * x.size(1)})).relu_();
     }
     // Last stage rows are (image, Y3, X3): the head's input per image is (Y3, X3, channel).
     const int64_t features = head->weight.size(1);

@@ -95,9 +95,12 @@ private Q_SLOTS:
         // patch merges compute the same loss and gradients as the previous implementation,
         // for every encoder and with and without the augmented loss; at the shipped size
         // (64x64, 32 channels) too.
+        // With 2 threads the critic's two branches run concurrently (forward and backward).
+        for (int threads : {1, 2})
         for (const std::string encoder : {"cnn", "conv3x3"})
             for (const std::string preset : {"crl-ba", "crl-b"})
                 for (int size : {32, 64}) {
+                    setTorchThreads(threads);
                     CrlConfig c = CrlConfig::fromPreset(preset);
                     c.encoder = encoder;
                     c.observationSize = size;
@@ -109,7 +112,8 @@ private Q_SLOTS:
                     const auto [lossRef, gradRef] = agent.criticLossAndGradients(b, true);
                     agent.reseed(77);
                     const auto [lossFast, gradFast] = agent.criticLossAndGradients(b, false);
-                    const QByteArray what = QByteArray::fromStdString(encoder + " " + preset + " " + std::to_string(size));
+                    const QByteArray what = QByteArray::fromStdString(encoder + " " + preset + " " + std::to_string(size) + ", " +
+                                                                      std::to_string(threads) + " thread(s)");
                     QVERIFY2(std::abs(lossRef - lossFast) < 1e-5 * std::max(1.0, std::abs(lossRef)), what);
                     QCOMPARE(gradFast.size(), gradRef.size());
                     double maxDiff = 0, maxRef = 0;
@@ -129,6 +133,7 @@ private Q_SLOTS:
                         QVERIFY2(otherDiff > 100 * maxDiff, what);
                     }
                 }
+        setTorchThreads(1);
     }
 
     void encoderForwardEqualsTheReference() {
