@@ -36,6 +36,13 @@ constexpr double kNoiseDb = kWhiteDb - 52.0;// electronic noise floor (intensity
 constexpr double kSpeckleCellMm5Mhz = 0.5;  // speckle cell at 5 MHz; scales with the wavelength
 constexpr double kSpeckleCellFraction = 0.8; // speckle cell at least this many output pixels
 constexpr double kTwoSpeckleRaysBelowMmPerPx = 1.0; // coarser outputs sample the speckle on one sub-ray
+// Polar resolution matched to the output: scan lines per output pixel of arc at full depth,
+// axial samples per output pixel of depth, and the floors below which a frame would lose the
+// sector's shape (a 64x64 frame gets 36 lines x 90 samples, not 128 x 128 shrunk afterwards).
+constexpr double kLinesPerArcPx = 0.5;
+constexpr double kSamplesPerDepthPx = 2.0;
+constexpr int kMinScanLines = 16;
+constexpr int kMinSamples = 32;
 constexpr double kPulseSigmaMm5Mhz = 0.25;  // axial point-spread sigma at 5 MHz
 constexpr double kRefineStepMm = 8.0;       // label sampling inside long segments (mesh-less boundaries);
                                             // each lookup is a likely cache miss in a large volume
@@ -247,11 +254,12 @@ std::shared_ptr<FrameGeometry> Simulator::Impl::buildGeometry(const SimulatorCon
     g->layout = SectorLayout::make(sc, width, height);
     const double half = degToRad(sc.sectorAngleDeg) * 0.5;
 
-    // Polar resolution follows the output: about 2 samples per output pixel of depth and
-    // enough lines for the width, within the configured maxima (>= 128 lines).
+    // Polar resolution follows the output (kLinesPerArcPx, kSamplesPerDepthPx), within the
+    // configured maxima.
     const double depthPx = sc.depthMm / g->layout.mmPerPixel;
-    g->samples = std::clamp(static_cast<int>(std::lround(2.0 * depthPx)), 128, sc.samplesPerLine);
-    g->lines = std::clamp(static_cast<int>(std::lround(0.375 * width)), 128, sc.scanLines);
+    const double arcPx = 2.0 * half * depthPx;
+    g->samples = std::clamp(static_cast<int>(std::lround(kSamplesPerDepthPx * depthPx)), kMinSamples, sc.samplesPerLine);
+    g->lines = std::clamp(static_cast<int>(std::lround(kLinesPerArcPx * arcPx)), kMinScanLines, sc.scanLines);
     g->drMm = sc.depthMm / g->samples;
     g->lineAngleRad.resize(g->lines);
     for (int i = 0; i < g->lines; ++i) g->lineAngleRad[i] = -half + 2.0 * half * i / (g->lines - 1);

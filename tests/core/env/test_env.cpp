@@ -4,7 +4,10 @@
 
 #include <QtTest/QtTest>
 
+#include <opencv2/imgproc.hpp>
+
 #include <atomic>
+#include <map>
 
 using namespace teesim;
 using namespace teesim::env;
@@ -24,6 +27,75 @@ std::vector<std::string> twoPatients() {
 class TestEnv : public QObject {
     Q_OBJECT
 private Q_SLOTS:
+    void lowResolutionRendersMatchTheDownsampledFullRender() {
+        // Observations are rendered at their own size (scan lines and samples matched to it),
+        // not at a fixed polar resolution shrunk afterwards. On the default patient's views,
+        // the 64x64 and 128x128 renders must match the 256x256 render downsampled to their
+        // size: the mean absolute difference of local means inside the sector at most
+        // maxMeanAbsDiff grey levels (speckle differs between resolutions, the anatomy must
+        // not), and the label image must show the same structures over similar areas.
+        // Measured: 17.6-22.8 at 64 and 10.5-13.1 at 128 (the previous fixed 128-line polar
+        // grid: 22.0-28.3 and 10.7-13.4). Most of it is a brightness offset: coarse frames
+        // average fewer scatterers per pixel. A wrong plane or structure gives 40 and more.
+        auto maxMeanAbsDiff = [](int side) { return side <= 64 ? 25.0 : 15.0; };
+        constexpr double kSmoothSigmaPx = 1.5;
+        auto cohort = anatomy::Cohort::byName("default");
+        const auto ctx = bank()->get(cohort->defaultPatientId());
+        const usim::Simulator& sim = *ctx->simulator;
+        for (const auto& [view, state] : ctx->viewStates) {
+            const auto plane = ctx->kinematics->forward(state).plane;
+            const auto full = sim.render(plane, 256, 256, 3);
+            for (int side : {64, 128}) {
+                const auto low = sim.render(plane, side, side, 3);
+                cv::Mat down, downLabels, lowSmooth;
+                // Downsampled as intensities (the display is log-compressed: averaging grey
+                // levels would dim every thin bright interface of the full render).
+                {
+                    const double dbPerGrey = sim.config().echo.dynamicRangeDb / 255.0;
+                    cv::Mat grey, linear;
+                    full.bmode.convertTo(grey, CV_32F, dbPerGrey * std::log(10.0) / 10.0);
+                    cv::exp(grey, linear);
+                    cv::resize(linear, linear, {side, side}, 0, 0, cv::INTER_AREA);
+                    cv::log(linear, linear);
+                    linear.convertTo(down, CV_8U, 10.0 / std::log(10.0) / dbPerGrey);
+                }
+                // Speckle is pixel-sized at every resolution, so compare local means (the
+                // anatomy's brightness): both smoothed over ~3 pixels.
+                cv::GaussianBlur(down, down, {0, 0}, kSmoothSigmaPx);
+                cv::GaussianBlur(low.bmode, lowSmooth, {0, 0}, kSmoothSigmaPx);
+                cv::resize(full.labels, downLabels, {side, side}, 0, 0, cv::INTER_NEAREST);
+                const auto layout = usim::SectorLayout::make(sim.config().sector, side, side);
+                double sumDiff = 0, sumLow = 0, sumDown = 0;
+                int inside = 0;
+                std::map<int, int> areaLow, areaDown;
+                for (int y = 1; y + 1 < side; ++y)
+                    for (int x = 1; x + 1 < side; ++x) {
+                        // Away from the sector's edge, where area downsampling mixes in the black outside.
+                        if (!layout.insideSector(sim.config().sector, x - 1, y) || !layout.insideSector(sim.config().sector, x + 1, y) ||
+                            !layout.insideSector(sim.config().sector, x, y + 1) || !layout.insideSector(sim.config().sector, x, y - 1))
+                            continue;
+                        ++inside;
+                        sumLow += lowSmooth.at<uint8_t>(y, x);
+                        sumDown += down.at<uint8_t>(y, x);
+                        sumDiff += std::abs(int(lowSmooth.at<uint8_t>(y, x)) - int(down.at<uint8_t>(y, x)));
+                        ++areaLow[low.labels.at<uint8_t>(y, x)];
+                        ++areaDown[downLabels.at<uint8_t>(y, x)];
+                    }
+                const double mad = sumDiff / std::max(inside, 1);
+                const QByteArray what = QByteArray::fromStdString(view + " at " + std::to_string(side) + ": mean abs diff " +
+                                                                  std::to_string(mad) + " means " + std::to_string(sumLow / inside) + " " + std::to_string(sumDown / inside));
+                qInfo("%s", what.constData());
+                QVERIFY2(mad <= maxMeanAbsDiff(side), what);
+                for (const auto& [label, n] : areaDown)
+                    if (n >= inside / 100) {
+                        QVERIFY2(areaLow[label] >= n / 2 && areaLow[label] <= 2 * n,
+                                 what + " label " + QByteArray::number(label) + " " + QByteArray::number(areaLow[label]) + " vs " +
+                                     QByteArray::number(n));
+                    }
+            }
+        }
+    }
+
     void threadPoolRunsEveryIndexOnceAndRethrows() {
         ThreadPool pool(3);
         std::vector<std::atomic<int>> hits(1000);
