@@ -544,12 +544,18 @@ int cmdEval(const std::vector<std::string>& argv) {
                 c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
             }
         }
+        // Observations rendered as in the model's training run (its simulator config).
+        const usim::SimulatorConfig sim = rl::simulatorOfModel(extra, path);
         if (!haveEnv) {
             c.env.observationSize = agent->config().observationSize;
             c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
+            c.sim = sim;
             haveEnv = true;
         } else if (agent->config().observationSize != c.env.observationSize) {
             throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
+        } else if (sim.toJson() != c.sim.toJson()) {
+            throw Error(path + ": trained with another simulator configuration than the other models (polar grid \"" +
+                        sim.sector.polarGrid + "\" vs \"" + c.sim.sector.polarGrid + "\"); evaluate them apart");
         }
         return std::make_pair(agent, extra);
     };

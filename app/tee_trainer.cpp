@@ -3,6 +3,8 @@
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "common/resources.h"
+#include "rl/crl_agent.h"
+#include "rl/trainer.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 
@@ -16,6 +18,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <vector>
 
@@ -136,7 +139,21 @@ int main(int argc, char** argv) {
         auto cohort = teesim::anatomy::Cohort::byName(parser.value("cohort").toStdString());
         const std::string id = parser.isSet("patient") ? parser.value("patient").toStdString() : cohort->defaultPatientId();
         cohort->entry(id);
-        auto bank = std::make_shared<const teesim::env::PatientBank>(cohort);
+        // The simulator renders what the guidance model was trained on (its recorded config;
+        // the models of earlier releases: the fixed 128-line polar grid).
+        teesim::usim::SimulatorConfig sim;
+        const std::string modelPath = parser.isSet("model") ? parser.value("model").toStdString()
+                                      : parser.isSet("no-model") ? std::string()
+                                                                 : teesim::shippedModelPath(cohort->config().name);
+        if (!modelPath.empty() && std::filesystem::exists(modelPath)) {
+            try {
+                sim = teesim::rl::simulatorOfModel(teesim::rl::CrlAgent::readHeader(modelPath).value("extra", teesim::Json::object()),
+                                                   modelPath);
+            } catch (const teesim::Error&) {
+                // An unreadable model is reported when the window loads it.
+            }
+        }
+        auto bank = std::make_shared<const teesim::env::PatientBank>(cohort, sim);
         teesim::ui::TrainerWindow window(bank, id);
         window.show();
         if (parser.isSet("bench")) {

@@ -9,7 +9,7 @@ PACKAGES=(
   libvtk9-dev
   libopencv-dev
   libembree-dev
-  libtorch-dev libopenblas0-openmp
+  libtorch-dev libopenblas0-openmp libgloo-dev
   libeigen3-dev nlohmann-json3-dev
   xvfb xauth
 )

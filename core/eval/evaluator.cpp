@@ -51,7 +51,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     if (config.maxPatients > 0 && int(ids.size()) > config.maxPatients) ids.resize(size_t(config.maxPatients));
     if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
 
-    auto bank = std::make_shared<const env::PatientBank>(cohort, usim::SimulatorConfig{}, 8);
+    auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8);
 
     // Template goal images: the template patient's views, rendered once. The template is
     // never one of the evaluated patients.

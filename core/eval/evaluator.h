@@ -36,6 +36,7 @@ struct EvalConfig {
     std::vector<std::string> goalTypes = {"patient", "5ch", "template"};
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
     env::EnvConfig env;               // episode length, start perturbation, observation size
+    usim::SimulatorConfig sim;        // renders the observations: the evaluated models' (rl::simulatorOfModel)
     int threads = 2;                  // episodes evaluated in parallel
     uint64_t seed = 2024;             // the same episodes for every policy
     void validate() const;

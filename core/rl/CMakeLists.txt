@@ -2,9 +2,14 @@ tee_module(rl_data SOURCES replay_buffer.cpp LINKS tee_common)
 
 # The learning core: the only module that includes libtorch (few translation units).
 tee_module(rl
-  SOURCES crl_config.cpp losses.cpp networks.cpp model_file.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp baselines.cpp trainer.cpp
+  SOURCES crl_config.cpp losses.cpp networks.cpp model_file.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp distributed.cpp baselines.cpp trainer.cpp
   LINKS tee_rl_data tee_env opencv_imgcodecs ${TORCH_LIBRARIES})
 target_compile_options(tee_rl PRIVATE -Wno-sign-compare)
 # ATen's parallel_for is an OpenMP region compiled in the caller's translation unit.
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 target_link_libraries(tee_rl PRIVATE OpenMP::OpenMP_CXX)
+# c10d (TCPStore, ProcessGroupGloo) is part of Debian's libtorch; Gloo's headers and library
+# come from libgloo-dev.
+target_compile_definitions(tee_rl PRIVATE USE_C10D_GLOO USE_DISTRIBUTED)
+find_library(TEE_GLOO_LIBRARY gloo REQUIRED)
+target_link_libraries(tee_rl PRIVATE ${TEE_GLOO_LIBRARY})

@@ -17,6 +17,7 @@
 namespace teesim::rl {
 
 struct CrlBatch;
+class DataParallel;
 
 // Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
 using Metrics = std::map<std::string, double>;
@@ -67,9 +68,16 @@ public:
     virtual int64_t parameterCount() const = 0;
     const CrlConfig& config() const { return m_config; }
 
+    // Data-parallel training (rl/distributed.h): with a process group set, every optimiser
+    // step first averages its gradients over the ranks (one allreduce per optimiser), and
+    // synchroniseWeights() gives every rank rank 0's parameters and buffers.
+    void setDataParallel(std::shared_ptr<DataParallel> dp) { m_dp = std::move(dp); }
+    virtual void synchroniseWeights() = 0;
+
 protected:
     explicit Agent(CrlConfig config) : m_config(std::move(config)) {}
     CrlConfig m_config;
+    std::shared_ptr<DataParallel> m_dp;
 };
 
 // The agent class for a config's preset: crl-d / crl-b / crl-ba -> CrlAgent, sac -> SacAgent,

@@ -1,5 +1,7 @@
 #include "rl/baselines.h"
 
+#include "rl/data_parallel.h"
+
 #include "common/error.h"
 #include "rl/crl_agent.h"
 #include "rl/model_file.h"
@@ -120,6 +122,10 @@ void BaselineAgent::averageOf(const std::vector<const Agent*>& agents) {
     }
     averageInto(roots, *m_state->root);
 }
+void BaselineAgent::synchroniseWeights() {
+    if (m_dp) broadcastModule(*m_dp, *m_state->root);
+}
+
 void BaselineAgent::reseed(uint64_t seed) { m_state->gen.set_current_seed(seed); }
 int64_t BaselineAgent::updates() const { return m_state->updates; }
 int64_t BaselineAgent::parameterCount() const { return countParameters(*m_state->root); }
@@ -184,7 +190,7 @@ Metrics SacAgent::update(const CrlBatch& batch) {
     const auto feat = m.enc->forward(obs);
     const auto q1 = m.q(m.q1, feat, acts), q2 = m.q(m.q2, feat, acts);
     const auto criticLoss = F::mse_loss(q1, target) + F::mse_loss(q2, target);
-    minimise(*m.criticOpt, criticLoss);
+    minimise(*m.criticOpt, criticLoss, m_dp.get());
 
     // Actor on detached features; its backward reaches q1/q2 too, whose grads the critic
     // optimiser clears before its next step.
@@ -192,10 +198,10 @@ Metrics SacAgent::update(const CrlBatch& batch) {
     auto [a, logp] = m.actor->sample(fd, false, m.gen);
     const auto qPi = torch::min(m.q(m.q1, fd, a), m.q(m.q2, fd, a));
     const auto actorLoss = (alpha * logp - qPi).mean();
-    minimise(*m.actorOpt, actorLoss);
+    minimise(*m.actorOpt, actorLoss, m_dp.get());
 
     const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
-    minimise(*m.alphaOpt, alphaLoss);
+    minimise(*m.alphaOpt, alphaLoss, m_dp.get());
 
     polyakUpdate(*m.enc, *m.encTarget, kTau);
     polyakUpdate(*m.q1, *m.q1Target, kTau);
@@ -292,7 +298,7 @@ Metrics RlTeeAgent::update(const CrlBatch& batch) {
     const auto q = Impl::dueling(m.head->forward(m.enc->forward(obs)));
     const auto qa = q.gather(1, actions).squeeze(1);
     const auto loss = F::smooth_l1_loss(qa, target);
-    minimise(*m.opt, loss);
+    minimise(*m.opt, loss, m_dp.get());
     polyakUpdate(*m.enc, *m.encTarget, kTau);
     polyakUpdate(*m.head, *m.headTarget, kTau);
     ++m.updates;

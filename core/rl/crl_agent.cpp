@@ -3,6 +3,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/rng.h"
+#include "rl/data_parallel.h"
 #include "rl/losses.h"
 #include "rl/model_file.h"
 #include "rl/torch_state.h"
@@ -109,6 +110,10 @@ void CrlAgent::averageOf(const std::vector<const Agent*>& agents) {
         roots.push_back(o->m_impl->root.get());
     }
     averageInto(roots, *m_impl->root);
+}
+
+void CrlAgent::synchroniseWeights() {
+    if (m_dp) broadcastModule(*m_dp, *m_impl->root);
 }
 
 void CrlAgent::reseed(uint64_t seed) { m_impl->gen.set_current_seed(seed); }
@@ -251,6 +256,7 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     const auto& featGoal0 = cp.featGoal0;
     m.criticOpt->zero_grad();
     m.backwardCritic(cp);
+    if (m_dp) m_dp->averageGradients(*m.criticOpt);
     m.criticOpt->step();
 
     // --- Actor: maximise f(o, pi(o, g'), g') on detached encoder features, with g' another
@@ -267,12 +273,12 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
     const auto alpha = m.logAlpha.exp().detach();
     const auto actorLoss = (alpha * logp - q).mean();
-    minimise(*m.actorOpt, actorLoss);
+    minimise(*m.actorOpt, actorLoss, m_dp.get());
     // The actor's backward also reached phi/psi parameters; their grads are cleared by the
     // critic optimiser's zero_grad before the next critic step.
 
     const auto alphaLoss = -(m.logAlpha * (logp.detach() + c.targetEntropy)).mean();
-    minimise(*m.alphaOpt, alphaLoss);
+    minimise(*m.alphaOpt, alphaLoss, m_dp.get());
     ++m.updates;
 
     torch::NoGradGuard ng;

@@ -67,6 +67,7 @@ public:
     void copyPolicyFrom(const Agent& other) override;
     void averageOf(const std::vector<const Agent*>& agents) override;
     void reseed(uint64_t seed) override;
+    void synchroniseWeights() override;
 
     struct Impl;  // the libtorch state (opaque outside core/rl)
 

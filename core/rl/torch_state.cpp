@@ -1,5 +1,7 @@
 #include "rl/torch_state.h"
 
+#include "rl/data_parallel.h"
+
 #include "common/error.h"
 #include "rl/model_file.h"
 
@@ -52,10 +54,18 @@ void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau) {
     for (size_t i = 0; i < sp.size(); ++i) dp[i].mul_(1.0 - tau).add_(sp[i], tau);
 }
 
-void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss) {
+void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss, DataParallel* dp) {
     optimizer.zero_grad();
     loss.backward();
+    if (dp) dp->averageGradients(optimizer);
     optimizer.step();
+}
+
+void broadcastModule(DataParallel& dp, torch::nn::Module& root) {
+    std::vector<torch::Tensor> tensors;
+    for (const auto& p : root.parameters()) tensors.push_back(p);
+    for (const auto& b : root.buffers()) tensors.push_back(b);
+    dp.broadcast(tensors);
 }
 
 void saveAgentFile(const std::string& path, const CrlConfig& config, const TorchState& s, const Json& extra, bool checkpoint) {

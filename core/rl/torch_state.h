@@ -24,8 +24,12 @@ void polyakUpdate(torch::nn::Module& src, torch::nn::Module& dst, double tau);
 // buffers are copied from the first); all modules must have the same structure.
 void averageInto(const std::vector<const torch::nn::Module*>& srcs, torch::nn::Module& dst);
 
-// One optimiser step on a loss: zero the gradients, backward, step.
-void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss);
+class DataParallel;
+// One optimiser step on a loss: zero the gradients, backward, (with `dp`: average the
+// gradients over the ranks), step.
+void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss, DataParallel* dp = nullptr);
+// Every rank <- rank 0's parameters and buffers of `root`.
+void broadcastModule(DataParallel& dp, torch::nn::Module& root);
 
 // What an agent saves: its module tree, and for checkpoints its optimisers (by name), its
 // update counter and its generator.

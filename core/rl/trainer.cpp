@@ -28,6 +28,7 @@ void TrainConfig::validate() const {
     env::EnvConfig e = env;
     e.observationSize = crl.observationSize;
     e.validate();
+    sim.validate();
     auto bad = [](const char* f, const char* why) { throw Error(std::string("TrainConfig: field '") + f + "' " + why); };
     if (totalSteps < 1) bad("totalSteps", "must be >= 1");
     if (numEnvs < 1 || numEnvs > 256) bad("numEnvs", "must be in 1..256");
@@ -64,7 +65,7 @@ Json TrainConfig::toJson() const {
                      {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
                      {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
                      {"goal_at_view", env.goalAtView}}},
-            {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
+            {"simulator", sim.toJson()}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
             {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}};
@@ -88,6 +89,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(e, "success_position_mm", c.env.successPositionMm, ctx);
     optionalField(e, "success_angle_deg", c.env.successAngleDeg, ctx);
     optionalField(e, "goal_at_view", c.env.goalAtView, ctx);
+    c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
+                                    : usim::SimulatorConfig::legacy();
     optionalField(j, "view", c.view, ctx);
     optionalField(j, "cohort", c.cohort, ctx);
     optionalField(j, "split", c.split, ctx);
@@ -109,6 +112,12 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
         throw Error(ctx + ": " + err.what());
     }
     return c;
+}
+
+usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context) {
+    const Json tc = extra.value("train_config", Json::object());
+    if (!tc.contains("simulator")) return usim::SimulatorConfig::legacy();
+    return usim::SimulatorConfig::fromJson(tc["simulator"], context + ": train_config: simulator");
 }
 
 Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
@@ -194,7 +203,7 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
     std::map<std::string, int> patientIndex;
     for (size_t i = 0; i < ids.size(); ++i) patientIndex[ids[i]] = int(i);
 
-    usim::SimulatorConfig sim;
+    const usim::SimulatorConfig& sim = C.sim;
     // Keeps up to 64 patients built (~60 MB each with their ray-tracing scenes); beyond that
     // resets rebuild patients (~1.5 s each): --patients bounds the working set.
     auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));

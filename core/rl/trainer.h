@@ -7,6 +7,7 @@
 
 #include "env/navigation_env.h"
 #include "rl/crl_config.h"
+#include "usim/simulator.h"
 
 #include <cstdint>
 #include <functional>
@@ -18,6 +19,7 @@ struct TrainConfig {
     CrlConfig crl = CrlConfig::fromPreset("crl-ba");  // agent and loss settings (preset sac / rl-tee: a baseline)
     std::string view;                   // per-view baselines: the view they learn to reach (start = its perturbation)
     env::EnvConfig env;                 // environment (observation size follows crl.observationSize)
+    usim::SimulatorConfig sim;          // the simulator that renders the observations (a run config without it: SimulatorConfig::legacy())
     std::string cohort = "default";     // cohort name
     std::string split = "train";        // patients to train on
     int maxPatients = 0;                // use only the first N patients of the split (0 = all)
@@ -36,6 +38,11 @@ struct TrainConfig {
     Json toJson() const;
     static TrainConfig fromJson(const Json& j, const std::string& context);
 };
+
+// The simulator configuration a model was trained with, from its header's extra (its
+// training run's config); SimulatorConfig::legacy() for models that recorded none. Throws
+// teesim::Error for a malformed record.
+usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context);
 
 // Files in a run directory.
 struct RunFiles {

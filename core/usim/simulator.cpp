@@ -43,6 +43,7 @@ constexpr double kLinesPerArcPx = 0.5;
 constexpr double kSamplesPerDepthPx = 2.0;
 constexpr int kMinScanLines = 16;
 constexpr int kMinSamples = 32;
+constexpr int kFixedGridMin = 128;  // "fixed128": lines and samples at any output size
 constexpr double kPulseSigmaMm5Mhz = 0.25;  // axial point-spread sigma at 5 MHz
 constexpr double kRefineStepMm = 8.0;       // label sampling inside long segments (mesh-less boundaries);
                                             // each lookup is a likely cache miss in a large volume
@@ -151,6 +152,8 @@ void SectorConfig::validate() const {
     requireRange("SectorConfig", "scanLines", scanLines, 128, 1024);
     requireRange("SectorConfig", "samplesPerLine", samplesPerLine, 128, 4096);
     requireRange("SectorConfig", "frequencyMhz", frequencyMhz, 1.0, 15.0);
+    if (polarGrid != "matched" && polarGrid != "fixed128")
+        throw Error("SectorConfig: field 'polarGrid' must be \"matched\" or \"fixed128\" (got \"" + polarGrid + "\")");
 }
 
 void EchoConfig::validate() const {
@@ -168,6 +171,55 @@ void EchoConfig::validate() const {
 void SimulatorConfig::validate() const {
     sector.validate();
     echo.validate();
+}
+
+Json SimulatorConfig::toJson() const {
+    return {{"sector", {{"sector_angle_deg", sector.sectorAngleDeg}, {"depth_mm", sector.depthMm}, {"scan_lines", sector.scanLines},
+                        {"samples_per_line", sector.samplesPerLine}, {"frequency_mhz", sector.frequencyMhz},
+                        {"polar_grid", sector.polarGrid}}},
+            {"echo", {{"gain_db", echo.gainDb}, {"dynamic_range_db", echo.dynamicRangeDb}, {"tgc_db_per_cm", echo.tgcDbPerCm},
+                      {"sub_rays", echo.subRays}, {"beam_width_mm", echo.beamWidthMm},
+                      {"elevation_thickness_mm", echo.elevationThicknessMm}, {"interface_strength", echo.interfaceStrength},
+                      {"scatter_strength", echo.scatterStrength}, {"blur_sigma_px", echo.blurSigmaPx}}}};
+}
+
+SimulatorConfig SimulatorConfig::legacy() {
+    SimulatorConfig c;
+    c.sector.polarGrid = "fixed128";
+    return c;
+}
+
+SimulatorConfig SimulatorConfig::fromJson(const Json& j, const std::string& ctx) {
+    SimulatorConfig c = legacy();
+    if (j.contains("sector")) {
+        const Json& s = requireField<Json>(j, "sector", ctx);
+        const std::string sc = ctx + ": sector";
+        optionalField(s, "sector_angle_deg", c.sector.sectorAngleDeg, sc);
+        optionalField(s, "depth_mm", c.sector.depthMm, sc);
+        optionalField(s, "scan_lines", c.sector.scanLines, sc);
+        optionalField(s, "samples_per_line", c.sector.samplesPerLine, sc);
+        optionalField(s, "frequency_mhz", c.sector.frequencyMhz, sc);
+        optionalField(s, "polar_grid", c.sector.polarGrid, sc);
+    }
+    if (j.contains("echo")) {
+        const Json& e = requireField<Json>(j, "echo", ctx);
+        const std::string ec = ctx + ": echo";
+        optionalField(e, "gain_db", c.echo.gainDb, ec);
+        optionalField(e, "dynamic_range_db", c.echo.dynamicRangeDb, ec);
+        optionalField(e, "tgc_db_per_cm", c.echo.tgcDbPerCm, ec);
+        optionalField(e, "sub_rays", c.echo.subRays, ec);
+        optionalField(e, "beam_width_mm", c.echo.beamWidthMm, ec);
+        optionalField(e, "elevation_thickness_mm", c.echo.elevationThicknessMm, ec);
+        optionalField(e, "interface_strength", c.echo.interfaceStrength, ec);
+        optionalField(e, "scatter_strength", c.echo.scatterStrength, ec);
+        optionalField(e, "blur_sigma_px", c.echo.blurSigmaPx, ec);
+    }
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw Error(ctx + ": " + e.what());
+    }
+    return c;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -258,8 +310,13 @@ std::shared_ptr<FrameGeometry> Simulator::Impl::buildGeometry(const SimulatorCon
     // configured maxima.
     const double depthPx = sc.depthMm / g->layout.mmPerPixel;
     const double arcPx = 2.0 * half * depthPx;
-    g->samples = std::clamp(static_cast<int>(std::lround(kSamplesPerDepthPx * depthPx)), kMinSamples, sc.samplesPerLine);
-    g->lines = std::clamp(static_cast<int>(std::lround(kLinesPerArcPx * arcPx)), kMinScanLines, sc.scanLines);
+    if (sc.polarGrid == "fixed128") {
+        g->samples = std::clamp(static_cast<int>(std::lround(2.0 * depthPx)), kFixedGridMin, sc.samplesPerLine);
+        g->lines = std::clamp(static_cast<int>(std::lround(0.375 * width)), kFixedGridMin, sc.scanLines);
+    } else {
+        g->samples = std::clamp(static_cast<int>(std::lround(kSamplesPerDepthPx * depthPx)), kMinSamples, sc.samplesPerLine);
+        g->lines = std::clamp(static_cast<int>(std::lround(kLinesPerArcPx * arcPx)), kMinScanLines, sc.scanLines);
+    }
     g->drMm = sc.depthMm / g->samples;
     g->lineAngleRad.resize(g->lines);
     for (int i = 0; i < g->lines; ++i) g->lineAngleRad[i] = -half + 2.0 * half * i / (g->lines - 1);

@@ -8,12 +8,14 @@
 
 #include "anatomy/patient.h"
 #include "anatomy/tissue_table.h"
+#include "common/json_util.h"
 #include "probe/kinematics.h"
 
 #include <opencv2/core.hpp>
 
 #include <cstdint>
 #include <memory>
+#include <string>
 
 namespace teesim::usim {
 
@@ -23,6 +25,11 @@ struct SectorConfig {
     int scanLines = 192;              // lines across the sector (>= 128)
     int samplesPerLine = 512;         // axial samples of the polar image
     double frequencyMhz = 5.0;        // centre frequency (attenuation, speckle size)
+    // Polar resolution: "matched" follows the output size (about 0.5 lines per pixel of arc
+    // and 2 samples per pixel of depth); "fixed128" is the grid of models trained before it
+    // (at least 128 lines and 128 samples at any size), kept so that they see what they
+    // were trained on.
+    std::string polarGrid = "matched";
     void validate() const;
 };
 
@@ -43,6 +50,13 @@ struct SimulatorConfig {
     SectorConfig sector;
     EchoConfig echo;
     void validate() const;
+    // Recorded in run configs and model files: every field that changes the images.
+    Json toJson() const;
+    // Missing fields keep their defaults, except polarGrid: a config written before it
+    // existed is "fixed128" (`legacyDefaults`). Throws teesim::Error naming the bad field.
+    static SimulatorConfig fromJson(const Json& j, const std::string& context);
+    // The simulator of models that recorded none.
+    static SimulatorConfig legacy();
 };
 
 struct UltrasoundImage {
