@@ -123,7 +123,16 @@ const char* kTrainUsage =
     "  --checkpoint-every N checkpoint interval in steps [20000]\n"
     "  --device NAME       cpu or cuda [cpu]\n"
     "  --seed N            run seed [1]\n"
-    "  --init MODEL        start from a model's weights (fine-tuning)\n";
+    "  --init MODEL        start from a model's weights (fine-tuning)\n"
+    "  --learner-threads N libtorch threads of the learner [2]\n"
+    "\n"
+    "data-parallel training (c10d, Gloo): start one process per rank, same options on each\n"
+    "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
+    "  --rank R            this process, 0..N-1; rank 0 is the master and writes the run's files [RANK]\n"
+    "  --master HOST:PORT  rank 0's address [MASTER_ADDR:MASTER_PORT, else 127.0.0.1:29500]\n"
+    "  --dist-timeout S    rendezvous and collective timeout; a rank that dies or never joins\n"
+    "                      stops the others within it, naming the rank [300]\n"
+    "  --steps counts the run's steps over all ranks; rank r trains on patients r, r+N, ...\n";
 
 const char* kEvalUsage =
     "usage: tee-cli eval [--model FILES] [--baselines FILES] --out DIR [options]\n"
@@ -650,10 +659,35 @@ int cmdAverage(const std::vector<std::string>& argv) {
 
 volatile std::sig_atomic_t g_stop = 0;
 
+// --world-size N --rank R --master HOST:PORT [--dist-timeout S]; without them torchrun's
+// WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT.
+rl::DistConfig distConfigOf(const app::Args& args) {
+    rl::DistConfig d = rl::DistConfig::fromEnvironment();
+    if (args.has("world-size")) d.worldSize = int(args.getInt("world-size", 1, -1000000, 1000000));
+    if (args.has("rank")) d.rank = int(args.getInt("rank", 0, -1000000, 1000000));
+    if (args.has("master")) {
+        const std::string m = args.get("master");
+        const auto colon = m.rfind(':');
+        if (colon == std::string::npos || colon == 0 || colon + 1 == m.size())
+            throw UsageError("--master must be HOST:PORT (got '" + m + "')");
+        d.masterAddr = m.substr(0, colon);
+        try {
+            size_t used = 0;
+            d.masterPort = std::stoi(m.substr(colon + 1), &used);
+            if (used != m.size() - colon - 1) throw std::invalid_argument(m);
+        } catch (const std::exception&) {
+            throw UsageError("--master must be HOST:PORT with a numeric port (got '" + m + "')");
+        }
+    }
+    d.timeoutS = args.getDouble("dist-timeout", d.timeoutS);
+    d.validate();
+    return d;
+}
+
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
-                                "seed", "init", "out", "resume"},
+                                "seed", "init", "out", "resume", "learner-threads", "world-size", "rank", "master", "dist-timeout"},
                          {"help"});
     if (args.has("help")) {
         std::cout << kTrainUsage;
@@ -663,10 +697,12 @@ int cmdTrain(const std::vector<std::string>& argv) {
     std::signal(SIGINT, [](int) { g_stop = 1; });
     std::signal(SIGTERM, [](int) { g_stop = 1; });
     auto print = [](const std::string& line) { std::printf("%s\n", line.c_str()); std::fflush(stdout); };
+    const rl::DistConfig dist = distConfigOf(args);
     if (args.has("resume")) {
         if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
         rl::Trainer t = rl::Trainer::resume(args.get("resume"));
-        std::printf("resuming %s\n", args.get("resume").c_str());
+        t.setDistributed(dist);
+        if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
         t.run([] { return g_stop != 0; }, print);
         return 0;
     }
@@ -702,13 +738,17 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.checkpointEverySteps = args.getInt("checkpoint-every", c.checkpointEverySteps, 1, 1L << 40);
     c.device = args.get("device", c.device);
     c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    c.learnerThreads = int(args.getInt("learner-threads", c.learnerThreads, 1, 64));
+    c.worldSize = dist.worldSize;
     try {
         c.validate();
     } catch (const Error& e) {
         throw UsageError(e.what());
     }
     rl::Trainer t(c, args.get("out"), args.get("init", ""));
-    std::printf("training %s%s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(),
+    t.setDistributed(dist);
+    if (dist.rank == 0)
+        std::printf("training %s%s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(),
                 c.view.empty() ? "" : (" for " + c.view).c_str(), c.cohort.c_str(), c.split.c_str(), (long long)c.totalSteps,
                 c.numEnvs, args.get("out").c_str());
     std::fflush(stdout);

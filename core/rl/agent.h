@@ -36,6 +36,10 @@ public:
     // The action for an observation and a goal image (observationSize^2 bytes each; per-view
     // agents ignore the goal: theirs is fixed). Stochastic actions explore (training).
     virtual std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;
+    // Actions for several observations and goals at once (the trainer's actors: one forward
+    // pass for all environments). The default calls act() for each.
+    virtual std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
+                                                       const std::vector<const uint8_t*>& goals, bool deterministic);
     // An action of the initial random-exploration phase, in this agent's action space.
     virtual std::array<float, 5> randomAction(Rng& rng) const;
 

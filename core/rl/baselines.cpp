@@ -324,6 +324,14 @@ std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVec
 
 // ---- Factory -----------------------------------------------------------------------------
 
+std::vector<std::array<float, 5>> Agent::actBatch(const std::vector<const uint8_t*>& observations,
+                                                   const std::vector<const uint8_t*>& goals, bool deterministic) {
+    TEE_CHECK_EQ(observations.size(), goals.size());
+    std::vector<std::array<float, 5>> out;
+    for (size_t i = 0; i < observations.size(); ++i) out.push_back(act(observations[i], goals[i], deterministic));
+    return out;
+}
+
 std::array<float, 5> Agent::randomAction(Rng& rng) const {
     std::array<float, 5> a;
     for (auto& x : a) x = float(rng.uniform(-1, 1));

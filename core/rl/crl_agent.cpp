@@ -322,6 +322,25 @@ std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* go
     return out;
 }
 
+std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uint8_t*>& observations,
+                                                      const std::vector<const uint8_t*>& goals, bool deterministic) {
+    TEE_CHECK_EQ(observations.size(), goals.size());
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const int64_t n = int64_t(observations.size()), side = m_config.observationSize;
+    std::vector<uint8_t> o(static_cast<size_t>(n * side * side)), g(o.size());
+    for (int64_t i = 0; i < n; ++i) {
+        std::memcpy(o.data() + i * side * side, observations[size_t(i)], size_t(side * side));
+        std::memcpy(g.data() + i * side * side, goals[size_t(i)], size_t(side * side));
+    }
+    m.root->eval();
+    const auto fo = m.encPhi->forward(m.images(o, n, side)), fg = m.encPsi->forward(m.images(g, n, side));
+    const auto a = m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first.to(torch::kCPU).contiguous();
+    std::vector<std::array<float, 5>> out(static_cast<size_t>(n));
+    for (int64_t i = 0; i < n; ++i) std::memcpy(out[size_t(i)].data(), a.data_ptr<float>() + i * 5, sizeof(float) * 5);
+    return out;
+}
+
 std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;

@@ -39,6 +39,8 @@ public:
 
     // The policy's action for an observation and a goal image (observationSize^2 bytes each).
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
+                                               const std::vector<const uint8_t*>& goals, bool deterministic) override;
     // Critic-guided action selection (an inference-time option, not the seed's policy): the
     // candidate with the highest critic score among holding still and single-DOF moves of
     // +-1/4, +-1/2 and +-1.

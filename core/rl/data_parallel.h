@@ -4,7 +4,11 @@
 
 #include <torch/torch.h>
 
+#include <condition_variable>
+#include <functional>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -41,6 +45,11 @@ private:
     c10::intrusive_ptr<c10d::ProcessGroupGloo> m_group;
     int m_rank, m_worldSize;
     double m_timeoutS;
+    // A thread that counts in the store while this process lives (names dead ranks).
+    std::thread m_heartbeat;
+    std::mutex m_heartbeatMutex;
+    std::condition_variable m_heartbeatWake;
+    bool m_stopHeartbeat = false;
 };
 
 } // namespace teesim::rl

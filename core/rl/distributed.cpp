@@ -25,6 +25,7 @@ bool isLoopback(const std::string& host) {
 }
 
 std::string heartbeatKey(int rank) { return "heartbeat/" + std::to_string(rank); }
+constexpr std::chrono::milliseconds kHeartbeatPeriod(500);  // a live rank's heartbeat interval
 
 long envLong(const char* name, long fallback, long lo, long hi) {
     const char* v = std::getenv(name);
@@ -61,26 +62,55 @@ DistConfig DistConfig::fromEnvironment() {
 
 DataParallel::DataParallel(c10::intrusive_ptr<c10d::Store> store, c10::intrusive_ptr<c10d::ProcessGroupGloo> group, int rank,
                            int worldSize, double timeoutS)
-    : m_store(std::move(store)), m_group(std::move(group)), m_rank(rank), m_worldSize(worldSize), m_timeoutS(timeoutS) {}
+    : m_store(std::move(store)), m_group(std::move(group)), m_rank(rank), m_worldSize(worldSize), m_timeoutS(timeoutS) {
+    m_heartbeat = std::thread([this] {
+        int64_t count = 0;
+        std::unique_lock<std::mutex> lock(m_heartbeatMutex);
+        while (!m_stopHeartbeat) {
+            lock.unlock();
+            try {
+                m_store->set(heartbeatKey(m_rank), bytesOf(std::to_string(++count)));
+            } catch (const std::exception&) {
+                // The master is gone; the next collective reports it.
+            }
+            lock.lock();
+            m_heartbeatWake.wait_for(lock, kHeartbeatPeriod, [this] { return m_stopHeartbeat; });
+        }
+    });
+}
 
-DataParallel::~DataParallel() = default;
+DataParallel::~DataParallel() {
+    {
+        std::lock_guard<std::mutex> lock(m_heartbeatMutex);
+        m_stopHeartbeat = true;
+    }
+    m_heartbeatWake.notify_all();
+    m_heartbeat.join();
+}
 
 void DataParallel::collective(const std::string& what, const std::function<void()>& op) {
     try {
         op();
     } catch (const std::exception& e) {
-        // Which ranks stopped: those whose heartbeat is behind this rank's (a killed rank
-        // stops counting); no answer from the store means the master itself is gone.
+        // Which ranks stopped: every live rank's heartbeat thread keeps counting while the
+        // collectives are stuck; a killed rank's count stands still. No answer from the store
+        // means the master itself is gone.
         std::string who;
         try {
             m_store->setTimeout(std::chrono::milliseconds(2000));
-            const int64_t mine = std::stoll(stringOf(m_store->get(heartbeatKey(m_rank))));
-            for (int r = 0; r < m_worldSize; ++r) {
-                if (r == m_rank) continue;
-                const auto key = heartbeatKey(r);
-                const int64_t theirs = m_store->check({key}) ? std::stoll(stringOf(m_store->get(key))) : -1;
-                if (theirs < mine) who += (who.empty() ? "" : ", ") + std::to_string(r);
-            }
+            auto counts = [&] {
+                std::vector<std::string> c;
+                for (int r = 0; r < m_worldSize; ++r) {
+                    const auto key = heartbeatKey(r);
+                    c.push_back(m_store->check({key}) ? stringOf(m_store->get(key)) : "");
+                }
+                return c;
+            };
+            const auto before = counts();
+            std::this_thread::sleep_for(3 * kHeartbeatPeriod);
+            const auto after = counts();
+            for (int r = 0; r < m_worldSize; ++r)
+                if (r != m_rank && before[size_t(r)] == after[size_t(r)]) who += (who.empty() ? "" : ", ") + std::to_string(r);
             who = who.empty() ? "another rank" : "rank " + who;
         } catch (const std::exception&) {
             who = "rank 0 (the master)";
@@ -168,7 +198,6 @@ Distributed::Distributed(const DistConfig& config, const std::string& configHash
     }
     try {
         store->set("config/" + std::to_string(m_config.rank), bytesOf(configHash));
-        store->set(heartbeatKey(m_config.rank), bytesOf("0"));
         // Every rank waits for every other; on timeout, name the ranks that never came.
         std::vector<std::string> keys;
         for (int r = 0; r < m_config.worldSize; ++r) keys.push_back("config/" + std::to_string(r));
@@ -231,6 +260,5 @@ int64_t Distributed::broadcastValue(int64_t value) {
     return std::stoll(stringOf(m_dp->store().get(key)));
 }
 
-void Distributed::heartbeat(int64_t iteration) { m_dp->store().set(heartbeatKey(m_config.rank), bytesOf(std::to_string(iteration))); }
 
 } // namespace teesim::rl

@@ -47,8 +47,6 @@ public:
     void barrier(const std::string& what);
     // Rank 0's value, on every rank.
     int64_t broadcastValue(int64_t value);
-    // Progress marker read when a collective fails, to name the rank that stopped.
-    void heartbeat(int64_t iteration);
 
     std::shared_ptr<DataParallel> dataParallel() const { return m_dp; }
 

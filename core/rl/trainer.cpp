@@ -5,6 +5,7 @@
 #include "env/vector_env.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
+#include "rl/distributed.h"
 #include "rl/model_file.h"
 #include "rl/replay_buffer.h"
 #include "views/view_catalogue.h"
@@ -39,6 +40,7 @@ void TrainConfig::validate() const {
     if (replayCapacity < size_t(2 * env.episodeLength)) bad("replayCapacity", "must hold at least two episodes");
     if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
     if (maxPatients < 0) bad("maxPatients", "must be >= 0");
+    if (worldSize < 1) bad("worldSize", "must be >= 1");
     if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
         bad("maxPatients", "must be at least patientsPerBatch");
     const bool perView = agentFamily(crl.preset) != "crl";
@@ -68,7 +70,7 @@ Json TrainConfig::toJson() const {
             {"simulator", sim.toJson()}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
-            {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}};
+            {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
 }
 
 TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
@@ -106,6 +108,7 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "checkpoint_every_steps", c.checkpointEverySteps, ctx);
     optionalField(j, "device", c.device, ctx);
     optionalField(j, "seed", c.seed, ctx);
+    optionalField(j, "world_size", c.worldSize, ctx);
     try {
         c.validate();
     } catch (const Error& err) {
@@ -132,6 +135,15 @@ Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
         throw Error(m_dir + ": already holds a training run (use --resume to continue it)");
     fs::create_directories(m_dir);
     writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+}
+
+void Trainer::setDistributed(const DistConfig& dist) {
+    dist.validate();
+    m_dist = dist;
+    if (!m_resume && m_config.worldSize != dist.worldSize) {
+        m_config.worldSize = dist.worldSize;
+        writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+    }
 }
 
 Trainer Trainer::resume(const std::string& outDir) {
@@ -193,211 +205,365 @@ void plotCurves(const std::vector<Json>& records, const std::vector<std::string>
 
 } // namespace
 
-void Trainer::run(const std::function<bool()>& stop, const std::function<void(const std::string&)>& progress) {
-    const TrainConfig& C = m_config;
-    auto cohort = anatomy::Cohort::byName(C.cohort);
-    std::vector<std::string> ids;
-    for (const auto& e : cohort->split(anatomy::parseSplit(C.split))) ids.push_back(e.id);
-    if (C.maxPatients > 0 && int(ids.size()) > C.maxPatients) ids.resize(size_t(C.maxPatients));
-    if (ids.empty()) throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'");
+// The state of one process's training: its patient shard and environments, the learner and
+// the actors' copy of its policy, the replay buffer, the random streams and the counters.
+// run() is its steps in order; a data-parallel run takes the same steps on every rank.
+struct Trainer::Session {
+    const TrainConfig& C;
+    const std::string& dir;
+    Distributed* dist = nullptr;          // null: a single-process run
+    int rank = 0, world = 1;
+    std::vector<std::string> ids;         // this rank's patients
     std::map<std::string, int> patientIndex;
-    for (size_t i = 0; i < ids.size(); ++i) patientIndex[ids[i]] = int(i);
-
-    const usim::SimulatorConfig& sim = C.sim;
-    // Keeps up to 64 patients built (~60 MB each with their ray-tracing scenes); beyond that
-    // resets rebuild patients (~1.5 s each): --patients bounds the working set.
-    auto bank = std::make_shared<const env::PatientBank>(cohort, sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));
-    env::VectorEnv venv(bank, ids, C.env, C.numEnvs, C.seed, C.threads);
-    setTorchThreads(C.learnerThreads);
-    // The learner, and the actors' copy of its policy (refreshed after every learner phase).
-    std::unique_ptr<Agent> agent = makeAgent(C.crl, C.device, C.seed);
-    std::unique_ptr<Agent> actor = makeAgent(C.crl, C.device, C.seed + 1);
-    ReplayBuffer replay(ReplayConfig{C.crl.observationSize, C.replayCapacity});
-    Rng rng(C.seed ^ 0xC0FFEEull);            // actors: random phase, exploration seeds
-    Rng learnerRng(C.seed ^ 0x1EA4E4ull);     // learner: batch sampling
-    int64_t envSteps = 0;
+    std::unique_ptr<env::VectorEnv> venv;
+    std::unique_ptr<Agent> agent, actor;
+    ReplayBuffer replay;
+    Rng rng, learnerRng;                  // actors: random phase and exploration seeds; learner: batches
+    int64_t envSteps = 0;                 // this rank's steps (the run's: envSteps * world)
+    int64_t stepsTarget = 0;              // this rank's share of totalSteps
+    int64_t iteration = 0;
+    int64_t nextCheckpoint = 0;           // run steps of the next checkpoint (taken at the next boundary)
     std::vector<Json> records;
-
-    if (m_resume) {
-        const Json extra = agent->load(RunFiles::checkpoint(m_dir));
-        envSteps = extra.at("env_steps").get<int64_t>();
-        const std::string replayPath = m_dir + "/" + extra.at("replay_file").get<std::string>();
-        std::ifstream in(replayPath, std::ios::binary);
-        if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
-        replay = ReplayBuffer::load(in);
-        rng.setState(rngFromJson(extra.at("rng")));
-        if (extra.contains("learner_rng")) learnerRng.setState(rngFromJson(extra.at("learner_rng")));
-        const auto& envRng = extra.at("env_rng");
-        for (int i = 0; i < venv.size(); ++i) venv.env(i).setRngState(rngFromJson(envRng.at(size_t(i))));
-        if (fs::exists(RunFiles::metrics(m_dir))) {
-            std::ifstream m(RunFiles::metrics(m_dir));
-            std::string line;
-            while (std::getline(m, line))
-                if (!line.empty()) {
-                    Json r = Json::parse(line);
-                    if (r.value("env_steps", int64_t(0)) <= envSteps) records.push_back(r);
-                }
-        }
-    } else if (!m_init.empty()) {
-        agent->load(m_init, /*weightsOnly=*/true);
-    }
-    actor->copyPolicyFrom(*agent);
-
-    // What a policy file records of its run (checkpoints too, so that any of them can be
-    // evaluated or averaged on its own).
-    auto policyExtra = [&] {
-        return Json{{"env_steps", envSteps}, {"action_scale", C.env.actionScale.toArray()}, {"cohort", C.cohort}, {"view", C.view},
-                    {"train_config", C.toJson()}};
-    };
-    auto saveModel = [&] { agent->saveModel(RunFiles::model(m_dir), policyExtra()); };
-    auto checkpoint = [&] {
-        Json envRng = Json::array();
-        for (int i = 0; i < venv.size(); ++i) envRng.push_back(rngToJson(venv.env(i).rngState()));
-        // The replay file is named by its step and referenced by the checkpoint, which is
-        // renamed into place last: a kill in between leaves the previous pair intact.
-        const std::string replayName = "replay-" + std::to_string(envSteps) + ".bin";
-        std::ostringstream buf(std::ios::binary);
-        replay.save(buf);
-        writeFileAtomic(m_dir + "/" + replayName, buf.str());
-        std::string previous;
-        if (fs::exists(RunFiles::checkpoint(m_dir)))
-            previous = parseModelFile(RunFiles::checkpoint(m_dir), nullptr).value("extra", Json::object()).value("replay_file", "");
-        Json extra = policyExtra();
-        extra.update({{"rng", rngToJson(rng.state())}, {"learner_rng", rngToJson(learnerRng.state())}, {"env_rng", envRng},
-                      {"replay_file", replayName}});
-        agent->saveCheckpoint(RunFiles::checkpoint(m_dir), extra);
-        if (!previous.empty() && previous != replayName) fs::remove(m_dir + "/" + previous);
-        saveModel();
-    };
-
-    const auto t0 = std::chrono::steady_clock::now();
-    const int64_t stepsAtStart = envSteps, updatesAtStart = agent->updates();
-    int64_t nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
-    int64_t nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+    std::vector<env::StepResult> res;
+    std::vector<uint64_t> traj;
+    std::vector<std::string> shardFiles;  // this rank's files of the committed checkpoint
     Metrics last;
-    std::vector<env::StepResult> res = venv.resetAll();
-    std::vector<uint64_t> traj(size_t(venv.size()));
-    auto begin = [&](int i) {
-        float goalPose[kPoseDim];
-        poseOf(venv.env(i).goalPlane(), goalPose);
-        traj[size_t(i)] = replay.beginTrajectory(patientIndex.at(venv.env(i).episode().patientId),
-                                                 venv.env(i).goalImage().data, goalPose);
-    };
-    for (int i = 0; i < venv.size(); ++i) begin(i);
-
-    // Runs on past totalSteps to the end of the current episodes, so the final checkpoint
-    // falls on an episode boundary (the only states a resume can restart from exactly).
     bool atBoundary = true;
     double finalPos = 0, finalAng = 0, finalReached = 0;
     int finals = 0;
-    while ((envSteps < C.totalSteps || !atBoundary) && !(stop && stop())) {
-        // Learner phase, concurrent with the actors' phase below: the updates due for the
-        // steps stored so far. The actors only touch open trajectories, which sampling never
-        // sees, and act with their own copy of the policy, so the schedule is deterministic.
-        const int samplePatients = agent->samplePatients();
-        const bool learn = envSteps >= C.learningStarts && replay.size() > 0 &&
-                           (samplePatients == 0 || int(replay.patientCount()) >= samplePatients);
-        const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
-        std::future<void> learner;
-        if (learn && agent->updates() < due)
-            learner = std::async(std::launch::async, [&, due, samplePatients] {
-                while (agent->updates() < due)
-                    last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
-            });
+    // Progress-line rates: since the last line.
+    std::chrono::steady_clock::time_point t0, lastLineTime;
+    int64_t stepsAtStart = 0, updatesAtStart = 0, lastLineSteps = 0, lastLineUpdates = 0;
 
-        std::vector<std::array<double, 5>> actions(size_t(venv.size()));
-        try {
-            actor->reseed(rng.nextU64());
-            for (int i = 0; i < venv.size(); ++i) {
-                const std::array<float, 5> a = envSteps < C.learningStarts
-                                                   ? actor->randomAction(rng)
-                                                   : actor->act(res[size_t(i)].observation.image.data, venv.env(i).goalImage().data, false);
-                float pose[kPoseDim];
-                poseOf(res[size_t(i)].observation.plane, pose);
-                replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a.data(), pose);
-                for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(d)];
-            }
-            res = venv.stepAll(actions);
-        } catch (...) {
-            if (learner.valid()) learner.wait();
-            throw;
+    Session(const TrainConfig& config, const std::string& runDir, Distributed* d)
+        : C(config), dir(runDir), dist(d), replay(ReplayConfig{config.crl.observationSize, config.replayCapacity}),
+          rng(config.seed ^ 0xC0FFEEull), learnerRng(config.seed ^ 0x1EA4E4ull) {
+        if (dist) {
+            rank = dist->rank();
+            world = dist->worldSize();
+            // Each rank its own streams, derived from the run's seed and the rank.
+            rng = Rng((config.seed ^ 0xC0FFEEull) + 0x9E3779B97F4A7C15ull * uint64_t(rank));
+            learnerRng = Rng((config.seed ^ 0x1EA4E4ull) + 0x9E3779B97F4A7C15ull * uint64_t(rank));
         }
-        if (learner.valid()) learner.get();
-        actor->copyPolicyFrom(*agent);
-        envSteps += venv.size();
+        stepsTarget = (C.totalSteps + world - 1) / world;
+    }
+    int64_t runSteps() const { return envSteps * world; }
+    bool master() const { return rank == 0; }
 
-        std::vector<bool> ended(size_t(venv.size()), false);
-        bool anyEnded = false;
-        for (int i = 0; i < venv.size(); ++i)
-            if (res[size_t(i)].truncated) {
-                float pose[kPoseDim];
-                poseOf(res[size_t(i)].observation.plane, pose);
-                const float zero[5] = {0, 0, 0, 0, 0};
-                replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose);
-                replay.endTrajectory(traj[size_t(i)]);
-                ended[size_t(i)] = anyEnded = true;
-                finalPos += res[size_t(i)].error.positionMm;
-                finalAng += res[size_t(i)].error.angleDeg;
-                finalReached += res[size_t(i)].reached;
-                ++finals;
+    void buildPatientsAndEnvironments();
+    void buildAgents(bool resume, const std::string& init);
+    void loadCheckpoint();
+    void beginEpisodes();
+    void collectAndLearn();
+    void endEpisodes();
+    void checkpoint();
+    void log(const std::function<void(const std::string&)>& progress);
+    Json policyExtra() const;
+    void saveModel() const { if (master()) agent->saveModel(RunFiles::model(dir), policyExtra()); }
+};
+
+void Trainer::Session::buildPatientsAndEnvironments() {
+    auto cohort = anatomy::Cohort::byName(C.cohort);
+    std::vector<std::string> all;
+    for (const auto& e : cohort->split(anatomy::parseSplit(C.split))) all.push_back(e.id);
+    if (C.maxPatients > 0 && int(all.size()) > C.maxPatients) all.resize(size_t(C.maxPatients));
+    // Rank r trains on patients r, r + N, ...: contrastive patient batching stays within a rank.
+    for (size_t i = size_t(rank); i < all.size(); i += size_t(world)) ids.push_back(all[i]);
+    if (ids.empty())
+        throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'" +
+                    (world > 1 ? " for rank " + std::to_string(rank) + " of " + std::to_string(world) : std::string()));
+    for (size_t i = 0; i < all.size(); ++i) patientIndex[all[i]] = int(i);
+    // Keeps up to 64 patients built (~60 MB each with their ray-tracing scenes); beyond that
+    // resets rebuild patients (~1.5 s each): --patients bounds the working set.
+    auto bank = std::make_shared<const env::PatientBank>(cohort, C.sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));
+    venv = std::make_unique<env::VectorEnv>(bank, ids, C.env, C.numEnvs, C.seed + 7919ull * uint64_t(rank), C.threads);
+}
+
+void Trainer::Session::buildAgents(bool resume, const std::string& init) {
+    setTorchThreads(C.learnerThreads);
+    // The learner, and the actors' copy of its policy (refreshed after every learner phase).
+    agent = makeAgent(C.crl, C.device, C.seed + 104729ull * uint64_t(rank));
+    actor = makeAgent(C.crl, C.device, C.seed + 1 + 104729ull * uint64_t(rank));
+    if (dist) agent->setDataParallel(dist->dataParallel());
+    if (resume)
+        loadCheckpoint();
+    else if (!init.empty())
+        agent->load(init, /*weightsOnly=*/true);
+    // Every rank starts from rank 0's weights (a resume loads the same weights everywhere;
+    // the broadcast makes that certain).
+    if (dist) agent->synchroniseWeights();
+    actor->copyPolicyFrom(*agent);
+}
+
+namespace {
+std::string rankCheckpointName(int rank, int64_t runSteps) { return "rank" + std::to_string(rank) + "-" + std::to_string(runSteps) + ".teemodel"; }
+} // namespace
+
+void Trainer::Session::loadCheckpoint() {
+    // Rank 0's checkpoint is the commit: its step and world size decide what every rank loads.
+    int64_t committed = 0, committedWorld = 1;
+    if (master()) {
+        const Json header = parseModelFile(RunFiles::checkpoint(dir), nullptr).value("extra", Json::object());
+        committed = header.at("env_steps").get<int64_t>();
+        committedWorld = header.value("world_size", int64_t(1));
+    }
+    if (dist) {
+        committed = dist->broadcastValue(committed);
+        committedWorld = dist->broadcastValue(committedWorld);
+    }
+    if (committedWorld != world)
+        throw Error(dir + ": the run was started with --world-size " + std::to_string(committedWorld) + "; resume it with " +
+                    std::to_string(committedWorld) + " ranks, not " + std::to_string(world));
+    const std::string path = master() ? RunFiles::checkpoint(dir) : dir + "/" + rankCheckpointName(rank, committed);
+    if (!fs::exists(path)) throw Error(path + ": missing checkpoint of rank " + std::to_string(rank) + " at step " + std::to_string(committed));
+    const Json extra = agent->load(path);
+    envSteps = extra.at("env_steps").get<int64_t>() / world;
+    const std::string replayPath = dir + "/" + extra.at("replay_file").get<std::string>();
+    std::ifstream in(replayPath, std::ios::binary);
+    if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
+    replay = ReplayBuffer::load(in);
+    rng.setState(rngFromJson(extra.at("rng")));
+    if (extra.contains("learner_rng")) learnerRng.setState(rngFromJson(extra.at("learner_rng")));
+    const auto& envRng = extra.at("env_rng");
+    for (int i = 0; i < venv->size(); ++i) venv->env(i).setRngState(rngFromJson(envRng.at(size_t(i))));
+    shardFiles = {extra.at("replay_file").get<std::string>()};
+    if (!master()) shardFiles.push_back(rankCheckpointName(rank, committed));
+    if (master() && fs::exists(RunFiles::metrics(dir))) {
+        std::ifstream m(RunFiles::metrics(dir));
+        std::string line;
+        while (std::getline(m, line))
+            if (!line.empty()) {
+                Json r = Json::parse(line);
+                if (r.value("env_steps", int64_t(0)) <= runSteps()) records.push_back(r);
             }
-        // Checkpoints at episode boundaries, so a resume restarts from identical states.
-        const bool allEnded = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
-        atBoundary = allEnded;
-        if (allEnded && (envSteps >= nextCheckpoint || envSteps >= C.totalSteps)) {
-            checkpoint();
-            nextCheckpoint = (envSteps / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
-        }
-        if (anyEnded) {
-            venv.resetSome(ended, res);
-            for (int i = 0; i < venv.size(); ++i)
-                if (ended[size_t(i)]) begin(i);
-        }
-        const bool finishing = envSteps >= C.totalSteps && atBoundary;
-        if (envSteps >= nextLog || finishing) {
-            nextLog = (envSteps / C.logEverySteps + 1) * C.logEverySteps;
-            const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            const double stepsPerSec = double(envSteps - stepsAtStart) / std::max(secs, 1e-9);
-            const double updatesPerSec = double(agent->updates() - updatesAtStart) / std::max(secs, 1e-9);
-            Json rec = {{"env_steps", envSteps}, {"updates", agent->updates()}, {"time_s", secs},
-                        {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec}};
-            if (finals > 0) {
-                // Errors at the end of the episodes that ended since the last record.
-                rec["env/final_position_error_mm"] = finalPos / finals;
-                rec["env/final_angle_error_deg"] = finalAng / finals;
-                rec["env/reached"] = finalReached / finals;
-                finalPos = finalAng = finalReached = 0;
-                finals = 0;
+    }
+}
+
+Json Trainer::Session::policyExtra() const {
+    // What a policy file records of its run (checkpoints too, so that any of them can be
+    // evaluated or averaged on its own).
+    return Json{{"env_steps", runSteps()}, {"action_scale", C.env.actionScale.toArray()}, {"cohort", C.cohort}, {"view", C.view},
+                {"train_config", C.toJson()}, {"world_size", world}};
+}
+
+void Trainer::Session::checkpoint() {
+    // Each rank writes its shard (replay buffer, and for ranks > 0 its learner state with
+    // its random streams), atomically and named by the step; after a barrier rank 0 writes
+    // checkpoint.teemodel, which commits the step; after a second barrier every rank removes
+    // its previous shard. A kill anywhere leaves the previous commit and its shards intact.
+    Json envRng = Json::array();
+    for (int i = 0; i < venv->size(); ++i) envRng.push_back(rngToJson(venv->env(i).rngState()));
+    const std::string steps = std::to_string(runSteps());
+    const std::string replayName = master() ? "replay-" + steps + ".bin" : "replay-r" + std::to_string(rank) + "-" + steps + ".bin";
+    std::ostringstream buf(std::ios::binary);
+    replay.save(buf);
+    writeFileAtomic(dir + "/" + replayName, buf.str());
+    Json extra = policyExtra();
+    extra.update({{"rng", rngToJson(rng.state())}, {"learner_rng", rngToJson(learnerRng.state())}, {"env_rng", envRng},
+                  {"replay_file", replayName}});
+    std::vector<std::string> files = {replayName};
+    if (!master()) {
+        files.push_back(rankCheckpointName(rank, runSteps()));
+        agent->saveCheckpoint(dir + "/" + files.back(), extra);
+    }
+    if (dist) dist->barrier("the checkpoint at step " + steps + " (shards written)");
+    if (master()) {
+        agent->saveCheckpoint(RunFiles::checkpoint(dir), extra);
+        saveModel();
+    }
+    if (dist) dist->barrier("the checkpoint at step " + steps + " (committed)");
+    for (const auto& old : shardFiles)
+        if (std::find(files.begin(), files.end(), old) == files.end()) fs::remove(dir + "/" + old);
+    shardFiles = files;
+}
+
+void Trainer::Session::beginEpisodes() {
+    t0 = lastLineTime = std::chrono::steady_clock::now();
+    stepsAtStart = lastLineSteps = runSteps();
+    updatesAtStart = lastLineUpdates = agent->updates();
+    nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+    res = venv->resetAll();
+    traj.assign(size_t(venv->size()), 0);
+    for (int i = 0; i < venv->size(); ++i) {
+        float goalPose[kPoseDim];
+        poseOf(venv->env(i).goalPlane(), goalPose);
+        traj[size_t(i)] = replay.beginTrajectory(patientIndex.at(venv->env(i).episode().patientId), venv->env(i).goalImage().data, goalPose);
+    }
+}
+
+void Trainer::Session::collectAndLearn() {
+    // Learner phase, concurrent with the actors' phase below: the updates due for the steps
+    // stored so far. The actors only touch open trajectories, which sampling never sees, and
+    // act with their own copy of the policy, so the schedule is deterministic. In a
+    // data-parallel run every rank must take the same decision (each update averages its
+    // gradients with the other ranks').
+    const int samplePatients = agent->samplePatients();
+    bool learn = envSteps >= C.learningStarts && replay.size() > 0 &&
+                 (samplePatients == 0 || int(replay.patientCount()) >= samplePatients);
+    if (dist) learn = dist->allOf(learn);
+    const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
+    std::future<void> learner;
+    if (learn && agent->updates() < due)
+        learner = std::async(std::launch::async, [this, due, samplePatients] {
+            while (agent->updates() < due)
+                last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
+        });
+
+    const int n = venv->size();
+    std::vector<std::array<double, 5>> actions(static_cast<size_t>(n));
+    try {
+        actor->reseed(rng.nextU64());
+        std::vector<std::array<float, 5>> a(static_cast<size_t>(n));
+        if (envSteps < C.learningStarts) {
+            for (auto& x : a) x = actor->randomAction(rng);
+        } else {
+            // One batched forward pass for all environments.
+            std::vector<const uint8_t*> obs(static_cast<size_t>(n)), goals(static_cast<size_t>(n));
+            for (int i = 0; i < n; ++i) {
+                obs[size_t(i)] = res[size_t(i)].observation.image.data;
+                goals[size_t(i)] = venv->env(i).goalImage().data;
             }
-            for (const auto& [k, v] : last) rec[k] = v;
-            records.push_back(rec);
-            std::string lines;
-            for (const auto& r : records) lines += r.dump() + "\n";
-            writeFileAtomic(RunFiles::metrics(m_dir), lines);
-            plotCurves(records, {"critic/loss", "critic/accuracy", "env/final_position_error_mm", "env/final_angle_error_deg"},
-                       RunFiles::curve(m_dir));
-            const double eta = stepsPerSec > 0 ? std::max(0.0, double(C.totalSteps - envSteps) / stepsPerSec) : 0;
-            char buf[160];
-            std::snprintf(buf, sizeof buf, "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s",
-                          (long long)envSteps, (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec);
-            std::string line = buf;
-            // The metrics this agent reports (the baselines have no critic accuracy, RL-TEE no actor).
-            for (const auto& [key, label] : std::vector<std::pair<std::string, std::string>>{
-                     {"critic/loss", "critic loss"}, {"critic/accuracy", "acc"}, {"actor/loss", "actor loss"},
-                     {"actor/alpha", "alpha"}, {"actor/epsilon", "epsilon"}, {"env/final_angle_error_deg", "final deg"},
-                     {"env/final_position_error_mm", "final mm"}})
-                if (rec.contains(key)) {
-                    std::snprintf(buf, sizeof buf, "  %s %.3f", label.c_str(), rec[key].get<double>());
-                    line += buf;
-                }
-            std::snprintf(buf, sizeof buf, "  ETA %.0f s", eta);
+            a = actor->actBatch(obs, goals, false);
+        }
+        for (int i = 0; i < n; ++i) {
+            float pose[kPoseDim];
+            poseOf(res[size_t(i)].observation.plane, pose);
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose);
+            for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
+        }
+        res = venv->stepAll(actions);
+    } catch (...) {
+        if (learner.valid()) learner.wait();
+        throw;
+    }
+    if (learner.valid()) learner.get();
+    actor->copyPolicyFrom(*agent);
+    envSteps += n;
+    ++iteration;
+}
+
+void Trainer::Session::endEpisodes() {
+    std::vector<bool> ended(size_t(venv->size()), false);
+    bool anyEnded = false;
+    for (int i = 0; i < venv->size(); ++i)
+        if (res[size_t(i)].truncated) {
+            float pose[kPoseDim];
+            poseOf(res[size_t(i)].observation.plane, pose);
+            const float zero[5] = {0, 0, 0, 0, 0};
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose);
+            replay.endTrajectory(traj[size_t(i)]);
+            ended[size_t(i)] = anyEnded = true;
+            finalPos += res[size_t(i)].error.positionMm;
+            finalAng += res[size_t(i)].error.angleDeg;
+            finalReached += res[size_t(i)].reached;
+            ++finals;
+        }
+    // Checkpoints at episode boundaries, so a resume restarts from identical states. Episodes
+    // have one length, so every rank reaches its boundaries at the same iterations.
+    atBoundary = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
+    if (atBoundary && (runSteps() >= nextCheckpoint || envSteps >= stepsTarget)) {
+        checkpoint();
+        nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+    }
+    if (anyEnded) {
+        venv->resetSome(ended, res);
+        for (int i = 0; i < venv->size(); ++i)
+            if (ended[size_t(i)]) {
+                float goalPose[kPoseDim];
+                poseOf(venv->env(i).goalPlane(), goalPose);
+                traj[size_t(i)] = replay.beginTrajectory(patientIndex.at(venv->env(i).episode().patientId),
+                                                         venv->env(i).goalImage().data, goalPose);
+            }
+    }
+}
+
+void Trainer::Session::log(const std::function<void(const std::string&)>& progress) {
+    const bool finishing = envSteps >= stepsTarget && atBoundary;
+    const int64_t step = venv->size() * int64_t(world);
+    if (!(runSteps() / C.logEverySteps > (runSteps() - step) / C.logEverySteps || finishing) || !master()) return;
+    const auto now = std::chrono::steady_clock::now();
+    const double secs = std::chrono::duration<double>(now - t0).count();
+    const double interval = std::max(std::chrono::duration<double>(now - lastLineTime).count(), 1e-9);
+    // Rates since the previous line (what the run does now, not since it started).
+    const double stepsPerSec = double(runSteps() - lastLineSteps) / interval;
+    const double updatesPerSec = double(agent->updates() - lastLineUpdates) / interval;
+    lastLineTime = now;
+    lastLineSteps = runSteps();
+    lastLineUpdates = agent->updates();
+    Json rec = {{"env_steps", runSteps()}, {"updates", agent->updates()}, {"time_s", secs},
+                {"perf/env_steps_per_s", stepsPerSec}, {"perf/updates_per_s", updatesPerSec}, {"world_size", world}};
+    if (finals > 0) {
+        // Errors at the end of the episodes that ended since the last record (rank 0's).
+        rec["env/final_position_error_mm"] = finalPos / finals;
+        rec["env/final_angle_error_deg"] = finalAng / finals;
+        rec["env/reached"] = finalReached / finals;
+        finalPos = finalAng = finalReached = 0;
+        finals = 0;
+    }
+    for (const auto& [k, v] : last) rec[k] = v;
+    records.push_back(rec);
+    std::string lines;
+    for (const auto& r : records) lines += r.dump() + "\n";
+    writeFileAtomic(RunFiles::metrics(dir), lines);
+    plotCurves(records, {"critic/loss", "critic/accuracy", "env/final_position_error_mm", "env/final_angle_error_deg"}, RunFiles::curve(dir));
+    const double overall = double(runSteps() - stepsAtStart) / std::max(secs, 1e-9);
+    const double eta = overall > 0 ? std::max(0.0, double(C.totalSteps - runSteps()) / overall) : 0;
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s", (long long)runSteps(),
+                  (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec);
+    std::string line = buf;
+    if (world > 1) line += "  (" + std::to_string(world) + " ranks)";
+    // The metrics this agent reports (the baselines have no critic accuracy, RL-TEE no actor).
+    for (const auto& [key, label] : std::vector<std::pair<std::string, std::string>>{
+             {"critic/loss", "critic loss"}, {"critic/accuracy", "acc"}, {"actor/loss", "actor loss"}, {"actor/alpha", "alpha"},
+             {"actor/epsilon", "epsilon"}, {"env/final_angle_error_deg", "final deg"}, {"env/final_position_error_mm", "final mm"}})
+        if (rec.contains(key)) {
+            std::snprintf(buf, sizeof buf, "  %s %.3f", label.c_str(), rec[key].get<double>());
             line += buf;
-            if (progress) progress(line);
         }
+    std::snprintf(buf, sizeof buf, "  ETA %.0f s", eta);
+    line += buf;
+    if (progress) progress(line);
+}
+
+void Trainer::run(const std::function<bool()>& stop, const std::function<void(const std::string&)>& progress) {
+    std::unique_ptr<Distributed> dist;
+    if (m_dist.enabled()) {
+        if (m_config.worldSize != m_dist.worldSize)
+            throw Error(m_dir + ": the run was started with --world-size " + std::to_string(m_config.worldSize) + "; resume it with " +
+                        std::to_string(m_config.worldSize) + " ranks, not " + std::to_string(m_dist.worldSize));
+        dist = std::make_unique<Distributed>(m_dist, configHash());
+    } else if (m_config.worldSize != 1) {
+        throw Error(m_dir + ": the run was started with --world-size " + std::to_string(m_config.worldSize) +
+                    "; resume it with the same --world-size, --rank and --master on every rank");
+    }
+    Session s(m_config, m_dir, dist.get());
+    s.buildPatientsAndEnvironments();
+    s.buildAgents(m_resume, m_init);
+    s.beginEpisodes();
+    // Runs on past the step target to the end of the current episodes, so the final
+    // checkpoint falls on an episode boundary (the only states a resume restarts from exactly).
+    auto stopping = [&] {
+        const bool local = stop && stop();
+        return dist ? dist->anyOf(local) : local;
+    };
+    while ((s.envSteps < s.stepsTarget || !s.atBoundary) && !stopping()) {
+        s.collectAndLearn();
+        s.endEpisodes();
+        s.log(progress);
     }
     // The latest weights, also after a stop between checkpoints (the checkpoint itself stays
     // at the last episode boundary).
-    saveModel();
+    s.saveModel();
+}
+
+std::string Trainer::configHash() const {
+    // FNV-1a of the run config as written: every rank must have been started with the same.
+    uint64_t h = 1469598103934665603ull;
+    for (unsigned char ch : m_config.toJson().dump()) h = (h ^ ch) * 1099511628211ull;
+    char buf[24];
+    std::snprintf(buf, sizeof buf, "%016llx", (unsigned long long)h);
+    return buf;
 }
 
 } // namespace teesim::rl

@@ -7,6 +7,7 @@
 
 #include "env/navigation_env.h"
 #include "rl/crl_config.h"
+#include "rl/distributed.h"
 #include "usim/simulator.h"
 
 #include <cstdint>
@@ -26,7 +27,7 @@ struct TrainConfig {
     int64_t totalSteps = 100000;        // environment steps to collect
     int numEnvs = 8;                    // parallel environments
     int threads = 2;                    // worker threads for the environments
-    int learnerThreads = 1;             // libtorch intra-op threads of the learner
+    int learnerThreads = 2;             // libtorch intra-op threads of the learner (its critic branches run one per thread)
     int64_t learningStarts = 2000;      // random actions until this many steps are stored
     double updatesPerStep = 0.125;      // learner updates per environment step
     size_t replayCapacity = 50000;      // steps kept in the replay buffer
@@ -34,6 +35,7 @@ struct TrainConfig {
     int64_t checkpointEverySteps = 20000; // checkpoint interval (taken at the next episode boundary; the run also ends on one)
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
+    int worldSize = 1;                  // data-parallel ranks the run was started with (its --world-size)
     void validate() const;
     Json toJson() const;
     static TrainConfig fromJson(const Json& j, const std::string& context);
@@ -66,13 +68,19 @@ public:
     void run(const std::function<bool()>& stop = {}, const std::function<void(const std::string&)>& progress = {});
 
     const TrainConfig& config() const { return m_config; }
+    // Makes this process one rank of a data-parallel run (before run(); every rank runs the
+    // same config; a new run records the world size, a resumed one must match it).
+    void setDistributed(const DistConfig& dist);
 
 private:
+    struct Session;
     Trainer() = default;
+    std::string configHash() const;
     TrainConfig m_config;
     std::string m_dir;
     std::string m_init;
     bool m_resume = false;
+    DistConfig m_dist;
 };
 
 } // namespace teesim::rl

@@ -1,3 +1,7 @@
 tee_test(test_cli SOURCE test_cli.cpp LINKS Qt6::Core Qt6::Gui)
 target_compile_definitions(test_cli PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
 add_dependencies(test_cli tee-cli)
+
+tee_test(test_distributed SOURCE test_distributed.cpp LINKS tee_rl Qt6::Core)
+target_compile_definitions(test_distributed PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
+add_dependencies(test_distributed tee-cli)
