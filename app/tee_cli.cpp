@@ -33,6 +33,7 @@
 #include <sstream>
 
 #include <unistd.h>
+#include <fstream>
 
 namespace fs = std::filesystem;
 using namespace teesim;
@@ -170,7 +171,7 @@ const char* kAverageUsage =
     "to checkpoints written before checkpoints recorded it.\n";
 
 const char* kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env] [--train [--patients N] [--updates-per-step X]]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
     "and the patient's generation time and size. --learner measures CRL learner updates per\n"
@@ -178,7 +179,9 @@ const char* kBenchUsage =
     "the GFLOP/s achieved and this machine's GEMM peak on the encoder's largest product (the\n"
     "roofline); --profile prints a per-op table of where an update's time goes; --reference\n"
     "also times the previous implementation of the critic pass first. --env measures\n"
-    "environment steps per second on one and on two threads.\n";
+    "environment steps per second on one and on two threads. --train runs real training for\n"
+    "--seconds [120] (crl-ba, 8 environments, 0.1 updates per step) and prints the environment\n"
+    "steps and updates per second of its learning phase.\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -413,8 +416,49 @@ double residentMb() {
     return resident * double(sysconf(_SC_PAGESIZE)) / 1e6;
 }
 
+volatile std::sig_atomic_t g_stop = 0;
+
+// tee-cli bench --train: real training (crl-ba, 8 environments on 8 training patients, 0.1
+// updates per step, the trainer's default threads) for --seconds (default 120) in a scratch
+// run directory; prints the environment steps and updates per second of the learning phase
+// (after the random-action warm-up), from the run's metrics.
+int benchTraining(const app::Args& args) {
+    const double seconds = args.getDouble("seconds", 120.0);
+    if (!(seconds > 0 && seconds <= 3600)) throw UsageError("--seconds must be in (0, 3600]");
+    rl::TrainConfig c;
+    c.maxPatients = int(args.getInt("patients", 8, 2, 653));
+    c.updatesPerStep = args.getDouble("updates-per-step", 0.1);
+    c.learnerThreads = int(args.getInt("threads", c.learnerThreads, 1, 64));
+    c.totalSteps = 1L << 40;
+    c.logEverySteps = 400;
+    c.validate();
+    const fs::path dir = fs::temp_directory_path() / ("tee-bench-train-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    rl::Trainer t(c, dir.string());
+    const auto t0 = std::chrono::steady_clock::now();
+    t.run([&] { return g_stop != 0 || std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > seconds; }, {});
+    std::vector<Json> recs;
+    std::ifstream in(rl::RunFiles::metrics(dir.string()));
+    for (std::string line; std::getline(in, line);)
+        if (!line.empty()) recs.push_back(Json::parse(line));
+    fs::remove_all(dir);
+    // The learning phase: from the first record with updates to the last.
+    auto first = std::find_if(recs.begin(), recs.end(), [](const Json& r) { return r.value("updates", 0) > 0; });
+    if (first == recs.end() || first + 1 >= recs.end()) throw Error("bench --train: the run did not reach its learning phase; give more --seconds");
+    const Json& a = *first;
+    const Json& b = recs.back();
+    const double dt = b["time_s"].get<double>() - a["time_s"].get<double>();
+    const double steps = double(b["env_steps"].get<int64_t>() - a["env_steps"].get<int64_t>());
+    const double updates = double(b["updates"].get<int64_t>() - a["updates"].get<int64_t>());
+    std::printf("training crl-ba, %d environments on %d patients, %d environment thread(s), %d learner thread(s), %.2f updates/step:\n",
+                c.numEnvs, c.maxPatients, c.threads, c.learnerThreads, c.updatesPerStep);
+    std::printf("  %.1f environment steps/s, %.2f updates/s over %.0f s of learning (%.0f s in all, warm-up %lld random steps)\n",
+                steps / dt, updates / dt, dt, b["time_s"].get<double>(), (long long)c.learningStarts);
+    return 0;
+}
+
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates"}, {"help", "learner", "env", "profile", "reference"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates", "patients", "updates-per-step"}, {"help", "learner", "env", "profile", "reference", "train"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -449,6 +493,7 @@ int cmdBench(const std::vector<std::string>& argv) {
         }
         return 0;
     }
+    if (args.has("train")) return benchTraining(args);
     if (args.has("learner")) {
         rl::CrlConfig cfg = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
         cfg.encoder = args.get("encoder", cfg.encoder);
@@ -657,7 +702,6 @@ int cmdAverage(const std::vector<std::string>& argv) {
     return 0;
 }
 
-volatile std::sig_atomic_t g_stop = 0;
 
 // --world-size N --rank R --master HOST:PORT [--dist-timeout S]; without them torchrun's
 // WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT.

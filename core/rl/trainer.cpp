@@ -17,7 +17,15 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <future>
+#include <condition_variable>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <utility>
+
+#include <ATen/Parallel.h>
+#include <omp.h>
 #include <sstream>
 
 namespace teesim::rl {
@@ -205,6 +213,61 @@ void plotCurves(const std::vector<Json>& records, const std::vector<std::string>
 
 } // namespace
 
+// One long-lived thread for the learner phases: a thread per phase would also start a new
+// OpenMP team for libtorch's intra-op work every phase.
+class LearnerThread {
+public:
+    LearnerThread() : m_thread([this] { loop(); }) {}
+    ~LearnerThread() {
+        {
+            std::lock_guard<std::mutex> lock(m_mutex);
+            m_quit = true;
+        }
+        m_wake.notify_all();
+        m_thread.join();
+    }
+    void start(std::function<void()> job) {
+        std::lock_guard<std::mutex> lock(m_mutex);
+        m_job = std::move(job);
+        m_error = nullptr;
+        m_busy = true;
+        m_wake.notify_all();
+    }
+    // Waits for the running job; rethrows its exception.
+    void wait() {
+        std::unique_lock<std::mutex> lock(m_mutex);
+        m_done.wait(lock, [this] { return !m_busy; });
+        if (m_error) std::rethrow_exception(std::exchange(m_error, nullptr));
+    }
+
+private:
+    void loop() {
+        std::unique_lock<std::mutex> lock(m_mutex);
+        while (true) {
+            m_wake.wait(lock, [this] { return m_quit || m_busy; });
+            if (m_quit) return;
+            auto job = std::move(m_job);
+            lock.unlock();
+            std::exception_ptr error;
+            try {
+                job();
+            } catch (...) {
+                error = std::current_exception();
+            }
+            lock.lock();
+            m_error = error;
+            m_busy = false;
+            m_done.notify_all();
+        }
+    }
+    std::mutex m_mutex;
+    std::condition_variable m_wake, m_done;
+    std::function<void()> m_job;
+    std::exception_ptr m_error;
+    bool m_busy = false, m_quit = false;
+    std::thread m_thread;
+};
+
 // The state of one process's training: its patient shard and environments, the learner and
 // the actors' copy of its policy, the replay buffer, the random streams and the counters.
 // run() is its steps in order; a data-parallel run takes the same steps on every rank.
@@ -217,6 +280,7 @@ struct Trainer::Session {
     std::map<std::string, int> patientIndex;
     std::unique_ptr<env::VectorEnv> venv;
     std::unique_ptr<Agent> agent, actor;
+    LearnerThread learnerThread;
     ReplayBuffer replay;
     Rng rng, learnerRng;                  // actors: random phase and exploration seeds; learner: batches
     int64_t envSteps = 0;                 // this rank's steps (the run's: envSteps * world)
@@ -247,6 +311,10 @@ struct Trainer::Session {
         }
         stepsTarget = (C.totalSteps + world - 1) / world;
     }
+    ~Session() {
+        if (mainThreadsBefore > 0) omp_set_num_threads(mainThreadsBefore);
+    }
+    int mainThreadsBefore = 0;            // this thread's intra-op threads before the run
     int64_t runSteps() const { return envSteps * world; }
     bool master() const { return rank == 0; }
 
@@ -281,6 +349,11 @@ void Trainer::Session::buildPatientsAndEnvironments() {
 
 void Trainer::Session::buildAgents(bool resume, const std::string& init) {
     setTorchThreads(C.learnerThreads);
+    // The actors' batched inference on this thread is small: one intra-op thread, so that it
+    // does not start a second OpenMP team next to the learner's.
+    at::internal::lazy_init_num_threads();
+    mainThreadsBefore = omp_get_max_threads();
+    omp_set_num_threads(1);
     // The learner, and the actors' copy of its policy (refreshed after every learner phase).
     agent = makeAgent(C.crl, C.device, C.seed + 104729ull * uint64_t(rank));
     actor = makeAgent(C.crl, C.device, C.seed + 1 + 104729ull * uint64_t(rank));
@@ -402,9 +475,9 @@ void Trainer::Session::collectAndLearn() {
                  (samplePatients == 0 || int(replay.patientCount()) >= samplePatients);
     if (dist) learn = dist->allOf(learn);
     const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
-    std::future<void> learner;
-    if (learn && agent->updates() < due)
-        learner = std::async(std::launch::async, [this, due, samplePatients] {
+    const bool learning = learn && agent->updates() < due;
+    if (learning)
+        learnerThread.start([this, due, samplePatients] {
             while (agent->updates() < due)
                 last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
         });
@@ -433,10 +506,15 @@ void Trainer::Session::collectAndLearn() {
         }
         res = venv->stepAll(actions);
     } catch (...) {
-        if (learner.valid()) learner.wait();
+        if (learning) {
+            try {
+                learnerThread.wait();
+            } catch (...) {
+            }
+        }
         throw;
     }
-    if (learner.valid()) learner.get();
+    if (learning) learnerThread.wait();
     actor->copyPolicyFrom(*agent);
     envSteps += n;
     ++iteration;
