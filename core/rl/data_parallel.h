@@ -36,6 +36,9 @@ public:
     void allreduce(torch::Tensor& t, bool max);
     void barrier(const std::string& what);
     c10d::Store& store() { return *m_store; }
+    // Gradient averaging so far: bytes reduced and seconds spent in the allreduces.
+    double gradientBytes() const { return m_gradientBytes; }
+    double gradientSeconds() const { return m_gradientSeconds; }
 
 private:
     // Runs one collective; a failure becomes a teesim::Error naming the rank(s) that stopped
@@ -50,6 +53,7 @@ private:
     std::mutex m_heartbeatMutex;
     std::condition_variable m_heartbeatWake;
     bool m_stopHeartbeat = false;
+    double m_gradientBytes = 0, m_gradientSeconds = 0;
 };
 
 } // namespace teesim::rl

@@ -133,7 +133,10 @@ void DataParallel::averageGradients(torch::optim::Optimizer& optimizer) {
     }
     // [total] one bucket: every parameter's gradient, in optimiser order.
     std::vector<torch::Tensor> bucket{torch::cat(grads).to(torch::kCPU)};
+    const auto t0 = std::chrono::steady_clock::now();
     collective("gradient averaging", [&] { m_group->allreduce(bucket)->wait(); });
+    m_gradientSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    m_gradientBytes += double(bucket[0].numel()) * double(bucket[0].element_size());
     bucket[0].div_(double(m_worldSize));
     int64_t offset = 0;
     torch::NoGradGuard ng;
@@ -250,6 +253,9 @@ bool Distributed::anyOf(bool flag) {
 }
 
 void Distributed::barrier(const std::string& what) { m_dp->barrier(what); }
+
+double Distributed::gradientBytes() const { return m_dp->gradientBytes(); }
+double Distributed::gradientSeconds() const { return m_dp->gradientSeconds(); }
 
 int64_t Distributed::broadcastValue(int64_t value) {
     // Through the store (exact for any 64-bit value); the barrier orders the reads after the write.

@@ -48,6 +48,10 @@ public:
     // Rank 0's value, on every rank.
     int64_t broadcastValue(int64_t value);
 
+    // Gradient averaging so far (all optimisers): bytes reduced, seconds in the allreduces.
+    double gradientBytes() const;
+    double gradientSeconds() const;
+
     std::shared_ptr<DataParallel> dataParallel() const { return m_dp; }
 
 private:

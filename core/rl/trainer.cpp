@@ -578,6 +578,11 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
         finalPos = finalAng = finalReached = 0;
         finals = 0;
     }
+    if (dist && agent->updates() > updatesAtStart) {
+        // What data parallelism costs per update: the gradient bytes and allreduce time.
+        rec["perf/gradient_mb_per_update"] = dist->gradientBytes() / 1e6 / double(agent->updates() - updatesAtStart);
+        rec["perf/allreduce_ms_per_update"] = dist->gradientSeconds() * 1e3 / double(agent->updates() - updatesAtStart);
+    }
     for (const auto& [k, v] : last) rec[k] = v;
     records.push_back(rec);
     std::string lines;
@@ -590,7 +595,15 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
     std::snprintf(buf, sizeof buf, "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s", (long long)runSteps(),
                   (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec);
     std::string line = buf;
-    if (world > 1) line += "  (" + std::to_string(world) + " ranks)";
+    if (world > 1) {
+        line += "  (" + std::to_string(world) + " ranks";
+        if (rec.contains("perf/allreduce_ms_per_update")) {
+            std::snprintf(buf, sizeof buf, ", allreduce %.2f MB in %.1f ms per update", rec["perf/gradient_mb_per_update"].get<double>(),
+                          rec["perf/allreduce_ms_per_update"].get<double>());
+            line += buf;
+        }
+        line += ")";
+    }
     // The metrics this agent reports (the baselines have no critic accuracy, RL-TEE no actor).
     for (const auto& [key, label] : std::vector<std::pair<std::string, std::string>>{
              {"critic/loss", "critic loss"}, {"critic/accuracy", "acc"}, {"actor/loss", "actor loss"}, {"actor/alpha", "alpha"},

@@ -5,11 +5,14 @@
 
 #include "common/rng.h"
 #include "rl/crl_agent.h"
+#include "rl/distributed.h"
 #include "rl/replay_buffer.h"
 
 #include <QtTest/QtTest>
 
 #include <cmath>
+#include <exception>
+#include <thread>
 
 using namespace teesim;
 using namespace teesim::rl;
@@ -31,6 +34,74 @@ void move(double& x, double& y, const std::array<float, 5>& a) {
     x = std::clamp(x + kStep * std::clamp(double(a[0]), -1.0, 1.0), 0.0, 1.0);
     y = std::clamp(y + kStep * std::clamp(double(a[1]), -1.0, 1.0), 0.0, 1.0);
 }
+CrlConfig blobConfig() {
+    CrlConfig c = CrlConfig::fromPreset("crl-d");
+    c.observationSize = kSide;
+    c.shiftPixels = 2;
+    c.batchSize = 64;
+    c.encoderChannels = 8;
+    c.featureDim = 64;
+    c.hiddenDim = 128;
+    c.reprDim = 32;
+    c.gamma = 0.9;
+    c.criticLr = 1e-3;
+    c.actorLr = 1e-3;
+    return c;
+}
+
+// Exploration data: random walks with persistent actions (so trajectories travel).
+void explore(ReplayBuffer& replay, Rng& rng, int episodes) {
+    std::vector<uint8_t> img;
+    const float pose[kPoseDim] = {};
+    for (int ep = 0; ep < episodes; ++ep) {
+        double x = rng.uniform(), y = rng.uniform();
+        render(x, y, img);
+        const uint64_t id = replay.beginTrajectory(0, img.data(), pose);
+        std::array<float, 5> a{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
+        for (int t = 0; t < 20; ++t) {
+            if (rng.uniform() < 0.3) a = {float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
+            render(x, y, img);
+            replay.addStep(id, img.data(), a.data(), pose);
+            move(x, y, a);
+        }
+        render(x, y, img);
+        const float zero[5] = {0, 0, 0, 0, 0};
+        replay.addStep(id, img.data(), zero, pose);
+        replay.endTrajectory(id);
+    }
+}
+
+// Mean final distance to random goals after 15 steps: the actor, random actions, critic search.
+struct Reach {
+    double start = 0, policy = 0, random = 0, search = 0;
+};
+Reach reachGoals(CrlAgent& agent, Rng& rng) {
+    Reach d;
+    std::vector<uint8_t> img;
+    const int episodes = 60;
+    for (int ep = 0; ep < episodes; ++ep) {
+        const double sx = rng.uniform(0.1, 0.9), sy = rng.uniform(0.1, 0.9);
+        const double gx = rng.uniform(0.1, 0.9), gy = rng.uniform(0.1, 0.9);
+        std::vector<uint8_t> goal;
+        render(gx, gy, goal);
+        d.start += std::hypot(sx - gx, sy - gy);
+        for (int policy = 0; policy < 3; ++policy) {
+            double x = sx, y = sy;
+            for (int t = 0; t < 15; ++t) {
+                render(x, y, img);
+                std::array<float, 5> a =
+                    policy == 0   ? agent.act(img.data(), goal.data(), true)
+                    : policy == 1 ? std::array<float, 5>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0}
+                                  : agent.actBySearch(img.data(), goal.data());
+                move(x, y, a);
+            }
+            (policy == 0 ? d.policy : policy == 1 ? d.random : d.search) += std::hypot(x - gx, y - gy);
+        }
+    }
+    d.policy /= episodes, d.random /= episodes, d.start /= episodes, d.search /= episodes;
+    return d;
+}
+
 } // namespace
 
 class TestLearning : public QObject {
@@ -38,72 +109,75 @@ class TestLearning : public QObject {
 private Q_SLOTS:
     void crlReachesGoalsBetterThanChance() {
         CrlAgent::setThreads(1);
-        CrlConfig c = CrlConfig::fromPreset("crl-d");
-        c.observationSize = kSide;
-        c.shiftPixels = 2;
-        c.batchSize = 64;
-        c.encoderChannels = 8;
-        c.featureDim = 64;
-        c.hiddenDim = 128;
-        c.reprDim = 32;
-        c.gamma = 0.9;
-        c.criticLr = 1e-3;
-        c.actorLr = 1e-3;
+        const CrlConfig c = blobConfig();
         CrlAgent agent(c, "cpu", 3);
         ReplayBuffer replay(ReplayConfig{kSide, 100000});
         Rng rng(11);
-        std::vector<uint8_t> img;
-        const float pose[kPoseDim] = {};
-
-        // Exploration data: random walks with persistent actions (so trajectories travel).
-        for (int ep = 0; ep < 300; ++ep) {
-            double x = rng.uniform(), y = rng.uniform();
-            render(x, y, img);
-            const uint64_t id = replay.beginTrajectory(0, img.data(), pose);
-            std::array<float, 5> a{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
-            for (int t = 0; t < 20; ++t) {
-                if (rng.uniform() < 0.3) a = {float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
-                render(x, y, img);
-                replay.addStep(id, img.data(), a.data(), pose);
-                move(x, y, a);
-            }
-            render(x, y, img);
-            const float zero[5] = {0, 0, 0, 0, 0};
-            replay.addStep(id, img.data(), zero, pose);
-            replay.endTrajectory(id);
-        }
+        explore(replay, rng, 300);
         Metrics m;
         for (int u = 0; u < 1500; ++u) m = agent.update(replay.sample(c.batchSize, 0, c.gamma, rng));
         QVERIFY2(m.at("critic/accuracy") > 0.2, qPrintable(QString("critic accuracy %1").arg(m.at("critic/accuracy"))));
 
         // Goal reaching: the policy against uniformly random actions on the same episodes.
-        double policyDist = 0, randomDist = 0, startDist = 0, searchDist = 0;
-        const int episodes = 60;
-        for (int ep = 0; ep < episodes; ++ep) {
-            const double sx = rng.uniform(0.1, 0.9), sy = rng.uniform(0.1, 0.9);
-            const double gx = rng.uniform(0.1, 0.9), gy = rng.uniform(0.1, 0.9);
-            std::vector<uint8_t> goal;
-            render(gx, gy, goal);
-            startDist += std::hypot(sx - gx, sy - gy);
-            for (int policy = 0; policy < 3; ++policy) {
-                double x = sx, y = sy;
-                for (int t = 0; t < 15; ++t) {
-                    render(x, y, img);
-                    std::array<float, 5> a =
-                        policy == 0   ? agent.act(img.data(), goal.data(), true)
-                        : policy == 1 ? std::array<float, 5>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0}
-                                      : agent.actBySearch(img.data(), goal.data());
-                    move(x, y, a);
-                }
-                (policy == 0 ? policyDist : policy == 1 ? randomDist : searchDist) += std::hypot(x - gx, y - gy);
-            }
-        }
-        policyDist /= episodes, randomDist /= episodes, startDist /= episodes, searchDist /= episodes;
-        qInfo("mean distance to the goal: start %.3f, random %.3f, CRL %.3f, CRL critic search %.3f", startDist, randomDist,
-              policyDist, searchDist);
-        QVERIFY2(policyDist < 0.5 * randomDist, qPrintable(QString("CRL %1 vs random %2").arg(policyDist).arg(randomDist)));
+        const Reach d = reachGoals(agent, rng);
+        qInfo("mean distance to the goal: start %.3f, random %.3f, CRL %.3f, CRL critic search %.3f", d.start, d.random, d.policy,
+              d.search);
+        QVERIFY2(d.policy < 0.5 * d.random, qPrintable(QString("CRL %1 vs random %2").arg(d.policy).arg(d.random)));
         // The critic alone (greedy search over single-axis moves) also steers to the goals.
-        QVERIFY2(searchDist < 0.5 * randomDist, qPrintable(QString("search %1 vs random %2").arg(searchDist).arg(randomDist)));
+        QVERIFY2(d.search < 0.5 * d.random, qPrintable(QString("search %1 vs random %2").arg(d.search).arg(d.random)));
+    }
+
+    void crlLearnsWithTwoDataParallelRanks() {
+        // Two ranks (threads of this process, a c10d group on localhost), each with half the
+        // exploration data in its own replay buffer: gradients averaged after every backward,
+        // the same weights on both, and the policy reaches goals as the single process does.
+        CrlAgent::setThreads(1);
+        const CrlConfig c = blobConfig();
+        std::unique_ptr<CrlAgent> agents[2];
+        std::exception_ptr errors[2];
+        double accuracy[2] = {0, 0};
+        auto rank = [&](int r) {
+            try {
+                DistConfig d;
+                d.worldSize = 2;
+                d.rank = r;
+                d.masterPort = 29721;
+                d.timeoutS = 60;
+                Distributed dist(d, "blob task");
+                agents[r] = std::make_unique<CrlAgent>(c, "cpu", 3 + uint64_t(r));
+                agents[r]->setDataParallel(dist.dataParallel());
+                agents[r]->synchroniseWeights();
+                ReplayBuffer replay(ReplayConfig{kSide, 100000});
+                Rng rng(11 + uint64_t(r));
+                explore(replay, rng, 150);
+                Metrics m;
+                for (int u = 0; u < 1500; ++u) m = agents[r]->update(replay.sample(c.batchSize, 0, c.gamma, rng));
+                accuracy[r] = m.at("critic/accuracy");
+                agents[r]->setDataParallel(nullptr);
+                dist.barrier("the end of the test");
+            } catch (...) {
+                errors[r] = std::current_exception();
+            }
+        };
+        std::thread r1(rank, 1);
+        rank(0);
+        r1.join();
+        for (auto& e : errors)
+            if (e) std::rethrow_exception(e);
+        QVERIFY2(accuracy[0] > 0.2, qPrintable(QString("critic accuracy %1").arg(accuracy[0])));
+        // Same weights: the same deterministic actions and critic scores.
+        Rng probe(5);
+        std::vector<uint8_t> o, g;
+        for (int i = 0; i < 10; ++i) {
+            render(probe.uniform(), probe.uniform(), o);
+            render(probe.uniform(), probe.uniform(), g);
+            QVERIFY(agents[0]->act(o.data(), g.data(), true) == agents[1]->act(o.data(), g.data(), true));
+        }
+        Rng rng(12);
+        const Reach d = reachGoals(*agents[0], rng);
+        qInfo("2 ranks, mean distance to the goal: start %.3f, random %.3f, CRL %.3f, CRL critic search %.3f", d.start, d.random,
+              d.policy, d.search);
+        QVERIFY2(d.policy < 0.5 * d.random, qPrintable(QString("CRL %1 vs random %2").arg(d.policy).arg(d.random)));
     }
 };
 
