@@ -4,6 +4,7 @@
 #include "common/resources.h"
 
 #include "rl/crl_agent.h"
+#include "rl/trainer.h"
 #include "ui/anatomy_view.h"
 #include "ui/guidance_view.h"
 #include "ui/image_convert.h"
@@ -316,7 +317,16 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         agent->load(path.toStdString(), true);
         m_guideWatcher.waitForFinished();
         m_agent = agent;
-        m_policyLabel->setText(QStringLiteral("%1 policy from %2").arg(QString::fromStdString(cfg.preset), path));
+        QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(cfg.preset), path);
+        // The images this window renders come from the patient bank's simulator; a model
+        // trained on other images guides worse: say so.
+        const usim::SimulatorConfig trained = rl::simulatorOfModel(header.value("extra", Json::object()), path.toStdString());
+        if (trained.toJson() != m_bank->simulatorConfig().toJson())
+            label += QStringLiteral(" — warning: trained on another simulator configuration (polar grid \"%1\", this window "
+                                    "renders \"%2\"); start tee-trainer with --model for matching images")
+                         .arg(QString::fromStdString(trained.sector.polarGrid),
+                              QString::fromStdString(m_bank->simulatorConfig().sector.polarGrid));
+        m_policyLabel->setText(label);
         requestGuidance();
         return true;
     } catch (const std::exception& e) {

@@ -36,6 +36,7 @@ public:
     // Builds (or returns the cached) context; throws teesim::Error for an unknown patient.
     PatientContextPtr get(const std::string& patientId) const;
     const anatomy::Cohort& cohort() const { return *m_cohort; }
+    const usim::SimulatorConfig& simulatorConfig() const { return m_simConfig; }
 
 private:
     std::shared_ptr<anatomy::Cohort> m_cohort;
