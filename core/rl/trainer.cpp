@@ -126,8 +126,9 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
 }
 
 usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context) {
+    if (!extra.is_object()) return usim::SimulatorConfig::legacy();
     const Json tc = extra.value("train_config", Json::object());
-    if (!tc.contains("simulator")) return usim::SimulatorConfig::legacy();
+    if (!tc.is_object() || !tc.contains("simulator")) return usim::SimulatorConfig::legacy();
     return usim::SimulatorConfig::fromJson(tc["simulator"], context + ": train_config: simulator");
 }
 

@@ -424,6 +424,36 @@ private Q_SLOTS:
         QCOMPARE(m_sim->render(p, 512, 64).bmode.cols, 512);
     }
 
+    void simulatorConfigIsRecordedAndRead() {
+        // Run configs and model files record the simulator; what they recorded comes back.
+        SimulatorConfig c;
+        c.sector.depthMm = 120;
+        c.echo.gainDb = 3;
+        const SimulatorConfig back = SimulatorConfig::fromJson(c.toJson(), "test");
+        QCOMPARE(back.toJson(), c.toJson());
+        QCOMPARE(back.sector.polarGrid, std::string("matched"));
+        // A record from before the polar grid was a setting: the fixed 128-line grid.
+        Json old = c.toJson();
+        old["sector"].erase("polar_grid");
+        QCOMPARE(SimulatorConfig::fromJson(old, "test").sector.polarGrid, std::string("fixed128"));
+        QCOMPARE(SimulatorConfig::fromJson(Json::object(), "test").toJson(), SimulatorConfig::legacy().toJson());
+        Json bad = c.toJson();
+        bad["sector"]["polar_grid"] = "fine";
+        QVERIFY_THROWS_EXCEPTION(Error, SimulatorConfig::fromJson(bad, "model.teemodel"));
+        try {
+            SimulatorConfig::fromJson(bad, "model.teemodel");
+        } catch (const Error& e) {
+            QVERIFY(std::string(e.what()).find("model.teemodel") != std::string::npos);
+            QVERIFY(std::string(e.what()).find("polarGrid") != std::string::npos);
+        }
+        // The two grids render the same plane differently at 64x64 (36 vs 128 scan lines)
+        // and identically in the label image.
+        const Simulator legacy(m_patient, SimulatorConfig::legacy());
+        const auto a = m_sim->render(basePlane(), 64, 64, 1), b = legacy.render(basePlane(), 64, 64, 1);
+        QVERIFY(cv::norm(a.bmode, b.bmode, cv::NORM_L1) > 0);
+        QCOMPARE(cv::norm(a.labels, b.labels, cv::NORM_L1), 0.0);
+    }
+
     void rejectsBadConfigs() {
         SimulatorConfig cfg;
         cfg.sector.scanLines = 100;
