@@ -9,6 +9,7 @@
 #include <vtkDataArray.h>
 #include <vtkImageData.h>
 #include <vtkMatrix4x4.h>
+#include <vtkNIFTIImageHeader.h>
 #include <vtkNIFTIImageReader.h>
 #include <vtkNIFTIImageWriter.h>
 #include <vtkOutputWindow.h>
@@ -16,6 +17,7 @@
 #include <vtkSmartPointer.h>
 #include <vtkUnsignedCharArray.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -59,6 +61,50 @@ bool hasNiftiExtension(const std::string& path) {
     return ends(".nii") || ends(".nii.gz");
 }
 
+// Every header field VTK acts on, checked before it allocates or reads the voxels.
+void validateNiftiHeader(const std::string& path, vtkNIFTIImageHeader& h) {
+    const vtkTypeInt64 rank = h.GetDim(0);
+    if (rank < 1 || rank > 7) throw Error(path + ": bad NIfTI header: dim[0] = " + std::to_string(rank) + " (must be 1..7)");
+    double voxels = 1;
+    for (int i = 1; i <= rank; ++i) {
+        const vtkTypeInt64 n = h.GetDim(i);
+        if (n < 1) throw Error(path + ": bad NIfTI header: dim[" + std::to_string(i) + "] = " + std::to_string(n) + " (must be >= 1)");
+        voxels *= double(n);
+    }
+    if (voxels > double(kMaxNiftiVoxels))
+        throw Error(path + ": NIfTI image too large: " + std::to_string(int64_t(voxels)) + " voxels (at most " +
+                    std::to_string(kMaxNiftiVoxels) + ")");
+    for (int i = 1; i <= std::min<vtkTypeInt64>(rank, 3); ++i) {
+        const double sp = std::abs(h.GetPixDim(i));
+        if (!std::isfinite(sp) || sp <= 0)
+            throw Error(path + ": bad NIfTI header: pixdim[" + std::to_string(i) + "] = " + std::to_string(h.GetPixDim(i)) +
+                        " (voxel spacing must be finite and positive)");
+    }
+    switch (h.GetDataType()) {
+        case vtkNIFTIImageHeader::TypeUInt8:
+        case vtkNIFTIImageHeader::TypeInt8:
+        case vtkNIFTIImageHeader::TypeInt16:
+        case vtkNIFTIImageHeader::TypeUInt16:
+        case vtkNIFTIImageHeader::TypeInt32:
+        case vtkNIFTIImageHeader::TypeUInt32:
+        case vtkNIFTIImageHeader::TypeInt64:
+        case vtkNIFTIImageHeader::TypeUInt64:
+        case vtkNIFTIImageHeader::TypeFloat32:
+        case vtkNIFTIImageHeader::TypeFloat64: break;
+        default: throw Error(path + ": unsupported NIfTI datatype " + std::to_string(h.GetDataType()) + " (a label map needs integer or float voxels)");
+    }
+    // An uncompressed file must hold the payload the header promises.
+    if (path.size() > 4 && path.compare(path.size() - 4, 4, ".nii") == 0) {
+        const double payload = voxels * double(h.GetBitPix()) / 8.0;
+        const double size = double(fs::file_size(path));
+        if (h.GetVoxOffset() < 0 || double(h.GetVoxOffset()) > size)
+            throw Error(path + ": bad NIfTI header: vox_offset " + std::to_string(h.GetVoxOffset()) + " lies outside the file");
+        if (double(h.GetVoxOffset()) + payload > size)
+            throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes after offset " +
+                        std::to_string(h.GetVoxOffset()) + ", the file has " + std::to_string(int64_t(size)));
+    }
+}
+
 } // namespace
 
 LabelVolume readNiftiLabels(const std::string& path) {
@@ -72,6 +118,11 @@ LabelVolume readNiftiLabels(const std::string& path) {
     if (!reader->CanReadFile(path.c_str())) throw Error(path + ": not a readable NIfTI-1 file (bad header)");
     ErrorCatcher errors(reader);
     reader->SetFileName(path.c_str());
+    // The header alone first: VTK allocates and reads whatever it says (a zero dimension
+    // crashed it, huge ones ran for minutes).
+    reader->UpdateInformation();
+    if (!errors.message.empty()) throw Error(path + ": cannot read NIfTI header (" + firstLine(errors.message) + ")");
+    validateNiftiHeader(path, *reader->GetNIFTIHeader());
     reader->Update();
     if (!errors.message.empty()) throw Error(path + ": cannot read NIfTI (" + firstLine(errors.message) + ")");
     vtkImageData* img = reader->GetOutput();

@@ -4,6 +4,7 @@
 #include "anatomy/label_volume.h"
 #include "anatomy/landmarks.h"
 
+#include <cstdint>
 #include <optional>
 #include <string>
 
@@ -13,6 +14,10 @@ namespace teesim::anatomy {
 // float type are accepted; the orientation must be axis-aligned (any axis order and sign:
 // the volume is reoriented to RAS). Throws teesim::Error naming the file and the problem for a
 // missing, malformed, truncated or unsupported file.
+// The header is validated before any voxel is read: dimensions >= 1 and at most
+// kMaxNiftiVoxels voxels, finite positive spacing, a known datatype, and for .nii files a
+// vox_offset inside the file and the whole payload present.
+constexpr int64_t kMaxNiftiVoxels = int64_t(1) << 28;  // 268M voxels: a 0.5 mm whole-thorax CT fits
 LabelVolume readNiftiLabels(const std::string& path);
 
 // Writes a label map as uint8 NIfTI with an RAS qform/sform; atomic (temp file + rename).

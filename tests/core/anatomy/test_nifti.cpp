@@ -7,6 +7,8 @@
 
 #include <QtTest/QtTest>
 
+#include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -106,6 +108,49 @@ private Q_SLOTS:
         const auto p = Patient::fromLabelVolume("small", smallMap());
         QVERIFY(p->oesophagus().lengthMm() > 80);
         QVERIFY(!p->meshes().empty());
+    }
+
+    void refusesBadHeadersBeforeReadingVoxels() {
+        // Mutated headers of a good file: each refused with the field named, none crashes or
+        // hangs (a zero dimension crashed the reader, huge ones ran for minutes).
+        const fs::path d = tempDir();
+        const std::string good = (d / "hdr-good.nii").string();
+        writeNiftiLabels(good, smallMap());
+        std::string bytes;
+        {
+            std::ifstream in(good, std::ios::binary);
+            bytes.assign(std::istreambuf_iterator<char>(in), {});
+        }
+        QVERIFY(bytes.size() > 352);
+        auto mutated = [&](const char* name, auto edit) {
+            std::string b = bytes;
+            edit(b);
+            const std::string path = (d / name).string();
+            std::ofstream(path, std::ios::binary) << b;
+            return errorOf([&] { readNiftiLabels(path); });
+        };
+        auto putI16 = [](std::string& b, size_t at, int16_t v) { std::memcpy(&b[at], &v, 2); };
+        auto putF32 = [](std::string& b, size_t at, float v) { std::memcpy(&b[at], &v, 4); };
+        // NIfTI-1: dim[8] int16 at 40, datatype int16 at 70, pixdim[8] float at 76, vox_offset float at 108.
+        std::string msg = mutated("hdr-zdim0.nii", [&](std::string& b) { putI16(b, 46, 0); });
+        QVERIFY2(msg.find("dim[3] = 0") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-xdim0.nii", [&](std::string& b) { putI16(b, 42, 0); });
+        QVERIFY2(msg.find("dim[1] = 0") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-huge.nii", [&](std::string& b) {
+            putI16(b, 40, 6);
+            for (int i = 1; i <= 6; ++i) putI16(b, size_t(40 + 2 * i), 32767);
+        });
+        QVERIFY2(msg.find("too large") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-spacing.nii", [&](std::string& b) { putF32(b, 80, std::nanf("")); });
+        QVERIFY2(msg.find("pixdim[1]") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-spacing0.nii", [&](std::string& b) { putF32(b, 84, 0.0f); });
+        QVERIFY2(msg.find("pixdim[2]") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-offset.nii", [&](std::string& b) { putF32(b, 108, 1e9f); });
+        QVERIFY2(msg.find("vox_offset") != std::string::npos || msg.find("truncated") != std::string::npos, msg.c_str());
+        msg = mutated("hdr-bigger.nii", [&](std::string& b) { putI16(b, 46, 600); });
+        QVERIFY2(msg.find("truncated NIfTI data") != std::string::npos, msg.c_str());
+        // The unmutated file still reads.
+        QCOMPARE(readNiftiLabels(good).dims, Vec3i(40, 40, 60));
     }
 
     void refusesMalformedAndTruncatedFiles() {
