@@ -10,7 +10,7 @@ PACKAGES=(
   libopencv-dev
   libembree-dev
   libtorch-dev libopenblas0-openmp libgloo-dev
-  libeigen3-dev nlohmann-json3-dev
+  libeigen3-dev nlohmann-json3-dev zlib1g-dev
   xvfb xauth
 )
 

@@ -12,4 +12,7 @@ target_link_libraries(tee_rl PRIVATE OpenMP::OpenMP_CXX)
 # come from libgloo-dev.
 target_compile_definitions(tee_rl PRIVATE USE_C10D_GLOO USE_DISTRIBUTED)
 find_library(TEE_GLOO_LIBRARY gloo REQUIRED)
+# Model files carry a CRC-32 (zlib).
+find_package(ZLIB REQUIRED)
+target_link_libraries(tee_rl PRIVATE ZLIB::ZLIB)
 target_link_libraries(tee_rl PRIVATE ${TEE_GLOO_LIBRARY})

@@ -22,9 +22,10 @@ class DataParallel;
 // Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
 using Metrics = std::map<std::string, double>;
 
-// Model file format: "TEEMODEL" magic, format version, a JSON header (kind, config, extra)
-// and the torch archive.
-constexpr uint32_t kModelFormatVersion = 1;
+// Model file format: "TEEMODEL" magic, format version, a JSON header (kind, config, extra),
+// the torch archive and (from version 2) a CRC-32 of everything before it. Version 1 files
+// (no checksum) still load, with a warning.
+constexpr uint32_t kModelFormatVersion = 2;
 
 class Agent {
 public:

@@ -10,6 +10,7 @@
 #include <QtTest/QtTest>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -305,6 +306,29 @@ private Q_SLOTS:
         CrlAgent mismatched(other, "cpu", 3);
         QVERIFY(errorOf([&] { mismatched.load(good); }).find("feature_dim") != std::string::npos);
         QVERIFY(!errorOf([&] { b.load(tempPath("does_not_exist.teemodel")); }).empty());
+        // One flipped bit in the middle of the weights, or bytes appended: checksum mismatch.
+        std::string flipped = bytes;
+        flipped[flipped.size() / 2] = char(flipped[flipped.size() / 2] ^ 0x10);
+        const std::string flippedPath = writeBytes("flipped.teemodel", flipped);
+        QVERIFY2(errorOf([&] { b.load(flippedPath); }).find("checksum mismatch") != std::string::npos,
+                 errorOf([&] { b.load(flippedPath); }).c_str());
+        const std::string appended = writeBytes("appended.teemodel", bytes + std::string(700, 'g'));
+        const std::string why = errorOf([&] { b.load(appended); });
+        QVERIFY2(why.find("checksum mismatch") != std::string::npos && why.find("700 unexpected bytes") != std::string::npos, why.c_str());
+        QVERIFY(why.find(appended) != std::string::npos);
+        // A version-1 file (no archive length, no checksum: models of earlier releases) still
+        // loads, with the same weights.
+        uint32_t headerLen;
+        std::memcpy(&headerLen, bytes.data() + 12, 4);
+        std::string v1 = bytes.substr(0, 16 + headerLen) + bytes.substr(16 + headerLen + 8, bytes.size() - 16 - headerLen - 8 - 4);
+        v1[8] = char(1);
+        const std::string v1Path = writeBytes("v1.teemodel", v1);
+        CrlAgent fromV1(c, "cpu", 4);
+        fromV1.load(v1Path);
+        const auto batch = randomBatch(c, 3);
+        a.reseed(1);
+        fromV1.reseed(1);
+        QCOMPARE(fromV1.criticLossAndGradients(batch, false).first, a.criticLossAndGradients(batch, false).first);
         // A failed load leaves the agent usable and the good file loads.
         b.load(good);
     }
