@@ -192,7 +192,8 @@ CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const 
     } else {
         // All K shifted copies of the batch through each encoder at once ([K N] rows), the
         // shift, byte-to-float conversion and first patch cut fused into one pass.
-        std::vector<int64_t> dyO(size_t(K * n), c.shiftPixels), dxO(dyO), dyG(dyO), dxG(dyO);
+        // Per copy and image, offsets in [0, 2 pad] (none without the augmented loss).
+        std::vector<int64_t> dyO(static_cast<size_t>(K * n)), dxO(dyO), dyG(dyO), dxG(dyO);
         for (int k = 0; k < K && shift; ++k) {
             const auto [oy, ox] = shiftOffsets(n, c.shiftPixels, gen);
             const auto [gy, gx] = shiftOffsets(n, c.shiftPixels, gen);
@@ -207,9 +208,10 @@ CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const 
             all.reserve(bytes.size() * size_t(K));
             for (int k = 0; k < K; ++k) all.insert(all.end(), bytes.begin(), bytes.end());
             const int64_t rows = int64_t(K) * n;
-            if (enc->kind == "cnn")
-                return enc->forwardPatchRows(cnnPatchRows(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
-            return enc->forward(shiftedImages(all.data(), rows, side, dy.data(), dx.data(), c.shiftPixels).to(device));
+            const int64_t* y = shift ? dy.data() : nullptr;
+            const int64_t* x = shift ? dx.data() : nullptr;
+            if (enc->kind == "cnn") return enc->forwardPatchRows(cnnPatchRows(all.data(), rows, side, y, x, c.shiftPixels).to(device));
+            return enc->forward(shiftedImages(all.data(), rows, side, y, x, c.shiftPixels).to(device));
         };
         // The two branches of the critic, phi(enc_phi(o), a) and psi(enc_psi(g)), share no
         // parameters: each runs on its own thread (one BLAS thread each, which beats two
@@ -245,7 +247,6 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
     m.root->train();
     const auto& c = m_config;
     const int64_t n = int64_t(batch.patient.size());
-    const auto acts = torch::from_blob(const_cast<float*>(batch.actions.data()), {n, 5}, torch::kFloat).to(m.device);
 
     // --- Critic: K random shifts of o and g; logits averaged over the K^2 pairs; InfoNCE.
     const Impl::CriticPass cp = m.criticPass(c, batch, m.referenceCriticPass);

@@ -259,8 +259,7 @@ double Distributed::gradientSeconds() const { return m_dp->gradientSeconds(); }
 
 int64_t Distributed::broadcastValue(int64_t value) {
     // Through the store (exact for any 64-bit value); the barrier orders the reads after the write.
-    static int64_t round = 0;
-    const std::string key = "value/" + std::to_string(round++);
+    const std::string key = "value/" + std::to_string(m_broadcasts++);
     if (m_config.rank == 0) m_dp->store().set(key, bytesOf(std::to_string(value)));
     barrier("a value broadcast");
     return std::stoll(stringOf(m_dp->store().get(key)));

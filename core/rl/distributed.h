@@ -57,6 +57,7 @@ public:
 private:
     DistConfig m_config;
     std::shared_ptr<DataParallel> m_dp;
+    int64_t m_broadcasts = 0;  // broadcastValue calls so far: each uses its own store key
 };
 
 } // namespace teesim::rl

@@ -288,6 +288,7 @@ struct Trainer::Session {
     int64_t stepsTarget = 0;              // this rank's share of totalSteps
     int64_t iteration = 0;
     int64_t nextCheckpoint = 0;           // run steps of the next checkpoint (taken at the next boundary)
+    int64_t nextLog = 0;                  // run steps of the next progress line and metrics record
     std::vector<Json> records;
     std::vector<env::StepResult> res;
     std::vector<uint64_t> traj;
@@ -456,6 +457,7 @@ void Trainer::Session::beginEpisodes() {
     stepsAtStart = lastLineSteps = runSteps();
     updatesAtStart = lastLineUpdates = agent->updates();
     nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+    nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
     res = venv->resetAll();
     traj.assign(size_t(venv->size()), 0);
     for (int i = 0; i < venv->size(); ++i) {
@@ -558,8 +560,8 @@ void Trainer::Session::endEpisodes() {
 
 void Trainer::Session::log(const std::function<void(const std::string&)>& progress) {
     const bool finishing = envSteps >= stepsTarget && atBoundary;
-    const int64_t step = venv->size() * int64_t(world);
-    if (!(runSteps() / C.logEverySteps > (runSteps() - step) / C.logEverySteps || finishing) || !master()) return;
+    if (!(runSteps() >= nextLog || finishing) || !master()) return;
+    nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
     const auto now = std::chrono::steady_clock::now();
     const double secs = std::chrono::duration<double>(now - t0).count();
     const double interval = std::max(std::chrono::duration<double>(now - lastLineTime).count(), 1e-9);
