@@ -9,6 +9,7 @@
 #include "rl/crl_agent.h"
 #include "rl/replay_buffer.h"
 #include "rl/rewards.h"
+#include "blob_task.h"
 #include "test_util.h"
 
 #include <QtTest/QtTest>
@@ -21,39 +22,19 @@ using namespace teesim::rl;
 namespace fs = std::filesystem;
 
 namespace {
-constexpr int kSide = 32;
-constexpr double kStep = 0.08;       // largest move per step and axis (unit square)
+constexpr int kSide = testing::kBlobSide;
+const auto& render = testing::renderBlob;
+const auto& move = testing::moveBlob;
 constexpr double kMmPerUnit = 50.0;  // pose scale: the square is 50 mm wide
 constexpr double kTargetX = 0.5, kTargetY = 0.5;
 
-void render(double x, double y, std::vector<uint8_t>& img) {
-    img.resize(kSide * kSide);
-    for (int r = 0; r < kSide; ++r)
-        for (int c = 0; c < kSide; ++c) {
-            const double dx = (c + 0.5) / kSide - x, dy = (r + 0.5) / kSide - y;
-            img[size_t(r * kSide + c)] = uint8_t(255.0 * std::exp(-(dx * dx + dy * dy) / (2 * 0.06 * 0.06)));
-        }
-}
 void poseOf(double x, double y, float pose[kPoseDim]) {
     std::fill(pose, pose + kPoseDim, 0.0f);
     pose[0] = float(x * kMmPerUnit), pose[1] = float(y * kMmPerUnit);
     pose[3] = pose[7] = pose[11] = 1.0f;  // identity rotation
 }
-void move(double& x, double& y, const std::array<float, 5>& a) {
-    x = std::clamp(x + kStep * std::clamp(double(a[0]), -1.0, 1.0), 0.0, 1.0);
-    y = std::clamp(y + kStep * std::clamp(double(a[1]), -1.0, 1.0), 0.0, 1.0);
-}
-
 CrlConfig smallConfig(const std::string& preset) {
-    CrlConfig c = CrlConfig::fromPreset(preset);
-    c.observationSize = kSide;
-    c.batchSize = 64;
-    c.encoderChannels = 8;
-    c.featureDim = 64;
-    c.hiddenDim = 128;
-    c.gamma = 0.9;
-    c.criticLr = 1e-3;
-    c.actorLr = 1e-3;
+    CrlConfig c = testing::blobConfig(preset);
     c.targetEntropy = -2.0;
     return c;
 }

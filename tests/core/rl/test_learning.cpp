@@ -7,6 +7,7 @@
 #include "rl/crl_agent.h"
 #include "rl/distributed.h"
 #include "rl/replay_buffer.h"
+#include "blob_task.h"
 
 #include <QtTest/QtTest>
 
@@ -18,34 +19,14 @@ using namespace teesim;
 using namespace teesim::rl;
 
 namespace {
-constexpr int kSide = 32;
-constexpr double kStep = 0.08;  // largest move per step and axis
+constexpr int kSide = testing::kBlobSide;
+const auto& render = testing::renderBlob;
+const auto& move = testing::moveBlob;
 
-void render(double x, double y, std::vector<uint8_t>& img) {
-    img.resize(kSide * kSide);
-    for (int r = 0; r < kSide; ++r)
-        for (int c = 0; c < kSide; ++c) {
-            const double dx = (c + 0.5) / kSide - x, dy = (r + 0.5) / kSide - y;
-            img[size_t(r * kSide + c)] = uint8_t(255.0 * std::exp(-(dx * dx + dy * dy) / (2 * 0.06 * 0.06)));
-        }
-}
-
-void move(double& x, double& y, const std::array<float, 5>& a) {
-    x = std::clamp(x + kStep * std::clamp(double(a[0]), -1.0, 1.0), 0.0, 1.0);
-    y = std::clamp(y + kStep * std::clamp(double(a[1]), -1.0, 1.0), 0.0, 1.0);
-}
 CrlConfig blobConfig() {
-    CrlConfig c = CrlConfig::fromPreset("crl-d");
-    c.observationSize = kSide;
+    CrlConfig c = testing::blobConfig("crl-d");
     c.shiftPixels = 2;
-    c.batchSize = 64;
-    c.encoderChannels = 8;
-    c.featureDim = 64;
-    c.hiddenDim = 128;
     c.reprDim = 32;
-    c.gamma = 0.9;
-    c.criticLr = 1e-3;
-    c.actorLr = 1e-3;
     return c;
 }
 
