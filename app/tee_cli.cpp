@@ -67,7 +67,8 @@ const char* kSimulateUsage =
     "\n"
     "patient options:\n%s"
     "options:\n"
-    "  --view ID           me_4ch, me_5ch, me_2ch, me_lax, me_av_sax, me_laa (or 'ME 4CH', ...)\n"
+    "  --view ID           a view of the library (tee-cli plan lists them): me_4ch, me_2ch, tg_mid_sax,\n"
+    "                      ue_aortic_arch_lax, ... (or its name: 'ME 4CH', 'TG Mid SAX', ...)\n"
     "  --all-views         every standard view, plus a montage (views.png)\n"
     "  --state A,R,O,F,L   advance mm, rotation deg, omniplane deg, anteflex deg, lateral flex deg\n"
     "  --size WxH          output size, 64..512 each [256x256]\n"
@@ -278,6 +279,12 @@ int cmdSimulate(const std::vector<std::string>& argv) {
     std::vector<Job> jobs;
     for (const auto* v : wanted) {
         const views::PlannedView pv = planner.plan(*v);
+        if (!pv.available()) {
+            std::cerr << "tee-cli: " << v->name << " is unavailable for " << lp.patient->id() << ": " << pv.reason << "\n";
+            if (!args.has("all-views")) return 1;
+            continue;
+        }
+        if (!pv.ok()) std::cerr << "tee-cli: note: " << v->name << " is unreachable for " << lp.patient->id() << " (" << pv.reason << "); rendering the closest pose\n";
         jobs.push_back({args.get("prefix", "") .empty() || wanted.size() > 1 ? v->id : args.get("prefix"), v->id, v->name, pv.state});
     }
     if (args.has("state")) {
@@ -330,25 +337,48 @@ int cmdPlan(const std::vector<std::string>& argv) {
     const views::ViewPlanner planner(*lp.patient);
     const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
     Json out = Json::array();
-    std::printf("Standard views of %s (%s)\n\n", lp.patient->id().c_str(), lp.source.c_str());
-    std::printf("| view | advance mm | rotation deg | omniplane deg | anteflex deg | lateral deg | residual mm | checks | visible structures |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|\n");
-    for (const auto& v : catalogue.views()) {
-        const views::PlannedView pv = planner.plan(v);
-        std::string checks = pv.showsRequired() ? "ok" : "";
-        for (const auto& m : pv.missing) checks += (checks.empty() ? "" : "; ") + ("missing " + m);
-        for (const auto& m : pv.unexpected) checks += (checks.empty() ? "" : "; ") + ("shows " + m);
-        const std::string vis = visibleList(pv.coverage, v.minFraction);
-        std::printf("| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %s | %s |\n", v.name.c_str(), pv.state.advanceMm,
-                    pv.state.rotationDeg, pv.state.omniplaneDeg, pv.state.anteflexDeg, pv.state.lateralFlexDeg, pv.residualMm,
-                    checks.c_str(), vis.c_str());
-        Json visible = Json::object();
-        for (const auto& e : anatomy::TissueTable::defaultTable().entries())
-            if (pv.coverage[e.id] >= v.minFraction) visible[e.name] = pv.coverage[e.id];
-        out.push_back({{"view", v.id}, {"name", v.name}, {"state", stateJson(pv.state)}, {"residual_mm", pv.residualMm},
-                       {"normal_residual_deg", pv.normalResidualDeg}, {"plane", planeJson(pv.plane)},
-                       {"shows_required", pv.showsRequired()}, {"missing", pv.missing}, {"unexpected", pv.unexpected},
-                       {"visible", visible}});
+    std::printf("Standard views of %s (%s). The change column is the manoeuvre from the neighbouring view (from):\n"
+                "advance mm (+ deeper), rotation deg (+ clockwise), anteflexion deg, lateral flexion deg.\n\n",
+                lp.patient->id().c_str(), lp.source.c_str());
+    std::printf("| view | omniplane deg | from | manoeuvre | change (adv, rot, ante, lat) | advance mm | rotation deg | anteflex deg | lateral deg | residual mm | status | visible structures |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    const auto fromOf = [&](const views::ViewDefinition& v) { return v.from.empty() ? nullptr : &catalogue.find(v.from); };
+    for (const auto& group : catalogue.groups()) {
+        std::printf("| **%s** | | | | | | | | | | | |\n", group.c_str());
+        for (const auto* vp : catalogue.group(group)) {
+            const views::ViewDefinition& v = *vp;
+            const views::PlannedView pv = planner.plan(v);
+            const std::string status = pv.ok() ? "ok" : std::string(views::toString(pv.status)) + ": " + pv.reason;
+            Json row = {{"view", v.id}, {"name", v.name}, {"group", v.group}, {"from", v.from}, {"manoeuvre", v.manoeuvre},
+                        {"status", views::toString(pv.status)}, {"reason", pv.reason}};
+            const auto* from = fromOf(v);
+            if (!pv.available()) {
+                std::printf("| %s | %g-%g | %s | %s | | | | | | | %s | |\n", v.name.c_str(), v.omniplaneMinDeg, v.omniplaneMaxDeg,
+                            from ? from->name.c_str() : "", v.manoeuvre.c_str(), status.c_str());
+                out.push_back(row);
+                continue;
+            }
+            std::string change;
+            if (from) {
+                const views::PlannedView ref = planner.plan(*from);
+                char buf[96];
+                std::snprintf(buf, sizeof buf, "%+.0f, %+.0f, %+.0f, %+.0f", pv.state.advanceMm - ref.state.advanceMm,
+                              pv.state.rotationDeg - ref.state.rotationDeg, pv.state.anteflexDeg - ref.state.anteflexDeg,
+                              pv.state.lateralFlexDeg - ref.state.lateralFlexDeg);
+                change = buf;
+            }
+            std::printf("| %s | %.0f | %s | %s | %s | %.1f | %.1f | %.1f | %.1f | %.1f | %s | %s |\n", v.name.c_str(),
+                        pv.state.omniplaneDeg, from ? from->name.c_str() : "", v.manoeuvre.c_str(), change.c_str(), pv.state.advanceMm,
+                        pv.state.rotationDeg, pv.state.anteflexDeg, pv.state.lateralFlexDeg, pv.residualMm, status.c_str(),
+                        visibleList(pv.coverage, v.minFraction).c_str());
+            Json visible = Json::object();
+            for (const auto& e : anatomy::TissueTable::defaultTable().entries())
+                if (pv.coverage[e.id] >= v.minFraction) visible[e.name] = pv.coverage[e.id];
+            row.update({{"state", stateJson(pv.state)}, {"residual_mm", pv.residualMm}, {"normal_residual_deg", pv.normalResidualDeg},
+                        {"plane", planeJson(pv.plane)}, {"shows_required", pv.showsRequired()}, {"missing", pv.missing},
+                        {"unexpected", pv.unexpected}, {"visible", visible}});
+            out.push_back(row);
+        }
     }
     if (args.has("json")) {
         writeFileAtomic(args.get("json"), Json{{"patient", lp.patient->id()}, {"views", out}}.dump(2) + "\n");
@@ -538,7 +568,8 @@ int cmdBench(const std::vector<std::string>& argv) {
 
     const views::ViewPlanner planner(*patient);
     std::vector<probe::ImagePlane> planes;
-    for (const auto& pv : planner.planAll()) planes.push_back(pv.plane);
+    for (const auto& pv : planner.planAll())
+        if (pv.available()) planes.push_back(pv.plane);
     const usim::SimBenchFigures f = usim::benchmarkSimulator(sim, planes, seconds);
     std::printf("patient %s: generation %.3f s (label map %.3f s, meshes %.3f s, ray-tracing scene %.3f s)\n", id.c_str(),
                 std::chrono::duration<double>(t3 - t0).count(), std::chrono::duration<double>(t1 - t0).count(),

@@ -4,6 +4,7 @@
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
 
+#include <algorithm>
 #include <limits>
 #include <optional>
 
@@ -12,13 +13,24 @@ namespace teesim::anatomy {
 namespace {
 
 const char* kNames[] = {"lv_apex", "mitral_centre", "mitral_normal", "tricuspid_centre", "aortic_valve_centre",
-                        "aortic_root_axis", "lvot", "laa_orifice", "laa_tip", "la_centre", "rv_centre"};
+                        "aortic_root_axis", "lvot", "laa_orifice", "laa_tip", "la_centre", "rv_centre",
+                        // anatomy version 2 (optional in landmark files)
+                        "lv_centre", "lv_base", "ra_centre", "rvot", "pulmonic_valve_centre", "svc_junction",
+                        "ivc_junction", "ascending_aorta", "ascending_aorta_axis", "descending_aorta",
+                        "descending_aorta_axis", "arch_apex", "arch_axis"};
+constexpr size_t kFirstOptional = 11;
+const char* kDirections[] = {"mitral_normal", "aortic_root_axis", "ascending_aorta_axis", "descending_aorta_axis",
+                             "arch_axis"};
 
 template <class F>
 void forEachField(Landmarks& l, F&& f) {
     Vec3* fields[] = {&l.lvApex, &l.mitralCentre, &l.mitralNormal, &l.tricuspidCentre, &l.aorticValveCentre,
-                      &l.aorticRootAxis, &l.lvot, &l.laaOrifice, &l.laaTip, &l.laCentre, &l.rvCentre};
-    for (size_t i = 0; i < std::size(fields); ++i) f(kNames[i], *fields[i]);
+                      &l.aorticRootAxis, &l.lvot, &l.laaOrifice, &l.laaTip, &l.laCentre, &l.rvCentre,
+                      &l.lvCentre, &l.lvBase, &l.raCentre, &l.rvot, &l.pulmonicValveCentre, &l.svcJunction,
+                      &l.ivcJunction, &l.ascendingAorta, &l.ascendingAortaAxis, &l.descendingAorta,
+                      &l.descendingAortaAxis, &l.archApex, &l.archAxis};
+    static_assert(std::size(fields) == std::size(kNames));
+    for (size_t i = 0; i < std::size(fields); ++i) f(i, kNames[i], *fields[i]);
 }
 
 struct Accum {
@@ -80,6 +92,83 @@ Vec3 farthestVoxel(const LabelVolume& v, uint8_t label, const Vec3& from) {
     return bestP;
 }
 
+// Centroid of the voxels of `label` in the axial slab |z - zMm| <= halfMm that satisfy `keep`.
+template <class Keep>
+Accum slabCentroid(const LabelVolume& v, uint8_t label, double zMm, double halfMm, Keep&& keep) {
+    Accum a;
+    const int k0 = std::max(0, int(std::floor((zMm - halfMm - v.originMm.z()) / v.spacingMm.z())));
+    const int k1 = std::min(v.dims.z() - 1, int(std::ceil((zMm + halfMm - v.originMm.z()) / v.spacingMm.z())));
+    for (int k = k0; k <= k1; ++k)
+        for (int j = 0; j < v.dims.y(); ++j)
+            for (int i = 0; i < v.dims.x(); ++i)
+                if (v.at(i, j, k) == label) {
+                    const Vec3 p = v.worldOf(i, j, k);
+                    if (keep(p)) a.add(p);
+                }
+    return a;
+}
+
+// The landmarks of the comprehensive views from labels alone; those a label map cannot
+// support stay NaN (the views that need them are then unavailable).
+void deriveComprehensiveLandmarks(const LabelVolume& v, Landmarks& l) {
+    using namespace labels;
+    const Vec3 axis = (l.lvApex - l.mitralCentre).normalized();
+    const double length = (l.lvApex - l.mitralCentre).norm();
+    l.lvCentre = l.mitralCentre + 0.5 * length * axis;
+    l.lvBase = l.mitralCentre + 10.0 * axis;
+    const Accum ra = centroidOf(v, kAtriumRight);
+    if (ra.n > 0) l.raCentre = ra.mean();
+    const Accum svc = interfaceCentroid(v, kSuperiorVenaCava, kAtriumRight, 3);
+    if (svc.n > 0) l.svcJunction = svc.mean();
+    const Accum ivc = interfaceCentroid(v, kInferiorVenaCava, kAtriumRight, 3);
+    if (ivc.n > 0) l.ivcJunction = ivc.mean();
+    const Accum pv = interfaceCentroid(v, kPulmonaryArtery, kVentricleRight, 3);
+    if (pv.n > 0) {
+        l.pulmonicValveCentre = pv.mean();
+        l.rvot = l.rvCentre + 0.75 * (l.pulmonicValveCentre - l.rvCentre);
+    }
+    // Aorta: the ascending part in the slab 35 mm above the valve in front of the LA, the
+    // descending part at the LA's level behind it, the arch at the aorta's top.
+    const Vec3 av = l.aorticValveCentre, la = l.laCentre;
+    const Accum asc = slabCentroid(v, kAorta, av.z() + 30.0, 3.0, [&](const Vec3& p) { return p.y() > la.y(); });
+    if (asc.n > 10) {
+        l.ascendingAorta = asc.mean();
+        l.ascendingAortaAxis = (l.ascendingAorta - av).normalized();
+    }
+    auto descendingAt = [&](double z) {
+        return slabCentroid(v, kAorta, z, 2.0, [&](const Vec3& p) { return p.y() < la.y() - 20.0; });
+    };
+    const Accum desc = descendingAt(la.z()), descLow = descendingAt(la.z() - 30.0);
+    if (desc.n > 10 && descLow.n > 10) {
+        l.descendingAorta = desc.mean();
+        l.descendingAortaAxis = (descLow.mean() - desc.mean()).normalized();
+    }
+    double zTop = -std::numeric_limits<double>::max();
+    for (int k = v.dims.z() - 1; k >= 0 && zTop == -std::numeric_limits<double>::max(); --k)
+        for (int j = 0; j < v.dims.y() && zTop == -std::numeric_limits<double>::max(); ++j)
+            for (int i = 0; i < v.dims.x(); ++i)
+                if (v.at(i, j, k) == kAorta) {
+                    zTop = v.worldOf(i, j, k).z();
+                    break;
+                }
+    // An aorta cut off by the volume's top has no arch in the label map.
+    if (zTop > la.z() + 30.0 && zTop < v.worldMax().z() - 2.0 * v.spacingMm.z()) {
+        const Accum arch = slabCentroid(v, kAorta, zTop - 8.0, 2.0, [](const Vec3&) { return true; });
+        if (arch.n > 10) {
+            l.archApex = arch.mean();
+            // Proximal -> distal: from the ascending (anterior) side towards the descending.
+            const Accum front = slabCentroid(v, kAorta, zTop - 12.0, 2.0, [&](const Vec3& p) { return p.y() > l.archApex.y(); });
+            const Accum back = slabCentroid(v, kAorta, zTop - 12.0, 2.0, [&](const Vec3& p) { return p.y() <= l.archApex.y(); });
+            if (front.n > 0 && back.n > 0) {
+                Vec3 a = back.mean() - front.mean();
+                a.z() = 0;
+                if (a.norm() > 1e-6) l.archAxis = a.normalized();
+            }
+            if (!l.archAxis.allFinite()) l.archApex = Vec3::Constant(kNan);
+        }
+    }
+}
+
 } // namespace
 
 const std::vector<std::string>& Landmarks::names() {
@@ -90,7 +179,7 @@ const std::vector<std::string>& Landmarks::names() {
 Vec3 Landmarks::byName(const std::string& name) const {
     Landmarks copy = *this;
     std::optional<Vec3> found;
-    forEachField(copy, [&](const char* n, Vec3& p) {
+    forEachField(copy, [&](size_t, const char* n, Vec3& p) {
         if (name == n) found = p;
     });
     if (!found) throw Error("unknown landmark '" + name + "'");
@@ -100,20 +189,31 @@ Vec3 Landmarks::byName(const std::string& name) const {
 Json Landmarks::toJson() const {
     Json j = Json::object();
     Landmarks copy = *this;
-    forEachField(copy, [&](const char* name, Vec3& p) { j[name] = {p.x(), p.y(), p.z()}; });
+    forEachField(copy, [&](size_t, const char* name, Vec3& p) {
+        if (p.allFinite()) j[name] = {p.x(), p.y(), p.z()};
+    });
     return j;
+}
+
+bool Landmarks::has(const std::string& name) const { return byName(name).allFinite(); }
+
+bool Landmarks::isDirection(const std::string& name) {
+    return std::find(std::begin(kDirections), std::end(kDirections), name) != std::end(kDirections);
 }
 
 Landmarks Landmarks::fromJson(const Json& j, const std::string& context) {
     Landmarks l;
-    forEachField(l, [&](const char* name, Vec3& p) {
+    forEachField(l, [&](size_t index, const char* name, Vec3& p) {
+        if (index >= kFirstOptional && !j.contains(name)) return;  // written before anatomy version 2
         const auto a = requireField<std::vector<double>>(j, name, context);
         if (a.size() != 3) throwFieldError(context, name, "must have 3 components");
         p = Vec3(a[0], a[1], a[2]);
         if (!p.allFinite()) throwFieldError(context, name, "is not finite");
+        if (isDirection(name)) {
+            if (p.norm() < 1e-9) throwFieldError(context, name, "is a direction of zero length");
+            p.normalize();
+        }
     });
-    l.mitralNormal.normalize();
-    l.aorticRootAxis.normalize();
     return l;
 }
 
@@ -145,6 +245,8 @@ Landmarks deriveLandmarks(const LabelVolume& v) {
                 }
     l.aorticRootAxis = root.n > 0 ? Vec3((root.mean() - l.aorticValveCentre).normalized()) : Vec3(-l.mitralNormal);
     l.lvot = l.aorticValveCentre - 10.0 * l.aorticRootAxis;
+
+    deriveComprehensiveLandmarks(v, l);
 
     const Accum laa = centroidOf(v, kAtrialAppendageLeft);
     if (laa.n > 20) {

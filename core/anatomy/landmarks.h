@@ -4,12 +4,15 @@
 #include "common/geometry.h"
 #include "common/json_util.h"
 
+#include <limits>
 #include <string>
 #include <vector>
 
 namespace teesim::anatomy {
 
 struct LabelVolume;
+
+inline constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 struct Landmarks {
     Vec3 lvApex{0, 0, 0};             // endocardial LV apex
@@ -23,10 +26,29 @@ struct Landmarks {
     Vec3 laaTip{0, 0, 0};             // LAA tip
     Vec3 laCentre{0, 0, 0};           // LA cavity centroid
     Vec3 rvCentre{0, 0, 0};           // RV cavity centroid
+    // Landmarks of the comprehensive views (anatomy version 2). Label maps or landmark files
+    // that cannot provide one leave it NaN: the views that need it are then unavailable.
+    Vec3 lvCentre{kNan, kNan, kNan};          // LV cavity centre on the long axis (mid-papillary level)
+    Vec3 lvBase{kNan, kNan, kNan};            // LV long axis 10 mm below the mitral annulus (basal level)
+    Vec3 raCentre{kNan, kNan, kNan};          // RA cavity centroid
+    Vec3 rvot{kNan, kNan, kNan};              // RV outflow tract centre below the pulmonic valve
+    Vec3 pulmonicValveCentre{kNan, kNan, kNan};
+    Vec3 svcJunction{kNan, kNan, kNan};       // superior vena cava entering the RA
+    Vec3 ivcJunction{kNan, kNan, kNan};       // inferior vena cava entering the RA
+    Vec3 ascendingAorta{kNan, kNan, kNan};    // ascending aorta centre about 35 mm above the aortic valve
+    Vec3 ascendingAortaAxis{kNan, kNan, kNan};
+    Vec3 descendingAorta{kNan, kNan, kNan};   // descending aorta centre at the LA's level
+    Vec3 descendingAortaAxis{kNan, kNan, kNan};
+    Vec3 archApex{kNan, kNan, kNan};          // highest point of the aortic arch's centreline
+    Vec3 archAxis{kNan, kNan, kNan};          // arch direction at its apex (proximal -> distal)
 
     // A landmark by its JSON name ("lv_apex", "mitral_centre", ...); throws teesim::Error if unknown.
     Vec3 byName(const std::string& name) const;
     static const std::vector<std::string>& names();
+    // Whether the landmark is known (finite) for this patient.
+    bool has(const std::string& name) const;
+    // Directions (unit vectors) rather than points.
+    static bool isDirection(const std::string& name);
 
     Json toJson() const;
     // Throws teesim::Error naming `context` and the field on a missing or malformed entry.

@@ -78,14 +78,43 @@ std::shared_ptr<const Patient> Patient::fromLabelVolume(std::string id, LabelVol
     return std::make_shared<const Patient>(std::move(id), std::move(volume), std::move(meshes), std::move(centreline), lm);
 }
 
+namespace {
+
+constexpr double kTrackStepMm = 3.0;        // spacing of the probe path's samples while tracking
+constexpr double kTrackSlabMm = 1.6;        // half-thickness of the cross-section gathered per step
+constexpr double kTrackWindowMm = 24.0;     // radius of the cross-section gathered per step
+constexpr double kMaxProbePathMm = 450.0;
+
+bool onProbePath(uint8_t l) { return l == labels::kEsophagus || l == labels::kStomach; }
+
+// Centroid of the probe-path voxels in a thin disc around c, normal to d.
+bool crossSectionCentroid(const LabelVolume& v, const Vec3& c, const Vec3& d, Vec3& centroid) {
+    const Vec3 lo = ((c - Vec3::Constant(kTrackWindowMm) - v.originMm).array() / v.spacingMm.array()).floor();
+    const Vec3 hi = ((c + Vec3::Constant(kTrackWindowMm) - v.originMm).array() / v.spacingMm.array()).ceil();
+    Vec3 sum = Vec3::Zero();
+    size_t n = 0;
+    for (int k = std::max(0, int(lo.z())); k <= std::min(v.dims.z() - 1, int(hi.z())); ++k)
+        for (int j = std::max(0, int(lo.y())); j <= std::min(v.dims.y() - 1, int(hi.y())); ++j)
+            for (int i = std::max(0, int(lo.x())); i <= std::min(v.dims.x() - 1, int(hi.x())); ++i) {
+                if (!onProbePath(v.at(i, j, k))) continue;
+                const Vec3 q = v.worldOf(i, j, k) - c;
+                const double along = q.dot(d);
+                if (std::abs(along) > kTrackSlabMm || (q - along * d).squaredNorm() > kTrackWindowMm * kTrackWindowMm) continue;
+                sum += q + c;
+                ++n;
+            }
+    if (n < 4) return false;
+    centroid = sum / double(n);
+    return true;
+}
+
+} // namespace
+
 Centreline extractCentreline(const LabelVolume& v) {
-    // Centroid of the oesophagus per axial slice, superior first.
-    struct Slice {
-        Vec3 centroid;
-        size_t count;
-    };
-    std::vector<Slice> slices;
+    // Lumen radius from the oesophagus's median axial cross-section; the top of the path at
+    // its highest slice.
     std::vector<size_t> counts;
+    Vec3 top = Vec3::Zero();
     for (int k = v.dims.z() - 1; k >= 0; --k) {
         Vec3 sum = Vec3::Zero();
         size_t n = 0;
@@ -95,26 +124,42 @@ Centreline extractCentreline(const LabelVolume& v) {
                     sum += v.worldOf(i, j, k);
                     ++n;
                 }
-        if (n >= 4) slices.push_back({sum / double(n), n});
+        if (n < 4) continue;
+        if (counts.empty()) top = sum / double(n);
+        counts.push_back(n);
     }
-    if (slices.size() < 10)
+    if (counts.size() < 10)
         throw Error("label map: the oesophagus (esophagus) label spans too few slices for a centreline");
-    for (const auto& s : slices) counts.push_back(s.count);
     std::nth_element(counts.begin(), counts.begin() + counts.size() / 2, counts.end());
     const double areaMm2 = counts[counts.size() / 2] * v.spacingMm.x() * v.spacingMm.y();
     const double outerRadius = std::sqrt(areaMm2 / kPi);
     const double lumenRadius = std::max(4.0, outerRadius - 3.0);
 
+    // Track the lumen from the top: each step takes the centroid of the oesophagus and
+    // stomach voxels in a cross-section a little ahead, so the path follows the oesophagus
+    // down and bends with it through the hiatus into the stomach.
+    std::vector<Vec3> track = {top};
+    Vec3 dir(0, 0, -1);
+    for (double length = 0; length < kMaxProbePathMm; length += kTrackStepMm) {
+        Vec3 next;
+        if (!crossSectionCentroid(v, track.back() + kTrackStepMm * dir, dir, next)) break;
+        const Vec3 moved = next - track.back();
+        if (moved.norm() < 0.5 || moved.dot(dir) <= 0) break;
+        dir = (0.6 * dir + 0.4 * moved.normalized()).normalized();
+        track.push_back(next);
+    }
+    if (track.size() < 10) throw Error("label map: the oesophagus (esophagus) label is too short for a probe path");
+
     // Moving-average smoothing, then resampling every 2 mm of arc length.
-    std::vector<Vec3> smooth(slices.size());
-    const int halfWindow = std::max(1, int(std::round(4.0 / v.spacingMm.z())));
-    for (size_t i = 0; i < slices.size(); ++i) {
+    std::vector<Vec3> smooth(track.size());
+    const int halfWindow = 2;
+    for (size_t i = 0; i < track.size(); ++i) {
         Vec3 sum = Vec3::Zero();
         int n = 0;
         for (int d = -halfWindow; d <= halfWindow; ++d) {
             const long j = long(i) + d;
-            if (j < 0 || j >= long(slices.size())) continue;
-            sum += slices[j].centroid;
+            if (j < 0 || j >= long(track.size())) continue;
+            sum += track[j];
             ++n;
         }
         smooth[i] = sum / n;

@@ -59,8 +59,9 @@ private:
 
 using PatientPtr = std::shared_ptr<const Patient>;
 
-// The oesophagus centreline of a label map: centroids of the oesophagus label per axial
-// slice, smoothed; lumen radius from the label's cross-section. Throws if it is absent.
+// The probe's path in a label map: tracked from the top of the oesophagus label through
+// cross-section centroids down the oesophagus and on into the stomach where it is labelled,
+// smoothed; lumen radius from the oesophagus's cross-section. Throws if it is absent.
 Centreline extractCentreline(const LabelVolume& volume);
 
 // One smoothed, decimated mesh per label present (except background and soft tissue).

@@ -124,215 +124,349 @@ Mat3 frameFromAxis(const Vec3& n) {
     return f;
 }
 
-} // namespace
 
-Phantom PhantomGenerator::generate() const {
-    Rng rng(m_seed * 0x9E3779B97F4A7C15ull + 0x5EED);
-    auto U = [&](double lo, double hi) { return rng.uniform(lo, hi); };
-    Phantom out;
-    PhantomParameters& P = out.parameters;
+// Acoustic window and layering constants (mm).
+constexpr double kAtrialWallMm = 2.0;
+constexpr double kDiaphragmThicknessMm = 5.0;
+constexpr double kDomeRadiusMm = 170.0;       // radius of curvature of the left dome
+constexpr double kRightDomeRiseMm = 20.0;     // the right dome (over the liver) sits higher
+constexpr double kHeartOnDiaphragmGapMm = 2.0;
+constexpr double kMitralInsetMm = 4.0;        // mitral annulus inside the LA's outline
 
-    // Volume: the mediastinum and the lungs around it, RAS mm.
-    const Vec3 lo(-115, -85, -120), hi(115, 130, 110);
-    const double h = m_config.spacingMm;
-    const Vec3i dims(int(std::floor((hi.x() - lo.x()) / h)) + 1, int(std::floor((hi.y() - lo.y()) / h)) + 1,
-                     int(std::floor((hi.z() - lo.z()) / h)) + 1);
-    out.volume = LabelVolume(dims, Vec3::Constant(h), lo, kSoftTissue);
-    Painter paint(out.volume);
+// Builds one phantom in named steps; every random draw happens in a fixed order, so the same
+// seed gives the same patient bit for bit.
+class Builder {
+public:
+    Builder(uint64_t seed, const PhantomConfig& config)
+        : m_rng(seed * 0x9E3779B97F4A7C15ull + 0x5EED), m_config(config) {}
 
-    // --- Oesophagus centreline (superior -> inferior); it drifts left and anterior towards
-    // the hiatus, crossing in front of the descending aorta.
-    const double ox = U(-4, 2), oy = U(-3, 3);
-    const std::vector<Vec3> oesCtrl = {
-        {ox + 2, oy - 6, 112}, {ox + 1, oy - 3, 60}, {ox - 2, oy, 20}, {ox - 4, oy + 1, -20},
-        {ox - 9, oy + 6, -60}, {ox - 19, oy + 15, -100}, {ox - 27, oy + 23, -124}};
-    std::vector<Vec3> oesPts;
-    std::vector<double> oesR;
-    const double oesOuterR = U(10.0, 12.0);
-    smoothCurve(oesCtrl, std::vector<double>(oesCtrl.size(), oesOuterR), 2.0, oesPts, oesR);
-    auto oesAtZ = [&](double z) {
-        for (size_t i = 0; i + 1 < oesPts.size(); ++i)
-            if (oesPts[i].z() >= z && oesPts[i + 1].z() <= z) {
-                const double t = (oesPts[i].z() - z) / std::max(1e-9, oesPts[i].z() - oesPts[i + 1].z());
-                return Vec3(oesPts[i] + t * (oesPts[i + 1] - oesPts[i]));
-            }
-        return oesPts.back();
-    };
+    Phantom build() {
+        allocateVolume();
+        sampleHeart();
+        sampleVessels();
+        sampleProbePath();
+        Painter paint(m_out.volume);
+        paintThorax(paint);
+        paintAbdomen(paint);
+        paintVessels(paint);
+        paintChambers(paint);
+        paintValves(paint);
+        paint.tube(m_oesPts, m_oesR, kEsophagus);  // last: nothing overlaps the oesophagus
+        fillLandmarks();
+        return std::move(m_out);
+    }
 
-    // --- Heart frame: u = long axis (base -> apex), anterior-left-inferior.
-    P.heartAzimuthDeg = U(25, 38);    // from anterior towards the left, about the vertical
-    P.heartElevationDeg = U(14, 24);  // below the transverse plane
-    P.heartTwistDeg = U(-10, 10);     // about the long axis
-    const double az = degToRad(P.heartAzimuthDeg), el = degToRad(P.heartElevationDeg);
-    const Vec3 u(-std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), -std::sin(el));
-    Vec3 v = (Vec3::UnitX() - u * u.dot(Vec3::UnitX())).normalized();
-    v = rotationAboutDeg(u, P.heartTwistDeg) * v;
-    const Vec3 w = u.cross(v);  // posterior-inferior; -w is anterior-superior
+private:
+    double U(double lo, double hi) { return m_rng.uniform(lo, hi); }
 
-    // --- Left atrium directly anterior to the oesophagus.
-    const double zLa = U(-4, 10);
-    const Vec3 oesLa = oesAtZ(zLa);
-    P.laRadiiMm[0] = U(27, 32);  // left-right
-    P.laRadiiMm[1] = U(16, 19);  // antero-posterior
-    P.laRadiiMm[2] = U(22, 27);  // supero-inferior
-    const Vec3 laR(P.laRadiiMm[0], P.laRadiiMm[1], P.laRadiiMm[2]);
-    const Mat3 laAxes = rotationAboutDeg(Vec3::UnitZ(), -0.3 * P.heartAzimuthDeg);
-    const double atrialWall = 2.0;
-    const double laGap = U(3.0, 8.0);
-    // The oesophagus runs behind the LA's right half: the LV axis then points away from
-    // the probe, as the ME views need. The gap is measured at the oesophagus.
-    const double laLeftOfOes = U(10, 18);
-    const double laBackAtOes = laR.y() * std::sqrt(1.0 - std::pow(laLeftOfOes / laR.x(), 2));
-    const Vec3 laC(oesLa.x() - laLeftOfOes, oesLa.y() + oesOuterR + laGap + atrialWall + laBackAtOes, zLa);
+    void allocateVolume() {
+        // The thorax from the upper oesophagus (arch level) to the stomach, RAS mm.
+        const Vec3 lo(-130, -90, -165), hi(115, 140, 150);
+        const double h = m_config.spacingMm;
+        const Vec3i dims(int(std::floor((hi.x() - lo.x()) / h)) + 1, int(std::floor((hi.y() - lo.y()) / h)) + 1,
+                         int(std::floor((hi.z() - lo.z()) / h)) + 1);
+        m_out.volume = LabelVolume(dims, Vec3::Constant(h), lo, kSoftTissue);
+    }
 
-    // --- Mitral valve at the LA's boundary along the long axis; LV beyond it.
-    const Vec3 mv = laC + (ellipsoidRadiusAlong(laAxes, laR, u) - 4.0) * u;
-    const Vec3 mvNormal = (rotationAboutDeg(w, U(-6, 6)) * u).normalized();
-    P.lvLengthMm = U(80, 95);
-    P.lvCavityRadiusMm = U(22.5, 27);
-    P.lvWallMm = U(8.5, 11.5);
-    const Vec3 apex = mv + P.lvLengthMm * u;
-    const double lvSemiU = 0.56 * P.lvLengthMm;
-    const Vec3 lvC = apex - lvSemiU * u;
-    Mat3 heartAxes;
-    heartAxes.col(0) = v;
-    heartAxes.col(1) = w;
-    heartAxes.col(2) = u;
+    // The heart hangs off the mid-oesophageal reference point O (where the ME 4CH transducer
+    // sits): the LA directly in front of the oesophagus, the LV's long axis running from
+    // behind the LA through the mitral valve to the apex, anterior, left and slightly down,
+    // so the four-chamber, commissural, two-chamber and long-axis planes share one probe
+    // position and differ by the omniplane angle (DESIGN.md section 3b).
+    void sampleHeart() {
+        PhantomParameters& P = m_out.parameters;
+        m_o = Vec3(U(-4, 2), U(-3, 3), 0.0);
+        P.oesophagusTiltDeg = U(-2, 6);
+        m_oesOuterR = U(10.0, 12.0);
+        P.heartAzimuthDeg = U(30, 42);    // from anterior towards the left, about the vertical
+        P.heartElevationDeg = U(8, 16);   // below the transverse plane
+        P.heartTwistDeg = U(-8, 8);       // about the long axis
+        const double az = degToRad(P.heartAzimuthDeg), el = degToRad(P.heartElevationDeg);
+        m_u = Vec3(-std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), -std::sin(el));
+        m_v = (Vec3::UnitX() - m_u * m_u.dot(Vec3::UnitX())).normalized();
+        m_v = rotationAboutDeg(m_u, P.heartTwistDeg) * m_v;
+        m_w = m_u.cross(m_v);  // posterior-inferior; -w is anterior-superior
+        m_heartAxes.col(0) = m_v;
+        m_heartAxes.col(1) = m_w;
+        m_heartAxes.col(2) = m_u;
 
-    // --- Aortic valve anterior-superior (and rightward) of the mitral valve.
-    const double beta = degToRad(U(-56, -44));
-    const Vec3 avDir = (std::cos(beta) * v + std::sin(beta) * w).normalized();
-    const Vec3 av = mv + U(22, 27) * avDir - 4.0 * u;
-    const Vec3 rootAxis = (-std::cos(degToRad(50)) * u + std::sin(degToRad(50)) * avDir).normalized();
-    P.aorticAnnulusRadiusMm = U(10.0, 13.0);
-    P.aorticSinusRadiusMm = P.aorticAnnulusRadiusMm + U(3.5, 5.5);
-    P.ascendingAortaRadiusMm = U(11.5, 16.5);
-    P.descendingAortaRadiusMm = U(10.0, 14.0);
+        // Left atrium directly in front of the oesophagus.
+        P.laRadiiMm[0] = U(27, 32);  // left-right
+        P.laRadiiMm[1] = U(16, 19);  // antero-posterior
+        P.laRadiiMm[2] = U(22, 27);  // supero-inferior
+        m_laR = Vec3(P.laRadiiMm[0], P.laRadiiMm[1], P.laRadiiMm[2]);
+        m_laAxes = rotationAboutDeg(Vec3::UnitZ(), -0.3 * P.heartAzimuthDeg);
+        const double laGap = U(3.0, 8.0);
+        m_laC = Vec3(m_o.x() + U(-6, 0), m_o.y() + m_oesOuterR + laGap + kAtrialWallMm + m_laR.y(), m_o.z() + U(-4, 4));
 
-    // --- Right heart.
-    const Vec3 tv = mv + 0.08 * P.lvLengthMm * u + U(33, 38) * v - 4.0 * w;
-    const Vec3 tvNormal = (rotationAboutDeg(w, -10) * u).normalized();
-    P.mitralRadiusMm = U(14.0, 17.5);
-    P.tricuspidRadiusMm = U(15.0, 19.0);
-    const Vec3 rvC = mv + 0.38 * P.lvLengthMm * u + U(36, 40) * v - 10.0 * w;
-    const Vec3 rvR(U(18, 22), U(26, 31), 0.43 * P.lvLengthMm);
-    const Vec3 raC = tv - 18.0 * tvNormal + 12.0 * v;
-    const Vec3 raR(U(19, 23), U(18, 22), U(21, 25));
-    const Vec3 pv = av + Vec3(-16, 14, 10) + 4.0 * avDir;  // pulmonary valve, anterior-left-superior
+        // Mitral valve where the axis from the probe leaves the LA; LV beyond it.
+        const Vec3 axisOrigin = m_o + U(-3, 3) * m_v + U(-3, 3) * m_w;
+        m_mv = farIntersection(axisOrigin, m_u, m_laC, m_laAxes, m_laR) - kMitralInsetMm * m_u;
+        m_mvNormal = (rotationAboutDeg(m_w, U(-6, 6)) * m_u).normalized();
+        P.lvLengthMm = U(80, 95);
+        P.lvCavityRadiusMm = U(22.5, 27);
+        P.lvWallMm = U(8.5, 11.5);
+        m_apex = m_mv + P.lvLengthMm * m_u;
+        m_lvSemiU = 0.56 * P.lvLengthMm;
+        m_lvC = m_apex - m_lvSemiU * m_u;
 
-    // --- Lungs first, then the mediastinum carved out of them as soft tissue.
-    paint.ellipsoid(Vec3(U(82, 90), 0, 0), Mat3::Identity(), Vec3(58, 82, 140), kLungRight);
-    paint.ellipsoid(Vec3(U(-95, -88), -5, 0), Mat3::Identity(), Vec3(52, 78, 140), kLungLeft);
-    paint.cylinderZ(-8, -22, 48, 42, kSoftTissue);  // posterior mediastinum
-    paint.ellipsoid(lvC + 8.0 * v - 8.0 * w, heartAxes, Vec3(60, 58, 72), kSoftTissue);  // heart + pericardial fat
-    paint.ellipsoid(laC + Vec3(0, 10, 25), Mat3::Identity(), Vec3(52, 45, 50), kSoftTissue);  // great vessels
-    paint.cylinderZ(0, U(-55, -50), 17, 15, kSpine);  // vertebral bodies
+        // Aortic valve anterior, superior and rightward of the mitral valve (aortic-mitral
+        // continuity); the root rises to the right and slightly forwards.
+        const double beta = degToRad(U(-42, -32));
+        m_avDir = (std::cos(beta) * m_v + std::sin(beta) * m_w).normalized();
+        m_av = m_mv + U(22, 27) * m_avDir - 4.0 * m_u;
+        m_rootAxis = Vec3(std::tan(degToRad(U(20, 32))), std::tan(degToRad(U(4, 14))), 1.0).normalized();
+        P.aorticAnnulusRadiusMm = U(10.0, 13.0);
+        P.aorticSinusRadiusMm = P.aorticAnnulusRadiusMm + U(3.5, 5.5);
+        P.ascendingAortaRadiusMm = U(11.5, 16.5);
+        P.descendingAortaRadiusMm = U(10.0, 14.0);
 
-    // --- Descending aorta and arch (painted before the heart, which sits in front of it).
-    const Vec3 p2 = av + 25.0 * rootAxis;
-    const Vec3 p3 = p2 + 30.0 * Vec3(0.15, 0.1, 1.0).normalized();
-    const Vec3 arch(p3.x() - 25, p3.y() - 10, p3.z() + 16);
-    const Vec3 d1(oesLa.x() - U(24, 28), oesLa.y() - U(10, 14), p3.z() + 4);
-    std::vector<Vec3> aoCtrl = {av - 2.0 * rootAxis, av + 12.0 * rootAxis, p2, p3, arch, d1,
-                                Vec3(oesLa.x() - 26, oesLa.y() - 13, zLa + 10),
-                                Vec3(oesLa.x() - 24, oesLa.y() - 16, zLa - 40),
-                                Vec3(oesLa.x() - 16, oesLa.y() - 21, zLa - 85), Vec3(oesLa.x() - 8, oesLa.y() - 22, -126)};
-    const double ra = P.ascendingAortaRadiusMm, rd = P.descendingAortaRadiusMm;
-    std::vector<double> aoCtrlR = {P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, ra * 0.95, ra, ra * 0.9, rd, rd, rd, rd * 0.95, rd * 0.9};
-    std::vector<Vec3> aoPts;
-    std::vector<double> aoR;
-    smoothCurve(aoCtrl, aoCtrlR, 2.0, aoPts, aoR);
+        // Right heart: the tricuspid annulus apically displaced from the mitral, the RA
+        // beyond it to the right, the RV wrapping anteriorly.
+        m_tv = m_mv + 0.08 * P.lvLengthMm * m_u + U(36, 41) * m_v - 4.0 * m_w;
+        m_tvNormal = (rotationAboutDeg(m_w, -10) * m_u).normalized();
+        P.mitralRadiusMm = U(14.0, 17.5);
+        P.tricuspidRadiusMm = U(15.0, 19.0);
+        m_rvC = m_mv + 0.38 * P.lvLengthMm * m_u + U(38, 42) * m_v - 10.0 * m_w;
+        m_rvR = Vec3(U(18, 22), U(26, 31), 0.43 * P.lvLengthMm);
+        m_raC = m_tv - 18.0 * m_tvNormal + 16.0 * m_v;
+        m_raR = Vec3(U(19, 23), U(18, 22), U(21, 25));
+        m_pv = m_av + Vec3(-16, 14, 10) + 4.0 * m_avDir;  // pulmonic valve, anterior-left-superior
 
-    // --- Superior / inferior vena cava into the RA.
-    const Vec3 raTop = raC + Vec3(0, 0, raR.z() * 0.8);
-    const Vec3 raBottom = raC - Vec3(0, 0, raR.z() * 0.8);
-    const double cavaR = U(8, 10);
+        // The diaphragm's dome sits just under the heart.
+        const double bottom = std::min({lowestPoint(m_lvC, m_heartAxes, lvOuterRadii()),
+                                        lowestPoint(m_rvC, m_heartAxes, m_rvR + Vec3::Constant(4.0)),
+                                        lowestPoint(m_raC, m_heartAxes, m_raR + Vec3::Constant(kAtrialWallMm))});
+        P.diaphragmTopMm = bottom - kHeartOnDiaphragmGapMm;
+        m_domeCentre = Vec3(m_lvC.x(), m_lvC.y(), 0);
+    }
 
-    // --- Pulmonary artery from the RVOT.
-    const Vec3 paBif = pv + Vec3(-8, -20, 34);
-    std::vector<Vec3> paPts, lpaPts, rpaPts;
-    std::vector<double> paR, lpaR, rpaR;
-    const double pr = U(11, 14);
-    smoothCurve({pv, pv + Vec3(-5, -6, 18), paBif}, {pr, pr, pr}, 2.0, paPts, paR);
-    smoothCurve({paBif, paBif + Vec3(-22, -14, -2), paBif + Vec3(-38, -24, -8)}, {pr * 0.8, pr * 0.75, pr * 0.7}, 2.0, lpaPts, lpaR);
-    smoothCurve({paBif, paBif + Vec3(20, -8, -4), Vec3(laC.x() + 40, laC.y() - 5, paBif.z() - 10)}, {pr * 0.8, pr * 0.75, pr * 0.7}, 2.0, rpaPts, rpaR);
+    Vec3 lvOuterRadii() const {
+        const PhantomParameters& P = m_out.parameters;
+        return Vec3(P.lvCavityRadiusMm + P.lvWallMm, P.lvCavityRadiusMm + P.lvWallMm, m_lvSemiU + 0.8 * P.lvWallMm);
+    }
 
-    // --- Left atrial appendage off the LA's anterolateral wall, beside the PA and LV free wall.
-    const Vec3 laaOutward = Vec3(-0.75, 0.55, 0.40).normalized();
-    const Vec3 laaOrifice = laC + ellipsoidRadiusAlong(laAxes, laR, laaOutward) * laaOutward;
-    P.laaLengthMm = U(25, 42);
-    P.laaBendDeg = U(10, 100);   // windsock (straight) ... chicken wing (sharply bent)
-    P.laaBaseRadiusMm = U(8, 11.5);
-    const Vec3 laaD1 = (laaOutward + 0.7 * Vec3::UnitY()).normalized();
-    const Vec3 bendAxis = laaD1.cross(-Vec3::UnitZ()).normalized();
-    const Vec3 laaD2 = rotationAboutDeg(bendAxis, P.laaBendDeg) * laaD1;
-    const Vec3 laaMid = laaOrifice + 0.5 * P.laaLengthMm * laaD1;
-    const Vec3 laaTip = laaMid + 0.5 * P.laaLengthMm * laaD2;
-    std::vector<Vec3> laaPts;
-    std::vector<double> laaR;
-    smoothCurve({laaOrifice - 4.0 * laaOutward, laaOrifice, laaMid, laaTip},
-                {P.laaBaseRadiusMm, P.laaBaseRadiusMm, P.laaBaseRadiusMm * 0.75, 3.5}, 1.5, laaPts, laaR);
-    const uint8_t laaLabel = m_config.labelAppendage ? kAtrialAppendageLeft : kAtriumLeft;
+    // Height of the diaphragm's upper surface above (x, y): a dome under the heart, higher on
+    // the right over the liver.
+    double diaphragmZ(double x, double y) const {
+        const double dx = x - m_domeCentre.x(), dy = y - m_domeCentre.y();
+        const double right = std::clamp((x - (m_o.x() + 10.0)) / 50.0, 0.0, 1.0);
+        return m_out.parameters.diaphragmTopMm - (dx * dx + dy * dy) / (2.0 * kDomeRadiusMm) +
+               kRightDomeRiseMm * right * right * (3 - 2 * right);
+    }
+    bool belowDiaphragm(const Vec3& p) const { return p.z() < diaphragmZ(p.x(), p.y()) - kDiaphragmThicknessMm; }
 
-    // Walls (tissue) first, cavities after: a later cavity carves its neighbour's wall,
-    // leaving the septa as tissue.
-    paint.tube(aoPts, aoR, kHeartWall, 2.0);
-    paint.tube(aoPts, aoR, kAorta);
-    paint.capsule(raTop, raTop + Vec3(6, -4, 80), cavaR + 1.5, cavaR + 1.5, kHeartWall);
-    paint.capsule(raTop, raTop + Vec3(6, -4, 80), cavaR, cavaR, kSuperiorVenaCava);
-    paint.capsule(raBottom, raBottom + Vec3(-4, -6, -90), cavaR + 2.5, cavaR + 2.5, kHeartWall);
-    paint.capsule(raBottom, raBottom + Vec3(-4, -6, -90), cavaR + 1, cavaR + 1, kInferiorVenaCava);
+    void sampleVessels() {
+        PhantomParameters& P = m_out.parameters;
+        // Aorta: root, ascending aorta, an arch over the right pulmonary artery passing left
+        // of the oesophagus, and the descending aorta left and slightly behind it at the LA's
+        // level, crossing behind it towards the hiatus.
+        const Vec3 asc1 = m_av + 30.0 * m_rootAxis, asc2 = m_av + 50.0 * m_rootAxis;
+        P.archHeightMm = asc2.z() + U(18, 26) - m_o.z();
+        // The arch runs nearly level for a few centimetres (the upper-oesophageal views image it
+        // along its length) from the brachiocephalic origin to the left subclavian.
+        const Vec3 apex(m_o.x() - U(16, 20), m_o.y() + U(8, 12), m_o.z() + P.archHeightMm);
+        const Vec3 towardsAscending = Vec3(asc2.x() - apex.x(), asc2.y() - apex.y(), 0).normalized();
+        const Vec3 prox = apex + 16.0 * towardsAscending - Vec3(0, 0, 2);
+        const double dx = U(22, 26), dy = U(3, 8);
+        const Vec3 dist(m_o.x() - dx + 2, m_o.y() - 2, apex.z() - 4);
+        const Vec3 d1(m_o.x() - dx, m_o.y() - dy, apex.z() - 30);
+        m_descLa = Vec3(m_o.x() - dx, m_o.y() - dy, m_laC.z());
+        const Vec3 d2(m_o.x() - dx + 5, m_o.y() - dy - 6, m_o.z() - 45);
+        const Vec3 d3(m_o.x() - 8, m_o.y() - 16, m_o.z() - 95);
+        const Vec3 d4(m_o.x() - 4, m_o.y() - 18, -165);
+        const double ra = P.ascendingAortaRadiusMm, rd = P.descendingAortaRadiusMm;
+        smoothCurve({m_av - 2.0 * m_rootAxis, m_av + 12.0 * m_rootAxis, asc1, asc2, prox, apex, dist, d1, m_descLa, d2, d3, d4},
+                    {P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, ra * 0.95, ra, ra * 0.95, ra * 0.9, rd, rd, rd, rd, rd * 0.95,
+                     rd * 0.9},
+                    2.0, m_aoPts, m_aoR);
+        m_descAxis = (d2 - d1).normalized();
 
-    paint.ellipsoid(rvC, heartAxes, rvR + Vec3::Constant(4.0), kHeartWall);
-    paint.ellipsoid(rvC, heartAxes, rvR, kVentricleRight);
-    paint.capsule(rvC - 0.2 * P.lvLengthMm * u, pv, 16.0, 15.0, kHeartWall);  // RVOT
-    paint.capsule(rvC - 0.2 * P.lvLengthMm * u, pv, 12.5, 12.0, kVentricleRight);
-    paint.ellipsoid(raC, heartAxes, raR + Vec3::Constant(atrialWall), kHeartWall);
-    paint.ellipsoid(raC, heartAxes, raR, kAtriumRight);
-    paint.tube(laaPts, laaR, kHeartWall, 1.5);
-    paint.ellipsoid(laC, laAxes, laR + Vec3::Constant(atrialWall), kHeartWall);
-    paint.ellipsoid(laC, laAxes, laR, kAtriumLeft);
-    paint.tube(laaPts, laaR, laaLabel);
+        // Venae cavae: the SVC straight up from the RA's roof, the IVC down through the liver.
+        m_raTop = m_raC + Vec3(0, 0, m_raR.z() * 0.8);
+        m_raBottom = m_raC - Vec3(0, 0, m_raR.z() * 0.8);
+        m_cavaR = U(8, 10);
 
-    // LV: myocardium shell clipped at the base, cavity inside; the LVOT joins the aortic root.
-    const Vec3 lvR(P.lvCavityRadiusMm, P.lvCavityRadiusMm, lvSemiU);
-    paint.ellipsoid(lvC, heartAxes, lvR + Vec3(P.lvWallMm, P.lvWallMm, 0.8 * P.lvWallMm), kMyocardium, mv - 2.0 * u, u);
-    paint.ellipsoid(lvC, heartAxes, lvR, kVentricleLeft, mv - 2.0 * u, u);
-    const Vec3 lvotPt = av - 10.0 * rootAxis;
-    paint.capsule(lvotPt - 12.0 * rootAxis, av, P.aorticAnnulusRadiusMm - 1.0, P.aorticAnnulusRadiusMm, kVentricleLeft);
-    // The aortic root over the LVOT end, then the PA (in front of the LA and LAA).
-    paint.capsule(av, av + 12.0 * rootAxis, P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, kAorta);
-    paint.tube(paPts, paR, kHeartWall, 1.5);
-    paint.tube(lpaPts, lpaR, kHeartWall, 1.5);
-    paint.tube(rpaPts, rpaR, kHeartWall, 1.5);
-    paint.tube(paPts, paR, kPulmonaryArtery);
-    paint.tube(lpaPts, lpaR, kPulmonaryArtery);
-    paint.tube(rpaPts, rpaR, kPulmonaryArtery);
+        // Pulmonary artery from the RVOT; the right PA runs behind the ascending aorta.
+        const Vec3 paBif = m_pv + Vec3(-8, -20, 34);
+        const double pr = U(11, 14);
+        smoothCurve({m_pv, m_pv + Vec3(-5, -6, 18), paBif}, {pr, pr, pr}, 2.0, m_paPts, m_paR);
+        smoothCurve({paBif, paBif + Vec3(-22, -14, -2), paBif + Vec3(-38, -24, -8)}, {pr * 0.8, pr * 0.75, pr * 0.7}, 2.0,
+                    m_lpaPts, m_lpaR);
+        smoothCurve({paBif, paBif + Vec3(20, -8, -4), Vec3(m_laC.x() + 40, m_laC.y() - 10, paBif.z() - 10)},
+                    {pr * 0.8, pr * 0.75, pr * 0.7}, 2.0, m_rpaPts, m_rpaR);
 
-    // --- Valves (diastole: atrioventricular valves open, aortic valve closed).
-    auto openValve = [&](const Vec3& c, const Vec3& n, double radius, uint8_t label) {
-        const Mat3 f = frameFromAxis(n);
-        const double leaflet = 0.85 * radius, thick = 1.6;
-        const Vec3 ext = Vec3::Constant(radius + leaflet + 3);
-        paint.paint(c - ext, c + ext, label, [&](const Vec3& p) {
-            const Vec3 q = f.transpose() * (p - c);
-            const double rho = std::hypot(q.x(), q.y()), hz = q.z();
-            const double ring = std::hypot(rho - radius, hz);
-            if (ring <= 2.5) return true;  // annulus
-            if (hz < 0 || hz > leaflet) return false;
-            const double surf = radius - 0.45 * radius * hz / leaflet;  // funnel into the ventricle
-            return std::abs(rho - surf) <= thick;
+        // Left atrial appendage off the LA's anterolateral wall, beside the PA and LV free wall.
+        const Vec3 laaOutward = Vec3(-0.75, 0.55, 0.40).normalized();
+        m_laaOrifice = m_laC + ellipsoidRadiusAlong(m_laAxes, m_laR, laaOutward) * laaOutward;
+        P.laaLengthMm = U(25, 42);
+        P.laaBendDeg = U(10, 100);   // windsock (straight) ... chicken wing (sharply bent)
+        P.laaBaseRadiusMm = U(8, 11.5);
+        const Vec3 laaD1 = (laaOutward + 0.7 * Vec3::UnitY()).normalized();
+        const Vec3 bendAxis = laaD1.cross(-Vec3::UnitZ()).normalized();
+        const Vec3 laaD2 = rotationAboutDeg(bendAxis, P.laaBendDeg) * laaD1;
+        const Vec3 laaMid = m_laaOrifice + 0.5 * P.laaLengthMm * laaD1;
+        m_laaTip = laaMid + 0.5 * P.laaLengthMm * laaD2;
+        smoothCurve({m_laaOrifice - 4.0 * laaOutward, m_laaOrifice, laaMid, m_laaTip},
+                    {P.laaBaseRadiusMm, P.laaBaseRadiusMm, P.laaBaseRadiusMm * 0.75, 3.5}, 1.5, m_laaPts, m_laaR);
+    }
+
+    // The probe's path: the oesophagus (superior -> inferior) nearly straight at the LA's
+    // level, then forwards and to the left through the hiatus into the stomach, which runs
+    // under the diaphragm beneath the LV towards the apex.
+    void sampleProbePath() {
+        PhantomParameters& P = m_out.parameters;
+        const double t = std::tan(degToRad(P.oesophagusTiltDeg));
+        const double ox = m_o.x(), oy = m_o.y();
+        Vec3 ge(ox - 16, oy + 14, 0);
+        ge.z() = diaphragmZ(ge.x(), ge.y()) - kDiaphragmThicknessMm - 4.0;
+        const Vec3 hiatus(ox - 9, oy + 6, std::min(0.5 * (ge.z() - 35.0), -45.0));
+        const std::vector<Vec3> ctrl = {{ox + 4, oy - 10, 148}, {ox + 3, oy + 100 * t - 6, 100}, {ox + 1, oy + 50 * t, 50},
+                                        {ox, oy, 0},           {ox - 3, oy - 35 * t + 1, -35},  hiatus,
+                                        ge};
+        smoothCurve(ctrl, std::vector<double>(ctrl.size(), m_oesOuterR), 2.0, m_oesPts, m_oesR);
+
+        // The stomach lies collapsed around the probe, whose face presses on its upper wall
+        // just under the diaphragm.
+        P.stomachRadiusMm = U(11, 14);
+        const double r = P.stomachRadiusMm;
+        auto under = [&](double x, double y) { return Vec3(x, y, diaphragmZ(x, y) - kDiaphragmThicknessMm - 0.5 * r); };
+        const Vec3 s1 = under(m_lvC.x() + 10, m_lvC.y() - 14);
+        const Vec3 s2 = under(m_apex.x() + 8, m_apex.y() - 10);
+        const Vec3 ahead = (s2 - s1).normalized();
+        const Vec3 s3 = s2 + 15.0 * ahead - Vec3(0, 0, 3), s4 = s3 + 25.0 * ahead - Vec3(0, 0, 6);
+        const Vec3 s0 = 0.5 * (ge + s1) - Vec3(0, 0, 4);
+        smoothCurve({ge, s0, s1, s2, s3, s4}, {r * 0.8, r, r, r, r, r * 0.8}, 2.0, m_stomachPts, m_stomachR);
+        m_fundus = ge + Vec3(-20, -6, 8);
+        m_fundusR = Vec3(U(24, 28), U(20, 24), U(18, 22));
+    }
+
+    void paintThorax(Painter& paint) {
+        // Lungs above the diaphragm, then the mediastinum carved out of them as soft tissue.
+        auto lung = [&](const Vec3& c, const Vec3& radii, uint8_t label) {
+            paint.paint(c - radii, c + radii, label, [&](const Vec3& p) {
+                if (belowDiaphragm(p) || p.z() < diaphragmZ(p.x(), p.y())) return false;
+                return ((p - c).array() / radii.array()).matrix().squaredNorm() <= 1.0;
+            });
+        };
+        lung(Vec3(U(82, 90), 0, 25), Vec3(58, 85, 160), kLungRight);
+        lung(Vec3(U(-95, -88), -5, 25), Vec3(52, 80, 160), kLungLeft);
+        paint.cylinderZ(-8, -22, 48, 42, kSoftTissue);  // posterior mediastinum
+        paint.ellipsoid(m_lvC + 8.0 * m_v - 8.0 * m_w, m_heartAxes, Vec3(60, 58, 72), kSoftTissue);  // heart + pericardial fat
+        paint.ellipsoid(m_laC + Vec3(0, 10, 25), Mat3::Identity(), Vec3(52, 45, 50), kSoftTissue);   // great vessels
+        paint.ellipsoid(Vec3(m_o.x() - 2, m_o.y() + 18, m_o.z() + m_out.parameters.archHeightMm), Mat3::Identity(),
+                        Vec3(45, 42, 45), kSoftTissue);  // superior mediastinum around the arch
+        paint.cylinderZ(0, U(-55, -50), 17, 15, kSpine);  // vertebral bodies
+    }
+
+    void paintAbdomen(Painter& paint) {
+        // Diaphragm: a muscular sheet under the heart and the lungs.
+        const LabelVolume& v = m_out.volume;
+        const Vec3 lo = v.originMm, hi = v.worldMax();
+        const double zMax = m_out.parameters.diaphragmTopMm + kRightDomeRiseMm + 1.0;
+        paint.paint(Vec3(lo.x(), lo.y(), lo.z()), Vec3(hi.x(), hi.y(), zMax), kDiaphragm, [&](const Vec3& p) {
+            const double zd = diaphragmZ(p.x(), p.y());
+            return p.z() <= zd && p.z() > zd - kDiaphragmThicknessMm;
         });
-    };
-    openValve(mv, mvNormal, P.mitralRadiusMm, kValveMitral);
-    openValve(tv, tvNormal, P.tricuspidRadiusMm, kValveTricuspid);
-    {
-        const Mat3 f = frameFromAxis(rootAxis);
+        // Liver: the right lobe under the right dome, the left lobe reaching under the heart.
+        const double top = m_out.parameters.diaphragmTopMm;
+        auto organ = [&](const Vec3& c, const Vec3& radii, uint8_t label) {
+            paint.paint(c - radii, c + radii, label, [&](const Vec3& p) {
+                return belowDiaphragm(p) && ((p - c).array() / radii.array()).matrix().squaredNorm() <= 1.0;
+            });
+        };
+        organ(Vec3(m_o.x() + U(45, 55), m_o.y() + 25, top - 45), Vec3(85, 75, 60), kLiver);
+        organ(Vec3(m_lvC.x() + 20, m_lvC.y() + 12, top - 22), Vec3(U(45, 55), 38, 16), kLiver);
+        // Stomach: fundus under the left dome and the body along the probe's path.
+        organ(m_fundus, m_fundusR, kStomach);
+        for (size_t i = 0; i + 1 < m_stomachPts.size(); ++i) {
+            const Vec3 a = m_stomachPts[i], b = m_stomachPts[i + 1];
+            const double ra = m_stomachR[i], rb = m_stomachR[i + 1], r = std::max(ra, rb);
+            const Vec3 d = b - a;
+            const double len2 = std::max(d.squaredNorm(), 1e-9);
+            paint.paint(a.cwiseMin(b) - Vec3::Constant(r), a.cwiseMax(b) + Vec3::Constant(r), kStomach, [&](const Vec3& p) {
+                const double t = std::clamp((p - a).dot(d) / len2, 0.0, 1.0);
+                const double rr = ra + t * (rb - ra);
+                return (a + t * d - p).squaredNorm() <= rr * rr && belowDiaphragm(p);
+            });
+        }
+    }
+
+    void paintVessels(Painter& paint) {
+        // Walls (tissue) first, lumens after.
+        paint.tube(m_aoPts, m_aoR, kHeartWall, 2.0);
+        paint.tube(m_aoPts, m_aoR, kAorta);
+        const Vec3 svcEnd = m_raTop + Vec3(2, -6, 85), ivcEnd = m_raBottom + Vec3(-4, -10, -110);
+        paint.capsule(m_raTop, svcEnd, m_cavaR + 1.5, m_cavaR + 1.5, kHeartWall);
+        paint.capsule(m_raTop, svcEnd, m_cavaR, m_cavaR, kSuperiorVenaCava);
+        paint.capsule(m_raBottom, ivcEnd, m_cavaR + 2.5, m_cavaR + 2.5, kHeartWall);
+        paint.capsule(m_raBottom, ivcEnd, m_cavaR + 1, m_cavaR + 1, kInferiorVenaCava);
+    }
+
+    void paintChambers(Painter& paint) {
+        const PhantomParameters& P = m_out.parameters;
+        // Walls (tissue) first, cavities after: a later cavity carves its neighbour's wall,
+        // leaving the septa as tissue.
+        paint.ellipsoid(m_rvC, m_heartAxes, m_rvR + Vec3::Constant(4.0), kHeartWall);
+        paint.ellipsoid(m_rvC, m_heartAxes, m_rvR, kVentricleRight);
+        paint.capsule(m_rvC - 0.2 * P.lvLengthMm * m_u, m_pv, 16.0, 15.0, kHeartWall);  // RVOT
+        paint.capsule(m_rvC - 0.2 * P.lvLengthMm * m_u, m_pv, 12.5, 12.0, kVentricleRight);
+        paint.ellipsoid(m_raC, m_heartAxes, m_raR + Vec3::Constant(kAtrialWallMm), kHeartWall);
+        paint.ellipsoid(m_raC, m_heartAxes, m_raR, kAtriumRight);
+        paint.tube(m_laaPts, m_laaR, kHeartWall, 1.5);
+        paint.ellipsoid(m_laC, m_laAxes, m_laR + Vec3::Constant(kAtrialWallMm), kHeartWall);
+        paint.ellipsoid(m_laC, m_laAxes, m_laR, kAtriumLeft);
+        paint.tube(m_laaPts, m_laaR, m_config.labelAppendage ? kAtrialAppendageLeft : kAtriumLeft);
+
+        // LV: myocardium shell clipped at the base, cavity inside, two papillary muscles; the
+        // LVOT joins the aortic root.
+        const Vec3 lvR(P.lvCavityRadiusMm, P.lvCavityRadiusMm, m_lvSemiU);
+        paint.ellipsoid(m_lvC, m_heartAxes, lvOuterRadii(), kMyocardium, m_mv - 2.0 * m_u, m_u);
+        paint.ellipsoid(m_lvC, m_heartAxes, lvR, kVentricleLeft, m_mv - 2.0 * m_u, m_u);
+        for (const double angleDeg : {200.0, 80.0}) {  // anterolateral, posteromedial
+            const double a = degToRad(angleDeg);
+            const Vec3 radial = std::cos(a) * m_v + std::sin(a) * m_w;
+            const Vec3 base = m_mv + 0.6 * P.lvLengthMm * m_u + (P.lvCavityRadiusMm - 1.0) * radial;
+            const Vec3 tip = m_mv + 0.3 * P.lvLengthMm * m_u + 0.55 * P.lvCavityRadiusMm * radial;
+            paint.capsule(base, tip, 5.0, 2.5, kMyocardium);
+        }
+        m_lvot = m_av - 10.0 * m_rootAxis;
+        paint.capsule(m_lvot - 12.0 * m_rootAxis, m_av, P.aorticAnnulusRadiusMm - 1.0, P.aorticAnnulusRadiusMm, kVentricleLeft);
+        // The aortic root over the LVOT end, then the PA (in front of the LA and LAA).
+        paint.capsule(m_av, m_av + 12.0 * m_rootAxis, P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, kAorta);
+        paint.tube(m_paPts, m_paR, kHeartWall, 1.5);
+        paint.tube(m_lpaPts, m_lpaR, kHeartWall, 1.5);
+        paint.tube(m_rpaPts, m_rpaR, kHeartWall, 1.5);
+        paint.tube(m_paPts, m_paR, kPulmonaryArtery);
+        paint.tube(m_lpaPts, m_lpaR, kPulmonaryArtery);
+        paint.tube(m_rpaPts, m_rpaR, kPulmonaryArtery);
+    }
+
+    // Valves in diastole: atrioventricular valves open, aortic valve closed.
+    void paintValves(Painter& paint) {
+        const PhantomParameters& P = m_out.parameters;
+        auto openValve = [&](const Vec3& c, const Vec3& n, double radius, uint8_t label) {
+            const Mat3 f = frameFromAxis(n);
+            const double leaflet = 0.85 * radius, thick = 1.6;
+            const Vec3 ext = Vec3::Constant(radius + leaflet + 3);
+            paint.paint(c - ext, c + ext, label, [&](const Vec3& p) {
+                const Vec3 q = f.transpose() * (p - c);
+                const double rho = std::hypot(q.x(), q.y()), hz = q.z();
+                const double ring = std::hypot(rho - radius, hz);
+                if (ring <= 2.5) return true;  // annulus
+                if (hz < 0 || hz > leaflet) return false;
+                const double surf = radius - 0.45 * radius * hz / leaflet;  // funnel into the ventricle
+                return std::abs(rho - surf) <= thick;
+            });
+        };
+        openValve(m_mv, m_mvNormal, P.mitralRadiusMm, kValveMitral);
+        openValve(m_tv, m_tvNormal, P.tricuspidRadiusMm, kValveTricuspid);
+        const Mat3 f = frameFromAxis(m_rootAxis);
         const double r = P.aorticAnnulusRadiusMm;
         const double phase = U(0, 120);
         const Vec3 ext = Vec3::Constant(r + 4);
-        paint.paint(av - ext, av + ext, kValveAortic, [&](const Vec3& p) {
-            const Vec3 q = f.transpose() * (p - av);
+        paint.paint(m_av - ext, m_av + ext, kValveAortic, [&](const Vec3& p) {
+            const Vec3 q = f.transpose() * (p - m_av);
             const double rho = std::hypot(q.x(), q.y());
             if (std::hypot(rho - r, q.z()) <= 2.2) return true;  // annulus
             // Closed cusps: three coaptation lines meeting in the centre, curving towards the aorta.
@@ -348,22 +482,71 @@ Phantom PhantomGenerator::generate() const {
         });
     }
 
-    // --- Oesophagus last: nothing overlaps it.
-    paint.tube(oesPts, oesR, kEsophagus);
+    void fillLandmarks() {
+        const PhantomParameters& P = m_out.parameters;
+        Landmarks& L = m_out.landmarks;
+        L.lvApex = m_apex;
+        L.mitralCentre = m_mv;
+        L.mitralNormal = m_mvNormal;
+        L.tricuspidCentre = m_tv;
+        L.aorticValveCentre = m_av;
+        L.aorticRootAxis = m_rootAxis;
+        L.lvot = m_lvot;
+        L.laaOrifice = m_laaOrifice;
+        L.laaTip = m_laaTip;
+        L.laCentre = m_laC;
+        L.rvCentre = m_rvC;
+        L.lvCentre = m_mv + 0.5 * P.lvLengthMm * m_u;
+        L.lvBase = m_mv + 10.0 * m_u;
+        L.raCentre = m_raC;
+        L.rvot = m_rvC - 0.2 * P.lvLengthMm * m_u + 0.6 * (m_pv - (m_rvC - 0.2 * P.lvLengthMm * m_u));
+        L.pulmonicValveCentre = m_pv;
+        L.svcJunction = m_raTop;
+        L.ivcJunction = m_raBottom;
+        L.ascendingAorta = m_av + 35.0 * m_rootAxis;
+        L.ascendingAortaAxis = m_rootAxis;
+        L.descendingAorta = m_descLa;
+        L.descendingAortaAxis = m_descAxis;
+        size_t top = 0;
+        for (size_t i = 0; i < m_aoPts.size(); ++i)
+            if (m_aoPts[i].z() > m_aoPts[top].z()) top = i;
+        L.archApex = m_aoPts[top];
+        const size_t a = top == 0 ? 0 : top - 1, b = std::min(top + 1, m_aoPts.size() - 1);
+        L.archAxis = (m_aoPts[b] - m_aoPts[a]).normalized();
+    }
 
-    Landmarks& L = out.landmarks;
-    L.lvApex = apex;
-    L.mitralCentre = mv;
-    L.mitralNormal = mvNormal;
-    L.tricuspidCentre = tv;
-    L.aorticValveCentre = av;
-    L.aorticRootAxis = rootAxis;
-    L.lvot = lvotPt;
-    L.laaOrifice = laaOrifice;
-    L.laaTip = laaTip;
-    L.laCentre = laC;
-    L.rvCentre = rvC;
-    return out;
-}
+    // Where a ray from `origin` along `dir` leaves an ellipsoid (the farther root).
+    static Vec3 farIntersection(const Vec3& origin, const Vec3& dir, const Vec3& c, const Mat3& axes, const Vec3& radii) {
+        const Vec3 o = (axes.transpose() * (origin - c)).array() / radii.array();
+        const Vec3 d = (axes.transpose() * dir).array() / radii.array();
+        const double A = d.squaredNorm(), B = 2 * o.dot(d), C = o.squaredNorm() - 1.0;
+        const double disc = B * B - 4 * A * C;
+        TEE_CHECK_GT(disc, 0.0);  // the axis from the probe always crosses the LA
+        return origin + ((-B + std::sqrt(disc)) / (2 * A)) * dir;
+    }
+    // Lowest z of an ellipsoid.
+    static double lowestPoint(const Vec3& c, const Mat3& axes, const Vec3& radii) {
+        double s = 0;
+        for (int i = 0; i < 3; ++i) s += std::pow(axes(2, i) * radii[i], 2);
+        return c.z() - std::sqrt(s);
+    }
+
+    Rng m_rng;
+    PhantomConfig m_config;
+    Phantom m_out;
+    // Heart frame: u = long axis (base -> apex), v = rightward, w = u x v.
+    Vec3 m_o, m_u, m_v, m_w;
+    Mat3 m_heartAxes, m_laAxes;
+    double m_oesOuterR = 11, m_lvSemiU = 0, m_cavaR = 9;
+    Vec3 m_laR, m_laC, m_mv, m_mvNormal, m_apex, m_lvC, m_avDir, m_av, m_rootAxis, m_lvot;
+    Vec3 m_tv, m_tvNormal, m_rvC, m_rvR, m_raC, m_raR, m_pv, m_raTop, m_raBottom;
+    Vec3 m_domeCentre, m_descLa, m_descAxis, m_laaOrifice, m_laaTip, m_fundus, m_fundusR;
+    std::vector<Vec3> m_aoPts, m_paPts, m_lpaPts, m_rpaPts, m_laaPts, m_oesPts, m_stomachPts;
+    std::vector<double> m_aoR, m_paR, m_lpaR, m_rpaR, m_laaR, m_oesR, m_stomachR;
+};
+
+} // namespace
+
+Phantom PhantomGenerator::generate() const { return Builder(m_seed, m_config).build(); }
 
 } // namespace teesim::anatomy

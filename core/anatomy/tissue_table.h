@@ -31,7 +31,10 @@ constexpr uint8_t kLungRight = 16;
 constexpr uint8_t kSpine = 17;
 constexpr uint8_t kSuperiorVenaCava = 18;
 constexpr uint8_t kInferiorVenaCava = 19;
-constexpr int kCount = 20;
+constexpr uint8_t kStomach = 20;
+constexpr uint8_t kLiver = 21;
+constexpr uint8_t kDiaphragm = 22;
+constexpr int kCount = 23;
 } // namespace labels
 
 struct TissueProperties {

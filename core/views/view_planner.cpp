@@ -49,15 +49,47 @@ Vec3 sectorCentreOf(const ViewDefinition& view, const anatomy::Landmarks& lm) {
     return sum / double(view.sectorCentre.size());
 }
 
-ViewPlanner::ViewPlanner(const anatomy::Patient& patient, probe::KinematicsConfig kinematics, PlannerConfig config)
-    : m_patient(patient), m_kinematics(patient.oesophagus(), kinematics), m_config(config) {
+const char* toString(PlanStatus s) {
+    switch (s) {
+    case PlanStatus::Ok: return "ok";
+    case PlanStatus::Unreachable: return "unreachable";
+    case PlanStatus::Unavailable: return "unavailable";
+    }
+    return "?";
+}
+
+namespace {
+
+// Regulariser weights (per unit squared): a trainee changes depth, rotation and the omniplane
+// before flexing the tip, and flexes sideways least of all.
+constexpr double kDeltaAdvanceWeight = 0.0005;   // per mm^2 of change from the neighbouring view
+constexpr double kDeltaRotationWeight = 0.001;   // per deg^2
+constexpr double kDeltaAnteflexWeight = 0.003;   // per deg^2
+constexpr double kDeltaLateralWeight = 0.008;    // per deg^2
+constexpr double kAnteflexWeight = 0.0005;       // per deg^2 of absolute flexion
+constexpr double kLateralWeight = 0.004;         // per deg^2 of absolute lateral flexion
+constexpr double kCoarseAdvanceStepMm = 4.0;
+
+} // namespace
+
+struct ViewPlanner::Resolved {
+    std::vector<std::pair<Vec3, double>> inPlane;
+    Vec3 centre = Vec3::Zero();
+    bool hasNormal = false, hasAxis = false;
+    Vec3 normal = Vec3::UnitZ(), axis = Vec3::UnitZ();
+    std::vector<std::pair<Vec3, double>> away, level, near;
+    std::vector<std::pair<std::array<double, ProbeState::kDof>, bool>> refs;  // reference states (and whether from `from`)
+};
+
+ViewPlanner::ViewPlanner(const anatomy::Patient& patient, probe::KinematicsConfig kinematics, PlannerConfig config,
+                         const ViewCatalogue& catalogue)
+    : m_patient(patient), m_kinematics(patient.oesophagus(), kinematics), m_config(config), m_catalogue(catalogue) {
     m_config.validate();
 }
 
-double ViewPlanner::cost(const ViewDefinition& view, const ProbeState& s) const {
+double ViewPlanner::cost(const Resolved& r, const ProbeState& s) const {
     const probe::ProbePose pose = m_kinematics.forward(s);
     const probe::ImagePlane& pl = pose.plane;
-    const auto& lm = m_patient.landmarks();
     const double half = 0.5 * m_config.sectorAngleDeg;
     auto hinge = [](double x) { return x > 0 ? x * x : 0.0; };
     auto inSector = [&](const Vec3& p) {
@@ -67,68 +99,152 @@ double ViewPlanner::cost(const ViewDefinition& view, const ProbeState& s) const 
         return hinge(std::abs(th) - (half - 10.0)) + hinge(15.0 - y) + hinge(y - (m_config.depthMm - 10.0));
     };
     double c = 0, wsum = 0;
-    for (const auto& [name, w] : view.inPlane) {
-        const Vec3 p = lm.byName(name);
+    for (const auto& [p, w] : r.inPlane) {
         const double d = (p - pl.originMm).dot(pl.elevation());
         c += w * d * d;
         wsum += w;
     }
     c /= wsum;
-    for (const auto& [name, w] : view.inPlane) c += inSector(lm.byName(name));
+    for (const auto& [p, w] : r.inPlane) c += inSector(p);
     {
-        const Vec3 centre = sectorCentreOf(view, lm);
-        const Vec3 q = centre - pl.originMm;
+        const Vec3 q = r.centre - pl.originMm;
         const double th = radToDeg(std::atan2(q.dot(pl.lateral()), q.dot(pl.axial())));
-        c += (th / 10.0) * (th / 10.0) + inSector(centre);
+        c += (th / 10.0) * (th / 10.0) + inSector(r.centre);
     }
-    if (!view.normalAlong.empty()) {
-        const double cosA = std::clamp(std::abs(pl.elevation().dot(lm.byName(view.normalAlong).normalized())), 0.0, 1.0);
-        const double a = radToDeg(std::acos(cosA));
+    if (r.hasNormal) {
+        const double a = radToDeg(std::acos(std::clamp(std::abs(pl.elevation().dot(r.normal)), 0.0, 1.0)));
         c += (a / 2.0) * (a / 2.0);
     }
-    for (const auto& [name, minMm] : view.away) {
-        const double d = std::abs((lm.byName(name) - pl.originMm).dot(pl.elevation()));
-        c += hinge(minMm - d);
+    if (r.hasAxis) {
+        const double a = radToDeg(std::asin(std::clamp(std::abs(pl.elevation().dot(r.axis)), 0.0, 1.0)));
+        c += (a / 2.0) * (a / 2.0);
     }
-    for (const auto& [name, maxMm] : view.level) c += hinge(std::abs(lm.byName(name).z() - pl.originMm.z()) - maxMm);
-    for (const auto& [name, maxMm] : view.near) c += hinge((lm.byName(name) - pl.originMm).norm() - maxMm);
-    // Sonographers flex sideways least of all: lateral flexion costs the most.
-    c += 0.002 * s.anteflexDeg * s.anteflexDeg + 0.008 * s.lateralFlexDeg * s.lateralFlexDeg + 0.001 * s.rotationDeg * s.rotationDeg;
+    for (const auto& [p, minMm] : r.away) c += hinge(minMm - std::abs((p - pl.originMm).dot(pl.elevation())));
+    for (const auto& [p, maxMm] : r.level) c += hinge(std::abs(p.z() - pl.originMm.z()) - maxMm);
+    for (const auto& [p, maxMm] : r.near) c += hinge((p - pl.originMm).norm() - maxMm);
+    c += kAnteflexWeight * s.anteflexDeg * s.anteflexDeg + kLateralWeight * s.lateralFlexDeg * s.lateralFlexDeg;
+    for (const auto& [ref, isFrom] : r.refs) {
+        if (!isFrom) continue;
+        const auto x = s.toArray();
+        const double da = x[0] - ref[0], dr = x[1] - ref[1], df = x[3] - ref[3], dl = x[4] - ref[4];
+        c += kDeltaAdvanceWeight * da * da + kDeltaRotationWeight * dr * dr + kDeltaAnteflexWeight * df * df +
+             kDeltaLateralWeight * dl * dl;
+    }
+    if (r.refs.empty()) c += kDeltaRotationWeight * s.rotationDeg * s.rotationDeg;
     return c;
 }
 
-PlannedView ViewPlanner::plan(const ViewDefinition& view) const {
-    probe::ProbeLimits limits = m_kinematics.limits();
-    limits.omniplaneMinDeg = view.omniplaneMinDeg;
-    limits.omniplaneMaxDeg = view.omniplaneMaxDeg;
-    const auto& cl = m_patient.oesophagus();
-    const double targetZ = sectorCentreOf(view, m_patient.landmarks()).z();
-    const double tip = m_kinematics.config().tipLengthMm;
+ViewPlanner::Resolved ViewPlanner::resolve(const ViewDefinition& view) const {
+    const auto& lm = m_patient.landmarks();
+    Resolved r;
+    for (const auto& [name, w] : view.inPlane) r.inPlane.push_back({lm.byName(name), w});
+    r.centre = sectorCentreOf(view, lm);
+    if ((r.hasNormal = !view.normalAlong.empty())) r.normal = lm.byName(view.normalAlong).normalized();
+    if ((r.hasAxis = !view.inPlaneAxis.empty())) r.axis = lm.byName(view.inPlaneAxis).normalized();
+    for (const auto& [name, mm] : view.away) r.away.push_back({lm.byName(name), mm});
+    for (const auto& [name, mm] : view.level) r.level.push_back({lm.byName(name), mm});
+    for (const auto& [name, mm] : view.near) r.near.push_back({lm.byName(name), mm});
+    for (const auto& c : view.relativeTo) r.refs.push_back({plan(c.viewId).state.toArray(), c.viewId == view.from});
+    return r;
+}
 
-    // Coarse search.
+double ViewPlanner::cost(const ViewDefinition& view, const ProbeState& s) const { return cost(resolve(view), s); }
+
+std::string ViewPlanner::unavailableReason(const ViewDefinition& view) const {
+    const auto& tissues = TissueTable::defaultTable();
+    std::string why;
+    auto add = [&](const std::string& s) { why += (why.empty() ? "" : "; ") + s; };
+    for (const auto& name : view.mustShow) {
+        const std::string standIn = m_catalogue.standInFor(name);
+        const bool labelled = m_patient.hasStructure(uint8_t(tissues.idOf(name))) ||
+                              (!standIn.empty() && m_patient.hasStructure(uint8_t(tissues.idOf(standIn))));
+        if (!labelled) add("no " + name + " label");
+    }
+    for (const auto& name : view.landmarks())
+        if (!m_patient.landmarks().has(name)) add("no " + name + " landmark");
+    for (const auto& c : view.relativeTo) {
+        const PlannedView ref = plan(c.viewId);
+        if (!ref.available()) add("starts from " + c.viewId + ", which is unavailable");
+    }
+    return why;
+}
+
+probe::ProbeLimits ViewPlanner::searchBox(const ViewDefinition& view, std::string& conflict) const {
+    probe::ProbeLimits box = m_kinematics.limits();
+    box.omniplaneMinDeg = view.omniplaneMinDeg;
+    box.omniplaneMaxDeg = view.omniplaneMaxDeg;
+    auto lo = box.lower(), hi = box.upper();
+    auto intersect = [&](int d, double a, double b) {
+        lo[size_t(d)] = std::max(lo[size_t(d)], a);
+        hi[size_t(d)] = std::min(hi[size_t(d)], b);
+    };
+    for (int d = 0; d < ProbeState::kDof; ++d)
+        if (const auto& r = view.bounds.range[size_t(d)]) intersect(d, (*r)[0], (*r)[1]);
+    bool advanceSet = view.bounds.range[0].has_value();
+    for (const auto& c : view.relativeTo) {
+        const auto ref = plan(c.viewId).state.toArray();
+        for (int d = 0; d < ProbeState::kDof; ++d)
+            if (const auto& r = c.deltas.range[size_t(d)]) {
+                intersect(d, ref[size_t(d)] + (*r)[0], ref[size_t(d)] + (*r)[1]);
+                advanceSet |= d == 0;
+            }
+    }
+    if (!advanceSet) {
+        // A starting view: the advance where the tip is level with the view's centre landmark.
+        const auto& cl = m_patient.oesophagus();
+        const double targetZ = sectorCentreOf(view, m_patient.landmarks()).z();
+        const double tip = m_kinematics.config().tipLengthMm;
+        double a0 = hi[0], a1 = lo[0];
+        for (double adv = lo[0]; adv <= hi[0]; adv += 1.0)
+            if (std::abs(cl.pointAt(adv + tip).z() - targetZ) <= m_config.advanceWindowMm) {
+                a0 = std::min(a0, adv);
+                a1 = std::max(a1, adv);
+            }
+        if (a0 <= a1) intersect(0, a0, a1);
+        else conflict = "no probe position reaches the level of " + view.name;
+    }
+    for (int d = 0; d < ProbeState::kDof; ++d)
+        if (lo[size_t(d)] > hi[size_t(d)]) {
+            if (conflict.empty())
+                conflict = std::string("the manoeuvre takes the ") + probe::dofNames()[size_t(d)] + " outside the probe's range";
+            hi[size_t(d)] = lo[size_t(d)] = std::clamp(lo[size_t(d)], box.lower()[size_t(d)], box.upper()[size_t(d)]);
+        }
+    box.advanceMinMm = lo[0], box.advanceMaxMm = hi[0];
+    box.rotationMinDeg = lo[1], box.rotationMaxDeg = hi[1];
+    box.anteflexMinDeg = lo[3], box.anteflexMaxDeg = hi[3];
+    box.lateralFlexMinDeg = lo[4], box.lateralFlexMaxDeg = hi[4];
+    return box;
+}
+
+ProbeState ViewPlanner::search(const Resolved& r, const probe::ProbeLimits& box, double& bestCost) const {
+    // Coarse grid over the box.
     struct Candidate {
         double cost;
         ProbeState s;
     };
+    const auto lo = box.lower(), hi = box.upper();
+    auto grid = [&](int d, double step, int maxCount) {
+        const double width = hi[size_t(d)] - lo[size_t(d)];
+        const int n = std::clamp(int(std::floor(width / step)) + 1, 1, maxCount);
+        std::vector<double> v;
+        for (int i = 0; i < n; ++i) v.push_back(n == 1 ? 0.5 * (lo[size_t(d)] + hi[size_t(d)]) : lo[size_t(d)] + width * i / (n - 1));
+        return v;
+    };
     std::vector<Candidate> cands;
-    for (double adv = limits.advanceMinMm; adv <= limits.advanceMaxMm; adv += 4.0) {
-        if (std::abs(cl.pointAt(adv + tip).z() - targetZ) > m_config.advanceWindowMm) continue;
-        for (double rot = -60; rot <= 60; rot += 10)
-            for (double omni = view.omniplaneMinDeg; omni <= view.omniplaneMaxDeg + 1e-9; omni += 5)
-                for (double ante = -45; ante <= 45; ante += 15)
-                    for (double lat = -15; lat <= 15; lat += 15) {
+    for (double adv : grid(0, kCoarseAdvanceStepMm, 31))
+        for (double rot : grid(1, 10.0, 13))
+            for (double omni : grid(2, 5.0, 9))
+                for (double ante : grid(3, 15.0, 7))
+                    for (double lat : grid(4, 10.0, 3)) {
                         const ProbeState s{adv, rot, omni, ante, lat};
-                        cands.push_back({cost(view, s), s});
+                        cands.push_back({cost(r, s), s});
                     }
-    }
-    if (cands.empty()) throw Error(m_patient.id() + ": no probe position reaches the level of " + view.name);
     std::sort(cands.begin(), cands.end(), [](const Candidate& a, const Candidate& b) { return a.cost < b.cost; });
 
-    // Nelder-Mead from the best few distinct candidates.
+    // Nelder-Mead from the best few distinct candidates, clamped to the box.
     using V = std::array<double, ProbeState::kDof>;
     const V step = {4.0, 6.0, 4.0, 6.0, 6.0};
-    auto f = [&](const V& x) { return cost(view, limits.clamp(ProbeState::fromArray(x))); };
-    Candidate best = cands.front();
+    auto f = [&](const V& x) { return cost(r, box.clamp(ProbeState::fromArray(x))); };
     std::vector<ProbeState> starts;
     for (const auto& c : cands) {
         bool distinct = true;
@@ -137,6 +253,7 @@ PlannedView ViewPlanner::plan(const ViewDefinition& view) const {
         if (distinct) starts.push_back(c.s);
         if (int(starts.size()) >= m_config.refineStarts) break;
     }
+    Candidate best{cands.front().cost, cands.front().s};
     for (const ProbeState& start : starts) {
         std::vector<V> simplex(ProbeState::kDof + 1, start.toArray());
         for (int i = 0; i < ProbeState::kDof; ++i) simplex[i + 1][i] += step[i];
@@ -180,14 +297,13 @@ PlannedView ViewPlanner::plan(const ViewDefinition& view) const {
             }
         }
         const size_t bi = size_t(std::min_element(fv.begin(), fv.end()) - fv.begin());
-        if (fv[bi] < best.cost) best = {fv[bi], limits.clamp(ProbeState::fromArray(simplex[bi]))};
+        if (fv[bi] < best.cost) best = {fv[bi], box.clamp(ProbeState::fromArray(simplex[bi]))};
     }
+    bestCost = best.cost;
+    return best.s;
+}
 
-    PlannedView out;
-    out.viewId = view.id;
-    out.state = best.s;
-    out.cost = best.cost;
-    out.plane = m_kinematics.forward(best.s).plane;
+void ViewPlanner::assess(const ViewDefinition& view, PlannedView& out) const {
     const auto& lm = m_patient.landmarks();
     double c = 0, wsum = 0;
     for (const auto& [name, w] : view.inPlane) {
@@ -202,21 +318,60 @@ PlannedView ViewPlanner::plan(const ViewDefinition& view) const {
     out.coverage = sectorCoverage(m_patient.labels(), out.plane, m_config.sectorAngleDeg, m_config.depthMm);
     const auto& tissues = TissueTable::defaultTable();
     for (const auto& name : view.mustShow) {
-        const int id = tissues.idOf(name);
-        if (!m_patient.hasStructure(uint8_t(id))) out.unlabelled.push_back(name);
-        else if (out.coverage[id] < view.minFraction) out.missing.push_back(name);
+        int id = tissues.idOf(name);
+        if (!m_patient.hasStructure(uint8_t(id))) {
+            out.unlabelled.push_back(name);
+            id = tissues.idOf(m_catalogue.standInFor(name));  // e.g. the LAA inside the LA label
+        }
+        if (out.coverage[size_t(id)] < view.minFraction) out.missing.push_back(name);
     }
     for (const auto& name : view.mustNotShow) {
         const int id = tissues.idOf(name);
-        if (out.coverage[id] > view.maxFraction) out.unexpected.push_back(name);
+        if (out.coverage[size_t(id)] > view.maxFraction) out.unexpected.push_back(name);
     }
     out.topStructure = firstStructureOnCentralLine(m_patient.labels(), out.plane, m_config.depthMm);
+    if (!out.showsRequired() && out.status == PlanStatus::Ok) {
+        out.status = PlanStatus::Unreachable;
+        std::string why;
+        for (const auto& m : out.missing) why += (why.empty() ? "" : ", ") + m;
+        if (!why.empty()) why = "does not show " + why;
+        for (const auto& m : out.unexpected) why += (why.empty() ? "" : "; ") + ("shows " + m);
+        out.reason = why + " within the manoeuvre's range";
+    }
+}
+
+PlannedView ViewPlanner::planUncached(const ViewDefinition& view) const {
+    PlannedView out;
+    out.viewId = view.id;
+    out.reason = unavailableReason(view);
+    if (!out.reason.empty()) {
+        out.status = PlanStatus::Unavailable;
+        return out;
+    }
+    std::string conflict;
+    const probe::ProbeLimits box = searchBox(view, conflict);
+    out.state = search(resolve(view), box, out.cost);
+    out.plane = m_kinematics.forward(out.state).plane;
+    if (!conflict.empty()) {
+        out.status = PlanStatus::Unreachable;
+        out.reason = conflict;
+    }
+    assess(view, out);
     return out;
 }
 
-std::vector<PlannedView> ViewPlanner::planAll(const ViewCatalogue& catalogue) const {
+PlannedView ViewPlanner::plan(const ViewDefinition& view) const {
+    std::lock_guard<std::recursive_mutex> lock(m_mutex);
+    const auto it = m_planned.find(view.id);
+    if (it != m_planned.end()) return it->second;
+    PlannedView pv = planUncached(view);
+    m_planned[view.id] = pv;
+    return pv;
+}
+
+std::vector<PlannedView> ViewPlanner::planAll() const {
     std::vector<PlannedView> out;
-    for (const auto& v : catalogue.views()) out.push_back(plan(v));
+    for (const auto& v : m_catalogue.views()) out.push_back(plan(v));
     return out;
 }
 
