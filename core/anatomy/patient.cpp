@@ -82,7 +82,7 @@ namespace {
 
 constexpr double kTrackStepMm = 3.0;        // spacing of the probe path's samples while tracking
 constexpr double kTrackSlabMm = 1.6;        // half-thickness of the cross-section gathered per step
-constexpr double kTrackWindowMm = 24.0;     // radius of the cross-section gathered per step
+constexpr double kTrackWindowMm = 18.0;     // radius of the cross-section gathered per step (the stomach around the probe is collapsed)
 constexpr double kMaxProbePathMm = 450.0;
 
 bool onProbePath(uint8_t l) { return l == labels::kEsophagus || l == labels::kStomach; }
@@ -152,7 +152,7 @@ Centreline extractCentreline(const LabelVolume& v) {
 
     // Moving-average smoothing, then resampling every 2 mm of arc length.
     std::vector<Vec3> smooth(track.size());
-    const int halfWindow = 2;
+    const int halfWindow = 3;
     for (size_t i = 0; i < track.size(); ++i) {
         Vec3 sum = Vec3::Zero();
         int n = 0;

@@ -5,6 +5,7 @@
 #include "common/rng.h"
 
 #include <cmath>
+#include <optional>
 #include <vector>
 
 namespace teesim::anatomy {
@@ -197,11 +198,16 @@ private:
         m_laR = Vec3(P.laRadiiMm[0], P.laRadiiMm[1], P.laRadiiMm[2]);
         m_laAxes = rotationAboutDeg(Vec3::UnitZ(), -0.3 * P.heartAzimuthDeg);
         const double laGap = U(3.0, 8.0);
-        m_laC = Vec3(m_o.x() + U(-6, 0), m_o.y() + m_oesOuterR + laGap + kAtrialWallMm + m_laR.y(), m_o.z() + U(-4, 4));
+        // Its centre lies between straight ahead and the LV's axis, so the axis from the probe
+        // crosses the LA's body (the two-chamber view shows a full LA above the mitral valve).
+        const double laDir = 0.5 * az + degToRad(U(-4, 4));
+        m_laC = m_o + (m_oesOuterR + laGap + kAtrialWallMm + m_laR.y()) * Vec3(-std::sin(laDir), std::cos(laDir), 0) +
+                Vec3(0, 0, U(-4, 4));
 
         // Mitral valve where the axis from the probe leaves the LA; LV beyond it.
         const Vec3 axisOrigin = m_o + U(-3, 3) * m_v + U(-3, 3) * m_w;
-        m_mv = farIntersection(axisOrigin, m_u, m_laC, m_laAxes, m_laR) - kMitralInsetMm * m_u;
+        const std::optional<Vec3> exit = farIntersection(axisOrigin, m_u, m_laC, m_laAxes, m_laR);
+        m_mv = (exit ? *exit : Vec3(m_laC + ellipsoidRadiusAlong(m_laAxes, m_laR, m_u) * m_u)) - kMitralInsetMm * m_u;
         m_mvNormal = (rotationAboutDeg(m_w, U(-6, 6)) * m_u).normalized();
         P.lvLengthMm = U(80, 95);
         P.lvCavityRadiusMm = U(22.5, 27);
@@ -318,8 +324,8 @@ private:
         PhantomParameters& P = m_out.parameters;
         const double t = std::tan(degToRad(P.oesophagusTiltDeg));
         const double ox = m_o.x(), oy = m_o.y();
-        Vec3 ge(ox - 16, oy + 14, 0);
-        ge.z() = diaphragmZ(ge.x(), ge.y()) - kDiaphragmThicknessMm - 4.0;
+        Vec3 ge(ox - 18, oy + 18, 0);
+        ge.z() = diaphragmZ(ge.x(), ge.y()) - kDiaphragmThicknessMm - 2.0;
         const Vec3 hiatus(ox - 9, oy + 6, std::min(0.5 * (ge.z() - 35.0), -45.0));
         const std::vector<Vec3> ctrl = {{ox + 4, oy - 10, 148}, {ox + 3, oy + 100 * t - 6, 100}, {ox + 1, oy + 50 * t, 50},
                                         {ox, oy, 0},           {ox - 3, oy - 35 * t + 1, -35},  hiatus,
@@ -335,10 +341,10 @@ private:
         const Vec3 s2 = under(m_apex.x() + 8, m_apex.y() - 10);
         const Vec3 ahead = (s2 - s1).normalized();
         const Vec3 s3 = s2 + 15.0 * ahead - Vec3(0, 0, 3), s4 = s3 + 25.0 * ahead - Vec3(0, 0, 6);
-        const Vec3 s0 = 0.5 * (ge + s1) - Vec3(0, 0, 4);
+        const Vec3 s0 = 0.5 * (ge + s1);
         smoothCurve({ge, s0, s1, s2, s3, s4}, {r * 0.8, r, r, r, r, r * 0.8}, 2.0, m_stomachPts, m_stomachR);
-        m_fundus = ge + Vec3(-20, -6, 8);
-        m_fundusR = Vec3(U(24, 28), U(20, 24), U(18, 22));
+        m_fundus = ge + Vec3(-24, -10, 14);  // bulging above the cardia, under the left dome
+        m_fundusR = Vec3(U(17, 20), U(15, 18), U(14, 17));
     }
 
     void paintThorax(Painter& paint) {
@@ -515,13 +521,14 @@ private:
         L.archAxis = (m_aoPts[b] - m_aoPts[a]).normalized();
     }
 
-    // Where a ray from `origin` along `dir` leaves an ellipsoid (the farther root).
-    static Vec3 farIntersection(const Vec3& origin, const Vec3& dir, const Vec3& c, const Mat3& axes, const Vec3& radii) {
+    // Where a ray from `origin` along `dir` leaves an ellipsoid (the farther root); none if
+    // the line misses it.
+    static std::optional<Vec3> farIntersection(const Vec3& origin, const Vec3& dir, const Vec3& c, const Mat3& axes, const Vec3& radii) {
         const Vec3 o = (axes.transpose() * (origin - c)).array() / radii.array();
         const Vec3 d = (axes.transpose() * dir).array() / radii.array();
         const double A = d.squaredNorm(), B = 2 * o.dot(d), C = o.squaredNorm() - 1.0;
         const double disc = B * B - 4 * A * C;
-        TEE_CHECK_GT(disc, 0.0);  // the axis from the probe always crosses the LA
+        if (disc <= 0) return std::nullopt;
         return origin + ((-B + std::sqrt(disc)) / (2 * A)) * dir;
     }
     // Lowest z of an ellipsoid.

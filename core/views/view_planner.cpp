@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace teesim::views {
 
@@ -69,6 +70,9 @@ constexpr double kDeltaLateralWeight = 0.008;    // per deg^2
 constexpr double kAnteflexWeight = 0.0005;       // per deg^2 of absolute flexion
 constexpr double kLateralWeight = 0.004;         // per deg^2 of absolute lateral flexion
 constexpr double kCoarseAdvanceStepMm = 4.0;
+constexpr double kStructurePenalty = 40.0;       // cost of a required structure absent from the sector
+constexpr double kStructureMargin = 1.5;         // asks for this multiple of min_fraction
+constexpr size_t kRepairCandidates = 60;         // coarse candidates the structure search considers
 
 } // namespace
 
@@ -216,7 +220,78 @@ probe::ProbeLimits ViewPlanner::searchBox(const ViewDefinition& view, std::strin
     return box;
 }
 
-ProbeState ViewPlanner::search(const Resolved& r, const probe::ProbeLimits& box, double& bestCost) const {
+namespace {
+
+using V = std::array<double, ProbeState::kDof>;
+
+// Nelder-Mead minimisation of f from `start` with initial simplex steps `step`.
+template <class F>
+ProbeState nelderMead(F&& f, const ProbeState& start, const V& step, int iterations, double& fBest) {
+    std::vector<V> simplex(ProbeState::kDof + 1, start.toArray());
+    for (int i = 0; i < ProbeState::kDof; ++i) simplex[i + 1][i] += step[i];
+    std::vector<double> fv(simplex.size());
+    for (size_t i = 0; i < simplex.size(); ++i) fv[i] = f(simplex[i]);
+    for (int it = 0; it < iterations; ++it) {
+        std::vector<size_t> order(simplex.size());
+        for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+        std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return fv[a] < fv[b]; });
+        const size_t worst = order.back();
+        V centroid{};
+        for (size_t i = 0; i + 1 < order.size(); ++i)
+            for (int d = 0; d < ProbeState::kDof; ++d) centroid[d] += simplex[order[i]][d] / ProbeState::kDof;
+        auto lerp = [&](double t) {
+            V x;
+            for (int d = 0; d < ProbeState::kDof; ++d) x[d] = centroid[d] + t * (simplex[worst][d] - centroid[d]);
+            return x;
+        };
+        const V xr = lerp(-1.0);
+        const double fr = f(xr);
+        if (fr < fv[order[0]]) {
+            const V xe = lerp(-2.0);
+            const double fe = f(xe);
+            if (fe < fr) simplex[worst] = xe, fv[worst] = fe;
+            else simplex[worst] = xr, fv[worst] = fr;
+        } else if (fr < fv[order[order.size() - 2]]) {
+            simplex[worst] = xr, fv[worst] = fr;
+        } else {
+            const V xc = lerp(0.5);
+            const double fc = f(xc);
+            if (fc < fv[worst]) {
+                simplex[worst] = xc, fv[worst] = fc;
+            } else {
+                const V& b = simplex[order[0]];
+                for (size_t i = 1; i < order.size(); ++i) {
+                    V& x = simplex[order[i]];
+                    for (int d = 0; d < ProbeState::kDof; ++d) x[d] = b[d] + 0.5 * (x[d] - b[d]);
+                    fv[order[i]] = f(x);
+                }
+            }
+        }
+    }
+    const size_t bi = size_t(std::min_element(fv.begin(), fv.end()) - fv.begin());
+    fBest = fv[bi];
+    return ProbeState::fromArray(simplex[bi]);
+}
+
+// Share of the sector each label covers, sampled coarsely (for the planner's structure term).
+Coverage coarseCoverage(const anatomy::LabelVolume& volume, const probe::ImagePlane& plane, double sectorAngleDeg, double depthMm) {
+    Coverage c{};
+    double total = 0;
+    const double half = 0.5 * sectorAngleDeg;
+    for (double r = 1.0; r < depthMm; r += 2.5)
+        for (double a = -half + 1.5; a < half; a += 3.0) {
+            const double th = degToRad(a);
+            c[volume.atWorld(plane.worldOf(r * std::sin(th), r * std::cos(th)))] += r;
+            total += r;
+        }
+    for (auto& x : c) x /= total;
+    return c;
+}
+
+} // namespace
+
+ProbeState ViewPlanner::search(const Resolved& r, const probe::ProbeLimits& box, double& bestCost,
+                               std::vector<ProbeState>* coarseBest) const {
     // Coarse grid over the box.
     struct Candidate {
         double cost;
@@ -240,9 +315,10 @@ ProbeState ViewPlanner::search(const Resolved& r, const probe::ProbeLimits& box,
                         cands.push_back({cost(r, s), s});
                     }
     std::sort(cands.begin(), cands.end(), [](const Candidate& a, const Candidate& b) { return a.cost < b.cost; });
+    if (coarseBest)
+        for (size_t i = 0; i < std::min(cands.size(), kRepairCandidates); ++i) coarseBest->push_back(cands[i].s);
 
     // Nelder-Mead from the best few distinct candidates, clamped to the box.
-    using V = std::array<double, ProbeState::kDof>;
     const V step = {4.0, 6.0, 4.0, 6.0, 6.0};
     auto f = [&](const V& x) { return cost(r, box.clamp(ProbeState::fromArray(x))); };
     std::vector<ProbeState> starts;
@@ -255,49 +331,9 @@ ProbeState ViewPlanner::search(const Resolved& r, const probe::ProbeLimits& box,
     }
     Candidate best{cands.front().cost, cands.front().s};
     for (const ProbeState& start : starts) {
-        std::vector<V> simplex(ProbeState::kDof + 1, start.toArray());
-        for (int i = 0; i < ProbeState::kDof; ++i) simplex[i + 1][i] += step[i];
-        std::vector<double> fv(simplex.size());
-        for (size_t i = 0; i < simplex.size(); ++i) fv[i] = f(simplex[i]);
-        for (int it = 0; it < m_config.refineIterations; ++it) {
-            std::vector<size_t> order(simplex.size());
-            for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-            std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return fv[a] < fv[b]; });
-            const size_t worst = order.back();
-            V centroid{};
-            for (size_t i = 0; i + 1 < order.size(); ++i)
-                for (int d = 0; d < ProbeState::kDof; ++d) centroid[d] += simplex[order[i]][d] / ProbeState::kDof;
-            auto lerp = [&](double t) {
-                V x;
-                for (int d = 0; d < ProbeState::kDof; ++d) x[d] = centroid[d] + t * (simplex[worst][d] - centroid[d]);
-                return x;
-            };
-            const V xr = lerp(-1.0);
-            const double fr = f(xr);
-            if (fr < fv[order[0]]) {
-                const V xe = lerp(-2.0);
-                const double fe = f(xe);
-                if (fe < fr) simplex[worst] = xe, fv[worst] = fe;
-                else simplex[worst] = xr, fv[worst] = fr;
-            } else if (fr < fv[order[order.size() - 2]]) {
-                simplex[worst] = xr, fv[worst] = fr;
-            } else {
-                const V xc = lerp(0.5);
-                const double fc = f(xc);
-                if (fc < fv[worst]) {
-                    simplex[worst] = xc, fv[worst] = fc;
-                } else {
-                    const V& b = simplex[order[0]];
-                    for (size_t i = 1; i < order.size(); ++i) {
-                        V& x = simplex[order[i]];
-                        for (int d = 0; d < ProbeState::kDof; ++d) x[d] = b[d] + 0.5 * (x[d] - b[d]);
-                        fv[order[i]] = f(x);
-                    }
-                }
-            }
-        }
-        const size_t bi = size_t(std::min_element(fv.begin(), fv.end()) - fv.begin());
-        if (fv[bi] < best.cost) best = {fv[bi], box.clamp(ProbeState::fromArray(simplex[bi]))};
+        double fBest = 0;
+        const ProbeState s = nelderMead(f, start, step, m_config.refineIterations, fBest);
+        if (fBest < best.cost) best = {fBest, box.clamp(s)};
     }
     bestCost = best.cost;
     return best.s;
@@ -350,14 +386,57 @@ PlannedView ViewPlanner::planUncached(const ViewDefinition& view) const {
     }
     std::string conflict;
     const probe::ProbeLimits box = searchBox(view, conflict);
-    out.state = search(resolve(view), box, out.cost);
+    std::vector<ProbeState> coarseBest;
+    out.state = search(resolve(view), box, out.cost, &coarseBest);
     out.plane = m_kinematics.forward(out.state).plane;
     if (!conflict.empty()) {
         out.status = PlanStatus::Unreachable;
         out.reason = conflict;
     }
     assess(view, out);
+    if (out.status == PlanStatus::Unreachable && conflict.empty()) repair(view, box, coarseBest, out);
     return out;
+}
+
+void ViewPlanner::repair(const ViewDefinition& view, const probe::ProbeLimits& box, const std::vector<ProbeState>& coarseBest,
+                         PlannedView& out) const {
+    // The landmark optimum misses a required structure: search on from it with a term that
+    // asks for the view's structures in the sector (and keeps excluded ones out).
+    const auto& tissues = TissueTable::defaultTable();
+    std::vector<int> shown, excluded;
+    for (const auto& name : view.mustShow) {
+        const int id = tissues.idOf(name);
+        shown.push_back(m_patient.hasStructure(uint8_t(id)) ? id : tissues.idOf(m_catalogue.standInFor(name)));
+    }
+    for (const auto& name : view.mustNotShow) excluded.push_back(tissues.idOf(name));
+    const Resolved r = resolve(view);
+    auto f = [&](const V& x) {
+        const ProbeState s = box.clamp(ProbeState::fromArray(x));
+        const Coverage cov = coarseCoverage(m_patient.labels(), m_kinematics.forward(s).plane, m_config.sectorAngleDeg, m_config.depthMm);
+        double penalty = 0;
+        for (int id : shown) penalty += kStructurePenalty * std::max(0.0, 1.0 - cov[size_t(id)] / (kStructureMargin * view.minFraction));
+        for (int id : excluded) penalty += kStructurePenalty * std::max(0.0, cov[size_t(id)] / (view.maxFraction / kStructureMargin) - 1.0);
+        return cost(r, s) + penalty;
+    };
+    // From the landmark optimum and the best coarse candidates under the structure term.
+    std::vector<std::pair<double, ProbeState>> starts = {{f(out.state.toArray()), out.state}};
+    for (const ProbeState& c : coarseBest) starts.push_back({f(c.toArray()), c});
+    std::sort(starts.begin(), starts.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    const V step = {6.0, 10.0, 8.0, 8.0, 6.0};
+    double best = std::numeric_limits<double>::max();
+    ProbeState s = out.state;
+    for (size_t i = 0; i < std::min<size_t>(starts.size(), 3); ++i) {
+        double fBest = 0;
+        const ProbeState x = box.clamp(nelderMead(f, starts[i].second, step, m_config.refineIterations, fBest));
+        if (fBest < best) best = fBest, s = x;
+    }
+    PlannedView again;
+    again.viewId = view.id;
+    again.state = s;
+    again.cost = cost(r, s);
+    again.plane = m_kinematics.forward(s).plane;
+    assess(view, again);
+    if (again.ok()) out = again;
 }
 
 PlannedView ViewPlanner::plan(const ViewDefinition& view) const {

@@ -84,8 +84,11 @@ private:
     Resolved resolve(const ViewDefinition& view) const;
     probe::ProbeLimits searchBox(const ViewDefinition& view, std::string& conflict) const;
     double cost(const Resolved& r, const probe::ProbeState& s) const;
-    probe::ProbeState search(const Resolved& r, const probe::ProbeLimits& box, double& bestCost) const;
+    probe::ProbeState search(const Resolved& r, const probe::ProbeLimits& box, double& bestCost,
+                             std::vector<probe::ProbeState>* coarseBest = nullptr) const;
     void assess(const ViewDefinition& view, PlannedView& out) const;
+    void repair(const ViewDefinition& view, const probe::ProbeLimits& box, const std::vector<probe::ProbeState>& coarseBest,
+                PlannedView& out) const;
 
     const anatomy::Patient& m_patient;
     probe::Kinematics m_kinematics;
