@@ -177,11 +177,11 @@ private:
     void sampleHeart() {
         PhantomParameters& P = m_out.parameters;
         m_o = Vec3(U(-4, 2), U(-3, 3), 0.0);
-        P.oesophagusTiltDeg = U(-2, 6);
+        P.oesophagusTiltDeg = U(3, 9);
         m_oesOuterR = U(10.0, 12.0);
         P.heartAzimuthDeg = U(30, 42);    // from anterior towards the left, about the vertical
-        P.heartElevationDeg = U(8, 16);   // below the transverse plane
-        P.heartTwistDeg = U(-8, 8);       // about the long axis
+        P.heartElevationDeg = U(6, 14);   // below the transverse plane (supine: a fairly horizontal heart)
+        P.heartTwistDeg = U(0, 10);       // about the long axis: + lowers the right heart (four-chamber omniplane 0-20 deg)
         const double az = degToRad(P.heartAzimuthDeg), el = degToRad(P.heartElevationDeg);
         m_u = Vec3(-std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), -std::sin(el));
         m_v = (Vec3::UnitX() - m_u * m_u.dot(Vec3::UnitX())).normalized();
@@ -192,12 +192,12 @@ private:
         m_heartAxes.col(2) = m_u;
 
         // Left atrium directly in front of the oesophagus.
-        P.laRadiiMm[0] = U(27, 32);  // left-right
+        P.laRadiiMm[0] = U(28, 33);  // left-right
         P.laRadiiMm[1] = U(16, 19);  // antero-posterior
-        P.laRadiiMm[2] = U(22, 27);  // supero-inferior
+        P.laRadiiMm[2] = U(23, 28);  // supero-inferior
         m_laR = Vec3(P.laRadiiMm[0], P.laRadiiMm[1], P.laRadiiMm[2]);
         m_laAxes = rotationAboutDeg(Vec3::UnitZ(), -0.3 * P.heartAzimuthDeg);
-        const double laGap = U(3.0, 8.0);
+        const double laGap = U(2.0, 6.0);
         // Its centre lies between straight ahead and the LV's axis, so the axis from the probe
         // crosses the LA's body (the two-chamber view shows a full LA above the mitral valve).
         const double laDir = 0.5 * az + degToRad(U(-4, 4));
@@ -209,7 +209,7 @@ private:
         const std::optional<Vec3> exit = farIntersection(axisOrigin, m_u, m_laC, m_laAxes, m_laR);
         m_mv = (exit ? *exit : Vec3(m_laC + ellipsoidRadiusAlong(m_laAxes, m_laR, m_u) * m_u)) - kMitralInsetMm * m_u;
         m_mvNormal = (rotationAboutDeg(m_w, U(-6, 6)) * m_u).normalized();
-        P.lvLengthMm = U(80, 95);
+        P.lvLengthMm = U(76, 90);
         P.lvCavityRadiusMm = U(22.5, 27);
         P.lvWallMm = U(8.5, 11.5);
         m_apex = m_mv + P.lvLengthMm * m_u;
@@ -229,7 +229,7 @@ private:
 
         // Right heart: the tricuspid annulus apically displaced from the mitral, the RA
         // beyond it to the right, the RV wrapping anteriorly.
-        m_tv = m_mv + 0.08 * P.lvLengthMm * m_u + U(36, 41) * m_v - 4.0 * m_w;
+        m_tv = m_mv + 0.08 * P.lvLengthMm * m_u + U(36, 41) * m_v;
         m_tvNormal = (rotationAboutDeg(m_w, -10) * m_u).normalized();
         P.mitralRadiusMm = U(14.0, 17.5);
         P.tricuspidRadiusMm = U(15.0, 19.0);
@@ -324,11 +324,12 @@ private:
         PhantomParameters& P = m_out.parameters;
         const double t = std::tan(degToRad(P.oesophagusTiltDeg));
         const double ox = m_o.x(), oy = m_o.y();
-        Vec3 ge(ox - 18, oy + 18, 0);
+        // Below the LA it leaves the spine, forwards and to the left, to the hiatus.
+        Vec3 ge(ox - 20, oy + 26, 0);
         ge.z() = diaphragmZ(ge.x(), ge.y()) - kDiaphragmThicknessMm - 2.0;
-        const Vec3 hiatus(ox - 9, oy + 6, std::min(0.5 * (ge.z() - 35.0), -45.0));
+        const Vec3 hiatus(ox - 10, oy + 12, std::min(0.5 * (ge.z() - 30.0), -45.0));
         const std::vector<Vec3> ctrl = {{ox + 4, oy - 10, 148}, {ox + 3, oy + 100 * t - 6, 100}, {ox + 1, oy + 50 * t, 50},
-                                        {ox, oy, 0},           {ox - 3, oy - 35 * t + 1, -35},  hiatus,
+                                        {ox, oy, 0},           {ox - 2, oy - 30 * t + 2, -30},  hiatus,
                                         ge};
         smoothCurve(ctrl, std::vector<double>(ctrl.size(), m_oesOuterR), 2.0, m_oesPts, m_oesR);
 

@@ -134,7 +134,6 @@ double ViewPlanner::cost(const Resolved& r, const ProbeState& s) const {
         c += kDeltaAdvanceWeight * da * da + kDeltaRotationWeight * dr * dr + kDeltaAnteflexWeight * df * df +
              kDeltaLateralWeight * dl * dl;
     }
-    if (r.refs.empty()) c += kDeltaRotationWeight * s.rotationDeg * s.rotationDeg;
     return c;
 }
 
