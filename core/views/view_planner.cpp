@@ -70,6 +70,9 @@ constexpr double kDeltaLateralWeight = 0.008;    // per deg^2
 constexpr double kAnteflexWeight = 0.0005;       // per deg^2 of absolute flexion
 constexpr double kLateralWeight = 0.004;         // per deg^2 of absolute lateral flexion
 constexpr double kCoarseAdvanceStepMm = 4.0;
+constexpr double kSectorSideMarginDeg = 10.0;    // landmarks kept this far inside the sector's edges
+constexpr double kNearFieldMm = 15.0;            // ... and at least this deep
+constexpr double kFarFieldMarginMm = 4.0;        // ... and this far above the image's bottom (the apex may sit low)
 constexpr double kStructurePenalty = 40.0;       // cost of a required structure absent from the sector
 constexpr double kStructureMargin = 1.5;         // asks for this multiple of min_fraction
 constexpr size_t kRepairCandidates = 60;         // coarse candidates the structure search considers
@@ -100,7 +103,7 @@ double ViewPlanner::cost(const Resolved& r, const ProbeState& s) const {
         const Vec3 q = p - pl.originMm;
         const double x = q.dot(pl.lateral()), y = q.dot(pl.axial());
         const double th = radToDeg(std::atan2(x, y));
-        return hinge(std::abs(th) - (half - 10.0)) + hinge(15.0 - y) + hinge(y - (m_config.depthMm - 10.0));
+        return hinge(std::abs(th) - (half - kSectorSideMarginDeg)) + hinge(kNearFieldMm - y) + hinge(y - (m_config.depthMm - kFarFieldMarginMm));
     };
     double c = 0, wsum = 0;
     for (const auto& [p, w] : r.inPlane) {

@@ -63,8 +63,19 @@ private Q_SLOTS:
                 // anatomy's brightness): both smoothed over ~3 pixels.
                 cv::GaussianBlur(down, down, {0, 0}, kSmoothSigmaPx);
                 cv::GaussianBlur(low.bmode, lowSmooth, {0, 0}, kSmoothSigmaPx);
-                cv::resize(full.labels, downLabels, {side, side}, 0, 0, cv::INTER_NEAREST);
                 const auto layout = usim::SectorLayout::make(sim.config().sector, side, side);
+                // Labels of the full render at the same points of the plane (the layouts' top
+                // margin is a fixed number of pixels, so a plain resize would shift the rows).
+                const auto fullLayout = usim::SectorLayout::make(sim.config().sector, 256, 256);
+                downLabels = cv::Mat(side, side, CV_8UC1, cv::Scalar(0));
+                for (int y = 0; y < side; ++y)
+                    for (int x = 0; x < side; ++x) {
+                        double xm, dm;
+                        layout.pixelToPlane(x, y, xm, dm);
+                        const int fx = int(std::lround(fullLayout.apexXPx + xm / fullLayout.mmPerPixel));
+                        const int fy = int(std::lround(fullLayout.apexYPx + dm / fullLayout.mmPerPixel));
+                        if (fx >= 0 && fy >= 0 && fx < 256 && fy < 256) downLabels.at<uint8_t>(y, x) = full.labels.at<uint8_t>(fy, fx);
+                    }
                 double sumDiff = 0, sumLow = 0, sumDown = 0;
                 int inside = 0;
                 std::map<int, int> areaLow, areaDown;

@@ -2,6 +2,12 @@
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
 #include "views/view_planner.h"
+#include "common/atomic_file.h"
+#include "common/json_util.h"
+#include "common/resources.h"
+#include "test_util.h"
+
+#include <QTemporaryDir>
 
 #include <QtTest/QtTest>
 
@@ -31,19 +37,27 @@ private Q_SLOTS:
         PatientPtr p = c->patient(c->entries()[size_t(index)].id);
         const views::ViewPlanner planner(*p);
         const auto& tissues = TissueTable::defaultTable();
+        // Weighted RMS distance of the view's landmarks to its plane. Measured on 25 patients:
+        // ME 4CH, 2CH, LAX, AV SAX and LAA 0-4 mm; the other mid-oesophageal and the aortic
+        // views up to 8 mm (ME 5CH's four landmarks include the tricuspid annulus), the
+        // transgastric views 6-10 mm, deep TG 14-21 mm.
+        auto maxResidualMm = [](const std::string& id) {
+            for (const char* basic : {"me_4ch", "me_2ch", "me_lax", "me_av_sax", "me_laa"})
+                if (id == basic) return 6.0;
+            if (id == "deep_tg_lax") return 25.0;
+            return id.rfind("tg_", 0) == 0 ? 12.0 : 9.0;
+        };
         for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) {
             const views::PlannedView pv = planner.plan(v);
             const QString where = QString("%1 %2").arg(QString::fromStdString(p->id()), QString::fromStdString(v.id));
+            QVERIFY2(pv.ok(), qPrintable(where + ": " + QString::fromStdString(pv.reason)));
             QVERIFY2(planner.kinematics().limits().contains(pv.state), qPrintable(where + ": outside the limits"));
             QVERIFY2(pv.state.omniplaneDeg >= v.omniplaneMinDeg - 1e-9 && pv.state.omniplaneDeg <= v.omniplaneMaxDeg + 1e-9,
                      qPrintable(where + ": omniplane outside the guideline range"));
-            QVERIFY2(pv.residualMm < 6.0, qPrintable(where + QString(": residual %1 mm").arg(pv.residualMm)));
-            QString missing;
-            for (const auto& m : pv.missing) missing += " " + QString::fromStdString(m);
-            for (const auto& m : pv.unexpected) missing += " shows " + QString::fromStdString(m);
-            QVERIFY2(pv.showsRequired(), qPrintable(where + ": structures:" + missing));
-            QVERIFY2(pv.topStructure == labels::kAtriumLeft,
-                     qPrintable(where + ": nearest structure is " + QString::fromStdString(tissues[pv.topStructure].name)));
+            QVERIFY2(pv.residualMm < maxResidualMm(v.id), qPrintable(where + QString(": residual %1 mm").arg(pv.residualMm)));
+            if (!v.topStructure.empty())
+                QVERIFY2(pv.topStructure == tissues.idOf(v.topStructure),
+                         qPrintable(where + ": nearest structure is " + QString::fromStdString(tissues[pv.topStructure].name)));
         }
         // View-specific content.
         const auto four = planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_4ch"));
@@ -61,6 +75,75 @@ private Q_SLOTS:
         if (p->hasStructure(labels::kAtrialAppendageLeft)) {
             const auto laa = planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_laa"));
             QVERIFY(laa.coverage[labels::kAtrialAppendageLeft] > 0.005);
+        }
+    }
+
+    void badCatalogueEntriesAreRefusedNamingTheEntry_data() {
+        QTest::addColumn<QString>("edit");
+        QTest::addColumn<QString>("expected");
+        QTest::newRow("unknown structure") << "must_show=heart_atrium_middle" << "views[2] (me_mitral_commissural): field 'must_show' names an unknown structure 'heart_atrium_middle'";
+        QTest::newRow("empty omniplane range") << "omniplane=60,60" << "views[2] (me_mitral_commissural): field 'omniplane_deg' must be a non-empty range";
+        QTest::newRow("unknown neighbour") << "from=me_9ch" << "views[2] (me_mitral_commissural): field 'from' names an unknown view 'me_9ch'";
+        QTest::newRow("neighbour defined later") << "from=me_lax" << "views[2] (me_mitral_commissural): field 'from' names 'me_lax', which must be defined before this view";
+        QTest::newRow("unknown DOF") << "deltas=tilt_deg" << "views[2] (me_mitral_commissural): field 'deltas' names an unknown DOF 'tilt_deg'";
+    }
+    void badCatalogueEntriesAreRefusedNamingTheEntry() {
+        QFETCH(QString, edit);
+        QFETCH(QString, expected);
+        Json root = loadJsonFile(resourcePath("views.json"));
+        Json& v = root["views"][2];
+        QCOMPARE(v["id"].get<std::string>(), std::string("me_mitral_commissural"));
+        const QStringList kv = edit.split('=');
+        if (kv[0] == "must_show") v["must_show"].push_back(kv[1].toStdString());
+        if (kv[0] == "omniplane") v["omniplane_deg"] = {kv[1].split(',')[0].toDouble(), kv[1].split(',')[1].toDouble()};
+        if (kv[0] == "from") v["from"] = kv[1].toStdString();
+        if (kv[0] == "deltas") v["deltas"][kv[1].toStdString()] = {-1, 1};
+        QTemporaryDir dir;
+        const std::string path = dir.filePath("views.json").toStdString();
+        writeFileAtomic(path, root.dump(1));
+        const std::string message = testing::errorOf([&] { views::ViewCatalogue::load(path); });
+        QVERIFY2(message.find(expected.toStdString()) != std::string::npos, message.c_str());
+    }
+
+    void aLabelMapWithoutAStructureMarksItsViewsUnavailable() {
+        // A label map with no SVC label (and no landmark file): the bicaval and ascending
+        // aortic short-axis views are unavailable, naming the structure; the others still plan.
+        auto c = Cohort::byName("default");
+        Phantom ph = c->phantom(c->defaultPatientId());
+        for (auto& voxel : ph.volume.voxels)
+            if (voxel == labels::kSuperiorVenaCava) voxel = labels::kSoftTissue;
+        const PatientPtr p = Patient::fromLabelVolume("no-svc", std::move(ph.volume));
+        const views::ViewPlanner planner(*p);
+        for (const auto& pv : planner.planAll()) {
+            if (pv.viewId == "me_bicaval" || pv.viewId == "me_asc_aortic_sax") {
+                QVERIFY2(!pv.available(), pv.viewId.c_str());
+                QVERIFY2(pv.reason.find("no superior_vena_cava label") != std::string::npos, pv.reason.c_str());
+            } else if (pv.viewId.rfind("me_", 0) == 0 && pv.viewId != "me_asc_aortic_lax") {
+                QVERIFY2(pv.available(), (pv.viewId + ": " + pv.reason).c_str());
+            }
+        }
+        QVERIFY(planner.plan("me_4ch").ok());
+        QVERIFY(planner.plan("me_2ch").ok());
+    }
+
+    void derivedLandmarksSupportTheComprehensiveViews() {
+        // Without the construction's landmarks, the ones derived from the labels alone plan
+        // the views of every group.
+        auto c = Cohort::byName("default");
+        Phantom ph = c->phantom(c->defaultPatientId());
+        const Landmarks exact = ph.landmarks;
+        const PatientPtr p = Patient::fromLabelVolume("derived", std::move(ph.volume));
+        const Landmarks& d = p->landmarks();
+        for (const char* name : {"ascending_aorta", "descending_aorta", "arch_apex", "svc_junction", "ivc_junction", "ra_centre",
+                                 "pulmonic_valve_centre", "lv_centre"}) {
+            QVERIFY2(d.has(name), name);
+            QVERIFY2((d.byName(name) - exact.byName(name)).norm() < 15.0,
+                     qPrintable(QString("%1 derived %2 mm from the construction").arg(name).arg((d.byName(name) - exact.byName(name)).norm())));
+        }
+        const views::ViewPlanner planner(*p);
+        for (const char* id : {"me_4ch", "me_bicaval", "tg_mid_sax", "desc_aortic_sax", "ue_aortic_arch_lax"}) {
+            const auto pv = planner.plan(id);
+            QVERIFY2(pv.ok(), (std::string(id) + ": " + pv.reason).c_str());
         }
     }
 };
