@@ -615,6 +615,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     // model compared on the same episodes must share the action scale.
     std::optional<std::array<double, 5>> actionScale;
     bool haveEnv = false;
+    std::vector<std::string> warnings;  // models trained on another anatomy version
     auto load = [&](const std::string& path) {
         Json extra;
         std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &extra);
@@ -629,8 +630,13 @@ int cmdEval(const std::vector<std::string>& argv) {
                 c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
             }
         }
-        // Observations rendered as in the model's training run (its simulator config).
+        // Observations rendered as in the model's training run (its simulator config); the
+        // patients are this build's, so a model of another anatomy version gets a warning.
         const usim::SimulatorConfig sim = rl::simulatorOfModel(extra, path);
+        if (const std::string w = rl::anatomyMismatchWarning(extra, path); !w.empty()) {
+            std::cerr << "tee-cli: warning: " << w << "\n";
+            warnings.push_back(w);
+        }
         if (!haveEnv) {
             c.env.observationSize = agent->config().observationSize;
             c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
@@ -709,7 +715,8 @@ int cmdEval(const std::vector<std::string>& argv) {
     const std::string out = args.get("out");
     fs::create_directories(out);
     const eval::EvalResult r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
-    const std::string md = r.markdown();
+    std::string md = r.markdown();
+    for (const auto& w : warnings) md = "> **Warning:** " + w + ".\n\n" + md;
     std::printf("\n%s", md.c_str());
     writeFileAtomic(out + "/results.md", md);
     writeFileAtomic(out + "/episodes.csv", r.csv());

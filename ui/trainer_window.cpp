@@ -31,6 +31,7 @@
 #include <QPushButton>
 #include <QSlider>
 #include <QSplitter>
+#include <QStandardItemModel>
 #include <QVBoxLayout>
 #include <QtConcurrent/QtConcurrent>
 
@@ -113,8 +114,19 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_goalBox = new QComboBox(panel);
     m_goalBox->setObjectName("goal");
     m_goalBox->addItem(QStringLiteral("No goal"), QString());
-    for (const auto& v : views::ViewCatalogue::defaultCatalogue().views())
-        m_goalBox->addItem(QString::fromStdString(v.name + " — " + v.title), QString::fromStdString(v.id));
+    {
+        // Grouped as the exam is taught; the group headings cannot be picked.
+        const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+        auto* model = qobject_cast<QStandardItemModel*>(m_goalBox->model());
+        for (const auto& group : catalogue.groups()) {
+            QString heading = QString::fromStdString(group);
+            heading[0] = heading[0].toUpper();
+            m_goalBox->addItem(QStringLiteral("— %1 —").arg(heading), QString());
+            if (model) model->item(m_goalBox->count() - 1)->setFlags(Qt::NoItemFlags);
+            for (const auto* v : catalogue.group(group))
+                m_goalBox->addItem(QString::fromStdString("   " + v->name + " — " + v->title), QString::fromStdString(v->id));
+        }
+    }
     m_goalBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(QStringLiteral("Goal view"), m_goalBox);
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
@@ -326,6 +338,12 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
                                     "renders \"%2\"); start tee-trainer with --model for matching images")
                          .arg(QString::fromStdString(trained.sector.polarGrid),
                               QString::fromStdString(m_bank->simulatorConfig().sector.polarGrid));
+        if (const std::string w = rl::anatomyMismatchWarning(header.value("extra", Json::object()), path.toStdString()); !w.empty()) {
+            label += QStringLiteral(" — warning: ") + QString::fromStdString(w);
+            m_policyWarning = QString::fromStdString(w);
+        } else {
+            m_policyWarning.clear();
+        }
         m_policyLabel->setText(label);
         requestGuidance();
         return true;
@@ -473,7 +491,38 @@ void TrainerWindow::onPatientLoaded() {
         m_sliders[i]->setRange(int(std::ceil(lo[i] * kSliderScale)), int(std::floor(hi[i] * kSliderScale)));
         m_sliders[i]->setEnabled(true);
     }
-    setState(m_ctx->viewStates.at("me_4ch"));  // start at ME 4CH
+    refreshGoalAvailability();
+    // Start at ME 4CH (or the first view this patient has, for a label map lacking its structures).
+    const auto start = m_ctx->viewStates.count("me_4ch") ? m_ctx->viewStates.find("me_4ch") : m_ctx->viewStates.begin();
+    if (start != m_ctx->viewStates.end()) setState(start->second);
+    else setState(probe::ProbeState{0.5 * (lo[0] + hi[0]), 0, 0, 0, 0});
+}
+
+void TrainerWindow::refreshGoalAvailability() {
+    // Views this patient (and the template patient, when goals come from one) cannot show are
+    // greyed out with the reason; views it shows only approximately say so.
+    auto* model = qobject_cast<QStandardItemModel*>(m_goalBox->model());
+    if (!model || !m_ctx) return;
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    for (int i = 0; i < m_goalBox->count(); ++i) {
+        const std::string id = m_goalBox->itemData(i).toString().toStdString();
+        if (id.empty()) continue;
+        const views::ViewDefinition& v = catalogue.find(id);
+        QString text = QString::fromStdString("   " + v.name + " — " + v.title), tip;
+        bool usable = true;
+        for (const auto& ctx : {m_ctx, m_templateCtx}) {
+            if (!ctx) continue;
+            const auto problem = ctx->viewProblems.find(id);
+            if (problem != ctx->viewProblems.end()) tip += QString::fromStdString(ctx->patient->id() + ": " + problem->second + "\n");
+            usable &= ctx->viewStates.count(id) > 0;
+        }
+        if (!usable) text += QStringLiteral(" (unavailable)");
+        else if (!tip.isEmpty()) text += QStringLiteral(" (closest pose)");
+        QStandardItem* item = model->item(i);
+        item->setText(text);
+        item->setToolTip(tip.trimmed());
+        item->setFlags(usable ? Qt::ItemIsSelectable | Qt::ItemIsEnabled : Qt::NoItemFlags);
+    }
 }
 
 void TrainerWindow::setState(const probe::ProbeState& s) {
@@ -553,7 +602,16 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         updateErrors();
         return;
     }
-    const probe::ProbeState goal = m_ctx->viewStates.at(viewId.toStdString());
+    const auto planned = m_ctx->viewStates.find(viewId.toStdString());
+    if (planned == m_ctx->viewStates.end() || (m_templateCtx && !m_templateCtx->viewStates.count(viewId.toStdString()))) {
+        const auto problem = m_ctx->viewProblems.find(viewId.toStdString());
+        showError(QStringLiteral("View not available"),
+                  QStringLiteral("%1 cannot be shown for this patient%2.")
+                      .arg(viewId, problem == m_ctx->viewProblems.end() ? QString() : QStringLiteral(" (%1)").arg(QString::fromStdString(problem->second))));
+        selectGoal(QString());
+        return;
+    }
+    const probe::ProbeState goal = planned->second;
     m_goalState = goal;
     m_anatomy->setGoal(goal);
     Attempt a;
@@ -589,6 +647,7 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
             return;
         }
     }
+    refreshGoalAvailability();
     selectGoal(m_goalBox->currentData().toString());
 }
 

@@ -104,6 +104,8 @@ public:
     void openNifti(const QString& path);
     QString patientName() const { return QString::fromStdString(m_patientId); }
     QString lastError() const { return m_lastError2; }
+    // The loaded guidance model's warning (trained on another anatomy version), or "".
+    QString policyWarning() const { return m_policyWarning; }
 
     // The session's attempts, and their export as .csv or .json (atomic write).
     const std::vector<Attempt>& attempts() const { return m_attempts; }
@@ -135,6 +137,7 @@ private:
     };
     void showError(const QString& title, const QString& message);
     void finishAttempt(bool reached);
+    void refreshGoalAvailability();
     void refreshSessionTable();
     void requestRender();
     void onRenderFinished();
@@ -181,6 +184,7 @@ private:
     QCheckBox* m_exactHintBox = nullptr;
     QPushButton* m_autopilotButton = nullptr;
     QLabel* m_policyLabel = nullptr;
+    QString m_policyWarning;  // the loaded model's anatomy-version warning ("" when it matches)
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;

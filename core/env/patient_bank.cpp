@@ -11,7 +11,10 @@ PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::Simulato
     ctx->kinematics = std::make_unique<probe::Kinematics>(ctx->patient->oesophagus());
     ctx->limits = ctx->kinematics->limits();
     const views::ViewPlanner planner(*ctx->patient);
-    for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) ctx->viewStates[v.id] = planner.plan(v).state;
+    for (const auto& pv : planner.planAll()) {
+        if (pv.available()) ctx->viewStates[pv.viewId] = pv.state;
+        if (!pv.ok()) ctx->viewProblems[pv.viewId] = std::string(views::toString(pv.status)) + ": " + pv.reason;
+    }
     return ctx;
 }
 

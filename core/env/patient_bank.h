@@ -21,7 +21,9 @@ struct PatientContext {
     std::unique_ptr<usim::Simulator> simulator;
     std::unique_ptr<probe::Kinematics> kinematics;
     probe::ProbeLimits limits;
-    std::map<std::string, probe::ProbeState> viewStates;  // view id -> planned state
+    std::map<std::string, probe::ProbeState> viewStates;  // view id -> planned state (views the patient can show)
+    std::map<std::string, std::string> viewProblems;      // view id -> why it is unreachable (closest pose in viewStates)
+                                                          // or unavailable (absent from viewStates)
 };
 using PatientContextPtr = std::shared_ptr<const PatientContext>;
 

@@ -34,6 +34,7 @@ namespace fs = std::filesystem;
 
 void TrainConfig::validate() const {
     crl.validate();
+    if (anatomyVersion < 1) throw Error("TrainConfig: field 'anatomy_version' must be >= 1");
     env::EnvConfig e = env;
     e.observationSize = crl.observationSize;
     e.validate();
@@ -75,7 +76,7 @@ Json TrainConfig::toJson() const {
                      {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
                      {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
                      {"goal_at_view", env.goalAtView}}},
-            {"simulator", sim.toJson()}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
+            {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
             {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
@@ -101,6 +102,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(e, "goal_at_view", c.env.goalAtView, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
+    c.anatomyVersion = 1;  // run configs written before the record
+    optionalField(j, "anatomy_version", c.anatomyVersion, ctx);
     optionalField(j, "view", c.view, ctx);
     optionalField(j, "cohort", c.cohort, ctx);
     optionalField(j, "split", c.split, ctx);
@@ -132,6 +135,22 @@ usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& con
     return usim::SimulatorConfig::fromJson(tc["simulator"], context + ": train_config: simulator");
 }
 
+int anatomyVersionOfModel(const Json& extra) {
+    if (!extra.is_object()) return 1;
+    const Json tc = extra.value("train_config", Json::object());
+    if (!tc.is_object() || !tc.contains("anatomy_version") || !tc["anatomy_version"].is_number_integer()) return 1;
+    return tc["anatomy_version"].get<int>();
+}
+
+std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath) {
+    const int trained = anatomyVersionOfModel(extra);
+    if (trained == anatomy::kAnatomyVersion) return "";
+    return modelPath + ": trained on anatomy version " + std::to_string(trained) + ", but this build's patients are version " +
+           std::to_string(anatomy::kAnatomyVersion) +
+           " (the heart, oesophagus and abdomen changed with the 22-view library); its guidance is unreliable until it is "
+           "retrained";
+}
+
 Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     : m_config(std::move(config)), m_dir(std::move(outDir)), m_init(std::move(initModel)) {
     m_config.env.observationSize = m_config.crl.observationSize;
@@ -160,6 +179,11 @@ Trainer Trainer::resume(const std::string& outDir) {
     Trainer t;
     t.m_dir = outDir;
     t.m_config = TrainConfig::fromJson(loadJsonFile(RunFiles::config(outDir)), RunFiles::config(outDir));
+    if (t.m_config.anatomyVersion != anatomy::kAnatomyVersion)
+        throw Error(outDir + ": the run trained on anatomy version " + std::to_string(t.m_config.anatomyVersion) +
+                    " and this build generates version " + std::to_string(anatomy::kAnatomyVersion) +
+                    "; its replay and checkpoint describe other patients. Start a new run (--init " +
+                    RunFiles::checkpoint(outDir) + " starts from its weights)");
     t.m_resume = true;
     return t;
 }

@@ -5,6 +5,7 @@
 // and trajectory feeds the learner, metrics and checkpoints go to the run directory
 // (atomically), and a run resumes exactly from its last checkpoint. Free of libtorch.
 
+#include "anatomy/phantom_generator.h"
 #include "env/navigation_env.h"
 #include "rl/crl_config.h"
 #include "rl/distributed.h"
@@ -21,6 +22,7 @@ struct TrainConfig {
     std::string view;                   // per-view baselines: the view they learn to reach (start = its perturbation)
     env::EnvConfig env;                 // environment (observation size follows crl.observationSize)
     usim::SimulatorConfig sim;          // the simulator that renders the observations (a run config without it: SimulatorConfig::legacy())
+    int anatomyVersion = anatomy::kAnatomyVersion;  // the procedural anatomy the run trains on (a run config without it: 1)
     std::string cohort = "default";     // cohort name
     std::string split = "train";        // patients to train on
     int maxPatients = 0;                // use only the first N patients of the split (0 = all)
@@ -45,6 +47,13 @@ struct TrainConfig {
 // training run's config); SimulatorConfig::legacy() for models that recorded none. Throws
 // teesim::Error for a malformed record.
 usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context);
+
+// The anatomy version a model was trained on (its training run's config); 1 for models that
+// recorded none (releases before the 22-view library).
+int anatomyVersionOfModel(const Json& extra);
+// A warning for a model trained on another anatomy version than this build's patients, or
+// "" when it matches. Names the model file and both versions.
+std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath);
 
 // Files in a run directory.
 struct RunFiles {
