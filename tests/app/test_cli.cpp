@@ -5,6 +5,7 @@
 #include <QDir>
 #include <QFile>
 #include <QImage>
+#include <QJsonArray>
 #include <QJsonDocument>
 #include <QJsonObject>
 #include <QProcess>
@@ -197,7 +198,19 @@ private Q_SLOTS:
     void planAndCohortPrintTables() {
         Result r = run({"plan"});
         QVERIFY2(r.code == 0, qPrintable(r.err));
-        for (const char* v : {"ME 4CH", "ME 5CH", "ME 2CH", "ME LAX", "ME AV SAX", "ME LAA"}) QVERIFY(r.out.contains(v));
+        // Every view of the library, under its group, each with its status; the JSON too.
+        for (const char* g : {"**mid-oesophageal**", "**transgastric**", "**aortic**"}) QVERIFY(r.out.contains(g));
+        QTemporaryDir dir;
+        r = run({"plan", "--json", dir.filePath("plan.json")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QJsonArray rows = QJsonDocument::fromJson(readAll(dir.filePath("plan.json"))).object()["views"].toArray();
+        QCOMPARE(rows.size(), 22);
+        for (const auto& row : rows) {
+            const QJsonObject o = row.toObject();
+            QVERIFY2(r.out.contains("| " + o["name"].toString() + " |"), qPrintable(o["name"].toString()));
+            QCOMPARE(o["status"].toString(), QString("ok"));
+            QVERIFY(o.contains("state") && o.contains("group"));
+        }
         r = run({"cohort", "list", "--split", "test"});
         QCOMPARE(r.code, 0);
         QCOMPARE(r.out.count(" test\n"), 140);

@@ -16,7 +16,11 @@
 #include <QSlider>
 #include <QTemporaryDir>
 #include <QToolButton>
+#include "views/view_catalogue.h"
+
 #include <QtTest/QtTest>
+#include <QComboBox>
+#include <QStandardItemModel>
 
 using namespace teesim;
 
@@ -192,8 +196,35 @@ private Q_SLOTS:
         waitForNewFrame(frames);
     }
 
+    void goalPickerGroupsTheLibrary() {
+        // Every view, under its group's heading (mid-oesophageal, transgastric, aortic);
+        // headings cannot be picked.
+        auto* box = m_window->findChild<QComboBox*>("goal");
+        QVERIFY(box);
+        const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+        QStringList headings;
+        int views = 0;
+        auto* model = qobject_cast<QStandardItemModel*>(box->model());
+        QVERIFY(model);
+        for (int i = 1; i < box->count(); ++i) {
+            const QString id = box->itemData(i).toString();
+            if (id.isEmpty()) {
+                headings << box->itemText(i);
+                QVERIFY(!(model->item(i)->flags() & Qt::ItemIsEnabled));
+            } else {
+                ++views;
+                const auto& v = catalogue.find(id.toStdString());
+                QVERIFY2(headings.last().contains(QString::fromStdString(v.group), Qt::CaseInsensitive), qPrintable(id));
+                QVERIFY2(model->item(i)->flags() & Qt::ItemIsEnabled, qPrintable(id + " disabled for the default patient"));
+            }
+        }
+        QCOMPARE(headings.size(), 3);
+        QCOMPARE(views, int(catalogue.views().size()));
+    }
+
     void goalsShowTheirImageAndErrors() {
-        for (const char* view : {"me_4ch", "me_2ch", "me_lax", "me_av_sax", "me_5ch", "me_laa"}) {
+        for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) {
+            const char* view = v.id.c_str();
             m_window->selectGoal(view);
             QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
             QVERIFY2(m_window->errorText().contains("mm"), qPrintable(m_window->errorText()));
@@ -286,6 +317,8 @@ private Q_SLOTS:
         if (!QFileInfo::exists(shipped)) QSKIP("no shipped model in models/");
         QVERIFY(m_window->loadShippedPolicy());
         QVERIFY(m_window->hasPolicy());
+        // Trained on the anatomy before the view library: the window keeps using it and says so.
+        QVERIFY2(m_window->policyWarning().contains("anatomy version 1"), qPrintable(m_window->policyWarning()));
         QVERIFY(m_window->criticSearch());
         // Fixed starts around each standard view of this test patient (never trained on), as
         // in the evaluation: the autopilot's 32 steps (the model's episode length) must end

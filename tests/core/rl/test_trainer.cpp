@@ -8,6 +8,7 @@
 
 #include "test_util.h"
 
+#include "common/atomic_file.h"
 #include <QtTest/QtTest>
 
 #include <filesystem>
@@ -112,6 +113,26 @@ private Q_SLOTS:
         QCOMPARE(a.at("extra").at("env_steps").get<int>(), 160);
         QCOMPARE(b.at("extra").at("env_steps").get<int>(), 160);
         QVERIFY_THROWS_EXCEPTION(Error, Trainer::resume(freshDir("nothing")));
+
+        // The model and run config record the anatomy they trained on; a run of another
+        // anatomy version is not resumed (its replay holds other patients), and nothing in
+        // the folder changes.
+        const Json h = CrlAgent::readHeader(RunFiles::model(full));
+        QCOMPARE(h.at("extra").at("train_config").at("anatomy_version").get<int>(), anatomy::kAnatomyVersion);
+        QVERIFY(anatomyMismatchWarning(h.at("extra"), "m").empty());
+        Json cfg = loadJsonFile(RunFiles::config(split));
+        cfg["anatomy_version"] = 1;
+        writeFileAtomic(RunFiles::config(split), cfg.dump(2));
+        const auto before = fs::last_write_time(RunFiles::checkpoint(split));
+        const std::string message = testing::errorOf([&] { Trainer::resume(split); });
+        QVERIFY2(message.find("anatomy version 1") != std::string::npos && message.find("--init") != std::string::npos, message.c_str());
+        QVERIFY(fs::last_write_time(RunFiles::checkpoint(split)) == before);
+        // A model that recorded no version is of the anatomy before the view library.
+        Json old = h.at("extra");
+        old["train_config"].erase("anatomy_version");
+        QCOMPARE(anatomyVersionOfModel(old), 1);
+        const std::string w = anatomyMismatchWarning(old, "old.teemodel");
+        QVERIFY2(w.find("old.teemodel") != std::string::npos && w.find("version 1") != std::string::npos, w.c_str());
     }
 
     void baselineRunsLearnOneViewAndResumeExactly() {
