@@ -63,10 +63,10 @@ namespace {
 
 // Regulariser weights (per unit squared): a trainee changes depth, rotation and the omniplane
 // before flexing the tip, and flexes sideways least of all.
-constexpr double kDeltaAdvanceWeight = 0.0005;   // per mm^2 of change from the neighbouring view
-constexpr double kDeltaRotationWeight = 0.001;   // per deg^2
-constexpr double kDeltaAnteflexWeight = 0.003;   // per deg^2
-constexpr double kDeltaLateralWeight = 0.008;    // per deg^2
+constexpr double kDeltaAdvanceWeight = 0.01;     // per mm^2 of change from the neighbouring view
+constexpr double kDeltaRotationWeight = 0.01;    // per deg^2
+constexpr double kDeltaAnteflexWeight = 0.02;    // per deg^2
+constexpr double kDeltaLateralWeight = 0.04;     // per deg^2
 constexpr double kAnteflexWeight = 0.0005;       // per deg^2 of absolute flexion
 constexpr double kLateralWeight = 0.004;         // per deg^2 of absolute lateral flexion
 constexpr double kCoarseAdvanceStepMm = 4.0;
