@@ -148,6 +148,8 @@ ViewCatalogue ViewCatalogue::load(const std::string& path) {
         if (d.mustShow.empty()) throwFieldError(ctx, "must_show", "must name the structures the view shows");
         for (const auto& s : d.mustShow) checkStructure(ctx, "must_show", s);
         for (const auto& s : d.mustNotShow) checkStructure(ctx, "must_not_show", s);
+        optionalField(v, "requires_labels", d.requiresLabels, ctx);
+        for (const auto& s : d.requiresLabels) checkStructure(ctx, "requires_labels", s);
         optionalField(v, "min_fraction", d.minFraction, ctx);
         optionalField(v, "max_fraction", d.maxFraction, ctx);
         optionalField(v, "top_structure", d.topStructure, ctx);

@@ -44,6 +44,7 @@ struct ViewDefinition {
     std::map<std::string, double> near;         // landmark -> maximum distance from the transducer, mm (keeps the probe mid-oesophageal)
     std::vector<std::string> mustShow;          // tissue-table names
     std::vector<std::string> mustNotShow;
+    std::vector<std::string> requiresLabels;    // structures the patient must have labelled to reach the view (the stomach for transgastric views)
     double minFraction = 0.002;                 // share of the sector a shown structure covers at least
     double maxFraction = 0.01;                  // share an excluded structure may cover at most
     std::string topStructure;                   // structure nearest the transducer

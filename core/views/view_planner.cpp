@@ -20,12 +20,12 @@ void PlannerConfig::validate() const {
 }
 
 Coverage sectorCoverage(const anatomy::LabelVolume& volume, const probe::ImagePlane& plane, double sectorAngleDeg,
-                        double depthMm) {
+                        double depthMm, double depthStepMm, double angleStepDeg) {
     Coverage c{};
     double total = 0;
     const double half = 0.5 * sectorAngleDeg;
-    for (double r = 0.5; r < depthMm; r += 1.0)
-        for (double a = -half + 0.5; a < half; a += 1.0) {
+    for (double r = 0.5 * depthStepMm; r < depthMm; r += depthStepMm)
+        for (double a = -half + 0.5 * angleStepDeg; a < half; a += angleStepDeg) {
             const double th = degToRad(a);
             const Vec3 p = plane.worldOf(r * std::sin(th), r * std::cos(th));
             c[volume.atWorld(p)] += r;  // polar area element
@@ -76,6 +76,9 @@ constexpr double kFarFieldMarginMm = 4.0;        // ... and this far above the i
 constexpr double kStructurePenalty = 40.0;       // cost of a required structure absent from the sector
 constexpr double kStructureMargin = 1.5;         // asks for this multiple of min_fraction
 constexpr size_t kRepairCandidates = 60;         // coarse candidates the structure search considers
+constexpr double kCoarseDepthStepMm = 2.0;       // sampling of the structure search's coverage
+constexpr double kCoarseAngleStepDeg = 2.0;
+constexpr size_t kRepairStarts = 5;              // Nelder-Mead starts of the structure search
 
 } // namespace
 
@@ -166,6 +169,8 @@ std::string ViewPlanner::unavailableReason(const ViewDefinition& view) const {
                               (!standIn.empty() && m_patient.hasStructure(uint8_t(tissues.idOf(standIn))));
         if (!labelled) add("no " + name + " label");
     }
+    for (const auto& name : view.requiresLabels)
+        if (!m_patient.hasStructure(uint8_t(tissues.idOf(name)))) add("no " + name + " label (the probe cannot get there)");
     for (const auto& name : view.landmarks())
         if (!m_patient.landmarks().has(name)) add("no " + name + " landmark");
     for (const auto& c : view.relativeTo) {
@@ -273,21 +278,6 @@ ProbeState nelderMead(F&& f, const ProbeState& start, const V& step, int iterati
     const size_t bi = size_t(std::min_element(fv.begin(), fv.end()) - fv.begin());
     fBest = fv[bi];
     return ProbeState::fromArray(simplex[bi]);
-}
-
-// Share of the sector each label covers, sampled coarsely (for the planner's structure term).
-Coverage coarseCoverage(const anatomy::LabelVolume& volume, const probe::ImagePlane& plane, double sectorAngleDeg, double depthMm) {
-    Coverage c{};
-    double total = 0;
-    const double half = 0.5 * sectorAngleDeg;
-    for (double r = 1.0; r < depthMm; r += 2.5)
-        for (double a = -half + 1.5; a < half; a += 3.0) {
-            const double th = degToRad(a);
-            c[volume.atWorld(plane.worldOf(r * std::sin(th), r * std::cos(th)))] += r;
-            total += r;
-        }
-    for (auto& x : c) x /= total;
-    return c;
 }
 
 } // namespace
@@ -414,7 +404,8 @@ void ViewPlanner::repair(const ViewDefinition& view, const probe::ProbeLimits& b
     const Resolved r = resolve(view);
     auto f = [&](const V& x) {
         const ProbeState s = box.clamp(ProbeState::fromArray(x));
-        const Coverage cov = coarseCoverage(m_patient.labels(), m_kinematics.forward(s).plane, m_config.sectorAngleDeg, m_config.depthMm);
+        const Coverage cov = sectorCoverage(m_patient.labels(), m_kinematics.forward(s).plane, m_config.sectorAngleDeg, m_config.depthMm,
+                                            kCoarseDepthStepMm, kCoarseAngleStepDeg);
         double penalty = 0;
         for (int id : shown) penalty += kStructurePenalty * std::max(0.0, 1.0 - cov[size_t(id)] / (kStructureMargin * view.minFraction));
         for (int id : excluded) penalty += kStructurePenalty * std::max(0.0, cov[size_t(id)] / (view.maxFraction / kStructureMargin) - 1.0);
@@ -427,7 +418,7 @@ void ViewPlanner::repair(const ViewDefinition& view, const probe::ProbeLimits& b
     const V step = {6.0, 10.0, 8.0, 8.0, 6.0};
     double best = std::numeric_limits<double>::max();
     ProbeState s = out.state;
-    for (size_t i = 0; i < std::min<size_t>(starts.size(), 3); ++i) {
+    for (size_t i = 0; i < std::min(starts.size(), kRepairStarts); ++i) {
         double fBest = 0;
         const ProbeState x = box.clamp(nelderMead(f, starts[i].second, step, m_config.refineIterations, fBest));
         if (fBest < best) best = fBest, s = x;

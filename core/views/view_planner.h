@@ -27,10 +27,11 @@ struct PlannerConfig {
     void validate() const;
 };
 
-// Share of the sector's area covered by each label (index = label ID).
+// Share of the sector's area covered by each label (index = label ID), sampled on a polar grid
+// (by default every 1 mm of depth and 1 deg of angle).
 using Coverage = std::array<double, 256>;
 Coverage sectorCoverage(const anatomy::LabelVolume& volume, const probe::ImagePlane& plane, double sectorAngleDeg,
-                        double depthMm);
+                        double depthMm, double depthStepMm = 1.0, double angleStepDeg = 1.0);
 // The first heart structure (not oesophagus, soft tissue or wall) along the central scan line; 0 if none.
 uint8_t firstStructureOnCentralLine(const anatomy::LabelVolume& volume, const probe::ImagePlane& plane, double depthMm);
 

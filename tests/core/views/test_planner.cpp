@@ -106,18 +106,22 @@ private Q_SLOTS:
     }
 
     void aLabelMapWithoutAStructureMarksItsViewsUnavailable() {
-        // A label map with no SVC label (and no landmark file): the bicaval and ascending
-        // aortic short-axis views are unavailable, naming the structure; the others still plan.
+        // A label map with no SVC and no stomach label (and no landmark file): the bicaval and
+        // ascending aortic short-axis views are unavailable, naming the SVC, the transgastric
+        // views naming the stomach; the others still plan.
         auto c = Cohort::byName("default");
         Phantom ph = c->phantom(c->defaultPatientId());
         for (auto& voxel : ph.volume.voxels)
-            if (voxel == labels::kSuperiorVenaCava) voxel = labels::kSoftTissue;
+            if (voxel == labels::kSuperiorVenaCava || voxel == labels::kStomach) voxel = labels::kSoftTissue;
         const PatientPtr p = Patient::fromLabelVolume("no-svc", std::move(ph.volume));
         const views::ViewPlanner planner(*p);
         for (const auto& pv : planner.planAll()) {
             if (pv.viewId == "me_bicaval" || pv.viewId == "me_asc_aortic_sax") {
                 QVERIFY2(!pv.available(), pv.viewId.c_str());
                 QVERIFY2(pv.reason.find("no superior_vena_cava label") != std::string::npos, pv.reason.c_str());
+            } else if (views::ViewCatalogue::defaultCatalogue().find(pv.viewId).group == "transgastric") {
+                QVERIFY2(!pv.available(), pv.viewId.c_str());
+                QVERIFY2(pv.reason.find("no stomach label") != std::string::npos, pv.reason.c_str());
             } else if (pv.viewId.rfind("me_", 0) == 0 && pv.viewId != "me_asc_aortic_lax") {
                 QVERIFY2(pv.available(), (pv.viewId + ": " + pv.reason).c_str());
             }
