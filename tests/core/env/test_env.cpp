@@ -34,8 +34,9 @@ private Q_SLOTS:
         // size: the mean absolute difference of local means inside the sector at most
         // maxMeanAbsDiff grey levels (speckle differs between resolutions, the anatomy must
         // not), and the label image must show the same structures over similar areas.
-        // Measured: 17.6-22.8 at 64 and 10.5-13.1 at 128 (the previous fixed 128-line polar
-        // grid: 22.0-28.3 and 10.7-13.4). Most of it is a brightness offset: coarse frames
+        // Measured: 17.6-22.8 at 64 and 10.5-13.1 at 128 on anatomy version 1's six views (the
+        // previous fixed 128-line polar grid: 22.0-28.3 and 10.7-13.4); 14.8-24.7 and 6.7-14.4
+        // over version 2's 22 views. Most of it is a brightness offset: coarse frames
         // average fewer scatterers per pixel. A wrong plane or structure gives 40 and more.
         auto maxMeanAbsDiff = [](int side) { return side <= 64 ? 25.0 : 15.0; };
         constexpr double kSmoothSigmaPx = 1.5;
