@@ -133,6 +133,7 @@ constexpr double kDomeRadiusMm = 170.0;       // radius of curvature of the left
 constexpr double kRightDomeRiseMm = 20.0;     // the right dome (over the liver) sits higher
 constexpr double kHeartOnDiaphragmGapMm = 2.0;
 constexpr double kMitralInsetMm = 4.0;        // mitral annulus inside the LA's outline
+constexpr double kDeepGastricOffsetMm = 40.0; // the stomach's body this far below the apex
 
 // Builds one phantom in named steps; every random draw happens in a fixed order, so the same
 // seed gives the same patient bit for bit.
@@ -339,7 +340,12 @@ private:
         const double r = P.stomachRadiusMm;
         auto under = [&](double x, double y) { return Vec3(x, y, diaphragmZ(x, y) - kDiaphragmThicknessMm - 0.5 * r); };
         const Vec3 s1 = under(m_lvC.x() + 10, m_lvC.y() - 14);
-        const Vec3 s2 = under(m_apex.x() + 8, m_apex.y() - 10);
+        // Under the apex, in the plane of the LV's long axis and outflow (the deep
+        // transgastric long-axis view looks up that plane from below the apex).
+        const Vec3 laxNormal = m_u.cross(m_av - m_apex).normalized();
+        const Vec3 down = (Vec3(0, 0, -1) + laxNormal.z() * laxNormal).normalized();
+        const Vec3 belowApex = m_apex + kDeepGastricOffsetMm * down;
+        const Vec3 s2 = under(belowApex.x(), belowApex.y());
         const Vec3 ahead = (s2 - s1).normalized();
         const Vec3 s3 = s2 + 15.0 * ahead - Vec3(0, 0, 3), s4 = s3 + 25.0 * ahead - Vec3(0, 0, 6);
         const Vec3 s0 = 0.5 * (ge + s1);

@@ -34,10 +34,12 @@ private Q_SLOTS:
         // size: the mean absolute difference of local means inside the sector at most
         // maxMeanAbsDiff grey levels (speckle differs between resolutions, the anatomy must
         // not), and the label image must show the same structures over similar areas.
-        // Measured: 17.6-22.8 at 64 and 10.5-13.1 at 128 on anatomy version 1's six views (the
-        // previous fixed 128-line polar grid: 22.0-28.3 and 10.7-13.4); 14.8-24.7 and 6.7-14.4
-        // over version 2's 22 views. Most of it is a brightness offset: coarse frames
-        // average fewer scatterers per pixel. A wrong plane or structure gives 40 and more.
+        // Measured, with the full render sampled at the same plane points: 10.2-21.0 at 64 and
+        // 4.2-11.4 at 128 over anatomy version 2's 22 views (with a plain resize, which shifts
+        // the rows by the layouts' fixed pixel margin: 17.6-22.8 and 10.5-13.1 on version 1's six
+        // views; the previous fixed 128-line polar grid 22.0-28.3 and 10.7-13.4). Most of it is
+        // a brightness offset: coarse frames average fewer scatterers per pixel. A wrong plane
+        // or structure gives 40 and more.
         auto maxMeanAbsDiff = [](int side) { return side <= 64 ? 25.0 : 15.0; };
         constexpr double kSmoothSigmaPx = 1.5;
         auto cohort = anatomy::Cohort::byName("default");
@@ -49,14 +51,29 @@ private Q_SLOTS:
             for (int side : {64, 128}) {
                 const auto low = sim.render(plane, side, side, 3);
                 cv::Mat down, downLabels, lowSmooth;
-                // Downsampled as intensities (the display is log-compressed: averaging grey
-                // levels would dim every thin bright interface of the full render).
+                const auto layout = usim::SectorLayout::make(sim.config().sector, side, side);
+                // The full render at the same points of the plane (the layouts' top margin is a
+                // fixed number of pixels, so a plain resize would shift the rows by a few mm).
+                const auto fullLayout = usim::SectorLayout::make(sim.config().sector, 256, 256);
+                cv::Mat mapX(side, side, CV_32F), mapY(side, side, CV_32F);
+                for (int y = 0; y < side; ++y)
+                    for (int x = 0; x < side; ++x) {
+                        double xm, dm;
+                        layout.pixelToPlane(x, y, xm, dm);
+                        mapX.at<float>(y, x) = float(fullLayout.apexXPx + xm / fullLayout.mmPerPixel);
+                        mapY.at<float>(y, x) = float(fullLayout.apexYPx + dm / fullLayout.mmPerPixel);
+                    }
+                // Averaged over each low-resolution pixel as intensities (the display is
+                // log-compressed: averaging grey levels would dim every thin bright interface of
+                // the full render).
                 {
                     const double dbPerGrey = sim.config().echo.dynamicRangeDb / 255.0;
+                    const int footprint = std::max(1, int(std::lround(layout.mmPerPixel / fullLayout.mmPerPixel)));
                     cv::Mat grey, linear;
                     full.bmode.convertTo(grey, CV_32F, dbPerGrey * std::log(10.0) / 10.0);
                     cv::exp(grey, linear);
-                    cv::resize(linear, linear, {side, side}, 0, 0, cv::INTER_AREA);
+                    cv::blur(linear, linear, {footprint, footprint});
+                    cv::remap(linear, linear, mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(1.0));
                     cv::log(linear, linear);
                     linear.convertTo(down, CV_8U, 10.0 / std::log(10.0) / dbPerGrey);
                 }
@@ -64,19 +81,7 @@ private Q_SLOTS:
                 // anatomy's brightness): both smoothed over ~3 pixels.
                 cv::GaussianBlur(down, down, {0, 0}, kSmoothSigmaPx);
                 cv::GaussianBlur(low.bmode, lowSmooth, {0, 0}, kSmoothSigmaPx);
-                const auto layout = usim::SectorLayout::make(sim.config().sector, side, side);
-                // Labels of the full render at the same points of the plane (the layouts' top
-                // margin is a fixed number of pixels, so a plain resize would shift the rows).
-                const auto fullLayout = usim::SectorLayout::make(sim.config().sector, 256, 256);
-                downLabels = cv::Mat(side, side, CV_8UC1, cv::Scalar(0));
-                for (int y = 0; y < side; ++y)
-                    for (int x = 0; x < side; ++x) {
-                        double xm, dm;
-                        layout.pixelToPlane(x, y, xm, dm);
-                        const int fx = int(std::lround(fullLayout.apexXPx + xm / fullLayout.mmPerPixel));
-                        const int fy = int(std::lround(fullLayout.apexYPx + dm / fullLayout.mmPerPixel));
-                        if (fx >= 0 && fy >= 0 && fx < 256 && fy < 256) downLabels.at<uint8_t>(y, x) = full.labels.at<uint8_t>(fy, fx);
-                    }
+                cv::remap(full.labels, downLabels, mapX, mapY, cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
                 double sumDiff = 0, sumLow = 0, sumDown = 0;
                 int inside = 0;
                 std::map<int, int> areaLow, areaDown;

@@ -37,15 +37,15 @@ private Q_SLOTS:
         PatientPtr p = c->patient(c->entries()[size_t(index)].id);
         const views::ViewPlanner planner(*p);
         const auto& tissues = TissueTable::defaultTable();
-        // Weighted RMS distance of the view's landmarks to its plane. Measured on 25 patients:
-        // ME 4CH, 2CH, LAX, AV SAX and LAA 0-4 mm; the other mid-oesophageal and the aortic
-        // views up to 8 mm (ME 5CH's four landmarks include the tricuspid annulus), the
-        // transgastric views 6-10 mm, deep TG 14-21 mm.
+        // Weighted RMS distance of the view's landmarks to its plane: a wrong plane gives tens
+        // of mm. The manoeuvre constraints come first (ME 2CH and LAX keep ME 4CH's depth and
+        // rotation), so a plane can miss its landmarks by a few mm. Measured on 29 patients
+        // (every 31st): ME 4CH, MC, AV SAX, bicaval, LAA, Asc Ao LAX, Desc Ao SAX and the arch
+        // views at most 4.1 mm; ME 2CH 6.7, ME LAX 8.2, the other mid-oesophageal and aortic
+        // views at most 9.3; transgastric at most 15.9 (TG 2CH), deep TG 22.2.
         auto maxResidualMm = [](const std::string& id) {
-            for (const char* basic : {"me_4ch", "me_2ch", "me_lax", "me_av_sax", "me_laa"})
-                if (id == basic) return 6.0;
             if (id == "deep_tg_lax") return 25.0;
-            return id.rfind("tg_", 0) == 0 ? 12.0 : 9.0;
+            return id.rfind("tg_", 0) == 0 ? 18.0 : 10.0;
         };
         for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) {
             const views::PlannedView pv = planner.plan(v);
