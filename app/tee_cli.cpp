@@ -156,7 +156,12 @@ const char* kEvalUsage =
     "  --split NAME        [test]\n"
     "  --patients N        the first N patients of the split [all]\n"
     "  --runs N            episodes per patient and goal [10]\n"
-    "  --goals LIST        comma-separated: patient, 5ch, template, laa [patient,5ch,template; laa for --cohort laa]\n"
+    "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross [patient,5ch,template; laa for --cohort laa]\n"
+    "                      cross: view to view, from near one view (+-2 mm / +-3 deg) to another view of\n"
+    "                      the same patient, every ordered pair, ME 5CH as a goal only; a table per pair\n"
+    "  --cross-views LIST  the views cross goals pair up [the model's training start views, else\n"
+    "                      me_4ch,me_2ch,me_lax,me_av_sax]\n"
+    "  --cross-steps N     steps per cross episode [64]\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
     "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [2024]\n";
@@ -585,7 +590,8 @@ int cmdBench(const std::vector<std::string>& argv) {
 } // namespace
 
 int cmdEval(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out"},
+    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
+                                "cross-views", "cross-steps"},
                          {"help", "search"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
@@ -608,6 +614,20 @@ int cmdEval(const std::vector<std::string>& argv) {
         std::stringstream ss(args.get("goals"));
         std::string g;
         while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
+    }
+    c.crossSteps = int(args.getInt("cross-steps", c.crossSteps, 1, 100000));
+    if (args.has("cross-views")) {
+        c.crossViews.clear();
+        const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+        for (const auto& v : args.getList("cross-views")) {
+            try {
+                c.crossViews.push_back(catalogue.find(v).id);
+            } catch (const Error& e) {
+                throw UsageError(std::string("--cross-views: ") + e.what());
+            }
+        }
+        if (std::count(c.crossViews.begin(), c.crossViews.end(), "me_5ch"))
+            throw UsageError("--cross-views: me_5ch is a goal only (never a start: it is the unseen view)");
     }
     std::vector<eval::NamedPolicy> policies;
     rl::setTorchThreads(1);
@@ -638,6 +658,13 @@ int cmdEval(const std::vector<std::string>& argv) {
             warnings.push_back(w);
         }
         if (!haveEnv) {
+            // Cross goals pair up the views the model was trained around.
+            if (!args.has("cross-views") && e.contains("start_views") && e["start_views"].is_array()) {
+                std::vector<std::string> trained;
+                for (const auto& v : e["start_views"])
+                    if (v.is_string() && v.get<std::string>() != "me_5ch") trained.push_back(v.get<std::string>());
+                if (trained.size() >= 2) c.crossViews = trained;
+            }
             c.env.observationSize = agent->config().observationSize;
             c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
             c.sim = sim;

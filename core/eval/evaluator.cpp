@@ -20,10 +20,15 @@ void EvalConfig::validate() const {
     if (runs < 1) throw Error("EvalConfig: field 'runs' must be >= 1");
     if (maxPatients < 0) throw Error("EvalConfig: field 'maxPatients' must be >= 0");
     if (threads < 1) throw Error("EvalConfig: field 'threads' must be >= 1");
-    static const std::set<std::string> known = {"patient", "5ch", "template", "laa"};
+    static const std::set<std::string> known = {"patient", "5ch", "template", "laa", "cross"};
     if (goalTypes.empty()) throw Error("EvalConfig: no goal types");
     for (const auto& g : goalTypes)
-        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template or laa)");
+        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template, laa or cross)");
+    if (crossSteps < 1) throw Error("EvalConfig: field 'crossSteps' must be >= 1");
+    if (std::count(goalTypes.begin(), goalTypes.end(), "cross") && crossViews.size() < 2)
+        throw Error("EvalConfig: field 'crossViews' needs two views or more for view-to-view goals");
+    for (double x : crossStartPerturbation)
+        if (!(x >= 0)) throw Error("EvalConfig: field 'crossStartPerturbation' must be >= 0");
     env.validate();
 }
 
@@ -85,6 +90,26 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     for (const auto& pid : ids) {
         const auto ctx = bank->get(pid);
         for (const auto& type : config.goalTypes) {
+            if (type == "cross") {
+                // Every ordered pair of distinct views: start near one, the goal is the other's pose.
+                std::vector<std::string> goals = config.crossViews;
+                goals.insert(goals.end(), config.crossGoalOnly.begin(), config.crossGoalOnly.end());
+                for (const auto& from : config.crossViews)
+                    for (const auto& to : goals) {
+                        if (from == to || !ctx->viewStates.count(from) || !ctx->viewStates.count(to)) continue;
+                        for (int r = 0; r < config.runs; ++r) {
+                            env::EpisodeSpec spec;
+                            spec.patientId = pid;
+                            spec.startView = from;
+                            spec.goal = ctx->viewStates.at(to);
+                            const auto& c = config.crossStartPerturbation;
+                            const env::Perturbation around{c[0], c[1], c[2], c[3], c[4]};
+                            spec.start = env::perturb(ctx->viewStates.at(from), around, ctx->limits, rng);
+                            jobs.push_back({type, to, pid, r, spec});
+                        }
+                    }
+                continue;
+            }
             std::vector<std::string> goalViews;
             if (type == "patient") goalViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};
             if (type == "5ch") goalViews = {"me_5ch"};
@@ -119,7 +144,9 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
         for (size_t p = 0; p < np; ++p) {
             PolicyFn act = policies[p].make(config.seed * 31 + uint64_t(j), job.view);
             if (!act) continue;
-            env::NavigationEnv e(bank, {job.patient}, config.env, config.seed + uint64_t(j));
+            env::EnvConfig ec = config.env;
+            if (job.goalType == "cross") ec.episodeLength = config.crossSteps;
+            env::NavigationEnv e(bank, {job.patient}, ec, config.seed + uint64_t(j));
             env::StepResult r = e.reset(job.spec);
             EpisodeRecord rec{policies[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
                               r.error.positionMm, r.error.angleDeg, false};
@@ -165,6 +192,7 @@ const char* goalTitle(const std::string& t) {
     if (t == "patient") return "Standard views (ME AV SAX, 2CH, 4CH, LAX), Patient goals";
     if (t == "5ch") return "ME 5CH (unseen), Patient goals";
     if (t == "template") return "ME 2CH / 4CH, Template goals";
+    if (t == "cross") return "View to view (start at one view, the goal another view of the same patient)";
     return "ME LAA";
 }
 } // namespace
@@ -192,7 +220,27 @@ std::string EvalResult::markdown() const {
         }
         md += "\n";
     }
-    md += "### Per view\n\n| goal type | view | policy | angle error (deg) | position error (mm) |\n|---|---|---|---|---|\n";
+    if (std::count(types.begin(), types.end(), "cross")) {
+        // Per ordered pair: how often each policy gets from one view to the other.
+        md += "### View to view, per pair\n\n| start view | goal view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
+        std::vector<std::pair<std::string, std::string>> pairs;
+        for (const auto& e : episodes)
+            if (e.goalType == "cross" && std::find(pairs.begin(), pairs.end(), std::make_pair(e.startView, e.view)) == pairs.end())
+                pairs.emplace_back(e.startView, e.view);
+        for (const auto& [from, to] : pairs)
+            for (const auto& p : policies) {
+                std::vector<const EpisodeRecord*> rs;
+                for (const auto& e : episodes)
+                    if (e.goalType == "cross" && e.startView == from && e.view == to && e.policy == p) rs.push_back(&e);
+                if (rs.empty()) continue;
+                const Stats s = statsOf(rs);
+                std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.0f %% | %.2f ± %.2f | %.2f ± %.2f |\n", from.c_str(), to.c_str(), p.c_str(),
+                              100 * s.reached, s.meanA, s.stdA, s.meanP, s.stdP);
+                md += buf;
+            }
+        md += "\n";
+    }
+    md += "### Per view\n\n| goal type | view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
     for (const auto& t : types)
         for (const auto& v : views)
             for (const auto& p : policies) {
@@ -201,8 +249,8 @@ std::string EvalResult::markdown() const {
                     if (e.goalType == t && e.view == v && e.policy == p) rs.push_back(&e);
                 if (rs.empty()) continue;
                 const Stats s = statsOf(rs);
-                std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.2f ± %.2f | %.2f ± %.2f |\n", t.c_str(), v.c_str(), p.c_str(), s.meanA,
-                              s.stdA, s.meanP, s.stdP);
+                std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.0f %% | %.2f ± %.2f | %.2f ± %.2f |\n", t.c_str(), v.c_str(), p.c_str(),
+                              100 * s.reached, s.meanA, s.stdA, s.meanP, s.stdP);
                 md += buf;
             }
     return md;

@@ -7,6 +7,7 @@
 
 #include "env/navigation_env.h"
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <string>
@@ -32,8 +33,13 @@ struct EvalConfig {
     int runs = 10;                    // episodes per patient and goal
     // Goal types: "patient" (ME 4CH, 2CH, LAX, AV SAX of the same patient), "5ch" (ME 5CH,
     // unseen as a training start), "template" (ME 2CH / 4CH images of a template patient),
-    // "laa" (ME LAA; use with the LAA cohort).
+    // "laa" (ME LAA; use with the LAA cohort), "cross" (view to view: start at one of
+    // crossViews, slightly perturbed, the goal another one's image of the same patient).
     std::vector<std::string> goalTypes = {"patient", "5ch", "template"};
+    std::vector<std::string> crossViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};  // "cross" starts and goals
+    std::vector<std::string> crossGoalOnly = {"me_5ch"};  // "cross" goals never used as starts (unseen in training)
+    int crossSteps = 64;              // episode length of "cross" episodes
+    std::array<double, 5> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
     env::EnvConfig env;               // episode length, start perturbation, observation size
     usim::SimulatorConfig sim;        // renders the observations: the evaluated models' (rl::simulatorOfModel)

@@ -148,6 +148,20 @@ private Q_SLOTS:
         for (const char* p : {"crl-ba", "stay still", "random"}) QVERIFY(r.out.contains(QString("| ") + p + " |"));
         QVERIFY(QFile::exists(ev + "/results.md") && QFile::exists(ev + "/episodes.csv"));
         QVERIFY(QFile::exists(ev + "/errors_patient_position.png"));
+        // View to view: every ordered pair of the given views, ME 5CH as a goal only, a table per pair.
+        const QString cross = dir.filePath("cross");
+        r = run_({"eval", "--model", run + "/model.teemodel", "--patients", "1", "--runs", "1", "--goals", "cross", "--cross-views",
+                  "me_4ch,me_2ch", "--cross-steps", "4", "--out", cross});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(r.out.contains("### View to view, per pair"));
+        for (const char* pair : {"| me_4ch | me_2ch | crl-ba |", "| me_2ch | me_4ch | crl-ba |", "| me_4ch | me_5ch | crl-ba |",
+                                 "| me_2ch | me_5ch | stay still |"})
+            QVERIFY2(r.out.contains(pair), pair);
+        QVERIFY(!r.out.contains("| me_5ch | me_4ch |"));
+        QCOMPARE(QString(readAll(cross + "/episodes.csv")).count(",cross,"), 4 * 3);
+        r = run_({"eval", "--goals", "cross", "--cross-views", "me_5ch,me_4ch", "--out", cross});
+        QCOMPARE(r.code, 2);
+        QVERIFY(r.err.contains("goal only"));
         // A file that is not a model is refused with its name.
         r = run_({"eval", "--model", ev + "/results.md", "--out", ev});
         QCOMPARE(r.code, 1);
