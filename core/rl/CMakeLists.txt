@@ -1,4 +1,7 @@
 tee_module(rl_data SOURCES replay_buffer.cpp LINKS tee_common)
+# Replay checkpoints, model and checkpoint files carry a CRC-32 (zlib).
+find_package(ZLIB REQUIRED)
+target_link_libraries(tee_rl_data PRIVATE ZLIB::ZLIB)
 
 # The learning core: the only module that includes libtorch (few translation units).
 tee_module(rl
@@ -12,7 +15,5 @@ target_link_libraries(tee_rl PRIVATE OpenMP::OpenMP_CXX)
 # come from libgloo-dev.
 target_compile_definitions(tee_rl PRIVATE USE_C10D_GLOO USE_DISTRIBUTED)
 find_library(TEE_GLOO_LIBRARY gloo REQUIRED)
-# Model files carry a CRC-32 (zlib).
-find_package(ZLIB REQUIRED)
 target_link_libraries(tee_rl PRIVATE ZLIB::ZLIB)
 target_link_libraries(tee_rl PRIVATE ${TEE_GLOO_LIBRARY})

@@ -5,11 +5,14 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <istream>
 #include <ostream>
 #include <string>
 #include <unordered_set>
+
+#include <zlib.h>
 
 namespace teesim::rl {
 
@@ -18,18 +21,22 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "replay checkpoints are written little-endian");
 
 constexpr char kMagic[8] = {'T', 'E', 'E', 'R', 'P', 'L', 'A', 'Y'};
-constexpr uint32_t kFormatVersion = 1;
+// 1: no checksum (still read, with a warning); 2: a CRC-32 of everything before it ends the file.
+constexpr uint32_t kFormatVersion = 2;
+constexpr uint32_t kFirstChecksummedVersion = 2;
 // Ring blocks of about this many bytes of images: large contiguous allocations, made only
 // when the ring first reaches them, so a big capacity costs nothing until it fills.
 constexpr size_t kBlockImageBytes = size_t(8) << 20;
 constexpr size_t kMaxCapacitySteps = size_t(1) << 32;
 
+// Reads the stream, keeping a CRC-32 of everything read.
 class Reader {
 public:
     explicit Reader(std::istream& in) : m_in(in) {}
     void bytes(void* p, size_t n) {
         m_in.read(static_cast<char*>(p), std::streamsize(n));
         if (!m_in || size_t(m_in.gcount()) != n) throw Error("replay checkpoint: truncated stream");
+        m_crc = uint32_t(crc32(m_crc, static_cast<const Bytef*>(p), uInt(n)));
     }
     template <class T>
     T get() {
@@ -37,9 +44,31 @@ public:
         bytes(&v, sizeof v);
         return v;
     }
+    uint32_t crc() const { return m_crc; }
+    bool atEnd() { return m_in.peek() == std::char_traits<char>::eof(); }
 
 private:
     std::istream& m_in;
+    uint32_t m_crc = uint32_t(crc32(0L, Z_NULL, 0));
+};
+
+// Writes to the stream, keeping a CRC-32 of everything written.
+class Writer {
+public:
+    explicit Writer(std::ostream& out) : m_out(out) {}
+    void bytes(const void* p, size_t n) {
+        m_out.write(static_cast<const char*>(p), std::streamsize(n));
+        m_crc = uint32_t(crc32(m_crc, static_cast<const Bytef*>(p), uInt(n)));
+    }
+    template <class T>
+    void put(const T& v) {
+        bytes(&v, sizeof v);
+    }
+    uint32_t crc() const { return m_crc; }
+
+private:
+    std::ostream& m_out;
+    uint32_t m_crc = uint32_t(crc32(0L, Z_NULL, 0));
 };
 
 template <class T>
@@ -399,25 +428,28 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
 void ReplayBuffer::save(std::ostream& out) const {
     std::lock_guard lock(m_mutex);
     const size_t px = pixels();
-    out.write(kMagic, sizeof kMagic);
-    put(out, kFormatVersion);
-    put(out, int32_t(m_config.observationSize));
-    put(out, uint64_t(m_config.capacitySteps));
-    put(out, uint64_t(m_nextId));
-    put(out, uint64_t(m_trajectories.size()));
+    Writer w(out);
+    w.bytes(kMagic, sizeof kMagic);
+    w.put(kFormatVersion);
+    w.put(int32_t(m_config.observationSize));
+    w.put(uint64_t(m_config.capacitySteps));
+    w.put(uint64_t(m_nextId));
+    w.put(uint64_t(m_trajectories.size()));
     for (const Trajectory& tr : m_trajectories) {
-        put(out, uint64_t(tr.id));
-        put(out, int32_t(tr.patient));
-        put(out, int32_t(tr.length));
-        out.write(reinterpret_cast<const char*>(tr.goalPose), sizeof tr.goalPose);
-        out.write(reinterpret_cast<const char*>(tr.goalImage.data()), std::streamsize(px));
+        w.put(uint64_t(tr.id));
+        w.put(int32_t(tr.patient));
+        w.put(int32_t(tr.length));
+        w.bytes(tr.goalPose, sizeof tr.goalPose);
+        w.bytes(tr.goalImage.data(), px);
         for (int i = 0; i < tr.length; ++i) {
             const size_t slot = (tr.start + size_t(i)) % m_config.capacitySteps;
-            out.write(reinterpret_cast<const char*>(imageAt(slot)), std::streamsize(px));
-            out.write(reinterpret_cast<const char*>(actionAt(slot)), sizeof(float) * kActionDim);
-            out.write(reinterpret_cast<const char*>(poseAt(slot)), sizeof(float) * kPoseDim);
+            w.bytes(imageAt(slot), px);
+            w.bytes(actionAt(slot), sizeof(float) * kActionDim);
+            w.bytes(poseAt(slot), sizeof(float) * kPoseDim);
         }
     }
+    const uint32_t crc = w.crc();
+    put(out, crc);
     if (!out) throw Error("replay checkpoint: write failed");
 }
 
@@ -427,8 +459,8 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
     r.bytes(magic, sizeof magic);
     if (std::memcmp(magic, kMagic, sizeof kMagic) != 0) throw Error("replay checkpoint: not a replay buffer (bad magic)");
     const uint32_t version = r.get<uint32_t>();
-    if (version != kFormatVersion)
-        throw Error("replay checkpoint: format version " + std::to_string(version) + " is not supported (expected " +
+    if (version < 1 || version > kFormatVersion)
+        throw Error("replay checkpoint: format version " + std::to_string(version) + " is not supported (1 to " +
                     std::to_string(kFormatVersion) + ")");
     ReplayConfig cfg;
     cfg.observationSize = r.get<int32_t>();
@@ -472,6 +504,19 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
         }
         goalImage = {};
     }
+    if (version >= kFirstChecksummedVersion) {
+        const uint32_t computed = r.crc();
+        uint32_t stored = 0;
+        try {
+            stored = r.get<uint32_t>();
+        } catch (const Error&) {
+            throw Error("replay checkpoint: truncated stream (no checksum)");
+        }
+        if (stored != computed) throw Error("replay checkpoint: checksum mismatch (the file is corrupted)");
+    } else {
+        std::fprintf(stderr, "warning: replay checkpoint of format 1 has no checksum; it is read unverified\n");
+    }
+    if (!r.atEnd()) throw Error("replay checkpoint: trailing bytes after the end of the buffer");
     return buf;
 }
 

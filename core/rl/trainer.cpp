@@ -420,7 +420,11 @@ void Trainer::Session::loadCheckpoint() {
     const std::string replayPath = dir + "/" + extra.at("replay_file").get<std::string>();
     std::ifstream in(replayPath, std::ios::binary);
     if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
-    replay = ReplayBuffer::load(in);
+    try {
+        replay = ReplayBuffer::load(in);
+    } catch (const Error& e) {
+        throw Error(replayPath + ": " + e.what());
+    }
     rng.setState(rngFromJson(extra.at("rng")));
     if (extra.contains("learner_rng")) learnerRng.setState(rngFromJson(extra.at("learner_rng")));
     const auto& envRng = extra.at("env_rng");

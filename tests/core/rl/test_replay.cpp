@@ -544,6 +544,22 @@ private Q_SLOTS:
         QVERIFY(!errorMessage([&] { ReplayBuffer::load(l); }).isEmpty());
         std::istringstream garbage(std::string(200, '\x5a'));
         QVERIFY(!errorMessage([&] { ReplayBuffer::load(garbage); }).isEmpty());
+        // The file ends with a CRC-32 of everything before it: any flipped bit in an image,
+        // action or pose is refused, and so are bytes appended after the end.
+        for (size_t at : {size_t(60), bytes.size() / 2, bytes.size() - 5}) {
+            std::string flipped = bytes;
+            flipped[at] ^= 0x04;
+            std::istringstream f(flipped);
+            const QString err = errorMessage([&] { ReplayBuffer::load(f); });
+            QVERIFY2(err.contains("checksum mismatch"), qPrintable(QString("byte %1: ").arg(at) + err));
+        }
+        std::istringstream appended(bytes + std::string(700, '\x11'));
+        QVERIFY(errorMessage([&] { ReplayBuffer::load(appended); }).contains("trailing bytes"));
+        // Format 1 (no checksum) still loads.
+        std::string v1 = bytes.substr(0, bytes.size() - 4);
+        v1[8] = 1;
+        std::istringstream old(v1);
+        QCOMPARE(ReplayBuffer::load(old).size(), size_t(7));
     }
 };
 
