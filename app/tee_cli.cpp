@@ -118,6 +118,9 @@ const char* kTrainUsage =
     "  --batch N           batch size (rows of the contrastive matrix) [256]\n"
     "  --gamma X           discount; CRL's positive goals lie Geom(1 - gamma) steps ahead [0.99]\n"
     "  --episode-length N  steps per episode [50]\n"
+    "  --cross-goals X     share of episodes whose goal is another start view of the patient [0]\n"
+    "  --random-goals X    share of episodes whose goal is a random reachable pose (never near ME 5CH) [0]\n"
+    "  --random-starts X   share of episodes that start at a random reachable pose [0]\n"
     "  --updates-per-step X learner updates per environment step [0.125]\n"
     "  --learning-starts N random-action steps before learning [2000]\n"
     "  --replay N          replay capacity in steps [50000]\n"
@@ -795,6 +798,7 @@ rl::DistConfig distConfigOf(const app::Args& args) {
 
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
+                                "cross-goals", "random-goals", "random-starts",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "world-size", "rank", "master", "dist-timeout"},
                          {"help"});
@@ -840,6 +844,9 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.crl.batchSize = int(args.getInt("batch", c.crl.batchSize, 2, 65536));
     c.crl.gamma = args.getDouble("gamma", c.crl.gamma);
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 2, 100000));
+    c.env.crossViewGoalShare = args.getDouble("cross-goals", c.env.crossViewGoalShare);
+    c.env.randomGoalShare = args.getDouble("random-goals", c.env.randomGoalShare);
+    c.env.randomStartShare = args.getDouble("random-starts", c.env.randomStartShare);
     c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
     c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
     c.replayCapacity = size_t(args.getInt("replay", long(c.replayCapacity), 2, 1L << 32));

@@ -15,6 +15,37 @@ void EnvConfig::validate() const {
             if (!(x >= 0)) throw Error("EnvConfig: perturbation half-widths must be >= 0");
     actionScale.validate();
     if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
+    for (const auto& [name, share] : {std::pair{"crossViewGoalShare", crossViewGoalShare}, std::pair{"randomGoalShare", randomGoalShare},
+                                      std::pair{"randomStartShare", randomStartShare}})
+        if (!(share >= 0 && share <= 1)) throw Error(std::string("EnvConfig: field '") + name + "' must be in [0, 1]");
+    if (crossViewGoalShare + randomGoalShare > 1 + 1e-12)
+        throw Error("EnvConfig: fields 'crossViewGoalShare' + 'randomGoalShare' must be at most 1");
+    if (crossViewGoalShare > 0 && startViews.size() < 2)
+        throw Error("EnvConfig: field 'crossViewGoalShare' needs two start views or more");
+}
+
+namespace {
+
+// Held out of training goals: a random goal this close to ME 5CH is redrawn.
+constexpr double kHeldOutRadiusMm = 10.0;
+constexpr double kHeldOutAngleDeg = 15.0;
+constexpr int kMaxGoalDraws = 32;
+
+} // namespace
+
+probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
+    // Uniform over the box the start views span, widened by twice the start perturbation.
+    auto lo = ctx.limits.upper(), hi = ctx.limits.lower();
+    for (const auto& v : m_config.startViews) {
+        const auto it = ctx.viewStates.find(v);
+        if (it == ctx.viewStates.end()) continue;
+        const auto a = it->second.toArray();
+        for (int d = 0; d < probe::ProbeState::kDof; ++d) lo[d] = std::min(lo[d], a[d]), hi[d] = std::max(hi[d], a[d]);
+    }
+    const auto widen = m_config.startPerturbation.toArray();
+    std::array<double, probe::ProbeState::kDof> x{};
+    for (int d = 0; d < probe::ProbeState::kDof; ++d) x[d] = m_rng.uniform(lo[d] - 2 * widen[d], hi[d] + 2 * widen[d]);
+    return ctx.limits.clamp(probe::ProbeState::fromArray(x));
 }
 
 probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng) {
@@ -42,8 +73,33 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     if (m_config.goalAtView) {
         spec.goal = it->second;
         spec.start = perturb(spec.goal, m_config.startPerturbation, ctx->limits, m_rng);
+        return spec;
+    }
+    if (m_config.randomStartShare > 0 && m_rng.uniform() < m_config.randomStartShare) {
+        spec.startView.clear();
+        spec.start = randomReachable(*ctx);
     } else {
         spec.start = perturb(it->second, m_config.startPerturbation, ctx->limits, m_rng);
+    }
+    // (No draw when the mixture is off: the seed's episodes stay as they were.)
+    const double u = m_config.crossViewGoalShare + m_config.randomGoalShare > 0 ? m_rng.uniform() : 1.0;
+    if (u < m_config.crossViewGoalShare) {
+        // Another start view of the same patient.
+        std::vector<std::string> others;
+        for (const auto& v : m_config.startViews)
+            if (v != spec.startView && ctx->viewStates.count(v)) others.push_back(v);
+        spec.goal = others.empty() ? perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng)
+                                   : ctx->viewStates.at(others[m_rng.below(others.size())]);
+    } else if (u < m_config.crossViewGoalShare + m_config.randomGoalShare) {
+        const auto held = ctx->viewStates.find("me_5ch");
+        for (int k = 0; k < kMaxGoalDraws; ++k) {
+            spec.goal = randomReachable(*ctx);
+            if (held == ctx->viewStates.end()) break;
+            const probe::PoseError e =
+                probe::poseError(ctx->kinematics->forward(spec.goal).plane, ctx->kinematics->forward(held->second).plane);
+            if (e.positionMm > kHeldOutRadiusMm || e.angleDeg > kHeldOutAngleDeg) break;
+        }
+    } else {
         spec.goal = perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng);
     }
     return spec;

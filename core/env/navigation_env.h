@@ -46,6 +46,15 @@ struct EnvConfig {
     // Per-view agents (the SAC and RL-TEE baselines): the goal is the start view's own pose
     // and the start its perturbation by startPerturbation, as in the evaluation's episodes.
     bool goalAtView = false;
+    // The goal mixture (goal-conditioned agents; the rest of the episodes are the seed's near
+    // goals, a perturbation of the start): the share whose goal is another start view's pose of
+    // the same patient (view-to-view navigation), and the share whose goal is a random
+    // reachable pose (uniform over the box the start views span, widened by twice the start
+    // perturbation). Random goals near the held-out ME 5CH are redrawn.
+    double crossViewGoalShare = 0.0;
+    double randomGoalShare = 0.0;
+    // The share of episodes that start at a random reachable pose instead of near a start view.
+    double randomStartShare = 0.0;
     double successPositionMm = 5.0;         // "reached" thresholds, reported in StepResult
     double successAngleDeg = 10.0;
     void validate() const;
@@ -98,6 +107,7 @@ public:
     void setRngState(const Rng::State& s) { m_rng.setState(s); }
 
 private:
+    probe::ProbeState randomReachable(const PatientContext& ctx);
     Observation observe(const probe::ProbeState& s, uint64_t noiseSeed) const;
     StepResult result(Observation obs) const;
 

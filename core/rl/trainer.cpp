@@ -75,7 +75,8 @@ Json TrainConfig::toJson() const {
             {"env", {{"episode_length", env.episodeLength}, {"start_views", env.startViews},
                      {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
                      {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
-                     {"goal_at_view", env.goalAtView}}},
+                     {"goal_at_view", env.goalAtView}, {"cross_view_goal_share", env.crossViewGoalShare},
+                     {"random_goal_share", env.randomGoalShare}, {"random_start_share", env.randomStartShare}}},
             {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
@@ -100,6 +101,9 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(e, "success_position_mm", c.env.successPositionMm, ctx);
     optionalField(e, "success_angle_deg", c.env.successAngleDeg, ctx);
     optionalField(e, "goal_at_view", c.env.goalAtView, ctx);
+    optionalField(e, "cross_view_goal_share", c.env.crossViewGoalShare, ctx);
+    optionalField(e, "random_goal_share", c.env.randomGoalShare, ctx);
+    optionalField(e, "random_start_share", c.env.randomStartShare, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
     c.anatomyVersion = 1;  // run configs written before the record

@@ -190,6 +190,50 @@ private Q_SLOTS:
         }
     }
 
+    void goalMixtureCoversViewsAndReachablePosesButNotMe5ch() {
+        // A third of the goals are another start view's pose, a third random reachable poses,
+        // a third near the start; a quarter of the starts are random.
+        EnvConfig cfg;
+        cfg.crossViewGoalShare = 1.0 / 3;
+        cfg.randomGoalShare = 1.0 / 3;
+        cfg.randomStartShare = 0.25;
+        NavigationEnv env(bank(), twoPatients(), cfg, 7);
+        int crossGoals = 0, nearGoals = 0, otherGoals = 0, randomStarts = 0;
+        const int n = 300;
+        for (int i = 0; i < n; ++i) {
+            const EpisodeSpec e = env.sampleEpisode();
+            const auto ctx = bank()->get(e.patientId);
+            QVERIFY(ctx->limits.contains(e.start) && ctx->limits.contains(e.goal));
+            randomStarts += e.startView.empty();
+            bool isView = false;
+            for (const auto& v : cfg.startViews) isView |= ctx->viewStates.at(v) == e.goal && v != e.startView;
+            const auto s = e.start.toArray(), g = e.goal.toArray(), gp = cfg.goalPerturbation.toArray();
+            bool near = true;
+            for (int d = 0; d < 5; ++d) near &= std::abs(g[d] - s[d]) <= gp[d] + 1e-9;
+            crossGoals += isView;
+            nearGoals += !isView && near;
+            otherGoals += !isView && !near;
+            // Random goals are never at the held-out ME 5CH (near goals around ME 4CH may be,
+            // as in the seed's protocol).
+            const auto err = probe::poseError(ctx->kinematics->forward(e.goal).plane,
+                                              ctx->kinematics->forward(ctx->viewStates.at("me_5ch")).plane);
+            if (!isView && !near) QVERIFY2(err.positionMm > 10.0 || err.angleDeg > 15.0, probe::toString(e.goal).c_str());
+        }
+        // Binomial shares: 100 +- 3 sigma (~24) of each kind; random starts 75 +- 23.
+        QVERIFY2(crossGoals > 70 && crossGoals < 130, qPrintable(QString::number(crossGoals)));
+        QVERIFY2(otherGoals > 60 && otherGoals < 130, qPrintable(QString::number(otherGoals)));  // random goals (a few fall near the start)
+        QVERIFY2(nearGoals > 70 && nearGoals < 140, qPrintable(QString::number(nearGoals)));
+        QVERIFY2(randomStarts > 50 && randomStarts < 100, qPrintable(QString::number(randomStarts)));
+        EnvConfig bad;
+        bad.crossViewGoalShare = 0.7;
+        bad.randomGoalShare = 0.5;
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
+        bad = EnvConfig{};
+        bad.crossViewGoalShare = 0.5;
+        bad.startViews = {"me_4ch"};
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
+    }
+
     void badConfigIsRefused() {
         EnvConfig cfg;
         cfg.observationSize = 32;

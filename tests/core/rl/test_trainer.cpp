@@ -92,6 +92,16 @@ private Q_SLOTS:
         QCOMPARE(h.at("config").at("observation_size").get<int>(), 64);
         QCOMPARE(h.at("extra").at("action_scale").size(), size_t(5));
         QVERIFY(fs::file_size(RunFiles::model(dir)) < 20u * 1000 * 1000);
+        // The run config records the goal mixture and reads it back.
+        TrainConfig mixed = tinyConfig();
+        mixed.env.crossViewGoalShare = 0.25;
+        mixed.env.randomGoalShare = 0.125;
+        mixed.env.randomStartShare = 0.5;
+        const TrainConfig back = TrainConfig::fromJson(mixed.toJson(), "mixed");
+        QCOMPARE(back.env.crossViewGoalShare, 0.25);
+        QCOMPARE(back.env.randomGoalShare, 0.125);
+        QCOMPARE(back.env.randomStartShare, 0.5);
+        QCOMPARE(loadJsonFile(RunFiles::config(dir)).at("env").at("cross_view_goal_share").get<double>(), 0.0);
         // A second run in the same folder is refused.
         QVERIFY_THROWS_EXCEPTION(Error, Trainer(tinyConfig(), dir));
     }
