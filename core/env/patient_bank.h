@@ -28,12 +28,17 @@ struct PatientContext {
 using PatientContextPtr = std::shared_ptr<const PatientContext>;
 
 // Builds a context for any patient (a cohort's or one loaded from a label map): simulator,
-// kinematics and the planned standard views.
-PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::SimulatorConfig& simConfig = {});
+// kinematics and the planned views: those named (with the views their manoeuvres start
+// from), or the whole library when none are named.
+PatientContextPtr buildContext(anatomy::PatientPtr patient, const usim::SimulatorConfig& simConfig = {},
+                               const std::vector<std::string>& viewIds = {});
 
 class PatientBank {
 public:
-    PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig = {}, size_t capacity = 16);
+    // `views`: the views each context plans (all when empty). Planning the whole library costs
+    // about as much as generating the patient; training needs only its start views.
+    PatientBank(std::shared_ptr<anatomy::Cohort> cohort, usim::SimulatorConfig simConfig = {}, size_t capacity = 16,
+                std::vector<std::string> viewIds = {});
 
     // Builds (or returns the cached) context; throws teesim::Error for an unknown patient.
     PatientContextPtr get(const std::string& patientId) const;
@@ -43,6 +48,7 @@ public:
 private:
     std::shared_ptr<anatomy::Cohort> m_cohort;
     usim::SimulatorConfig m_simConfig;
+    std::vector<std::string> m_views;
     mutable LruCache<PatientContextPtr> m_cache;
 };
 

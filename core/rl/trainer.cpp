@@ -371,9 +371,13 @@ void Trainer::Session::buildPatientsAndEnvironments() {
         throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'" +
                     (world > 1 ? " for rank " + std::to_string(rank) + " of " + std::to_string(world) : std::string()));
     for (size_t i = 0; i < all.size(); ++i) patientIndex[all[i]] = int(i);
-    // Keeps up to 64 patients built (~60 MB each with their ray-tracing scenes); beyond that
-    // resets rebuild patients (~1.5 s each): --patients bounds the working set.
-    auto bank = std::make_shared<const env::PatientBank>(cohort, C.sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64));
+    // Keeps up to 64 patients built (~73 MB each with their ray-tracing scenes); beyond that
+    // resets rebuild patients (~1.2 s each): --patients bounds the working set. Each plans its
+    // start views only (and ME 5CH, which random goals keep away from).
+    std::vector<std::string> planned = C.env.startViews;
+    if (std::find(planned.begin(), planned.end(), "me_5ch") == planned.end()) planned.push_back("me_5ch");
+    auto bank = std::make_shared<const env::PatientBank>(cohort, C.sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64),
+                                                         planned);
     venv = std::make_unique<env::VectorEnv>(bank, ids, C.env, C.numEnvs, C.seed + 7919ull * uint64_t(rank), C.threads);
 }
 
