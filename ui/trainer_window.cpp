@@ -46,6 +46,9 @@ void setCheckedQuietly(QAbstractButton* b, bool on) {
     const QSignalBlocker block(b);
     b->setChecked(on);
 }
+// A view's entry in the goal picker (indented under its group's heading).
+QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdString("   " + v.name + " — " + v.title); }
+
 } // namespace
 
 TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const std::string& patientId, QWidget* parent)
@@ -124,7 +127,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
             m_goalBox->addItem(QStringLiteral("— %1 —").arg(heading), QString());
             if (model) model->item(m_goalBox->count() - 1)->setFlags(Qt::NoItemFlags);
             for (const auto* v : catalogue.group(group))
-                m_goalBox->addItem(QString::fromStdString("   " + v->name + " — " + v->title), QString::fromStdString(v->id));
+                m_goalBox->addItem(goalItemText(*v), QString::fromStdString(v->id));
         }
     }
     m_goalBox->setFocusPolicy(Qt::NoFocus);
@@ -508,7 +511,7 @@ void TrainerWindow::refreshGoalAvailability() {
         const std::string id = m_goalBox->itemData(i).toString().toStdString();
         if (id.empty()) continue;
         const views::ViewDefinition& v = catalogue.find(id);
-        QString text = QString::fromStdString("   " + v.name + " — " + v.title), tip;
+        QString text = goalItemText(v), tip;
         bool usable = true;
         for (const auto& ctx : {m_ctx, m_templateCtx}) {
             if (!ctx) continue;

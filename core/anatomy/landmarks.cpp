@@ -108,6 +108,16 @@ Accum slabCentroid(const LabelVolume& v, uint8_t label, double zMm, double halfM
     return a;
 }
 
+// Height of the highest axial slice holding `label`; none when it is absent.
+std::optional<double> topOf(const LabelVolume& v, uint8_t label) {
+    const size_t slice = size_t(v.dims.x()) * size_t(v.dims.y());
+    for (int k = v.dims.z() - 1; k >= 0; --k) {
+        const auto first = v.voxels.begin() + std::ptrdiff_t(size_t(k) * slice);
+        if (std::find(first, first + std::ptrdiff_t(slice), label) != first + std::ptrdiff_t(slice)) return v.worldOf(0, 0, k).z();
+    }
+    return std::nullopt;
+}
+
 // The landmarks of the comprehensive views from labels alone; those a label map cannot
 // support stay NaN (the views that need them are then unavailable).
 void deriveComprehensiveLandmarks(const LabelVolume& v, Landmarks& l) {
@@ -143,16 +153,10 @@ void deriveComprehensiveLandmarks(const LabelVolume& v, Landmarks& l) {
         l.descendingAorta = desc.mean();
         l.descendingAortaAxis = (descLow.mean() - desc.mean()).normalized();
     }
-    double zTop = -std::numeric_limits<double>::max();
-    for (int k = v.dims.z() - 1; k >= 0 && zTop == -std::numeric_limits<double>::max(); --k)
-        for (int j = 0; j < v.dims.y() && zTop == -std::numeric_limits<double>::max(); ++j)
-            for (int i = 0; i < v.dims.x(); ++i)
-                if (v.at(i, j, k) == kAorta) {
-                    zTop = v.worldOf(i, j, k).z();
-                    break;
-                }
     // An aorta cut off by the volume's top has no arch in the label map.
-    if (zTop > la.z() + 30.0 && zTop < v.worldMax().z() - 2.0 * v.spacingMm.z()) {
+    const std::optional<double> top = topOf(v, kAorta);
+    if (top && *top > la.z() + 30.0 && *top < v.worldMax().z() - 2.0 * v.spacingMm.z()) {
+        const double zTop = *top;
         const Accum arch = slabCentroid(v, kAorta, zTop - 8.0, 2.0, [](const Vec3&) { return true; });
         if (arch.n > 10) {
             l.archApex = arch.mean();

@@ -5,6 +5,7 @@
 #include "common/rng.h"
 
 #include <cmath>
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -28,6 +29,10 @@ class Painter {
 public:
     explicit Painter(LabelVolume& v) : m_v(v) {}
 
+    // Shapes painted while `region` is set change only voxels inside it (the organs below the
+    // diaphragm, the lungs above it).
+    void restrictTo(std::function<bool(const Vec3&)> region) { m_region = std::move(region); }
+
     template <class Inside>
     void paint(const Vec3& lo, const Vec3& hi, uint8_t label, Inside&& inside) {
         const Vec3 a = ((lo - m_v.originMm).array() / m_v.spacingMm.array()).floor();
@@ -38,7 +43,7 @@ public:
         for (int k = k0; k <= k1; ++k)
             for (int j = j0; j <= j1; ++j)
                 for (int i = i0; i <= i1; ++i)
-                    if (inside(m_v.worldOf(i, j, k))) m_v.at(i, j, k) = label;
+                    if (const Vec3 p = m_v.worldOf(i, j, k); inside(p) && (!m_region || m_region(p))) m_v.at(i, j, k) = label;
     }
 
     // Ellipsoid with axes = columns of `axes` and semi-axes `radii`; optionally only where
@@ -86,6 +91,7 @@ public:
 
 private:
     LabelVolume& m_v;
+    std::function<bool(const Vec3&)> m_region;
 };
 
 // Catmull-Rom curve through control points, sampled about every stepMm; radii interpolated.
@@ -356,14 +362,10 @@ private:
 
     void paintThorax(Painter& paint) {
         // Lungs above the diaphragm, then the mediastinum carved out of them as soft tissue.
-        auto lung = [&](const Vec3& c, const Vec3& radii, uint8_t label) {
-            paint.paint(c - radii, c + radii, label, [&](const Vec3& p) {
-                if (belowDiaphragm(p) || p.z() < diaphragmZ(p.x(), p.y())) return false;
-                return ((p - c).array() / radii.array()).matrix().squaredNorm() <= 1.0;
-            });
-        };
-        lung(Vec3(U(82, 90), 0, 25), Vec3(58, 85, 160), kLungRight);
-        lung(Vec3(U(-95, -88), -5, 25), Vec3(52, 80, 160), kLungLeft);
+        paint.restrictTo([this](const Vec3& p) { return p.z() >= diaphragmZ(p.x(), p.y()); });
+        paint.ellipsoid(Vec3(U(82, 90), 0, 25), Mat3::Identity(), Vec3(58, 85, 160), kLungRight);
+        paint.ellipsoid(Vec3(U(-95, -88), -5, 25), Mat3::Identity(), Vec3(52, 80, 160), kLungLeft);
+        paint.restrictTo({});
         paint.cylinderZ(-8, -22, 48, 42, kSoftTissue);  // posterior mediastinum
         paint.ellipsoid(m_lvC + 8.0 * m_v - 8.0 * m_w, m_heartAxes, Vec3(60, 58, 72), kSoftTissue);  // heart + pericardial fat
         paint.ellipsoid(m_laC + Vec3(0, 10, 25), Mat3::Identity(), Vec3(52, 45, 50), kSoftTissue);   // great vessels
@@ -383,26 +385,13 @@ private:
         });
         // Liver: the right lobe under the right dome, the left lobe reaching under the heart.
         const double top = m_out.parameters.diaphragmTopMm;
-        auto organ = [&](const Vec3& c, const Vec3& radii, uint8_t label) {
-            paint.paint(c - radii, c + radii, label, [&](const Vec3& p) {
-                return belowDiaphragm(p) && ((p - c).array() / radii.array()).matrix().squaredNorm() <= 1.0;
-            });
-        };
-        organ(Vec3(m_o.x() + U(45, 55), m_o.y() + 25, top - 45), Vec3(85, 75, 60), kLiver);
-        organ(Vec3(m_lvC.x() + 20, m_lvC.y() + 12, top - 22), Vec3(U(45, 55), 38, 16), kLiver);
+        paint.restrictTo([this](const Vec3& p) { return belowDiaphragm(p); });
+        paint.ellipsoid(Vec3(m_o.x() + U(45, 55), m_o.y() + 25, top - 45), Mat3::Identity(), Vec3(85, 75, 60), kLiver);
+        paint.ellipsoid(Vec3(m_lvC.x() + 20, m_lvC.y() + 12, top - 22), Mat3::Identity(), Vec3(U(45, 55), 38, 16), kLiver);
         // Stomach: fundus under the left dome and the body along the probe's path.
-        organ(m_fundus, m_fundusR, kStomach);
-        for (size_t i = 0; i + 1 < m_stomachPts.size(); ++i) {
-            const Vec3 a = m_stomachPts[i], b = m_stomachPts[i + 1];
-            const double ra = m_stomachR[i], rb = m_stomachR[i + 1], r = std::max(ra, rb);
-            const Vec3 d = b - a;
-            const double len2 = std::max(d.squaredNorm(), 1e-9);
-            paint.paint(a.cwiseMin(b) - Vec3::Constant(r), a.cwiseMax(b) + Vec3::Constant(r), kStomach, [&](const Vec3& p) {
-                const double t = std::clamp((p - a).dot(d) / len2, 0.0, 1.0);
-                const double rr = ra + t * (rb - ra);
-                return (a + t * d - p).squaredNorm() <= rr * rr && belowDiaphragm(p);
-            });
-        }
+        paint.ellipsoid(m_fundus, Mat3::Identity(), m_fundusR, kStomach);
+        paint.tube(m_stomachPts, m_stomachR, kStomach);
+        paint.restrictTo({});
     }
 
     void paintVessels(Painter& paint) {

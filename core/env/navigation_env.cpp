@@ -3,6 +3,7 @@
 #include "common/error.h"
 
 #include <algorithm>
+#include <optional>
 
 namespace teesim::env {
 
@@ -92,11 +93,12 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
                                    : ctx->viewStates.at(others[m_rng.below(others.size())]);
     } else if (u < m_config.crossViewGoalShare + m_config.randomGoalShare) {
         const auto held = ctx->viewStates.find("me_5ch");
+        const std::optional<probe::ImagePlane> heldPlane =
+            held == ctx->viewStates.end() ? std::nullopt : std::optional(ctx->kinematics->forward(held->second).plane);
         for (int k = 0; k < kMaxGoalDraws; ++k) {
             spec.goal = randomReachable(*ctx);
-            if (held == ctx->viewStates.end()) break;
-            const probe::PoseError e =
-                probe::poseError(ctx->kinematics->forward(spec.goal).plane, ctx->kinematics->forward(held->second).plane);
+            if (!heldPlane) break;
+            const probe::PoseError e = probe::poseError(ctx->kinematics->forward(spec.goal).plane, *heldPlane);
             if (e.positionMm > kHeldOutRadiusMm || e.angleDeg > kHeldOutAngleDeg) break;
         }
     } else {
