@@ -17,12 +17,22 @@ if(CCACHE_PROGRAM)
   set(CMAKE_C_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR} ${CCACHE_PROGRAM})
 endif()
 
+# The sanitizer and fuzzing presets (CMakePresets.json) build the core, the CLI and their tests
+# only: the trainer window links VTK's rendering and the GL stack, which are not instrumented.
+option(TEE_BUILD_UI "Build the trainer window, its tests and the package" ON)
+# The fuzz preset: libFuzzer entry points for every reader (tests/fuzz), built with clang.
+# Set by the asan and fuzz presets: the tests run with the sanitizer options and suppressions of
+# tests/sanitizers/.
+option(TEE_SANITIZERS "The build is instrumented with ASan + UBSan" OFF)
+option(TEE_LIBFUZZER "Link the fuzz targets with libFuzzer's main (-fsanitize=fuzzer)" OFF)
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(TeeHelpers)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(embree 3 REQUIRED)
 find_package(VTK 9 REQUIRED COMPONENTS
@@ -34,14 +44,27 @@ find_package(Qt6 6.4 REQUIRED COMPONENTS Core Gui Test)
 # libtorch: linked only by core/rl (its imported targets must be visible to the tests too).
 find_package(Torch REQUIRED)
 
+set(TEE_TEST_ENVIRONMENT "")
+if(TEE_SANITIZERS)
+  set(san ${CMAKE_CURRENT_SOURCE_DIR}/tests/sanitizers)
+  set(TEE_TEST_ENVIRONMENT
+    "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=0"
+    "LSAN_OPTIONS=suppressions=${san}/lsan.supp:print_suppressions=0"
+    "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:suppressions=${san}/ubsan.supp")
+endif()
+
 # Where the app finds resources/ when run from the build tree.
 set(TEE_SOURCE_RESOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/resources")
 
 enable_testing()
 
 add_subdirectory(core)
-add_subdirectory(ui)
+if(TEE_BUILD_UI)
+  add_subdirectory(ui)
+endif()
 add_subdirectory(app)
 add_subdirectory(tests)
 
-include(TeePackaging)
+if(TEE_BUILD_UI)
+  include(TeePackaging)
+endif()

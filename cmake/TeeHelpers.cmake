@@ -27,7 +27,12 @@ function(tee_test name)
   else()
     add_test(NAME ${name} COMMAND ${name})
   endif()
+  # Labels from the folder (core, app, ui, fuzz): the sanitizer preset runs `-L "core|app"`.
+  file(RELATIVE_PATH rel ${PROJECT_SOURCE_DIR}/tests ${CMAKE_CURRENT_SOURCE_DIR})
+  string(REGEX REPLACE "/.*" "" label "${rel}")
+  set(env "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources" "QT_QPA_PLATFORM=offscreen" ${TEE_TEST_ENVIRONMENT})
   set_tests_properties(${name} PROPERTIES
-    ENVIRONMENT "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources;QT_QPA_PLATFORM=offscreen"
+    ENVIRONMENT "${env}"
+    LABELS "${label}"
     TIMEOUT 900)
 endfunction()

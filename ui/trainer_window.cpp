@@ -148,6 +148,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     connect(m_templateBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setTemplatePatient(m_templateBox->currentData().toString()); });
     m_overlayBox = new QCheckBox(QStringLiteral("Teaching overlay (name the structures)"), panel);
+    m_overlayBox->setObjectName("overlay");
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_overlayBox);
     connect(m_overlayBox, &QCheckBox::toggled, this, [this](bool on) { setTeachingOverlay(on); });
@@ -158,6 +159,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_policyLabel->setWordWrap(true);
     form->addRow(QStringLiteral("Policy"), m_policyLabel);
     m_guideModeBox = new QComboBox(panel);
+    m_guideModeBox->setObjectName("guide_mode");
     m_guideModeBox->setFocusPolicy(Qt::NoFocus);
     m_guideModeBox->addItem(QStringLiteral("One move at a time (the critic's best single-DOF move)"), true);
     m_guideModeBox->addItem(QStringLiteral("The policy's 5-DOF action (actor)"), false);
@@ -165,6 +167,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setCriticSearch(m_guideModeBox->currentData().toBool()); });
     m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (from the known goal pose — teaching aid, not the policy)"), panel);
+    m_exactHintBox->setObjectName("exact_hint");
     m_exactHintBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_exactHintBox);
     connect(m_exactHintBox, &QCheckBox::toggled, this, [this](bool on) { setExactHint(on); });
@@ -172,6 +175,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     clearGuidance(QStringLiteral("Pick a goal view for guidance."));
     form->addRow(m_guidance);
     m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), panel);
+    m_autopilotButton->setObjectName("autopilot");
     m_autopilotButton->setCheckable(true);
     m_autopilotButton->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_autopilotButton);
@@ -694,7 +698,13 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     case Qt::Key_F: a[3] = -1; break;
     case Qt::Key_C: a[4] = 1; break;
     case Qt::Key_Z: a[4] = -1; break;
-    case Qt::Key_F1: QMessageBox::information(this, QStringLiteral("Probe controls"), shortcutHelp()); return;
+    case Qt::Key_F1: {
+        // Non-blocking, like the error dialogs: the simulation keeps running behind it.
+        auto* box = new QMessageBox(QMessageBox::Information, QStringLiteral("Probe controls"), shortcutHelp(), QMessageBox::Ok, this);
+        box->setAttribute(Qt::WA_DeleteOnClose);
+        box->open();
+        return;
+    }
     default: return QMainWindow::keyPressEvent(event);
     }
     setState(probe::applyAction(m_state, a, m_step, m_ctx->limits));

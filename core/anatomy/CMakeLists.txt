@@ -3,4 +3,4 @@ tee_module(anatomy
           nifti_io.cpp cohort.cpp
   LINKS tee_common)
 target_link_libraries(tee_anatomy PRIVATE
-  VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::ImagingGeneral VTK::IOImage)
+  VTK::CommonCore VTK::CommonDataModel VTK::CommonExecutionModel VTK::FiltersCore VTK::ImagingGeneral VTK::IOImage ZLIB::ZLIB)

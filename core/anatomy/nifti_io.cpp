@@ -3,10 +3,12 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/memory.h"
 
 #include <vtkCallbackCommand.h>
 #include <vtkCommand.h>
 #include <vtkDataArray.h>
+#include <vtkExecutive.h>
 #include <vtkImageData.h>
 #include <vtkMatrix4x4.h>
 #include <vtkNIFTIImageHeader.h>
@@ -17,7 +19,10 @@
 #include <vtkSmartPointer.h>
 #include <vtkUnsignedCharArray.h>
 
+#include <zlib.h>
+
 #include <algorithm>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -27,6 +32,9 @@ namespace teesim::anatomy {
 namespace fs = std::filesystem;
 
 namespace {
+
+// Deflate's limit: at most about 1032 output bytes per compressed byte.
+constexpr double kMaxGzipRatio = 1032.0;
 
 // Collects VTK error events of one algorithm so they become teesim::Error, not console noise.
 struct ErrorCatcher {
@@ -61,48 +69,137 @@ bool hasNiftiExtension(const std::string& path) {
     return ends(".nii") || ends(".nii.gz");
 }
 
+// The NIfTI-1 header as stored (348 bytes), read with zlib (plain and gzip files alike) and
+// checked field by field before VTK sees the file: VTK's reader trusts it, and crashed on
+// some headers (an unknown datatype in an Analyze-style header) or allocated what they said.
+struct RawNiftiHeader {
+    int32_t sizeofHdr;
+    char pad1[36];
+    int16_t dim[8];
+    float intent[3];
+    int16_t intentCode, datatype, bitpix, sliceStart;
+    float pixdim[8];
+    float voxOffset, sclSlope, sclInter;
+    int16_t sliceEnd;
+    char sliceCode, xyztUnits;
+    float calMax, calMin, sliceDuration, toffset;
+    int32_t glmax, glmin;
+    char descrip[80], auxFile[24];
+    int16_t qformCode, sformCode;
+    float quatern[6];
+    float srow[12];
+    char intentName[16], magic[4];
+};
+static_assert(sizeof(RawNiftiHeader) == 348, "the NIfTI-1 header is 348 bytes");
+
+template <class T>
+void swapBytes(T& v) {
+    auto* b = reinterpret_cast<unsigned char*>(&v);
+    std::reverse(b, b + sizeof(T));
+}
+
+void swapHeader(RawNiftiHeader& h) {
+    swapBytes(h.sizeofHdr);
+    for (auto& d : h.dim) swapBytes(d);
+    for (auto& f : h.intent) swapBytes(f);
+    for (auto* v : {&h.intentCode, &h.datatype, &h.bitpix, &h.sliceStart, &h.sliceEnd, &h.qformCode, &h.sformCode}) swapBytes(*v);
+    for (auto& f : h.pixdim) swapBytes(f);
+    for (auto* f : {&h.voxOffset, &h.sclSlope, &h.sclInter, &h.calMax, &h.calMin, &h.sliceDuration, &h.toffset}) swapBytes(*f);
+    for (auto& f : h.quatern) swapBytes(f);
+    for (auto& f : h.srow) swapBytes(f);
+}
+
+RawNiftiHeader readRawHeader(const std::string& path) {
+    RawNiftiHeader h{};
+    gzFile f = gzopen(path.c_str(), "rb");
+    if (!f) throw Error(path + ": cannot open");
+    const int n = gzread(f, &h, sizeof h);
+    gzclose(f);
+    if (n != int(sizeof h)) throw Error(path + ": truncated NIfTI file (shorter than its 348-byte header, or corrupt compression)");
+    if (h.sizeofHdr == 540 || h.sizeofHdr == 0x1c020000) throw Error(path + ": NIfTI-2 files are not supported (save it as NIfTI-1)");
+    if (h.sizeofHdr == 0x5c010000) swapHeader(h);  // big-endian file
+    if (h.sizeofHdr != 348) throw Error(path + ": not a NIfTI-1 file (sizeof_hdr is " + std::to_string(h.sizeofHdr) + ", not 348)");
+    if (std::memcmp(h.magic, "n+1", 4) != 0)
+        throw Error(path + ": not a single-file NIfTI-1 image (magic is not \"n+1\"; Analyze and .hdr/.img pairs are not supported)");
+    return h;
+}
+
+// Bits per voxel of the datatypes a label map may use (0: not one of them).
+int bitsOfDatatype(int datatype) {
+    switch (datatype) {
+        case vtkNIFTIImageHeader::TypeUInt8:
+        case vtkNIFTIImageHeader::TypeInt8: return 8;
+        case vtkNIFTIImageHeader::TypeInt16:
+        case vtkNIFTIImageHeader::TypeUInt16: return 16;
+        case vtkNIFTIImageHeader::TypeInt32:
+        case vtkNIFTIImageHeader::TypeUInt32:
+        case vtkNIFTIImageHeader::TypeFloat32: return 32;
+        case vtkNIFTIImageHeader::TypeInt64:
+        case vtkNIFTIImageHeader::TypeUInt64:
+        case vtkNIFTIImageHeader::TypeFloat64: return 64;
+        default: return 0;
+    }
+}
+
 // Every header field VTK acts on, checked before it allocates or reads the voxels.
-void validateNiftiHeader(const std::string& path, vtkNIFTIImageHeader& h) {
-    const vtkTypeInt64 rank = h.GetDim(0);
+void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
+    const int rank = h.dim[0];
     if (rank < 1 || rank > 7) throw Error(path + ": bad NIfTI header: dim[0] = " + std::to_string(rank) + " (must be 1..7)");
     double voxels = 1;
     for (int i = 1; i <= rank; ++i) {
-        const vtkTypeInt64 n = h.GetDim(i);
-        if (n < 1) throw Error(path + ": bad NIfTI header: dim[" + std::to_string(i) + "] = " + std::to_string(n) + " (must be >= 1)");
-        voxels *= double(n);
+        if (h.dim[i] < 1) throw Error(path + ": bad NIfTI header: dim[" + std::to_string(i) + "] = " + std::to_string(h.dim[i]) + " (must be >= 1)");
+        voxels *= double(h.dim[i]);
     }
     if (voxels > double(kMaxNiftiVoxels))
         throw Error(path + ": NIfTI image too large: " + std::to_string(int64_t(voxels)) + " voxels (at most " +
                     std::to_string(kMaxNiftiVoxels) + ")");
-    for (int i = 1; i <= std::min<vtkTypeInt64>(rank, 3); ++i) {
-        const double sp = std::abs(h.GetPixDim(i));
+    for (int i = 1; i <= std::min(rank, 3); ++i) {
+        const double sp = std::abs(h.pixdim[i]);
         if (!std::isfinite(sp) || sp <= 0)
-            throw Error(path + ": bad NIfTI header: pixdim[" + std::to_string(i) + "] = " + std::to_string(h.GetPixDim(i)) +
+            throw Error(path + ": bad NIfTI header: pixdim[" + std::to_string(i) + "] = " + std::to_string(h.pixdim[i]) +
                         " (voxel spacing must be finite and positive)");
     }
-    switch (h.GetDataType()) {
-        case vtkNIFTIImageHeader::TypeUInt8:
-        case vtkNIFTIImageHeader::TypeInt8:
-        case vtkNIFTIImageHeader::TypeInt16:
-        case vtkNIFTIImageHeader::TypeUInt16:
-        case vtkNIFTIImageHeader::TypeInt32:
-        case vtkNIFTIImageHeader::TypeUInt32:
-        case vtkNIFTIImageHeader::TypeInt64:
-        case vtkNIFTIImageHeader::TypeUInt64:
-        case vtkNIFTIImageHeader::TypeFloat32:
-        case vtkNIFTIImageHeader::TypeFloat64: break;
-        default: throw Error(path + ": unsupported NIfTI datatype " + std::to_string(h.GetDataType()) + " (a label map needs integer or float voxels)");
+    const int bits = bitsOfDatatype(h.datatype);
+    if (bits == 0) throw Error(path + ": unsupported NIfTI datatype " + std::to_string(h.datatype) + " (a label map needs integer or float voxels)");
+    if (h.bitpix != bits)
+        throw Error(path + ": bad NIfTI header: bitpix " + std::to_string(h.bitpix) + " does not match datatype " +
+                    std::to_string(h.datatype) + " (" + std::to_string(bits) + " bits)");
+    if (!std::isfinite(h.voxOffset) || h.voxOffset < 348 || h.voxOffset > 1e12)
+        throw Error(path + ": bad NIfTI header: vox_offset " + std::to_string(h.voxOffset) + " (must be at least 348)");
+    if (!std::isfinite(h.sclSlope) || !std::isfinite(h.sclInter))
+        throw Error(path + ": bad NIfTI header: scl_slope/scl_inter are not finite numbers");
+    if (h.qformCode < 0 || h.qformCode > 4 || h.sformCode < 0 || h.sformCode > 4)
+        throw Error(path + ": bad NIfTI header: qform_code " + std::to_string(h.qformCode) + ", sform_code " + std::to_string(h.sformCode) +
+                    " (must be 0..4)");
+    // The orientation must be invertible: finite parameters, and a non-singular sform.
+    for (float q : h.quatern)
+        if (!std::isfinite(q)) throw Error(path + ": bad NIfTI header: the qform has a non-finite parameter");
+    if (h.sformCode > 0) {
+        Eigen::Matrix3d r;
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 4; ++j) {
+                if (!std::isfinite(h.srow[4 * i + j])) throw Error(path + ": bad NIfTI header: the sform has a non-finite entry");
+                if (j < 3) r(i, j) = h.srow[4 * i + j];
+            }
+        if (!(std::abs(r.determinant()) > 1e-9)) throw Error(path + ": bad NIfTI header: the sform matrix cannot be inverted");
     }
-    // An uncompressed file must hold the payload the header promises.
-    if (path.size() > 4 && path.compare(path.size() - 4, 4, ".nii") == 0) {
-        const double payload = voxels * double(h.GetBitPix()) / 8.0;
-        const double size = double(fs::file_size(path));
-        if (h.GetVoxOffset() < 0 || double(h.GetVoxOffset()) > size)
-            throw Error(path + ": bad NIfTI header: vox_offset " + std::to_string(h.GetVoxOffset()) + " lies outside the file");
-        if (double(h.GetVoxOffset()) + payload > size)
+    const double payload = voxels * bits / 8.0;
+    const double size = double(fs::file_size(path));
+    const bool compressed = !(path.size() > 4 && path.compare(path.size() - 4, 4, ".nii") == 0);
+    if (!compressed) {
+        // An uncompressed file must hold the payload the header promises.
+        if (double(h.voxOffset) > size)
+            throw Error(path + ": bad NIfTI header: vox_offset " + std::to_string(h.voxOffset) + " lies outside the file");
+        if (double(h.voxOffset) + payload > size)
             throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes after offset " +
-                        std::to_string(h.GetVoxOffset()) + ", the file has " + std::to_string(int64_t(size)));
+                        std::to_string(h.voxOffset) + ", the file has " + std::to_string(int64_t(size)));
+    } else if (payload > size * kMaxGzipRatio) {
+        // Beyond what deflate can reach from this many bytes: truncated, or a header that lies.
+        throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes, more than " +
+                    std::to_string(int64_t(size)) + " compressed bytes can hold");
     }
+    // What reading costs: the file's voxels as VTK holds them, plus the label map.
+    requireMemory(path, uint64_t(payload) + uint64_t(voxels), "to read this NIfTI image");
 }
 
 } // namespace
@@ -114,16 +211,18 @@ LabelVolume readNiftiLabels(const std::string& path) {
     if (fs::file_size(path) < 348 && path.size() > 4 && path.substr(path.size() - 4) == ".nii")
         throw Error(path + ": truncated NIfTI file (shorter than its 348-byte header)");
 
+    // The header first: VTK allocates and reads whatever it says (a zero dimension crashed
+    // it, huge ones ran for minutes, an Analyze-style one with an unknown datatype crashed it).
+    validateNiftiHeader(path, readRawHeader(path));
     auto reader = vtkSmartPointer<vtkNIFTIImageReader>::New();
     if (!reader->CanReadFile(path.c_str())) throw Error(path + ": not a readable NIfTI-1 file (bad header)");
     ErrorCatcher errors(reader);
+    ErrorCatcher pipelineErrors(reader->GetExecutive());
     reader->SetFileName(path.c_str());
-    // The header alone first: VTK allocates and reads whatever it says (a zero dimension
-    // crashed it, huge ones ran for minutes).
     reader->UpdateInformation();
     if (!errors.message.empty()) throw Error(path + ": cannot read NIfTI header (" + firstLine(errors.message) + ")");
-    validateNiftiHeader(path, *reader->GetNIFTIHeader());
     reader->Update();
+    if (errors.message.empty()) errors.message = pipelineErrors.message;
     if (!errors.message.empty()) throw Error(path + ": cannot read NIfTI (" + firstLine(errors.message) + ")");
     vtkImageData* img = reader->GetOutput();
     int d[3];

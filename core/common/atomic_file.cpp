@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
+#include <filesystem>
+#include <signal.h>
 #include <unistd.h>
 
 namespace teesim {
@@ -49,6 +51,23 @@ void writeFileAtomic(const std::string& path, const std::string& bytes) {
 
 void writeFileAtomic(const std::string& path, const std::vector<unsigned char>& bytes) {
     writeAll(path, reinterpret_cast<const char*>(bytes.data()), bytes.size());
+}
+
+int removeStaleTempFiles(const std::string& dir) {
+    namespace fs = std::filesystem;
+    int removed = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+        const std::string name = e.path().filename().string();
+        const auto at = name.rfind(".tmp.");
+        if (at == std::string::npos || at + 5 >= name.size()) continue;
+        const std::string pid = name.substr(at + 5);
+        if (pid.find_first_not_of("0123456789") != std::string::npos || pid.size() > 9) continue;
+        // Alive (or not ours to signal): its writer may still be at work.
+        if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH) continue;
+        removed += fs::remove(e.path(), ec) ? 1 : 0;
+    }
+    return removed;
 }
 
 } // namespace teesim

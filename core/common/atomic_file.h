@@ -15,4 +15,8 @@ void writeFileAtomic(const std::string& path, const std::vector<unsigned char>& 
 std::string atomicTempPath(const std::string& path);
 void commitAtomic(const std::string& tempPath, const std::string& path);
 
+// Removes the temporary files in `dir` left by writers that were killed mid-write (those of
+// processes that no longer run); returns how many.
+int removeStaleTempFiles(const std::string& dir);
+
 } // namespace teesim

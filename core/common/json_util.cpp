@@ -14,7 +14,8 @@ Json loadJsonFile(const std::string& path) {
     buffer << in.rdbuf();
     try {
         return Json::parse(buffer.str());
-    } catch (const nlohmann::json::parse_error& e) {
+    } catch (const nlohmann::json::exception& e) {
+        // parse_error, and out_of_range for a number beyond double (1e309).
         throw Error(path + ": malformed JSON (" + e.what() + ")");
     }
 }

@@ -1,6 +1,5 @@
 tee_module(rl_data SOURCES replay_buffer.cpp LINKS tee_common)
 # Replay checkpoints, model and checkpoint files carry a CRC-32 (zlib).
-find_package(ZLIB REQUIRED)
 target_link_libraries(tee_rl_data PRIVATE ZLIB::ZLIB)
 
 # The learning core: the only module that includes libtorch (few translation units).

@@ -23,9 +23,10 @@ class DataParallel;
 using Metrics = std::map<std::string, double>;
 
 // Model file format: "TEEMODEL" magic, format version, a JSON header (kind, config, extra),
-// the torch archive and (from version 2) a CRC-32 of everything before it. Version 1 files
-// (no checksum) still load, with a warning.
-constexpr uint32_t kModelFormatVersion = 2;
+// the weights archive and (from version 2) a CRC-32 of everything before it. Versions 1 and
+// 2 hold libtorch's serialised module; version 3 the validated tensor table of
+// tensor_archive.h. Version 1 files (no checksum) still load, with a warning.
+constexpr uint32_t kModelFormatVersion = 3;
 
 class Agent {
 public:

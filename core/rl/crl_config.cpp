@@ -56,7 +56,13 @@ Json CrlConfig::toJson() const {
 }
 
 CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
-    CrlConfig c = fromPreset(requireField<std::string>(j, "preset", context));
+    const std::string preset = requireField<std::string>(j, "preset", context);
+    CrlConfig c;
+    try {
+        c = fromPreset(preset);
+    } catch (const Error& e) {
+        throw Error(context + ": field 'preset': " + e.what());
+    }
     optionalField(j, "observation_size", c.observationSize, context);
     optionalField(j, "batch_size", c.batchSize, context);
     optionalField(j, "patients_per_batch", c.patientsPerBatch, context);

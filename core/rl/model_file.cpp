@@ -40,7 +40,7 @@ void writeModelFile(const std::string& path, const Json& header, const std::stri
     writeFileAtomic(path, out);
 }
 
-Json parseModelFile(const std::string& path, std::string* archive) {
+Json parseModelFile(const std::string& path, std::string* archive, uint32_t* versionOut) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw Error(path + ": cannot open model file");
     std::string bytes((std::istreambuf_iterator<char>(in)), {});
@@ -81,6 +81,7 @@ Json parseModelFile(const std::string& path, std::string* archive) {
     if (!header.is_object() || !header.contains("config") || !header["config"].is_object())
         throw Error(path + ": model header has no agent config");
     if (archive) *archive = bytes.substr(archiveAt, archiveLen);
+    if (versionOut) *versionOut = version;
     return header;
 }
 

@@ -4,6 +4,7 @@
 
 #include "common/json_util.h"
 
+#include <cstdint>
 #include <string>
 
 namespace teesim::rl {
@@ -12,7 +13,12 @@ namespace teesim::rl {
 void writeModelFile(const std::string& path, const Json& header, const std::string& archive);
 // Splits a file into its validated header and (if `archive` is not null) the archive bytes.
 // Throws teesim::Error for a missing, foreign, truncated or future-version file.
-Json parseModelFile(const std::string& path, std::string* archive);
+// `version` (if not null) receives the file's format version.
+Json parseModelFile(const std::string& path, std::string* archive, uint32_t* version = nullptr);
+
+// The first format whose archive is the tensor table of tensor_archive.h (1 and 2 hold
+// libtorch's serialised module).
+constexpr uint32_t kFirstTensorTableVersion = 3;
 
 // The agent family of a preset: "crl" (crl-d, crl-b, crl-ba), "sac" or "rl-tee".
 std::string agentFamily(const std::string& preset);

@@ -189,6 +189,8 @@ Trainer Trainer::resume(const std::string& outDir) {
                     "; its replay and checkpoint describe other patients. Start a new run (--init " +
                     RunFiles::checkpoint(outDir) + " starts from its weights)");
     t.m_resume = true;
+    // The temp files of writes a kill interrupted (the committed files are intact).
+    removeStaleTempFiles(outDir);
     return t;
 }
 

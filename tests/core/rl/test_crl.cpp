@@ -1,5 +1,7 @@
 #include "common/error.h"
 #include "common/rng.h"
+#include "common/resources.h"
+#include "rl/agent.h"
 #include "rl/crl_agent.h"
 #include "rl/losses.h"
 #include "rl/networks.h"
@@ -8,6 +10,7 @@
 #include "test_util.h"
 
 #include <QtTest/QtTest>
+#include <zlib.h>
 
 #include <cmath>
 #include <cstring>
@@ -316,19 +319,43 @@ private Q_SLOTS:
         const std::string why = errorOf([&] { b.load(appended); });
         QVERIFY2(why.find("checksum mismatch") != std::string::npos && why.find("700 unexpected bytes") != std::string::npos, why.c_str());
         QVERIFY(why.find(appended) != std::string::npos);
-        // A version-1 file (no archive length, no checksum: models of earlier releases) still
-        // loads, with the same weights.
+        // This build writes format 3: the weights as a validated tensor table. A table that
+        // passes the checksum but is wrong inside (a tensor renamed, its bytes otherwise
+        // intact) is refused by name.
+        QCOMPARE(int(uint8_t(bytes[8])), int(kModelFormatVersion));
+        QCOMPARE(kModelFormatVersion, uint32_t(3));
+        std::string renamed = bytes;
+        const auto at = renamed.find("module/");
+        QVERIFY(at != std::string::npos);
+        renamed[at] = 'M';
+        const uint32_t crc = uint32_t(crc32(0L, reinterpret_cast<const Bytef*>(renamed.data()), uInt(renamed.size() - 4)));
+        std::memcpy(renamed.data() + renamed.size() - 4, &crc, 4);
+        const std::string renamedPath = writeBytes("renamed.teemodel", renamed);
+        const std::string refused = errorOf([&] { b.load(renamedPath); });
+        QVERIFY2(refused.find("corrupt model weights") != std::string::npos && refused.find("Module/") != std::string::npos, refused.c_str());
+        // Models of earlier releases hold libtorch's archive: format 2 (the shipped model),
+        // and format 1 (no archive length, no checksum) still load, with the same weights.
+        const std::string shipped = shippedModelPath();
+        std::string v2;
+        {
+            std::ifstream in(shipped, std::ios::binary);
+            v2.assign((std::istreambuf_iterator<char>(in)), {});
+        }
+        QCOMPARE(int(uint8_t(v2[8])), 2);
         uint32_t headerLen;
-        std::memcpy(&headerLen, bytes.data() + 12, 4);
-        std::string v1 = bytes.substr(0, 16 + headerLen) + bytes.substr(16 + headerLen + 8, bytes.size() - 16 - headerLen - 8 - 4);
+        std::memcpy(&headerLen, v2.data() + 12, 4);
+        std::string v1 = v2.substr(0, 16 + headerLen) + v2.substr(16 + headerLen + 8, v2.size() - 16 - headerLen - 8 - 4);
         v1[8] = char(1);
         const std::string v1Path = writeBytes("v1.teemodel", v1);
-        CrlAgent fromV1(c, "cpu", 4);
-        fromV1.load(v1Path);
-        const auto batch = randomBatch(c, 3);
-        a.reseed(1);
-        fromV1.reseed(1);
-        QCOMPARE(fromV1.criticLossAndGradients(batch, false).first, a.criticLossAndGradients(batch, false).first);
+        auto fromV2 = loadAgent(shipped);
+        auto fromV1 = loadAgent(v1Path);
+        std::vector<uint8_t> obs(64 * 64), goal(64 * 64);
+        for (size_t i = 0; i < obs.size(); ++i) obs[i] = uint8_t(i * 7), goal[i] = uint8_t(i * 13);
+        QVERIFY(fromV1->act(obs.data(), goal.data(), true) == fromV2->act(obs.data(), goal.data(), true));
+        // Re-saved by this build, the shipped model becomes format 3 with the same policy.
+        const std::string resaved = tempPath("resaved.teemodel");
+        fromV2->saveModel(resaved);
+        QVERIFY(loadAgent(resaved)->act(obs.data(), goal.data(), true) == fromV2->act(obs.data(), goal.data(), true));
         // A failed load leaves the agent usable and the good file loads.
         b.load(good);
     }

@@ -7,6 +7,7 @@
 #include "rl/trainer.h"
 
 #include "test_util.h"
+#include "tiny_training.h"
 
 #include "common/atomic_file.h"
 #include <QtTest/QtTest>
@@ -19,26 +20,7 @@ using namespace teesim::rl;
 namespace fs = std::filesystem;
 
 namespace {
-TrainConfig tinyConfig() {
-    TrainConfig c;
-    c.crl = CrlConfig::fromPreset("crl-ba");
-    c.crl.batchSize = 16;
-    c.crl.encoderChannels = 8;
-    c.crl.featureDim = 32;
-    c.crl.hiddenDim = 32;
-    c.crl.reprDim = 16;
-    c.maxPatients = 2;
-    c.totalSteps = 150;  // not on an episode boundary (16 steps): the run ends at 160
-    c.numEnvs = 2;
-    c.threads = 2;
-    c.env.episodeLength = 8;
-    c.learningStarts = 32;
-    c.updatesPerStep = 0.1;
-    c.replayCapacity = 1000;
-    c.logEverySteps = 32;
-    c.checkpointEverySteps = 80;
-    return c;
-}
+TrainConfig tinyConfig() { return testing::tinyTrainConfig(); }
 
 std::string freshDir(const char* name) {
     const fs::path d = fs::temp_directory_path() / "tee_test_trainer" / name;

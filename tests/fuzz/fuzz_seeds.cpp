@@ -1,0 +1,127 @@
+// Writes the seed corpus of every fuzz target, with the project's own writers, into
+// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay).
+//   fuzz-seeds DIR
+#include "anatomy/nifti_io.h"
+#include "anatomy/phantom_generator.h"
+#include "common/atomic_file.h"
+#include "common/error.h"
+#include "common/resources.h"
+#include "rl/agent.h"
+#include "rl/crl_config.h"
+#include "rl/replay_buffer.h"
+#include "rl/trainer.h"
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <sstream>
+
+using namespace teesim;
+namespace fs = std::filesystem;
+
+namespace {
+std::string readAll(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error(path + ": cannot open");
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+void writeNifti(const fs::path& dir) {
+    // A coarse phantom (4 mm voxels) as .nii and .nii.gz, its landmarks, and a tiny map with
+    // anisotropic spacing.
+    anatomy::PhantomConfig pc;
+    pc.spacingMm = 4.0;
+    const anatomy::Phantom ph = anatomy::PhantomGenerator(7, pc).generate();
+    anatomy::writeNiftiLabels((dir / "nifti" / "phantom4mm.nii").string(), ph.volume);
+    anatomy::writeNiftiLabels((dir / "nifti" / "phantom4mm.nii.gz").string(), ph.volume);
+    anatomy::LabelVolume tiny(Vec3i(6, 5, 4), Vec3(0.8, 1.2, 2.5), Vec3(-3, 4, -5), 1);
+    for (size_t i = 0; i < tiny.voxels.size(); ++i) tiny.voxels[i] = uint8_t(i % 23);
+    anatomy::writeNiftiLabels((dir / "nifti" / "tiny.nii").string(), tiny);
+    const std::string sidecarOf = (dir / "landmarks" / "phantom.nii").string();
+    anatomy::writeLandmarkSidecar(sidecarOf, ph.landmarks);
+}
+
+rl::CrlConfig tinyConfig(const std::string& preset) {
+    rl::CrlConfig c = rl::CrlConfig::fromPreset(preset);
+    c.batchSize = 16;
+    c.encoderChannels = 4;
+    c.featureDim = 8;
+    c.hiddenDim = 8;
+    if (preset.rfind("crl", 0) == 0) c.reprDim = 8;
+    return c;
+}
+
+void writeModels(const fs::path& dir) {
+    for (const std::string preset : {"crl-ba", "rl-tee", "sac"}) {
+        auto agent = rl::makeAgent(tinyConfig(preset), "cpu", 1);
+        const std::string base = (dir / "model" / preset).string();
+        agent->saveModel(base + ".teemodel", Json{{"env_steps", 64}});
+        agent->saveCheckpoint(base + "-checkpoint.teemodel", Json{{"env_steps", 64}});
+    }
+}
+
+void writeReplay(const fs::path& dir) {
+    rl::ReplayConfig rc;
+    rc.observationSize = 32;
+    rc.capacitySteps = 16;
+    rl::ReplayBuffer buf(rc);
+    std::vector<uint8_t> image(32 * 32);
+    float pose[rl::kPoseDim] = {1, 2, 3, 1, 0, 0, 0, 1, 0, 0, 0, 1}, action[rl::kActionDim] = {0.5f, -0.5f, 0, 1, -1};
+    for (int t = 0; t < 2; ++t) {
+        for (size_t i = 0; i < image.size(); ++i) image[i] = uint8_t(i * (t + 3));
+        const uint64_t id = buf.beginTrajectory(t, image.data(), pose);
+        for (int s = 0; s < 3 + t; ++s) buf.addStep(id, image.data(), action, pose);
+        buf.endTrajectory(id);
+    }
+    std::ostringstream out(std::ios::binary);
+    buf.save(out);
+    const std::string v2 = out.str();
+    writeFileAtomic((dir / "replay" / "replay-2.bin").string(), v2);
+    // Format 1: the same stream without its checksum.
+    std::string v1 = v2.substr(0, v2.size() - 4);
+    const uint32_t version = 1;
+    std::memcpy(v1.data() + 8, &version, 4);
+    writeFileAtomic((dir / "replay" / "replay-1.bin").string(), v1);
+    std::ostringstream empty(std::ios::binary);
+    rl::ReplayBuffer(rc).save(empty);
+    writeFileAtomic((dir / "replay" / "empty.bin").string(), empty.str());
+}
+
+void writeRunConfigs(const fs::path& dir) {
+    rl::TrainConfig c;
+    writeFileAtomic((dir / "run_config" / "default.json").string(), c.toJson().dump(2));
+    c.crl = tinyConfig("rl-tee");
+    c.view = "me_4ch";
+    c.env.crossViewGoalShare = 0.25;
+    c.env.randomGoalShare = 0.125;
+    c.env.randomStartShare = 0.5;
+    writeFileAtomic((dir / "run_config" / "baseline-mixed.json").string(), c.toJson().dump());
+}
+} // namespace
+
+int main(int argc, char** argv) {
+    if (argc != 2) {
+        std::fprintf(stderr, "usage: fuzz-seeds DIR\n");
+        return 2;
+    }
+    try {
+        const fs::path dir = argv[1];
+        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay"}) {
+            fs::remove_all(dir / t);  // only what this build writes
+            fs::create_directories(dir / t);
+        }
+        writeNifti(dir);
+        fs::copy_file(resourcePath("tissues.json"), dir / "tissues" / "tissues.json", fs::copy_options::overwrite_existing);
+        fs::copy_file(resourcePath("views.json"), dir / "views" / "views.json", fs::copy_options::overwrite_existing);
+        writeRunConfigs(dir);
+        writeModels(dir);
+        writeReplay(dir);
+        std::printf("fuzz-seeds: seed corpus written to %s\n", dir.string().c_str());
+        return 0;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "fuzz-seeds: %s\n", e.what());
+        return 1;
+    }
+}

@@ -1,0 +1,33 @@
+#include "fuzz_target.h"
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+namespace teesim::fuzz {
+
+std::string scratchDir() {
+    static const std::string dir = [] {
+        namespace fs = std::filesystem;
+        const fs::path base = fs::exists("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
+        const fs::path d = base / ("tee-fuzz-" + std::to_string(::getpid()));
+        fs::create_directories(d);
+        // Removed at exit; a crashed run leaves it for inspection.
+        std::atexit([] { std::error_code ec; std::filesystem::remove_all(scratchDir(), ec); });
+        return d.string();
+    }();
+    return dir;
+}
+
+std::string writeInput(const uint8_t* data, size_t size, const std::string& name) {
+    const std::string path = scratchDir() + "/" + name;
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(data), std::streamsize(size));
+    if (!out) {
+        std::fprintf(stderr, "fuzz: cannot write %s\n", path.c_str());
+        std::abort();
+    }
+    return path;
+}
+
+} // namespace teesim::fuzz
