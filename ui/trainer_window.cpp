@@ -211,6 +211,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     resize(1680, 680);
 
     connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
+    connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
     connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
         const RenderedFrame f = m_goalWatcher.result();
@@ -324,6 +325,7 @@ TrainerWindow::~TrainerWindow() {
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
+    m_templateWatcher.waitForFinished();
 }
 
 bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
@@ -642,18 +644,51 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
         if (i < 0) m_templateBox->addItem(QStringLiteral("Template patient %1").arg(id), id);
         m_templateBox->setCurrentIndex(m_templateBox->findData(id));
     }
-    if (id.isEmpty()) {
+    auto useOwnImages = [this] {
         m_templateId.clear();
         m_templateCtx.reset();
-    } else {
-        try {
-            m_templateCtx = m_bank->get(id.toStdString());  // cached after the first use
-            m_templateId = id.toStdString();
-        } catch (const std::exception& e) {
-            showError(QStringLiteral("Unknown template patient"), QString::fromUtf8(e.what()));
-            return;
-        }
+        refreshGoalAvailability();
+        selectGoal(m_goalBox->currentData().toString());
+    };
+    // One template loads at a time; the latest choice made meanwhile follows it.
+    if (m_templateWatcher.isRunning()) {
+        m_pendingTemplate = id;
+        if (id.isEmpty()) useOwnImages();
+        return;
     }
+    if (id.isEmpty()) return useOwnImages();
+    try {
+        m_bank->cohort().entry(id.toStdString());
+    } catch (const std::exception& e) {
+        showError(QStringLiteral("Unknown template patient"), QString::fromUtf8(e.what()));
+        return;
+    }
+    // Generated on a worker (a second or two for a patient not yet cached): the window
+    // keeps running meanwhile.
+    m_templateLoading = id.toStdString();
+    auto b = m_bank;
+    m_templateWatcher.setFuture(QtConcurrent::run([b, sid = m_templateLoading]() -> Loaded {
+        try {
+            return {b->get(sid), {}};
+        } catch (const std::exception& e) {
+            return {nullptr, e.what()};
+        }
+    }));
+}
+
+void TrainerWindow::onTemplateLoaded() {
+    const Loaded loaded = m_templateWatcher.result();
+    if (m_pendingTemplate) {
+        const QString next = *m_pendingTemplate;
+        m_pendingTemplate.reset();
+        if (next.toStdString() != m_templateLoading) return setTemplatePatient(next);
+    }
+    if (!loaded.ctx) {
+        showError(QStringLiteral("Cannot load the template patient"), QString::fromStdString(loaded.error));
+        return;
+    }
+    m_templateCtx = loaded.ctx;
+    m_templateId = m_templateLoading;
     refreshGoalAvailability();
     selectGoal(m_goalBox->currentData().toString());
 }

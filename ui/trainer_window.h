@@ -69,6 +69,7 @@ public:
     void selectGoal(const QString& viewId);  // "" = no goal
     // Template goals: the goal image shows the view in another (template) patient; the errors
     // are measured against this patient's own pose for the view. "" = this patient's images.
+    // The template is generated on a worker thread; its image follows when it is ready.
     void setTemplatePatient(const QString& id);
     QString templatePatient() const { return QString::fromStdString(m_templateId); }
     void setTeachingOverlay(bool on);
@@ -130,6 +131,7 @@ protected:
 
 private:
     void onPatientLoaded();
+    void onTemplateLoaded();
     void loadPatientAsync(std::string name, std::function<env::PatientContextPtr()> load);
     struct Loaded {
         env::PatientContextPtr ctx;
@@ -193,6 +195,9 @@ private:
     QString m_lastError2;
     std::string m_templateId;
     env::PatientContextPtr m_templateCtx;
+    QFutureWatcher<Loaded> m_templateWatcher;
+    std::string m_templateLoading;              // the template patient being generated
+    std::optional<QString> m_pendingTemplate;   // chosen while another was loading
     QComboBox* m_templateBox = nullptr;
     std::string m_loadingName;
     QLineEdit* m_patientEdit = nullptr;

@@ -133,9 +133,20 @@ private:
     }
 
     // One random event.
+    QStringList m_recent;  // the last events, for the failure message
+
+    void note(const QString& what) {
+        m_recent << what;
+        if (m_recent.size() > 6) m_recent.removeFirst();
+    }
+
     void event() {
         ++m_events;
-        switch (pick(12)) {
+        const size_t kind = pick(12);
+        static const char* kNames[] = {"key", "key", "slider drag", "goal", "guidance choices", "patient switch", "autopilot",
+                                       "camera drag", "resize", "open file", "close dialog", "close dialog"};
+        note(QString::fromUtf8(kNames[kind]));
+        switch (kind) {
         case 0:
         case 1: {
             static const Qt::Key keys[] = {Qt::Key_W, Qt::Key_S, Qt::Key_A, Qt::Key_D, Qt::Key_Q, Qt::Key_E, Qt::Key_R, Qt::Key_F,
@@ -240,19 +251,25 @@ private Q_SLOTS:
         clock.start();
         qint64 nextRepaint = 0;
         while (clock.elapsed() < seconds * 1000) {
+            QElapsedTimer t;
+            t.start();
             event();
+            if (t.elapsed() > 300) note(QString("(that event took %1 ms)").arg(t.elapsed()));
             if (QTest::currentTestFailed()) return;
             // Ask for a repaint every 250 ms; the window must paint within 2 s of any request.
             if (clock.elapsed() >= nextRepaint) {
                 m_window->update();
                 nextRepaint = clock.elapsed() + 250;
             }
+            t.restart();
             QTest::qWait(int(5 + pick(40)));
+            if (t.elapsed() > 300) note(QString("(the event loop was busy for %1 ms)").arg(t.elapsed()));
             if (paints.sinceLastPaint.elapsed() > 2000 || paints.longestGapMs > 2000) {
-                QFAIL(qPrintable(QString("the window did not repaint for %1 ms (seed %2, after %3 events)")
+                QFAIL(qPrintable(QString("the window did not repaint for %1 ms (seed %2, after %3 events; the last: %4)")
                                      .arg(std::max(paints.sinceLastPaint.elapsed(), paints.longestGapMs))
                                      .arg(gSeed)
-                                     .arg(m_events)));
+                                     .arg(m_events)
+                                     .arg(m_recent.join(", "))));
             }
             if (!gWarnings.isEmpty())
                 QFAIL(qPrintable(QString("Qt warning after %1 events (seed %2): %3").arg(m_events).arg(gSeed).arg(gWarnings.first())));
