@@ -5,6 +5,7 @@ set -euo pipefail
 
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git
+  clang-14 libclang-rt-14-dev
   qt6-base-dev libgl-dev
   libvtk9-dev
   libopencv-dev

@@ -294,18 +294,20 @@ void TrainerWindow::refreshSessionTable() {
     }
 }
 
-void TrainerWindow::exportSession(const QString& path) const {
+void TrainerWindow::exportSession(const QString& path) const { writeSessionFile(path, m_attempts); }
+
+void writeSessionFile(const QString& path, const std::vector<Attempt>& attempts) {
     std::string out;
     if (path.endsWith(".json", Qt::CaseInsensitive)) {
         Json rows = Json::array();
-        for (const auto& a : m_attempts)
+        for (const auto& a : attempts)
             rows.push_back({{"patient", a.patient.toStdString()}, {"goal", a.goal.toStdString()}, {"seconds", a.seconds},
                             {"path_mm", a.pathMm}, {"moves", a.moves}, {"final_position_mm", a.finalPositionMm},
                             {"final_angle_deg", a.finalAngleDeg}, {"reached", a.reached}, {"autopilot", a.autopilot}});
         out = Json{{"format", "tee-training-session"}, {"version", 1}, {"attempts", rows}}.dump(2) + "\n";
     } else {
         out = "patient,goal,seconds,path_mm,moves,final_position_mm,final_angle_deg,reached,autopilot\n";
-        for (const auto& a : m_attempts)
+        for (const auto& a : attempts)
             out += QString("%1,%2,%3,%4,%5,%6,%7,%8,%9\n")
                        .arg(a.patient, a.goal)
                        .arg(a.seconds, 0, 'f', 3)

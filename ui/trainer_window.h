@@ -44,6 +44,10 @@ struct Attempt {
     bool autopilot = false;    // the autopilot moved the probe during the attempt
 };
 
+// A session's attempts as .csv (one row each) or .json ("tee-training-session"), written
+// atomically: a kill mid-write leaves the previous file.
+void writeSessionFile(const QString& path, const std::vector<Attempt>& attempts);
+
 struct RenderedFrame {
     QImage image;
     probe::ImagePlane plane;

@@ -2,10 +2,12 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/memory.h"
 #include "rl/agent.h"
 
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <mutex>
 
 #include <zlib.h>
@@ -43,6 +45,10 @@ void writeModelFile(const std::string& path, const Json& header, const std::stri
 Json parseModelFile(const std::string& path, std::string* archive, uint32_t* versionOut) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw Error(path + ": cannot open model file");
+    // The file, then its archive and the networks built from it: about three times its size.
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(path, ec);
+    if (!ec) requireMemory(path, 3 * uint64_t(size), "to load this model file");
     std::string bytes((std::istreambuf_iterator<char>(in)), {});
     if (bytes.size() < 16 || std::memcmp(bytes.data(), kMagic, 8) != 0) throw Error(path + ": not a TEE trainer model file");
     uint32_t version, len;

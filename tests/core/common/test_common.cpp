@@ -2,6 +2,7 @@
 #include "common/error.h"
 #include "common/json_util.h"
 #include "common/lru_cache.h"
+#include "common/memory.h"
 #include "common/resources.h"
 #include "common/rng.h"
 
@@ -19,6 +20,31 @@ namespace fs = std::filesystem;
 class TestCommon : public QObject {
     Q_OBJECT
 private Q_SLOTS:
+    void allocationsBeyondFreeMemoryAreRefusedByName() {
+        const uint64_t free = availableMemoryBytes();
+        QVERIFY(free > (uint64_t(64) << 20));  // /proc/meminfo is read
+        requireMemory("small.nii", 1 << 20, "to read it");  // fits: no error
+        try {
+            requireMemory("huge.nii", free * 4, "to read this NIfTI image");
+            QFAIL("no refusal");
+        } catch (const Error& e) {
+            const std::string m = e.what();
+            QVERIFY2(m.rfind("huge.nii: needs ", 0) == 0 && m.find("MB of memory is available") != std::string::npos, m.c_str());
+        }
+    }
+
+    void staleTempFilesOfKilledWritersAreRemoved() {
+        namespace fs = std::filesystem;
+        const fs::path d = fs::temp_directory_path() / "tee_test_stale_temps";
+        fs::remove_all(d);
+        fs::create_directories(d);
+        // pid 1 runs (init); a pid beyond the kernel's limit cannot.
+        for (const char* name : {"a.json.tmp.1", "b.bin.tmp.99999999", "c.teemodel", "d.tmp.x"}) std::ofstream(d / name) << "x";
+        QCOMPARE(removeStaleTempFiles(d.string()), 1);
+        QVERIFY(fs::exists(d / "a.json.tmp.1") && !fs::exists(d / "b.bin.tmp.99999999"));
+        QVERIFY(fs::exists(d / "c.teemodel") && fs::exists(d / "d.tmp.x"));
+    }
+
     void rngIsDeterministicAndSeedSensitive() {
         Rng a(7), b(7), c(8);
         bool differs = false;
