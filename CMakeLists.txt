@@ -50,7 +50,9 @@ if(TEE_SANITIZERS)
   set(TEE_TEST_ENVIRONMENT
     "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=0"
     "LSAN_OPTIONS=suppressions=${san}/lsan.supp:print_suppressions=0"
-    "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:suppressions=${san}/ubsan.supp")
+    "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:suppressions=${san}/ubsan.supp"
+    # Instrumented code runs several times slower: Qt Test's 5-minute limit per test function is too short.
+    "QTEST_FUNCTION_TIMEOUT=1800000")
 endif()
 
 # Where the app finds resources/ when run from the build tree.

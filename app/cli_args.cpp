@@ -76,10 +76,12 @@ long Args::getInt(const std::string& key, long fallback, long lo, long hi) const
 void parseSize(const std::string& text, int& width, int& height, int lo, int hi) {
     const auto x = text.find('x');
     if (x == std::string::npos) throw UsageError("size '" + text + "' must look like WIDTHxHEIGHT, e.g. 256x256");
+    // The parts outlive the parse: `end` points into them.
+    const std::string wText = text.substr(0, x), hText = text.substr(x + 1);
     char* end = nullptr;
-    const long w = std::strtol(text.substr(0, x).c_str(), &end, 10);
+    const long w = std::strtol(wText.c_str(), &end, 10);
     const bool wOk = *end == '\0' && x > 0;
-    const long h = std::strtol(text.substr(x + 1).c_str(), &end, 10);
+    const long h = std::strtol(hText.c_str(), &end, 10);
     const bool hOk = *end == '\0' && x + 1 < text.size();
     if (!wOk || !hOk) throw UsageError("size '" + text + "' must look like WIDTHxHEIGHT, e.g. 256x256");
     if (w < lo || w > hi || h < lo || h > hi)

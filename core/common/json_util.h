@@ -3,7 +3,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
+#include <limits>
 #include <string>
+#include <type_traits>
+#include <vector>
 
 namespace teesim {
 
@@ -24,9 +28,43 @@ void optionalField(const Json& j, const std::string& key, T& out, const std::str
 [[noreturn]] void throwFieldError(const std::string& context, const std::string& key,
                                   const std::string& problem);
 
+namespace detail {
+template <typename T>
+struct IsVector : std::false_type {};
+template <typename T, typename A>
+struct IsVector<std::vector<T, A>> : std::true_type {};
+
+// nlohmann converts a float to an integer type with a plain cast, undefined beyond the type's
+// range (1e91 into an int): integers are checked first, also inside arrays.
+template <typename T>
+void checkIntegers(const Json& v, const std::string& context, const std::string& key) {
+    if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+        if (!v.is_number()) return;  // a type error follows from get()
+        using Limits = std::numeric_limits<T>;
+        bool inRange;
+        if (v.is_number_float()) {
+            const double d = v.get<double>();
+            if (!(d == std::floor(d))) throwFieldError(context, key, "must be an integer");
+            inRange = d >= double(Limits::lowest()) && d <= double(Limits::max());
+        } else if (v.is_number_unsigned()) {
+            inRange = v.get<unsigned long long>() <= static_cast<unsigned long long>(Limits::max());
+        } else {
+            const long long x = v.get<long long>();
+            inRange = x >= static_cast<long long>(Limits::lowest()) &&
+                      (x <= 0 || static_cast<unsigned long long>(x) <= static_cast<unsigned long long>(Limits::max()));
+        }
+        if (!inRange) throwFieldError(context, key, "is out of range");
+    } else if constexpr (IsVector<T>::value) {
+        if (v.is_array())
+            for (const auto& e : v) checkIntegers<typename T::value_type>(e, context, key);
+    }
+}
+} // namespace detail
+
 template <typename T>
 T requireField(const Json& j, const std::string& key, const std::string& context) {
     if (!j.is_object() || !j.contains(key)) throwFieldError(context, key, "is missing");
+    detail::checkIntegers<T>(j.at(key), context, key);
     try {
         return j.at(key).get<T>();
     } catch (const nlohmann::json::exception& e) {
@@ -37,6 +75,7 @@ T requireField(const Json& j, const std::string& key, const std::string& context
 template <typename T>
 void optionalField(const Json& j, const std::string& key, T& out, const std::string& context) {
     if (!j.is_object() || !j.contains(key)) return;
+    detail::checkIntegers<T>(j.at(key), context, key);
     try {
         out = j.at(key).get<T>();
     } catch (const nlohmann::json::exception& e) {

@@ -16,3 +16,8 @@ target_compile_definitions(tee_rl PRIVATE USE_C10D_GLOO USE_DISTRIBUTED)
 find_library(TEE_GLOO_LIBRARY gloo REQUIRED)
 target_link_libraries(tee_rl PRIVATE ZLIB::ZLIB)
 target_link_libraries(tee_rl PRIVATE ${TEE_GLOO_LIBRARY})
+if(TEE_LIBFUZZER)
+  # libtorch 1.13's headers do not compile under clang 14 in C++20 mode (std::vector of an
+  # incomplete c10::IValue): the fuzz preset builds this module as C++17.
+  set_target_properties(tee_rl PROPERTIES CXX_STANDARD 17)
+endif()

@@ -86,6 +86,10 @@ Json parseModelFile(const std::string& path, std::string* archive, uint32_t* ver
     }
     if (!header.is_object() || !header.contains("config") || !header["config"].is_object())
         throw Error(path + ": model header has no agent config");
+    if (header.contains("kind") && header["kind"] != "model" && header["kind"] != "checkpoint")
+        throw Error(path + ": model header: field 'kind' must be \"model\" or \"checkpoint\"");
+    if (header.contains("extra") && header["extra"].is_null()) header.erase("extra");  // written without one
+    if (header.contains("extra") && !header["extra"].is_object()) throw Error(path + ": model header: field 'extra' must be an object");
     if (archive) *archive = bytes.substr(archiveAt, archiveLen);
     if (versionOut) *versionOut = version;
     return header;

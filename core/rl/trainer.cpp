@@ -166,6 +166,8 @@ Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     if (fs::exists(RunFiles::checkpoint(m_dir)))
         throw Error(m_dir + ": already holds a training run (use --resume to continue it)");
     fs::create_directories(m_dir);
+    // A run killed before its first checkpoint starts over here: its interrupted writes' temp files go.
+    removeStaleTempFiles(m_dir);
     writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
 }
 

@@ -150,7 +150,7 @@ ViewDefinition parseView(const Json& v, size_t i, const std::string& path, const
 
 ViewCatalogue ViewCatalogue::load(const std::string& path) {
     const Json root = loadJsonFile(path);
-    if (!root.is_object() || root.value("format", "") != "tee-view-catalogue")
+    if (!root.is_object() || root.value("format", Json()) != "tee-view-catalogue")
         throw Error(path + ": not a view catalogue (field 'format' must be \"tee-view-catalogue\")");
     const Json views = requireField<Json>(root, "views", path);
     if (!views.is_array() || views.empty()) throw Error(path + ": field 'views' must be a non-empty array");

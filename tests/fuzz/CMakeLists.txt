@@ -30,7 +30,12 @@ function(tee_fuzz reader)
   target_link_libraries(${name} PRIVATE tee_fuzz_target ${F_LINKS} tee_warnings)
   add_dependencies(fuzzers ${name})
   if(NOT TEE_LIBFUZZER)
-    add_test(NAME ${name} COMMAND ${name} --mutations ${F_MUTATIONS} ${TEE_FUZZ_CORPUS}/${reader})
+    # Inputs of earlier findings (tests/fuzz/regressions/<reader>/) are replayed too.
+    set(regressions "")
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${reader})
+      set(regressions ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${reader})
+    endif()
+    add_test(NAME ${name} COMMAND ${name} --mutations ${F_MUTATIONS} ${TEE_FUZZ_CORPUS}/${reader} ${regressions})
     set(env "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources" ${TEE_TEST_ENVIRONMENT})
     set_tests_properties(${name} PROPERTIES FIXTURES_REQUIRED fuzz_corpus LABELS fuzz TIMEOUT 600
       ENVIRONMENT "${env}" WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -7,16 +7,18 @@
 namespace teesim::fuzz {
 
 std::string scratchDir() {
-    static const std::string dir = [] {
+    // Never destroyed: the exit handler that removes the folder runs after static destructors.
+    static const std::string* dir = [] {
         namespace fs = std::filesystem;
         const fs::path base = fs::exists("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
         const fs::path d = base / ("tee-fuzz-" + std::to_string(::getpid()));
         fs::create_directories(d);
+        auto* path = new std::string(d.string());
         // Removed at exit; a crashed run leaves it for inspection.
         std::atexit([] { std::error_code ec; std::filesystem::remove_all(scratchDir(), ec); });
-        return d.string();
+        return path;
     }();
-    return dir;
+    return *dir;
 }
 
 std::string writeInput(const uint8_t* data, size_t size, const std::string& name) {
