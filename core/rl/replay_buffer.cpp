@@ -27,7 +27,9 @@ constexpr uint32_t kFirstChecksummedVersion = 2;
 // Ring blocks of about this many bytes of images: large contiguous allocations, made only
 // when the ring first reaches them, so a big capacity costs nothing until it fills.
 constexpr size_t kBlockImageBytes = size_t(8) << 20;
-constexpr size_t kMaxCapacitySteps = size_t(1) << 32;
+// 134M steps (550 GB of 64x64 images): beyond any machine, and it bounds the ring's block
+// table, allocated up front (75 MB at most, at 256x256), whatever a replay file declares.
+constexpr size_t kMaxCapacitySteps = size_t(1) << 27;
 
 // Reads the stream, keeping a CRC-32 of everything read.
 class Reader {
@@ -100,7 +102,7 @@ void ReplayConfig::validate() const {
     if (observationSize < 1 || observationSize > 4096)
         throw Error("ReplayConfig: field 'observationSize' must be in 1..4096");
     if (capacitySteps < 2 || capacitySteps > kMaxCapacitySteps)
-        throw Error("ReplayConfig: field 'capacitySteps' must be in 2..2^32");
+        throw Error("ReplayConfig: field 'capacitySteps' must be in 2..2^27");
 }
 
 ReplayBuffer::ReplayBuffer(ReplayConfig config) : m_config(config) {
