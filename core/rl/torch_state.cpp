@@ -73,6 +73,14 @@ void broadcastModule(DataParallel& dp, torch::nn::Module& root) {
 }
 
 namespace {
+// The module tree's parameters and buffers by name: what a model file holds of it.
+std::vector<std::pair<std::string, torch::Tensor>> moduleTensors(const torch::nn::Module& root) {
+    std::vector<std::pair<std::string, torch::Tensor>> out;
+    for (const auto& p : root.named_parameters(true)) out.emplace_back(p.key(), p.value());
+    for (const auto& b : root.named_buffers(true)) out.emplace_back(b.key(), b.value());
+    return out;
+}
+
 // What a checkpoint holds of an Adam optimiser: each parameter group's learning rate and each
 // parameter's state (step, moments), by position in the groups.
 void putAdam(TensorArchive& a, const std::string& name, torch::optim::Optimizer& opt) {
@@ -135,8 +143,7 @@ void loadAdam(const TensorArchive& a, const std::string& name, torch::optim::Opt
 // Every tensor of the archive must be one that this agent has: nothing unknown or left over.
 void requireKnownNames(const TensorArchive& a, const TorchState& s, bool checkpoint, const std::string& path) {
     std::set<std::string> known;
-    for (const auto& p : s.root->named_parameters(true)) known.insert("module/" + p.key());
-    for (const auto& b : s.root->named_buffers(true)) known.insert("module/" + b.key());
+    for (const auto& [name, t] : moduleTensors(*s.root)) known.insert("module/" + name);
     for (const auto& [name, t] : a.tensors()) {
         if (known.count(name)) continue;
         const bool optimiserOrCounters = name.rfind("opt/", 0) == 0 || name == "updates" || name == "generator";
@@ -149,16 +156,14 @@ void loadTorchArchive(const std::string& path, const std::string& bytes, const J
                       bool weightsOnly) {
     // libtorch copies whatever tensor the archive holds into a parameter, of any shape: the
     // shapes are checked after loading, and the weights must be finite.
-    std::vector<std::pair<std::string, torch::Tensor>> before;
-    for (const auto& p : s.root->named_parameters(true)) before.emplace_back(p.key(), p.value().detach().clone());
-    for (const auto& b : s.root->named_buffers(true)) before.emplace_back(b.key(), b.value().detach().clone());
+    std::vector<std::pair<std::string, torch::Tensor>> before;  // shapes and types only
+    for (const auto& [name, t] : moduleTensors(*s.root)) before.emplace_back(name, torch::empty_like(t));
     std::istringstream body(bytes);
     torch::serialize::InputArchive archive;
     archive.load_from(body, device);
     s.root->load(archive);
     TensorArchive loaded;
-    for (const auto& p : s.root->named_parameters(true)) loaded.put(p.key(), p.value());
-    for (const auto& b : s.root->named_buffers(true)) loaded.put(b.key(), b.value());
+    for (const auto& [name, t] : moduleTensors(*s.root)) loaded.put(name, t);
     for (const auto& [name, like] : before) (void)matching(loaded, name, like, path);
     if (!weightsOnly && header.value("kind", "") == "checkpoint") {
         for (auto& [name, opt] : s.optimizers) {
@@ -180,8 +185,7 @@ void loadTensorArchive(const std::string& path, const std::string& bytes, const 
     const bool checkpoint = header.value("kind", "") == "checkpoint";
     requireKnownNames(a, s, checkpoint, path);
     std::vector<std::pair<torch::Tensor, torch::Tensor>> copies;
-    for (const auto& p : s.root->named_parameters(true)) copies.emplace_back(p.value(), matching(a, "module/" + p.key(), p.value(), path));
-    for (const auto& b : s.root->named_buffers(true)) copies.emplace_back(b.value(), matching(a, "module/" + b.key(), b.value(), path));
+    for (const auto& [name, t] : moduleTensors(*s.root)) copies.emplace_back(t, matching(a, "module/" + name, t, path));
     if (checkpoint && !weightsOnly) {
         const int64_t updates = scalarOf(a, "updates", path);
         if (updates < 0) throw Error(path + ": corrupt checkpoint (negative update count)");
@@ -199,8 +203,7 @@ void loadTensorArchive(const std::string& path, const std::string& bytes, const 
 
 void saveAgentFile(const std::string& path, const CrlConfig& config, const TorchState& s, const Json& extra, bool checkpoint) {
     TensorArchive a;
-    for (const auto& p : s.root->named_parameters(true)) a.put("module/" + p.key(), p.value());
-    for (const auto& b : s.root->named_buffers(true)) a.put("module/" + b.key(), b.value());
+    for (const auto& [name, t] : moduleTensors(*s.root)) a.put("module/" + name, t);
     if (checkpoint) {
         for (const auto& [name, opt] : s.optimizers) putAdam(a, name, *opt);
         a.put("updates", torch::tensor({*s.updates}, torch::kLong));
