@@ -2,6 +2,8 @@
 
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
+#include "anatomy/segmentation_export.h"
+#include "anatomy/segmentation_import.h"
 #include "anatomy/tissue_table.h"
 #include "cli_args.h"
 #include "common/atomic_file.h"
@@ -57,7 +59,14 @@ const char* kMainUsage =
 const char* kPatientOptions =
     "  --cohort NAME       default (929 patients) or laa (26, LAA labelled) [default]\n"
     "  --patient ID        a cohort patient, e.g. P001 [the cohort's first test patient]\n"
-    "  --nifti PATH        a label map (.nii/.nii.gz) instead of a cohort patient\n";
+    "  --nifti PATHS       instead of a cohort patient: this project's label map (.nii/.nii.gz), or\n"
+    "                      TotalSegmentator mask folders (comma-separated: the 'total' and\n"
+    "                      'heartchambers_highres' tasks' output folders), or multilabel maps with --labels\n"
+    "  --labels MAP        class map of a multilabel --nifti file: total, heartchambers_highres or a\n"
+    "                      JSON file {\"1\": \"heart\", ...} (one, or one per file, comma-separated)\n"
+    "  --ct PATH           the CT the labels were segmented from (.nii/.nii.gz): the echo model\n"
+    "                      modulates each tissue's scattering by its HU (calcium bright, with a shadow)\n"
+    "  --voxel-mm X        voxel size masks and multilabel maps are resampled to [1.5]\n";
 
 const char* kSimulateUsage =
     "usage: tee-cli simulate [patient options] (--view ID | --all-views | --state A,R,O,F,L) [options]\n"
@@ -87,11 +96,17 @@ const char* kPlanUsage =
 
 const char* kCohortUsage =
     "usage: tee-cli cohort list [--cohort NAME] [--split train|val|test]\n"
-    "       tee-cli cohort info [--cohort NAME] [--patient ID]\n"
-    "       tee-cli cohort export [--cohort NAME] [--patient ID] --out PATH.nii.gz\n"
+    "       tee-cli cohort info [--cohort NAME] [--patient ID | --nifti PATHS [--labels MAP] [--ct PATH]]\n"
+    "       tee-cli cohort export [--cohort NAME] [--patient ID] --out PATH.nii.gz [--ct-out CT.nii.gz]\n"
+    "       tee-cli cohort export [--cohort NAME] [--patient ID] --format totalsegmentator --out DIR [--no-extras] [--ct-out CT.nii.gz]\n"
     "\n"
     "list prints patient IDs with their split; info prints a patient's structure volumes and\n"
-    "generation cost; export writes the label map as NIfTI plus a landmark sidecar JSON.\n";
+    "generation cost, and for --nifti where each structure came from (file, label or derived);\n"
+    "export writes the label map as NIfTI plus a landmark sidecar JSON, or with --format\n"
+    "totalsegmentator the masks TotalSegmentator would write for it (DIR/total/,\n"
+    "DIR/heartchambers_highres/ and, unless --no-extras, DIR/tee_extras/ with the structures\n"
+    "TotalSegmentator does not segment); --ct-out also writes a synthetic CT (tissue-typical HU\n"
+    "plus noise) on the same grid and orientation.\n";
 
 const char* kTrainUsage =
     "usage: tee-cli train --out DIR [options]\n"
@@ -201,20 +216,45 @@ std::string withPatientOptions(const char* usage) {
 struct LoadedPatient {
     anatomy::PatientPtr patient;
     std::string source;
+    anatomy::ImportedSegmentation imported;  // for --nifti: where each structure came from (volume moved out)
 };
 
+// The options every command that loads a patient takes.
+const std::initializer_list<const char*> kPatientOptionNames = {"cohort", "patient", "nifti", "labels", "ct", "voxel-mm"};
+
+std::set<std::string> withPatientOptionNames(std::set<std::string> names) {
+    for (const char* n : kPatientOptionNames) names.insert(n);
+    return names;
+}
+
 LoadedPatient loadPatient(const app::Args& args) {
+    if (args.has("ct") && !args.has("nifti")) {
+        anatomy::ImportOptions o;
+        o.ctPath = args.get("ct");
+        anatomy::importSegmentation(o);  // refuses with the commands that segment the CT
+    }
     if (args.has("nifti")) {
         if (args.has("patient")) throw UsageError("give either --patient or --nifti, not both");
-        const std::string path = args.get("nifti");
-        anatomy::LabelVolume v = anatomy::readNiftiLabels(path);
-        auto lm = anatomy::readLandmarkSidecar(path);
-        std::string id = fs::path(path).filename().string();
-        return {anatomy::Patient::fromLabelVolume(id, std::move(v), lm), path};
+        anatomy::ImportOptions o;
+        o.paths = args.getList("nifti");
+        if (o.paths.empty()) throw UsageError("--nifti needs a path");
+        o.labels = args.get("labels");
+        o.ctPath = args.get("ct");
+        o.voxelMm = args.getDouble("voxel-mm", anatomy::kImportVoxelMm);
+        if (!(o.voxelMm >= 0.5 && o.voxelMm <= 4.0)) throw UsageError("--voxel-mm must be in [0.5, 4]");
+        anatomy::ImportedSegmentation s = anatomy::importSegmentation(o);
+        for (const auto& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+        const std::string id = fs::path(o.paths.front()).filename().string();
+        LoadedPatient lp;
+        lp.source = args.get("nifti") + " (" + s.format + ")";
+        lp.patient = anatomy::Patient::fromLabelVolume(id, std::move(s.volume), s.landmarks, {}, std::move(s.huVoxels));
+        lp.imported = std::move(s);
+        return lp;
     }
+    if (args.has("labels")) throw UsageError("--labels needs --nifti (the multilabel file it describes)");
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
     const std::string id = args.get("patient", cohort->defaultPatientId());
-    return {cohort->patient(id), "cohort " + cohort->config().name};
+    return {cohort->patient(id), "cohort " + cohort->config().name, {}};
 }
 
 probe::ProbeState parseState(const std::string& text) {
@@ -254,8 +294,7 @@ std::string visibleList(const views::Coverage& cov, double minFraction) {
 }
 
 int cmdSimulate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "nifti", "view", "state", "size", "seed", "out", "prefix"},
-                         {"all-views", "help"});
+    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix"}), {"all-views", "help"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kSimulateUsage);
         return 0;
@@ -335,7 +374,7 @@ int cmdSimulate(const std::vector<std::string>& argv) {
 }
 
 int cmdPlan(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "nifti", "json"}, {"help"});
+    const app::Args args(argv, withPatientOptionNames({"json"}), {"help"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kPlanUsage);
         return 0;
@@ -395,8 +434,63 @@ int cmdPlan(const std::vector<std::string>& argv) {
     return 0;
 }
 
+// cohort info --nifti: the imported patient's structures and where each came from.
+int cohortInfoOfImport(const app::Args& args) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const LoadedPatient lp = loadPatient(args);
+    const auto t1 = std::chrono::steady_clock::now();
+    const anatomy::LabelVolume& v = lp.patient->labels();
+    const auto h = v.histogram();
+    std::printf("patient %s: %s\n", lp.patient->id().c_str(), lp.source.c_str());
+    std::printf("volume %dx%dx%d voxels of %.2f mm; %zu triangles; %.1f MB; read and built in %.2f s%s\n", v.dims.x(), v.dims.y(),
+                v.dims.z(), v.spacingMm.x(), lp.patient->triangleCount(), lp.patient->memoryBytes() / 1e6,
+                std::chrono::duration<double>(t1 - t0).count(), lp.patient->hasCt() ? "; with CT intensities" : "");
+    const auto& table = anatomy::TissueTable::defaultTable();
+    for (const auto& s : lp.imported.sources) {
+        if (s.label == 0) {
+            std::printf("  %-24s %s\n", "(CT)", s.origin.c_str());
+            continue;
+        }
+        std::printf("  %-24s %8.1f mL  %s\n", table[s.label].name.c_str(), h[s.label] * v.voxelVolumeMl(), s.origin.c_str());
+    }
+    return 0;
+}
+
+// cohort export: this project's label map, or TotalSegmentator's mask folders; optionally a synthetic CT.
+int cohortExport(const app::Args& args, const anatomy::Cohort& cohort, const std::string& id) {
+    const std::string format = args.get("format", "nifti");
+    if (format != "nifti" && format != "totalsegmentator") throw UsageError("--format must be nifti or totalsegmentator");
+    if (!args.has("out")) throw UsageError(format == "nifti" ? "cohort export needs --out PATH.nii.gz" : "cohort export needs --out DIR");
+    if (args.has("no-extras") && format != "totalsegmentator") throw UsageError("--no-extras goes with --format totalsegmentator");
+    const std::string out = args.get("out");
+    const anatomy::Phantom ph = cohort.phantom(id);
+    anatomy::NiftiWriteOptions ctWrite;
+    ctWrite.description = "synthetic CT (HU) of " + id;
+    if (format == "nifti") {
+        if (fs::path(out).has_parent_path()) fs::create_directories(fs::path(out).parent_path());
+        anatomy::writeNiftiLabels(out, ph.volume);
+        anatomy::writeLandmarkSidecar(out, ph.landmarks);
+        std::printf("%s: label map written to %s (landmarks: %s)\n", id.c_str(), out.c_str(), anatomy::landmarkSidecarPath(out).c_str());
+    } else {
+        anatomy::TotalSegmentatorExportOptions o;
+        o.extras = !args.has("no-extras");
+        ctWrite.orientation = o.orientation;
+        const auto folders = anatomy::exportTotalSegmentator(ph.volume, out, o);
+        std::printf("%s: TotalSegmentator-style masks written to", id.c_str());
+        for (const auto& f : folders) std::printf(" %s", f.c_str());
+        std::printf("\n");
+    }
+    if (args.has("ct-out")) {
+        const std::string ct = args.get("ct-out");
+        if (fs::path(ct).has_parent_path()) fs::create_directories(fs::path(ct).parent_path());
+        anatomy::writeNiftiInt16(ct, ph.volume, anatomy::syntheticCt(ph.volume, cohort.entry(id).seed), ctWrite);
+        std::printf("%s: synthetic CT written to %s\n", id.c_str(), ct.c_str());
+    }
+    return 0;
+}
+
 int cmdCohort(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "split", "out"}, {"help"});
+    const app::Args args(argv, withPatientOptionNames({"split", "out", "format", "ct-out"}), {"help", "no-extras"});
     if (args.has("help")) {
         std::cout << kCohortUsage;
         return 0;
@@ -413,6 +507,9 @@ int cmdCohort(const std::vector<std::string>& argv) {
         for (const auto& e : entries) std::printf("%s %s\n", e.id.c_str(), anatomy::toString(e.split));
         return 0;
     }
+    if (action == "info" && args.has("nifti")) return cohortInfoOfImport(args);
+    if (args.has("nifti") || args.has("labels") || args.has("ct") || args.has("voxel-mm"))
+        throw UsageError("--nifti, --labels, --ct and --voxel-mm go with 'cohort info' only");
     const std::string id = args.get("patient", cohort->defaultPatientId());
     if (action == "info") {
         const auto t0 = std::chrono::steady_clock::now();
@@ -430,17 +527,7 @@ int cmdCohort(const std::vector<std::string>& argv) {
             if (h[e.id]) std::printf("  %-24s %8.1f mL\n", e.name.c_str(), h[e.id] * ph.volume.voxelVolumeMl());
         return 0;
     }
-    if (action == "export") {
-        if (!args.has("out")) throw UsageError("cohort export needs --out PATH.nii.gz");
-        const std::string out = args.get("out");
-        const anatomy::Phantom ph = cohort->phantom(id);
-        if (fs::path(out).has_parent_path()) fs::create_directories(fs::path(out).parent_path());
-        anatomy::writeNiftiLabels(out, ph.volume);
-        anatomy::writeLandmarkSidecar(out, ph.landmarks);
-        std::printf("%s: label map written to %s (landmarks: %s)\n", id.c_str(), out.c_str(),
-                    anatomy::landmarkSidecarPath(out).c_str());
-        return 0;
-    }
+    if (action == "export") return cohortExport(args, *cohort, id);
     throw UsageError("unknown cohort action '" + action + "' (expected list, info or export)");
 }
 

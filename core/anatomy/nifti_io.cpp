@@ -17,6 +17,7 @@
 #include <vtkOutputWindow.h>
 #include <vtkPointData.h>
 #include <vtkSmartPointer.h>
+#include <vtkShortArray.h>
 #include <vtkUnsignedCharArray.h>
 
 #include <zlib.h>
@@ -168,7 +169,7 @@ void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
                         " (voxel spacing must be finite and positive)");
     }
     const int bits = bitsOfDatatype(h.datatype);
-    if (bits == 0) throw Error(path + ": unsupported NIfTI datatype " + std::to_string(h.datatype) + " (a label map needs integer or float voxels)");
+    if (bits == 0) throw Error(path + ": unsupported NIfTI datatype " + std::to_string(h.datatype) + " (integer or float voxels expected)");
     if (h.bitpix != bits)
         throw Error(path + ": bad NIfTI header: bitpix " + std::to_string(h.bitpix) + " does not match datatype " +
                     std::to_string(h.datatype) + " (" + std::to_string(bits) + " bits)");
@@ -206,13 +207,13 @@ void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
         throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes, more than " +
                     std::to_string(int64_t(size)) + " compressed bytes can hold");
     }
-    // What reading costs: the file's voxels as VTK holds them, plus the label map.
-    requireMemory(path, uint64_t(payload) + uint64_t(voxels), "to read this NIfTI image");
+    // What reading costs: the file's voxels as VTK holds them, their float copy and a label map.
+    requireMemory(path, uint64_t(payload) + 5 * uint64_t(voxels), "to read this NIfTI image");
 }
 
 } // namespace
 
-LabelVolume readNiftiLabels(const std::string& path) {
+NiftiImage readNiftiImage(const std::string& path) {
     if (!fs::exists(path)) throw Error(path + ": no such file");
     if (!fs::is_regular_file(path)) throw Error(path + ": not a regular file");
     if (!hasNiftiExtension(path)) throw Error(path + ": not a NIfTI file (expected .nii or .nii.gz)");
@@ -221,7 +222,8 @@ LabelVolume readNiftiLabels(const std::string& path) {
 
     // The header first: VTK allocates and reads whatever it says (a zero dimension crashed
     // it, huge ones ran for minutes, an Analyze-style one with an unknown datatype crashed it).
-    validateNiftiHeader(path, readRawHeader(path));
+    const RawNiftiHeader raw = readRawHeader(path);
+    validateNiftiHeader(path, raw);
     auto reader = vtkSmartPointer<vtkNIFTIImageReader>::New();
     if (!reader->CanReadFile(path.c_str())) throw Error(path + ": not a readable NIfTI-1 file (bad header)");
     ErrorCatcher errors(reader);
@@ -240,81 +242,137 @@ LabelVolume readNiftiLabels(const std::string& path) {
     if (!scalars || expected <= 0 || scalars->GetNumberOfTuples() != expected)
         throw Error(path + ": truncated or empty NIfTI data");
     if (scalars->GetNumberOfComponents() != 1)
-        throw Error(path + ": expected one label per voxel, found " + std::to_string(scalars->GetNumberOfComponents()) + " components");
-    if (reader->GetTimeDimension() > 1) throw Error(path + ": 4D images are not label maps");
+        throw Error(path + ": expected one value per voxel, found " + std::to_string(scalars->GetNumberOfComponents()) + " components");
+    if (reader->GetTimeDimension() > 1) throw Error(path + ": 4D images are not supported (one 3D volume per file)");
 
     double sp[3], org[3];
     img->GetSpacing(sp);
     img->GetOrigin(org);
+    for (int c = 0; c < 3; ++c)
+        if (!(sp[c] > 0) || !std::isfinite(sp[c])) throw Error(path + ": invalid voxel spacing");
     vtkMatrix4x4* m = reader->GetSFormMatrix() ? reader->GetSFormMatrix() : reader->GetQFormMatrix();
     Eigen::Matrix4d worldFromVtk = Eigen::Matrix4d::Identity();
     if (m)
         for (int r = 0; r < 4; ++r)
             for (int c = 0; c < 4; ++c) worldFromVtk(r, c) = m->GetElement(r, c);
+    Eigen::Matrix4d vtkFromIndex = Eigen::Matrix4d::Identity();
+    for (int c = 0; c < 3; ++c) {
+        vtkFromIndex(c, c) = sp[c];
+        vtkFromIndex(c, 3) = org[c];
+    }
 
-    // The 3x3 part must be a signed permutation: each data axis maps to one RAS axis.
+    NiftiImage out;
+    out.path = path;
+    out.dims = Vec3i(d[0], d[1], d[2]);
+    out.worldFromIndex = worldFromVtk * vtkFromIndex;
+    if (!out.worldFromIndex.allFinite() || !(std::abs(out.worldFromIndex.block<3, 3>(0, 0).determinant()) > 1e-12))
+        throw Error(path + ": bad NIfTI header: the voxel-to-world transform cannot be inverted");
+    out.description = std::string(raw.descrip, strnlen(raw.descrip, sizeof raw.descrip));
+    out.hasOrientation = raw.qformCode > 0 || raw.sformCode > 0;
+    out.values.resize(size_t(expected));
+    for (vtkIdType n = 0; n < expected; ++n) out.values[size_t(n)] = float(scalars->GetComponent(n, 0));
+    return out;
+}
+
+LabelVolume labelsFromImage(const NiftiImage& image) {
+    const std::string& path = image.path;
+    const Vec3i& d = image.dims;
+    // The 3x3 part must be a signed permutation of the spacing: each data axis maps to one
+    // RAS axis.
     int axisOf[3];
     int signOf[3];
+    double spacing[3];
     for (int c = 0; c < 3; ++c) {
+        const Eigen::Vector3d col = image.worldFromIndex.block<3, 1>(0, c);
         int best = 0;
         for (int r = 1; r < 3; ++r)
-            if (std::abs(worldFromVtk(r, c)) > std::abs(worldFromVtk(best, c))) best = r;
-        const Eigen::Vector3d col = worldFromVtk.block<3, 1>(0, c);
-        if (std::abs(std::abs(col[best]) - 1.0) > 1e-3 || (col.norm() - std::abs(col[best])) > 1e-3)
-            throw Error(path + ": oblique orientation is not supported (the image axes must be aligned with RAS)");
+            if (std::abs(col[r]) > std::abs(col[best])) best = r;
+        spacing[c] = col.norm();
+        if ((col.norm() - std::abs(col[best])) > 1e-3 * col.norm())
+            throw Error(path + ": oblique orientation is not supported for a label map (the image axes must be aligned with RAS)");
         axisOf[c] = best;
         signOf[c] = col[best] > 0 ? 1 : -1;
     }
     if (axisOf[0] == axisOf[1] || axisOf[1] == axisOf[2] || axisOf[0] == axisOf[2])
         throw Error(path + ": degenerate orientation matrix");
-    for (int c = 0; c < 3; ++c)
-        if (!(sp[c] > 0) || !std::isfinite(sp[c])) throw Error(path + ": invalid voxel spacing");
 
     LabelVolume v;
     int srcDimOfAxis[3];
     for (int c = 0; c < 3; ++c) {
         v.dims[axisOf[c]] = d[c];
-        v.spacingMm[axisOf[c]] = sp[c];
+        v.spacingMm[axisOf[c]] = spacing[c];
         srcDimOfAxis[axisOf[c]] = c;
     }
     // World position of data index 0 along each axis, then the RAS-minimum corner.
-    Eigen::Vector4d p0 = worldFromVtk * Eigen::Vector4d(org[0], org[1], org[2], 1.0);
+    const Eigen::Vector3d p0 = image.worldFromIndex.block<3, 1>(0, 3);
     for (int a = 0; a < 3; ++a) {
         const int c = srcDimOfAxis[a];
-        v.originMm[a] = signOf[c] > 0 ? p0[a] : p0[a] - (d[c] - 1) * sp[c];
+        v.originMm[a] = signOf[c] > 0 ? p0[a] : p0[a] - (d[c] - 1) * spacing[c];
     }
-    v.voxels.assign(size_t(expected), 0);
-    for (vtkIdType k = 0; k < d[2]; ++k)
-        for (vtkIdType j = 0; j < d[1]; ++j)
-            for (vtkIdType i = 0; i < d[0]; ++i) {
-                const double value = scalars->GetComponent((k * d[1] + j) * d[0] + i, 0);
-                if (value < 0 || value > 255 || value != std::floor(value))
+    v.voxels.assign(image.values.size(), 0);
+    size_t n = 0;
+    for (int k = 0; k < d[2]; ++k)
+        for (int j = 0; j < d[1]; ++j)
+            for (int i = 0; i < d[0]; ++i, ++n) {
+                const float value = image.values[n];
+                if (!(value >= 0 && value <= 255) || value != std::floor(value))
                     throw Error(path + ": voxel value " + std::to_string(value) + " is not a label in 0..255");
-                const vtkIdType src[3] = {i, j, k};
+                const int src[3] = {i, j, k};
                 int dst[3];
                 for (int c = 0; c < 3; ++c) {
                     const int a = axisOf[c];
-                    dst[a] = signOf[c] > 0 ? int(src[c]) : int(d[c] - 1 - src[c]);
+                    dst[a] = signOf[c] > 0 ? src[c] : d[c] - 1 - src[c];
                 }
                 v.at(dst[0], dst[1], dst[2]) = static_cast<uint8_t>(value);
             }
     return v;
 }
 
-void writeNiftiLabels(const std::string& path, const LabelVolume& volume) {
+LabelVolume readNiftiLabels(const std::string& path) { return labelsFromImage(readNiftiImage(path)); }
+
+std::string readNiftiDescription(const std::string& path) {
+    const RawNiftiHeader raw = readRawHeader(path);
+    return std::string(raw.descrip, strnlen(raw.descrip, sizeof raw.descrip));
+}
+
+namespace {
+
+// One writer for every voxel type: an axis-aligned grid stored in the given orientation,
+// qform = sform, atomic (temp file + rename).
+template <class Array, class T>
+void writeNifti(const std::string& path, const LabelVolume& grid, const T* values, const NiftiWriteOptions& options) {
     if (!hasNiftiExtension(path)) throw Error(path + ": output must end in .nii or .nii.gz");
+    const Vec3i& d = grid.dims;
+    const bool lps = options.orientation == NiftiOrientation::Lps;
     auto image = vtkSmartPointer<vtkImageData>::New();
-    image->SetDimensions(volume.dims.x(), volume.dims.y(), volume.dims.z());
-    image->SetSpacing(volume.spacingMm.x(), volume.spacingMm.y(), volume.spacingMm.z());
+    image->SetDimensions(d.x(), d.y(), d.z());
+    image->SetSpacing(grid.spacingMm.x(), grid.spacingMm.y(), grid.spacingMm.z());
     image->SetOrigin(0, 0, 0);
-    auto data = vtkSmartPointer<vtkUnsignedCharArray>::New();
-    data->SetNumberOfTuples(vtkIdType(volume.voxels.size()));
-    std::copy(volume.voxels.begin(), volume.voxels.end(), data->GetPointer(0));
+    auto data = vtkSmartPointer<Array>::New();
+    data->SetNumberOfTuples(vtkIdType(grid.voxelCount()));
+    T* out = data->GetPointer(0);
+    if (!lps) {
+        std::copy(values, values + grid.voxelCount(), out);
+    } else {
+        // Stored index i runs from the patient's left to right (x flipped), j from anterior
+        // to posterior (y flipped): a CT scanner's LPS order.
+        size_t n = 0;
+        for (int k = 0; k < d.z(); ++k)
+            for (int j = 0; j < d.y(); ++j)
+                for (int i = 0; i < d.x(); ++i, ++n) out[n] = values[grid.index(d.x() - 1 - i, d.y() - 1 - j, k)];
+    }
     image->GetPointData()->SetScalars(data);
 
     auto m = vtkSmartPointer<vtkMatrix4x4>::New();
     m->Identity();
-    for (int a = 0; a < 3; ++a) m->SetElement(a, 3, volume.originMm[a]);
+    const Vec3 far = grid.worldMax();
+    if (lps) {
+        m->SetElement(0, 0, -1);
+        m->SetElement(1, 1, -1);
+    }
+    m->SetElement(0, 3, lps ? far.x() : grid.originMm.x());
+    m->SetElement(1, 3, lps ? far.y() : grid.originMm.y());
+    m->SetElement(2, 3, grid.originMm.z());
 
     // Temp file keeps the extension so the writer picks the same compression.
     const fs::path target(path);
@@ -326,6 +384,7 @@ void writeNiftiLabels(const std::string& path, const LabelVolume& volume) {
     writer->SetFileName(tmp.c_str());
     writer->SetQFormMatrix(m);
     writer->SetSFormMatrix(m);
+    if (!options.description.empty()) writer->SetDescription(options.description.c_str());
     writer->Write();
     if (!errors.message.empty() || !fs::exists(tmp)) {
         std::error_code ec;
@@ -333,6 +392,18 @@ void writeNiftiLabels(const std::string& path, const LabelVolume& volume) {
         throw Error(path + ": cannot write NIfTI (" + firstLine(errors.message.empty() ? "write failed" : errors.message) + ")");
     }
     commitAtomic(tmp, path);
+}
+
+} // namespace
+
+void writeNiftiLabels(const std::string& path, const LabelVolume& volume, const NiftiWriteOptions& options) {
+    writeNifti<vtkUnsignedCharArray>(path, volume, volume.voxels.data(), options);
+}
+
+void writeNiftiInt16(const std::string& path, const LabelVolume& grid, const std::vector<int16_t>& values,
+                     const NiftiWriteOptions& options) {
+    TEE_CHECK_EQ(values.size(), grid.voxelCount());
+    writeNifti<vtkShortArray>(path, grid, values.data(), options);
 }
 
 std::string landmarkSidecarPath(const std::string& niftiPath) {

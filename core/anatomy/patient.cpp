@@ -35,10 +35,11 @@ const std::vector<uint8_t>& requiredStructures() {
 }
 
 Patient::Patient(std::string id, LabelVolume volume, std::vector<TriangleMesh> meshes, Centreline oesophagus,
-                 Landmarks landmarks)
+                 Landmarks landmarks, std::vector<int16_t> huVoxels)
     : m_id(std::move(id)), m_volume(std::move(volume)), m_meshes(std::move(meshes)),
-      m_oesophagus(std::move(oesophagus)), m_landmarks(landmarks) {
+      m_oesophagus(std::move(oesophagus)), m_landmarks(landmarks), m_hu(std::move(huVoxels)) {
     TEE_CHECK_EQ(m_volume.voxels.size(), size_t(m_volume.dims.x()) * m_volume.dims.y() * m_volume.dims.z());
+    TEE_CHECK(m_hu.empty() || m_hu.size() == m_volume.voxels.size());
     const auto hist = m_volume.histogram();
     for (int i = 0; i < 256; ++i) m_present[i] = hist[i] > 0;
 }
@@ -50,7 +51,7 @@ size_t Patient::triangleCount() const {
 }
 
 size_t Patient::memoryBytes() const {
-    size_t bytes = m_volume.voxels.size();
+    size_t bytes = m_volume.voxels.size() + m_hu.size() * sizeof(int16_t);
     for (const auto& m : m_meshes)
         bytes += m.verticesMm.size() * sizeof(Vec3f) + m.triangles.size() * sizeof(Eigen::Vector3i);
     return bytes;
@@ -58,7 +59,8 @@ size_t Patient::memoryBytes() const {
 
 std::shared_ptr<const Patient> Patient::fromLabelVolume(std::string id, LabelVolume volume,
                                                         std::optional<Landmarks> landmarks,
-                                                        const MeshOptions& meshOptions) {
+                                                        const MeshOptions& meshOptions,
+                                                        std::vector<int16_t> huVoxels) {
     meshOptions.validate();
     if (volume.dims.minCoeff() < 8) throw Error(id + ": label map is too small (" + std::to_string(volume.dims.x()) + "x" +
                                                 std::to_string(volume.dims.y()) + "x" + std::to_string(volume.dims.z()) + ")");
@@ -75,7 +77,8 @@ std::shared_ptr<const Patient> Patient::fromLabelVolume(std::string id, LabelVol
     Centreline centreline = extractCentreline(volume);
     Landmarks lm = landmarks ? *landmarks : deriveLandmarks(volume);
     std::vector<TriangleMesh> meshes = extractMeshes(volume, meshOptions);
-    return std::make_shared<const Patient>(std::move(id), std::move(volume), std::move(meshes), std::move(centreline), lm);
+    return std::make_shared<const Patient>(std::move(id), std::move(volume), std::move(meshes), std::move(centreline), lm,
+                                           std::move(huVoxels));
 }
 
 namespace {

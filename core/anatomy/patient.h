@@ -28,20 +28,25 @@ class Patient {
 public:
     // Assembles a patient from parts (no checks beyond invariants).
     Patient(std::string id, LabelVolume volume, std::vector<TriangleMesh> meshes,
-            Centreline oesophagus, Landmarks landmarks);
+            Centreline oesophagus, Landmarks landmarks, std::vector<int16_t> huVoxels = {});
 
     // Builds a patient from a label map: checks the required structures (throws teesim::Error
     // naming the missing ones), derives the oesophagus centreline from its label, extracts
-    // the meshes, and derives the landmarks unless given.
+    // the meshes, and derives the landmarks unless given. huVoxels: the patient's CT on the
+    // label grid (HU), or empty.
     static std::shared_ptr<const Patient> fromLabelVolume(std::string id, LabelVolume volume,
                                                           std::optional<Landmarks> landmarks = {},
-                                                          const MeshOptions& meshOptions = {});
+                                                          const MeshOptions& meshOptions = {},
+                                                          std::vector<int16_t> huVoxels = {});
 
     const std::string& id() const { return m_id; }
     const LabelVolume& labels() const { return m_volume; }
     const std::vector<TriangleMesh>& meshes() const { return m_meshes; }
     const Centreline& oesophagus() const { return m_oesophagus; }
     const Landmarks& landmarks() const { return m_landmarks; }
+    // The CT on the label grid (HU, same indexing as labels().voxels); empty without one.
+    const std::vector<int16_t>& huVoxels() const { return m_hu; }
+    bool hasCt() const { return !m_hu.empty(); }
 
     bool hasStructure(uint8_t label) const { return m_present[label]; }
     size_t triangleCount() const;
@@ -54,6 +59,7 @@ private:
     std::vector<TriangleMesh> m_meshes;
     Centreline m_oesophagus;
     Landmarks m_landmarks;
+    std::vector<int16_t> m_hu;
     std::array<bool, 256> m_present{};
 };
 

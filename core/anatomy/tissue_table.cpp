@@ -29,6 +29,7 @@ TissueTable TissueTable::load(const std::string& path) {
         optionalField(e, "scatter_mean", t.scatterMean, ctx);
         optionalField(e, "scatter_density", t.scatterDensity, ctx);
         optionalField(e, "scatter_spread", t.scatterSpread, ctx);
+        optionalField(e, "hu", t.typicalHu, ctx);
         if (e.contains("colour")) {
             const auto c = requireField<std::vector<int>>(e, "colour", ctx);
             if (c.size() != 3) throwFieldError(ctx, "colour", "must have 3 components");
@@ -36,6 +37,7 @@ TissueTable TissueTable::load(const std::string& path) {
         }
         if (t.attenuationDbPerCmMhz < 0) throwFieldError(ctx, "attenuation", "must be >= 0");
         if (t.impedanceMRayl <= 0) throwFieldError(ctx, "impedance", "must be > 0");
+        if (!(t.typicalHu >= -1024 && t.typicalHu <= 3071)) throwFieldError(ctx, "hu", "must be in -1024..3071");
         if (t.scatterDensity < 0 || t.scatterDensity > 1) throwFieldError(ctx, "scatter_density", "must be in [0, 1]");
         table.m_index[t.id] = static_cast<int>(table.m_entries.size());
         table.m_entries.push_back(t);

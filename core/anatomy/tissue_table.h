@@ -46,6 +46,7 @@ struct TissueProperties {
     double scatterMean = 0.5;      // mu0: mean scatterer amplitude
     double scatterDensity = 0.5;   // mu1: fraction of cells holding a scatterer
     double scatterSpread = 0.1;    // sigma0: spread of scatterer amplitudes
+    double typicalHu = 40.0;       // typical CT number (HU, non-contrast): synthetic CTs, the echo model's reference
     std::array<uint8_t, 3> colour{128, 128, 128}; // overlay colour, RGB
 };
 

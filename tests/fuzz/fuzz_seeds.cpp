@@ -1,5 +1,5 @@
 // Writes the seed corpus of every fuzz target, with the project's own writers, into
-// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay).
+// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map).
 //   fuzz-seeds DIR
 #include "anatomy/nifti_io.h"
 #include "anatomy/phantom_generator.h"
@@ -39,6 +39,20 @@ void writeNifti(const fs::path& dir) {
     anatomy::LabelVolume tiny(Vec3i(6, 5, 4), Vec3(0.8, 1.2, 2.5), Vec3(-3, 4, -5), 1);
     for (size_t i = 0; i < tiny.voxels.size(); ++i) tiny.voxels[i] = uint8_t(i % 23);
     anatomy::writeNiftiLabels((dir / "nifti" / "tiny.nii").string(), tiny);
+    // What the importer tells apart: another tool's multilabel map (unmarked, IDs up to 117), a
+    // CT (int16 HU, LPS) and a single LPS mask.
+    anatomy::NiftiWriteOptions foreign;
+    foreign.description = "";
+    anatomy::LabelVolume ml = tiny;
+    for (size_t i = 0; i < ml.voxels.size(); ++i) ml.voxels[i] = uint8_t((i * 37) % 118);
+    anatomy::writeNiftiLabels((dir / "nifti" / "multilabel.nii").string(), ml, foreign);
+    foreign.orientation = anatomy::NiftiOrientation::Lps;
+    std::vector<int16_t> hu(tiny.voxelCount());
+    for (size_t i = 0; i < hu.size(); ++i) hu[i] = int16_t(int(i * 97 % 2000) - 1000);
+    anatomy::writeNiftiInt16((dir / "nifti" / "ct.nii").string(), tiny, hu, foreign);
+    anatomy::LabelVolume mask = tiny;
+    for (size_t i = 0; i < mask.voxels.size(); ++i) mask.voxels[i] = uint8_t(i % 3 == 0);
+    anatomy::writeNiftiLabels((dir / "nifti" / "mask.nii").string(), mask, foreign);
     const std::string sidecarOf = (dir / "landmarks" / "phantom.nii").string();
     anatomy::writeLandmarkSidecar(sidecarOf, ph.landmarks);
 }
@@ -108,13 +122,17 @@ int main(int argc, char** argv) {
     }
     try {
         const fs::path dir = argv[1];
-        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay"}) {
+        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map"}) {
             fs::remove_all(dir / t);  // only what this build writes
             fs::create_directories(dir / t);
         }
         writeNifti(dir);
         fs::copy_file(resourcePath("tissues.json"), dir / "tissues" / "tissues.json", fs::copy_options::overwrite_existing);
         fs::copy_file(resourcePath("views.json"), dir / "views" / "views.json", fs::copy_options::overwrite_existing);
+        for (const char* m : {"total", "heartchambers_highres"})
+            fs::copy_file(resourcePath(std::string("class_maps/") + m + ".json"), dir / "class_map" / (std::string(m) + ".json"),
+                          fs::copy_options::overwrite_existing);
+        writeFileAtomic((dir / "class_map" / "plain.json").string(), "{\"1\": \"heart\", \"2\": \"aorta\", \"7\": \"esophagus\"}");
         writeRunConfigs(dir);
         writeModels(dir);
         writeReplay(dir);
