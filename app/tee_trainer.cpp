@@ -130,6 +130,9 @@ int main(int argc, char** argv) {
     parser.addHelpOption();
     parser.addOption({"cohort", "Cohort: default or laa.", "name", "default"});
     parser.addOption({"patient", "Patient ID (default: the cohort's first test patient).", "id"});
+    parser.addOption({"nifti", "A patient of your own: this trainer's label map, TotalSegmentator's mask folders (comma-separated: the total and heartchambers_highres outputs) or a multilabel map with --labels.", "paths"});
+    parser.addOption({"labels", "Class map of a multilabel --nifti file: total, heartchambers_highres or a JSON file.", "map"});
+    parser.addOption({"ct", "With --nifti: the CT the labels were segmented from (.nii/.nii.gz).", "path"});
     parser.addOption({"model", "Guidance policy (a model file from tee-cli train; default: the shipped models/crl-ba.teemodel; crl-ba-laa.teemodel on the laa cohort).", "path"});
     parser.addOption({"no-model", "Start without a guidance policy (manual training)."});
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
@@ -156,6 +159,16 @@ int main(int argc, char** argv) {
         auto bank = std::make_shared<const teesim::env::PatientBank>(cohort, sim);
         teesim::ui::TrainerWindow window(bank, id);
         window.show();
+        if (parser.isSet("nifti")) {
+            teesim::anatomy::ImportOptions o;
+            for (const QString& p : parser.value("nifti").split(',', Qt::SkipEmptyParts)) o.paths.push_back(p.toStdString());
+            o.labels = parser.value("labels").toStdString();
+            o.ctPath = parser.value("ct").toStdString();
+            window.openSegmentation(o);
+        } else if (parser.isSet("labels") || parser.isSet("ct")) {
+            std::cerr << "tee-trainer: --labels and --ct go with --nifti\n";
+            return 2;
+        }
         if (parser.isSet("bench")) {
             bool ok = false;
             const int n = parser.value("bench").toInt(&ok);

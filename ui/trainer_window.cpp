@@ -1,5 +1,7 @@
 #include "ui/trainer_window.h"
 
+#include "ui/import_dialog.h"
+
 #include "common/error.h"
 #include "common/resources.h"
 
@@ -28,6 +30,7 @@
 #include <QKeyEvent>
 #include <QLabel>
 #include <QMessageBox>
+#include <QStatusBar>
 #include <QPushButton>
 #include <QSlider>
 #include <QSplitter>
@@ -86,9 +89,8 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         connect(open, &QPushButton::clicked, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
         connect(m_patientEdit, &QLineEdit::returnPressed, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
         connect(nifti, &QPushButton::clicked, this, [this] {
-            const QString path = QFileDialog::getOpenFileName(this, QStringLiteral("Open a label map"), QString(),
-                                                              QStringLiteral("NIfTI label maps (*.nii *.nii.gz)"));
-            if (!path.isEmpty()) openNifti(path);
+            ImportDialog dialog(this);
+            if (dialog.exec() == QDialog::Accepted) openSegmentation(dialog.options());
         });
     }
     const auto& names = probe::dofNames();
@@ -219,18 +221,22 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     });
     auto b = m_bank;
     auto id = m_patientId;
-    loadPatientAsync(id, [b, id] { return b->get(id); });
+    loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
 }
 
-void TrainerWindow::loadPatientAsync(std::string name, std::function<env::PatientContextPtr()> load) {
-    if (m_loadWatcher.isRunning()) return;
-    m_loadingName = std::move(name);
+void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
+    if (m_loadWatcher.isRunning()) {
+        m_pendingLoad.emplace(std::move(name), std::move(load));
+        return;
+    }
     // Errors travel back as text: QtConcurrent would wrap a foreign exception and lose it.
-    m_loadWatcher.setFuture(QtConcurrent::run([load = std::move(load)]() -> Loaded {
+    m_loadWatcher.setFuture(QtConcurrent::run([load = std::move(load), name = std::move(name)]() -> Loaded {
+        std::vector<std::string> warnings;
         try {
-            return {load(), {}};
+            auto ctx = load(warnings);
+            return {ctx, {}, warnings, name};
         } catch (const std::exception& e) {
-            return {nullptr, e.what()};
+            return {nullptr, e.what(), {}, name};
         }
     }));
 }
@@ -252,16 +258,23 @@ void TrainerWindow::openCohortPatient(const QString& id) {
     }
     auto b = m_bank;
     const std::string pid = id.toStdString();
-    loadPatientAsync(pid, [b, pid] { return b->get(pid); });
+    loadPatientAsync(pid, [b, pid](std::vector<std::string>&) { return b->get(pid); });
 }
 
 void TrainerWindow::openNifti(const QString& path) {
-    const std::string p = path.toStdString();
-    loadPatientAsync(QFileInfo(path).fileName().toStdString(), [p] {
-        anatomy::LabelVolume v = anatomy::readNiftiLabels(p);
-        auto lm = anatomy::readLandmarkSidecar(p);
-        return env::buildContext(anatomy::Patient::fromLabelVolume(QFileInfo(QString::fromStdString(p)).fileName().toStdString(),
-                                                                   std::move(v), lm));
+    anatomy::ImportOptions o;
+    o.paths = {path.toStdString()};
+    openSegmentation(o);
+}
+
+void TrainerWindow::openSegmentation(const anatomy::ImportOptions& options) {
+    if (options.paths.empty() && options.ctPath.empty()) return;
+    const std::string name = options.paths.empty() ? QFileInfo(QString::fromStdString(options.ctPath)).fileName().toStdString()
+                                                   : QFileInfo(QString::fromStdString(options.paths.front())).fileName().toStdString();
+    loadPatientAsync(name, [options, name](std::vector<std::string>& warnings) {
+        anatomy::ImportedSegmentation s = anatomy::importSegmentation(options);
+        warnings = s.warnings;
+        return env::buildContext(anatomy::Patient::fromLabelVolume(name, std::move(s.volume), s.landmarks, {}, std::move(s.huVoxels)));
     });
 }
 
@@ -479,19 +492,27 @@ QString TrainerWindow::shortcutHelp() {
 
 void TrainerWindow::onPatientLoaded() {
     const Loaded loaded = m_loadWatcher.result();
+    if (m_pendingLoad) {
+        auto next = std::move(*m_pendingLoad);
+        m_pendingLoad.reset();
+        loadPatientAsync(std::move(next.first), std::move(next.second));
+    }
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the patient"), QString::fromStdString(loaded.error));
         if (!m_ctx) m_live->setMessage(QString::fromStdString(loaded.error));
         return;
     }
     const env::PatientContextPtr ctx = loaded.ctx;
+    m_importNotes.clear();
+    for (const auto& w : loaded.warnings) m_importNotes += (m_importNotes.isEmpty() ? "" : "; ") + QString::fromStdString(w);
+    if (!m_importNotes.isEmpty()) statusBar()->showMessage(m_importNotes, 30000);
     finishAttempt(false);
     setAutopilot(false);
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
     m_ctx = ctx;
-    m_patientId = m_loadingName;
+    m_patientId = loaded.name;
     m_patientEdit->setText(QString::fromStdString(m_patientId));
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(m_patientId)));
     m_lastOrigin.reset();

@@ -4,6 +4,7 @@
 // the goal, and a teaching overlay that names the structures. Simulation runs on a worker
 // thread; the GUI thread only paints.
 
+#include "anatomy/segmentation_import.h"
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
 
@@ -14,6 +15,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 
 class QCheckBox;
 class QComboBox;
@@ -103,10 +105,14 @@ public:
     double positionErrorMm() const { return m_lastError.positionMm; }
     double angleErrorDeg() const { return m_lastError.angleDeg; }
 
-    // Patients: a cohort patient by ID, or a label map from disk. Errors (unknown ID, bad
-    // file) are shown in a dialog and the current patient stays.
+    // Patients: a cohort patient by ID, or a patient of one's own from disk (a label map,
+    // TotalSegmentator's mask folders or a multilabel map with its class map, and optionally
+    // the CT). Errors (unknown ID, bad or foreign file) are shown in a dialog and the current
+    // patient stays; import warnings go to the status bar.
     void openCohortPatient(const QString& id);
     void openNifti(const QString& path);
+    void openSegmentation(const anatomy::ImportOptions& options);
+    QString importNotes() const { return m_importNotes; }
     QString patientName() const { return QString::fromStdString(m_patientId); }
     QString lastError() const { return m_lastError2; }
     // The loaded guidance model's warning (trained on another anatomy version), or "".
@@ -136,11 +142,15 @@ protected:
 private:
     void onPatientLoaded();
     void onTemplateLoaded();
-    void loadPatientAsync(std::string name, std::function<env::PatientContextPtr()> load);
     struct Loaded {
         env::PatientContextPtr ctx;
-        std::string error;  // what went wrong, when ctx is null
+        std::string error;                  // what went wrong, when ctx is null
+        std::vector<std::string> warnings;  // an import's notes (resampling, files not used)
+        std::string name;                   // the patient's name in the window
     };
+    using LoadFunction = std::function<env::PatientContextPtr(std::vector<std::string>& warnings)>;
+    // Loads in the background; a request made while one runs waits for it (the latest wins).
+    void loadPatientAsync(std::string name, LoadFunction load);
     void showError(const QString& title, const QString& message);
     void finishAttempt(bool reached);
     void refreshGoalAvailability();
@@ -190,7 +200,8 @@ private:
     QCheckBox* m_exactHintBox = nullptr;
     QPushButton* m_autopilotButton = nullptr;
     QLabel* m_policyLabel = nullptr;
-    QString m_policyWarning;  // the loaded model's anatomy-version warning ("" when it matches)
+    QString m_policyWarning;
+    QString m_importNotes;  // the loaded model's anatomy-version warning ("" when it matches)
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;
@@ -203,7 +214,7 @@ private:
     std::string m_templateLoading;              // the template patient being generated
     std::optional<QString> m_pendingTemplate;   // chosen while another was loading
     QComboBox* m_templateBox = nullptr;
-    std::string m_loadingName;
+    std::optional<std::pair<std::string, LoadFunction>> m_pendingLoad;
     QLineEdit* m_patientEdit = nullptr;
     QTableWidget* m_sessionTable = nullptr;
     std::vector<Attempt> m_attempts;

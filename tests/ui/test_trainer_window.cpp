@@ -5,6 +5,8 @@
 
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
+#include "anatomy/segmentation_export.h"
+#include "anatomy/segmentation_import.h"
 #include "common/json_util.h"
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
@@ -429,6 +431,61 @@ private Q_SLOTS:
         QVERIFY(!m_window->liveImage().isNull());
         m_window->selectGoal("me_av_sax");
         QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+    }
+
+    void aTotalSegmentatorPatientOpensWithItsViewsPlannedAndRendered() {
+        // A chest CT's TotalSegmentator output (built from an exported cohort patient: the
+        // 'total' and 'heartchambers_highres' folders, nothing else) opens as the patient, and
+        // the seed paper's six views are available goals that render.
+        QTemporaryDir dir;
+        auto cohort = anatomy::Cohort::byName("default");
+        const anatomy::Phantom ph = cohort->phantom(cohort->split(anatomy::Split::Test).at(2).id);
+        anatomy::TotalSegmentatorExportOptions ex;
+        ex.extras = false;
+        const std::string root = dir.filePath("seg").toStdString();
+        anatomy::exportTotalSegmentator(ph.volume, root, ex);
+        anatomy::ImportOptions o;
+        o.paths = {root + "/total", root + "/heartchambers_highres"};
+        const int frames = m_window->framesShown();
+        m_window->openSegmentation(o);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "total", 90000);
+        QVERIFY2(m_window->importNotes().contains("empty mask"), qPrintable(m_window->importNotes()));
+        waitForNewFrame(frames);
+        QVERIFY(!m_window->liveImage().isNull());
+        auto* box = m_window->findChild<QComboBox*>("goal");
+        auto* model = qobject_cast<QStandardItemModel*>(box->model());
+        QImage previous;
+        for (const char* view : {"me_4ch", "me_5ch", "me_2ch", "me_lax", "me_av_sax", "me_laa"}) {
+            const int row = box->findData(QString(view));
+            QVERIFY2(row > 0 && (model->item(row)->flags() & Qt::ItemIsEnabled), view);
+            m_window->selectGoal(view);
+            QTRY_VERIFY2_WITH_TIMEOUT(!m_window->goalImage().isNull() && m_window->goalImage() != previous, view, 30000);
+            previous = m_window->goalImage();
+        }
+
+        // A foreign multilabel map (TotalSegmentator's IDs, no class map given) is refused with
+        // guidance, and the patient stays.
+        anatomy::LabelVolume ml(ph.volume.dims, ph.volume.spacingMm, ph.volume.originMm, 0);
+        for (size_t i = 0; i < ml.voxels.size(); ++i)
+            if (ph.volume.voxels[i] == anatomy::labels::kEsophagus) ml.voxels[i] = 15;  // 'total': esophagus
+            else if (ph.volume.voxels[i] == anatomy::labels::kAorta) ml.voxels[i] = 52;
+            else if (ph.volume.voxels[i] >= anatomy::labels::kAtriumLeft && ph.volume.voxels[i] <= anatomy::labels::kHeartWall) ml.voxels[i] = 51;
+        anatomy::NiftiWriteOptions foreign;
+        foreign.description = "";
+        const QString path = dir.filePath("total_ml.nii.gz");
+        anatomy::writeNiftiLabels(path.toStdString(), ml, foreign);
+        m_window->openNifti(path);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("do not match this project's label table"), 30000);
+        QVERIFY(m_window->lastError().contains("--labels total"));
+        QCOMPARE(m_window->patientName(), QString("total"));
+        // Given its class map, it reads as TotalSegmentator's heart-only output: refused,
+        // naming the task that gives the chambers.
+        anatomy::ImportOptions withMap;
+        withMap.paths = {path.toStdString()};
+        withMap.labels = "total";
+        m_window->openSegmentation(withMap);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("heartchambers_highres"), 30000);
+        QCOMPARE(m_window->patientName(), QString("total"));
     }
 };
 
