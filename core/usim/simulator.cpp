@@ -50,6 +50,13 @@ constexpr double kRefineStepMm = 8.0;       // label sampling inside long segmen
 constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
 constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
 constexpr float kCellOffset = 65536.0f;     // keeps speckle cell coordinates positive (multiple of 128)
+// A patient's CT, where it has one: inside each tissue the scattering follows the local HU.
+constexpr int kCalciumHu = 500;             // at and above, in a non-bone tissue: calcification (contrast-filled blood stays below)
+constexpr float kCalciumScatterMean = 2.0f; // calcium scatters strongly: about 13 dB over soft tissue, near white
+constexpr double kCalciumAttDbPerCmMhz = 5.0; // and attenuates: a few mm of it shadow what lies behind (bone: 20)
+constexpr float kHuPerScatterEFold = 150.0f; // tissue denser by this many HU than its typical scatters e times more
+constexpr float kMinHuGain = 0.5f, kMaxHuGain = 2.0f;
+constexpr double kBloodPoolDensity = 0.1;   // tissues scattering sparser than this are blood pools: iodine contrast does not echo
 
 std::string fmt(double v) {
     std::ostringstream os;
@@ -276,6 +283,13 @@ struct Simulator::Impl {
     std::array<int, 256> scatterThreshold{};   // cell holds a scatterer when its u7 < this
     std::array<bool, 256> hard{};              // air- or bone-like: near-total reflection
     float tgcCapDbPerMm = 0.0f;                // soft-tissue two-way attenuation (TGC cap)
+    // The patient's CT (null without one) and what the echo model compares it with.
+    const int16_t* hu = nullptr;
+    const anatomy::LabelVolume* volume = nullptr;
+    std::array<float, 256> typicalHu{};
+    std::array<bool, 256> bloodPool{};
+    float calciumAttDbPerMm = 0.0f;
+    int16_t huAt(float x, float y, float z) const;
 
     std::mutex cacheMutex;
     std::map<std::pair<int, int>, std::shared_ptr<const FrameGeometry>> cache;
@@ -285,6 +299,9 @@ struct Simulator::Impl {
     // One ray: speckle amplitude into `row`, interface intensity into `ifRow`.
     void walkRay(const sim_detail::WalkParams& wp, const float org[3], const float dir[3], sim_detail::Scratch& s,
                  float* row, float* ifRow, bool doSpeckle, bool doTgc) const;
+    // The CT's effect on samples [j0, j1) of a piece of medium m: fills s.ctGain and s.ctQ,
+    // returns calcium's two-way attenuation over the piece (dB).
+    float ctAlongPiece(uint8_t m, const float org[3], const float dir[3], float dr, int j0, int j1, sim_detail::Scratch& s) const;
 };
 
 std::shared_ptr<const FrameGeometry> Simulator::Impl::geometry(const SimulatorConfig& cfg, int width, int height) {
@@ -420,6 +437,15 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
         im.hard[id] = t.impedanceMRayl < kAirImpedanceMRayl || t.impedanceMRayl > kBoneImpedanceMRayl;
     }
     im.tgcCapDbPerMm = im.attDbPerMm[anatomy::labels::kSoftTissue];
+    if (m_patient->hasCt()) {
+        im.hu = m_patient->huVoxels().data();
+        im.volume = &vol;
+        for (int id = 0; id < 256; ++id) {
+            im.typicalHu[id] = static_cast<float>(tissues[id].typicalHu);
+            im.bloodPool[id] = tissues[id].scatterDensity < kBloodPoolDensity;
+        }
+        im.calciumAttDbPerMm = static_cast<float>(2.0 * kCalciumAttDbPerCmMhz * f / 10.0);
+    }
     im.speckle = &SpeckleField::instance();
     im.noise = &NoiseTable::instance();
     im.scene = std::make_unique<EmbreeScene>(m_patient->meshes());
@@ -439,6 +465,8 @@ struct Scratch {
     std::vector<float> pieceT;  // medium pieces along a ray: start distance
     std::vector<uint8_t> pieceLabel;
     std::vector<float> pieceCos;// |cos| of the interface at the piece start (1 if implicit)
+    std::vector<float> ctGain;  // [samples] scatter amplitude factor from the CT (< 0: calcium)
+    std::vector<float> ctQ;     // [samples] extra one-way amplitude factor per sample (calcium's attenuation)
 };
 
 Scratch& scratch() {
@@ -709,6 +737,8 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
         // Samples with their centre in [ta, tb).
         const int jEnd = std::min(nSamples, static_cast<int>(std::ceil(tb / dr - 0.5f)));
         const float kAtt = attDbPerMm[m];
+        float ctDb = 0.0f;  // calcium's extra two-way attenuation in this piece, dB
+        if (hu && jNext < jEnd) ctDb = ctAlongPiece(m, org, dir, dr, jNext, jEnd, s);
         if (jNext < jEnd) {
             const float r0 = (jNext + 0.5f) * dr;
             if (doTgc) {
@@ -729,25 +759,73 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
                 const float cy0 = (org[1] + r0 * dir[1]) * cs + kCellOffset;
                 const float cz0 = (org[2] + r0 * dir[2]) * cs + kCellOffset;
                 const float sx = dir[0] * dr * cs, sy = dir[1] * dr * cs, sz = dir[2] * dr * cs;
-                for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
-                    const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
-                                                                    static_cast<int>(cy0 + n * sy),
-                                                                    static_cast<int>(cz0 + n * sz))];
-                    const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
-                    const float signedAmp = (cell & 0x100u) ? -amp : amp;
-                    row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
-                    ampA *= qa;
+                if (!hu) {
+                    for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
+                        const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
+                                                                        static_cast<int>(cy0 + n * sy),
+                                                                        static_cast<int>(cz0 + n * sz))];
+                        const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
+                        const float signedAmp = (cell & 0x100u) ? -amp : amp;
+                        row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
+                        ampA *= qa;
+                    }
+                } else {
+                    // With a CT: the tissue's scattering scaled by its local density; calcium
+                    // scatters wherever it is, brightly, and attenuates what lies behind it.
+                    const float muCa = kCalciumScatterMean * wp.scatterAmpScale;
+                    for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
+                        const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
+                                                                        static_cast<int>(cy0 + n * sy),
+                                                                        static_cast<int>(cz0 + n * sz))];
+                        const float g = s.ctGain[j];
+                        const float tissueAmp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
+                        const float amp = g < 0.0f ? muCa + (tissueAmp - mu0) : tissueAmp * g;
+                        const float signedAmp = (cell & 0x100u) ? -amp : amp;
+                        row[j] += (g < 0.0f || static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
+                        ampA *= qa * s.ctQ[j];
+                    }
                 }
             }
             jNext = jEnd;
         }
-        A *= dbToIntensity(-kAtt * (tb - ta));
+        A *= dbToIntensity(-kAtt * (tb - ta) - ctDb);
         attDb += kAtt * (tb - ta);
         if (A < kDeadIntensity) A = 0.0f;
     }
     // A shadowed tail counts as fully attenuated soft tissue for the TGC.
     if (doTgc)
         for (int j = jNext; j < nSamples; ++j) s.tgcSum[j] += tgcCapDbPerMm * (j + 0.5f) * dr;
+}
+
+int16_t Simulator::Impl::huAt(float x, float y, float z) const {
+    const anatomy::LabelVolume& v = *volume;
+    const int i = static_cast<int>(std::lround((x - v.originMm.x()) / v.spacingMm.x()));
+    const int j = static_cast<int>(std::lround((y - v.originMm.y()) / v.spacingMm.y()));
+    const int k = static_cast<int>(std::lround((z - v.originMm.z()) / v.spacingMm.z()));
+    return v.inside(i, j, k) ? hu[v.index(i, j, k)] : static_cast<int16_t>(typicalHu[0]);
+}
+
+float Simulator::Impl::ctAlongPiece(uint8_t m, const float org[3], const float dir[3], float dr, int j0, int j1, Scratch& s) const {
+    if (static_cast<int>(s.ctGain.size()) < j1) {
+        s.ctGain.resize(static_cast<size_t>(j1));
+        s.ctQ.resize(static_cast<size_t>(j1));
+    }
+    const float calciumQ = dbToAmplitude(-calciumAttDbPerMm * dr);
+    float db = 0.0f;
+    for (int j = j0; j < j1; ++j) {
+        const float r = (j + 0.5f) * dr;
+        const int h = huAt(org[0] + r * dir[0], org[1] + r * dir[1], org[2] + r * dir[2]);
+        if (!hard[m] && h >= kCalciumHu) {
+            s.ctGain[j] = -1.0f;
+            s.ctQ[j] = calciumQ;
+            db += calciumAttDbPerMm * dr;
+        } else {
+            s.ctGain[j] = bloodPool[m] ? 1.0f
+                                       : std::clamp(std::exp((static_cast<float>(h) - typicalHu[m]) / kHuPerScatterEFold), kMinHuGain, kMaxHuGain);
+            s.ctQ[j] = 1.0f;
+        }
+    }
+    return db;
 }
 
 } // namespace teesim::usim

@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <functional>
 #include <cmath>
 #include <map>
 #include <thread>
@@ -80,6 +81,7 @@ anatomy::TriangleMesh box(uint8_t label, const Vec3& lo, const Vec3& hi) {
 
 struct PatientOptions {
     bool lung = true;
+    std::function<int16_t(uint8_t label, const Vec3& p)> hu;  // the patient's CT (HU per voxel); none when empty
     int sphereCopies = 1;          // extra identical sphere meshes (shared-boundary duplicates)
     double copyRadiusOffsetMm = 0; // radius offset of the copies
 };
@@ -98,8 +100,15 @@ anatomy::PatientPtr makePatient(const PatientOptions& o = {}) {
         meshes.push_back(icosphere(lbl::kMyocardium, kSphereCentre, kSphereRadius + o.copyRadiusOffsetMm, 4));
     if (o.lung) meshes.push_back(box(lbl::kLungLeft, Vec3(59.5, -0.5, 24.5), Vec3(100.5, 100.5, 34.5)));
     anatomy::Centreline oesophagus({Vec3(50, 50, 0), Vec3(50, 50, 5), Vec3(50, 50, 10)}, 8.0);
+    std::vector<int16_t> hu;
+    if (o.hu) {
+        hu.resize(vol.voxelCount());
+        for (int k = 0; k < 100; ++k)
+            for (int j = 0; j < 100; ++j)
+                for (int i = 0; i < 100; ++i) hu[vol.index(i, j, k)] = o.hu(vol.at(i, j, k), vol.worldOf(i, j, k));
+    }
     return std::make_shared<const anatomy::Patient>("synthetic", std::move(vol), std::move(meshes),
-                                                    std::move(oesophagus), anatomy::Landmarks{});
+                                                    std::move(oesophagus), anatomy::Landmarks{}, std::move(hu));
 }
 
 // Lateral +x, axial +z (towards the sphere), elevation = lateral x axial = -y.
@@ -485,6 +494,56 @@ private Q_SLOTS:
         QVERIFY(std::abs(f.msPer128 * f.imagesPerSec128 - 1000.0) < 1e-6);
         QCOMPARE(f.triangles, static_cast<int>(m_patient->triangleCount()));
         QVERIFY_THROWS_EXCEPTION(teesim::Error, benchmarkSimulator(*m_sim, {}, 0.05));
+    }
+
+    void ctIntensitiesModulateTheEcho() {
+        // In the CT's frame: the probe looks along +z; depth = z - 10 mm on the central line.
+        const auto& table = anatomy::TissueTable::defaultTable();
+        auto typical = [&](uint8_t l, const Vec3&) { return int16_t(table[l].typicalHu); };
+        const SectorConfig& sc = m_sim->config().sector;
+        const int w = 256, h = 256;
+        const SectorLayout L = SectorLayout::make(sc, w, h);
+        auto render = [&](const PatientOptions& o) { return Simulator(makePatient(o)).render(basePlane(), w, h, 3).bmode; };
+        PatientOptions plain;
+        plain.lung = false;
+        const cv::Mat base = render(plain);
+
+        // A CT at each tissue's typical HU changes nothing, except in the voxels a boundary
+        // cuts (the mesh and the voxel grid draw it a fraction of a voxel apart).
+        auto nearlySame = [&](const cv::Mat& a) {
+            cv::Mat diff;
+            cv::absdiff(a, base, diff);
+            return correlation(a, base) > 0.999 && cv::mean(diff)[0] < 0.1;
+        };
+        PatientOptions flat = plain;
+        flat.hu = typical;
+        QVERIFY(nearlySame(render(flat)));
+
+        // Contrast-filled blood (350 HU) echoes as blood does: iodine does not scatter ultrasound.
+        PatientOptions contrast = plain;
+        contrast.hu = [&](uint8_t l, const Vec3& p) { return l == lbl::kVentricleLeft ? int16_t(350) : typical(l, p); };
+        QVERIFY(nearlySame(render(contrast)));
+
+        // A calcified plate in the tissue 15-19 mm deep is bright and shadows what lies behind it.
+        PatientOptions calcium = plain;
+        calcium.hu = [&](uint8_t l, const Vec3& p) {
+            return std::abs(p.x() - 50) < 12 && p.z() >= 25 && p.z() < 29 ? int16_t(1000) : typical(l, p);
+        };
+        const cv::Mat calc = render(calcium);
+        auto plate = [](double x, double d) { return std::abs(x) < 6 && d >= 14.0 && d < 17.0; };  // its front, blurred by the pulse
+        auto behind = [](double x, double d) { return std::abs(x) < 4 && d >= 85 && d < 100; };
+        const double plateBase = meanWhere(base, L, plate), plateCalc = meanWhere(calc, L, plate);
+        const double behindBase = meanWhere(base, L, behind), behindCalc = meanWhere(calc, L, behind);
+        QVERIFY2(plateCalc > plateBase + 20, qPrintable(QString("calcified plate %1 vs tissue %2").arg(plateCalc).arg(plateBase)));
+        QVERIFY2(behindCalc < 0.5 * behindBase, qPrintable(QString("behind the plate %1 vs %2 without it").arg(behindCalc).arg(behindBase)));
+
+        // Denser tissue (typical + 150 HU) scatters more: it is brighter; the blood is not.
+        PatientOptions dense = plain;
+        dense.hu = [&](uint8_t l, const Vec3& p) { return int16_t(typical(l, p) + (l == lbl::kSoftTissue ? 150 : 0)); };
+        const cv::Mat d = render(dense);
+        auto tissue = [](double x, double dd) { return std::abs(x) < 10 && dd >= 10 && dd < 25; };
+        QVERIFY2(meanWhere(d, L, tissue) > meanWhere(base, L, tissue) + 5,
+                 qPrintable(QString("%1 vs %2").arg(meanWhere(d, L, tissue)).arg(meanWhere(base, L, tissue))));
     }
 };
 
