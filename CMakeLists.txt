@@ -37,6 +37,8 @@ find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(embree 3 REQUIRED)
+# GDCM: DICOM CT series (anatomy only).
+find_package(GDCM 3 REQUIRED)
 find_package(VTK 9 REQUIRED COMPONENTS
   CommonCore CommonDataModel CommonExecutionModel CommonTransforms
   FiltersCore FiltersGeneral FiltersModeling ImagingCore ImagingGeneral IOImage

@@ -64,7 +64,7 @@ const char* kPatientOptions =
     "                      'heartchambers_highres' tasks' output folders), or multilabel maps with --labels\n"
     "  --labels MAP        class map of a multilabel --nifti file: total, heartchambers_highres or a\n"
     "                      JSON file {\"1\": \"heart\", ...} (one, or one per file, comma-separated)\n"
-    "  --ct PATH           the CT the labels were segmented from (.nii/.nii.gz): the echo model\n"
+    "  --ct PATH           the CT the labels were segmented from (.nii/.nii.gz, or its DICOM series folder): the echo model\n"
     "                      modulates each tissue's scattering by its HU (calcium bright, with a shadow)\n"
     "  --voxel-mm X        voxel size masks and multilabel maps are resampled to [1.5]\n";
 

@@ -132,7 +132,7 @@ int main(int argc, char** argv) {
     parser.addOption({"patient", "Patient ID (default: the cohort's first test patient).", "id"});
     parser.addOption({"nifti", "A patient of your own: this trainer's label map, TotalSegmentator's mask folders (comma-separated: the total and heartchambers_highres outputs) or a multilabel map with --labels.", "paths"});
     parser.addOption({"labels", "Class map of a multilabel --nifti file: total, heartchambers_highres or a JSON file.", "map"});
-    parser.addOption({"ct", "With --nifti: the CT the labels were segmented from (.nii/.nii.gz).", "path"});
+    parser.addOption({"ct", "With --nifti: the CT the labels were segmented from (.nii/.nii.gz, or its DICOM series folder).", "path"});
     parser.addOption({"model", "Guidance policy (a model file from tee-cli train; default: the shipped models/crl-ba.teemodel; crl-ba-laa.teemodel on the laa cohort).", "path"});
     parser.addOption({"no-model", "Start without a guidance policy (manual training)."});
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});

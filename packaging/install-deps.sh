@@ -7,7 +7,7 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git
   clang-14 libclang-rt-14-dev
   qt6-base-dev libgl-dev
-  libvtk9-dev
+  libvtk9-dev libgdcm-dev
   libopencv-dev
   libembree-dev
   libtorch-dev libopenblas0-openmp libgloo-dev

@@ -81,10 +81,16 @@ ImportDialog::ImportDialog(QWidget* parent) : QDialog(parent) {
     auto* ctRow = new QHBoxLayout;
     m_ct = new QLineEdit(this);
     m_ct->setObjectName("import_ct");
-    m_ct->setPlaceholderText(QStringLiteral("optional: the CT (.nii.gz); calcium and tissue density show in the echo"));
-    auto* ct = new QPushButton(QStringLiteral("…"), this);
+    m_ct->setPlaceholderText(QStringLiteral("optional: the CT (.nii.gz, or its DICOM folder); calcium and tissue density show in the echo"));
+    auto* ct = new QPushButton(QStringLiteral("File…"), this);
+    auto* dicom = new QPushButton(QStringLiteral("DICOM folder…"), this);
     ctRow->addWidget(m_ct, 1);
     ctRow->addWidget(ct);
+    ctRow->addWidget(dicom);
+    connect(dicom, &QPushButton::clicked, this, [this] {
+        const QString p = QFileDialog::getExistingDirectory(this, QStringLiteral("CT series (one DICOM file per slice)"));
+        if (!p.isEmpty()) m_ct->setText(p);
+    });
     form->addRow(QStringLiteral("CT"), ctRow);
     connect(ct, &QPushButton::clicked, this, [this] {
         const QString p = QFileDialog::getOpenFileName(this, QStringLiteral("CT volume"), QString(), QStringLiteral("NIfTI (*.nii *.nii.gz)"));

@@ -1,5 +1,7 @@
 #include "anatomy/nifti_io.h"
 
+#include "anatomy/vtk_errors.h"
+
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
@@ -38,30 +40,8 @@ namespace {
 // Deflate's limit: at most about 1032 output bytes per compressed byte.
 constexpr double kMaxGzipRatio = 1032.0;
 
-// Collects VTK error events of one algorithm so they become teesim::Error, not console noise.
-struct ErrorCatcher {
-    std::string message;
-    vtkSmartPointer<vtkCallbackCommand> command = vtkSmartPointer<vtkCallbackCommand>::New();
-    vtkSmartPointer<vtkCallbackCommand> ignore = vtkSmartPointer<vtkCallbackCommand>::New();
-    explicit ErrorCatcher(vtkObject* obj) {
-        command->SetClientData(this);
-        command->SetCallback([](vtkObject*, unsigned long, void* client, void* data) {
-            auto* self = static_cast<ErrorCatcher*>(client);
-            if (self->message.empty() && data) self->message = static_cast<const char*>(data);
-        });
-        obj->AddObserver(vtkCommand::ErrorEvent, command);
-        // Warnings (e.g. "sform flipped compared to qform") are not failures: observed, so
-        // VTK does not print them, and dropped.
-        obj->AddObserver(vtkCommand::WarningEvent, ignore);
-    }
-};
-
-std::string firstLine(std::string s) {
-    const auto nl = s.find('\n');
-    if (nl != std::string::npos) s = s.substr(0, nl);
-    while (!s.empty() && (s.back() == '\r' || s.back() == ' ')) s.pop_back();
-    return s;
-}
+using detail::firstLine;
+using ErrorCatcher = detail::VtkErrorCatcher;
 
 bool hasNiftiExtension(const std::string& path) {
     auto ends = [&](const char* e) {

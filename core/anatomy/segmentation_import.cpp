@@ -1,5 +1,6 @@
 #include "anatomy/segmentation_import.h"
 
+#include "anatomy/dicom_io.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/patient.h"
 #include "anatomy/tissue_table.h"
@@ -528,9 +529,7 @@ std::vector<fs::path> maskFilesIn(const fs::path& dir) {
 // ---------------------------------------------------------------- the CT
 
 void attachCt(const std::string& ctPath, const NiftiImage* labelGridSource, ImportedSegmentation& out) {
-    if (fs::is_directory(ctPath))
-        throw Error(ctPath + ": a DICOM series folder; convert it to NIfTI first (dcm2niix -z y -o OUT " + ctPath + ")");
-    const NiftiImage ct = readNiftiImage(ctPath);
+    const NiftiImage ct = fs::is_directory(ctPath) ? readDicomSeries(ctPath) : readNiftiImage(ctPath);
     if (labelGridSource && !sameGrid(ct, *labelGridSource))
         out.warnings.push_back(ctPath + ": the CT's grid (" + gridText(ct) + ") differs from the labels' (" + gridText(*labelGridSource) +
                                "); resampled onto the labels' grid");

@@ -33,7 +33,7 @@ inline constexpr double kImportVoxelMm = 1.5;
 struct ImportOptions {
     std::vector<std::string> paths;  // one label map file, or mask folders (several TotalSegmentator tasks)
     std::string labels;              // class map of a multilabel file: total, heartchambers_highres or PATH.json; empty: this project's table
-    std::string ctPath;              // the CT (.nii/.nii.gz, or a DICOM series folder); empty: none
+    std::string ctPath;              // the CT: .nii/.nii.gz, or a folder holding its DICOM series; empty: none
     double voxelMm = kImportVoxelMm; // voxel size of the grid masks and multilabel maps are resampled onto
     void validate() const;
 };

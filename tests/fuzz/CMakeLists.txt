@@ -8,6 +8,7 @@ target_link_libraries(tee_fuzz_target PUBLIC tee_common PRIVATE tee_warnings)
 
 add_executable(fuzz-seeds fuzz_seeds.cpp)
 target_link_libraries(fuzz-seeds PRIVATE tee_anatomy tee_rl tee_warnings)
+target_include_directories(fuzz-seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
 
 set(TEE_FUZZ_CORPUS ${CMAKE_CURRENT_BINARY_DIR}/corpus)
 add_test(NAME fuzz_seeds COMMAND fuzz-seeds ${TEE_FUZZ_CORPUS})
@@ -50,3 +51,4 @@ tee_fuzz(run_config MUTATIONS 3000 LINKS tee_rl)
 tee_fuzz(model MUTATIONS 3000 LINKS tee_rl ZLIB::ZLIB)
 tee_fuzz(replay MUTATIONS 3000 LINKS tee_rl_data)
 tee_fuzz(class_map MUTATIONS 3000 LINKS tee_anatomy)
+tee_fuzz(dicom MUTATIONS 3000 LINKS tee_anatomy)

@@ -1,6 +1,7 @@
 // Writes the seed corpus of every fuzz target, with the project's own writers, into
-// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map).
+// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map, dicom).
 //   fuzz-seeds DIR
+#include "dicom_writer.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/phantom_generator.h"
 #include "common/atomic_file.h"
@@ -22,12 +23,6 @@ using namespace teesim;
 namespace fs = std::filesystem;
 
 namespace {
-std::string readAll(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error(path + ": cannot open");
-    return std::string((std::istreambuf_iterator<char>(in)), {});
-}
-
 void writeNifti(const fs::path& dir) {
     // A coarse phantom (4 mm voxels) as .nii and .nii.gz, its landmarks, and a tiny map with
     // anisotropic spacing.
@@ -55,6 +50,22 @@ void writeNifti(const fs::path& dir) {
     anatomy::writeNiftiLabels((dir / "nifti" / "mask.nii").string(), mask, foreign);
     const std::string sidecarOf = (dir / "landmarks" / "phantom.nii").string();
     anatomy::writeLandmarkSidecar(sidecarOf, ph.landmarks);
+}
+
+// Slices of a tiny CT series, one file each (the target reads one slice per input).
+void writeDicom(const fs::path& dir) {
+    testing::DicomSeries d;
+    d.rows = 6;
+    d.columns = 5;
+    d.slices = 2;
+    d.rowSpacingMm = 0.9;
+    d.columnSpacingMm = 0.7;
+    d.stored = [](int c, int r, int s) { return int16_t(c + 10 * r + 100 * s); };
+    const fs::path tmp = dir / "dicom" / "series";
+    fs::create_directories(tmp);
+    testing::writeDicomSeries(tmp.string(), d, {0, 1});
+    for (const auto& e : fs::directory_iterator(tmp)) fs::rename(e.path(), dir / "dicom" / e.path().filename());
+    fs::remove(tmp);
 }
 
 rl::CrlConfig tinyConfig(const std::string& preset) {
@@ -122,7 +133,7 @@ int main(int argc, char** argv) {
     }
     try {
         const fs::path dir = argv[1];
-        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map"}) {
+        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map", "dicom"}) {
             fs::remove_all(dir / t);  // only what this build writes
             fs::create_directories(dir / t);
         }
@@ -133,6 +144,7 @@ int main(int argc, char** argv) {
             fs::copy_file(resourcePath(std::string("class_maps/") + m + ".json"), dir / "class_map" / (std::string(m) + ".json"),
                           fs::copy_options::overwrite_existing);
         writeFileAtomic((dir / "class_map" / "plain.json").string(), "{\"1\": \"heart\", \"2\": \"aorta\", \"7\": \"esophagus\"}");
+        writeDicom(dir);
         writeRunConfigs(dir);
         writeModels(dir);
         writeReplay(dir);

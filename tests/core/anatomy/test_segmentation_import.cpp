@@ -8,10 +8,12 @@
 #include "anatomy/segmentation_import.h"
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
+#include "dicom_writer.h"
 #include "test_util.h"
 
 #include <QtTest/QtTest>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -341,6 +343,54 @@ private Q_SLOTS:
         writeNiftiInt16(far, away, hu, w);
         const std::string msg = errorOf([&] { importFolders({"total", "heartchambers_highres"}, far); });
         QVERIFY2(contains(msg, "not the scan they were segmented from"), msg.c_str());
+    }
+
+    void aCtAsADicomSeriesReadsAsItsNiftiDoes() {
+        // The synthetic CT as a scanner writes it: axial LPS slices, one per file, files in no
+        // particular order, stored values offset by the rescale intercept.
+        const LabelVolume& v = m_phantom.volume;
+        const std::vector<int16_t> hu = syntheticCt(v, 5);
+        testing::DicomSeries d;
+        d.columns = v.dims.x();
+        d.rows = v.dims.y();
+        d.slices = v.dims.z();
+        d.columnSpacingMm = v.spacingMm.x();
+        d.rowSpacingMm = v.spacingMm.y();
+        d.sliceSpacingMm = v.spacingMm.z();
+        const Vec3 far = v.worldMax();
+        d.position[0] = -far.x();  // LPS of the first pixel: the patient's right, anterior corner
+        d.position[1] = -far.y();
+        d.position[2] = v.originMm.z();
+        d.intercept = -1024;
+        d.stored = [&](int c, int r, int s) { return int16_t(hu[v.index(v.dims.x() - 1 - c, v.dims.y() - 1 - r, s)] + 1024); };
+        std::vector<int> order(size_t(d.slices));
+        for (int s = 0; s < d.slices; ++s) order[size_t(s)] = (s * 37) % d.slices;
+        std::sort(order.begin(), order.end());
+        order.erase(std::unique(order.begin(), order.end()), order.end());
+        QCOMPARE(int(order.size()), d.slices);
+        std::rotate(order.begin(), order.begin() + d.slices / 3, order.end());
+        const fs::path dcm = fs::path(m_tmp.path().toStdString()) / "dicom";
+        fs::create_directories(dcm);
+        testing::writeDicomSeries(dcm.string(), d, order);
+        std::ofstream((dcm / "README.txt").string()) << "not a DICOM file";
+
+        const ImportedSegmentation a = importFolders({"total", "heartchambers_highres"}, (m_dir / "ct.nii.gz").string());
+        const ImportedSegmentation b = importFolders({"total", "heartchambers_highres"}, dcm.string());
+        QVERIFY(a.huVoxels == b.huVoxels);
+        for (const auto& w : b.warnings) QVERIFY2(!contains(w, "CT's grid"), w.c_str());
+
+        // A missing slice, a lone slice, no slices.
+        fs::remove(dcm / "slice_010.dcm");
+        std::string msg = errorOf([&] { importFolders({"total", "heartchambers_highres"}, dcm.string()); });
+        QVERIFY2(contains(msg, "not evenly spaced"), msg.c_str());
+        const fs::path one = fs::path(m_tmp.path().toStdString()) / "dicom_one";
+        fs::create_directories(one);
+        fs::copy_file(dcm / "slice_000.dcm", one / "slice_000.dcm");
+        msg = errorOf([&] { importFolders({"total", "heartchambers_highres"}, one.string()); });
+        QVERIFY2(contains(msg, "one DICOM slice is not a CT volume"), msg.c_str());
+        fs::remove(one / "slice_000.dcm");
+        msg = errorOf([&] { importFolders({"total", "heartchambers_highres"}, one.string()); });
+        QVERIFY2(contains(msg, "no DICOM image"), msg.c_str());
     }
 
     void classMapsAreValidated() {
