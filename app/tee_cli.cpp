@@ -497,6 +497,9 @@ int cmdCohort(const std::vector<std::string>& argv) {
     }
     if (args.positional().size() != 1) throw UsageError("cohort needs one action: list, info or export");
     const std::string action = args.positional().front();
+    if (action == "info" && args.has("nifti")) return cohortInfoOfImport(args);
+    if (args.has("nifti") || args.has("labels") || args.has("ct") || args.has("voxel-mm"))
+        throw UsageError("--nifti, --labels, --ct and --voxel-mm go with 'cohort info' only");
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
     if (action == "list") {
         std::vector<anatomy::CohortEntry> entries = cohort->entries();
@@ -507,9 +510,6 @@ int cmdCohort(const std::vector<std::string>& argv) {
         for (const auto& e : entries) std::printf("%s %s\n", e.id.c_str(), anatomy::toString(e.split));
         return 0;
     }
-    if (action == "info" && args.has("nifti")) return cohortInfoOfImport(args);
-    if (args.has("nifti") || args.has("labels") || args.has("ct") || args.has("voxel-mm"))
-        throw UsageError("--nifti, --labels, --ct and --voxel-mm go with 'cohort info' only");
     const std::string id = args.get("patient", cohort->defaultPatientId());
     if (action == "info") {
         const auto t0 = std::chrono::steady_clock::now();

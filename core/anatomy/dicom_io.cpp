@@ -3,12 +3,16 @@
 #include "common/error.h"
 #include "common/memory.h"
 
+#include <gdcmDict.h>
+#include <gdcmDicts.h>
+#include <gdcmGlobal.h>
 #include <gdcmImage.h>
 #include <gdcmImageReader.h>
 #include <gdcmTrace.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -121,6 +125,13 @@ private:
             static const char* const kVrs[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FL", "FD", "IS", "LO", "LT", "OB", "OD", "OF", "OL", "OV",
                                                "OW", "PN", "SH", "SL", "SQ", "SS", "ST", "SV", "TM", "UC", "UI", "UL", "UN", "UR", "US", "UT", "UV"};
             if (std::none_of(std::begin(kVrs), std::end(kVrs), [&](const char* v) { return e.vr == v; })) fail("unknown value representation");
+            // GDCM asserts when a standard element carries another VR than its dictionary's.
+            const gdcm::VR dictVr = gdcm::Global::GetInstance().GetDicts().GetPublicDict().GetDictEntry(gdcm::Tag(e.group, e.elem)).GetVR();
+            if (dictVr != gdcm::VR::INVALID && !dictVr.Compatible(gdcm::VR(gdcm::VR::GetVRType(e.vr.c_str())))) {
+                char tag[16];
+                std::snprintf(tag, sizeof tag, "%04X,%04X", e.group, e.elem);
+                fail(std::string("element (") + tag + ") has value representation " + e.vr + ", the standard says " + dictVr.GetVRString(dictVr));
+            }
             static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
             if (std::any_of(std::begin(kLong), std::end(kLong), [&](const char* v) { return e.vr == v; })) {
                 if (pos + 12 > end) fail("truncated element header");

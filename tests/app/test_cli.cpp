@@ -127,6 +127,36 @@ private Q_SLOTS:
         }
     }
 
+    void totalSegmentatorExportImportsWithOrigins() {
+        // The TotalSegmentator round trip from the command line: export, info with where each
+        // structure came from, a refusal for a foreign map, and the option checks.
+        QTemporaryDir dir;
+        const QString seg = dir.filePath("seg"), ct = dir.filePath("ct.nii.gz");
+        Result r = run({"cohort", "export", "--format", "totalsegmentator", "--no-extras", "--out", seg, "--ct-out", ct});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(QFile::exists(seg + "/total/heart.nii.gz") && QFile::exists(seg + "/heartchambers_highres/heart_atrium_left.nii.gz"));
+        QVERIFY(!QFile::exists(seg + "/tee_extras"));
+        r = run({"cohort", "info", "--nifti", seg + "/total," + seg + "/heartchambers_highres", "--ct", ct});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY2(r.out.contains("file total/esophagus.nii.gz") && r.out.contains("derived: annulus and closed leaflets") &&
+                     r.out.contains("with CT intensities"),
+                 qPrintable(r.out));
+        QVERIFY(r.err.contains("warning: ") && r.err.contains("empty mask"));
+        // The CT alone, the total task alone, the CT given as labels: exit 1, one line each.
+        for (const QStringList& args : {QStringList{"plan", "--ct", ct}, QStringList{"plan", "--nifti", seg + "/total"},
+                                        QStringList{"plan", "--nifti", ct}}) {
+            r = run(args);
+            QVERIFY2(r.code == 1, qPrintable(args.join(' ') + " -> " + r.err));
+            QVERIFY2(r.err.trimmed().count('\n') == 0 || r.err.contains("warning: "), qPrintable(r.err));
+            QVERIFY2(r.err.contains("TotalSegmentator") || r.err.contains("heartchambers_highres"), qPrintable(r.err));
+        }
+        for (const QStringList& args : {QStringList{"plan", "--labels", "total"}, QStringList{"cohort", "export", "--format", "dicom", "--out", seg},
+                                        QStringList{"cohort", "list", "--nifti", seg}, QStringList{"plan", "--nifti", seg, "--voxel-mm", "9"}}) {
+            r = run(args);
+            QVERIFY2(r.code == 2, qPrintable(args.join(' ') + " -> " + QString::number(r.code) + " " + r.err));
+        }
+    }
+
     void tinyTrainThenEvalSmokeRun() {
         QTemporaryDir dir;
         const QString run = dir.filePath("run");
