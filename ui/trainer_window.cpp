@@ -56,6 +56,8 @@ QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdSt
 
 TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const std::string& patientId, QWidget* parent)
     : QMainWindow(parent), m_bank(std::move(bank)), m_patientId(patientId) {
+    m_loadPool.setMaxThreadCount(2);  // a patient and a template at once
+    m_loadPool.setThreadPriority(QThread::IdlePriority);
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(patientId)));
     auto* central = new QWidget(this);
     auto* layout = new QHBoxLayout(central);
@@ -230,7 +232,7 @@ void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
         return;
     }
     // Errors travel back as text: QtConcurrent would wrap a foreign exception and lose it.
-    m_loadWatcher.setFuture(QtConcurrent::run([load = std::move(load), name = std::move(name)]() -> Loaded {
+    m_loadWatcher.setFuture(QtConcurrent::run(&m_loadPool, [load = std::move(load), name = std::move(name)]() -> Loaded {
         std::vector<std::string> warnings;
         try {
             auto ctx = load(warnings);
@@ -690,7 +692,7 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
     // keeps running meanwhile.
     m_templateLoading = id.toStdString();
     auto b = m_bank;
-    m_templateWatcher.setFuture(QtConcurrent::run([b, sid = m_templateLoading]() -> Loaded {
+    m_templateWatcher.setFuture(QtConcurrent::run(&m_loadPool, [b, sid = m_templateLoading]() -> Loaded {
         try {
             return {b->get(sid), {}};
         } catch (const std::exception& e) {

@@ -10,6 +10,7 @@
 
 #include <QElapsedTimer>
 #include <QFutureWatcher>
+#include <QThreadPool>
 #include <QMainWindow>
 #include <QTimer>
 
@@ -183,6 +184,9 @@ private:
     QComboBox* m_goalBox = nullptr;
     QCheckBox* m_overlayBox = nullptr;
     QLabel* m_errors = nullptr;
+    // Patients and templates are built on their own thread at idle priority: on a 2-core
+    // machine a build would otherwise starve the window's thread and the image renders.
+    QThreadPool m_loadPool;
     QFutureWatcher<Loaded> m_loadWatcher;
     QFutureWatcher<RenderedFrame> m_renderWatcher;
     QFutureWatcher<RenderedFrame> m_goalWatcher;
