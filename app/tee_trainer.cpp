@@ -85,7 +85,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
         if (f.image.isNull()) return 1;
     }
     std::printf("| probe move -> new %dx%d live image (simulation + conversion, one core) | %.1f ms | %d |\n",
-                ui::TrainerWindow::kImageSize, ui::TrainerWindow::kImageSize, median(frameMs), n);
+                ui::TrainerWindow::kMinImageSize, ui::TrainerWindow::kMinImageSize, median(frameMs), n);
     // The same through the window: a key-press-sized move until the new frame is shown
     // (worker thread, hand-over, painting), and the 3D view's redraw for it.
     std::vector<double> liveMs, bothMs;

@@ -3,15 +3,23 @@
 #include <QPainter>
 #include <QtMath>
 
+#include <algorithm>
+#include <cmath>
+
 namespace teesim::ui {
+
+namespace {
+constexpr double kSectorHeightFraction = 0.7;  // share of a square render the sector's depth takes (90 deg sector)
+} // namespace
 
 SectorView::SectorView(const QString& title, QWidget* parent) : QWidget(parent), m_title(title) {
     setMinimumSize(260, 220);
     setAutoFillBackground(false);
 }
 
-void SectorView::setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg) {
+void SectorView::setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg, double apexYPx) {
     m_image = image;
+    m_apexYPx = apexYPx;
     m_mmPerPixel = mmPerPixel;
     m_depthMm = depthMm;
     m_omniplaneDeg = omniplaneDeg;
@@ -24,6 +32,32 @@ void SectorView::setMessage(const QString& message) {
     update();
 }
 
+QRect SectorView::imageArea() const { return rect().adjusted(8, 24, -48, -8); }
+
+QRect SectorView::sourceRect() const {
+    if (m_image.isNull()) return {};
+    // The sector's apex sits at the top; below its depth the square image holds only black.
+    const int rows = std::clamp(int(std::ceil(m_apexYPx + m_depthMm / m_mmPerPixel)) + 2, 1, m_image.height());
+    return QRect(0, 0, m_image.width(), rows);
+}
+
+QRect SectorView::imageRect() const {
+    const QRect src = sourceRect();
+    if (src.isEmpty()) return {};
+    const QRect area = imageArea();
+    const QSize scaled = src.size().scaled(area.size(), Qt::KeepAspectRatio);
+    return QRect(area.x() + (area.width() - scaled.width()) / 2, area.y() + (area.height() - scaled.height()) / 2, scaled.width(),
+                 scaled.height());
+}
+
+int SectorView::renderSide(int minSide, int maxSide) const {
+    // The sector is about 0.7 of the square image's height: the square that gives one image
+    // pixel per screen pixel, rounded up to a multiple of 64.
+    const QRect area = imageArea();
+    const double side = std::max(double(area.width()), area.height() / kSectorHeightFraction);
+    return std::clamp(int(std::ceil(side / 64.0)) * 64, minSide, maxSide);
+}
+
 void SectorView::paintEvent(QPaintEvent*) {
     QPainter p(this);
     p.fillRect(rect(), Qt::black);
@@ -34,13 +68,12 @@ void SectorView::paintEvent(QPaintEvent*) {
         p.drawText(rect(), Qt::AlignCenter, m_message.isEmpty() ? QStringLiteral("No image") : m_message);
         return;
     }
-    const QRect area = rect().adjusted(8, 24, -48, -8);
-    const QSize scaled = m_image.size().scaled(area.size(), Qt::KeepAspectRatio);
-    const QRect target(area.x() + (area.width() - scaled.width()) / 2, area.y(), scaled.width(), scaled.height());
-    p.drawImage(target, m_image);
+    const QRect target = imageRect();
+    const QRect src = sourceRect();
+    p.drawImage(target, m_image, src);
 
     // Depth scale: a tick per centimetre down the right side, labelled every 2 cm.
-    const double pxPerMm = double(target.height()) / (m_image.height() * m_mmPerPixel);
+    const double pxPerMm = double(target.height()) / (src.height() * m_mmPerPixel);
     const int x = target.right() + 6;
     p.setPen(QColor(120, 200, 255));
     for (int cm = 0; cm * 10 <= m_depthMm; ++cm) {

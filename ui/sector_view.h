@@ -11,19 +11,27 @@ class SectorView : public QWidget {
     Q_OBJECT
 public:
     explicit SectorView(const QString& title, QWidget* parent = nullptr);
-    // The image, its scale (mm per image pixel, depth of the sector) and the omniplane angle.
-    void setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg);
+    // The image, its scale (mm per image pixel, depth of the sector, the apex's row) and the
+    // omniplane angle.
+    void setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg, double apexYPx = 0);
     void setMessage(const QString& message);
     const QImage& image() const { return m_image; }
+    // Where the sector is drawn (widget pixels): the image cropped to the sector's depth,
+    // scaled to the free area keeping its aspect, centred; empty without an image.
+    QRect imageRect() const;
+    // The square render size that shows the sector at about one image pixel per screen pixel.
+    int renderSide(int minSide, int maxSide) const;
     QSize sizeHint() const override { return {420, 340}; }
 
 protected:
     void paintEvent(QPaintEvent*) override;
 
 private:
+    QRect imageArea() const;
+    QRect sourceRect() const;  // the image's rows that hold the sector (apex margin + depth)
     QString m_title, m_message;
     QImage m_image;
-    double m_mmPerPixel = 1, m_depthMm = 140, m_omniplaneDeg = 0;
+    double m_mmPerPixel = 1, m_depthMm = 140, m_omniplaneDeg = 0, m_apexYPx = 0;
 };
 
 } // namespace teesim::ui

@@ -36,6 +36,9 @@
 #include <QSplitter>
 #include <QStandardItemModel>
 #include <QVBoxLayout>
+#include <QTimer>
+#include <QShortcut>
+#include <QToolButton>
 #include <QtConcurrent/QtConcurrent>
 
 namespace teesim::ui {
@@ -49,6 +52,8 @@ void setCheckedQuietly(QAbstractButton* b, bool on) {
     const QSignalBlocker block(b);
     b->setChecked(on);
 }
+constexpr int kPanelComboChars = 28;  // the side panel's drop-downs show at least this many characters
+
 // A view's entry in the goal picker (indented under its group's heading).
 QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdString("   " + v.name + " — " + v.title); }
 
@@ -73,7 +78,14 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     images->setSizes({400, 400, 560});
     layout->addWidget(images, 1);
 
+    m_panelButton = new QToolButton(central);
+    m_panelButton->setObjectName("panel_toggle");
+    m_panelButton->setFocusPolicy(Qt::NoFocus);
+    m_panelButton->setAutoRaise(true);
+    m_panelButton->setSizePolicy(QSizePolicy::Fixed, QSizePolicy::Expanding);
+    layout->addWidget(m_panelButton);
     auto* panel = new QWidget(central);
+    m_panel = panel;
     auto* form = new QFormLayout(panel);
     {
         auto* row = new QWidget(panel);
@@ -135,6 +147,9 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         }
     }
     m_goalBox->setFocusPolicy(Qt::NoFocus);
+    // Long entries elide: the panel stays narrow enough for a 1280-pixel-wide screen.
+    m_goalBox->setSizeAdjustPolicy(QComboBox::AdjustToMinimumContentsLengthWithIcon);
+    m_goalBox->setMinimumContentsLength(kPanelComboChars);
     form->addRow(QStringLiteral("Goal view"), m_goalBox);
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
     m_templateBox = new QComboBox(panel);
@@ -165,12 +180,15 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_guideModeBox = new QComboBox(panel);
     m_guideModeBox->setObjectName("guide_mode");
     m_guideModeBox->setFocusPolicy(Qt::NoFocus);
+    m_guideModeBox->setSizeAdjustPolicy(QComboBox::AdjustToMinimumContentsLengthWithIcon);
+    m_guideModeBox->setMinimumContentsLength(kPanelComboChars);
     m_guideModeBox->addItem(QStringLiteral("One move at a time (the critic's best single-DOF move)"), true);
     m_guideModeBox->addItem(QStringLiteral("The policy's 5-DOF action (actor)"), false);
     form->addRow(QStringLiteral("Guidance"), m_guideModeBox);
     connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setCriticSearch(m_guideModeBox->currentData().toBool()); });
-    m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (from the known goal pose — teaching aid, not the policy)"), panel);
+    m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (teaching aid, not the policy)"), panel);
+    m_exactHintBox->setToolTip(QStringLiteral("Arrows computed from the known goal pose: a teaching aid, not the policy's guidance"));
     m_exactHintBox->setObjectName("exact_hint");
     m_exactHintBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_exactHintBox);
@@ -212,6 +230,10 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     form->addRow(help);
     layout->addWidget(panel);
     setCentralWidget(central);
+    connect(m_panelButton, &QToolButton::clicked, this, [this] { setPanelVisible(!panelVisible()); });
+    auto* toggle = new QShortcut(QKeySequence(Qt::Key_F9), this);
+    connect(toggle, &QShortcut::activated, this, [this] { setPanelVisible(!panelVisible()); });
+    setPanelVisible(true);
     resize(1680, 680);
 
     connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
@@ -219,7 +241,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
     connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
         const RenderedFrame f = m_goalWatcher.result();
-        m_goal->setImage(f.image, f.mmPerPixel, 140.0, f.state.omniplaneDeg);
+        m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     });
     auto b = m_bank;
     auto id = m_patientId;
@@ -489,16 +511,20 @@ void TrainerWindow::autopilotStep() {
 
 QString TrainerWindow::shortcutHelp() {
     return QStringLiteral("Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
-                          "R/F anteflex/retroflex · Z/C lateral flex left/right");
+                          "R/F anteflex/retroflex · Z/C lateral flex left/right · F9 side panel");
 }
 
 void TrainerWindow::onPatientLoaded() {
     const Loaded loaded = m_loadWatcher.result();
-    if (m_pendingLoad) {
-        auto next = std::move(*m_pendingLoad);
-        m_pendingLoad.reset();
-        loadPatientAsync(std::move(next.first), std::move(next.second));
-    }
+    // A load asked for meanwhile starts after this one is shown (a timer event comes after the
+    // repaint this one posts, so two patient switches never run back to back unpainted).
+    if (m_pendingLoad)
+        QTimer::singleShot(0, this, [this] {
+            if (!m_pendingLoad || m_loadWatcher.isRunning()) return;
+            auto next = std::move(*m_pendingLoad);
+            m_pendingLoad.reset();
+            loadPatientAsync(std::move(next.first), std::move(next.second));
+        });
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the patient"), QString::fromStdString(loaded.error));
         if (!m_ctx) m_live->setMessage(QString::fromStdString(loaded.error));
@@ -581,14 +607,34 @@ void TrainerWindow::syncSliders() {
     }
 }
 
-RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay) {
+RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side) {
     RenderedFrame f;
     f.state = s;
     f.plane = ctx.kinematics->forward(s).plane;
-    const usim::UltrasoundImage img = ctx.simulator->render(f.plane, kImageSize, kImageSize, 0);
+    const usim::UltrasoundImage img = ctx.simulator->render(f.plane, side, side, 0);
     f.image = toQImage(overlay ? usim::labelOverlay(img.bmode, img.labels, anatomy::TissueTable::defaultTable()) : img.bmode);
-    f.mmPerPixel = usim::SectorLayout::make(ctx.simulator->config().sector, kImageSize, kImageSize).mmPerPixel;
+    const usim::SectorLayout layout = usim::SectorLayout::make(ctx.simulator->config().sector, side, side);
+    f.mmPerPixel = layout.mmPerPixel;
+    f.apexYPx = layout.apexYPx;
+    f.depthMm = ctx.simulator->config().sector.depthMm;
     return f;
+}
+
+void TrainerWindow::setPanelVisible(bool visible) {
+    m_panel->setVisible(visible);
+    m_panelButton->setText(visible ? QStringLiteral("▶") : QStringLiteral("◀"));
+    m_panelButton->setToolTip(visible ? QStringLiteral("Hide the side panel for larger images (F9)") : QStringLiteral("Show the side panel (F9)"));
+    // Re-render at the new size once the layout has settled.
+    QTimer::singleShot(0, this, [this] {
+        if (m_ctx) requestRender();
+    });
+}
+
+bool TrainerWindow::panelVisible() const { return !m_panel->isHidden(); }
+
+void TrainerWindow::resizeEvent(QResizeEvent* event) {
+    QMainWindow::resizeEvent(event);
+    if (m_ctx) requestRender();
 }
 
 void TrainerWindow::requestRender() {
@@ -600,7 +646,8 @@ void TrainerWindow::requestRender() {
     const probe::ProbeState s = m_state;
     const bool overlay = m_overlay;
     auto ctx = m_ctx;
-    m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay] { return renderFrame(*ctx, s, overlay); }));
+    const int side = m_live->renderSide(kMinImageSize, kMaxImageSize);
+    m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay, side] { return renderFrame(*ctx, s, overlay, side); }));
 }
 
 void TrainerWindow::onRenderFinished() {
@@ -608,7 +655,7 @@ void TrainerWindow::onRenderFinished() {
     m_livePlane = f.plane;
     if (m_attempt && m_lastOrigin) m_attempt->pathMm += (f.plane.originMm - *m_lastOrigin).norm();
     m_lastOrigin = f.plane.originMm;
-    m_live->setImage(f.image, f.mmPerPixel, m_ctx->simulator->config().sector.depthMm, f.state.omniplaneDeg);
+    m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     // The 3D probe follows the shown image: both show the same state, and the live image of a
     // move reaches the screen before the 3D view's render takes the GUI thread.
     m_anatomy->setProbe(f.state);
@@ -658,7 +705,8 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     // The goal image: this patient's view, or the template patient's own pose for the view.
     auto imageCtx = m_templateCtx ? m_templateCtx : m_ctx;
     const probe::ProbeState imageState = m_templateCtx ? m_templateCtx->viewStates.at(viewId.toStdString()) : goal;
-    m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState] { return renderFrame(*imageCtx, imageState, false); }));
+    const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
+    m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
     updateErrors();
 }
 
@@ -694,9 +742,9 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
     auto b = m_bank;
     m_templateWatcher.setFuture(QtConcurrent::run(&m_loadPool, [b, sid = m_templateLoading]() -> Loaded {
         try {
-            return {b->get(sid), {}};
+            return {b->get(sid), {}, {}, sid};
         } catch (const std::exception& e) {
-            return {nullptr, e.what()};
+            return {nullptr, e.what(), {}, sid};
         }
     }));
 }

@@ -30,6 +30,8 @@ namespace teesim::rl {
 class CrlAgent;
 }
 
+class QToolButton;
+
 namespace teesim::ui {
 
 class AnatomyView;
@@ -56,6 +58,8 @@ struct RenderedFrame {
     probe::ImagePlane plane;
     probe::ProbeState state;
     double mmPerPixel = 1;
+    double depthMm = 140;  // the sector's depth
+    double apexYPx = 0;    // the sector apex's image row
 };
 
 class TrainerWindow : public QMainWindow {
@@ -114,6 +118,12 @@ public:
     void openNifti(const QString& path);
     void openSegmentation(const anatomy::ImportOptions& options);
     QString importNotes() const { return m_importNotes; }
+
+    // The side panel (patient, probe, goal, guidance, session) can be hidden for larger images
+    // (F9 or the ◀/▶ button).
+    void setPanelVisible(bool visible);
+    bool panelVisible() const;
+    const SectorView* liveView() const { return m_live; }
     QString patientName() const { return QString::fromStdString(m_patientId); }
     QString lastError() const { return m_lastError2; }
     // The loaded guidance model's warning (trained on another anatomy version), or "".
@@ -126,10 +136,11 @@ public:
     // The 3D anatomy view (a test and benchmark hook).
     AnatomyView* anatomyView() const { return m_anatomy; }
 
-    static constexpr int kImageSize = 256;
+    static constexpr int kMinImageSize = 256;  // displayed images render at their screen size, within these
+    static constexpr int kMaxImageSize = 512;
     // One live frame: the simulated image of a state (the label overlay in teaching mode) as
     // shown in the window. Thread-safe; what a probe move costs before painting.
-    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay);
+    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side = kMinImageSize);
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
     static QString shortcutHelp();
@@ -139,6 +150,7 @@ Q_SIGNALS:
 
 protected:
     void keyPressEvent(QKeyEvent* event) override;
+    void resizeEvent(QResizeEvent* event) override;  // the live image renders at its new size
 
 private:
     void onPatientLoaded();
@@ -205,7 +217,9 @@ private:
     QPushButton* m_autopilotButton = nullptr;
     QLabel* m_policyLabel = nullptr;
     QString m_policyWarning;
-    QString m_importNotes;  // the loaded model's anatomy-version warning ("" when it matches)
+    QString m_importNotes;
+    QWidget* m_panel = nullptr;
+    QToolButton* m_panelButton = nullptr;  // the loaded model's anatomy-version warning ("" when it matches)
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;

@@ -11,6 +11,7 @@
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
+#include "ui/sector_view.h"
 #include "ui/trainer_window.h"
 #include "common/resources.h"
 #include "views/view_planner.h"
@@ -486,6 +487,39 @@ private Q_SLOTS:
         m_window->openSegmentation(withMap);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("heartchambers_highres"), 30000);
         QCOMPARE(m_window->patientName(), QString("total"));
+    }
+
+    void theImagesUseTheWindowsSpace() {
+        // At 1280x720 and 1920x1080 the live image fills its panel's free area in one
+        // dimension (aspect kept, centred in the other), renders near its screen size, and
+        // hiding the side panel makes it larger.
+        const QSize before = m_window->size();
+        for (const QSize size : {QSize(1280, 720), QSize(1920, 1080)}) {
+            m_window->resize(size);
+            const int frames = m_window->framesShown();
+            QTRY_VERIFY2_WITH_TIMEOUT(m_window->size() == size,
+                                      qPrintable(QString("window %1x%2, smallest %3x%4").arg(m_window->width()).arg(m_window->height())
+                                                     .arg(m_window->minimumSizeHint().width()).arg(m_window->minimumSizeHint().height())),
+                                      5000);
+            waitForNewFrame(frames);
+            const ui::SectorView* live = m_window->liveView();
+            const QRect r = live->imageRect();
+            const QRect area = live->rect().adjusted(8, 24, -48, -8);
+            QVERIFY2(r.width() >= area.width() - 2 || r.height() >= area.height() - 2,
+                     qPrintable(QString("%1x%2: image %3x%4 in %5x%6").arg(size.width()).arg(size.height()).arg(r.width()).arg(r.height())
+                                    .arg(area.width()).arg(area.height())));
+            QVERIFY(std::abs((r.top() - area.top()) - (area.bottom() - r.bottom())) <= 2);
+            QVERIFY(std::abs((r.left() - area.left()) - (area.right() - r.right())) <= 2);
+            // Rendered at about one image pixel per screen pixel (at least the shown width, up to 512).
+            QVERIFY2(live->image().width() >= std::min(r.width(), 512) || live->image().width() == 512,
+                     qPrintable(QString("rendered %1 px for %2 px").arg(live->image().width()).arg(r.width())));
+            const int shownWith = r.width() * r.height();
+            m_window->setPanelVisible(false);
+            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() > shownWith, 5000);
+            m_window->setPanelVisible(true);
+            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() == shownWith, 5000);
+        }
+        m_window->resize(before);
     }
 };
 
