@@ -511,7 +511,7 @@ void TrainerWindow::autopilotStep() {
 
 QString TrainerWindow::shortcutHelp() {
     return QStringLiteral("Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
-                          "R/F anteflex/retroflex · Z/C lateral flex left/right · F9 side panel");
+                          "R/F anteflex/retroflex · Z/C lateral flex left/right");
 }
 
 void TrainerWindow::onPatientLoaded() {
