@@ -30,7 +30,9 @@ function(tee_test name)
   # Labels from the folder (core, app, ui, fuzz): the sanitizer preset runs `-L "core|app"`.
   file(RELATIVE_PATH rel ${PROJECT_SOURCE_DIR}/tests ${CMAKE_CURRENT_SOURCE_DIR})
   string(REGEX REPLACE "/.*" "" label "${rel}")
-  set(env "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources" "QT_QPA_PLATFORM=offscreen" ${TEE_TEST_ENVIRONMENT})
+  # Each test keeps its own progress database (never the user's).
+  set(env "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources" "QT_QPA_PLATFORM=offscreen"
+    "TEE_PROGRESS_DB=${CMAKE_CURRENT_BINARY_DIR}/${name}-progress.sqlite" ${TEE_TEST_ENVIRONMENT})
   set_tests_properties(${name} PROPERTIES
     ENVIRONMENT "${env}"
     LABELS "${label}"

@@ -45,6 +45,6 @@ set(CPACK_DEBIAN_COMPRESSION_TYPE gzip)  # fast; the package is small
 # Debian 12 runtime libraries (the -dev packages' runtime halves). libqt6gui6 carries the xcb
 # platform plugin; VTK's offscreen 3D view needs an X display (Xvfb when headless).
 set(CPACK_DEBIAN_PACKAGE_DEPENDS
-    "libc6 (>= 2.36), libstdc++6 (>= 12), libgcc-s1, libqt6core6 (>= 6.4), libqt6gui6 (>= 6.4), libqt6widgets6 (>= 6.4), libqt6concurrent6 (>= 6.4), libvtk9.1, libgdcm3.0, libembree3-3, libtorch1.13, libopencv-core406, libopencv-imgproc406, libopencv-imgcodecs406, libopenblas0-openmp | libopenblas0, libgloo0, zlib1g, libgl1, libx11-6")
+    "libc6 (>= 2.36), libstdc++6 (>= 12), libgcc-s1, libqt6core6 (>= 6.4), libqt6gui6 (>= 6.4), libqt6widgets6 (>= 6.4), libqt6concurrent6 (>= 6.4), libqt6sql6 (>= 6.4), libqt6sql6-sqlite (>= 6.4), libvtk9.1, libgdcm3.0, libembree3-3, libtorch1.13, libopencv-core406, libopencv-imgproc406, libopencv-imgcodecs406, libopenblas0-openmp | libopenblas0, libgloo0, zlib1g, libgl1, libx11-6")
 set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libgl1-mesa-dri, xvfb, xauth")
 include(CPack)

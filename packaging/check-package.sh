@@ -18,7 +18,7 @@ echo "check-package: built $(basename "$deb") ($(du -h "$deb" | cut -f1))"
 info=$(dpkg-deb -f "$deb" Package Version Architecture Depends Maintainer Description)
 echo "$info" | grep -q '^Package: tee-trainer$' || fail "bad Package field"
 depends=$(dpkg-deb -f "$deb" Depends)
-for dep in libqt6widgets6 libqt6gui6 libqt6core6 libvtk9.1 libgdcm3.0 libembree3-3 libtorch1.13 libopencv-core406 libopencv-imgcodecs406 libopenblas0 libgloo0; do
+for dep in libqt6widgets6 libqt6gui6 libqt6core6 libqt6sql6-sqlite libvtk9.1 libgdcm3.0 libembree3-3 libtorch1.13 libopencv-core406 libopencv-imgcodecs406 libopenblas0 libgloo0; do
   echo "$depends" | grep -q "$dep" || fail "Depends lacks $dep: $depends"
 done
 

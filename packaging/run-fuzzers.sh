@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(nifti landmarks tissues views run_config model replay class_map dicom)
+[ ${#targets[@]} -gt 0 ] || targets=(nifti landmarks tissues views run_config model replay class_map dicom curriculum progress_db)
 jobs=${JOBS:-2}
 cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz

@@ -8,6 +8,7 @@
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
+#include "ui/curriculum_panel.h"
 #include "ui/guidance_view.h"
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
@@ -34,6 +35,7 @@
 #include <QPushButton>
 #include <QSlider>
 #include <QSplitter>
+#include <QTabWidget>
 #include <QStandardItemModel>
 #include <QVBoxLayout>
 #include <QTimer>
@@ -52,7 +54,9 @@ void setCheckedQuietly(QAbstractButton* b, bool on) {
     const QSignalBlocker block(b);
     b->setChecked(on);
 }
-constexpr int kPanelComboChars = 28;  // the side panel's drop-downs show at least this many characters
+constexpr int kPanelComboChars = 28;
+constexpr const char* kProbeKeys = "Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
+                                   "R/F anteflex/retroflex · Z/C lateral flex left/right";  // the side panel's drop-downs show at least this many characters
 
 // A view's entry in the goal picker (indented under its group's heading).
 QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdString("   " + v.name + " — " + v.title); }
@@ -63,9 +67,16 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     : QMainWindow(parent), m_bank(std::move(bank)), m_patientId(patientId) {
     m_loadPool.setMaxThreadCount(2);  // a patient and a template at once
     m_loadPool.setThreadPriority(QThread::IdlePriority);
+    m_clockBase.start();
+    m_clock = [this] { return double(m_clockBase.nsecsElapsed()) * 1e-9; };
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(patientId)));
     auto* central = new QWidget(this);
-    auto* layout = new QHBoxLayout(central);
+    auto* outer = new QVBoxLayout(central);
+    outer->setContentsMargins(0, 0, 0, 0);
+    m_taskBar = new TaskBar(central);
+    outer->addWidget(m_taskBar);
+    auto* layout = new QHBoxLayout();
+    outer->addLayout(layout, 1);
     auto* images = new QSplitter(Qt::Horizontal, central);
     m_live = new SectorView(QStringLiteral("Live"), images);
     m_goal = new SectorView(QStringLiteral("Goal"), images);
@@ -84,14 +95,88 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_panelButton->setAutoRaise(true);
     m_panelButton->setSizePolicy(QSizePolicy::Fixed, QSizePolicy::Expanding);
     layout->addWidget(m_panelButton);
-    auto* panel = new QWidget(central);
-    m_panel = panel;
-    auto* form = new QFormLayout(panel);
+    // The side panel: the probe, goal and guidance controls, and the curriculum.
+    auto* tabs = new QTabWidget(central);
+    tabs->setObjectName("side_tabs");
+    tabs->setFocusPolicy(Qt::NoFocus);
+    m_panel = tabs;
+    auto* controls = new QWidget(tabs);
+    auto* form = new QFormLayout(controls);
+    buildPatientControls(form);
+    buildProbeControls(form);
+    buildGoalControls(form);
+    buildGuidanceControls(form);
+    buildSessionControls(form);
+    tabs->addTab(controls, QStringLiteral("Probe && guidance"));
+    buildCurriculumPanel();
+    tabs->addTab(m_curriculumPanel, QStringLiteral("Curriculum"));
+    layout->addWidget(tabs);
+    setCentralWidget(central);
+    connect(m_panelButton, &QToolButton::clicked, this, [this] { setPanelVisible(!panelVisible()); });
+    auto* toggle = new QShortcut(QKeySequence(Qt::Key_F9), this);
+    connect(toggle, &QShortcut::activated, this, [this] { setPanelVisible(!panelVisible()); });
+    setPanelVisible(true);
+    resize(1680, 680);
+
+    connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
+    connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
+    connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
+    connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
+        const RenderedFrame f = m_goalWatcher.result();
+        m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+    });
+    auto b = m_bank;
+    auto id = m_patientId;
+    loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
+}
+
+void TrainerWindow::fillTemplateChoices() {
+    const QSignalBlocker block(m_templateBox);
+    m_templateBox->clear();
+    m_templateBox->addItem(QStringLiteral("This patient"), QString());
+    int n = 0;
+    for (const auto& e : m_bank->cohort().split(anatomy::Split::Validation)) {
+        if (++n > 8) break;
+        m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(e.id)), QString::fromStdString(e.id));
+    }
+    if (!m_templateId.empty()) {
+        if (m_templateBox->findData(QString::fromStdString(m_templateId)) < 0)
+            m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(m_templateId)), QString::fromStdString(m_templateId));
+        m_templateBox->setCurrentIndex(m_templateBox->findData(QString::fromStdString(m_templateId)));
+    }
+}
+
+void TrainerWindow::buildCurriculumPanel() {
+    m_curriculumPanel = new CurriculumPanel(m_panel);
+    m_curriculumPanel->setTrainee(qEnvironmentVariable("USER"));
+    connect(m_curriculumPanel, &CurriculumPanel::startRequested, this, &TrainerWindow::startTask);
+    connect(m_curriculumPanel, &CurriculumPanel::curriculumChanged, this, [this] {
+        endSession();
+        refreshStandings();
+    });
+    connect(m_curriculumPanel, &CurriculumPanel::modeChanged, this, [this] { endSession(); });
+    connect(m_curriculumPanel, &CurriculumPanel::traineeChanged, this, [this] {
+        endSession();
+        refreshStandings();
+    });
+    connect(m_taskBar, &TaskBar::submitRequested, this, &TrainerWindow::submitView);
+    connect(m_taskBar, &TaskBar::giveUpRequested, this, &TrainerWindow::giveUpTask);
+    connect(m_taskBar, &TaskBar::closeRequested, m_taskBar, &QWidget::hide);
+    connect(m_taskBar, &TaskBar::nextRequested, this, [this] {
+        m_taskBar->hide();
+        startTask(m_curriculumPanel->nextTask());
+    });
+    connect(&m_taskTimer, &QTimer::timeout, this, &TrainerWindow::tickTask);
+    setCurriculaDirs(defaultCurriculaDirs());
+    openProgressDb(QString::fromStdString(progress::ProgressDb::defaultPath()));
+}
+
+void TrainerWindow::buildPatientControls(QFormLayout* form) {
     {
-        auto* row = new QWidget(panel);
+        auto* row = new QWidget(form->parentWidget());
         auto* h = new QHBoxLayout(row);
         h->setContentsMargins(0, 0, 0, 0);
-        m_patientEdit = new QLineEdit(QString::fromStdString(patientId), row);
+        m_patientEdit = new QLineEdit(QString::fromStdString(m_patientId), row);
         m_patientEdit->setObjectName("patient");
         auto* open = new QPushButton(QStringLiteral("Open"), row);
         auto* nifti = new QPushButton(QStringLiteral("Label map…"), row);
@@ -99,6 +184,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         h->addWidget(m_patientEdit, 1);
         h->addWidget(open);
         h->addWidget(nifti);
+        m_patientRow = row;
         form->addRow(QStringLiteral("Patient"), row);
         connect(open, &QPushButton::clicked, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
         connect(m_patientEdit, &QLineEdit::returnPressed, this, [this] { openCohortPatient(m_patientEdit->text().trimmed()); });
@@ -107,11 +193,14 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
             if (dialog.exec() == QDialog::Accepted) openSegmentation(dialog.options());
         });
     }
+}
+
+void TrainerWindow::buildProbeControls(QFormLayout* form) {
     const auto& names = probe::dofNames();
     const auto& units = probe::dofUnits();
     const char* labels[5] = {"Advance", "Rotation", "Omniplane", "Ante/retroflex", "Lateral flex"};
     for (int i = 0; i < 5; ++i) {
-        auto* row = new QWidget(panel);
+        auto* row = new QWidget(form->parentWidget());
         auto* h = new QHBoxLayout(row);
         h->setContentsMargins(0, 0, 0, 0);
         m_sliders[i] = new QSlider(Qt::Horizontal, row);
@@ -127,10 +216,13 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
             auto a = m_state.toArray();
             if (std::abs(a[i] * kSliderScale - v) < 0.5) return;  // our own sync
             a[i] = v / kSliderScale;
-            setState(probe::ProbeState::fromArray(a));
+            setStateByInput(probe::ProbeState::fromArray(a), i);
         });
     }
-    m_goalBox = new QComboBox(panel);
+}
+
+void TrainerWindow::buildGoalControls(QFormLayout* form) {
+    m_goalBox = new QComboBox(form->parentWidget());
     m_goalBox->setObjectName("goal");
     m_goalBox->addItem(QStringLiteral("No goal"), QString());
     {
@@ -152,32 +244,28 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_goalBox->setMinimumContentsLength(kPanelComboChars);
     form->addRow(QStringLiteral("Goal view"), m_goalBox);
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
-    m_templateBox = new QComboBox(panel);
+    m_templateBox = new QComboBox(form->parentWidget());
     m_templateBox->setObjectName("goal_source");
     m_templateBox->setFocusPolicy(Qt::NoFocus);
-    m_templateBox->addItem(QStringLiteral("This patient"), QString());
-    {
-        int n = 0;
-        for (const auto& e : m_bank->cohort().split(anatomy::Split::Validation)) {
-            if (++n > 8) break;
-            m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(e.id)), QString::fromStdString(e.id));
-        }
-    }
+    fillTemplateChoices();
     form->addRow(QStringLiteral("Goal image from"), m_templateBox);
     connect(m_templateBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setTemplatePatient(m_templateBox->currentData().toString()); });
-    m_overlayBox = new QCheckBox(QStringLiteral("Teaching overlay (name the structures)"), panel);
+    m_overlayBox = new QCheckBox(QStringLiteral("Teaching overlay (name the structures)"), form->parentWidget());
     m_overlayBox->setObjectName("overlay");
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_overlayBox);
     connect(m_overlayBox, &QCheckBox::toggled, this, [this](bool on) { setTeachingOverlay(on); });
-    m_errors = new QLabel(QStringLiteral("Pick a goal view to see the errors."), panel);
+}
+
+void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
+    m_errors = new QLabel(QStringLiteral("Pick a goal view to see the errors."), form->parentWidget());
     m_errors->setWordWrap(true);
     form->addRow(QStringLiteral("To the goal"), m_errors);
-    m_policyLabel = new QLabel(QStringLiteral("No guidance model loaded: manual training."), panel);
+    m_policyLabel = new QLabel(QStringLiteral("No guidance model loaded: manual training."), form->parentWidget());
     m_policyLabel->setWordWrap(true);
     form->addRow(QStringLiteral("Policy"), m_policyLabel);
-    m_guideModeBox = new QComboBox(panel);
+    m_guideModeBox = new QComboBox(form->parentWidget());
     m_guideModeBox->setObjectName("guide_mode");
     m_guideModeBox->setFocusPolicy(Qt::NoFocus);
     m_guideModeBox->setSizeAdjustPolicy(QComboBox::AdjustToMinimumContentsLengthWithIcon);
@@ -187,16 +275,16 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     form->addRow(QStringLiteral("Guidance"), m_guideModeBox);
     connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setCriticSearch(m_guideModeBox->currentData().toBool()); });
-    m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (teaching aid, not the policy)"), panel);
+    m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (teaching aid, not the policy)"), form->parentWidget());
     m_exactHintBox->setToolTip(QStringLiteral("Arrows computed from the known goal pose: a teaching aid, not the policy's guidance"));
     m_exactHintBox->setObjectName("exact_hint");
     m_exactHintBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_exactHintBox);
     connect(m_exactHintBox, &QCheckBox::toggled, this, [this](bool on) { setExactHint(on); });
-    m_guidance = new GuidanceView(panel);
+    m_guidance = new GuidanceView(form->parentWidget());
     clearGuidance(QStringLiteral("Pick a goal view for guidance."));
     form->addRow(m_guidance);
-    m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), panel);
+    m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), form->parentWidget());
     m_autopilotButton->setObjectName("autopilot");
     m_autopilotButton->setCheckable(true);
     m_autopilotButton->setFocusPolicy(Qt::NoFocus);
@@ -205,14 +293,17 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_autoTimer.setInterval(120);
     connect(&m_autoTimer, &QTimer::timeout, this, &TrainerWindow::autopilotStep);
     connect(&m_guideWatcher, &QFutureWatcher<std::array<double, 5>>::finished, this, &TrainerWindow::onGuidanceFinished);
-    m_sessionTable = new QTableWidget(0, 8, panel);
+}
+
+void TrainerWindow::buildSessionControls(QFormLayout* form) {
+    m_sessionTable = new QTableWidget(0, 8, form->parentWidget());
     m_sessionTable->setHorizontalHeaderLabels({"Patient", "Goal", "Time s", "Path mm", "Moves", "Position mm", "Angle °", "Result"});
     m_sessionTable->horizontalHeader()->setSectionResizeMode(QHeaderView::ResizeToContents);
     m_sessionTable->setEditTriggers(QAbstractItemView::NoEditTriggers);
     m_sessionTable->setFocusPolicy(Qt::NoFocus);
     m_sessionTable->setMinimumHeight(110);
     form->addRow(m_sessionTable);
-    auto* exportButton = new QPushButton(QStringLiteral("Export session…"), panel);
+    auto* exportButton = new QPushButton(QStringLiteral("Export session…"), form->parentWidget());
     exportButton->setFocusPolicy(Qt::NoFocus);
     form->addRow(exportButton);
     connect(exportButton, &QPushButton::clicked, this, [this] {
@@ -225,27 +316,9 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
             showError(QStringLiteral("Cannot export the session"), QString::fromUtf8(e.what()));
         }
     });
-    auto* help = new QLabel(shortcutHelp(), panel);
+    auto* help = new QLabel(QString(kProbeKeys), form->parentWidget());  // the whole list is under F1
     help->setWordWrap(true);
     form->addRow(help);
-    layout->addWidget(panel);
-    setCentralWidget(central);
-    connect(m_panelButton, &QToolButton::clicked, this, [this] { setPanelVisible(!panelVisible()); });
-    auto* toggle = new QShortcut(QKeySequence(Qt::Key_F9), this);
-    connect(toggle, &QShortcut::activated, this, [this] { setPanelVisible(!panelVisible()); });
-    setPanelVisible(true);
-    resize(1680, 680);
-
-    connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
-    connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
-    connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
-    connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
-        const RenderedFrame f = m_goalWatcher.result();
-        m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
-    });
-    auto b = m_bank;
-    auto id = m_patientId;
-    loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
 }
 
 void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
@@ -360,6 +433,7 @@ void writeSessionFile(const QString& path, const std::vector<Attempt>& attempts)
 }
 
 TrainerWindow::~TrainerWindow() {
+    endSession();  // an attempt in progress is not stored
     m_loadWatcher.waitForFinished();
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
@@ -368,6 +442,7 @@ TrainerWindow::~TrainerWindow() {
 }
 
 bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
+    m_policyIsShipped = false;
     try {
         const Json header = rl::CrlAgent::readHeader(path.toStdString());
         const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), path.toStdString() + ": config");
@@ -410,10 +485,12 @@ bool TrainerWindow::loadShippedPolicy() {
         m_policyLabel->setText(QStringLiteral("No shipped guidance model (%1): manual training.").arg(path));
         return false;
     }
-    return loadPolicy(path);
+    m_policyIsShipped = loadPolicy(path);
+    return m_policyIsShipped;
 }
 
 void TrainerWindow::setExactHint(bool on) {
+    on &= !m_guidanceHidden;
     setCheckedQuietly(m_exactHintBox, on);
     m_exactHint = on;
     requestGuidance();
@@ -435,6 +512,11 @@ std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->actio
 void TrainerWindow::requestGuidance() {
     if (!m_ctx || !m_goalState) {
         clearGuidance(QStringLiteral("Pick a goal view for guidance."));
+        return;
+    }
+    if (m_guidanceHidden) {
+        clearGuidance(m_errorsHidden ? QStringLiteral("Assessment: no guidance. Find the view, then press Enter (this is my view).")
+                                     : QStringLiteral("This task is done without guidance."));
         return;
     }
     if (m_exactHint) {
@@ -473,17 +555,19 @@ void TrainerWindow::requestGuidance() {
 }
 
 void TrainerWindow::showGuidance(const std::array<double, 5>& action, const QString& source) {
+    recordGuidance(action);
     m_guidance->setGuidance(action, source);
     m_anatomy->setGuidance(action);
 }
 
 void TrainerWindow::clearGuidance(const QString& message) {
+    recordGuidance(std::nullopt);
     m_guidance->clear(message);
     m_anatomy->setGuidance(std::nullopt);
 }
 
 void TrainerWindow::onGuidanceFinished() {
-    if (m_agent && !m_exactHint && m_goalState) {
+    if (m_agent && !m_exactHint && m_goalState && !m_guidanceHidden) {
         showGuidance(m_guideWatcher.result(), m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
         ++m_guidanceUpdates;
     }
@@ -491,6 +575,7 @@ void TrainerWindow::onGuidanceFinished() {
 }
 
 void TrainerWindow::setAutopilot(bool on) {
+    on &= !m_guidanceHidden;
     setCheckedQuietly(m_autopilotButton, on);
     m_autoSteps = 0;
     if (on) m_autoTimer.start();
@@ -500,7 +585,7 @@ void TrainerWindow::setAutopilot(bool on) {
 void TrainerWindow::autopilotStep() {
     // One animated step per tick along the current guidance; stops at the goal, after the
     // step limit, or when the trainee moves the probe.
-    const bool reached = m_goalState && m_lastError.positionMm <= 5.0 && m_lastError.angleDeg <= 10.0 && m_framesShown > 0;
+    const bool reached = m_goalState && probe::reached(m_lastError) && m_framesShown > 0;
     if (!m_ctx || !m_goalState || reached || ++m_autoSteps > m_autoLimit) {
         setAutopilot(false);
         return;
@@ -510,12 +595,12 @@ void TrainerWindow::autopilotStep() {
 }
 
 QString TrainerWindow::shortcutHelp() {
-    return QStringLiteral("Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
-                          "R/F anteflex/retroflex · Z/C lateral flex left/right");
+    return QString(kProbeKeys) + QStringLiteral(" · Enter: this is my view (curriculum task) · F9: hide/show the side panel");
 }
 
 void TrainerWindow::onPatientLoaded() {
     const Loaded loaded = m_loadWatcher.result();
+    if (taskRunning() && loaded.ctx) endTask(training::AttemptEnd::Abandoned);  // another patient replaces the task's
     // A load asked for meanwhile starts after this one is shown (a timer event comes after the
     // repaint this one posts, so two patient switches never run back to back unpainted).
     if (m_pendingLoad)
@@ -528,6 +613,7 @@ void TrainerWindow::onPatientLoaded() {
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the patient"), QString::fromStdString(loaded.error));
         if (!m_ctx) m_live->setMessage(QString::fromStdString(loaded.error));
+        if (m_task && !m_task->started) giveUpTask();
         return;
     }
     const env::PatientContextPtr ctx = loaded.ctx;
@@ -556,6 +642,7 @@ void TrainerWindow::onPatientLoaded() {
     const auto start = m_ctx->viewStates.count("me_4ch") ? m_ctx->viewStates.find("me_4ch") : m_ctx->viewStates.begin();
     if (start != m_ctx->viewStates.end()) setState(start->second);
     else setState(probe::ProbeState{0.5 * (lo[0] + hi[0]), 0, 0, 0, 0});
+    tryBeginTask();
 }
 
 void TrainerWindow::refreshGoalAvailability() {
@@ -592,9 +679,16 @@ void TrainerWindow::setState(const probe::ProbeState& s) {
         ++m_attempt->moves;
         m_attempt->autopilot |= m_autoTimer.isActive();
     }
+    recordInput(m_state, next);
     m_state = next;
     syncSliders();
     requestRender();
+}
+
+void TrainerWindow::setStateByInput(const probe::ProbeState& s, int dof) {
+    m_inputDof = dof;
+    setState(s);
+    m_inputDof = -1;
 }
 
 void TrainerWindow::syncSliders() {
@@ -653,6 +747,7 @@ void TrainerWindow::requestRender() {
 void TrainerWindow::onRenderFinished() {
     const RenderedFrame f = m_renderWatcher.result();
     m_livePlane = f.plane;
+    m_shownState = f.state;
     if (m_attempt && m_lastOrigin) m_attempt->pathMm += (f.plane.originMm - *m_lastOrigin).norm();
     m_lastOrigin = f.plane.originMm;
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
@@ -695,11 +790,13 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     const probe::ProbeState goal = planned->second;
     m_goalState = goal;
     m_anatomy->setGoal(goal);
-    Attempt a;
-    a.patient = QString::fromStdString(m_patientId);
-    a.goal = viewId;
-    m_attempt = a;
-    m_attemptClock.start();
+    if (!m_task) {  // a curriculum task records its own attempt
+        Attempt a;
+        a.patient = QString::fromStdString(m_patientId);
+        a.goal = viewId;
+        m_attempt = a;
+        m_attemptClock.start();
+    }
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
     // The goal image: this patient's view, or the template patient's own pose for the view.
@@ -758,12 +855,14 @@ void TrainerWindow::onTemplateLoaded() {
     }
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the template patient"), QString::fromStdString(loaded.error));
+        if (m_task && !m_task->started) giveUpTask();
         return;
     }
     m_templateCtx = loaded.ctx;
     m_templateId = m_templateLoading;
     refreshGoalAvailability();
     selectGoal(m_goalBox->currentData().toString());
+    tryBeginTask();
 }
 
 void TrainerWindow::setTeachingOverlay(bool on) {
@@ -779,12 +878,20 @@ void TrainerWindow::updateErrors() {
     }
     const probe::PoseError e = probe::poseError(m_livePlane, *m_goalPlane);
     m_lastError = e;
-    const bool reached = e.positionMm <= 5.0 && e.angleDeg <= 10.0;
+    const bool reached = probe::reached(e);
+    // The errors are of the frame shown; they count only when it shows the probe's state.
+    const bool frameCurrent = m_shownState && *m_shownState == m_state && !m_renderPending;
+    if (m_errorsHidden) {
+        m_errors->setText(QStringLiteral("Hidden during the assessment."));
+        return;
+    }
+    // Practice: reaching the goal ends a curriculum task's attempt, as it does a free one.
+    if (reached && taskRunning() && frameCurrent) return endTask(training::AttemptEnd::Reached);
     m_errors->setText(QStringLiteral("Position %1 mm · angle %2°%3")
                           .arg(e.positionMm, 0, 'f', 1)
                           .arg(e.angleDeg, 0, 'f', 1)
                           .arg(reached ? QStringLiteral(" — goal reached!") : QString()));
-    if (reached && m_attempt && m_renderWatcher.isFinished() && !m_renderPending) finishAttempt(true);
+    if (reached && m_attempt && frameCurrent) finishAttempt(true);
 }
 
 QString TrainerWindow::errorText() const { return m_errors->text(); }
@@ -806,6 +913,8 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     case Qt::Key_F: a[3] = -1; break;
     case Qt::Key_C: a[4] = 1; break;
     case Qt::Key_Z: a[4] = -1; break;
+    case Qt::Key_Return:
+    case Qt::Key_Enter: submitView(); return;
     case Qt::Key_F1: {
         // Non-blocking, like the error dialogs: the simulation keeps running behind it.
         auto* box = new QMessageBox(QMessageBox::Information, QStringLiteral("Probe controls"), shortcutHelp(), QMessageBox::Ok, this);
@@ -815,7 +924,9 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     }
     default: return QMainWindow::keyPressEvent(event);
     }
-    setState(probe::applyAction(m_state, a, m_step, m_ctx->limits));
+    int dof = 0;
+    while (a[size_t(dof)] == 0) ++dof;
+    setStateByInput(probe::applyAction(m_state, a, m_step, m_ctx->limits), dof);
 }
 
 } // namespace teesim::ui

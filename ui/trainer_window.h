@@ -7,6 +7,8 @@
 #include "anatomy/segmentation_import.h"
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
+#include "progress/progress_db.h"
+#include "training/curriculum.h"
 
 #include <QElapsedTimer>
 #include <QFutureWatcher>
@@ -15,11 +17,13 @@
 #include <QTimer>
 
 #include <array>
+#include <functional>
 #include <memory>
 #include <optional>
 
 class QCheckBox;
 class QComboBox;
+class QFormLayout;
 class QLabel;
 class QLineEdit;
 class QPushButton;
@@ -35,8 +39,10 @@ class QToolButton;
 namespace teesim::ui {
 
 class AnatomyView;
+class CurriculumPanel;
 class GuidanceView;
 class SectorView;
+class TaskBar;
 
 // One attempt of a training session: from picking a goal to reaching it (or giving up).
 struct Attempt {
@@ -136,6 +142,36 @@ public:
     // The 3D anatomy view (a test and benchmark hook).
     AnatomyView* anatomyView() const { return m_anatomy; }
 
+    // Curricula (the side panel's "Curriculum" tab): the shipped ones and the user's own
+    // (AppDataLocation/curricula), reloaded from these folders; files that do not load are listed.
+    static QStringList defaultCurriculaDirs();
+    void setCurriculaDirs(const QStringList& dirs);
+    CurriculumPanel* curriculumPanel() const { return m_curriculumPanel; }
+    // The progress database (ProgressDb::defaultPath() at start). A database that cannot be
+    // opened leaves practice working without saving; a damaged one is offered a fresh start.
+    void openProgressDb(const QString& path);
+    // Moves the damaged database aside (kept, renamed) and opens a fresh one; returns the kept
+    // file's name ("" on failure).
+    QString startFreshProgressDb();
+    const progress::ProgressDb* progressDb() const { return m_db.get(); }
+    // Runs task `index` of the panel's curriculum in the panel's mode: loads its patient (and
+    // template), sets the start pose and the goal, and hides what the mode hides. The attempt
+    // ends with "this is my view" (Enter), at the time limit, by giving up, or in practice on
+    // reaching the goal; it is then scored and stored.
+    void startTask(int index);
+    void submitView();
+    void giveUpTask();
+    bool taskPending() const;   // asked for, its patient still loading
+    bool taskRunning() const;
+    bool guidanceHidden() const { return m_guidanceHidden; }
+    bool errorsHidden() const { return m_errorsHidden; }
+    QString taskBarText() const;
+    // The last finished task attempt, as stored (id 0 when it could not be saved).
+    std::optional<progress::AttemptRecord> lastTaskAttempt() const;
+    // Test hooks: the clock attempts are timed with (seconds), and the time-limit check.
+    void setClockForTest(std::function<double()> secondsNow);
+    void tickTask();
+
     static constexpr int kMinImageSize = 256;  // displayed images render at their screen size, within these
     static constexpr int kMaxImageSize = 512;
     // One live frame: the simulated image of a state (the label overlay in teaching mode) as
@@ -147,6 +183,8 @@ public:
 
 Q_SIGNALS:
     void frameShown();
+    void taskStarted();
+    void taskFinished();
 
 protected:
     void keyPressEvent(QKeyEvent* event) override;
@@ -177,6 +215,38 @@ private:
     void requestGuidance();
     void onGuidanceFinished();
     void autopilotStep();
+    // Construction steps of the side panel.
+    void buildPatientControls(QFormLayout* form);
+    void buildProbeControls(QFormLayout* form);
+    void buildGoalControls(QFormLayout* form);
+    void buildGuidanceControls(QFormLayout* form);
+    void buildSessionControls(QFormLayout* form);
+    void buildCurriculumPanel();
+    void fillTemplateChoices();
+    // Curriculum tasks (trainer_curriculum.cpp).
+    struct RunningTask {
+        training::Curriculum curriculum;
+        int index = 0;
+        bool assessment = false;
+        bool started = false;  // its patient and template are shown
+        double startS = 0;
+        progress::AttemptRecord record;
+        std::optional<std::array<double, 5>> lastGuidance;
+    };
+    void offerFreshProgressDb(const QString& message);
+    void endSession();
+    int64_t sessionFor(const training::Curriculum& c, bool assessment);
+    void refreshStandings();
+    void useCohort(const std::string& name);
+    void tryBeginTask();
+    void applyTaskRestrictions();
+    void setSessionControlsEnabled(bool on);
+    void restoreAfterTask();
+    void recordInput(const probe::ProbeState& before, const probe::ProbeState& after);
+    // setState for a trainee's input on one DOF (a key or a slider).
+    void setStateByInput(const probe::ProbeState& s, int dof);
+    void recordGuidance(const std::optional<std::array<double, 5>>& g);
+    void endTask(training::AttemptEnd end);
 
     std::shared_ptr<const env::PatientBank> m_bank;
     std::string m_patientId;
@@ -188,6 +258,7 @@ private:
     int m_framesShown = 0;
     std::optional<probe::ImagePlane> m_goalPlane;
     probe::ImagePlane m_livePlane;
+    std::optional<probe::ProbeState> m_shownState;  // the state of the live frame shown
 
     SectorView* m_live = nullptr;
     SectorView* m_goal = nullptr;
@@ -239,6 +310,24 @@ private:
     std::optional<Attempt> m_attempt;
     QElapsedTimer m_attemptClock;
     std::optional<Vec3> m_lastOrigin;
+
+    QWidget* m_patientRow = nullptr;
+    bool m_policyIsShipped = false;
+    CurriculumPanel* m_curriculumPanel = nullptr;
+    TaskBar* m_taskBar = nullptr;
+    std::unique_ptr<progress::ProgressDb> m_db;
+    QString m_dbPath;
+    int64_t m_sessionId = 0;
+    std::string m_sessionKey;  // trainee, curriculum and mode of m_sessionId
+    std::optional<RunningTask> m_task;
+    std::optional<progress::AttemptRecord> m_lastTaskAttempt;
+    std::vector<std::pair<std::string, progress::AttemptRecord>> m_unsavedAttempts;  // (trainee, attempt) without a database
+    bool m_guidanceHidden = false;
+    bool m_errorsHidden = false;
+    int m_inputDof = -1;  // the DOF of the input being applied (-1: not a trainee's single-DOF input)
+    QTimer m_taskTimer;
+    QElapsedTimer m_clockBase;
+    std::function<double()> m_clock;
 };
 
 } // namespace teesim::ui

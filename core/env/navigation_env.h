@@ -55,8 +55,8 @@ struct EnvConfig {
     double randomGoalShare = 0.0;
     // The share of episodes that start at a random reachable pose instead of near a start view.
     double randomStartShare = 0.0;
-    double successPositionMm = 5.0;         // "reached" thresholds, reported in StepResult
-    double successAngleDeg = 10.0;
+    double successPositionMm = probe::kReachedPositionMm;  // "reached" thresholds, reported in StepResult
+    double successAngleDeg = probe::kReachedAngleDeg;
     void validate() const;
 };
 

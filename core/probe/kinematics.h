@@ -66,4 +66,10 @@ struct PoseError {
 };
 PoseError poseError(const ImagePlane& a, const ImagePlane& b);
 
+// A goal counts as reached within these (the seed paper's success thresholds): the one source
+// for the environment, the evaluation, the trainer window and the curricula's default pass marks.
+inline constexpr double kReachedPositionMm = 5.0;
+inline constexpr double kReachedAngleDeg = 10.0;
+inline bool reached(const PoseError& e) { return e.positionMm <= kReachedPositionMm && e.angleDeg <= kReachedAngleDeg; }
+
 } // namespace teesim::probe

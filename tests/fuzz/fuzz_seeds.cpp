@@ -1,5 +1,6 @@
 // Writes the seed corpus of every fuzz target, with the project's own writers, into
-// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map, dicom).
+// DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map, dicom,
+// curriculum, progress_db).
 //   fuzz-seeds DIR
 #include "dicom_writer.h"
 #include "anatomy/nifti_io.h"
@@ -11,6 +12,8 @@
 #include "rl/crl_config.h"
 #include "rl/replay_buffer.h"
 #include "rl/trainer.h"
+#include "progress/progress_db.h"
+#include "training/curriculum.h"
 
 #include <cstdio>
 #include <cstring>
@@ -126,6 +129,38 @@ void writeRunConfigs(const fs::path& dir) {
 }
 } // namespace
 
+// A small progress database: one trainee, a session, an attempt with a trajectory and one without.
+void writeProgressDb(const fs::path& dir) {
+    const std::string path = (dir / "progress_db" / "progress.sqlite").string();
+    progress::ProgressDb db(path);
+    const int64_t session = db.beginSession(db.addTrainee("Seed"), "basic-perioperative", "assessment");
+    progress::AttemptRecord a;
+    a.sessionId = session;
+    a.curriculum = "basic-perioperative";
+    a.taskId = a.goalView = "me_2ch";
+    a.patient = "P006";
+    a.mode = "assessment";
+    a.started = progress::nowIso();
+    a.timeLimitS = 180;
+    a.score.metrics = {12.5, 30, 4, 2, 1.5};
+    a.score.finalError = {3, 7};
+    a.score.passed = true;
+    a.score.verdict = "passed";
+    for (int i = 0; i < 6; ++i) {
+        training::TrajectorySample s;
+        s.tS = 0.5 * i;
+        s.state = probe::ProbeState{100.0 + i, 0, 10.0 * i, 0, 0};
+        s.tipMm = Vec3(1.0 * i, 0, 0);
+        s.inputDof = i % 2 ? 0 : 2;
+        if (i > 2) s.guidance = std::array<double, 5>{1, 0, 0, 0, 0};
+        a.trajectory.push_back(s);
+    }
+    db.addAttempt(a);
+    a.trajectory.clear();
+    a.score.end = training::AttemptEnd::TimedOut;
+    db.addAttempt(a);
+}
+
 int main(int argc, char** argv) {
     if (argc != 2) {
         std::fprintf(stderr, "usage: fuzz-seeds DIR\n");
@@ -133,7 +168,8 @@ int main(int argc, char** argv) {
     }
     try {
         const fs::path dir = argv[1];
-        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map", "dicom"}) {
+        for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map", "dicom",
+                              "curriculum", "progress_db"}) {
             fs::remove_all(dir / t);  // only what this build writes
             fs::create_directories(dir / t);
         }
@@ -145,6 +181,9 @@ int main(int argc, char** argv) {
                           fs::copy_options::overwrite_existing);
         writeFileAtomic((dir / "class_map" / "plain.json").string(), "{\"1\": \"heart\", \"2\": \"aorta\", \"7\": \"esophagus\"}");
         writeDicom(dir);
+        for (const auto& e : fs::directory_iterator(training::shippedCurriculaDir()))
+            fs::copy_file(e.path(), dir / "curriculum" / e.path().filename(), fs::copy_options::overwrite_existing);
+        writeProgressDb(dir);
         writeRunConfigs(dir);
         writeModels(dir);
         writeReplay(dir);

@@ -1,0 +1,3 @@
+tee_module(training
+  SOURCES curriculum.cpp attempt_metrics.cpp
+  LINKS tee_views)

@@ -1,0 +1,216 @@
+// Curricula (the shipped ones load and their views plan on their patients; bad files are
+// refused naming the file, task and field) and the attempt scores (kinematic metrics against
+// hand-computed values for scripted input sequences).
+
+#include "common/error.h"
+#include "common/resources.h"
+#include "env/patient_bank.h"
+#include "training/attempt_metrics.h"
+#include "training/curriculum.h"
+#include "views/view_catalogue.h"
+
+#include <QtTest/QtTest>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <set>
+
+using namespace teesim;
+using namespace teesim::training;
+namespace fs = std::filesystem;
+
+namespace {
+
+TrajectorySample sample(double t, int dof, Vec3 tip) {
+    TrajectorySample s;
+    s.tS = t;
+    s.inputDof = dof;
+    s.tipMm = tip;
+    return s;
+}
+
+Json minimalCurriculum() {
+    return Json::parse(R"({"format": "tee-curriculum", "version": 1, "id": "c", "title": "C",
+        "defaults": {"patient": "P006"},
+        "tasks": [{"id": "a", "goal_view": "me_4ch"}, {"id": "b", "goal_view": "me_2ch", "start": "me_4ch"}]})");
+}
+
+// The error message of parsing `j`, "" when it parses.
+std::string refusal(const Json& j) {
+    try {
+        parseCurriculum(j, "test.json");
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
+}
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+} // namespace
+
+class TestTraining : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void metricsMatchHandComputedValues() {
+        // Three separate presses of advance (one movement, three speed peaks), rotation twice in
+        // quick succession, a 1.7 s pause, rotation again (a new movement), a guidance change
+        // (no input) and the omniplane; the attempt ends at 6 s.
+        const std::vector<TrajectorySample> s = {
+            sample(0.0, -1, {0, 0, 0}),   sample(1.5, 0, {2, 0, 0}),   sample(1.7, 0, {4, 0, 0}),
+            sample(1.9, 0, {6, 0, 0}),    sample(2.0, 1, {6, 0.3, 0}), sample(2.3, 1, {6, 0.6, 0}),
+            sample(4.0, 1, {6, 0.9, 0}),  sample(4.2, -1, {6, 0.9, 0}), sample(4.3, 2, {6, 0.9, 0}),
+        };
+        const KinematicMetrics m = kinematicMetrics(s, 6.0);
+        QCOMPARE(m.seconds, 6.0);
+        QVERIFY(std::abs(m.pathMm - 6.9) < 1e-9);         // 3 x 2 mm + 3 x 0.3 mm
+        QCOMPARE(m.movements, 4);                          // advance, rotation, rotation after the pause, omniplane
+        QCOMPARE(m.peakMovements, 3);                      // the three 2 mm steps (20 mm/s); 0.3 mm steps are 3 mm/s
+        QVERIFY(std::abs(m.idleS - (1.5 + 1.7 + 1.7)) < 1e-9);  // start->1.5, 2.3->4.0, 4.3->end
+    }
+
+    void aHeldKeyIsOneMovementAndOnePeak() {
+        std::vector<TrajectorySample> s = {sample(0, -1, {0, 0, 0})};
+        for (int i = 1; i <= 20; ++i) s.push_back(sample(0.05 * i, 0, {double(i), 0, 0}));
+        const KinematicMetrics m = kinematicMetrics(s, 1.0);
+        QCOMPARE(m.movements, 1);
+        QCOMPARE(m.peakMovements, 1);
+        QVERIFY(std::abs(m.pathMm - 20.0) < 1e-9);
+        QCOMPARE(m.idleS, 0.0);
+    }
+
+    void noInputIsAllIdle() {
+        const KinematicMetrics m = kinematicMetrics({sample(0, -1, {1, 2, 3})}, 30.0);
+        QCOMPARE(m.movements, 0);
+        QCOMPARE(m.peakMovements, 0);
+        QCOMPARE(m.pathMm, 0.0);
+        QCOMPARE(m.idleS, 30.0);
+    }
+
+    void scoresAgainstTheTasksThresholds() {
+        CurriculumTask t;
+        t.timeLimitS = 60;
+        t.pass = {4.0, 8.0};
+        KinematicMetrics m;
+        m.seconds = 30;
+        QVERIFY(scoreAttempt(t, m, {3.9, 7.9}, AttemptEnd::Submitted).passed);
+        const AttemptScore far = scoreAttempt(t, m, {4.6, 7.0}, AttemptEnd::Submitted);
+        QVERIFY(!far.passed);
+        QCOMPARE(far.verdict, std::string("position 4.6 mm > 4 mm"));
+        const AttemptScore both = scoreAttempt(t, m, {5.0, 12.25}, AttemptEnd::Submitted);
+        QCOMPARE(both.verdict, std::string("position 5.0 mm > 4 mm; angle 12.2° > 8°"));
+        m.seconds = 60;
+        const AttemptScore late = scoreAttempt(t, m, {1, 1}, AttemptEnd::TimedOut);
+        QVERIFY(!late.passed);
+        QCOMPARE(late.verdict, std::string("time limit of 60 s reached"));
+        QVERIFY(!scoreAttempt(t, m, {1, 1}, AttemptEnd::Abandoned).passed);
+        QCOMPARE(parseAttemptEnd(toString(AttemptEnd::TimedOut)), AttemptEnd::TimedOut);
+        QVERIFY_THROWS_EXCEPTION(Error, parseAttemptEnd("won"));
+    }
+
+    void theShippedCurriculaLoad() {
+        std::vector<std::string> errors;
+        const auto all = loadCurricula(shippedCurriculaDir(), errors);
+        QVERIFY2(errors.empty(), errors.empty() ? "" : errors.front().c_str());
+        QCOMPARE(int(all.size()), 3);
+        std::map<std::string, const Curriculum*> byId;
+        for (const auto& c : all) byId[c.id] = &c;
+        // The ASE/SCA basic perioperative exam's eleven views (Reeves et al. 2013).
+        const Curriculum& basic = *byId.at("basic-perioperative");
+        std::set<std::string> views;
+        for (const auto& t : basic.tasks) views.insert(t.goalView);
+        QCOMPARE(views, (std::set<std::string>{"me_4ch", "me_2ch", "me_lax", "me_av_lax", "me_asc_aortic_sax", "me_av_sax",
+                                                "me_rv_inflow_outflow", "me_bicaval", "tg_mid_sax", "desc_aortic_sax",
+                                                "desc_aortic_lax"}));
+        for (const auto& t : basic.tasks) QVERIFY(t.guidance);
+        for (const auto& t : byId.at("mid-oesophageal-unguided")->tasks) {
+            QVERIFY(!t.guidance);
+            QCOMPARE(views::ViewCatalogue::defaultCatalogue().find(t.goalView).group, std::string("mid-oesophageal"));
+        }
+        const Curriculum& laa = *byId.at("laa-structural");
+        QCOMPARE(laa.cohort, std::string("laa"));
+        for (const auto& t : laa.tasks) QCOMPARE(t.goalView, std::string("me_laa"));
+        QVERIFY(std::any_of(laa.tasks.begin(), laa.tasks.end(), [](const CurriculumTask& t) { return !t.templatePatient.empty(); }));
+        QCOMPARE(taskTitle(basic.tasks.front()), std::string("ME 4CH — Mid-oesophageal four-chamber"));
+    }
+
+    void everyTasksViewsPlanOnItsPatients() {
+        // What a trainee is asked for exists: the goal and start views plan on the named patients.
+        std::vector<std::string> errors;
+        for (const auto& c : loadCurricula(shippedCurriculaDir(), errors)) {
+            env::PatientBank bank(anatomy::Cohort::byName(c.cohort));
+            for (const auto& t : c.tasks) {
+                for (const auto& [patient, view] : {std::pair{t.patient, t.goalView}, std::pair{t.templatePatient, t.goalView},
+                                                    std::pair{t.patient, t.start}}) {
+                    if (patient.empty() || view == kNeutralStart) continue;
+                    const auto ctx = bank.get(patient);
+                    QVERIFY2(ctx->viewStates.count(view),
+                             qPrintable(QString::fromStdString(c.id + " " + t.id + ": " + view + " does not plan on " + patient)));
+                }
+            }
+        }
+    }
+
+    void badCurriculaAreRefusedNamingFileTaskAndField() {
+        QVERIFY(refusal(minimalCurriculum()).empty());
+        struct Case {
+            std::function<void(Json&)> edit;
+            std::string expected;
+        };
+        const std::vector<Case> cases = {
+            {[](Json& j) { j["tasks"][1]["goal_view"] = "me_6ch"; }, "test.json: task 2 'b': field 'goal_view' names an unknown view 'me_6ch'"},
+            {[](Json& j) { j["tasks"][0]["patient"] = "P9999"; }, "test.json: task 1 'a': field 'patient' names no patient of the default cohort"},
+            {[](Json& j) { j["tasks"][0]["colour"] = "red"; }, "test.json: task 1 'a': field 'colour' is not a curriculum field"},
+            {[](Json& j) { j["tasks"][1]["start"] = "somewhere"; }, "task 2 'b': field 'start' names an unknown view 'somewhere'"},
+            {[](Json& j) { j["version"] = 2; }, "test.json: field 'version' is 2; this trainer reads version 1"},
+            {[](Json& j) { j["format"] = "tee-session"; }, "field 'format' is 'tee-session'"},
+            {[](Json& j) { j["tasks"] = Json::array(); }, "field 'tasks' must be a non-empty array"},
+            {[](Json& j) { j["tasks"][1]["id"] = "a"; }, "task 2 'a': field 'id' repeats"},
+            {[](Json& j) { j["tasks"][0]["time_limit_s"] = 0; }, "task 1 'a': field 'time_limit_s' must be a number above 0"},
+            {[](Json& j) { j["tasks"][0]["time_limit_s"] = "long"; }, "task 1 'a': field 'time_limit_s' has the wrong type"},
+            {[](Json& j) { j["tasks"][0]["pass"] = Json{{"position_mm", -1}}; }, "task 1 'a': pass: field 'position_mm' must be a number above 0"},
+            {[](Json& j) { j["tasks"][0]["pass"] = Json{{"distance", 3}}; }, "task 1 'a': pass: field 'distance' is not a curriculum field"},
+            {[](Json& j) { j["tasks"][0]["goal_source"] = "template"; }, "task 1 'a': field 'template_patient' is missing"},
+            {[](Json& j) { j["tasks"][0]["goal_source"] = "template"; j["tasks"][0]["template_patient"] = "P006"; },
+             "field 'template_patient' is the task's own patient"},
+            {[](Json& j) { j["tasks"][0]["goal_source"] = "atlas"; }, "field 'goal_source' must be \"patient\" or \"template\""},
+            {[](Json& j) { j["cohort"] = "paediatric"; }, "test.json: field 'cohort' unknown cohort 'paediatric'"},
+            {[](Json& j) { j["defaults"]["id"] = "x"; }, "test.json: defaults: field 'id' belongs to each task"},
+            {[](Json& j) { j["tasks"][0]["guidance"] = "yes"; }, "task 1 'a': field 'guidance' has the wrong type"},
+            {[](Json& j) { j.erase("title"); }, "test.json: field 'title' is missing"},
+        };
+        for (const auto& c : cases) {
+            Json j = minimalCurriculum();
+            c.edit(j);
+            const std::string message = refusal(j);
+            QVERIFY2(contains(message, c.expected), qPrintable(QString::fromStdString("got '" + message + "', expected '" + c.expected + "'")));
+        }
+    }
+
+    void aBadFileInTheFolderIsReportedAndTheOthersLoad() {
+        const fs::path dir = fs::temp_directory_path() / "tee_test_curricula";
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+        std::ofstream(dir / "a.json") << minimalCurriculum().dump();
+        std::ofstream(dir / "b.json") << "{\"format\": \"tee-curriculum\", \"version\": 1, ";  // truncated
+        Json other = minimalCurriculum();
+        std::ofstream(dir / "c.json") << other.dump();  // the same id as a.json
+        other["id"] = "d";
+        std::ofstream(dir / "d.json") << other.dump();
+        std::ofstream(dir / "notes.txt") << "not a curriculum";
+        std::vector<std::string> errors;
+        const auto all = loadCurricula(dir.string(), errors);
+        QCOMPARE(int(all.size()), 2);
+        QCOMPARE(all[0].id, std::string("c"));
+        QCOMPARE(all[1].id, std::string("d"));
+        QCOMPARE(int(errors.size()), 2);
+        QVERIFY(contains(errors[0], "b.json"));
+        QVERIFY(contains(errors[1], "c.json: field 'id': 'c' is another curriculum's id"));
+        fs::remove_all(dir);
+    }
+};
+
+QTEST_GUILESS_MAIN(TestTraining)
+#include "test_training.moc"

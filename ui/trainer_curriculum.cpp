@@ -1,0 +1,407 @@
+// The trainer window's curriculum sessions: running a task (its patient, start pose and goal;
+// what the mode hides), recording the attempt's trajectory, scoring it, and storing it in the
+// progress database.
+
+#include "ui/trainer_window.h"
+
+#include "ui/anatomy_view.h"
+#include "ui/curriculum_panel.h"
+#include "ui/guidance_view.h"
+
+#include "anatomy/cohort.h"
+#include "common/error.h"
+#include "progress/progress_db.h"
+
+#include <QCheckBox>
+#include <QComboBox>
+#include <QDir>
+#include <QLabel>
+#include <QMessageBox>
+#include <QPushButton>
+#include <QStandardPaths>
+#include <QStatusBar>
+
+namespace teesim::ui {
+
+namespace {
+constexpr int kTaskTickMs = 200;  // how often the time left is refreshed and the limit checked
+
+QString modeName(bool assessment) { return assessment ? QStringLiteral("assessment") : QStringLiteral("practice"); }
+} // namespace
+
+QStringList TrainerWindow::defaultCurriculaDirs() {
+    QStringList dirs = {QString::fromStdString(training::shippedCurriculaDir())};
+    const QString user = QStandardPaths::writableLocation(QStandardPaths::AppDataLocation) + "/curricula";
+    if (QDir(user).exists()) dirs << user;
+    return dirs;
+}
+
+void TrainerWindow::setCurriculaDirs(const QStringList& dirs) {
+    std::vector<training::Curriculum> all;
+    QStringList errors;
+    for (const QString& dir : dirs) {
+        std::vector<std::string> e;
+        for (auto& c : training::loadCurricula(dir.toStdString(), e)) {
+            const bool repeated = std::any_of(all.begin(), all.end(), [&](const training::Curriculum& o) { return o.id == c.id; });
+            if (repeated) errors << QString::fromStdString(c.path + ": field 'id': '" + c.id + "' is another curriculum's id");
+            else all.push_back(std::move(c));
+        }
+        for (const auto& m : e) errors << QString::fromStdString(m);
+    }
+    m_curriculumPanel->setCurricula(all, errors);
+    if (!errors.isEmpty()) statusBar()->showMessage(QStringLiteral("Curricula not loaded: ") + errors.join("; "), 30000);
+    refreshStandings();
+}
+
+void TrainerWindow::openProgressDb(const QString& path) {
+    endSession();
+    m_db.reset();
+    m_dbPath = path;
+    try {
+        m_db = std::make_unique<progress::ProgressDb>(path.toStdString());
+        if (m_db->readOnly()) {
+            m_curriculumPanel->setDatabaseStatus(QString::fromStdString(m_db->readOnlyReason()) + QStringLiteral("; new attempts are not saved."), true);
+            statusBar()->showMessage(QString::fromStdString(m_db->readOnlyReason()), 30000);
+        } else {
+            m_curriculumPanel->setDatabaseStatus(QStringLiteral("Saved in %1").arg(path), false);
+        }
+        QStringList names;
+        for (const auto& t : m_db->trainees()) names << QString::fromStdString(t.name);
+        m_curriculumPanel->setKnownTrainees(names);
+    } catch (const progress::ProgressDbError& e) {
+        m_db.reset();
+        const QString message = QString::fromUtf8(e.what());
+        m_curriculumPanel->setDatabaseStatus(QStringLiteral("Not saved: %1. Practice works; attempts are kept in this window only.").arg(message), true);
+        statusBar()->showMessage(QStringLiteral("Progress is not saved: ") + message, 30000);
+        if (e.kind() == progress::ProgressDbError::Kind::Corrupt) offerFreshProgressDb(message);
+        else showError(QStringLiteral("Progress is not saved"), message + QStringLiteral("\n\nPractice still works; attempts stay in this window."));
+    }
+    refreshStandings();
+}
+
+void TrainerWindow::offerFreshProgressDb(const QString& message) {
+    m_lastError2 = message;
+    auto* box = new QMessageBox(QMessageBox::Warning, QStringLiteral("The progress database is damaged"),
+                                message + QStringLiteral("\n\nStart a fresh database? The damaged file is kept beside it (renamed, not deleted)."),
+                                QMessageBox::NoButton, this);
+    box->setObjectName("corrupt_database");
+    auto* fresh = box->addButton(QStringLiteral("Start a fresh database"), QMessageBox::AcceptRole);
+    box->addButton(QStringLiteral("Continue without saving"), QMessageBox::RejectRole);
+    box->setAttribute(Qt::WA_DeleteOnClose);
+    connect(box, &QMessageBox::buttonClicked, this, [this, fresh](QAbstractButton* b) {
+        if (b == fresh) startFreshProgressDb();
+    });
+    box->open();
+}
+
+QString TrainerWindow::startFreshProgressDb() {
+    try {
+        const std::string aside = progress::ProgressDb::moveAside(m_dbPath.toStdString());
+        openProgressDb(m_dbPath);
+        statusBar()->showMessage(QStringLiteral("A fresh progress database; the damaged one is kept as %1").arg(QString::fromStdString(aside)), 30000);
+        return QString::fromStdString(aside);
+    } catch (const progress::ProgressDbError& e) {
+        showError(QStringLiteral("Cannot start a fresh database"), QString::fromUtf8(e.what()));
+        return {};
+    }
+}
+
+void TrainerWindow::endSession() {
+    if (m_db && m_sessionId && !m_db->readOnly()) {
+        try {
+            m_db->endSession(m_sessionId);
+        } catch (const progress::ProgressDbError&) {
+            // The session keeps no end time; its attempts are stored.
+        }
+    }
+    m_sessionId = 0;
+    m_sessionKey.clear();
+}
+
+// The database session for the panel's trainee, curriculum and mode (a new one when they change).
+int64_t TrainerWindow::sessionFor(const training::Curriculum& c, bool assessment) {
+    if (!m_db || m_db->readOnly()) return 0;
+    const std::string key = m_curriculumPanel->trainee().toStdString() + "\n" + c.id + "\n" + modeName(assessment).toStdString();
+    if (m_sessionId && key == m_sessionKey) return m_sessionId;
+    endSession();
+    const int64_t trainee = m_db->addTrainee(m_curriculumPanel->trainee().toStdString());
+    m_sessionId = m_db->beginSession(trainee, c.id, modeName(assessment).toStdString());
+    m_sessionKey = key;
+    return m_sessionId;
+}
+
+void TrainerWindow::refreshStandings() {
+    const training::Curriculum* c = m_curriculumPanel->curriculum();
+    if (!c) return;
+    std::vector<progress::AttemptRecord> history;
+    const std::string trainee = m_curriculumPanel->trainee().toStdString();
+    if (m_db) {
+        try {
+            if (auto id = m_db->findTrainee(trainee)) history = m_db->attempts(*id, c->id);
+        } catch (const progress::ProgressDbError& e) {
+            m_curriculumPanel->setDatabaseStatus(QString::fromUtf8(e.what()), true);
+        }
+    } else {
+        for (const auto& a : m_unsavedAttempts)
+            if (a.first == trainee && a.second.curriculum == c->id) history.push_back(a.second);
+    }
+    std::vector<TaskStanding> standings(c->tasks.size());
+    for (const auto& a : history) {
+        const int i = c->taskIndex(a.taskId);
+        if (i < 0) continue;  // a task since removed from the curriculum
+        TaskStanding& s = standings[size_t(i)];
+        const bool better = s.attempts == 0 || a.score.finalError.positionMm + a.score.finalError.angleDeg <
+                                                   s.bestPositionMm + s.bestAngleDeg;
+        if (better) {
+            s.bestPositionMm = a.score.finalError.positionMm;
+            s.bestAngleDeg = a.score.finalError.angleDeg;
+        }
+        ++s.attempts;
+        if (a.score.passed) (a.mode == "assessment" ? s.passedAssessment : s.passedPractice) = true;
+        s.lastVerdict = QString::fromStdString(a.score.verdict);
+    }
+    m_curriculumPanel->setStandings(standings);
+}
+
+void TrainerWindow::useCohort(const std::string& name) {
+    if (m_bank->cohort().config().name == name) return;
+    m_bank = std::make_shared<const env::PatientBank>(anatomy::Cohort::byName(name), m_bank->simulatorConfig());
+    fillTemplateChoices();
+    if (m_policyIsShipped) loadShippedPolicy();
+}
+
+void TrainerWindow::startTask(int index) {
+    const training::Curriculum* c = m_curriculumPanel->curriculum();
+    if (!c || index < 0 || index >= int(c->tasks.size()) || m_task) return;
+    if (m_curriculumPanel->trainee().isEmpty() && m_db) {
+        showError(QStringLiteral("Who is training?"), QStringLiteral("Enter your name in the curriculum panel: your progress is kept under it."));
+        return;
+    }
+    const training::CurriculumTask& t = c->tasks[size_t(index)];
+    try {
+        useCohort(c->cohort);
+    } catch (const std::exception& e) {
+        showError(QStringLiteral("Cannot open the curriculum's cohort"), QString::fromUtf8(e.what()));
+        return;
+    }
+    setAutopilot(false);
+    finishAttempt(false);
+    m_task.emplace();
+    m_task->curriculum = *c;
+    m_task->index = index;
+    m_task->assessment = m_curriculumPanel->assessment();
+    m_curriculumPanel->setRunning(true);
+    setSessionControlsEnabled(false);
+    m_taskBar->showTask(QString::fromStdString(training::taskTitle(t)), QStringLiteral("loading patient %1…").arg(QString::fromStdString(t.patient)), t.timeLimitS);
+    if (m_patientId != t.patient || !m_ctx || m_loadWatcher.isRunning()) openCohortPatient(QString::fromStdString(t.patient));
+    if (m_templateId != t.templatePatient || m_templateWatcher.isRunning()) setTemplatePatient(QString::fromStdString(t.templatePatient));
+    tryBeginTask();
+}
+
+void TrainerWindow::tryBeginTask() {
+    if (!m_task || m_task->started) return;
+    const training::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
+    const bool patientReady = m_ctx && m_patientId == t.patient && !m_loadWatcher.isRunning() && !m_pendingLoad;
+    const bool templateReady = m_templateId == t.templatePatient && !m_templateWatcher.isRunning() && !m_pendingTemplate;
+    if (!patientReady || !templateReady) return;
+    auto refuse = [&](const QString& why) {
+        showError(QStringLiteral("Cannot start the task"), why);
+        m_task.reset();
+        restoreAfterTask();
+        m_taskBar->hide();
+    };
+    const auto goal = m_ctx->viewStates.find(t.goalView);
+    if (goal == m_ctx->viewStates.end() || (m_templateCtx && !m_templateCtx->viewStates.count(t.goalView)))
+        return refuse(QString::fromStdString(t.goalView + " cannot be shown for patient " + t.patient));
+    probe::ProbeState start;
+    if (t.start == training::kNeutralStart) {
+        const auto lo = m_ctx->limits.lower(), hi = m_ctx->limits.upper();
+        const auto me4 = m_ctx->viewStates.find("me_4ch");
+        start = probe::ProbeState{me4 != m_ctx->viewStates.end() ? me4->second.advanceMm : 0.5 * (lo[0] + hi[0]), 0, 0, 0, 0};
+    } else {
+        const auto s = m_ctx->viewStates.find(t.start);
+        if (s == m_ctx->viewStates.end()) return refuse(QString::fromStdString("the start view " + t.start + " cannot be shown for patient " + t.patient));
+        start = s->second;
+    }
+    start = m_ctx->limits.clamp(start);
+    m_guidanceHidden = m_task->assessment || !t.guidance;
+    m_errorsHidden = m_task->assessment;
+    applyTaskRestrictions();
+    setState(start);
+    selectGoal(QString::fromStdString(t.goalView));
+    if (m_errorsHidden) m_anatomy->setGoal(std::nullopt);  // the 3D view would show where the goal is
+
+    progress::AttemptRecord& r = m_task->record;
+    r.curriculum = m_task->curriculum.id;
+    r.taskId = t.id;
+    r.patient = t.patient;
+    r.goalView = t.goalView;
+    r.templatePatient = t.templatePatient;
+    r.mode = modeName(m_task->assessment).toStdString();
+    r.guidance = !m_guidanceHidden;
+    r.started = progress::nowIso();
+    r.timeLimitS = t.timeLimitS;
+    r.pass = t.pass;
+    r.startState = m_state;
+    r.goalState = goal->second;
+    m_task->started = true;
+    m_task->startS = m_clock();
+    training::TrajectorySample first;
+    first.state = m_state;
+    first.tipMm = m_ctx->kinematics->forward(m_state).plane.originMm;
+    r.trajectory.push_back(first);
+    m_taskBar->showTask(QString::fromStdString(training::taskTitle(t)),
+                        m_task->assessment ? QStringLiteral("assessment: no guidance, errors hidden")
+                        : t.guidance       ? QStringLiteral("practice")
+                                           : QStringLiteral("practice without guidance"),
+                        t.timeLimitS);
+    m_taskTimer.start(kTaskTickMs);
+    requestGuidance();
+    updateErrors();
+    Q_EMIT taskStarted();
+}
+
+void TrainerWindow::applyTaskRestrictions() {
+    if (m_guidanceHidden) {
+        setExactHint(false);
+        setAutopilot(false);
+    }
+    if (m_errorsHidden) setTeachingOverlay(false);
+    m_exactHintBox->setEnabled(!m_guidanceHidden);
+    m_autopilotButton->setEnabled(!m_guidanceHidden);
+    m_guideModeBox->setEnabled(!m_guidanceHidden);
+    m_overlayBox->setEnabled(!m_errorsHidden);
+}
+
+void TrainerWindow::setSessionControlsEnabled(bool on) {
+    for (QWidget* w : {static_cast<QWidget*>(m_patientRow), static_cast<QWidget*>(m_goalBox), static_cast<QWidget*>(m_templateBox)})
+        w->setEnabled(on);
+}
+
+void TrainerWindow::restoreAfterTask() {
+    m_taskTimer.stop();
+    m_guidanceHidden = false;
+    m_errorsHidden = false;
+    applyTaskRestrictions();
+    setSessionControlsEnabled(true);
+    m_curriculumPanel->setRunning(false);
+    if (m_goalState) m_anatomy->setGoal(*m_goalState);
+    requestGuidance();
+    updateErrors();
+}
+
+bool TrainerWindow::taskRunning() const { return m_task && m_task->started; }
+bool TrainerWindow::taskPending() const { return m_task.has_value(); }
+QString TrainerWindow::taskBarText() const { return m_taskBar->text(); }
+
+void TrainerWindow::recordInput(const probe::ProbeState& before, const probe::ProbeState& after) {
+    if (!taskRunning()) return;
+    const auto a = before.toArray(), b = after.toArray();
+    int changed = 0, dof = -1;
+    for (int i = 0; i < probe::ProbeState::kDof; ++i)
+        if (a[size_t(i)] != b[size_t(i)]) ++changed, dof = i;
+    training::TrajectorySample s;
+    s.tS = m_clock() - m_task->startS;
+    s.state = after;
+    s.tipMm = m_ctx->kinematics->forward(after).plane.originMm;
+    // The DOF the trainee moved (a key or slider; its move may clamp others), else what changed.
+    s.inputDof = m_inputDof >= 0 ? m_inputDof : changed == 1 ? dof : 5;
+    s.autopilot = m_autoTimer.isActive();
+    s.guidance = m_task->lastGuidance;
+    m_task->record.autopilot |= s.autopilot;
+    m_task->record.trajectory.push_back(s);
+}
+
+void TrainerWindow::recordGuidance(const std::optional<std::array<double, 5>>& g) {
+    if (!taskRunning() || g == m_task->lastGuidance) return;
+    m_task->lastGuidance = g;
+    training::TrajectorySample s = m_task->record.trajectory.back();
+    s.tS = m_clock() - m_task->startS;
+    s.inputDof = -1;
+    s.autopilot = false;
+    s.guidance = g;
+    m_task->record.trajectory.push_back(s);
+}
+
+void TrainerWindow::submitView() {
+    if (taskRunning()) endTask(training::AttemptEnd::Submitted);
+}
+
+void TrainerWindow::giveUpTask() {
+    if (taskRunning()) endTask(training::AttemptEnd::Abandoned);
+    else if (m_task) {  // still loading
+        m_task.reset();
+        restoreAfterTask();
+        m_taskBar->hide();
+    }
+}
+
+void TrainerWindow::tickTask() {
+    if (!taskRunning()) return;
+    const training::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
+    const double elapsed = m_clock() - m_task->startS;
+    if (elapsed >= t.timeLimitS) return endTask(training::AttemptEnd::TimedOut);
+    m_taskBar->setRemaining(t.timeLimitS - elapsed);
+}
+
+void TrainerWindow::endTask(training::AttemptEnd end) {
+    const training::CurriculumTask t = m_task->curriculum.tasks[size_t(m_task->index)];
+    progress::AttemptRecord r = std::move(m_task->record);
+    const double seconds = end == training::AttemptEnd::TimedOut ? t.timeLimitS : std::min(m_clock() - m_task->startS, t.timeLimitS);
+    // Against the planned (expert) pose, from the probe's state now (not the last frame shown).
+    const probe::PoseError error =
+        probe::poseError(m_ctx->kinematics->forward(m_state).plane, m_ctx->kinematics->forward(r.goalState).plane);
+    r.score = training::scoreAttempt(t, training::kinematicMetrics(r.trajectory, seconds), error, end);
+    const training::Curriculum curriculum = m_task->curriculum;
+    const int index = m_task->index;
+    const bool assessment = m_task->assessment;
+    m_task.reset();
+    QString saved;
+    try {
+        r.sessionId = sessionFor(curriculum, assessment);
+        if (r.sessionId) r.id = m_db->addAttempt(r);
+        else saved = QStringLiteral(" (not saved: %1)").arg(m_db ? QString::fromStdString(m_db->readOnlyReason()) : QStringLiteral("no progress database"));
+    } catch (const std::exception& e) {
+        saved = QStringLiteral(" (not saved: %1)").arg(QString::fromUtf8(e.what()));
+        statusBar()->showMessage(QStringLiteral("The attempt was not saved: ") + QString::fromUtf8(e.what()), 30000);
+    }
+    if (!r.id) m_unsavedAttempts.emplace_back(m_curriculumPanel->trainee().toStdString(), r);
+    m_lastTaskAttempt = r;
+
+    Attempt row;  // the window's session table
+    row.patient = QString::fromStdString(r.patient);
+    row.goal = QString::fromStdString(r.goalView);
+    row.seconds = r.score.metrics.seconds;
+    row.pathMm = r.score.metrics.pathMm;
+    row.moves = int(std::count_if(r.trajectory.begin(), r.trajectory.end(), [](const auto& s) { return s.inputDof >= 0; }));
+    row.finalPositionMm = error.positionMm;
+    row.finalAngleDeg = error.angleDeg;
+    row.reached = r.score.passed;
+    row.autopilot = r.autopilot;
+    m_attempts.push_back(row);
+    refreshSessionTable();
+
+    restoreAfterTask();
+    refreshStandings();
+    const auto& m = r.score.metrics;
+    const QString text = QStringLiteral("%1 — %2 mm / %3° from the expert pose, %4 s, path %5 mm, %6 movements (%7 peaks), idle %8 s%9")
+                             .arg(r.score.passed ? QStringLiteral("Passed") : QStringLiteral("Not passed: ") + QString::fromStdString(r.score.verdict))
+                             .arg(error.positionMm, 0, 'f', 1)
+                             .arg(error.angleDeg, 0, 'f', 1)
+                             .arg(m.seconds, 0, 'f', 0)
+                             .arg(m.pathMm, 0, 'f', 0)
+                             .arg(m.movements)
+                             .arg(m.peakMovements)
+                             .arg(m.idleS, 0, 'f', 0)
+                             .arg(saved);
+    const bool hasNext = m_curriculumPanel->nextTask() >= 0;
+    m_taskBar->showResult(text, r.score.passed, hasNext);
+    (void)index;
+    Q_EMIT taskFinished();
+}
+
+std::optional<progress::AttemptRecord> TrainerWindow::lastTaskAttempt() const { return m_lastTaskAttempt; }
+
+void TrainerWindow::setClockForTest(std::function<double()> secondsNow) { m_clock = std::move(secondsNow); }
+
+} // namespace teesim::ui
