@@ -1,5 +1,6 @@
 // tee-cli: the headless front end of the TEE trainer core (simulate, plan, cohort, bench).
 
+#include "cli_report.h"
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/segmentation_export.h"
@@ -53,6 +54,7 @@ const char* kMainUsage =
     "  eval       the seed paper's evaluation protocol on the test split\n"
     "  average    average the weights of checkpoints of one run into a model\n"
     "  bench      simulation and learner speed figures\n"
+    "  report     a trainee's instructor report (PDF) from the trainer's progress database\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
 
@@ -972,7 +974,8 @@ int main(int argc, char** argv) {
         {"train", {cmdTrain, kTrainUsage}},
         {"eval", {cmdEval, kEvalUsage}},
         {"average", {cmdAverage, kAverageUsage}},
-        {"bench", {cmdBench, kBenchUsage}}};
+        {"bench", {cmdBench, kBenchUsage}},
+        {"report", {app::cmdReport, app::kReportUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {
         std::cerr << "tee-cli: unknown command '" << args[0] << "'\n\n" << kMainUsage;

@@ -13,6 +13,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-openmp libgloo-dev
   libeigen3-dev nlohmann-json3-dev zlib1g-dev
   xvfb xauth
+  poppler-utils
 )
 
 missing=()

@@ -7,6 +7,7 @@
 #include <QLineEdit>
 #include <QListWidget>
 #include <QPushButton>
+#include <QSlider>
 #include <QVBoxLayout>
 
 #include <cmath>
@@ -279,5 +280,68 @@ void TaskBar::showResult(const QString& text, bool passed, bool next) {
 
 QString TaskBar::text() const { return m_title->text() + " " + m_time->text() + " " + m_result->text(); }
 bool TaskBar::submitEnabled() const { return m_submit->isVisible() && m_submit->isEnabled(); }
+
+ReplayBar::ReplayBar(QWidget* parent) : QWidget(parent) {
+    setObjectName("replay_bar");
+    auto* h = new QHBoxLayout(this);
+    h->setContentsMargins(8, 4, 8, 4);
+    m_title = new QLabel(this);
+    QFont f = m_title->font();
+    f.setBold(true);
+    m_title->setFont(f);
+    m_play = new QPushButton(QStringLiteral("▶ Play"), this);
+    m_play->setCheckable(true);
+    m_back = new QPushButton(QStringLiteral("◀"), this);
+    m_forward = new QPushButton(QStringLiteral("▶|"), this);
+    m_back->setToolTip(QStringLiteral("The previous moment"));
+    m_forward->setToolTip(QStringLiteral("The next moment"));
+    m_timeline = new QSlider(Qt::Horizontal, this);
+    m_timeline->setObjectName("replay_timeline");
+    m_moment = new QLabel(this);
+    m_moment->setMinimumWidth(260);
+    m_close = new QPushButton(QStringLiteral("Close the replay"), this);
+    for (QWidget* w : std::initializer_list<QWidget*>{m_play, m_back, m_forward, m_timeline, m_close}) w->setFocusPolicy(Qt::NoFocus);
+    h->addWidget(m_title);
+    h->addWidget(m_back);
+    h->addWidget(m_play);
+    h->addWidget(m_forward);
+    h->addWidget(m_timeline, 1);
+    h->addWidget(m_moment);
+    h->addWidget(m_close);
+    connect(m_timeline, &QSlider::valueChanged, this, [this](int v) { Q_EMIT momentChosen(v); });
+    connect(m_back, &QPushButton::clicked, this, [this] { m_timeline->setValue(m_timeline->value() - 1); });
+    connect(m_forward, &QPushButton::clicked, this, [this] { m_timeline->setValue(m_timeline->value() + 1); });
+    connect(m_play, &QPushButton::toggled, this, [this](bool on) {
+        m_play->setText(on ? QStringLiteral("⏸ Pause") : QStringLiteral("▶ Play"));
+        Q_EMIT playToggled(on);
+    });
+    connect(m_close, &QPushButton::clicked, this, [this] { Q_EMIT closeRequested(); });
+    hide();
+}
+
+void ReplayBar::start(const QString& title, int moments) {
+    m_title->setText(title);
+    const QSignalBlocker block(m_timeline);
+    m_timeline->setRange(0, std::max(0, moments - 1));
+    m_timeline->setValue(0);
+    setPlaying(false);
+    show();
+}
+
+void ReplayBar::setMoment(int index, const QString& text) {
+    if (m_timeline->value() != index) {
+        const QSignalBlocker block(m_timeline);
+        m_timeline->setValue(index);
+    }
+    m_moment->setText(text);
+}
+
+void ReplayBar::setPlaying(bool on) {
+    const QSignalBlocker block(m_play);
+    m_play->setChecked(on);
+    m_play->setText(on ? QStringLiteral("⏸ Pause") : QStringLiteral("▶ Play"));
+}
+
+int ReplayBar::moment() const { return m_timeline->value(); }
 
 } // namespace teesim::ui

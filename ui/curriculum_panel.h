@@ -15,6 +15,7 @@ class QLabel;
 class QLineEdit;
 class QListWidget;
 class QPushButton;
+class QSlider;
 
 namespace teesim::ui {
 
@@ -108,6 +109,32 @@ private:
     QPushButton* m_submit = nullptr;
     QPushButton* m_giveUp = nullptr;
     QPushButton* m_next = nullptr;
+    QPushButton* m_close = nullptr;
+};
+
+// Playback of a stored attempt above the images: a timeline slider over its recorded moments,
+// play/pause, single steps, and what happened at the moment shown.
+class ReplayBar : public QWidget {
+    Q_OBJECT
+public:
+    explicit ReplayBar(QWidget* parent = nullptr);
+    void start(const QString& title, int moments);
+    void setMoment(int index, const QString& text);
+    void setPlaying(bool on);
+    int moment() const;
+
+Q_SIGNALS:
+    void momentChosen(int index);
+    void playToggled(bool on);
+    void closeRequested();
+
+private:
+    QLabel* m_title = nullptr;
+    QSlider* m_timeline = nullptr;
+    QPushButton* m_play = nullptr;
+    QPushButton* m_back = nullptr;
+    QPushButton* m_forward = nullptr;
+    QLabel* m_moment = nullptr;
     QPushButton* m_close = nullptr;
 };
 

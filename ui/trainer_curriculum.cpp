@@ -11,9 +11,16 @@
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "progress/progress_db.h"
+#include "report/instructor_report.h"
 
 #include <QCheckBox>
 #include <QComboBox>
+#include <QDialog>
+#include <QDialogButtonBox>
+#include <QFileDialog>
+#include <QGuiApplication>
+#include <QListWidget>
+#include <QVBoxLayout>
 #include <QDir>
 #include <QLabel>
 #include <QMessageBox>
@@ -31,7 +38,7 @@ QString modeName(bool assessment) { return assessment ? QStringLiteral("assessme
 
 QStringList TrainerWindow::defaultCurriculaDirs() {
     QStringList dirs = {QString::fromStdString(training::shippedCurriculaDir())};
-    const QString user = QStandardPaths::writableLocation(QStandardPaths::AppDataLocation) + "/curricula";
+    const QString user = progress::userDataDir() + "/curricula";
     if (QDir(user).exists()) dirs << user;
     return dirs;
 }
@@ -172,7 +179,7 @@ void TrainerWindow::useCohort(const std::string& name) {
 
 void TrainerWindow::startTask(int index) {
     const training::Curriculum* c = m_curriculumPanel->curriculum();
-    if (!c || index < 0 || index >= int(c->tasks.size()) || m_task) return;
+    if (!c || index < 0 || index >= int(c->tasks.size()) || m_task || m_replay) return;
     if (m_curriculumPanel->trainee().isEmpty() && m_db) {
         showError(QStringLiteral("Who is training?"), QStringLiteral("Enter your name in the curriculum panel: your progress is kept under it."));
         return;
@@ -403,5 +410,158 @@ void TrainerWindow::endTask(training::AttemptEnd end) {
 std::optional<progress::AttemptRecord> TrainerWindow::lastTaskAttempt() const { return m_lastTaskAttempt; }
 
 void TrainerWindow::setClockForTest(std::function<double()> secondsNow) { m_clock = std::move(secondsNow); }
+
+std::string TrainerWindow::cohortOfCurriculum(const std::string& curriculum, const std::string& patient) const {
+    for (const auto& c : m_curriculumPanel->curricula())
+        if (c.id == curriculum) return c.cohort;
+    return patient.rfind("LAA", 0) == 0 ? "laa" : "default";
+}
+
+bool TrainerWindow::replayAttempt(int64_t attemptId) {
+    if (m_task) return false;
+    if (!m_db) {
+        showError(QStringLiteral("Nothing to replay"), QStringLiteral("No progress database is open."));
+        return false;
+    }
+    progress::AttemptRecord record;
+    try {
+        record = m_db->attempt(attemptId);
+        useCohort(cohortOfCurriculum(record.curriculum, record.patient));
+        m_bank->cohort().entry(record.patient);
+    } catch (const std::exception& e) {
+        showError(QStringLiteral("Cannot replay the attempt"), QString::fromUtf8(e.what()));
+        return false;
+    }
+    if (record.trajectory.empty()) {
+        showError(QStringLiteral("Cannot replay the attempt"), QStringLiteral("Attempt %1 has no recorded trajectory.").arg(attemptId));
+        return false;
+    }
+    stopReplay();
+    setAutopilot(false);
+    finishAttempt(false);
+    m_replay.emplace();
+    m_replay->record = std::move(record);
+    m_curriculumPanel->setRunning(true);
+    setSessionControlsEnabled(false);
+    m_taskBar->hide();
+    const auto& r = m_replay->record;
+    if (m_patientId != r.patient || !m_ctx || m_loadWatcher.isRunning()) openCohortPatient(QString::fromStdString(r.patient));
+    if (m_templateId != r.templatePatient || m_templateWatcher.isRunning()) setTemplatePatient(QString::fromStdString(r.templatePatient));
+    tryBeginReplay();
+    return true;
+}
+
+void TrainerWindow::tryBeginReplay() {
+    if (!m_replay || m_replay->started) return;
+    const auto& r = m_replay->record;
+    const bool patientReady = m_ctx && m_patientId == r.patient && !m_loadWatcher.isRunning() && !m_pendingLoad;
+    const bool templateReady = m_templateId == r.templatePatient && !m_templateWatcher.isRunning() && !m_pendingTemplate;
+    if (!patientReady || !templateReady) return;
+    m_replay->started = true;
+    setExactHint(false);
+    setTeachingOverlay(false);
+    selectGoal(QString::fromStdString(r.goalView));
+    // The errors are measured against the pose stored with the attempt.
+    m_goalState = r.goalState;
+    m_goalPlane = m_ctx->kinematics->forward(r.goalState).plane;
+    m_anatomy->setGoal(r.goalState);
+    m_replayBar->start(QStringLiteral("Replay: %1, %2 on %3 (%4, %5)")
+                           .arg(QString::fromStdString(r.started), QString::fromStdString(r.goalView), QString::fromStdString(r.patient),
+                                QString::fromStdString(r.mode), QString::fromStdString(r.score.passed ? "passed" : r.score.verdict)),
+                       int(r.trajectory.size()));
+    setReplayMoment(0);
+}
+
+bool TrainerWindow::replaying() const { return m_replay && m_replay->started; }
+int TrainerWindow::replayMoments() const { return m_replay ? int(m_replay->record.trajectory.size()) : 0; }
+int TrainerWindow::replayMoment() const { return m_replay ? m_replay->index : -1; }
+
+void TrainerWindow::setReplayMoment(int index) {
+    if (!replaying()) return;
+    const auto& t = m_replay->record.trajectory;
+    index = std::clamp(index, 0, int(t.size()) - 1);
+    m_replay->index = index;
+    const training::TrajectorySample& s = t[size_t(index)];
+    setState(s.state);
+    if (s.guidance) showGuidance(*s.guidance, QStringLiteral("recorded guidance"));
+    else clearGuidance(m_replay->record.guidance ? QStringLiteral("No guidance was shown at this moment.") : QStringLiteral("The attempt was made without guidance."));
+    static const char* kInputs[] = {"advance", "rotation", "omniplane", "ante/retroflex", "lateral flex", "several DOF"};
+    const QString input = s.inputDof >= 0 && s.inputDof <= 5 ? QString(kInputs[s.inputDof]) + (s.autopilot ? " (autopilot)" : "")
+                          : index == 0 ? QStringLiteral("start") : QStringLiteral("guidance changed");
+    m_replayBar->setMoment(index, QStringLiteral("%1 of %2 · %3 s · %4").arg(index + 1).arg(t.size()).arg(s.tS, 0, 'f', 1).arg(input));
+}
+
+void TrainerWindow::replayTick() {
+    if (!replaying()) return m_replayTimer.stop();
+    const auto& t = m_replay->record.trajectory;
+    const double now = m_replay->playFromS + double(m_replayClock.elapsed()) / 1000.0;
+    int i = m_replay->index;
+    while (i + 1 < int(t.size()) && t[size_t(i + 1)].tS <= now) ++i;
+    if (i != m_replay->index) setReplayMoment(i);
+    if (i + 1 >= int(t.size())) {
+        m_replayTimer.stop();
+        m_replayBar->setPlaying(false);
+    }
+}
+
+void TrainerWindow::stopReplay() {
+    if (!m_replay) return;
+    m_replayTimer.stop();
+    m_replay.reset();
+    m_replayBar->hide();
+    m_curriculumPanel->setRunning(false);
+    setSessionControlsEnabled(true);
+    requestGuidance();
+}
+
+void TrainerWindow::chooseReplayAttempt() {
+    if (!m_db) return showError(QStringLiteral("Nothing to replay"), QStringLiteral("No progress database is open."));
+    const auto trainee = m_db->findTrainee(m_curriculumPanel->trainee().toStdString());
+    std::vector<progress::AttemptRecord> attempts;
+    if (trainee) attempts = m_db->attempts(*trainee);
+    if (attempts.empty())
+        return showError(QStringLiteral("Nothing to replay"), QStringLiteral("%1 has no stored attempts.").arg(m_curriculumPanel->trainee()));
+    QDialog dialog(this);
+    dialog.setWindowTitle(QStringLiteral("Replay an attempt of %1").arg(m_curriculumPanel->trainee()));
+    auto* layout = new QVBoxLayout(&dialog);
+    auto* list = new QListWidget(&dialog);
+    for (auto it = attempts.rbegin(); it != attempts.rend(); ++it) {  // newest first
+        auto* item = new QListWidgetItem(QStringLiteral("%1 · %2 · %3 on %4 · %5 · %6 mm / %7°")
+                                             .arg(QString::fromStdString(it->started), QString::fromStdString(it->curriculum),
+                                                  QString::fromStdString(it->taskId), QString::fromStdString(it->patient),
+                                                  QString::fromStdString(it->mode + (it->score.passed ? ", passed" : ", not passed")))
+                                             .arg(it->score.finalError.positionMm, 0, 'f', 1)
+                                             .arg(it->score.finalError.angleDeg, 0, 'f', 1),
+                                         list);
+        item->setData(Qt::UserRole, qlonglong(it->id));
+    }
+    list->setCurrentRow(0);
+    list->setMinimumWidth(640);
+    layout->addWidget(list);
+    auto* buttons = new QDialogButtonBox(QDialogButtonBox::Ok | QDialogButtonBox::Cancel, &dialog);
+    layout->addWidget(buttons);
+    connect(buttons, &QDialogButtonBox::accepted, &dialog, &QDialog::accept);
+    connect(buttons, &QDialogButtonBox::rejected, &dialog, &QDialog::reject);
+    connect(list, &QListWidget::itemDoubleClicked, &dialog, &QDialog::accept);
+    if (dialog.exec() == QDialog::Accepted && list->currentItem()) replayAttempt(list->currentItem()->data(Qt::UserRole).toLongLong());
+}
+
+QString TrainerWindow::writeReport(const QString& path) {
+    if (!m_db) return QStringLiteral("No progress database is open.");
+    report::ReportOptions o;
+    o.trainee = m_curriculumPanel->trainee().toStdString();
+    o.outPath = path.toStdString();
+    o.curricula = m_curriculumPanel->curricula();
+    try {
+        QGuiApplication::setOverrideCursor(Qt::WaitCursor);
+        const report::ReportResult r = report::writeInstructorReport(*m_db, o);
+        QGuiApplication::restoreOverrideCursor();
+        statusBar()->showMessage(QStringLiteral("Report of %1: %2 attempts, %3 pages -> %4").arg(m_curriculumPanel->trainee()).arg(r.attempts).arg(r.pages).arg(path), 30000);
+        return {};
+    } catch (const std::exception& e) {
+        QGuiApplication::restoreOverrideCursor();
+        return QString::fromUtf8(e.what());
+    }
+}
 
 } // namespace teesim::ui

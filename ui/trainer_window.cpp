@@ -13,6 +13,7 @@
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
 #include "usim/image_io.h"
+#include "training/expert_path.h"
 #include "views/view_catalogue.h"
 
 #include "anatomy/nifti_io.h"
@@ -75,6 +76,8 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     outer->setContentsMargins(0, 0, 0, 0);
     m_taskBar = new TaskBar(central);
     outer->addWidget(m_taskBar);
+    m_replayBar = new ReplayBar(central);
+    outer->addWidget(m_replayBar);
     auto* layout = new QHBoxLayout();
     outer->addLayout(layout, 1);
     auto* images = new QSplitter(Qt::Horizontal, central);
@@ -167,6 +170,24 @@ void TrainerWindow::buildCurriculumPanel() {
         startTask(m_curriculumPanel->nextTask());
     });
     connect(&m_taskTimer, &QTimer::timeout, this, &TrainerWindow::tickTask);
+    connect(m_curriculumPanel, &CurriculumPanel::replayRequested, this, &TrainerWindow::chooseReplayAttempt);
+    connect(m_curriculumPanel, &CurriculumPanel::reportRequested, this, [this] {
+        const QString path = QFileDialog::getSaveFileName(this, QStringLiteral("The instructor's report"),
+                                                          QStringLiteral("report-%1.pdf").arg(m_curriculumPanel->trainee()), QStringLiteral("PDF (*.pdf)"));
+        if (path.isEmpty()) return;
+        if (const QString error = writeReport(path); !error.isEmpty()) showError(QStringLiteral("Cannot write the report"), error);
+    });
+    connect(m_replayBar, &ReplayBar::momentChosen, this, &TrainerWindow::setReplayMoment);
+    connect(m_replayBar, &ReplayBar::closeRequested, this, &TrainerWindow::stopReplay);
+    connect(m_replayBar, &ReplayBar::playToggled, this, [this](bool on) {
+        if (!replaying()) return;
+        if (on && m_replay->index + 1 >= replayMoments()) setReplayMoment(0);
+        m_replay->playFromS = m_replay->record.trajectory[size_t(m_replay->index)].tS;
+        m_replayClock.start();
+        if (on) m_replayTimer.start(40);
+        else m_replayTimer.stop();
+    });
+    connect(&m_replayTimer, &QTimer::timeout, this, &TrainerWindow::replayTick);
     setCurriculaDirs(defaultCurriculaDirs());
     openProgressDb(QString::fromStdString(progress::ProgressDb::defaultPath()));
 }
@@ -510,6 +531,7 @@ bool TrainerWindow::hasGuidance() const { return m_guidance->hasGuidance(); }
 std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->action(); }
 
 void TrainerWindow::requestGuidance() {
+    if (replaying()) return;  // the replay shows the guidance as it was
     if (!m_ctx || !m_goalState) {
         clearGuidance(QStringLiteral("Pick a goal view for guidance."));
         return;
@@ -521,10 +543,7 @@ void TrainerWindow::requestGuidance() {
     }
     if (m_exactHint) {
         // Steps towards the goal state per DOF, scaled by the action step (a teaching aid).
-        const auto cur = m_state.toArray(), goal = m_goalState->toArray(), step = m_step.toArray();
-        std::array<double, 5> a;
-        for (int i = 0; i < 5; ++i) a[i] = std::clamp((goal[i] - cur[i]) / step[i], -1.0, 1.0);
-        showGuidance(a, QStringLiteral("exact hint"));
+        showGuidance(training::exactHintAction(m_state, *m_goalState, m_step), QStringLiteral("exact hint"));
         ++m_guidanceUpdates;
         return;
     }
@@ -567,7 +586,7 @@ void TrainerWindow::clearGuidance(const QString& message) {
 }
 
 void TrainerWindow::onGuidanceFinished() {
-    if (m_agent && !m_exactHint && m_goalState && !m_guidanceHidden) {
+    if (m_agent && !m_exactHint && m_goalState && !m_guidanceHidden && !replaying()) {
         showGuidance(m_guideWatcher.result(), m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
         ++m_guidanceUpdates;
     }
@@ -601,6 +620,7 @@ QString TrainerWindow::shortcutHelp() {
 void TrainerWindow::onPatientLoaded() {
     const Loaded loaded = m_loadWatcher.result();
     if (taskRunning() && loaded.ctx) endTask(training::AttemptEnd::Abandoned);  // another patient replaces the task's
+    if (replaying() && loaded.ctx) stopReplay();
     // A load asked for meanwhile starts after this one is shown (a timer event comes after the
     // repaint this one posts, so two patient switches never run back to back unpainted).
     if (m_pendingLoad)
@@ -643,6 +663,7 @@ void TrainerWindow::onPatientLoaded() {
     if (start != m_ctx->viewStates.end()) setState(start->second);
     else setState(probe::ProbeState{0.5 * (lo[0] + hi[0]), 0, 0, 0, 0});
     tryBeginTask();
+    tryBeginReplay();
 }
 
 void TrainerWindow::refreshGoalAvailability() {
@@ -790,7 +811,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     const probe::ProbeState goal = planned->second;
     m_goalState = goal;
     m_anatomy->setGoal(goal);
-    if (!m_task) {  // a curriculum task records its own attempt
+    if (!m_task && !m_replay) {  // a curriculum task records its own attempt; a replay is none
         Attempt a;
         a.patient = QString::fromStdString(m_patientId);
         a.goal = viewId;
@@ -863,6 +884,7 @@ void TrainerWindow::onTemplateLoaded() {
     refreshGoalAvailability();
     selectGoal(m_goalBox->currentData().toString());
     tryBeginTask();
+    tryBeginReplay();
 }
 
 void TrainerWindow::setTeachingOverlay(bool on) {
@@ -900,6 +922,12 @@ const QImage& TrainerWindow::goalImage() const { return m_goal->image(); }
 
 void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     if (!m_ctx) return QMainWindow::keyPressEvent(event);
+    if (replaying()) {  // the probe is the recording's: keys step through it
+        if (event->key() == Qt::Key_Right) setReplayMoment(replayMoment() + 1);
+        else if (event->key() == Qt::Key_Left) setReplayMoment(replayMoment() - 1);
+        else if (event->key() == Qt::Key_Escape) stopReplay();
+        return;
+    }
     setAutopilot(false);  // the trainee takes over
     std::array<double, 5> a{};
     switch (event->key()) {

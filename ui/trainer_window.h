@@ -41,6 +41,7 @@ namespace teesim::ui {
 class AnatomyView;
 class CurriculumPanel;
 class GuidanceView;
+class ReplayBar;
 class SectorView;
 class TaskBar;
 
@@ -143,7 +144,7 @@ public:
     AnatomyView* anatomyView() const { return m_anatomy; }
 
     // Curricula (the side panel's "Curriculum" tab): the shipped ones and the user's own
-    // (AppDataLocation/curricula), reloaded from these folders; files that do not load are listed.
+    // (~/.local/share/tee-trainer/curricula), reloaded from these folders; files that do not load are listed.
     static QStringList defaultCurriculaDirs();
     void setCurriculaDirs(const QStringList& dirs);
     CurriculumPanel* curriculumPanel() const { return m_curriculumPanel; }
@@ -168,6 +169,17 @@ public:
     QString taskBarText() const;
     // The last finished task attempt, as stored (id 0 when it could not be saved).
     std::optional<progress::AttemptRecord> lastTaskAttempt() const;
+    // Replay of a stored attempt: its patient, goal and each recorded moment (probe, live image,
+    // 3D view and the guidance as shown), stepped with the replay bar's timeline. Returns false
+    // (with a dialog) for an attempt the database does not have.
+    bool replayAttempt(int64_t attemptId);
+    bool replaying() const;        // the replay is shown (its patient loaded)
+    int replayMoments() const;     // recorded moments of the attempt replayed
+    int replayMoment() const;
+    void setReplayMoment(int index);
+    void stopReplay();
+    // The instructor's report of the panel's trainee (a PDF); returns "" or the error.
+    QString writeReport(const QString& path);
     // Test hooks: the clock attempts are timed with (seconds), and the time-limit check.
     void setClockForTest(std::function<double()> secondsNow);
     void tickTask();
@@ -247,6 +259,16 @@ private:
     void setStateByInput(const probe::ProbeState& s, int dof);
     void recordGuidance(const std::optional<std::array<double, 5>>& g);
     void endTask(training::AttemptEnd end);
+    struct Replay {
+        progress::AttemptRecord record;
+        bool started = false;
+        int index = 0;
+        double playFromS = 0;  // the moment's time when play started
+    };
+    void tryBeginReplay();
+    void replayTick();
+    void chooseReplayAttempt();
+    std::string cohortOfCurriculum(const std::string& curriculum, const std::string& patient) const;
 
     std::shared_ptr<const env::PatientBank> m_bank;
     std::string m_patientId;
@@ -326,6 +348,10 @@ private:
     bool m_errorsHidden = false;
     int m_inputDof = -1;  // the DOF of the input being applied (-1: not a trainee's single-DOF input)
     QTimer m_taskTimer;
+    std::optional<Replay> m_replay;
+    ReplayBar* m_replayBar = nullptr;
+    QTimer m_replayTimer;
+    QElapsedTimer m_replayClock;
     QElapsedTimer m_clockBase;
     std::function<double()> m_clock;
 };

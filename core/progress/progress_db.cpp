@@ -98,13 +98,18 @@ std::string newConnectionName() {
 
 } // namespace
 
+QString userDataDir() {
+    // The same folder for the trainer and tee-cli (AppDataLocation would follow each program's name).
+    QString dir = QStandardPaths::writableLocation(QStandardPaths::GenericDataLocation);
+    if (dir.isEmpty()) dir = QDir::homePath() + "/.local/share";
+    return dir + "/tee-trainer";
+}
+
 std::string nowIso() { return QDateTime::currentDateTimeUtc().toString(Qt::ISODate).toStdString(); }
 
 std::string ProgressDb::defaultPath() {
     if (const char* env = std::getenv("TEE_PROGRESS_DB"); env && *env) return env;
-    QString dir = QStandardPaths::writableLocation(QStandardPaths::AppDataLocation);
-    if (dir.isEmpty()) dir = QDir::homePath() + "/.local/share/tee-trainer";
-    return (dir + "/progress.sqlite").toStdString();
+    return (userDataDir() + "/progress.sqlite").toStdString();
 }
 
 std::string ProgressDb::moveAside(const std::string& path) {

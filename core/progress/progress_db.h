@@ -12,6 +12,8 @@
 #include "probe/probe_state.h"
 #include "training/attempt_metrics.h"
 
+#include <QString>
+
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -81,8 +83,7 @@ public:
     ProgressDb(const ProgressDb&) = delete;
     ProgressDb& operator=(const ProgressDb&) = delete;
 
-    // The trainer's database: progress.sqlite in the user's data folder
-    // (QStandardPaths::AppDataLocation; $TEE_PROGRESS_DB overrides it).
+    // The trainer's database: progress.sqlite in userDataDir() ($TEE_PROGRESS_DB overrides it).
     static std::string defaultPath();
     // Renames a corrupt database out of the way (PATH.corrupt-YYYYMMDD-HHMMSS, with its -wal and
     // -shm files) so a fresh one can be created; returns the new name. Nothing is deleted.
@@ -122,6 +123,10 @@ private:
     bool m_readOnly = false;
     std::string m_readOnlyReason;
 };
+
+// The trainer's folder in the user's data location (~/.local/share/tee-trainer): the progress
+// database and the user's own curricula (curricula/).
+QString userDataDir();
 
 // A UTC timestamp as stored ("2026-12-15T15:32:33Z").
 std::string nowIso();

@@ -1,3 +1,3 @@
 tee_module(training
-  SOURCES curriculum.cpp attempt_metrics.cpp
+  SOURCES curriculum.cpp attempt_metrics.cpp expert_path.cpp
   LINKS tee_views)

@@ -1,5 +1,7 @@
 // End-to-end tests of tee-cli: argument errors, bad files, outputs, NIfTI round trip.
 
+#include "progress/progress_db.h"
+
 #include <QtTest/QtTest>
 
 #include <QDir>
@@ -261,6 +263,44 @@ private Q_SLOTS:
         r = run({"cohort", "list", "--cohort", "laa"});
         QCOMPARE(r.code, 0);
         QCOMPARE(r.out.count(" train\n"), 21);
+    }
+
+    void reportWritesATraineesPdf() {
+        QTemporaryDir dir;
+        const QString db = dir.filePath("progress.sqlite");
+        Result r = run({"report", "--out", dir.filePath("x.pdf")});
+        QCOMPARE(r.code, 2);
+        QVERIFY(r.err.contains("report needs --trainee NAME and --out REPORT.pdf"));
+        r = run({"report", "--trainee", "Ada", "--out", dir.filePath("x.pdf"), "--db", dir.filePath("none.sqlite")});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("none.sqlite: no progress database here"));
+        {
+            teesim::progress::ProgressDb store(db.toStdString());
+            const int64_t session = store.beginSession(store.addTrainee("Ada"), "basic-perioperative", "practice");
+            teesim::progress::AttemptRecord a;
+            a.sessionId = session;
+            a.curriculum = "basic-perioperative";
+            a.taskId = a.goalView = "me_4ch";
+            a.patient = "P006";
+            a.mode = "practice";
+            a.started = teesim::progress::nowIso();
+            a.timeLimitS = 180;
+            a.startState = a.goalState = teesim::probe::ProbeState{100, 0, 0, 0, 0};
+            a.trajectory.resize(1);
+            a.trajectory[0].state = a.startState;
+            store.addAttempt(a);
+        }
+        r = run({"report", "--list", "--db", db});
+        QCOMPARE(r.code, 0);
+        QVERIFY2(r.out.contains("Ada\t1 sessions\t1 attempts"), qPrintable(r.out));
+        r = run({"report", "--trainee", "Bo", "--out", dir.filePath("bo.pdf"), "--db", db});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("no trainee 'Bo' (trainees: Ada)"));
+        QVERIFY(!QFile::exists(dir.filePath("bo.pdf")));
+        r = run({"report", "--trainee", "Ada", "--out", dir.filePath("ada.pdf"), "--db", db});
+        QCOMPARE(r.code, 0);
+        QVERIFY2(r.out.contains("report of Ada: 1 sessions, 1 attempts, 3 pages"), qPrintable(r.out + r.err));
+        QVERIFY(readAll(dir.filePath("ada.pdf")).startsWith("%PDF"));
     }
 };
 

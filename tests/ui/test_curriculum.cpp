@@ -12,6 +12,7 @@
 #include "ui/trainer_window.h"
 
 #include <QDir>
+#include <QFileInfo>
 #include <QMessageBox>
 #include <QSqlDatabase>
 #include <QSqlQuery>
@@ -50,6 +51,7 @@ private:
     env::PatientContextPtr m_ctx;  // P006, as the window has it
     std::unique_ptr<ui::TrainerWindow> m_window;
     double m_now = 0;  // the test clock (seconds)
+    int64_t m_practiceId = 0, m_assessmentId = 0;  // stored attempts, replayed below
 
     QString dbPath() const { return m_dir.filePath("progress.sqlite"); }
     QString courseDir() const { return m_dir.filePath("curricula"); }
@@ -106,6 +108,7 @@ private Q_SLOTS:
         m_window->setExactHint(false);
         const auto a = m_window->lastTaskAttempt();
         QVERIFY(a && a->id > 0);
+        m_practiceId = a->id;
         QCOMPARE(a->score.end, training::AttemptEnd::Reached);
         QVERIFY(a->score.passed);
         QCOMPARE(a->mode, std::string("practice"));
@@ -168,6 +171,7 @@ private Q_SLOTS:
 
         const auto a = m_window->lastTaskAttempt();
         QVERIFY(a && a->id > 0);
+        m_assessmentId = a->id;
         QCOMPARE(a->mode, std::string("assessment"));
         QVERIFY(!a->guidance);
         QCOMPARE(a->score.end, training::AttemptEnd::Submitted);
@@ -200,6 +204,48 @@ private Q_SLOTS:
         // The aids are back after the assessment.
         QVERIFY(!m_window->guidanceHidden());
         QVERIFY(m_window->errorText() != QString("Hidden during the assessment."));
+    }
+
+    void aStoredAttemptReplaysAsItWas() {
+        // The practice attempt showed the exact hint's arrows; the assessment none.
+        progress::ProgressDb db(dbPath().toStdString());
+        for (const int64_t id : {m_practiceId, m_assessmentId}) {
+            const progress::AttemptRecord row = db.attempt(id);
+            QVERIFY(m_window->replayAttempt(id));
+            QTRY_VERIFY_WITH_TIMEOUT(m_window->replaying(), 60000);
+            QCOMPARE(m_window->replayMoments(), int(row.trajectory.size()));
+            int withArrows = 0;
+            for (int i = int(row.trajectory.size()) - 1; i >= 0; --i) {  // backwards, as an instructor stepping back
+                m_window->setReplayMoment(i);
+                const auto& s = row.trajectory[size_t(i)];
+                QVERIFY(m_window->state() == s.state);
+                QCOMPARE(m_window->hasGuidance(), s.guidance.has_value());
+                if (s.guidance) {
+                    QVERIFY(m_window->guidance() == *s.guidance);
+                    ++withArrows;
+                }
+            }
+            if (id == m_practiceId) QVERIFY(withArrows > 0);
+            // The images follow the recorded probe.
+            const int frames = m_window->framesShown();
+            m_window->setReplayMoment(int(row.trajectory.size()) - 1);
+            QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+            QTest::keyClick(m_window.get(), Qt::Key_Left);  // keys step through the recording
+            QCOMPARE(m_window->replayMoment(), int(row.trajectory.size()) - 2);
+            QVERIFY(m_window->state() == row.trajectory[row.trajectory.size() - 2].state);
+            m_window->stopReplay();
+            QVERIFY(!m_window->replaying());
+        }
+        QVERIFY(!m_window->replayAttempt(987654));  // unknown: a dialog, nothing replayed
+        QVERIFY(!m_window->replaying());
+        for (auto* box : m_window->findChildren<QMessageBox*>()) delete box;
+    }
+
+    void theInstructorsReportIsWritten() {
+        const QString path = m_dir.filePath("report-Ada.pdf");
+        QCOMPARE(m_window->writeReport(path), QString());
+        QVERIFY(QFileInfo(path).size() > 1000);
+        QVERIFY(readAll(path).rfind("%PDF", 0) == 0);
     }
 
     void theTimeLimitEndsTheAttempt() {
