@@ -1,6 +1,8 @@
 // tee-cli: the headless front end of the TEE trainer core (simulate, plan, cohort, bench).
 
 #include "cli_report.h"
+#include "training/expert_path.h"
+#include "video/navigation_video.h"
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/segmentation_export.h"
@@ -10,6 +12,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/resources.h"
 #include "common/rng.h"
 #include "env/vector_env.h"
 #include "eval/evaluator.h"
@@ -54,6 +57,7 @@ const char* kMainUsage =
     "  eval       the seed paper's evaluation protocol on the test split\n"
     "  average    average the weights of checkpoints of one run into a model\n"
     "  bench      simulation and learner speed figures\n"
+    "  navigate   an autopilot run from one view to another, optionally as a video\n"
     "  report     a trainee's instructor report (PDF) from the trainer's progress database\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
@@ -208,6 +212,24 @@ const char* kBenchUsage =
     "environment steps per second on one and on two threads. --train runs real training for\n"
     "--seconds [120] (crl-ba, 8 environments, 0.1 updates per step) and prints the environment\n"
     "steps and updates per second of its learning phase.\n";
+
+const char* kNavigateUsage =
+    "usage: tee-cli navigate [patient options] --view START --goal GOAL [--model PATH | --exact-hint] [options]\n"
+    "\n"
+    "The autopilot from one view of the patient to another view's image, as the trainer runs it:\n"
+    "the guidance policy's critic search (or its actor, or the exact hint), one move per step until\n"
+    "the goal is reached (within 5 mm and 10 degrees) or the step limit.\n"
+    "\n"
+    "%s"
+    "  --view ID           the start view\n"
+    "  --goal ID           the goal view (its image is the goal)\n"
+    "  --model PATH        the guidance policy [the shipped models/crl-ba.teemodel]\n"
+    "  --actor             follow the policy's 5-DOF action instead of its critic search\n"
+    "  --exact-hint        follow the exact hint (knows the goal pose; no model)\n"
+    "  --steps N           step limit [64]\n"
+    "  --video PATH        write the run as a video: .mp4 (or .png, an animated PNG; used when MP4 is\n"
+    "                      not available): live image, goal image and 3D view side by side\n"
+    "  --fps X             frames per second of the video [8]\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -961,6 +983,73 @@ int cmdTrain(const std::vector<std::string>& argv) {
     return 0;
 }
 
+int cmdNavigate(const std::vector<std::string>& argv) {
+    const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}), {"help", "actor", "exact-hint"});
+    if (args.has("help")) {
+        std::cout << withPatientOptions(kNavigateUsage);
+        return 0;
+    }
+    if (!args.has("view") || !args.has("goal")) throw UsageError("navigate needs --view START and --goal GOAL");
+    if (args.has("exact-hint") && (args.has("model") || args.has("actor"))) throw UsageError("--exact-hint needs no model (drop --model and --actor)");
+    const int steps = int(args.getInt("steps", 64, 1, 10000));
+    const double fps = args.getDouble("fps", video::kDefaultFps);
+    if (!(fps > 0 && fps <= 60)) throw UsageError("--fps must be in (0, 60]");
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    const std::string startId = catalogue.find(args.get("view")).id, goalId = catalogue.find(args.get("goal")).id;
+    std::shared_ptr<rl::CrlAgent> agent;
+    usim::SimulatorConfig sim;
+    std::string guide = "exact hint";
+    if (!args.has("exact-hint")) {
+        const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
+        const Json header = rl::CrlAgent::readHeader(modelPath);
+        const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), modelPath + ": config");
+        if (cfg.preset.rfind("crl", 0) != 0) throw Error(modelPath + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned policy");
+        if (const std::string w = rl::anatomyMismatchWarning(header.value("extra", Json::object()), modelPath); !w.empty())
+            std::fprintf(stderr, "warning: %s\n", w.c_str());
+        sim = rl::simulatorOfModel(header.value("extra", Json::object()), modelPath);
+        agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
+        agent->load(modelPath, true);
+        guide = args.has("actor") ? "the policy's actor (" + modelPath + ")" : "the policy's critic search (" + modelPath + ")";
+    }
+    const LoadedPatient lp = loadPatient(args);
+    const env::PatientContextPtr ctx = env::buildContext(lp.patient, sim, {startId, goalId});
+    for (const std::string& id : {startId, goalId})
+        if (!ctx->viewStates.count(id))
+            throw Error(id + " cannot be shown for patient " + lp.patient->id() + (ctx->viewProblems.count(id) ? " (" + ctx->viewProblems.at(id) + ")" : ""));
+    const probe::ProbeState goal = ctx->viewStates.at(goalId);
+    const probe::ImagePlane goalPlane = ctx->kinematics->forward(goal).plane;
+    const int side = agent ? agent->config().observationSize : 0;
+    const cv::Mat goalObs = agent ? ctx->simulator->render(goalPlane, side, side, 0).bmode : cv::Mat();
+    const probe::ActionScale step;
+    training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
+        if (!agent) return training::exactHintAction(s, goal, step);
+        const cv::Mat obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+        const auto f = args.has("actor") ? agent->act(obs.data, goalObs.data, true) : agent->actBySearch(obs.data, goalObs.data);
+        return {f[0], f[1], f[2], f[3], f[4]};
+    };
+    const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
+    std::vector<video::VideoFrame> frames;
+    for (size_t i = 0; i < run.states.size(); ++i) {
+        const probe::PoseError e = probe::poseError(ctx->kinematics->forward(run.states[i]).plane, goalPlane);
+        char b[160];
+        std::snprintf(b, sizeof b, "%s -> %s  step %zu  %.1f mm / %.1f deg to the goal%s", startId.c_str(), goalId.c_str(), i, e.positionMm,
+                      e.angleDeg, probe::reached(e) ? "  reached" : "");
+        frames.push_back({run.states[i], b});
+    }
+    const probe::PoseError e = run.finalError;
+    const int taken = run.moves();
+    const double pathMm = run.pathMm;
+    std::printf("| patient | start | goal | guide | steps | reached | final error | tip path |\n|---|---|---|---|---|---|---|---|\n");
+    std::printf("| %s | %s | %s | %s | %d | %s | %.1f mm / %.1f° | %.0f mm |\n", lp.patient->id().c_str(), startId.c_str(), goalId.c_str(),
+                guide.c_str(), taken, probe::reached(e) ? "yes" : "no", e.positionMm, e.angleDeg, pathMm);
+    if (args.has("video")) {
+        const video::VideoResult v = video::writeNavigationVideo(args.get("video"), *ctx, *ctx, goal, goal, frames, fps);
+        std::printf("video: %d frames at %g fps, %s -> %s\n", v.frames, fps, v.format.c_str(), v.path.c_str());
+        if (v.path != args.get("video")) std::fprintf(stderr, "warning: MP4 is not available here (OpenCV without FFmpeg): wrote an animated PNG\n");
+    }
+    return 0;
+}
+
 int main(int argc, char** argv) {
     std::vector<std::string> args(argv + 1, argv + argc);
     if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
@@ -975,6 +1064,7 @@ int main(int argc, char** argv) {
         {"eval", {cmdEval, kEvalUsage}},
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},
+        {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
         {"report", {app::cmdReport, app::kReportUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

@@ -127,6 +127,7 @@ Q_SIGNALS:
     void momentChosen(int index);
     void playToggled(bool on);
     void closeRequested();
+    void recordRequested();
 
 private:
     QLabel* m_title = nullptr;

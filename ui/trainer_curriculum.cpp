@@ -12,6 +12,9 @@
 #include "common/error.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
+#include "rl/crl_agent.h"
+#include "training/expert_path.h"
+#include "video/navigation_video.h"
 
 #include <QCheckBox>
 #include <QComboBox>
@@ -277,6 +280,7 @@ void TrainerWindow::applyTaskRestrictions() {
     m_exactHintBox->setEnabled(!m_guidanceHidden);
     m_autopilotButton->setEnabled(!m_guidanceHidden);
     m_guideModeBox->setEnabled(!m_guidanceHidden);
+    m_recordButton->setEnabled(!m_guidanceHidden);
     m_overlayBox->setEnabled(!m_errorsHidden);
 }
 
@@ -557,6 +561,78 @@ QString TrainerWindow::writeReport(const QString& path) {
         const report::ReportResult r = report::writeInstructorReport(*m_db, o);
         QGuiApplication::restoreOverrideCursor();
         statusBar()->showMessage(QStringLiteral("Report of %1: %2 attempts, %3 pages -> %4").arg(m_curriculumPanel->trainee()).arg(r.attempts).arg(r.pages).arg(path), 30000);
+        return {};
+    } catch (const std::exception& e) {
+        QGuiApplication::restoreOverrideCursor();
+        return QString::fromUtf8(e.what());
+    }
+}
+
+void TrainerWindow::chooseVideoFile() {
+    const QString path = QFileDialog::getSaveFileName(this, QStringLiteral("Record a video"), replaying() ? QStringLiteral("replay.mp4") : QStringLiteral("autopilot.mp4"),
+                                                      QStringLiteral("MP4 video (*.mp4);;Animated PNG (*.png)"));
+    if (path.isEmpty()) return;
+    QString written;
+    if (const QString error = recordVideo(path, &written); !error.isEmpty()) showError(QStringLiteral("Cannot record the video"), error);
+    else statusBar()->showMessage(QStringLiteral("Video written: %1").arg(written), 30000);
+}
+
+QString TrainerWindow::recordVideo(const QString& path, QString* written) {
+    if (!m_ctx) return QStringLiteral("No patient is loaded.");
+    if (m_task) return QStringLiteral("A task is running: record its attempt by replaying it afterwards.");
+    std::vector<video::VideoFrame> frames;
+    env::PatientContextPtr goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
+    probe::ProbeState goalImage, goalPose;
+    const double fps = video::kDefaultFps;
+    if (replaying()) {
+        const auto& r = m_replay->record;
+        goalPose = r.goalState;
+        goalImage = m_templateCtx ? m_templateCtx->viewStates.at(r.goalView) : r.goalState;
+        // One frame per 1/fps s of the attempt, to its end: the probe as it was then.
+        const auto& t = r.trajectory;
+        const double end = std::max(r.score.metrics.seconds, t.back().tS);
+        size_t i = 0;
+        for (int k = 0; k / fps <= end + 1e-9; ++k) {
+            const double at = k / fps;
+            while (i + 1 < t.size() && t[i + 1].tS <= at) ++i;
+            char b[160];
+            std::snprintf(b, sizeof b, "%s  %s on %s  %s  t = %.1f s", r.mode.c_str(), r.goalView.c_str(), r.patient.c_str(),
+                          r.started.substr(0, 10).c_str(), at);
+            frames.push_back({t[i].state, b});
+        }
+    } else {
+        if (!m_goalState) return QStringLiteral("Pick a goal view, or replay an attempt, to record.");
+        if (m_guidanceHidden) return QStringLiteral("This task allows no guidance.");
+        goalPose = *m_goalState;
+        const std::string view = m_goalBox->currentData().toString().toStdString();
+        goalImage = m_templateCtx ? m_templateCtx->viewStates.at(view) : *m_goalState;
+        training::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return training::exactHintAction(s, goal, m_step); };
+        if (m_agent && !m_exactHint) {
+            const int side = m_agent->config().observationSize;
+            const cv::Mat goalObs = goalCtx->simulator->render(goalCtx->kinematics->forward(goalImage).plane, side, side, 0).bmode;
+            guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
+                const cv::Mat obs = m_ctx->simulator->render(m_ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+                const auto f = search ? agent->actBySearch(obs.data, goalObs.data) : agent->act(obs.data, goalObs.data, true);
+                return std::array<double, 5>{f[0], f[1], f[2], f[3], f[4]};
+            };
+        }
+        QGuiApplication::setOverrideCursor(Qt::WaitCursor);
+        const training::ExpertPath run = training::autopilotPath(*m_ctx->kinematics, m_ctx->limits, m_state, goalPose, guide, m_step, m_autoLimit);
+        QGuiApplication::restoreOverrideCursor();
+        const probe::ImagePlane goalPlane = m_ctx->kinematics->forward(goalPose).plane;
+        for (size_t i = 0; i < run.states.size(); ++i) {
+            const probe::PoseError e = probe::poseError(m_ctx->kinematics->forward(run.states[i]).plane, goalPlane);
+            char b[160];
+            std::snprintf(b, sizeof b, "autopilot (%s) to %s  step %zu  %.1f mm / %.1f deg%s", m_agent && !m_exactHint ? "policy" : "exact hint",
+                          view.c_str(), i, e.positionMm, e.angleDeg, probe::reached(e) ? "  reached" : "");
+            frames.push_back({run.states[i], b});
+        }
+    }
+    try {
+        QGuiApplication::setOverrideCursor(Qt::WaitCursor);
+        const video::VideoResult v = video::writeNavigationVideo(path.toStdString(), *m_ctx, *goalCtx, goalImage, goalPose, frames, fps);
+        QGuiApplication::restoreOverrideCursor();
+        if (written) *written = QString::fromStdString(v.path);
         return {};
     } catch (const std::exception& e) {
         QGuiApplication::restoreOverrideCursor();

@@ -179,6 +179,7 @@ void TrainerWindow::buildCurriculumPanel() {
     });
     connect(m_replayBar, &ReplayBar::momentChosen, this, &TrainerWindow::setReplayMoment);
     connect(m_replayBar, &ReplayBar::closeRequested, this, &TrainerWindow::stopReplay);
+    connect(m_replayBar, &ReplayBar::recordRequested, this, &TrainerWindow::chooseVideoFile);
     connect(m_replayBar, &ReplayBar::playToggled, this, [this](bool on) {
         if (!replaying()) return;
         if (on && m_replay->index + 1 >= replayMoments()) setReplayMoment(0);
@@ -309,7 +310,18 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     m_autopilotButton->setObjectName("autopilot");
     m_autopilotButton->setCheckable(true);
     m_autopilotButton->setFocusPolicy(Qt::NoFocus);
-    form->addRow(m_autopilotButton);
+    m_recordButton = new QPushButton(QStringLiteral("Record…"), form->parentWidget());
+    m_recordButton->setToolTip(QStringLiteral("Write an autopilot run to the goal as a video: live image, goal image and 3D view side by side"));
+    m_recordButton->setFocusPolicy(Qt::NoFocus);
+    {
+        auto* row = new QWidget(form->parentWidget());
+        auto* h = new QHBoxLayout(row);
+        h->setContentsMargins(0, 0, 0, 0);
+        h->addWidget(m_autopilotButton, 1);
+        h->addWidget(m_recordButton);
+        form->addRow(row);
+    }
+    connect(m_recordButton, &QPushButton::clicked, this, &TrainerWindow::chooseVideoFile);
     connect(m_autopilotButton, &QPushButton::toggled, this, [this](bool on) { setAutopilot(on); });
     m_autoTimer.setInterval(120);
     connect(&m_autoTimer, &QTimer::timeout, this, &TrainerWindow::autopilotStep);

@@ -178,6 +178,10 @@ public:
     int replayMoment() const;
     void setReplayMoment(int index);
     void stopReplay();
+    // "Record…": the attempt being replayed, or else an autopilot run (the current guidance: the
+    // policy, or the exact hint) from the probe's state to the goal, as a video (.mp4, or an
+    // animated .png); returns "" or the error. `written`: the file written.
+    QString recordVideo(const QString& path, QString* written = nullptr);
     // The instructor's report of the panel's trainee (a PDF); returns "" or the error.
     QString writeReport(const QString& path);
     // Test hooks: the clock attempts are timed with (seconds), and the time-limit check.
@@ -268,6 +272,7 @@ private:
     void tryBeginReplay();
     void replayTick();
     void chooseReplayAttempt();
+    void chooseVideoFile();
     std::string cohortOfCurriculum(const std::string& curriculum, const std::string& patient) const;
 
     std::shared_ptr<const env::PatientBank> m_bank;
@@ -308,6 +313,7 @@ private:
     AnatomyView* m_anatomy = nullptr;
     QCheckBox* m_exactHintBox = nullptr;
     QPushButton* m_autopilotButton = nullptr;
+    QPushButton* m_recordButton = nullptr;
     QLabel* m_policyLabel = nullptr;
     QString m_policyWarning;
     QString m_importNotes;

@@ -13,6 +13,12 @@ std::array<double, 5> exactHintAction(const probe::ProbeState& current, const pr
 
 ExpertPath expertPath(const probe::Kinematics& kinematics, const probe::ProbeLimits& limits, const probe::ProbeState& start,
                       const probe::ProbeState& goal, const probe::ActionScale& step, int maxSteps) {
+    return autopilotPath(
+        kinematics, limits, start, goal, [&](const probe::ProbeState& s) { return exactHintAction(s, goal, step); }, step, maxSteps);
+}
+
+ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::ProbeLimits& limits, const probe::ProbeState& start,
+                         const probe::ProbeState& goal, const Guide& guide, const probe::ActionScale& step, int maxSteps) {
     ExpertPath p;
     const probe::ImagePlane goalPlane = kinematics.forward(goal).plane;
     probe::ProbeState s = limits.clamp(start);
@@ -20,7 +26,7 @@ ExpertPath expertPath(const probe::Kinematics& kinematics, const probe::ProbeLim
     p.states.push_back(s);
     p.finalError = probe::poseError(plane, goalPlane);
     for (int k = 0; k < maxSteps && !probe::reached(p.finalError); ++k) {
-        const probe::ProbeState next = probe::applyAction(s, exactHintAction(s, goal, step), step, limits);
+        const probe::ProbeState next = probe::applyAction(s, guide(s), step, limits);
         if (next == s) break;  // held at a limit
         const probe::ImagePlane nextPlane = kinematics.forward(next).plane;
         p.pathMm += (nextPlane.originMm - plane.originMm).norm();

@@ -7,6 +7,7 @@
 #include "probe/probe_state.h"
 
 #include <array>
+#include <functional>
 #include <vector>
 
 namespace teesim::training {
@@ -26,5 +27,12 @@ struct ExpertPath {
 
 ExpertPath expertPath(const probe::Kinematics& kinematics, const probe::ProbeLimits& limits, const probe::ProbeState& start,
                       const probe::ProbeState& goal, const probe::ActionScale& step = {}, int maxSteps = kExpertMaxSteps);
+
+// The autopilot on any guide (the action for the probe's state, in [-1, 1] per DOF): one move
+// per step until the goal pose is reached, the probe is held at a limit, or the step limit.
+using Guide = std::function<std::array<double, 5>(const probe::ProbeState&)>;
+ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::ProbeLimits& limits, const probe::ProbeState& start,
+                         const probe::ProbeState& goal, const Guide& guide, const probe::ActionScale& step = {},
+                         int maxSteps = kExpertMaxSteps);
 
 } // namespace teesim::training

@@ -302,6 +302,23 @@ private Q_SLOTS:
         QVERIFY2(r.out.contains("report of Ada: 1 sessions, 1 attempts, 3 pages"), qPrintable(r.out + r.err));
         QVERIFY(readAll(dir.filePath("ada.pdf")).startsWith("%PDF"));
     }
+
+    void navigateRunsTheAutopilotAndWritesAVideo() {
+        QTemporaryDir dir;
+        Result r = run({"navigate", "--view", "me_4ch"});
+        QCOMPARE(r.code, 2);
+        QVERIFY(r.err.contains("navigate needs --view START and --goal GOAL"));
+        r = run({"navigate", "--view", "me_4ch", "--goal", "me_9ch", "--exact-hint"});
+        QCOMPARE(r.code, 1);
+        QVERIFY(r.err.contains("me_9ch"));
+        r = run({"navigate", "--view", "me_4ch", "--goal", "me_lax", "--exact-hint", "--model", "x.teemodel"});
+        QCOMPARE(r.code, 2);
+        r = run({"navigate", "--view", "me_4ch", "--goal", "me_lax", "--exact-hint", "--video", dir.filePath("run.png")});
+        QCOMPARE(r.code, 0);
+        QVERIFY2(r.out.contains("| P006 | me_4ch | me_lax | exact hint |") && r.out.contains("| yes |"), qPrintable(r.out));
+        QVERIFY(r.out.contains("apng -> " + dir.filePath("run.png")));
+        QVERIFY(readAll(dir.filePath("run.png")).contains("acTL"));
+    }
 };
 
 QTEST_APPLESS_MAIN(TestCli)

@@ -10,6 +10,7 @@
 #include "ui/anatomy_view.h"
 #include "ui/curriculum_panel.h"
 #include "ui/trainer_window.h"
+#include "video/navigation_video.h"
 
 #include <QDir>
 #include <QFileInfo>
@@ -230,6 +231,13 @@ private Q_SLOTS:
             const int frames = m_window->framesShown();
             m_window->setReplayMoment(int(row.trajectory.size()) - 1);
             QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+            if (id == m_assessmentId) {  // "Record…" of the replay: one frame per 1/8 s of the attempt
+                const QString video = m_dir.filePath("replay.png");
+                QString written;
+                QCOMPARE(m_window->recordVideo(video, &written), QString());
+                QCOMPARE(written, video);
+                QCOMPARE(video::apngFrameCount(video.toStdString()), int(std::floor(row.score.metrics.seconds * video::kDefaultFps + 1e-9)) + 1);
+            }
             QTest::keyClick(m_window.get(), Qt::Key_Left);  // keys step through the recording
             QCOMPARE(m_window->replayMoment(), int(row.trajectory.size()) - 2);
             QVERIFY(m_window->state() == row.trajectory[row.trajectory.size() - 2].state);
