@@ -17,6 +17,17 @@ namespace teesim::ui {
 namespace {
 constexpr int kComboChars = 28;  // as the side panel's other drop-downs
 
+// The bars above the images: a row with a bold title first.
+QHBoxLayout* barLayout(QWidget* bar, QLabel*& title) {
+    auto* h = new QHBoxLayout(bar);
+    h->setContentsMargins(8, 4, 8, 4);
+    title = new QLabel(bar);
+    QFont f = title->font();
+    f.setBold(true);
+    title->setFont(f);
+    return h;
+}
+
 QString clock(double seconds) {
     const int s = std::max(0, int(std::ceil(seconds)));
     return QStringLiteral("%1:%2").arg(s / 60).arg(s % 60, 2, 10, QChar('0'));
@@ -225,12 +236,7 @@ void CurriculumPanel::setRunning(bool running) {
 TaskBar::TaskBar(QWidget* parent) : QWidget(parent) {
     setObjectName("task_bar");
     setAutoFillBackground(true);
-    auto* h = new QHBoxLayout(this);
-    h->setContentsMargins(8, 4, 8, 4);
-    m_title = new QLabel(this);
-    QFont f = m_title->font();
-    f.setBold(true);
-    m_title->setFont(f);
+    auto* h = barLayout(this, m_title);
     m_time = new QLabel(this);
     m_time->setMinimumWidth(90);
     m_result = new QLabel(this);
@@ -283,12 +289,7 @@ bool TaskBar::submitEnabled() const { return m_submit->isVisible() && m_submit->
 
 ReplayBar::ReplayBar(QWidget* parent) : QWidget(parent) {
     setObjectName("replay_bar");
-    auto* h = new QHBoxLayout(this);
-    h->setContentsMargins(8, 4, 8, 4);
-    m_title = new QLabel(this);
-    QFont f = m_title->font();
-    f.setBold(true);
-    m_title->setFont(f);
+    auto* h = barLayout(this, m_title);
     m_play = new QPushButton(QStringLiteral("▶ Play"), this);
     m_play->setCheckable(true);
     m_back = new QPushButton(QStringLiteral("◀"), this);

@@ -2,8 +2,9 @@
 // on reaching the goal, an assessment that hides the guidance, the errors and the 3D goal and
 // is scored against hand-computed metrics of a scripted input sequence (a test clock times it),
 // a time limit, the progress kept in the database across closing and reopening the window, and
-// the database's failures (damaged, newer, unwritable) leaving practice working. Saves the
-// README's picture of the curriculum panel.
+// the database's failures (damaged, newer, unwritable) leaving practice working; replay of the
+// stored attempts, their video, and the instructor's report. Saves the README's picture of the
+// curriculum panel and the report it writes.
 
 #include "anatomy/cohort.h"
 #include "progress/progress_db.h"
@@ -249,13 +250,6 @@ private Q_SLOTS:
         for (auto* box : m_window->findChildren<QMessageBox*>()) delete box;
     }
 
-    void theInstructorsReportIsWritten() {
-        const QString path = m_dir.filePath("report-Ada.pdf");
-        QCOMPARE(m_window->writeReport(path), QString());
-        QVERIFY(QFileInfo(path).size() > 1000);
-        QVERIFY(readAll(path).rfind("%PDF", 0) == 0);
-    }
-
     void theTimeLimitEndsTheAttempt() {
         m_now = 200;
         startAndWait(2, false);  // its goal image comes from a template patient
@@ -362,6 +356,15 @@ private Q_SLOTS:
         const int frames = m_window->framesShown();
         QTest::keyClick(m_window.get(), Qt::Key_W);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+    }
+
+    void theInstructorsReportIsWritten() {
+        const QString path = m_dir.filePath("report-Ada.pdf");
+        QCOMPARE(m_window->writeReport(path), QString());
+        QVERIFY(QFileInfo(path).size() > 1000);
+        QVERIFY(readAll(path).rfind("%PDF", 0) == 0);
+        QFile::remove(QDir::currentPath() + "/instructor_report.pdf");  // for the README's pictures of the report
+        QVERIFY(QFile::copy(path, QDir::currentPath() + "/instructor_report.pdf"));
     }
 };
 
