@@ -14,6 +14,9 @@
 #include "video/navigation_video.h"
 
 #include <QDir>
+#include <QApplication>
+#include <QElapsedTimer>
+#include <QProcess>
 #include <QFileInfo>
 #include <QMessageBox>
 #include <QSqlDatabase>
@@ -368,5 +371,94 @@ private Q_SLOTS:
     }
 };
 
-QTEST_MAIN(TestCurriculum)
+namespace {
+// The child of the kill test: a trainer window running assessment attempts one after another
+// until it is killed.
+int childSession(const QString& dbPath, const QString& curricula) {
+    qputenv("TEE_PROGRESS_DB", dbPath.toUtf8());
+    auto bank = std::make_shared<const env::PatientBank>(anatomy::Cohort::byName("default"));
+    ui::TrainerWindow window(bank, "P006");
+    window.setCurriculaDirs({curricula});
+    window.show();
+    auto waitFor = [](auto done) {
+        QElapsedTimer clock;
+        clock.start();
+        while (!done()) {
+            if (clock.elapsed() > 120000) std::exit(3);
+            QApplication::processEvents(QEventLoop::AllEvents, 50);
+        }
+    };
+    waitFor([&] { return window.patientReady() && window.framesShown() > 0; });
+    window.curriculumPanel()->setTrainee("Kim");
+    window.curriculumPanel()->setAssessment(true);
+    for (;;) {
+        window.startTask(1);
+        waitFor([&] { return window.taskRunning(); });
+        for (const Qt::Key k : {Qt::Key_W, Qt::Key_W, Qt::Key_E}) QTest::keyClick(&window, k);
+        window.submitView();
+    }
+}
+} // namespace
+
+class TestCurriculumKill : public QObject {
+    Q_OBJECT
+private Q_SLOTS:
+    void aTrainerKilledMidSessionKeepsItsStoredAttempts() {
+        // The trainer process is killed (SIGKILL) in the middle of a session, three times; each
+        // time the database reopens consistent with every stored attempt whole, and the attempts
+        // of earlier runs are all still there.
+        QTemporaryDir dir;
+        QVERIFY(QDir().mkpath(dir.filePath("curricula")));
+        std::ofstream(dir.filePath("curricula/test-course.json").toStdString()) << kCourse;
+        const QString db = dir.filePath("progress.sqlite");
+        size_t stored = 0;
+        for (int run = 0; run < 3; ++run) {
+            QProcess child;
+            child.setProcessChannelMode(QProcess::ForwardedErrorChannel);
+            child.start(QCoreApplication::applicationFilePath(), {"--child-session", db, dir.filePath("curricula")});
+            QVERIFY(child.waitForStarted(10000));
+            // Until this run has stored two more attempts, then a little longer: mid-attempt.
+            QElapsedTimer clock;
+            clock.start();
+            size_t now = stored;
+            while (now < stored + 2) {
+                QVERIFY2(clock.elapsed() < 180000 && child.state() == QProcess::Running, "the trainer stored no attempts");
+                QTest::qWait(200);
+                if (!QFileInfo::exists(db)) continue;
+                progress::ProgressDb peek(db.toStdString());
+                now = 0;
+                for (const auto& t : peek.trainees()) now += peek.attempts(t.id).size();
+            }
+            QTest::qWait(50 + 97 * run);
+            child.kill();
+            QVERIFY(child.waitForFinished(30000));
+            QCOMPARE(child.exitStatus(), QProcess::CrashExit);
+
+            progress::ProgressDb reopened(db.toStdString());
+            QCOMPARE(reopened.integrityCheck(), std::string("ok"));
+            const auto kim = reopened.findTrainee("Kim");
+            QVERIFY(kim);
+            const auto attempts = reopened.attempts(*kim);
+            QVERIFY(attempts.size() >= stored + 2);
+            for (const auto& a : attempts) {
+                const auto whole = reopened.attempt(a.id);  // throws on a partial trajectory
+                QCOMPARE(whole.trajectory.front().inputDof, -1);
+                QCOMPARE(int(whole.trajectory.size()), 4);  // the start and three keys
+            }
+            const auto sessions = reopened.sessions(*kim);
+            QCOMPARE(int(sessions.size()), run + 1);
+            QVERIFY(sessions.back().ended.empty());  // killed mid-session: no end time
+            stored = attempts.size();
+        }
+    }
+};
+
+int main(int argc, char** argv) {
+    QApplication app(argc, argv);
+    if (argc >= 4 && std::string(argv[1]) == "--child-session") return childSession(argv[2], argv[3]);
+    TestCurriculum sessions;
+    TestCurriculumKill kill;
+    const int a = QTest::qExec(&sessions, argc, argv);
+    return a | QTest::qExec(&kill, argc, argv);
+}
 #include "test_curriculum.moc"
