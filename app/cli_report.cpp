@@ -6,7 +6,6 @@
 #include "report/instructor_report.h"
 #include "training/curriculum.h"
 
-#include <QDir>
 #include <QFileInfo>
 #include <QGuiApplication>
 
@@ -31,23 +30,6 @@ const char* kReportUsage =
     "                      [the shipped ones and ~/.local/share/tee-trainer/curricula]\n"
     "  --list              list the database's trainees and their attempt counts\n";
 
-namespace {
-
-std::vector<std::string> split(const std::string& s) {
-    std::vector<std::string> out;
-    size_t start = 0;
-    while (start <= s.size()) {
-        const size_t comma = s.find(',', start);
-        const std::string part = s.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
-        if (!part.empty()) out.push_back(part);
-        if (comma == std::string::npos) break;
-        start = comma + 1;
-    }
-    return out;
-}
-
-} // namespace
-
 int cmdReport(const std::vector<std::string>& argv) {
     const Args args(argv, {"trainee", "out", "db", "curricula"}, {"help", "list"});
     if (args.has("help")) {
@@ -70,17 +52,12 @@ int cmdReport(const std::vector<std::string>& argv) {
             std::printf("%s\t%zu sessions\t%zu attempts\n", t.name.c_str(), db.sessions(t.id).size(), db.attempts(t.id).size());
         return 0;
     }
-    std::vector<std::string> dirs = args.has("curricula") ? split(args.get("curricula")) : std::vector<std::string>{training::shippedCurriculaDir()};
-    if (!args.has("curricula") && QDir(progress::userDataDir() + "/curricula").exists())
-        dirs.push_back((progress::userDataDir() + "/curricula").toStdString());
     report::ReportOptions o;
     o.trainee = args.get("trainee");
     o.outPath = args.get("out");
-    for (const auto& d : dirs) {
-        std::vector<std::string> errors;
-        for (auto& c : training::loadCurricula(d, errors)) o.curricula.push_back(std::move(c));
-        for (const auto& e : errors) std::fprintf(stderr, "tee-cli report: curriculum not used: %s\n", e.c_str());
-    }
+    std::vector<std::string> errors;
+    o.curricula = training::loadCurricula(args.has("curricula") ? args.getList("curricula") : progress::defaultCurriculaDirs(), errors);
+    for (const auto& e : errors) std::fprintf(stderr, "tee-cli report: curriculum not used: %s\n", e.c_str());
     const report::ReportResult r = report::writeInstructorReport(db, o);
     std::printf("report of %s: %d sessions, %d attempts, %d pages -> %s\n", o.trainee.c_str(), r.sessions, r.attempts, r.pages, o.outPath.c_str());
     return 0;

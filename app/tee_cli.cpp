@@ -1024,8 +1024,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
         if (!agent) return training::exactHintAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        const auto f = args.has("actor") ? agent->act(obs.data, goalObs.data, true) : agent->actBySearch(obs.data, goalObs.data);
-        return {f[0], f[1], f[2], f[3], f[4]};
+        return agent->guide(obs.data, goalObs.data, !args.has("actor"));
     };
     const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
     std::vector<video::VideoFrame> frames;

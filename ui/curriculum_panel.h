@@ -24,8 +24,7 @@ struct TaskStanding {
     int attempts = 0;
     bool passedPractice = false;
     bool passedAssessment = false;
-    double bestPositionMm = 0, bestAngleDeg = 0;  // of the best attempt (when attempts > 0)
-    QString lastVerdict;
+    double bestPositionMm = 0, bestAngleDeg = 0;  // of the best attempt (training::betterScore; when attempts > 0)
 };
 
 class CurriculumPanel : public QWidget {

@@ -24,11 +24,9 @@
 #include <QGuiApplication>
 #include <QListWidget>
 #include <QVBoxLayout>
-#include <QDir>
 #include <QLabel>
 #include <QMessageBox>
 #include <QPushButton>
-#include <QStandardPaths>
 #include <QStatusBar>
 
 namespace teesim::ui {
@@ -39,25 +37,12 @@ constexpr int kTaskTickMs = 200;  // how often the time left is refreshed and th
 QString modeName(bool assessment) { return assessment ? QStringLiteral("assessment") : QStringLiteral("practice"); }
 } // namespace
 
-QStringList TrainerWindow::defaultCurriculaDirs() {
-    QStringList dirs = {QString::fromStdString(training::shippedCurriculaDir())};
-    const QString user = progress::userDataDir() + "/curricula";
-    if (QDir(user).exists()) dirs << user;
-    return dirs;
-}
-
 void TrainerWindow::setCurriculaDirs(const QStringList& dirs) {
-    std::vector<training::Curriculum> all;
+    std::vector<std::string> paths, messages;
+    for (const QString& dir : dirs) paths.push_back(dir.toStdString());
+    const std::vector<training::Curriculum> all = training::loadCurricula(paths, messages);
     QStringList errors;
-    for (const QString& dir : dirs) {
-        std::vector<std::string> e;
-        for (auto& c : training::loadCurricula(dir.toStdString(), e)) {
-            const bool repeated = std::any_of(all.begin(), all.end(), [&](const training::Curriculum& o) { return o.id == c.id; });
-            if (repeated) errors << QString::fromStdString(c.path + ": field 'id': '" + c.id + "' is another curriculum's id");
-            else all.push_back(std::move(c));
-        }
-        for (const auto& m : e) errors << QString::fromStdString(m);
-    }
+    for (const auto& m : messages) errors << QString::fromStdString(m);
     m_curriculumPanel->setCurricula(all, errors);
     if (!errors.isEmpty()) statusBar()->showMessage(QStringLiteral("Curricula not loaded: ") + errors.join("; "), 30000);
     refreshStandings();
@@ -156,19 +141,18 @@ void TrainerWindow::refreshStandings() {
             if (a.first == trainee && a.second.curriculum == c->id) history.push_back(a.second);
     }
     std::vector<TaskStanding> standings(c->tasks.size());
+    std::vector<const progress::AttemptRecord*> best(c->tasks.size(), nullptr);
     for (const auto& a : history) {
         const int i = c->taskIndex(a.taskId);
         if (i < 0) continue;  // a task since removed from the curriculum
         TaskStanding& s = standings[size_t(i)];
-        const bool better = s.attempts == 0 || a.score.finalError.positionMm + a.score.finalError.angleDeg <
-                                                   s.bestPositionMm + s.bestAngleDeg;
-        if (better) {
+        if (!best[size_t(i)] || training::betterScore(a.score, best[size_t(i)]->score)) {
+            best[size_t(i)] = &a;
             s.bestPositionMm = a.score.finalError.positionMm;
             s.bestAngleDeg = a.score.finalError.angleDeg;
         }
         ++s.attempts;
         if (a.score.passed) (a.mode == "assessment" ? s.passedAssessment : s.passedPractice) = true;
-        s.lastVerdict = QString::fromStdString(a.score.verdict);
     }
     m_curriculumPanel->setStandings(standings);
 }
@@ -203,17 +187,14 @@ void TrainerWindow::startTask(int index) {
     m_curriculumPanel->setRunning(true);
     setSessionControlsEnabled(false);
     m_taskBar->showTask(QString::fromStdString(training::taskTitle(t)), QStringLiteral("loading patient %1…").arg(QString::fromStdString(t.patient)), t.timeLimitS);
-    if (m_patientId != t.patient || !m_ctx || m_loadWatcher.isRunning()) openCohortPatient(QString::fromStdString(t.patient));
-    if (m_templateId != t.templatePatient || m_templateWatcher.isRunning()) setTemplatePatient(QString::fromStdString(t.templatePatient));
+    showPatientAndTemplate(t.patient, t.templatePatient);
     tryBeginTask();
 }
 
 void TrainerWindow::tryBeginTask() {
     if (!m_task || m_task->started) return;
     const training::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
-    const bool patientReady = m_ctx && m_patientId == t.patient && !m_loadWatcher.isRunning() && !m_pendingLoad;
-    const bool templateReady = m_templateId == t.templatePatient && !m_templateWatcher.isRunning() && !m_pendingTemplate;
-    if (!patientReady || !templateReady) return;
+    if (!shownPatientAndTemplate(t.patient, t.templatePatient)) return;
     auto refuse = [&](const QString& why) {
         showError(QStringLiteral("Cannot start the task"), why);
         m_task.reset();
@@ -269,6 +250,16 @@ void TrainerWindow::tryBeginTask() {
     requestGuidance();
     updateErrors();
     Q_EMIT taskStarted();
+}
+
+void TrainerWindow::showPatientAndTemplate(const std::string& patient, const std::string& templatePatient) {
+    if (m_patientId != patient || !m_ctx || m_loadWatcher.isRunning()) openCohortPatient(QString::fromStdString(patient));
+    if (m_templateId != templatePatient || m_templateWatcher.isRunning()) setTemplatePatient(QString::fromStdString(templatePatient));
+}
+
+bool TrainerWindow::shownPatientAndTemplate(const std::string& patient, const std::string& templatePatient) const {
+    const bool patientShown = m_ctx && m_patientId == patient && !m_loadWatcher.isRunning() && !m_pendingLoad;
+    return patientShown && m_templateId == templatePatient && !m_templateWatcher.isRunning() && !m_pendingTemplate;
 }
 
 void TrainerWindow::applyTaskRestrictions() {
@@ -364,7 +355,6 @@ void TrainerWindow::endTask(training::AttemptEnd end) {
         probe::poseError(m_ctx->kinematics->forward(m_state).plane, m_ctx->kinematics->forward(r.goalState).plane);
     r.score = training::scoreAttempt(t, training::kinematicMetrics(r.trajectory, seconds), error, end);
     const training::Curriculum curriculum = m_task->curriculum;
-    const int index = m_task->index;
     const bool assessment = m_task->assessment;
     m_task.reset();
     QString saved;
@@ -407,7 +397,6 @@ void TrainerWindow::endTask(training::AttemptEnd end) {
                              .arg(saved);
     const bool hasNext = m_curriculumPanel->nextTask() >= 0;
     m_taskBar->showResult(text, r.score.passed, hasNext);
-    (void)index;
     Q_EMIT taskFinished();
 }
 
@@ -449,8 +438,7 @@ bool TrainerWindow::replayAttempt(int64_t attemptId) {
     setSessionControlsEnabled(false);
     m_taskBar->hide();
     const auto& r = m_replay->record;
-    if (m_patientId != r.patient || !m_ctx || m_loadWatcher.isRunning()) openCohortPatient(QString::fromStdString(r.patient));
-    if (m_templateId != r.templatePatient || m_templateWatcher.isRunning()) setTemplatePatient(QString::fromStdString(r.templatePatient));
+    showPatientAndTemplate(r.patient, r.templatePatient);
     tryBeginReplay();
     return true;
 }
@@ -458,9 +446,7 @@ bool TrainerWindow::replayAttempt(int64_t attemptId) {
 void TrainerWindow::tryBeginReplay() {
     if (!m_replay || m_replay->started) return;
     const auto& r = m_replay->record;
-    const bool patientReady = m_ctx && m_patientId == r.patient && !m_loadWatcher.isRunning() && !m_pendingLoad;
-    const bool templateReady = m_templateId == r.templatePatient && !m_templateWatcher.isRunning() && !m_pendingTemplate;
-    if (!patientReady || !templateReady) return;
+    if (!shownPatientAndTemplate(r.patient, r.templatePatient)) return;
     m_replay->started = true;
     setExactHint(false);
     setTeachingOverlay(false);
@@ -587,7 +573,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
     if (replaying()) {
         const auto& r = m_replay->record;
         goalPose = r.goalState;
-        goalImage = m_templateCtx ? m_templateCtx->viewStates.at(r.goalView) : r.goalState;
+        goalImage = goalImageState(r.goalView, r.goalState);
         // One frame per 1/fps s of the attempt, to its end: the probe as it was then.
         const auto& t = r.trajectory;
         const double end = std::max(r.score.metrics.seconds, t.back().tS);
@@ -605,15 +591,14 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
         if (m_guidanceHidden) return QStringLiteral("This task allows no guidance.");
         goalPose = *m_goalState;
         const std::string view = m_goalBox->currentData().toString().toStdString();
-        goalImage = m_templateCtx ? m_templateCtx->viewStates.at(view) : *m_goalState;
+        goalImage = goalImageState(view, *m_goalState);
         training::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return training::exactHintAction(s, goal, m_step); };
         if (m_agent && !m_exactHint) {
             const int side = m_agent->config().observationSize;
             const cv::Mat goalObs = goalCtx->simulator->render(goalCtx->kinematics->forward(goalImage).plane, side, side, 0).bmode;
             guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
                 const cv::Mat obs = m_ctx->simulator->render(m_ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-                const auto f = search ? agent->actBySearch(obs.data, goalObs.data) : agent->act(obs.data, goalObs.data, true);
-                return std::array<double, 5>{f[0], f[1], f[2], f[3], f[4]};
+                return agent->guide(obs.data, goalObs.data, search);
             };
         }
         QGuiApplication::setOverrideCursor(Qt::WaitCursor);

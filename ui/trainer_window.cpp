@@ -55,9 +55,9 @@ void setCheckedQuietly(QAbstractButton* b, bool on) {
     const QSignalBlocker block(b);
     b->setChecked(on);
 }
-constexpr int kPanelComboChars = 28;
+constexpr int kPanelComboChars = 28;  // the side panel's drop-downs show at least this many characters
 constexpr const char* kProbeKeys = "Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
-                                   "R/F anteflex/retroflex · Z/C lateral flex left/right";  // the side panel's drop-downs show at least this many characters
+                                   "R/F anteflex/retroflex · Z/C lateral flex left/right";
 
 // A view's entry in the goal picker (indented under its group's heading).
 QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdString("   " + v.name + " — " + v.title); }
@@ -189,7 +189,9 @@ void TrainerWindow::buildCurriculumPanel() {
         else m_replayTimer.stop();
     });
     connect(&m_replayTimer, &QTimer::timeout, this, &TrainerWindow::replayTick);
-    setCurriculaDirs(defaultCurriculaDirs());
+    QStringList curricula;  // the shipped and the user's
+    for (const auto& d : progress::defaultCurriculaDirs()) curricula << QString::fromStdString(d);
+    setCurriculaDirs(curricula);
     openProgressDb(QString::fromStdString(progress::ProgressDb::defaultPath()));
 }
 
@@ -574,14 +576,13 @@ void TrainerWindow::requestGuidance() {
     // The goal image the trainee sees: this patient's, or the template patient's view.
     auto goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
     const probe::ProbeState g =
-        m_templateCtx ? m_templateCtx->viewStates.at(m_goalBox->currentData().toString().toStdString()) : *m_goalState;
+        goalImageState(m_goalBox->currentData().toString().toStdString(), *m_goalState);
     const bool search = m_criticSearch;
     m_guideWatcher.setFuture(QtConcurrent::run([ctx, goalCtx, agent, s, g, search] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
         auto goal = goalCtx->simulator->render(goalCtx->kinematics->forward(g).plane, side, side, 0).bmode;
-        const auto a = search ? agent->actBySearch(obs.data, goal.data) : agent->act(obs.data, goal.data, true);
-        return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
+        return agent->guide(obs.data, goal.data, search);
     }));
 }
 
@@ -834,10 +835,14 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     m_goalWatcher.waitForFinished();
     // The goal image: this patient's view, or the template patient's own pose for the view.
     auto imageCtx = m_templateCtx ? m_templateCtx : m_ctx;
-    const probe::ProbeState imageState = m_templateCtx ? m_templateCtx->viewStates.at(viewId.toStdString()) : goal;
+    const probe::ProbeState imageState = goalImageState(viewId.toStdString(), goal);
     const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
     m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
     updateErrors();
+}
+
+probe::ProbeState TrainerWindow::goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const {
+    return m_templateCtx ? m_templateCtx->viewStates.at(viewId) : goalPose;
 }
 
 void TrainerWindow::setTemplatePatient(const QString& id) {

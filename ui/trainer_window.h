@@ -145,7 +145,6 @@ public:
 
     // Curricula (the side panel's "Curriculum" tab): the shipped ones and the user's own
     // (~/.local/share/tee-trainer/curricula), reloaded from these folders; files that do not load are listed.
-    static QStringList defaultCurriculaDirs();
     void setCurriculaDirs(const QStringList& dirs);
     CurriculumPanel* curriculumPanel() const { return m_curriculumPanel; }
     // The progress database (ProgressDb::defaultPath() at start). A database that cannot be
@@ -239,6 +238,8 @@ private:
     void buildSessionControls(QFormLayout* form);
     void buildCurriculumPanel();
     void fillTemplateChoices();
+    // The state the goal image shows: the template patient's own pose for the view, or goalPose.
+    probe::ProbeState goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const;
     // Curriculum tasks (trainer_curriculum.cpp).
     struct RunningTask {
         training::Curriculum curriculum;
@@ -254,6 +255,10 @@ private:
     int64_t sessionFor(const training::Curriculum& c, bool assessment);
     void refreshStandings();
     void useCohort(const std::string& name);
+    // Loads the patient and template a task or replay needs (those not already shown), and
+    // whether they are shown.
+    void showPatientAndTemplate(const std::string& patient, const std::string& templatePatient);
+    bool shownPatientAndTemplate(const std::string& patient, const std::string& templatePatient) const;
     void tryBeginTask();
     void applyTaskRestrictions();
     void setSessionControlsEnabled(bool on);

@@ -105,6 +105,13 @@ QString userDataDir() {
     return dir + "/tee-trainer";
 }
 
+std::vector<std::string> defaultCurriculaDirs() {
+    std::vector<std::string> dirs = {training::shippedCurriculaDir()};
+    const QString user = userDataDir() + "/curricula";
+    if (QDir(user).exists()) dirs.push_back(user.toStdString());
+    return dirs;
+}
+
 std::string nowIso() { return QDateTime::currentDateTimeUtc().toString(Qt::ISODate).toStdString(); }
 
 std::string ProgressDb::defaultPath() {

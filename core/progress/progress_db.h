@@ -127,6 +127,9 @@ private:
 // The trainer's folder in the user's data location (~/.local/share/tee-trainer): the progress
 // database and the user's own curricula (curricula/).
 QString userDataDir();
+// Where curricula are read from: the shipped ones, then the user's own (userDataDir()/curricula,
+// when that folder exists).
+std::vector<std::string> defaultCurriculaDirs();
 
 // A UTC timestamp as stored ("2026-12-15T15:32:33Z").
 std::string nowIso();

@@ -55,12 +55,6 @@ QString attemptSummary(const progress::AttemptRecord& a) {
              fixed(a.score.metrics.pathMm, 0), resultText(a));
 }
 
-// Better: passed first, then the smaller error sum.
-bool better(const progress::AttemptRecord& a, const progress::AttemptRecord& b) {
-    if (a.score.passed != b.score.passed) return a.score.passed;
-    return a.score.finalError.positionMm + a.score.finalError.angleDeg < b.score.finalError.positionMm + b.score.finalError.angleDeg;
-}
-
 QImage grey(const cv::Mat& m) {
     QImage img(m.cols, m.rows, QImage::Format_Grayscale8);
     for (int y = 0; y < m.rows; ++y) std::copy_n(m.ptr<uint8_t>(y), m.cols, img.scanLine(y));
@@ -177,7 +171,7 @@ QString summarySection(Context& c, const std::vector<progress::AttemptRecord>& a
             if (a.curriculum != id) continue;
             auto& [best, last] = byTask[a.taskId];
             if (!best) tasks.push_back(a.taskId);
-            if (!best || better(a, *best)) best = &a;
+            if (!best || training::betterScore(a.score, best->score)) best = &a;
             last = &a;
         }
         if (tasks.empty()) continue;
@@ -202,7 +196,6 @@ QString summarySection(Context& c, const std::vector<progress::AttemptRecord>& a
 }
 
 QString curvesSection(Context& c, const std::vector<progress::SessionRecord>& sessions, const std::vector<progress::AttemptRecord>& attempts) {
-    const double nan = std::numeric_limits<double>::quiet_NaN();
     std::vector<double> pos, ang, time, path, pass;
     QString rows;
     int number = 0;
@@ -223,7 +216,6 @@ QString curvesSection(Context& c, const std::vector<progress::SessionRecord>& se
                     .arg(int(sn))
                     .arg(fixed(pass.back(), 0) + "%", fixed(pos.back()) + " mm, " + fixed(ang.back()) + "°");
     }
-    (void)nan;
     QString html = QStringLiteral("<h2>2. Learning curves over %1 sessions</h2><p>Means per session.</p>").arg(number);
     const QString errors = c.addImage(linePlot(QStringLiteral("Final errors"), QStringLiteral("mm, degrees"),
                                                {{"position mm", QColor(41, 128, 185), pos}, {"angle °", QColor(192, 57, 43), ang}}, 10));

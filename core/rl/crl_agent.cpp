@@ -342,6 +342,11 @@ std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uin
     return out;
 }
 
+std::array<double, 5> CrlAgent::guide(const uint8_t* observation, const uint8_t* goal, bool search) {
+    const auto a = search ? actBySearch(observation, goal) : act(observation, goal, true);
+    return {a[0], a[1], a[2], a[3], a[4]};
+}
+
 std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;

@@ -45,6 +45,8 @@ public:
     // candidate with the highest critic score among holding still and single-DOF moves of
     // +-1/4, +-1/2 and +-1.
     std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal);
+    // The trainer's guidance: actBySearch (search) or the deterministic actor, in action units.
+    std::array<double, 5> guide(const uint8_t* observation, const uint8_t* goal, bool search);
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
     double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
 

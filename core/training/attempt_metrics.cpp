@@ -120,4 +120,9 @@ AttemptScore scoreAttempt(const CurriculumTask& task, const KinematicMetrics& me
     return s;
 }
 
+bool betterScore(const AttemptScore& a, const AttemptScore& b) {
+    if (a.passed != b.passed) return a.passed;
+    return a.finalError.positionMm + a.finalError.angleDeg < b.finalError.positionMm + b.finalError.angleDeg;
+}
+
 } // namespace teesim::training

@@ -68,4 +68,8 @@ struct AttemptScore {
 AttemptScore scoreAttempt(const CurriculumTask& task, const KinematicMetrics& metrics, const probe::PoseError& finalError,
                           AttemptEnd end);
 
+// The better of two attempts at a task (a task's "best attempt"): a passed one, then the smaller
+// sum of the final position (mm) and angle (degrees) errors.
+bool betterScore(const AttemptScore& a, const AttemptScore& b);
+
 } // namespace teesim::training

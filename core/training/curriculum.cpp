@@ -157,14 +157,18 @@ Curriculum loadCurriculum(const std::string& path) {
     return c;
 }
 
-std::vector<Curriculum> loadCurricula(const std::string& dir, std::vector<std::string>& errors) {
+std::vector<Curriculum> loadCurricula(const std::vector<std::string>& dirs, std::vector<std::string>& errors) {
     namespace fs = std::filesystem;
     std::vector<std::string> files;
-    std::error_code ec;
-    for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec))
-        if (it->path().extension() == ".json") files.push_back(it->path().string());
-    if (ec) errors.push_back(dir + ": cannot list the curricula (" + ec.message() + ")");
-    std::sort(files.begin(), files.end());
+    for (const auto& dir : dirs) {
+        std::vector<std::string> inDir;
+        std::error_code ec;
+        for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec))
+            if (it->path().extension() == ".json") inDir.push_back(it->path().string());
+        if (ec) errors.push_back(dir + ": cannot list the curricula (" + ec.message() + ")");
+        std::sort(inDir.begin(), inDir.end());
+        files.insert(files.end(), inDir.begin(), inDir.end());
+    }
     std::vector<Curriculum> out;
     for (const auto& f : files) {
         try {

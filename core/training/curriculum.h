@@ -60,9 +60,10 @@ struct Curriculum {
 // Parses and validates; throws teesim::Error "<source>: task N 'id': field 'f' ...".
 Curriculum parseCurriculum(const Json& j, const std::string& source);
 Curriculum loadCurriculum(const std::string& path);
-// Every *.json file of `dir` in name order. A file that does not load is skipped and its
-// error appended to `errors`; curricula sharing an ID are refused after the first.
-std::vector<Curriculum> loadCurricula(const std::string& dir, std::vector<std::string>& errors);
+// Every *.json file of the folders, folder by folder, each in name order. A file that does not
+// load is skipped and its error appended to `errors`; curricula sharing an ID are refused after
+// the first.
+std::vector<Curriculum> loadCurricula(const std::vector<std::string>& dirs, std::vector<std::string>& errors);
 // The shipped curricula's folder: resources/curricula.
 std::string shippedCurriculaDir();
 

@@ -89,7 +89,7 @@ private Q_SLOTS:
         report::ReportOptions o;
         o.trainee = "Ada Lovelace";
         o.outPath = dir.filePath("ada.pdf").toStdString();
-        o.curricula = training::loadCurricula(training::shippedCurriculaDir(), errors);
+        o.curricula = training::loadCurricula({training::shippedCurriculaDir()}, errors);
         std::ofstream(o.outPath) << "an older report";
         const report::ReportResult r = report::writeInstructorReport(db, o);
         QCOMPARE(r.attempts, 4);

@@ -112,7 +112,7 @@ private Q_SLOTS:
 
     void theShippedCurriculaLoad() {
         std::vector<std::string> errors;
-        const auto all = loadCurricula(shippedCurriculaDir(), errors);
+        const auto all = loadCurricula({shippedCurriculaDir()}, errors);
         QVERIFY2(errors.empty(), errors.empty() ? "" : errors.front().c_str());
         QCOMPARE(int(all.size()), 3);
         std::map<std::string, const Curriculum*> byId;
@@ -139,7 +139,7 @@ private Q_SLOTS:
     void everyTasksViewsPlanOnItsPatients() {
         // What a trainee is asked for exists: the goal and start views plan on the named patients.
         std::vector<std::string> errors;
-        for (const auto& c : loadCurricula(shippedCurriculaDir(), errors)) {
+        for (const auto& c : loadCurricula({shippedCurriculaDir()}, errors)) {
             env::PatientBank bank(anatomy::Cohort::byName(c.cohort));
             for (const auto& t : c.tasks) {
                 for (const auto& [patient, view] : {std::pair{t.patient, t.goalView}, std::pair{t.templatePatient, t.goalView},
@@ -201,7 +201,7 @@ private Q_SLOTS:
         std::ofstream(dir / "d.json") << other.dump();
         std::ofstream(dir / "notes.txt") << "not a curriculum";
         std::vector<std::string> errors;
-        const auto all = loadCurricula(dir.string(), errors);
+        const auto all = loadCurricula({dir.string()}, errors);
         QCOMPARE(int(all.size()), 2);
         QCOMPARE(all[0].id, std::string("c"));
         QCOMPARE(all[1].id, std::string("d"));
