@@ -16,6 +16,7 @@
 #include "common/rng.h"
 #include "env/vector_env.h"
 #include "eval/evaluator.h"
+#include "eval/goal_confidence.h"
 #include "probe/kinematics.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
@@ -58,6 +59,7 @@ const char* kMainUsage =
     "  average    average the weights of checkpoints of one run into a model\n"
     "  bench      simulation and learner speed figures\n"
     "  navigate   an autopilot run from one view to another, optionally as a video\n"
+    "  calibrate  calibrate a policy's goal-confidence meter on the validation split\n"
     "  report     a trainee's instructor report (PDF) from the trainer's progress database\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
@@ -133,6 +135,9 @@ const char* kTrainUsage =
     "                      [me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa]\n"
     "  --split NAME        train, val or test [train]\n"
     "  --patients N        use the first N patients of the split [all]\n"
+    "  --patient-window N  patients active at a time, rotating through all of them: one in, one out\n"
+    "                      every --rotate-every steps (bounds memory: ~73 MB per built patient) [all]\n"
+    "  --rotate-every N    environment steps between patient rotations [2000]\n"
     "  --steps N           environment steps [100000]\n"
     "  --envs N            parallel environments [8]\n"
     "  --threads N         environment worker threads [2]\n"
@@ -180,12 +185,16 @@ const char* kEvalUsage =
     "  --split NAME        [test]\n"
     "  --patients N        the first N patients of the split [all]\n"
     "  --runs N            episodes per patient and goal [10]\n"
-    "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross [patient,5ch,template; laa for --cohort laa]\n"
+    "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross, custom\n"
+    "                      [patient,5ch,template; laa for --cohort laa]\n"
     "                      cross: view to view, from near one view (+-2 mm / +-3 deg) to another view of\n"
     "                      the same patient, every ordered pair, ME 5CH as a goal only; a table per pair\n"
     "  --cross-views LIST  the views cross goals pair up [the model's training start views, else\n"
     "                      me_4ch,me_2ch,me_lax,me_av_sax]\n"
     "  --cross-steps N     steps per cross episode [64]\n"
+    "  --goal-file PATH    the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
+    "                      (~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
+    "                      own patient, episodes from starts around it; image-only goals are listed, not run\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
     "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [2024]\n";
@@ -230,6 +239,25 @@ const char* kNavigateUsage =
     "  --video PATH        write the run as a video: .mp4 (or .png, an animated PNG; used when MP4 is\n"
     "                      not available): live image, goal image and 3D view side by side\n"
     "  --fps X             frames per second of the video [8]\n";
+
+const char* kCalibrateUsage =
+    "usage: tee-cli calibrate --model PATH [--out PATH] [options]\n"
+    "\n"
+    "Calibrates the trainer's goal-confidence meter for a guidance policy: on the validation\n"
+    "split, observations from each view's own pose to three times the training perturbation away\n"
+    "are scored by the critic (its best score over the critic search's moves); the thresholds\n"
+    "that best separate 'at the goal' (within 5 mm and 10 degrees), 'closer' (within 15 mm and\n"
+    "30 degrees) and 'far' are written into the model file (atomically), with the confusion table\n"
+    "printed. Scores below the lowest 5 % of the calibration's make the trainer call the policy unsure.\n"
+    "\n"
+    "options:\n"
+    "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
+    "  --out PATH          where to write the calibrated model [the model itself]\n"
+    "  --cohort NAME       default or laa [default]\n"
+    "  --split NAME        train, val or test [val]\n"
+    "  --patients N        the first N patients of the split (0: all) [24]\n"
+    "  --samples N         observations per patient and view [16]\n"
+    "  --seed N            [7]\n";
 
 std::string withPatientOptions(const char* usage) {
     char buf[4096];
@@ -705,7 +733,7 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
-                                "cross-views", "cross-steps"},
+                                "cross-views", "cross-steps", "goal-file"},
                          {"help", "search"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
@@ -730,6 +758,9 @@ int cmdEval(const std::vector<std::string>& argv) {
         while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
     }
     c.crossSteps = int(args.getInt("cross-steps", c.crossSteps, 1, 100000));
+    c.goalFile = args.get("goal-file", "");
+    if (!c.goalFile.empty() && !std::count(c.goalTypes.begin(), c.goalTypes.end(), "custom"))
+        throw UsageError("--goal-file is for --goals custom");
     if (args.has("cross-views")) {
         c.crossViews.clear();
         const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
@@ -857,6 +888,11 @@ int cmdEval(const std::vector<std::string>& argv) {
     fs::create_directories(out);
     const eval::EvalResult r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
     std::string md = r.markdown();
+    if (!r.skippedGoals.empty()) {
+        std::string list;
+        for (const auto& g : r.skippedGoals) list += (list.empty() ? "" : ", ") + g;
+        md = "> Not evaluated (no ground-truth pose on this cohort's patients): " + list + ".\n\n" + md;
+    }
     for (const auto& w : warnings) md = "> **Warning:** " + w + ".\n\n" + md;
     std::printf("\n%s", md.c_str());
     writeFileAtomic(out + "/results.md", md);
@@ -909,7 +945,7 @@ rl::DistConfig distConfigOf(const app::Args& args) {
 
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
-                                "cross-goals", "random-goals", "random-starts",
+                                "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "world-size", "rank", "master", "dist-timeout"},
                          {"help"});
@@ -949,6 +985,8 @@ int cmdTrain(const std::vector<std::string>& argv) {
         c.env.startViews.push_back("me_laa");
     }
     c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
+    c.patientWindow = int(args.getInt("patient-window", 0, 0, 100000));
+    c.rotateEverySteps = args.getInt("rotate-every", c.rotateEverySteps, 1, 1L << 40);
     c.totalSteps = args.getInt("steps", c.totalSteps, 1, 1L << 40);
     c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));
     c.threads = int(args.getInt("threads", c.threads, 1, 64));
@@ -983,6 +1021,60 @@ int cmdTrain(const std::vector<std::string>& argv) {
     return 0;
 }
 
+// A goal-conditioned policy file, loaded for inference, with the simulator it was trained
+// with and its header's extra (a model of another anatomy version: a warning on stderr).
+struct GoalPolicy {
+    std::shared_ptr<rl::CrlAgent> agent;
+    usim::SimulatorConfig sim;
+    Json extra;
+};
+GoalPolicy loadGoalPolicy(const std::string& modelPath) {
+    const Json header = rl::CrlAgent::readHeader(modelPath);
+    const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), modelPath + ": config");
+    if (cfg.preset.rfind("crl", 0) != 0) throw Error(modelPath + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned policy");
+    GoalPolicy p;
+    p.extra = header.value("extra", Json::object());
+    if (const std::string w = rl::anatomyMismatchWarning(p.extra, modelPath); !w.empty()) std::fprintf(stderr, "warning: %s\n", w.c_str());
+    p.sim = rl::simulatorOfModel(p.extra, modelPath);
+    p.agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
+    p.agent->load(modelPath, true);
+    return p;
+}
+
+int cmdCalibrate(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "seed"}, {"help"});
+    if (args.has("help")) {
+        std::cout << kCalibrateUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("model")) throw UsageError("calibrate needs --model MODEL");
+    eval::CalibrationConfig c;
+    c.cohort = args.get("cohort", c.cohort);
+    c.split = args.get("split", c.split);
+    c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
+    c.samplesPerGoal = int(args.getInt("samples", c.samplesPerGoal, 1, 100000));
+    c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    const std::string modelPath = args.get("model"), out = args.get("out", modelPath);
+    GoalPolicy policy = loadGoalPolicy(modelPath);
+    c.observationSize = policy.agent->config().observationSize;
+    c.sim = policy.sim;
+    const eval::GoalConfidence g = eval::calibrateGoalConfidence(
+        c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; },
+        [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+    std::printf("%s", g.markdown().c_str());
+    Json extra = policy.extra;
+    extra[eval::kGoalConfidenceKey] = g.toJson();
+    policy.agent->saveModel(out, extra);
+    std::printf("calibration written to %s\n", out.c_str());
+    return 0;
+}
+
 int cmdNavigate(const std::vector<std::string>& argv) {
     const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}), {"help", "actor", "exact-hint"});
     if (args.has("help")) {
@@ -1001,14 +1093,9 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     std::string guide = "exact hint";
     if (!args.has("exact-hint")) {
         const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
-        const Json header = rl::CrlAgent::readHeader(modelPath);
-        const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), modelPath + ": config");
-        if (cfg.preset.rfind("crl", 0) != 0) throw Error(modelPath + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned policy");
-        if (const std::string w = rl::anatomyMismatchWarning(header.value("extra", Json::object()), modelPath); !w.empty())
-            std::fprintf(stderr, "warning: %s\n", w.c_str());
-        sim = rl::simulatorOfModel(header.value("extra", Json::object()), modelPath);
-        agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
-        agent->load(modelPath, true);
+        GoalPolicy policy = loadGoalPolicy(modelPath);
+        agent = policy.agent;
+        sim = policy.sim;
         guide = args.has("actor") ? "the policy's actor (" + modelPath + ")" : "the policy's critic search (" + modelPath + ")";
     }
     const LoadedPatient lp = loadPatient(args);
@@ -1024,7 +1111,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
         if (!agent) return training::exactHintAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        return agent->guide(obs.data, goalObs.data, !args.has("actor"));
+        return agent->guide(obs.data, goalObs.data, !args.has("actor")).action;
     };
     const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
     std::vector<video::VideoFrame> frames;
@@ -1064,6 +1151,7 @@ int main(int argc, char** argv) {
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
+        {"calibrate", {cmdCalibrate, kCalibrateUsage}},
         {"report", {app::cmdReport, app::kReportUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

@@ -3,6 +3,8 @@
 #include <QPainter>
 #include <QPainterPath>
 
+#include <algorithm>
+
 namespace teesim::ui {
 
 namespace {
@@ -19,26 +21,58 @@ GuidanceView::GuidanceView(QWidget* parent) : QWidget(parent) { setMinimumHeight
 void GuidanceView::setGuidance(const std::array<double, 5>& action, const QString& source) {
     m_action = action;
     m_valid = true;
+    m_unsure = false;
     m_source = source;
     update();
 }
 
 void GuidanceView::clear(const QString& message) {
-    m_valid = false;
+    m_valid = m_unsure = false;
+    m_band = -1;
     m_message = message;
     update();
+}
+
+void GuidanceView::setConfidence(int band) {
+    m_band = std::clamp(band, -1, 2);
+    update();
+}
+
+void GuidanceView::setUnsure(const QString& message) {
+    m_valid = false;
+    m_unsure = true;
+    m_message = message;
+    update();
+}
+
+void GuidanceView::paintMeter(QPainter& p) const {
+    // Three segments on the top line's right, the current one lit (red, amber, green).
+    static const char* kNames[3] = {"far", "closer", "at the goal"};
+    static const QColor kLit[3] = {QColor(220, 90, 80), QColor(230, 180, 60), QColor(80, 220, 120)};
+    const int segW = 62, h = 16, x0 = width() - 8 - 3 * segW, y = 3;
+    for (int i = 0; i < 3; ++i) {
+        const QRect r(x0 + i * segW, y, segW - 3, h);
+        const bool lit = i == m_band;
+        p.fillRect(r, lit ? kLit[i] : QColor(60, 60, 68));
+        p.setPen(lit ? QColor(20, 20, 20) : QColor(150, 150, 160));
+        p.drawText(r, Qt::AlignCenter, QString::fromUtf8(kNames[i]));
+    }
 }
 
 void GuidanceView::paintEvent(QPaintEvent*) {
     QPainter p(this);
     p.setRenderHint(QPainter::Antialiasing);
     p.fillRect(rect(), QColor(30, 30, 34));
+    if (m_band >= 0) paintMeter(p);
     p.setPen(QColor(220, 220, 220));
     if (!m_valid) {
-        p.drawText(rect().adjusted(8, 8, -8, -8), Qt::AlignCenter | Qt::TextWordWrap, m_message);
+        if (m_unsure) p.setPen(QColor(240, 190, 90));
+        p.drawText(rect().adjusted(8, m_band >= 0 ? 24 : 8, -8, -8), Qt::AlignCenter | Qt::TextWordWrap, m_message);
         return;
     }
-    p.drawText(QRect(8, 2, width() - 16, 18), Qt::AlignLeft | Qt::AlignVCenter, QStringLiteral("Guidance (%1)").arg(m_source));
+    const int meterW = m_band >= 0 ? 3 * 62 + 8 : 0;
+    p.drawText(QRect(8, 2, width() - 16 - meterW, 18), Qt::AlignLeft | Qt::AlignVCenter,
+               p.fontMetrics().elidedText(QStringLiteral("Guidance (%1)").arg(m_source), Qt::ElideRight, width() - 16 - meterW));
     const int rowH = (height() - 24) / 5, mid = width() / 2, half = width() / 2 - 120;
     for (int i = 0; i < 5; ++i) {
         const double a = std::clamp(m_action[i], -1.0, 1.0);

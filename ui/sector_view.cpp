@@ -24,6 +24,15 @@ void SectorView::setImage(const QImage& image, double mmPerPixel, double depthMm
     m_depthMm = depthMm;
     m_omniplaneDeg = omniplaneDeg;
     m_message.clear();
+    m_plain = false;
+    update();
+}
+
+void SectorView::setPlainImage(const QImage& image, const QString& caption) {
+    m_image = image;
+    m_caption = caption;
+    m_message.clear();
+    m_plain = true;
     update();
 }
 
@@ -36,6 +45,7 @@ QRect SectorView::imageArea() const { return rect().adjusted(8, 24, -48, -8); }
 
 QRect SectorView::sourceRect() const {
     if (m_image.isNull()) return {};
+    if (m_plain) return m_image.rect();
     // The sector's apex sits at the top; below its depth the square image holds only black.
     const int rows = std::clamp(int(std::ceil(m_apexYPx + m_depthMm / m_mmPerPixel)) + 2, 1, m_image.height());
     return QRect(0, 0, m_image.width(), rows);
@@ -71,6 +81,13 @@ void SectorView::paintEvent(QPaintEvent*) {
     const QRect target = imageRect();
     const QRect src = sourceRect();
     p.drawImage(target, m_image, src);
+    if (m_plain) {
+        const QRect band(target.left(), target.bottom() - 22, target.width(), 22);
+        p.fillRect(band, QColor(0, 0, 0, 170));
+        p.setPen(QColor(240, 190, 90));
+        p.drawText(band, Qt::AlignCenter, m_caption);
+        return;
+    }
 
     // Depth scale: a tick per centimetre down the right side, labelled every 2 cm.
     const double pxPerMm = double(target.height()) / (src.height() * m_mmPerPixel);

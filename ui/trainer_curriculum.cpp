@@ -567,12 +567,13 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
     if (!m_ctx) return QStringLiteral("No patient is loaded.");
     if (m_task) return QStringLiteral("A task is running: record its attempt by replaying it afterwards.");
     std::vector<video::VideoFrame> frames;
-    env::PatientContextPtr goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
+    env::PatientContextPtr goalCtx;
     probe::ProbeState goalImage, goalPose;
     const double fps = video::kDefaultFps;
     if (replaying()) {
         const auto& r = m_replay->record;
         goalPose = r.goalState;
+        goalCtx = goalImageContext(r.goalView);
         goalImage = goalImageState(r.goalView, r.goalState);
         // One frame per 1/fps s of the attempt, to its end: the probe as it was then.
         const auto& t = r.trajectory;
@@ -587,10 +588,12 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
             frames.push_back({t[i].state, b});
         }
     } else {
+        if (goalIsImageOnly()) return QStringLiteral("Recording needs a goal with a pose: this goal is an image only.");
         if (!m_goalState) return QStringLiteral("Pick a goal view, or replay an attempt, to record.");
         if (m_guidanceHidden) return QStringLiteral("This task allows no guidance.");
         goalPose = *m_goalState;
         const std::string view = m_goalBox->currentData().toString().toStdString();
+        goalCtx = goalImageContext(view);
         goalImage = goalImageState(view, *m_goalState);
         training::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return training::exactHintAction(s, goal, m_step); };
         if (m_agent && !m_exactHint) {
@@ -598,7 +601,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
             const cv::Mat goalObs = goalCtx->simulator->render(goalCtx->kinematics->forward(goalImage).plane, side, side, 0).bmode;
             guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
                 const cv::Mat obs = m_ctx->simulator->render(m_ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-                return agent->guide(obs.data, goalObs.data, search);
+                return agent->guide(obs.data, goalObs.data, search).action;
             };
         }
         QGuiApplication::setOverrideCursor(Qt::WaitCursor);

@@ -125,6 +125,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
     connect(&m_goalWatcher, &QFutureWatcher<RenderedFrame>::finished, this, [this] {
+        if (goalIsImageOnly()) return;  // rendered for the goal before the image-only one
         const RenderedFrame f = m_goalWatcher.result();
         m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     });
@@ -266,7 +267,16 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
     // Long entries elide: the panel stays narrow enough for a 1280-pixel-wide screen.
     m_goalBox->setSizeAdjustPolicy(QComboBox::AdjustToMinimumContentsLengthWithIcon);
     m_goalBox->setMinimumContentsLength(kPanelComboChars);
-    form->addRow(QStringLiteral("Goal view"), m_goalBox);
+    {
+        // The goal menu, and beside it the goals of one's own (saved, or an image from a file).
+        auto* row = new QWidget(form->parentWidget());
+        auto* h = new QHBoxLayout(row);
+        h->setContentsMargins(0, 0, 0, 0);
+        h->setSpacing(2);
+        h->addWidget(m_goalBox, 1);
+        h->addWidget(buildCustomGoalButton(row));
+        form->addRow(QStringLiteral("Goal view"), row);
+    }
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
     m_templateBox = new QComboBox(form->parentWidget());
     m_templateBox->setObjectName("goal_source");
@@ -485,8 +495,14 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
             throw Error(path.toStdString() + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned guidance policy");
         auto agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
         agent->load(path.toStdString(), true);
+        const Json extra = header.value("extra", Json::object());
+        std::optional<eval::GoalConfidence> confidence;
+        if (extra.contains(eval::kGoalConfidenceKey))
+            confidence = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path.toStdString() + ": goal_confidence");
         m_guideWatcher.waitForFinished();
         m_agent = agent;
+        m_confidence = confidence;
+        m_stability.reset();
         QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(cfg.preset), path);
         // The images this window renders come from the patient bank's simulator; a model
         // trained on other images guides worse: say so.
@@ -496,7 +512,8 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
                                     "renders \"%2\"); start tee-trainer with --model for matching images")
                          .arg(QString::fromStdString(trained.sector.polarGrid),
                               QString::fromStdString(m_bank->simulatorConfig().sector.polarGrid));
-        if (const std::string w = rl::anatomyMismatchWarning(header.value("extra", Json::object()), path.toStdString()); !w.empty()) {
+        if (!m_confidence) label += QStringLiteral(" — no confidence meter (calibrate it: tee-cli calibrate --model)");
+        if (const std::string w = rl::anatomyMismatchWarning(extra, path.toStdString()); !w.empty()) {
             label += QStringLiteral(" — warning: ") + QString::fromStdString(w);
             m_policyWarning = QString::fromStdString(w);
         } else {
@@ -507,6 +524,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         return true;
     } catch (const std::exception& e) {
         m_agent.reset();
+        m_confidence.reset();
         m_policyLabel->setText(QStringLiteral("No usable guidance model (%1): manual training.").arg(QString::fromUtf8(e.what())));
         if (error) *error = QString::fromUtf8(e.what());
         return false;
@@ -528,11 +546,13 @@ void TrainerWindow::setExactHint(bool on) {
     on &= !m_guidanceHidden;
     setCheckedQuietly(m_exactHintBox, on);
     m_exactHint = on;
+    m_stability.reset();
     requestGuidance();
 }
 
 void TrainerWindow::setCriticSearch(bool on) {
     m_criticSearch = on;
+    m_stability.reset();
     const int index = m_guideModeBox->findData(on);
     if (index >= 0 && index != m_guideModeBox->currentIndex()) {
         const QSignalBlocker block(m_guideModeBox);
@@ -546,13 +566,17 @@ std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->actio
 
 void TrainerWindow::requestGuidance() {
     if (replaying()) return;  // the replay shows the guidance as it was
-    if (!m_ctx || !m_goalState) {
+    if (!m_ctx || !hasGoal()) {
         clearGuidance(QStringLiteral("Pick a goal view for guidance."));
         return;
     }
     if (m_guidanceHidden) {
         clearGuidance(m_errorsHidden ? QStringLiteral("Assessment: no guidance. Find the view, then press Enter (this is my view).")
                                      : QStringLiteral("This task is done without guidance."));
+        return;
+    }
+    if (m_exactHint && !m_goalState) {
+        clearGuidance(QStringLiteral("The exact hint needs the goal's pose: this goal is an image with no ground-truth pose."));
         return;
     }
     if (m_exactHint) {
@@ -573,22 +597,20 @@ void TrainerWindow::requestGuidance() {
     const probe::ProbeState s = m_state;
     auto ctx = m_ctx;
     auto agent = m_agent;
-    // The goal image the trainee sees: this patient's, or the template patient's view.
-    auto goalCtx = m_templateCtx ? m_templateCtx : m_ctx;
-    const probe::ProbeState g =
-        goalImageState(m_goalBox->currentData().toString().toStdString(), *m_goalState);
+    const cv::Mat goal = goalObservation(agent->config().observationSize);
     const bool search = m_criticSearch;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goalCtx, agent, s, g, search] {
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, search] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        auto goal = goalCtx->simulator->render(goalCtx->kinematics->forward(g).plane, side, side, 0).bmode;
-        return agent->guide(obs.data, goal.data, search);
+        const auto g = agent->guide(obs.data, goal.data, search);
+        return PolicyGuidance{g.action, g.goalScore};
     }));
 }
 
 void TrainerWindow::showGuidance(const std::array<double, 5>& action, const QString& source) {
     recordGuidance(action);
     m_guidance->setGuidance(action, source);
+    m_guidance->setConfidence(-1);  // the policy's own guidance sets it after this
     m_anatomy->setGuidance(action);
 }
 
@@ -599,12 +621,32 @@ void TrainerWindow::clearGuidance(const QString& message) {
 }
 
 void TrainerWindow::onGuidanceFinished() {
-    if (m_agent && !m_exactHint && m_goalState && !m_guidanceHidden && !replaying()) {
-        showGuidance(m_guideWatcher.result(), m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
+    if (m_agent && !m_exactHint && hasGoal() && !m_guidanceHidden && !replaying()) {
+        const PolicyGuidance g = m_guideWatcher.result();
+        m_stability.add(g.action);
+        const bool lowScore = m_confidence && m_confidence->unsure(g.goalScore);
+        if (lowScore || m_stability.reversing()) {
+            recordGuidance(std::nullopt);
+            m_anatomy->setGuidance(std::nullopt);
+            m_guidance->setUnsure(lowScore ? QStringLiteral("The policy is unsure here: it does not recognise this view as on a way to "
+                                                            "the goal. Move back towards a standard view you know, or tick \"Exact hint\".")
+                                           : QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
+                                                            "try one small move yourself, or tick \"Exact hint\"."));
+        } else {
+            showGuidance(g.action, m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
+        }
+        m_guidance->setConfidence(m_confidence ? int(m_confidence->band(g.goalScore)) : -1);
         ++m_guidanceUpdates;
     }
     if (m_guidancePending) requestGuidance();
 }
+
+std::optional<eval::GoalBand> TrainerWindow::goalConfidence() const {
+    const int band = m_guidance->confidence();
+    return band < 0 ? std::nullopt : std::optional(eval::GoalBand(band));
+}
+bool TrainerWindow::guidanceUnsure() const { return m_guidance->unsure(); }
+QString TrainerWindow::guidanceMessage() const { return m_guidance->message(); }
 
 void TrainerWindow::setAutopilot(bool on) {
     on &= !m_guidanceHidden;
@@ -617,8 +659,10 @@ void TrainerWindow::setAutopilot(bool on) {
 void TrainerWindow::autopilotStep() {
     // One animated step per tick along the current guidance; stops at the goal, after the
     // step limit, or when the trainee moves the probe.
-    const bool reached = m_goalState && probe::reached(m_lastError) && m_framesShown > 0;
-    if (!m_ctx || !m_goalState || reached || ++m_autoSteps > m_autoLimit) {
+    // An image-only goal has no pose to measure: the autopilot stops where the calibrated
+    // meter says "at the goal".
+    const bool reached = m_framesShown > 0 && (m_goalState ? probe::reached(m_lastError) : goalConfidence() == eval::GoalBand::AtGoal);
+    if (!m_ctx || !hasGoal() || reached || ++m_autoSteps > m_autoLimit) {
         setAutopilot(false);
         return;
     }
@@ -671,6 +715,7 @@ void TrainerWindow::onPatientLoaded() {
         m_sliders[i]->setEnabled(true);
     }
     refreshGoalAvailability();
+    refreshCustomGoalItems();
     // Start at ME 4CH (or the first view this patient has, for a label map lacking its structures).
     const auto start = m_ctx->viewStates.count("me_4ch") ? m_ctx->viewStates.find("me_4ch") : m_ctx->viewStates.begin();
     if (start != m_ctx->viewStates.end()) setState(start->second);
@@ -687,7 +732,7 @@ void TrainerWindow::refreshGoalAvailability() {
     const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
     for (int i = 0; i < m_goalBox->count(); ++i) {
         const std::string id = m_goalBox->itemData(i).toString().toStdString();
-        if (id.empty()) continue;
+        if (id.empty() || id.rfind("goal:", 0) == 0) continue;  // headings; saved goals are this patient's own
         const views::ViewDefinition& v = catalogue.find(id);
         QString text = goalItemText(v), tip;
         bool usable = true;
@@ -801,6 +846,9 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         m_goalBox->setCurrentIndex(std::max(0, m_goalBox->findData(viewId)));
     }
     finishAttempt(false);
+    m_stability.reset();
+    m_goalImageOnly.release();
+    if (viewId.startsWith(QStringLiteral("goal:")) && m_ctx) return selectCustomGoal(viewId.mid(5));
     if (viewId.isEmpty() || !m_ctx) {
         m_goalPlane.reset();
         m_goalState.reset();
@@ -821,7 +869,10 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         selectGoal(QString());
         return;
     }
-    const probe::ProbeState goal = planned->second;
+    showGoalPose(viewId, planned->second);
+}
+
+void TrainerWindow::showGoalPose(const QString& viewId, const probe::ProbeState& goal) {
     m_goalState = goal;
     m_anatomy->setGoal(goal);
     if (!m_task && !m_replay) {  // a curriculum task records its own attempt; a replay is none
@@ -834,7 +885,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
     // The goal image: this patient's view, or the template patient's own pose for the view.
-    auto imageCtx = m_templateCtx ? m_templateCtx : m_ctx;
+    auto imageCtx = goalImageContext(viewId.toStdString());
     const probe::ProbeState imageState = goalImageState(viewId.toStdString(), goal);
     const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
     m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
@@ -842,7 +893,19 @@ void TrainerWindow::selectGoal(const QString& viewId) {
 }
 
 probe::ProbeState TrainerWindow::goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const {
-    return m_templateCtx ? m_templateCtx->viewStates.at(viewId) : goalPose;
+    return goalImageContext(viewId) != m_ctx ? m_templateCtx->viewStates.at(viewId) : goalPose;
+}
+
+env::PatientContextPtr TrainerWindow::goalImageContext(const std::string& viewId) const {
+    // A saved goal is this patient's own; a library view's image may come from the template.
+    return m_templateCtx && viewId.rfind("goal:", 0) != 0 ? m_templateCtx : m_ctx;
+}
+
+cv::Mat TrainerWindow::goalObservation(int side) const {
+    if (!m_goalImageOnly.empty()) return training::goalObservation(m_goalImageOnly, side);
+    const std::string id = m_goalBox->currentData().toString().toStdString();
+    const env::PatientContextPtr ctx = goalImageContext(id);
+    return ctx->simulator->render(ctx->kinematics->forward(goalImageState(id, *m_goalState)).plane, side, side, 0).bmode;
 }
 
 void TrainerWindow::setTemplatePatient(const QString& id) {
@@ -911,6 +974,10 @@ void TrainerWindow::setTeachingOverlay(bool on) {
 }
 
 void TrainerWindow::updateErrors() {
+    if (goalIsImageOnly()) {
+        m_errors->setText(QStringLiteral("No ground-truth pose for this goal image: errors hidden. Follow the guidance and the confidence meter."));
+        return;
+    }
     if (!m_goalPlane || m_framesShown == 0) {
         m_errors->setText(QStringLiteral("Pick a goal view to see the errors."));
         return;

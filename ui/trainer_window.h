@@ -6,9 +6,12 @@
 
 #include "anatomy/segmentation_import.h"
 #include "env/patient_bank.h"
+#include "eval/goal_confidence.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
 #include "training/curriculum.h"
+#include "training/custom_goals.h"
+#include "training/guidance_stability.h"
 
 #include <QElapsedTimer>
 #include <QFutureWatcher>
@@ -84,7 +87,23 @@ public:
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
-    void selectGoal(const QString& viewId);  // "" = no goal
+    void selectGoal(const QString& viewId);  // "" = no goal; "goal:NAME" = a saved goal (customGoalId)
+
+    // Goals of one's own (training::CustomGoals in progress::defaultGoalsPath(), JSON with PNGs
+    // beside it), listed in the goal menu under "Saved goals": pose goals of this patient and
+    // every image-only goal.
+    // "Save as goal": the current pose and image on this patient, named. Refused (false, with
+    // the reason) for an empty or taken name, or when the goals file could not be read (it is
+    // never overwritten then).
+    bool saveCurrentAsGoal(const QString& name, QString* error = nullptr);
+    // "Goal image from file…": any image (another patient's frame, a screenshot) as an
+    // image-only goal, stored and selected: guidance and the confidence meter work, errors are
+    // hidden ("no ground-truth pose"). An unreadable, too small or blank file is refused with
+    // the reason (a dialog in the window) and the current goal stays.
+    bool openGoalImage(const QString& path, QString* error = nullptr);
+    static QString customGoalId(const QString& name) { return QStringLiteral("goal:") + name; }
+    QStringList customGoalNames() const;  // in the goal menu now
+    bool goalIsImageOnly() const { return !m_goalImageOnly.empty(); }
     // Template goals: the goal image shows the view in another (template) patient; the errors
     // are measured against this patient's own pose for the view. "" = this patient's images.
     // The template is generated on a worker thread; its image follows when it is ready.
@@ -114,6 +133,14 @@ public:
     std::array<double, 5> guidance() const;
     // Guidance results computed so far (a test hook).
     int guidanceUpdates() const { return m_guidanceUpdates; }
+    // The goal-confidence meter: the band it shows (none without a calibrated policy, or
+    // when no policy guidance is shown), whether the policy is called unsure (its calibrated
+    // score below the calibration's lowest, or its suggestions reversing), and the panel's
+    // message in place of the arrows.
+    std::optional<eval::GoalBand> goalConfidence() const;
+    bool guidanceUnsure() const;
+    QString guidanceMessage() const;
+    bool policyCalibrated() const { return m_confidence.has_value(); }
     double positionErrorMm() const { return m_lastError.positionMm; }
     double angleErrorDeg() const { return m_lastError.angleDeg; }
 
@@ -131,6 +158,7 @@ public:
     void setPanelVisible(bool visible);
     bool panelVisible() const;
     const SectorView* liveView() const { return m_live; }
+    const SectorView* goalView() const { return m_goal; }
     QString patientName() const { return QString::fromStdString(m_patientId); }
     QString lastError() const { return m_lastError2; }
     // The loaded guidance model's warning (trained on another anatomy version), or "".
@@ -234,12 +262,20 @@ private:
     void buildPatientControls(QFormLayout* form);
     void buildProbeControls(QFormLayout* form);
     void buildGoalControls(QFormLayout* form);
+    QToolButton* buildCustomGoalButton(QWidget* parent);  // "Save as goal…", "Goal image from file…"
+    void loadCustomGoalsFile();
+    void refreshCustomGoalItems();                   // the goal menu's saved goals for this patient
+    void selectCustomGoal(const QString& name);      // selectGoal for "goal:NAME"
+    bool hasGoal() const { return m_goalState.has_value() || !m_goalImageOnly.empty(); }
+    cv::Mat goalObservation(int side) const;         // the goal image the policy sees (pose or image goals)
     void buildGuidanceControls(QFormLayout* form);
     void buildSessionControls(QFormLayout* form);
     void buildCurriculumPanel();
     void fillTemplateChoices();
     // The state the goal image shows: the template patient's own pose for the view, or goalPose.
     probe::ProbeState goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const;
+    env::PatientContextPtr goalImageContext(const std::string& viewId) const;  // whose image shows the goal
+    void showGoalPose(const QString& goalId, const probe::ProbeState& goal);     // a pose goal: attempt, 3D, image, errors
     // Curriculum tasks (trainer_curriculum.cpp).
     struct RunningTask {
         training::Curriculum curriculum;
@@ -327,7 +363,13 @@ private:
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;
-    QFutureWatcher<std::array<double, 5>> m_guideWatcher;
+    struct PolicyGuidance {
+        std::array<double, 5> action{};
+        double goalScore = 0;  // the critic's (rl::CrlAgent::Guidance)
+    };
+    QFutureWatcher<PolicyGuidance> m_guideWatcher;
+    std::optional<eval::GoalConfidence> m_confidence;  // the loaded policy's calibration, if it has one
+    training::GuidanceStability m_stability;           // the policy's recent suggestions
 
     QString m_lastError2;
     std::string m_templateId;
@@ -356,6 +398,9 @@ private:
     std::optional<progress::AttemptRecord> m_lastTaskAttempt;
     std::vector<std::pair<std::string, progress::AttemptRecord>> m_unsavedAttempts;  // (trainee, attempt) without a database
     bool m_guidanceHidden = false;
+    training::CustomGoals m_customGoals;
+    QString m_customGoalsError;  // why the goals file could not be read ("" when it was)
+    cv::Mat m_goalImageOnly;     // an image-only goal's image (grey, its own size); empty otherwise
     bool m_errorsHidden = false;
     int m_inputDof = -1;  // the DOF of the input being applied (-1: not a trainee's single-DOF input)
     QTimer m_taskTimer;

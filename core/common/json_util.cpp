@@ -24,4 +24,13 @@ void throwFieldError(const std::string& context, const std::string& key, const s
     throw Error(context + ": field '" + key + "' " + problem);
 }
 
+void refuseUnknownFields(const Json& j, const std::set<std::string>& known, const std::string& what, const std::string& context) {
+    for (const auto& [key, value] : j.items())
+        if (!known.count(key)) {
+            std::string list;
+            for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
+            throwFieldError(context, key, "is not " + what + " (expected one of: " + list + ")");
+        }
+}
+
 } // namespace teesim

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <set>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -27,6 +28,10 @@ void optionalField(const Json& j, const std::string& key, T& out, const std::str
 
 [[noreturn]] void throwFieldError(const std::string& context, const std::string& key,
                                   const std::string& problem);
+
+// Throws "<context>: field '<key>' is not <what> (expected one of: ...)" for the first key of
+// the object `j` that is not in `known`.
+void refuseUnknownFields(const Json& j, const std::set<std::string>& known, const std::string& what, const std::string& context);
 
 namespace detail {
 template <typename T>

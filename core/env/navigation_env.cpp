@@ -60,8 +60,13 @@ NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vecto
                              EnvConfig config, uint64_t seed)
     : m_bank(std::move(bank)), m_patientIds(std::move(patientIds)), m_config(std::move(config)), m_rng(seed) {
     m_config.validate();
-    if (m_patientIds.empty()) throw Error("NavigationEnv: no patients to train on");
-    for (const auto& id : m_patientIds) m_bank->cohort().entry(id);  // throws for unknown IDs
+    setPatients(std::move(m_patientIds));
+}
+
+void NavigationEnv::setPatients(std::vector<std::string> patientIds) {
+    if (patientIds.empty()) throw Error("NavigationEnv: no patients to train on");
+    for (const auto& id : patientIds) m_bank->cohort().entry(id);  // throws for unknown IDs
+    m_patientIds = std::move(patientIds);
 }
 
 EpisodeSpec NavigationEnv::sampleEpisode() {

@@ -102,6 +102,10 @@ public:
     const PatientContext& context() const { return *m_ctx; }
     // Samples an episode without starting it (same distribution as reset()).
     EpisodeSpec sampleEpisode();
+    // The patients later episodes draw from (patient rotation in long runs); the current
+    // episode keeps its patient. Throws teesim::Error for an empty list or an unknown ID.
+    void setPatients(std::vector<std::string> patientIds);
+    const std::vector<std::string>& patients() const { return m_patientIds; }
 
     Rng::State rngState() const { return m_rng.state(); }
     void setRngState(const Rng::State& s) { m_rng.setState(s); }

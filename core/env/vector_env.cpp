@@ -31,6 +31,10 @@ void VectorEnv::resetSome(const std::vector<bool>& which, std::vector<StepResult
         if (which[k]) m_needsReset[k] = false;
 }
 
+void VectorEnv::setPatients(const std::vector<std::string>& patientIds) {
+    for (auto& e : m_envs) e->setPatients(patientIds);
+}
+
 std::vector<StepResult> VectorEnv::stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions) {
     TEE_CHECK_EQ(actions.size(), m_envs.size());
     std::vector<StepResult> out(m_envs.size());

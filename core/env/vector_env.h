@@ -24,6 +24,8 @@ public:
     // Resets the environments flagged in `which` (in parallel) and returns their first
     // results in place of the given ones; clears their pending automatic reset.
     void resetSome(const std::vector<bool>& which, std::vector<StepResult>& results);
+    // The patients every environment's later episodes draw from (see NavigationEnv::setPatients).
+    void setPatients(const std::vector<std::string>& patientIds);
     std::vector<StepResult> stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions);
 
 private:

@@ -1,3 +1,3 @@
 tee_module(eval
-  SOURCES evaluator.cpp
-  LINKS tee_env opencv_imgcodecs)
+  SOURCES evaluator.cpp goal_confidence.cpp
+  LINKS tee_env tee_training opencv_imgcodecs)

@@ -3,11 +3,14 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/thread_pool.h"
+#include "training/custom_goals.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <atomic>
+#include <filesystem>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -16,14 +19,18 @@
 
 namespace teesim::eval {
 
+namespace fs = std::filesystem;
+
 void EvalConfig::validate() const {
     if (runs < 1) throw Error("EvalConfig: field 'runs' must be >= 1");
     if (maxPatients < 0) throw Error("EvalConfig: field 'maxPatients' must be >= 0");
     if (threads < 1) throw Error("EvalConfig: field 'threads' must be >= 1");
-    static const std::set<std::string> known = {"patient", "5ch", "template", "laa", "cross"};
+    static const std::set<std::string> known = {"patient", "5ch", "template", "laa", "cross", "custom"};
     if (goalTypes.empty()) throw Error("EvalConfig: no goal types");
     for (const auto& g : goalTypes)
-        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template, laa or cross)");
+        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template, laa, cross or custom)");
+    if (std::count(goalTypes.begin(), goalTypes.end(), "custom") && goalFile.empty())
+        throw Error("EvalConfig: goal type 'custom' needs a goals file (--goal-file)");
     if (crossSteps < 1) throw Error("EvalConfig: field 'crossSteps' must be >= 1");
     if (std::count(goalTypes.begin(), goalTypes.end(), "cross") && crossViews.size() < 2)
         throw Error("EvalConfig: field 'crossViews' needs two views or more for view-to-view goals");
@@ -87,9 +94,17 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     };
     std::vector<Job> jobs;
     Rng rng(config.seed);
-    for (const auto& pid : ids) {
+    // Custom goals are on their own patients (below): the split's patients are built only
+    // for the other goal types.
+    const bool splitGoals = std::any_of(config.goalTypes.begin(), config.goalTypes.end(), [](const std::string& t) { return t != "custom"; });
+    // The goals file is read first: a bad one is refused before any patient is built.
+    const bool customGoals = std::count(config.goalTypes.begin(), config.goalTypes.end(), "custom") > 0;
+    if (customGoals && !fs::exists(config.goalFile)) throw Error(config.goalFile + ": no such goals file");
+    const training::CustomGoals goals = customGoals ? training::loadCustomGoals(config.goalFile) : training::CustomGoals{};
+    for (const auto& pid : splitGoals ? ids : std::vector<std::string>{}) {
         const auto ctx = bank->get(pid);
         for (const auto& type : config.goalTypes) {
+            if (type == "custom") continue;
             if (type == "cross") {
                 // Every ordered pair of distinct views: start near one, the goal is the other's pose.
                 std::vector<std::string> goals = config.crossViews;
@@ -129,9 +144,37 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
         }
     }
 
+    // Custom goals: each on its own patient (any split), starts around the saved pose.
+    EvalResult result;
+    if (customGoals) {
+        int measurable = 0;
+        for (const auto& g : goals.goals) {
+            if (!g.hasPose()) {
+                result.skippedGoals.push_back(g.name);
+                continue;
+            }
+            if (g.cohort != config.cohort) {
+                result.skippedGoals.push_back(g.name + " (cohort " + g.cohort + ")");
+                continue;
+            }
+            ++measurable;
+            const auto ctx = bank->get(g.patient);
+            for (int r = 0; r < config.runs; ++r) {
+                env::EpisodeSpec spec;
+                spec.patientId = g.patient;
+                spec.startView = g.name;
+                spec.goal = ctx->limits.clamp(*g.pose);
+                spec.start = env::perturb(spec.goal, config.env.startPerturbation, ctx->limits, rng);
+                jobs.push_back({"custom", g.name, g.patient, r, spec});
+            }
+        }
+        if (measurable == 0)
+            throw Error(config.goalFile + ": no goal with a pose on the " + config.cohort +
+                        " cohort's patients to evaluate (image-only goals have no ground truth)");
+    }
+
     // Every policy runs each job's episode in turn, so a patient is built once for all of
     // them (jobs are ordered by patient; the bank keeps the few patients in flight).
-    EvalResult result;
     ThreadPool pool(std::max(0, config.threads - 1));
     const size_t np = policies.size();
     std::vector<EpisodeRecord> recs(jobs.size() * np);
@@ -193,6 +236,7 @@ const char* goalTitle(const std::string& t) {
     if (t == "5ch") return "ME 5CH (unseen), Patient goals";
     if (t == "template") return "ME 2CH / 4CH, Template goals";
     if (t == "cross") return "View to view (start at one view, the goal another view of the same patient)";
+    if (t == "custom") return "Custom goals (saved in the trainer, each on its patient)";
     return "ME LAA";
 }
 } // namespace

@@ -41,6 +41,10 @@ struct EvalConfig {
     int crossSteps = 64;              // episode length of "cross" episodes
     std::array<double, 5> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
+    // "custom": the goals file's goals with a pose (training::CustomGoals, saved in the
+    // trainer), each on its own patient, `runs` episodes from starts around it; image-only
+    // goals have no ground truth to measure and are left out (listed in `skippedGoals`).
+    std::string goalFile;
     env::EnvConfig env;               // episode length, start perturbation, observation size
     usim::SimulatorConfig sim;        // renders the observations: the evaluated models' (rl::simulatorOfModel)
     int threads = 2;                  // episodes evaluated in parallel
@@ -58,6 +62,7 @@ struct EpisodeRecord {
 
 struct EvalResult {
     std::vector<EpisodeRecord> episodes;
+    std::vector<std::string> skippedGoals;  // "custom" goals without a pose (not measurable)
     // Markdown tables: per goal type (rows = policies) and per view.
     std::string markdown() const;
     std::string csv() const;

@@ -112,6 +112,11 @@ std::vector<std::string> defaultCurriculaDirs() {
     return dirs;
 }
 
+std::string defaultGoalsPath() {
+    if (const char* env = std::getenv("TEE_GOALS_FILE"); env && *env) return env;
+    return (userDataDir() + "/goals/goals.json").toStdString();
+}
+
 std::string nowIso() { return QDateTime::currentDateTimeUtc().toString(Qt::ISODate).toStdString(); }
 
 std::string ProgressDb::defaultPath() {

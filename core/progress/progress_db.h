@@ -130,6 +130,9 @@ QString userDataDir();
 // Where curricula are read from: the shipped ones, then the user's own (userDataDir()/curricula,
 // when that folder exists).
 std::vector<std::string> defaultCurriculaDirs();
+// The trainer's saved goals (training::CustomGoals): userDataDir()/goals/goals.json, with
+// their images beside it; $TEE_GOALS_FILE overrides it.
+std::string defaultGoalsPath();
 
 // A UTC timestamp as stored ("2026-12-15T15:32:33Z").
 std::string nowIso();

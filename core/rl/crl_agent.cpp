@@ -342,32 +342,49 @@ std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uin
     return out;
 }
 
-std::array<double, 5> CrlAgent::guide(const uint8_t* observation, const uint8_t* goal, bool search) {
-    const auto a = search ? actBySearch(observation, goal) : act(observation, goal, true);
-    return {a[0], a[1], a[2], a[3], a[4]};
+namespace {
+// The search's candidates: holding still and single-DOF moves of +-1/4, +-1/2 and +-1.
+// The actor's own action is not one: the actor maximises the critic, which overrates exactly
+// those actions while it is still learning (measured: with it, the search ended 24 deg /
+// 10 mm from the goals, without it 17 deg / 6 mm).
+const std::vector<float>& searchCandidates() {
+    static const std::vector<float> cand = [] {
+        std::vector<float> c(5, 0.0f);
+        for (int d = 0; d < 5; ++d)
+            for (float v : {-1.0f, -0.5f, -0.25f, 0.25f, 0.5f, 1.0f}) {
+                std::array<float, 5> a{0, 0, 0, 0, 0};
+                a[size_t(d)] = v;
+                c.insert(c.end(), a.begin(), a.end());
+            }
+        return c;
+    }();
+    return cand;
 }
+} // namespace
 
-std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
+CrlAgent::Guidance CrlAgent::guide(const uint8_t* observation, const uint8_t* goal, bool search) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
-    // The actor's own action is not a candidate: the actor maximises the critic, which
-    // overrates exactly those actions while it is still learning (measured: with it, the
-    // search ended 24 deg / 10 mm from the goals, without it 17 deg / 6 mm).
-    std::vector<float> cand(5, 0.0f);  // holding still
-    for (int d = 0; d < 5; ++d)
-        for (float v : {-1.0f, -0.5f, -0.25f, 0.25f, 0.5f, 1.0f}) {
-            std::array<float, 5> a{0, 0, 0, 0, 0};
-            a[size_t(d)] = v;
-            cand.insert(cand.end(), a.begin(), a.end());
-        }
+    const auto& cand = searchCandidates();
     const int64_t k = int64_t(cand.size() / 5);
-    const auto acts = torch::from_blob(cand.data(), {k, 5}, torch::kFloat).to(m.device);
-    const auto scores = (m.phi(fo.expand({k, -1}), acts) * m.psi(fg)).sum(1);
+    const auto acts = torch::from_blob(const_cast<float*>(cand.data()), {k, 5}, torch::kFloat).to(m.device);
+    const auto scores = ((m.phi(fo.expand({k, -1}), acts) * m.psi(fg)).sum(1) / m.logTemperature.exp()).to(torch::kCPU);
     const int64_t best = scores.argmax().item<int64_t>();
-    std::array<float, 5> out;
-    std::copy(cand.begin() + best * 5, cand.begin() + best * 5 + 5, out.begin());
-    return out;
+    Guidance g;
+    g.goalScore = scores[best].item<double>();
+    if (search) {
+        for (int d = 0; d < 5; ++d) g.action[size_t(d)] = cand[size_t(best * 5 + d)];
+    } else {
+        const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first.to(torch::kCPU);
+        for (int d = 0; d < 5; ++d) g.action[size_t(d)] = a[0][d].item<double>();
+    }
+    return g;
+}
+
+std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
+    const auto g = guide(observation, goal, true);
+    return {float(g.action[0]), float(g.action[1]), float(g.action[2]), float(g.action[3]), float(g.action[4])};
 }
 
 double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {

@@ -45,8 +45,15 @@ public:
     // candidate with the highest critic score among holding still and single-DOF moves of
     // +-1/4, +-1/2 and +-1.
     std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal);
-    // The trainer's guidance: actBySearch (search) or the deterministic actor, in action units.
-    std::array<double, 5> guide(const uint8_t* observation, const uint8_t* goal, bool search);
+    // The trainer's guidance: actBySearch's move (search) or the deterministic actor's, in
+    // action units, and the goal score: the critic's best score over the search's candidates
+    // (higher: the critic expects the goal sooner from here), what the confidence meter
+    // calibrates (eval/goal_confidence.h).
+    struct Guidance {
+        std::array<double, 5> action{};
+        double goalScore = 0;
+    };
+    Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search);
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
     double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
 

@@ -2,6 +2,7 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "env/patient_rotation.h"
 #include "env/vector_env.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
@@ -20,6 +21,7 @@
 #include <condition_variable>
 #include <exception>
 #include <functional>
+#include <future>
 #include <mutex>
 #include <thread>
 #include <utility>
@@ -49,6 +51,10 @@ void TrainConfig::validate() const {
     if (replayCapacity < size_t(2 * env.episodeLength)) bad("replayCapacity", "must hold at least two episodes");
     if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
     if (maxPatients < 0) bad("maxPatients", "must be >= 0");
+    if (patientWindow < 0) bad("patientWindow", "must be >= 0 (0: all patients active)");
+    if (rotateEverySteps < 1) bad("rotateEverySteps", "must be >= 1");
+    if (crl.patientsPerBatch > 0 && patientWindow > 0 && patientWindow < crl.patientsPerBatch)
+        bad("patientWindow", "must be at least patientsPerBatch");
     if (worldSize < 1) bad("worldSize", "must be >= 1");
     if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
         bad("maxPatients", "must be at least patientsPerBatch");
@@ -77,7 +83,8 @@ Json TrainConfig::toJson() const {
                      {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
                      {"goal_at_view", env.goalAtView}, {"cross_view_goal_share", env.crossViewGoalShare},
                      {"random_goal_share", env.randomGoalShare}, {"random_start_share", env.randomStartShare}}},
-            {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients}, {"total_steps", totalSteps},
+            {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients},
+            {"patient_window", patientWindow}, {"rotate_every_steps", rotateEverySteps}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
             {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
@@ -112,6 +119,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "cohort", c.cohort, ctx);
     optionalField(j, "split", c.split, ctx);
     optionalField(j, "max_patients", c.maxPatients, ctx);
+    optionalField(j, "patient_window", c.patientWindow, ctx);
+    optionalField(j, "rotate_every_steps", c.rotateEverySteps, ctx);
     optionalField(j, "total_steps", c.totalSteps, ctx);
     optionalField(j, "num_envs", c.numEnvs, ctx);
     optionalField(j, "threads", c.threads, ctx);
@@ -312,6 +321,10 @@ struct Trainer::Session {
     std::vector<std::string> ids;         // this rank's patients
     std::map<std::string, int> patientIndex;
     std::unique_ptr<env::VectorEnv> venv;
+    std::shared_ptr<const env::PatientBank> bank;
+    std::unique_ptr<env::PatientRotation> rotation;  // null: every patient active
+    int64_t rotationIndex = -1;           // the window the environments draw from
+    std::future<void> prefetch;           // builds the next window's entering patient
     std::unique_ptr<Agent> agent, actor;
     LearnerThread learnerThread;
     ReplayBuffer replay;
@@ -353,6 +366,7 @@ struct Trainer::Session {
     bool master() const { return rank == 0; }
 
     void buildPatientsAndEnvironments();
+    void rotatePatients();
     void buildAgents(bool resume, const std::string& init);
     void loadCheckpoint();
     void beginEpisodes();
@@ -375,14 +389,34 @@ void Trainer::Session::buildPatientsAndEnvironments() {
         throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'" +
                     (world > 1 ? " for rank " + std::to_string(rank) + " of " + std::to_string(world) : std::string()));
     for (size_t i = 0; i < all.size(); ++i) patientIndex[all[i]] = int(i);
-    // Keeps up to 64 patients built (~73 MB each with their ray-tracing scenes); beyond that
-    // resets rebuild patients (~1.2 s each): --patients bounds the working set. Each plans its
-    // start views only (and ME 5CH, which random goals keep away from).
+    // Without rotation keeps up to 64 patients built (~73 MB each with their ray-tracing
+    // scenes); beyond that resets rebuild patients (~1.2 s each). With rotation the window and
+    // the patient built ahead of it stay built. Each plans its start views only (and ME 5CH,
+    // which random goals keep away from).
     std::vector<std::string> planned = C.env.startViews;
     if (std::find(planned.begin(), planned.end(), "me_5ch") == planned.end()) planned.push_back("me_5ch");
-    auto bank = std::make_shared<const env::PatientBank>(cohort, C.sim, std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64),
-                                                         planned);
-    venv = std::make_unique<env::VectorEnv>(bank, ids, C.env, C.numEnvs, C.seed + 7919ull * uint64_t(rank), C.threads);
+    rotation = std::make_unique<env::PatientRotation>(ids, C.patientWindow, C.seed ^ 0x5107A7E5ull);
+    if (!rotation->rotates()) rotation.reset();
+    const size_t capacity = rotation ? size_t(rotation->window()) + 2 : std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64);
+    bank = std::make_shared<const env::PatientBank>(cohort, C.sim, capacity, planned);
+    venv = std::make_unique<env::VectorEnv>(bank, rotation ? rotation->active(0) : ids, C.env, C.numEnvs,
+                                            C.seed + 7919ull * uint64_t(rank), C.threads);
+}
+
+void Trainer::Session::rotatePatients() {
+    // At episode boundaries only: the window follows the run's steps, so a resumed run draws
+    // from the same patients as the run that went on.
+    if (!rotation) return;
+    const int64_t index = runSteps() / C.rotateEverySteps;
+    if (index == rotationIndex) return;
+    const std::vector<std::string> active = rotation->active(index);
+    if (prefetch.valid()) prefetch.get();  // rethrows a failed build
+    // Touched in order, the window's patients are the bank's most recent: the patient built
+    // ahead joins them, and only the one that left can be evicted.
+    for (const auto& id : active) bank->get(id);
+    venv->setPatients(active);
+    rotationIndex = index;
+    prefetch = std::async(std::launch::async, [b = bank, id = rotation->entering(index)] { b->get(id); });
 }
 
 void Trainer::Session::buildAgents(bool resume, const std::string& init) {
@@ -498,6 +532,7 @@ void Trainer::Session::beginEpisodes() {
     updatesAtStart = lastLineUpdates = agent->updates();
     nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
     nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
+    rotatePatients();
     res = venv->resetAll();
     traj.assign(size_t(venv->size()), 0);
     for (int i = 0; i < venv->size(); ++i) {
@@ -586,6 +621,7 @@ void Trainer::Session::endEpisodes() {
         checkpoint();
         nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
     }
+    if (atBoundary) rotatePatients();
     if (anyEnded) {
         venv->resetSome(ended, res);
         for (int i = 0; i < venv->size(); ++i)

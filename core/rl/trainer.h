@@ -26,6 +26,10 @@ struct TrainConfig {
     std::string cohort = "default";     // cohort name
     std::string split = "train";        // patients to train on
     int maxPatients = 0;                // use only the first N patients of the split (0 = all)
+    // Patient rotation (env::PatientRotation): this many of a rank's patients active at a time
+    // (0 = all), sliding by one patient every rotateEverySteps run steps (at episode boundaries).
+    int patientWindow = 0;
+    int64_t rotateEverySteps = 2000;
     int64_t totalSteps = 100000;        // environment steps to collect
     int numEnvs = 8;                    // parallel environments
     int threads = 2;                    // worker threads for the environments

@@ -20,12 +20,7 @@ const std::set<std::string> kTaskFields = {"id",    "title",    "patient",      
 const std::set<std::string> kPassFields = {"position_mm", "angle_deg"};
 
 void refuseUnknownFields(const Json& j, const std::set<std::string>& known, const std::string& context) {
-    for (const auto& [key, value] : j.items())
-        if (!known.count(key)) {
-            std::string list;
-            for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
-            throwFieldError(context, key, "is not a curriculum field (expected one of: " + list + ")");
-        }
+    teesim::refuseUnknownFields(j, known, "a curriculum field", context);
 }
 
 double positiveNumber(const Json& j, const std::string& key, double fallback, double max, const std::string& context) {

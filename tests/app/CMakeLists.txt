@@ -1,4 +1,4 @@
-tee_test(test_cli SOURCE test_cli.cpp LINKS tee_progress Qt6::Core Qt6::Gui)
+tee_test(test_cli SOURCE test_cli.cpp LINKS tee_progress tee_eval tee_rl Qt6::Core Qt6::Gui)
 target_compile_definitions(test_cli PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
 add_dependencies(test_cli tee-cli)
 

@@ -1,6 +1,11 @@
 // End-to-end tests of tee-cli: argument errors, bad files, outputs, NIfTI round trip.
 
 #include "progress/progress_db.h"
+#include "eval/goal_confidence.h"
+#include "rl/crl_agent.h"
+#include "training/custom_goals.h"
+
+#include <opencv2/core.hpp>
 
 #include <QtTest/QtTest>
 
@@ -12,6 +17,8 @@
 #include <QJsonObject>
 #include <QProcess>
 #include <QTemporaryDir>
+
+using namespace teesim;
 
 namespace {
 struct Result {
@@ -57,7 +64,7 @@ private Q_SLOTS:
     }
 
     void everySubcommandHasHelp() {
-        for (const char* cmd : {"simulate", "plan", "cohort", "train", "eval", "average", "bench"}) {
+        for (const char* cmd : {"simulate", "plan", "cohort", "train", "eval", "average", "bench", "calibrate"}) {
             const Result r = run({cmd, "--help"});
             QCOMPARE(r.code, 0);
             QVERIFY(r.out.startsWith("usage: tee-cli"));
@@ -194,6 +201,54 @@ private Q_SLOTS:
         r = run_({"eval", "--goals", "cross", "--cross-views", "me_5ch,me_4ch", "--out", cross});
         QCOMPARE(r.code, 2);
         QVERIFY(r.err.contains("goal only"));
+        // Unknown goal types: exit 2 with the valid ones listed.
+        r = run_({"eval", "--model", run + "/model.teemodel", "--goals", "patient,views", "--out", cross});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("'views'") && r.err.contains("cross or custom"), qPrintable(r.err));
+        // Custom goals: the trainer's saved goals file; goals with a pose are run on their
+        // patient, image-only goals are listed as not evaluated.
+        {
+            training::CustomGoals goals;
+            goals.path = dir.filePath("goals/goals.json").toStdString();
+            cv::Mat img(64, 64, CV_8UC1);
+            cv::randu(img, 0, 255);
+            training::CustomGoal g;
+            g.name = "bookmark";
+            g.patient = "P006";
+            g.pose = probe::ProbeState{40, 10, 30, 5, 0};
+            training::addCustomGoal(goals, g, img);
+            training::CustomGoal shot;
+            shot.name = "screenshot";
+            training::addCustomGoal(goals, shot, img);
+        }
+        const QString custom = dir.filePath("custom");
+        r = run_({"eval", "--model", run + "/model.teemodel", "--runs", "2", "--goals", "custom", "--goal-file",
+                  dir.filePath("goals/goals.json"), "--out", custom});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY2(r.out.contains("Custom goals") && r.out.contains("| crl-ba |"), qPrintable(r.out));
+        QVERIFY2(r.out.contains("Not evaluated") && r.out.contains("screenshot"), qPrintable(r.out));
+        QCOMPARE(QString(readAll(custom + "/episodes.csv")).count(",custom,bookmark,"), 2 * 3);
+        r = run_({"eval", "--goals", "custom", "--out", custom});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("--goal-file"), qPrintable(r.err));
+        r = run_({"eval", "--goals", "custom", "--goal-file", ev + "/results.md", "--out", custom});
+        QCOMPARE(r.code, 1);
+        QVERIFY2(r.err.contains("results.md"), qPrintable(r.err));
+        // Calibrating the goal-confidence meter writes it into a copy of the model.
+        const QString calibrated = dir.filePath("calibrated.teemodel");
+        r = run_({"calibrate", "--model", run + "/model.teemodel", "--patients", "1", "--samples", "4", "--out", calibrated});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY2(r.out.contains("| at the goal |") && r.out.contains("Thresholds"), qPrintable(r.out));
+        const Json extra = rl::CrlAgent::readHeader(calibrated.toStdString()).at("extra");
+        const eval::GoalConfidence conf = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), "calibrated");
+        QCOMPARE(conf.split, std::string("val"));
+        QVERIFY(conf.samples > 0 && conf.closerScore <= conf.atGoalScore);
+        QVERIFY(extra.contains("train_config"));  // the rest of the header kept
+        QVERIFY(!rl::CrlAgent::readHeader((run + "/model.teemodel").toStdString()).at("extra").contains(eval::kGoalConfidenceKey));
+        r = run_({"calibrate", "--model", ev + "/results.md"});
+        QCOMPARE(r.code, 1);
+        r = run_({"calibrate"});
+        QCOMPARE(r.code, 2);
         // A file that is not a model is refused with its name.
         r = run_({"eval", "--model", ev + "/results.md", "--out", ev});
         QCOMPARE(r.code, 1);

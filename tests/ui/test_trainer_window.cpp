@@ -9,6 +9,8 @@
 #include "anatomy/segmentation_import.h"
 #include "common/json_util.h"
 #include "rl/crl_agent.h"
+#include "eval/goal_confidence.h"
+#include "training/custom_goals.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
 #include "ui/sector_view.h"
@@ -70,6 +72,20 @@ class TestTrainerWindow : public QObject {
 private:
     std::unique_ptr<ui::TrainerWindow> m_window;
     std::shared_ptr<const env::PatientBank> m_bank;
+    QTemporaryDir m_goalsDir;  // the saved goals of this test ($TEE_GOALS_FILE)
+    // A small untrained policy, with a goal-confidence calibration when `confidence` is given.
+    QString smallPolicy(const QString& name, std::optional<eval::GoalConfidence> confidence = std::nullopt) {
+        rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
+        c.encoderChannels = 8;
+        c.featureDim = 32;
+        c.hiddenDim = 32;
+        c.reprDim = 16;
+        const QString path = QDir::currentPath() + "/" + name;
+        Json extra = Json::object();
+        if (confidence) extra[eval::kGoalConfidenceKey] = confidence->toJson();
+        rl::CrlAgent(c, "cpu", 5).saveModel(path.toStdString(), extra);
+        return path;
+    }
 
     void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, 60000); }
     // Waits until the renders queued by the last change are shown (the last one matches the state).
@@ -90,6 +106,8 @@ private:
 
 private Q_SLOTS:
     void initTestCase() {
+        QVERIFY(m_goalsDir.isValid());
+        qputenv("TEE_GOALS_FILE", m_goalsDir.filePath("goals.json").toUtf8());
         auto cohort = anatomy::Cohort::byName("default");
         m_bank = std::make_shared<const env::PatientBank>(cohort);
         m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
@@ -300,20 +318,126 @@ private Q_SLOTS:
         QVERIFY(!why.isEmpty());
         QVERIFY(!m_window->hasPolicy());
         // A small, untrained policy: the arrows must appear and follow the state.
-        rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
-        c.encoderChannels = 8;
-        c.featureDim = 32;
-        c.hiddenDim = 32;
-        c.reprDim = 16;
-        const QString path = QDir::currentPath() + "/ui_test_policy.teemodel";
-        rl::CrlAgent(c, "cpu", 5).saveModel(path.toStdString());
+        const QString path = smallPolicy("ui_test_policy.teemodel");
         QVERIFY2(m_window->loadPolicy(path, &why), qPrintable(why));
+        QVERIFY(!m_window->policyCalibrated());
         m_window->selectGoal("me_lax");
         const int before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_Q);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
         QVERIFY(m_window->hasGuidance());
         for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
+    }
+
+    void theConfidenceMeterShowsTheBandAndUnsureGuidanceHidesTheArrows() {
+        // A policy calibrated so that every score is "at the goal": the meter lights that band
+        // and the arrows are drawn.
+        eval::GoalConfidence sure;
+        sure.closerScore = sure.atGoalScore = sure.unsureScore = -1e9;
+        QString why;
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_sure.teemodel", sure), &why), qPrintable(why));
+        QVERIFY(m_window->policyCalibrated());
+        m_window->selectGoal("me_2ch");
+        int before = m_window->guidanceUpdates();
+        QTest::keyClick(m_window.get(), Qt::Key_E);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
+        QVERIFY(!m_window->guidanceUnsure());
+        QVERIFY(m_window->hasGuidance());
+        // Calibrated so that every score is below the calibration's lowest: the panel says the
+        // policy is unsure instead of drawing arrows; the meter shows "far".
+        eval::GoalConfidence unsure;
+        unsure.closerScore = unsure.atGoalScore = unsure.unsureScore = 1e9;
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_unsure.teemodel", unsure), &why), qPrintable(why));
+        before = m_window->guidanceUpdates();
+        QTest::keyClick(m_window.get(), Qt::Key_Q);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QVERIFY(m_window->guidanceUnsure());
+        QVERIFY(!m_window->hasGuidance());
+        QVERIFY2(m_window->guidanceMessage().contains("unsure"), qPrintable(m_window->guidanceMessage()));
+        QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Far));
+        // The exact hint has no meter (it is not the policy).
+        m_window->setExactHint(true);
+        QVERIFY(m_window->hasGuidance());
+        QVERIFY(!m_window->goalConfidence().has_value());
+        m_window->setExactHint(false);
+        // A malformed calibration refuses the model, naming the field.
+        Json bad = sure.toJson();
+        bad.erase("at_goal_score");
+        const QString badPath = smallPolicy("ui_badcal.teemodel");
+        {
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(badPath.toStdString()).at("config"), "c"), "cpu", 0);
+            a.load(badPath.toStdString(), true);
+            a.saveModel(badPath.toStdString(), Json{{eval::kGoalConfidenceKey, bad}});
+        }
+        QVERIFY(!m_window->loadPolicy(badPath, &why));
+        QVERIFY2(why.contains("at_goal_score"), qPrintable(why));
+        m_window->selectGoal("");
+    }
+
+    void savedGoalsAndGoalImagesFromFiles() {
+        const auto ctx = m_bank->get(m_window->patientName().toStdString());
+        // "Save as goal" at a pose between two views: it joins the goal menu.
+        auto a = ctx->viewStates.at("me_4ch").toArray();
+        a[1] += 20;
+        a[2] += 15;
+        const probe::ProbeState bookmark = ctx->limits.clamp(probe::ProbeState::fromArray(a));
+        m_window->setState(bookmark);
+        settle();
+        QString why;
+        QVERIFY2(m_window->saveCurrentAsGoal("my view", &why), qPrintable(why));
+        QVERIFY(m_window->customGoalNames().contains("my view"));
+        QVERIFY(!m_window->saveCurrentAsGoal("my view", &why));  // the name is taken
+        QVERIFY2(why.contains("exists"), qPrintable(why));
+        QVERIFY(!m_window->saveCurrentAsGoal("", &why));
+        // Picked from the menu, it is a goal with a pose: its errors show, zero at the bookmark.
+        m_window->setState(ctx->viewStates.at("me_2ch"));
+        m_window->selectGoal(ui::TrainerWindow::customGoalId("my view"));
+        settle();
+        QVERIFY(!m_window->goalIsImageOnly());
+        QVERIFY(m_window->positionErrorMm() > 1 || m_window->angleErrorDeg() > 5);
+        m_window->setState(bookmark);
+        settle();
+        QVERIFY2(m_window->positionErrorMm() < 0.1 && m_window->angleErrorDeg() < 0.1, qPrintable(m_window->errorText()));
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+
+        // Goal images from files: unreadable, blank or too small ones are refused naming the
+        // file, and the current goal stays.
+        const QString junk = m_goalsDir.filePath("junk.png"), blank = m_goalsDir.filePath("blank.png");
+        {
+            QFile f(junk);
+            QVERIFY(f.open(QIODevice::WriteOnly));
+            f.write("not an image");
+        }
+        QImage white(200, 200, QImage::Format_Grayscale8);
+        white.fill(Qt::white);
+        QVERIFY(white.save(blank));
+        for (const QString& file : {junk, blank, m_goalsDir.filePath("none.png")}) {
+            QVERIFY(!m_window->openGoalImage(file, &why));
+            QVERIFY2(why.contains(file), qPrintable(why));
+            QVERIFY(!m_window->goalIsImageOnly());
+        }
+        QVERIFY(m_window->customGoalNames() == QStringList{"my view"});
+        // A real frame (the live image saved as a screenshot) becomes an image-only goal: no
+        // errors, the goal view marked, and the policy still guides towards it.
+        const QString shot = m_goalsDir.filePath("screenshot.png");
+        QVERIFY(m_window->liveImage().save(shot));
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_goal_policy.teemodel"), &why), qPrintable(why));
+        const int before = m_window->guidanceUpdates();
+        QVERIFY2(m_window->openGoalImage(shot, &why), qPrintable(why));
+        QVERIFY(m_window->goalIsImageOnly());
+        QVERIFY(m_window->customGoalNames().contains("screenshot"));
+        QVERIFY2(m_window->errorText().contains("No ground-truth pose"), qPrintable(m_window->errorText()));
+        QVERIFY(m_window->goalView()->plain());
+        QTest::keyClick(m_window.get(), Qt::Key_W);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QVERIFY(m_window->hasGuidance() || m_window->guidanceUnsure());
+        // Both goals are on disk and come back in a new window.
+        const training::CustomGoals onDisk = training::loadCustomGoals(m_goalsDir.filePath("goals.json").toStdString());
+        QCOMPARE(int(onDisk.goals.size()), 2);
+        QVERIFY(onDisk.find("my view")->hasPose() && !onDisk.find("screenshot")->hasPose());
+        m_window->selectGoal("");
+        QVERIFY(!m_window->goalIsImageOnly());
     }
 
     void shippedPolicyGuidesAndItsAutopilotLowersTheError() {

@@ -1,5 +1,6 @@
 #include "common/error.h"
 #include "common/thread_pool.h"
+#include "env/patient_rotation.h"
 #include "env/vector_env.h"
 
 #include <QtTest/QtTest>
@@ -8,6 +9,7 @@
 
 #include <atomic>
 #include <map>
+#include <set>
 
 using namespace teesim;
 using namespace teesim::env;
@@ -232,6 +234,45 @@ private Q_SLOTS:
         bad.crossViewGoalShare = 0.5;
         bad.startViews = {"me_4ch"};
         QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
+    }
+
+    void patientRotationSlidesThroughEveryPatient() {
+        const std::vector<std::string> ids = {"a", "b", "c", "d", "e", "f", "g"};
+        const PatientRotation r(ids, 3, 11);
+        QVERIFY(r.rotates());
+        std::set<std::string> seen;
+        for (int64_t k = 0; k < 20; ++k) {
+            const auto now = r.active(k), next = r.active(k + 1);
+            QCOMPARE(int(now.size()), 3);
+            QCOMPARE(int(std::set<std::string>(now.begin(), now.end()).size()), 3);
+            seen.insert(now.begin(), now.end());
+            // One in, one out: the entering patient is the one the next window adds.
+            std::vector<std::string> added;
+            for (const auto& id : next)
+                if (std::find(now.begin(), now.end(), id) == now.end()) added.push_back(id);
+            QCOMPARE(int(added.size()), 1);
+            QCOMPARE(added.front(), r.entering(k));
+        }
+        QCOMPARE(seen.size(), ids.size());  // every patient takes its turn
+        // The window depends on the seed and the index only (a resumed run sees the same).
+        QVERIFY(PatientRotation(ids, 3, 11).active(5) == r.active(5));
+        QVERIFY(PatientRotation(ids, 3, 12).active(0) != r.active(0) || PatientRotation(ids, 3, 12).active(1) != r.active(1));
+        // A window of 0 or of all patients is no rotation: every patient, in the given order.
+        QVERIFY(!PatientRotation(ids, 0, 11).rotates());
+        QVERIFY(PatientRotation(ids, 0, 11).active(9) == ids);
+        QVERIFY(PatientRotation(ids, 7, 11).active(3) == ids);
+        QVERIFY_THROWS_EXCEPTION(Error, PatientRotation({}, 2, 1));
+        QVERIFY_THROWS_EXCEPTION(Error, PatientRotation(ids, -1, 1));
+        QVERIFY_THROWS_EXCEPTION(Error, r.active(-1));
+
+        // An environment draws later episodes from the patients it is given.
+        const auto two = twoPatients();
+        NavigationEnv env(bank(), two, EnvConfig{}, 3);
+        env.setPatients({two[1]});
+        for (int i = 0; i < 20; ++i) QCOMPARE(env.sampleEpisode().patientId, two[1]);
+        QVERIFY_THROWS_EXCEPTION(Error, env.setPatients({}));
+        QVERIFY_THROWS_EXCEPTION(Error, env.setPatients({"P99999"}));
+        QVERIFY(env.patients() == std::vector<std::string>{two[1]});  // a refused list changes nothing
     }
 
     void badConfigIsRefused() {

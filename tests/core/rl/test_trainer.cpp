@@ -4,6 +4,7 @@
 #include "common/json_util.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
+#include "rl/replay_buffer.h"
 #include "rl/trainer.h"
 
 #include "test_util.h"
@@ -125,6 +126,35 @@ private Q_SLOTS:
         QCOMPARE(anatomyVersionOfModel(old), 1);
         const std::string w = anatomyMismatchWarning(old, "old.teemodel");
         QVERIFY2(w.find("old.teemodel") != std::string::npos && w.find("version 1") != std::string::npos, w.c_str());
+    }
+
+    void rotatingRunVisitsEveryPatientAndResumesExactly() {
+        // Four patients, two active at a time, rotating every episode (16 steps): the replay
+        // sees all four, and a run stopped after its checkpoint at 80 steps and resumed ends
+        // with the same weights as the run that went on.
+        TrainConfig c = tinyConfig();
+        c.maxPatients = 4;
+        c.patientWindow = 2;
+        c.rotateEverySteps = 16;
+        const std::string full = freshDir("rot_full"), split = freshDir("rot_split");
+        Trainer(c, full).run();
+        {
+            Trainer t(c, split);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
+        Trainer::resume(split).run();
+        QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
+        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(full));
+        std::ifstream in(full + "/" + ck.at("extra").at("replay_file").get<std::string>(), std::ios::binary);
+        QCOMPARE(int(ReplayBuffer::load(in).patientCount()), 4);
+        const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
+        QCOMPARE(back.patientWindow, 2);
+        QCOMPARE(back.rotateEverySteps, int64_t(16));
+        // A window smaller than the patients a contrastive batch needs is refused.
+        c.patientWindow = 1;
+        QVERIFY_THROWS_EXCEPTION(Error, c.validate());
     }
 
     void baselineRunsLearnOneViewAndResumeExactly() {

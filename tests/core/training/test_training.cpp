@@ -7,9 +7,15 @@
 #include "env/patient_bank.h"
 #include "training/attempt_metrics.h"
 #include "training/curriculum.h"
+#include "training/custom_goals.h"
+#include "training/guidance_stability.h"
+#include "eval/goal_confidence.h"
 #include "views/view_catalogue.h"
 
 #include <QtTest/QtTest>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <filesystem>
 #include <fstream>
@@ -209,6 +215,153 @@ private Q_SLOTS:
         QVERIFY(contains(errors[0], "b.json"));
         QVERIFY(contains(errors[1], "c.json: field 'id': 'c' is another curriculum's id"));
         fs::remove_all(dir);
+    }
+
+    void savedGoalsRoundTripAndBadFilesAreRefused() {
+        const fs::path dir = fs::temp_directory_path() / "tee_test_goals";
+        fs::remove_all(dir);
+        CustomGoals goals = loadCustomGoals((dir / "goals.json").string());  // no file yet: no goals
+        QVERIFY(goals.goals.empty());
+        cv::Mat img(80, 120, CV_8UC1);
+        cv::randu(img, 0, 255);
+        CustomGoal pose;
+        pose.name = "bookmark";
+        pose.patient = "P006";
+        pose.pose = probe::ProbeState{30, 5, 60, 4, -2};
+        const CustomGoal stored = addCustomGoal(goals, pose, img);
+        QVERIFY(fs::exists(goals.imagePath(stored)));
+        QVERIFY(!stored.created.empty());
+        CustomGoal imageOnly;
+        imageOnly.name = "screenshot";
+        imageOnly.source = "/somewhere/shot.png";
+        addCustomGoal(goals, imageOnly, img);
+        // A taken name is refused and nothing changes on disk.
+        const std::string before = loadJsonFile(goals.path).dump();
+        QVERIFY_THROWS_EXCEPTION(Error, addCustomGoal(goals, pose, img));
+        QCOMPARE(loadJsonFile(goals.path).dump(), before);
+        const CustomGoals back = loadCustomGoals(goals.path);
+        QCOMPARE(int(back.goals.size()), 2);
+        QVERIFY(back.find("bookmark")->hasPose() && *back.find("bookmark")->pose == *pose.pose);
+        QVERIFY(!back.find("screenshot")->hasPose());
+        QCOMPARE(int(back.forPatient("default", "P006").size()), 2);  // its own pose goal and every image goal
+        QCOMPARE(int(back.forPatient("default", "P007").size()), 1);
+        const cv::Mat read = readGoalImage(back.imagePath(*back.find("bookmark")));
+        QCOMPARE(cv::norm(read, img, cv::NORM_INF), 0.0);
+        QCOMPARE(goalObservation(read, 64).size(), cv::Size(64, 64));
+
+        // Bad files: each refused naming the goal and the field.
+        auto refusal = [](const std::string& text) {
+            try {
+                parseCustomGoals(Json::parse(text), "g.json");
+            } catch (const Error& e) {
+                return std::string(e.what());
+            }
+            return std::string();
+        };
+        const std::string head = R"({"format": "tee-goals", "version": 1, "goals": [)";
+        QVERIFY(contains(refusal(R"({"format": "tee-goals", "version": 2, "goals": []})"), "field 'version'"));
+        QVERIFY(contains(refusal(R"({"format": "tee-curriculum", "version": 1, "goals": []})"), "field 'format'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "colour": 1}]})"), "goal 1 'a': field 'colour'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "../a.png"}]})"), "field 'image'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P006", "pose": [1, 2]}]})"), "field 'pose'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P99999", "pose": [1, 2, 3, 4, 5]}]})"),
+                         "field 'patient'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P006"}]})"), "field 'pose'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png"}, {"name": "a", "image": "b.png"}]})"),
+                         "goal 2 'a': field 'name'"));
+        // A file whose image went missing is refused naming the image.
+        fs::remove(back.imagePath(*back.find("screenshot")));
+        try {
+            loadCustomGoals(back.path);
+            QFAIL("loaded a goals file with a missing image");
+        } catch (const Error& e) {
+            QVERIFY2(contains(e.what(), "screenshot") && contains(e.what(), "missing"), e.what());
+        }
+        // Goal images: unreadable, too small and blank files are refused naming the file.
+        const std::string junk = (dir / "junk.png").string(), small = (dir / "small.png").string(), blank = (dir / "blank.png").string();
+        std::ofstream(junk) << "not an image";
+        cv::imwrite(small, cv::Mat(20, 200, CV_8UC1, cv::Scalar(9)));
+        cv::imwrite(blank, cv::Mat(100, 100, CV_8UC1, cv::Scalar(40)));
+        for (const auto& [file, word] : std::vector<std::pair<std::string, std::string>>{
+                 {junk, "cannot be read"}, {small, "too small"}, {blank, "blank"}, {(dir / "none.png").string(), "no such file"}}) {
+            try {
+                readGoalImage(file);
+                QFAIL(file.c_str());
+            } catch (const Error& e) {
+                QVERIFY2(contains(e.what(), file) && contains(e.what(), word), e.what());
+            }
+        }
+        fs::remove_all(dir);
+    }
+
+    void reversingSuggestionsAreDetected() {
+        GuidanceStability s;
+        // Steady suggestions (the same way on the strongest DOF) never reverse.
+        for (int i = 0; i < 10; ++i) s.add({0, 0.8, 0.1 * (i % 2 ? 1 : -1), 0, 0});
+        QCOMPARE(s.reversals(), 0);
+        QVERIFY(!s.reversing());
+        // Back and forth on rotation: a reversal per change of sign.
+        s.reset();
+        s.add({0, 0.8, 0, 0, 0});
+        s.add({0, -0.6, 0, 0, 0});
+        QCOMPARE(s.reversals(), 1);
+        s.add({0, 0.7, 0, 0, 0});
+        QVERIFY(!s.reversing());
+        s.add({0, -0.9, 0, 0, 0});
+        QCOMPARE(s.reversals(), 3);
+        QVERIFY(s.reversing());
+        // Moves too small to count, or on another DOF, are not reversals.
+        s.reset();
+        for (int i = 0; i < 8; ++i) s.add({0, (i % 2 ? 1 : -1) * (kReversalMinAction / 2), 0, 0, 0});
+        QCOMPARE(s.reversals(), 0);
+        s.reset();
+        for (int i = 0; i < 8; ++i) s.add(i % 2 ? std::array<double, 5>{0.8, 0, 0, 0, 0} : std::array<double, 5>{0, -0.8, 0, 0, 0});
+        QCOMPARE(s.reversals(), 0);
+        // Only the window counts: steady moves after the oscillation clear it.
+        s.reset();
+        for (int i = 0; i < 6; ++i) s.add({0, i % 2 ? 0.8 : -0.8, 0, 0, 0});
+        QVERIFY(s.reversing());
+        for (int i = 0; i < kReversalWindow; ++i) s.add({0, 0.8, 0, 0, 0});
+        QVERIFY(!s.reversing());
+    }
+
+    void goalConfidenceCalibratesSeparatingBands() {
+        // A score that knows the distance (a similarity of the images): the calibration must
+        // order the thresholds, put most samples in their band and round-trip through JSON.
+        eval::CalibrationConfig c;
+        c.maxPatients = 1;
+        c.samplesPerGoal = 12;
+        c.goalViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};
+        auto similarity = [](const cv::Mat& o, const cv::Mat& g) {
+            cv::Mat a, b;
+            cv::GaussianBlur(o, a, {0, 0}, 2.0);
+            cv::GaussianBlur(g, b, {0, 0}, 2.0);
+            return -cv::norm(a, b, cv::NORM_L1) / double(o.total());
+        };
+        const eval::GoalConfidence g = eval::calibrateGoalConfidence(c, similarity);
+        QCOMPARE(g.samples, 48);
+        QVERIFY(g.closerScore <= g.atGoalScore);
+        QVERIFY(g.unsureScore <= g.closerScore);
+        int total = 0;
+        for (const auto& row : g.confusion)
+            for (int n : row) total += n;
+        QCOMPARE(total, g.samples);
+        for (int b = 0; b < 3; ++b) QVERIFY2(g.confusion[size_t(b)][0] + g.confusion[size_t(b)][1] + g.confusion[size_t(b)][2] > 0, eval::bandName(eval::GoalBand(b)));
+        QVERIFY2(g.accuracy() > 0.5, g.markdown().c_str());
+        QCOMPARE(g.band(g.atGoalScore), eval::GoalBand::AtGoal);
+        QCOMPARE(g.band(g.closerScore - 1e-9), eval::GoalBand::Far);
+        const eval::GoalConfidence back = eval::GoalConfidence::fromJson(g.toJson(), "t");
+        QCOMPARE(back.atGoalScore, g.atGoalScore);
+        QCOMPARE(back.confusion, g.confusion);
+        QCOMPARE(eval::bandOfError({4, 9}), eval::GoalBand::AtGoal);
+        QCOMPARE(eval::bandOfError({12, 9}), eval::GoalBand::Closer);
+        QCOMPARE(eval::bandOfError({4, 40}), eval::GoalBand::Far);
+        Json bad = g.toJson();
+        bad["closer_score"] = g.atGoalScore + 1;
+        QVERIFY_THROWS_EXCEPTION(Error, eval::GoalConfidence::fromJson(bad, "t"));
+        bad = g.toJson();
+        bad.erase("unsure_score");
+        QVERIFY_THROWS_EXCEPTION(Error, eval::GoalConfidence::fromJson(bad, "t"));
     }
 };
 

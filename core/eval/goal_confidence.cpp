@@ -1,0 +1,198 @@
+#include "eval/goal_confidence.h"
+
+#include "anatomy/cohort.h"
+#include "common/error.h"
+#include "common/rng.h"
+#include "env/navigation_env.h"
+#include "env/patient_bank.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+
+namespace teesim::eval {
+
+namespace {
+// Observation distances from the goal, in units of the training perturbation: from the goal
+// itself to three times as far (the probe's limits clamp the farthest).
+constexpr double kDistanceScales[] = {0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.5, 2.0, 3.0};
+constexpr int kScaleCount = int(sizeof kDistanceScales / sizeof kDistanceScales[0]);
+
+struct Sample {
+    double score;
+    GoalBand truth;
+};
+
+// The threshold t maximising the balanced accuracy of "score >= t" for `positive` samples
+// against the rest, over the samples' own scores (ties broken towards the lower threshold).
+double bestThreshold(std::vector<Sample> samples, const std::function<bool(const Sample&)>& positive) {
+    std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.score < b.score; });
+    double pos = 0, neg = 0;
+    for (const auto& s : samples) (positive(s) ? pos : neg) += 1;
+    if (pos == 0 || neg == 0)
+        throw Error("goal confidence: every calibration sample fell on one side of a band's edge (" + std::to_string(samples.size()) +
+                    " samples): calibrate on more patients or samples (--patients, --samples)");
+    // Threshold at samples[i].score: samples [0, i) are predicted negative.
+    double negBelow = 0, posBelow = 0, best = -1, bestT = samples.front().score;
+    for (size_t i = 0; i < samples.size(); ++i) {
+        if (i == 0 || samples[i].score > samples[i - 1].score) {
+            const double balanced = 0.5 * ((pos - posBelow) / pos + negBelow / neg);
+            if (balanced > best) best = balanced, bestT = samples[i].score;
+        }
+        (positive(samples[i]) ? posBelow : negBelow) += 1;
+    }
+    return bestT;
+}
+} // namespace
+
+const char* bandName(GoalBand band) {
+    switch (band) {
+    case GoalBand::Far: return "far";
+    case GoalBand::Closer: return "closer";
+    case GoalBand::AtGoal: return "at the goal";
+    }
+    return "?";
+}
+
+GoalBand bandOfError(const probe::PoseError& e) {
+    if (probe::reached(e)) return GoalBand::AtGoal;
+    if (e.positionMm <= kCloserPositionMm && e.angleDeg <= kCloserAngleDeg) return GoalBand::Closer;
+    return GoalBand::Far;
+}
+
+GoalBand GoalConfidence::band(double score) const {
+    if (score >= atGoalScore) return GoalBand::AtGoal;
+    if (score >= closerScore) return GoalBand::Closer;
+    return GoalBand::Far;
+}
+
+double GoalConfidence::accuracy() const {
+    double right = 0, all = 0;
+    for (int t = 0; t < 3; ++t)
+        for (int p = 0; p < 3; ++p) {
+            all += confusion[size_t(t)][size_t(p)];
+            if (t == p) right += confusion[size_t(t)][size_t(p)];
+        }
+    return all > 0 ? right / all : 0.0;
+}
+
+std::string GoalConfidence::markdown() const {
+    std::string out = "| true band \\ meter | far | closer | at the goal | recall |\n|---|---|---|---|---|\n";
+    char buf[200];
+    for (int t = 0; t < 3; ++t) {
+        const auto& row = confusion[size_t(t)];
+        const int n = row[0] + row[1] + row[2];
+        std::snprintf(buf, sizeof buf, "| %s | %d | %d | %d | %.0f %% |\n", bandName(GoalBand(t)), row[0], row[1], row[2],
+                      n > 0 ? 100.0 * row[size_t(t)] / n : 0.0);
+        out += buf;
+    }
+    std::snprintf(buf, sizeof buf, "\n%d samples on %d %s patients of cohort %s; %.0f %% in their band. Thresholds: closer >= %.3f, "
+                  "at the goal >= %.3f, unsure < %.3f.\n", samples, patients, split.c_str(), cohort.c_str(), 100.0 * accuracy(),
+                  closerScore, atGoalScore, unsureScore);
+    return out + buf;
+}
+
+Json GoalConfidence::toJson() const {
+    Json c = Json::array();
+    for (const auto& row : confusion) c.push_back(row);
+    return {{"closer_score", closerScore}, {"at_goal_score", atGoalScore}, {"unsure_score", unsureScore},
+            {"closer_position_mm", kCloserPositionMm}, {"closer_angle_deg", kCloserAngleDeg},
+            {"at_goal_position_mm", probe::kReachedPositionMm}, {"at_goal_angle_deg", probe::kReachedAngleDeg},
+            {"cohort", cohort}, {"split", split}, {"patients", patients}, {"samples", samples}, {"seed", seed}, {"confusion", c}};
+}
+
+GoalConfidence GoalConfidence::fromJson(const Json& j, const std::string& ctx) {
+    if (!j.is_object()) throw Error(ctx + ": the goal-confidence calibration must be an object");
+    GoalConfidence g;
+    g.closerScore = requireField<double>(j, "closer_score", ctx);
+    g.atGoalScore = requireField<double>(j, "at_goal_score", ctx);
+    g.unsureScore = requireField<double>(j, "unsure_score", ctx);
+    for (double v : {g.closerScore, g.atGoalScore, g.unsureScore})
+        if (!std::isfinite(v)) throw Error(ctx + ": the goal-confidence thresholds must be finite");
+    if (g.closerScore > g.atGoalScore) throwFieldError(ctx, "closer_score", "must not exceed at_goal_score");
+    optionalField(j, "cohort", g.cohort, ctx);
+    optionalField(j, "split", g.split, ctx);
+    optionalField(j, "patients", g.patients, ctx);
+    optionalField(j, "samples", g.samples, ctx);
+    optionalField(j, "seed", g.seed, ctx);
+    if (j.contains("confusion")) {
+        const auto rows = requireField<std::vector<std::vector<int>>>(j, "confusion", ctx);
+        if (rows.size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");
+        for (size_t t = 0; t < 3; ++t) {
+            if (rows[t].size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");
+            for (size_t p = 0; p < 3; ++p) {
+                if (rows[t][p] < 0) throwFieldError(ctx, "confusion", "counts must be >= 0");
+                g.confusion[t][p] = rows[t][p];
+            }
+        }
+    }
+    return g;
+}
+
+void CalibrationConfig::validate() const {
+    anatomy::Cohort::byName(cohort);
+    anatomy::parseSplit(split);
+    if (maxPatients < 0) throw Error("calibration: --patients must be >= 0");
+    if (samplesPerGoal < 1) throw Error("calibration: --samples must be >= 1");
+    if (observationSize < 16) throw Error("calibration: the observation size must be >= 16");
+}
+
+GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const GoalScoreFn& score,
+                                       const std::function<void(const std::string&)>& progress) {
+    config.validate();
+    auto cohort = anatomy::Cohort::byName(config.cohort);
+    std::vector<std::string> ids;
+    for (const auto& e : cohort->split(anatomy::parseSplit(config.split))) ids.push_back(e.id);
+    if (config.maxPatients > 0 && int(ids.size()) > config.maxPatients) ids.resize(size_t(config.maxPatients));
+    if (ids.empty()) throw Error("calibration: cohort '" + config.cohort + "' has no patients in split '" + config.split + "'");
+    const env::PatientBank bank(cohort, config.sim, 1, config.goalViews);
+    const env::Perturbation reach;  // the training perturbation: the unit of the distances
+    Rng rng(config.seed);
+    std::vector<Sample> samples;
+    const int side = config.observationSize;
+    int goals = 0;
+    for (size_t p = 0; p < ids.size(); ++p) {
+        const env::PatientContextPtr ctx = bank.get(ids[p]);
+        for (const auto& [view, goal] : ctx->viewStates) {
+            const probe::ImagePlane goalPlane = ctx->kinematics->forward(goal).plane;
+            const cv::Mat goalImage = ctx->simulator->render(goalPlane, side, side, rng.nextU64()).bmode;
+            // The samples spread over the distances, each goal starting at another one.
+            for (int i = 0; i < config.samplesPerGoal; ++i) {
+                const double k = kDistanceScales[(i * kScaleCount / config.samplesPerGoal + goals) % kScaleCount];
+                const env::Perturbation scaled{reach.advanceMm * k, reach.rotationDeg * k, reach.omniplaneDeg * k, reach.anteflexDeg * k,
+                                               reach.lateralFlexDeg * k};
+                const probe::ProbeState s = env::perturb(goal, scaled, ctx->limits, rng);
+                const probe::ImagePlane plane = ctx->kinematics->forward(s).plane;
+                const cv::Mat obs = ctx->simulator->render(plane, side, side, rng.nextU64()).bmode;
+                samples.push_back({score(obs, goalImage), bandOfError(probe::poseError(plane, goalPlane))});
+            }
+            ++goals;
+        }
+        if (progress)
+            progress("calibrated on " + std::to_string(p + 1) + "/" + std::to_string(ids.size()) + " patients (" +
+                     std::to_string(samples.size()) + " samples)");
+    }
+    GoalConfidence g;
+    g.cohort = config.cohort;
+    g.split = config.split;
+    g.patients = int(ids.size());
+    g.samples = int(samples.size());
+    g.seed = config.seed;
+    g.atGoalScore = bestThreshold(samples, [](const Sample& s) { return s.truth == GoalBand::AtGoal; });
+    std::vector<Sample> belowGoal;
+    for (const auto& s : samples)
+        if (s.score < g.atGoalScore) belowGoal.push_back(s);
+    // Closer-or-better against far, among the samples the meter does not call at the goal.
+    bool bothSides = false;
+    for (const auto& s : belowGoal) bothSides |= (s.truth != GoalBand::Far) != (belowGoal.front().truth != GoalBand::Far);
+    g.closerScore = bothSides ? bestThreshold(belowGoal, [](const Sample& s) { return s.truth != GoalBand::Far; }) : g.atGoalScore;
+    std::vector<double> scores;
+    for (const auto& s : samples) scores.push_back(s.score);
+    std::sort(scores.begin(), scores.end());
+    g.unsureScore = scores[size_t(std::floor(kUnsureQuantile * double(scores.size() - 1)))];
+    for (const auto& s : samples) ++g.confusion[size_t(s.truth)][size_t(g.band(s.score))];
+    return g;
+}
+
+} // namespace teesim::eval
