@@ -119,14 +119,18 @@ void TrainerWindow::refreshCustomGoalItems() {
     if (i >= 0) m_goalBox->setCurrentIndex(i);
 }
 
+QString TrainerWindow::customGoalsRefusal() const {
+    if (!m_ctx) return QStringLiteral("No patient is loaded.");
+    if (!m_customGoalsError.isEmpty()) return QStringLiteral("The saved goals file could not be read, so it is left as it is: %1").arg(m_customGoalsError);
+    return {};
+}
+
 bool TrainerWindow::saveCurrentAsGoal(const QString& name, QString* error) {
     auto fail = [&](const QString& why) {
         if (error) *error = why;
         return false;
     };
-    if (!m_ctx) return fail(QStringLiteral("No patient is loaded."));
-    if (!m_customGoalsError.isEmpty())
-        return fail(QStringLiteral("The saved goals file could not be read, so it is left as it is: %1").arg(m_customGoalsError));
+    if (const QString refusal = customGoalsRefusal(); !refusal.isEmpty()) return fail(refusal);
     const std::string cohort = m_bank->cohort().config().name;
     try {
         m_bank->cohort().entry(m_patientId);
@@ -155,9 +159,7 @@ bool TrainerWindow::openGoalImage(const QString& path, QString* error) {
         if (error) *error = why;
         return false;
     };
-    if (!m_ctx) return fail(QStringLiteral("No patient is loaded."));
-    if (!m_customGoalsError.isEmpty())
-        return fail(QStringLiteral("The saved goals file could not be read, so it is left as it is: %1").arg(m_customGoalsError));
+    if (const QString refusal = customGoalsRefusal(); !refusal.isEmpty()) return fail(refusal);
     training::CustomGoal g;
     try {
         const cv::Mat image = training::readGoalImage(path.toStdString());  // refuses before anything changes

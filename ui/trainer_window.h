@@ -266,6 +266,7 @@ private:
     void loadCustomGoalsFile();
     void refreshCustomGoalItems();                   // the goal menu's saved goals for this patient
     void selectCustomGoal(const QString& name);      // selectGoal for "goal:NAME"
+    QString customGoalsRefusal() const;              // why goals cannot be stored now ("" when they can)
     bool hasGoal() const { return m_goalState.has_value() || !m_goalImageOnly.empty(); }
     cv::Mat goalObservation(int side) const;         // the goal image the policy sees (pose or image goals)
     void buildGuidanceControls(QFormLayout* form);

@@ -85,6 +85,13 @@ std::vector<CohortEntry> Cohort::split(Split s) const {
     return out;
 }
 
+std::vector<std::string> Cohort::splitIds(Split s, int first) const {
+    std::vector<std::string> out;
+    for (const auto& e : m_entries)
+        if (e.split == s && (first <= 0 || int(out.size()) < first)) out.push_back(e.id);
+    return out;
+}
+
 const CohortEntry& Cohort::entry(const std::string& id) const {
     auto it = m_index.find(id);
     if (it == m_index.end())

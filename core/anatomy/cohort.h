@@ -47,6 +47,8 @@ public:
     const CohortConfig& config() const { return m_config; }
     const std::vector<CohortEntry>& entries() const { return m_entries; }
     std::vector<CohortEntry> split(Split s) const;
+    // The IDs of a split's patients in order, the first `first` of them (0: all).
+    std::vector<std::string> splitIds(Split s, int first = 0) const;
     // Throws teesim::Error for an unknown ID.
     const CohortEntry& entry(const std::string& id) const;
     // The first test patient: the one demos and benchmarks use.

@@ -33,4 +33,13 @@ void refuseUnknownFields(const Json& j, const std::set<std::string>& known, cons
         }
 }
 
+void requireFormatAndVersion(const Json& j, const std::string& format, int version, const std::string& what, const std::string& source) {
+    if (!j.is_object()) throw Error(source + ": not a " + what + " (expected a JSON object with \"format\": \"" + format + "\")");
+    const std::string f = requireField<std::string>(j, "format", source);
+    if (f != format) throwFieldError(source, "format", "is '" + f + "', expected '" + format + "'");
+    const int v = requireField<int>(j, "version", source);
+    if (v != version)
+        throwFieldError(source, "version", "is " + std::to_string(v) + "; this trainer reads version " + std::to_string(version));
+}
+
 } // namespace teesim

@@ -29,6 +29,11 @@ void optionalField(const Json& j, const std::string& key, T& out, const std::str
 [[noreturn]] void throwFieldError(const std::string& context, const std::string& key,
                                   const std::string& problem);
 
+// Checks a versioned file's header: an object whose "format" is `format` and "version" is
+// `version`; throws naming `source` ("<source>: not a <what> ...", "field 'version' is 2; this
+// build reads version 1").
+void requireFormatAndVersion(const Json& j, const std::string& format, int version, const std::string& what, const std::string& source);
+
 // Throws "<context>: field '<key>' is not <what> (expected one of: ...)" for the first key of
 // the object `j` that is not in `known`.
 void refuseUnknownFields(const Json& j, const std::set<std::string>& known, const std::string& what, const std::string& context);

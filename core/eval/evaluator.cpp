@@ -58,9 +58,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
                     const std::function<void(const std::string&)>& progress) {
     config.validate();
     auto cohort = anatomy::Cohort::byName(config.cohort);
-    std::vector<std::string> ids;
-    for (const auto& e : cohort->split(anatomy::parseSplit(config.split))) ids.push_back(e.id);
-    if (config.maxPatients > 0 && int(ids.size()) > config.maxPatients) ids.resize(size_t(config.maxPatients));
+    std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
     if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
 
     auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8);

@@ -142,9 +142,7 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
                                        const std::function<void(const std::string&)>& progress) {
     config.validate();
     auto cohort = anatomy::Cohort::byName(config.cohort);
-    std::vector<std::string> ids;
-    for (const auto& e : cohort->split(anatomy::parseSplit(config.split))) ids.push_back(e.id);
-    if (config.maxPatients > 0 && int(ids.size()) > config.maxPatients) ids.resize(size_t(config.maxPatients));
+    const std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
     if (ids.empty()) throw Error("calibration: cohort '" + config.cohort + "' has no patients in split '" + config.split + "'");
     const env::PatientBank bank(cohort, config.sim, 1, config.goalViews);
     const env::Perturbation reach;  // the training perturbation: the unit of the distances

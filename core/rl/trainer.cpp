@@ -380,9 +380,7 @@ struct Trainer::Session {
 
 void Trainer::Session::buildPatientsAndEnvironments() {
     auto cohort = anatomy::Cohort::byName(C.cohort);
-    std::vector<std::string> all;
-    for (const auto& e : cohort->split(anatomy::parseSplit(C.split))) all.push_back(e.id);
-    if (C.maxPatients > 0 && int(all.size()) > C.maxPatients) all.resize(size_t(C.maxPatients));
+    const std::vector<std::string> all = cohort->splitIds(anatomy::parseSplit(C.split), C.maxPatients);
     // Rank r trains on patients r, r + N, ...: contrastive patient batching stays within a rank.
     for (size_t i = size_t(rank); i < all.size(); i += size_t(world)) ids.push_back(all[i]);
     if (ids.empty())

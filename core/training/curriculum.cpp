@@ -102,13 +102,7 @@ int Curriculum::taskIndex(const std::string& id) const {
 }
 
 Curriculum parseCurriculum(const Json& j, const std::string& source) {
-    if (!j.is_object()) throw Error(source + ": not a curriculum (expected a JSON object with \"format\": \"tee-curriculum\")");
-    const std::string format = requireField<std::string>(j, "format", source);
-    if (format != kCurriculumFormat) throwFieldError(source, "format", "is '" + format + "', expected '" + kCurriculumFormat + "'");
-    const int version = requireField<int>(j, "version", source);
-    if (version != kCurriculumFormatVersion)
-        throwFieldError(source, "version", "is " + std::to_string(version) + "; this trainer reads version " +
-                                               std::to_string(kCurriculumFormatVersion));
+    requireFormatAndVersion(j, kCurriculumFormat, kCurriculumFormatVersion, "curriculum", source);
     refuseUnknownFields(j, kTopFields, source);
     Curriculum c;
     c.id = requireField<std::string>(j, "id", source);

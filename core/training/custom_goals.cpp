@@ -85,12 +85,7 @@ std::string CustomGoals::folder() const { return fs::path(path).parent_path().st
 std::string CustomGoals::imagePath(const CustomGoal& g) const { return (fs::path(folder()) / g.image).string(); }
 
 CustomGoals parseCustomGoals(const Json& j, const std::string& source) {
-    if (!j.is_object()) throw Error(source + ": not a goals file (expected a JSON object with \"format\": \"tee-goals\")");
-    const std::string format = requireField<std::string>(j, "format", source);
-    if (format != kGoalsFormat) throwFieldError(source, "format", "is '" + format + "', expected '" + kGoalsFormat + "'");
-    const int version = requireField<int>(j, "version", source);
-    if (version != kGoalsFormatVersion)
-        throwFieldError(source, "version", "is " + std::to_string(version) + "; this trainer reads version " + std::to_string(kGoalsFormatVersion));
+    requireFormatAndVersion(j, kGoalsFormat, kGoalsFormatVersion, "goals file", source);
     refuseUnknownFields(j, kTopFields, "a goals-file field", source);
     CustomGoals out;
     out.path = source;

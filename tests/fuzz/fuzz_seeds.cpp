@@ -1,6 +1,6 @@
 // Writes the seed corpus of every fuzz target, with the project's own writers, into
 // DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map, dicom,
-// curriculum, progress_db).
+// curriculum, progress_db, goals, goal_image).
 //   fuzz-seeds DIR
 #include "dicom_writer.h"
 #include "anatomy/nifti_io.h"
@@ -14,6 +14,9 @@
 #include "rl/trainer.h"
 #include "progress/progress_db.h"
 #include "training/curriculum.h"
+#include "training/custom_goals.h"
+
+#include <opencv2/imgcodecs.hpp>
 
 #include <cstdio>
 #include <cstring>
@@ -161,6 +164,29 @@ void writeProgressDb(const fs::path& dir) {
     db.addAttempt(a);
 }
 
+// A goals file with a pose goal and an image-only goal, and goal images as PNG, JPEG and BMP.
+void writeGoals(const fs::path& dir) {
+    cv::Mat img(48, 64, CV_8UC1);
+    for (int y = 0; y < img.rows; ++y)
+        for (int x = 0; x < img.cols; ++x) img.at<uint8_t>(y, x) = uint8_t((x * 7 + y * 13) % 256);
+    training::CustomGoals goals;
+    goals.path = (dir / "goals" / "goals.json").string();
+    training::CustomGoal pose;
+    pose.name = "bookmark";
+    pose.patient = "P006";
+    pose.pose = probe::ProbeState{40, 10, 30, 5, 0};
+    training::addCustomGoal(goals, pose, img);
+    training::CustomGoal shot;
+    shot.name = "screenshot";
+    shot.source = "/tmp/shot.png";
+    training::addCustomGoal(goals, shot, img);
+    for (const char* ext : {".png", ".jpg", ".bmp"}) {
+        std::vector<unsigned char> bytes;
+        cv::imencode(ext, img, bytes);
+        writeFileAtomic((dir / "goal_image" / (std::string("goal") + ext)).string(), bytes);
+    }
+}
+
 int main(int argc, char** argv) {
     if (argc != 2) {
         std::fprintf(stderr, "usage: fuzz-seeds DIR\n");
@@ -169,7 +195,7 @@ int main(int argc, char** argv) {
     try {
         const fs::path dir = argv[1];
         for (const char* t : {"nifti", "landmarks", "tissues", "views", "run_config", "model", "replay", "class_map", "dicom",
-                              "curriculum", "progress_db"}) {
+                              "curriculum", "progress_db", "goals", "goal_image"}) {
             fs::remove_all(dir / t);  // only what this build writes
             fs::create_directories(dir / t);
         }
@@ -184,6 +210,7 @@ int main(int argc, char** argv) {
         for (const auto& e : fs::directory_iterator(training::shippedCurriculaDir()))
             fs::copy_file(e.path(), dir / "curriculum" / e.path().filename(), fs::copy_options::overwrite_existing);
         writeProgressDb(dir);
+        writeGoals(dir);
         writeRunConfigs(dir);
         writeModels(dir);
         writeReplay(dir);
