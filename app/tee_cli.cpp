@@ -831,6 +831,11 @@ int cmdEval(const std::vector<std::string>& argv) {
             return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
         });
     };
+    // A model of another anatomy version is marked in its rows too (beside the warning above the tables).
+    auto marked = [](std::string name, const Json& extra) {
+        const int v = rl::anatomyVersionOfModel(extra);
+        return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
+    };
     if (args.has("search") && !args.has("model")) throw UsageError("--search needs --model");
     if (args.has("model")) {
         const std::vector<std::string> paths = args.getList("model");
@@ -840,8 +845,8 @@ int cmdEval(const std::vector<std::string>& argv) {
             if (!agent->goalConditioned())
                 throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
             // Several models: each row names its file.
-            const std::string name =
-                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string());
+            const std::string name = marked(
+                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), extra);
             const eval::PolicyFn fn = policyOf(agent);
             policies.push_back({name, [fn](uint64_t, const std::string&) { return fn; }});
             if (args.has("search")) {
@@ -861,7 +866,7 @@ int cmdEval(const std::vector<std::string>& argv) {
         std::vector<std::string> order;
         for (const auto& path : args.getList("baselines")) {
             auto [agent, extra] = load(path);
-            const std::string kind = agent->config().preset, view = extra.value("view", "");
+            const std::string kind = marked(agent->config().preset, extra), view = extra.value("view", "");
             if (agent->goalConditioned() || view.empty())
                 throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
             if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);

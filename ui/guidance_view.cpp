@@ -45,17 +45,26 @@ void GuidanceView::setUnsure(const QString& message) {
     update();
 }
 
+namespace {
+const char* kBandNames[3] = {"far", "closer", "at the goal"};
+} // namespace
+
+int GuidanceView::meterSegmentWidth(const QFontMetrics& fm) {
+    int w = 0;
+    for (const char* n : kBandNames) w = std::max(w, fm.horizontalAdvance(QString::fromUtf8(n)));
+    return w + 14;
+}
+
 void GuidanceView::paintMeter(QPainter& p) const {
     // Three segments on the top line's right, the current one lit (red, amber, green).
-    static const char* kNames[3] = {"far", "closer", "at the goal"};
     static const QColor kLit[3] = {QColor(220, 90, 80), QColor(230, 180, 60), QColor(80, 220, 120)};
-    const int segW = 62, h = 16, x0 = width() - 8 - 3 * segW, y = 3;
+    const int segW = meterSegmentWidth(p.fontMetrics()), h = 16, x0 = width() - 8 - 3 * segW, y = 3;
     for (int i = 0; i < 3; ++i) {
         const QRect r(x0 + i * segW, y, segW - 3, h);
         const bool lit = i == m_band;
         p.fillRect(r, lit ? kLit[i] : QColor(60, 60, 68));
         p.setPen(lit ? QColor(20, 20, 20) : QColor(150, 150, 160));
-        p.drawText(r, Qt::AlignCenter, QString::fromUtf8(kNames[i]));
+        p.drawText(r, Qt::AlignCenter, QString::fromUtf8(kBandNames[i]));
     }
 }
 
@@ -70,7 +79,7 @@ void GuidanceView::paintEvent(QPaintEvent*) {
         p.drawText(rect().adjusted(8, m_band >= 0 ? 24 : 8, -8, -8), Qt::AlignCenter | Qt::TextWordWrap, m_message);
         return;
     }
-    const int meterW = m_band >= 0 ? 3 * 62 + 8 : 0;
+    const int meterW = m_band >= 0 ? 3 * meterSegmentWidth(p.fontMetrics()) + 8 : 0;
     p.drawText(QRect(8, 2, width() - 16 - meterW, 18), Qt::AlignLeft | Qt::AlignVCenter,
                p.fontMetrics().elidedText(QStringLiteral("Guidance (%1)").arg(m_source), Qt::ElideRight, width() - 16 - meterW));
     const int rowH = (height() - 24) / 5, mid = width() / 2, half = width() / 2 - 120;

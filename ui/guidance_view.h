@@ -6,6 +6,7 @@
 
 #include <QWidget>
 
+class QFontMetrics;
 class QPainter;
 
 #include <array>
@@ -38,6 +39,7 @@ private:
     int m_band = -1;
     QString m_message, m_source;
     void paintMeter(QPainter& p) const;
+    static int meterSegmentWidth(const QFontMetrics& fm);  // fits the longest band name
 };
 
 } // namespace teesim::ui

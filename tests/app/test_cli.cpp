@@ -245,6 +245,18 @@ private Q_SLOTS:
         QVERIFY(conf.samples > 0 && conf.closerScore <= conf.atGoalScore);
         QVERIFY(extra.contains("train_config"));  // the rest of the header kept
         QVERIFY(!rl::CrlAgent::readHeader((run + "/model.teemodel").toStdString()).at("extra").contains(eval::kGoalConfidenceKey));
+        // A model of another anatomy version: warned about, and its rows are marked.
+        {
+            const std::string src = (run + "/model.teemodel").toStdString(), old = dir.filePath("v1.teemodel").toStdString();
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(src).at("config"), "c"), "cpu", 0);
+            Json e = a.load(src, true);
+            e["train_config"]["anatomy_version"] = 1;
+            a.saveModel(old, e);
+        }
+        r = run_({"eval", "--model", dir.filePath("v1.teemodel"), "--patients", "1", "--runs", "1", "--goals", "5ch", "--out",
+                  dir.filePath("v1eval")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY2(r.err.contains("warning") && r.out.contains("| crl-ba (anatomy v1) |"), qPrintable(r.out + r.err));
         r = run_({"calibrate", "--model", ev + "/results.md"});
         QCOMPARE(r.code, 1);
         r = run_({"calibrate"});

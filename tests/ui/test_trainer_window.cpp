@@ -13,6 +13,7 @@
 #include "training/custom_goals.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
+#include "ui/guidance_view.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window.h"
 #include "common/resources.h"
@@ -344,6 +345,9 @@ private Q_SLOTS:
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
         QVERIFY(!m_window->guidanceUnsure());
         QVERIFY(m_window->hasGuidance());
+        auto* panel = m_window->findChild<ui::GuidanceView*>();
+        QVERIFY(panel);
+        QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-confident.png"));  // for the README
         // Calibrated so that every score is below the calibration's lowest: the panel says the
         // policy is unsure instead of drawing arrows; the meter shows "far".
         eval::GoalConfidence unsure;
@@ -356,6 +360,7 @@ private Q_SLOTS:
         QVERIFY(!m_window->hasGuidance());
         QVERIFY2(m_window->guidanceMessage().contains("unsure"), qPrintable(m_window->guidanceMessage()));
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Far));
+        QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-unsure.png"));
         // The exact hint has no meter (it is not the policy).
         m_window->setExactHint(true);
         QVERIFY(m_window->hasGuidance());
@@ -429,6 +434,7 @@ private Q_SLOTS:
         QVERIFY(m_window->customGoalNames().contains("screenshot"));
         QVERIFY2(m_window->errorText().contains("No ground-truth pose"), qPrintable(m_window->errorText()));
         QVERIFY(m_window->goalView()->plain());
+        QVERIFY(const_cast<ui::SectorView*>(m_window->goalView())->grab().save(QDir::currentPath() + "/goal-image-only.png"));
         QTest::keyClick(m_window.get(), Qt::Key_W);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
         QVERIFY(m_window->hasGuidance() || m_window->guidanceUnsure());
