@@ -905,7 +905,12 @@ cv::Mat TrainerWindow::goalObservation(int side) const {
     if (!m_goalImageOnly.empty()) return training::goalObservation(m_goalImageOnly, side);
     const std::string id = m_goalBox->currentData().toString().toStdString();
     const env::PatientContextPtr ctx = goalImageContext(id);
-    return ctx->simulator->render(ctx->kinematics->forward(goalImageState(id, *m_goalState)).plane, side, side, 0).bmode;
+    const probe::ProbeState s = goalImageState(id, *m_goalState);
+    // Rendered once per goal (guidance asks for it on every frame).
+    auto& c = m_goalObservationCache;
+    if (c.image.empty() || c.ctx != ctx || c.state != s || c.side != side)
+        c = {ctx, s, side, ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode};
+    return c.image;
 }
 
 void TrainerWindow::setTemplatePatient(const QString& id) {

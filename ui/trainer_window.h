@@ -402,6 +402,13 @@ private:
     training::CustomGoals m_customGoals;
     QString m_customGoalsError;  // why the goals file could not be read ("" when it was)
     cv::Mat m_goalImageOnly;     // an image-only goal's image (grey, its own size); empty otherwise
+    struct GoalObservationCache {
+        env::PatientContextPtr ctx;
+        probe::ProbeState state;
+        int side = 0;
+        cv::Mat image;
+    };
+    mutable GoalObservationCache m_goalObservationCache;  // goalObservation()'s last render
     bool m_errorsHidden = false;
     int m_inputDof = -1;  // the DOF of the input being applied (-1: not a trainee's single-DOF input)
     QTimer m_taskTimer;
