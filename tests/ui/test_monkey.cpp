@@ -22,6 +22,7 @@
 #include <QMessageBox>
 #include <QPushButton>
 #include <QSlider>
+#include <QImage>
 #include <QTemporaryDir>
 #include <QtTest/QtTest>
 
@@ -77,6 +78,7 @@ private:
     std::shared_ptr<const env::PatientBank> m_bank;
     std::unique_ptr<ui::TrainerWindow> m_window;
     QTemporaryDir m_tmp;
+    QStringList m_goalImages;
     QStringList m_badLabelMaps, m_badPolicies, m_patients;
     Rng m_rng;
     int m_events = 0;
@@ -113,6 +115,13 @@ private:
         writeBytes(d + "/appended.teemodel", model + garbage.substr(0, 700));
         m_badPolicies = {d + "/empty.teemodel", d + "/garbage.teemodel", d + "/truncated.teemodel", d + "/flipped.teemodel",
                          d + "/appended.teemodel", d + "/missing.teemodel"};
+        // Goal images: bad ones, and the images "Save as goal" writes (good once saved).
+        QImage blank(120, 120, QImage::Format_Grayscale8);
+        blank.fill(Qt::black);
+        blank.save(d + "/blank.png");
+        blank.scaled(8, 8).save(d + "/tiny.png");
+        writeBytes(d + "/garbage.png", garbage);
+        m_goalImages = {d + "/blank.png", d + "/tiny.png", d + "/garbage.png", d + "/empty.teemodel", d + "/goal-1.png", d + "/goal-2.png"};
     }
 
     template <class W>
@@ -204,6 +213,8 @@ private:
             if (pick(4) == 0) m_window->openNifti(m_badLabelMaps[int(pick(size_t(m_badLabelMaps.size())))]);
             else if (pick(3) == 0) m_window->loadPolicy(m_badPolicies[int(pick(size_t(m_badPolicies.size())))]);
             else if (pick(3) == 0) m_window->loadShippedPolicy();
+            else if (pick(2) == 0) m_window->openGoalImage(m_goalImages[int(pick(size_t(m_goalImages.size())))]);
+            else m_window->saveCurrentAsGoal(QStringLiteral("monkey %1").arg(pick(4)));  // repeated names are refused
             break;
         default:
             // Close the dialogs the events opened (errors, help), one at a time.
@@ -230,6 +241,7 @@ private Q_SLOTS:
         qInstallMessageHandler(onQtMessage);
         QVERIFY(m_tmp.isValid());
         makeBadFiles();
+        qputenv("TEE_GOALS_FILE", m_tmp.filePath("goals.json").toUtf8());
         auto cohort = anatomy::Cohort::byName("default");
         for (const auto& e : cohort->split(anatomy::Split::Test)) {
             if (m_patients.size() >= 4) break;
