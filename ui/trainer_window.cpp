@@ -17,6 +17,10 @@
 #include "views/view_catalogue.h"
 
 #include "anatomy/nifti_io.h"
+
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 #include "common/atomic_file.h"
 
 #include <QAbstractButton>
@@ -59,6 +63,18 @@ constexpr int kPanelComboChars = 28;  // the side panel's drop-downs show at lea
 constexpr const char* kProbeKeys = "Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
                                    "R/F anteflex/retroflex · Z/C lateral flex left/right";
 
+// Patients and templates build at the lowest normal priority (nice kLoadNice): on a 2-core
+// machine a build would otherwise starve the window's thread and the image renders. Not
+// SCHED_IDLE (QThread::IdlePriority): that runs only when nothing else wants the CPU, so any
+// busy process beside the trainer (a training run, a video) would hold a patient back forever.
+constexpr int kLoadNice = 19;
+void lowerLoadThreadPriority() {
+    thread_local bool lowered = false;
+    if (lowered) return;
+    lowered = true;
+    setpriority(PRIO_PROCESS, id_t(syscall(SYS_gettid)), kLoadNice);  // this thread only (Linux)
+}
+
 // A view's entry in the goal picker (indented under its group's heading).
 QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdString("   " + v.name + " — " + v.title); }
 
@@ -67,7 +83,6 @@ QString goalItemText(const views::ViewDefinition& v) { return QString::fromStdSt
 TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const std::string& patientId, QWidget* parent)
     : QMainWindow(parent), m_bank(std::move(bank)), m_patientId(patientId) {
     m_loadPool.setMaxThreadCount(2);  // a patient and a template at once
-    m_loadPool.setThreadPriority(QThread::IdlePriority);
     m_clockBase.start();
     m_clock = [this] { return double(m_clockBase.nsecsElapsed()) * 1e-9; };
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(patientId)));
@@ -373,6 +388,7 @@ void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
     }
     // Errors travel back as text: QtConcurrent would wrap a foreign exception and lose it.
     m_loadWatcher.setFuture(QtConcurrent::run(&m_loadPool, [load = std::move(load), name = std::move(name)]() -> Loaded {
+        lowerLoadThreadPriority();
         std::vector<std::string> warnings;
         try {
             auto ctx = load(warnings);
@@ -944,6 +960,7 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
     m_templateLoading = id.toStdString();
     auto b = m_bank;
     m_templateWatcher.setFuture(QtConcurrent::run(&m_loadPool, [b, sid = m_templateLoading]() -> Loaded {
+        lowerLoadThreadPriority();
         try {
             return {b->get(sid), {}, {}, sid};
         } catch (const std::exception& e) {

@@ -336,7 +336,7 @@ private:
     QComboBox* m_goalBox = nullptr;
     QCheckBox* m_overlayBox = nullptr;
     QLabel* m_errors = nullptr;
-    // Patients and templates are built on their own thread at idle priority: on a 2-core
+    // Patients and templates are built on their own thread at the lowest normal priority (nice 19): on a 2-core
     // machine a build would otherwise starve the window's thread and the image renders.
     QThreadPool m_loadPool;
     QFutureWatcher<Loaded> m_loadWatcher;
