@@ -891,7 +891,12 @@ int cmdEval(const std::vector<std::string>& argv) {
     }
     const std::string out = args.get("out");
     fs::create_directories(out);
-    const eval::EvalResult r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
+    eval::EvalResult r;
+    try {
+        r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
+    } catch (const eval::GoalTypeError& e) {
+        throw UsageError(std::string(e.what()) + "; goal types: patient, 5ch, template, laa, cross, custom");
+    }
     std::string md = r.markdown();
     if (!r.skippedGoals.empty()) {
         std::string list;

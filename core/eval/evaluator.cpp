@@ -171,6 +171,13 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
                         " cohort's patients to evaluate (image-only goals have no ground truth)");
     }
 
+    // A goal type none of the patients can pose (their views missing) is a wrong request.
+    for (const auto& type : config.goalTypes)
+        if (type != "custom" && std::none_of(jobs.begin(), jobs.end(), [&](const auto& j) { return j.goalType == type; }))
+            throw GoalTypeError("goal type '" + type + "' has no episodes: the " + config.cohort + " cohort's " + config.split +
+                                " patients do not show the views it needs" +
+                                (type == "cross" ? " (two of the cross views)" : std::string()));
+
     // Every policy runs each job's episode in turn, so a patient is built once for all of
     // them (jobs are ordered by patient; the bank keeps the few patients in flight).
     ThreadPool pool(std::max(0, config.threads - 1));

@@ -5,6 +5,7 @@
 // errors as mean +- std, per goal type and per view, for the trained policy and two trivial
 // policies (stay still, uniformly random) on the same episodes.
 
+#include "common/error.h"
 #include "env/navigation_env.h"
 
 #include <array>
@@ -68,6 +69,11 @@ struct EvalResult {
     std::string csv() const;
     // Histograms of final position / angle errors per policy, for one goal type.
     void writePlots(const std::string& pathPrefix) const;
+};
+
+// A goal type that cannot be evaluated on the chosen patients (none shows the views it needs).
+struct GoalTypeError : Error {
+    using Error::Error;
 };
 
 EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
