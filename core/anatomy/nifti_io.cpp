@@ -107,12 +107,6 @@ RawNiftiHeader readRawHeader(const std::string& path) {
 }
 
 // A header number as a person writes it (352, not 352.000000).
-std::string num(double v) {
-    std::ostringstream o;
-    o << v;
-    return o.str();
-}
-
 // Bits per voxel of the datatypes a label map may use (0: not one of them).
 int bitsOfDatatype(int datatype) {
     switch (datatype) {
@@ -140,12 +134,12 @@ void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
         voxels *= double(h.dim[i]);
     }
     if (voxels > double(kMaxNiftiVoxels))
-        throw Error(path + ": NIfTI image too large: " + (voxels < 9e18 ? std::to_string(int64_t(voxels)) : num(voxels)) + " voxels (at most " +
+        throw Error(path + ": NIfTI image too large: " + (voxels < 9e18 ? std::to_string(int64_t(voxels)) : numberText(voxels)) + " voxels (at most " +
                     std::to_string(kMaxNiftiVoxels) + ")");
     for (int i = 1; i <= std::min(rank, 3); ++i) {
         const double sp = std::abs(h.pixdim[i]);
         if (!std::isfinite(sp) || sp <= 0)
-            throw Error(path + ": bad NIfTI header: pixdim[" + std::to_string(i) + "] = " + num(h.pixdim[i]) +
+            throw Error(path + ": bad NIfTI header: pixdim[" + std::to_string(i) + "] = " + numberText(h.pixdim[i]) +
                         " (voxel spacing must be finite and positive)");
     }
     const int bits = bitsOfDatatype(h.datatype);
@@ -154,7 +148,7 @@ void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
         throw Error(path + ": bad NIfTI header: bitpix " + std::to_string(h.bitpix) + " does not match datatype " +
                     std::to_string(h.datatype) + " (" + std::to_string(bits) + " bits)");
     if (!std::isfinite(h.voxOffset) || h.voxOffset < 348 || h.voxOffset > 1e12)
-        throw Error(path + ": bad NIfTI header: vox_offset " + num(h.voxOffset) + " (must be at least 348)");
+        throw Error(path + ": bad NIfTI header: vox_offset " + numberText(h.voxOffset) + " (must be at least 348)");
     if (!std::isfinite(h.sclSlope) || !std::isfinite(h.sclInter))
         throw Error(path + ": bad NIfTI header: scl_slope/scl_inter are not finite numbers");
     if (h.qformCode < 0 || h.qformCode > 4 || h.sformCode < 0 || h.sformCode > 4)
@@ -178,10 +172,10 @@ void validateNiftiHeader(const std::string& path, const RawNiftiHeader& h) {
     if (!compressed) {
         // An uncompressed file must hold the payload the header promises.
         if (double(h.voxOffset) > size)
-            throw Error(path + ": bad NIfTI header: vox_offset " + num(h.voxOffset) + " lies outside the file");
+            throw Error(path + ": bad NIfTI header: vox_offset " + numberText(h.voxOffset) + " lies outside the file");
         if (double(h.voxOffset) + payload > size)
             throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes after offset " +
-                        num(h.voxOffset) + ", the file has " + std::to_string(int64_t(size)));
+                        numberText(h.voxOffset) + ", the file has " + std::to_string(int64_t(size)));
     } else if (payload > size * kMaxGzipRatio) {
         // Beyond what deflate can reach from this many bytes: truncated, or a header that lies.
         throw Error(path + ": truncated NIfTI data: the header promises " + std::to_string(int64_t(payload)) + " bytes, more than " +

@@ -94,12 +94,6 @@ constexpr double kMinOesophagusSpanMm = 80.0;  // head-to-foot extent of a real 
 constexpr double kMinCtCoverage = 0.5;         // the CT must cover this fraction of the labelled voxels
 constexpr int kCtMinHu = -1024, kCtMaxHu = 3071;
 
-std::string num2(double v) {
-    std::ostringstream o;
-    o << v;
-    return o.str();
-}
-
 bool startsWith(const std::string& s, const char* p) { return s.rfind(p, 0) == 0; }
 bool endsWith(const std::string& s, const std::string& e) {
     return s.size() >= e.size() && s.compare(s.size() - e.size(), e.size(), e) == 0;
@@ -770,7 +764,7 @@ ImportedSegmentation importSegmentations(const ImportOptions& options) {
     }
     std::string wallOrigin = givenWall ? originOf[labels::kHeartWall] : "";
     if (!givenWall && deriveWalls(v) > 0)
-        wallOrigin = "derived: shells of " + num2(kAtrialWallMm) + " mm around the atria and " + num2(kRvWallMm) + " mm around the RV";
+        wallOrigin = "derived: shells of " + numberText(kAtrialWallMm) + " mm around the atria and " + numberText(kRvWallMm) + " mm around the RV";
     if (hist[kHeartRemainder] > 0) {
         for (auto& l : v.voxels)
             if (l == kHeartRemainder) l = labels::kHeartWall;

@@ -11,4 +11,10 @@ void checkFailed(const char* file, int line, const std::string& what) {
     std::abort();
 }
 
+std::string numberText(double v) {
+    std::ostringstream o;
+    o << v;
+    return o.str();
+}
+
 } // namespace teesim

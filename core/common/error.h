@@ -25,6 +25,9 @@ public:
 
 [[noreturn]] void checkFailed(const char* file, int line, const std::string& what);
 
+// A number as messages write it (the stream's shortest form: 1.5, 2, 1e+09).
+std::string numberText(double v);
+
 } // namespace teesim
 
 #define TEE_CHECK(cond)                                                                      \
