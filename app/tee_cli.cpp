@@ -895,7 +895,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     try {
         r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
     } catch (const eval::GoalTypeError& e) {
-        throw UsageError(std::string(e.what()) + "; goal types: patient, 5ch, template, laa, cross, custom");
+        throw UsageError(std::string(e.what()) + "; goal types: " + eval::goalTypeList());
     }
     std::string md = r.markdown();
     if (!r.skippedGoals.empty()) {
@@ -1031,23 +1031,10 @@ int cmdTrain(const std::vector<std::string>& argv) {
     return 0;
 }
 
-// A goal-conditioned policy file, loaded for inference, with the simulator it was trained
-// with and its header's extra (a model of another anatomy version: a warning on stderr).
-struct GoalPolicy {
-    std::shared_ptr<rl::CrlAgent> agent;
-    usim::SimulatorConfig sim;
-    Json extra;
-};
-GoalPolicy loadGoalPolicy(const std::string& modelPath) {
-    const Json header = rl::CrlAgent::readHeader(modelPath);
-    const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), modelPath + ": config");
-    if (cfg.preset.rfind("crl", 0) != 0) throw Error(modelPath + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned policy");
-    GoalPolicy p;
-    p.extra = header.value("extra", Json::object());
+// A goal-conditioned policy, with a warning on stderr for a model of another anatomy version.
+rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
+    rl::GoalPolicy p = rl::loadGoalPolicy(modelPath);
     if (const std::string w = rl::anatomyMismatchWarning(p.extra, modelPath); !w.empty()) std::fprintf(stderr, "warning: %s\n", w.c_str());
-    p.sim = rl::simulatorOfModel(p.extra, modelPath);
-    p.agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
-    p.agent->load(modelPath, true);
     return p;
 }
 
@@ -1071,7 +1058,7 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         throw UsageError(e.what());
     }
     const std::string modelPath = args.get("model"), out = args.get("out", modelPath);
-    GoalPolicy policy = loadGoalPolicy(modelPath);
+    rl::GoalPolicy policy = loadGoalPolicy(modelPath);
     c.observationSize = policy.agent->config().observationSize;
     c.sim = policy.sim;
     const eval::GoalConfidence g = eval::calibrateGoalConfidence(
@@ -1103,7 +1090,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     std::string guide = "exact hint";
     if (!args.has("exact-hint")) {
         const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
-        GoalPolicy policy = loadGoalPolicy(modelPath);
+        rl::GoalPolicy policy = loadGoalPolicy(modelPath);
         agent = policy.agent;
         sim = policy.sim;
         guide = args.has("actor") ? "the policy's actor (" + modelPath + ")" : "the policy's critic search (" + modelPath + ")";

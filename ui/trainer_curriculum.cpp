@@ -2,6 +2,7 @@
 // what the mode hides), recording the attempt's trajectory, scoring it, and storing it in the
 // progress database.
 
+#include "common/time_stamp.h"
 #include "ui/trainer_window.h"
 
 #include "ui/anatomy_view.h"
@@ -230,7 +231,7 @@ void TrainerWindow::tryBeginTask() {
     r.templatePatient = t.templatePatient;
     r.mode = modeName(m_task->assessment).toStdString();
     r.guidance = !m_guidanceHidden;
-    r.started = progress::nowIso();
+    r.started = utcTimestamp();
     r.timeLimitS = t.timeLimitS;
     r.pass = t.pass;
     r.startState = m_state;
@@ -598,7 +599,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
         training::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return training::exactHintAction(s, goal, m_step); };
         if (m_agent && !m_exactHint) {
             const int side = m_agent->config().observationSize;
-            const cv::Mat goalObs = goalCtx->simulator->render(goalCtx->kinematics->forward(goalImage).plane, side, side, 0).bmode;
+            const cv::Mat goalObs = goalObservation(side);
             guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
                 const cv::Mat obs = m_ctx->simulator->render(m_ctx->kinematics->forward(s).plane, side, side, 0).bmode;
                 return agent->guide(obs.data, goalObs.data, search).action;

@@ -89,7 +89,7 @@ QStringList TrainerWindow::customGoalNames() const {
     QStringList names;
     for (int i = 0; i < m_goalBox->count(); ++i) {
         const QString id = m_goalBox->itemData(i).toString();
-        if (id.startsWith(QStringLiteral("goal:"))) names << id.mid(5);
+        if (isCustomGoalId(id)) names << customGoalName(id);
     }
     return names;
 }
@@ -97,9 +97,9 @@ QStringList TrainerWindow::customGoalNames() const {
 void TrainerWindow::refreshCustomGoalItems() {
     const QString current = m_goalBox->currentData().toString();
     const QSignalBlocker block(m_goalBox);
-    // Drop the previous patient's entries (the heading and every "goal:" item).
+    // Drop the previous patient's entries (the heading and every saved goal).
     for (int i = m_goalBox->count() - 1; i >= 0; --i)
-        if (m_goalBox->itemData(i).toString().startsWith(QStringLiteral("goal:")) ||
+        if (isCustomGoalId(m_goalBox->itemData(i).toString()) ||
             m_goalBox->itemText(i) == QString::fromUtf8(kSavedGoalsHeading))
             m_goalBox->removeItem(i);
     if (!m_ctx) return;

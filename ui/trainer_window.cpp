@@ -17,11 +17,11 @@
 #include "views/view_catalogue.h"
 
 #include "anatomy/nifti_io.h"
+#include "common/atomic_file.h"
 
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
-#include "common/atomic_file.h"
 
 #include <QAbstractButton>
 #include <QCheckBox>
@@ -505,24 +505,19 @@ TrainerWindow::~TrainerWindow() {
 bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
     m_policyIsShipped = false;
     try {
-        const Json header = rl::CrlAgent::readHeader(path.toStdString());
-        const rl::CrlConfig cfg = rl::CrlConfig::fromJson(header.value("config", Json::object()), path.toStdString() + ": config");
-        if (cfg.preset.rfind("crl", 0) != 0)
-            throw Error(path.toStdString() + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned guidance policy");
-        auto agent = std::make_shared<rl::CrlAgent>(cfg, "cpu", 0);
-        agent->load(path.toStdString(), true);
-        const Json extra = header.value("extra", Json::object());
+        const rl::GoalPolicy policy = rl::loadGoalPolicy(path.toStdString());
+        const Json& extra = policy.extra;
         std::optional<eval::GoalConfidence> confidence;
         if (extra.contains(eval::kGoalConfidenceKey))
             confidence = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path.toStdString() + ": goal_confidence");
         m_guideWatcher.waitForFinished();
-        m_agent = agent;
+        m_agent = policy.agent;
         m_confidence = confidence;
         m_stability.reset();
-        QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(cfg.preset), path);
+        QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(policy.agent->config().preset), path);
         // The images this window renders come from the patient bank's simulator; a model
         // trained on other images guides worse: say so.
-        const usim::SimulatorConfig trained = rl::simulatorOfModel(header.value("extra", Json::object()), path.toStdString());
+        const usim::SimulatorConfig& trained = policy.sim;
         if (trained.toJson() != m_bank->simulatorConfig().toJson())
             label += QStringLiteral(" — warning: trained on another simulator configuration (polar grid \"%1\", this window "
                                     "renders \"%2\"); start tee-trainer with --model for matching images")
@@ -618,8 +613,7 @@ void TrainerWindow::requestGuidance() {
     m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, search] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        const auto g = agent->guide(obs.data, goal.data, search);
-        return PolicyGuidance{g.action, g.goalScore};
+        return agent->guide(obs.data, goal.data, search);
     }));
 }
 
@@ -638,7 +632,7 @@ void TrainerWindow::clearGuidance(const QString& message) {
 
 void TrainerWindow::onGuidanceFinished() {
     if (m_agent && !m_exactHint && hasGoal() && !m_guidanceHidden && !replaying()) {
-        const PolicyGuidance g = m_guideWatcher.result();
+        const rl::CrlAgent::Guidance g = m_guideWatcher.result();
         m_stability.add(g.action);
         const bool lowScore = m_confidence && m_confidence->unsure(g.goalScore);
         if (lowScore || m_stability.reversing()) {
@@ -748,7 +742,7 @@ void TrainerWindow::refreshGoalAvailability() {
     const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
     for (int i = 0; i < m_goalBox->count(); ++i) {
         const std::string id = m_goalBox->itemData(i).toString().toStdString();
-        if (id.empty() || id.rfind("goal:", 0) == 0) continue;  // headings; saved goals are this patient's own
+        if (id.empty() || isCustomGoalId(QString::fromStdString(id))) continue;  // headings; saved goals are this patient's own
         const views::ViewDefinition& v = catalogue.find(id);
         QString text = goalItemText(v), tip;
         bool usable = true;
@@ -864,7 +858,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     finishAttempt(false);
     m_stability.reset();
     m_goalImageOnly.release();
-    if (viewId.startsWith(QStringLiteral("goal:")) && m_ctx) return selectCustomGoal(viewId.mid(5));
+    if (isCustomGoalId(viewId) && m_ctx) return selectCustomGoal(customGoalName(viewId));
     if (viewId.isEmpty() || !m_ctx) {
         m_goalPlane.reset();
         m_goalState.reset();
@@ -914,7 +908,7 @@ probe::ProbeState TrainerWindow::goalImageState(const std::string& viewId, const
 
 env::PatientContextPtr TrainerWindow::goalImageContext(const std::string& viewId) const {
     // A saved goal is this patient's own; a library view's image may come from the template.
-    return m_templateCtx && viewId.rfind("goal:", 0) != 0 ? m_templateCtx : m_ctx;
+    return m_templateCtx && !isCustomGoalId(QString::fromStdString(viewId)) ? m_templateCtx : m_ctx;
 }
 
 cv::Mat TrainerWindow::goalObservation(int side) const {

@@ -9,6 +9,7 @@
 #include "eval/goal_confidence.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
+#include "rl/crl_agent.h"
 #include "training/curriculum.h"
 #include "training/custom_goals.h"
 #include "training/guidance_stability.h"
@@ -33,9 +34,6 @@ class QPushButton;
 class QSlider;
 class QTableWidget;
 
-namespace teesim::rl {
-class CrlAgent;
-}
 
 class QToolButton;
 
@@ -101,7 +99,11 @@ public:
     // hidden ("no ground-truth pose"). An unreadable, too small or blank file is refused with
     // the reason (a dialog in the window) and the current goal stays.
     bool openGoalImage(const QString& path, QString* error = nullptr);
-    static QString customGoalId(const QString& name) { return QStringLiteral("goal:") + name; }
+    // A saved goal's entry in the goal menu: its name behind kCustomGoalPrefix.
+    static constexpr const char* kCustomGoalPrefix = "goal:";
+    static QString customGoalId(const QString& name) { return QString::fromLatin1(kCustomGoalPrefix) + name; }
+    static bool isCustomGoalId(const QString& id) { return id.startsWith(QLatin1String(kCustomGoalPrefix)); }
+    static QString customGoalName(const QString& id) { return id.mid(int(std::char_traits<char>::length(kCustomGoalPrefix))); }
     QStringList customGoalNames() const;  // in the goal menu now
     bool goalIsImageOnly() const { return !m_goalImageOnly.empty(); }
     // Template goals: the goal image shows the view in another (template) patient; the errors
@@ -364,11 +366,7 @@ private:
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;
-    struct PolicyGuidance {
-        std::array<double, 5> action{};
-        double goalScore = 0;  // the critic's (rl::CrlAgent::Guidance)
-    };
-    QFutureWatcher<PolicyGuidance> m_guideWatcher;
+    QFutureWatcher<rl::CrlAgent::Guidance> m_guideWatcher;
     std::optional<eval::GoalConfidence> m_confidence;  // the loaded policy's calibration, if it has one
     training::GuidanceStability m_stability;           // the policy's recent suggestions
 

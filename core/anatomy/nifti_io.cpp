@@ -106,7 +106,6 @@ RawNiftiHeader readRawHeader(const std::string& path) {
     return h;
 }
 
-// A header number as a person writes it (352, not 352.000000).
 // Bits per voxel of the datatypes a label map may use (0: not one of them).
 int bitsOfDatatype(int datatype) {
     switch (datatype) {

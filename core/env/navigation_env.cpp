@@ -58,9 +58,9 @@ probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, con
 
 NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds,
                              EnvConfig config, uint64_t seed)
-    : m_bank(std::move(bank)), m_patientIds(std::move(patientIds)), m_config(std::move(config)), m_rng(seed) {
+    : m_bank(std::move(bank)), m_config(std::move(config)), m_rng(seed) {
     m_config.validate();
-    setPatients(std::move(m_patientIds));
+    setPatients(std::move(patientIds));
 }
 
 void NavigationEnv::setPatients(std::vector<std::string> patientIds) {

@@ -21,14 +21,26 @@ namespace teesim::eval {
 
 namespace fs = std::filesystem;
 
+const std::vector<std::string>& goalTypeNames() {
+    static const std::vector<std::string> names = {"patient", "5ch", "template", "laa", "cross", "custom"};
+    return names;
+}
+
+std::string goalTypeList() {
+    const auto& names = goalTypeNames();
+    std::string out;
+    for (size_t i = 0; i < names.size(); ++i) out += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + names[i];
+    return out;
+}
+
 void EvalConfig::validate() const {
     if (runs < 1) throw Error("EvalConfig: field 'runs' must be >= 1");
     if (maxPatients < 0) throw Error("EvalConfig: field 'maxPatients' must be >= 0");
     if (threads < 1) throw Error("EvalConfig: field 'threads' must be >= 1");
-    static const std::set<std::string> known = {"patient", "5ch", "template", "laa", "cross", "custom"};
     if (goalTypes.empty()) throw Error("EvalConfig: no goal types");
     for (const auto& g : goalTypes)
-        if (!known.count(g)) throw Error("EvalConfig: unknown goal type '" + g + "' (expected patient, 5ch, template, laa, cross or custom)");
+        if (std::find(goalTypeNames().begin(), goalTypeNames().end(), g) == goalTypeNames().end())
+            throw Error("EvalConfig: unknown goal type '" + g + "' (expected " + goalTypeList() + ")");
     if (std::count(goalTypes.begin(), goalTypes.end(), "custom") && goalFile.empty())
         throw Error("EvalConfig: goal type 'custom' needs a goals file (--goal-file)");
     if (crossSteps < 1) throw Error("EvalConfig: field 'crossSteps' must be >= 1");

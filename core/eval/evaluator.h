@@ -71,6 +71,10 @@ struct EvalResult {
     void writePlots(const std::string& pathPrefix) const;
 };
 
+// The goal types evaluate() knows, and them as refusals list them ("patient, 5ch, ... or custom").
+const std::vector<std::string>& goalTypeNames();
+std::string goalTypeList();
+
 // A goal type that cannot be evaluated on the chosen patients (none shows the views it needs).
 struct GoalTypeError : Error {
     using Error::Error;

@@ -182,9 +182,9 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
     for (const auto& s : samples)
         if (s.score < g.atGoalScore) belowGoal.push_back(s);
     // Closer-or-better against far, among the samples the meter does not call at the goal.
-    bool bothSides = false;
-    for (const auto& s : belowGoal) bothSides |= (s.truth != GoalBand::Far) != (belowGoal.front().truth != GoalBand::Far);
-    g.closerScore = bothSides ? bestThreshold(belowGoal, [](const Sample& s) { return s.truth != GoalBand::Far; }) : g.atGoalScore;
+    auto notFar = [](const Sample& s) { return s.truth != GoalBand::Far; };
+    const bool bothSides = std::any_of(belowGoal.begin(), belowGoal.end(), notFar) && !std::all_of(belowGoal.begin(), belowGoal.end(), notFar);
+    g.closerScore = bothSides ? bestThreshold(belowGoal, notFar) : g.atGoalScore;
     std::vector<double> scores;
     for (const auto& s : samples) scores.push_back(s.score);
     std::sort(scores.begin(), scores.end());

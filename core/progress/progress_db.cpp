@@ -1,5 +1,7 @@
 #include "progress/progress_db.h"
 
+#include "common/time_stamp.h"
+
 #include "common/json_util.h"
 
 #include <QDateTime>
@@ -116,8 +118,6 @@ std::string defaultGoalsPath() {
     if (const char* env = std::getenv("TEE_GOALS_FILE"); env && *env) return env;
     return (userDataDir() + "/goals/goals.json").toStdString();
 }
-
-std::string nowIso() { return QDateTime::currentDateTimeUtc().toString(Qt::ISODate).toStdString(); }
 
 std::string ProgressDb::defaultPath() {
     if (const char* env = std::getenv("TEE_PROGRESS_DB"); env && *env) return env;
@@ -243,7 +243,7 @@ int64_t ProgressDb::addTrainee(const std::string& name) {
     QSqlQuery query(QSqlDatabase::database(q(m_connection), false));
     query.prepare("INSERT INTO trainees(name, created) VALUES(?, ?)");
     query.addBindValue(trimmed);
-    query.addBindValue(q(nowIso()));
+    query.addBindValue(q(utcTimestamp()));
     if (!query.exec()) {
         if (auto id = findTrainee(name)) return *id;  // another window added them meanwhile
         fail(m_path, "cannot add the trainee", query.lastError());
@@ -267,7 +267,7 @@ int64_t ProgressDb::beginSession(int64_t traineeId, const std::string& curriculu
     query.addBindValue(qlonglong(traineeId));
     query.addBindValue(q(curriculum));
     query.addBindValue(q(mode));
-    query.addBindValue(q(nowIso()));
+    query.addBindValue(q(utcTimestamp()));
     if (!query.exec()) fail(m_path, "cannot start the session", query.lastError());
     return query.lastInsertId().toLongLong();
 }
@@ -276,7 +276,7 @@ void ProgressDb::endSession(int64_t sessionId) {
     requireWritable("end a session");
     QSqlQuery query(QSqlDatabase::database(q(m_connection), false));
     query.prepare("UPDATE sessions SET ended = ? WHERE id = ?");
-    query.addBindValue(q(nowIso()));
+    query.addBindValue(q(utcTimestamp()));
     query.addBindValue(qlonglong(sessionId));
     if (!query.exec()) fail(m_path, "cannot end the session", query.lastError());
 }

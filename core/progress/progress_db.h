@@ -134,7 +134,4 @@ std::vector<std::string> defaultCurriculaDirs();
 // their images beside it; $TEE_GOALS_FILE overrides it.
 std::string defaultGoalsPath();
 
-// A UTC timestamp as stored ("2026-12-15T15:32:33Z").
-std::string nowIso();
-
 } // namespace teesim::progress

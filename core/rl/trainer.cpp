@@ -141,6 +141,19 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     return c;
 }
 
+GoalPolicy loadGoalPolicy(const std::string& path) {
+    const Json header = CrlAgent::readHeader(path);
+    const CrlConfig cfg = CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
+    if (agentFamily(cfg.preset) != "crl")
+        throw Error(path + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned guidance policy");
+    GoalPolicy p;
+    p.extra = header.value("extra", Json::object());
+    p.sim = simulatorOfModel(p.extra, path);
+    p.agent = std::make_shared<CrlAgent>(cfg, "cpu", 0);
+    p.agent->load(path, true);
+    return p;
+}
+
 usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context) {
     if (!extra.is_object()) return usim::SimulatorConfig::legacy();
     const Json tc = extra.value("train_config", Json::object());

@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 
 namespace teesim::rl {
@@ -58,6 +59,18 @@ int anatomyVersionOfModel(const Json& extra);
 // A warning for a model trained on another anatomy version than this build's patients, or
 // "" when it matches. Names the model file and both versions.
 std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath);
+
+class CrlAgent;
+// A goal-conditioned policy (crl-d, crl-b, crl-ba) loaded for inference (weights only), with
+// its header's extra and the simulator it was trained with: what the trainer, navigate and
+// calibrate guide with. Throws teesim::Error naming the file for a per-view baseline or a bad
+// file; the caller reports anatomyMismatchWarning(extra, path).
+struct GoalPolicy {
+    std::shared_ptr<CrlAgent> agent;
+    usim::SimulatorConfig sim;
+    Json extra;
+};
+GoalPolicy loadGoalPolicy(const std::string& path);
 
 // Files in a run directory.
 struct RunFiles {

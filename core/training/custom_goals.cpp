@@ -3,13 +3,12 @@
 #include "anatomy/cohort.h"
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/time_stamp.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include <chrono>
 #include <cmath>
-#include <ctime>
 #include <filesystem>
 #include <set>
 
@@ -20,15 +19,6 @@ namespace fs = std::filesystem;
 namespace {
 const std::set<std::string> kTopFields = {"format", "version", "goals"};
 const std::set<std::string> kGoalFields = {"name", "cohort", "patient", "pose", "image", "source", "created"};
-
-std::string nowIsoUtc() {
-    const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char buf[32];
-    std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-    return buf;
-}
 
 // A plain file name in the goals' folder (no path parts: a goals file never points elsewhere).
 void checkImageName(const std::string& name, const std::string& context) {
@@ -146,7 +136,7 @@ CustomGoal addCustomGoal(CustomGoals& goals, CustomGoal goal, const cv::Mat& ima
         for (const auto& g : goals.goals) used |= g.image == goal.image;
         if (!used) break;
     }
-    if (goal.created.empty()) goal.created = nowIsoUtc();
+    if (goal.created.empty()) goal.created = utcTimestamp();
     std::vector<unsigned char> png;
     if (!cv::imencode(".png", image, png)) throw Error(goals.imagePath(goal) + ": cannot encode the goal image");
     writeFileAtomic(goals.imagePath(goal), png);

@@ -1,5 +1,6 @@
 // End-to-end tests of tee-cli: argument errors, bad files, outputs, NIfTI round trip.
 
+#include "common/time_stamp.h"
 #include "progress/progress_db.h"
 #include "eval/goal_confidence.h"
 #include "rl/crl_agent.h"
@@ -350,7 +351,7 @@ private Q_SLOTS:
             a.taskId = a.goalView = "me_4ch";
             a.patient = "P006";
             a.mode = "practice";
-            a.started = teesim::progress::nowIso();
+            a.started = teesim::utcTimestamp();
             a.timeLimitS = 180;
             a.startState = a.goalState = teesim::probe::ProbeState{100, 0, 0, 0, 0};
             a.trajectory.resize(1);

@@ -2,6 +2,7 @@
 // DIR/<target>/ (nifti, landmarks, tissues, views, run_config, model, replay, class_map, dicom,
 // curriculum, progress_db, goals, goal_image).
 //   fuzz-seeds DIR
+#include "common/time_stamp.h"
 #include "dicom_writer.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/phantom_generator.h"
@@ -143,7 +144,7 @@ void writeProgressDb(const fs::path& dir) {
     a.taskId = a.goalView = "me_2ch";
     a.patient = "P006";
     a.mode = "assessment";
-    a.started = progress::nowIso();
+    a.started = utcTimestamp();
     a.timeLimitS = 180;
     a.score.metrics = {12.5, 30, 4, 2, 1.5};
     a.score.finalError = {3, 7};

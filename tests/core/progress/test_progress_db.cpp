@@ -4,6 +4,7 @@
 // writers at once) leaving a consistent database with every stored attempt complete.
 // TEE_KILL_SEED replays a sequence of kills.
 
+#include "common/time_stamp.h"
 #include "common/rng.h"
 #include "progress/progress_db.h"
 
@@ -44,7 +45,7 @@ AttemptRecord anAttempt(int64_t session, int samples, double seed) {
     a.mode = "assessment";
     a.guidance = false;
     a.autopilot = true;
-    a.started = nowIso();
+    a.started = utcTimestamp();
     a.timeLimitS = 120;
     a.pass = {4.5, 9.5};
     a.startState = probe::ProbeState{100 + seed, 1, 2, 3, 4};

@@ -3,6 +3,7 @@
 // and last attempt, the sessions, the attempts with their expert reference. An unknown trainee
 // is refused naming the known ones, and an existing report is replaced only whole.
 
+#include "common/time_stamp.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
 #include "progress/progress_db.h"
@@ -35,7 +36,7 @@ progress::AttemptRecord attemptAt(const env::PatientContext& ctx, int64_t sessio
     a.goalView = goal;
     a.mode = mode;
     a.guidance = mode == "practice";
-    a.started = progress::nowIso();
+    a.started = utcTimestamp();
     a.timeLimitS = 180;
     a.startState = ctx.viewStates.at(start);
     a.goalState = ctx.viewStates.at(goal);
