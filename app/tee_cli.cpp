@@ -118,14 +118,18 @@ const char* kCohortUsage =
 
 const char* kTrainUsage =
     "usage: tee-cli train --out DIR [options]\n"
-    "       tee-cli train --resume DIR\n"
+    "       tee-cli train --resume DIR [--refill-replay]\n"
     "\n"
     "Trains a goal-conditioned Contrastive RL policy, or a per-view baseline (--preset sac or rl-tee\n"
     "with --view: one model per view, started around that view and rewarded for moving towards it).\n"
     "Writes DIR/config.json, DIR/metrics.jsonl,\n"
     "DIR/learning_curve.png, DIR/checkpoint.teemodel + DIR/replay-<steps>.bin (atomic, at episode\n"
     "boundaries; the run ends on one) and DIR/model.teemodel (the policy alone, ~4 MB). Ctrl-C\n"
-    "stops (the checkpoint stays at the last boundary); --resume continues exactly.\n"
+    "stops (the checkpoint stays at the last boundary); --resume continues exactly. A run folder\n"
+    "moved to another machine without its replay-<steps>.bin (config.json, checkpoint.teemodel and\n"
+    "metrics.jsonl suffice) resumes with --refill-replay: the replay is collected again with the\n"
+    "checkpoint's policy before learning goes on (no longer bit-identical from there; the model\n"
+    "records the step).\n"
     "\n"
     "options:\n"
     "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n"
@@ -958,7 +962,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
                                 "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "world-size", "rank", "master", "dist-timeout"},
-                         {"help"});
+                         {"help", "refill-replay"});
     if (args.has("help")) {
         std::cout << kTrainUsage;
         return 0;
@@ -970,13 +974,14 @@ int cmdTrain(const std::vector<std::string>& argv) {
     const rl::DistConfig dist = distConfigOf(args);
     if (args.has("resume")) {
         if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
-        rl::Trainer t = rl::Trainer::resume(args.get("resume"));
+        rl::Trainer t = rl::Trainer::resume(args.get("resume"), args.has("refill-replay"));
         t.setDistributed(dist);
         if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
         t.run([] { return g_stop != 0; }, print);
         return 0;
     }
     if (!args.has("out")) throw UsageError("train needs --out DIR (or --resume DIR)");
+    if (args.has("refill-replay")) throw UsageError("--refill-replay goes with --resume DIR");
     rl::TrainConfig c;
     try {
         c.crl = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));

@@ -202,7 +202,7 @@ void Trainer::setDistributed(const DistConfig& dist) {
     }
 }
 
-Trainer Trainer::resume(const std::string& outDir) {
+Trainer Trainer::resume(const std::string& outDir, bool refillReplay) {
     if (!fs::exists(RunFiles::checkpoint(outDir))) throw Error(outDir + ": no checkpoint to resume from");
     Trainer t;
     t.m_dir = outDir;
@@ -212,7 +212,15 @@ Trainer Trainer::resume(const std::string& outDir) {
                     " and this build generates version " + std::to_string(anatomy::kAnatomyVersion) +
                     "; its replay and checkpoint describe other patients. Start a new run (--init " +
                     RunFiles::checkpoint(outDir) + " starts from its weights)");
+    // Rank 0's replay (the other ranks' shards are checked when they load): refused before
+    // anything starts, unless it is to be collected again.
+    const Json extra = parseModelFile(RunFiles::checkpoint(outDir), nullptr).value("extra", Json::object());
+    const std::string replayPath = outDir + "/" + extra.value("replay_file", std::string());
+    if (!refillReplay && !fs::is_regular_file(replayPath))
+        throw Error(replayPath + ": missing replay buffer of the checkpoint (a run folder moved without it resumes with "
+                    "--refill-replay: the replay is collected again with the checkpoint's policy before learning goes on)");
     t.m_resume = true;
+    t.m_refillReplay = refillReplay;
     // The temp files of writes a kill interrupted (the committed files are intact).
     removeStaleTempFiles(outDir);
     return t;
@@ -351,6 +359,9 @@ struct Trainer::Session {
     std::vector<env::StepResult> res;
     std::vector<uint64_t> traj;
     std::vector<std::string> shardFiles;  // this rank's files of the committed checkpoint
+    bool refillReplay = false;            // a resume whose replay is missing collects it again
+    std::vector<int64_t> replayRefills;   // run steps at which the replay was collected again
+    size_t learnAfterStored = 0;          // after a refill: the learner waits for this many stored steps
     Metrics last;
     bool atBoundary = true;
     double finalPos = 0, finalAng = 0, finalReached = 0;
@@ -474,13 +485,21 @@ void Trainer::Session::loadCheckpoint() {
     if (!fs::exists(path)) throw Error(path + ": missing checkpoint of rank " + std::to_string(rank) + " at step " + std::to_string(committed));
     const Json extra = agent->load(path);
     envSteps = extra.at("env_steps").get<int64_t>() / world;
+    if (extra.contains("replay_refills")) replayRefills = extra.at("replay_refills").get<std::vector<int64_t>>();
     const std::string replayPath = dir + "/" + extra.at("replay_file").get<std::string>();
     std::ifstream in(replayPath, std::ios::binary);
-    if (!in) throw Error(replayPath + ": missing replay buffer of the checkpoint");
-    try {
-        replay = ReplayBuffer::load(in);
-    } catch (const Error& e) {
-        throw Error(replayPath + ": " + e.what());
+    if (in) {
+        try {
+            replay = ReplayBuffer::load(in);
+        } catch (const Error& e) {
+            throw Error(replayPath + ": " + e.what());
+        }
+    } else if (refillReplay) {
+        // The replay starts empty; the actors keep acting with the checkpoint's policy.
+        replayRefills.push_back(runSteps());
+        learnAfterStored = std::min(size_t(std::max<int64_t>(C.learningStarts, 1)), C.replayCapacity);
+    } else {
+        throw Error(replayPath + ": missing replay buffer of the checkpoint of rank " + std::to_string(rank));
     }
     rng.setState(rngFromJson(extra.at("rng")));
     if (extra.contains("learner_rng")) learnerRng.setState(rngFromJson(extra.at("learner_rng")));
@@ -502,8 +521,10 @@ void Trainer::Session::loadCheckpoint() {
 Json Trainer::Session::policyExtra() const {
     // What a policy file records of its run (checkpoints too, so that any of them can be
     // evaluated or averaged on its own).
-    return Json{{"env_steps", runSteps()}, {"action_scale", C.env.actionScale.toArray()}, {"cohort", C.cohort}, {"view", C.view},
-                {"train_config", C.toJson()}, {"world_size", world}};
+    Json extra{{"env_steps", runSteps()}, {"action_scale", C.env.actionScale.toArray()}, {"cohort", C.cohort}, {"view", C.view},
+               {"train_config", C.toJson()}, {"world_size", world}};
+    if (!replayRefills.empty()) extra["replay_refills"] = replayRefills;
+    return extra;
 }
 
 void Trainer::Session::checkpoint() {
@@ -560,7 +581,7 @@ void Trainer::Session::collectAndLearn() {
     // data-parallel run every rank must take the same decision (each update averages its
     // gradients with the other ranks').
     const int samplePatients = agent->samplePatients();
-    bool learn = envSteps >= C.learningStarts && replay.size() > 0 &&
+    bool learn = envSteps >= C.learningStarts && replay.size() > 0 && replay.size() >= learnAfterStored &&
                  (samplePatients == 0 || int(replay.patientCount()) >= samplePatients);
     if (dist) learn = dist->allOf(learn);
     const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
@@ -719,8 +740,12 @@ void Trainer::run(const std::function<bool()>& stop, const std::function<void(co
                     "; resume it with the same --world-size, --rank and --master on every rank");
     }
     Session s(m_config, m_dir, dist.get());
+    s.refillReplay = m_refillReplay;
     s.buildPatientsAndEnvironments();
     s.buildAgents(m_resume, m_init);
+    if (s.learnAfterStored > 0 && s.master() && progress)
+        progress("the checkpoint's replay buffer is missing: collecting " + std::to_string(s.learnAfterStored) +
+                 " steps with its policy before learning goes on");
     s.beginEpisodes();
     // Runs on past the step target to the end of the current episodes, so the final
     // checkpoint falls on an episode boundary (the only states a resume restarts from exactly).

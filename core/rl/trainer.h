@@ -86,8 +86,14 @@ public:
     // A new run in `outDir` (created; refused if it already holds a run). `initModel`
     // (optional) starts from a model's weights, for fine-tuning.
     Trainer(TrainConfig config, std::string outDir, std::string initModel = "");
-    // Continues the run in `outDir` from its checkpoint.
-    static Trainer resume(const std::string& outDir);
+    // Continues the run in `outDir` from its checkpoint. A run folder moved to another
+    // machine without its replay buffer (config.json, checkpoint.teemodel and metrics.jsonl
+    // are ~13 MB; the replay is hundreds) is refused naming the missing file, unless
+    // `refillReplay`: then the replay starts empty, the learner waits until it again holds
+    // learningStarts steps collected with the checkpoint's policy, and the run records the
+    // step of the refill (extra "replay_refills"); from there it is no longer bit-identical
+    // to the run that kept its replay.
+    static Trainer resume(const std::string& outDir, bool refillReplay = false);
 
     // Trains until totalSteps or until `stop()` returns true (checked every iteration);
     // `progress` receives each progress line.
@@ -106,6 +112,7 @@ private:
     std::string m_dir;
     std::string m_init;
     bool m_resume = false;
+    bool m_refillReplay = false;
     DistConfig m_dist;
 };
 

@@ -181,6 +181,11 @@ private Q_SLOTS:
         QVERIFY(r.err.contains("--resume"));
         r = run_({"train", "--resume", run});
         QVERIFY2(r.code == 0, qPrintable(r.err));
+        // --refill-replay belongs to --resume.
+        r = run_({"train", "--out", dir.filePath("other"), "--refill-replay"});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("--refill-replay goes with --resume"), qPrintable(r.err));
+        QVERIFY(!QFile::exists(dir.filePath("other")));
         const QString ev = dir.filePath("eval");
         r = run_({"eval", "--model", run + "/model.teemodel", "--patients", "1", "--runs", "1", "--goals", "patient,5ch",
                   "--out", ev});

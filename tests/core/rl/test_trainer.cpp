@@ -107,6 +107,42 @@ private Q_SLOTS:
         QCOMPARE(b.at("extra").at("env_steps").get<int>(), 160);
         QVERIFY_THROWS_EXCEPTION(Error, Trainer::resume(freshDir("nothing")));
 
+        // A run folder moved without its replay: refused naming the file (nothing written),
+        // or, with refillReplay, collected again before learning goes on; the run ends on its
+        // step target and records the refill.
+        const std::string moved = freshDir("moved");
+        {
+            Trainer t(tinyConfig(), moved);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        const Json movedCk = CrlAgent::readHeader(RunFiles::checkpoint(moved));
+        const std::string replayFile = movedCk.at("extra").at("replay_file").get<std::string>();
+        fs::remove(moved + "/" + replayFile);
+        const std::string refused = testing::errorOf([&] { Trainer::resume(moved); });
+        QVERIFY2(refused.find(replayFile) != std::string::npos && refused.find("--refill-replay") != std::string::npos,
+                 refused.c_str());
+        std::vector<std::string> lines;
+        Trainer::resume(moved, /*refillReplay=*/true).run({}, [&](const std::string& l) { lines.push_back(l); });
+        QVERIFY(!lines.empty() && lines.front().find("replay buffer is missing") != std::string::npos);
+        const Json refilled = CrlAgent::readHeader(RunFiles::checkpoint(moved)).at("extra");
+        QCOMPARE(refilled.at("env_steps").get<int>(), 160);
+        QCOMPARE(refilled.at("replay_refills"), Json::array({80}));
+        QVERIFY(fs::exists(moved + "/" + refilled.at("replay_file").get<std::string>()));
+        // The learner waited for learningStarts (32) new steps (at 96 steps it had done fewer
+        // updates than the run that kept its replay), then caught up with the updates due.
+        auto updatesAt = [](const std::string& dir, int steps) {
+            std::ifstream in(RunFiles::metrics(dir));
+            std::string line;
+            while (std::getline(in, line))
+                if (const Json r = Json::parse(line); r.at("env_steps").get<int>() == steps) return r.at("updates").get<int>();
+            return -1;
+        };
+        QVERIFY2(updatesAt(moved, 96) >= 0 && updatesAt(moved, 96) < updatesAt(full, 96),
+                 (std::to_string(updatesAt(moved, 96)) + " vs " + std::to_string(updatesAt(full, 96))).c_str());
+        QCOMPARE(updatesAt(moved, 160), updatesAt(full, 160));
+        QVERIFY(CrlAgent::readHeader(RunFiles::model(moved)).at("extra").contains("replay_refills"));
+
         // The model and run config record the anatomy they trained on; a run of another
         // anatomy version is not resumed (its replay holds other patients), and nothing in
         // the folder changes.
