@@ -17,6 +17,7 @@
 #include "env/vector_env.h"
 #include "eval/evaluator.h"
 #include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
 #include "probe/kinematics.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
@@ -230,14 +231,16 @@ const char* kNavigateUsage =
     "usage: tee-cli navigate [patient options] --view START --goal GOAL [--model PATH | --exact-hint] [options]\n"
     "\n"
     "The autopilot from one view of the patient to another view's image, as the trainer runs it:\n"
-    "the guidance policy's critic search (or its actor, or the exact hint), one move per step until\n"
-    "the goal is reached (within 5 mm and 10 degrees) or the step limit.\n"
+    "the guidance policy's default guidance (the one `tee-cli calibrate` chose for it, else the critic\n"
+    "search), its actor or critic search when asked, or the exact hint, one move per step until the\n"
+    "goal is reached (within 5 mm and 10 degrees) or the step limit.\n"
     "\n"
     "%s"
     "  --view ID           the start view\n"
     "  --goal ID           the goal view (its image is the goal)\n"
     "  --model PATH        the guidance policy [the shipped models/crl-ba.teemodel]\n"
-    "  --actor             follow the policy's 5-DOF action instead of its critic search\n"
+    "  --actor             follow the policy's 5-DOF action (actor)\n"
+    "  --search            follow the critic's best single-DOF move (critic search)\n"
     "  --exact-hint        follow the exact hint (knows the goal pose; no model)\n"
     "  --steps N           step limit [64]\n"
     "  --video PATH        write the run as a video: .mp4 (or .png, an animated PNG; used when MP4 is\n"
@@ -254,6 +257,11 @@ const char* kCalibrateUsage =
     "30 degrees) and 'far' are written into the model file (atomically), with the confusion table\n"
     "printed. Scores below the lowest 5 % of the calibration's make the trainer call the policy unsure.\n"
     "\n"
+    "It also chooses the guidance the trainer and navigate use by default: on the same patients,\n"
+    "--guidance-runs episodes per Patient goal and per ordered pair of the model's start views\n"
+    "(view to view) with the actor and with the critic search; the one that reaches more goals\n"
+    "(a tie: the lower angle error) is recorded beside the calibration.\n"
+    "\n"
     "options:\n"
     "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
     "  --out PATH          where to write the calibrated model [the model itself]\n"
@@ -261,6 +269,9 @@ const char* kCalibrateUsage =
     "  --split NAME        train, val or test [val]\n"
     "  --patients N        the first N patients of the split (0: all) [24]\n"
     "  --samples N         observations per patient and view [16]\n"
+    "  --guidance-runs N   episodes per patient and goal for the choice of the default guidance;\n"
+    "                      0 keeps the model's recorded choice [1]\n"
+    "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [7]\n";
 
 std::string withPatientOptions(const char* usage) {
@@ -735,6 +746,26 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 } // namespace
 
+// Episodes as the model's training run had them: its action scale, observation size, episode
+// length and simulator, and (unless the user gave --cross-views) cross goals between its start views.
+void evaluateAsTrained(eval::EvalConfig& c, const Json& extra, int observationSize, const usim::SimulatorConfig& sim,
+                       bool crossViewsFromModel) {
+    const Json e = extra.value("train_config", Json::object()).value("env", Json::object());
+    if (e.contains("action_scale")) {
+        const auto a = e["action_scale"].get<std::vector<double>>();
+        if (a.size() == 5) c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+    }
+    if (crossViewsFromModel && e.contains("start_views") && e["start_views"].is_array()) {
+        std::vector<std::string> trained;
+        for (const auto& v : e["start_views"])
+            if (v.is_string() && v.get<std::string>() != "me_5ch") trained.push_back(v.get<std::string>());
+        if (trained.size() >= 2) c.crossViews = trained;
+    }
+    c.env.observationSize = observationSize;
+    c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
+    c.sim = sim;
+}
+
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
                                 "cross-views", "cross-steps", "goal-file"},
@@ -796,7 +827,6 @@ int cmdEval(const std::vector<std::string>& argv) {
                 if (actionScale && *actionScale != scale)
                     throw Error(path + ": trained with another action scale than the other models; they cannot share episodes");
                 actionScale = scale;
-                c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
             }
         }
         // Observations rendered as in the model's training run (its simulator config); the
@@ -807,16 +837,7 @@ int cmdEval(const std::vector<std::string>& argv) {
             warnings.push_back(w);
         }
         if (!haveEnv) {
-            // Cross goals pair up the views the model was trained around.
-            if (!args.has("cross-views") && e.contains("start_views") && e["start_views"].is_array()) {
-                std::vector<std::string> trained;
-                for (const auto& v : e["start_views"])
-                    if (v.is_string() && v.get<std::string>() != "me_5ch") trained.push_back(v.get<std::string>());
-                if (trained.size() >= 2) c.crossViews = trained;
-            }
-            c.env.observationSize = agent->config().observationSize;
-            c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
-            c.sim = sim;
+            evaluateAsTrained(c, extra, agent->config().observationSize, sim, !args.has("cross-views"));
             haveEnv = true;
         } else if (agent->config().observationSize != c.env.observationSize) {
             throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
@@ -1043,8 +1064,42 @@ rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
     return p;
 }
 
+// The guidance the trainer uses by default for `policy`: its actor and its critic search on
+// the calibration's patients, Patient goals and view to view, as trained (eval/guidance_choice.h).
+eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const eval::CalibrationConfig& c, int runs, int threads,
+                                           const std::function<void(const std::string&)>& progress) {
+    eval::EvalConfig e;
+    e.cohort = c.cohort;
+    e.split = c.split;
+    e.maxPatients = c.maxPatients;
+    e.runs = runs;
+    e.threads = threads;
+    e.seed = c.seed;
+    e.goalTypes = eval::guidanceChoiceGoalTypes();
+    evaluateAsTrained(e, policy.extra, c.observationSize, policy.sim, true);
+    // One agent for every worker thread in turn (the guidance passes are small).
+    auto mutex = std::make_shared<std::mutex>();
+    auto guideWith = [agent = policy.agent, mutex](bool search) {
+        return eval::PolicyFn([agent, mutex, search](const cv::Mat& o, const cv::Mat& g) {
+            std::lock_guard lock(*mutex);
+            return agent->guide(o.data, g.data, search).action;
+        });
+    };
+    const eval::PolicyFn actor = guideWith(false), search = guideWith(true);
+    const eval::EvalResult r = eval::evaluate(e,
+                                              {{"actor", [actor](uint64_t, const std::string&) { return actor; }},
+                                               {"critic search", [search](uint64_t, const std::string&) { return search; }}},
+                                              progress);
+    eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search");
+    choice.cohort = e.cohort;
+    choice.split = e.split;
+    choice.runs = runs;
+    choice.seed = e.seed;
+    return choice;
+}
+
 int cmdCalibrate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "seed"}, {"help"});
+    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed"}, {"help"});
     if (args.has("help")) {
         std::cout << kCalibrateUsage;
         return 0;
@@ -1057,6 +1112,8 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
     c.samplesPerGoal = int(args.getInt("samples", c.samplesPerGoal, 1, 100000));
     c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    const int guidanceRuns = int(args.getInt("guidance-runs", 1, 0, 1000));
+    const int threads = int(args.getInt("threads", 2, 1, 64));
     try {
         c.validate();
     } catch (const Error& e) {
@@ -1066,25 +1123,32 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     rl::GoalPolicy policy = loadGoalPolicy(modelPath);
     c.observationSize = policy.agent->config().observationSize;
     c.sim = policy.sim;
+    auto progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
     const eval::GoalConfidence g = eval::calibrateGoalConfidence(
-        c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; },
-        [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+        c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
     std::printf("%s", g.markdown().c_str());
     Json extra = policy.extra;
     extra[eval::kGoalConfidenceKey] = g.toJson();
+    if (guidanceRuns > 0) {
+        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, guidanceRuns, threads, progress);
+        std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
+        extra[eval::kDefaultGuidanceKey] = choice.toJson();
+    }
     policy.agent->saveModel(out, extra);
     std::printf("calibration written to %s\n", out.c_str());
     return 0;
 }
 
 int cmdNavigate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}), {"help", "actor", "exact-hint"});
+    const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}), {"help", "actor", "search", "exact-hint"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kNavigateUsage);
         return 0;
     }
     if (!args.has("view") || !args.has("goal")) throw UsageError("navigate needs --view START and --goal GOAL");
-    if (args.has("exact-hint") && (args.has("model") || args.has("actor"))) throw UsageError("--exact-hint needs no model (drop --model and --actor)");
+    if (args.has("exact-hint") && (args.has("model") || args.has("actor") || args.has("search")))
+        throw UsageError("--exact-hint needs no model (drop --model, --actor and --search)");
+    if (args.has("actor") && args.has("search")) throw UsageError("give either --actor or --search");
     const int steps = int(args.getInt("steps", 64, 1, 10000));
     const double fps = args.getDouble("fps", video::kDefaultFps);
     if (!(fps > 0 && fps <= 60)) throw UsageError("--fps must be in (0, 60]");
@@ -1093,12 +1157,15 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     std::shared_ptr<rl::CrlAgent> agent;
     usim::SimulatorConfig sim;
     std::string guide = "exact hint";
+    bool search = true;
     if (!args.has("exact-hint")) {
         const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
         rl::GoalPolicy policy = loadGoalPolicy(modelPath);
         agent = policy.agent;
         sim = policy.sim;
-        guide = args.has("actor") ? "the policy's actor (" + modelPath + ")" : "the policy's critic search (" + modelPath + ")";
+        const std::optional<eval::GuidanceChoice> recorded = eval::recordedGuidance(policy.extra, modelPath);
+        search = args.has("search") || (!args.has("actor") && (!recorded || recorded->search));
+        guide = std::string(search ? "the policy's critic search (" : "the policy's actor (") + modelPath + ")";
     }
     const LoadedPatient lp = loadPatient(args);
     const env::PatientContextPtr ctx = env::buildContext(lp.patient, sim, {startId, goalId});
@@ -1113,7 +1180,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
         if (!agent) return training::exactHintAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
-        return agent->guide(obs.data, goalObs.data, !args.has("actor")).action;
+        return agent->guide(obs.data, goalObs.data, search).action;
     };
     const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
     std::vector<video::VideoFrame> frames;

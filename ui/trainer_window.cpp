@@ -7,6 +7,7 @@
 
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
+#include "eval/guidance_choice.h"
 #include "ui/anatomy_view.h"
 #include "ui/curriculum_panel.h"
 #include "ui/guidance_view.h"
@@ -312,6 +313,7 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     m_errors->setWordWrap(true);
     form->addRow(QStringLiteral("To the goal"), m_errors);
     m_policyLabel = new QLabel(QStringLiteral("No guidance model loaded: manual training."), form->parentWidget());
+    m_policyLabel->setObjectName("policy_label");
     m_policyLabel->setWordWrap(true);
     form->addRow(QStringLiteral("Policy"), m_policyLabel);
     m_guideModeBox = new QComboBox(form->parentWidget());
@@ -510,6 +512,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         std::optional<eval::GoalConfidence> confidence;
         if (extra.contains(eval::kGoalConfidenceKey))
             confidence = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path.toStdString() + ": goal_confidence");
+        const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, path.toStdString());
         m_guideWatcher.waitForFinished();
         m_agent = policy.agent;
         m_confidence = confidence;
@@ -524,6 +527,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
                          .arg(QString::fromStdString(trained.sector.polarGrid),
                               QString::fromStdString(m_bank->simulatorConfig().sector.polarGrid));
         if (!m_confidence) label += QStringLiteral(" — no confidence meter (calibrate it: tee-cli calibrate --model)");
+        if (choice) label += QStringLiteral(" — default guidance: ") + QString::fromStdString(choice->summary());
         if (const std::string w = rl::anatomyMismatchWarning(extra, path.toStdString()); !w.empty()) {
             label += QStringLiteral(" — warning: ") + QString::fromStdString(w);
             m_policyWarning = QString::fromStdString(w);
@@ -531,7 +535,8 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
             m_policyWarning.clear();
         }
         m_policyLabel->setText(label);
-        requestGuidance();
+        // The guidance the calibration found better for this model (the critic search without one).
+        setCriticSearch(!choice || choice->search);
         return true;
     } catch (const std::exception& e) {
         m_agent.reset();

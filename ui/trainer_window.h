@@ -82,6 +82,9 @@ public:
     void setState(const probe::ProbeState& s);
     // Frames shown so far in the live view (a test hook: each finished render counts).
     int framesShown() const { return m_framesShown; }
+    // The live frame shown is of the probe's current state (no render in flight); true
+    // without a patient. Errors and the goal check count only then.
+    bool showsCurrentState() const { return !m_ctx || (m_shownState && *m_shownState == m_state && !m_renderPending); }
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;

@@ -3,6 +3,7 @@
 #include "common/time_stamp.h"
 #include "progress/progress_db.h"
 #include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
 #include "rl/crl_agent.h"
 #include "training/custom_goals.h"
 
@@ -251,6 +252,36 @@ private Q_SLOTS:
         QVERIFY(conf.samples > 0 && conf.closerScore <= conf.atGoalScore);
         QVERIFY(extra.contains("train_config"));  // the rest of the header kept
         QVERIFY(!rl::CrlAgent::readHeader((run + "/model.teemodel").toStdString()).at("extra").contains(eval::kGoalConfidenceKey));
+        // ... and the default guidance chosen on the same patients' episodes, by the rule.
+        QVERIFY2(r.out.contains("default guidance: ") && r.out.contains("| critic search"), qPrintable(r.out));
+        const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, "calibrated");
+        QVERIFY(choice && choice->actor.episodes > 0 && choice->actor.episodes == choice->critic.episodes);
+        QCOMPARE(choice->patients, 1);
+        if (std::abs(choice->actor.reached - choice->critic.reached) > eval::kGuidanceTieShare)
+            QCOMPARE(choice->search, choice->critic.reached > choice->actor.reached);
+        else
+            QCOMPARE(choice->search, choice->critic.angleDeg <= choice->actor.angleDeg);
+        // Navigate follows the recorded choice unless told otherwise.
+        {
+            const std::string src = calibrated.toStdString(), actorFirst = dir.filePath("actor-first.teemodel").toStdString();
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(src).at("config"), "c"), "cpu", 0);
+            Json e = a.load(src, true);
+            e[eval::kDefaultGuidanceKey]["mode"] = "actor";
+            a.saveModel(actorFirst, e);
+            for (const auto& [flag, guide] : std::vector<std::pair<QString, QString>>{{"", "the policy's actor"}, {"--search", "the policy's critic search"}}) {
+                QStringList args{"navigate", "--view", "me_4ch", "--goal", "me_2ch", "--steps", "2", "--model", QString::fromStdString(actorFirst)};
+                if (!flag.isEmpty()) args << flag;
+                r = run_(args);
+                QVERIFY2(r.code == 0 && r.out.contains("| " + guide + " ("), qPrintable(r.out + r.err));
+            }
+            r = run_({"navigate", "--view", "me_4ch", "--goal", "me_2ch", "--actor", "--search", "--model", QString::fromStdString(actorFirst)});
+            QCOMPARE(r.code, 2);
+        }
+        // --guidance-runs 0 keeps the recorded choice.
+        r = run_({"calibrate", "--model", calibrated, "--patients", "1", "--samples", "4", "--guidance-runs", "0", "--out", dir.filePath("again.teemodel")});
+        QVERIFY2(r.code == 0 && !r.out.contains("default guidance: "), qPrintable(r.out + r.err));
+        QCOMPARE(rl::CrlAgent::readHeader(dir.filePath("again.teemodel").toStdString()).at("extra").at(eval::kDefaultGuidanceKey),
+                 extra.at(eval::kDefaultGuidanceKey));
         // A model of another anatomy version: warned about, and its rows are marked.
         {
             const std::string src = (run + "/model.teemodel").toStdString(), old = dir.filePath("v1.teemodel").toStdString();

@@ -10,6 +10,7 @@
 #include "common/json_util.h"
 #include "rl/crl_agent.h"
 #include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
 #include "training/custom_goals.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
@@ -27,6 +28,7 @@
 
 #include <QtTest/QtTest>
 #include <QComboBox>
+#include <QLabel>
 #include <QStandardItemModel>
 
 using namespace teesim;
@@ -91,6 +93,8 @@ private:
     void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, 60000); }
     // Waits until the renders queued by the last change are shown (the last one matches the state).
     void settle() {
+        // The frame shown is the state's, then no further frame comes.
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), 60000);
         int seen = -1;
         while (seen != m_window->framesShown()) {
             seen = m_window->framesShown();
@@ -378,6 +382,36 @@ private Q_SLOTS:
         QVERIFY(!m_window->loadPolicy(badPath, &why));
         QVERIFY2(why.contains("at_goal_score"), qPrintable(why));
         m_window->selectGoal("");
+        // The guidance the calibration chose for a model is the window's default (the
+        // critic search without a choice); a malformed choice refuses the model, naming it.
+        eval::GuidanceChoice actorFirst;
+        actorFirst.search = false;
+        actorFirst.actor = {0.8, 6, 2, 10};
+        actorFirst.critic = {0.6, 7, 2, 10};
+        const QString choicePath = smallPolicy("ui_actor_first.teemodel", sure);
+        auto rewrite = [&](const Json& choice) {
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(choicePath.toStdString()).at("config"), "c"), "cpu", 0);
+            Json e = a.load(choicePath.toStdString(), true);
+            e[eval::kDefaultGuidanceKey] = choice;
+            a.saveModel(choicePath.toStdString(), e);
+        };
+        rewrite(actorFirst.toJson());
+        auto* modeBox = m_window->findChild<QComboBox*>("guide_mode");
+        QVERIFY(modeBox);
+        QVERIFY(m_window->criticSearch());
+        QVERIFY2(m_window->loadPolicy(choicePath, &why), qPrintable(why));
+        QVERIFY(!m_window->criticSearch());
+        QCOMPARE(modeBox->currentData().toBool(), false);
+        auto* policyLabel = m_window->findChild<QLabel*>("policy_label");
+        QVERIFY(policyLabel);
+        QVERIFY2(policyLabel->text().contains("default guidance: actor (validation: 80 %"), qPrintable(policyLabel->text()));
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_sure.teemodel", sure), &why), qPrintable(why));
+        QVERIFY(m_window->criticSearch());
+        Json badChoice = actorFirst.toJson();
+        badChoice["mode"] = "both";
+        rewrite(badChoice);
+        QVERIFY(!m_window->loadPolicy(choicePath, &why));
+        QVERIFY2(why.contains("default_guidance") && why.contains("mode"), qPrintable(why));
     }
 
     void savedGoalsAndGoalImagesFromFiles() {

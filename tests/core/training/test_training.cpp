@@ -10,6 +10,8 @@
 #include "training/custom_goals.h"
 #include "training/guidance_stability.h"
 #include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
+#include "test_util.h"
 #include "views/view_catalogue.h"
 
 #include <QtTest/QtTest>
@@ -362,6 +364,59 @@ private Q_SLOTS:
         bad = g.toJson();
         bad.erase("unsure_score");
         QVERIFY_THROWS_EXCEPTION(Error, eval::GoalConfidence::fromJson(bad, "t"));
+    }
+
+    void theDefaultGuidanceIsTheOneThatReachesMoreGoals() {
+        // Episodes of the two guidances: the one reaching more goals wins; within one in a
+        // hundred, the lower mean angle error.
+        auto episodes = [](const std::string& policy, int reached, int total, double angleDeg, const std::string& patient) {
+            std::vector<eval::EpisodeRecord> v;
+            for (int i = 0; i < total; ++i) {
+                eval::EpisodeRecord e;
+                e.policy = policy;
+                e.goalType = i % 2 ? "cross" : "patient";
+                e.patient = patient;
+                e.angleDeg = angleDeg;
+                e.positionMm = 3;
+                e.reached = i < reached;
+                v.push_back(e);
+            }
+            return v;
+        };
+        auto result = [&](int actorReached, double actorDeg, int searchReached, double searchDeg) {
+            eval::EvalResult r;
+            for (auto part : {episodes("actor", actorReached, 100, actorDeg, "P1"), episodes("critic search", searchReached, 100, searchDeg, "P2"),
+                              episodes("stay still", 100, 100, 0.0, "P3")})
+                r.episodes.insert(r.episodes.end(), part.begin(), part.end());
+            return r;
+        };
+        eval::GuidanceChoice c = eval::chooseGuidance(result(80, 9, 70, 5), "actor", "critic search");
+        QVERIFY(!c.search);
+        QCOMPARE(c.actor.reached, 0.8);
+        QCOMPARE(c.critic.reached, 0.7);
+        QCOMPARE(c.actor.episodes, 100);
+        QCOMPARE(c.patients, 2);  // the other policies' episodes are not counted
+        QVERIFY2(c.summary().find("actor") == 0 && c.summary().find("80 %") != std::string::npos, c.summary().c_str());
+        QVERIFY(eval::chooseGuidance(result(70, 5, 80, 9), "actor", "critic search").search);
+        // A tie in reached goals: the lower angle error.
+        QVERIFY(eval::chooseGuidance(result(80, 5, 80, 9), "actor", "critic search").search == false);
+        QVERIFY(eval::chooseGuidance(result(80, 9, 80, 5), "actor", "critic search").search);
+        QVERIFY_THROWS_EXCEPTION(Error, eval::chooseGuidance(result(80, 9, 80, 5), "actor", "crl-ba"));
+        // Recorded in a model's extra and read back; a malformed record names the field.
+        c.split = "val";
+        c.runs = 2;
+        const Json extra{{eval::kDefaultGuidanceKey, c.toJson()}};
+        const std::optional<eval::GuidanceChoice> back = eval::recordedGuidance(extra, "m.teemodel");
+        QVERIFY(back && !back->search && back->critic.reached == 0.7 && back->runs == 2 && back->split == "val");
+        QVERIFY(!eval::recordedGuidance(Json{{"env_steps", 5}}, "m.teemodel"));
+        Json bad = extra;
+        bad[eval::kDefaultGuidanceKey]["mode"] = "both";
+        std::string message = testing::errorOf([&] { eval::recordedGuidance(bad, "m.teemodel"); });
+        QVERIFY2(message.find("m.teemodel") != std::string::npos && message.find("mode") != std::string::npos, message.c_str());
+        bad = extra;
+        bad[eval::kDefaultGuidanceKey]["search"]["reached"] = 1.5;
+        message = testing::errorOf([&] { eval::recordedGuidance(bad, "m.teemodel"); });
+        QVERIFY2(message.find("reached") != std::string::npos, message.c_str());
     }
 };
 
