@@ -123,7 +123,7 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     const Observation goal = observe(m_episode.goal, m_rng.nextU64());
     m_goalImage = spec.goalImageOverride.empty() ? goal.image : spec.goalImageOverride;
     m_goalPlane = goal.plane;
-    TEE_CHECK(m_goalImage.rows == m_config.observationSize && m_goalImage.cols == m_config.observationSize);
+    TEE_CHECK(!m_render || (m_goalImage.rows == m_config.observationSize && m_goalImage.cols == m_config.observationSize));
     m_state = m_episode.start;
     return result(observe(m_state, m_rng.nextU64()));
 }
@@ -139,7 +139,7 @@ Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSee
     Observation o;
     o.state = s;
     o.plane = m_ctx->kinematics->forward(s).plane;
-    o.image = m_ctx->simulator->render(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed).bmode;
+    if (m_render) o.image = m_ctx->simulator->render(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed).bmode;
     return o;
 }
 

@@ -107,6 +107,11 @@ public:
     void setPatients(std::vector<std::string> patientIds);
     const std::vector<std::string>& patients() const { return m_patientIds; }
 
+    // Off: observations and goal images are not rendered (left empty), for policies that do
+    // not look at them (evaluation's stay-still and random rows); states, planes, errors and
+    // the random stream are the same as with rendering.
+    void setRendering(bool on) { m_render = on; }
+
     Rng::State rngState() const { return m_rng.state(); }
     void setRngState(const Rng::State& s) { m_rng.setState(s); }
 
@@ -126,6 +131,7 @@ private:
     probe::ImagePlane m_goalPlane;
     int m_step = 0;
     uint64_t m_frame = 0;
+    bool m_render = true;
 };
 
 } // namespace teesim::env

@@ -52,7 +52,8 @@ void EvalConfig::validate() const {
 }
 
 NamedPolicy stayStillPolicy() {
-    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); }};
+    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); },
+            /*blind=*/true};
 }
 
 NamedPolicy randomPolicy() {
@@ -63,7 +64,8 @@ NamedPolicy randomPolicy() {
                     for (auto& x : a) x = rng->uniform(-1, 1);
                     return a;
                 });
-            }};
+            },
+            /*blind=*/true};
 }
 
 EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
@@ -207,6 +209,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
             env::EnvConfig ec = config.env;
             if (job.goalType == "cross") ec.episodeLength = config.crossSteps;
             env::NavigationEnv e(bank, {job.patient}, ec, config.seed + uint64_t(j));
+            e.setRendering(!policies[p].blind);
             env::StepResult r = e.reset(job.spec);
             EpisodeRecord rec{policies[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
                               r.error.positionMm, r.error.angleDeg, false};

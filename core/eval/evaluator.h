@@ -25,6 +25,9 @@ struct NamedPolicy {
     // means the policy has no model for that view (per-view baselines), and the episode is
     // left out of its rows.
     std::function<PolicyFn(uint64_t seed, const std::string& goalView)> make;
+    // Acts without looking at the images (stay still, random): its episodes are stepped
+    // without rendering, with the same poses and errors.
+    bool blind = false;
 };
 
 struct EvalConfig {

@@ -366,6 +366,53 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, eval::GoalConfidence::fromJson(bad, "t"));
     }
 
+    void blindPoliciesEndWhereTheyWouldWithImages() {
+        // Stay still and random are stepped without rendering; the same policies told to
+        // look end every episode at the same errors.
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 2;
+        c.goalTypes = {"patient", "5ch"};
+        c.env.episodeLength = 12;
+        auto looking = [](eval::NamedPolicy p) {
+            p.name += " (looking)";
+            p.blind = false;
+            return p;
+        };
+        QVERIFY(eval::stayStillPolicy().blind && eval::randomPolicy().blind);
+        const eval::EvalResult r = eval::evaluate(c, {eval::stayStillPolicy(), eval::randomPolicy(), looking(eval::stayStillPolicy()),
+                                                      looking(eval::randomPolicy())});
+        std::map<std::string, std::vector<const eval::EpisodeRecord*>> byPolicy;
+        for (const auto& e : r.episodes) byPolicy[e.policy].push_back(&e);
+        QCOMPARE(byPolicy.size(), size_t(4));
+        for (const std::string name : {"stay still", "random"}) {
+            const auto& blind = byPolicy.at(name);
+            const auto& seeing = byPolicy.at(name + " (looking)");
+            QCOMPARE(blind.size(), size_t(10));
+            QCOMPARE(blind.size(), seeing.size());
+            for (size_t i = 0; i < blind.size(); ++i) {
+                QCOMPARE(blind[i]->view, seeing[i]->view);
+                QCOMPARE(blind[i]->positionMm, seeing[i]->positionMm);
+                QCOMPARE(blind[i]->angleDeg, seeing[i]->angleDeg);
+                QCOMPARE(blind[i]->reached, seeing[i]->reached);
+            }
+        }
+        // Random moves: its episodes end elsewhere than they start.
+        QVERIFY(byPolicy.at("random")[0]->positionMm != byPolicy.at("random")[0]->startPositionMm);
+        // Without rendering an environment still steps the poses and measures the errors.
+        auto bank = std::make_shared<const env::PatientBank>(anatomy::Cohort::byName("default"), usim::SimulatorConfig{}, 2,
+                                                             std::vector<std::string>{"me_4ch"});
+        env::EnvConfig ec;
+        ec.startViews = {"me_4ch"};
+        env::NavigationEnv blindEnv(bank, {"P006"}, ec, 3), seeingEnv(bank, {"P006"}, ec, 3);
+        blindEnv.setRendering(false);
+        env::StepResult a = blindEnv.reset(), b = seeingEnv.reset();
+        QVERIFY(a.observation.image.empty() && blindEnv.goalImage().empty() && !b.observation.image.empty());
+        a = blindEnv.step({1, 0, 0, 0, 0});
+        b = seeingEnv.step({1, 0, 0, 0, 0});
+        QCOMPARE(a.error.positionMm, b.error.positionMm);
+    }
+
     void theDefaultGuidanceIsTheOneThatReachesMoreGoals() {
         // Episodes of the two guidances: the one reaching more goals wins; within one in a
         // hundred, the lower mean angle error.
