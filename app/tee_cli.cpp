@@ -766,6 +766,62 @@ void evaluateAsTrained(eval::EvalConfig& c, const Json& extra, int observationSi
     c.sim = sim;
 }
 
+// A model the evaluator's worker threads share, one call at a time.
+struct SharedModel {
+    std::shared_ptr<rl::Agent> agent;
+    std::shared_ptr<std::mutex> mutex = std::make_shared<std::mutex>();
+};
+
+// Models as one evaluation policy: `byView` maps a goal view to its model ("" for every
+// view: a goal-conditioned model). `search`: critic-guided action selection instead of the
+// actor. It acts for one episode (make) and for the evaluator's lockstep episodes at once
+// (batch: one forward pass per model and step).
+eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::string, SharedModel>& byView, bool search) {
+    for (const auto& [view, m] : byView)
+        if (search && !std::dynamic_pointer_cast<rl::CrlAgent>(m.agent))
+            throw Error(name + ": critic search needs a CRL model (this one is " + m.agent->config().preset + ")");
+    auto find = [byView](const std::string& view) -> std::optional<SharedModel> {
+        auto it = byView.find(view);
+        if (it == byView.end()) it = byView.find("");
+        if (it == byView.end()) return std::nullopt;
+        return it->second;
+    };
+    auto toDouble = [](const std::array<float, 5>& a) { return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]}; };
+    eval::NamedPolicy p;
+    p.name = name;
+    p.make = [find, search, toDouble](uint64_t, const std::string& view) {
+        const std::optional<SharedModel> m = find(view);
+        if (!m) return eval::PolicyFn();
+        return eval::PolicyFn([m = *m, search, toDouble](const cv::Mat& o, const cv::Mat& g) {
+            std::lock_guard lock(*m.mutex);
+            return toDouble(search ? std::static_pointer_cast<rl::CrlAgent>(m.agent)->actBySearch(o.data, g.data)
+                                   : m.agent->act(o.data, g.data, true));
+        });
+    };
+    p.batch = [find, search, toDouble, name](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs,
+                                             const std::vector<cv::Mat>& goals) {
+        std::map<rl::Agent*, std::pair<SharedModel, std::vector<size_t>>> groups;  // the episodes of each model
+        for (size_t i = 0; i < views.size(); ++i) {
+            const std::optional<SharedModel> m = find(views[i]);
+            if (!m) throw Error(name + ": no model for goal view " + views[i]);
+            auto& group = groups[m->agent.get()];
+            group.first = *m;
+            group.second.push_back(i);
+        }
+        std::vector<std::array<double, 5>> out(views.size());
+        for (const auto& [agent, group] : groups) {
+            const auto& [m, idx] = group;
+            std::vector<const uint8_t*> o, g;
+            for (size_t i : idx) o.push_back(obs[i].data), g.push_back(goals[i].data);
+            std::lock_guard lock(*m.mutex);
+            const auto a = search ? std::static_pointer_cast<rl::CrlAgent>(m.agent)->actBySearchBatch(o, g) : m.agent->actBatch(o, g, true);
+            for (size_t k = 0; k < idx.size(); ++k) out[idx[k]] = toDouble(a[k]);
+        }
+        return out;
+    };
+    return p;
+}
+
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
                                 "cross-views", "cross-steps", "goal-file"},
@@ -847,15 +903,6 @@ int cmdEval(const std::vector<std::string>& argv) {
         }
         return std::make_pair(agent, extra);
     };
-    // One agent used by all worker threads in turn (inference is cheap next to simulation).
-    auto policyOf = [](std::shared_ptr<rl::Agent> agent) {
-        auto mutex = std::make_shared<std::mutex>();
-        return eval::PolicyFn([agent, mutex](const cv::Mat& o, const cv::Mat& g) {
-            std::lock_guard lock(*mutex);
-            const auto a = agent->act(o.data, g.data, true);
-            return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
-        });
-    };
     // A model of another anatomy version is marked in its rows too (beside the warning above the tables).
     auto marked = [](std::string name, const Json& extra) {
         const int v = rl::anatomyVersionOfModel(extra);
@@ -872,22 +919,13 @@ int cmdEval(const std::vector<std::string>& argv) {
             // Several models: each row names its file.
             const std::string name = marked(
                 agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), extra);
-            const eval::PolicyFn fn = policyOf(agent);
-            policies.push_back({name, [fn](uint64_t, const std::string&) { return fn; }});
-            if (args.has("search")) {
-                auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(agent);
-                auto mutex = std::make_shared<std::mutex>();
-                const eval::PolicyFn search([crl, mutex](const cv::Mat& o, const cv::Mat& g) {
-                    std::lock_guard lock(*mutex);
-                    const auto a = crl->actBySearch(o.data, g.data);
-                    return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]};
-                });
-                policies.push_back({name + " + critic search", [search](uint64_t, const std::string&) { return search; }});
-            }
+            const SharedModel model{agent};
+            policies.push_back(modelPolicy(name, {{"", model}}, false));
+            if (args.has("search")) policies.push_back(modelPolicy(name + " + critic search", {{"", model}}, true));
         }
     }
     if (args.has("baselines")) {
-        std::map<std::string, std::map<std::string, eval::PolicyFn>> byKind;  // kind -> view -> policy
+        std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
         std::vector<std::string> order;
         for (const auto& path : args.getList("baselines")) {
             auto [agent, extra] = load(path);
@@ -896,15 +934,9 @@ int cmdEval(const std::vector<std::string>& argv) {
                 throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
             if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
             if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
-            byKind[kind][view] = policyOf(agent);
+            byKind[kind][view] = SharedModel{agent};
         }
-        for (const auto& kind : order) {
-            const auto views = byKind[kind];
-            policies.push_back({kind, [views](uint64_t, const std::string& view) {
-                                    const auto it = views.find(view);
-                                    return it == views.end() ? eval::PolicyFn() : it->second;
-                                }});
-        }
+        for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind], false));
     }
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
     policies.push_back(eval::stayStillPolicy());
@@ -1077,18 +1109,8 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
     e.seed = c.seed;
     e.goalTypes = eval::guidanceChoiceGoalTypes();
     evaluateAsTrained(e, policy.extra, c.observationSize, policy.sim, true);
-    // One agent for every worker thread in turn (the guidance passes are small).
-    auto mutex = std::make_shared<std::mutex>();
-    auto guideWith = [agent = policy.agent, mutex](bool search) {
-        return eval::PolicyFn([agent, mutex, search](const cv::Mat& o, const cv::Mat& g) {
-            std::lock_guard lock(*mutex);
-            return agent->guide(o.data, g.data, search).action;
-        });
-    };
-    const eval::PolicyFn actor = guideWith(false), search = guideWith(true);
-    const eval::EvalResult r = eval::evaluate(e,
-                                              {{"actor", [actor](uint64_t, const std::string&) { return actor; }},
-                                               {"critic search", [search](uint64_t, const std::string&) { return search; }}},
+    const SharedModel model{policy.agent};
+    const eval::EvalResult r = eval::evaluate(e, {modelPolicy("actor", {{"", model}}, false), modelPolicy("critic search", {{"", model}}, true)},
                                               progress);
     eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search");
     choice.cohort = e.cohort;

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <set>
 
@@ -53,7 +54,7 @@ void EvalConfig::validate() const {
 
 NamedPolicy stayStillPolicy() {
     return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); },
-            /*blind=*/true};
+            /*blind=*/true, {}};
 }
 
 NamedPolicy randomPolicy() {
@@ -65,55 +66,46 @@ NamedPolicy randomPolicy() {
                     return a;
                 });
             },
-            /*blind=*/true};
+            /*blind=*/true, {}};
 }
 
-EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
-                    const std::function<void(const std::string&)>& progress) {
-    config.validate();
-    auto cohort = anatomy::Cohort::byName(config.cohort);
-    std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
-    if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
+namespace {
 
-    auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8);
+// One episode of the list, identical for every policy.
+struct Job {
+    std::string goalType, view, patient;
+    int run;
+    env::EpisodeSpec spec;
+};
 
-    // Template goal images: the template patient's views, rendered once. The template is
-    // never one of the evaluated patients.
+// Template goal images: the template patient's views, rendered once. The template is never
+// one of the evaluated patients (it leaves `ids`).
+std::map<std::string, cv::Mat> renderTemplateImages(const EvalConfig& config, const anatomy::Cohort& cohort,
+                                                    const std::shared_ptr<const env::PatientBank>& bank, std::vector<std::string>& ids) {
     std::map<std::string, cv::Mat> templateImages;
-    if (std::count(config.goalTypes.begin(), config.goalTypes.end(), "template")) {
-        std::string tid = config.templatePatient;
-        if (tid.empty())
-            for (anatomy::Split s : {anatomy::Split::Validation, anatomy::Split::Train, anatomy::Split::Test})
-                for (const auto& e : cohort->split(s))
-                    if (tid.empty() && std::find(ids.begin(), ids.end(), e.id) == ids.end()) tid = e.id;
-        if (tid.empty()) throw Error("no template patient outside the evaluated ones");
-        cohort->entry(tid);
-        ids.erase(std::remove(ids.begin(), ids.end(), tid), ids.end());
-        if (ids.empty()) throw Error("the only evaluated patient is the template patient");
-        env::NavigationEnv tmpl(bank, {tid}, config.env, config.seed);
-        for (const char* v : {"me_2ch", "me_4ch"}) {
-            const auto ctx = bank->get(tid);
-            tmpl.reset({tid, v, ctx->viewStates.at(v), ctx->viewStates.at(v), {}});
-            templateImages[v] = tmpl.goalImage().clone();
-        }
+    if (!std::count(config.goalTypes.begin(), config.goalTypes.end(), "template")) return templateImages;
+    std::string tid = config.templatePatient;
+    if (tid.empty())
+        for (anatomy::Split s : {anatomy::Split::Validation, anatomy::Split::Train, anatomy::Split::Test})
+            for (const auto& e : cohort.split(s))
+                if (tid.empty() && std::find(ids.begin(), ids.end(), e.id) == ids.end()) tid = e.id;
+    if (tid.empty()) throw Error("no template patient outside the evaluated ones");
+    cohort.entry(tid);
+    ids.erase(std::remove(ids.begin(), ids.end(), tid), ids.end());
+    if (ids.empty()) throw Error("the only evaluated patient is the template patient");
+    env::NavigationEnv tmpl(bank, {tid}, config.env, config.seed);
+    for (const char* v : {"me_2ch", "me_4ch"}) {
+        const auto ctx = bank->get(tid);
+        tmpl.reset({tid, v, ctx->viewStates.at(v), ctx->viewStates.at(v), {}});
+        templateImages[v] = tmpl.goalImage().clone();
     }
+    return templateImages;
+}
 
-    // The episode list: identical for every policy.
-    struct Job {
-        std::string goalType, view, patient;
-        int run;
-        env::EpisodeSpec spec;
-    };
-    std::vector<Job> jobs;
-    Rng rng(config.seed);
-    // Custom goals are on their own patients (below): the split's patients are built only
-    // for the other goal types.
-    const bool splitGoals = std::any_of(config.goalTypes.begin(), config.goalTypes.end(), [](const std::string& t) { return t != "custom"; });
-    // The goals file is read first: a bad one is refused before any patient is built.
-    const bool customGoals = std::count(config.goalTypes.begin(), config.goalTypes.end(), "custom") > 0;
-    if (customGoals && !fs::exists(config.goalFile)) throw Error(config.goalFile + ": no such goals file");
-    const training::CustomGoals goals = customGoals ? training::loadCustomGoals(config.goalFile) : training::CustomGoals{};
-    for (const auto& pid : splitGoals ? ids : std::vector<std::string>{}) {
+// The split's episodes: per patient, per goal type, `runs` each (ordered by patient).
+void addSplitJobs(const EvalConfig& config, const std::shared_ptr<const env::PatientBank>& bank, const std::vector<std::string>& ids,
+                  const std::map<std::string, cv::Mat>& templateImages, Rng& rng, std::vector<Job>& jobs) {
+    for (const auto& pid : ids) {
         const auto ctx = bank->get(pid);
         for (const auto& type : config.goalTypes) {
             if (type == "custom") continue;
@@ -155,35 +147,176 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
                 }
         }
     }
+}
 
-    // Custom goals: each on its own patient (any split), starts around the saved pose.
-    EvalResult result;
-    if (customGoals) {
-        int measurable = 0;
-        for (const auto& g : goals.goals) {
-            if (!g.hasPose()) {
-                result.skippedGoals.push_back(g.name);
-                continue;
+// Custom goals: each on its own patient (any split), starts around the saved pose; goals
+// without a pose or on another cohort are listed in `skipped`.
+void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::PatientBank>& bank, const training::CustomGoals& goals,
+                   Rng& rng, std::vector<Job>& jobs, std::vector<std::string>& skipped) {
+    int measurable = 0;
+    for (const auto& g : goals.goals) {
+        if (!g.hasPose()) {
+            skipped.push_back(g.name);
+            continue;
+        }
+        if (g.cohort != config.cohort) {
+            skipped.push_back(g.name + " (cohort " + g.cohort + ")");
+            continue;
+        }
+        ++measurable;
+        const auto ctx = bank->get(g.patient);
+        for (int r = 0; r < config.runs; ++r) {
+            env::EpisodeSpec spec;
+            spec.patientId = g.patient;
+            spec.startView = g.name;
+            spec.goal = ctx->limits.clamp(*g.pose);
+            spec.start = env::perturb(spec.goal, config.env.startPerturbation, ctx->limits, rng);
+            jobs.push_back({"custom", g.name, g.patient, r, spec});
+        }
+    }
+    if (measurable == 0)
+        throw Error(config.goalFile + ": no goal with a pose on the " + config.cohort +
+                    " cohort's patients to evaluate (image-only goals have no ground truth)");
+}
+
+// Runs every policy on the episodes; records[j * policies + p] is job j's episode under
+// policy p, ran[] says which exist (a per-view policy without a model for a view has none).
+class EpisodeRunner {
+public:
+    EpisodeRunner(const EvalConfig& config, const std::vector<NamedPolicy>& policies, std::shared_ptr<const env::PatientBank> bank,
+                  const std::vector<Job>& jobs)
+        : records(jobs.size() * policies.size()), ran(jobs.size() * policies.size(), 0), C(config), P(policies),
+          bank(std::move(bank)), jobs(jobs), pool(std::max(0, config.threads - 1)) {}
+
+    // Chunks of consecutive jobs, every policy on each chunk in turn: a patient is built once
+    // for all of them (jobs are ordered by patient; the bank keeps the few patients in flight).
+    void run(const std::function<void(const std::string&)>& progress) {
+        const size_t chunk = size_t(kLockstepEpisodes), every = std::max<size_t>(1, jobs.size() / 20);
+        size_t reported = 0;
+        for (size_t c0 = 0; c0 < jobs.size(); c0 += chunk) {
+            const size_t c1 = std::min(jobs.size(), c0 + chunk);
+            for (size_t p = 0; p < P.size(); ++p) {
+                if (P[p].batch)
+                    runLockstep(p, c0, c1);
+                else
+                    pool.parallelFor(int(c1 - c0), [&](int i) { runEpisode(p, c0 + size_t(i)); });
             }
-            if (g.cohort != config.cohort) {
-                result.skippedGoals.push_back(g.name + " (cohort " + g.cohort + ")");
-                continue;
-            }
-            ++measurable;
-            const auto ctx = bank->get(g.patient);
-            for (int r = 0; r < config.runs; ++r) {
-                env::EpisodeSpec spec;
-                spec.patientId = g.patient;
-                spec.startView = g.name;
-                spec.goal = ctx->limits.clamp(*g.pose);
-                spec.start = env::perturb(spec.goal, config.env.startPerturbation, ctx->limits, rng);
-                jobs.push_back({"custom", g.name, g.patient, r, spec});
+            if (progress && (c1 / every > reported / every || c1 == jobs.size())) {
+                reported = c1;
+                progress("episodes " + std::to_string(c1) + "/" + std::to_string(jobs.size()) + " (each for " + std::to_string(P.size()) +
+                         " policies)");
             }
         }
-        if (measurable == 0)
-            throw Error(config.goalFile + ": no goal with a pose on the " + config.cohort +
-                        " cohort's patients to evaluate (image-only goals have no ground truth)");
     }
+
+    std::vector<EpisodeRecord> records;
+    std::vector<char> ran;
+
+private:
+    std::unique_ptr<env::NavigationEnv> environment(size_t p, size_t j) const {
+        const Job& job = jobs[j];
+        env::EnvConfig ec = C.env;
+        if (job.goalType == "cross") ec.episodeLength = C.crossSteps;
+        auto e = std::make_unique<env::NavigationEnv>(bank, std::vector<std::string>{job.patient}, ec, C.seed + uint64_t(j));
+        e->setRendering(!P[p].blind);
+        return e;
+    }
+    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r) const {
+        const Job& job = jobs[j];
+        return {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
+                r.error.positionMm, r.error.angleDeg, false};
+    }
+    void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r) {
+        rec.positionMm = r.error.positionMm;
+        rec.angleDeg = r.error.angleDeg;
+        rec.reached = r.reached;
+        records[j * P.size() + p] = rec;
+        ran[j * P.size() + p] = 1;
+    }
+    PolicyFn instance(size_t p, size_t j) const { return P[p].make(C.seed * 31 + uint64_t(j), jobs[j].view); }
+
+    void runEpisode(size_t p, size_t j) {
+        PolicyFn act = instance(p, j);
+        if (!act) return;
+        auto e = environment(p, j);
+        env::StepResult r = e->reset(jobs[j].spec);
+        const EpisodeRecord rec = started(p, j, r);
+        while (!r.truncated) r = e->step(act(r.observation.image, e->goalImage()));
+        finish(p, j, rec, r);
+    }
+
+    // The chunk's episodes side by side: each step renders them on the worker threads, then
+    // one policy call acts for all that are still running.
+    void runLockstep(size_t p, size_t c0, size_t c1) {
+        std::vector<size_t> js;
+        for (size_t j = c0; j < c1; ++j)
+            if (instance(p, j)) js.push_back(j);
+        const size_t n = js.size();
+        std::vector<std::unique_ptr<env::NavigationEnv>> envs(n);
+        std::vector<env::StepResult> res(n);
+        std::vector<EpisodeRecord> recs(n);
+        std::vector<std::array<double, 5>> actions(n);
+        pool.parallelFor(int(n), [&](int i) {
+            envs[size_t(i)] = environment(p, js[size_t(i)]);
+            res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
+            recs[size_t(i)] = started(p, js[size_t(i)], res[size_t(i)]);
+        });
+        std::vector<size_t> live;
+        for (size_t i = 0; i < n; ++i)
+            if (!res[i].truncated) live.push_back(i);
+        while (!live.empty()) {
+            std::vector<std::string> views;
+            std::vector<cv::Mat> obs, goals;
+            for (size_t i : live) {
+                views.push_back(jobs[js[i]].view);
+                obs.push_back(res[i].observation.image);
+                goals.push_back(envs[i]->goalImage());
+            }
+            const std::vector<std::array<double, 5>> a = P[p].batch(views, obs, goals);
+            if (a.size() != live.size())
+                throw Error("policy '" + P[p].name + "' returned " + std::to_string(a.size()) + " actions for " +
+                            std::to_string(live.size()) + " episodes");
+            for (size_t k = 0; k < live.size(); ++k) actions[live[k]] = a[k];
+            pool.parallelFor(int(live.size()), [&](int k) {
+                const size_t i = live[size_t(k)];
+                res[i] = envs[i]->step(actions[i]);
+            });
+            live.erase(std::remove_if(live.begin(), live.end(), [&](size_t i) { return res[i].truncated; }), live.end());
+        }
+        for (size_t i = 0; i < n; ++i) finish(p, js[i], recs[i], res[i]);
+    }
+
+    const EvalConfig& C;
+    const std::vector<NamedPolicy>& P;
+    std::shared_ptr<const env::PatientBank> bank;
+    const std::vector<Job>& jobs;
+    ThreadPool pool;
+};
+
+} // namespace
+
+EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
+                    const std::function<void(const std::string&)>& progress) {
+    config.validate();
+    auto cohort = anatomy::Cohort::byName(config.cohort);
+    std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
+    if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
+
+    auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8);
+    const std::map<std::string, cv::Mat> templateImages = renderTemplateImages(config, *cohort, bank, ids);
+
+    // The episode list: identical for every policy. Custom goals are on their own patients:
+    // the split's patients are built only for the other goal types. The goals file is read
+    // first: a bad one is refused before any patient is built.
+    std::vector<Job> jobs;
+    Rng rng(config.seed);
+    const bool splitGoals = std::any_of(config.goalTypes.begin(), config.goalTypes.end(), [](const std::string& t) { return t != "custom"; });
+    const bool customGoals = std::count(config.goalTypes.begin(), config.goalTypes.end(), "custom") > 0;
+    if (customGoals && !fs::exists(config.goalFile)) throw Error(config.goalFile + ": no such goals file");
+    const training::CustomGoals goals = customGoals ? training::loadCustomGoals(config.goalFile) : training::CustomGoals{};
+    if (splitGoals) addSplitJobs(config, bank, ids, templateImages, rng, jobs);
+    EvalResult result;
+    if (customGoals) addCustomJobs(config, bank, goals, rng, jobs, result.skippedGoals);
 
     // A goal type none of the patients can pose (their views missing) is a wrong request.
     for (const auto& type : config.goalTypes)
@@ -192,45 +325,13 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
                                 " patients do not show the views it needs" +
                                 (type == "cross" ? " (two of the cross views)" : std::string()));
 
-    // Every policy runs each job's episode in turn, so a patient is built once for all of
-    // them (jobs are ordered by patient; the bank keeps the few patients in flight).
-    ThreadPool pool(std::max(0, config.threads - 1));
+    EpisodeRunner runner(config, policies, bank, jobs);
+    runner.run(progress);
     const size_t np = policies.size();
-    std::vector<EpisodeRecord> recs(jobs.size() * np);
-    std::vector<char> ran(jobs.size() * np, 0);
-    std::atomic<size_t> done{0};
-    std::mutex progressMutex;
-    const size_t every = std::max<size_t>(1, jobs.size() / 20);
-    pool.parallelFor(int(jobs.size()), [&](int j) {
-        const Job& job = jobs[size_t(j)];
-        for (size_t p = 0; p < np; ++p) {
-            PolicyFn act = policies[p].make(config.seed * 31 + uint64_t(j), job.view);
-            if (!act) continue;
-            env::EnvConfig ec = config.env;
-            if (job.goalType == "cross") ec.episodeLength = config.crossSteps;
-            env::NavigationEnv e(bank, {job.patient}, ec, config.seed + uint64_t(j));
-            e.setRendering(!policies[p].blind);
-            env::StepResult r = e.reset(job.spec);
-            EpisodeRecord rec{policies[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
-                              r.error.positionMm, r.error.angleDeg, false};
-            while (!r.truncated) r = e.step(act(r.observation.image, e.goalImage()));
-            rec.positionMm = r.error.positionMm;
-            rec.angleDeg = r.error.angleDeg;
-            rec.reached = r.reached;
-            recs[size_t(j) * np + p] = rec;
-            ran[size_t(j) * np + p] = 1;
-        }
-        const size_t n = ++done;
-        if (progress && (n % every == 0 || n == jobs.size())) {
-            std::lock_guard lock(progressMutex);
-            progress("episodes " + std::to_string(n) + "/" + std::to_string(jobs.size()) + " (each for " + std::to_string(np) +
-                     " policies)");
-        }
-    });
     for (size_t p = 0; p < np; ++p) {
         size_t count = 0;
         for (size_t j = 0; j < jobs.size(); ++j)
-            if (ran[j * np + p]) result.episodes.push_back(recs[j * np + p]), ++count;
+            if (runner.ran[j * np + p]) result.episodes.push_back(runner.records[j * np + p]), ++count;
         if (progress) progress("evaluated " + policies[p].name + ": " + std::to_string(count) + " episodes");
     }
     return result;

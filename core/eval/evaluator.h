@@ -18,6 +18,13 @@ namespace teesim::eval {
 
 // A policy: (observation, goal image) -> action in [-1, 1]^5.
 using PolicyFn = std::function<std::array<double, 5>(const cv::Mat& observation, const cv::Mat& goal)>;
+// A stateless policy acting for several episodes at once: their goal views, observations and
+// goal images -> their actions, in order (one batched forward pass of a model).
+using BatchPolicyFn = std::function<std::vector<std::array<double, 5>>(
+    const std::vector<std::string>& goalViews, const std::vector<cv::Mat>& observations, const std::vector<cv::Mat>& goals)>;
+
+// Episodes a batched policy steps in lockstep (consecutive episodes of the list).
+constexpr int kLockstepEpisodes = 32;
 
 struct NamedPolicy {
     std::string name;
@@ -28,6 +35,11 @@ struct NamedPolicy {
     // Acts without looking at the images (stay still, random): its episodes are stepped
     // without rendering, with the same poses and errors.
     bool blind = false;
+    // Optional, for policies without per-episode state (the trained models): the same
+    // actions as make()'s for many episodes at once. The evaluator then steps up to
+    // kLockstepEpisodes episodes in lockstep, the environments on its worker threads and one
+    // call per step for all of them (make() still says which views the policy covers).
+    BatchPolicyFn batch;
 };
 
 struct EvalConfig {

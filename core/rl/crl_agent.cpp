@@ -323,23 +323,35 @@ std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* go
     return out;
 }
 
-std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uint8_t*>& observations,
-                                                      const std::vector<const uint8_t*>& goals, bool deterministic) {
+namespace {
+// The encoders' features of several observations and goals (one forward pass each).
+std::pair<torch::Tensor, torch::Tensor> batchFeatures(CrlAgent::Impl& m, const std::vector<const uint8_t*>& observations,
+                                                      const std::vector<const uint8_t*>& goals, int64_t side) {
     TEE_CHECK_EQ(observations.size(), goals.size());
-    Impl& m = *m_impl;
-    torch::NoGradGuard ng;
-    const int64_t n = int64_t(observations.size()), side = m_config.observationSize;
+    const int64_t n = int64_t(observations.size());
     std::vector<uint8_t> o(static_cast<size_t>(n * side * side)), g(o.size());
     for (int64_t i = 0; i < n; ++i) {
         std::memcpy(o.data() + i * side * side, observations[size_t(i)], size_t(side * side));
         std::memcpy(g.data() + i * side * side, goals[size_t(i)], size_t(side * side));
     }
     m.root->eval();
-    const auto fo = m.encPhi->forward(m.images(o, n, side)), fg = m.encPsi->forward(m.images(g, n, side));
-    const auto a = m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first.to(torch::kCPU).contiguous();
-    std::vector<std::array<float, 5>> out(static_cast<size_t>(n));
-    for (int64_t i = 0; i < n; ++i) std::memcpy(out[size_t(i)].data(), a.data_ptr<float>() + i * 5, sizeof(float) * 5);
+    return {m.encPhi->forward(m.images(o, n, side)), m.encPsi->forward(m.images(g, n, side))};
+}
+
+std::vector<std::array<float, 5>> rowsOf(const torch::Tensor& actions) {
+    const auto a = actions.to(torch::kCPU).contiguous();
+    std::vector<std::array<float, 5>> out(static_cast<size_t>(a.size(0)));
+    for (int64_t i = 0; i < a.size(0); ++i) std::memcpy(out[size_t(i)].data(), a.data_ptr<float>() + i * 5, sizeof(float) * 5);
     return out;
+}
+} // namespace
+
+std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uint8_t*>& observations,
+                                                      const std::vector<const uint8_t*>& goals, bool deterministic) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const auto [fo, fg] = batchFeatures(m, observations, goals, m_config.observationSize);
+    return rowsOf(m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first);
 }
 
 namespace {
@@ -362,14 +374,25 @@ const std::vector<float>& searchCandidates() {
 }
 } // namespace
 
+namespace {
+// The critic's score of every search candidate for n observations' and goals' features:
+// [n, candidates], row i's candidates at the phi rows i * candidates + c.
+torch::Tensor searchScores(CrlAgent::Impl& m, const torch::Tensor& fo, const torch::Tensor& fg) {
+    const auto& cand = searchCandidates();
+    const int64_t k = int64_t(cand.size() / 5), n = fo.size(0);
+    const auto acts = torch::from_blob(const_cast<float*>(cand.data()), {k, 5}, torch::kFloat).to(m.device);
+    const auto phis = m.phi(fo.repeat_interleave(k, 0), acts.repeat({n, 1}));
+    const auto psis = m.psi(fg).repeat_interleave(k, 0);
+    return ((phis * psis).sum(1) / m.logTemperature.exp()).view({n, k}).to(torch::kCPU);
+}
+} // namespace
+
 CrlAgent::Guidance CrlAgent::guide(const uint8_t* observation, const uint8_t* goal, bool search) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto& cand = searchCandidates();
-    const int64_t k = int64_t(cand.size() / 5);
-    const auto acts = torch::from_blob(const_cast<float*>(cand.data()), {k, 5}, torch::kFloat).to(m.device);
-    const auto scores = ((m.phi(fo.expand({k, -1}), acts) * m.psi(fg)).sum(1) / m.logTemperature.exp()).to(torch::kCPU);
+    const auto scores = searchScores(m, fo, fg)[0];
     const int64_t best = scores.argmax().item<int64_t>();
     Guidance g;
     g.goalScore = scores[best].item<double>();
@@ -385,6 +408,19 @@ CrlAgent::Guidance CrlAgent::guide(const uint8_t* observation, const uint8_t* go
 std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
     const auto g = guide(observation, goal, true);
     return {float(g.action[0]), float(g.action[1]), float(g.action[2]), float(g.action[3]), float(g.action[4])};
+}
+
+std::vector<std::array<float, 5>> CrlAgent::actBySearchBatch(const std::vector<const uint8_t*>& observations,
+                                                              const std::vector<const uint8_t*>& goals) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const auto [fo, fg] = batchFeatures(m, observations, goals, m_config.observationSize);
+    const auto best = searchScores(m, fo, fg).argmax(1);
+    const auto& cand = searchCandidates();
+    std::vector<std::array<float, 5>> out(observations.size());
+    for (size_t i = 0; i < out.size(); ++i)
+        std::memcpy(out[i].data(), cand.data() + best[int64_t(i)].item<int64_t>() * 5, sizeof(float) * 5);
+    return out;
 }
 
 double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {

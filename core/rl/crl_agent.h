@@ -45,6 +45,9 @@ public:
     // candidate with the highest critic score among holding still and single-DOF moves of
     // +-1/4, +-1/2 and +-1.
     std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal);
+    // actBySearch for several observations and goals at once (the evaluator's lockstep episodes).
+    std::vector<std::array<float, 5>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
+                                                       const std::vector<const uint8_t*>& goals);
     // The trainer's guidance: actBySearch's move (search) or the deterministic actor's, in
     // action units, and the goal score: the critic's best score over the search's candidates
     // (higher: the critic expects the goal sooner from here), what the confidence meter

@@ -16,6 +16,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 using namespace teesim;
 using namespace teesim::rl;
@@ -189,6 +190,32 @@ private Q_SLOTS:
                 QVERIFY(torch::isfinite(logp).all().item<bool>());
             }
         }
+    }
+
+    void batchedActionsEqualOneAtATime() {
+        // The evaluator's lockstep episodes act through actBatch and actBySearchBatch: each
+        // row is the action the agent gives that observation and goal alone.
+        CrlConfig c = smallConfig();
+        CrlAgent agent(c, "cpu", 3);
+        for (int i = 0; i < 3; ++i) agent.update(randomBatch(c, 10 + i));  // away from the initial weights
+        const CrlBatch b = randomBatch(c, 7);
+        const size_t side2 = size_t(c.observationSize) * c.observationSize;
+        std::vector<const uint8_t*> obs, goals;
+        for (int i = 0; i < 9; ++i) {
+            obs.push_back(b.observations.data() + size_t(i) * side2);
+            goals.push_back(b.goals.data() + size_t((i * 5) % 9) * side2);
+        }
+        const auto actor = agent.actBatch(obs, goals, true), search = agent.actBySearchBatch(obs, goals);
+        QCOMPARE(actor.size(), obs.size());
+        QCOMPARE(search.size(), obs.size());
+        std::set<std::array<float, 5>> distinct;
+        for (size_t i = 0; i < obs.size(); ++i) {
+            const auto one = agent.act(obs[i], goals[i], true);
+            for (int d = 0; d < 5; ++d) QVERIFY2(std::abs(actor[i][size_t(d)] - one[size_t(d)]) < 1e-5f, qPrintable(QString::number(i)));
+            QCOMPARE(search[i], agent.actBySearch(obs[i], goals[i]));
+            distinct.insert(actor[i]);
+        }
+        QVERIFY(distinct.size() > 1);  // the rows are the rows' own actions, not one repeated
     }
 
     void presetsDiffer() {

@@ -413,6 +413,66 @@ private Q_SLOTS:
         QCOMPARE(a.error.positionMm, b.error.positionMm);
     }
 
+    void batchedPoliciesEndWhereTheyWouldOneEpisodeAtATime() {
+        // A policy given as a batch (the models: one call for the lockstep episodes) ends
+        // every episode where the same policy acting for one episode at a time does, with
+        // episodes of two lengths side by side and a view it has no model for left out.
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 3;
+        c.goalTypes = {"patient", "cross"};
+        c.crossViews = {"me_4ch", "me_2ch"};
+        c.env.episodeLength = 6;
+        c.crossSteps = 9;
+        // Steered by the images: brightness of the observation's halves against the goal's.
+        auto act = [](const cv::Mat& o, const cv::Mat& g) {
+            const int h = o.cols / 2;
+            const double l = (cv::mean(o.colRange(0, h))[0] - cv::mean(g.colRange(0, h))[0]) / 40.0;
+            const double r = (cv::mean(o.colRange(h, o.cols))[0] - cv::mean(g.colRange(h, g.cols))[0]) / 40.0;
+            return std::array<double, 5>{std::clamp(l, -1.0, 1.0), std::clamp(r, -1.0, 1.0), std::clamp(l - r, -1.0, 1.0), 0.3,
+                                         std::clamp(-l, -1.0, 1.0)};
+        };
+        eval::NamedPolicy one{"one at a time", [act](uint64_t, const std::string& view) {
+                                  return view == "me_lax" ? eval::PolicyFn() : eval::PolicyFn(act);
+                              },
+                              false, {}};
+        eval::NamedPolicy batched = one;
+        batched.name = "batched";
+        size_t calls = 0, largest = 0;
+        bool uncovered = false;
+        batched.batch = [&](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs, const std::vector<cv::Mat>& goals) {
+            ++calls;
+            largest = std::max(largest, views.size());
+            std::vector<std::array<double, 5>> a;
+            for (size_t i = 0; i < views.size(); ++i) {
+                uncovered = uncovered || views[i] == "me_lax";
+                a.push_back(act(obs[i], goals[i]));
+            }
+            return a;
+        };
+        const eval::EvalResult r = eval::evaluate(c, {one, batched});
+        std::map<std::string, std::vector<const eval::EpisodeRecord*>> byPolicy;
+        for (const auto& e : r.episodes) byPolicy[e.policy].push_back(&e);
+        const auto& a = byPolicy.at("one at a time");
+        const auto& b = byPolicy.at("batched");
+        QCOMPARE(a.size(), size_t(3 * 3 + 4 * 3));  // patient goals but ME LAX; the four cross pairs
+        QCOMPARE(b.size(), a.size());
+        bool moved = false;
+        for (size_t i = 0; i < a.size(); ++i) {
+            QCOMPARE(b[i]->view, a[i]->view);
+            QCOMPARE(b[i]->startView, a[i]->startView);
+            QCOMPARE(b[i]->run, a[i]->run);
+            QCOMPARE(b[i]->positionMm, a[i]->positionMm);
+            QCOMPARE(b[i]->angleDeg, a[i]->angleDeg);
+            QCOMPARE(b[i]->reached, a[i]->reached);
+            moved = moved || a[i]->positionMm != a[i]->startPositionMm;
+        }
+        QVERIFY(moved);
+        QVERIFY(!uncovered);
+        QVERIFY(largest > 1);
+        QCOMPARE(calls, size_t(c.crossSteps));  // one chunk: a call per step of its longest episodes
+    }
+
     void theDefaultGuidanceIsTheOneThatReachesMoreGoals() {
         // Episodes of the two guidances: the one reaching more goals wins; within one in a
         // hundred, the lower mean angle error.
