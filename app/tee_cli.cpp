@@ -1197,11 +1197,11 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     const probe::ProbeState goal = ctx->viewStates.at(goalId);
     const probe::ImagePlane goalPlane = ctx->kinematics->forward(goal).plane;
     const int side = agent ? agent->config().observationSize : 0;
-    const cv::Mat goalObs = agent ? ctx->simulator->render(goalPlane, side, side, 0).bmode : cv::Mat();
+    const cv::Mat goalObs = agent ? ctx->simulator->renderBmode(goalPlane, side, side, 0) : cv::Mat();
     const probe::ActionScale step;
     training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
         if (!agent) return training::exactHintAction(s, goal, step);
-        const cv::Mat obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+        const cv::Mat obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
         return agent->guide(obs.data, goalObs.data, search).action;
     };
     const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);

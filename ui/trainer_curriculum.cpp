@@ -601,7 +601,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
             const int side = m_agent->config().observationSize;
             const cv::Mat goalObs = goalObservation(side);
             guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
-                const cv::Mat obs = m_ctx->simulator->render(m_ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+                const cv::Mat obs = m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(s).plane, side, side, 0);
                 return agent->guide(obs.data, goalObs.data, search).action;
             };
         }

@@ -144,7 +144,7 @@ bool TrainerWindow::saveCurrentAsGoal(const QString& name, QString* error) {
     g.pose = m_state;
     try {
         const cv::Mat image =
-            m_ctx->simulator->render(m_ctx->kinematics->forward(m_state).plane, kSavedGoalImagePx, kSavedGoalImagePx, 0).bmode;
+            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, kSavedGoalImagePx, kSavedGoalImagePx, 0);
         training::addCustomGoal(m_customGoals, g, image);
     } catch (const std::exception& e) {
         return fail(QString::fromUtf8(e.what()));

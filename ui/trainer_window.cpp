@@ -617,7 +617,7 @@ void TrainerWindow::requestGuidance() {
     const bool search = m_criticSearch;
     m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, search] {
         const int side = agent->config().observationSize;
-        auto obs = ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode;
+        auto obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
         return agent->guide(obs.data, goal.data, search);
     }));
 }
@@ -924,7 +924,7 @@ cv::Mat TrainerWindow::goalObservation(int side) const {
     // Rendered once per goal (guidance asks for it on every frame).
     auto& c = m_goalObservationCache;
     if (c.image.empty() || c.ctx != ctx || c.state != s || c.side != side)
-        c = {ctx, s, side, ctx->simulator->render(ctx->kinematics->forward(s).plane, side, side, 0).bmode};
+        c = {ctx, s, side, ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0)};
     return c.image;
 }
 

@@ -139,7 +139,7 @@ Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSee
     Observation o;
     o.state = s;
     o.plane = m_ctx->kinematics->forward(s).plane;
-    if (m_render) o.image = m_ctx->simulator->render(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed).bmode;
+    if (m_render) o.image = m_ctx->simulator->renderBmode(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed);
     return o;
 }
 

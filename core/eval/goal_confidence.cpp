@@ -154,7 +154,7 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
         const env::PatientContextPtr ctx = bank.get(ids[p]);
         for (const auto& [view, goal] : ctx->viewStates) {
             const probe::ImagePlane goalPlane = ctx->kinematics->forward(goal).plane;
-            const cv::Mat goalImage = ctx->simulator->render(goalPlane, side, side, rng.nextU64()).bmode;
+            const cv::Mat goalImage = ctx->simulator->renderBmode(goalPlane, side, side, rng.nextU64());
             // The samples spread over the distances, each goal starting at another one.
             for (int i = 0; i < config.samplesPerGoal; ++i) {
                 const double k = kDistanceScales[(i * kScaleCount / config.samplesPerGoal + goals) % kScaleCount];
@@ -162,7 +162,7 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
                                                reach.lateralFlexDeg * k};
                 const probe::ProbeState s = env::perturb(goal, scaled, ctx->limits, rng);
                 const probe::ImagePlane plane = ctx->kinematics->forward(s).plane;
-                const cv::Mat obs = ctx->simulator->render(plane, side, side, rng.nextU64()).bmode;
+                const cv::Mat obs = ctx->simulator->renderBmode(plane, side, side, rng.nextU64());
                 samples.push_back({score(obs, goalImage), bandOfError(probe::poseError(plane, goalPlane))});
             }
             ++goals;

@@ -3,6 +3,7 @@
 #include "common/error.h"
 #include "common/rng.h"
 #include "usim/embree_scene.h"
+#include "usim/psf_filter.h"
 #include "usim/speckle_field.h"
 
 #include <opencv2/imgproc.hpp>
@@ -49,6 +50,7 @@ constexpr double kRefineStepMm = 8.0;       // label sampling inside long segmen
                                             // each lookup is a likely cache miss in a large volume
 constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
 constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
+constexpr int kSpecklePrefetchSamples = 8;   // speckle cells fetched this many samples ahead of their use
 constexpr float kCellOffset = 65536.0f;     // keeps speckle cell coordinates positive (multiple of 128)
 // A patient's CT, where it has one: inside each tissue the scattering follows the local HU.
 constexpr int kCalciumHu = 500;             // at and above, in a non-bone tissue: calcification (contrast-filled blood stays below)
@@ -137,13 +139,15 @@ struct FrameGeometry {
 
     // Point-spread function, separable in the polar grid. Axial: one kernel. Lateral: the
     // beam width grows with depth while the lines spread apart, so depth bands get their own.
-    cv::Mat kAxial;                      // [k, 1] float, normalised
+    // Gaussian kernels are symmetric: each is kept as its centre tap, then the taps at
+    // distance 1, 2, ... (HalfKernel).
+    HalfKernel kAxial;                   // normalised
     double axialPeak = 1.0;              // centre value of kAxial
     double axialEnergy = 1.0;            // sum of squares of kAxial
     struct Band {
         int j0 = 0, j1 = 0;              // samples [j0, j1)
-        cv::Mat kEcho;                   // lateral kernel for speckle amplitude (unit energy)
-        cv::Mat kIface;                  // lateral kernel for interface intensity (unit sum)
+        HalfKernel kEcho;                // lateral kernel for speckle amplitude (unit energy)
+        HalfKernel kIface;               // lateral kernel for interface intensity (unit sum)
     };
     std::vector<Band> bands;
 };
@@ -367,9 +371,10 @@ std::shared_ptr<FrameGeometry> Simulator::Impl::buildGeometry(const SimulatorCon
         const double axSigmaMm = std::max(kPulseSigmaMm5Mhz * 5.0 / sc.frequencyMhz, 0.5 * g->layout.mmPerPixel);
         const double axSigma = axSigmaMm / g->drMm;
         const int axK = oddKernel(axSigma);
-        g->kAxial = cv::getGaussianKernel(axK, std::max(axSigma, 0.01), CV_32F);
-        g->axialPeak = g->kAxial.at<float>(axK / 2);
-        g->axialEnergy = g->kAxial.dot(g->kAxial);
+        const cv::Mat kAxial = cv::getGaussianKernel(axK, std::max(axSigma, 0.01), CV_32F);
+        g->kAxial = halfKernelOf(kAxial);
+        g->axialPeak = kAxial.at<float>(axK / 2);
+        g->axialEnergy = kAxial.dot(kAxial);
         const double beamAngleRad = cfg.echo.beamWidthMm / kBeamReferenceDepthMm;
         const double lineStepRad = 2.0 * half / (g->lines - 1);
         const double edgesMm[] = {0.0, 8.0, 16.0, 28.0, 45.0, 70.0, 110.0, 1e9};
@@ -382,8 +387,10 @@ std::shared_ptr<FrameGeometry> Simulator::Impl::buildGeometry(const SimulatorCon
             const double sigmaMm = std::max(beamAngleRad / 2.355 * r, 0.5 * g->layout.mmPerPixel);
             const double sigmaLines = sigmaMm / (r * lineStepRad);
             const int k = oddKernel(sigmaLines);
-            band.kIface = cv::getGaussianKernel(k, std::max(sigmaLines, 0.01), CV_32F);
-            band.kEcho = band.kIface / std::sqrt(band.kIface.dot(band.kIface));
+            const cv::Mat kIface = cv::getGaussianKernel(k, std::max(sigmaLines, 0.01), CV_32F);
+            const cv::Mat kEcho = kIface / std::sqrt(kIface.dot(kIface));
+            band.kIface = halfKernelOf(kIface);
+            band.kEcho = halfKernelOf(kEcho);
             g->bands.push_back(band);
         }
     }
@@ -467,6 +474,7 @@ struct Scratch {
     std::vector<float> pieceCos;// |cos| of the interface at the piece start (1 if implicit)
     std::vector<float> ctGain;  // [samples] scatter amplitude factor from the CT (< 0: calcium)
     std::vector<float> ctQ;     // [samples] extra one-way amplitude factor per sample (calcium's attenuation)
+    std::vector<float> filterBuffer; // the point-spread filters' copy of a row or a band
 };
 
 Scratch& scratch() {
@@ -579,6 +587,13 @@ void buildMedia(const anatomy::LabelVolume& vol, const Vec3& org, const Vec3& di
 } // namespace
 
 UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int height, uint64_t seed) const {
+    UltrasoundImage img;
+    img.bmode = renderBmode(plane, width, height, seed);
+    img.labels = renderLabels(plane, width, height);
+    return img;
+}
+
+cv::Mat Simulator::renderBmode(const probe::ImagePlane& plane, int width, int height, uint64_t seed) const {
     checkImageSize(width, height);
     const auto geo = m_impl->geometry(m_config, width, height);
     const Impl& im = *m_impl;
@@ -636,18 +651,14 @@ UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int
     }
 
     // Point-spread function: axial over the whole polar image, lateral per depth band.
-    {
-        const cv::Mat one(1, 1, CV_32F, cv::Scalar(1.0f));
-        if (geo->kAxial.rows > 1) {
-            cv::sepFilter2D(s.echo, s.echo, CV_32F, geo->kAxial, one, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-            cv::sepFilter2D(s.iface, s.iface, CV_32F, geo->kAxial, one, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-        }
-        for (const auto& band : geo->bands) {
-            if (band.kIface.rows <= 1) continue;
-            cv::Mat e = s.echo.colRange(band.j0, band.j1), f = s.iface.colRange(band.j0, band.j1);
-            cv::sepFilter2D(e, e, CV_32F, one, band.kEcho, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-            cv::sepFilter2D(f, f, CV_32F, one, band.kIface, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-        }
+    if (geo->kAxial.size() > 1) {
+        filterRows(s.echo, geo->kAxial, s.filterBuffer);
+        filterRows(s.iface, geo->kAxial, s.filterBuffer);
+    }
+    for (const auto& band : geo->bands) {
+        if (band.kIface.size() <= 1) continue;
+        filterColumns(s.echo, band.j0, band.j1, band.kEcho, s.filterBuffer);
+        filterColumns(s.iface, band.j0, band.j1, band.kIface, s.filterBuffer);
     }
 
     // Automatic TGC: per depth, the mean two-way attenuation over the lines (each capped at
@@ -672,22 +683,30 @@ UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int
         const float* f = s.iface.ptr<float>(i);
         uint8_t* o = s.polar8.ptr<uint8_t>(i);
         const uint32_t off = hash3(i, seedLo, seedHi, 0x0e1ec7u);
-        for (int j = 0; j < nSamples; ++j) {
-            const float v = std::max((e[j] * e[j] + f[j]) * s.gain[j] + noiseLin * noise[(off + j) & NoiseTable::kMask], 1e-30f);
-            const float pix = a * fastLog2(v) + b;
-            o[j] = static_cast<uint8_t>(std::clamp(pix, 0.0f, 255.0f) + 0.5f); // 255.5 truncates to 255
+        const float* gain = s.gain.data();
+        // In runs over which the noise table does not wrap: plain loops the compiler vectorises.
+        for (int j0 = 0; j0 < nSamples;) {
+            const uint32_t start = (off + static_cast<uint32_t>(j0)) & NoiseTable::kMask;
+            const int j1 = j0 + std::min(nSamples - j0, static_cast<int>(NoiseTable::kSize - start));
+            const float* nz = noise + start - j0;
+            for (int j = j0; j < j1; ++j) {
+                const float v = std::max((e[j] * e[j] + f[j]) * gain[j] + noiseLin * nz[j], 1e-30f);
+                const float pix = a * fastLog2(v) + b;
+                o[j] = static_cast<uint8_t>(std::clamp(pix, 0.0f, 255.0f) + 0.5f); // 255.5 truncates to 255
+            }
+            j0 = j1;
         }
     }
 
     // Scan conversion, output blur, sector mask.
-    UltrasoundImage img;
-    cv::remap(s.polar8, img.bmode, geo->map1, geo->map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::Mat bmode;
+    cv::remap(s.polar8, bmode, geo->map1, geo->map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
     const double outSigma = ec.blurSigmaPx * std::min(width, height) / 256.0;
     const int outKernel = oddKernel(outSigma);
     if (outKernel > 1)
-        cv::GaussianBlur(img.bmode, img.bmode, cv::Size(outKernel, outKernel), outSigma, outSigma, cv::BORDER_REPLICATE);
+        cv::GaussianBlur(bmode, bmode, cv::Size(outKernel, outKernel), outSigma, outSigma, cv::BORDER_REPLICATE);
     for (int y = 0; y < height; ++y) {
-        uint8_t* row = img.bmode.ptr<uint8_t>(y);
+        uint8_t* row = bmode.ptr<uint8_t>(y);
         const auto [x0, x1] = geo->rowSpan[y];
         if (x0 >= x1) {
             std::memset(row, 0, width);
@@ -696,8 +715,7 @@ UltrasoundImage Simulator::render(const probe::ImagePlane& plane, int width, int
         std::memset(row, 0, x0);
         std::memset(row + x1, 0, width - x1);
     }
-    img.labels = renderLabels(plane, width, height);
-    return img;
+    return bmode;
 }
 
 // One ray through its medium pieces: interface echoes, transmission loss, attenuation,
@@ -761,6 +779,10 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
                 const float sx = dir[0] * dr * cs, sy = dir[1] * dr * cs, sz = dir[2] * dr * cs;
                 if (!hu) {
                     for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
+                        // The field (4 MB) is mostly out of cache: fetch the cell a few samples ahead.
+                        const int na = n + kSpecklePrefetchSamples;
+                        __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
+                                                                       static_cast<int>(cz0 + na * sz)));
                         const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
                                                                         static_cast<int>(cy0 + n * sy),
                                                                         static_cast<int>(cz0 + n * sz))];

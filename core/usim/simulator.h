@@ -87,6 +87,8 @@ public:
     // A B-mode image and its label image of width x height (64..512 each) for a plane.
     // `seed` drives the per-frame electronic noise only; speckle is anchored in the patient.
     UltrasoundImage render(const probe::ImagePlane& plane, int width, int height, uint64_t seed = 0) const;
+    // The B-mode image alone (observations: render() without the label image).
+    cv::Mat renderBmode(const probe::ImagePlane& plane, int width, int height, uint64_t seed = 0) const;
     // The label image alone (cheaper: no echo model).
     cv::Mat renderLabels(const probe::ImagePlane& plane, int width, int height) const;
 

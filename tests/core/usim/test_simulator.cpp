@@ -3,6 +3,7 @@
 // off to the lateral side.
 
 #include "usim/benchmark.h"
+#include "usim/psf_filter.h"
 #include "usim/simulator.h"
 
 #include "anatomy/tissue_table.h"
@@ -11,6 +12,7 @@
 #include <QtTest/QtTest>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <array>
 #include <functional>
@@ -327,6 +329,51 @@ private Q_SLOTS:
             whiteLines += best >= 230;
         }
         QVERIFY2(whiteLines == lines, qPrintable(QString("%1 of %2 lines show the lung surface").arg(whiteLines).arg(lines)));
+    }
+
+    void pointSpreadFiltersEqualOpenCvs() {
+        // The polar image's PSF filters give OpenCV's separable filter (BORDER_REPLICATE), which
+        // the echo model used before, within float rounding: along rows and across rows on a
+        // column band, for kernels from 3 taps to longer than the image.
+        cv::RNG rng(5);
+        const cv::Mat one(1, 1, CV_32F, cv::Scalar(1.0f));
+        for (int taps : {3, 5, 7, 13, 21}) {
+            const cv::Mat k = cv::getGaussianKernel(taps, 0.3 * taps, CV_32F);
+            const HalfKernel h = halfKernelOf(k);
+            QCOMPARE(int(h.size()), taps / 2 + 1);
+            for (const cv::Size size : {cv::Size(90, 36), cv::Size(7, 5)}) {
+                cv::Mat img(size, CV_32FC1);
+                rng.fill(img, cv::RNG::NORMAL, 0.0, 3.0);
+                std::vector<float> scratch;
+                cv::Mat ours = img.clone(), ref;
+                filterRows(ours, h, scratch);
+                cv::sepFilter2D(img, ref, CV_32F, k, one, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+                QVERIFY2(cv::norm(ours, ref, cv::NORM_INF) < 1e-5, qPrintable(QString("rows, %1 taps").arg(taps)));
+                QVERIFY(cv::norm(ours, img, cv::NORM_INF) > 0.1);  // it filtered
+                const int j0 = size.width / 3, j1 = size.width - 1;
+                ours = img.clone();
+                ref = img.clone();
+                filterColumns(ours, j0, j1, h, scratch);
+                cv::Mat band = ref.colRange(j0, j1);
+                cv::sepFilter2D(band, band, CV_32F, one, k, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+                QVERIFY2(cv::norm(ours, ref, cv::NORM_INF) < 1e-5, qPrintable(QString("columns, %1 taps").arg(taps)));
+                QCOMPARE(cv::norm(ours.colRange(0, j0), img.colRange(0, j0), cv::NORM_INF), 0.0);  // outside the band: untouched
+            }
+        }
+        // Not a symmetric odd kernel: refused.
+        QVERIFY_THROWS_EXCEPTION(Error, halfKernelOf(cv::Mat(4, 1, CV_32F, cv::Scalar(0.25f))));
+        cv::Mat skew = cv::getGaussianKernel(5, 1.0, CV_32F);
+        skew.at<float>(0) += 0.01f;
+        QVERIFY_THROWS_EXCEPTION(Error, halfKernelOf(skew));
+    }
+
+    void bmodeAloneEqualsTheFullRender() {
+        // Observations render the B-mode image without the label image: the same bytes.
+        const probe::ImagePlane plane = basePlane();
+        for (int side : {64, 128}) {
+            const UltrasoundImage full = m_sim->render(plane, side, side, 9);
+            QVERIFY(sameBytes(m_sim->renderBmode(plane, side, side, 9), full.bmode));
+        }
     }
 
     void deterministic() {
