@@ -690,9 +690,11 @@ cv::Mat Simulator::renderBmode(const probe::ImagePlane& plane, int width, int he
             const int j1 = j0 + std::min(nSamples - j0, static_cast<int>(NoiseTable::kSize - start));
             const float* nz = noise + start - j0;
             for (int j = j0; j < j1; ++j) {
-                const float v = std::max((e[j] * e[j] + f[j]) * gain[j] + noiseLin * nz[j], 1e-30f);
+                const float x = (e[j] * e[j] + f[j]) * gain[j] + noiseLin * nz[j];
+                const float v = x < 1e-30f ? 1e-30f : x;  // selects, not branches: the loop vectorises
                 const float pix = a * fastLog2(v) + b;
-                o[j] = static_cast<uint8_t>(std::clamp(pix, 0.0f, 255.0f) + 0.5f); // 255.5 truncates to 255
+                const float lo = pix < 0.0f ? 0.0f : pix;
+                o[j] = static_cast<uint8_t>((lo > 255.0f ? 255.0f : lo) + 0.5f); // 255.5 truncates to 255
             }
             j0 = j1;
         }
