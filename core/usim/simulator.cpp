@@ -498,24 +498,43 @@ cv::Mat Simulator::renderLabels(const probe::ImagePlane& plane, int width, int h
     const Vec3 stepX = (L.mmPerPixel * plane.lateral()).cwiseProduct(inv);
     const int nx = vol.dims.x(), ny = vol.dims.y(), nz = vol.dims.z();
     const uint8_t* vox = vol.voxels.data();
-    for (int y = 0; y < height; ++y) {
+    // The volume is mostly out of cache and a row crosses it obliquely: each row's voxel
+    // indices are computed (and their voxels fetched) while the previous row is filled in.
+    auto indexRow = [&](int y, std::vector<int32_t>& idx) {
         const auto [x0, x1] = geo->rowSpan[y];
-        if (x0 >= x1) continue;
         double xm, dm;
         L.pixelToPlane(0.0, y, xm, dm);
         const Vec3 base = (plane.worldOf(xm, dm) - vol.originMm).cwiseProduct(inv);
-        uint8_t* row = out.ptr<uint8_t>(y);
         for (int x = x0; x < x1; ++x) {
             // Nearest voxel, the same rounding as LabelVolume::atWorld (lround).
+            int32_t& out = idx[static_cast<size_t>(x)];
+            out = -1;
             const double vx = base.x() + x * stepX.x();
             const double vy = base.y() + x * stepX.y();
             const double vz = base.z() + x * stepX.z();
             if (!(vx > -0.5 && vy > -0.5 && vz > -0.5)) continue;
             const int i = static_cast<int>(vx + 0.5), j = static_cast<int>(vy + 0.5), k = static_cast<int>(vz + 0.5);
             if (i >= nx || j >= ny || k >= nz) continue;
-            row[x] = vox[(static_cast<size_t>(k) * ny + j) * nx + i];
+            out = static_cast<int32_t>((static_cast<size_t>(k) * ny + j) * nx + i);
+            __builtin_prefetch(vox + out);
         }
+    };
+    auto fillRow = [&](int y, const std::vector<int32_t>& idx) {
+        const auto [x0, x1] = geo->rowSpan[y];
+        uint8_t* row = out.ptr<uint8_t>(y);
+        for (int x = x0; x < x1; ++x)
+            if (const int32_t v = idx[static_cast<size_t>(x)]; v >= 0) row[x] = vox[v];
+    };
+    std::vector<int32_t> pending(static_cast<size_t>(width)), next(static_cast<size_t>(width));
+    int pendingRow = -1;
+    for (int y = 0; y < height; ++y) {
+        if (geo->rowSpan[y].first >= geo->rowSpan[y].second) continue;
+        indexRow(y, next);
+        if (pendingRow >= 0) fillRow(pendingRow, pending);
+        std::swap(pending, next);
+        pendingRow = y;
     }
+    if (pendingRow >= 0) fillRow(pendingRow, pending);
     return out;
 }
 
