@@ -415,11 +415,11 @@ std::vector<std::array<float, 5>> CrlAgent::actBySearchBatch(const std::vector<c
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = batchFeatures(m, observations, goals, m_config.observationSize);
-    const auto best = searchScores(m, fo, fg).argmax(1);
+    const auto best = searchScores(m, fo, fg).argmax(1).to(torch::kCPU).contiguous();
+    const int64_t* bestRow = best.data_ptr<int64_t>();
     const auto& cand = searchCandidates();
     std::vector<std::array<float, 5>> out(observations.size());
-    for (size_t i = 0; i < out.size(); ++i)
-        std::memcpy(out[i].data(), cand.data() + best[int64_t(i)].item<int64_t>() * 5, sizeof(float) * 5);
+    for (size_t i = 0; i < out.size(); ++i) std::memcpy(out[i].data(), cand.data() + bestRow[i] * 5, sizeof(float) * 5);
     return out;
 }
 

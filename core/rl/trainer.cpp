@@ -366,6 +366,12 @@ struct Trainer::Session {
     bool atBoundary = true;
     double finalPos = 0, finalAng = 0, finalReached = 0;
     int finals = 0;
+    // Where the time goes since the last line: the learner's phases (wall time, updates), the
+    // actors' phases that overlap them (wall time, steps) and the actors' wait for the learner.
+    struct PhaseTimes {
+        double learnerSecs = 0, actorSecs = 0, waitSecs = 0;
+        int64_t updates = 0, actorSteps = 0;
+    } phaseTimes;
     // Progress-line rates: since the last line.
     std::chrono::steady_clock::time_point t0, lastLineTime;
     int64_t stepsAtStart = 0, updatesAtStart = 0, lastLineSteps = 0, lastLineUpdates = 0;
@@ -586,11 +592,18 @@ void Trainer::Session::collectAndLearn() {
     if (dist) learn = dist->allOf(learn);
     const int64_t due = learn ? int64_t(double(envSteps - C.learningStarts) * C.updatesPerStep) : 0;
     const bool learning = learn && agent->updates() < due;
-    if (learning)
+    using Clock = std::chrono::steady_clock;
+    if (learning) {
         learnerThread.start([this, due, samplePatients] {
+            const auto t = Clock::now();
+            const int64_t before = agent->updates();
             while (agent->updates() < due)
                 last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
+            phaseTimes.learnerSecs += std::chrono::duration<double>(Clock::now() - t).count();
+            phaseTimes.updates += agent->updates() - before;
         });
+    }
+    const auto actorsStart = Clock::now();
 
     const int n = venv->size();
     std::vector<std::array<double, 5>> actions(static_cast<size_t>(n));
@@ -615,6 +628,8 @@ void Trainer::Session::collectAndLearn() {
             for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
         }
         res = venv->stepAll(actions);
+        phaseTimes.actorSecs += std::chrono::duration<double>(Clock::now() - actorsStart).count();
+        phaseTimes.actorSteps += n;
     } catch (...) {
         if (learning) {
             try {
@@ -624,7 +639,11 @@ void Trainer::Session::collectAndLearn() {
         }
         throw;
     }
-    if (learning) learnerThread.wait();
+    if (learning) {
+        const auto t = Clock::now();
+        learnerThread.wait();
+        phaseTimes.waitSecs += std::chrono::duration<double>(Clock::now() - t).count();
+    }
     actor->copyPolicyFrom(*agent);
     envSteps += n;
     ++iteration;
@@ -694,6 +713,10 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
         rec["perf/gradient_mb_per_update"] = dist->gradientBytes() / 1e6 / double(agent->updates() - updatesAtStart);
         rec["perf/allreduce_ms_per_update"] = dist->gradientSeconds() * 1e3 / double(agent->updates() - updatesAtStart);
     }
+    if (phaseTimes.updates > 0) rec["perf/learner_ms_per_update"] = phaseTimes.learnerSecs * 1e3 / double(phaseTimes.updates);
+    if (phaseTimes.actorSteps > 0) rec["perf/actor_ms_per_step"] = phaseTimes.actorSecs * 1e3 / double(phaseTimes.actorSteps);
+    rec["perf/actor_wait_s"] = phaseTimes.waitSecs;
+    phaseTimes = {};
     for (const auto& [k, v] : last) rec[k] = v;
     records.push_back(rec);
     std::string lines;
@@ -706,6 +729,11 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
     std::snprintf(buf, sizeof buf, "steps %lld/%lld  updates %lld  %.2f upd/s  %.1f env steps/s", (long long)runSteps(),
                   (long long)C.totalSteps, (long long)agent->updates(), updatesPerSec, stepsPerSec);
     std::string line = buf;
+    if (rec.contains("perf/learner_ms_per_update") && rec.contains("perf/actor_ms_per_step")) {
+        std::snprintf(buf, sizeof buf, "  (learner %.0f ms/update, actors %.2f ms/step)", rec["perf/learner_ms_per_update"].get<double>(),
+                      rec["perf/actor_ms_per_step"].get<double>());
+        line += buf;
+    }
     if (world > 1) {
         line += "  (" + std::to_string(world) + " ranks";
         if (rec.contains("perf/allreduce_ms_per_update")) {

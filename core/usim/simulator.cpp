@@ -507,16 +507,16 @@ cv::Mat Simulator::renderLabels(const probe::ImagePlane& plane, int width, int h
         const Vec3 base = (plane.worldOf(xm, dm) - vol.originMm).cwiseProduct(inv);
         for (int x = x0; x < x1; ++x) {
             // Nearest voxel, the same rounding as LabelVolume::atWorld (lround).
-            int32_t& out = idx[static_cast<size_t>(x)];
-            out = -1;
+            int32_t& voxel = idx[static_cast<size_t>(x)];
+            voxel = -1;
             const double vx = base.x() + x * stepX.x();
             const double vy = base.y() + x * stepX.y();
             const double vz = base.z() + x * stepX.z();
             if (!(vx > -0.5 && vy > -0.5 && vz > -0.5)) continue;
             const int i = static_cast<int>(vx + 0.5), j = static_cast<int>(vy + 0.5), k = static_cast<int>(vz + 0.5);
             if (i >= nx || j >= ny || k >= nz) continue;
-            out = static_cast<int32_t>((static_cast<size_t>(k) * ny + j) * nx + i);
-            __builtin_prefetch(vox + out);
+            voxel = static_cast<int32_t>((static_cast<size_t>(k) * ny + j) * nx + i);
+            __builtin_prefetch(vox + voxel);
         }
     };
     auto fillRow = [&](int y, const std::vector<int32_t>& idx) {
@@ -817,6 +817,9 @@ void Simulator::Impl::walkRay(const WalkParams& wp, const float org[3], const fl
                     // scatters wherever it is, brightly, and attenuates what lies behind it.
                     const float muCa = kCalciumScatterMean * wp.scatterAmpScale;
                     for (int j = jNext, n = 0; j < jEnd; ++j, ++n) {
+                        const int na = n + kSpecklePrefetchSamples;
+                        __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
+                                                                       static_cast<int>(cz0 + na * sz)));
                         const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
                                                                         static_cast<int>(cy0 + n * sy),
                                                                         static_cast<int>(cz0 + n * sz))];

@@ -69,6 +69,10 @@ private Q_SLOTS:
         QVERIFY(last.contains("critic/loss") && last.contains("critic/accuracy") && last.contains("actor/loss"));
         QVERIFY(last.contains("env/final_position_error_mm") && last.contains("env/final_angle_error_deg"));
         QVERIFY(last.at("updates").get<int>() > 0);
+        // Where the time goes: the learner's wall time per update, the actors' per step.
+        QVERIFY(last.at("perf/learner_ms_per_update").get<double>() > 0 && last.at("perf/actor_ms_per_step").get<double>() > 0);
+        QVERIFY(last.at("perf/actor_wait_s").get<double>() >= 0);
+        QVERIFY2(lines.back().find("ms/update") != std::string::npos, lines.back().c_str());
         // The model file carries its config, the action scaling and the format header.
         const Json h = CrlAgent::readHeader(RunFiles::model(dir));
         QCOMPARE(h.at("kind").get<std::string>(), std::string("model"));
