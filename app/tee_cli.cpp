@@ -119,7 +119,7 @@ const char* kCohortUsage =
 
 const char* kTrainUsage =
     "usage: tee-cli train --out DIR [options]\n"
-    "       tee-cli train --resume DIR [--refill-replay]\n"
+    "       tee-cli train --resume DIR [--refill-replay] [--snapshot-every N] [--snapshot-from STEPS]\n"
     "\n"
     "Trains a goal-conditioned Contrastive RL policy, or a per-view baseline (--preset sac or rl-tee\n"
     "with --view: one model per view, started around that view and rewarded for moving towards it).\n"
@@ -161,6 +161,10 @@ const char* kTrainUsage =
     "  --seed N            run seed [1]\n"
     "  --init MODEL        start from a model's weights (fine-tuning)\n"
     "  --learner-threads N libtorch threads of the learner [2]\n"
+    "  --snapshot-every N  also keep the policy every N steps (at the next episode boundary) as\n"
+    "                      DIR/snapshots/model-<steps>.teemodel, for `tee-cli average` [0: none]\n"
+    "  --snapshot-from S   the first snapshot at or after step S [0]. Both may be given with\n"
+    "                      --resume (they change nothing in the training); other options may not\n"
     "\n"
     "data-parallel training (c10d, Gloo): start one process per rank, same options on each\n"
     "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
@@ -1014,7 +1018,8 @@ int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
                                 "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
-                                "seed", "init", "out", "resume", "learner-threads", "world-size", "rank", "master", "dist-timeout"},
+                                "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
+                                "dist-timeout"},
                          {"help", "refill-replay"});
     if (args.has("help")) {
         std::cout << kTrainUsage;
@@ -1027,8 +1032,26 @@ int cmdTrain(const std::vector<std::string>& argv) {
     const rl::DistConfig dist = distConfigOf(args);
     if (args.has("resume")) {
         if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
+        // A resumed run keeps its settings (DIR/config.json); an option that would change
+        // them is refused rather than silently ignored.
+        for (const char* o : {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma",
+                              "episode-length", "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
+                              "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device", "seed", "init",
+                              "learner-threads"})
+            if (args.has(o))
+                throw UsageError(std::string("--") + o + " cannot change a run on --resume (its settings are in " + args.get("resume") +
+                                 "/config.json); with --resume only --refill-replay, --snapshot-every, --snapshot-from and the "
+                                 "data-parallel options apply");
         rl::Trainer t = rl::Trainer::resume(args.get("resume"), args.has("refill-replay"));
         t.setDistributed(dist);
+        if (args.has("snapshot-every") || args.has("snapshot-from")) {
+            try {
+                t.setSnapshots(args.getInt("snapshot-every", t.config().snapshotEverySteps, 0, 1L << 40),
+                               args.getInt("snapshot-from", t.config().snapshotFromSteps, 0, 1L << 40));
+            } catch (const Error& e) {
+                throw UsageError(e.what());
+            }
+        }
         if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
         t.run([] { return g_stop != 0; }, print);
         return 0;
@@ -1072,6 +1095,8 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.device = args.get("device", c.device);
     c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
     c.learnerThreads = int(args.getInt("learner-threads", c.learnerThreads, 1, 64));
+    c.snapshotEverySteps = args.getInt("snapshot-every", c.snapshotEverySteps, 0, 1L << 40);
+    c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
     c.worldSize = dist.worldSize;
     try {
         c.validate();

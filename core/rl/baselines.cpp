@@ -9,6 +9,7 @@
 #include "rl/replay_buffer.h"
 #include "rl/rewards.h"
 #include "rl/torch_state.h"
+#include "rl/trainer.h"
 
 #include <cstring>
 #include <filesystem>
@@ -366,7 +367,10 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
     auto describe = [&](const std::string& path, const Json& e) {
         for (const char* key : {"action_scale", "cohort", "view", "train_config"})
             if (e.contains(key)) {
-                if (extra.contains(key) && extra[key] != e[key])
+                // Run configs are compared without what a resumed run may change (snapshots).
+                const bool config = std::string(key) == "train_config";
+                if (extra.contains(key) &&
+                    (config ? TrainConfig::trainingPart(extra[key]) != TrainConfig::trainingPart(e[key]) : extra[key] != e[key]))
                     throw Error(path + ": its " + std::string(key) + " differs from the other inputs'");
                 extra[key] = e[key];
             }

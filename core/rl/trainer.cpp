@@ -50,6 +50,8 @@ void TrainConfig::validate() const {
     if (!(updatesPerStep > 0 && updatesPerStep <= 16)) bad("updatesPerStep", "must be in (0, 16]");
     if (replayCapacity < size_t(2 * env.episodeLength)) bad("replayCapacity", "must hold at least two episodes");
     if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
+    if (snapshotEverySteps < 0) bad("snapshot_every_steps", "must be >= 0 (0: no snapshots)");
+    if (snapshotFromSteps < 0) bad("snapshot_from_steps", "must be >= 0");
     if (maxPatients < 0) bad("maxPatients", "must be >= 0");
     if (patientWindow < 0) bad("patientWindow", "must be >= 0 (0: all patients active)");
     if (rotateEverySteps < 1) bad("rotateEverySteps", "must be >= 1");
@@ -87,7 +89,8 @@ Json TrainConfig::toJson() const {
             {"patient_window", patientWindow}, {"rotate_every_steps", rotateEverySteps}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
-            {"checkpoint_every_steps", checkpointEverySteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
+            {"checkpoint_every_steps", checkpointEverySteps}, {"snapshot_every_steps", snapshotEverySteps},
+            {"snapshot_from_steps", snapshotFromSteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
 }
 
 TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
@@ -130,6 +133,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "replay_capacity", c.replayCapacity, ctx);
     optionalField(j, "log_every_steps", c.logEverySteps, ctx);
     optionalField(j, "checkpoint_every_steps", c.checkpointEverySteps, ctx);
+    optionalField(j, "snapshot_every_steps", c.snapshotEverySteps, ctx);
+    optionalField(j, "snapshot_from_steps", c.snapshotFromSteps, ctx);
     optionalField(j, "device", c.device, ctx);
     optionalField(j, "seed", c.seed, ctx);
     optionalField(j, "world_size", c.worldSize, ctx);
@@ -200,6 +205,25 @@ void Trainer::setDistributed(const DistConfig& dist) {
         m_config.worldSize = dist.worldSize;
         writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
     }
+}
+
+Json TrainConfig::trainingPart(Json recorded) {
+    if (recorded.is_object())
+        for (const char* key : {"snapshot_every_steps", "snapshot_from_steps"}) recorded.erase(key);
+    return recorded;
+}
+
+void Trainer::setSnapshots(int64_t everySteps, int64_t fromSteps) {
+    TrainConfig c = m_config;
+    c.snapshotEverySteps = everySteps;
+    c.snapshotFromSteps = fromSteps;
+    c.validate();
+    m_config = c;
+    if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+}
+
+std::string Trainer::snapshotPath(const std::string& dir, int64_t runSteps) {
+    return dir + "/snapshots/model-" + std::to_string(runSteps) + ".teemodel";
 }
 
 Trainer Trainer::resume(const std::string& outDir, bool refillReplay) {
@@ -355,6 +379,7 @@ struct Trainer::Session {
     int64_t iteration = 0;
     int64_t nextCheckpoint = 0;           // run steps of the next checkpoint (taken at the next boundary)
     int64_t nextLog = 0;                  // run steps of the next progress line and metrics record
+    int64_t nextSnapshot = 0;             // run steps of the next policy snapshot (taken at the next boundary)
     std::vector<Json> records;
     std::vector<env::StepResult> res;
     std::vector<uint64_t> traj;
@@ -403,6 +428,7 @@ struct Trainer::Session {
     void collectAndLearn();
     void endEpisodes();
     void checkpoint();
+    void snapshot();
     void log(const std::function<void(const std::string&)>& progress);
     Json policyExtra() const;
     void saveModel() const { if (master()) agent->saveModel(RunFiles::model(dir), policyExtra()); }
@@ -564,12 +590,23 @@ void Trainer::Session::checkpoint() {
     shardFiles = files;
 }
 
+void Trainer::Session::snapshot() {
+    if (!master()) return;
+    fs::create_directories(dir + "/snapshots");
+    agent->saveModel(Trainer::snapshotPath(dir, runSteps()), policyExtra());
+}
+
 void Trainer::Session::beginEpisodes() {
     t0 = lastLineTime = std::chrono::steady_clock::now();
     stepsAtStart = lastLineSteps = runSteps();
     updatesAtStart = lastLineUpdates = agent->updates();
     nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
     nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
+    // Every snapshot due up to this step was written before the checkpoint a resume starts from.
+    if (C.snapshotEverySteps > 0) {
+        const int64_t after = std::max(runSteps() + 1, C.snapshotFromSteps);
+        nextSnapshot = (after + C.snapshotEverySteps - 1) / C.snapshotEverySteps * C.snapshotEverySteps;
+    }
     rotatePatients();
     res = venv->resetAll();
     traj.assign(size_t(venv->size()), 0);
@@ -668,6 +705,11 @@ void Trainer::Session::endEpisodes() {
     // Checkpoints at episode boundaries, so a resume restarts from identical states. Episodes
     // have one length, so every rank reaches its boundaries at the same iterations.
     atBoundary = std::all_of(ended.begin(), ended.end(), [](bool b) { return b; });
+    // Before the checkpoint of the same boundary, so that a resume from it never misses one.
+    if (atBoundary && C.snapshotEverySteps > 0 && runSteps() >= nextSnapshot) {
+        snapshot();
+        nextSnapshot = (runSteps() / C.snapshotEverySteps + 1) * C.snapshotEverySteps;
+    }
     if (atBoundary && (runSteps() >= nextCheckpoint || envSteps >= stepsTarget)) {
         checkpoint();
         nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;

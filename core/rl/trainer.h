@@ -40,12 +40,21 @@ struct TrainConfig {
     size_t replayCapacity = 50000;      // steps kept in the replay buffer
     int64_t logEverySteps = 2000;       // progress line + metrics record interval
     int64_t checkpointEverySteps = 20000; // checkpoint interval (taken at the next episode boundary; the run also ends on one)
+    // Policy snapshots for weight averaging late in a run (`tee-cli average`): every this many
+    // run steps (0 = none) from snapshotFromSteps on, at the next episode boundary, the model
+    // as it is then goes to DIR/snapshots/model-<steps>.teemodel (~4 MB each, no replay). They
+    // change nothing in the training, so a resumed run may change them.
+    int64_t snapshotEverySteps = 0;
+    int64_t snapshotFromSteps = 0;
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
     int worldSize = 1;                  // data-parallel ranks the run was started with (its --world-size)
     void validate() const;
     Json toJson() const;
     static TrainConfig fromJson(const Json& j, const std::string& context);
+    // A recorded run config (toJson) without the fields a resumed run may change because
+    // they change nothing in the training (the snapshots): what two models of one run agree on.
+    static Json trainingPart(Json recorded);
 };
 
 // The simulator configuration a model was trained with, from its header's extra (its
@@ -103,6 +112,10 @@ public:
     // Makes this process one rank of a data-parallel run (before run(); every rank runs the
     // same config; a new run records the world size, a resumed one must match it).
     void setDistributed(const DistConfig& dist);
+    // Changes the policy snapshots of a run (before run(), after setDistributed; rank 0
+    // records them in config.json). Throws teesim::Error for negative values.
+    void setSnapshots(int64_t everySteps, int64_t fromSteps);
+    static std::string snapshotPath(const std::string& dir, int64_t runSteps);
 
 private:
     struct Session;

@@ -182,6 +182,18 @@ private Q_SLOTS:
         QVERIFY(r.err.contains("--resume"));
         r = run_({"train", "--resume", run});
         QVERIFY2(r.code == 0, qPrintable(r.err));
+        // A resumed run keeps its settings: an option that would change them is refused (exit
+        // 2, naming it and the config), the snapshot options are recorded in its config.
+        const QByteArray configBefore = readAll(run + "/config.json");
+        r = run_({"train", "--resume", run, "--steps", "128"});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("--steps cannot change a run on --resume") && r.err.contains("config.json"), qPrintable(r.err));
+        r = run_({"train", "--resume", run, "--snapshot-every", "-5"});
+        QCOMPARE(r.code, 2);
+        QVERIFY(readAll(run + "/config.json") == configBefore);
+        r = run_({"train", "--resume", run, "--snapshot-every", "32", "--snapshot-from", "64"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY(readAll(run + "/config.json").contains("\"snapshot_every_steps\": 32"));
         // --refill-replay belongs to --resume.
         r = run_({"train", "--out", dir.filePath("other"), "--refill-replay"});
         QCOMPARE(r.code, 2);

@@ -13,6 +13,7 @@
 #include "common/atomic_file.h"
 #include <QtTest/QtTest>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -166,6 +167,48 @@ private Q_SLOTS:
         QCOMPARE(anatomyVersionOfModel(old), 1);
         const std::string w = anatomyMismatchWarning(old, "old.teemodel");
         QVERIFY2(w.find("old.teemodel") != std::string::npos && w.find("version 1") != std::string::npos, w.c_str());
+    }
+
+    void snapshotsKeepThePolicyForAveraging() {
+        // Every 32 steps from 64 on, at the next episode boundary (every 16 steps here): 64,
+        // 96, 128 and the last boundary, 160. A run killed after its checkpoint at 80 and
+        // resumed writes the same snapshots as the run that went on.
+        TrainConfig c = tinyConfig();
+        c.snapshotEverySteps = 32;
+        c.snapshotFromSteps = 64;
+        const std::string full = freshDir("snap_full"), split = freshDir("snap_split");
+        Trainer(c, full).run();
+        std::vector<std::string> names;
+        for (const auto& e : fs::directory_iterator(full + "/snapshots")) names.push_back(e.path().filename().string());
+        std::sort(names.begin(), names.end());
+        QCOMPARE(names, (std::vector<std::string>{"model-128.teemodel", "model-160.teemodel", "model-64.teemodel", "model-96.teemodel"}));
+        QCOMPARE(CrlAgent::readHeader(Trainer::snapshotPath(full, 96)).at("extra").at("env_steps").get<int>(), 96);
+        QVERIFY(probeAction(Trainer::snapshotPath(full, 160)) == probeAction(RunFiles::model(full)));
+        QVERIFY(probeAction(Trainer::snapshotPath(full, 64)) != probeAction(Trainer::snapshotPath(full, 160)));
+        {
+            Trainer t(c, split);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        QVERIFY(fs::exists(Trainer::snapshotPath(split, 64)) && !fs::exists(Trainer::snapshotPath(split, 96)));
+        Trainer::resume(split).run();
+        for (int steps : {64, 96, 128, 160})
+            QVERIFY2(probeAction(Trainer::snapshotPath(full, steps)) == probeAction(Trainer::snapshotPath(split, steps)),
+                     std::to_string(steps).c_str());
+        // The snapshots average into one model that records them.
+        const std::string avg = full + "/swa.teemodel";
+        const Json extra = averageModelFiles({Trainer::snapshotPath(full, 128), Trainer::snapshotPath(full, 160)}, avg);
+        QCOMPARE(extra.at("averaged_from").size(), size_t(2));
+        QVERIFY(probeAction(avg) != probeAction(Trainer::snapshotPath(full, 160)));
+
+        // A resumed run may change its snapshots (recorded in its config); negative values
+        // are refused naming the field, and the config is left as it was.
+        Trainer r = Trainer::resume(split);
+        r.setSnapshots(16, 0);
+        QCOMPARE(TrainConfig::fromJson(loadJsonFile(RunFiles::config(split)), "config").snapshotEverySteps, int64_t(16));
+        const std::string message = testing::errorOf([&] { r.setSnapshots(-1, 0); });
+        QVERIFY2(message.find("snapshot_every_steps") != std::string::npos, message.c_str());
+        QCOMPARE(TrainConfig::fromJson(loadJsonFile(RunFiles::config(split)), "config").snapshotEverySteps, int64_t(16));
     }
 
     void rotatingRunVisitsEveryPatientAndResumesExactly() {
