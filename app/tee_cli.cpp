@@ -164,7 +164,8 @@ const char* kTrainUsage =
     "  --snapshot-every N  also keep the policy every N steps (at the next episode boundary) as\n"
     "                      DIR/snapshots/model-<steps>.teemodel, for `tee-cli average` [0: none]\n"
     "  --snapshot-from S   the first snapshot at or after step S [0]. Both may be given with\n"
-    "                      --resume (they change nothing in the training); other options may not\n"
+    "                      --resume (they change nothing in the training); other options given\n"
+    "                      with --resume must equal the run's settings\n"
     "\n"
     "data-parallel training (c10d, Gloo): start one process per rank, same options on each\n"
     "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
@@ -1014,69 +1015,23 @@ rl::DistConfig distConfigOf(const app::Args& args) {
     return d;
 }
 
-int cmdTrain(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
-                                "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
-                                "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
-                                "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
-                                "dist-timeout"},
-                         {"help", "refill-replay"});
-    if (args.has("help")) {
-        std::cout << kTrainUsage;
-        return 0;
-    }
-    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
-    std::signal(SIGINT, [](int) { g_stop = 1; });
-    std::signal(SIGTERM, [](int) { g_stop = 1; });
-    auto print = [](const std::string& line) { std::printf("%s\n", line.c_str()); std::fflush(stdout); };
-    const rl::DistConfig dist = distConfigOf(args);
-    if (args.has("resume")) {
-        if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
-        // A resumed run keeps its settings (DIR/config.json); an option that would change
-        // them is refused rather than silently ignored.
-        for (const char* o : {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma",
-                              "episode-length", "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
-                              "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device", "seed", "init",
-                              "learner-threads"})
-            if (args.has(o))
-                throw UsageError(std::string("--") + o + " cannot change a run on --resume (its settings are in " + args.get("resume") +
-                                 "/config.json); with --resume only --refill-replay, --snapshot-every, --snapshot-from and the "
-                                 "data-parallel options apply");
-        rl::Trainer t = rl::Trainer::resume(args.get("resume"), args.has("refill-replay"));
-        t.setDistributed(dist);
-        if (args.has("snapshot-every") || args.has("snapshot-from")) {
-            try {
-                t.setSnapshots(args.getInt("snapshot-every", t.config().snapshotEverySteps, 0, 1L << 40),
-                               args.getInt("snapshot-from", t.config().snapshotFromSteps, 0, 1L << 40));
-            } catch (const Error& e) {
-                throw UsageError(e.what());
-            }
+// The run options of `train` applied on top of `c`: an option not given keeps c's value.
+void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
+    if (args.has("preset")) {
+        try {
+            c.crl = rl::CrlConfig::fromPreset(args.get("preset"));
+        } catch (const Error& e) {
+            throw UsageError(e.what());
         }
-        if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
-        t.run([] { return g_stop != 0; }, print);
-        return 0;
     }
-    if (!args.has("out")) throw UsageError("train needs --out DIR (or --resume DIR)");
-    if (args.has("refill-replay")) throw UsageError("--refill-replay goes with --resume DIR");
-    rl::TrainConfig c;
-    try {
-        c.crl = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
-    } catch (const Error& e) {
-        throw UsageError(e.what());
-    }
-    c.view = args.get("view", "");
+    c.view = args.get("view", c.view);
     c.cohort = args.get("cohort", c.cohort);
     anatomy::Cohort::byName(c.cohort);
     c.split = args.get("split", c.split);
     anatomy::parseSplit(c.split);
-    if (args.has("start-views")) {
-        c.env.startViews = args.getList("start-views");
-    } else if (c.cohort == "laa") {
-        // Fine-tuning on the LAA cohort: the LAA view joins the standard start views.
-        c.env.startViews.push_back("me_laa");
-    }
-    c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
-    c.patientWindow = int(args.getInt("patient-window", 0, 0, 100000));
+    if (args.has("start-views")) c.env.startViews = args.getList("start-views");
+    c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
+    c.patientWindow = int(args.getInt("patient-window", c.patientWindow, 0, 100000));
     c.rotateEverySteps = args.getInt("rotate-every", c.rotateEverySteps, 1, 1L << 40);
     c.totalSteps = args.getInt("steps", c.totalSteps, 1, 1L << 40);
     c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));
@@ -1097,6 +1052,75 @@ int cmdTrain(const std::vector<std::string>& argv) {
     c.learnerThreads = int(args.getInt("learner-threads", c.learnerThreads, 1, 64));
     c.snapshotEverySteps = args.getInt("snapshot-every", c.snapshotEverySteps, 0, 1L << 40);
     c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
+}
+
+// The fields (dotted paths) in which two recorded run configs differ.
+void differingFields(const Json& a, const Json& b, const std::string& prefix, std::vector<std::string>& out) {
+    if (a.is_object() && b.is_object()) {
+        for (const auto& [k, v] : a.items()) {
+            if (b.contains(k)) differingFields(v, b[k], prefix + k + ".", out);
+            else out.push_back(prefix + k);
+        }
+        for (const auto& [k, v] : b.items())
+            if (!a.contains(k)) out.push_back(prefix + k);
+    } else if (a != b) {
+        out.push_back(prefix.substr(0, prefix.size() - 1) + " " + a.dump() + " -> " + b.dump());
+    }
+}
+
+int cmdTrain(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
+                                "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
+                                "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
+                                "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
+                                "dist-timeout"},
+                         {"help", "refill-replay"});
+    if (args.has("help")) {
+        std::cout << kTrainUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    std::signal(SIGINT, [](int) { g_stop = 1; });
+    std::signal(SIGTERM, [](int) { g_stop = 1; });
+    auto print = [](const std::string& line) { std::printf("%s\n", line.c_str()); std::fflush(stdout); };
+    const rl::DistConfig dist = distConfigOf(args);
+    if (args.has("resume")) {
+        if (args.has("out")) throw UsageError("give either --out (new run) or --resume (continue a run)");
+        if (args.has("init")) throw UsageError("--init starts a new run from a model's weights; it does not go with --resume");
+        rl::Trainer t = rl::Trainer::resume(args.get("resume"), args.has("refill-replay"));
+        t.setDistributed(dist);
+        // A resumed run keeps its settings (DIR/config.json): the run options may be given
+        // again (the command that started it, with --resume for --out) but not changed; only
+        // the snapshots may.
+        rl::TrainConfig asked = t.config();
+        applyTrainOptions(args, asked);
+        std::vector<std::string> changed;
+        differingFields(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()), "", changed);
+        if (!changed.empty()) {
+            std::string list;
+            for (const auto& f : changed) list += (list.empty() ? "" : "; ") + f;
+            throw UsageError("--resume keeps the run's settings (" + args.get("resume") + "/config.json), and the options given would change " +
+                             list + "; only --snapshot-every and --snapshot-from may change on --resume");
+        }
+        if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps) {
+            try {
+                t.setSnapshots(asked.snapshotEverySteps, asked.snapshotFromSteps);
+            } catch (const Error& e) {
+                throw UsageError(e.what());
+            }
+        }
+        if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
+        t.run([] { return g_stop != 0; }, print);
+        return 0;
+    }
+    if (!args.has("out")) throw UsageError("train needs --out DIR (or --resume DIR)");
+    if (args.has("refill-replay")) throw UsageError("--refill-replay goes with --resume DIR");
+    rl::TrainConfig c;
+    applyTrainOptions(args, c);
+    if (!args.has("start-views") && c.cohort == "laa") {
+        // Fine-tuning on the LAA cohort: the LAA view joins the standard start views.
+        c.env.startViews.push_back("me_laa");
+    }
     c.worldSize = dist.worldSize;
     try {
         c.validate();

@@ -182,12 +182,15 @@ private Q_SLOTS:
         QVERIFY(r.err.contains("--resume"));
         r = run_({"train", "--resume", run});
         QVERIFY2(r.code == 0, qPrintable(r.err));
-        // A resumed run keeps its settings: an option that would change them is refused (exit
-        // 2, naming it and the config), the snapshot options are recorded in its config.
+        // A resumed run keeps its settings: the options that started it may be given again,
+        // one that would change them is refused (exit 2, naming the field and the config), the
+        // snapshot options are recorded in its config.
         const QByteArray configBefore = readAll(run + "/config.json");
-        r = run_({"train", "--resume", run, "--steps", "128"});
+        r = run_({"train", "--resume", run, "--patients", "2", "--steps", "128", "--envs", "2"});
         QCOMPARE(r.code, 2);
-        QVERIFY2(r.err.contains("--steps cannot change a run on --resume") && r.err.contains("config.json"), qPrintable(r.err));
+        QVERIFY2(r.err.contains("total_steps 64 -> 128") && r.err.contains("config.json") && !r.err.contains("num_envs"), qPrintable(r.err));
+        r = run_({"train", "--resume", run, "--patients", "2", "--steps", "64", "--envs", "2", "--batch", "16", "--episode-length", "8"});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
         r = run_({"train", "--resume", run, "--snapshot-every", "-5"});
         QCOMPARE(r.code, 2);
         QVERIFY(readAll(run + "/config.json") == configBefore);
