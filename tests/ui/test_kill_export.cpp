@@ -1,8 +1,11 @@
 // Kill safety of session exports: a child exports sessions of growing size again and again
-// (.csv and .json) and is killed with SIGKILL at random times and as a write starts; every
-// time, the file is the previous or the next complete export, never a partial one.
-// TEE_KILL_SEED replays a sequence of kills.
+// (.csv and .json) and is killed with SIGKILL at random times and in the middle of a write;
+// every time, the file is the previous or the next complete export, never a partial one.
+// The mid-write kills do not depend on timing: before the child starts, the test puts a FIFO
+// where the child's temporary file goes, so the child's write blocks once the pipe is full,
+// and the test kills it after reading the first bytes. TEE_KILL_SEED replays the random kills.
 
+#include "common/atomic_file.h"
 #include "common/json_util.h"
 #include "common/rng.h"
 #include "ui/trainer_window.h"
@@ -12,11 +15,13 @@
 #include <QtTest/QtTest>
 
 #include <chrono>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <iterator>
 #include <poll.h>
-#include <sys/inotify.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 using namespace teesim;
@@ -35,7 +40,11 @@ std::vector<ui::Attempt> session(int64_t k) {
     return a;
 }
 
-int childExport(const std::string& path, int64_t first) {
+int childExport(const std::string& path, int64_t first, bool waitForGo) {
+    if (waitForGo) {
+        std::string go;
+        std::getline(std::cin, go);
+    }
     for (int64_t k = first;; ++k) ui::writeSessionFile(QString::fromStdString(path), session(k));
 }
 
@@ -73,13 +82,23 @@ int64_t exportNumber(const std::string& path) {
     return rows == 4000 + k ? k : -1;
 }
 
-void waitForCreation(const std::string& dir, int timeoutMs) {
-    const int fd = inotify_init1(IN_NONBLOCK);
-    if (fd < 0) return;
-    inotify_add_watch(fd, dir.c_str(), IN_CREATE);
+// Lets the child (waiting for "go") write into a FIFO at its temporary path, reads the first
+// bytes of its export, and leaves it blocked in the write; true once it is there.
+bool blockChildMidWrite(QProcess& child, const std::string& path) {
+    // atomicTempPath names the writer's pid last: this process's path, with the child's pid.
+    const std::string mine = atomicTempPath(path), pid = std::to_string(::getpid());
+    if (mine.size() < pid.size() || mine.compare(mine.size() - pid.size(), pid.size(), pid) != 0) return false;
+    const std::string fifo = mine.substr(0, mine.size() - pid.size()) + std::to_string(child.processId());
+    if (::mkfifo(fifo.c_str(), 0644) != 0) return false;
+    const int fd = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
+    if (fd < 0) return false;
+    child.write("go\n");
+    child.waitForBytesWritten(10000);
     pollfd p{fd, POLLIN, 0};
-    poll(&p, 1, timeoutMs);
-    close(fd);
+    char head[4096];
+    const bool started = ::poll(&p, 1, 30000) == 1 && ::read(fd, head, sizeof head) > 0;
+    ::close(fd);  // the child's write now fails or blocks; it is killed either way
+    return started;
 }
 } // namespace
 
@@ -107,9 +126,12 @@ private Q_SLOTS:
         int midWrite = 0;
         for (int cycle = 0; cycle < 16; ++cycle) {
             QProcess child;
-            child.start(QCoreApplication::applicationFilePath(), {"--child-export", QString::fromStdString(path), QString::number(last + 1)});
+            const bool blockMidWrite = cycle % 2;
+            QStringList args{"--child-export", QString::fromStdString(path), QString::number(last + 1)};
+            if (blockMidWrite) args << "--wait-for-go";
+            child.start(QCoreApplication::applicationFilePath(), args);
             QVERIFY(child.waitForStarted(10000));
-            if (cycle % 2) waitForCreation(dir.string(), 10000);
+            if (blockMidWrite) QVERIFY2(blockChildMidWrite(child, path), "the child did not start writing its export");
             else child.waitForFinished(int(20 + rng.nextU64() % 400));
             child.kill();  // SIGKILL
             QVERIFY(child.waitForFinished(30000));
@@ -117,16 +139,18 @@ private Q_SLOTS:
                 if (e.path().filename().string().find(".tmp.") != std::string::npos) ++midWrite, fs::remove(e.path());
             const int64_t k = exportNumber(path);
             QVERIFY2(k >= last, qPrintable(QString("cycle %1: the export is partial or older (%2 after %3)").arg(cycle).arg(k).arg(last)));
+            // Killed in its first write: the file is still the export before.
+            if (blockMidWrite) QCOMPARE(k, last);
             last = k;
         }
-        QVERIFY(midWrite >= 1);
+        QVERIFY(midWrite >= 8);
     }
 };
 
 int main(int argc, char** argv) {
     if (argc >= 4 && std::string(argv[1]) == "--child-export") {
         QCoreApplication app(argc, argv);
-        return childExport(argv[2], std::atoll(argv[3]));
+        return childExport(argv[2], std::atoll(argv[3]), argc >= 5 && std::string(argv[4]) == "--wait-for-go");
     }
     QCoreApplication app(argc, argv);
     TestKillExport t;
