@@ -251,6 +251,12 @@ Trainer Trainer::resume(const std::string& outDir, bool refillReplay) {
 }
 
 namespace {
+// The run steps of the next event of an interval: the first multiple of `every` after
+// `steps`, and not before `from`.
+int64_t nextMultipleAfter(int64_t steps, int64_t every, int64_t from = 0) {
+    const int64_t after = std::max(steps + 1, from);
+    return (after + every - 1) / every * every;
+}
 
 Json rngToJson(const Rng::State& s) { return Json::array({s.s[0], s.s[1], s.s[2], s.s[3], s.spare, s.hasSpare}); }
 Rng::State rngFromJson(const Json& j) {
@@ -600,13 +606,10 @@ void Trainer::Session::beginEpisodes() {
     t0 = lastLineTime = std::chrono::steady_clock::now();
     stepsAtStart = lastLineSteps = runSteps();
     updatesAtStart = lastLineUpdates = agent->updates();
-    nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
-    nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
+    nextCheckpoint = nextMultipleAfter(runSteps(), C.checkpointEverySteps);
+    nextLog = nextMultipleAfter(runSteps(), C.logEverySteps);
     // Every snapshot due up to this step was written before the checkpoint a resume starts from.
-    if (C.snapshotEverySteps > 0) {
-        const int64_t after = std::max(runSteps() + 1, C.snapshotFromSteps);
-        nextSnapshot = (after + C.snapshotEverySteps - 1) / C.snapshotEverySteps * C.snapshotEverySteps;
-    }
+    if (C.snapshotEverySteps > 0) nextSnapshot = nextMultipleAfter(runSteps(), C.snapshotEverySteps, C.snapshotFromSteps);
     rotatePatients();
     res = venv->resetAll();
     traj.assign(size_t(venv->size()), 0);
@@ -708,11 +711,11 @@ void Trainer::Session::endEpisodes() {
     // Before the checkpoint of the same boundary, so that a resume from it never misses one.
     if (atBoundary && C.snapshotEverySteps > 0 && runSteps() >= nextSnapshot) {
         snapshot();
-        nextSnapshot = (runSteps() / C.snapshotEverySteps + 1) * C.snapshotEverySteps;
+        nextSnapshot = nextMultipleAfter(runSteps(), C.snapshotEverySteps, C.snapshotFromSteps);
     }
     if (atBoundary && (runSteps() >= nextCheckpoint || envSteps >= stepsTarget)) {
         checkpoint();
-        nextCheckpoint = (runSteps() / C.checkpointEverySteps + 1) * C.checkpointEverySteps;
+        nextCheckpoint = nextMultipleAfter(runSteps(), C.checkpointEverySteps);
     }
     if (atBoundary) rotatePatients();
     if (anyEnded) {
@@ -729,8 +732,12 @@ void Trainer::Session::endEpisodes() {
 
 void Trainer::Session::log(const std::function<void(const std::string&)>& progress) {
     const bool finishing = envSteps >= stepsTarget && atBoundary;
-    if (!(runSteps() >= nextLog || finishing) || !master()) return;
-    nextLog = (runSteps() / C.logEverySteps + 1) * C.logEverySteps;
+    if (!master()) {  // only rank 0 reports
+        phaseTimes = {};
+        return;
+    }
+    if (!(runSteps() >= nextLog || finishing)) return;
+    nextLog = nextMultipleAfter(runSteps(), C.logEverySteps);
     const auto now = std::chrono::steady_clock::now();
     const double secs = std::chrono::duration<double>(now - t0).count();
     const double interval = std::max(std::chrono::duration<double>(now - lastLineTime).count(), 1e-9);
