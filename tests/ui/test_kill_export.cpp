@@ -1,28 +1,22 @@
 // Kill safety of session exports: a child exports sessions of growing size again and again
-// (.csv and .json) and is killed with SIGKILL at random times and in the middle of a write;
-// every time, the file is the previous or the next complete export, never a partial one.
-// The mid-write kills do not depend on timing: before the child starts, the test puts a FIFO
-// where the child's temporary file goes, so the child's write blocks once the pipe is full,
-// and the test kills it after reading the first bytes. TEE_KILL_SEED replays the random kills.
+// (.csv and .json) and is killed with SIGKILL at random times and, every other time, blocked
+// in the middle of a write (mid_write_kill.h); every time, the file is the previous or the
+// next complete export, never a partial one. TEE_KILL_SEED replays the random kills.
 
-#include "common/atomic_file.h"
 #include "common/json_util.h"
 #include "common/rng.h"
 #include "ui/trainer_window.h"
+
+#include "mid_write_kill.h"
 
 #include <QCoreApplication>
 #include <QProcess>
 #include <QtTest/QtTest>
 
 #include <chrono>
-#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
-#include <iostream>
 #include <iterator>
-#include <poll.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 using namespace teesim;
 namespace fs = std::filesystem;
@@ -41,10 +35,7 @@ std::vector<ui::Attempt> session(int64_t k) {
 }
 
 int childExport(const std::string& path, int64_t first, bool waitForGo) {
-    if (waitForGo) {
-        std::string go;
-        std::getline(std::cin, go);
-    }
+    if (waitForGo) testing::waitForGo();
     for (int64_t k = first;; ++k) ui::writeSessionFile(QString::fromStdString(path), session(k));
 }
 
@@ -82,24 +73,6 @@ int64_t exportNumber(const std::string& path) {
     return rows == 4000 + k ? k : -1;
 }
 
-// Lets the child (waiting for "go") write into a FIFO at its temporary path, reads the first
-// bytes of its export, and leaves it blocked in the write; true once it is there.
-bool blockChildMidWrite(QProcess& child, const std::string& path) {
-    // atomicTempPath names the writer's pid last: this process's path, with the child's pid.
-    const std::string mine = atomicTempPath(path), pid = std::to_string(::getpid());
-    if (mine.size() < pid.size() || mine.compare(mine.size() - pid.size(), pid.size(), pid) != 0) return false;
-    const std::string fifo = mine.substr(0, mine.size() - pid.size()) + std::to_string(child.processId());
-    if (::mkfifo(fifo.c_str(), 0644) != 0) return false;
-    const int fd = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
-    if (fd < 0) return false;
-    child.write("go\n");
-    child.waitForBytesWritten(10000);
-    pollfd p{fd, POLLIN, 0};
-    char head[4096];
-    const bool started = ::poll(&p, 1, 30000) == 1 && ::read(fd, head, sizeof head) > 0;
-    ::close(fd);  // the child's write now fails or blocks; it is killed either way
-    return started;
-}
 } // namespace
 
 class TestKillExport : public QObject {
@@ -131,7 +104,7 @@ private Q_SLOTS:
             if (blockMidWrite) args << "--wait-for-go";
             child.start(QCoreApplication::applicationFilePath(), args);
             QVERIFY(child.waitForStarted(10000));
-            if (blockMidWrite) QVERIFY2(blockChildMidWrite(child, path), "the child did not start writing its export");
+            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path), "the child did not start writing its export");
             else child.waitForFinished(int(20 + rng.nextU64() % 400));
             child.kill();  // SIGKILL
             QVERIFY(child.waitForFinished(30000));

@@ -12,6 +12,7 @@
 #include "rl/model_file.h"
 #include "rl/trainer.h"
 
+#include "mid_write_kill.h"
 #include "test_util.h"
 #include "tiny_training.h"
 
@@ -67,7 +68,8 @@ int childTrain(const std::string& dir, bool resume) {
 // The model file's versions: sequence number k in the header, an archive of 4 MB of (k % 251).
 std::string modelArchive(int64_t k) { return std::string(size_t(4) << 20, char(k % 251)); }
 
-int childWriteModels(const std::string& path, int64_t first) {
+int childWriteModels(const std::string& path, int64_t first, bool waitForGo) {
+    if (waitForGo) testing::waitForGo();
     for (int64_t k = first;; ++k)
         writeModelFile(path, Json{{"kind", "model"}, {"config", Json::object()}, {"seq", k}}, modelArchive(k));
 }
@@ -216,8 +218,12 @@ private Q_SLOTS:
         int64_t last = 0;
         for (int cycle = 0; cycle < 20; ++cycle) {
             QProcess child;
-            startChild(child, {"--child-write-model", QString::fromStdString(path), QString::number(last + 1)});
-            if (cycle % 2) waitForCreation(dir, ".tmp.", 10000);
+            // Every other kill blocked in the first write (mid_write_kill.h), the others at random times.
+            const bool blockMidWrite = cycle % 2;
+            QStringList args{"--child-write-model", QString::fromStdString(path), QString::number(last + 1)};
+            if (blockMidWrite) args << "--wait-for-go";
+            startChild(child, args);
+            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path), "the child did not start writing its model");
             else child.waitForFinished(int(20 + rng.nextU64() % 300));
             kill(child);
             midWrite += hasTempFile(dir) ? 1 : 0;
@@ -225,18 +231,19 @@ private Q_SLOTS:
             const Json header = parseModelFile(path, &archive);  // throws on a broken file
             const int64_t seq = header.at("seq").get<int64_t>();
             QVERIFY(seq >= last);
+            if (blockMidWrite) QCOMPARE(seq, last);  // killed in its first write: still the model before
             QVERIFY(archive == modelArchive(seq));
             last = seq;
             for (const auto& e : fs::directory_iterator(dir))
                 if (e.path().filename().string().find(".tmp.") != std::string::npos) fs::remove(e.path());
         }
-        QVERIFY(midWrite >= 1);
+        QVERIFY(midWrite >= 10);
     }
 };
 
 int main(int argc, char** argv) {
     if (argc >= 3 && std::string(argv[1]) == "--child-train") return childTrain(argv[2], argc > 3);
-    if (argc >= 4 && std::string(argv[1]) == "--child-write-model") return childWriteModels(argv[2], std::atoll(argv[3]));
+    if (argc >= 4 && std::string(argv[1]) == "--child-write-model") return childWriteModels(argv[2], std::atoll(argv[3]), argc >= 5 && std::string(argv[4]) == "--wait-for-go");
     QCoreApplication app(argc, argv);
     TestKillSafety t;
     return QTest::qExec(&t, argc, argv);
