@@ -10,7 +10,9 @@
 #include "anatomy/tissue_table.h"
 #include "cli_args.h"
 #include "common/atomic_file.h"
+#include "common/digest.h"
 #include "common/error.h"
+#include "common/json_diff.h"
 #include "common/json_util.h"
 #include "common/resources.h"
 #include "common/rng.h"
@@ -182,8 +184,13 @@ const char* kEvalUsage =
     "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
     "and two trivial policies (stay still, uniformly random) on the same episodes; writes\n"
     "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
+    "Every finished chunk of 32 episodes goes to DIR/journal.jsonl as it ends: --resume continues\n"
+    "a stopped evaluation from there (the same command again, with --resume) and ends with the\n"
+    "results of one that never stopped.\n"
     "\n"
     "options:\n"
+    "  --resume            continue the evaluation whose journal is in DIR (none there: start it);\n"
+    "                      refused, naming what differs, when the command, models or patients changed\n"
     "  --model FILES       comma-separated goal-conditioned model files (tee-cli train writes\n"
     "                      DIR/model.teemodel), one row each (named by file when more than one);\n"
     "                      without it (and without --baselines) only the trivial policies\n"
@@ -830,7 +837,7 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
                                 "cross-views", "cross-steps", "goal-file"},
-                         {"help", "search"});
+                         {"help", "search", "resume"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
         return 0;
@@ -953,11 +960,23 @@ int cmdEval(const std::vector<std::string>& argv) {
     }
     const std::string out = args.get("out");
     fs::create_directories(out);
+    // The journal knows the model files by their bytes (the same path may hold a newer model).
+    eval::EvalJournal journal{out + "/journal.jsonl", Json::object(), args.has("resume")};
+    for (const char* option : {"model", "baselines"})
+        if (args.has(option))
+            for (const auto& path : args.getList(option)) {
+                std::ifstream in(path, std::ios::binary);
+                const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+                journal.identity[option].push_back({{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()},
+                                                    {"digest", Digest().add(bytes.data(), bytes.size()).hex()}});
+            }
     eval::EvalResult r;
     try {
-        r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); });
+        r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); }, &journal);
     } catch (const eval::GoalTypeError& e) {
         throw UsageError(std::string(e.what()) + "; goal types: " + eval::goalTypeList());
+    } catch (const eval::JournalMismatchError& e) {
+        throw UsageError(e.what());
     }
     std::string md = r.markdown();
     if (!r.skippedGoals.empty()) {
@@ -1054,20 +1073,6 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
 }
 
-// The fields (dotted paths) in which two recorded run configs differ.
-void differingFields(const Json& a, const Json& b, const std::string& prefix, std::vector<std::string>& out) {
-    if (a.is_object() && b.is_object()) {
-        for (const auto& [k, v] : a.items()) {
-            if (b.contains(k)) differingFields(v, b[k], prefix + k + ".", out);
-            else out.push_back(prefix + k);
-        }
-        for (const auto& [k, v] : b.items())
-            if (!a.contains(k)) out.push_back(prefix + k);
-    } else if (a != b) {
-        out.push_back(prefix.substr(0, prefix.size() - 1) + " " + a.dump() + " -> " + b.dump());
-    }
-}
-
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
                                 "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
@@ -1094,8 +1099,8 @@ int cmdTrain(const std::vector<std::string>& argv) {
         // the snapshots may.
         rl::TrainConfig asked = t.config();
         applyTrainOptions(args, asked);
-        std::vector<std::string> changed;
-        differingFields(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()), "", changed);
+        const std::vector<std::string> changed =
+            differingFields(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()));
         if (!changed.empty()) {
             std::string list;
             for (const auto& f : changed) list += (list.empty() ? "" : "; ") + f;

@@ -1,7 +1,9 @@
 #include "eval/evaluator.h"
 
 #include "common/atomic_file.h"
+#include "common/digest.h"
 #include "common/error.h"
+#include "common/json_diff.h"
 #include "common/thread_pool.h"
 #include "training/custom_goals.h"
 
@@ -10,13 +12,21 @@
 
 #include <algorithm>
 #include <atomic>
-#include <filesystem>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
+#include <stdexcept>
+#include <unistd.h>
 
 namespace teesim::eval {
 
@@ -179,6 +189,94 @@ void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::Pa
                     " cohort's patients to evaluate (image-only goals have no ground truth)");
 }
 
+// The evaluation's identity in a journal: everything that decides its episodes and their
+// outcomes, with a digest of the episode list itself (patients, goals, start and goal poses).
+Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& policies, const std::vector<Job>& jobs, const Json& caller) {
+    std::vector<std::string> names;
+    for (const auto& p : policies) names.push_back(p.name);
+    Digest digest;
+    for (const Job& j : jobs) {
+        for (const std::string* s : {&j.goalType, &j.view, &j.patient, &j.spec.startView}) digest.add(*s);
+        digest.add(&j.run, sizeof j.run);
+        for (const auto& pose : {j.spec.start.toArray(), j.spec.goal.toArray()}) digest.add(pose.data(), sizeof(double) * pose.size());
+    }
+    const env::EnvConfig& e = c.env;
+    return {{"cohort", c.cohort}, {"split", c.split}, {"patients", c.maxPatients}, {"runs", c.runs}, {"goals", c.goalTypes},
+            {"cross_views", c.crossViews}, {"cross_goal_only", c.crossGoalOnly}, {"cross_steps", c.crossSteps},
+            {"cross_start_perturbation", c.crossStartPerturbation}, {"template_patient", c.templatePatient}, {"goal_file", c.goalFile},
+            {"env", {{"observation_size", e.observationSize}, {"episode_length", e.episodeLength},
+                     {"start_perturbation", e.startPerturbation.toArray()}, {"action_scale", e.actionScale.toArray()},
+                     {"success_position_mm", e.successPositionMm}, {"success_angle_deg", e.successAngleDeg}}},
+            {"simulator", c.sim.toJson()}, {"seed", c.seed}, {"policies", names}, {"episodes", jobs.size()},
+            {"episode_digest", digest.hex()}, {"caller", caller}};
+}
+
+// An evaluation's journal (EvalJournal): a header line, then a line per finished chunk with
+// its episodes' outcomes, job-major ([final mm, final deg, start mm, start deg, reached] or
+// null where the policy ran none).
+class Journal {
+public:
+    Journal(std::string path, Json identity) : m_path(std::move(path)), m_identity(std::move(identity)) {}
+
+    // A new journal: the header alone.
+    void start() const {
+        writeFileAtomic(m_path, Json{{"format", kJournalFormat}, {"version", kJournalVersion}, {"identity", m_identity}}.dump() + "\n");
+    }
+
+    // Reads a journal of this evaluation: `chunk(c0, episodes)` for each finished chunk. A
+    // torn last line (a kill mid-append) is cut off; another evaluation's journal is refused.
+    void resume(const std::function<void(size_t, const Json&)>& chunk) const {
+        std::ifstream in(m_path, std::ios::binary);
+        const std::string text((std::istreambuf_iterator<char>(in)), {});
+        size_t end = text.find('\n');
+        Json header;
+        try {
+            if (end == std::string::npos) throw Error("no header line");
+            header = Json::parse(text.substr(0, end));
+            requireFormatAndVersion(header, kJournalFormat, kJournalVersion, "evaluation journal", m_path);
+        } catch (const std::exception& e) {
+            throw Error(m_path + ": not an evaluation journal (" + e.what() + ")");
+        }
+        if (const auto diff = differingFields(header.value("identity", Json::object()), m_identity); !diff.empty()) {
+            std::string list;
+            for (const auto& d : diff) list += (list.empty() ? "" : "; ") + d;
+            throw JournalMismatchError(m_path + ": the journal of another evaluation (" + list +
+                                       "); evaluate without --resume to start a new one");
+        }
+        size_t kept = end + 1;
+        for (size_t at = kept; at < text.size();) {
+            const size_t nl = text.find('\n', at);
+            if (nl == std::string::npos) break;  // torn: written again
+            Json line;
+            try {
+                line = Json::parse(text.substr(at, nl - at));
+                chunk(line.at("chunk").get<size_t>(), line.at("episodes"));
+            } catch (const Error&) {
+                throw;
+            } catch (const std::exception& e) {
+                throw Error(m_path + ": line " + std::to_string(std::count(text.begin(), text.begin() + long(at), '\n') + 1) +
+                            " is not a chunk of episodes (" + e.what() + ")");
+            }
+            kept = at = nl + 1;
+        }
+        if (kept < text.size()) fs::resize_file(m_path, kept);
+    }
+
+    void append(size_t c0, const Json& episodes) const {
+        const std::string line = Json{{"chunk", c0}, {"episodes", episodes}}.dump() + "\n";
+        const int fd = ::open(m_path.c_str(), O_WRONLY | O_APPEND);
+        if (fd < 0) throw Error(m_path + ": cannot append to the evaluation journal (" + std::strerror(errno) + ")");
+        const ssize_t n = ::write(fd, line.data(), line.size());
+        const int err = errno;
+        ::close(fd);
+        if (n != ssize_t(line.size())) throw Error(m_path + ": cannot append to the evaluation journal (" + std::strerror(err) + ")");
+    }
+
+private:
+    std::string m_path;
+    Json m_identity;
+};
+
 // Runs every policy on the episodes; records[j * policies + p] is job j's episode under
 // policy p, ran[] says which exist (a per-view policy without a model for a view has none).
 class EpisodeRunner {
@@ -188,19 +286,46 @@ public:
         : records(jobs.size() * policies.size()), ran(jobs.size() * policies.size(), 0), C(config), P(policies),
           bank(std::move(bank)), jobs(jobs), pool(std::max(0, config.threads - 1)) {}
 
+    // Takes the chunks a resumed journal holds and records every chunk that finishes in it.
+    void keepJournal(const Journal& log, bool resume, const std::function<void(const std::string&)>& progress) {
+        journal = &log;
+        done.assign((jobs.size() + kChunk - 1) / kChunk, 0);
+        if (!resume) return log.start();
+        size_t taken = 0;
+        log.resume([&](size_t c0, const Json& episodes) {
+            const size_t c1 = std::min(jobs.size(), c0 + kChunk);
+            if (c0 % kChunk || c0 >= jobs.size() || episodes.size() != (c1 - c0) * P.size())
+                throw std::runtime_error("chunk " + std::to_string(c0) + " does not fit this evaluation's episodes");
+            for (size_t j = c0, k = 0; j < c1; ++j)
+                for (size_t p = 0; p < P.size(); ++p, ++k) {
+                    const Json& e = episodes[k];
+                    if (e.is_null()) continue;
+                    const Job& job = jobs[j];
+                    records[j * P.size() + p] = {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run,
+                                                 e.at(0), e.at(1), e.at(2), e.at(3), e.at(4).get<bool>()};
+                    ran[j * P.size() + p] = 1;
+                }
+            done[c0 / kChunk] = 1;
+            taken += c1 - c0;
+        });
+        if (progress) progress("resumed " + std::to_string(taken) + " of " + std::to_string(jobs.size()) + " episodes from the journal");
+    }
+
     // Chunks of consecutive jobs, every policy on each chunk in turn: a patient is built once
     // for all of them (jobs are ordered by patient; the bank keeps the few patients in flight).
     void run(const std::function<void(const std::string&)>& progress) {
-        const size_t chunk = size_t(kLockstepEpisodes), every = std::max<size_t>(1, jobs.size() / 20);
+        const size_t every = std::max<size_t>(1, jobs.size() / 20);
         size_t reported = 0;
-        for (size_t c0 = 0; c0 < jobs.size(); c0 += chunk) {
-            const size_t c1 = std::min(jobs.size(), c0 + chunk);
+        for (size_t c0 = 0; c0 < jobs.size(); c0 += kChunk) {
+            const size_t c1 = std::min(jobs.size(), c0 + kChunk);
+            if (journal && done[c0 / kChunk]) continue;
             for (size_t p = 0; p < P.size(); ++p) {
                 if (P[p].batch)
                     runLockstep(p, c0, c1);
                 else
                     pool.parallelFor(int(c1 - c0), [&](int i) { runEpisode(p, c0 + size_t(i)); });
             }
+            if (journal) journal->append(c0, chunkEpisodes(c0, c1));
             if (progress && (c1 / every > reported / every || c1 == jobs.size())) {
                 reported = c1;
                 progress("episodes " + std::to_string(c1) + "/" + std::to_string(jobs.size()) + " (each for " + std::to_string(P.size()) +
@@ -213,6 +338,19 @@ public:
     std::vector<char> ran;
 
 private:
+    static constexpr size_t kChunk = size_t(kLockstepEpisodes);
+
+    Json chunkEpisodes(size_t c0, size_t c1) const {
+        Json out = Json::array();
+        for (size_t j = c0; j < c1; ++j)
+            for (size_t p = 0; p < P.size(); ++p) {
+                const EpisodeRecord& r = records[j * P.size() + p];
+                out.push_back(ran[j * P.size() + p] ? Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached})
+                                                    : Json());
+            }
+        return out;
+    }
+
     std::unique_ptr<env::NavigationEnv> environment(size_t p, size_t j) const {
         const Job& job = jobs[j];
         env::EnvConfig ec = C.env;
@@ -291,12 +429,14 @@ private:
     std::shared_ptr<const env::PatientBank> bank;
     const std::vector<Job>& jobs;
     ThreadPool pool;
+    const Journal* journal = nullptr;
+    std::vector<char> done;  // per chunk: taken from the journal
 };
 
 } // namespace
 
 EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
-                    const std::function<void(const std::string&)>& progress) {
+                    const std::function<void(const std::string&)>& progress, const EvalJournal* journal) {
     config.validate();
     auto cohort = anatomy::Cohort::byName(config.cohort);
     std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
@@ -326,6 +466,11 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
                                 (type == "cross" ? " (two of the cross views)" : std::string()));
 
     EpisodeRunner runner(config, policies, bank, jobs);
+    std::optional<Journal> kept;
+    if (journal) {
+        kept.emplace(journal->path, journalIdentity(config, policies, jobs, journal->identity));
+        runner.keepJournal(*kept, journal->resume && fs::exists(journal->path), progress);
+    }
     runner.run(progress);
     const size_t np = policies.size();
     for (size_t p = 0; p < np; ++p) {

@@ -6,6 +6,7 @@
 // policies (stay still, uniformly random) on the same episodes.
 
 #include "common/error.h"
+#include "common/json_util.h"
 #include "env/navigation_env.h"
 
 #include <array>
@@ -95,8 +96,30 @@ struct GoalTypeError : Error {
     using Error::Error;
 };
 
+// Resumable evaluations. evaluate() appends every finished chunk of episodes (kLockstepEpisodes
+// consecutive episodes, every policy) to the journal, a JSON-lines file; resumed, it takes the
+// chunks already there instead of running them again and ends with the results of an
+// evaluation that was never stopped. A journal torn by a kill loses only its last line.
+struct EvalJournal {
+    std::string path;
+    Json identity;        // the caller's part of what must match to resume (e.g. the model files' checksums)
+    bool resume = false;  // continue the journal at `path` (none there: start one)
+};
+
+// The journal's format: a header line {"format": kJournalFormat, "version", "identity"}, then
+// one line per finished chunk.
+inline constexpr const char* kJournalFormat = "tee-eval-journal";
+inline constexpr int kJournalVersion = 1;
+
+// A journal to resume that is another evaluation's (the message names the fields that differ).
+struct JournalMismatchError : Error {
+    using Error::Error;
+};
+
+// Throws JournalMismatchError when `journal` is resumed from another evaluation's journal,
+// teesim::Error when the file is no journal.
 EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& policies,
-                    const std::function<void(const std::string&)>& progress = {});
+                    const std::function<void(const std::string&)>& progress = {}, const EvalJournal* journal = nullptr);
 
 // The two trivial policies.
 NamedPolicy stayStillPolicy();

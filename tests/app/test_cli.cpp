@@ -220,6 +220,16 @@ private Q_SLOTS:
             QVERIFY2(r.out.contains(pair), pair);
         QVERIFY(!r.out.contains("| me_5ch | me_4ch |"));
         QCOMPARE(QString(readAll(cross + "/episodes.csv")).count(",cross,"), 4 * 3);
+        // The same command resumed takes every episode from the journal; a changed one is refused.
+        const QByteArray episodes = readAll(cross + "/episodes.csv");
+        const QStringList crossArgs = {"eval", "--model", run + "/model.teemodel", "--patients", "1", "--runs", "1", "--goals", "cross",
+                                       "--cross-views", "me_4ch,me_2ch", "--out", cross, "--resume"};
+        r = run_(crossArgs + QStringList{"--cross-steps", "4"});
+        QVERIFY2(r.code == 0 && r.out.contains("resumed 4 of 4 episodes"), qPrintable(r.out + r.err));
+        QVERIFY(readAll(cross + "/episodes.csv") == episodes);
+        r = run_(crossArgs + QStringList{"--cross-steps", "5"});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("another evaluation") && r.err.contains("cross_steps 4 -> 5"), qPrintable(r.err));
         r = run_({"eval", "--goals", "cross", "--cross-views", "me_5ch,me_4ch", "--out", cross});
         QCOMPARE(r.code, 2);
         QVERIFY(r.err.contains("goal only"));

@@ -57,6 +57,11 @@ std::string refusal(const Json& j) {
 
 bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
+std::string readText(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
 } // namespace
 
 class TestTraining : public QObject {
@@ -471,6 +476,91 @@ private Q_SLOTS:
         QVERIFY(!uncovered);
         QVERIFY(largest > 1);
         QCOMPARE(calls, size_t(c.crossSteps));  // one chunk: a call per step of its longest episodes
+    }
+
+    void aStoppedEvaluationResumesFromItsJournal() {
+        // An evaluation stopped mid-way (its journal torn in the last line) and resumed runs
+        // only the chunks the journal lacks and ends with the uninterrupted evaluation's
+        // episodes; a journal of another evaluation, or no journal, is refused.
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 10;
+        c.goalTypes = {"patient", "cross"};
+        c.crossViews = {"me_4ch", "me_2ch"};  // 40 + 40 episodes (ME 5CH a goal too): three chunks
+        c.env.episodeLength = 6;
+        c.crossSteps = 9;
+        int episodesRun = 0;
+        eval::NamedPolicy steered{"steered", [&episodesRun](uint64_t, const std::string&) {
+                                      ++episodesRun;
+                                      return eval::PolicyFn([](const cv::Mat& o, const cv::Mat& g) {
+                                          const double d = (cv::mean(o)[0] - cv::mean(g)[0]) / 30.0;
+                                          return std::array<double, 5>{std::clamp(d, -1.0, 1.0), 0.5, std::clamp(-d, -1.0, 1.0), 0, 0.2};
+                                      });
+                                  },
+                                  false, {}};
+        const std::vector<eval::NamedPolicy> policies = {steered, eval::stayStillPolicy()};
+        const fs::path dir = fs::temp_directory_path() / "tee_test_eval_journal";
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+        const std::string path = (dir / "journal.jsonl").string();
+        eval::EvalJournal journal{path, Json{{"model", "a"}}, false};
+        const eval::EvalResult whole = eval::evaluate(c, policies, {}, &journal);
+        QCOMPARE(episodesRun, 80);
+        const std::string full = readText(path);
+        QCOMPARE(int(std::count(full.begin(), full.end(), '\n')), 4);  // the header and three chunks
+
+        auto sameEpisodes = [&](const eval::EvalResult& r) {
+            QCOMPARE(r.episodes.size(), whole.episodes.size());
+            for (size_t i = 0; i < r.episodes.size(); ++i) {
+                const auto &a = r.episodes[i], &b = whole.episodes[i];
+                QVERIFY(a.policy == b.policy && a.goalType == b.goalType && a.view == b.view && a.patient == b.patient &&
+                        a.startView == b.startView && a.run == b.run);
+                QCOMPARE(a.positionMm, b.positionMm);
+                QCOMPARE(a.angleDeg, b.angleDeg);
+                QCOMPARE(a.startPositionMm, b.startPositionMm);
+                QCOMPARE(a.startAngleDeg, b.startAngleDeg);
+                QCOMPARE(a.reached, b.reached);
+            }
+        };
+        // Killed while appending the second chunk: half of its line was written.
+        const size_t second = full.find('\n', full.find('\n') + 1) + 1, third = full.find('\n', second) + 1;
+        std::ofstream(path, std::ios::binary | std::ios::trunc) << full.substr(0, second + (third - second) / 2);
+        journal.resume = true;
+        episodesRun = 0;
+        sameEpisodes(eval::evaluate(c, policies, {}, &journal));
+        QCOMPARE(episodesRun, 32 + 16);        // the second and third chunks only
+        QVERIFY(readText(path) == full);       // the torn line replaced by the whole one
+        episodesRun = 0;
+        sameEpisodes(eval::evaluate(c, policies, {}, &journal));
+        QCOMPARE(episodesRun, 0);              // finished: nothing to run
+
+        // Another evaluation's journal: refused, naming what differs, and left as it is.
+        eval::EvalConfig more = c;
+        more.runs = 9;
+        const std::string runs = testing::errorOf([&] { eval::evaluate(more, policies, {}, &journal); });
+        QVERIFY2(runs.find("another evaluation") != std::string::npos && runs.find("runs 10 -> 9") != std::string::npos, runs.c_str());
+        eval::EvalJournal otherModel{path, Json{{"model", "b"}}, true};
+        const std::string model = testing::errorOf([&] { eval::evaluate(c, policies, {}, &otherModel); });
+        QVERIFY2(model.find("caller.model \"a\" -> \"b\"") != std::string::npos, model.c_str());
+        QVERIFY(readText(path) == full);
+        bool mismatchType = false;
+        try {
+            eval::evaluate(more, policies, {}, &journal);
+        } catch (const eval::JournalMismatchError&) {
+            mismatchType = true;
+        }
+        QVERIFY(mismatchType);
+        // A file that is no journal.
+        std::ofstream(path, std::ios::binary | std::ios::trunc) << "{\"x\": 1}\n";
+        const std::string notJournal = testing::errorOf([&] { eval::evaluate(c, policies, {}, &journal); });
+        QVERIFY2(notJournal.find("not an evaluation journal") != std::string::npos, notJournal.c_str());
+        // Not resumed: a new evaluation replaces the journal.
+        journal.resume = false;
+        episodesRun = 0;
+        sameEpisodes(eval::evaluate(c, policies, {}, &journal));
+        QCOMPARE(episodesRun, 80);
+        QVERIFY(readText(path) == full);
+        fs::remove_all(dir);
     }
 
     void theDefaultGuidanceIsTheOneThatReachesMoreGoals() {
