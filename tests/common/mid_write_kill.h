@@ -24,7 +24,9 @@ inline void waitForGo() {
 }
 
 // Lets the child write `path` into a FIFO at its temporary path, reads the first bytes of the
-// write and leaves the child blocked in it; true once the child is there. Kill it next.
+// write and leaves the child blocked in it; true once the child is there. Kill it next. The
+// pipe holds one page: the write must be larger than two (a smaller one would complete, and its
+// FIFO be renamed onto `path`).
 inline bool blockChildMidWrite(QProcess& child, const std::string& path) {
     // atomicTempPath names the writer's pid last: this process's path, with the child's pid.
     const std::string mine = atomicTempPath(path), pid = std::to_string(::getpid());
@@ -33,6 +35,7 @@ inline bool blockChildMidWrite(QProcess& child, const std::string& path) {
     if (::mkfifo(fifo.c_str(), 0644) != 0) return false;
     const int fd = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
     if (fd < 0) return false;
+    ::fcntl(fd, F_SETPIPE_SZ, 4096);
     child.write("go\n");
     child.waitForBytesWritten(10000);
     pollfd p{fd, POLLIN, 0};

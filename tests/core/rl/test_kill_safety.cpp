@@ -54,7 +54,8 @@ std::string freshDir(const char* name) {
 }
 
 // Child modes.
-int childTrain(const std::string& dir, bool resume) {
+int childTrain(const std::string& dir, bool resume, bool waitForGo) {
+    if (waitForGo) testing::waitForGo();
     try {
         if (resume) Trainer::resume(dir).run();
         else Trainer(killConfig(), dir).run();
@@ -167,18 +168,25 @@ private Q_SLOTS:
         std::printf("kill sequence seed %llu (TEE_KILL_SEED=%llu replays it)\n", (unsigned long long)seed, (unsigned long long)seed);
         Rng rng(seed);
         const std::string dir = freshDir("killed");
-        int kills = 0, midWrite = 0;
+        int kills = 0, midWrite = 0, blocked = 0;
         int64_t lastSteps = -1;
         for (int cycle = 0; cycle < 12; ++cycle) {
             QProcess child;
             const bool resume = fs::exists(RunFiles::checkpoint(dir));
-            startChild(child, resume ? QStringList{"--child-train", QString::fromStdString(dir), "--resume"}
-                                     : QStringList{"--child-train", QString::fromStdString(dir)});
-            // A third of the kills at a random time, the others as a checkpoint or its
-            // replay buffer starts being written.
+            // A third of the kills at a random time, a third blocked in the middle of writing
+            // the next checkpoint (mid_write_kill.h), a third as its replay buffer starts being
+            // written.
             const int mode = cycle % 3;
+            QStringList args{"--child-train", QString::fromStdString(dir), resume ? "--resume" : "--new"};
+            if (mode == 1) args << "--wait-for-go";
+            startChild(child, args);
             if (mode == 0) child.waitForFinished(int(300 + rng.nextU64() % 4000));
-            else waitForCreation(dir, mode == 1 ? "checkpoint.teemodel.tmp." : "replay-", 60000);
+            else if (mode == 1) {
+                QVERIFY2(testing::blockChildMidWrite(child, RunFiles::checkpoint(dir)), "the child wrote no checkpoint");
+                ++blocked;
+            } else {
+                waitForCreation(dir, "replay-", 60000);
+            }
             if (child.state() == QProcess::NotRunning) {
                 QCOMPARE(child.exitCode(), 0);  // finished before the kill
                 break;
@@ -190,13 +198,13 @@ private Q_SLOTS:
             verifyCommitted(dir, &steps);
             if (QTest::currentTestFailed()) return;
             QVERIFY(steps >= lastSteps);  // a commit is never lost
+            if (mode == 1) QCOMPARE(steps, lastSteps);  // killed in its first checkpoint write: the one before stands
             lastSteps = steps;
         }
         // The last resume, uninterrupted, ends where the uninterrupted run ended.
         QProcess last;
         const bool resume = fs::exists(RunFiles::checkpoint(dir));
-        startChild(last, resume ? QStringList{"--child-train", QString::fromStdString(dir), "--resume"}
-                                : QStringList{"--child-train", QString::fromStdString(dir)});
+        startChild(last, {"--child-train", QString::fromStdString(dir), resume ? "--resume" : "--new"});
         QVERIFY(last.waitForFinished(600000));
         QCOMPARE(last.exitCode(), 0);
         int64_t steps = -1;
@@ -206,7 +214,7 @@ private Q_SLOTS:
         QVERIFY2(!hasTempFile(dir), "a resumed run removes the temp files of the killed writes");
         std::printf("%d kills, %d of them during a write\n", kills, midWrite);
         QVERIFY(kills >= 6);
-        QVERIFY(midWrite >= 1);
+        QVERIFY(blocked >= 2 && midWrite >= blocked);
     }
 
     void modelWriteKilledLeavesACompleteFile() {
@@ -242,7 +250,8 @@ private Q_SLOTS:
 };
 
 int main(int argc, char** argv) {
-    if (argc >= 3 && std::string(argv[1]) == "--child-train") return childTrain(argv[2], argc > 3);
+    if (argc >= 4 && std::string(argv[1]) == "--child-train")
+        return childTrain(argv[2], std::string(argv[3]) == "--resume", argc >= 5 && std::string(argv[4]) == "--wait-for-go");
     if (argc >= 4 && std::string(argv[1]) == "--child-write-model") return childWriteModels(argv[2], std::atoll(argv[3]), argc >= 5 && std::string(argv[4]) == "--wait-for-go");
     QCoreApplication app(argc, argv);
     TestKillSafety t;
