@@ -33,8 +33,15 @@ function(tee_test name)
   # Each test keeps its own progress database (never the user's).
   set(env "TEE_RESOURCE_DIR=${PROJECT_SOURCE_DIR}/resources" "QT_QPA_PLATFORM=offscreen"
     "TEE_PROGRESS_DB=${CMAKE_CURRENT_BINARY_DIR}/${name}-progress.sqlite" ${TEE_TEST_ENVIRONMENT})
+  # The timeout guards against hangs. Sanitizer builds run several times slower: test_cli took
+  # 557-684 s of them on the 2-core development machine, whose speed varies up to 2x.
+  if(TEE_SANITIZERS)
+    set(timeout_s 2700)
+  else()
+    set(timeout_s 900)
+  endif()
   set_tests_properties(${name} PROPERTIES
     ENVIRONMENT "${env}"
     LABELS "${label}"
-    TIMEOUT 900)
+    TIMEOUT ${timeout_s})
 endfunction()
