@@ -190,7 +190,8 @@ const char* kEvalUsage =
     "\n"
     "options:\n"
     "  --resume            continue the evaluation whose journal is in DIR (none there: start it);\n"
-    "                      refused, naming what differs, when the command, models or patients changed\n"
+    "                      refused, naming what differs, when its options (but --threads), the model\n"
+    "                      files or the patients differ\n"
     "  --model FILES       comma-separated goal-conditioned model files (tee-cli train writes\n"
     "                      DIR/model.teemodel), one row each (named by file when more than one);\n"
     "                      without it (and without --baselines) only the trivial policies\n"
@@ -884,9 +885,21 @@ int cmdEval(const std::vector<std::string>& argv) {
     std::optional<std::array<double, 5>> actionScale;
     bool haveEnv = false;
     std::vector<std::string> warnings;  // models trained on another anatomy version
-    auto load = [&](const std::string& path) {
+    // The evaluation's journal knows the model files by the bytes that were loaded (a training
+    // run rewrites its model.teemodel: the same path may hold another model on --resume).
+    Json modelFiles = Json::object();
+    auto fileDigest = [](const std::string& path) {
+        std::ifstream in(path, std::ios::binary);
+        const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+        return Json{{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()}, {"digest", Digest().add(bytes.data(), bytes.size()).hex()}};
+    };
+    auto load = [&](const std::string& path, const char* option) {
         Json extra;
+        const Json digest = fileDigest(path);
         std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &extra);
+        if (fileDigest(path) != digest)
+            throw Error(path + ": the file changed while it was read (is a training run writing it?); evaluate a copy of it");
+        modelFiles[option].push_back(digest);
         const Json e = extra.value("train_config", Json::object()).value("env", Json::object());
         if (e.contains("action_scale")) {
             const auto a = e["action_scale"].get<std::vector<double>>();
@@ -925,7 +938,7 @@ int cmdEval(const std::vector<std::string>& argv) {
         const std::vector<std::string> paths = args.getList("model");
         if (paths.empty()) throw UsageError("--model needs a file");
         for (const auto& path : paths) {
-            auto [agent, extra] = load(path);
+            auto [agent, extra] = load(path, "model");
             if (!agent->goalConditioned())
                 throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
             // Several models: each row names its file.
@@ -940,7 +953,7 @@ int cmdEval(const std::vector<std::string>& argv) {
         std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
         std::vector<std::string> order;
         for (const auto& path : args.getList("baselines")) {
-            auto [agent, extra] = load(path);
+            auto [agent, extra] = load(path, "baselines");
             const std::string kind = marked(agent->config().preset, extra), view = extra.value("view", "");
             if (agent->goalConditioned() || view.empty())
                 throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
@@ -960,16 +973,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     }
     const std::string out = args.get("out");
     fs::create_directories(out);
-    // The journal knows the model files by their bytes (the same path may hold a newer model).
-    eval::EvalJournal journal{out + "/journal.jsonl", Json::object(), args.has("resume")};
-    for (const char* option : {"model", "baselines"})
-        if (args.has(option))
-            for (const auto& path : args.getList(option)) {
-                std::ifstream in(path, std::ios::binary);
-                const std::string bytes((std::istreambuf_iterator<char>(in)), {});
-                journal.identity[option].push_back({{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()},
-                                                    {"digest", Digest().add(bytes.data(), bytes.size()).hex()}});
-            }
+    eval::EvalJournal journal{out + "/journal.jsonl", modelFiles, args.has("resume")};
     eval::EvalResult r;
     try {
         r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); }, &journal);

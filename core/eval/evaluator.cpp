@@ -1,5 +1,7 @@
 #include "eval/evaluator.h"
 
+#include "anatomy/phantom_generator.h"
+
 #include "common/atomic_file.h"
 #include "common/digest.h"
 #include "common/error.h"
@@ -207,13 +209,15 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
             {"env", {{"observation_size", e.observationSize}, {"episode_length", e.episodeLength},
                      {"start_perturbation", e.startPerturbation.toArray()}, {"action_scale", e.actionScale.toArray()},
                      {"success_position_mm", e.successPositionMm}, {"success_angle_deg", e.successAngleDeg}}},
-            {"simulator", c.sim.toJson()}, {"seed", c.seed}, {"policies", names}, {"episodes", jobs.size()},
+            {"simulator", c.sim.toJson()}, {"anatomy_version", anatomy::kAnatomyVersion}, {"seed", c.seed}, {"policies", names},
+            {"episodes", jobs.size()},
             {"episode_digest", digest.hex()}, {"caller", caller}};
 }
 
 // An evaluation's journal (EvalJournal): a header line, then a line per finished chunk with
 // its episodes' outcomes, job-major ([final mm, final deg, start mm, start deg, reached] or
-// null where the policy ran none).
+// null where the policy ran none). Safe against kills (a torn last line is cut off), not
+// against power loss: lines are appended without fsync.
 class Journal {
 public:
     Journal(std::string path, Json identity) : m_path(std::move(path)), m_identity(std::move(identity)) {}
@@ -264,7 +268,7 @@ public:
 
     void append(size_t c0, const Json& episodes) const {
         const std::string line = Json{{"chunk", c0}, {"episodes", episodes}}.dump() + "\n";
-        const int fd = ::open(m_path.c_str(), O_WRONLY | O_APPEND);
+        const int fd = ::open(m_path.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
         if (fd < 0) throw Error(m_path + ": cannot append to the evaluation journal (" + std::strerror(errno) + ")");
         const ssize_t n = ::write(fd, line.data(), line.size());
         const int err = errno;

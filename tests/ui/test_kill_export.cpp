@@ -104,12 +104,14 @@ private Q_SLOTS:
             if (blockMidWrite) args << "--wait-for-go";
             child.start(QCoreApplication::applicationFilePath(), args);
             QVERIFY(child.waitForStarted(10000));
-            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path), "the child did not start writing its export");
+            testing::MidWriteBlock block;  // held until after the kill
+            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path, block), "the child did not start writing its export");
             else child.waitForFinished(int(20 + rng.nextU64() % 400));
             child.kill();  // SIGKILL
             QVERIFY(child.waitForFinished(30000));
             for (const auto& e : fs::directory_iterator(dir))
                 if (e.path().filename().string().find(".tmp.") != std::string::npos) ++midWrite, fs::remove(e.path());
+            QVERIFY2(!fs::is_fifo(path), "a write completed into the FIFO");
             const int64_t k = exportNumber(path);
             QVERIFY2(k >= last, qPrintable(QString("cycle %1: the export is partial or older (%2 after %3)").arg(cycle).arg(k).arg(last)));
             // Killed in its first write: the file is still the export before.

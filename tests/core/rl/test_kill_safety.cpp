@@ -171,6 +171,7 @@ private Q_SLOTS:
         int kills = 0, midWrite = 0, blocked = 0;
         int64_t lastSteps = -1;
         for (int cycle = 0; cycle < 12; ++cycle) {
+            if (lastSteps == killConfig().totalSteps) break;  // killed after its last commit: finished
             QProcess child;
             const bool resume = fs::exists(RunFiles::checkpoint(dir));
             // A third of the kills at a random time, a third blocked in the middle of writing
@@ -180,9 +181,11 @@ private Q_SLOTS:
             QStringList args{"--child-train", QString::fromStdString(dir), resume ? "--resume" : "--new"};
             if (mode == 1) args << "--wait-for-go";
             startChild(child, args);
-            if (mode == 0) child.waitForFinished(int(300 + rng.nextU64() % 4000));
-            else if (mode == 1) {
-                QVERIFY2(testing::blockChildMidWrite(child, RunFiles::checkpoint(dir)), "the child wrote no checkpoint");
+            testing::MidWriteBlock block;  // held until after the kill
+            if (mode == 0) {
+                child.waitForFinished(int(300 + rng.nextU64() % 4000));
+            } else if (mode == 1) {
+                QVERIFY2(testing::blockChildMidWrite(child, RunFiles::checkpoint(dir), block), "the child wrote no checkpoint");
                 ++blocked;
             } else {
                 waitForCreation(dir, "replay-", 60000);
@@ -194,6 +197,8 @@ private Q_SLOTS:
             kill(child);
             ++kills;
             midWrite += hasTempFile(dir) ? 1 : 0;
+            if (mode == 1) fs::remove(block.fifo);  // a later child of the same pid would write into it
+            QVERIFY2(!fs::is_fifo(RunFiles::checkpoint(dir)), "a write completed into the FIFO");
             int64_t steps = -1;
             verifyCommitted(dir, &steps);
             if (QTest::currentTestFailed()) return;
@@ -231,11 +236,13 @@ private Q_SLOTS:
             QStringList args{"--child-write-model", QString::fromStdString(path), QString::number(last + 1)};
             if (blockMidWrite) args << "--wait-for-go";
             startChild(child, args);
-            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path), "the child did not start writing its model");
+            testing::MidWriteBlock block;  // held until after the kill
+            if (blockMidWrite) QVERIFY2(testing::blockChildMidWrite(child, path, block), "the child did not start writing its model");
             else child.waitForFinished(int(20 + rng.nextU64() % 300));
             kill(child);
             midWrite += hasTempFile(dir) ? 1 : 0;
             std::string archive;
+            QVERIFY2(!fs::is_fifo(path), "a write completed into the FIFO");
             const Json header = parseModelFile(path, &archive);  // throws on a broken file
             const int64_t seq = header.at("seq").get<int64_t>();
             QVERIFY(seq >= last);

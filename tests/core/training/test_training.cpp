@@ -19,6 +19,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -489,7 +490,7 @@ private Q_SLOTS:
         c.crossViews = {"me_4ch", "me_2ch"};  // 40 + 40 episodes (ME 5CH a goal too): three chunks
         c.env.episodeLength = 6;
         c.crossSteps = 9;
-        int episodesRun = 0;
+        std::atomic<int> episodesRun = 0;  // make() runs on the evaluator's threads
         eval::NamedPolicy steered{"steered", [&episodesRun](uint64_t, const std::string&) {
                                       ++episodesRun;
                                       return eval::PolicyFn([](const cv::Mat& o, const cv::Mat& g) {
