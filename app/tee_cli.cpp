@@ -751,9 +751,13 @@ int cmdBench(const std::vector<std::string>& argv) {
                 std::chrono::duration<double>(t2 - t1).count(), std::chrono::duration<double>(t3 - t2).count());
     std::printf("patient %s: %d triangles; volume + meshes %.1f MB; resident growth with BVH %.1f MB\n", id.c_str(),
                 f.triangles, patient->memoryBytes() / 1e6, rssPatient);
-    std::printf("simulation, one thread, %d standard-view planes, %d scan lines:\n", int(planes.size()), sim.config().sector.scanLines);
-    std::printf("  128x128: %8.1f images/s (%.3f ms/image)\n", f.imagesPerSec128, f.msPer128);
-    std::printf("  512x512: %8.1f frames/s (%.3f ms/frame)\n", f.framesPerSec512, f.msPer512);
+    std::printf("simulation, one thread, %d standard-view planes (polar grid \"%s\"):\n", int(planes.size()),
+                sim.config().sector.polarGrid.c_str());
+    const auto g128 = sim.polarGrid(128, 128), g512 = sim.polarGrid(512, 512);
+    std::printf("  128x128: %8.1f images/s (%.3f ms/image; %d lines x %d samples, %d sub-rays per line)\n", f.imagesPerSec128,
+                f.msPer128, g128.lines, g128.samples, g128.subRays);
+    std::printf("  512x512: %8.1f frames/s (%.3f ms/frame; %d lines x %d samples, %d sub-rays per line)\n", f.framesPerSec512,
+                f.msPer512, g512.lines, g512.samples, g512.subRays);
     return 0;
 }
 
@@ -1103,13 +1107,11 @@ int cmdTrain(const std::vector<std::string>& argv) {
         // the snapshots may.
         rl::TrainConfig asked = t.config();
         applyTrainOptions(args, asked);
-        const std::vector<std::string> changed =
-            differingFields(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()));
+        const std::string changed =
+            describeDifferences(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()));
         if (!changed.empty()) {
-            std::string list;
-            for (const auto& f : changed) list += (list.empty() ? "" : "; ") + f;
             throw UsageError("--resume keeps the run's settings (" + args.get("resume") + "/config.json), and the options given would change " +
-                             list + "; only --snapshot-every and --snapshot-from may change on --resume");
+                             changed + "; only --snapshot-every and --snapshot-from may change on --resume");
         }
         if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps) {
             try {

@@ -23,4 +23,10 @@ std::vector<std::string> differingFields(const Json& a, const Json& b) {
     return out;
 }
 
+std::string describeDifferences(const Json& a, const Json& b) {
+    std::string list;
+    for (const auto& f : differingFields(a, b)) list += (list.empty() ? "" : "; ") + f;
+    return list;
+}
+
 } // namespace teesim

@@ -12,4 +12,7 @@ namespace teesim {
 // value, the bare path for a field only one of them has.
 std::vector<std::string> differingFields(const Json& a, const Json& b);
 
+// The same fields joined with "; " for one message; empty when `a` equals `b`.
+std::string describeDifferences(const Json& a, const Json& b);
+
 } // namespace teesim

@@ -241,10 +241,8 @@ public:
         } catch (const std::exception& e) {
             throw Error(m_path + ": not an evaluation journal (" + e.what() + ")");
         }
-        if (const auto diff = differingFields(header.value("identity", Json::object()), m_identity); !diff.empty()) {
-            std::string list;
-            for (const auto& d : diff) list += (list.empty() ? "" : "; ") + d;
-            throw JournalMismatchError(m_path + ": the journal of another evaluation (" + list +
+        if (const std::string diff = describeDifferences(header.value("identity", Json::object()), m_identity); !diff.empty()) {
+            throw JournalMismatchError(m_path + ": the journal of another evaluation (" + diff +
                                        "); evaluate without --resume to start a new one");
         }
         size_t kept = end + 1;
@@ -304,9 +302,7 @@ public:
                 for (size_t p = 0; p < P.size(); ++p, ++k) {
                     const Json& e = episodes[k];
                     if (e.is_null()) continue;
-                    const Job& job = jobs[j];
-                    records[j * P.size() + p] = {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run,
-                                                 e.at(0), e.at(1), e.at(2), e.at(3), e.at(4).get<bool>()};
+                    records[j * P.size() + p] = recordOf(p, j, e.at(0), e.at(1), e.at(2), e.at(3), e.at(4).get<bool>());
                     ran[j * P.size() + p] = 1;
                 }
             done[c0 / kChunk] = 1;
@@ -363,10 +359,15 @@ private:
         e->setRendering(!P[p].blind);
         return e;
     }
-    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r) const {
+    // Policy p's record of job j with its final and start errors.
+    EpisodeRecord recordOf(size_t p, size_t j, double positionMm, double angleDeg, double startPositionMm, double startAngleDeg,
+                           bool reached) const {
         const Job& job = jobs[j];
-        return {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run, 0, 0,
-                r.error.positionMm, r.error.angleDeg, false};
+        return {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run,
+                positionMm, angleDeg, startPositionMm, startAngleDeg, reached};
+    }
+    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r) const {
+        return recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
     }
     void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r) {
         rec.positionMm = r.error.positionMm;

@@ -39,7 +39,7 @@ constexpr double kSpeckleCellFraction = 0.8; // speckle cell at least this many 
 constexpr double kTwoSpeckleRaysBelowMmPerPx = 1.0; // coarser outputs sample the speckle on one sub-ray
 // Polar resolution matched to the output: scan lines per output pixel of arc at full depth,
 // axial samples per output pixel of depth, and the floors below which a frame would lose the
-// sector's shape (a 64x64 frame gets 36 lines x 90 samples, not 128 x 128 shrunk afterwards).
+// sector's shape (a 64x64 frame gets 35 lines x 89 samples, not 128 x 128 shrunk afterwards).
 constexpr double kLinesPerArcPx = 0.5;
 constexpr double kSamplesPerDepthPx = 2.0;
 constexpr int kMinScanLines = 16;
@@ -459,6 +459,12 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
 }
 
 Simulator::~Simulator() = default;
+
+Simulator::PolarGrid Simulator::polarGrid(int width, int height) const {
+    checkImageSize(width, height);
+    const auto geo = m_impl->geometry(m_config, width, height);
+    return {geo->lines, geo->samples, m_config.echo.subRays};
+}
 
 namespace sim_detail {
 

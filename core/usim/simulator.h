@@ -92,6 +92,13 @@ public:
     // The label image alone (cheaper: no echo model).
     cv::Mat renderLabels(const probe::ImagePlane& plane, int width, int height) const;
 
+    // The polar image an output size is rendered on: scan lines, samples per line, and the
+    // sub-rays traced per line.
+    struct PolarGrid {
+        int lines = 0, samples = 0, subRays = 0;
+    };
+    PolarGrid polarGrid(int width, int height) const;
+
     const SimulatorConfig& config() const { return m_config; }
     const anatomy::Patient& patient() const { return *m_patient; }
 

@@ -502,9 +502,23 @@ private Q_SLOTS:
             QVERIFY(std::string(e.what()).find("model.teemodel") != std::string::npos);
             QVERIFY(std::string(e.what()).find("polarGrid") != std::string::npos);
         }
-        // The two grids render the same plane differently at 64x64 (36 vs 128 scan lines)
+        // The two grids render the same plane differently at 64x64 (35 vs 128 scan lines)
         // and identically in the label image.
         const Simulator legacy(m_patient, SimulatorConfig::legacy());
+        const auto matched64 = m_sim->polarGrid(64, 64), fixed64 = legacy.polarGrid(64, 64);
+        // Matched: half a line per output pixel of arc at full depth, two samples per pixel of
+        // depth (35 x 89 for the default 90 degree, 140 mm sector).
+        const SectorConfig& sc = m_sim->config().sector;
+        const double depthPx = sc.depthMm / SectorLayout::make(sc, 64, 64).mmPerPixel;
+        QCOMPARE(matched64.lines, int(std::lround(0.5 * degToRad(sc.sectorAngleDeg) * depthPx)));
+        QCOMPARE(matched64.samples, int(std::lround(2.0 * depthPx)));
+        QCOMPARE(fixed64.lines, 128);
+        QCOMPARE(fixed64.samples, 128);
+        QCOMPARE(matched64.subRays, m_sim->config().echo.subRays);
+        // Larger outputs get more lines, up to the configured maximum.
+        QVERIFY(m_sim->polarGrid(128, 128).lines > matched64.lines);
+        QCOMPARE(m_sim->polarGrid(512, 512).lines, m_sim->config().sector.scanLines);
+        QVERIFY_THROWS_EXCEPTION(Error, m_sim->polarGrid(32, 64));
         const auto a = m_sim->render(basePlane(), 64, 64, 1), b = legacy.render(basePlane(), 64, 64, 1);
         QVERIFY(cv::norm(a.bmode, b.bmode, cv::NORM_L1) > 0);
         QCOMPARE(cv::norm(a.labels, b.labels, cv::NORM_L1), 0.0);
