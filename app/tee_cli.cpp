@@ -122,6 +122,7 @@ const char* kCohortUsage =
 const char* kTrainUsage =
     "usage: tee-cli train --out DIR [options]\n"
     "       tee-cli train --resume DIR [--refill-replay] [--snapshot-every N] [--snapshot-from STEPS]\n"
+    "                     [--lr-decay-from STEPS [--lr-final X]]\n"
     "\n"
     "Trains a goal-conditioned Contrastive RL policy, or a per-view baseline (--preset sac or rl-tee\n"
     "with --view: one model per view, started around that view and rewarded for moving towards it).\n"
@@ -166,8 +167,12 @@ const char* kTrainUsage =
     "  --snapshot-every N  also keep the policy every N steps (at the next episode boundary) as\n"
     "                      DIR/snapshots/model-<steps>.teemodel, for `tee-cli average` [0: none]\n"
     "  --snapshot-from S   the first snapshot at or after step S [0]. Both may be given with\n"
-    "                      --resume (they change nothing in the training); other options given\n"
-    "                      with --resume must equal the run's settings\n"
+    "                      --resume (they change nothing in the training)\n"
+    "  --lr-decay-from S   from step S the critic's and actor's learning rates fall linearly to\n"
+    "                      --lr-final times their value at --steps [0: constant rates]\n"
+    "  --lr-final X        the rates' final fraction, in (0, 1] [0.1]. Both may be given with\n"
+    "                      --resume while neither the run's decay nor the new one has started;\n"
+    "                      other options given with --resume must equal the run's settings\n"
     "\n"
     "data-parallel training (c10d, Gloo): start one process per rank, same options on each\n"
     "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
@@ -1079,6 +1084,8 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     c.learnerThreads = int(args.getInt("learner-threads", c.learnerThreads, 1, 64));
     c.snapshotEverySteps = args.getInt("snapshot-every", c.snapshotEverySteps, 0, 1L << 40);
     c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
+    c.lrDecayFromSteps = args.getInt("lr-decay-from", c.lrDecayFromSteps, 0, 1L << 40);
+    c.lrFinalFraction = args.getDouble("lr-final", c.lrFinalFraction);
 }
 
 int cmdTrain(const std::vector<std::string>& argv) {
@@ -1086,7 +1093,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
                                 "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
-                                "dist-timeout"},
+                                "dist-timeout", "lr-decay-from", "lr-final"},
                          {"help", "refill-replay"});
     if (args.has("help")) {
         std::cout << kTrainUsage;
@@ -1111,7 +1118,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
             describeDifferences(rl::TrainConfig::trainingPart(t.config().toJson()), rl::TrainConfig::trainingPart(asked.toJson()));
         if (!changed.empty()) {
             throw UsageError("--resume keeps the run's settings (" + args.get("resume") + "/config.json), and the options given would change " +
-                             changed + "; only --snapshot-every and --snapshot-from may change on --resume");
+                             changed + "; only --snapshot-every, --snapshot-from, --lr-decay-from and --lr-final may change on --resume");
         }
         if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps) {
             try {
@@ -1119,6 +1126,11 @@ int cmdTrain(const std::vector<std::string>& argv) {
             } catch (const Error& e) {
                 throw UsageError(e.what());
             }
+        }
+        try {
+            t.setLrDecay(asked.lrDecayFromSteps, asked.lrFinalFraction);
+        } catch (const Error& e) {
+            throw UsageError(args.get("resume") + ": " + e.what());
         }
         if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
         t.run([] { return g_stop != 0; }, print);

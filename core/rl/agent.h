@@ -69,6 +69,10 @@ public:
     // this agent's kind and config, e.g. checkpoints of one run).
     virtual void averageOf(const std::vector<const Agent*>& agents) = 0;
     virtual void reseed(uint64_t seed) = 0;
+    // Learning-rate schedule: the critic's and the actor's (a Q learner's) learning rates become
+    // the configured ones times `scale` (in (0, 1]); the entropy temperature's stays. Checkpoints
+    // keep the rates in force.
+    virtual void setLearningRateScale(double scale) = 0;
 
     virtual int64_t updates() const = 0;
     virtual int64_t parameterCount() const = 0;

@@ -79,6 +79,8 @@ struct BaselineAgent::State {
     int64_t updates = 0;
     Encoder enc{nullptr}, encTarget{nullptr};
     virtual std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() = 0;
+    // The critic's and actor's (Q learner's) rates: the config's times `scale`.
+    virtual void setLearningRateScale(const CrlConfig& c, double scale) = 0;
     TorchState torchState() { return {root.get(), optimizers(), &updates, &gen}; }
 };
 
@@ -128,6 +130,7 @@ void BaselineAgent::synchroniseWeights() {
 }
 
 void BaselineAgent::reseed(uint64_t seed) { m_state->gen.set_current_seed(seed); }
+void BaselineAgent::setLearningRateScale(double scale) { m_state->setLearningRateScale(m_config, scale); }
 int64_t BaselineAgent::updates() const { return m_state->updates; }
 int64_t BaselineAgent::parameterCount() const { return countParameters(*m_state->root); }
 
@@ -141,6 +144,10 @@ struct SacAgent::Impl : BaselineAgent::State {
 
     std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override {
         return {{"opt_critic", criticOpt.get()}, {"opt_actor", actorOpt.get()}, {"opt_alpha", alphaOpt.get()}};
+    }
+    void setLearningRateScale(const CrlConfig& c, double scale) override {
+        setAdamLearningRate(*criticOpt, c.criticLr * scale);
+        setAdamLearningRate(*actorOpt, c.actorLr * scale);
     }
     torch::Tensor q(torch::nn::Sequential& net, const torch::Tensor& f, const torch::Tensor& a) {
         return net->forward(torch::cat({f, a}, 1)).squeeze(1);
@@ -252,6 +259,7 @@ struct RlTeeAgent::Impl : BaselineAgent::State {
     std::unique_ptr<torch::optim::Adam> opt;
 
     std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override { return {{"opt_q", opt.get()}}; }
+    void setLearningRateScale(const CrlConfig& c, double scale) override { setAdamLearningRate(*opt, c.criticLr * scale); }
     static torch::Tensor dueling(const torch::Tensor& out) {
         const auto v = out.slice(1, 0, 1), adv = out.slice(1, 1, 1 + kActions);
         return v + adv - adv.mean(1, true);

@@ -29,6 +29,7 @@ public:
     void copyPolicyFrom(const Agent& other) override;
     void averageOf(const std::vector<const Agent*>& agents) override;
     void reseed(uint64_t seed) override;
+    void setLearningRateScale(double scale) override;
     void synchroniseWeights() override;
     int64_t updates() const override;
     int64_t parameterCount() const override;

@@ -96,6 +96,11 @@ CrlAgent::~CrlAgent() = default;
 
 int64_t CrlAgent::updates() const { return m_impl->updates; }
 
+void CrlAgent::setLearningRateScale(double scale) {
+    setAdamLearningRate(*m_impl->criticOpt, m_config.criticLr * scale);
+    setAdamLearningRate(*m_impl->actorOpt, m_config.actorLr * scale);
+}
+
 void CrlAgent::copyPolicyFrom(const Agent& other) {
     const auto* o = dynamic_cast<const CrlAgent*>(&other);
     if (!o) throw Error("CrlAgent::copyPolicyFrom: not a CRL agent");

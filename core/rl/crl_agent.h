@@ -79,6 +79,7 @@ public:
     int64_t updates() const override;
     int64_t parameterCount() const override;
     void copyPolicyFrom(const Agent& other) override;
+    void setLearningRateScale(double scale) override;
     void averageOf(const std::vector<const Agent*>& agents) override;
     void reseed(uint64_t seed) override;
     void synchroniseWeights() override;

@@ -65,6 +65,10 @@ void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss, Dat
     optimizer.step();
 }
 
+void setAdamLearningRate(torch::optim::Optimizer& optimizer, double lr) {
+    for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+}
+
 void broadcastModule(DataParallel& dp, torch::nn::Module& root) {
     std::vector<torch::Tensor> tensors;
     for (const auto& p : root.parameters()) tensors.push_back(p);

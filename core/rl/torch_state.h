@@ -28,6 +28,8 @@ class DataParallel;
 // One optimiser step on a loss: zero the gradients, backward, (with `dp`: average the
 // gradients over the ranks), step.
 void minimise(torch::optim::Optimizer& optimizer, const torch::Tensor& loss, DataParallel* dp = nullptr);
+// Sets the learning rate of every parameter group of an Adam optimiser.
+void setAdamLearningRate(torch::optim::Optimizer& optimizer, double lr);
 // Every rank <- rank 0's parameters and buffers of `root`.
 void broadcastModule(DataParallel& dp, torch::nn::Module& root);
 

@@ -52,6 +52,9 @@ void TrainConfig::validate() const {
     if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
     if (snapshotEverySteps < 0) bad("snapshot_every_steps", "must be >= 0 (0: no snapshots)");
     if (snapshotFromSteps < 0) bad("snapshot_from_steps", "must be >= 0");
+    if (lrDecayFromSteps < 0 || (lrDecayFromSteps > 0 && lrDecayFromSteps >= totalSteps))
+        bad("lr_decay_from_steps", "must be 0 (no decay) or below total_steps");
+    if (!(lrFinalFraction > 0 && lrFinalFraction <= 1)) bad("lr_final_fraction", "must be in (0, 1]");
     if (maxPatients < 0) bad("maxPatients", "must be >= 0");
     if (patientWindow < 0) bad("patientWindow", "must be >= 0 (0: all patients active)");
     if (rotateEverySteps < 1) bad("rotateEverySteps", "must be >= 1");
@@ -90,7 +93,8 @@ Json TrainConfig::toJson() const {
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
             {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
             {"checkpoint_every_steps", checkpointEverySteps}, {"snapshot_every_steps", snapshotEverySteps},
-            {"snapshot_from_steps", snapshotFromSteps}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
+            {"snapshot_from_steps", snapshotFromSteps}, {"lr_decay_from_steps", lrDecayFromSteps},
+            {"lr_final_fraction", lrFinalFraction}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
 }
 
 TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
@@ -135,6 +139,8 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "checkpoint_every_steps", c.checkpointEverySteps, ctx);
     optionalField(j, "snapshot_every_steps", c.snapshotEverySteps, ctx);
     optionalField(j, "snapshot_from_steps", c.snapshotFromSteps, ctx);
+    optionalField(j, "lr_decay_from_steps", c.lrDecayFromSteps, ctx);
+    optionalField(j, "lr_final_fraction", c.lrFinalFraction, ctx);
     optionalField(j, "device", c.device, ctx);
     optionalField(j, "seed", c.seed, ctx);
     optionalField(j, "world_size", c.worldSize, ctx);
@@ -207,9 +213,16 @@ void Trainer::setDistributed(const DistConfig& dist) {
     }
 }
 
+double TrainConfig::lrScaleAt(int64_t runSteps) const {
+    if (lrDecayFromSteps <= 0 || runSteps <= lrDecayFromSteps) return 1.0;
+    const double f = std::min(1.0, double(runSteps - lrDecayFromSteps) / double(totalSteps - lrDecayFromSteps));
+    return 1.0 - f * (1.0 - lrFinalFraction);
+}
+
 Json TrainConfig::trainingPart(Json recorded) {
     if (recorded.is_object())
-        for (const char* key : {"snapshot_every_steps", "snapshot_from_steps"}) recorded.erase(key);
+        for (const char* key : {"snapshot_every_steps", "snapshot_from_steps", "lr_decay_from_steps", "lr_final_fraction"})
+            recorded.erase(key);
     return recorded;
 }
 
@@ -218,6 +231,22 @@ void Trainer::setSnapshots(int64_t everySteps, int64_t fromSteps) {
     c.snapshotEverySteps = everySteps;
     c.snapshotFromSteps = fromSteps;
     c.validate();
+    m_config = c;
+    if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+}
+
+void Trainer::setLrDecay(int64_t fromSteps, double finalFraction) {
+    TrainConfig c = m_config;
+    c.lrDecayFromSteps = fromSteps;
+    c.lrFinalFraction = finalFraction;
+    c.validate();
+    if (c.lrDecayFromSteps == m_config.lrDecayFromSteps && c.lrFinalFraction == m_config.lrFinalFraction) return;
+    // The steps so far must be those of the new schedule too: both at the full rates.
+    auto started = [&](const TrainConfig& t) { return t.lrDecayFromSteps > 0 && t.lrDecayFromSteps < m_resumeSteps; };
+    if (m_resume && (started(m_config) || started(c)))
+        throw Error("the learning-rate decay can only change before it starts: the run is at " + std::to_string(m_resumeSteps) +
+                    " steps, its decay starts at " + std::to_string(m_config.lrDecayFromSteps) + " and the new one at " +
+                    std::to_string(c.lrDecayFromSteps) + " (0: none)");
     m_config = c;
     if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
 }
@@ -245,6 +274,7 @@ Trainer Trainer::resume(const std::string& outDir, bool refillReplay) {
                     "--refill-replay: the replay is collected again with the checkpoint's policy before learning goes on)");
     t.m_resume = true;
     t.m_refillReplay = refillReplay;
+    t.m_resumeSteps = extra.value("env_steps", int64_t(0));
     // The temp files of writes a kill interrupted (the committed files are intact).
     removeStaleTempFiles(outDir);
     return t;
@@ -634,6 +664,7 @@ void Trainer::Session::collectAndLearn() {
     const bool learning = learn && agent->updates() < due;
     using Clock = std::chrono::steady_clock;
     if (learning) {
+        agent->setLearningRateScale(C.lrScaleAt(runSteps()));
         learnerThread.start([this, due, samplePatients] {
             const auto t = Clock::now();
             const int64_t before = agent->updates();
@@ -765,6 +796,7 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
     if (phaseTimes.updates > 0) rec["perf/learner_ms_per_update"] = phaseTimes.learnerSecs * 1e3 / double(phaseTimes.updates);
     if (phaseTimes.actorSteps > 0) rec["perf/actor_ms_per_step"] = phaseTimes.actorSecs * 1e3 / double(phaseTimes.actorSteps);
     rec["perf/actor_wait_s"] = phaseTimes.waitSecs;
+    if (C.lrDecayFromSteps > 0) rec["learner/lr_scale"] = C.lrScaleAt(runSteps());
     phaseTimes = {};
     for (const auto& [k, v] : last) rec[k] = v;
     records.push_back(rec);

@@ -46,6 +46,14 @@ struct TrainConfig {
     // change nothing in the training, so a resumed run may change them.
     int64_t snapshotEverySteps = 0;
     int64_t snapshotFromSteps = 0;
+    // Learning-rate decay late in a run: from lrDecayFromSteps run steps (0 = none, constant
+    // rates) the critic's and actor's learning rates fall linearly to lrFinalFraction of the
+    // configured ones at totalSteps. A resumed run may set or change it while neither the old
+    // nor the new schedule has started (Trainer::setLrDecay).
+    int64_t lrDecayFromSteps = 0;
+    double lrFinalFraction = 0.1;
+    // The factor on the configured learning rates at `runSteps`.
+    double lrScaleAt(int64_t runSteps) const;
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
     int worldSize = 1;                  // data-parallel ranks the run was started with (its --world-size)
@@ -115,6 +123,10 @@ public:
     // Changes the policy snapshots of a run (before run(), after setDistributed; rank 0
     // records them in config.json). Throws teesim::Error for negative values.
     void setSnapshots(int64_t everySteps, int64_t fromSteps);
+    // Changes the learning-rate decay of a resumed run (like setSnapshots). Throws
+    // teesim::Error, naming the steps, when the old or the new schedule would already have
+    // lowered the rates before the checkpoint's step (the run so far would not be that run).
+    void setLrDecay(int64_t fromSteps, double finalFraction);
     static std::string snapshotPath(const std::string& dir, int64_t runSteps);
 
 private:
@@ -126,6 +138,7 @@ private:
     std::string m_init;
     bool m_resume = false;
     bool m_refillReplay = false;
+    int64_t m_resumeSteps = 0;  // the checkpoint's run steps (resumed runs)
     DistConfig m_dist;
 };
 

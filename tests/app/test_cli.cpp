@@ -197,6 +197,14 @@ private Q_SLOTS:
         r = run_({"train", "--resume", run, "--snapshot-every", "32", "--snapshot-from", "64"});
         QVERIFY2(r.code == 0, qPrintable(r.err));
         QVERIFY(readAll(run + "/config.json").contains("\"snapshot_every_steps\": 32"));
+        // A learning-rate decay that would have started before the run's 64 steps is refused
+        // (exit 2, the config as it was), and so is a final fraction outside (0, 1].
+        const QByteArray configWithSnapshots = readAll(run + "/config.json");
+        r = run_({"train", "--resume", run, "--lr-decay-from", "32"});
+        QVERIFY2(r.code == 2 && r.err.contains("before it starts") && r.err.contains("64"), qPrintable(r.err));
+        r = run_({"train", "--resume", run, "--lr-decay-from", "32", "--lr-final", "0"});
+        QVERIFY2(r.code == 2 && r.err.contains("lr_final_fraction"), qPrintable(r.err));
+        QVERIFY(readAll(run + "/config.json") == configWithSnapshots);
         // --refill-replay belongs to --resume.
         r = run_({"train", "--out", dir.filePath("other"), "--refill-replay"});
         QCOMPARE(r.code, 2);

@@ -211,6 +211,75 @@ private Q_SLOTS:
         QCOMPARE(TrainConfig::fromJson(loadJsonFile(RunFiles::config(split)), "config").snapshotEverySteps, int64_t(16));
     }
 
+    void learningRatesDecayLateInARun() {
+        // The schedule: full rates up to the decay's start, then linearly down to the final
+        // fraction at totalSteps (150 here), and no lower after it.
+        TrainConfig c = tinyConfig();
+        c.lrDecayFromSteps = 80;
+        c.lrFinalFraction = 0.1;
+        QCOMPARE(c.lrScaleAt(0), 1.0);
+        QCOMPARE(c.lrScaleAt(80), 1.0);
+        QVERIFY(std::abs(c.lrScaleAt(115) - 0.55) < 1e-12);
+        QVERIFY(std::abs(c.lrScaleAt(150) - 0.1) < 1e-12);
+        QVERIFY(std::abs(c.lrScaleAt(160) - 0.1) < 1e-12);
+        QCOMPARE(tinyConfig().lrScaleAt(160), 1.0);  // no decay configured
+        for (auto [from, fraction] : {std::pair<int64_t, double>{150, 0.1}, {-1, 0.1}, {80, 0.0}, {80, 1.5}}) {
+            TrainConfig bad = tinyConfig();
+            bad.lrDecayFromSteps = from;
+            bad.lrFinalFraction = fraction;
+            const std::string message = testing::errorOf([&] { bad.validate(); });
+            QVERIFY2(message.find("lr_") != std::string::npos, message.c_str());
+        }
+
+        // The rates reach the learner: a decaying run ends elsewhere than a constant one, a
+        // "decay" to 100 % is the constant run, and the metrics show the scale.
+        const std::string constant = freshDir("lr_const"), decayed = freshDir("lr_decay"), flat = freshDir("lr_flat");
+        Trainer(tinyConfig(), constant).run();
+        Trainer(c, decayed).run();
+        TrainConfig f = c;
+        f.lrFinalFraction = 1.0;
+        Trainer(f, flat).run();
+        QVERIFY(probeAction(RunFiles::model(decayed)) != probeAction(RunFiles::model(constant)));
+        QVERIFY(probeAction(RunFiles::model(flat)) == probeAction(RunFiles::model(constant)));
+        std::ifstream in(RunFiles::metrics(decayed));
+        std::string line, last;
+        while (std::getline(in, line)) last = line;
+        QVERIFY(std::abs(Json::parse(last).at("learner/lr_scale").get<double>() - 0.1) < 1e-12);
+        QCOMPARE(CrlAgent::readHeader(RunFiles::model(decayed)).at("extra").at("train_config").at("lr_decay_from_steps").get<int>(), 80);
+
+        // Killed after its checkpoint at 80 and resumed, a decaying run ends as the one that went on.
+        const std::string split = freshDir("lr_split");
+        {
+            Trainer t(c, split);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        Trainer::resume(split).run();
+        QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(decayed)));
+
+        // A constant run resumed at 80 steps may take a decay that starts at or after 80 (recorded
+        // in its config); one that would have started before is refused naming the steps, and so
+        // is changing a decay that has started. The config stays as it was.
+        const std::string late = freshDir("lr_late");
+        {
+            Trainer t(tinyConfig(), late);
+            int calls = 0;
+            t.run([&] { return ++calls > 45; });
+        }
+        Trainer r = Trainer::resume(late);
+        const std::string early = testing::errorOf([&] { r.setLrDecay(40, 0.1); });
+        QVERIFY2(early.find("80") != std::string::npos && early.find("40") != std::string::npos, early.c_str());
+        QCOMPARE(TrainConfig::fromJson(loadJsonFile(RunFiles::config(late)), "config").lrDecayFromSteps, int64_t(0));
+        r.setLrDecay(80, 0.2);
+        const TrainConfig recorded = TrainConfig::fromJson(loadJsonFile(RunFiles::config(late)), "config");
+        QCOMPARE(recorded.lrDecayFromSteps, int64_t(80));
+        QCOMPARE(recorded.lrFinalFraction, 0.2);
+        Trainer started = Trainer::resume(split);  // its decay started at 80 and the run is at 160
+        const std::string changing = testing::errorOf([&] { started.setLrDecay(120, 0.1); });
+        QVERIFY2(changing.find("before it starts") != std::string::npos, changing.c_str());
+        started.setLrDecay(80, 0.1);  // unchanged: accepted
+    }
+
     void rotatingRunVisitsEveryPatientAndResumesExactly() {
         // Four patients, two active at a time, rotating every episode (16 steps): the replay
         // sees all four, and a run stopped after its checkpoint at 80 steps and resumed ends
