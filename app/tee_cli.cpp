@@ -1086,6 +1086,8 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
     c.lrDecayFromSteps = args.getInt("lr-decay-from", c.lrDecayFromSteps, 0, 1L << 40);
     c.lrFinalFraction = args.getDouble("lr-final", c.lrFinalFraction);
+    if (args.has("lr-final") && c.lrDecayFromSteps == 0)
+        throw UsageError("--lr-final is the final fraction of a learning-rate decay: give --lr-decay-from S too");
 }
 
 int cmdTrain(const std::vector<std::string>& argv) {
@@ -1120,18 +1122,19 @@ int cmdTrain(const std::vector<std::string>& argv) {
             throw UsageError("--resume keeps the run's settings (" + args.get("resume") + "/config.json), and the options given would change " +
                              changed + "; only --snapshot-every, --snapshot-from, --lr-decay-from and --lr-final may change on --resume");
         }
-        if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps) {
-            try {
-                t.setSnapshots(asked.snapshotEverySteps, asked.snapshotFromSteps);
-            } catch (const Error& e) {
-                throw UsageError(e.what());
-            }
+        // Everything checked before anything is written: a refused resume leaves config.json as it was.
+        try {
+            asked.validate();
+        } catch (const Error& e) {
+            throw UsageError(e.what());
         }
         try {
-            t.setLrDecay(asked.lrDecayFromSteps, asked.lrFinalFraction);
+            t.setLrDecay(asked.lrDecayFromSteps, asked.lrFinalFraction);  // refuses a decay that would have started
         } catch (const Error& e) {
             throw UsageError(args.get("resume") + ": " + e.what());
         }
+        if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps)
+            t.setSnapshots(asked.snapshotEverySteps, asked.snapshotFromSteps);
         if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
         t.run([] { return g_stop != 0; }, print);
         return 0;

@@ -424,6 +424,7 @@ struct Trainer::Session {
     std::vector<int64_t> replayRefills;   // run steps at which the replay was collected again
     size_t learnAfterStored = 0;          // after a refill: the learner waits for this many stored steps
     Metrics last;
+    double lrScale = 1.0;  // the factor on the learning rates of the last learner phase
     bool atBoundary = true;
     double finalPos = 0, finalAng = 0, finalReached = 0;
     int finals = 0;
@@ -664,7 +665,8 @@ void Trainer::Session::collectAndLearn() {
     const bool learning = learn && agent->updates() < due;
     using Clock = std::chrono::steady_clock;
     if (learning) {
-        agent->setLearningRateScale(C.lrScaleAt(runSteps()));
+        lrScale = C.lrScaleAt(runSteps());
+        agent->setLearningRateScale(lrScale);
         learnerThread.start([this, due, samplePatients] {
             const auto t = Clock::now();
             const int64_t before = agent->updates();
@@ -796,7 +798,7 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
     if (phaseTimes.updates > 0) rec["perf/learner_ms_per_update"] = phaseTimes.learnerSecs * 1e3 / double(phaseTimes.updates);
     if (phaseTimes.actorSteps > 0) rec["perf/actor_ms_per_step"] = phaseTimes.actorSecs * 1e3 / double(phaseTimes.actorSteps);
     rec["perf/actor_wait_s"] = phaseTimes.waitSecs;
-    if (C.lrDecayFromSteps > 0) rec["learner/lr_scale"] = C.lrScaleAt(runSteps());
+    if (C.lrDecayFromSteps > 0) rec["learner/lr_scale"] = lrScale;
     phaseTimes = {};
     for (const auto& [k, v] : last) rec[k] = v;
     records.push_back(rec);

@@ -201,9 +201,14 @@ private Q_SLOTS:
         // (exit 2, the config as it was), and so is a final fraction outside (0, 1].
         const QByteArray configWithSnapshots = readAll(run + "/config.json");
         r = run_({"train", "--resume", run, "--lr-decay-from", "32"});
-        QVERIFY2(r.code == 2 && r.err.contains("before it starts") && r.err.contains("64"), qPrintable(r.err));
+        QVERIFY2(r.code == 2 && r.err.contains("before it starts") && r.err.contains("at 64 steps"), qPrintable(r.err));
         r = run_({"train", "--resume", run, "--lr-decay-from", "32", "--lr-final", "0"});
         QVERIFY2(r.code == 2 && r.err.contains("lr_final_fraction"), qPrintable(r.err));
+        // Refused together with a snapshot change: nothing of either is written.
+        r = run_({"train", "--resume", run, "--snapshot-every", "16", "--lr-decay-from", "32"});
+        QVERIFY2(r.code == 2 && r.err.contains("before it starts"), qPrintable(r.err));
+        r = run_({"train", "--resume", run, "--lr-final", "0.5"});
+        QVERIFY2(r.code == 2 && r.err.contains("--lr-decay-from"), qPrintable(r.err));
         QVERIFY(readAll(run + "/config.json") == configWithSnapshots);
         // --refill-replay belongs to --resume.
         r = run_({"train", "--out", dir.filePath("other"), "--refill-replay"});

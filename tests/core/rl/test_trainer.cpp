@@ -247,15 +247,21 @@ private Q_SLOTS:
         QVERIFY(std::abs(Json::parse(last).at("learner/lr_scale").get<double>() - 0.1) < 1e-12);
         QCOMPARE(CrlAgent::readHeader(RunFiles::model(decayed)).at("extra").at("train_config").at("lr_decay_from_steps").get<int>(), 80);
 
-        // Killed after its checkpoint at 80 and resumed, a decaying run ends as the one that went on.
-        const std::string split = freshDir("lr_split");
+        // Killed after its checkpoint at 80, in the middle of its decay (from 40), and resumed, a
+        // decaying run ends as the one that went on.
+        TrainConfig c40 = c;
+        c40.lrDecayFromSteps = 40;
+        const std::string full40 = freshDir("lr_full40"), split = freshDir("lr_split");
+        Trainer(c40, full40).run();
         {
-            Trainer t(c, split);
+            Trainer t(c40, split);
             int calls = 0;
             t.run([&] { return ++calls > 45; });
         }
+        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
         Trainer::resume(split).run();
-        QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(decayed)));
+        QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(full40)));
+        QVERIFY(probeAction(RunFiles::model(full40)) != probeAction(RunFiles::model(decayed)));
 
         // A constant run resumed at 80 steps may take a decay that starts at or after 80 (recorded
         // in its config); one that would have started before is refused naming the steps, and so
@@ -274,10 +280,10 @@ private Q_SLOTS:
         const TrainConfig recorded = TrainConfig::fromJson(loadJsonFile(RunFiles::config(late)), "config");
         QCOMPARE(recorded.lrDecayFromSteps, int64_t(80));
         QCOMPARE(recorded.lrFinalFraction, 0.2);
-        Trainer started = Trainer::resume(split);  // its decay started at 80 and the run is at 160
+        Trainer started = Trainer::resume(split);  // its decay started at 40 and the run is at 160
         const std::string changing = testing::errorOf([&] { started.setLrDecay(120, 0.1); });
         QVERIFY2(changing.find("before it starts") != std::string::npos, changing.c_str());
-        started.setLrDecay(80, 0.1);  // unchanged: accepted
+        started.setLrDecay(40, 0.1);  // unchanged: accepted
     }
 
     void rotatingRunVisitsEveryPatientAndResumesExactly() {
