@@ -30,6 +30,13 @@ std::string freshDir(const char* name) {
     return d.string();
 }
 
+// A run of the tiny config stopped by its caller just after its checkpoint at 80 steps (a kill).
+void runUntilCheckpointAt80(const TrainConfig& c, const std::string& dir) {
+    Trainer t(c, dir);
+    int calls = 0;
+    t.run([&] { return ++calls > 45; });
+}
+
 std::array<float, 5> probeAction(const std::string& model) {
     const Json h = CrlAgent::readHeader(model);
     CrlAgent agent(CrlConfig::fromJson(h.at("config"), model), "cpu", 0);
@@ -97,12 +104,7 @@ private Q_SLOTS:
     void resumeContinuesExactly() {
         const std::string full = freshDir("full"), split = freshDir("split");
         Trainer(tinyConfig(), full).run();
-        {
-            // Killed mid-way: the stop comes after the checkpoint at 80 steps.
-            Trainer t(tinyConfig(), split);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(tinyConfig(), split);
         const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(split));
         QCOMPARE(ck.at("extra").at("env_steps").get<int>(), 80);
         Trainer::resume(split).run();
@@ -116,11 +118,7 @@ private Q_SLOTS:
         // or, with refillReplay, collected again before learning goes on; the run ends on its
         // step target and records the refill.
         const std::string moved = freshDir("moved");
-        {
-            Trainer t(tinyConfig(), moved);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(tinyConfig(), moved);
         const Json movedCk = CrlAgent::readHeader(RunFiles::checkpoint(moved));
         const std::string replayFile = movedCk.at("extra").at("replay_file").get<std::string>();
         fs::remove(moved + "/" + replayFile);
@@ -185,11 +183,7 @@ private Q_SLOTS:
         QCOMPARE(CrlAgent::readHeader(Trainer::snapshotPath(full, 96)).at("extra").at("env_steps").get<int>(), 96);
         QVERIFY(probeAction(Trainer::snapshotPath(full, 160)) == probeAction(RunFiles::model(full)));
         QVERIFY(probeAction(Trainer::snapshotPath(full, 64)) != probeAction(Trainer::snapshotPath(full, 160)));
-        {
-            Trainer t(c, split);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(c, split);
         QVERIFY(fs::exists(Trainer::snapshotPath(split, 64)) && !fs::exists(Trainer::snapshotPath(split, 96)));
         Trainer::resume(split).run();
         for (int steps : {64, 96, 128, 160})
@@ -253,11 +247,7 @@ private Q_SLOTS:
         c40.lrDecayFromSteps = 40;
         const std::string full40 = freshDir("lr_full40"), split = freshDir("lr_split");
         Trainer(c40, full40).run();
-        {
-            Trainer t(c40, split);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(c40, split);
         QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
         Trainer::resume(split).run();
         QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(full40)));
@@ -267,11 +257,7 @@ private Q_SLOTS:
         // in its config); one that would have started before is refused naming the steps, and so
         // is changing a decay that has started. The config stays as it was.
         const std::string late = freshDir("lr_late");
-        {
-            Trainer t(tinyConfig(), late);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(tinyConfig(), late);
         Trainer r = Trainer::resume(late);
         const std::string early = testing::errorOf([&] { r.setLrDecay(40, 0.1); });
         QVERIFY2(early.find("80") != std::string::npos && early.find("40") != std::string::npos, early.c_str());
@@ -296,11 +282,7 @@ private Q_SLOTS:
         c.rotateEverySteps = 16;
         const std::string full = freshDir("rot_full"), split = freshDir("rot_split");
         Trainer(c, full).run();
-        {
-            Trainer t(c, split);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(c, split);
         QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
         Trainer::resume(split).run();
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
@@ -340,11 +322,7 @@ private Q_SLOTS:
         QCOMPARE(model->config().preset, std::string("rl-tee"));
         QCOMPARE(extra.at("view").get<std::string>(), std::string("me_4ch"));
         QVERIFY(model->updates() == 0);  // a model file carries weights only
-        {
-            Trainer t(c, split);
-            int calls = 0;
-            t.run([&] { return ++calls > 45; });
-        }
+        runUntilCheckpointAt80(c, split);
         Trainer::resume(split).run();
         std::vector<uint8_t> obs(64 * 64);
         for (size_t i = 0; i < obs.size(); ++i) obs[i] = uint8_t(i * 7);
