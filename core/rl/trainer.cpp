@@ -2,6 +2,7 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/file_lock.h"
 #include "env/patient_rotation.h"
 #include "env/vector_env.h"
 #include "rl/agent.h"
@@ -204,9 +205,18 @@ Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
 }
 
+void Trainer::lockRun() {
+    if (m_lock && m_lockRank == m_dist.rank) return;
+    m_lock.reset();
+    m_lock = std::make_shared<FileLock>(m_dir + "/.train-rank" + std::to_string(m_dist.rank) + ".lock",
+                                        m_dir + (m_dist.worldSize > 1 ? " (rank " + std::to_string(m_dist.rank) + ")" : ""));
+    m_lockRank = m_dist.rank;
+}
+
 void Trainer::setDistributed(const DistConfig& dist) {
     dist.validate();
     m_dist = dist;
+    lockRun();
     if (!m_resume && m_config.worldSize != dist.worldSize) {
         m_config.worldSize = dist.worldSize;
         writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
@@ -231,6 +241,7 @@ void Trainer::setSnapshots(int64_t everySteps, int64_t fromSteps) {
     c.snapshotEverySteps = everySteps;
     c.snapshotFromSteps = fromSteps;
     c.validate();
+    lockRun();
     m_config = c;
     if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
 }
@@ -247,6 +258,7 @@ void Trainer::setLrDecay(int64_t fromSteps, double finalFraction) {
         throw Error("the learning-rate decay can only change before it starts: the run is at " + std::to_string(m_resumeSteps) +
                     " steps, its decay starts at " + std::to_string(m_config.lrDecayFromSteps) + " and the new one at " +
                     std::to_string(c.lrDecayFromSteps) + " (0: none)");
+    lockRun();
     m_config = c;
     if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
 }
@@ -840,6 +852,7 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
 }
 
 void Trainer::run(const std::function<bool()>& stop, const std::function<void(const std::string&)>& progress) {
+    lockRun();
     std::unique_ptr<Distributed> dist;
     if (m_dist.enabled()) {
         if (m_config.worldSize != m_dist.worldSize)

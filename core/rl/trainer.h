@@ -16,6 +16,10 @@
 #include <memory>
 #include <string>
 
+namespace teesim {
+class FileLock;
+}
+
 namespace teesim::rl {
 
 struct TrainConfig {
@@ -133,12 +137,17 @@ private:
     struct Session;
     Trainer() = default;
     std::string configHash() const;
+    // Takes this rank's lock on the run folder before anything there is written (a second
+    // process training the same run as the same rank is refused, naming the holder's pid).
+    void lockRun();
     TrainConfig m_config;
     std::string m_dir;
     std::string m_init;
     bool m_resume = false;
     bool m_refillReplay = false;
     int64_t m_resumeSteps = 0;  // the checkpoint's run steps (resumed runs)
+    std::shared_ptr<FileLock> m_lock;
+    int m_lockRank = -1;
     DistConfig m_dist;
 };
 

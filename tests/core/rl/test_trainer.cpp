@@ -17,6 +17,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <unistd.h>
+
 using namespace teesim;
 using namespace teesim::rl;
 namespace fs = std::filesystem;
@@ -28,6 +30,11 @@ std::string freshDir(const char* name) {
     const fs::path d = fs::temp_directory_path() / "tee_test_trainer" / name;
     fs::remove_all(d);
     return d.string();
+}
+
+std::string readText(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
 // A run of the tiny config stopped by its caller just after its checkpoint at 80 steps (a kill).
@@ -270,6 +277,29 @@ private Q_SLOTS:
         const std::string changing = testing::errorOf([&] { started.setLrDecay(120, 0.1); });
         QVERIFY2(changing.find("before it starts") != std::string::npos, changing.c_str());
         started.setLrDecay(40, 0.1);  // unchanged: accepted
+    }
+
+    void aRunFolderIsTrainedByOneProcessAtATime() {
+        // A second trainer of a run being trained (here: a resumed run holding its lock) is
+        // refused before it writes anything, naming the folder and the holder; once the first
+        // is gone the run resumes.
+        const std::string dir = freshDir("locked");
+        runUntilCheckpointAt80(tinyConfig(), dir);
+        const std::string configBefore = readText(RunFiles::config(dir));
+        {
+            Trainer first = Trainer::resume(dir);
+            first.setDistributed(DistConfig{});
+            Trainer second = Trainer::resume(dir);
+            const std::string message = testing::errorOf([&] { second.setSnapshots(16, 0); });
+            QVERIFY2(message.find(dir) != std::string::npos && message.find("another process (pid " + std::to_string(::getpid())) != std::string::npos,
+                     message.c_str());
+            QCOMPARE(readText(RunFiles::config(dir)), configBefore);
+            const std::string running = testing::errorOf([&] { second.run(); });
+            QVERIFY2(running.find("another process") != std::string::npos, running.c_str());
+            QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(dir)).at("extra").at("env_steps").get<int>(), 80);
+        }
+        Trainer::resume(dir).run();
+        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(dir)).at("extra").at("env_steps").get<int>(), 160);
     }
 
     void rotatingRunVisitsEveryPatientAndResumesExactly() {
