@@ -12,6 +12,7 @@
 #include "ui/curriculum_panel.h"
 #include "ui/trainer_window.h"
 #include "video/navigation_video.h"
+#include "test_util.h"
 
 #include <QDir>
 #include <QApplication>
@@ -66,14 +67,14 @@ private:
         m_window->setClockForTest([this] { return m_now; });
         m_window->setCurriculaDirs({courseDir()});
         m_window->show();
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady() && m_window->framesShown() > 0, 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady() && m_window->framesShown() > 0, testing::kAsyncWaitMs);
         m_window->curriculumPanel()->setTrainee("Ada");
     }
 
     void startAndWait(int task, bool assessment) {
         m_window->curriculumPanel()->setAssessment(assessment);
         m_window->startTask(task);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->taskRunning(), 120000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->taskRunning(), testing::kAsyncWaitMs);
     }
 
     void press(double atS, Qt::Key key) {
@@ -105,11 +106,11 @@ private Q_SLOTS:
         QVERIFY(!m_window->guidanceHidden());
         QVERIFY(!m_window->errorsHidden());
         m_window->setExactHint(true);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->hasGuidance(), 30000);  // guidance is allowed here
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available(), 10000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->hasGuidance(), testing::kAsyncWaitMs);  // guidance is allowed here
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available(), testing::kAsyncWaitMs);
         m_now = 12;
         m_window->setState(me4);
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->taskRunning(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->taskRunning(), testing::kAsyncWaitMs);
         m_window->setExactHint(false);
         const auto a = m_window->lastTaskAttempt();
         QVERIFY(a && a->id > 0);
@@ -146,7 +147,7 @@ private Q_SLOTS:
         QVERIFY(!m_window->autopilotRunning());
         QCOMPARE(m_window->errorText(), QString("Hidden during the assessment."));
         QVERIFY(!m_window->anatomyView()->goalProbeVisible());
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);  // the goal image is shown
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);  // the goal image is shown
 
         // Advance twice 0.2 s apart (one movement), a 1.3 s pause, the omniplane back twice (a
         // second movement), then "this is my view" at 6 s.
@@ -217,7 +218,7 @@ private Q_SLOTS:
         for (const int64_t id : {m_practiceId, m_assessmentId}) {
             const progress::AttemptRecord row = db.attempt(id);
             QVERIFY(m_window->replayAttempt(id));
-            QTRY_VERIFY_WITH_TIMEOUT(m_window->replaying(), 60000);
+            QTRY_VERIFY_WITH_TIMEOUT(m_window->replaying(), testing::kAsyncWaitMs);
             QCOMPARE(m_window->replayMoments(), int(row.trajectory.size()));
             int withArrows = 0;
             for (int i = int(row.trajectory.size()) - 1; i >= 0; --i) {  // backwards, as an instructor stepping back
@@ -234,7 +235,7 @@ private Q_SLOTS:
             // The images follow the recorded probe.
             const int frames = m_window->framesShown();
             m_window->setReplayMoment(int(row.trajectory.size()) - 1);
-            QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+            QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, testing::kAsyncWaitMs);
             if (id == m_assessmentId) {  // "Record…" of the replay: one frame per 1/8 s of the attempt
                 const QString video = m_dir.filePath("replay.png");
                 QString written;
@@ -299,7 +300,7 @@ private Q_SLOTS:
         m_window->openProgressDb(bad);
         QVERIFY(!m_window->progressDb());
         QVERIFY(m_window->curriculumPanel()->databaseStatus().startsWith("Not saved"));
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->findChild<QMessageBox*>("corrupt_database"), 5000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->findChild<QMessageBox*>("corrupt_database"), testing::kAsyncWaitMs);
         const QString kept = m_window->startFreshProgressDb();
         QVERIFY(!kept.isEmpty());
         QCOMPARE(readAll(kept), garbage);  // nothing lost
@@ -340,7 +341,7 @@ private Q_SLOTS:
         startAndWait(1, false);
         m_now = 401;
         m_window->setState(m_ctx->viewStates.at("me_2ch"));
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->taskRunning(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->taskRunning(), testing::kAsyncWaitMs);
         QVERIFY(m_window->lastTaskAttempt()->score.passed);
         QVERIFY(m_window->curriculumPanel()->taskText(1).startsWith("✓"));  // this window's attempts
         m_window->openProgressDb(dbPath());
@@ -358,7 +359,7 @@ private Q_SLOTS:
         QVERIFY2(status.contains("broken.json: task 2 'assess_2ch': field 'goal_view' names an unknown view 'me_9ch'"), qPrintable(status));
         const int frames = m_window->framesShown();
         QTest::keyClick(m_window.get(), Qt::Key_W);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, testing::kAsyncWaitMs);
     }
 
     void theInstructorsReportIsWritten() {
@@ -384,7 +385,7 @@ int childSession(const QString& dbPath, const QString& curricula) {
         QElapsedTimer clock;
         clock.start();
         while (!done()) {
-            if (clock.elapsed() > 120000) std::exit(3);
+            if (clock.elapsed() > testing::kAsyncWaitMs) std::exit(3);
             QApplication::processEvents(QEventLoop::AllEvents, 50);
         }
     };
@@ -422,7 +423,7 @@ private Q_SLOTS:
             clock.start();
             size_t now = stored;
             while (now < stored + 2) {
-                QVERIFY2(clock.elapsed() < 180000 && child.state() == QProcess::Running, "the trainer stored no attempts");
+                QVERIFY2(clock.elapsed() < testing::kAsyncWaitMs && child.state() == QProcess::Running, "the trainer stored no attempts");
                 QTest::qWait(200);
                 if (!QFileInfo::exists(db)) continue;
                 progress::ProgressDb peek(db.toStdString());

@@ -14,6 +14,7 @@
 #include "env/patient_bank.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
+#include "test_util.h"
 
 #include <QCheckBox>
 #include <QComboBox>
@@ -250,7 +251,7 @@ private Q_SLOTS:
         m_bank = std::make_shared<const env::PatientBank>(cohort);
         m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
         m_window->show();
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), testing::kAsyncWaitMs);
         m_window->loadShippedPolicy();
     }
 
@@ -294,12 +295,12 @@ private Q_SLOTS:
         for (auto* box : m_window->findChildren<QMessageBox*>()) box->done(QMessageBox::Ok);
         if (m_window->autopilotRunning()) m_window->setAutopilot(false);
         m_window->openCohortPatient(m_patients.first());
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady() && m_window->patientName() == m_patients.first(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady() && m_window->patientName() == m_patients.first(), testing::kAsyncWaitMs);
         const probe::ProbeState before = m_window->state();
         const int frames = m_window->framesShown();
         QTest::keyClick(m_window.get(), Qt::Key_W);
         QVERIFY(m_window->state().advanceMm != before.advanceMm);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > frames, testing::kAsyncWaitMs);
         QVERIFY2(gWarnings.isEmpty(), qPrintable(gWarnings.join("\n")));
     }
 

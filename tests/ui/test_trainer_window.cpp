@@ -19,6 +19,7 @@
 #include "ui/trainer_window.h"
 #include "common/resources.h"
 #include "views/view_planner.h"
+#include "test_util.h"
 
 #include <QFile>
 #include <QSlider>
@@ -90,18 +91,18 @@ private:
         return path;
     }
 
-    void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, 60000); }
+    void waitForNewFrame(int before) { QTRY_VERIFY_WITH_TIMEOUT(m_window->framesShown() > before, testing::kAsyncWaitMs); }
     // Waits until the renders queued by the last change are shown (the last one matches the state).
     void settle() {
         // The frame shown is the state's, then no further frame comes.
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), testing::kAsyncWaitMs);
         int seen = -1;
         while (seen != m_window->framesShown()) {
             seen = m_window->framesShown();
             QTest::qWait(150);
         }
         auto* view = m_window->anatomyView();
-        QTRY_VERIFY_WITH_TIMEOUT(!view->renderPending(), 10000);
+        QTRY_VERIFY_WITH_TIMEOUT(!view->renderPending(), testing::kAsyncWaitMs);
     }
     // Settles and returns the 3D view's latest image.
     QImage view3d() {
@@ -117,7 +118,7 @@ private Q_SLOTS:
         m_bank = std::make_shared<const env::PatientBank>(cohort);
         m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
         m_window->show();
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), testing::kAsyncWaitMs);
         waitForNewFrame(0);
         QVERIFY(!m_window->liveImage().isNull());
     }
@@ -125,7 +126,7 @@ private Q_SLOTS:
     void anatomyViewShowsTheHeartProbeGoalAndArrows() {
         ui::AnatomyView* view = m_window->anatomyView();
         if (!view->available()) QSKIP("VTK needs an X display: run the test under xvfb-run");
-        QTRY_VERIFY_WITH_TIMEOUT(view->anatomyReady(), 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(view->anatomyReady(), testing::kAsyncWaitMs);
         const QImage first = view3d();
         QVERIFY(view->renderCount() > 0);
         QCOMPARE(first.size(), view->size());
@@ -253,7 +254,7 @@ private Q_SLOTS:
         for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) {
             const char* view = v.id.c_str();
             m_window->selectGoal(view);
-            QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+            QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
             QVERIFY2(m_window->errorText().contains("mm"), qPrintable(m_window->errorText()));
             QVERIFY(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available());
         }
@@ -263,7 +264,7 @@ private Q_SLOTS:
 
     void templateGoalsShowAnotherPatientsView() {
         m_window->selectGoal("me_2ch");
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
         m_window->setTemplatePatient("");
         settle();
         const QImage own = m_window->goalImage();
@@ -271,17 +272,17 @@ private Q_SLOTS:
         auto cohort = anatomy::Cohort::byName("default");
         const QString tid = QString::fromStdString(cohort->split(anatomy::Split::Validation).front().id);
         m_window->setTemplatePatient(tid);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() != own, 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() != own, testing::kAsyncWaitMs);
         QVERIFY(m_window->anatomyView()->goalProbeVisible() || !m_window->anatomyView()->available());
         // The errors are still measured against this patient's own ME 2CH pose.
         QCOMPARE(m_window->errorText(), ownError);
         m_window->setTemplatePatient("");
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() == own, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalImage() == own, testing::kAsyncWaitMs);
     }
 
     void reachingTheGoalIsAnnounced() {
         m_window->selectGoal("me_2ch");
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
         settle();
         QVERIFY(!m_window->errorText().contains("reached"));
         // Drive to the goal state exactly.
@@ -310,7 +311,7 @@ private Q_SLOTS:
         const double startError = m_window->positionErrorMm() + m_window->angleErrorDeg();
         QVERIFY(startError > 5.0);
         m_window->setAutopilot(true);
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), 120000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), testing::kAsyncWaitMs);
         settle();
         QVERIFY(m_window->positionErrorMm() + m_window->angleErrorDeg() < 0.5 * startError);
         QVERIFY2(m_window->errorText().contains("reached"), qPrintable(m_window->errorText()));
@@ -329,7 +330,7 @@ private Q_SLOTS:
         m_window->selectGoal("me_lax");
         const int before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_Q);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QVERIFY(m_window->hasGuidance());
         for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
     }
@@ -345,7 +346,7 @@ private Q_SLOTS:
         m_window->selectGoal("me_2ch");
         int before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_E);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
         QVERIFY(!m_window->guidanceUnsure());
         QVERIFY(m_window->hasGuidance());
@@ -359,7 +360,7 @@ private Q_SLOTS:
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_unsure.teemodel", unsure), &why), qPrintable(why));
         before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_Q);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QVERIFY(m_window->guidanceUnsure());
         QVERIFY(!m_window->hasGuidance());
         QVERIFY2(m_window->guidanceMessage().contains("unsure"), qPrintable(m_window->guidanceMessage()));
@@ -438,7 +439,7 @@ private Q_SLOTS:
         m_window->setState(bookmark);
         settle();
         QVERIFY2(m_window->positionErrorMm() < 0.1 && m_window->angleErrorDeg() < 0.1, qPrintable(m_window->errorText()));
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
 
         // Goal images from files: unreadable, blank or too small ones are refused naming the
         // file, and the current goal stays.
@@ -470,7 +471,7 @@ private Q_SLOTS:
         QVERIFY(m_window->goalView()->plain());
         QVERIFY(const_cast<ui::SectorView*>(m_window->goalView())->grab().save(QDir::currentPath() + "/goal-image-only.png"));
         QTest::keyClick(m_window.get(), Qt::Key_W);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QVERIFY(m_window->hasGuidance() || m_window->guidanceUnsure());
         // Both goals are on disk and come back in a new window.
         const training::CustomGoals onDisk = training::loadCustomGoals(m_goalsDir.filePath("goals.json").toStdString());
@@ -507,11 +508,11 @@ private Q_SLOTS:
                 m_window->setState(ctx->limits.clamp(probe::ProbeState::fromArray(a)));
                 m_window->selectGoal(view);
                 settle();
-                QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, 30000);
+                QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
                 QVERIFY(m_window->hasGuidance());  // the arrows
                 startSum += m_window->positionErrorMm() / 5.0 + m_window->angleErrorDeg() / 10.0;
                 m_window->setAutopilot(true);
-                QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), 120000);
+                QTRY_VERIFY_WITH_TIMEOUT(!m_window->autopilotRunning(), testing::kAsyncWaitMs);
                 settle();
                 endSum += m_window->positionErrorMm() / 5.0 + m_window->angleErrorDeg() / 10.0;
             }
@@ -575,7 +576,7 @@ private Q_SLOTS:
         f.write(QByteArray(2000, 'x'));
         f.close();
         m_window->openNifti(garbage);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains(garbage), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains(garbage), testing::kAsyncWaitMs);
         QCOMPARE(m_window->patientName(), before);
         const double adv = m_window->state().advanceMm;
         QTest::keyClick(m_window.get(), Qt::Key_S);
@@ -591,11 +592,11 @@ private Q_SLOTS:
         anatomy::writeLandmarkSidecar(path.toStdString(), ph.landmarks);
         const int frames = m_window->framesShown();
         m_window->openNifti(path);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "other.nii.gz", 60000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "other.nii.gz", testing::kAsyncWaitMs);
         waitForNewFrame(frames);
         QVERIFY(!m_window->liveImage().isNull());
         m_window->selectGoal("me_av_sax");
-        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
     }
 
     void aTotalSegmentatorPatientOpensWithItsViewsPlannedAndRendered() {
@@ -613,7 +614,7 @@ private Q_SLOTS:
         o.paths = {root + "/total", root + "/heartchambers_highres"};
         const int frames = m_window->framesShown();
         m_window->openSegmentation(o);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "total", 90000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "total", testing::kAsyncWaitMs);
         QVERIFY2(m_window->importNotes().contains("empty mask"), qPrintable(m_window->importNotes()));
         waitForNewFrame(frames);
         QVERIFY(!m_window->liveImage().isNull());
@@ -624,7 +625,7 @@ private Q_SLOTS:
             const int row = box->findData(QString(view));
             QVERIFY2(row > 0 && (model->item(row)->flags() & Qt::ItemIsEnabled), view);
             m_window->selectGoal(view);
-            QTRY_VERIFY2_WITH_TIMEOUT(!m_window->goalImage().isNull() && m_window->goalImage() != previous, view, 30000);
+            QTRY_VERIFY2_WITH_TIMEOUT(!m_window->goalImage().isNull() && m_window->goalImage() != previous, view, testing::kAsyncWaitMs);
             previous = m_window->goalImage();
         }
 
@@ -640,7 +641,7 @@ private Q_SLOTS:
         const QString path = dir.filePath("total_ml.nii.gz");
         anatomy::writeNiftiLabels(path.toStdString(), ml, foreign);
         m_window->openNifti(path);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("do not match this project's label table"), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("do not match this project's label table"), testing::kAsyncWaitMs);
         QVERIFY(m_window->lastError().contains("--labels total"));
         QCOMPARE(m_window->patientName(), QString("total"));
         // Given its class map, it reads as TotalSegmentator's heart-only output: refused,
@@ -649,7 +650,7 @@ private Q_SLOTS:
         withMap.paths = {path.toStdString()};
         withMap.labels = "total";
         m_window->openSegmentation(withMap);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("heartchambers_highres"), 30000);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->lastError().contains("heartchambers_highres"), testing::kAsyncWaitMs);
         QCOMPARE(m_window->patientName(), QString("total"));
     }
 
@@ -664,7 +665,7 @@ private Q_SLOTS:
             QTRY_VERIFY2_WITH_TIMEOUT(m_window->size() == size,
                                       qPrintable(QString("window %1x%2, smallest %3x%4").arg(m_window->width()).arg(m_window->height())
                                                      .arg(m_window->minimumSizeHint().width()).arg(m_window->minimumSizeHint().height())),
-                                      5000);
+                                      testing::kAsyncWaitMs);
             waitForNewFrame(frames);
             const ui::SectorView* live = m_window->liveView();
             const QRect r = live->imageRect();
@@ -679,9 +680,9 @@ private Q_SLOTS:
                      qPrintable(QString("rendered %1 px for %2 px").arg(live->image().width()).arg(r.width())));
             const int shownWith = r.width() * r.height();
             m_window->setPanelVisible(false);
-            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() > shownWith, 5000);
+            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() > shownWith, testing::kAsyncWaitMs);
             m_window->setPanelVisible(true);
-            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() == shownWith, 5000);
+            QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() == shownWith, testing::kAsyncWaitMs);
         }
         m_window->resize(before);
     }
