@@ -202,7 +202,15 @@ Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     fs::create_directories(m_dir);
     // A run killed before its first checkpoint starts over here: its interrupted writes' temp files go.
     removeStaleTempFiles(m_dir);
-    writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+    writeConfig();
+}
+
+void Trainer::writeConfig() const { writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n"); }
+
+void Trainer::adoptResumeSetting(const TrainConfig& c) {
+    lockRun();
+    m_config = c;
+    if (m_dist.rank == 0) writeConfig();
 }
 
 void Trainer::lockRun() {
@@ -219,7 +227,7 @@ void Trainer::setDistributed(const DistConfig& dist) {
     lockRun();
     if (!m_resume && m_config.worldSize != dist.worldSize) {
         m_config.worldSize = dist.worldSize;
-        writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+        writeConfig();
     }
 }
 
@@ -241,9 +249,7 @@ void Trainer::setSnapshots(int64_t everySteps, int64_t fromSteps) {
     c.snapshotEverySteps = everySteps;
     c.snapshotFromSteps = fromSteps;
     c.validate();
-    lockRun();
-    m_config = c;
-    if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+    adoptResumeSetting(c);
 }
 
 void Trainer::setLrDecay(int64_t fromSteps, double finalFraction) {
@@ -258,9 +264,7 @@ void Trainer::setLrDecay(int64_t fromSteps, double finalFraction) {
         throw Error("the learning-rate decay can only change before it starts: the run is at " + std::to_string(m_resumeSteps) +
                     " steps, its decay starts at " + std::to_string(m_config.lrDecayFromSteps) + " and the new one at " +
                     std::to_string(c.lrDecayFromSteps) + " (0: none)");
-    lockRun();
-    m_config = c;
-    if (m_dist.rank == 0) writeFileAtomic(RunFiles::config(m_dir), m_config.toJson().dump(2) + "\n");
+    adoptResumeSetting(c);
 }
 
 std::string Trainer::snapshotPath(const std::string& dir, int64_t runSteps) {

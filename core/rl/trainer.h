@@ -140,6 +140,11 @@ private:
     // Takes this rank's lock on the run folder before anything there is written (a second
     // process training the same run as the same rank is refused, naming the holder's pid).
     void lockRun();
+    // DIR/config.json <- m_config (atomic).
+    void writeConfig() const;
+    // A setting a resumed run may change (setSnapshots, setLrDecay), already validated: taken
+    // under the run's lock and recorded by rank 0.
+    void adoptResumeSetting(const TrainConfig& c);
     TrainConfig m_config;
     std::string m_dir;
     std::string m_init;

@@ -44,6 +44,16 @@ void runUntilCheckpointAt80(const TrainConfig& c, const std::string& dir) {
     t.run([&] { return ++calls > 45; });
 }
 
+// An uninterrupted run of `c` in `full`, and one in `split` killed after its checkpoint and
+// resumed; returns the steps of the checkpoint the split run resumed from.
+int runWholeAndResumed(const TrainConfig& c, const std::string& full, const std::string& split) {
+    Trainer(c, full).run();
+    runUntilCheckpointAt80(c, split);
+    const int resumedAt = CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>();
+    Trainer::resume(split).run();
+    return resumedAt;
+}
+
 std::array<float, 5> probeAction(const std::string& model) {
     const Json h = CrlAgent::readHeader(model);
     CrlAgent agent(CrlConfig::fromJson(h.at("config"), model), "cpu", 0);
@@ -110,11 +120,7 @@ private Q_SLOTS:
 
     void resumeContinuesExactly() {
         const std::string full = freshDir("full"), split = freshDir("split");
-        Trainer(tinyConfig(), full).run();
-        runUntilCheckpointAt80(tinyConfig(), split);
-        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(split));
-        QCOMPARE(ck.at("extra").at("env_steps").get<int>(), 80);
-        Trainer::resume(split).run();
+        QCOMPARE(runWholeAndResumed(tinyConfig(), full, split), 80);
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
         const Json a = CrlAgent::readHeader(RunFiles::checkpoint(full)), b = CrlAgent::readHeader(RunFiles::checkpoint(split));
         QCOMPARE(a.at("extra").at("env_steps").get<int>(), 160);
@@ -253,10 +259,7 @@ private Q_SLOTS:
         TrainConfig c40 = c;
         c40.lrDecayFromSteps = 40;
         const std::string full40 = freshDir("lr_full40"), split = freshDir("lr_split");
-        Trainer(c40, full40).run();
-        runUntilCheckpointAt80(c40, split);
-        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
-        Trainer::resume(split).run();
+        QCOMPARE(runWholeAndResumed(c40, full40, split), 80);
         QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(full40)));
         QVERIFY(probeAction(RunFiles::model(full40)) != probeAction(RunFiles::model(decayed)));
 
@@ -311,10 +314,7 @@ private Q_SLOTS:
         c.patientWindow = 2;
         c.rotateEverySteps = 16;
         const std::string full = freshDir("rot_full"), split = freshDir("rot_split");
-        Trainer(c, full).run();
-        runUntilCheckpointAt80(c, split);
-        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 80);
-        Trainer::resume(split).run();
+        QCOMPARE(runWholeAndResumed(c, full, split), 80);
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
         const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(full));
         std::ifstream in(full + "/" + ck.at("extra").at("replay_file").get<std::string>(), std::ios::binary);
