@@ -31,7 +31,10 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -49,6 +52,36 @@ namespace fs = std::filesystem;
 using namespace teesim;
 
 namespace {
+
+// libgomp's worker threads spin between parallel regions by default (its wait policy, read
+// once when the library loads). On a small machine shared with other busy processes the
+// spinning takes the cores those processes need and slows everyone: a learner update beside
+// two busy processes took 4-5 s spinning and ~1 s sleeping, and 0-6 % apart on an idle machine.
+// So the commands that run libtorch start themselves again with OMP_WAIT_POLICY=PASSIVE
+// unless the user chose a policy; kOmpDefaultMarker tells the new process it was tee-cli's choice.
+constexpr const char* kOmpDefaultMarker = "TEE_OMP_WAIT_POLICY_DEFAULT";
+
+void execWithPassiveOmpWait(char** argv, const std::string& command) {
+    static const char* kTorchCommands[] = {"train", "eval", "calibrate", "bench"};
+    if (std::getenv("OMP_WAIT_POLICY")) return;
+    if (std::find(std::begin(kTorchCommands), std::end(kTorchCommands), command) == std::end(kTorchCommands)) return;
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    ::setenv(kOmpDefaultMarker, "1", 1);
+    ::execv("/proc/self/exe", argv);
+    // Still here: the libraries keep their default; say so and go on.
+    std::fprintf(stderr, "warning: could not restart with OMP_WAIT_POLICY=PASSIVE (%s); OpenMP threads spin while idle\n",
+                 std::strerror(errno));
+    ::unsetenv("OMP_WAIT_POLICY");
+    ::unsetenv(kOmpDefaultMarker);
+}
+
+// The OpenMP wait policy this process runs with, for the commands' first lines.
+std::string ompWaitPolicyDescription() {
+    const char* policy = std::getenv("OMP_WAIT_POLICY");
+    if (!policy) return "OpenMP wait policy: library default (spinning)";
+    return std::string("OpenMP wait policy: ") + policy +
+           (std::getenv(kOmpDefaultMarker) ? " (tee-cli's default; set OMP_WAIT_POLICY to choose)" : " (OMP_WAIT_POLICY)");
+}
 
 const char* kMainUsage =
     "usage: tee-cli <command> [options]\n"
@@ -233,10 +266,12 @@ const char* kAverageUsage =
     "to checkpoints written before checkpoints recorded it.\n";
 
 const char* kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env] [--train [--patients N] [--updates-per-step X]]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--polar-grid matched|fixed128] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env] [--train [--patients N] [--updates-per-step X]]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
-    "and the patient's generation time and size. --learner measures CRL learner updates per\n"
+    "and the patient's generation time and size; --polar-grid fixed128 renders on the earlier\n"
+    "releases' fixed grid (at least 128 lines x 128 samples) for a comparison on the same machine.\n"
+    "Every mode prints the OpenMP wait policy it runs with. --learner measures CRL learner updates per\n"
     "second instead (batch 256, the given preset, N torch threads), with the FLOPs of one update,\n"
     "the GFLOP/s achieved and this machine's GEMM peak on the encoder's largest product (the\n"
     "roofline); --profile prints a per-op table of where an update's time goes; --reference\n"
@@ -668,7 +703,7 @@ int benchTraining(const app::Args& args) {
 }
 
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates", "patients", "updates-per-step"}, {"help", "learner", "env", "profile", "reference", "train"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates", "patients", "updates-per-step", "polar-grid"}, {"help", "learner", "env", "profile", "reference", "train"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -676,6 +711,14 @@ int cmdBench(const std::vector<std::string>& argv) {
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
     const double seconds = args.getDouble("seconds", 3.0);
     if (!(seconds > 0 && seconds <= 600)) throw UsageError("--seconds must be in (0, 600]");
+    usim::SimulatorConfig simConfig;  // the image benchmark's
+    simConfig.sector.polarGrid = args.get("polar-grid", simConfig.sector.polarGrid);
+    try {
+        simConfig.validate();
+    } catch (const Error& e) {
+        throw UsageError(std::string("--polar-grid: ") + e.what());
+    }
+    std::printf("%s\n", ompWaitPolicyDescription().c_str());
     if (args.has("env")) {
         // Environment steps per second: 8 environments on 2 training patients, random actions,
         // 64x64 observations, after the patients are built (building is not timed).
@@ -742,7 +785,7 @@ int cmdBench(const std::vector<std::string>& argv) {
     const auto t1 = std::chrono::steady_clock::now();
     auto patient = anatomy::Patient::fromLabelVolume(id, std::move(ph.volume), ph.landmarks);
     const auto t2 = std::chrono::steady_clock::now();
-    const usim::Simulator sim(patient);
+    const usim::Simulator sim(patient, simConfig);
     const auto t3 = std::chrono::steady_clock::now();
     const double rssPatient = residentMb() - rssBefore;
 
@@ -1135,7 +1178,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
         }
         if (asked.snapshotEverySteps != t.config().snapshotEverySteps || asked.snapshotFromSteps != t.config().snapshotFromSteps)
             t.setSnapshots(asked.snapshotEverySteps, asked.snapshotFromSteps);
-        if (dist.rank == 0) std::printf("resuming %s\n", args.get("resume").c_str());
+        if (dist.rank == 0) std::printf("resuming %s\n%s\n", args.get("resume").c_str(), ompWaitPolicyDescription().c_str());
         t.run([] { return g_stop != 0; }, print);
         return 0;
     }
@@ -1159,6 +1202,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
         std::printf("training %s%s on %s/%s, %lld steps, %d environments -> %s\n", c.crl.preset.c_str(),
                 c.view.empty() ? "" : (" for " + c.view).c_str(), c.cohort.c_str(), c.split.c_str(), (long long)c.totalSteps,
                 c.numEnvs, args.get("out").c_str());
+    if (dist.rank == 0) std::printf("%s\n", ompWaitPolicyDescription().c_str());
     std::fflush(stdout);
     t.run([] { return g_stop != 0; }, print);
     return 0;
@@ -1303,6 +1347,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
 }
 
 int main(int argc, char** argv) {
+    if (argc > 1) execWithPassiveOmpWait(argv, argv[1]);
     std::vector<std::string> args(argv + 1, argv + argc);
     if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
         std::cout << kMainUsage;

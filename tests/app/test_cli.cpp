@@ -28,10 +28,11 @@ struct Result {
     QString out, err;
 };
 
-Result run_(const QStringList& args);
+Result run_(const QStringList& args, const QProcessEnvironment& env = QProcessEnvironment::systemEnvironment());
 Result run(const QStringList& args) { return run_(args); }
-Result run_(const QStringList& args) {
+Result run_(const QStringList& args, const QProcessEnvironment& env) {
     QProcess p;
+    p.setProcessEnvironment(env);
     p.start(TEE_CLI_PATH, args);
     p.waitForFinished(600000);
     return {p.exitStatus() == QProcess::NormalExit ? p.exitCode() : -1, QString::fromUtf8(p.readAllStandardOutput()),
@@ -54,7 +55,8 @@ private Q_SLOTS:
                                         QStringList{"simulate", "--view", "me_4ch", "--state", "1,2,3,4,5"},
                                         QStringList{"simulate", "--state", "1,2,x,4,5"},
                                         QStringList{"simulate", "--view"},
-                                        QStringList{"bench", "--seconds", "-1"}, QStringList{"cohort"},
+                                        QStringList{"bench", "--seconds", "-1"}, QStringList{"bench", "--polar-grid", "fine"},
+                                        QStringList{"cohort"},
                                         QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
                                         QStringList{"average", "--out", "x.teemodel"},
                                         QStringList{"train", "--out", "x", "--start-views", "me_4ch,me_5ch"},
@@ -175,13 +177,19 @@ private Q_SLOTS:
                          "--episode-length", "8", "--learning-starts", "16", "--log-every", "32", "--checkpoint-every", "32"});
         QVERIFY2(r.code == 0, qPrintable(r.err));
         QVERIFY(r.out.contains("steps 64/64"));
+        // libtorch's OpenMP threads sleep while idle unless the user chose a policy.
+        QVERIFY2(r.out.contains("OpenMP wait policy: PASSIVE (tee-cli's default") == !qEnvironmentVariableIsSet("OMP_WAIT_POLICY"),
+                 qPrintable(r.out));
         QVERIFY(QFile::exists(run + "/model.teemodel") && QFile::exists(run + "/learning_curve.png"));
         // A second run into the same folder is refused; --resume of a finished run is a no-op.
         r = run_({"train", "--out", run, "--steps", "64"});
         QCOMPARE(r.code, 1);
         QVERIFY(r.err.contains("--resume"));
-        r = run_({"train", "--resume", run});
+        QProcessEnvironment active = QProcessEnvironment::systemEnvironment();
+        active.insert("OMP_WAIT_POLICY", "ACTIVE");  // the user's choice stands
+        r = run_({"train", "--resume", run}, active);
         QVERIFY2(r.code == 0, qPrintable(r.err));
+        QVERIFY2(r.out.contains("OpenMP wait policy: ACTIVE (OMP_WAIT_POLICY)"), qPrintable(r.out));
         // A resumed run keeps its settings: the options that started it may be given again,
         // one that would change them is refused (exit 2, naming the field and the config), the
         // snapshot options are recorded in its config.

@@ -27,6 +27,7 @@
 #include <map>
 #include <poll.h>
 #include <sys/inotify.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 using namespace teesim;
@@ -96,6 +97,25 @@ bool waitForCreation(const std::string& dir, const std::string& pattern, int tim
     }
     close(fd);
     return seen;
+}
+
+// Waits until `child` has replaced the checkpoint at `path` `commits` times, or for at most
+// `timeoutMs`, or until it ends. A random-time kill thus lands within the next two commits
+// however fast the machine runs the child (a fast one could otherwise finish the whole run
+// inside the random delay and leave too few kills).
+void waitForCommitsOrTime(QProcess& child, const std::string& path, int commits, int timeoutMs) {
+    auto inode = [&] {
+        struct stat st {};
+        return ::stat(path.c_str(), &st) == 0 ? st.st_ino : ino_t(0);
+    };
+    ino_t last = inode();
+    int seen = 0;
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeoutMs);
+    while (seen < commits && std::chrono::steady_clock::now() < end && !child.waitForFinished(5)) {
+        const ino_t now = inode();
+        if (now != last && now != 0) ++seen;  // an atomic rename puts a new inode in place
+        last = now;
+    }
 }
 
 bool hasTempFile(const std::string& dir) {
@@ -183,7 +203,7 @@ private Q_SLOTS:
             startChild(child, args);
             testing::MidWriteBlock block;  // held until after the kill
             if (mode == 0) {
-                child.waitForFinished(int(300 + rng.nextU64() % 4000));
+                waitForCommitsOrTime(child, RunFiles::checkpoint(dir), 2, int(300 + rng.nextU64() % 4000));
             } else if (mode == 1) {
                 QVERIFY2(testing::blockChildMidWrite(child, RunFiles::checkpoint(dir), block), "the child wrote no checkpoint");
                 ++blocked;
