@@ -55,8 +55,8 @@ namespace {
 
 // libgomp's worker threads spin between parallel regions by default (its wait policy, read
 // once when the library loads). On a small machine shared with other busy processes the
-// spinning takes the cores those processes need and slows everyone: a learner update beside
-// two busy processes took 4-5 s spinning and ~1 s sleeping, and 0-6 % apart on an idle machine.
+// spinning takes the cores those processes need and slows everyone: beside a two-job build and
+// a training run, a learner update took 456-577 ms spinning and 175-196 ms sleeping (README).
 // So the commands that run libtorch start themselves again with OMP_WAIT_POLICY=PASSIVE
 // unless the user chose a policy; kOmpDefaultMarker tells the new process it was tee-cli's choice.
 constexpr const char* kOmpDefaultMarker = "TEE_OMP_WAIT_POLICY_DEFAULT";
