@@ -188,6 +188,9 @@ const char* kTrainUsage =
     "  --cross-goals X     share of episodes whose goal is another start view of the patient [0]\n"
     "  --random-goals X    share of episodes whose goal is a random reachable pose (never near ME 5CH) [0]\n"
     "  --random-starts X   share of episodes that start at a random reachable pose [0]\n"
+    "  --twin-goals X      share of CRL training rows whose positive goal is seen in another of the\n"
+    "                      active patients, at the same offset from the same library view (for goal\n"
+    "                      images of another patient, as Template goals are; renders each step twice) [0]\n"
     "  --updates-per-step X learner updates per environment step [0.125]\n"
     "  --learning-starts N random-action steps before learning [2000]\n"
     "  --replay N          replay capacity in steps [50000]\n"
@@ -1117,6 +1120,7 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     c.env.crossViewGoalShare = args.getDouble("cross-goals", c.env.crossViewGoalShare);
     c.env.randomGoalShare = args.getDouble("random-goals", c.env.randomGoalShare);
     c.env.randomStartShare = args.getDouble("random-starts", c.env.randomStartShare);
+    c.crl.twinGoalShare = args.getDouble("twin-goals", c.crl.twinGoalShare);
     c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
     c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
     c.replayCapacity = size_t(args.getInt("replay", long(c.replayCapacity), 2, 1L << 32));
@@ -1135,7 +1139,7 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
 
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
-                                "cross-goals", "random-goals", "random-starts", "patient-window", "rotate-every",
+                                "cross-goals", "random-goals", "random-starts", "twin-goals", "patient-window", "rotate-every",
                                 "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
                                 "dist-timeout", "lr-decay-from", "lr-final"},

@@ -3,7 +3,9 @@
 #include "common/error.h"
 
 #include <algorithm>
+#include <limits>
 #include <optional>
+#include <set>
 
 namespace teesim::env {
 
@@ -31,6 +33,9 @@ namespace {
 constexpr double kHeldOutRadiusMm = 10.0;
 constexpr double kHeldOutAngleDeg = 15.0;
 constexpr int kMaxGoalDraws = 32;
+// Twin images get their own speckle stream (the observation's seed with these bits flipped),
+// so that turning them on leaves the episode's random stream and observations as they were.
+constexpr uint64_t kTwinNoiseSalt = 0x7457696e496d6731ull;
 
 } // namespace
 
@@ -66,6 +71,8 @@ NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vecto
 void NavigationEnv::setPatients(std::vector<std::string> patientIds) {
     if (patientIds.empty()) throw Error("NavigationEnv: no patients to train on");
     for (const auto& id : patientIds) m_bank->cohort().entry(id);  // throws for unknown IDs
+    if (m_config.twinImages && std::set<std::string>(patientIds.begin(), patientIds.end()).size() < 2)
+        throw Error("NavigationEnv: twin images need two patients or more");
     m_patientIds = std::move(patientIds);
 }
 
@@ -120,7 +127,9 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     m_episode.start = m_ctx->limits.clamp(spec.start);
     m_episode.goal = m_ctx->limits.clamp(spec.goal);
     m_step = 0;
-    const Observation goal = observe(m_episode.goal, m_rng.nextU64());
+    const uint64_t goalSeed = m_rng.nextU64();
+    if (m_config.twinImages) pickTwin(goalSeed);
+    const Observation goal = observe(m_episode.goal, goalSeed, false);
     m_goalImage = spec.goalImageOverride.empty() ? goal.image : spec.goalImageOverride;
     m_goalPlane = goal.plane;
     TEE_CHECK(!m_render || (m_goalImage.rows == m_config.observationSize && m_goalImage.cols == m_config.observationSize));
@@ -135,11 +144,55 @@ StepResult NavigationEnv::step(const std::array<double, probe::ProbeState::kDof>
     return result(observe(m_state, m_rng.nextU64()));
 }
 
-Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed) const {
+void NavigationEnv::pickTwin(uint64_t episodeSeed) {
+    std::vector<std::string> others;
+    for (const auto& id : m_patientIds)
+        if (id != m_episode.patientId && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+    TEE_CHECK(!others.empty());  // setPatients() requires two patients
+    // Drawn from a seed the episode already has, so that twins take nothing from the
+    // episode's random stream (and a resumed run picks the same twins).
+    m_twinId = others[Rng(episodeSeed ^ kTwinNoiseSalt).below(others.size())];
+    m_twinCtx = m_bank->get(m_twinId);
+    // The reference view: the start view, else the start view nearest to the start (each
+    // DOF in units of its start perturbation), among those both patients have.
+    auto both = [&](const std::string& v) { return m_ctx->viewStates.count(v) && m_twinCtx->viewStates.count(v); };
+    m_twinView = both(m_episode.startView) ? m_episode.startView : std::string();
+    if (m_twinView.empty()) {
+        const auto s = m_episode.start.toArray(), scale = m_config.startPerturbation.toArray();
+        double best = std::numeric_limits<double>::infinity();
+        for (const auto& v : m_config.startViews) {
+            if (!both(v)) continue;
+            const auto a = m_ctx->viewStates.at(v).toArray();
+            double d2 = 0;
+            for (int d = 0; d < probe::ProbeState::kDof; ++d) {
+                const double z = (s[size_t(d)] - a[size_t(d)]) / std::max(scale[size_t(d)], 1.0);
+                d2 += z * z;
+            }
+            if (d2 < best) best = d2, m_twinView = v;
+        }
+    }
+    if (m_twinView.empty())
+        throw Error("NavigationEnv: patients " + m_episode.patientId + " and " + m_twinId + " share no start view for twin images");
+}
+
+probe::ProbeState NavigationEnv::twinState(const probe::ProbeState& s) const {
+    auto x = s.toArray();
+    const auto own = m_ctx->viewStates.at(m_twinView).toArray(), twin = m_twinCtx->viewStates.at(m_twinView).toArray();
+    for (int d = 0; d < probe::ProbeState::kDof; ++d) x[size_t(d)] += twin[size_t(d)] - own[size_t(d)];
+    return m_twinCtx->limits.clamp(probe::ProbeState::fromArray(x));
+}
+
+Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin) const {
     Observation o;
     o.state = s;
     o.plane = m_ctx->kinematics->forward(s).plane;
-    if (m_render) o.image = m_ctx->simulator->renderBmode(o.plane, m_config.observationSize, m_config.observationSize, noiseSeed);
+    if (!m_render) return o;
+    const int side = m_config.observationSize;
+    o.image = m_ctx->simulator->renderBmode(o.plane, side, side, noiseSeed);
+    if (withTwin && m_config.twinImages) {
+        o.twinPlane = m_twinCtx->kinematics->forward(twinState(s)).plane;
+        o.twin = m_twinCtx->simulator->renderBmode(o.twinPlane, side, side, noiseSeed ^ kTwinNoiseSalt);
+    }
     return o;
 }
 

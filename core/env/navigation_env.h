@@ -55,6 +55,13 @@ struct EnvConfig {
     double randomGoalShare = 0.0;
     // The share of episodes that start at a random reachable pose instead of near a start view.
     double randomStartShare = 0.0;
+    // Twin images (for cross-patient goals in training): every observation also carries the
+    // image of the episode's twin patient, another of the env's patients drawn per episode,
+    // at the equivalent probe state: the twin's state of the episode's reference view plus
+    // this state's offset from this patient's state of that view (the reference view is the
+    // start view, or the start view nearest to a random start). At a library view the twin
+    // image is the twin patient's own image of that view, as a Template goal shows it.
+    bool twinImages = false;
     double successPositionMm = probe::kReachedPositionMm;  // "reached" thresholds, reported in StepResult
     double successAngleDeg = probe::kReachedAngleDeg;
     void validate() const;
@@ -62,6 +69,8 @@ struct EnvConfig {
 
 struct Observation {
     cv::Mat image;              // CV_8UC1, observationSize^2
+    cv::Mat twin;               // the twin patient's image at the equivalent state (EnvConfig::twinImages), else empty
+    probe::ImagePlane twinPlane; // its plane in the twin patient (with the twin image)
     probe::ProbeState state;
     probe::ImagePlane plane;
 };
@@ -100,6 +109,9 @@ public:
     const probe::ImagePlane& goalPlane() const { return m_goalPlane; }
     const EnvConfig& config() const { return m_config; }
     const PatientContext& context() const { return *m_ctx; }
+    // The episode's twin patient ("" without EnvConfig::twinImages) and reference view.
+    const std::string& twinPatient() const { return m_twinId; }
+    const std::string& twinReferenceView() const { return m_twinView; }
     // Samples an episode without starting it (same distribution as reset()).
     EpisodeSpec sampleEpisode();
     // The patients later episodes draw from (patient rotation in long runs); the current
@@ -117,7 +129,9 @@ public:
 
 private:
     probe::ProbeState randomReachable(const PatientContext& ctx);
-    Observation observe(const probe::ProbeState& s, uint64_t noiseSeed) const;
+    void pickTwin(uint64_t episodeSeed);
+    probe::ProbeState twinState(const probe::ProbeState& s) const;
+    Observation observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin = true) const;
     StepResult result(Observation obs) const;
 
     std::shared_ptr<const PatientBank> m_bank;
@@ -125,6 +139,8 @@ private:
     EnvConfig m_config;
     Rng m_rng;
     PatientContextPtr m_ctx;
+    PatientContextPtr m_twinCtx;  // with EnvConfig::twinImages
+    std::string m_twinId, m_twinView;
     EpisodeSpec m_episode;
     probe::ProbeState m_state;
     cv::Mat m_goalImage;

@@ -42,17 +42,22 @@ void CrlConfig::validate() const {
     if (!(initialTemperature > 0)) bad("initialTemperature", "must be > 0");
     if (!(reprL2 >= 0)) bad("reprL2", "must be >= 0");
     if (!(actorRandomGoals >= 0 && actorRandomGoals <= 1)) bad("actorRandomGoals", "must be in [0, 1]");
+    if (!(twinGoalShare >= 0 && twinGoalShare <= 1)) bad("twinGoalShare", "must be in [0, 1]");
+    if (twinGoalShare > 0 && (preset == "sac" || preset == "rl-tee")) bad("twinGoalShare", "is for goal-conditioned agents (crl-*), not " + preset);
     if (encoder != "cnn" && encoder != "conv3x3" && encoder != "resnet18") bad("encoder", "must be cnn, conv3x3 or resnet18");
     if (encoder == "cnn" && observationSize % 16 != 0) bad("observationSize", "must be a multiple of 16 for the cnn encoder");
 }
 
 Json CrlConfig::toJson() const {
-    return {{"preset", preset}, {"observation_size", observationSize}, {"batch_size", batchSize},
+    Json j = {{"preset", preset}, {"observation_size", observationSize}, {"batch_size", batchSize},
             {"patients_per_batch", patientsPerBatch}, {"augmentations", augmentations}, {"shift_pixels", shiftPixels},
             {"encoder_channels", encoderChannels}, {"feature_dim", featureDim}, {"hidden_dim", hiddenDim},
             {"repr_dim", reprDim}, {"gamma", gamma}, {"critic_lr", criticLr}, {"actor_lr", actorLr},
             {"alpha_lr", alphaLr}, {"initial_temperature", initialTemperature}, {"repr_l2", reprL2},
             {"target_entropy", targetEntropy}, {"actor_random_goals", actorRandomGoals}, {"encoder", encoder}};
+    // Only when used, so that the configs of runs and models without it read as before.
+    if (twinGoalShare > 0) j["twin_goal_share"] = twinGoalShare;
+    return j;
 }
 
 CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
@@ -80,6 +85,7 @@ CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
     optionalField(j, "repr_l2", c.reprL2, context);
     optionalField(j, "target_entropy", c.targetEntropy, context);
     optionalField(j, "actor_random_goals", c.actorRandomGoals, context);
+    optionalField(j, "twin_goal_share", c.twinGoalShare, context);
     optionalField(j, "encoder", c.encoder, context);
     try {
         c.validate();

@@ -29,6 +29,11 @@ struct CrlConfig {
     // their own future goal, as in the reference CRL implementation (Eysenbach et al. 2022).
     // With only random goals the actor never sees nearby goals and learns large moves.
     double actorRandomGoals = 0.5;
+    // Cross-patient goals: the share of rows whose positive goal is o_T seen in another
+    // patient (its twin image: the same offset from the same library view; see
+    // env::EnvConfig::twinImages), so that a goal image of another patient's view (a Template
+    // goal) means this patient's own pose of that view. 0: the seed method's goals only.
+    double twinGoalShare = 0.0;
     std::string encoder = "cnn";      // "cnn" (patch-merging CNN, CPU default), "conv3x3" or "resnet18"
 
     // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss);

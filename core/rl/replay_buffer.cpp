@@ -21,8 +21,10 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "replay checkpoints are written little-endian");
 
 constexpr char kMagic[8] = {'T', 'E', 'E', 'R', 'P', 'L', 'A', 'Y'};
-// 1: no checksum (still read, with a warning); 2: a CRC-32 of everything before it ends the file.
-constexpr uint32_t kFormatVersion = 2;
+// 1: no checksum (still read, with a warning); 2: a CRC-32 of everything before it ends the file;
+// 3: a twin-image flag after the capacity, and with it a twin image after each step's image.
+constexpr uint32_t kFormatVersion = 3;
+constexpr uint32_t kFirstTwinVersion = 3;
 constexpr uint32_t kFirstChecksummedVersion = 2;
 // Ring blocks of about this many bytes of images: large contiguous allocations, made only
 // when the ring first reaches them, so a big capacity costs nothing until it fills.
@@ -96,6 +98,7 @@ struct ReplayBuffer::Open {
     std::vector<uint8_t> images;  // [length, S, S]
     std::vector<float> actions;   // [length, 5]
     std::vector<float> poses;     // [length, 12]
+    std::vector<uint8_t> twins;   // [length, S, S] with twin images
 };
 
 void ReplayConfig::validate() const {
@@ -148,6 +151,7 @@ ReplayBuffer::Block& ReplayBuffer::blockForWrite(size_t slot) {
         b->images.resize(steps * pixels());
         b->actions.resize(steps * kActionDim);
         b->poses.resize(steps * kPoseDim);
+        if (m_config.twinImages) b->twins.resize(steps * pixels());
     }
     return *b;
 }
@@ -160,6 +164,12 @@ const float* ReplayBuffer::actionAt(size_t slot) const {
 }
 const float* ReplayBuffer::poseAt(size_t slot) const {
     return m_blocks[slot / m_blockSteps]->poses.data() + (slot % m_blockSteps) * kPoseDim;
+}
+const uint8_t* ReplayBuffer::twinAt(size_t slot) const {
+    return m_blocks[slot / m_blockSteps]->twins.data() + (slot % m_blockSteps) * pixels();
+}
+uint8_t* ReplayBuffer::twinForWrite(size_t slot) {
+    return blockForWrite(slot).twins.data() + (slot % m_blockSteps) * pixels();
 }
 uint8_t* ReplayBuffer::imageForWrite(size_t slot) {
     return blockForWrite(slot).images.data() + (slot % m_blockSteps) * pixels();
@@ -191,6 +201,7 @@ uint64_t ReplayBuffer::beginTrajectory(int patient, const uint8_t* goalImage, co
     open->images.clear();
     open->actions.clear();
     open->poses.clear();
+    open->twins.clear();
 
     std::lock_guard lock(m_mutex);
     const uint64_t id = m_nextId++;
@@ -199,8 +210,11 @@ uint64_t ReplayBuffer::beginTrajectory(int patient, const uint8_t* goalImage, co
 }
 
 void ReplayBuffer::addStep(uint64_t trajectory, const uint8_t* image, const float action[kActionDim],
-                           const float pose[kPoseDim]) {
+                           const float pose[kPoseDim], const uint8_t* twinImage) {
     if (!image || !action || !pose) throw Error("ReplayBuffer::addStep: null image, action or pose");
+    if (m_config.twinImages != (twinImage != nullptr))
+        throw Error(m_config.twinImages ? "ReplayBuffer::addStep: this buffer stores twin images and none was given"
+                                        : "ReplayBuffer::addStep: a twin image was given to a buffer without twin images");
     checkAction(action);
     std::lock_guard lock(m_mutex);
     auto it = m_open.find(trajectory);
@@ -213,6 +227,7 @@ void ReplayBuffer::addStep(uint64_t trajectory, const uint8_t* image, const floa
     o.images.insert(o.images.end(), image, image + pixels());
     o.actions.insert(o.actions.end(), action, action + kActionDim);
     o.poses.insert(o.poses.end(), pose, pose + kPoseDim);
+    if (twinImage) o.twins.insert(o.twins.end(), twinImage, twinImage + pixels());
     ++o.length;
 }
 
@@ -231,6 +246,7 @@ void ReplayBuffer::endTrajectory(uint64_t trajectory) {
             std::memcpy(imageForWrite(slot), o->images.data() + size_t(i) * px, px);
             std::memcpy(actionForWrite(slot), o->actions.data() + size_t(i) * kActionDim, sizeof(float) * kActionDim);
             std::memcpy(poseForWrite(slot), o->poses.data() + size_t(i) * kPoseDim, sizeof(float) * kPoseDim);
+            if (m_config.twinImages) std::memcpy(twinForWrite(slot), o->twins.data() + size_t(i) * px, px);
         }
     }
     // Recycle the staging buffers so that steady-state actors stop allocating.
@@ -324,7 +340,8 @@ const ReplayBuffer::Trajectory& ReplayBuffer::trajectoryBySeqLocked(uint64_t seq
 
 // ---- sampling -----------------------------------------------------------------------------
 
-void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int t, double gamma, Rng& rng) const {
+void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int t, double gamma, double twinGoalShare,
+                                 Rng& rng) const {
     const int last = tr.length - 1;
     TEE_CHECK(t >= 0 && t < last);
     // k ~ Geometric(1 - gamma) on {1, 2, ...} by inversion: with u uniform in (0, 1],
@@ -342,7 +359,9 @@ void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int
     const size_t slotNext = (tr.start + size_t(t) + 1) % cap;
     const size_t slotGoal = (tr.start + size_t(T)) % cap;
     std::memcpy(b.observations.data() + r * px, imageAt(slotT), px);
-    std::memcpy(b.goals.data() + r * px, imageAt(slotGoal), px);
+    const bool twin = twinGoalShare > 0 && rng.uniform() < twinGoalShare;
+    std::memcpy(b.goals.data() + r * px, twin ? twinAt(slotGoal) : imageAt(slotGoal), px);
+    b.twinGoal[r] = twin;
     std::memcpy(b.actions.data() + r * kActionDim, actionAt(slotT), sizeof(float) * kActionDim);
     std::memcpy(b.poses.data() + r * kPoseDim, poseAt(slotT), sizeof(float) * kPoseDim);
     std::memcpy(b.nextPoses.data() + r * kPoseDim, poseAt(slotNext), sizeof(float) * kPoseDim);
@@ -353,7 +372,7 @@ void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int
     b.T[r] = T;
 }
 
-CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng) const {
+CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare) const {
     if (batchSize < 1) throw Error("ReplayBuffer::sample: batch size must be >= 1, got " + std::to_string(batchSize));
     if (patientsPerBatch < 0)
         throw Error("ReplayBuffer::sample: patients per batch must be >= 0, got " + std::to_string(patientsPerBatch));
@@ -362,6 +381,10 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
     if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0)
         throw Error("ReplayBuffer::sample: batch size " + std::to_string(batchSize) +
                     " is not divisible by patients per batch " + std::to_string(patientsPerBatch));
+    if (!(twinGoalShare >= 0.0 && twinGoalShare <= 1.0))
+        throw Error("ReplayBuffer::sample: twin goal share must be in [0, 1], got " + std::to_string(twinGoalShare));
+    if (twinGoalShare > 0 && !m_config.twinImages)
+        throw Error("ReplayBuffer::sample: twin goals requested from a buffer without twin images");
 
     // Allocate outside the lock.
     CrlBatch b;
@@ -378,6 +401,7 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
     b.trajectory.resize(n);
     b.t.resize(n);
     b.T.resize(n);
+    b.twinGoal.assign(n, 0);
 
     std::lock_guard lock(m_mutex);
     if (m_trajectories.empty()) throw Error("ReplayBuffer::sample: the buffer holds no ended trajectories");
@@ -390,7 +414,7 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
             auto it = std::upper_bound(m_trajectories.begin(), m_trajectories.end(), u,
                                        [](uint64_t v, const Trajectory& tr) { return v < tr.cumBefore; });
             --it;
-            fillRowLocked(b, row, *it, int(u - it->cumBefore), gamma, rng);
+            fillRowLocked(b, row, *it, int(u - it->cumBefore), gamma, twinGoalShare, rng);
         }
         return b;
     }
@@ -416,16 +440,17 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
             auto it = std::upper_bound(p.entries.begin(), p.entries.end(), u,
                                        [](uint64_t v, const PatientEntry& e) { return v < e.cumBefore; });
             --it;
-            fillRowLocked(b, row, trajectoryBySeqLocked(it->seq), int(u - it->cumBefore), gamma, rng);
+            fillRowLocked(b, row, trajectoryBySeqLocked(it->seq), int(u - it->cumBefore), gamma, twinGoalShare, rng);
         }
     }
     return b;
 }
 
 // ---- checkpoints --------------------------------------------------------------------------
-// Layout: magic[8] | u32 version | i32 observationSize | u64 capacitySteps | u64 nextId |
-// u64 trajectoryCount | per trajectory (oldest first): u64 id, i32 patient, i32 length,
-// f32 goalPose[12], u8 goalImage[S*S], then per step: u8 image[S*S], f32 action[5], f32 pose[12].
+// Layout: magic[8] | u32 version | i32 observationSize | u64 capacitySteps | u8 twinImages
+// (version 3 on) | u64 nextId | u64 trajectoryCount | per trajectory (oldest first): u64 id,
+// i32 patient, i32 length, f32 goalPose[12], u8 goalImage[S*S], then per step: u8 image[S*S],
+// u8 twin[S*S] (with twin images), f32 action[5], f32 pose[12] | u32 CRC-32 (version 2 on).
 
 void ReplayBuffer::save(std::ostream& out) const {
     std::lock_guard lock(m_mutex);
@@ -435,6 +460,7 @@ void ReplayBuffer::save(std::ostream& out) const {
     w.put(kFormatVersion);
     w.put(int32_t(m_config.observationSize));
     w.put(uint64_t(m_config.capacitySteps));
+    w.put(uint8_t(m_config.twinImages));
     w.put(uint64_t(m_nextId));
     w.put(uint64_t(m_trajectories.size()));
     for (const Trajectory& tr : m_trajectories) {
@@ -446,6 +472,7 @@ void ReplayBuffer::save(std::ostream& out) const {
         for (int i = 0; i < tr.length; ++i) {
             const size_t slot = (tr.start + size_t(i)) % m_config.capacitySteps;
             w.bytes(imageAt(slot), px);
+            if (m_config.twinImages) w.bytes(twinAt(slot), px);
             w.bytes(actionAt(slot), sizeof(float) * kActionDim);
             w.bytes(poseAt(slot), sizeof(float) * kPoseDim);
         }
@@ -469,6 +496,11 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
     const uint64_t capacity = r.get<uint64_t>();
     if (capacity > kMaxCapacitySteps) throw Error("replay checkpoint: capacitySteps out of range");
     cfg.capacitySteps = size_t(capacity);
+    if (version >= kFirstTwinVersion) {
+        const uint8_t twins = r.get<uint8_t>();
+        if (twins > 1) throw Error("replay checkpoint: bad twin-image flag");
+        cfg.twinImages = twins == 1;
+    }
     try {
         cfg.validate();
     } catch (const Error& e) {
@@ -501,6 +533,7 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
         for (int s = 0; s < length; ++s) {
             const size_t slot = (tr.start + size_t(s)) % cfg.capacitySteps;
             r.bytes(buf.imageForWrite(slot), px);
+            if (cfg.twinImages) r.bytes(buf.twinForWrite(slot), px);
             r.bytes(buf.actionForWrite(slot), sizeof(float) * kActionDim);
             r.bytes(buf.poseForWrite(slot), sizeof(float) * kPoseDim);
         }

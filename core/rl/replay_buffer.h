@@ -34,6 +34,9 @@ inline constexpr int kPoseDim = 12;   // transducer origin xyz, then its 3x3 rot
 struct ReplayConfig {
     int observationSize = 64;       // side of the square uint8 observation (and goal) images, pixels
     size_t capacitySteps = 200000;  // steps kept in the ring; whole oldest trajectories are evicted beyond it
+    // Each step also stores a twin image: the same probe state seen in another patient
+    // (env::EnvConfig::twinImages), which sample() can put in place of a row's positive goal.
+    bool twinImages = false;
     void validate() const;
 };
 
@@ -51,6 +54,7 @@ struct CrlBatch {
     std::vector<uint64_t> trajectory;    // [N] trajectory id
     std::vector<int> t;                  // [N] step of o_t within its trajectory
     std::vector<int> T;                  // [N] step of o_T, t < T <= last step of the same trajectory
+    std::vector<uint8_t> twinGoal;       // [N] 1 where the goal is o_T's twin image (another patient's), else 0
 };
 
 class ReplayBuffer {
@@ -69,11 +73,12 @@ public:
     // Returns its id; ids increase monotonically over the buffer's life (and across save/load).
     uint64_t beginTrajectory(int patient, const uint8_t* goalImage, const float goalPose[kPoseDim]);
     // Appends step t = (number of steps so far): image o_t (S*S bytes), the action a_t taken
-    // from it (each component in [-1, 1]) and the transducer pose at o_t.
-    // Throws teesim::Error for an unknown or ended id, a bad action, or a trajectory longer
-    // than capacitySteps.
+    // from it (each component in [-1, 1]), the transducer pose at o_t and, with
+    // ReplayConfig::twinImages (then required, else it must be null), o_t's twin image.
+    // Throws teesim::Error for an unknown or ended id, a bad action, a missing or unexpected
+    // twin image, or a trajectory longer than capacitySteps.
     void addStep(uint64_t trajectory, const uint8_t* image, const float action[kActionDim],
-                 const float pose[kPoseDim]);
+                 const float pose[kPoseDim], const uint8_t* twinImage = nullptr);
     // Closes the trajectory and makes it sampleable (evicting the oldest ones as needed);
     // one with fewer than 2 steps is dropped. Throws teesim::Error for an unknown id.
     void endTrajectory(uint64_t trajectory);
@@ -96,10 +101,13 @@ public:
     //  - patientsPerBatch = P >= 1 (CPB): P distinct patients uniform among those stored,
     //    then batchSize / P rows from each, uniform over that patient's transitions; rows
     //    are grouped by patient, in the order the patients were drawn.
+    //  - twinGoalShare: the share of rows whose positive goal is the twin image of o_T
+    //    (cross-patient goals; needs ReplayConfig::twinImages when > 0). At 0 no random
+    //    draw is made for it, so batches are those of a buffer without twins.
     // Throws teesim::Error for batchSize < 1, gamma outside [0, 1), batchSize not divisible
-    // by P, fewer than P patients stored, or an empty buffer. Same buffer contents and same
-    // rng state give the same batch.
-    CrlBatch sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng) const;
+    // by P, fewer than P patients stored, a twin share outside [0, 1] or without twin images,
+    // or an empty buffer. Same buffer contents and same rng state give the same batch.
+    CrlBatch sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare = 0.0) const;
 
     // Binary checkpoint of the config, the id counter and every stored trajectory (open
     // trajectories are not saved: actors restart their episodes on resume). Holds the lock
@@ -131,6 +139,7 @@ private:
         std::vector<uint8_t> images;  // [blockSteps, S, S]
         std::vector<float> actions;   // [blockSteps, 5]
         std::vector<float> poses;     // [blockSteps, 12]
+        std::vector<uint8_t> twins;   // [blockSteps, S, S] with ReplayConfig::twinImages
     };
 
     size_t pixels() const { return size_t(m_config.observationSize) * size_t(m_config.observationSize); }
@@ -139,6 +148,8 @@ private:
     const uint8_t* imageAt(size_t slot) const;
     const float* actionAt(size_t slot) const;
     const float* poseAt(size_t slot) const;
+    const uint8_t* twinAt(size_t slot) const;
+    uint8_t* twinForWrite(size_t slot);
     uint8_t* imageForWrite(size_t slot);
     float* actionForWrite(size_t slot);
     float* poseForWrite(size_t slot);
@@ -151,7 +162,8 @@ private:
     void evictOldestLocked();
     const Trajectory& trajectoryBySeqLocked(uint64_t seq) const;
     const Trajectory* findLocked(uint64_t id) const;
-    void fillRowLocked(CrlBatch& batch, int row, const Trajectory& traj, int t, double gamma, Rng& rng) const;
+    void fillRowLocked(CrlBatch& batch, int row, const Trajectory& traj, int t, double gamma, double twinGoalShare,
+                       Rng& rng) const;
 
     ReplayConfig m_config;
     size_t m_blockSteps = 1;

@@ -315,6 +315,9 @@ void poseOf(const probe::ImagePlane& p, float out[kPoseDim]) {
         for (int c = 0; c < 3; ++c) out[3 + 3 * r + c] = float(p.rotation(r, c));
 }
 
+// The observation's twin image for the replay (null without twin images).
+const uint8_t* twinOf(const env::Observation& o) { return o.twin.empty() ? nullptr : o.twin.data; }
+
 // A small learning-curve plot: one panel per key, x = environment steps.
 void plotCurves(const std::vector<Json>& records, const std::vector<std::string>& keys, const std::string& path) {
     const int w = 640, panelH = 180;
@@ -455,7 +458,7 @@ struct Trainer::Session {
     int64_t stepsAtStart = 0, updatesAtStart = 0, lastLineSteps = 0, lastLineUpdates = 0;
 
     Session(const TrainConfig& config, const std::string& runDir, Distributed* d)
-        : C(config), dir(runDir), dist(d), replay(ReplayConfig{config.crl.observationSize, config.replayCapacity}),
+        : C(config), dir(runDir), dist(d), replay(ReplayConfig{config.crl.observationSize, config.replayCapacity, config.crl.twinGoalShare > 0}),
           rng(config.seed ^ 0xC0FFEEull), learnerRng(config.seed ^ 0x1EA4E4ull) {
         if (dist) {
             rank = dist->rank();
@@ -506,7 +509,9 @@ void Trainer::Session::buildPatientsAndEnvironments() {
     if (!rotation->rotates()) rotation.reset();
     const size_t capacity = rotation ? size_t(rotation->window()) + 2 : std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64);
     bank = std::make_shared<const env::PatientBank>(cohort, C.sim, capacity, planned);
-    venv = std::make_unique<env::VectorEnv>(bank, rotation ? rotation->active(0) : ids, C.env, C.numEnvs,
+    env::EnvConfig envConfig = C.env;
+    envConfig.twinImages = C.crl.twinGoalShare > 0;  // cross-patient goals need every step's twin image
+    venv = std::make_unique<env::VectorEnv>(bank, rotation ? rotation->active(0) : ids, envConfig, C.numEnvs,
                                             C.seed + 7919ull * uint64_t(rank), C.threads);
 }
 
@@ -579,6 +584,9 @@ void Trainer::Session::loadCheckpoint() {
         } catch (const Error& e) {
             throw Error(replayPath + ": " + e.what());
         }
+        if (replay.config().twinImages != (C.crl.twinGoalShare > 0))
+            throw Error(replayPath + (replay.config().twinImages ? ": holds twin images, but the run has no cross-patient goals"
+                                                                 : ": holds no twin images, but the run has cross-patient goals"));
     } else if (refillReplay) {
         // The replay starts empty; the actors keep acting with the checkpoint's policy.
         replayRefills.push_back(runSteps());
@@ -687,7 +695,8 @@ void Trainer::Session::collectAndLearn() {
             const auto t = Clock::now();
             const int64_t before = agent->updates();
             while (agent->updates() < due)
-                last = agent->update(replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng));
+                last = agent->update(
+                    replay.sample(C.crl.batchSize, samplePatients, agent->sampleGamma(), learnerRng, C.crl.twinGoalShare));
             phaseTimes.learnerSecs += std::chrono::duration<double>(Clock::now() - t).count();
             phaseTimes.updates += agent->updates() - before;
         });
@@ -713,7 +722,8 @@ void Trainer::Session::collectAndLearn() {
         for (int i = 0; i < n; ++i) {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
-            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose);
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose,
+                           twinOf(res[size_t(i)].observation));
             for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
         }
         res = venv->stepAll(actions);
@@ -746,7 +756,7 @@ void Trainer::Session::endEpisodes() {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
             const float zero[5] = {0, 0, 0, 0, 0};
-            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose);
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose, twinOf(res[size_t(i)].observation));
             replay.endTrajectory(traj[size_t(i)]);
             ended[size_t(i)] = anyEnded = true;
             finalPos += res[size_t(i)].error.positionMm;

@@ -236,6 +236,66 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
     }
 
+    void twinImagesShowTheOtherPatientAtTheEquivalentPose() {
+        // Cross-patient goals in training: every observation also shows the episode's twin
+        // patient at this state's offset from the reference view, and takes nothing from the
+        // episode's random stream.
+        EnvConfig plain;
+        plain.episodeLength = 4;
+        EnvConfig cfg = plain;
+        cfg.twinImages = true;
+        const auto ids = twoPatients();
+        const auto a = bank()->get(ids[0]), b = bank()->get(ids[1]);
+        NavigationEnv twins(bank(), ids, cfg, 3), without(bank(), ids, plain, 3);
+        const EpisodeSpec spec{ids[0], "me_4ch", a->viewStates.at("me_4ch"), a->viewStates.at("me_2ch"), {}};
+        StepResult r = twins.reset(spec);
+        const StepResult r0 = without.reset(spec);
+        QCOMPARE(twins.twinPatient(), ids[1]);
+        QCOMPARE(twins.twinReferenceView(), std::string("me_4ch"));
+        QVERIFY(without.twinPatient().empty() && r0.observation.twin.empty());
+        QCOMPARE(r.observation.twin.rows, cfg.observationSize);
+        QCOMPARE(r.observation.twin.type(), CV_8UC1);
+        // At the view itself the twin is the other patient's own plane of that view.
+        auto samePlane = [](const probe::ImagePlane& x, const probe::ImagePlane& y) {
+            const auto e = probe::poseError(x, y);
+            return e.positionMm < 1e-6 && e.angleDeg < 1e-4;
+        };
+        QVERIFY(samePlane(r.observation.twinPlane, b->kinematics->forward(b->viewStates.at("me_4ch")).plane));
+        // A step moves the twin by the same motion from its own view.
+        r = twins.step({1, 0, 0, 0, 0});
+        auto moved = b->viewStates.at("me_4ch");
+        moved.advanceMm += cfg.actionScale.advanceMm;
+        QVERIFY(samePlane(r.observation.twinPlane, b->kinematics->forward(b->limits.clamp(moved)).plane));
+        // The twin image is the other patient's: closer to that patient's render of the plane
+        // (another speckle draw) than to this patient's image (local means, 8x8 pixel cells).
+        auto coarse = [](const cv::Mat& m) {
+            cv::Mat c;
+            cv::resize(m, c, {8, 8}, 0, 0, cv::INTER_AREA);
+            return c;
+        };
+        const cv::Mat other = b->simulator->renderBmode(r.observation.twinPlane, cfg.observationSize, cfg.observationSize, 12345);
+        const double toOther = cv::norm(coarse(r.observation.twin), coarse(other), cv::NORM_L1);
+        const double toOwn = cv::norm(coarse(r.observation.twin), coarse(r.observation.image), cv::NORM_L1);
+        QVERIFY2(toOther < toOwn, qPrintable(QString("%1 vs %2").arg(toOther).arg(toOwn)));
+        // The episode is the same as without twins: states, images and the next episodes.
+        const StepResult r1 = without.step({1, 0, 0, 0, 0});
+        QCOMPARE(cv::norm(r.observation.image, r1.observation.image, cv::NORM_L1), 0.0);
+        for (int i = 0; i < 3; ++i) {
+            const StepResult x = twins.reset(), y = without.reset();
+            QVERIFY(x.observation.state == y.observation.state);
+            QCOMPARE(cv::norm(x.observation.image, y.observation.image, cv::NORM_L1), 0.0);
+            QVERIFY(twins.twinPatient() != twins.episode().patientId);
+        }
+        // Random starts take the nearest start view as the reference.
+        for (const char* v : {"me_lax", "me_av_sax"}) {
+            twins.reset({ids[0], "", a->viewStates.at(v), a->viewStates.at("me_2ch"), {}});
+            QCOMPARE(twins.twinReferenceView(), std::string(v));
+        }
+        // One patient has no twin.
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), {ids[0]}, cfg, 1));
+        QVERIFY_THROWS_EXCEPTION(Error, twins.setPatients({ids[1], ids[1]}));
+    }
+
     void patientRotationSlidesThroughEveryPatient() {
         const std::vector<std::string> ids = {"a", "b", "c", "d", "e", "f", "g"};
         const PatientRotation r(ids, 3, 11);

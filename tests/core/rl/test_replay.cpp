@@ -37,8 +37,15 @@ struct Writer {
 
     std::vector<uint8_t> image(uint64_t id, uint32_t step) const {
         std::vector<uint8_t> img(size_t(side * side), uint8_t(id * 31 + step));
+        img[12] = 0;
         std::memcpy(img.data(), &id, 8);
         std::memcpy(img.data() + 8, &step, 4);
+        return img;
+    }
+    // The twin image of a step: its image with byte 12 set (plain images have 0 there).
+    std::vector<uint8_t> twin(uint64_t id, uint32_t step) const {
+        auto img = image(id, step);
+        img[12] = 1;
         return img;
     }
     // Writes a trajectory; returns its id. end = false leaves it open.
@@ -54,7 +61,7 @@ struct Writer {
             float pose[kPoseDim] = {};
             pose[0] = float(s);
             pose[1] = float(id);
-            rb.addStep(id, img.data(), action, pose);
+            rb.addStep(id, img.data(), action, pose, rb.config().twinImages ? twin(id, uint32_t(s)).data() : nullptr);
         }
         if (end) rb.endTrajectory(id);
         lengths[id] = length;
@@ -94,7 +101,7 @@ QString checkRow(const CrlBatch& b, int i, const Writer* w) {
 bool sameBatch(const CrlBatch& a, const CrlBatch& b) {
     return a.size == b.size && a.imageSide == b.imageSide && a.observations == b.observations && a.goals == b.goals &&
            a.actions == b.actions && a.poses == b.poses && a.nextPoses == b.nextPoses && a.goalPoses == b.goalPoses &&
-           a.patient == b.patient && a.trajectory == b.trajectory && a.t == b.t && a.T == b.T;
+           a.patient == b.patient && a.trajectory == b.trajectory && a.t == b.t && a.T == b.T && a.twinGoal == b.twinGoal;
 }
 
 ReplayConfig smallConfig(size_t capacity, int side = 8) {
@@ -461,6 +468,61 @@ private Q_SLOTS:
         }
     }
 
+    void twinImagesReplaceGoalsAtTheirShare() {
+        // Cross-patient goals: a buffer with twin images puts the twin of o_T in place of the
+        // positive goal in the requested share of rows, and keeps the twins through a checkpoint.
+        ReplayConfig twinConfig = smallConfig(400);
+        twinConfig.twinImages = true;
+        ReplayBuffer twins(twinConfig), plain(smallConfig(400));
+        Writer wt, wp;
+        for (int k = 0; k < 20; ++k) {
+            wt.add(twins, k % 3, 6 + k % 9);
+            wp.add(plain, k % 3, 6 + k % 9);
+        }
+        const size_t px = 64;
+        auto twinRows = [&](const CrlBatch& b) {
+            int n = 0;
+            for (int i = 0; i < b.size; ++i) {
+                const bool isTwin = b.goals[size_t(i) * px + 12] == 1;
+                if (isTwin != bool(b.twinGoal[size_t(i)])) return -1;  // the flag tells which
+                n += isTwin;
+            }
+            return n;
+        };
+        for (int p : {0, 2}) {
+            Rng r1(5), r2(5), r3(5);
+            // Share 0: no draw for it, the batches of a buffer without twins.
+            const CrlBatch none = twins.sample(240, p, 0.9, r1), same = plain.sample(240, p, 0.9, r2);
+            QVERIFY(sameBatch(none, same));
+            QCOMPARE(twinRows(none), 0);
+            // Share 1: every goal is the twin of the row's own o_T.
+            const CrlBatch all = twins.sample(240, p, 0.9, r3, 1.0);
+            QCOMPARE(twinRows(all), 240);
+            for (int i = 0; i < 240; ++i) {
+                const Marker g = decode(all.goals.data() + size_t(i) * px);
+                QVERIFY(g.id == all.trajectory[size_t(i)] && int(g.step) == all.T[size_t(i)] && all.T[size_t(i)] > all.t[size_t(i)]);
+            }
+        }
+        Rng r(6);
+        const int half = twinRows(twins.sample(2000, 2, 0.9, r, 0.5));
+        QVERIFY2(half > 900 && half < 1100, qPrintable(QString::number(half)));  // 1000 +- 4.5 sigma
+        // The twins survive a checkpoint.
+        std::stringstream ss;
+        twins.save(ss);
+        const ReplayBuffer back = ReplayBuffer::load(ss);
+        QVERIFY(back.config().twinImages);
+        Rng a(7), b(7);
+        QVERIFY(sameBatch(twins.sample(128, 2, 0.9, a, 0.3), back.sample(128, 2, 0.9, b, 0.3)));
+        // Misuse is refused, naming the problem.
+        const auto img = wt.image(0, 0);
+        const float action[kActionDim] = {}, pose[kPoseDim] = {};
+        const uint64_t t1 = twins.beginTrajectory(0, img.data(), pose), t2 = plain.beginTrajectory(0, img.data(), pose);
+        QVERIFY(errorMessage([&] { twins.addStep(t1, img.data(), action, pose); }).contains("twin images and none was given"));
+        QVERIFY(errorMessage([&] { plain.addStep(t2, img.data(), action, pose, img.data()); }).contains("without twin images"));
+        QVERIFY(errorMessage([&] { plain.sample(8, 0, 0.9, r, 0.5); }).contains("without twin images"));
+        QVERIFY(errorMessage([&] { twins.sample(8, 0, 0.9, r, 1.5); }).contains("twin goal share"));
+    }
+
     void saveLoadRoundTrip() {
         ReplayBuffer rb(smallConfig(300));
         Writer w;
@@ -535,11 +597,11 @@ private Q_SLOTS:
         badVersion[8] = 7;
         std::istringstream v(badVersion);
         QVERIFY(errorMessage([&] { ReplayBuffer::load(v); }).contains("version"));
-        // A corrupt trajectory length (the first trajectory's, after the 40-byte header, its
+        // A corrupt trajectory length (the first trajectory's, after the 41-byte header, its
         // id and patient) is rejected rather than read past.
         std::string badLength = bytes;
         const int32_t huge = 1 << 30;
-        std::memcpy(badLength.data() + 40 + 8 + 4, &huge, 4);
+        std::memcpy(badLength.data() + 41 + 8 + 4, &huge, 4);
         std::istringstream l(badLength);
         QVERIFY(!errorMessage([&] { ReplayBuffer::load(l); }).isEmpty());
         std::istringstream garbage(std::string(200, '\x5a'));
@@ -555,8 +617,14 @@ private Q_SLOTS:
         }
         std::istringstream appended(bytes + std::string(700, '\x11'));
         QVERIFY(errorMessage([&] { ReplayBuffer::load(appended); }).contains("trailing bytes"));
-        // Format 1 (no checksum) still loads.
+        // A twin-image flag other than 0 or 1 (byte 24, after the capacity) is refused.
+        std::string badFlag = bytes;
+        badFlag[24] = 2;
+        std::istringstream bf(badFlag);
+        QVERIFY(errorMessage([&] { ReplayBuffer::load(bf); }).contains("twin-image flag"));
+        // Format 1 (no twin-image flag, no checksum) still loads.
         std::string v1 = bytes.substr(0, bytes.size() - 4);
+        v1.erase(24, 1);
         v1[8] = 1;
         std::istringstream old(v1);
         QCOMPARE(ReplayBuffer::load(old).size(), size_t(7));

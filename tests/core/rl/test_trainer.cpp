@@ -327,6 +327,32 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, c.validate());
     }
 
+    void twinGoalRunsStoreTwinsAndResumeExactly() {
+        // Cross-patient goals: the replay keeps every step's twin image, half the rows learn
+        // towards them, the share is recorded, and a killed run resumes exactly.
+        TrainConfig c = tinyConfig();
+        c.crl.twinGoalShare = 0.5;
+        const std::string full = freshDir("twin_full"), split = freshDir("twin_split"), plain = freshDir("twin_plain");
+        QCOMPARE(runWholeAndResumed(c, full, split), 80);
+        QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
+        Trainer(tinyConfig(), plain).run();
+        QVERIFY(probeAction(RunFiles::model(full)) != probeAction(RunFiles::model(plain)));  // the goals differ
+        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(full));
+        std::ifstream in(full + "/" + ck.at("extra").at("replay_file").get<std::string>(), std::ios::binary);
+        QVERIFY(ReplayBuffer::load(in).config().twinImages);
+        const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
+        QCOMPARE(back.crl.twinGoalShare, 0.5);
+        QCOMPARE(CrlConfig::fromJson(CrlAgent::readHeader(RunFiles::model(full)).at("config"), "model").twinGoalShare, 0.5);
+        // Without it the configs read as before (no field), and bad shares are refused.
+        QVERIFY(!tinyConfig().crl.toJson().contains("twin_goal_share"));
+        CrlConfig bad = CrlConfig::fromPreset("crl-ba");
+        bad.twinGoalShare = 1.5;
+        QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
+        bad = CrlConfig::fromPreset("sac");
+        bad.twinGoalShare = 0.5;
+        QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
+    }
+
     void baselineRunsLearnOneViewAndResumeExactly() {
         TrainConfig c = tinyConfig();
         c.crl = CrlConfig::fromPreset("rl-tee");
