@@ -492,14 +492,19 @@ private Q_SLOTS:
             QVERIFY2(m_window->policyWarning().contains("anatomy version"), qPrintable(m_window->policyWarning()));
         else
             QVERIFY2(m_window->policyWarning().isEmpty(), qPrintable(m_window->policyWarning()));
-        QVERIFY(m_window->criticSearch());
+        // The guidance the model's calibration chose (the critic search for a model without one).
+        const auto choice = eval::recordedGuidance(header.value("extra", Json::object()), shipped.toStdString());
+        QCOMPARE(m_window->criticSearch(), !choice || choice->search);
         // Fixed starts around each standard view of this test patient (never trained on), as
-        // in the evaluation: the autopilot's 32 steps (the model's episode length) must end
-        // closer to the goals than they started, on average.
+        // in the evaluation: the autopilot's steps (the model's training episode length, as
+        // the evaluation gives it) must end closer to the goals than they started, on average.
         const auto ctx = m_bank->get(m_window->patientName().toStdString());
         const std::array<std::array<double, 5>, 2> offsets = {{{6, -8, 12, 6, 4}, {-6, 10, -12, -8, -5}}};
         double startSum = 0, endSum = 0;
-        m_window->setAutopilotStepLimit(32);
+        const Json trained = header.value("extra", Json::object()).value("train_config", Json::object());
+        const int episodeSteps = trained.value("env", Json::object()).value("episode_length", 32);
+        QVERIFY(episodeSteps >= 1);
+        m_window->setAutopilotStepLimit(episodeSteps);
         for (const char* view : {"me_4ch", "me_2ch", "me_lax", "me_av_sax"})
             for (const auto& off : offsets) {
                 auto a = ctx->viewStates.at(view).toArray();
