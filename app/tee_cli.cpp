@@ -238,6 +238,9 @@ const char* kEvalUsage =
     "                      without it (and without --baselines) only the trivial policies\n"
     "  --search            also evaluate the model with critic-guided action selection (best critic score\n"
     "                      among holding still and single-DOF moves of +-1/4, +-1/2, +-1 steps)\n"
+    "  --guidance LIST     the model's rows, comma-separated: actor, search, hybrid (the critic search\n"
+    "                      where the calibrated goal score says \"at the goal\", the actor elsewhere;\n"
+    "                      needs a calibrated model) [actor; actor,search with --search]\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "  --cohort NAME       default or laa [default]\n"
@@ -288,7 +291,7 @@ const char* kNavigateUsage =
     "\n"
     "The autopilot from one view of the patient to another view's image, as the trainer runs it:\n"
     "the guidance policy's default guidance (the one `tee-cli calibrate` chose for it, else the critic\n"
-    "search), its actor or critic search when asked, or the exact hint, one move per step until the\n"
+    "search), its actor, critic search or hybrid when asked, or the exact hint, one move per step until the\n"
     "goal is reached (within 5 mm and 10 degrees) or the step limit.\n"
     "\n"
     "%s"
@@ -297,6 +300,8 @@ const char* kNavigateUsage =
     "  --model PATH        the guidance policy [the shipped models/crl-ba.teemodel]\n"
     "  --actor             follow the policy's 5-DOF action (actor)\n"
     "  --search            follow the critic's best single-DOF move (critic search)\n"
+    "  --hybrid            the critic search where the calibrated goal score says \"at the goal\",\n"
+    "                      the actor elsewhere (needs a calibrated model)\n"
     "  --exact-hint        follow the exact hint (knows the goal pose; no model)\n"
     "  --steps N           step limit [64]\n"
     "  --video PATH        write the run as a video: .mp4 (or .png, an animated PNG; used when MP4 is\n"
@@ -315,7 +320,8 @@ const char* kCalibrateUsage =
     "\n"
     "It also chooses the guidance the trainer and navigate use by default: on the same patients,\n"
     "--guidance-runs episodes per Patient goal and per ordered pair of the model's start views\n"
-    "(view to view) with the actor and with the critic search; the one that reaches more goals\n"
+    "(view to view) with the actor, the critic search and their hybrid (the search where the new\n"
+    "calibration says \"at the goal\", the actor elsewhere); the one that reaches the most goals\n"
     "(a tie: the lower angle error) is recorded beside the calibration.\n"
     "\n"
     "options:\n"
@@ -841,13 +847,16 @@ struct SharedModel {
 };
 
 // Models as one evaluation policy: `byView` maps a goal view to its model ("" for every
-// view: a goal-conditioned model). `search`: critic-guided action selection instead of the
-// actor. It acts for one episode (make) and for the evaluator's lockstep episodes at once
-// (batch: one forward pass per model and step).
-eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::string, SharedModel>& byView, bool search) {
+// view: a goal-conditioned model). `mode`: the actor, the critic-guided action selection, or
+// the hybrid of both (the search from goal score `nearScore` up). It acts for one episode
+// (make) and for the evaluator's lockstep episodes at once (batch: one forward pass per model
+// and step).
+eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::string, SharedModel>& byView,
+                              eval::GuidanceMode mode = eval::GuidanceMode::Actor, double nearScore = 0) {
+    const bool search = mode == eval::GuidanceMode::Search, hybrid = mode == eval::GuidanceMode::Hybrid;
     for (const auto& [view, m] : byView)
-        if (search && !std::dynamic_pointer_cast<rl::CrlAgent>(m.agent))
-            throw Error(name + ": critic search needs a CRL model (this one is " + m.agent->config().preset + ")");
+        if ((search || hybrid) && !std::dynamic_pointer_cast<rl::CrlAgent>(m.agent))
+            throw Error(name + ": " + eval::guidanceModeName(mode) + " needs a CRL model (this one is " + m.agent->config().preset + ")");
     auto find = [byView](const std::string& view) -> std::optional<SharedModel> {
         auto it = byView.find(view);
         if (it == byView.end()) it = byView.find("");
@@ -857,17 +866,18 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
     auto toDouble = [](const std::array<float, 5>& a) { return std::array<double, 5>{a[0], a[1], a[2], a[3], a[4]}; };
     eval::NamedPolicy p;
     p.name = name;
-    p.make = [find, search, toDouble](uint64_t, const std::string& view) {
+    p.make = [find, search, hybrid, nearScore, toDouble](uint64_t, const std::string& view) {
         const std::optional<SharedModel> m = find(view);
         if (!m) return eval::PolicyFn();
-        return eval::PolicyFn([m = *m, search, toDouble](const cv::Mat& o, const cv::Mat& g) {
+        return eval::PolicyFn([m = *m, search, hybrid, nearScore, toDouble](const cv::Mat& o, const cv::Mat& g) {
             std::lock_guard lock(*m.mutex);
+            if (hybrid) return std::static_pointer_cast<rl::CrlAgent>(m.agent)->guideHybrid(o.data, g.data, nearScore).action;
             return toDouble(search ? std::static_pointer_cast<rl::CrlAgent>(m.agent)->actBySearch(o.data, g.data)
                                    : m.agent->act(o.data, g.data, true));
         });
     };
-    p.batch = [find, search, toDouble, name](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs,
-                                             const std::vector<cv::Mat>& goals) {
+    p.batch = [find, search, hybrid, nearScore, toDouble, name](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs,
+                                                                const std::vector<cv::Mat>& goals) {
         std::map<rl::Agent*, std::pair<SharedModel, std::vector<size_t>>> groups;  // the episodes of each model
         for (size_t i = 0; i < views.size(); ++i) {
             const std::optional<SharedModel> m = find(views[i]);
@@ -882,7 +892,8 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
             std::vector<const uint8_t*> o, g;
             for (size_t i : idx) o.push_back(obs[i].data), g.push_back(goals[i].data);
             std::lock_guard lock(*m.mutex);
-            const auto a = search ? std::static_pointer_cast<rl::CrlAgent>(m.agent)->actBySearchBatch(o, g) : m.agent->actBatch(o, g, true);
+            const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(m.agent);
+            const auto a = hybrid ? crl->actHybridBatch(o, g, nearScore) : search ? crl->actBySearchBatch(o, g) : m.agent->actBatch(o, g, true);
             for (size_t k = 0; k < idx.size(); ++k) out[idx[k]] = toDouble(a[k]);
         }
         return out;
@@ -892,7 +903,7 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
 
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
-                                "cross-views", "cross-steps", "goal-file"},
+                                "cross-views", "cross-steps", "goal-file", "guidance"},
                          {"help", "search", "resume"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
@@ -988,7 +999,23 @@ int cmdEval(const std::vector<std::string>& argv) {
         const int v = rl::anatomyVersionOfModel(extra);
         return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
     };
-    if (args.has("search") && !args.has("model")) throw UsageError("--search needs --model");
+    if ((args.has("search") || args.has("guidance")) && !args.has("model")) throw UsageError("--search and --guidance need --model");
+    // The model's rows: its actor unless --guidance says otherwise, and the search with --search.
+    std::vector<eval::GuidanceMode> guidances;
+    for (const auto& key : args.has("guidance") ? args.getList("guidance") : std::vector<std::string>{"actor"}) {
+        try {
+            const eval::GuidanceMode m = eval::guidanceModeFromKey(key);
+            if (std::find(guidances.begin(), guidances.end(), m) != guidances.end()) throw UsageError("--guidance: " + key + " twice");
+            guidances.push_back(m);
+        } catch (const UsageError&) {
+            throw;
+        } catch (const Error& e) {
+            throw UsageError(std::string("--guidance: ") + e.what());
+        }
+    }
+    if (guidances.empty()) throw UsageError("--guidance needs at least one of actor, search, hybrid");
+    if (args.has("search") && std::find(guidances.begin(), guidances.end(), eval::GuidanceMode::Search) == guidances.end())
+        guidances.push_back(eval::GuidanceMode::Search);
     if (args.has("model")) {
         const std::vector<std::string> paths = args.getList("model");
         if (paths.empty()) throw UsageError("--model needs a file");
@@ -1000,8 +1027,20 @@ int cmdEval(const std::vector<std::string>& argv) {
             const std::string name = marked(
                 agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), extra);
             const SharedModel model{agent};
-            policies.push_back(modelPolicy(name, {{"", model}}, false));
-            if (args.has("search")) policies.push_back(modelPolicy(name + " + critic search", {{"", model}}, true));
+            for (const eval::GuidanceMode g : guidances) {
+                if (g == eval::GuidanceMode::Actor) {
+                    policies.push_back(modelPolicy(name, {{"", model}}));
+                    continue;
+                }
+                double nearScore = 0;
+                if (g == eval::GuidanceMode::Hybrid) {
+                    if (!extra.contains(eval::kGoalConfidenceKey))
+                        throw UsageError(path + ": --guidance hybrid needs a calibrated model (tee-cli calibrate --model " + path + ")");
+                    const auto cal = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path + ": goal_confidence");
+                    nearScore = eval::searchFromScore(g, &cal);
+                }
+                policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
+            }
         }
     }
     if (args.has("baselines")) {
@@ -1016,7 +1055,7 @@ int cmdEval(const std::vector<std::string>& argv) {
             if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
             byKind[kind][view] = SharedModel{agent};
         }
-        for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind], false));
+        for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind]));
     }
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
     policies.push_back(eval::stayStillPolicy());
@@ -1219,9 +1258,11 @@ rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
     return p;
 }
 
-// The guidance the trainer uses by default for `policy`: its actor and its critic search on
-// the calibration's patients, Patient goals and view to view, as trained (eval/guidance_choice.h).
-eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const eval::CalibrationConfig& c, int runs, int threads,
+// The guidance the trainer uses by default for `policy`: its actor, its critic search and
+// their hybrid (with `calibration`'s thresholds) on the calibration's patients, Patient goals
+// and view to view, as trained (eval/guidance_choice.h).
+eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const eval::CalibrationConfig& c,
+                                           const eval::GoalConfidence& calibration, int runs, int threads,
                                            const std::function<void(const std::string&)>& progress) {
     eval::EvalConfig e;
     e.cohort = c.cohort;
@@ -1233,9 +1274,12 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
     e.goalTypes = eval::guidanceChoiceGoalTypes();
     evaluateAsTrained(e, policy.extra, c.observationSize, policy.sim, true);
     const SharedModel model{policy.agent};
-    const eval::EvalResult r = eval::evaluate(e, {modelPolicy("actor", {{"", model}}, false), modelPolicy("critic search", {{"", model}}, true)},
+    const double near = eval::searchFromScore(eval::GuidanceMode::Hybrid, &calibration);
+    const eval::EvalResult r = eval::evaluate(e,
+                                              {modelPolicy("actor", {{"", model}}), modelPolicy("critic search", {{"", model}}, eval::GuidanceMode::Search),
+                                               modelPolicy("hybrid", {{"", model}}, eval::GuidanceMode::Hybrid, near)},
                                               progress);
-    eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search");
+    eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search", "hybrid");
     choice.cohort = e.cohort;
     choice.split = e.split;
     choice.runs = runs;
@@ -1275,7 +1319,7 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     Json extra = policy.extra;
     extra[eval::kGoalConfidenceKey] = g.toJson();
     if (guidanceRuns > 0) {
-        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, guidanceRuns, threads, progress);
+        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress);
         std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
     }
@@ -1285,15 +1329,17 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
 }
 
 int cmdNavigate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}), {"help", "actor", "search", "exact-hint"});
+    const app::Args args(argv, withPatientOptionNames({"view", "goal", "model", "steps", "video", "fps"}),
+                         {"help", "actor", "search", "hybrid", "exact-hint"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kNavigateUsage);
         return 0;
     }
     if (!args.has("view") || !args.has("goal")) throw UsageError("navigate needs --view START and --goal GOAL");
-    if (args.has("exact-hint") && (args.has("model") || args.has("actor") || args.has("search")))
-        throw UsageError("--exact-hint needs no model (drop --model, --actor and --search)");
-    if (args.has("actor") && args.has("search")) throw UsageError("give either --actor or --search");
+    if (args.has("exact-hint") && (args.has("model") || args.has("actor") || args.has("search") || args.has("hybrid")))
+        throw UsageError("--exact-hint needs no model (drop --model, --actor, --search and --hybrid)");
+    if (int(args.has("actor")) + int(args.has("search")) + int(args.has("hybrid")) > 1)
+        throw UsageError("give one of --actor, --search and --hybrid");
     const int steps = int(args.getInt("steps", 64, 1, 10000));
     const double fps = args.getDouble("fps", video::kDefaultFps);
     if (!(fps > 0 && fps <= 60)) throw UsageError("--fps must be in (0, 60]");
@@ -1302,15 +1348,25 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     std::shared_ptr<rl::CrlAgent> agent;
     usim::SimulatorConfig sim;
     std::string guide = "exact hint";
-    bool search = true;
+    double searchFrom = 0;  // the goal score from which the guidance takes the search's move
     if (!args.has("exact-hint")) {
         const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
         rl::GoalPolicy policy = loadGoalPolicy(modelPath);
         agent = policy.agent;
         sim = policy.sim;
         const std::optional<eval::GuidanceChoice> recorded = eval::recordedGuidance(policy.extra, modelPath);
-        search = args.has("search") || (!args.has("actor") && (!recorded || recorded->search));
-        guide = std::string(search ? "the policy's critic search (" : "the policy's actor (") + modelPath + ")";
+        const eval::GuidanceMode mode = args.has("search")   ? eval::GuidanceMode::Search
+                                        : args.has("actor")  ? eval::GuidanceMode::Actor
+                                        : args.has("hybrid") ? eval::GuidanceMode::Hybrid
+                                        : recorded           ? recorded->mode
+                                                             : eval::GuidanceMode::Search;
+        std::optional<eval::GoalConfidence> cal;
+        if (policy.extra.contains(eval::kGoalConfidenceKey))
+            cal = eval::GoalConfidence::fromJson(policy.extra[eval::kGoalConfidenceKey], modelPath + ": goal_confidence");
+        if (mode == eval::GuidanceMode::Hybrid && !cal)
+            throw UsageError(modelPath + ": --hybrid needs a calibrated model (tee-cli calibrate --model " + modelPath + ")");
+        searchFrom = eval::searchFromScore(mode, cal ? &*cal : nullptr);
+        guide = std::string("the policy's ") + eval::guidanceModeName(mode) + " (" + modelPath + ")";
     }
     const LoadedPatient lp = loadPatient(args);
     const env::PatientContextPtr ctx = env::buildContext(lp.patient, sim, {startId, goalId});
@@ -1325,7 +1381,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     training::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
         if (!agent) return training::exactHintAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
-        return agent->guide(obs.data, goalObs.data, search).action;
+        return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;
     };
     const training::ExpertPath run = training::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
     std::vector<video::VideoFrame> frames;

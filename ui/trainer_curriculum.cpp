@@ -600,9 +600,10 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
         if (m_agent && !m_exactHint) {
             const int side = m_agent->config().observationSize;
             const cv::Mat goalObs = goalObservation(side);
-            guide = [this, side, goalObs, agent = m_agent, search = m_criticSearch](const probe::ProbeState& s) {
+            const double searchFrom = eval::searchFromScore(m_guideMode, m_confidence ? &*m_confidence : nullptr);
+            guide = [this, side, goalObs, agent = m_agent, searchFrom](const probe::ProbeState& s) {
                 const cv::Mat obs = m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(s).plane, side, side, 0);
-                return agent->guide(obs.data, goalObs.data, search).action;
+                return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;
             };
         }
         QGuiApplication::setOverrideCursor(Qt::WaitCursor);

@@ -321,11 +321,12 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     m_guideModeBox->setFocusPolicy(Qt::NoFocus);
     m_guideModeBox->setSizeAdjustPolicy(QComboBox::AdjustToMinimumContentsLengthWithIcon);
     m_guideModeBox->setMinimumContentsLength(kPanelComboChars);
-    m_guideModeBox->addItem(QStringLiteral("One move at a time (the critic's best single-DOF move)"), true);
-    m_guideModeBox->addItem(QStringLiteral("The policy's 5-DOF action (actor)"), false);
+    m_guideModeBox->addItem(QStringLiteral("One move at a time (the critic's best single-DOF move)"), int(eval::GuidanceMode::Search));
+    m_guideModeBox->addItem(QStringLiteral("The policy's 5-DOF action (actor)"), int(eval::GuidanceMode::Actor));
+    m_guideModeBox->addItem(QStringLiteral("Hybrid: the actor far from the goal, one move at a time near it"), int(eval::GuidanceMode::Hybrid));
     form->addRow(QStringLiteral("Guidance"), m_guideModeBox);
     connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
-            [this](int) { setCriticSearch(m_guideModeBox->currentData().toBool()); });
+            [this](int) { setGuidanceMode(eval::GuidanceMode(m_guideModeBox->currentData().toInt())); });
     m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (teaching aid, not the policy)"), form->parentWidget());
     m_exactHintBox->setToolTip(QStringLiteral("Arrows computed from the known goal pose: a teaching aid, not the policy's guidance"));
     m_exactHintBox->setObjectName("exact_hint");
@@ -535,8 +536,8 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
             m_policyWarning.clear();
         }
         m_policyLabel->setText(label);
-        // The guidance the calibration found better for this model (the critic search without one).
-        setCriticSearch(!choice || choice->search);
+        // The guidance the calibration found best for this model (the critic search without one).
+        setGuidanceMode(choice ? choice->mode : eval::GuidanceMode::Search);
         return true;
     } catch (const std::exception& e) {
         m_agent.reset();
@@ -566,10 +567,16 @@ void TrainerWindow::setExactHint(bool on) {
     requestGuidance();
 }
 
-void TrainerWindow::setCriticSearch(bool on) {
-    m_criticSearch = on;
+void TrainerWindow::setGuidanceMode(eval::GuidanceMode mode) {
+    // The hybrid needs the model's calibration (its "closer" threshold).
+    const bool hybridUsable = m_confidence.has_value();
+    if (auto* items = qobject_cast<QStandardItemModel*>(m_guideModeBox->model()))
+        if (QStandardItem* item = items->item(m_guideModeBox->findData(int(eval::GuidanceMode::Hybrid))))
+            item->setEnabled(hybridUsable);
+    if (mode == eval::GuidanceMode::Hybrid && !hybridUsable) mode = eval::GuidanceMode::Search;
+    m_guideMode = mode;
     m_stability.reset();
-    const int index = m_guideModeBox->findData(on);
+    const int index = m_guideModeBox->findData(int(mode));
     if (index >= 0 && index != m_guideModeBox->currentIndex()) {
         const QSignalBlocker block(m_guideModeBox);
         m_guideModeBox->setCurrentIndex(index);
@@ -614,11 +621,11 @@ void TrainerWindow::requestGuidance() {
     auto ctx = m_ctx;
     auto agent = m_agent;
     const cv::Mat goal = goalObservation(agent->config().observationSize);
-    const bool search = m_criticSearch;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, search] {
+    const double searchFrom = eval::searchFromScore(m_guideMode, m_confidence ? &*m_confidence : nullptr);
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
-        return agent->guide(obs.data, goal.data, search);
+        return agent->guideHybrid(obs.data, goal.data, searchFrom);
     }));
 }
 
@@ -648,7 +655,7 @@ void TrainerWindow::onGuidanceFinished() {
                                            : QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
                                                             "try one small move yourself, or tick \"Exact hint\"."));
         } else {
-            showGuidance(g.action, m_criticSearch ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
+            showGuidance(g.action, g.searched ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
         }
         m_guidance->setConfidence(m_confidence ? int(m_confidence->band(g.goalScore)) : -1);
         ++m_guidanceUpdates;

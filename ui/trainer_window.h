@@ -7,6 +7,7 @@
 #include "anatomy/segmentation_import.h"
 #include "env/patient_bank.h"
 #include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
 #include "rl/crl_agent.h"
@@ -125,19 +126,22 @@ public:
     bool hasPolicy() const { return m_agent != nullptr; }
     // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
     void setExactHint(bool on);
-    // How the model guides: by default the move its critic scores best among holding still
-    // and single-DOF moves (one instruction at a time; measured closer to the goals for the
-    // shipped model, see models/README.md), or the actor's 5-DOF action.
-    void setCriticSearch(bool on);
-    bool criticSearch() const { return m_criticSearch; }
+    // How the model guides: the move its critic scores best among holding still and
+    // single-DOF moves (critic search, one instruction at a time), the actor's 5-DOF action,
+    // or their hybrid (the search where the calibrated goal score says "at the goal", the
+    // actor elsewhere; needs a calibrated model, else the search). A loaded model starts with
+    // the guidance its calibration chose (models/README.md), else the critic search.
+    void setGuidanceMode(eval::GuidanceMode mode);
+    eval::GuidanceMode guidanceMode() const { return m_guideMode; }
     void setAutopilot(bool on);
     // The autopilot stops at the goal or after this many steps (default 300).
     void setAutopilotStepLimit(int steps) { m_autoLimit = steps; }
     bool autopilotRunning() const { return m_autoTimer.isActive(); }
     bool hasGuidance() const;
     std::array<double, 5> guidance() const;
-    // Guidance results computed so far (a test hook).
+    // Guidance results computed so far, and whether one is being computed or asked for (test hooks).
     int guidanceUpdates() const { return m_guidanceUpdates; }
+    bool guidanceBusy() const { return m_guideWatcher.isRunning() || m_guidancePending; }
     // The goal-confidence meter: the band it shows (none without a calibrated policy, or
     // when no policy guidance is shown), whether the policy is called unsure (its calibrated
     // score below the calibration's lowest, or its suggestions reversing), and the panel's
@@ -351,7 +355,7 @@ private:
     std::shared_ptr<rl::CrlAgent> m_agent;
     std::optional<probe::ProbeState> m_goalState;
     bool m_exactHint = false;
-    bool m_criticSearch = true;
+    eval::GuidanceMode m_guideMode = eval::GuidanceMode::Search;
     QComboBox* m_guideModeBox = nullptr;
     bool m_guidancePending = false;
     int m_guidanceUpdates = 0;

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <set>
 
 namespace teesim::eval {
@@ -47,41 +48,99 @@ GuidanceScore scoreFromJson(const Json& j, const std::string& ctx) {
 
 } // namespace
 
+const char* guidanceModeName(GuidanceMode mode) {
+    switch (mode) {
+    case GuidanceMode::Actor: return "actor";
+    case GuidanceMode::Search: return "critic search";
+    case GuidanceMode::Hybrid: return "hybrid";
+    }
+    return "?";
+}
+
+const char* guidanceModeKey(GuidanceMode mode) {
+    switch (mode) {
+    case GuidanceMode::Actor: return "actor";
+    case GuidanceMode::Search: return "search";
+    case GuidanceMode::Hybrid: return "hybrid";
+    }
+    return "?";
+}
+
+GuidanceMode guidanceModeFromKey(const std::string& key) {
+    for (GuidanceMode m : {GuidanceMode::Actor, GuidanceMode::Search, GuidanceMode::Hybrid})
+        if (key == guidanceModeKey(m)) return m;
+    throw Error("unknown guidance \"" + key + "\" (valid: actor, search, hybrid)");
+}
+
+double searchFromScore(GuidanceMode mode, const GoalConfidence* calibration) {
+    switch (mode) {
+    case GuidanceMode::Actor: return std::numeric_limits<double>::infinity();
+    case GuidanceMode::Search: return -std::numeric_limits<double>::infinity();
+    case GuidanceMode::Hybrid:
+        if (!calibration) throw Error("the hybrid guidance needs the model's goal-confidence calibration (tee-cli calibrate)");
+        return hybridNearScore(*calibration);
+    }
+    return 0;
+}
+
+namespace {
+// The measured guidances of a choice, in a fixed order.
+std::vector<std::pair<GuidanceMode, const GuidanceScore*>> scoresOf(const GuidanceChoice& c) {
+    std::vector<std::pair<GuidanceMode, const GuidanceScore*>> v = {{GuidanceMode::Actor, &c.actor}, {GuidanceMode::Search, &c.critic}};
+    if (c.hybrid) v.push_back({GuidanceMode::Hybrid, &*c.hybrid});
+    return v;
+}
+} // namespace
+
 std::string GuidanceChoice::summary() const {
-    char buf[160];
-    const GuidanceScore& chosen = search ? critic : actor;
-    const GuidanceScore& other = search ? actor : critic;
     const std::string where = split.empty() || split == "val" ? "validation" : split + " split";
-    std::snprintf(buf, sizeof buf, "%s (%s: %.0f %% of goals reached vs %.0f %% with the %s)", modeName(), where.c_str(),
-                  100 * chosen.reached, 100 * other.reached,
-                  search ? "actor" : "critic search");
-    return buf;
+    std::string others;
+    const GuidanceScore* chosen = nullptr;
+    char buf[160];
+    for (const auto& [m, s] : scoresOf(*this)) {
+        if (m == mode) {
+            chosen = s;
+            continue;
+        }
+        std::snprintf(buf, sizeof buf, "%s%.0f %% with the %s", others.empty() ? "" : ", ", 100 * s->reached, guidanceModeName(m));
+        others += buf;
+    }
+    if (!chosen) return std::string(modeName()) + " (" + where + ")";
+    std::snprintf(buf, sizeof buf, "%s (%s: %.0f %% of goals reached vs ", modeName(), where.c_str(), 100 * chosen->reached);
+    return buf + others + ")";
 }
 
 std::string GuidanceChoice::markdown() const {
     std::string md = "| guidance | reached | angle error (deg) | position error (mm) | episodes |\n|---|---|---|---|---|\n";
     char buf[200];
-    for (const auto& [name, s] : {std::pair<const char*, const GuidanceScore&>{"actor", actor}, {"critic search", critic}}) {
-        std::snprintf(buf, sizeof buf, "| %s%s | %.0f %% | %.2f | %.2f | %d |\n", name,
-                      (std::string(name) == modeName()) ? " (default)" : "", 100 * s.reached, s.angleDeg, s.positionMm, s.episodes);
+    for (const auto& [m, s] : scoresOf(*this)) {
+        std::snprintf(buf, sizeof buf, "| %s%s | %.0f %% | %.2f | %.2f | %d |\n", guidanceModeName(m), m == mode ? " (default)" : "",
+                      100 * s->reached, s->angleDeg, s->positionMm, s->episodes);
         md += buf;
     }
     return md;
 }
 
 Json GuidanceChoice::toJson() const {
-    return {{"mode", search ? "search" : "actor"}, {"actor", scoreToJson(actor)}, {"search", scoreToJson(critic)},
-            {"cohort", cohort}, {"split", split}, {"patients", patients}, {"runs", runs}, {"seed", seed}};
+    Json j = {{"mode", guidanceModeKey(mode)}, {"actor", scoreToJson(actor)}, {"search", scoreToJson(critic)},
+              {"cohort", cohort}, {"split", split}, {"patients", patients}, {"runs", runs}, {"seed", seed}};
+    if (hybrid) j["hybrid"] = scoreToJson(*hybrid);
+    return j;
 }
 
 GuidanceChoice GuidanceChoice::fromJson(const Json& j, const std::string& ctx) {
     if (!j.is_object()) throw Error(ctx + ": the default guidance must be an object");
     GuidanceChoice c;
     const std::string mode = requireField<std::string>(j, "mode", ctx);
-    if (mode != "search" && mode != "actor") throwFieldError(ctx, "mode", "must be \"search\" or \"actor\" (got \"" + mode + "\")");
-    c.search = mode == "search";
+    try {
+        c.mode = guidanceModeFromKey(mode);
+    } catch (const Error& e) {
+        throwFieldError(ctx, "mode", e.what());
+    }
     c.actor = scoreFromJson(requireField<Json>(j, "actor", ctx), ctx + ": actor");
     c.critic = scoreFromJson(requireField<Json>(j, "search", ctx), ctx + ": search");
+    if (j.contains("hybrid")) c.hybrid = scoreFromJson(j.at("hybrid"), ctx + ": hybrid");
+    if (c.mode == GuidanceMode::Hybrid && !c.hybrid) throwFieldError(ctx, "hybrid", "is missing for the hybrid mode");
     optionalField(j, "cohort", c.cohort, ctx);
     optionalField(j, "split", c.split, ctx);
     optionalField(j, "patients", c.patients, ctx);
@@ -90,20 +149,30 @@ GuidanceChoice GuidanceChoice::fromJson(const Json& j, const std::string& ctx) {
     return c;
 }
 
-GuidanceChoice chooseGuidance(const EvalResult& result, const std::string& actorName, const std::string& searchName) {
+GuidanceChoice chooseGuidance(const EvalResult& result, const std::string& actorName, const std::string& searchName,
+                              const std::string& hybridName) {
     GuidanceChoice c;
     c.actor = scoreOf(result, actorName);
     c.critic = scoreOf(result, searchName);
+    if (!hybridName.empty()) c.hybrid = scoreOf(result, hybridName);
     std::set<std::string> patients;
     for (const auto& e : result.episodes)
-        if (e.policy == actorName || e.policy == searchName) patients.insert(e.patient);
+        if (e.policy == actorName || e.policy == searchName || (!hybridName.empty() && e.policy == hybridName)) patients.insert(e.patient);
     c.patients = int(patients.size());
-    if (c.actor.episodes == 0 || c.critic.episodes == 0)
-        throw Error("choosing the default guidance: no episodes of '" + (c.actor.episodes == 0 ? actorName : searchName) + "'");
-    if (std::abs(c.actor.reached - c.critic.reached) > kGuidanceTieShare)
-        c.search = c.critic.reached > c.actor.reached;
-    else
-        c.search = c.critic.angleDeg <= c.actor.angleDeg;
+    for (const auto& [name, s] : {std::pair<const std::string&, const GuidanceScore*>{actorName, &c.actor}, {searchName, &c.critic}})
+        if (s->episodes == 0) throw Error("choosing the default guidance: no episodes of '" + name + "'");
+    if (c.hybrid && c.hybrid->episodes == 0) throw Error("choosing the default guidance: no episodes of '" + hybridName + "'");
+    // The most goals reached; within a tie, the lower angle error.
+    c.mode = GuidanceMode::Actor;
+    const GuidanceScore* best = &c.actor;
+    for (const auto& [m, s] : scoresOf(c)) {
+        if (m == GuidanceMode::Actor) continue;
+        const bool tie = std::abs(s->reached - best->reached) <= kGuidanceTieShare;
+        if ((!tie && s->reached > best->reached) || (tie && s->angleDeg <= best->angleDeg)) {
+            best = s;
+            c.mode = m;
+        }
+    }
     return c;
 }
 

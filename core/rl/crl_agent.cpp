@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <cstring>
+#include <limits>
 #include <fstream>
 #include <sstream>
 
@@ -393,6 +394,10 @@ torch::Tensor searchScores(CrlAgent::Impl& m, const torch::Tensor& fo, const tor
 } // namespace
 
 CrlAgent::Guidance CrlAgent::guide(const uint8_t* observation, const uint8_t* goal, bool search) {
+    return guideHybrid(observation, goal, search ? -std::numeric_limits<double>::infinity() : std::numeric_limits<double>::infinity());
+}
+
+CrlAgent::Guidance CrlAgent::guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
@@ -401,7 +406,8 @@ CrlAgent::Guidance CrlAgent::guide(const uint8_t* observation, const uint8_t* go
     const int64_t best = scores.argmax().item<int64_t>();
     Guidance g;
     g.goalScore = scores[best].item<double>();
-    if (search) {
+    g.searched = g.goalScore >= nearScore;
+    if (g.searched) {
         for (int d = 0; d < 5; ++d) g.action[size_t(d)] = cand[size_t(best * 5 + d)];
     } else {
         const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first.to(torch::kCPU);
@@ -425,6 +431,23 @@ std::vector<std::array<float, 5>> CrlAgent::actBySearchBatch(const std::vector<c
     const auto& cand = searchCandidates();
     std::vector<std::array<float, 5>> out(observations.size());
     for (size_t i = 0; i < out.size(); ++i) std::memcpy(out[i].data(), cand.data() + bestRow[i] * 5, sizeof(float) * 5);
+    return out;
+}
+
+std::vector<std::array<float, 5>> CrlAgent::actHybridBatch(const std::vector<const uint8_t*>& observations,
+                                                             const std::vector<const uint8_t*>& goals, double nearScore) {
+    Impl& m = *m_impl;
+    torch::NoGradGuard ng;
+    const auto [fo, fg] = batchFeatures(m, observations, goals, m_config.observationSize);
+    const auto [bestScore, best] = searchScores(m, fo, fg).max(1);
+    const auto scoreCpu = bestScore.to(torch::kCPU).contiguous(), bestCpu = best.to(torch::kCPU).contiguous();
+    const float* s = scoreCpu.data_ptr<float>();
+    const int64_t* bestRow = bestCpu.data_ptr<int64_t>();
+    // The actor's actions for every row (one forward pass), kept where the goal is not near.
+    std::vector<std::array<float, 5>> out = rowsOf(m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first);
+    const auto& cand = searchCandidates();
+    for (size_t i = 0; i < out.size(); ++i)
+        if (double(s[i]) >= nearScore) std::memcpy(out[i].data(), cand.data() + bestRow[i] * 5, sizeof(float) * 5);
     return out;
 }
 

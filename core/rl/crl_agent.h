@@ -55,8 +55,16 @@ public:
     struct Guidance {
         std::array<double, 5> action{};
         double goalScore = 0;
+        bool searched = false;  // the action is the search's move (else the actor's)
     };
     Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search);
+    // Hybrid guidance: the search's move where the goal score is at least nearScore (the
+    // goal is near: the search's short single-DOF moves end closer there), else the actor's
+    // action (the long manoeuvres, which one step's critic score does not see the end of).
+    Guidance guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore);
+    // guideHybrid's actions for several observations and goals at once.
+    std::vector<std::array<float, 5>> actHybridBatch(const std::vector<const uint8_t*>& observations,
+                                                     const std::vector<const uint8_t*>& goals, double nearScore);
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
     double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
 

@@ -302,11 +302,19 @@ private Q_SLOTS:
         QVERIFY2(r.out.contains("default guidance: ") && r.out.contains("| critic search"), qPrintable(r.out));
         const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, "calibrated");
         QVERIFY(choice && choice->actor.episodes > 0 && choice->actor.episodes == choice->critic.episodes);
+        QVERIFY(choice->hybrid && choice->hybrid->episodes == choice->actor.episodes);
+        QVERIFY2(r.out.contains("| hybrid"), qPrintable(r.out));
         QCOMPARE(choice->patients, 1);
-        if (std::abs(choice->actor.reached - choice->critic.reached) > eval::kGuidanceTieShare)
-            QCOMPARE(choice->search, choice->critic.reached > choice->actor.reached);
-        else
-            QCOMPARE(choice->search, choice->critic.angleDeg <= choice->actor.angleDeg);
+        {
+            // The rule, applied to the three recorded scores.
+            const eval::GuidanceScore* best = &choice->actor;
+            eval::GuidanceMode expected = eval::GuidanceMode::Actor;
+            for (const auto& [m, s] : {std::pair{eval::GuidanceMode::Search, &choice->critic}, std::pair{eval::GuidanceMode::Hybrid, &*choice->hybrid}}) {
+                const bool tie = std::abs(s->reached - best->reached) <= eval::kGuidanceTieShare;
+                if ((!tie && s->reached > best->reached) || (tie && s->angleDeg <= best->angleDeg)) best = s, expected = m;
+            }
+            QVERIFY(choice->mode == expected);
+        }
         // Navigate follows the recorded choice unless told otherwise.
         {
             const std::string src = calibrated.toStdString(), actorFirst = dir.filePath("actor-first.teemodel").toStdString();
@@ -314,7 +322,8 @@ private Q_SLOTS:
             Json e = a.load(src, true);
             e[eval::kDefaultGuidanceKey]["mode"] = "actor";
             a.saveModel(actorFirst, e);
-            for (const auto& [flag, guide] : std::vector<std::pair<QString, QString>>{{"", "the policy's actor"}, {"--search", "the policy's critic search"}}) {
+            for (const auto& [flag, guide] : std::vector<std::pair<QString, QString>>{
+                     {"", "the policy's actor"}, {"--search", "the policy's critic search"}, {"--hybrid", "the policy's hybrid"}}) {
                 QStringList args{"navigate", "--view", "me_4ch", "--goal", "me_2ch", "--steps", "2", "--model", QString::fromStdString(actorFirst)};
                 if (!flag.isEmpty()) args << flag;
                 r = run_(args);
@@ -322,6 +331,21 @@ private Q_SLOTS:
             }
             r = run_({"navigate", "--view", "me_4ch", "--goal", "me_2ch", "--actor", "--search", "--model", QString::fromStdString(actorFirst)});
             QCOMPARE(r.code, 2);
+            // The hybrid needs a calibration: refused for the uncalibrated model, naming the remedy.
+            r = run_({"navigate", "--view", "me_4ch", "--goal", "me_2ch", "--hybrid", "--model", run + "/model.teemodel"});
+            QVERIFY2(r.code == 2 && r.err.contains("tee-cli calibrate"), qPrintable(r.err));
+            r = run_({"eval", "--model", run + "/model.teemodel", "--guidance", "hybrid", "--patients", "1", "--runs", "1", "--goals", "5ch",
+                      "--out", dir.filePath("hybrid-uncal")});
+            QVERIFY2(r.code == 2 && r.err.contains("tee-cli calibrate"), qPrintable(r.err));
+            r = run_({"eval", "--model", calibrated, "--guidance", "actor,both", "--patients", "1", "--runs", "1", "--goals", "5ch",
+                      "--out", dir.filePath("hybrid-bad")});
+            QVERIFY2(r.code == 2 && r.err.contains("actor, search, hybrid"), qPrintable(r.err));
+            // Calibrated: the hybrid's row beside the search's, on the same episodes.
+            r = run_({"eval", "--model", calibrated, "--guidance", "search,hybrid", "--patients", "1", "--runs", "1", "--goals", "5ch",
+                      "--out", dir.filePath("hybrid-eval")});
+            QVERIFY2(r.code == 0 && r.out.contains("| crl-ba + hybrid |") && r.out.contains("| crl-ba + critic search |") &&
+                         !r.out.contains("| crl-ba |"),
+                     qPrintable(r.out + r.err));
         }
         // --guidance-runs 0 keeps the recorded choice.
         r = run_({"calibrate", "--model", calibrated, "--patients", "1", "--samples", "4", "--guidance-runs", "0", "--out", dir.filePath("again.teemodel")});

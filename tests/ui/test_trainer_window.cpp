@@ -335,6 +335,48 @@ private Q_SLOTS:
         for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
     }
 
+    void hybridGuidanceTakesTheSearchNearTheGoalAndTheActorElsewhere() {
+        // The hybrid follows the calibrated goal score: where it says "closer" or nearer, the
+        // critic's single-DOF move; elsewhere the actor's action (the same weights, same state).
+        using eval::GuidanceMode;
+        auto guidanceIn = [&](GuidanceMode mode) {
+            QTRY_VERIFY_WITH_TIMEOUT(!m_window->guidanceBusy(), testing::kAsyncWaitMs);
+            const int before = m_window->guidanceUpdates();
+            m_window->setGuidanceMode(mode);
+            QVERIFY(m_window->guidanceMode() == mode);
+            QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
+            QVERIFY(m_window->hasGuidance());
+        };
+        eval::GoalConfidence nearEverywhere, farEverywhere;
+        nearEverywhere.closerScore = nearEverywhere.atGoalScore = nearEverywhere.unsureScore = -1e9;
+        farEverywhere.closerScore = farEverywhere.atGoalScore = 1e9;
+        farEverywhere.unsureScore = -1e9;
+        QString why;
+        m_window->selectGoal("me_2ch");
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_near.teemodel", nearEverywhere), &why), qPrintable(why));
+        guidanceIn(GuidanceMode::Search);
+        const std::array<double, 5> search = m_window->guidance();
+        QCOMPARE(std::count(search.begin(), search.end(), 0.0), std::ptrdiff_t(4));  // one DOF at a time
+        guidanceIn(GuidanceMode::Hybrid);
+        QVERIFY(m_window->guidance() == search);
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_far.teemodel", farEverywhere), &why), qPrintable(why));
+        guidanceIn(GuidanceMode::Actor);
+        const std::array<double, 5> actor = m_window->guidance();
+        QVERIFY(actor != search);
+        guidanceIn(GuidanceMode::Hybrid);
+        QVERIFY(m_window->guidance() == actor);
+        // Without a calibration the hybrid is not offered: the menu greys it out, and asked
+        // for it the window guides by the critic search.
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_test_policy.teemodel"), &why), qPrintable(why));
+        m_window->setGuidanceMode(GuidanceMode::Hybrid);
+        QVERIFY(m_window->guidanceMode() == GuidanceMode::Search);
+        auto* modeBox = m_window->findChild<QComboBox*>("guide_mode");
+        const auto* items = modeBox ? qobject_cast<QStandardItemModel*>(modeBox->model()) : nullptr;
+        QVERIFY(items && !items->item(modeBox->findData(int(GuidanceMode::Hybrid)))->isEnabled());
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->guidanceBusy(), testing::kAsyncWaitMs);
+        m_window->selectGoal("");
+    }
+
     void theConfidenceMeterShowsTheBandAndUnsureGuidanceHidesTheArrows() {
         // A policy calibrated so that every score is "at the goal": the meter lights that band
         // and the arrows are drawn.
@@ -386,7 +428,7 @@ private Q_SLOTS:
         // The guidance the calibration chose for a model is the window's default (the
         // critic search without a choice); a malformed choice refuses the model, naming it.
         eval::GuidanceChoice actorFirst;
-        actorFirst.search = false;
+        actorFirst.mode = eval::GuidanceMode::Actor;
         actorFirst.actor = {0.8, 6, 2, 10};
         actorFirst.critic = {0.6, 7, 2, 10};
         const QString choicePath = smallPolicy("ui_actor_first.teemodel", sure);
@@ -399,15 +441,15 @@ private Q_SLOTS:
         rewrite(actorFirst.toJson());
         auto* modeBox = m_window->findChild<QComboBox*>("guide_mode");
         QVERIFY(modeBox);
-        QVERIFY(m_window->criticSearch());
+        QVERIFY(m_window->guidanceMode() == eval::GuidanceMode::Search);
         QVERIFY2(m_window->loadPolicy(choicePath, &why), qPrintable(why));
-        QVERIFY(!m_window->criticSearch());
-        QCOMPARE(modeBox->currentData().toBool(), false);
+        QVERIFY(m_window->guidanceMode() == eval::GuidanceMode::Actor);
+        QCOMPARE(modeBox->currentData().toInt(), int(eval::GuidanceMode::Actor));
         auto* policyLabel = m_window->findChild<QLabel*>("policy_label");
         QVERIFY(policyLabel);
         QVERIFY2(policyLabel->text().contains("default guidance: actor (validation: 80 %"), qPrintable(policyLabel->text()));
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_sure.teemodel", sure), &why), qPrintable(why));
-        QVERIFY(m_window->criticSearch());
+        QVERIFY(m_window->guidanceMode() == eval::GuidanceMode::Search);
         Json badChoice = actorFirst.toJson();
         badChoice["mode"] = "both";
         rewrite(badChoice);
@@ -494,7 +536,7 @@ private Q_SLOTS:
             QVERIFY2(m_window->policyWarning().isEmpty(), qPrintable(m_window->policyWarning()));
         // The guidance the model's calibration chose (the critic search for a model without one).
         const auto choice = eval::recordedGuidance(header.value("extra", Json::object()), shipped.toStdString());
-        QCOMPARE(m_window->criticSearch(), !choice || choice->search);
+        QVERIFY(m_window->guidanceMode() == (choice ? choice->mode : eval::GuidanceMode::Search));
         // Fixed starts around each standard view of this test patient (never trained on), as
         // in the evaluation: the autopilot's steps (the model's training episode length, as
         // the evaluation gives it) must end closer to the goals than they started, on average.

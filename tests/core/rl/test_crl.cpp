@@ -16,6 +16,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <set>
 
 using namespace teesim;
@@ -216,6 +217,33 @@ private Q_SLOTS:
             distinct.insert(actor[i]);
         }
         QVERIFY(distinct.size() > 1);  // the rows are the rows' own actions, not one repeated
+        // The hybrid: the search's move where the row's goal score reaches the threshold, the
+        // actor's elsewhere; a threshold between the rows' scores splits them.
+        std::vector<double> scores;
+        for (size_t i = 0; i < obs.size(); ++i) scores.push_back(agent.guide(obs[i], goals[i], true).goalScore);
+        std::vector<double> sorted = scores;
+        std::sort(sorted.begin(), sorted.end());
+        const double mid = 0.5 * (sorted[3] + sorted[4]);
+        QVERIFY(sorted[3] < sorted[4]);
+        const auto hybrid = agent.actHybridBatch(obs, goals, mid);
+        int searched = 0;
+        for (size_t i = 0; i < obs.size(); ++i) {
+            const CrlAgent::Guidance g = agent.guideHybrid(obs[i], goals[i], mid);
+            QCOMPARE(g.searched, scores[i] >= mid);
+            QCOMPARE(g.goalScore, scores[i]);
+            searched += g.searched;
+            const auto& expected = g.searched ? search[i] : actor[i];
+            for (int d = 0; d < 5; ++d) {
+                QVERIFY(std::abs(hybrid[i][size_t(d)] - expected[size_t(d)]) < 1e-5f);
+                QVERIFY(std::abs(g.action[size_t(d)] - expected[size_t(d)]) < 1e-5);
+            }
+        }
+        QCOMPARE(searched, 5);
+        const double inf = std::numeric_limits<double>::infinity();
+        QVERIFY(agent.actHybridBatch(obs, goals, -inf) == search);
+        const auto never = agent.actHybridBatch(obs, goals, inf);
+        for (size_t i = 0; i < obs.size(); ++i)
+            for (int d = 0; d < 5; ++d) QVERIFY(std::abs(never[i][size_t(d)] - actor[i][size_t(d)]) < 1e-5f);
     }
 
     void presetsDiffer() {

@@ -12,6 +12,8 @@
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
 #include "test_util.h"
+
+#include <limits>
 #include "views/view_catalogue.h"
 
 #include <QtTest/QtTest>
@@ -581,31 +583,59 @@ private Q_SLOTS:
             }
             return v;
         };
-        auto result = [&](int actorReached, double actorDeg, int searchReached, double searchDeg) {
+        auto result = [&](int actorReached, double actorDeg, int searchReached, double searchDeg, int hybridReached = 0, double hybridDeg = 0) {
             eval::EvalResult r;
             for (auto part : {episodes("actor", actorReached, 100, actorDeg, "P1"), episodes("critic search", searchReached, 100, searchDeg, "P2"),
-                              episodes("stay still", 100, 100, 0.0, "P3")})
+                              episodes("stay still", 100, 100, 0.0, "P3"), episodes("hybrid", hybridReached, 100, hybridDeg, "P4")})
                 r.episodes.insert(r.episodes.end(), part.begin(), part.end());
             return r;
         };
+        using eval::GuidanceMode;
         eval::GuidanceChoice c = eval::chooseGuidance(result(80, 9, 70, 5), "actor", "critic search");
-        QVERIFY(!c.search);
+        QVERIFY(c.mode == GuidanceMode::Actor && !c.hybrid);
         QCOMPARE(c.actor.reached, 0.8);
         QCOMPARE(c.critic.reached, 0.7);
         QCOMPARE(c.actor.episodes, 100);
         QCOMPARE(c.patients, 2);  // the other policies' episodes are not counted
         QVERIFY2(c.summary().find("actor") == 0 && c.summary().find("80 %") != std::string::npos, c.summary().c_str());
-        QVERIFY(eval::chooseGuidance(result(70, 5, 80, 9), "actor", "critic search").search);
+        QVERIFY(eval::chooseGuidance(result(70, 5, 80, 9), "actor", "critic search").mode == GuidanceMode::Search);
         // A tie in reached goals: the lower angle error.
-        QVERIFY(eval::chooseGuidance(result(80, 5, 80, 9), "actor", "critic search").search == false);
-        QVERIFY(eval::chooseGuidance(result(80, 9, 80, 5), "actor", "critic search").search);
+        QVERIFY(eval::chooseGuidance(result(80, 5, 80, 9), "actor", "critic search").mode == GuidanceMode::Actor);
+        QVERIFY(eval::chooseGuidance(result(80, 9, 80, 5), "actor", "critic search").mode == GuidanceMode::Search);
         QVERIFY_THROWS_EXCEPTION(Error, eval::chooseGuidance(result(80, 9, 80, 5), "actor", "crl-ba"));
+        // With the hybrid: the most goals reached of the three, a tie to the lower angle error.
+        const eval::GuidanceChoice h = eval::chooseGuidance(result(70, 9, 60, 5, 85, 7), "actor", "critic search", "hybrid");
+        QVERIFY(h.mode == GuidanceMode::Hybrid && h.hybrid && h.hybrid->reached == 0.85);
+        QCOMPARE(h.patients, 3);
+        QVERIFY2(h.summary().find("hybrid (validation: 85 % of goals reached vs 70 % with the actor, 60 % with the critic search)") == 0,
+                 h.summary().c_str());
+        QVERIFY(h.markdown().find("| hybrid (default) | 85 % |") != std::string::npos);
+        QVERIFY(eval::chooseGuidance(result(70, 9, 80, 5, 80, 6), "actor", "critic search", "hybrid").mode == GuidanceMode::Search);
+        QVERIFY(eval::chooseGuidance(result(70, 9, 80, 7, 80, 6), "actor", "critic search", "hybrid").mode == GuidanceMode::Hybrid);
+        QVERIFY(eval::chooseGuidance(result(90, 9, 80, 5, 85, 6), "actor", "critic search", "hybrid").mode == GuidanceMode::Actor);
+        QVERIFY_THROWS_EXCEPTION(Error, eval::chooseGuidance(result(70, 9, 80, 7), "actor", "critic search", "hybrids"));
+        // The guidances' thresholds for the agent's guideHybrid: the hybrid's is the calibration's "at the goal".
+        eval::GoalConfidence cal;
+        cal.closerScore = 12.5;
+        cal.atGoalScore = 15;
+        QCOMPARE(eval::searchFromScore(GuidanceMode::Hybrid, &cal), 15.0);
+        QVERIFY(eval::searchFromScore(GuidanceMode::Actor, nullptr) == std::numeric_limits<double>::infinity());
+        QVERIFY(eval::searchFromScore(GuidanceMode::Search, nullptr) == -std::numeric_limits<double>::infinity());
+        QVERIFY_THROWS_EXCEPTION(Error, eval::searchFromScore(GuidanceMode::Hybrid, nullptr));
+        QVERIFY(eval::guidanceModeFromKey("hybrid") == GuidanceMode::Hybrid);
+        QVERIFY(testing::errorOf([] { eval::guidanceModeFromKey("both"); }).find("actor, search, hybrid") != std::string::npos);
         // Recorded in a model's extra and read back; a malformed record names the field.
         c.split = "val";
         c.runs = 2;
         const Json extra{{eval::kDefaultGuidanceKey, c.toJson()}};
         const std::optional<eval::GuidanceChoice> back = eval::recordedGuidance(extra, "m.teemodel");
-        QVERIFY(back && !back->search && back->critic.reached == 0.7 && back->runs == 2 && back->split == "val");
+        QVERIFY(back && back->mode == GuidanceMode::Actor && back->critic.reached == 0.7 && back->runs == 2 && back->split == "val");
+        QVERIFY(!back->hybrid);  // records without the hybrid (models calibrated before it) still load
+        const std::optional<eval::GuidanceChoice> hBack = eval::recordedGuidance(Json{{eval::kDefaultGuidanceKey, h.toJson()}}, "h.teemodel");
+        QVERIFY(hBack && hBack->mode == GuidanceMode::Hybrid && hBack->hybrid && hBack->hybrid->reached == 0.85);
+        Json noHybrid = h.toJson();
+        noHybrid.erase("hybrid");
+        QVERIFY(testing::errorOf([&] { eval::GuidanceChoice::fromJson(noHybrid, "h"); }).find("hybrid") != std::string::npos);
         QVERIFY(!eval::recordedGuidance(Json{{"env_steps", 5}}, "m.teemodel"));
         Json bad = extra;
         bad[eval::kDefaultGuidanceKey]["mode"] = "both";
