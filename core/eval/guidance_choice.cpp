@@ -46,29 +46,29 @@ GuidanceScore scoreFromJson(const Json& j, const std::string& ctx) {
     return s;
 }
 
+// Each guidance's key in model files and its name for people.
+struct ModeNames {
+    GuidanceMode mode;
+    const char* key;
+    const char* name;
+};
+constexpr ModeNames kModes[] = {
+    {GuidanceMode::Actor, "actor", "actor"}, {GuidanceMode::Search, "search", "critic search"}, {GuidanceMode::Hybrid, "hybrid", "hybrid"}};
+
+const ModeNames& namesOf(GuidanceMode mode) {
+    for (const ModeNames& n : kModes)
+        if (n.mode == mode) return n;
+    throw Error("unknown guidance mode " + std::to_string(int(mode)));
+}
+
 } // namespace
 
-const char* guidanceModeName(GuidanceMode mode) {
-    switch (mode) {
-    case GuidanceMode::Actor: return "actor";
-    case GuidanceMode::Search: return "critic search";
-    case GuidanceMode::Hybrid: return "hybrid";
-    }
-    return "?";
-}
-
-const char* guidanceModeKey(GuidanceMode mode) {
-    switch (mode) {
-    case GuidanceMode::Actor: return "actor";
-    case GuidanceMode::Search: return "search";
-    case GuidanceMode::Hybrid: return "hybrid";
-    }
-    return "?";
-}
+const char* guidanceModeName(GuidanceMode mode) { return namesOf(mode).name; }
+const char* guidanceModeKey(GuidanceMode mode) { return namesOf(mode).key; }
 
 GuidanceMode guidanceModeFromKey(const std::string& key) {
-    for (GuidanceMode m : {GuidanceMode::Actor, GuidanceMode::Search, GuidanceMode::Hybrid})
-        if (key == guidanceModeKey(m)) return m;
+    for (const ModeNames& n : kModes)
+        if (key == n.key) return n.mode;
     throw Error("unknown guidance \"" + key + "\" (valid: actor, search, hybrid)");
 }
 
