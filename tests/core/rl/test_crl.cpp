@@ -388,10 +388,11 @@ private Q_SLOTS:
         const std::string renamedPath = writeBytes("renamed.teemodel", renamed);
         const std::string refused = errorOf([&] { b.load(renamedPath); });
         QVERIFY2(refused.find("corrupt model weights") != std::string::npos && refused.find("Module/") != std::string::npos, refused.c_str());
-        // Models of earlier releases hold libtorch's archive: format 2 (the shipped LAA model,
-        // saved by an earlier release), and format 1 (no archive length, no checksum) still
-        // load, with the same weights.
-        const std::string shipped = shippedModelPath("laa");
+        // Models of earlier releases hold libtorch's archive: format 2 (a model an earlier
+        // release shipped, kept as a test file), and format 1 (no archive length, no checksum)
+        // still load, with the same weights.
+        const std::string shipped = (std::filesystem::path(resourceDir()).parent_path() / "tests" / "data" / "model-format2.teemodel").string();
+        QVERIFY2(std::filesystem::exists(shipped), shipped.c_str());
         std::string v2;
         {
             std::ifstream in(shipped, std::ios::binary);
