@@ -846,6 +846,17 @@ struct SharedModel {
     std::shared_ptr<std::mutex> mutex = std::make_shared<std::mutex>();
 };
 
+// The goal score from which `mode` takes the critic search's move for the model at `path`
+// (eval::searchFromScore with the calibration in its header `extra`); the hybrid without a
+// calibration is a usage error naming the remedy.
+double searchFromScoreOf(eval::GuidanceMode mode, const Json& extra, const std::string& path, const std::string& option) {
+    if (mode != eval::GuidanceMode::Hybrid) return eval::searchFromScore(mode, nullptr);
+    if (!extra.contains(eval::kGoalConfidenceKey))
+        throw UsageError(path + ": " + option + " needs a calibrated model (tee-cli calibrate --model " + path + ")");
+    const eval::GoalConfidence cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
+    return eval::searchFromScore(mode, &cal);
+}
+
 // Models as one evaluation policy: `byView` maps a goal view to its model ("" for every
 // view: a goal-conditioned model). `mode`: the actor, the critic-guided action selection, or
 // the hybrid of both (the search from goal score `nearScore` up). It acts for one episode
@@ -1032,13 +1043,7 @@ int cmdEval(const std::vector<std::string>& argv) {
                     policies.push_back(modelPolicy(name, {{"", model}}));
                     continue;
                 }
-                double nearScore = 0;
-                if (g == eval::GuidanceMode::Hybrid) {
-                    if (!extra.contains(eval::kGoalConfidenceKey))
-                        throw UsageError(path + ": --guidance hybrid needs a calibrated model (tee-cli calibrate --model " + path + ")");
-                    const auto cal = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path + ": goal_confidence");
-                    nearScore = eval::searchFromScore(g, &cal);
-                }
+                const double nearScore = searchFromScoreOf(g, extra, path, "--guidance hybrid");
                 policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
             }
         }
@@ -1360,12 +1365,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
                                         : args.has("hybrid") ? eval::GuidanceMode::Hybrid
                                         : recorded           ? recorded->mode
                                                              : eval::GuidanceMode::Search;
-        std::optional<eval::GoalConfidence> cal;
-        if (policy.extra.contains(eval::kGoalConfidenceKey))
-            cal = eval::GoalConfidence::fromJson(policy.extra[eval::kGoalConfidenceKey], modelPath + ": goal_confidence");
-        if (mode == eval::GuidanceMode::Hybrid && !cal)
-            throw UsageError(modelPath + ": --hybrid needs a calibrated model (tee-cli calibrate --model " + modelPath + ")");
-        searchFrom = eval::searchFromScore(mode, cal ? &*cal : nullptr);
+        searchFrom = searchFromScoreOf(mode, policy.extra, modelPath, "--hybrid");
         guide = std::string("the policy's ") + eval::guidanceModeName(mode) + " (" + modelPath + ")";
     }
     const LoadedPatient lp = loadPatient(args);

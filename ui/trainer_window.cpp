@@ -568,7 +568,7 @@ void TrainerWindow::setExactHint(bool on) {
 }
 
 void TrainerWindow::setGuidanceMode(eval::GuidanceMode mode) {
-    // The hybrid needs the model's calibration (its "closer" threshold).
+    // The hybrid needs the model's calibration (its "at the goal" threshold).
     const bool hybridUsable = m_confidence.has_value();
     if (auto* items = qobject_cast<QStandardItemModel*>(m_guideModeBox->model()))
         if (QStandardItem* item = items->item(m_guideModeBox->findData(int(eval::GuidanceMode::Hybrid))))
