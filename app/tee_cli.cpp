@@ -1,5 +1,6 @@
 // tee-cli: the headless front end of the TEE trainer core (simulate, plan, cohort, bench).
 
+#include "cli_goals.h"
 #include "cli_report.h"
 #include "training/expert_path.h"
 #include "video/navigation_video.h"
@@ -96,6 +97,7 @@ const char* kMainUsage =
     "  bench      simulation and learner speed figures\n"
     "  navigate   an autopilot run from one view to another, optionally as a video\n"
     "  calibrate  calibrate a policy's goal-confidence meter on the validation split\n"
+    "  goals      a goals file of bookmarks at held-out views on a split's patients (eval --goals custom)\n"
     "  report     a trainee's instructor report (PDF) from the trainer's progress database\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
@@ -1423,6 +1425,7 @@ int main(int argc, char** argv) {
         {"bench", {cmdBench, kBenchUsage}},
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
         {"calibrate", {cmdCalibrate, kCalibrateUsage}},
+        {"goals", {app::cmdGoals, app::kGoalsUsage}},
         {"report", {app::cmdReport, app::kReportUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {

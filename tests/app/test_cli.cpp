@@ -68,7 +68,7 @@ private Q_SLOTS:
     }
 
     void everySubcommandHasHelp() {
-        for (const char* cmd : {"simulate", "plan", "cohort", "train", "eval", "average", "bench", "calibrate"}) {
+        for (const char* cmd : {"simulate", "plan", "cohort", "train", "eval", "average", "bench", "calibrate", "goals"}) {
             const Result r = run({cmd, "--help"});
             QCOMPARE(r.code, 0);
             QVERIFY(r.out.startsWith("usage: tee-cli"));
@@ -437,6 +437,44 @@ private Q_SLOTS:
         r = run({"cohort", "list", "--cohort", "laa"});
         QCOMPARE(r.code, 0);
         QCOMPARE(r.out.count(" train\n"), 21);
+    }
+
+    void goalsWritesAProtocolOfBookmarksAtPlannedViews() {
+        QTemporaryDir dir;
+        const QString file = dir.filePath("protocol/goals.json");
+        Result r = run({"goals", "--out", file, "--patients", "1", "--views", "me_laa,TG Mid SAX"});
+        QVERIFY2(r.code == 0 && r.out.contains("2 goals on 1 patients"), qPrintable(r.out + r.err));
+        // The trainer's format, read as eval reads it: each goal at its view's planned pose on the
+        // split's first patient, with a saved-goal-sized image.
+        const training::CustomGoals goals = training::loadCustomGoals(file.toStdString());
+        QCOMPARE(int(goals.goals.size()), 2);
+        r = run({"plan", "--json", dir.filePath("plan.json")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QJsonObject plan = QJsonDocument::fromJson(readAll(dir.filePath("plan.json"))).object();
+        std::map<std::string, QJsonObject> planned;
+        for (const auto& row : plan["views"].toArray()) planned[row.toObject()["name"].toString().toStdString()] = row.toObject()["state"].toObject();
+        const char* names[] = {"ME LAA", "TG Mid SAX"};
+        for (int i = 0; i < 2; ++i) {
+            const training::CustomGoal& g = goals.goals[size_t(i)];
+            QCOMPARE(g.patient, std::string("P006"));
+            QCOMPARE(g.name, std::string(names[i]) + " P006");
+            QVERIFY(g.hasPose());
+            const QJsonObject s = planned.at(names[i]);
+            QVERIFY(std::abs(g.pose->advanceMm - s["advance_mm"].toDouble()) < 1e-6);
+            QVERIFY(std::abs(g.pose->omniplaneDeg - s["omniplane_deg"].toDouble()) < 1e-6);
+            const QImage img(QString::fromStdString(goals.imagePath(g)));
+            QCOMPARE(img.width(), 256);
+        }
+        // An existing file is never overwritten; an unknown view is a usage error.
+        const QByteArray before = readAll(file);
+        r = run({"goals", "--out", file, "--patients", "1"});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("exists"), qPrintable(r.err));
+        QVERIFY(readAll(file) == before);
+        r = run({"goals", "--out", dir.filePath("other.json"), "--views", "me_4ch,no_such_view"});
+        QCOMPARE(r.code, 2);
+        QVERIFY2(r.err.contains("'no_such_view'"), qPrintable(r.err));
+        QVERIFY(!QFile::exists(dir.filePath("other.json")));
     }
 
     void reportWritesATraineesPdf() {

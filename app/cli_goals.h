@@ -1,0 +1,16 @@
+#pragma once
+// tee-cli goals: a goals file of bookmarks at views the policy never trained around, on the
+// patients of a split, for `tee-cli eval --goals custom` and the trainer's goal menu.
+
+#include <string>
+#include <vector>
+
+namespace teesim::app {
+
+extern const char* kGoalsUsage;
+// The library views the protocol file holds by default: outside the shipped policy's
+// training views (and ME 5CH, the seed's own held-out view), reachable by every patient.
+const std::vector<std::string>& heldOutGoalViews();
+int cmdGoals(const std::vector<std::string>& argv);
+
+} // namespace teesim::app
