@@ -45,6 +45,7 @@ PatientGoals patientGoals(const env::PatientBank& bank, const std::string& cohor
         g.cohort = cohort;
         g.patient = patientId;
         g.pose = state->second;
+        g.view = v->id;
         out.goals.push_back(g);
         out.images.push_back(ctx->simulator->renderBmode(ctx->kinematics->forward(state->second).plane, kProtocolGoalImagePx,
                                                          kProtocolGoalImagePx, 0));

@@ -258,7 +258,9 @@ const char* kEvalUsage =
     "  --cross-steps N     steps per cross episode [64]\n"
     "  --goal-file PATH    the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
     "                      (~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
-    "                      own patient, episodes from starts around it; image-only goals are listed, not run\n"
+    "                      own patient, episodes from starts around it; image-only goals are listed, not run;\n"
+    "                      bookmarks at library views (tee-cli goals) are tabled per view, the goal's name\n"
+    "                      in episodes.csv's start_view\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
     "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [2024]\n";

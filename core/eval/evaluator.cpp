@@ -183,7 +183,9 @@ void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::Pa
             spec.startView = g.name;
             spec.goal = ctx->limits.clamp(*g.pose);
             spec.start = env::perturb(spec.goal, config.env.startPerturbation, ctx->limits, rng);
-            jobs.push_back({"custom", g.name, g.patient, r, spec});
+            // A bookmark at a library view is tabled with the others at that view; the goal's
+            // name stays in the episode's start view.
+            jobs.push_back({"custom", g.view.empty() ? g.name : g.view, g.patient, r, spec});
         }
     }
     if (measurable == 0)

@@ -18,7 +18,7 @@ namespace fs = std::filesystem;
 
 namespace {
 const std::set<std::string> kTopFields = {"format", "version", "goals"};
-const std::set<std::string> kGoalFields = {"name", "cohort", "patient", "pose", "image", "source", "created"};
+const std::set<std::string> kGoalFields = {"name", "cohort", "patient", "pose", "view", "image", "source", "created"};
 
 // A plain file name in the goals' folder (no path parts: a goals file never points elsewhere).
 void checkImageName(const std::string& name, const std::string& context) {
@@ -50,6 +50,9 @@ CustomGoal parseGoal(const Json& g, const std::string& context) {
     } else if (!out.patient.empty()) {
         throwFieldError(context, "pose", "is missing: a goal on a patient needs its pose (an image-only goal names no patient)");
     }
+    optionalField(g, "view", out.view, context);
+    if (g.contains("view") && out.view.empty()) throwFieldError(context, "view", "must name a library view (e.g. me_laa)");
+    if (!out.view.empty() && !out.pose) throwFieldError(context, "view", "needs a pose: a goal at a library view is on a patient");
     out.image = requireField<std::string>(g, "image", context);
     checkImageName(out.image, context);
     optionalField(g, "source", out.source, context);
@@ -114,6 +117,7 @@ Json customGoalsToJson(const CustomGoals& goals) {
             j["cohort"] = g.cohort;
             j["patient"] = g.patient;
             j["pose"] = g.pose->toArray();
+            if (!g.view.empty()) j["view"] = g.view;
         }
         if (!g.source.empty()) j["source"] = g.source;
         if (!g.created.empty()) j["created"] = g.created;

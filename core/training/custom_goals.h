@@ -11,7 +11,9 @@
 //     {"name": "Screenshot", "image": "goal-2.png", "source": "/home/me/shot.png", ...}]}
 //
 // "pose" (advance mm, rotation, omniplane, anteflexion, lateral flexion in degrees) is the
-// ground truth on "patient"; a goal without it is image-only.
+// ground truth on "patient"; a goal without it is image-only. An optional "view" (a library
+// view id, with a pose) marks a bookmark at that view: `tee-cli goals` writes them, and eval
+// tables such goals per view.
 
 #include "common/json_util.h"
 #include "probe/probe_state.h"
@@ -37,6 +39,7 @@ struct CustomGoal {
     std::string cohort = "default";        // the patient's cohort (pose goals)
     std::string patient;                   // the patient the pose is on ("" for an image-only goal)
     std::optional<probe::ProbeState> pose; // the ground truth; none: image only ("no ground-truth pose")
+    std::string view;                      // the library view id a protocol goal bookmarks (tee-cli goals; needs a pose), else ""
     std::string image;                     // PNG file name, relative to the goals file's folder
     std::string source;                    // where an image-only goal's image came from
     std::string created;                   // ISO 8601 UTC

@@ -270,6 +270,10 @@ private Q_SLOTS:
             g.patient = "P006";
             g.pose = probe::ProbeState{40, 10, 30, 5, 0};
             training::addCustomGoal(goals, g, img);
+            training::CustomGoal atView = g;  // a protocol bookmark (tee-cli goals): tabled under its view
+            atView.name = "ME 2CH P006";
+            atView.view = "me_2ch";
+            training::addCustomGoal(goals, atView, img);
             training::CustomGoal shot;
             shot.name = "screenshot";
             training::addCustomGoal(goals, shot, img);
@@ -281,6 +285,8 @@ private Q_SLOTS:
         QVERIFY2(r.out.contains("Custom goals") && r.out.contains("| crl-ba |"), qPrintable(r.out));
         QVERIFY2(r.out.contains("Not evaluated") && r.out.contains("screenshot"), qPrintable(r.out));
         QCOMPARE(QString(readAll(custom + "/episodes.csv")).count(",custom,bookmark,"), 2 * 3);
+        QCOMPARE(QString(readAll(custom + "/episodes.csv")).count(",custom,me_2ch,P006,ME 2CH P006,"), 2 * 3);
+        QVERIFY2(r.out.contains("| custom | me_2ch | crl-ba |"), qPrintable(r.out));
         r = run_({"eval", "--goals", "custom", "--out", custom});
         QCOMPARE(r.code, 2);
         QVERIFY2(r.err.contains("--goal-file"), qPrintable(r.err));
@@ -458,6 +464,7 @@ private Q_SLOTS:
             const training::CustomGoal& g = goals.goals[size_t(i)];
             QCOMPARE(g.patient, std::string("P006"));
             QCOMPARE(g.name, std::string(names[i]) + " P006");
+            QCOMPARE(g.view, std::string(i == 0 ? "me_laa" : "tg_mid_sax"));
             QVERIFY(g.hasPose());
             const QJsonObject s = planned.at(names[i]);
             QVERIFY(std::abs(g.pose->advanceMm - s["advance_mm"].toDouble()) < 1e-6);

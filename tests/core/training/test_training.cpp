@@ -238,6 +238,7 @@ private Q_SLOTS:
         pose.name = "bookmark";
         pose.patient = "P006";
         pose.pose = probe::ProbeState{30, 5, 60, 4, -2};
+        pose.view = "me_laa";
         const CustomGoal stored = addCustomGoal(goals, pose, img);
         QVERIFY(fs::exists(goals.imagePath(stored)));
         QVERIFY(!stored.created.empty());
@@ -253,6 +254,8 @@ private Q_SLOTS:
         QCOMPARE(int(back.goals.size()), 2);
         QVERIFY(back.find("bookmark")->hasPose() && *back.find("bookmark")->pose == *pose.pose);
         QVERIFY(!back.find("screenshot")->hasPose());
+        QCOMPARE(back.find("bookmark")->view, std::string("me_laa"));
+        QVERIFY(back.find("screenshot")->view.empty());
         QCOMPARE(int(back.forPatient("default", "P006").size()), 2);  // its own pose goal and every image goal
         QCOMPARE(int(back.forPatient("default", "P007").size()), 1);
         const cv::Mat read = readGoalImage(back.imagePath(*back.find("bookmark")));
@@ -277,6 +280,9 @@ private Q_SLOTS:
         QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P99999", "pose": [1, 2, 3, 4, 5]}]})"),
                          "field 'patient'"));
         QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P006"}]})"), "field 'pose'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "view": "me_laa"}]})"), "field 'view'"));
+        QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png", "patient": "P006", "pose": [1, 2, 3, 4, 5], "view": ""}]})"),
+                         "field 'view'"));
         QVERIFY(contains(refusal(head + R"({"name": "a", "image": "a.png"}, {"name": "a", "image": "b.png"}]})"),
                          "goal 2 'a': field 'name'"));
         // A file whose image went missing is refused naming the image.
