@@ -11,16 +11,12 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
-#include <thread>
 
 namespace teesim::app {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-// The same size as the trainer's "Save as goal" images.
-constexpr int kProtocolGoalImagePx = 256;
 
 struct PatientGoals {
     std::vector<training::CustomGoal> goals;
@@ -47,10 +43,17 @@ PatientGoals patientGoals(const env::PatientBank& bank, const std::string& cohor
         g.pose = state->second;
         g.view = v->id;
         out.goals.push_back(g);
-        out.images.push_back(ctx->simulator->renderBmode(ctx->kinematics->forward(state->second).plane, kProtocolGoalImagePx,
-                                                         kProtocolGoalImagePx, 0));
+        out.images.push_back(ctx->simulator->renderBmode(ctx->kinematics->forward(state->second).plane, training::kBookmarkImagePx,
+                                                         training::kBookmarkImagePx, 0));
     }
     return out;
+}
+
+// The library views the protocol file holds by default: outside the shipped policy's
+// training views (and ME 5CH, the seed's own held-out view), reachable by every patient.
+const std::vector<std::string>& heldOutGoalViews() {
+    static const std::vector<std::string> views = {"me_laa", "me_asc_aortic_lax", "me_asc_aortic_sax", "tg_mid_sax", "desc_aortic_sax"};
+    return views;
 }
 
 } // namespace
@@ -71,11 +74,6 @@ const char* kGoalsUsage =
     "  --views LIST        comma-separated view ids or names\n"
     "                      [me_laa,me_asc_aortic_lax,me_asc_aortic_sax,tg_mid_sax,desc_aortic_sax]\n"
     "  --threads N         patients prepared in parallel [2]\n";
-
-const std::vector<std::string>& heldOutGoalViews() {
-    static const std::vector<std::string> views = {"me_laa", "me_asc_aortic_lax", "me_asc_aortic_sax", "tg_mid_sax", "desc_aortic_sax"};
-    return views;
-}
 
 int cmdGoals(const std::vector<std::string>& argv) {
     const Args args(argv, {"out", "cohort", "split", "patients", "views", "threads"}, {"help"});
@@ -109,15 +107,19 @@ int cmdGoals(const std::vector<std::string>& argv) {
     ThreadPool pool(threads - 1);
     pool.parallelFor(int(ids.size()), [&](int i) { perPatient[size_t(i)] = patientGoals(bank, cohort->config().name, ids[size_t(i)], viewList); });
 
-    training::CustomGoals goals;
-    goals.path = out;
+    std::vector<training::CustomGoal> all;
+    std::vector<cv::Mat> images;
     size_t skipped = 0;
     for (size_t i = 0; i < ids.size(); ++i) {
-        for (size_t k = 0; k < perPatient[i].goals.size(); ++k) training::addCustomGoal(goals, perPatient[i].goals[k], perPatient[i].images[k]);
+        all.insert(all.end(), perPatient[i].goals.begin(), perPatient[i].goals.end());
+        images.insert(images.end(), perPatient[i].images.begin(), perPatient[i].images.end());
         for (const auto& s : perPatient[i].skipped) std::fprintf(stderr, "tee-cli goals: %s: %s left out\n", ids[i].c_str(), s.c_str());
         skipped += perPatient[i].skipped.size();
     }
-    if (goals.goals.empty()) throw Error("no patient of the split can show any of the views named; nothing written");
+    if (all.empty()) throw Error("no patient of the split can show any of the views named; nothing written");
+    training::CustomGoals goals;
+    goals.path = out;
+    training::addCustomGoals(goals, std::move(all), images);
     std::printf("%zu goals on %zu patients of the %s cohort's %s split (%zu left out) -> %s\n", goals.goals.size(), ids.size(),
                 cohort->config().name.c_str(), split.c_str(), skipped, out.c_str());
     return 0;

@@ -8,9 +8,6 @@
 namespace teesim::app {
 
 extern const char* kGoalsUsage;
-// The library views the protocol file holds by default: outside the shipped policy's
-// training views (and ME 5CH, the seed's own held-out view), reachable by every patient.
-const std::vector<std::string>& heldOutGoalViews();
 int cmdGoals(const std::vector<std::string>& argv);
 
 } // namespace teesim::app

@@ -27,8 +27,6 @@ namespace teesim::ui {
 
 namespace {
 constexpr const char* kSavedGoalsHeading = "— Saved goals —";
-// The stored image of a saved goal: rendered at this size (the observation is cut from it).
-constexpr int kSavedGoalImagePx = 256;
 } // namespace
 
 QToolButton* TrainerWindow::buildCustomGoalButton(QWidget* parent) {
@@ -144,7 +142,7 @@ bool TrainerWindow::saveCurrentAsGoal(const QString& name, QString* error) {
     g.pose = m_state;
     try {
         const cv::Mat image =
-            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, kSavedGoalImagePx, kSavedGoalImagePx, 0);
+            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, training::kBookmarkImagePx, training::kBookmarkImagePx, 0);
         training::addCustomGoal(m_customGoals, g, image);
     } catch (const std::exception& e) {
         return fail(QString::fromUtf8(e.what()));

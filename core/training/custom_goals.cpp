@@ -127,28 +127,63 @@ Json customGoalsToJson(const CustomGoals& goals) {
 }
 
 CustomGoal addCustomGoal(CustomGoals& goals, CustomGoal goal, const cv::Mat& image) {
+    return addCustomGoals(goals, {std::move(goal)}, {image}).front();
+}
+
+namespace {
+// Refuses a goal that cannot be stored: its name (empty, too long, taken) or its image.
+void checkNewGoal(const CustomGoals& goals, const std::set<std::string>& batchNames, const CustomGoal& goal, const cv::Mat& image) {
     if (goal.name.empty() || goal.name.size() > kMaxGoalNameChars)
         throw Error("a goal's name must have 1 to " + std::to_string(kMaxGoalNameChars) + " characters");
-    if (goals.find(goal.name)) throw Error("a goal named '" + goal.name + "' exists already in " + goals.path);
+    if (goals.find(goal.name) || batchNames.count(goal.name)) throw Error("a goal named '" + goal.name + "' exists already in " + goals.path);
     if (image.empty() || image.type() != CV_8UC1) throw Error("goal '" + goal.name + "': no image to store");
-    if (goals.path.empty()) throw Error("goal '" + goal.name + "': the goals file has no path");
-    fs::create_directories(fs::path(goals.path).parent_path());
-    // An image name no goal uses and no file has.
-    for (int n = int(goals.goals.size()) + 1;; ++n) {
-        goal.image = "goal-" + std::to_string(n) + ".png";
-        bool used = fs::exists(goals.imagePath(goal));
-        for (const auto& g : goals.goals) used |= g.image == goal.image;
-        if (!used) break;
+}
+
+// Names each goal's image "goal-<n>.png" with an n that no goal uses and no file has.
+void nameImages(const CustomGoals& goals, std::vector<CustomGoal>& added) {
+    std::set<std::string> used;
+    for (const auto& g : goals.goals) used.insert(g.image);
+    int n = int(goals.goals.size()) + 1;
+    for (auto& goal : added) {
+        for (;; ++n) {
+            goal.image = "goal-" + std::to_string(n) + ".png";
+            if (!used.count(goal.image) && !fs::exists(goals.imagePath(goal))) break;
+        }
+        used.insert(goal.image);
     }
-    if (goal.created.empty()) goal.created = utcTimestamp();
-    std::vector<unsigned char> png;
-    if (!cv::imencode(".png", image, png)) throw Error(goals.imagePath(goal) + ": cannot encode the goal image");
-    writeFileAtomic(goals.imagePath(goal), png);
-    CustomGoals next = goals;
-    next.goals.push_back(goal);
-    writeFileAtomic(goals.path, customGoalsToJson(next).dump(2) + "\n");
-    goals = std::move(next);
-    return goal;
+}
+} // namespace
+
+std::vector<CustomGoal> addCustomGoals(CustomGoals& goals, std::vector<CustomGoal> added, const std::vector<cv::Mat>& images) {
+    if (images.size() != added.size()) throw Error("addCustomGoals: " + std::to_string(added.size()) + " goals but " + std::to_string(images.size()) + " images");
+    std::set<std::string> batchNames;
+    for (size_t i = 0; i < added.size(); ++i) {
+        checkNewGoal(goals, batchNames, added[i], images[i]);
+        batchNames.insert(added[i].name);
+    }
+    if (goals.path.empty()) throw Error("the goals file has no path");
+    fs::create_directories(fs::path(goals.path).parent_path());
+    nameImages(goals, added);
+    const std::string created = utcTimestamp();
+    std::vector<std::string> written;
+    try {
+        for (size_t i = 0; i < added.size(); ++i) {
+            if (added[i].created.empty()) added[i].created = created;
+            std::vector<unsigned char> png;
+            if (!cv::imencode(".png", images[i], png)) throw Error(goals.imagePath(added[i]) + ": cannot encode the goal image");
+            writeFileAtomic(goals.imagePath(added[i]), png);
+            written.push_back(goals.imagePath(added[i]));
+        }
+        CustomGoals next = goals;
+        next.goals.insert(next.goals.end(), added.begin(), added.end());
+        writeFileAtomic(goals.path, customGoalsToJson(next).dump(2) + "\n");
+        goals = std::move(next);
+    } catch (...) {
+        std::error_code ec;
+        for (const auto& f : written) fs::remove(f, ec);
+        throw;
+    }
+    return added;
 }
 
 cv::Mat readGoalImage(const std::string& path) {

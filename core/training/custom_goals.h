@@ -33,6 +33,9 @@ inline constexpr int kGoalsFormatVersion = 1;
 inline constexpr int kMinGoalImagePx = 32;
 inline constexpr double kMinGoalImageStdGrey = 2.0;
 inline constexpr size_t kMaxGoalNameChars = 80;
+// The side of the square image a bookmark stores (the trainer's "Save as goal" and
+// `tee-cli goals`), larger than any observation so a goal can serve every model.
+inline constexpr int kBookmarkImagePx = 256;
 
 struct CustomGoal {
     std::string name;                      // unique in its file
@@ -69,6 +72,10 @@ Json customGoalsToJson(const CustomGoals& goals);
 // file; both atomic. A name already taken is refused (teesim::Error), nothing written.
 // Returns the stored goal.
 CustomGoal addCustomGoal(CustomGoals& goals, CustomGoal goal, const cv::Mat& image);
+// Adds many goals (images[i] is goals[i]'s) with one write of the file: every name and image
+// is checked first, then the images are written, then the file. On any failure nothing is
+// added, the file is as it was and the images written so far are removed.
+std::vector<CustomGoal> addCustomGoals(CustomGoals& goals, std::vector<CustomGoal> added, const std::vector<cv::Mat>& images);
 
 // Reads any image file as a goal image: grey, at least kMinGoalImagePx on its shorter side,
 // not blank. Throws teesim::Error naming the file and the problem.

@@ -250,6 +250,38 @@ private Q_SLOTS:
         const std::string before = loadJsonFile(goals.path).dump();
         QVERIFY_THROWS_EXCEPTION(Error, addCustomGoal(goals, pose, img));
         QCOMPARE(loadJsonFile(goals.path).dump(), before);
+        // A batch with a name repeated inside it, or a bad image, adds nothing: the file is as
+        // it was and no image of the batch is left behind.
+        auto imagesOnDisk = [&] {
+            int n = 0;
+            for (const auto& e : fs::directory_iterator(dir)) n += e.path().extension() == ".png";
+            return n;
+        };
+        CustomGoal first = pose, second = pose;
+        first.name = "batch 1";
+        second.name = "batch 2";
+        QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second, first}, {img, img, img}));
+        QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second}, {img, cv::Mat()}));
+        QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second}, {img}));
+        QCOMPARE(loadJsonFile(goals.path).dump(), before);
+        QCOMPARE(int(goals.goals.size()), 2);
+        QCOMPARE(imagesOnDisk(), 2);
+        {
+            // A good batch lands in one write, each goal with its own image.
+            CustomGoals other = loadCustomGoals((dir / "batch" / "goals.json").string());
+            const auto added = addCustomGoals(other, {first, second}, {img, img});
+            QCOMPARE(int(added.size()), 2);
+            QVERIFY(added[0].image != added[1].image && fs::exists(other.imagePath(added[1])));
+            QCOMPARE(int(loadCustomGoals(other.path).goals.size()), 2);
+            // A file that cannot be written (a folder in its place) leaves none of the images.
+            const fs::path blocked = dir / "blocked";
+            fs::create_directories(blocked / "goals.json");
+            CustomGoals none;
+            none.path = (blocked / "goals.json").string();
+            QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(none, {first, second}, {img, img}));
+            QVERIFY(none.goals.empty());
+            QCOMPARE(int(std::distance(fs::directory_iterator(blocked), fs::directory_iterator())), 1);
+        }
         const CustomGoals back = loadCustomGoals(goals.path);
         QCOMPARE(int(back.goals.size()), 2);
         QVERIFY(back.find("bookmark")->hasPose() && *back.find("bookmark")->pose == *pose.pose);
