@@ -3,6 +3,7 @@
 #include "common/error.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <optional>
 #include <set>
@@ -54,6 +55,17 @@ probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
     return ctx.limits.clamp(probe::ProbeState::fromArray(x));
 }
 
+bool NavigationEnv::withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const {
+    return stepsBetween(from, to, m_config.actionScale) <= m_config.episodeLength;
+}
+
+int stepsBetween(const probe::ProbeState& from, const probe::ProbeState& to, const probe::ActionScale& scale) {
+    const auto a = from.toArray(), b = to.toArray(), step = scale.toArray();
+    double steps = 0;
+    for (int d = 0; d < probe::ProbeState::kDof; ++d) steps = std::max(steps, std::abs(b[d] - a[d]) / step[d]);
+    return int(std::ceil(steps - 1e-9));
+}
+
 probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng) {
     auto a = s.toArray();
     const auto r = p.toArray();
@@ -97,10 +109,10 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     // (No draw when the mixture is off: the seed's episodes stay as they were.)
     const double u = m_config.crossViewGoalShare + m_config.randomGoalShare > 0 ? m_rng.uniform() : 1.0;
     if (u < m_config.crossViewGoalShare) {
-        // Another start view of the same patient.
+        // Another start view of the same patient, one the episode can reach.
         std::vector<std::string> others;
         for (const auto& v : m_config.startViews)
-            if (v != spec.startView && ctx->viewStates.count(v)) others.push_back(v);
+            if (v != spec.startView && ctx->viewStates.count(v) && withinReach(spec.start, ctx->viewStates.at(v))) others.push_back(v);
         spec.goal = others.empty() ? perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng)
                                    : ctx->viewStates.at(others[m_rng.below(others.size())]);
     } else if (u < m_config.crossViewGoalShare + m_config.randomGoalShare) {

@@ -30,6 +30,10 @@ struct Perturbation {
     }
 };
 
+// The fewest steps from one state to another (all DOFs move at once, each by at most its
+// action scale per step).
+int stepsBetween(const probe::ProbeState& from, const probe::ProbeState& to, const probe::ActionScale& scale);
+
 // s + U(-p, p) per DOF, clamped to the limits.
 probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng);
 
@@ -48,7 +52,9 @@ struct EnvConfig {
     bool goalAtView = false;
     // The goal mixture (goal-conditioned agents; the rest of the episodes are the seed's near
     // goals, a perturbation of the start): the share whose goal is another start view's pose of
-    // the same patient (view-to-view navigation), and the share whose goal is a random
+    // the same patient (view-to-view navigation; only views the episode can reach from its
+    // start, stepsBetween <= episodeLength, as start views from every station may be far apart),
+    // and the share whose goal is a random
     // reachable pose (uniform over the box the start views span, widened by twice the start
     // perturbation). Random goals near the held-out ME 5CH are redrawn.
     double crossViewGoalShare = 0.0;
@@ -129,6 +135,7 @@ public:
 
 private:
     probe::ProbeState randomReachable(const PatientContext& ctx);
+    bool withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const;
     void pickTwin(uint64_t episodeSeed);
     probe::ProbeState twinState(const probe::ProbeState& s) const;
     Observation observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin = true) const;

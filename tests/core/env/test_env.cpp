@@ -236,6 +236,40 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
     }
 
+    void crossGoalsAreViewsTheEpisodeCanReach() {
+        // Start views from every station (mid-oesophageal, transgastric, deep transgastric,
+        // upper oesophageal) are far apart: a view-to-view goal is only one the episode's steps
+        // can reach from its start, and a start with none in reach gets a near goal.
+        EnvConfig cfg;
+        cfg.startViews = {"me_4ch", "me_2ch", "tg_mid_sax", "deep_tg_lax", "ue_aortic_arch_lax"};
+        cfg.crossViewGoalShare = 1.0;
+        cfg.episodeLength = 40;
+        NavigationEnv env(bank(), twoPatients(), cfg, 11);
+        std::set<std::pair<std::string, std::string>> pairs;
+        for (int i = 0; i < 200; ++i) {
+            const EpisodeSpec e = env.sampleEpisode();
+            const auto ctx = bank()->get(e.patientId);
+            std::string goalView;
+            for (const auto& v : cfg.startViews)
+                if (ctx->viewStates.at(v) == e.goal) goalView = v;
+            if (goalView.empty()) continue;  // a near goal
+            QVERIFY2(stepsBetween(e.start, e.goal, cfg.actionScale) <= cfg.episodeLength, (e.startView + " -> " + goalView).c_str());
+            pairs.insert({e.startView, goalView});
+        }
+        QVERIFY(pairs.count({"me_4ch", "me_2ch"}) && pairs.count({"me_2ch", "me_4ch"}));
+        // The arch is 60 mm and more above the mid-oesophageal views and 150 mm above the
+        // stomach: never a goal from there in 40 steps of 2 mm.
+        for (const auto& [from, to] : pairs) {
+            QVERIFY2(!(from == "ue_aortic_arch_lax" && (to == "tg_mid_sax" || to == "deep_tg_lax")), (from + " -> " + to).c_str());
+            QVERIFY2(!(from == "me_4ch" && to == "deep_tg_lax"), (from + " -> " + to).c_str());
+        }
+        // The step count: the slowest DOF sets it.
+        probe::ProbeState a{100, 0, 0, 0, 0}, b{110, 12, 50, 0, 0};
+        QCOMPARE(stepsBetween(a, b, cfg.actionScale), 10);  // omniplane 50 deg at 5 deg a step
+        QCOMPARE(stepsBetween(b, a, cfg.actionScale), 10);
+        QCOMPARE(stepsBetween(a, a, cfg.actionScale), 0);
+    }
+
     void twinImagesShowTheOtherPatientAtTheEquivalentPose() {
         // Cross-patient goals in training: every observation also shows the episode's twin
         // patient at this state's offset from the reference view, and takes nothing from the
