@@ -227,6 +227,9 @@ const char* kEvalUsage =
     "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
     "and two trivial policies (stay still, uniformly random) on the same episodes; writes\n"
     "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
+    "For a calibrated model (tee-cli calibrate) it also tables what the trainer's goal-confidence\n"
+    "meter showed at each episode's first and last step (far, closer, at the goal, or unsure), and\n"
+    "how often it said \"at the goal\" where the episode missed (episodes.csv: start_meter, end_meter).\n"
     "Every finished chunk of 32 episodes goes to DIR/journal.jsonl as it ends: --resume continues\n"
     "a stopped evaluation from there (the same command again, with --resume) and ends with the\n"
     "results of one that never stopped.\n"
@@ -916,16 +919,8 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
     return p;
 }
 
-int cmdEval(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
-                                "cross-views", "cross-steps", "goal-file", "guidance"},
-                         {"help", "search", "resume"});
-    if (args.has("help")) {
-        std::cout << kEvalUsage;
-        return 0;
-    }
-    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
-    if (!args.has("out")) throw UsageError("eval needs --out DIR");
+// The evaluation's options (but the models and the output): goals, patients, cross views.
+eval::EvalConfig evalConfigOf(const app::Args& args) {
     eval::EvalConfig c;
     c.cohort = args.get("cohort", "default");
     anatomy::Cohort::byName(c.cohort);
@@ -959,6 +954,68 @@ int cmdEval(const std::vector<std::string>& argv) {
         if (std::count(c.crossViews.begin(), c.crossViews.end(), "me_5ch"))
             throw UsageError("--cross-views: me_5ch is a goal only (never a start: it is the unseen view)");
     }
+    return c;
+}
+
+// The model's rows: its actor unless --guidance says otherwise, and the search with --search.
+std::vector<eval::GuidanceMode> guidanceModesOf(const app::Args& args) {
+    std::vector<eval::GuidanceMode> guidances;
+    for (const auto& key : args.has("guidance") ? args.getList("guidance") : std::vector<std::string>{"actor"}) {
+        try {
+            const eval::GuidanceMode m = eval::guidanceModeFromKey(key);
+            if (std::find(guidances.begin(), guidances.end(), m) != guidances.end()) throw UsageError("--guidance: " + key + " twice");
+            guidances.push_back(m);
+        } catch (const UsageError&) {
+            throw;
+        } catch (const Error& e) {
+            throw UsageError(std::string("--guidance: ") + e.what());
+        }
+    }
+    if (guidances.empty()) throw UsageError("--guidance needs at least one of actor, search, hybrid");
+    if (args.has("search") && std::find(guidances.begin(), guidances.end(), eval::GuidanceMode::Search) == guidances.end())
+        guidances.push_back(eval::GuidanceMode::Search);
+    return guidances;
+}
+
+// The trainer's goal-confidence meter of a calibrated CRL model, read the way the trainer
+// reads it (the critic's goal score over the search's candidates); none for other models.
+eval::MeterFn modelMeter(const SharedModel& model, const Json& extra, const std::string& path) {
+    const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
+    if (!crl || !extra.contains(eval::kGoalConfidenceKey)) return {};
+    const eval::GoalConfidence cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
+    return [model, crl, cal](const cv::Mat& o, const cv::Mat& g) {
+        std::lock_guard lock(*model.mutex);
+        const double score = crl->guide(o.data, g.data, true).goalScore;
+        return cal.unsure(score) ? eval::MeterReading::Unsure : eval::MeterReading(int(cal.band(score)));
+    };
+}
+
+// results.md (the tables, under the warnings and the goals left out), episodes.csv and the plots.
+void writeEvalResults(const eval::EvalResult& r, const std::vector<std::string>& warnings, const std::string& out) {
+    std::string md = r.markdown();
+    if (!r.skippedGoals.empty()) {
+        std::string list;
+        for (const auto& g : r.skippedGoals) list += (list.empty() ? "" : ", ") + g;
+        md = "> Not evaluated (no ground-truth pose on this cohort's patients): " + list + ".\n\n" + md;
+    }
+    for (const auto& w : warnings) md = "> **Warning:** " + w + ".\n\n" + md;
+    std::printf("\n%s", md.c_str());
+    writeFileAtomic(out + "/results.md", md);
+    writeFileAtomic(out + "/episodes.csv", r.csv());
+    r.writePlots(out + "/errors_");
+}
+
+int cmdEval(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
+                                "cross-views", "cross-steps", "goal-file", "guidance"},
+                         {"help", "search", "resume"});
+    if (args.has("help")) {
+        std::cout << kEvalUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("out")) throw UsageError("eval needs --out DIR");
+    eval::EvalConfig c = evalConfigOf(args);
     std::vector<eval::NamedPolicy> policies;
     rl::setTorchThreads(1);
     // The environment of the first model's training run (episode length, action scale); every
@@ -1015,22 +1072,7 @@ int cmdEval(const std::vector<std::string>& argv) {
         return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
     };
     if ((args.has("search") || args.has("guidance")) && !args.has("model")) throw UsageError("--search and --guidance need --model");
-    // The model's rows: its actor unless --guidance says otherwise, and the search with --search.
-    std::vector<eval::GuidanceMode> guidances;
-    for (const auto& key : args.has("guidance") ? args.getList("guidance") : std::vector<std::string>{"actor"}) {
-        try {
-            const eval::GuidanceMode m = eval::guidanceModeFromKey(key);
-            if (std::find(guidances.begin(), guidances.end(), m) != guidances.end()) throw UsageError("--guidance: " + key + " twice");
-            guidances.push_back(m);
-        } catch (const UsageError&) {
-            throw;
-        } catch (const Error& e) {
-            throw UsageError(std::string("--guidance: ") + e.what());
-        }
-    }
-    if (guidances.empty()) throw UsageError("--guidance needs at least one of actor, search, hybrid");
-    if (args.has("search") && std::find(guidances.begin(), guidances.end(), eval::GuidanceMode::Search) == guidances.end())
-        guidances.push_back(eval::GuidanceMode::Search);
+    const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
     if (args.has("model")) {
         const std::vector<std::string> paths = args.getList("model");
         if (paths.empty()) throw UsageError("--model needs a file");
@@ -1042,13 +1084,15 @@ int cmdEval(const std::vector<std::string>& argv) {
             const std::string name = marked(
                 agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), extra);
             const SharedModel model{agent};
+            const eval::MeterFn meter = modelMeter(model, extra, path);
             for (const eval::GuidanceMode g : guidances) {
                 if (g == eval::GuidanceMode::Actor) {
                     policies.push_back(modelPolicy(name, {{"", model}}));
-                    continue;
+                } else {
+                    const double nearScore = searchFromScoreOf(g, extra, path, "--guidance hybrid");
+                    policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
                 }
-                const double nearScore = searchFromScoreOf(g, extra, path, "--guidance hybrid");
-                policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
+                policies.back().meter = meter;
             }
         }
     }
@@ -1085,17 +1129,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     } catch (const eval::JournalMismatchError& e) {
         throw UsageError(e.what());
     }
-    std::string md = r.markdown();
-    if (!r.skippedGoals.empty()) {
-        std::string list;
-        for (const auto& g : r.skippedGoals) list += (list.empty() ? "" : ", ") + g;
-        md = "> Not evaluated (no ground-truth pose on this cohort's patients): " + list + ".\n\n" + md;
-    }
-    for (const auto& w : warnings) md = "> **Warning:** " + w + ".\n\n" + md;
-    std::printf("\n%s", md.c_str());
-    writeFileAtomic(out + "/results.md", md);
-    writeFileAtomic(out + "/episodes.csv", r.csv());
-    r.writePlots(out + "/errors_");
+    writeEvalResults(r, warnings, out);
     std::printf("\nwritten: %s/results.md, %s/episodes.csv, %s/errors_*.png\n", out.c_str(), out.c_str(), out.c_str());
     return 0;
 }

@@ -64,6 +64,16 @@ void EvalConfig::validate() const {
     env.validate();
 }
 
+const char* meterName(MeterReading m) {
+    switch (m) {
+    case MeterReading::Far: return "far";
+    case MeterReading::Closer: return "closer";
+    case MeterReading::AtGoal: return "at the goal";
+    case MeterReading::Unsure: return "unsure";
+    default: return "";
+    }
+}
+
 NamedPolicy stayStillPolicy() {
     return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); },
             /*blind=*/true, {}};
@@ -205,7 +215,7 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
         for (const auto& pose : {j.spec.start.toArray(), j.spec.goal.toArray()}) digest.add(pose.data(), sizeof(double) * pose.size());
     }
     const env::EnvConfig& e = c.env;
-    return {{"cohort", c.cohort}, {"split", c.split}, {"patients", c.maxPatients}, {"runs", c.runs}, {"goals", c.goalTypes},
+    Json id = {{"cohort", c.cohort}, {"split", c.split}, {"patients", c.maxPatients}, {"runs", c.runs}, {"goals", c.goalTypes},
             {"cross_views", c.crossViews}, {"cross_goal_only", c.crossGoalOnly}, {"cross_steps", c.crossSteps},
             {"cross_start_perturbation", c.crossStartPerturbation}, {"template_patient", c.templatePatient}, {"goal_file", c.goalFile},
             {"env", {{"observation_size", e.observationSize}, {"episode_length", e.episodeLength},
@@ -214,11 +224,19 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
             {"simulator", c.sim.toJson()}, {"anatomy_version", anatomy::kAnatomyVersion}, {"seed", c.seed}, {"policies", names},
             {"episodes", jobs.size()},
             {"episode_digest", digest.hex()}, {"caller", caller}};
+    // Which policies read their meter (only when one does: journals from before meters resume).
+    if (std::any_of(policies.begin(), policies.end(), [](const NamedPolicy& p) { return bool(p.meter); })) {
+        std::vector<bool> meters;
+        for (const auto& p : policies) meters.push_back(bool(p.meter));
+        id["meters"] = meters;
+    }
+    return id;
 }
 
 // An evaluation's journal (EvalJournal): a header line, then a line per finished chunk with
-// its episodes' outcomes, job-major ([final mm, final deg, start mm, start deg, reached] or
-// null where the policy ran none). Safe against kills (a torn last line is cut off), not
+// its episodes' outcomes, job-major ([final mm, final deg, start mm, start deg, reached,
+// start meter, end meter] or null where the policy ran none; the meters as MeterReading
+// codes, -1 without a meter). Safe against kills (a torn last line is cut off), not
 // against power loss: lines are appended without fsync.
 class Journal {
 public:
@@ -304,7 +322,12 @@ public:
                 for (size_t p = 0; p < P.size(); ++p, ++k) {
                     const Json& e = episodes[k];
                     if (e.is_null()) continue;
-                    records[j * P.size() + p] = recordOf(p, j, e.at(0), e.at(1), e.at(2), e.at(3), e.at(4).get<bool>());
+                    EpisodeRecord& r = records[j * P.size() + p];
+                    r = recordOf(p, j, e.at(0), e.at(1), e.at(2), e.at(3), e.at(4).get<bool>());
+                    if (e.size() > 5) {  // journals written before meters have five fields
+                        r.startMeter = meterOfCode(e.at(5).get<int>());
+                        r.endMeter = meterOfCode(e.at(6).get<int>());
+                    }
                     ran[j * P.size() + p] = 1;
                 }
             done[c0 / kChunk] = 1;
@@ -347,7 +370,8 @@ private:
         for (size_t j = c0; j < c1; ++j)
             for (size_t p = 0; p < P.size(); ++p) {
                 const EpisodeRecord& r = records[j * P.size() + p];
-                out.push_back(ran[j * P.size() + p] ? Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached})
+                out.push_back(ran[j * P.size() + p] ? Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached,
+                                                                   int(r.startMeter), int(r.endMeter)})
                                                     : Json());
             }
         return out;
@@ -368,13 +392,23 @@ private:
         return {P[p].name, job.goalType, job.view, job.patient, job.spec.startView, job.run,
                 positionMm, angleDeg, startPositionMm, startAngleDeg, reached};
     }
-    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r) const {
-        return recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
+    static MeterReading meterOfCode(int code) {
+        if (code < int(MeterReading::None) || code > int(MeterReading::Unsure)) throw std::runtime_error("meter code " + std::to_string(code));
+        return MeterReading(code);
     }
-    void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r) {
+    MeterReading meterOf(size_t p, const env::StepResult& r, const cv::Mat& goal) const {
+        return P[p].meter ? P[p].meter(r.observation.image, goal) : MeterReading::None;
+    }
+    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r, const cv::Mat& goal) const {
+        EpisodeRecord rec = recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
+        rec.startMeter = meterOf(p, r, goal);
+        return rec;
+    }
+    void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r, const cv::Mat& goal) {
         rec.positionMm = r.error.positionMm;
         rec.angleDeg = r.error.angleDeg;
         rec.reached = r.reached;
+        rec.endMeter = meterOf(p, r, goal);
         records[j * P.size() + p] = rec;
         ran[j * P.size() + p] = 1;
     }
@@ -385,9 +419,9 @@ private:
         if (!act) return;
         auto e = environment(p, j);
         env::StepResult r = e->reset(jobs[j].spec);
-        const EpisodeRecord rec = started(p, j, r);
+        const EpisodeRecord rec = started(p, j, r, e->goalImage());
         while (!r.truncated) r = e->step(act(r.observation.image, e->goalImage()));
-        finish(p, j, rec, r);
+        finish(p, j, rec, r, e->goalImage());
     }
 
     // The chunk's episodes side by side: each step renders them on the worker threads, then
@@ -404,7 +438,7 @@ private:
         pool.parallelFor(int(n), [&](int i) {
             envs[size_t(i)] = environment(p, js[size_t(i)]);
             res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
-            recs[size_t(i)] = started(p, js[size_t(i)], res[size_t(i)]);
+            recs[size_t(i)] = started(p, js[size_t(i)], res[size_t(i)], envs[size_t(i)]->goalImage());
         });
         std::vector<size_t> live;
         for (size_t i = 0; i < n; ++i)
@@ -428,7 +462,7 @@ private:
             });
             live.erase(std::remove_if(live.begin(), live.end(), [&](size_t i) { return res[i].truncated; }), live.end());
         }
-        for (size_t i = 0; i < n; ++i) finish(p, js[i], recs[i], res[i]);
+        for (size_t i = 0; i < n; ++i) finish(p, js[i], recs[i], res[i], envs[i]->goalImage());
     }
 
     const EvalConfig& C;
@@ -514,21 +548,30 @@ const char* goalTitle(const std::string& t) {
 }
 } // namespace
 
-std::string EvalResult::markdown() const {
-    std::vector<std::string> types, policies, views;
-    for (const auto& e : episodes) {
-        if (std::find(types.begin(), types.end(), e.goalType) == types.end()) types.push_back(e.goalType);
-        if (std::find(policies.begin(), policies.end(), e.policy) == policies.end()) policies.push_back(e.policy);
-        if (std::find(views.begin(), views.end(), e.view) == views.end()) views.push_back(e.view);
-    }
+namespace {
+// The distinct values of a field, in order of first appearance.
+std::vector<std::string> distinct(const std::vector<EpisodeRecord>& episodes, std::string EpisodeRecord::*field) {
+    std::vector<std::string> out;
+    for (const auto& e : episodes)
+        if (std::find(out.begin(), out.end(), e.*field) == out.end()) out.push_back(e.*field);
+    return out;
+}
+
+std::vector<const EpisodeRecord*> select(const std::vector<EpisodeRecord>& episodes, const std::function<bool(const EpisodeRecord&)>& keep) {
+    std::vector<const EpisodeRecord*> out;
+    for (const auto& e : episodes)
+        if (keep(e)) out.push_back(&e);
+    return out;
+}
+
+// One table per goal type, a row per policy.
+std::string goalTypeTables(const std::vector<EpisodeRecord>& episodes) {
     std::string md;
     char buf[512];
-    for (const auto& t : types) {
+    for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
         md += std::string("### ") + goalTitle(t) + "\n\n| policy | angle error (deg) | position error (mm) | reached | episodes |\n|---|---|---|---|---|\n";
-        for (const auto& p : policies) {
-            std::vector<const EpisodeRecord*> rs;
-            for (const auto& e : episodes)
-                if (e.goalType == t && e.policy == p) rs.push_back(&e);
+        for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+            const auto rs = select(episodes, [&](const EpisodeRecord& e) { return e.goalType == t && e.policy == p; });
             if (rs.empty()) continue;  // a per-view policy without a model for these goals
             const Stats s = statsOf(rs);
             std::snprintf(buf, sizeof buf, "| %s | %.2f ± %.2f | %.2f ± %.2f | %.0f %% | %zu |\n", p.c_str(), s.meanA, s.stdA, s.meanP,
@@ -537,33 +580,38 @@ std::string EvalResult::markdown() const {
         }
         md += "\n";
     }
-    if (std::count(types.begin(), types.end(), "cross")) {
-        // Per ordered pair: how often each policy gets from one view to the other.
-        md += "### View to view, per pair\n\n| start view | goal view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
-        std::vector<std::pair<std::string, std::string>> pairs;
-        for (const auto& e : episodes)
-            if (e.goalType == "cross" && std::find(pairs.begin(), pairs.end(), std::make_pair(e.startView, e.view)) == pairs.end())
-                pairs.emplace_back(e.startView, e.view);
-        for (const auto& [from, to] : pairs)
-            for (const auto& p : policies) {
-                std::vector<const EpisodeRecord*> rs;
-                for (const auto& e : episodes)
-                    if (e.goalType == "cross" && e.startView == from && e.view == to && e.policy == p) rs.push_back(&e);
-                if (rs.empty()) continue;
-                const Stats s = statsOf(rs);
-                std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.0f %% | %.2f ± %.2f | %.2f ± %.2f |\n", from.c_str(), to.c_str(), p.c_str(),
-                              100 * s.reached, s.meanA, s.stdA, s.meanP, s.stdP);
-                md += buf;
-            }
-        md += "\n";
-    }
-    md += "### Per view\n\n| goal type | view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
-    for (const auto& t : types)
-        for (const auto& v : views)
-            for (const auto& p : policies) {
-                std::vector<const EpisodeRecord*> rs;
-                for (const auto& e : episodes)
-                    if (e.goalType == t && e.view == v && e.policy == p) rs.push_back(&e);
+    return md;
+}
+
+// View to view per ordered pair: how often each policy gets from one view to the other.
+std::string crossPairTable(const std::vector<EpisodeRecord>& episodes) {
+    std::string md = "### View to view, per pair\n\n| start view | goal view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
+    char buf[512];
+    std::vector<std::pair<std::string, std::string>> pairs;
+    for (const auto& e : episodes)
+        if (e.goalType == "cross" && std::find(pairs.begin(), pairs.end(), std::make_pair(e.startView, e.view)) == pairs.end())
+            pairs.emplace_back(e.startView, e.view);
+    for (const auto& [from, to] : pairs)
+        for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+            const auto rs = select(episodes, [&](const EpisodeRecord& e) {
+                return e.goalType == "cross" && e.startView == from && e.view == to && e.policy == p;
+            });
+            if (rs.empty()) continue;
+            const Stats s = statsOf(rs);
+            std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.0f %% | %.2f ± %.2f | %.2f ± %.2f |\n", from.c_str(), to.c_str(), p.c_str(),
+                          100 * s.reached, s.meanA, s.stdA, s.meanP, s.stdP);
+            md += buf;
+        }
+    return md + "\n";
+}
+
+std::string perViewTable(const std::vector<EpisodeRecord>& episodes) {
+    std::string md = "### Per view\n\n| goal type | view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
+    char buf[512];
+    for (const auto& t : distinct(episodes, &EpisodeRecord::goalType))
+        for (const auto& v : distinct(episodes, &EpisodeRecord::view))
+            for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+                const auto rs = select(episodes, [&](const EpisodeRecord& e) { return e.goalType == t && e.view == v && e.policy == p; });
                 if (rs.empty()) continue;
                 const Stats s = statsOf(rs);
                 std::snprintf(buf, sizeof buf, "| %s | %s | %s | %.0f %% | %.2f ± %.2f | %.2f ± %.2f |\n", t.c_str(), v.c_str(), p.c_str(),
@@ -573,13 +621,72 @@ std::string EvalResult::markdown() const {
     return md;
 }
 
+// One row of the meter table: what the meter showed at the start and at the end of the
+// episodes, and how often it said "at the goal" at the end of an episode that missed.
+std::string meterRow(const std::string& label, const std::string& policy, const std::vector<const EpisodeRecord*>& rs) {
+    auto share = [&](auto pred) {
+        return 100.0 * double(std::count_if(rs.begin(), rs.end(), pred)) / double(rs.size());
+    };
+    auto shares = [&](MeterReading EpisodeRecord::*when) {
+        char b[128];
+        std::snprintf(b, sizeof b, "%.0f / %.0f / %.0f / %.0f %%", share([&](const auto* r) { return r->*when == MeterReading::Far; }),
+                      share([&](const auto* r) { return r->*when == MeterReading::Closer; }),
+                      share([&](const auto* r) { return r->*when == MeterReading::AtGoal; }),
+                      share([&](const auto* r) { return r->*when == MeterReading::Unsure; }));
+        return std::string(b);
+    };
+    const auto missed = std::count_if(rs.begin(), rs.end(), [](const auto* r) { return !r->reached; });
+    const auto falseAtGoal =
+        std::count_if(rs.begin(), rs.end(), [](const auto* r) { return !r->reached && r->endMeter == MeterReading::AtGoal; });
+    char buf[512];
+    std::snprintf(buf, sizeof buf, "| %s | %s | %s | %s | %s | %zu |\n", label.c_str(), policy.c_str(), shares(&EpisodeRecord::startMeter).c_str(),
+                  shares(&EpisodeRecord::endMeter).c_str(),
+                  missed ? (std::to_string(int(std::lround(100.0 * double(falseAtGoal) / double(missed)))) + " %").c_str() : "–",
+                  rs.size());
+    return buf;
+}
+
+// For the policies with a meter: per goal type, and per view for custom goals.
+std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
+    if (std::none_of(episodes.begin(), episodes.end(), [](const auto& e) { return e.startMeter != MeterReading::None; })) return "";
+    std::string md =
+        "### Goal-confidence meter (far / closer / at the goal / unsure)\n\n"
+        "| goals | policy | at the start | at the end | \"at the goal\" at the end of a miss | episodes |\n|---|---|---|---|---|---|\n";
+    for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
+        std::vector<std::string> labels = {""};
+        if (t == "custom") {
+            const auto views = distinct(episodes, &EpisodeRecord::view);
+            labels.insert(labels.end(), views.begin(), views.end());
+        }
+        for (const auto& v : labels)
+            for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+                const auto rs = select(episodes, [&](const EpisodeRecord& e) {
+                    return e.goalType == t && (v.empty() || e.view == v) && e.policy == p && e.startMeter != MeterReading::None;
+                });
+                if (!rs.empty()) md += meterRow(v.empty() ? t : t + ": " + v, p, rs);
+            }
+    }
+    return md + "\n";
+}
+} // namespace
+
+std::string EvalResult::markdown() const {
+    const auto types = distinct(episodes, &EpisodeRecord::goalType);
+    std::string md = goalTypeTables(episodes);
+    if (std::count(types.begin(), types.end(), "cross")) md += crossPairTable(episodes);
+    md += meterTable(episodes);
+    return md + perViewTable(episodes);
+}
+
 std::string EvalResult::csv() const {
-    std::string out = "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached\n";
+    std::string out =
+        "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached,"
+        "start_meter,end_meter\n";
     char buf[512];
     for (const auto& e : episodes) {
-        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d\n", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
+        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s\n", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
                       e.patient.c_str(), e.startView.c_str(), e.run, e.startPositionMm, e.startAngleDeg, e.positionMm, e.angleDeg,
-                      int(e.reached));
+                      int(e.reached), meterName(e.startMeter), meterName(e.endMeter));
         out += buf;
     }
     return out;

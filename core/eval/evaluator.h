@@ -27,6 +27,15 @@ using BatchPolicyFn = std::function<std::vector<std::array<double, 5>>(
 // Episodes a batched policy steps in lockstep (consecutive episodes of the list).
 constexpr int kLockstepEpisodes = 32;
 
+// What the trainer's goal-confidence meter shows for an observation and its goal: the
+// calibrated band of the critic's goal score (eval/goal_confidence.h), or that the policy is
+// unsure (a score below the calibration's lowest kUnsureQuantile), in which case the guidance
+// panel shows no arrows. (The trainer also calls the policy unsure when its suggestion keeps
+// reversing; that needs the trainee's steps, not measured here.)
+enum class MeterReading { None = -1, Far = 0, Closer = 1, AtGoal = 2, Unsure = 3 };
+const char* meterName(MeterReading m);  // "", "far", "closer", "at the goal", "unsure"
+using MeterFn = std::function<MeterReading(const cv::Mat& observation, const cv::Mat& goal)>;
+
 struct NamedPolicy {
     std::string name;
     // Makes an independent instance for one episode towards `goalView`; an empty PolicyFn
@@ -41,6 +50,9 @@ struct NamedPolicy {
     // kLockstepEpisodes episodes in lockstep, the environments on its worker threads and one
     // call per step for all of them (make() still says which views the policy covers).
     BatchPolicyFn batch;
+    // Optional, for a calibrated model: its meter, read at every episode's first and last
+    // observation (EpisodeRecord::startMeter / endMeter).
+    MeterFn meter;
 };
 
 struct EvalConfig {
@@ -75,12 +87,14 @@ struct EpisodeRecord {
     double positionMm = 0, angleDeg = 0;           // final errors
     double startPositionMm = 0, startAngleDeg = 0; // errors at the start
     bool reached = false;
+    MeterReading startMeter = MeterReading::None, endMeter = MeterReading::None;  // the policy's meter, if it has one
 };
 
 struct EvalResult {
     std::vector<EpisodeRecord> episodes;
     std::vector<std::string> skippedGoals;  // "custom" goals without a pose (not measurable)
-    // Markdown tables: per goal type (rows = policies) and per view.
+    // Markdown tables: per goal type (rows = policies) and per view; for policies with a
+    // meter, what it showed at the start and the end of the episodes, per goal type and view.
     std::string markdown() const;
     std::string csv() const;
     // Histograms of final position / angle errors per policy, for one goal type.

@@ -352,6 +352,19 @@ private Q_SLOTS:
             QVERIFY2(r.code == 0 && r.out.contains("| crl-ba + hybrid |") && r.out.contains("| crl-ba + critic search |") &&
                          !r.out.contains("| crl-ba |"),
                      qPrintable(r.out + r.err));
+            // ... with what the calibrated model's meter showed, per row and in episodes.csv;
+            // the uncalibrated model has no meter to read.
+            QVERIFY2(r.out.contains("### Goal-confidence meter") && r.out.contains("| 5ch | crl-ba + hybrid | "), qPrintable(r.out));
+            const QStringList rows = QString(readAll(dir.filePath("hybrid-eval") + "/episodes.csv")).split('\n', Qt::SkipEmptyParts);
+            QVERIFY(rows.front().endsWith(",reached,start_meter,end_meter"));
+            for (const QString& row : rows.mid(1)) {
+                const QStringList f = row.split(',');
+                const bool model = f[0].startsWith("crl-ba");
+                for (const QString& m : {f[11], f[12]})
+                    QVERIFY2(model ? QStringList({"far", "closer", "at the goal", "unsure"}).contains(m) : m.isEmpty(), qPrintable(row));
+            }
+            r = run_({"eval", "--model", run + "/model.teemodel", "--patients", "1", "--runs", "1", "--goals", "5ch", "--out", dir.filePath("uncal-eval")});
+            QVERIFY2(r.code == 0 && !r.out.contains("Goal-confidence meter"), qPrintable(r.out + r.err));
         }
         // --guidance-runs 0 keeps the recorded choice.
         r = run_({"calibrate", "--model", calibrated, "--patients", "1", "--samples", "4", "--guidance-runs", "0", "--out", dir.filePath("again.teemodel")});

@@ -519,6 +519,68 @@ private Q_SLOTS:
         QCOMPARE(calls, size_t(c.crossSteps));  // one chunk: a call per step of its longest episodes
     }
 
+    void theMeterIsReadAtEachEpisodesStartAndEndAndTabled() {
+        // A policy with a meter (the trainer's goal-confidence meter of a calibrated model) has
+        // it read at the first and the last observation of each of its episodes; the table says
+        // what it showed, and how often it said "at the goal" at the end of a miss; the journal
+        // keeps the readings, so a resumed evaluation has them without reading again.
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 2;
+        c.goalTypes = {"patient"};
+        c.env.episodeLength = 4;
+        auto metered = [](const std::string& name, eval::MeterFn meter) {
+            eval::NamedPolicy p = eval::randomPolicy();
+            p.name = name;
+            p.blind = false;
+            p.meter = std::move(meter);
+            return p;
+        };
+        std::atomic<int> reads = 0;
+        const std::vector<eval::NamedPolicy> policies = {
+            metered("bright", [&reads](const cv::Mat& o, const cv::Mat&) { return ++reads, eval::MeterReading(int(cv::mean(o)[0]) % 4); }),
+            metered("sure", [](const cv::Mat&, const cv::Mat&) { return eval::MeterReading::AtGoal; }), eval::stayStillPolicy()};
+        const fs::path dir = fs::temp_directory_path() / "tee_test_eval_meter";
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+        eval::EvalJournal journal{(dir / "journal.jsonl").string(), Json::object(), false};
+        const eval::EvalResult r = eval::evaluate(c, policies, {}, &journal);
+        QCOMPARE(int(reads), 2 * 4 * 2);  // two reads in each of 4 views x 2 runs
+        int sureMisses = 0;
+        std::set<int> brightReadings;
+        for (const auto& e : r.episodes) {
+            if (e.policy == "stay still") {
+                QVERIFY(e.startMeter == eval::MeterReading::None && e.endMeter == eval::MeterReading::None);
+                continue;
+            }
+            QVERIFY(e.startMeter != eval::MeterReading::None && e.endMeter != eval::MeterReading::None);
+            if (e.policy == "sure") sureMisses += !e.reached;
+            if (e.policy == "bright") brightReadings.insert(int(e.startMeter)), brightReadings.insert(int(e.endMeter));
+        }
+        QVERIFY(brightReadings.size() > 1);  // the readings are the meter's, not one constant
+        const std::string md = r.markdown();
+        QVERIFY2(md.find("### Goal-confidence meter") != std::string::npos, md.c_str());
+        const std::string sureRow = "| patient | sure | 0 / 0 / 100 / 0 % | 0 / 0 / 100 / 0 % | " +
+                                    (sureMisses ? std::string("100 %") : std::string("–")) + " | 8 |";
+        QVERIFY2(md.find(sureRow) != std::string::npos, md.c_str());
+        QVERIFY(md.find("| patient | bright | ") != std::string::npos);
+        QVERIFY(md.find("| patient | stay still | ") == std::string::npos);  // no meter: no row
+        QVERIFY(r.csv().find(",at the goal,at the goal\n") != std::string::npos);
+        // Resumed from the finished journal: the same readings, none read again.
+        journal.resume = true;
+        reads = 0;
+        const eval::EvalResult again = eval::evaluate(c, policies, {}, &journal);
+        QCOMPARE(int(reads), 0);
+        QCOMPARE(again.episodes.size(), r.episodes.size());
+        for (size_t i = 0; i < r.episodes.size(); ++i)
+            QVERIFY(again.episodes[i].startMeter == r.episodes[i].startMeter && again.episodes[i].endMeter == r.episodes[i].endMeter);
+        // Without a meter the journal is another evaluation's.
+        const std::vector<eval::NamedPolicy> unmetered = {metered("bright", {}), metered("sure", {}), eval::stayStillPolicy()};
+        const std::string refused = testing::errorOf([&] { eval::evaluate(c, unmetered, {}, &journal); });
+        QVERIFY2(refused.find("meters") != std::string::npos, refused.c_str());
+        fs::remove_all(dir);
+    }
+
     void aStoppedEvaluationResumesFromItsJournal() {
         // An evaluation stopped mid-way (its journal torn in the last line) and resumed runs
         // only the chunks the journal lacks and ends with the uninterrupted evaluation's
