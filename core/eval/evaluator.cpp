@@ -7,6 +7,7 @@
 #include "common/error.h"
 #include "common/json_diff.h"
 #include "common/thread_pool.h"
+#include "eval/goal_confidence.h"
 #include "training/custom_goals.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -635,14 +636,17 @@ std::string meterRow(const std::string& label, const std::string& policy, const 
                       share([&](const auto* r) { return r->*when == MeterReading::Unsure; }));
         return std::string(b);
     };
-    const auto missed = std::count_if(rs.begin(), rs.end(), [](const auto* r) { return !r->reached; });
-    const auto falseAtGoal =
-        std::count_if(rs.begin(), rs.end(), [](const auto* r) { return !r->reached && r->endMeter == MeterReading::AtGoal; });
+    // The share of the episodes `ended` picks that ended with the meter at "at the goal".
+    auto falseAtGoal = [&](auto ended) {
+        const auto n = std::count_if(rs.begin(), rs.end(), ended);
+        const auto at = std::count_if(rs.begin(), rs.end(), [&](const auto* r) { return ended(r) && r->endMeter == MeterReading::AtGoal; });
+        return n ? std::to_string(int(std::lround(100.0 * double(at) / double(n)))) + " % of " + std::to_string(n) : std::string("–");
+    };
+    const std::string missed = falseAtGoal([](const auto* r) { return !r->reached; });
+    const std::string far = falseAtGoal([](const auto* r) { return bandOfError({r->positionMm, r->angleDeg}) == GoalBand::Far; });
     char buf[512];
-    std::snprintf(buf, sizeof buf, "| %s | %s | %s | %s | %s | %zu |\n", label.c_str(), policy.c_str(), shares(&EpisodeRecord::startMeter).c_str(),
-                  shares(&EpisodeRecord::endMeter).c_str(),
-                  missed ? (std::to_string(int(std::lround(100.0 * double(falseAtGoal) / double(missed)))) + " %").c_str() : "–",
-                  rs.size());
+    std::snprintf(buf, sizeof buf, "| %s | %s | %s | %s | %s | %s | %zu |\n", label.c_str(), policy.c_str(),
+                  shares(&EpisodeRecord::startMeter).c_str(), shares(&EpisodeRecord::endMeter).c_str(), missed.c_str(), far.c_str(), rs.size());
     return buf;
 }
 
@@ -651,7 +655,8 @@ std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
     if (std::none_of(episodes.begin(), episodes.end(), [](const auto& e) { return e.startMeter != MeterReading::None; })) return "";
     std::string md =
         "### Goal-confidence meter (far / closer / at the goal / unsure)\n\n"
-        "| goals | policy | at the start | at the end | \"at the goal\" at the end of a miss | episodes |\n|---|---|---|---|---|---|\n";
+        "| goals | policy | at the start | at the end | \"at the goal\" at the end of a miss | \"at the goal\" at the end of one ending far | "
+        "episodes |\n|---|---|---|---|---|---|---|\n";
     for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
         std::vector<std::string> labels = {""};
         if (t == "custom") {

@@ -546,7 +546,7 @@ private Q_SLOTS:
         eval::EvalJournal journal{(dir / "journal.jsonl").string(), Json::object(), false};
         const eval::EvalResult r = eval::evaluate(c, policies, {}, &journal);
         QCOMPARE(int(reads), 2 * 4 * 2);  // two reads in each of 4 views x 2 runs
-        int sureMisses = 0;
+        int sureMisses = 0, sureFar = 0;
         std::set<int> brightReadings;
         for (const auto& e : r.episodes) {
             if (e.policy == "stay still") {
@@ -554,14 +554,14 @@ private Q_SLOTS:
                 continue;
             }
             QVERIFY(e.startMeter != eval::MeterReading::None && e.endMeter != eval::MeterReading::None);
-            if (e.policy == "sure") sureMisses += !e.reached;
+            if (e.policy == "sure") sureMisses += !e.reached, sureFar += e.positionMm > 15.0 || e.angleDeg > 30.0;
             if (e.policy == "bright") brightReadings.insert(int(e.startMeter)), brightReadings.insert(int(e.endMeter));
         }
         QVERIFY(brightReadings.size() > 1);  // the readings are the meter's, not one constant
         const std::string md = r.markdown();
         QVERIFY2(md.find("### Goal-confidence meter") != std::string::npos, md.c_str());
-        const std::string sureRow = "| patient | sure | 0 / 0 / 100 / 0 % | 0 / 0 / 100 / 0 % | " +
-                                    (sureMisses ? std::string("100 %") : std::string("–")) + " | 8 |";
+        auto allOf = [](int n) { return n ? "100 % of " + std::to_string(n) : std::string("–"); };
+        const std::string sureRow = "| patient | sure | 0 / 0 / 100 / 0 % | 0 / 0 / 100 / 0 % | " + allOf(sureMisses) + " | " + allOf(sureFar) + " | 8 |";
         QVERIFY2(md.find(sureRow) != std::string::npos, md.c_str());
         QVERIFY(md.find("| patient | bright | ") != std::string::npos);
         QVERIFY(md.find("| patient | stay still | ") == std::string::npos);  // no meter: no row
