@@ -569,9 +569,10 @@ std::vector<const EpisodeRecord*> select(const std::vector<EpisodeRecord>& episo
 std::string goalTypeTables(const std::vector<EpisodeRecord>& episodes) {
     std::string md;
     char buf[512];
+    const auto policies = distinct(episodes, &EpisodeRecord::policy);
     for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
         md += std::string("### ") + goalTitle(t) + "\n\n| policy | angle error (deg) | position error (mm) | reached | episodes |\n|---|---|---|---|---|\n";
-        for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+        for (const auto& p : policies) {
             const auto rs = select(episodes, [&](const EpisodeRecord& e) { return e.goalType == t && e.policy == p; });
             if (rs.empty()) continue;  // a per-view policy without a model for these goals
             const Stats s = statsOf(rs);
@@ -592,8 +593,9 @@ std::string crossPairTable(const std::vector<EpisodeRecord>& episodes) {
     for (const auto& e : episodes)
         if (e.goalType == "cross" && std::find(pairs.begin(), pairs.end(), std::make_pair(e.startView, e.view)) == pairs.end())
             pairs.emplace_back(e.startView, e.view);
+    const auto policies = distinct(episodes, &EpisodeRecord::policy);
     for (const auto& [from, to] : pairs)
-        for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+        for (const auto& p : policies) {
             const auto rs = select(episodes, [&](const EpisodeRecord& e) {
                 return e.goalType == "cross" && e.startView == from && e.view == to && e.policy == p;
             });
@@ -609,9 +611,11 @@ std::string crossPairTable(const std::vector<EpisodeRecord>& episodes) {
 std::string perViewTable(const std::vector<EpisodeRecord>& episodes) {
     std::string md = "### Per view\n\n| goal type | view | policy | reached | angle error (deg) | position error (mm) |\n|---|---|---|---|---|---|\n";
     char buf[512];
+    const auto policies = distinct(episodes, &EpisodeRecord::policy);
+    const auto views = distinct(episodes, &EpisodeRecord::view);
     for (const auto& t : distinct(episodes, &EpisodeRecord::goalType))
-        for (const auto& v : distinct(episodes, &EpisodeRecord::view))
-            for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+        for (const auto& v : views)
+            for (const auto& p : policies) {
                 const auto rs = select(episodes, [&](const EpisodeRecord& e) { return e.goalType == t && e.view == v && e.policy == p; });
                 if (rs.empty()) continue;
                 const Stats s = statsOf(rs);
@@ -657,6 +661,7 @@ std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
         "### Goal-confidence meter (far / closer / at the goal / unsure)\n\n"
         "| goals | policy | at the start | at the end | \"at the goal\" at the end of a miss | \"at the goal\" at the end of one ending far | "
         "episodes |\n|---|---|---|---|---|---|---|\n";
+    const auto policies = distinct(episodes, &EpisodeRecord::policy);
     for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
         std::vector<std::string> labels = {""};
         if (t == "custom") {
@@ -664,7 +669,7 @@ std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
             labels.insert(labels.end(), views.begin(), views.end());
         }
         for (const auto& v : labels)
-            for (const auto& p : distinct(episodes, &EpisodeRecord::policy)) {
+            for (const auto& p : policies) {
                 const auto rs = select(episodes, [&](const EpisodeRecord& e) {
                     return e.goalType == t && (v.empty() || e.view == v) && e.policy == p && e.startMeter != MeterReading::None;
                 });

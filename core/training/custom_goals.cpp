@@ -135,7 +135,8 @@ namespace {
 void checkNewGoal(const CustomGoals& goals, const std::set<std::string>& batchNames, const CustomGoal& goal, const cv::Mat& image) {
     if (goal.name.empty() || goal.name.size() > kMaxGoalNameChars)
         throw Error("a goal's name must have 1 to " + std::to_string(kMaxGoalNameChars) + " characters");
-    if (goals.find(goal.name) || batchNames.count(goal.name)) throw Error("a goal named '" + goal.name + "' exists already in " + goals.path);
+    if (goals.find(goal.name)) throw Error("a goal named '" + goal.name + "' exists already in " + goals.path);
+    if (batchNames.count(goal.name)) throw Error("the goal name '" + goal.name + "' is given twice in one batch");
     if (image.empty() || image.type() != CV_8UC1) throw Error("goal '" + goal.name + "': no image to store");
 }
 

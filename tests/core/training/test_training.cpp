@@ -260,7 +260,12 @@ private Q_SLOTS:
         CustomGoal first = pose, second = pose;
         first.name = "batch 1";
         second.name = "batch 2";
-        QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second, first}, {img, img, img}));
+        try {
+            addCustomGoals(goals, {first, second, first}, {img, img, img});
+            QFAIL("a name given twice in one batch was accepted");
+        } catch (const Error& e) {
+            QVERIFY2(std::string(e.what()).find("twice") != std::string::npos, e.what());
+        }
         QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second}, {img, cv::Mat()}));
         QVERIFY_THROWS_EXCEPTION(Error, addCustomGoals(goals, {first, second}, {img}));
         QCOMPARE(loadJsonFile(goals.path).dump(), before);
