@@ -190,6 +190,12 @@ const char* kTrainUsage =
     "  --cross-goals X     share of episodes whose goal is another start view of the patient [0]\n"
     "  --random-goals X    share of episodes whose goal is a random reachable pose (never near ME 5CH) [0]\n"
     "  --random-starts X   share of episodes that start at a random reachable pose [0]\n"
+    "  --extra-start-views LIST more views episodes start around (stations beyond the start views;\n"
+    "                      never me_5ch), drawn for --extra-start-share of the view-started episodes;\n"
+    "                      view-to-view and random goals range over both lists\n"
+    "  --extra-start-share X share of the view-started episodes that start around an extra view [0]\n"
+    "  --extra-start-ramp S a near-to-far curriculum: that share grows linearly from 0 over the first\n"
+    "                      S steps [0: the whole share from the start]\n"
     "  --twin-goals X      share of CRL training rows whose positive goal is seen in another of the\n"
     "                      active patients, at the same offset from the same library view (for goal\n"
     "                      images of another patient, as Template goals are; renders each step twice) [0]\n"
@@ -1203,6 +1209,9 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     c.env.crossViewGoalShare = args.getDouble("cross-goals", c.env.crossViewGoalShare);
     c.env.randomGoalShare = args.getDouble("random-goals", c.env.randomGoalShare);
     c.env.randomStartShare = args.getDouble("random-starts", c.env.randomStartShare);
+    if (args.has("extra-start-views")) c.env.extraStartViews = args.getList("extra-start-views");
+    c.env.extraStartShare = args.getDouble("extra-start-share", c.env.extraStartShare);
+    c.extraStartRampSteps = args.getInt("extra-start-ramp", c.extraStartRampSteps, 0, 1L << 40);
     c.crl.twinGoalShare = args.getDouble("twin-goals", c.crl.twinGoalShare);
     c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
     c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
@@ -1222,8 +1231,8 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
 
 int cmdTrain(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
-                                "cross-goals", "random-goals", "random-starts", "twin-goals", "patient-window", "rotate-every",
-                                "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
+                                "cross-goals", "random-goals", "random-starts", "extra-start-views", "extra-start-share",
+                                "extra-start-ramp", "twin-goals", "patient-window", "rotate-every", "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
                                 "dist-timeout", "lr-decay-from", "lr-final"},
                          {"help", "refill-replay"});

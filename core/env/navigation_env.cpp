@@ -20,12 +20,22 @@ void EnvConfig::validate() const {
     actionScale.validate();
     if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
     for (const auto& [name, share] : {std::pair{"crossViewGoalShare", crossViewGoalShare}, std::pair{"randomGoalShare", randomGoalShare},
-                                      std::pair{"randomStartShare", randomStartShare}})
+                                      std::pair{"randomStartShare", randomStartShare}, std::pair{"extraStartShare", extraStartShare}})
         if (!(share >= 0 && share <= 1)) throw Error(std::string("EnvConfig: field '") + name + "' must be in [0, 1]");
     if (crossViewGoalShare + randomGoalShare > 1 + 1e-12)
         throw Error("EnvConfig: fields 'crossViewGoalShare' + 'randomGoalShare' must be at most 1");
-    if (crossViewGoalShare > 0 && startViews.size() < 2)
+    if (crossViewGoalShare > 0 && allStartViews().size() < 2)
         throw Error("EnvConfig: field 'crossViewGoalShare' needs two start views or more");
+    if (extraStartShare > 0 && extraStartViews.empty()) throw Error("EnvConfig: field 'extraStartShare' needs extraStartViews");
+    std::set<std::string> seen(startViews.begin(), startViews.end());
+    for (const auto& v : extraStartViews)
+        if (!seen.insert(v).second) throw Error("EnvConfig: field 'extraStartViews' names '" + v + "' twice or as a start view too");
+}
+
+std::vector<std::string> EnvConfig::allStartViews() const {
+    std::vector<std::string> all = startViews;
+    all.insert(all.end(), extraStartViews.begin(), extraStartViews.end());
+    return all;
 }
 
 namespace {
@@ -43,7 +53,7 @@ constexpr uint64_t kTwinNoiseSalt = 0x7457696e496d6731ull;
 probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
     // Uniform over the box the start views span, widened by twice the start perturbation.
     auto lo = ctx.limits.upper(), hi = ctx.limits.lower();
-    for (const auto& v : m_config.startViews) {
+    for (const auto& v : m_config.allStartViews()) {
         const auto it = ctx.viewStates.find(v);
         if (it == ctx.viewStates.end()) continue;
         const auto a = it->second.toArray();
@@ -88,10 +98,24 @@ void NavigationEnv::setPatients(std::vector<std::string> patientIds) {
     m_patientIds = std::move(patientIds);
 }
 
+void NavigationEnv::setExtraStartShare(double share) {
+    EnvConfig c = m_config;
+    c.extraStartShare = share;
+    c.validate();
+    m_config = std::move(c);
+}
+
+std::string NavigationEnv::pickStartView() {
+    // (No draw without extra views: the seed's episodes stay as they were.)
+    const bool extra = !m_config.extraStartViews.empty() && m_rng.uniform() < m_config.extraStartShare;
+    const auto& views = extra ? m_config.extraStartViews : m_config.startViews;
+    return views[m_rng.below(views.size())];
+}
+
 EpisodeSpec NavigationEnv::sampleEpisode() {
     EpisodeSpec spec;
     spec.patientId = m_patientIds[m_rng.below(m_patientIds.size())];
-    spec.startView = m_config.startViews[m_rng.below(m_config.startViews.size())];
+    spec.startView = pickStartView();
     const PatientContextPtr ctx = m_bank->get(spec.patientId);
     auto it = ctx->viewStates.find(spec.startView);
     if (it == ctx->viewStates.end()) throw Error("NavigationEnv: unknown start view '" + spec.startView + "'");
@@ -111,7 +135,7 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     if (u < m_config.crossViewGoalShare) {
         // Another start view of the same patient, one the episode can reach.
         std::vector<std::string> others;
-        for (const auto& v : m_config.startViews)
+        for (const auto& v : m_config.allStartViews())
             if (v != spec.startView && ctx->viewStates.count(v) && withinReach(spec.start, ctx->viewStates.at(v))) others.push_back(v);
         spec.goal = others.empty() ? perturb(spec.start, m_config.goalPerturbation, ctx->limits, m_rng)
                                    : ctx->viewStates.at(others[m_rng.below(others.size())]);
@@ -172,7 +196,7 @@ void NavigationEnv::pickTwin(uint64_t episodeSeed) {
     if (m_twinView.empty()) {
         const auto s = m_episode.start.toArray(), scale = m_config.startPerturbation.toArray();
         double best = std::numeric_limits<double>::infinity();
-        for (const auto& v : m_config.startViews) {
+        for (const auto& v : m_config.allStartViews()) {
             if (!both(v)) continue;
             const auto a = m_ctx->viewStates.at(v).toArray();
             double d2 = 0;

@@ -61,6 +61,15 @@ struct EnvConfig {
     double randomGoalShare = 0.0;
     // The share of episodes that start at a random reachable pose instead of near a start view.
     double randomStartShare = 0.0;
+    // Starts at more stations without diluting the core ones: the share of the view-started
+    // episodes that start around one of extraStartViews instead of one of startViews (with a
+    // list, drawn every episode, so the random stream does not depend on the share: a
+    // curriculum may change it during a run, NavigationEnv::setExtraStartShare). View-to-view
+    // goals, random poses and twin reference views range over both lists.
+    std::vector<std::string> extraStartViews;
+    double extraStartShare = 0.0;
+    // startViews, then extraStartViews.
+    std::vector<std::string> allStartViews() const;
     // Twin images (for cross-patient goals in training): every observation also carries the
     // image of the episode's twin patient, another of the env's patients drawn per episode,
     // at the equivalent probe state: the twin's state of the episode's reference view plus
@@ -124,6 +133,9 @@ public:
     // episode keeps its patient. Throws teesim::Error for an empty list or an unknown ID.
     void setPatients(std::vector<std::string> patientIds);
     const std::vector<std::string>& patients() const { return m_patientIds; }
+    // The share of later episodes that start around an extra start view (a curriculum's
+    // step); throws teesim::Error outside [0, 1].
+    void setExtraStartShare(double share);
 
     // Off: observations and goal images are not rendered (left empty), for policies that do
     // not look at them (evaluation's stay-still and random rows); states, planes, errors and
@@ -134,6 +146,7 @@ public:
     void setRngState(const Rng::State& s) { m_rng.setState(s); }
 
 private:
+    std::string pickStartView();
     probe::ProbeState randomReachable(const PatientContext& ctx);
     bool withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const;
     void pickTwin(uint64_t episodeSeed);

@@ -35,6 +35,10 @@ void VectorEnv::setPatients(const std::vector<std::string>& patientIds) {
     for (auto& e : m_envs) e->setPatients(patientIds);
 }
 
+void VectorEnv::setExtraStartShare(double share) {
+    for (auto& e : m_envs) e->setExtraStartShare(share);
+}
+
 std::vector<StepResult> VectorEnv::stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions) {
     TEE_CHECK_EQ(actions.size(), m_envs.size());
     std::vector<StepResult> out(m_envs.size());

@@ -26,6 +26,8 @@ public:
     void resetSome(const std::vector<bool>& which, std::vector<StepResult>& results);
     // The patients every environment's later episodes draw from (see NavigationEnv::setPatients).
     void setPatients(const std::vector<std::string>& patientIds);
+    // Every environment's share of starts around an extra start view (NavigationEnv::setExtraStartShare).
+    void setExtraStartShare(double share);
     std::vector<StepResult> stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions);
 
 private:

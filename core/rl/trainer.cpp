@@ -67,16 +67,23 @@ void TrainConfig::validate() const {
     const bool perView = agentFamily(crl.preset) != "crl";
     if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
     if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
-    for (const auto& v : env.startViews) {
-        std::string id;
-        try {
-            id = views::ViewCatalogue::defaultCatalogue().find(v).id;
-        } catch (const Error& e) {
-            throw Error(std::string("TrainConfig: field 'env.startViews': ") + e.what());
+    auto checkViews = [&](const std::vector<std::string>& list, const char* field) {
+        for (const auto& v : list) {
+            std::string id;
+            try {
+                id = views::ViewCatalogue::defaultCatalogue().find(v).id;
+            } catch (const Error& e) {
+                throw Error(std::string("TrainConfig: field '") + field + "': " + e.what());
+            }
+            if (id != v) bad(field, ("names '" + v + "': use view ids such as me_4ch").c_str());
+            if (v == "me_5ch") bad(field, "must not include me_5ch (held out of training: the unseen-view test)");
         }
-        if (id != v) bad("env.startViews", ("names '" + v + "': use view ids such as me_4ch").c_str());
-        if (v == "me_5ch") bad("env.startViews", "must not include me_5ch (held out of training: the unseen-view test)");
-    }
+    };
+    checkViews(env.startViews, "env.startViews");
+    checkViews(env.extraStartViews, "env.extraStartViews");
+    if (perView && !env.extraStartViews.empty()) bad("env.extraStartViews", "is for goal-conditioned runs; a per-view baseline starts around its view");
+    if (extraStartRampSteps < 0 || (extraStartRampSteps > 0 && env.extraStartViews.empty()))
+        bad("extra_start_ramp_steps", "must be >= 0, and 0 without extra start views");
 }
 
 Json TrainConfig::toJson() const {
@@ -88,7 +95,9 @@ Json TrainConfig::toJson() const {
                      {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
                      {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
                      {"goal_at_view", env.goalAtView}, {"cross_view_goal_share", env.crossViewGoalShare},
-                     {"random_goal_share", env.randomGoalShare}, {"random_start_share", env.randomStartShare}}},
+                     {"random_goal_share", env.randomGoalShare}, {"random_start_share", env.randomStartShare},
+                     {"extra_start_views", env.extraStartViews}, {"extra_start_share", env.extraStartShare}}},
+            {"extra_start_ramp_steps", extraStartRampSteps},
             {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients},
             {"patient_window", patientWindow}, {"rotate_every_steps", rotateEverySteps}, {"total_steps", totalSteps},
             {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
@@ -119,6 +128,9 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     optionalField(e, "cross_view_goal_share", c.env.crossViewGoalShare, ctx);
     optionalField(e, "random_goal_share", c.env.randomGoalShare, ctx);
     optionalField(e, "random_start_share", c.env.randomStartShare, ctx);
+    optionalField(e, "extra_start_views", c.env.extraStartViews, ctx);
+    optionalField(e, "extra_start_share", c.env.extraStartShare, ctx);
+    optionalField(j, "extra_start_ramp_steps", c.extraStartRampSteps, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
     c.anatomyVersion = 1;  // run configs written before the record
@@ -229,6 +241,11 @@ void Trainer::setDistributed(const DistConfig& dist) {
         m_config.worldSize = dist.worldSize;
         writeConfig();
     }
+}
+
+double TrainConfig::extraStartShareAt(int64_t runSteps) const {
+    if (extraStartRampSteps <= 0) return env.extraStartShare;
+    return env.extraStartShare * std::clamp(double(runSteps) / double(extraStartRampSteps), 0.0, 1.0);
 }
 
 double TrainConfig::lrScaleAt(int64_t runSteps) const {
@@ -477,7 +494,7 @@ struct Trainer::Session {
     bool master() const { return rank == 0; }
 
     void buildPatientsAndEnvironments();
-    void rotatePatients();
+    void applyRunSchedule();
     void buildAgents(bool resume, const std::string& init);
     void loadCheckpoint();
     void beginEpisodes();
@@ -503,7 +520,7 @@ void Trainer::Session::buildPatientsAndEnvironments() {
     // scenes); beyond that resets rebuild patients (~1.2 s each). With rotation the window and
     // the patient built ahead of it stay built. Each plans its start views only (and ME 5CH,
     // which random goals keep away from).
-    std::vector<std::string> planned = C.env.startViews;
+    std::vector<std::string> planned = C.env.allStartViews();
     if (std::find(planned.begin(), planned.end(), "me_5ch") == planned.end()) planned.push_back("me_5ch");
     rotation = std::make_unique<env::PatientRotation>(ids, C.patientWindow, C.seed ^ 0x5107A7E5ull);
     if (!rotation->rotates()) rotation.reset();
@@ -515,9 +532,11 @@ void Trainer::Session::buildPatientsAndEnvironments() {
                                             C.seed + 7919ull * uint64_t(rank), C.threads);
 }
 
-void Trainer::Session::rotatePatients() {
+void Trainer::Session::applyRunSchedule() {
     // At episode boundaries only: the window follows the run's steps, so a resumed run draws
-    // from the same patients as the run that went on.
+    // from the same patients as the run that went on. So does the curriculum's share of
+    // starts around the extra start views.
+    if (!C.env.extraStartViews.empty()) venv->setExtraStartShare(C.extraStartShareAt(runSteps()));
     if (!rotation) return;
     const int64_t index = runSteps() / C.rotateEverySteps;
     if (index == rotationIndex) return;
@@ -665,7 +684,7 @@ void Trainer::Session::beginEpisodes() {
     nextLog = nextMultipleAfter(runSteps(), C.logEverySteps);
     // Every snapshot due up to this step was written before the checkpoint a resume starts from.
     if (C.snapshotEverySteps > 0) nextSnapshot = nextMultipleAfter(runSteps(), C.snapshotEverySteps, C.snapshotFromSteps);
-    rotatePatients();
+    applyRunSchedule();
     res = venv->resetAll();
     traj.assign(size_t(venv->size()), 0);
     for (int i = 0; i < venv->size(); ++i) {
@@ -776,7 +795,7 @@ void Trainer::Session::endEpisodes() {
         checkpoint();
         nextCheckpoint = nextMultipleAfter(runSteps(), C.checkpointEverySteps);
     }
-    if (atBoundary) rotatePatients();
+    if (atBoundary) applyRunSchedule();
     if (anyEnded) {
         venv->resetSome(ended, res);
         for (int i = 0; i < venv->size(); ++i)
@@ -825,6 +844,7 @@ void Trainer::Session::log(const std::function<void(const std::string&)>& progre
     if (phaseTimes.actorSteps > 0) rec["perf/actor_ms_per_step"] = phaseTimes.actorSecs * 1e3 / double(phaseTimes.actorSteps);
     rec["perf/actor_wait_s"] = phaseTimes.waitSecs;
     if (C.lrDecayFromSteps > 0) rec["learner/lr_scale"] = lrScale;
+    if (!C.env.extraStartViews.empty()) rec["env/extra_start_share"] = venv->env(0).config().extraStartShare;
     phaseTimes = {};
     for (const auto& [k, v] : last) rec[k] = v;
     records.push_back(rec);

@@ -58,6 +58,12 @@ struct TrainConfig {
     double lrFinalFraction = 0.1;
     // The factor on the configured learning rates at `runSteps`.
     double lrScaleAt(int64_t runSteps) const;
+    // A near-to-far curriculum for the extra start views: their share of starts grows
+    // linearly from 0 to env.extraStartShare over the first extraStartRampSteps run steps
+    // (0 = the whole share from the start), set at episode boundaries.
+    int64_t extraStartRampSteps = 0;
+    // The share of starts around an extra start view at `runSteps`.
+    double extraStartShareAt(int64_t runSteps) const;
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
     int worldSize = 1;                  // data-parallel ranks the run was started with (its --world-size)

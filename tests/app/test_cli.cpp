@@ -60,7 +60,11 @@ private Q_SLOTS:
                                         QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
                                         QStringList{"average", "--out", "x.teemodel"},
                                         QStringList{"train", "--out", "x", "--start-views", "me_4ch,me_5ch"},
-                                        QStringList{"train", "--out", "x", "--start-views", "me_9ch"}}) {
+                                        QStringList{"train", "--out", "x", "--start-views", "me_9ch"},
+                                        QStringList{"train", "--out", "x", "--extra-start-views", "me_5ch", "--extra-start-share", "0.3"},
+                                        QStringList{"train", "--out", "x", "--extra-start-share", "0.3"},
+                                        QStringList{"train", "--out", "x", "--extra-start-views", "me_laa", "--extra-start-share", "1.5"},
+                                        QStringList{"train", "--out", "x", "--extra-start-ramp", "1000"}}) {
             const Result r = run(args);
             QVERIFY2(r.code == 2, qPrintable(args.join(' ') + " -> " + QString::number(r.code) + " " + r.err));
             QVERIFY2(r.err.contains("usage") || r.out.contains("usage"), qPrintable(args.join(' ')));

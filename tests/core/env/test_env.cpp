@@ -270,6 +270,52 @@ private Q_SLOTS:
         QCOMPARE(stepsBetween(a, a, cfg.actionScale), 0);
     }
 
+    void extraStartViewsTakeTheirShareOfTheStarts() {
+        // Stations beyond the core start views: a quarter of the view-started episodes start
+        // around an extra view, the rest around the core ones as before; view-to-view goals
+        // may be extra views too. A curriculum moves the share during a run.
+        EnvConfig cfg;
+        cfg.startViews = {"me_4ch", "me_2ch"};
+        cfg.extraStartViews = {"me_laa", "me_av_sax"};
+        cfg.extraStartShare = 0.25;
+        cfg.crossViewGoalShare = 0.5;
+        cfg.episodeLength = 64;
+        NavigationEnv env(bank(), twoPatients(), cfg, 5);
+        std::map<std::string, int> starts;
+        int extraGoals = 0;
+        const int n = 400;
+        for (int i = 0; i < n; ++i) {
+            const EpisodeSpec e = env.sampleEpisode();
+            ++starts[e.startView];
+            const auto ctx = bank()->get(e.patientId);
+            for (const auto& v : cfg.extraStartViews) extraGoals += ctx->viewStates.at(v) == e.goal && v != e.startView;
+        }
+        QCOMPARE(int(starts.size()), 4);
+        const int extra = starts["me_laa"] + starts["me_av_sax"];
+        // Binomial: 100 +- 3 sigma (~26).
+        QVERIFY2(extra > 70 && extra < 130, qPrintable(QString::number(extra)));
+        QVERIFY2(extraGoals > 20, qPrintable(QString::number(extraGoals)));
+        env.setExtraStartShare(0.0);
+        for (int i = 0; i < 100; ++i) {
+            const std::string v = env.sampleEpisode().startView;
+            QVERIFY2(v == "me_4ch" || v == "me_2ch", v.c_str());
+        }
+        env.setExtraStartShare(1.0);
+        for (int i = 0; i < 100; ++i) {
+            const std::string v = env.sampleEpisode().startView;
+            QVERIFY2(v == "me_laa" || v == "me_av_sax", v.c_str());
+        }
+        QVERIFY_THROWS_EXCEPTION(Error, env.setExtraStartShare(1.5));
+        QCOMPARE(env.config().extraStartShare, 1.0);  // a refused share leaves the env as it was
+        // A share without views, or a view in both lists, is refused.
+        EnvConfig bad = cfg;
+        bad.extraStartViews.clear();
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
+        bad = cfg;
+        bad.extraStartViews = {"me_laa", "me_2ch"};
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
+    }
+
     void twinImagesShowTheOtherPatientAtTheEquivalentPose() {
         // Cross-patient goals in training: every observation also shows the episode's twin
         // patient at this state's offset from the reference view, and takes nothing from the

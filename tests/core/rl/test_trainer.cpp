@@ -218,6 +218,54 @@ private Q_SLOTS:
         QCOMPARE(TrainConfig::fromJson(loadJsonFile(RunFiles::config(split)), "config").snapshotEverySteps, int64_t(16));
     }
 
+    void extraStartViewsFollowTheirCurriculumAndResumeExactly() {
+        // The share of starts around the extra views grows linearly over the ramp's steps,
+        // then stays; it is recorded in the run's config and read back.
+        TrainConfig c = tinyConfig();
+        c.env.extraStartViews = {"me_laa"};
+        c.env.extraStartShare = 0.5;
+        c.extraStartRampSteps = 100;
+        QCOMPARE(c.extraStartShareAt(0), 0.0);
+        QVERIFY(std::abs(c.extraStartShareAt(50) - 0.25) < 1e-12);
+        QCOMPARE(c.extraStartShareAt(100), 0.5);
+        QCOMPARE(c.extraStartShareAt(160), 0.5);
+        TrainConfig noRamp = c;
+        noRamp.extraStartRampSteps = 0;
+        QCOMPARE(noRamp.extraStartShareAt(0), 0.5);
+        QCOMPARE(TrainConfig::fromJson(c.toJson(), "config").toJson(), c.toJson());
+        // ME 5CH never starts an episode; a ramp needs extra views; per-view baselines have none.
+        for (int k = 0; k < 4; ++k) {
+            TrainConfig bad = c;
+            if (k == 0) bad.env.extraStartViews = {"me_5ch"};
+            if (k == 1) bad.env.extraStartViews.clear(), bad.env.extraStartShare = 0;
+            if (k == 2) bad.extraStartRampSteps = -1;
+            if (k == 3) bad.crl = CrlConfig::fromPreset("sac"), bad.view = "me_4ch";
+            const std::string message = testing::errorOf([&] { bad.validate(); });
+            QVERIFY2(message.find("extra") != std::string::npos || message.find("me_5ch") != std::string::npos, message.c_str());
+        }
+        // Killed after its checkpoint at 80 steps, within the ramp, and resumed, the run ends as
+        // the one that went on, and elsewhere than a run without the extra starts.
+        const std::string full = freshDir("extra_full"), split = freshDir("extra_split"), plain = freshDir("extra_plain");
+        QCOMPARE(runWholeAndResumed(c, full, split), 80);
+        QVERIFY(probeAction(RunFiles::model(split)) == probeAction(RunFiles::model(full)));
+        // The metrics show the share the episodes drew with: rising within the ramp (set at
+        // the boundaries, every 16 steps), the whole share after it.
+        std::ifstream in(RunFiles::metrics(split));
+        std::vector<std::pair<int64_t, double>> shares;
+        for (std::string line; std::getline(in, line);) {
+            const Json r = Json::parse(line);
+            shares.emplace_back(r.at("env_steps").get<int64_t>(), r.at("env/extra_start_share").get<double>());
+        }
+        QVERIFY(shares.size() >= 4);
+        for (const auto& [steps, share] : shares) {
+            QVERIFY2(share <= c.extraStartShareAt(steps) + 1e-12 && share >= c.extraStartShareAt(steps - 16) - 1e-12, std::to_string(steps).c_str());
+        }
+        QCOMPARE(shares.back().second, 0.5);
+        QVERIFY(shares.front().second < 0.5);
+        Trainer(tinyConfig(), plain).run();
+        QVERIFY(probeAction(RunFiles::model(plain)) != probeAction(RunFiles::model(full)));
+    }
+
     void learningRatesDecayLateInARun() {
         // The schedule: full rates up to the decay's start, then linearly down to the final
         // fraction at totalSteps (150 here), and no lower after it.
