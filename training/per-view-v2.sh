@@ -6,7 +6,8 @@
 # checkpoint averaging (the last sixth of the run). Runs one after another; run it again to
 # continue: a run with a checkpoint resumes from it (exactly, while its replay-<steps>.bin is
 # there; else with --refill-replay), a finished one is skipped. Then average each run's
-# snapshots into models/<kind>-<view>.teemodel.
+# snapshots into models/<kind>-<view>.teemodel; a view and kind whose model is there is done
+# (delete the model to train it again).
 #   usage: training/per-view-v2.sh [tee-cli]   (from the repository root)
 set -euo pipefail
 cli=${1:-./build/app/tee-cli}
@@ -14,6 +15,7 @@ steps=750000
 for kind in sac rl-tee; do
   for view in me_4ch me_2ch me_lax me_av_sax; do
     run=runs/$kind-$view-v2
+    if [[ -f models/$kind-$view.teemodel ]]; then continue; fi
     if [[ -f training/$kind-$view-v2/checkpoint.teemodel && ! -f $run/checkpoint.teemodel ]]; then
       mkdir -p runs && cp -r training/$kind-$view-v2 runs/
     fi
