@@ -2,7 +2,9 @@
 #
 #   bin/tee-trainer, bin/tee-cli
 #   share/tee-trainer/resources/   found by the binaries as <exe>/../share/tee-trainer/resources
-#   share/tee-trainer/models/      shipped policies (when models/ holds any)
+#   share/tee-trainer/models/      shipped policies and their cards (when models/ holds any); the
+#                                  per-view baselines (sac-*, rl-tee-*) are research artifacts of
+#                                  the repository, not installed
 #   share/applications/org.teesim.TeeTrainer.desktop, share/icons/hicolor/{scalable,256x256}/apps/tee-trainer.{svg,png},
 #   share/metainfo/org.teesim.TeeTrainer.metainfo.xml, share/doc/tee-trainer/README.md
 #
@@ -14,7 +16,7 @@ install(TARGETS tee-trainer tee-cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/resources/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/resources)
 if(EXISTS ${PROJECT_SOURCE_DIR}/models)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/models
-          PATTERN ".git*" EXCLUDE)
+          PATTERN ".git*" EXCLUDE PATTERN "sac-*" EXCLUDE PATTERN "rl-tee-*" EXCLUDE)
 endif()
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.desktop
         DESTINATION ${CMAKE_INSTALL_DATADIR}/applications RENAME org.teesim.TeeTrainer.desktop)
