@@ -21,6 +21,7 @@
 #include "eval/evaluator.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
+#include "eval/trainer_guidance.h"
 #include "probe/kinematics.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
@@ -253,6 +254,10 @@ const char* kEvalUsage =
     "  --guidance LIST     the model's rows, comma-separated: actor, search, hybrid (the critic search\n"
     "                      where the calibrated goal score says \"at the goal\", the actor elsewhere;\n"
     "                      needs a calibrated model) [actor; actor,search with --search]\n"
+    "  --as-trainer        also a row per guidance as the trainer shows it: the same suggestions through\n"
+    "                      the trainer's gating (no move while the policy is unsure, hold still at the\n"
+    "                      goal), the episode ending where the probe first reaches the goal, as the\n"
+    "                      trainer's autopilot stops there (rows \"... as the trainer\")\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "  --cohort NAME       default or laa [default]\n"
@@ -330,13 +335,18 @@ const char* kCalibrateUsage =
     "are scored by the critic (its best score over the critic search's moves); the thresholds\n"
     "that best separate 'at the goal' (within 5 mm and 10 degrees), 'closer' (within 15 mm and\n"
     "30 degrees) and 'far' are written into the model file (atomically), with the confusion table\n"
-    "printed. Scores below the lowest 5 % of the calibration's make the trainer call the policy unsure.\n"
+    "printed. The observations include the trainer's starts: each goal seen from other views of the\n"
+    "library, slightly perturbed.\n"
     "\n"
     "It also chooses the guidance the trainer and navigate use by default: on the same patients,\n"
     "--guidance-runs episodes per Patient goal and per ordered pair of the model's start views\n"
     "(view to view) with the actor, the critic search and their hybrid (the search where the new\n"
     "calibration says \"at the goal\", the actor elsewhere); the one that reaches the most goals\n"
-    "(a tie: the lower angle error) is recorded beside the calibration.\n"
+    "(a tie: the lower angle error) is recorded beside the calibration. On the actor's view-to-view\n"
+    "starts it fits the trainer's \"unsure\" rule: of the critic's scores there (the best move's,\n"
+    "holding still's, the actor's move's), the comparison and threshold that call at most 5 % of the\n"
+    "starts the actor goes on to reach unsure and the most of those it misses; recorded with its\n"
+    "figures. With --guidance-runs 0 the recorded rule is kept.\n"
     "\n"
     "options:\n"
     "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
@@ -923,6 +933,44 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
         }
         return out;
     };
+    // What a goal-conditioned CRL model reads at each episode's start (the unsure rule's data).
+    if (byView.size() == 1 && byView.count(""))
+        if (const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(byView.at("").agent)) {
+            const SharedModel m = byView.at("");
+            const double near = search ? -std::numeric_limits<double>::infinity() : hybrid ? nearScore : std::numeric_limits<double>::infinity();
+            p.read = [m, crl, near](const cv::Mat& o, const cv::Mat& g) {
+                std::lock_guard lock(*m.mutex);
+                return crl->guideHybrid(o.data, g.data, near);
+            };
+        }
+    return p;
+}
+
+// The model as the trainer guides with it (eval/trainer_guidance.h): `mode`'s suggestion
+// through the trainer's gating (no move while unsure, hold still at the goal), and, as the
+// trainer's autopilot does, the episode ends where the probe first reaches the goal.
+eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& model, eval::GuidanceMode mode, double nearScore,
+                                const std::optional<eval::GoalConfidence>& calibration) {
+    const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
+    if (!crl) throw Error(name + ": --as-trainer needs a CRL model (this one is " + model.agent->config().preset + ")");
+    const double near = mode == eval::GuidanceMode::Search ? -std::numeric_limits<double>::infinity()
+                        : mode == eval::GuidanceMode::Hybrid ? nearScore
+                                                              : std::numeric_limits<double>::infinity();
+    eval::NamedPolicy p;
+    p.name = name;
+    p.stopAtGoal = true;
+    p.make = [model, crl, near, calibration](uint64_t, const std::string&) {
+        // Every goal here has a pose, not reached while the episode runs (it ends there: stopAtGoal).
+        auto pipeline = std::make_shared<eval::TrainerGuidance>(calibration);
+        return eval::PolicyFn([model, crl, near, pipeline](const cv::Mat& o, const cv::Mat& g) {
+            rl::CrlAgent::Guidance r;
+            {
+                std::lock_guard lock(*model.mutex);
+                r = crl->guideHybrid(o.data, g.data, near);
+            }
+            return pipeline->next(r, false).action;
+        });
+    };
     return p;
 }
 
@@ -992,8 +1040,8 @@ eval::MeterFn modelMeter(const SharedModel& model, const Json& extra, const std:
     const eval::GoalConfidence cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
     return [model, crl, cal](const cv::Mat& o, const cv::Mat& g) {
         std::lock_guard lock(*model.mutex);
-        const double score = crl->guide(o.data, g.data, true).goalScore;
-        return cal.unsure(score) ? eval::MeterReading::Unsure : eval::MeterReading(int(cal.band(score)));
+        const rl::CrlAgent::Guidance r = crl->guide(o.data, g.data, true);
+        return cal.unsure(r) ? eval::MeterReading::Unsure : eval::MeterReading(int(cal.band(r.goalScore)));
     };
 }
 
@@ -1015,7 +1063,7 @@ void writeEvalResults(const eval::EvalResult& r, const std::vector<std::string>&
 int cmdEval(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
                                 "cross-views", "cross-steps", "goal-file", "guidance"},
-                         {"help", "search", "resume"});
+                         {"help", "search", "resume", "as-trainer"});
     if (args.has("help")) {
         std::cout << kEvalUsage;
         return 0;
@@ -1078,7 +1126,8 @@ int cmdEval(const std::vector<std::string>& argv) {
         const int v = rl::anatomyVersionOfModel(extra);
         return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
     };
-    if ((args.has("search") || args.has("guidance")) && !args.has("model")) throw UsageError("--search and --guidance need --model");
+    if ((args.has("search") || args.has("guidance") || args.has("as-trainer")) && !args.has("model"))
+        throw UsageError("--search, --guidance and --as-trainer need --model");
     const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
     if (args.has("model")) {
         const std::vector<std::string> paths = args.getList("model");
@@ -1100,6 +1149,17 @@ int cmdEval(const std::vector<std::string>& argv) {
                     policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
                 }
                 policies.back().meter = meter;
+            }
+            if (args.has("as-trainer")) {
+                std::optional<eval::GoalConfidence> cal;
+                if (extra.contains(eval::kGoalConfidenceKey))
+                    cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
+                for (const eval::GuidanceMode g : guidances) {
+                    const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, extra, path, "--guidance hybrid") : 0;
+                    const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
+                    policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal));
+                    policies.back().meter = meter;
+                }
             }
         }
     }
@@ -1314,9 +1374,10 @@ rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
 // The guidance the trainer uses by default for `policy`: its actor, its critic search and
 // their hybrid (with `calibration`'s thresholds) on the calibration's patients, Patient goals
 // and view to view, as trained (eval/guidance_choice.h).
+// `episodes`: the episodes it ran (the unsure rule is fitted on the actor's view-to-view starts).
 eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const eval::CalibrationConfig& c,
                                            const eval::GoalConfidence& calibration, int runs, int threads,
-                                           const std::function<void(const std::string&)>& progress) {
+                                           const std::function<void(const std::string&)>& progress, eval::EvalResult* episodes) {
     eval::EvalConfig e;
     e.cohort = c.cohort;
     e.split = c.split;
@@ -1333,6 +1394,7 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
                                                modelPolicy("hybrid", {{"", model}}, eval::GuidanceMode::Hybrid, near)},
                                               progress);
     eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search", "hybrid");
+    if (episodes) *episodes = r;
     choice.cohort = e.cohort;
     choice.split = e.split;
     choice.runs = runs;
@@ -1366,16 +1428,28 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     c.observationSize = policy.agent->config().observationSize;
     c.sim = policy.sim;
     auto progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
-    const eval::GoalConfidence g = eval::calibrateGoalConfidence(
+    eval::GoalConfidence g = eval::calibrateGoalConfidence(
         c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
-    std::printf("%s", g.markdown().c_str());
     Json extra = policy.extra;
-    extra[eval::kGoalConfidenceKey] = g.toJson();
     if (guidanceRuns > 0) {
-        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress);
+        eval::EvalResult episodes;
+        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress, &episodes);
         std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
+        // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
+        std::vector<eval::UnsureSample> starts;
+        for (const auto& e : episodes.episodes)
+            if (e.policy == "actor" && e.goalType == "cross" && e.startReading) starts.push_back({*e.startReading, e.reached});
+        std::vector<eval::UnsureRule> candidates;
+        g.unsureRule = eval::fitUnsureRule(starts, &candidates);
+        std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
+        for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
+        std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());
+    } else if (policy.extra.contains(eval::kGoalConfidenceKey)) {
+        g.unsureRule = eval::GoalConfidence::fromJson(policy.extra.at(eval::kGoalConfidenceKey), modelPath + ": goal_confidence").unsureRule;
     }
+    extra[eval::kGoalConfidenceKey] = g.toJson();
+    std::printf("\n%s", g.markdown().c_str());
     policy.agent->saveModel(out, extra);
     std::printf("calibration written to %s\n", out.c_str());
     return 0;

@@ -7,6 +7,7 @@
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
+#include "ui/ui_state.h"
 
 #include <QApplication>
 #include <QCommandLineParser>
@@ -137,6 +138,7 @@ int main(int argc, char** argv) {
     parser.addOption({"no-model", "Start without a guidance policy (manual training)."});
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
     parser.addOption({"screenshot", "With --bench: save a picture of the window here.", "png"});
+    parser.addOption({"ui-state", "Keep the window's state (probe, keyboard focus, guidance, status bar, where the controls are on the screen) in this JSON file, rewritten as it changes: for scripts and tests that drive the trainer with real input events.", "path"});
     parser.process(app);
     try {
         auto cohort = teesim::anatomy::Cohort::byName(parser.value("cohort").toStdString());
@@ -158,6 +160,8 @@ int main(int argc, char** argv) {
         }
         auto bank = std::make_shared<const teesim::env::PatientBank>(cohort, sim);
         teesim::ui::TrainerWindow window(bank, id);
+        std::unique_ptr<teesim::ui::UiStateWriter> uiState;
+        if (parser.isSet("ui-state")) uiState = std::make_unique<teesim::ui::UiStateWriter>(window, parser.value("ui-state"));
         window.show();
         if (parser.isSet("nifti")) {
             teesim::anatomy::ImportOptions o;

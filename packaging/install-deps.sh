@@ -12,7 +12,7 @@ PACKAGES=(
   libembree-dev
   libtorch-dev libopenblas0-openmp libgloo-dev
   libeigen3-dev nlohmann-json3-dev zlib1g-dev
-  xvfb xauth
+  xvfb xauth xdotool
   poppler-utils
 )
 

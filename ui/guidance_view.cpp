@@ -21,13 +21,13 @@ GuidanceView::GuidanceView(QWidget* parent) : QWidget(parent) { setMinimumHeight
 void GuidanceView::setGuidance(const std::array<double, 5>& action, const QString& source) {
     m_action = action;
     m_valid = true;
-    m_unsure = false;
+    m_unsure = m_holdStill = false;
     m_source = source;
     update();
 }
 
 void GuidanceView::clear(const QString& message) {
-    m_valid = m_unsure = false;
+    m_valid = m_unsure = m_holdStill = false;
     m_band = -1;
     m_message = message;
     update();
@@ -38,8 +38,15 @@ void GuidanceView::setConfidence(int band) {
     update();
 }
 
+void GuidanceView::setHoldStill(const QString& message) {
+    m_valid = m_unsure = false;
+    m_holdStill = true;
+    m_message = message;
+    update();
+}
+
 void GuidanceView::setUnsure(const QString& message) {
-    m_valid = false;
+    m_valid = m_holdStill = false;
     m_unsure = true;
     m_message = message;
     update();
@@ -76,6 +83,7 @@ void GuidanceView::paintEvent(QPaintEvent*) {
     p.setPen(QColor(220, 220, 220));
     if (!m_valid) {
         if (m_unsure) p.setPen(QColor(240, 190, 90));
+        if (m_holdStill) p.setPen(QColor(80, 220, 120));
         p.drawText(rect().adjusted(8, m_band >= 0 ? 24 : 8, -8, -8), Qt::AlignCenter | Qt::TextWordWrap, m_message);
         return;
     }

@@ -25,6 +25,9 @@ public:
     // The policy is unsure: `message` instead of arrows (hasGuidance() is false).
     void setUnsure(const QString& message);
     bool unsure() const { return m_unsure; }
+    // At the goal: `message` ("hold still") in green instead of arrows (hasGuidance() is false).
+    void setHoldStill(const QString& message);
+    bool holdStill() const { return m_holdStill; }
     QString message() const { return m_valid ? QString() : m_message; }
     bool hasGuidance() const { return m_valid; }
     const std::array<double, 5>& action() const { return m_action; }
@@ -35,7 +38,7 @@ protected:
 
 private:
     std::array<double, 5> m_action{};
-    bool m_valid = false, m_unsure = false;
+    bool m_valid = false, m_unsure = false, m_holdStill = false;
     int m_band = -1;
     QString m_message, m_source;
     void paintMeter(QPainter& p) const;

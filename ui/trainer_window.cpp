@@ -45,6 +45,8 @@
 #include <QStandardItemModel>
 #include <QVBoxLayout>
 #include <QTimer>
+#include <QGuiApplication>
+#include <QScreen>
 #include <QShortcut>
 #include <QToolButton>
 #include <QtConcurrent/QtConcurrent>
@@ -106,6 +108,11 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     images->addWidget(m_goal);
     images->addWidget(m_anatomy);
     images->setSizes({400, 400, 560});
+    // The image area takes the keyboard focus (the probe keys) when clicked, and at start.
+    m_live->setObjectName("live_view");
+    m_goal->setObjectName("goal_view");
+    for (QWidget* w : {static_cast<QWidget*>(m_live), static_cast<QWidget*>(m_goal), static_cast<QWidget*>(m_anatomy)})
+        w->setFocusPolicy(Qt::StrongFocus);
     layout->addWidget(images, 1);
 
     m_panelButton = new QToolButton(central);
@@ -125,17 +132,28 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     buildProbeControls(form);
     buildGoalControls(form);
     buildGuidanceControls(form);
-    buildSessionControls(form);
+    auto* help = new QLabel(QString(kProbeKeys), controls);  // the whole list is under F1
+    help->setWordWrap(true);
+    form->addRow(help);
     tabs->addTab(controls, QStringLiteral("Probe && guidance"));
     buildCurriculumPanel();
     tabs->addTab(m_curriculumPanel, QStringLiteral("Curriculum"));
+    // The session's attempts have a tab of their own: beside the probe and guidance controls
+    // they would squeeze the guidance panel on a 720- or 800-pixel-high screen.
+    auto* session = new QWidget(tabs);
+    buildSessionControls(new QFormLayout(session));
+    tabs->addTab(session, QStringLiteral("Session"));
     layout->addWidget(tabs);
     setCentralWidget(central);
     connect(m_panelButton, &QToolButton::clicked, this, [this] { setPanelVisible(!panelVisible()); });
     auto* toggle = new QShortcut(QKeySequence(Qt::Key_F9), this);
     connect(toggle, &QShortcut::activated, this, [this] { setPanelVisible(!panelVisible()); });
     setPanelVisible(true);
-    resize(1680, 680);
+    // As large as the screen allows, up to 1680 x 680 (a window manager keeps it inside).
+    const QRect screen = QGuiApplication::primaryScreen() ? QGuiApplication::primaryScreen()->availableGeometry() : QRect(0, 0, 1680, 680);
+    resize(std::min(1680, screen.width()), std::min(680, screen.height()));
+    // Escape leaves any text field of the window (the patient, the trainee's name) for the images.
+    for (QLineEdit* edit : findChildren<QLineEdit*>()) edit->installEventFilter(this);
 
     connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
     connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
@@ -246,7 +264,9 @@ void TrainerWindow::buildProbeControls(QFormLayout* form) {
         h->setContentsMargins(0, 0, 0, 0);
         m_sliders[i] = new QSlider(Qt::Horizontal, row);
         m_sliders[i]->setObjectName(QString("slider_") + names[i]);
-        m_sliders[i]->setFocusPolicy(Qt::NoFocus);
+        // A clicked slider takes the arrow, page and home/end keys; the letter keys pass through
+        // to the window (QAbstractSlider ignores them) and move the probe as ever.
+        m_sliders[i]->setFocusPolicy(Qt::ClickFocus);
         m_sliders[i]->setEnabled(false);
         m_values[i] = new QLabel(QStringLiteral("—"), row);
         m_values[i]->setMinimumWidth(72);
@@ -294,6 +314,7 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
         form->addRow(QStringLiteral("Goal view"), row);
     }
     connect(m_goalBox, &QComboBox::currentIndexChanged, this, [this](int) { selectGoal(m_goalBox->currentData().toString()); });
+    connect(m_goalBox, &QComboBox::activated, this, &TrainerWindow::focusImages);
     m_templateBox = new QComboBox(form->parentWidget());
     m_templateBox->setObjectName("goal_source");
     m_templateBox->setFocusPolicy(Qt::NoFocus);
@@ -301,6 +322,7 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
     form->addRow(QStringLiteral("Goal image from"), m_templateBox);
     connect(m_templateBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setTemplatePatient(m_templateBox->currentData().toString()); });
+    connect(m_templateBox, &QComboBox::activated, this, &TrainerWindow::focusImages);
     m_overlayBox = new QCheckBox(QStringLiteral("Teaching overlay (name the structures)"), form->parentWidget());
     m_overlayBox->setObjectName("overlay");
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
@@ -327,6 +349,7 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     form->addRow(QStringLiteral("Guidance"), m_guideModeBox);
     connect(m_guideModeBox, &QComboBox::currentIndexChanged, this,
             [this](int) { setGuidanceMode(eval::GuidanceMode(m_guideModeBox->currentData().toInt())); });
+    connect(m_guideModeBox, &QComboBox::activated, this, &TrainerWindow::focusImages);
     m_exactHintBox = new QCheckBox(QStringLiteral("Exact hint (teaching aid, not the policy)"), form->parentWidget());
     m_exactHintBox->setToolTip(QStringLiteral("Arrows computed from the known goal pose: a teaching aid, not the policy's guidance"));
     m_exactHintBox->setObjectName("exact_hint");
@@ -334,6 +357,7 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     form->addRow(m_exactHintBox);
     connect(m_exactHintBox, &QCheckBox::toggled, this, [this](bool on) { setExactHint(on); });
     m_guidance = new GuidanceView(form->parentWidget());
+    m_guidance->setObjectName("guidance");
     clearGuidance(QStringLiteral("Pick a goal view for guidance."));
     form->addRow(m_guidance);
     m_autopilotButton = new QPushButton(QStringLiteral("Autopilot"), form->parentWidget());
@@ -364,7 +388,7 @@ void TrainerWindow::buildSessionControls(QFormLayout* form) {
     m_sessionTable->horizontalHeader()->setSectionResizeMode(QHeaderView::ResizeToContents);
     m_sessionTable->setEditTriggers(QAbstractItemView::NoEditTriggers);
     m_sessionTable->setFocusPolicy(Qt::NoFocus);
-    m_sessionTable->setMinimumHeight(110);
+    m_sessionTable->setMinimumHeight(160);
     form->addRow(m_sessionTable);
     auto* exportButton = new QPushButton(QStringLiteral("Export session…"), form->parentWidget());
     exportButton->setFocusPolicy(Qt::NoFocus);
@@ -379,9 +403,6 @@ void TrainerWindow::buildSessionControls(QFormLayout* form) {
             showError(QStringLiteral("Cannot export the session"), QString::fromUtf8(e.what()));
         }
     });
-    auto* help = new QLabel(QString(kProbeKeys), form->parentWidget());  // the whole list is under F1
-    help->setWordWrap(true);
-    form->addRow(help);
 }
 
 void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
@@ -517,7 +538,7 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         m_guideWatcher.waitForFinished();
         m_agent = policy.agent;
         m_confidence = confidence;
-        m_stability.reset();
+        m_pipeline = eval::TrainerGuidance(confidence);
         QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(policy.agent->config().preset), path);
         // The images this window renders come from the patient bank's simulator; a model
         // trained on other images guides worse: say so.
@@ -535,7 +556,14 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         } else {
             m_policyWarning.clear();
         }
-        m_policyLabel->setText(label);
+        // The line says which model and any warning; the tooltip has the whole story.
+        QString shown = QStringLiteral("%1 (%2)").arg(QString::fromStdString(policy.agent->config().preset), QFileInfo(path).fileName());
+        if (choice) shown += QStringLiteral(" — default guidance: ") + QString::fromLatin1(choice->modeName());
+        if (!m_confidence) shown += QStringLiteral(" — no confidence meter");
+        if (!m_policyWarning.isEmpty()) shown += QStringLiteral(" — warning: ") + m_policyWarning;
+        if (trained.toJson() != m_bank->simulatorConfig().toJson()) shown += QStringLiteral(" — warning: trained on other images");
+        m_policyLabel->setText(shown);
+        m_policyLabel->setToolTip(label);
         // The guidance the calibration found best for this model (the critic search without one).
         setGuidanceMode(choice ? choice->mode : eval::GuidanceMode::Search);
         return true;
@@ -563,8 +591,7 @@ void TrainerWindow::setExactHint(bool on) {
     on &= !m_guidanceHidden;
     setCheckedQuietly(m_exactHintBox, on);
     m_exactHint = on;
-    m_stability.reset();
-    requestGuidance();
+    invalidateGuidance();
 }
 
 void TrainerWindow::setGuidanceMode(eval::GuidanceMode mode) {
@@ -575,17 +602,25 @@ void TrainerWindow::setGuidanceMode(eval::GuidanceMode mode) {
             item->setEnabled(hybridUsable);
     if (mode == eval::GuidanceMode::Hybrid && !hybridUsable) mode = eval::GuidanceMode::Search;
     m_guideMode = mode;
-    m_stability.reset();
     const int index = m_guideModeBox->findData(int(mode));
     if (index >= 0 && index != m_guideModeBox->currentIndex()) {
         const QSignalBlocker block(m_guideModeBox);
         m_guideModeBox->setCurrentIndex(index);
     }
-    requestGuidance();
+    invalidateGuidance();
 }
 
 bool TrainerWindow::hasGuidance() const { return m_guidance->hasGuidance(); }
 std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->action(); }
+
+void TrainerWindow::invalidateGuidance() {
+    ++m_guidanceEpoch;
+    m_pipeline.reset();
+    // The policy's next reading takes a moment: say so rather than show the old goal's arrows.
+    if (m_ctx && hasGoal() && m_agent && !m_exactHint && !m_guidanceHidden && !replaying())
+        clearGuidance(QStringLiteral("Computing the guidance…"));
+    requestGuidance();
+}
 
 void TrainerWindow::requestGuidance() {
     if (replaying()) return;  // the replay shows the guidance as it was
@@ -603,8 +638,15 @@ void TrainerWindow::requestGuidance() {
         return;
     }
     if (m_exactHint) {
-        // Steps towards the goal state per DOF, scaled by the action step (a teaching aid).
-        showGuidance(training::exactHintAction(m_state, *m_goalState, m_step), QStringLiteral("exact hint"));
+        // Steps towards the goal state per DOF, scaled by the action step (a teaching aid);
+        // within the success thresholds: hold still.
+        if (m_goalPlane && m_framesShown > 0 && probe::reached(probe::poseError(m_livePlane, *m_goalPlane))) {
+            eval::ShownGuidance hold;
+            hold.kind = eval::ShownKind::HoldStill;
+            showPipelineGuidance(hold, QStringLiteral("exact hint"));
+        } else {
+            showGuidance(training::exactHintAction(m_state, *m_goalState, m_step), QStringLiteral("exact hint"));
+        }
         ++m_guidanceUpdates;
         return;
     }
@@ -622,10 +664,11 @@ void TrainerWindow::requestGuidance() {
     auto agent = m_agent;
     const cv::Mat goal = goalObservation(agent->config().observationSize);
     const double searchFrom = eval::searchFromScore(m_guideMode, m_confidence ? &*m_confidence : nullptr);
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom] {
+    const int epoch = m_guidanceEpoch;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch] {
         const int side = agent->config().observationSize;
         auto obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
-        return agent->guideHybrid(obs.data, goal.data, searchFrom);
+        return EpochGuidance{agent->guideHybrid(obs.data, goal.data, searchFrom), epoch, s};
     }));
 }
 
@@ -643,24 +686,40 @@ void TrainerWindow::clearGuidance(const QString& message) {
 }
 
 void TrainerWindow::onGuidanceFinished() {
-    if (m_agent && !m_exactHint && hasGoal() && !m_guidanceHidden && !replaying()) {
-        const rl::CrlAgent::Guidance g = m_guideWatcher.result();
-        m_stability.add(g.action);
-        const bool lowScore = m_confidence && m_confidence->unsure(g.goalScore);
-        if (lowScore || m_stability.reversing()) {
-            recordGuidance(std::nullopt);
-            m_anatomy->setGuidance(std::nullopt);
-            m_guidance->setUnsure(lowScore ? QStringLiteral("The policy is unsure here: it does not recognise this view as on a way to "
-                                                            "the goal. Move back towards a standard view you know, or tick \"Exact hint\".")
-                                           : QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
-                                                            "try one small move yourself, or tick \"Exact hint\"."));
-        } else {
-            showGuidance(g.action, g.searched ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
-        }
-        m_guidance->setConfidence(m_confidence ? int(m_confidence->band(g.goalScore)) : -1);
+    const EpochGuidance result = m_guideWatcher.result();
+    // A reading for another goal, patient, model or mode than the one now chosen is dropped.
+    const bool current = result.epoch == m_guidanceEpoch;
+    if (!current) m_lastReading.reset();
+    if (current && m_ctx && m_agent && !m_exactHint && hasGoal() && !m_guidanceHidden && !replaying()) {
+        const bool poseReached = m_goalPlane && probe::reached(probe::poseError(m_ctx->kinematics->forward(result.state).plane, *m_goalPlane));
+        const eval::ShownGuidance shown =
+            m_pipeline.next(result.reading, m_goalState ? std::optional<bool>(poseReached) : std::nullopt);
+        m_lastReading = result.reading;
+        showPipelineGuidance(shown, result.reading.searched ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
         ++m_guidanceUpdates;
     }
-    if (m_guidancePending) requestGuidance();
+    if (m_guidancePending || !current) requestGuidance();
+}
+
+void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source) {
+    switch (shown.kind) {
+    case eval::ShownKind::Arrows: showGuidance(shown.action, source); break;
+    case eval::ShownKind::HoldStill:
+        recordGuidance(std::array<double, 5>{});
+        m_anatomy->setGuidance(std::nullopt);
+        m_guidance->setHoldStill(QStringLiteral("Hold still: you are at the goal."));
+        break;
+    case eval::ShownKind::Unsure:
+        recordGuidance(std::nullopt);
+        m_anatomy->setGuidance(std::nullopt);
+        m_guidance->setUnsure(shown.unsureReason == eval::UnsureReason::Reversing
+                                  ? QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
+                                                   "try one small move yourself, or tick \"Exact hint\".")
+                                  : QStringLiteral("The policy is unsure here: it does not recognise this view as on a way to "
+                                                   "the goal. Move back towards a standard view you know, or tick \"Exact hint\"."));
+        break;
+    }
+    m_guidance->setConfidence(shown.band ? int(*shown.band) : -1);
 }
 
 std::optional<eval::GoalBand> TrainerWindow::goalConfidence() const {
@@ -668,6 +727,7 @@ std::optional<eval::GoalBand> TrainerWindow::goalConfidence() const {
     return band < 0 ? std::nullopt : std::optional(eval::GoalBand(band));
 }
 bool TrainerWindow::guidanceUnsure() const { return m_guidance->unsure(); }
+bool TrainerWindow::guidanceHoldStill() const { return m_guidance->holdStill(); }
 QString TrainerWindow::guidanceMessage() const { return m_guidance->message(); }
 
 void TrainerWindow::setAutopilot(bool on) {
@@ -676,19 +736,32 @@ void TrainerWindow::setAutopilot(bool on) {
     m_autoSteps = 0;
     if (on) m_autoTimer.start();
     else m_autoTimer.stop();
+    if (on) autopilotStep();  // says at once why it cannot run
+}
+
+void TrainerWindow::stopAutopilot(const QString& why) {
+    setAutopilot(false);
+    statusBar()->showMessage(QStringLiteral("Autopilot: ") + why, 15000);
 }
 
 void TrainerWindow::autopilotStep() {
     // One animated step per tick along the current guidance; stops at the goal, after the
-    // step limit, or when the trainee moves the probe.
-    // An image-only goal has no pose to measure: the autopilot stops where the calibrated
-    // meter says "at the goal".
+    // step limit, when the trainee moves the probe, or when the guidance gives it no move,
+    // always saying why. An image-only goal has no pose to measure: the autopilot stops where
+    // the calibrated meter says "at the goal".
+    if (!m_ctx) return stopAutopilot(QStringLiteral("no patient loaded yet."));
+    if (!hasGoal()) return stopAutopilot(QStringLiteral("pick a goal view first."));
     const bool reached = m_framesShown > 0 && (m_goalState ? probe::reached(m_lastError) : goalConfidence() == eval::GoalBand::AtGoal);
-    if (!m_ctx || !hasGoal() || reached || ++m_autoSteps > m_autoLimit) {
-        setAutopilot(false);
-        return;
+    if (reached) return stopAutopilot(QStringLiteral("at the goal."));
+    if (++m_autoSteps > m_autoLimit) return stopAutopilot(QStringLiteral("stopped after %1 steps without reaching the goal.").arg(m_autoLimit));
+    if (m_renderWatcher.isRunning() || guidanceBusy()) return;  // the next reading is coming
+    if (m_guidance->unsure())
+        return stopAutopilot(QStringLiteral("the policy is unsure here: tick Exact hint or move towards a view you know."));
+    if (m_guidance->holdStill()) return stopAutopilot(QStringLiteral("the guidance says hold still: the policy sees the goal here."));
+    if (!m_guidance->hasGuidance()) {
+        if (!m_agent && !m_exactHint) return stopAutopilot(QStringLiteral("no guidance model loaded: tick Exact hint for a teaching hint."));
+        return stopAutopilot(m_guidance->message());
     }
-    if (!m_guidance->hasGuidance() || m_renderWatcher.isRunning() || m_guideWatcher.isRunning()) return;
     setState(probe::applyAction(m_state, m_guidance->action(), m_step, m_ctx->limits));
 }
 
@@ -724,6 +797,7 @@ void TrainerWindow::onPatientLoaded() {
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
+    ++m_guidanceEpoch;  // a reading of the old patient still to be delivered is dropped
     m_ctx = ctx;
     m_patientId = loaded.name;
     m_patientEdit->setText(QString::fromStdString(m_patientId));
@@ -868,7 +942,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         m_goalBox->setCurrentIndex(std::max(0, m_goalBox->findData(viewId)));
     }
     finishAttempt(false);
-    m_stability.reset();
+    m_pipeline.reset();
     m_goalImageOnly.release();
     if (isCustomGoalId(viewId) && m_ctx) return selectCustomGoal(customGoalName(viewId));
     if (viewId.isEmpty() || !m_ctx) {
@@ -912,6 +986,7 @@ void TrainerWindow::showGoalPose(const QString& viewId, const probe::ProbeState&
     const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
     m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
     updateErrors();
+    invalidateGuidance();  // the guidance to the new goal, now, not at the probe's next move
 }
 
 probe::ProbeState TrainerWindow::goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const {
@@ -1040,6 +1115,7 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
         else if (event->key() == Qt::Key_Escape) stopReplay();
         return;
     }
+    if (event->key() == Qt::Key_Escape) return focusImages();
     setAutopilot(false);  // the trainee takes over
     std::array<double, 5> a{};
     switch (event->key()) {
@@ -1067,6 +1143,22 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     int dof = 0;
     while (a[size_t(dof)] == 0) ++dof;
     setStateByInput(probe::applyAction(m_state, a, m_step, m_ctx->limits), dof);
+}
+
+void TrainerWindow::focusImages() { m_live->setFocus(Qt::OtherFocusReason); }
+
+void TrainerWindow::showEvent(QShowEvent* event) {
+    QMainWindow::showEvent(event);
+    if (!focusWidget() || !focusWidget()->isVisible()) focusImages();
+}
+
+bool TrainerWindow::eventFilter(QObject* watched, QEvent* event) {
+    if (event->type() == QEvent::KeyPress && static_cast<QKeyEvent*>(event)->key() == Qt::Key_Escape && qobject_cast<QLineEdit*>(watched)) {
+        if (watched == m_patientEdit) m_patientEdit->setText(QString::fromStdString(m_patientId));  // the edit is dropped
+        focusImages();
+        return true;
+    }
+    return QMainWindow::eventFilter(watched, event);
 }
 
 } // namespace teesim::ui

@@ -8,12 +8,12 @@
 #include "env/patient_bank.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
+#include "eval/trainer_guidance.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
 #include "rl/crl_agent.h"
 #include "training/curriculum.h"
 #include "training/custom_goals.h"
-#include "training/guidance_stability.h"
 
 #include <QElapsedTimer>
 #include <QFutureWatcher>
@@ -148,6 +148,10 @@ public:
     // message in place of the arrows.
     std::optional<eval::GoalBand> goalConfidence() const;
     bool guidanceUnsure() const;
+    // "Hold still": at the goal, no move clearly better than holding still (eval/trainer_guidance.h).
+    bool guidanceHoldStill() const;
+    // The policy's last reading shown (its suggestion before the panel's gating), if any.
+    const std::optional<env::PolicyReading>& lastPolicyReading() const { return m_lastReading; }
     QString guidanceMessage() const;
     bool policyCalibrated() const { return m_confidence.has_value(); }
     double positionErrorMm() const { return m_lastError.positionMm; }
@@ -240,6 +244,8 @@ Q_SIGNALS:
 
 protected:
     void keyPressEvent(QKeyEvent* event) override;
+    void showEvent(QShowEvent* event) override;      // the image area takes the keyboard focus
+    bool eventFilter(QObject* watched, QEvent* event) override;  // Escape leaves a text field
     void resizeEvent(QResizeEvent* event) override;  // the live image renders at its new size
 
 private:
@@ -265,7 +271,14 @@ private:
     void showGuidance(const std::array<double, 5>& action, const QString& source);
     void clearGuidance(const QString& message);
     void requestGuidance();
+    // A change that alters the guidance (goal, goal source, patient, model, mode, exact hint):
+    // a result in flight is dropped, the panel says "computing…" and the guidance is asked anew.
+    void invalidateGuidance();
     void onGuidanceFinished();
+    void showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source);
+    // The autopilot stops, saying why in the status bar.
+    void stopAutopilot(const QString& why);
+    void focusImages();  // the keyboard focus to the image area (probe keys)
     void autopilotStep();
     // Construction steps of the side panel.
     void buildPatientControls(QFormLayout* form);
@@ -373,9 +386,17 @@ private:
     QTimer m_autoTimer;
     int m_autoSteps = 0;
     int m_autoLimit = 300;
-    QFutureWatcher<rl::CrlAgent::Guidance> m_guideWatcher;
+    // A policy reading with the guidance epoch it was asked in and the probe state it read.
+    struct EpochGuidance {
+        rl::CrlAgent::Guidance reading;
+        int epoch = 0;
+        probe::ProbeState state;
+    };
+    QFutureWatcher<EpochGuidance> m_guideWatcher;
     std::optional<eval::GoalConfidence> m_confidence;  // the loaded policy's calibration, if it has one
-    training::GuidanceStability m_stability;           // the policy's recent suggestions
+    eval::TrainerGuidance m_pipeline;                  // what the panel shows for each reading (gating, hold still)
+    int m_guidanceEpoch = 0;                           // bumped by every change that alters the guidance
+    std::optional<env::PolicyReading> m_lastReading;   // the policy's last reading shown
 
     QString m_lastError2;
     std::string m_templateId;

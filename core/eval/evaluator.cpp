@@ -329,6 +329,7 @@ public:
                         r.startMeter = meterOfCode(e.at(5).get<int>());
                         r.endMeter = meterOfCode(e.at(6).get<int>());
                     }
+                    if (e.size() > 7) r.startReading = readingOfJson(e.at(7));
                     ran[j * P.size() + p] = 1;
                 }
             done[c0 / kChunk] = 1;
@@ -346,7 +347,7 @@ public:
             const size_t c1 = std::min(jobs.size(), c0 + kChunk);
             if (journal && done[c0 / kChunk]) continue;
             for (size_t p = 0; p < P.size(); ++p) {
-                if (P[p].batch)
+                if (P[p].batch && !P[p].stopAtGoal)
                     runLockstep(p, c0, c1);
                 else
                     pool.parallelFor(int(c1 - c0), [&](int i) { runEpisode(p, c0 + size_t(i)); });
@@ -371,9 +372,13 @@ private:
         for (size_t j = c0; j < c1; ++j)
             for (size_t p = 0; p < P.size(); ++p) {
                 const EpisodeRecord& r = records[j * P.size() + p];
-                out.push_back(ran[j * P.size() + p] ? Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached,
-                                                                   int(r.startMeter), int(r.endMeter)})
-                                                    : Json());
+                if (!ran[j * P.size() + p]) {
+                    out.push_back(Json());
+                    continue;
+                }
+                Json e = Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached, int(r.startMeter), int(r.endMeter)});
+                if (r.startReading) e.push_back(readingToJson(*r.startReading));
+                out.push_back(e);
             }
         return out;
     }
@@ -400,9 +405,27 @@ private:
     MeterReading meterOf(size_t p, const env::StepResult& r, const cv::Mat& goal) const {
         return P[p].meter ? P[p].meter(r.observation.image, goal) : MeterReading::None;
     }
+    // A reading in the journal: [action x5, searched, goal, hold, actor, mean score].
+    static Json readingToJson(const PolicyReading& r) {
+        Json a = Json::array();
+        for (double v : r.action) a.push_back(v);
+        a.push_back(r.searched);
+        for (double v : {r.goalScore, r.holdScore, r.actorScore, r.meanScore}) a.push_back(v);
+        return a;
+    }
+    static PolicyReading readingOfJson(const Json& a) {
+        if (!a.is_array() || a.size() != 10) throw std::runtime_error("a start reading must have 10 fields");
+        PolicyReading r;
+        for (size_t d = 0; d < 5; ++d) r.action[d] = a.at(d).get<double>();
+        r.searched = a.at(5).get<bool>();
+        r.goalScore = a.at(6).get<double>(), r.holdScore = a.at(7).get<double>();
+        r.actorScore = a.at(8).get<double>(), r.meanScore = a.at(9).get<double>();
+        return r;
+    }
     EpisodeRecord started(size_t p, size_t j, const env::StepResult& r, const cv::Mat& goal) const {
         EpisodeRecord rec = recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
         rec.startMeter = meterOf(p, r, goal);
+        if (P[p].read) rec.startReading = P[p].read(r.observation.image, goal);
         return rec;
     }
     void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r, const cv::Mat& goal) {
@@ -421,7 +444,7 @@ private:
         auto e = environment(p, j);
         env::StepResult r = e->reset(jobs[j].spec);
         const EpisodeRecord rec = started(p, j, r, e->goalImage());
-        while (!r.truncated) r = e->step(act(r.observation.image, e->goalImage()));
+        while (!r.truncated && !(P[p].stopAtGoal && r.reached)) r = e->step(act(r.observation.image, e->goalImage()));
         finish(p, j, rec, r, e->goalImage());
     }
 
@@ -691,13 +714,19 @@ std::string EvalResult::markdown() const {
 std::string EvalResult::csv() const {
     std::string out =
         "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached,"
-        "start_meter,end_meter\n";
-    char buf[512];
+        "start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score\n";
+    char buf[640];
     for (const auto& e : episodes) {
-        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s\n", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
+        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
                       e.patient.c_str(), e.startView.c_str(), e.run, e.startPositionMm, e.startAngleDeg, e.positionMm, e.angleDeg,
                       int(e.reached), meterName(e.startMeter), meterName(e.endMeter));
         out += buf;
+        if (const auto& r = e.startReading) {
+            std::snprintf(buf, sizeof buf, ",%.4f,%.4f,%.4f,%.4f\n", r->goalScore, r->holdScore, r->actorScore, r->meanScore);
+            out += buf;
+        } else {
+            out += ",,,,\n";
+        }
     }
     return out;
 }

@@ -8,10 +8,12 @@
 #include "common/error.h"
 #include "common/json_util.h"
 #include "env/navigation_env.h"
+#include "eval/goal_confidence.h"
 
 #include <array>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,6 +55,12 @@ struct NamedPolicy {
     // Optional, for a calibrated model: its meter, read at every episode's first and last
     // observation (EpisodeRecord::startMeter / endMeter).
     MeterFn meter;
+    // Optional, for a CRL model: what it reads at each episode's first observation
+    // (EpisodeRecord::startReading; the data the trainer's unsure rule is fitted on).
+    std::function<PolicyReading(const cv::Mat& observation, const cv::Mat& goal)> read;
+    // The trainer's autopilot: the episode ends where it first reaches the goal (the probe
+    // stops there), instead of running to the step limit. Needs make(), not batch.
+    bool stopAtGoal = false;
 };
 
 struct EvalConfig {
@@ -88,6 +96,7 @@ struct EpisodeRecord {
     double startPositionMm = 0, startAngleDeg = 0; // errors at the start
     bool reached = false;
     MeterReading startMeter = MeterReading::None, endMeter = MeterReading::None;  // the policy's meter, if it has one
+    std::optional<PolicyReading> startReading;  // NamedPolicy::read at the first observation, if it has one
 };
 
 struct EvalResult {

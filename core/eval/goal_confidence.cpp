@@ -18,6 +18,9 @@ namespace {
 // itself to three times as far (the probe's limits clamp the farthest).
 constexpr double kDistanceScales[] = {0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.5, 2.0, 3.0};
 constexpr int kScaleCount = int(sizeof kDistanceScales / sizeof kDistanceScales[0]);
+// The trainer's starts at another view: that view's pose perturbed as view-to-view episodes
+// start (EvalConfig::crossStartPerturbation).
+const env::Perturbation kCrossStartPerturbation{2, 3, 3, 3, 3};
 
 struct Sample {
     double score;
@@ -61,6 +64,94 @@ GoalBand bandOfError(const probe::PoseError& e) {
     return GoalBand::Far;
 }
 
+const char* unsureFeatureKey(UnsureFeature f) {
+    switch (f) {
+    case UnsureFeature::GoalScore: return "goal_score";
+    case UnsureFeature::ActorAdvantage: return "actor_advantage";
+    case UnsureFeature::SearchMargin: return "search_margin";
+    case UnsureFeature::Spread: return "spread";
+    }
+    return "?";
+}
+
+namespace {
+constexpr UnsureFeature kUnsureFeatures[] = {UnsureFeature::GoalScore, UnsureFeature::ActorAdvantage, UnsureFeature::SearchMargin,
+                                             UnsureFeature::Spread};
+} // namespace
+
+UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context) {
+    for (UnsureFeature f : kUnsureFeatures)
+        if (key == unsureFeatureKey(f)) return f;
+    throw Error(context + ": unknown unsure feature '" + key + "' (goal_score, actor_advantage, search_margin or spread)");
+}
+
+double unsureFeatureValue(UnsureFeature f, const PolicyReading& r) {
+    switch (f) {
+    case UnsureFeature::GoalScore: return r.goalScore;
+    case UnsureFeature::ActorAdvantage: return r.actorScore - r.holdScore;
+    case UnsureFeature::SearchMargin: return r.goalScore - r.holdScore;
+    case UnsureFeature::Spread: return r.goalScore - r.meanScore;
+    }
+    return 0;
+}
+
+std::string UnsureRule::summary() const {
+    char buf[320];
+    std::snprintf(buf, sizeof buf, "unsure when %s < %.3f (validation view-to-view starts: %.1f %% of %d reached, %.1f %% of %d missed)",
+                  unsureFeatureKey(feature), threshold, 100 * reachedUnsureShare, reachedStarts, 100 * missedUnsureShare, missedStarts);
+    return buf;
+}
+
+Json UnsureRule::toJson() const {
+    return {{"feature", unsureFeatureKey(feature)}, {"threshold", threshold}, {"reached_starts", reachedStarts},
+            {"missed_starts", missedStarts}, {"reached_unsure_share", reachedUnsureShare}, {"missed_unsure_share", missedUnsureShare}};
+}
+
+UnsureRule UnsureRule::fromJson(const Json& j, const std::string& ctx) {
+    if (!j.is_object()) throw Error(ctx + ": the unsure rule must be an object");
+    UnsureRule r;
+    r.feature = unsureFeatureFromKey(requireField<std::string>(j, "feature", ctx), ctx + ": feature");
+    r.threshold = requireField<double>(j, "threshold", ctx);
+    if (!std::isfinite(r.threshold)) throwFieldError(ctx, "threshold", "must be finite");
+    optionalField(j, "reached_starts", r.reachedStarts, ctx);
+    optionalField(j, "missed_starts", r.missedStarts, ctx);
+    optionalField(j, "reached_unsure_share", r.reachedUnsureShare, ctx);
+    optionalField(j, "missed_unsure_share", r.missedUnsureShare, ctx);
+    return r;
+}
+
+UnsureRule fitUnsureRule(const std::vector<UnsureSample>& samples, std::vector<UnsureRule>* candidates) {
+    const auto reachedCount = std::count_if(samples.begin(), samples.end(), [](const UnsureSample& s) { return s.reached; });
+    const int reached = int(reachedCount), missed = int(samples.size()) - reached;
+    if (reached == 0 || missed == 0)
+        throw Error("unsure rule: the validation episodes need starts the actor reached and starts it missed (" +
+                    std::to_string(reached) + " reached, " + std::to_string(missed) + " missed): use more patients or runs");
+    std::optional<UnsureRule> best;
+    for (UnsureFeature f : kUnsureFeatures) {
+        // The highest threshold that calls at most the allowed share of reached starts unsure:
+        // just above the k-th lowest reached value, k = floor(share * reached).
+        std::vector<double> rv;
+        for (const auto& s : samples)
+            if (s.reached) rv.push_back(unsureFeatureValue(f, s.reading));
+        std::sort(rv.begin(), rv.end());
+        const size_t k = size_t(std::floor(kUnsureMaxReachedShare * reached));
+        const double t = rv[std::min(k, rv.size() - 1)];  // values < t: at most k reached starts
+        UnsureRule r;
+        r.feature = f;
+        r.threshold = t;
+        r.reachedStarts = reached;
+        r.missedStarts = missed;
+        int rFlag = 0, mFlag = 0;
+        for (const auto& s : samples)
+            if (r.unsure(s.reading)) ++(s.reached ? rFlag : mFlag);
+        r.reachedUnsureShare = double(rFlag) / reached;
+        r.missedUnsureShare = double(mFlag) / missed;
+        if (candidates) candidates->push_back(r);
+        if (!best || r.missedUnsureShare > best->missedUnsureShare) best = r;
+    }
+    return *best;
+}
+
 GoalBand GoalConfidence::band(double score) const {
     if (score >= atGoalScore) return GoalBand::AtGoal;
     if (score >= closerScore) return GoalBand::Closer;
@@ -90,16 +181,20 @@ std::string GoalConfidence::markdown() const {
     std::snprintf(buf, sizeof buf, "\n%d samples on %d %s patients of cohort %s; %.0f %% in their band. Thresholds: closer >= %.3f, "
                   "at the goal >= %.3f, unsure < %.3f.\n", samples, patients, split.c_str(), cohort.c_str(), 100.0 * accuracy(),
                   closerScore, atGoalScore, unsureScore);
-    return out + buf;
+    out += buf;
+    if (unsureRule) out += "The trainer's unsure rule: " + unsureRule->summary() + ".\n";
+    return out;
 }
 
 Json GoalConfidence::toJson() const {
     Json c = Json::array();
     for (const auto& row : confusion) c.push_back(row);
-    return {{"closer_score", closerScore}, {"at_goal_score", atGoalScore}, {"unsure_score", unsureScore},
+    Json j = {{"closer_score", closerScore}, {"at_goal_score", atGoalScore}, {"unsure_score", unsureScore},
             {"closer_position_mm", kCloserPositionMm}, {"closer_angle_deg", kCloserAngleDeg},
             {"at_goal_position_mm", probe::kReachedPositionMm}, {"at_goal_angle_deg", probe::kReachedAngleDeg},
             {"cohort", cohort}, {"split", split}, {"patients", patients}, {"samples", samples}, {"seed", seed}, {"confusion", c}};
+    if (unsureRule) j["unsure_rule"] = unsureRule->toJson();
+    return j;
 }
 
 GoalConfidence GoalConfidence::fromJson(const Json& j, const std::string& ctx) {
@@ -116,6 +211,7 @@ GoalConfidence GoalConfidence::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "patients", g.patients, ctx);
     optionalField(j, "samples", g.samples, ctx);
     optionalField(j, "seed", g.seed, ctx);
+    if (j.contains("unsure_rule")) g.unsureRule = UnsureRule::fromJson(j["unsure_rule"], ctx + ": unsure_rule");
     if (j.contains("confusion")) {
         const auto rows = requireField<std::vector<std::vector<int>>>(j, "confusion", ctx);
         if (rows.size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");
@@ -135,6 +231,7 @@ void CalibrationConfig::validate() const {
     anatomy::parseSplit(split);
     if (maxPatients < 0) throw Error("calibration: --patients must be >= 0");
     if (samplesPerGoal < 1) throw Error("calibration: --samples must be >= 1");
+    if (crossSamplesPerGoal < 0) throw Error("calibration: the cross samples per goal must be >= 0");
     if (observationSize < 16) throw Error("calibration: the observation size must be >= 16");
 }
 
@@ -161,6 +258,17 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
                 const env::Perturbation scaled{reach.advanceMm * k, reach.rotationDeg * k, reach.omniplaneDeg * k, reach.anteflexDeg * k,
                                                reach.lateralFlexDeg * k};
                 const probe::ProbeState s = env::perturb(goal, scaled, ctx->limits, rng);
+                const probe::ImagePlane plane = ctx->kinematics->forward(s).plane;
+                const cv::Mat obs = ctx->simulator->renderBmode(plane, side, side, rng.nextU64());
+                samples.push_back({score(obs, goalImage), bandOfError(probe::poseError(plane, goalPlane))});
+            }
+            // The trainer's starts: another view of the library, slightly perturbed.
+            for (int i = 0; i < config.crossSamplesPerGoal && ctx->viewStates.size() > 1; ++i) {
+                auto other = ctx->viewStates.begin();
+                do {
+                    other = std::next(ctx->viewStates.begin(), long(rng.nextU64() % ctx->viewStates.size()));
+                } while (other->first == view);
+                const probe::ProbeState s = env::perturb(other->second, kCrossStartPerturbation, ctx->limits, rng);
                 const probe::ImagePlane plane = ctx->kinematics->forward(s).plane;
                 const cv::Mat obs = ctx->simulator->renderBmode(plane, side, side, rng.nextU64());
                 samples.push_back({score(obs, goalImage), bandOfError(probe::poseError(plane, goalPlane))});

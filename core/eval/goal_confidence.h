@@ -6,6 +6,7 @@
 // separate them best on sampled (observation, goal) pairs and records how well they do.
 
 #include "common/json_util.h"
+#include "env/policy_reading.h"
 #include "probe/kinematics.h"
 #include "usim/simulator.h"
 
@@ -13,6 +14,7 @@
 
 #include <array>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,51 @@ constexpr double kCloserAngleDeg = 30.0;
 constexpr double kUnsureQuantile = 0.05;
 
 enum class GoalBand { Far = 0, Closer = 1, AtGoal = 2 };
+
+using PolicyReading = env::PolicyReading;  // what the policy reads at an observation and goal
+
+// The features an "unsure" rule may read. The trainer's starts are whole views away from
+// their goals, where every score is low; what tells a pair the policy knows from one it does
+// not is how the scores compare at one observation, not how high they are.
+enum class UnsureFeature {
+    GoalScore,       // the goal score itself (the rule of models calibrated before the rule was fitted)
+    ActorAdvantage,  // actorScore - holdScore: how much the critic prefers the actor's move to holding still
+    SearchMargin,    // goalScore - holdScore: the best single-DOF move over holding still
+    Spread,          // goalScore - meanScore: how much the critic tells the moves apart
+};
+const char* unsureFeatureKey(UnsureFeature f);  // "goal_score", "actor_advantage", "search_margin", "spread"
+UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context);
+double unsureFeatureValue(UnsureFeature f, const PolicyReading& r);
+
+// "Unsure": the feature below the threshold. Fitted on the starts of the validation split's
+// view-to-view episodes with the actor (fitUnsureRule); the figures say how it did there.
+struct UnsureRule {
+    UnsureFeature feature = UnsureFeature::GoalScore;
+    double threshold = 0;
+    int reachedStarts = 0, missedStarts = 0;  // episodes the actor went on to reach / not
+    double reachedUnsureShare = 0;            // share of the reached episodes' starts called unsure
+    double missedUnsureShare = 0;             // share of the missed episodes' starts called unsure
+    bool unsure(const PolicyReading& r) const { return unsureFeatureValue(feature, r) < threshold; }
+    std::string summary() const;  // one line for people
+    Json toJson() const;
+    static UnsureRule fromJson(const Json& j, const std::string& context);
+};
+
+// The most the fitted rule may call unsure among the starts the actor goes on to reach, and
+// the least it should among those it misses (what the trainer promises a trainee).
+constexpr double kUnsureMaxReachedShare = 0.05;
+constexpr double kUnsureMinMissedShare = 0.50;
+
+// One start of a validation episode: what the policy read there and whether it went on to reach.
+struct UnsureSample {
+    PolicyReading reading;
+    bool reached = false;
+};
+// Of every feature and threshold that calls at most kUnsureMaxReachedShare of the reached
+// starts unsure, the one calling the most missed starts unsure. Throws teesim::Error without
+// both kinds of starts.
+// `candidates`: every feature's best rule, as the fit compared them.
+UnsureRule fitUnsureRule(const std::vector<UnsureSample>& samples, std::vector<UnsureRule>* candidates = nullptr);
 const char* bandName(GoalBand band);  // "far", "closer", "at the goal"
 // The band a pose error is in (the truth the calibration separates).
 GoalBand bandOfError(const probe::PoseError& error);
@@ -41,7 +88,9 @@ struct GoalConfidence {
     std::array<std::array<int, 3>, 3> confusion{};  // [true band][band from the score]
     double accuracy() const;  // share of samples in their true band
     GoalBand band(double score) const;
-    bool unsure(double score) const { return score < unsureScore; }
+    // The fitted rule, when the model was calibrated with one; else unsureScore's quantile rule.
+    std::optional<UnsureRule> unsureRule;
+    bool unsure(const PolicyReading& r) const { return unsureRule ? unsureRule->unsure(r) : r.goalScore < unsureScore; }
     // A Markdown table of the confusion matrix with per-band recall.
     std::string markdown() const;
     Json toJson() const;
@@ -61,6 +110,9 @@ struct CalibrationConfig {
     int maxPatients = 24;            // first N patients of the split (0: all)
     int samplesPerGoal = 16;         // observations per patient and goal view
     std::vector<std::string> goalViews;  // goal views ("": every view the patient shows)
+    // Observations per patient and goal view at other views of the library (slightly
+    // perturbed): the trainer's starts, a whole view away from the goal.
+    int crossSamplesPerGoal = 4;
     int observationSize = 64;
     usim::SimulatorConfig sim;       // the model's (rl::simulatorOfModel)
     uint64_t seed = 7;

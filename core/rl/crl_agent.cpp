@@ -402,16 +402,21 @@ CrlAgent::Guidance CrlAgent::guideHybrid(const uint8_t* observation, const uint8
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto& cand = searchCandidates();
-    const auto scores = searchScores(m, fo, fg)[0];
+    const auto scores = searchScores(m, fo, fg)[0];  // [K], candidate 0 = holding still
     const int64_t best = scores.argmax().item<int64_t>();
     Guidance g;
     g.goalScore = scores[best].item<double>();
+    g.holdScore = scores[0].item<double>();
+    g.meanScore = scores.mean().item<double>();
+    const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first;  // [1, 5]
+    g.actorScore = ((m.phi(fo, a) * m.psi(fg)).sum(1) / m.logTemperature.exp()).item<double>();
+    const auto aCpu = a.to(torch::kCPU);
+    for (int d = 0; d < 5; ++d) g.actorAction[size_t(d)] = aCpu[0][d].item<double>();
     g.searched = g.goalScore >= nearScore;
     if (g.searched) {
         for (int d = 0; d < 5; ++d) g.action[size_t(d)] = cand[size_t(best * 5 + d)];
     } else {
-        const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first.to(torch::kCPU);
-        for (int d = 0; d < 5; ++d) g.action[size_t(d)] = a[0][d].item<double>();
+        g.action = g.actorAction;
     }
     return g;
 }

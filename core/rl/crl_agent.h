@@ -5,6 +5,7 @@
 // automatic entropy tuning. The header is free of libtorch (pimpl): the app and UI include it.
 
 #include "common/json_util.h"
+#include "env/policy_reading.h"
 #include "rl/agent.h"
 #include "rl/crl_config.h"
 
@@ -52,11 +53,10 @@ public:
     // action units, and the goal score: the critic's best score over the search's candidates
     // (higher: the critic expects the goal sooner from here), what the confidence meter
     // calibrates (eval/goal_confidence.h).
-    struct Guidance {
-        std::array<double, 5> action{};
-        double goalScore = 0;
-        bool searched = false;  // the action is the search's move (else the actor's)
-    };
+    // Beside it, what the trainer's "unsure" and hold-still rules read (eval/trainer_guidance.h):
+    // the critic's scores of holding still, of the actor's action and their mean over the
+    // search's candidates, all in the goal score's units.
+    using Guidance = env::PolicyReading;
     Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search);
     // Hybrid guidance: the search's move where the goal score is at least nearScore (the
     // goal is near: the search's short single-DOF moves end closer there), else the actor's

@@ -345,8 +345,11 @@ private Q_SLOTS:
             m_window->setGuidanceMode(mode);
             QVERIFY(m_window->guidanceMode() == mode);
             QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
-            QVERIFY(m_window->hasGuidance());
+            // The policy's suggestion (the panel may gate it: hold still at the goal).
+            QVERIFY(m_window->lastPolicyReading().has_value());
+            QVERIFY(m_window->hasGuidance() || m_window->guidanceHoldStill());
         };
+        auto suggestion = [&] { return m_window->lastPolicyReading()->action; };
         eval::GoalConfidence nearEverywhere, farEverywhere;
         nearEverywhere.closerScore = nearEverywhere.atGoalScore = nearEverywhere.unsureScore = -1e9;
         farEverywhere.closerScore = farEverywhere.atGoalScore = 1e9;
@@ -355,16 +358,17 @@ private Q_SLOTS:
         m_window->selectGoal("me_2ch");
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_near.teemodel", nearEverywhere), &why), qPrintable(why));
         guidanceIn(GuidanceMode::Search);
-        const std::array<double, 5> search = m_window->guidance();
-        QCOMPARE(std::count(search.begin(), search.end(), 0.0), std::ptrdiff_t(4));  // one DOF at a time
+        const std::array<double, 5> search = suggestion();
+        QVERIFY(std::count(search.begin(), search.end(), 0.0) >= std::ptrdiff_t(4));  // one DOF at a time (or holding still)
         guidanceIn(GuidanceMode::Hybrid);
-        QVERIFY(m_window->guidance() == search);
+        QVERIFY(suggestion() == search);
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_far.teemodel", farEverywhere), &why), qPrintable(why));
         guidanceIn(GuidanceMode::Actor);
-        const std::array<double, 5> actor = m_window->guidance();
+        const std::array<double, 5> actor = suggestion();
         QVERIFY(actor != search);
+        QVERIFY(m_window->hasGuidance() && m_window->guidance() == actor);  // far from the goal: the arrows are the suggestion
         guidanceIn(GuidanceMode::Hybrid);
-        QVERIFY(m_window->guidance() == actor);
+        QVERIFY(suggestion() == actor);
         // Without a calibration the hybrid is not offered: the menu greys it out, and asked
         // for it the window guides by the critic search.
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_test_policy.teemodel"), &why), qPrintable(why));
@@ -378,10 +382,11 @@ private Q_SLOTS:
     }
 
     void theConfidenceMeterShowsTheBandAndUnsureGuidanceHidesTheArrows() {
-        // A policy calibrated so that every score is "at the goal": the meter lights that band
+        // A policy calibrated so that every score is "closer": the meter lights that band
         // and the arrows are drawn.
         eval::GoalConfidence sure;
-        sure.closerScore = sure.atGoalScore = sure.unsureScore = -1e9;
+        sure.closerScore = sure.unsureScore = -1e9;
+        sure.atGoalScore = 1e9;
         QString why;
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_sure.teemodel", sure), &why), qPrintable(why));
         QVERIFY(m_window->policyCalibrated());
@@ -389,12 +394,37 @@ private Q_SLOTS:
         int before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_E);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
-        QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
+        QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Closer));
         QVERIFY(!m_window->guidanceUnsure());
         QVERIFY(m_window->hasGuidance());
         auto* panel = m_window->findChild<ui::GuidanceView*>();
         QVERIFY(panel);
         QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-confident.png"));  // for the README
+        // Calibrated so that every score is "at the goal": with a goal that has a pose the
+        // errors decide, not the meter (not reached here: the arrows stay).
+        eval::GoalConfidence atGoal;
+        atGoal.closerScore = atGoal.atGoalScore = atGoal.unsureScore = -1e9;
+        QVERIFY2(m_window->loadPolicy(smallPolicy("ui_atgoal.teemodel", atGoal), &why), qPrintable(why));
+        before = m_window->guidanceUpdates();
+        QTest::keyClick(m_window.get(), Qt::Key_E);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
+        QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
+        QVERIFY(!probe::reached(probe::PoseError{m_window->positionErrorMm(), m_window->angleErrorDeg()}));
+        QVERIFY(m_window->hasGuidance() && !m_window->guidanceHoldStill());
+        // At the goal pose itself (within the success thresholds): hold still, unless clearly better.
+        auto cohort = anatomy::Cohort::byName("default");
+        const views::ViewPlanner planner(*cohort->patient(m_window->patientName().toStdString()));
+        before = m_window->guidanceUpdates();
+        m_window->setState(planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_2ch")).state);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState() && m_window->guidanceUpdates() > before && !m_window->guidanceBusy(),
+                                 testing::kAsyncWaitMs);
+        QVERIFY2(m_window->errorText().contains("reached"), qPrintable(m_window->errorText()));
+        const env::PolicyReading r = *m_window->lastPolicyReading();
+        const bool clearlyBetter = eval::suggestionScore(r) >= r.holdScore + eval::kHoldStillMarginScore;
+        QCOMPARE(m_window->guidanceHoldStill(), !clearlyBetter);
+        QCOMPARE(m_window->hasGuidance(), clearlyBetter);
+        if (!clearlyBetter) QVERIFY2(m_window->guidanceMessage().contains("Hold still"), qPrintable(m_window->guidanceMessage()));
+        m_window->setState(planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_4ch")).state);  // away from the goal again
         // Calibrated so that every score is below the calibration's lowest: the panel says the
         // policy is unsure instead of drawing arrows; the meter shows "far".
         eval::GoalConfidence unsure;
@@ -447,7 +477,8 @@ private Q_SLOTS:
         QCOMPARE(modeBox->currentData().toInt(), int(eval::GuidanceMode::Actor));
         auto* policyLabel = m_window->findChild<QLabel*>("policy_label");
         QVERIFY(policyLabel);
-        QVERIFY2(policyLabel->text().contains("default guidance: actor (validation: 80 %"), qPrintable(policyLabel->text()));
+        QVERIFY2(policyLabel->text().contains("default guidance: actor"), qPrintable(policyLabel->text()));
+        QVERIFY2(policyLabel->toolTip().contains("default guidance: actor (validation: 80 %"), qPrintable(policyLabel->toolTip()));
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_sure.teemodel", sure), &why), qPrintable(why));
         QVERIFY(m_window->guidanceMode() == eval::GuidanceMode::Search);
         Json badChoice = actorFirst.toJson();

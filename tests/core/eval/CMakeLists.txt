@@ -1,0 +1,1 @@
+tee_test(test_trainer_guidance SOURCE test_trainer_guidance.cpp LINKS tee_eval)

@@ -1,0 +1,240 @@
+// The trainer's first minute as a new user lives it: the real tee-trainer binary on its own
+// X server (Xvfb, 1700x800), driven with real key presses and mouse clicks sent through the X
+// server (xdotool, XTest), so focus and event routing are those a user meets. The window's
+// state comes from tee-trainer --ui-state. A failing step saves a screenshot of the screen
+// beside the test (real-input-<step>.png) and names it.
+
+#include "common/json_util.h"
+
+#include <QDir>
+#include <QElapsedTimer>
+#include <QFile>
+#include <QImage>
+#include <QProcess>
+#include <QStandardPaths>
+#include <QTemporaryDir>
+#include <QThread>
+#include <QtTest>
+
+#include <X11/Xlib.h>
+#include <X11/Xutil.h>
+
+#include <functional>
+
+using teesim::Json;
+
+namespace {
+constexpr int kScreenWidthPx = 1700, kScreenHeightPx = 800;
+constexpr int kStartTimeoutMs = 240000;   // a patient generated, the model loaded, the first frame shown
+constexpr int kStepTimeoutMs = 20000;     // a key's or a click's effect shown
+constexpr int kGuidanceTimeoutMs = 2000;  // the guidance to a newly picked goal shown
+constexpr int kAutopilotTimeoutMs = 120000;
+constexpr int kPollMs = 25;
+} // namespace
+
+class RealInputTest : public QObject {
+    Q_OBJECT
+
+    QTemporaryDir m_dir;
+    QProcess m_xvfb, m_app;
+    QString m_display, m_xdotool;
+    Json m_state;
+
+    QString statePath() const { return m_dir.filePath("ui-state.json"); }
+
+    Json readState() const {
+        QFile f(statePath());
+        if (!f.open(QIODevice::ReadOnly)) return Json();
+        try {
+            return Json::parse(f.readAll().toStdString());
+        } catch (const std::exception&) {
+            return Json();  // never torn (atomic writes), but be safe
+        }
+    }
+
+    // Polls the state until `ready` holds or the deadline passes; m_state is the last read.
+    bool waitFor(const std::function<bool(const Json&)>& ready, int timeoutMs) {
+        QElapsedTimer clock;
+        clock.start();
+        while (true) {
+            m_state = readState();
+            if (!m_state.is_null() && ready(m_state)) return true;
+            if (clock.elapsed() > timeoutMs || m_app.state() != QProcess::Running) return false;
+            QThread::msleep(kPollMs);
+        }
+    }
+
+    void xdo(const QStringList& args) {
+        QProcess p;
+        QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
+        env.insert("DISPLAY", m_display);
+        p.setProcessEnvironment(env);
+        p.start(m_xdotool, args);
+        QVERIFY2(p.waitForFinished(30000) && p.exitCode() == 0, qPrintable("xdotool " + args.join(' ') + ": " + p.readAllStandardError()));
+    }
+    QString xdoOutput(const QStringList& args) {
+        QProcess p;
+        QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
+        env.insert("DISPLAY", m_display);
+        p.setProcessEnvironment(env);
+        p.start(m_xdotool, args);
+        p.waitForFinished(30000);
+        return QString::fromUtf8(p.readAllStandardOutput()).trimmed();
+    }
+    // A click at the middle of a widget's rectangle on the screen ([x, y, w, h]).
+    void click(const Json& rect) {
+        QVERIFY2(rect.is_array() && rect.size() == 4, rect.dump().c_str());
+        const int x = rect[0].get<int>() + rect[2].get<int>() / 2, y = rect[1].get<int>() + rect[3].get<int>() / 2;
+        xdo({"mousemove", "--sync", QString::number(x), QString::number(y)});
+        xdo({"click", "1"});
+    }
+    void keys(const QStringList& names) { xdo(QStringList{"key", "--delay", "80"} + names); }
+    void type(const QString& text) { xdo({"type", "--delay", "80", text}); }
+
+    // The whole screen, read from the X server, as a PNG beside the test.
+    QString screenshot(const QString& step) {
+        const QString path = QDir::current().filePath("real-input-" + step + ".png");
+        Display* d = XOpenDisplay(m_display.toLatin1().constData());
+        if (!d) return "(no screenshot: cannot open " + m_display + ")";
+        const Window root = DefaultRootWindow(d);
+        XImage* img = XGetImage(d, root, 0, 0, kScreenWidthPx, kScreenHeightPx, AllPlanes, ZPixmap);
+        QString result = "(no screenshot: XGetImage failed)";
+        if (img) {
+            QImage out(kScreenWidthPx, kScreenHeightPx, QImage::Format_RGB32);
+            for (int y = 0; y < kScreenHeightPx; ++y)
+                for (int x = 0; x < kScreenWidthPx; ++x) out.setPixel(x, y, uint(XGetPixel(img, x, y)) | 0xff000000u);
+            XDestroyImage(img);
+            result = out.save(path) ? path : "(no screenshot: cannot write " + path + ")";
+        }
+        XCloseDisplay(d);
+        return result;
+    }
+    QString failure(const QString& step, const QString& what) {
+        return what + "; screenshot: " + screenshot(step) + "; last state: " + QString::fromStdString(m_state.dump());
+    }
+
+    double probe(int dof) const { return m_state.at("probe").at(size_t(dof)).get<double>(); }
+
+private Q_SLOTS:
+    void initTestCase() {
+        QVERIFY(m_dir.isValid());
+        m_xdotool = QStandardPaths::findExecutable("xdotool");
+        QVERIFY2(!m_xdotool.isEmpty(), "xdotool is missing: packaging/install-deps.sh installs it");
+        const QString xvfb = QStandardPaths::findExecutable("Xvfb");
+        QVERIFY2(!xvfb.isEmpty(), "Xvfb is missing: packaging/install-deps.sh installs it");
+        // A screen of the size the trainer was first tried on; the server names its display.
+        m_xvfb.start(xvfb, {"-displayfd", "1", "-nolisten", "tcp", "-screen", "0",
+                            QString("%1x%2x24").arg(kScreenWidthPx).arg(kScreenHeightPx)});
+        QVERIFY2(m_xvfb.waitForStarted(10000), "cannot start Xvfb");
+        QElapsedTimer clock;
+        clock.start();
+        while (!m_xvfb.canReadLine() && clock.elapsed() < 30000) m_xvfb.waitForReadyRead(500);
+        const QString number = QString::fromLatin1(m_xvfb.readLine()).trimmed();
+        QVERIFY2(!number.isEmpty(), "Xvfb named no display");
+        m_display = ":" + number;
+
+        QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
+        env.insert("DISPLAY", m_display);
+        env.insert("QT_QPA_PLATFORM", "xcb");
+        env.insert("HOME", m_dir.path());
+        env.insert("XDG_DATA_HOME", m_dir.filePath("data"));
+        env.insert("XDG_CONFIG_HOME", m_dir.filePath("config"));
+        env.insert("TEE_PROGRESS_DB", m_dir.filePath("progress.sqlite"));
+        m_app.setProcessEnvironment(env);
+        m_app.setProcessChannelMode(QProcess::ForwardedChannels);
+        m_app.start(QStringLiteral(TEE_TRAINER_EXE), {"--ui-state", statePath()});
+        QVERIFY2(m_app.waitForStarted(10000), "cannot start tee-trainer");
+        QVERIFY2(waitFor([](const Json& s) { return s["patient_ready"].get<bool>() && s["frames"].get<int>() > 0 && s["policy"].get<bool>(); },
+                         kStartTimeoutMs),
+                 qPrintable(failure("start", "the trainer did not show its first frame with the shipped model")));
+        // What a window manager does for a new window: give it the X input focus.
+        const QString window = xdoOutput({"search", "--sync", "--name", "TEE navigation trainer"}).split('\n').value(0);
+        QVERIFY2(!window.isEmpty(), "the trainer's window is not on the X server");
+        xdo({"windowfocus", "--sync", window});
+    }
+
+    void cleanupTestCase() {
+        if (m_app.state() == QProcess::Running) {
+            m_app.terminate();
+            if (!m_app.waitForFinished(20000)) m_app.kill();
+        }
+        if (m_xvfb.state() == QProcess::Running) {
+            m_xvfb.terminate();
+            m_xvfb.waitForFinished(10000);
+        }
+    }
+
+    void theProbeKeysWorkAtStart() {
+        QVERIFY(waitFor([](const Json&) { return true; }, kStepTimeoutMs));
+        QVERIFY2(!m_state["focus_in_text"].get<bool>(), qPrintable(failure("start-focus", "the keyboard focus starts in a text field")));
+        const double omniplane = probe(2);
+        keys({"e", "e", "e"});
+        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs),
+                 qPrintable(failure("keys-at-start", "E did not turn the omniplane at start")));
+    }
+
+    void pickingAGoalWithTheMouseStartsTheGuidance() {
+        QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["goal"].is_null(); }, kStepTimeoutMs));
+        click(m_state["widgets"]["goal"]);
+        QVERIFY2(waitFor([](const Json& s) { return s["goal_menu"].contains("me_2ch"); }, kStepTimeoutMs),
+                 qPrintable(failure("goal-menu", "the goal menu did not open with ME 2CH in it")));
+        click(m_state["goal_menu"]["me_2ch"]);
+        QVERIFY2(waitFor([](const Json& s) { return s["goal"] == "me_2ch"; }, kStepTimeoutMs),
+                 qPrintable(failure("goal-pick", "clicking ME 2CH did not choose it")));
+        const bool shown = waitFor(
+            [](const Json& s) { return s["guidance"]["arrows"].get<bool>() || s["guidance"]["hold_still"].get<bool>(); }, kGuidanceTimeoutMs);
+        QVERIFY2(shown, qPrintable(failure("goal-guidance", "no arrows (or hold still) 2 s after picking the goal")));
+        QVERIFY2(!m_state["focus_in_text"].get<bool>(), qPrintable(failure("goal-focus", "picking a goal put the focus in a text field")));
+        const double omniplane = probe(2);
+        keys({"e"});
+        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs),
+                 qPrintable(failure("keys-after-goal", "E did not turn the omniplane after picking a goal")));
+    }
+
+    void theGuidancePanelIsWhollyShown() {
+        QVERIFY(waitFor([](const Json&) { return true; }, kStepTimeoutMs));
+        for (const char* w : {"guidance", "autopilot"})
+            QVERIFY2(m_state["wholly_shown"][w].get<bool>(), qPrintable(failure("layout", QString(w) + " is cut off at 1700x800")));
+        const Json& g = m_state["widgets"]["guidance"];
+        const Json& a = m_state["widgets"]["autopilot"];
+        const QRect guidance(g[0], g[1], g[2], g[3]), autopilot(a[0], a[1], a[2], a[3]);
+        QVERIFY2(!guidance.intersects(autopilot), qPrintable(failure("layout", "the Autopilot button covers the guidance panel")));
+    }
+
+    void theAutopilotReachesTheGoalOrSaysWhyNot() {
+        QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["autopilot"].is_null(); }, kStepTimeoutMs));
+        click(m_state["widgets"]["autopilot"]);
+        const bool ended = waitFor(
+            [](const Json& s) {
+                const bool said = s["status"].get<std::string>().rfind("Autopilot: ", 0) == 0;
+                return !s["autopilot"].get<bool>() && (s["reached"].get<bool>() || said);
+            },
+            kAutopilotTimeoutMs);
+        QVERIFY2(ended, qPrintable(failure("autopilot", "the autopilot neither reached the goal nor said why it stopped")));
+        QVERIFY2(m_state["reached"].get<bool>() || !m_state["status"].get<std::string>().empty(),
+                 qPrintable(failure("autopilot", "the autopilot stopped silently")));
+        qInfo("autopilot: %s — %s", m_state["errors"].get<std::string>().c_str(), m_state["status"].get<std::string>().c_str());
+    }
+
+    void escapeLeavesThePatientField() {
+        QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["patient"].is_null(); }, kStepTimeoutMs));
+        const std::string patient = m_state["patient_text"];
+        click(m_state["widgets"]["patient"]);
+        QVERIFY2(waitFor([](const Json& s) { return s["focus_in_text"].get<bool>(); }, kStepTimeoutMs),
+                 qPrintable(failure("patient-click", "clicking the Patient field did not focus it")));
+        type("ww");
+        QVERIFY2(waitFor([&](const Json& s) { return s["patient_text"] != patient; }, kStepTimeoutMs),
+                 qPrintable(failure("patient-type", "typing did not reach the Patient field")));
+        const double advance = probe(0);
+        keys({"Escape"});
+        QVERIFY2(waitFor([&](const Json& s) { return !s["focus_in_text"].get<bool>() && s["patient_text"] == patient; }, kStepTimeoutMs),
+                 qPrintable(failure("patient-escape", "Escape did not leave the Patient field (or kept the typed text)")));
+        QCOMPARE(probe(0), advance);  // typing into the field moved no probe
+        keys({"w"});
+        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][0].get<double>() > advance + 1e-6; }, kStepTimeoutMs),
+                 qPrintable(failure("keys-after-escape", "W did not advance the probe after Escape")));
+    }
+};
+
+QTEST_GUILESS_MAIN(RealInputTest)
+#include "test_real_input.moc"
