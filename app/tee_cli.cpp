@@ -21,6 +21,7 @@
 #include "eval/evaluator.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
+#include "eval/guidance_forecast.h"
 #include "eval/trainer_guidance.h"
 #include "probe/kinematics.h"
 #include "rl/agent.h"
@@ -938,7 +939,7 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
         if (const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(byView.at("").agent)) {
             const SharedModel m = byView.at("");
             const double near = search ? -std::numeric_limits<double>::infinity() : hybrid ? nearScore : std::numeric_limits<double>::infinity();
-            p.read = [m, crl, near](const cv::Mat& o, const cv::Mat& g) {
+            p.read = [m, crl, near](const env::PatientContext&, const probe::ProbeState&, const cv::Mat& o, const cv::Mat& g) {
                 std::lock_guard lock(*m.mutex);
                 return crl->guideHybrid(o.data, g.data, near);
             };
@@ -946,30 +947,64 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
     return p;
 }
 
-// The model as the trainer guides with it (eval/trainer_guidance.h): `mode`'s suggestion
-// through the trainer's gating (no move while unsure, hold still at the goal), and, as the
-// trainer's autopilot does, the episode ends where the probe first reaches the goal.
+// The near score guideHybrid takes for `mode`'s suggestion (nearScore: the hybrid's).
+double nearScoreOf(eval::GuidanceMode mode, double nearScore) {
+    if (mode == eval::GuidanceMode::Search) return -std::numeric_limits<double>::infinity();
+    return mode == eval::GuidanceMode::Hybrid ? nearScore : std::numeric_limits<double>::infinity();
+}
+
+// A CRL model's reading, one call at a time.
+eval::ReadingFn modelReading(const SharedModel& model, const std::shared_ptr<rl::CrlAgent>& crl, double near) {
+    return [model, crl, near](const cv::Mat& o, const cv::Mat& g) {
+        std::lock_guard lock(*model.mutex);
+        return crl->guideHybrid(o.data, g.data, near);
+    };
+}
+
+// The model's reading at an episode's start with the forecast of its guidance from there (the
+// trainer's "unsure" data): NamedPolicy::read for the calibration's actor.
+void readWithForecast(eval::NamedPolicy& p, const SharedModel& model, const probe::ActionScale& step) {
+    const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
+    if (!crl) return;
+    const eval::ReadingFn read = modelReading(model, crl, nearScoreOf(eval::GuidanceMode::Actor, 0));
+    const int side = crl->config().observationSize;
+    p.read = [read, step, side](const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat& o, const cv::Mat& g) {
+        env::PolicyReading r = read(o, g);
+        r.forecastScore = eval::forecastGuidance(ctx, s, g, read, step, side).endScore;
+        return r;
+    };
+}
+
+// The model as the trainer guides with it (eval/trainer_guidance.h): the observation rendered
+// as the window renders it, `mode`'s suggestion with its forecast (computed again only where
+// the probe leaves the forecast path), through the trainer's gating (no move while unsure,
+// hold still at the goal); as the trainer's autopilot does, the episode ends where the probe
+// first reaches the goal.
 eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& model, eval::GuidanceMode mode, double nearScore,
-                                const std::optional<eval::GoalConfidence>& calibration) {
+                                const std::optional<eval::GoalConfidence>& calibration, const probe::ActionScale& step) {
     const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
     if (!crl) throw Error(name + ": --as-trainer needs a CRL model (this one is " + model.agent->config().preset + ")");
-    const double near = mode == eval::GuidanceMode::Search ? -std::numeric_limits<double>::infinity()
-                        : mode == eval::GuidanceMode::Hybrid ? nearScore
-                                                              : std::numeric_limits<double>::infinity();
+    const eval::ReadingFn read = modelReading(model, crl, nearScoreOf(mode, nearScore));
+    const int side = crl->config().observationSize;
+    const bool forecast = calibration && calibration->unsureRule && calibration->unsureRule->needsForecast();
     eval::NamedPolicy p;
     p.name = name;
     p.stopAtGoal = true;
-    p.make = [model, crl, near, calibration](uint64_t, const std::string&) {
+    p.make = [](uint64_t, const std::string&) { return eval::PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); };
+    p.makeWithState = [read, side, step, forecast, calibration](uint64_t, const std::string&) {
         // Every goal here has a pose, not reached while the episode runs (it ends there: stopAtGoal).
         auto pipeline = std::make_shared<eval::TrainerGuidance>(calibration);
-        return eval::PolicyFn([model, crl, near, pipeline](const cv::Mat& o, const cv::Mat& g) {
-            rl::CrlAgent::Guidance r;
-            {
-                std::lock_guard lock(*model.mutex);
-                r = crl->guideHybrid(o.data, g.data, near);
-            }
-            return pipeline->next(r, false).action;
-        });
+        auto path = std::make_shared<eval::GuidanceForecast>();
+        return eval::NamedPolicy::StatePolicyFn(
+            [read, side, step, forecast, pipeline, path](const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat&,
+                                                         const cv::Mat& g) {
+                env::PolicyReading r = read(eval::trainerObservation(ctx, s, side), g);
+                if (forecast) {
+                    if (!path->covers(s)) *path = eval::forecastGuidance(ctx, s, g, read, step, side);
+                    r.forecastScore = path->endScore;
+                }
+                return pipeline->next(r, false).action;
+            });
     };
     return p;
 }
@@ -1157,7 +1192,7 @@ int cmdEval(const std::vector<std::string>& argv) {
                 for (const eval::GuidanceMode g : guidances) {
                     const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, extra, path, "--guidance hybrid") : 0;
                     const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
-                    policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal));
+                    policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));
                     policies.back().meter = meter;
                 }
             }
@@ -1389,8 +1424,10 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
     evaluateAsTrained(e, policy.extra, c.observationSize, policy.sim, true);
     const SharedModel model{policy.agent};
     const double near = eval::searchFromScore(eval::GuidanceMode::Hybrid, &calibration);
+    eval::NamedPolicy actor = modelPolicy("actor", {{"", model}});
+    readWithForecast(actor, model, e.env.actionScale);  // the unsure rule's data
     const eval::EvalResult r = eval::evaluate(e,
-                                              {modelPolicy("actor", {{"", model}}), modelPolicy("critic search", {{"", model}}, eval::GuidanceMode::Search),
+                                              {actor, modelPolicy("critic search", {{"", model}}, eval::GuidanceMode::Search),
                                                modelPolicy("hybrid", {{"", model}}, eval::GuidanceMode::Hybrid, near)},
                                               progress);
     eval::GuidanceChoice choice = eval::chooseGuidance(r, "actor", "critic search", "hybrid");

@@ -15,6 +15,7 @@
 #include <QEventLoop>
 #include <QIcon>
 #include <QMessageBox>
+#include <QScreen>
 #include <QTimer>
 
 #include <algorithm>
@@ -160,6 +161,11 @@ int main(int argc, char** argv) {
         }
         auto bank = std::make_shared<const teesim::env::PatientBank>(cohort, sim);
         teesim::ui::TrainerWindow window(bank, id);
+        // Inside the screen (a window manager would keep it there; without one it would be cut).
+        if (const QScreen* screen = QGuiApplication::primaryScreen()) {
+            const QRect avail = screen->availableGeometry();
+            window.resize(std::min(window.width(), avail.width()), std::min(window.height(), avail.height()));
+        }
         std::unique_ptr<teesim::ui::UiStateWriter> uiState;
         if (parser.isSet("ui-state")) uiState = std::make_unique<teesim::ui::UiStateWriter>(window, parser.value("ui-state"));
         window.show();

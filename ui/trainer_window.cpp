@@ -8,6 +8,7 @@
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
 #include "eval/guidance_choice.h"
+#include "eval/guidance_forecast.h"
 #include "ui/anatomy_view.h"
 #include "ui/curriculum_panel.h"
 #include "ui/guidance_view.h"
@@ -45,8 +46,6 @@
 #include <QStandardItemModel>
 #include <QVBoxLayout>
 #include <QTimer>
-#include <QGuiApplication>
-#include <QScreen>
 #include <QShortcut>
 #include <QToolButton>
 #include <QtConcurrent/QtConcurrent>
@@ -149,9 +148,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     auto* toggle = new QShortcut(QKeySequence(Qt::Key_F9), this);
     connect(toggle, &QShortcut::activated, this, [this] { setPanelVisible(!panelVisible()); });
     setPanelVisible(true);
-    // As large as the screen allows, up to 1680 x 680 (a window manager keeps it inside).
-    const QRect screen = QGuiApplication::primaryScreen() ? QGuiApplication::primaryScreen()->availableGeometry() : QRect(0, 0, 1680, 680);
-    resize(std::min(1680, screen.width()), std::min(680, screen.height()));
+    resize(1680, 680);  // tee-trainer fits it to the screen
     // Escape leaves any text field of the window (the patient, the trainee's name) for the images.
     for (QLineEdit* edit : findChildren<QLineEdit*>()) edit->installEventFilter(this);
 
@@ -616,6 +613,7 @@ std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->actio
 void TrainerWindow::invalidateGuidance() {
     ++m_guidanceEpoch;
     m_pipeline.reset();
+    m_forecast.reset();
     // The policy's next reading takes a moment: say so rather than show the old goal's arrows.
     if (m_ctx && hasGoal() && m_agent && !m_exactHint && !m_guidanceHidden && !replaying())
         clearGuidance(QStringLiteral("Computing the guidance…"));
@@ -665,10 +663,21 @@ void TrainerWindow::requestGuidance() {
     const cv::Mat goal = goalObservation(agent->config().observationSize);
     const double searchFrom = eval::searchFromScore(m_guideMode, m_confidence ? &*m_confidence : nullptr);
     const int epoch = m_guidanceEpoch;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch] {
+    // The unsure rule may read the forecast of the guidance from here: run it again only where
+    // the probe has left the last one's path (following the arrows stays on it).
+    const bool forecast = m_confidence && m_confidence->unsureRule && m_confidence->unsureRule->needsForecast();
+    auto lastForecast = m_forecast;
+    const probe::ActionScale step = m_step;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch, forecast, lastForecast, step] {
         const int side = agent->config().observationSize;
-        auto obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
-        return EpochGuidance{agent->guideHybrid(obs.data, goal.data, searchFrom), epoch, s};
+        const eval::ReadingFn read = [agent, searchFrom](const cv::Mat& o, const cv::Mat& g) { return agent->guideHybrid(o.data, g.data, searchFrom); };
+        EpochGuidance out{read(eval::trainerObservation(*ctx, s, side), goal), epoch, s, lastForecast};
+        if (forecast) {
+            if (!out.forecast || !out.forecast->covers(s))
+                out.forecast = std::make_shared<const eval::GuidanceForecast>(eval::forecastGuidance(*ctx, s, goal, read, step, side));
+            out.reading.forecastScore = out.forecast->endScore;
+        }
+        return out;
     }));
 }
 
@@ -690,6 +699,7 @@ void TrainerWindow::onGuidanceFinished() {
     // A reading for another goal, patient, model or mode than the one now chosen is dropped.
     const bool current = result.epoch == m_guidanceEpoch;
     if (!current) m_lastReading.reset();
+    else m_forecast = result.forecast;
     if (current && m_ctx && m_agent && !m_exactHint && hasGoal() && !m_guidanceHidden && !replaying()) {
         const bool poseReached = m_goalPlane && probe::reached(probe::poseError(m_ctx->kinematics->forward(result.state).plane, *m_goalPlane));
         const eval::ShownGuidance shown =
@@ -798,6 +808,7 @@ void TrainerWindow::onPatientLoaded() {
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
     ++m_guidanceEpoch;  // a reading of the old patient still to be delivered is dropped
+    m_forecast.reset();
     m_ctx = ctx;
     m_patientId = loaded.name;
     m_patientEdit->setText(QString::fromStdString(m_patientId));

@@ -8,6 +8,7 @@
 #include "env/patient_bank.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
+#include "eval/guidance_forecast.h"
 #include "eval/trainer_guidance.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
@@ -391,7 +392,9 @@ private:
         rl::CrlAgent::Guidance reading;
         int epoch = 0;
         probe::ProbeState state;
+        std::shared_ptr<const eval::GuidanceForecast> forecast;  // the forecast the reading's score comes from, if any
     };
+    std::shared_ptr<const eval::GuidanceForecast> m_forecast;  // the guidance's last forecast (this epoch's)
     QFutureWatcher<EpochGuidance> m_guideWatcher;
     std::optional<eval::GoalConfidence> m_confidence;  // the loaded policy's calibration, if it has one
     eval::TrainerGuidance m_pipeline;                  // what the panel shows for each reading (gating, hold still)

@@ -4,6 +4,7 @@
 // eval/trainer_guidance.h, and the goal-confidence calibration read it). Plain data, no libtorch.
 
 #include <array>
+#include <limits>
 
 namespace teesim::env {
 
@@ -15,6 +16,9 @@ struct PolicyReading {
     double actorScore = 0;                // the critic score of the deterministic actor's action
     double meanScore = 0;                 // the mean critic score over the search's candidates
     std::array<double, 5> actorAction{};  // the deterministic actor's action (also when the search's move is suggested)
+    // The goal score where following this guidance ends (eval/guidance_forecast.h); NaN when
+    // no forecast was made. Filled by the trainer's pipeline, not by the policy.
+    double forecastScore = std::numeric_limits<double>::quiet_NaN();
 };
 
 } // namespace teesim::env

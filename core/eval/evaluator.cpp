@@ -347,7 +347,7 @@ public:
             const size_t c1 = std::min(jobs.size(), c0 + kChunk);
             if (journal && done[c0 / kChunk]) continue;
             for (size_t p = 0; p < P.size(); ++p) {
-                if (P[p].batch && !P[p].stopAtGoal)
+                if (P[p].batch && !P[p].stopAtGoal && !P[p].makeWithState)
                     runLockstep(p, c0, c1);
                 else
                     pool.parallelFor(int(c1 - c0), [&](int i) { runEpisode(p, c0 + size_t(i)); });
@@ -422,10 +422,11 @@ private:
         r.actorScore = a.at(8).get<double>(), r.meanScore = a.at(9).get<double>();
         return r;
     }
-    EpisodeRecord started(size_t p, size_t j, const env::StepResult& r, const cv::Mat& goal) const {
+    EpisodeRecord started(size_t p, size_t j, const env::NavigationEnv& e, const env::StepResult& r) const {
+        const cv::Mat& goal = e.goalImage();
         EpisodeRecord rec = recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
         rec.startMeter = meterOf(p, r, goal);
-        if (P[p].read) rec.startReading = P[p].read(r.observation.image, goal);
+        if (P[p].read) rec.startReading = P[p].read(e.context(), r.observation.state, r.observation.image, goal);
         return rec;
     }
     void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r, const cv::Mat& goal) {
@@ -443,8 +444,11 @@ private:
         if (!act) return;
         auto e = environment(p, j);
         env::StepResult r = e->reset(jobs[j].spec);
-        const EpisodeRecord rec = started(p, j, r, e->goalImage());
-        while (!r.truncated && !(P[p].stopAtGoal && r.reached)) r = e->step(act(r.observation.image, e->goalImage()));
+        const EpisodeRecord rec = started(p, j, *e, r);
+        const NamedPolicy::StatePolicyFn withState = P[p].makeWithState ? P[p].makeWithState(C.seed * 31 + uint64_t(j), jobs[j].view) : nullptr;
+        while (!r.truncated && !(P[p].stopAtGoal && r.reached))
+            r = e->step(withState ? withState(e->context(), r.observation.state, r.observation.image, e->goalImage())
+                                  : act(r.observation.image, e->goalImage()));
         finish(p, j, rec, r, e->goalImage());
     }
 
@@ -462,7 +466,7 @@ private:
         pool.parallelFor(int(n), [&](int i) {
             envs[size_t(i)] = environment(p, js[size_t(i)]);
             res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
-            recs[size_t(i)] = started(p, js[size_t(i)], res[size_t(i)], envs[size_t(i)]->goalImage());
+            recs[size_t(i)] = started(p, js[size_t(i)], *envs[size_t(i)], res[size_t(i)]);
         });
         std::vector<size_t> live;
         for (size_t i = 0; i < n; ++i)

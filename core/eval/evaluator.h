@@ -56,8 +56,17 @@ struct NamedPolicy {
     // observation (EpisodeRecord::startMeter / endMeter).
     MeterFn meter;
     // Optional, for a CRL model: what it reads at each episode's first observation
-    // (EpisodeRecord::startReading; the data the trainer's unsure rule is fitted on).
-    std::function<PolicyReading(const cv::Mat& observation, const cv::Mat& goal)> read;
+    // (EpisodeRecord::startReading; the data the trainer's unsure rule is fitted on). It sees
+    // the episode's patient and probe state, for a forecast (eval/guidance_forecast.h).
+    std::function<PolicyReading(const env::PatientContext& patient, const probe::ProbeState& state, const cv::Mat& observation,
+                                const cv::Mat& goal)>
+        read;
+    // Optional, in place of make()'s policy: one that also sees the episode's patient and probe
+    // state (the trainer's pipeline renders as the window does and forecasts its guidance).
+    // make() still says which views the policy covers.
+    using StatePolicyFn = std::function<std::array<double, 5>(const env::PatientContext& patient, const probe::ProbeState& state,
+                                                              const cv::Mat& observation, const cv::Mat& goal)>;
+    std::function<StatePolicyFn(uint64_t seed, const std::string& goalView)> makeWithState;
     // The trainer's autopilot: the episode ends where it first reaches the goal (the probe
     // stops there), instead of running to the step limit. Needs make(), not batch.
     bool stopAtGoal = false;

@@ -70,13 +70,14 @@ const char* unsureFeatureKey(UnsureFeature f) {
     case UnsureFeature::ActorAdvantage: return "actor_advantage";
     case UnsureFeature::SearchMargin: return "search_margin";
     case UnsureFeature::Spread: return "spread";
+    case UnsureFeature::ForecastScore: return "forecast_score";
     }
     return "?";
 }
 
 namespace {
 constexpr UnsureFeature kUnsureFeatures[] = {UnsureFeature::GoalScore, UnsureFeature::ActorAdvantage, UnsureFeature::SearchMargin,
-                                             UnsureFeature::Spread};
+                                             UnsureFeature::Spread, UnsureFeature::ForecastScore};
 } // namespace
 
 UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context) {
@@ -91,6 +92,7 @@ double unsureFeatureValue(UnsureFeature f, const PolicyReading& r) {
     case UnsureFeature::ActorAdvantage: return r.actorScore - r.holdScore;
     case UnsureFeature::SearchMargin: return r.goalScore - r.holdScore;
     case UnsureFeature::Spread: return r.goalScore - r.meanScore;
+    case UnsureFeature::ForecastScore: return r.forecastScore;
     }
     return 0;
 }
@@ -131,8 +133,13 @@ UnsureRule fitUnsureRule(const std::vector<UnsureSample>& samples, std::vector<U
         // The highest threshold that calls at most the allowed share of reached starts unsure:
         // just above the k-th lowest reached value, k = floor(share * reached).
         std::vector<double> rv;
-        for (const auto& s : samples)
-            if (s.reached) rv.push_back(unsureFeatureValue(f, s.reading));
+        bool complete = true;
+        for (const auto& s : samples) {
+            const double v = unsureFeatureValue(f, s.reading);
+            complete &= !std::isnan(v);
+            if (s.reached) rv.push_back(v);
+        }
+        if (!complete) continue;
         std::sort(rv.begin(), rv.end());
         const size_t k = size_t(std::floor(kUnsureMaxReachedShare * reached));
         const double t = rv[std::min(k, rv.size() - 1)];  // values < t: at most k reached starts

@@ -39,8 +39,9 @@ enum class UnsureFeature {
     ActorAdvantage,  // actorScore - holdScore: how much the critic prefers the actor's move to holding still
     SearchMargin,    // goalScore - holdScore: the best single-DOF move over holding still
     Spread,          // goalScore - meanScore: how much the critic tells the moves apart
+    ForecastScore,   // forecastScore: the goal score where following the guidance ends (eval/guidance_forecast.h)
 };
-const char* unsureFeatureKey(UnsureFeature f);  // "goal_score", "actor_advantage", "search_margin", "spread"
+const char* unsureFeatureKey(UnsureFeature f);  // "goal_score", "actor_advantage", "search_margin", "spread", "forecast_score"
 UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context);
 double unsureFeatureValue(UnsureFeature f, const PolicyReading& r);
 
@@ -52,7 +53,9 @@ struct UnsureRule {
     int reachedStarts = 0, missedStarts = 0;  // episodes the actor went on to reach / not
     double reachedUnsureShare = 0;            // share of the reached episodes' starts called unsure
     double missedUnsureShare = 0;             // share of the missed episodes' starts called unsure
+    // A feature the reading lacks (NaN: no forecast made) is no reason to be unsure.
     bool unsure(const PolicyReading& r) const { return unsureFeatureValue(feature, r) < threshold; }
+    bool needsForecast() const { return feature == UnsureFeature::ForecastScore; }
     std::string summary() const;  // one line for people
     Json toJson() const;
     static UnsureRule fromJson(const Json& j, const std::string& context);
@@ -69,7 +72,8 @@ struct UnsureSample {
     bool reached = false;
 };
 // Of every feature and threshold that calls at most kUnsureMaxReachedShare of the reached
-// starts unsure, the one calling the most missed starts unsure. Throws teesim::Error without
+// starts unsure, the one calling the most missed starts unsure (features the samples lack,
+// NaN, are left out). Throws teesim::Error without
 // both kinds of starts.
 // `candidates`: every feature's best rule, as the fit compared them.
 UnsureRule fitUnsureRule(const std::vector<UnsureSample>& samples, std::vector<UnsureRule>* candidates = nullptr);

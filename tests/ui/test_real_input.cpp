@@ -24,7 +24,7 @@
 using teesim::Json;
 
 namespace {
-constexpr int kScreenWidthPx = 1700, kScreenHeightPx = 800;
+constexpr int kScreenWidthPx = 1700, kScreenHeightPx = 800;  // the screen the first minute is lived on
 constexpr int kStartTimeoutMs = 240000;   // a patient generated, the model loaded, the first frame shown
 constexpr int kStepTimeoutMs = 20000;     // a key's or a click's effect shown
 constexpr int kGuidanceTimeoutMs = 2000;  // the guidance to a newly picked goal shown
@@ -38,6 +38,7 @@ class RealInputTest : public QObject {
     QTemporaryDir m_dir;
     QProcess m_xvfb, m_app;
     QString m_display, m_xdotool;
+    QSize m_screen{kScreenWidthPx, kScreenHeightPx};
     Json m_state;
 
     QString statePath() const { return m_dir.filePath("ui-state.json"); }
@@ -97,12 +98,13 @@ class RealInputTest : public QObject {
         Display* d = XOpenDisplay(m_display.toLatin1().constData());
         if (!d) return "(no screenshot: cannot open " + m_display + ")";
         const Window root = DefaultRootWindow(d);
-        XImage* img = XGetImage(d, root, 0, 0, kScreenWidthPx, kScreenHeightPx, AllPlanes, ZPixmap);
+        const int w = m_screen.width(), h = m_screen.height();
+        XImage* img = XGetImage(d, root, 0, 0, unsigned(w), unsigned(h), AllPlanes, ZPixmap);
         QString result = "(no screenshot: XGetImage failed)";
         if (img) {
-            QImage out(kScreenWidthPx, kScreenHeightPx, QImage::Format_RGB32);
-            for (int y = 0; y < kScreenHeightPx; ++y)
-                for (int x = 0; x < kScreenWidthPx; ++x) out.setPixel(x, y, uint(XGetPixel(img, x, y)) | 0xff000000u);
+            QImage out(w, h, QImage::Format_RGB32);
+            for (int y = 0; y < h; ++y)
+                for (int x = 0; x < w; ++x) out.setPixel(x, y, uint(XGetPixel(img, x, y)) | 0xff000000u);
             XDestroyImage(img);
             result = out.save(path) ? path : "(no screenshot: cannot write " + path + ")";
         }
@@ -116,15 +118,16 @@ class RealInputTest : public QObject {
     double probe(int dof) const { return m_state.at("probe").at(size_t(dof)).get<double>(); }
 
 private Q_SLOTS:
-    void initTestCase() {
-        QVERIFY(m_dir.isValid());
+    // Xvfb with a screen of `size`, the trainer on it (default patient, shipped model) with its
+    // first frame shown, and the X input focus on its window (what a window manager does).
+    void launch(QSize size) {
+        stop();
+        m_screen = size;
         m_xdotool = QStandardPaths::findExecutable("xdotool");
         QVERIFY2(!m_xdotool.isEmpty(), "xdotool is missing: packaging/install-deps.sh installs it");
         const QString xvfb = QStandardPaths::findExecutable("Xvfb");
         QVERIFY2(!xvfb.isEmpty(), "Xvfb is missing: packaging/install-deps.sh installs it");
-        // A screen of the size the trainer was first tried on; the server names its display.
-        m_xvfb.start(xvfb, {"-displayfd", "1", "-nolisten", "tcp", "-screen", "0",
-                            QString("%1x%2x24").arg(kScreenWidthPx).arg(kScreenHeightPx)});
+        m_xvfb.start(xvfb, {"-displayfd", "1", "-nolisten", "tcp", "-screen", "0", QString("%1x%2x24").arg(size.width()).arg(size.height())});
         QVERIFY2(m_xvfb.waitForStarted(10000), "cannot start Xvfb");
         QElapsedTimer clock;
         clock.start();
@@ -133,6 +136,7 @@ private Q_SLOTS:
         QVERIFY2(!number.isEmpty(), "Xvfb named no display");
         m_display = ":" + number;
 
+        QFile::remove(statePath());
         QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
         env.insert("DISPLAY", m_display);
         env.insert("QT_QPA_PLATFORM", "xcb");
@@ -140,6 +144,7 @@ private Q_SLOTS:
         env.insert("XDG_DATA_HOME", m_dir.filePath("data"));
         env.insert("XDG_CONFIG_HOME", m_dir.filePath("config"));
         env.insert("TEE_PROGRESS_DB", m_dir.filePath("progress.sqlite"));
+        env.insert("TEE_GOALS_FILE", m_dir.filePath("goals.json"));
         m_app.setProcessEnvironment(env);
         m_app.setProcessChannelMode(QProcess::ForwardedChannels);
         m_app.start(QStringLiteral(TEE_TRAINER_EXE), {"--ui-state", statePath()});
@@ -147,13 +152,12 @@ private Q_SLOTS:
         QVERIFY2(waitFor([](const Json& s) { return s["patient_ready"].get<bool>() && s["frames"].get<int>() > 0 && s["policy"].get<bool>(); },
                          kStartTimeoutMs),
                  qPrintable(failure("start", "the trainer did not show its first frame with the shipped model")));
-        // What a window manager does for a new window: give it the X input focus.
         const QString window = xdoOutput({"search", "--sync", "--name", "TEE navigation trainer"}).split('\n').value(0);
         QVERIFY2(!window.isEmpty(), "the trainer's window is not on the X server");
         xdo({"windowfocus", "--sync", window});
     }
 
-    void cleanupTestCase() {
+    void stop() {
         if (m_app.state() == QProcess::Running) {
             m_app.terminate();
             if (!m_app.waitForFinished(20000)) m_app.kill();
@@ -163,6 +167,28 @@ private Q_SLOTS:
             m_xvfb.waitForFinished(10000);
         }
     }
+
+    // The guidance panel and the Autopilot button are wholly shown, apart, and the window is
+    // inside the screen.
+    void checkLayout(const QString& step) {
+        QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["guidance"].is_null(); }, kStepTimeoutMs));
+        for (const char* w : {"guidance", "autopilot", "live_view", "goal_view"})
+            QVERIFY2(m_state["wholly_shown"][w].get<bool>(), qPrintable(failure(step, QString(w) + " is cut off")));
+        const Json& g = m_state["widgets"]["guidance"];
+        const Json& a = m_state["widgets"]["autopilot"];
+        const Json& win = m_state["window"];
+        const QRect guidance(g[0], g[1], g[2], g[3]), autopilot(a[0], a[1], a[2], a[3]), window(win[0], win[1], win[2], win[3]);
+        QVERIFY2(!guidance.intersects(autopilot), qPrintable(failure(step, "the Autopilot button covers the guidance panel")));
+        QVERIFY2(QRect(QPoint(0, 0), m_screen).contains(window), qPrintable(failure(step, "the window is larger than the screen")));
+    }
+
+    void initTestCase() {
+        QVERIFY(m_dir.isValid());
+        launch({kScreenWidthPx, kScreenHeightPx});
+        if (QTest::currentTestFailed()) return;
+    }
+
+    void cleanupTestCase() { stop(); }
 
     void theProbeKeysWorkAtStart() {
         QVERIFY(waitFor([](const Json&) { return true; }, kStepTimeoutMs));
@@ -184,6 +210,7 @@ private Q_SLOTS:
         const bool shown = waitFor(
             [](const Json& s) { return s["guidance"]["arrows"].get<bool>() || s["guidance"]["hold_still"].get<bool>(); }, kGuidanceTimeoutMs);
         QVERIFY2(shown, qPrintable(failure("goal-guidance", "no arrows (or hold still) 2 s after picking the goal")));
+        screenshot("me_2ch-picked");  // the README's picture of the window at 1700x800
         QVERIFY2(!m_state["focus_in_text"].get<bool>(), qPrintable(failure("goal-focus", "picking a goal put the focus in a text field")));
         const double omniplane = probe(2);
         keys({"e"});
@@ -191,15 +218,7 @@ private Q_SLOTS:
                  qPrintable(failure("keys-after-goal", "E did not turn the omniplane after picking a goal")));
     }
 
-    void theGuidancePanelIsWhollyShown() {
-        QVERIFY(waitFor([](const Json&) { return true; }, kStepTimeoutMs));
-        for (const char* w : {"guidance", "autopilot"})
-            QVERIFY2(m_state["wholly_shown"][w].get<bool>(), qPrintable(failure("layout", QString(w) + " is cut off at 1700x800")));
-        const Json& g = m_state["widgets"]["guidance"];
-        const Json& a = m_state["widgets"]["autopilot"];
-        const QRect guidance(g[0], g[1], g[2], g[3]), autopilot(a[0], a[1], a[2], a[3]);
-        QVERIFY2(!guidance.intersects(autopilot), qPrintable(failure("layout", "the Autopilot button covers the guidance panel")));
-    }
+    void theGuidancePanelIsWhollyShown() { checkLayout("layout-1700x800"); }
 
     void theAutopilotReachesTheGoalOrSaysWhyNot() {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["autopilot"].is_null(); }, kStepTimeoutMs));
@@ -233,6 +252,15 @@ private Q_SLOTS:
         keys({"w"});
         QVERIFY2(waitFor([&](const Json& s) { return s["probe"][0].get<double>() > advance + 1e-6; }, kStepTimeoutMs),
                  qPrintable(failure("keys-after-escape", "W did not advance the probe after Escape")));
+    }
+
+    // Last: each launch is a fresh trainer on a fresh screen.
+    void theWindowLaysOutOnCommonScreens() {
+        for (const QSize size : {QSize(1280, 720), QSize(1920, 1080)}) {
+            launch(size);
+            if (QTest::currentTestFailed()) return;
+            checkLayout(QString("layout-%1x%2").arg(size.width()).arg(size.height()));
+        }
     }
 };
 

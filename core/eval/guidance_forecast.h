@@ -1,0 +1,43 @@
+#pragma once
+// The policy's own forecast: where following its guidance leads from here, in this patient,
+// and whether its critic recognises the goal at the end. A one-step reading cannot tell a goal
+// the policy knows the way to from one it does not (every score is low a whole view away);
+// following its suggestions through the simulated patient for as long as a view-to-view
+// episode lasts can. The trainer's "unsure" rule reads the forecast's end score
+// (UnsureFeature::ForecastScore), the window and `tee-cli eval --as-trainer` alike.
+
+#include "env/patient_bank.h"
+#include "env/policy_reading.h"
+#include "probe/probe_state.h"
+
+#include <opencv2/core.hpp>
+
+#include <functional>
+#include <vector>
+
+namespace teesim::eval {
+
+// Steps forecast: the length of a view-to-view episode (EvalConfig::crossSteps).
+constexpr int kForecastSteps = 64;
+
+// The policy's reading of an observation and a goal image (observation-sized CV_8UC1 each).
+using ReadingFn = std::function<env::PolicyReading(const cv::Mat& observation, const cv::Mat& goal)>;
+
+// The observation the trainer's policy sees at a state: the B-mode image at noise seed 0,
+// `side` pixels square (the window renders the same).
+cv::Mat trainerObservation(const env::PatientContext& ctx, const probe::ProbeState& s, int side);
+
+struct GuidanceForecast {
+    std::vector<probe::ProbeState> path;  // the start, then each state the suggestions lead to
+    double endScore = 0;                  // the goal score read at the path's end
+    // `s` is on the path: the forecast from it ends where this one does (the trainee or the
+    // autopilot followed the guidance), so it need not be run again.
+    bool covers(const probe::ProbeState& s) const;
+};
+
+// Follows `read`'s suggestions from `start` for up to `steps` steps (stopping early where a
+// suggestion no longer moves the probe), rendering as the trainer does.
+GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::ProbeState& start, const cv::Mat& goal,
+                                  const ReadingFn& read, const probe::ActionScale& step, int side, int steps = kForecastSteps);
+
+} // namespace teesim::eval
