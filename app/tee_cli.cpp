@@ -358,6 +358,8 @@ const char* kCalibrateUsage =
     "  --samples N         observations per patient and view [16]\n"
     "  --guidance-runs N   episodes per patient and goal for the choice of the default guidance;\n"
     "                      0 keeps the model's recorded choice [1]\n"
+    "  --starts-csv PATH   also write the view-to-view starts the unsure rule is fitted on (one row\n"
+    "                      each: the critic's scores, the forecast's, whether the actor reached)\n"
     "  --threads N         episodes in parallel [2]\n"
     "  --seed N            [7]\n";
 
@@ -970,7 +972,7 @@ void readWithForecast(eval::NamedPolicy& p, const SharedModel& model, const prob
     const int side = crl->config().observationSize;
     p.read = [read, step, side](const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat& o, const cv::Mat& g) {
         env::PolicyReading r = read(o, g);
-        r.forecastScore = eval::forecastGuidance(ctx, s, g, read, step, side).endScore;
+        eval::forecastGuidance(ctx, s, g, read, step, side).fill(r);
         return r;
     };
 }
@@ -1001,7 +1003,7 @@ eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& mode
                 env::PolicyReading r = read(eval::trainerObservation(ctx, s, side), g);
                 if (forecast) {
                     if (!path->covers(s)) *path = eval::forecastGuidance(ctx, s, g, read, step, side);
-                    r.forecastScore = path->endScore;
+                    path->fill(r);
                 }
                 return pipeline->next(r, false).action;
             });
@@ -1440,7 +1442,8 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
 }
 
 int cmdCalibrate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed"}, {"help"});
+    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed", "starts-csv"},
+                         {"help"});
     if (args.has("help")) {
         std::cout << kCalibrateUsage;
         return 0;
@@ -1475,13 +1478,29 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
         // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
         std::vector<eval::UnsureSample> starts;
-        for (const auto& e : episodes.episodes)
-            if (e.policy == "actor" && e.goalType == "cross" && e.startReading) starts.push_back({*e.startReading, e.reached});
+        std::string csv = "patient,start_view,view,reached,goal_score,hold_score,actor_score,mean_score,forecast_score,"
+                          "forecast_image_match,forecast_end_motion\n";
+        for (const auto& e : episodes.episodes) {
+            if (e.policy != "actor" || e.goalType != "cross" || !e.startReading) continue;
+            starts.push_back({*e.startReading, e.reached});
+            const env::PolicyReading& x = *e.startReading;
+            char row[512];
+            std::snprintf(row, sizeof row, "%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", e.patient.c_str(), e.startView.c_str(),
+                          e.view.c_str(), int(e.reached), x.goalScore, x.holdScore, x.actorScore, x.meanScore, x.forecastScore,
+                          x.forecastImageMatch, x.forecastEndMotion);
+            csv += row;
+        }
+        if (args.has("starts-csv")) writeFileAtomic(args.get("starts-csv"), csv);
         std::vector<eval::UnsureRule> candidates;
-        g.unsureRule = eval::fitUnsureRule(starts, &candidates);
-        std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
-        for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
-        std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());
+        try {
+            g.unsureRule = eval::fitUnsureRule(starts, &candidates);
+            std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
+            for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
+            std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());
+        } catch (const Error& e) {
+            // Too few episodes (or a policy that reaches all or none): the quantile rule stays.
+            std::printf("\nno unsure rule fitted (%s); the trainer calls scores below %.3f unsure\n", e.what(), g.unsureScore);
+        }
     } else if (policy.extra.contains(eval::kGoalConfidenceKey)) {
         g.unsureRule = eval::GoalConfidence::fromJson(policy.extra.at(eval::kGoalConfidenceKey), modelPath + ": goal_confidence").unsureRule;
     }

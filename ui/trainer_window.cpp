@@ -675,7 +675,7 @@ void TrainerWindow::requestGuidance() {
         if (forecast) {
             if (!out.forecast || !out.forecast->covers(s))
                 out.forecast = std::make_shared<const eval::GuidanceForecast>(eval::forecastGuidance(*ctx, s, goal, read, step, side));
-            out.reading.forecastScore = out.forecast->endScore;
+            out.forecast->fill(out.reading);
         }
         return out;
     }));

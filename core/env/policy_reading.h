@@ -19,6 +19,11 @@ struct PolicyReading {
     // The goal score where following this guidance ends (eval/guidance_forecast.h); NaN when
     // no forecast was made. Filled by the trainer's pipeline, not by the policy.
     double forecastScore = std::numeric_limits<double>::quiet_NaN();
+    // The forecast's end image against the goal image: normalised cross-correlation, [-1, 1].
+    double forecastImageMatch = std::numeric_limits<double>::quiet_NaN();
+    // How much the forecast still moves at its end: the mean largest action component of its
+    // last suggestions (0: it settled).
+    double forecastEndMotion = std::numeric_limits<double>::quiet_NaN();
 };
 
 } // namespace teesim::env

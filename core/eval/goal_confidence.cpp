@@ -71,13 +71,16 @@ const char* unsureFeatureKey(UnsureFeature f) {
     case UnsureFeature::SearchMargin: return "search_margin";
     case UnsureFeature::Spread: return "spread";
     case UnsureFeature::ForecastScore: return "forecast_score";
+    case UnsureFeature::ForecastImageMatch: return "forecast_image_match";
+    case UnsureFeature::ForecastSettled: return "forecast_settled";
     }
     return "?";
 }
 
 namespace {
 constexpr UnsureFeature kUnsureFeatures[] = {UnsureFeature::GoalScore, UnsureFeature::ActorAdvantage, UnsureFeature::SearchMargin,
-                                             UnsureFeature::Spread, UnsureFeature::ForecastScore};
+                                             UnsureFeature::Spread, UnsureFeature::ForecastScore, UnsureFeature::ForecastImageMatch,
+                                             UnsureFeature::ForecastSettled};
 } // namespace
 
 UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context) {
@@ -93,6 +96,8 @@ double unsureFeatureValue(UnsureFeature f, const PolicyReading& r) {
     case UnsureFeature::SearchMargin: return r.goalScore - r.holdScore;
     case UnsureFeature::Spread: return r.goalScore - r.meanScore;
     case UnsureFeature::ForecastScore: return r.forecastScore;
+    case UnsureFeature::ForecastImageMatch: return r.forecastImageMatch;
+    case UnsureFeature::ForecastSettled: return -r.forecastEndMotion;
     }
     return 0;
 }

@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <cmath>
 #include <functional>
 #include <optional>
 #include <string>
@@ -40,8 +41,10 @@ enum class UnsureFeature {
     SearchMargin,    // goalScore - holdScore: the best single-DOF move over holding still
     Spread,          // goalScore - meanScore: how much the critic tells the moves apart
     ForecastScore,   // forecastScore: the goal score where following the guidance ends (eval/guidance_forecast.h)
+    ForecastImageMatch,  // forecastImageMatch: the forecast's end image against the goal image
+    ForecastSettled,     // -forecastEndMotion: how still the forecast ends (higher: settled)
 };
-const char* unsureFeatureKey(UnsureFeature f);  // "goal_score", "actor_advantage", "search_margin", "spread", "forecast_score"
+const char* unsureFeatureKey(UnsureFeature f);  // "goal_score", ..., "forecast_settled"
 UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context);
 double unsureFeatureValue(UnsureFeature f, const PolicyReading& r);
 
@@ -55,7 +58,7 @@ struct UnsureRule {
     double missedUnsureShare = 0;             // share of the missed episodes' starts called unsure
     // A feature the reading lacks (NaN: no forecast made) is no reason to be unsure.
     bool unsure(const PolicyReading& r) const { return unsureFeatureValue(feature, r) < threshold; }
-    bool needsForecast() const { return feature == UnsureFeature::ForecastScore; }
+    bool needsForecast() const { return std::isnan(unsureFeatureValue(feature, PolicyReading{})); }
     std::string summary() const;  // one line for people
     Json toJson() const;
     static UnsureRule fromJson(const Json& j, const std::string& context);

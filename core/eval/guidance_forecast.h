@@ -27,9 +27,20 @@ using ReadingFn = std::function<env::PolicyReading(const cv::Mat& observation, c
 // `side` pixels square (the window renders the same).
 cv::Mat trainerObservation(const env::PatientContext& ctx, const probe::ProbeState& s, int side);
 
+// The forecast's last suggestions that say whether it settled.
+constexpr int kForecastSettleSteps = 8;
+
 struct GuidanceForecast {
     std::vector<probe::ProbeState> path;  // the start, then each state the suggestions lead to
     double endScore = 0;                  // the goal score read at the path's end
+    double endImageMatch = 0;             // the end observation against the goal image (normalised cross-correlation)
+    double endMotion = 0;                 // the mean largest component of the last kForecastSettleSteps suggestions
+    // The forecast's figures into a reading (PolicyReading::forecast*).
+    void fill(env::PolicyReading& r) const {
+        r.forecastScore = endScore;
+        r.forecastImageMatch = endImageMatch;
+        r.forecastEndMotion = endMotion;
+    }
     // `s` is on the path: the forecast from it ends where this one does (the trainee or the
     // autopilot followed the guidance), so it need not be run again.
     bool covers(const probe::ProbeState& s) const;
@@ -37,6 +48,9 @@ struct GuidanceForecast {
 
 // Follows `read`'s suggestions from `start` for up to `steps` steps (stopping early where a
 // suggestion no longer moves the probe), rendering as the trainer does.
+// Normalised cross-correlation of two images of the same size (0 for a constant one).
+double imageMatch(const cv::Mat& a, const cv::Mat& b);
+
 GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::ProbeState& start, const cv::Mat& goal,
                                   const ReadingFn& read, const probe::ActionScale& step, int side, int steps = kForecastSteps);
 

@@ -307,6 +307,11 @@ private Q_SLOTS:
         QCOMPARE(conf.split, std::string("val"));
         QVERIFY(conf.samples > 0 && conf.closerScore <= conf.atGoalScore);
         QVERIFY(extra.contains("train_config"));  // the rest of the header kept
+        // ... with the trainer's unsure rule fitted on the view-to-view starts, or, where they
+        // cannot fit one (all reached or all missed), the quantile rule kept and said so.
+        const bool fitted = r.out.contains("the trainer's unsure rule: unsure when ");
+        QVERIFY2(fitted || r.out.contains("no unsure rule fitted"), qPrintable(r.out));
+        QCOMPARE(conf.unsureRule.has_value(), fitted);
         QVERIFY(!rl::CrlAgent::readHeader((run + "/model.teemodel").toStdString()).at("extra").contains(eval::kGoalConfidenceKey));
         // ... and the default guidance chosen on the same patients' episodes, by the rule.
         QVERIFY2(r.out.contains("default guidance: ") && r.out.contains("| critic search"), qPrintable(r.out));
