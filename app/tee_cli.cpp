@@ -255,10 +255,12 @@ const char* kEvalUsage =
     "  --guidance LIST     the model's rows, comma-separated: actor, search, hybrid (the critic search\n"
     "                      where the calibrated goal score says \"at the goal\", the actor elsewhere;\n"
     "                      needs a calibrated model) [actor; actor,search with --search]\n"
-    "  --as-trainer        also a row per guidance as the trainer shows it: the same suggestions through\n"
-    "                      the trainer's gating (no move while the policy is unsure, hold still at the\n"
-    "                      goal), the episode ending where the probe first reaches the goal, as the\n"
-    "                      trainer's autopilot stops there (rows \"... as the trainer\")\n"
+    "  --as-trainer        also two rows per guidance: \"... as the trainer\", the guidance as the trainer\n"
+    "                      shows it (observations rendered as the window renders them, the trainer's\n"
+    "                      gating: no move while the policy is unsure, hold still at the goal), the\n"
+    "                      episode ending where the probe first reaches the goal, as the trainer's\n"
+    "                      autopilot stops there; and \"..., stopping at the goal\", the same policy\n"
+    "                      ungated with that stop, so the two rows' difference is what the gating costs\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "  --cohort NAME       default or laa [default]\n"
@@ -941,7 +943,8 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
         if (const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(byView.at("").agent)) {
             const SharedModel m = byView.at("");
             const double near = search ? -std::numeric_limits<double>::infinity() : hybrid ? nearScore : std::numeric_limits<double>::infinity();
-            p.read = [m, crl, near](const env::PatientContext&, const probe::ProbeState&, const cv::Mat& o, const cv::Mat& g) {
+            p.read = [m, crl, near](const env::PatientContext&, const probe::ProbeState&, const probe::ImagePlane&, const cv::Mat& o,
+                                    const cv::Mat& g) {
                 std::lock_guard lock(*m.mutex);
                 return crl->guideHybrid(o.data, g.data, near);
             };
@@ -963,16 +966,24 @@ eval::ReadingFn modelReading(const SharedModel& model, const std::shared_ptr<rl:
     };
 }
 
-// The model's reading at an episode's start with the forecast of its guidance from there (the
-// trainer's "unsure" data): NamedPolicy::read for the calibration's actor.
+// The model's reading at an episode's start with the forecasts of its guidance from there (the
+// trainer's "unsure" data): NamedPolicy::read for the calibration's actor. The forecast's
+// figures are the image-only goal's (run to its end, as the trainer runs it without a pose);
+// whether it reaches the goal comes from the one checked against the goal's pose (stopping
+// there, as the trainer runs it for a goal with a pose).
 void readWithForecast(eval::NamedPolicy& p, const SharedModel& model, const probe::ActionScale& step) {
     const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
     if (!crl) return;
     const eval::ReadingFn read = modelReading(model, crl, nearScoreOf(eval::GuidanceMode::Actor, 0));
     const int side = crl->config().observationSize;
-    p.read = [read, step, side](const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat& o, const cv::Mat& g) {
+    p.read = [read, step, side](const env::PatientContext& ctx, const probe::ProbeState& s, const probe::ImagePlane& goalPlane,
+                                const cv::Mat& o, const cv::Mat& g) {
         env::PolicyReading r = read(o, g);
         eval::forecastGuidance(ctx, s, g, read, step, side).fill(r);
+        const eval::GuidanceForecast checked = eval::forecastGuidance(ctx, s, g, read, step, side, &goalPlane);
+        r.forecastReachesGoal = checked.reachesGoal;
+        r.forecastClosestMm = checked.closest.positionMm;
+        r.forecastClosestDeg = checked.closest.angleDeg;
         return r;
     };
 }
@@ -988,25 +999,22 @@ eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& mode
     if (!crl) throw Error(name + ": --as-trainer needs a CRL model (this one is " + model.agent->config().preset + ")");
     const eval::ReadingFn read = modelReading(model, crl, nearScoreOf(mode, nearScore));
     const int side = crl->config().observationSize;
-    const bool forecast = calibration && calibration->unsureRule && calibration->unsureRule->needsForecast();
     eval::NamedPolicy p;
     p.name = name;
     p.stopAtGoal = true;
     p.make = [](uint64_t, const std::string&) { return eval::PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); };
-    p.makeWithState = [read, side, step, forecast, calibration](uint64_t, const std::string&) {
+    p.makeWithState = [read, side, step, calibration](uint64_t, const std::string&) {
         // Every goal here has a pose, not reached while the episode runs (it ends there: stopAtGoal).
         auto pipeline = std::make_shared<eval::TrainerGuidance>(calibration);
         auto path = std::make_shared<eval::GuidanceForecast>();
-        return eval::NamedPolicy::StatePolicyFn(
-            [read, side, step, forecast, pipeline, path](const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat&,
-                                                         const cv::Mat& g) {
-                env::PolicyReading r = read(eval::trainerObservation(ctx, s, side), g);
-                if (forecast) {
-                    if (!path->covers(s)) *path = eval::forecastGuidance(ctx, s, g, read, step, side);
-                    path->fill(r);
-                }
-                return pipeline->next(r, false).action;
-            });
+        return eval::NamedPolicy::StatePolicyFn([read, side, step, pipeline, path](const env::PatientContext& ctx, const probe::ProbeState& s,
+                                                                                  const probe::ImagePlane& goalPlane, const cv::Mat&,
+                                                                                  const cv::Mat& g) {
+            env::PolicyReading r = read(eval::trainerObservation(ctx, s, side), g);
+            if (!path->covers(s)) *path = eval::forecastGuidance(ctx, s, g, read, step, side, &goalPlane);
+            path->fill(r);
+            return pipeline->next(r, false).action;
+        });
     };
     return p;
 }
@@ -1194,6 +1202,10 @@ int cmdEval(const std::vector<std::string>& argv) {
                 for (const eval::GuidanceMode g : guidances) {
                     const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, extra, path, "--guidance hybrid") : 0;
                     const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
+                    // The same suggestions ungated but stopping at the goal: what the gating costs.
+                    policies.push_back(modelPolicy(row + ", stopping at the goal", {{"", model}}, g, nearScore));
+                    policies.back().stopAtGoal = true;
+                    policies.back().meter = meter;
                     policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));
                     policies.back().meter = meter;
                 }
@@ -1478,22 +1490,32 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
         // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
         std::vector<eval::UnsureSample> starts;
-        std::string csv = "patient,start_view,view,reached,goal_score,hold_score,actor_score,mean_score,forecast_score,"
-                          "forecast_image_match,forecast_end_motion\n";
+        // An episode is reached where the trainer's autopilot would have stopped: within the
+        // success thresholds at some step (the raw episode may go on past the goal).
+        std::string csv = "patient,start_view,view,reached_at_end,reached,goal_score,hold_score,actor_score,mean_score,forecast_score,"
+                          "forecast_image_match,forecast_end_motion,forecast_reaches_goal,forecast_closest_mm,forecast_closest_deg\n";
+        int poseFlagged[2] = {0, 0}, poseStarts[2] = {0, 0};  // [missed, reached]
         for (const auto& e : episodes.episodes) {
             if (e.policy != "actor" || e.goalType != "cross" || !e.startReading) continue;
-            starts.push_back({*e.startReading, e.reached});
+            const bool reached = e.everReached();
+            starts.push_back({*e.startReading, reached});
             const env::PolicyReading& x = *e.startReading;
             char row[512];
-            std::snprintf(row, sizeof row, "%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", e.patient.c_str(), e.startView.c_str(),
-                          e.view.c_str(), int(e.reached), x.goalScore, x.holdScore, x.actorScore, x.meanScore, x.forecastScore,
-                          x.forecastImageMatch, x.forecastEndMotion);
+            std::snprintf(row, sizeof row, "%s,%s,%s,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%.3f,%.3f\n", e.patient.c_str(),
+                          e.startView.c_str(), e.view.c_str(), int(e.reached), int(reached), x.goalScore, x.holdScore, x.actorScore, x.meanScore,
+                          x.forecastScore, x.forecastImageMatch, x.forecastEndMotion, x.forecastReachesGoal ? int(*x.forecastReachesGoal) : -1,
+                          x.forecastClosestMm, x.forecastClosestDeg);
             csv += row;
+            if (x.forecastReachesGoal) ++poseStarts[reached], poseFlagged[reached] += !*x.forecastReachesGoal;
         }
         if (args.has("starts-csv")) writeFileAtomic(args.get("starts-csv"), csv);
         std::vector<eval::UnsureRule> candidates;
         try {
             g.unsureRule = eval::fitUnsureRule(starts, &candidates);
+            if (poseStarts[0] > 0 && poseStarts[1] > 0) {
+                g.unsureRule->poseCheckReachedUnsureShare = double(poseFlagged[1]) / poseStarts[1];
+                g.unsureRule->poseCheckMissedUnsureShare = double(poseFlagged[0]) / poseStarts[0];
+            }
             std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
             for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
             std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());

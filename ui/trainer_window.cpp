@@ -663,20 +663,20 @@ void TrainerWindow::requestGuidance() {
     const cv::Mat goal = goalObservation(agent->config().observationSize);
     const double searchFrom = eval::searchFromScore(m_guideMode, m_confidence ? &*m_confidence : nullptr);
     const int epoch = m_guidanceEpoch;
-    // The unsure rule may read the forecast of the guidance from here: run it again only where
-    // the probe has left the last one's path (following the arrows stays on it).
-    const bool forecast = m_confidence && m_confidence->unsureRule && m_confidence->unsureRule->needsForecast();
+    // The forecast of the guidance from here (eval/guidance_forecast.h), checked against the
+    // goal's pose where it has one: run again only where the probe has left the last one's
+    // path (following the arrows stays on it).
     auto lastForecast = m_forecast;
     const probe::ActionScale step = m_step;
-    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch, forecast, lastForecast, step] {
+    const std::optional<probe::ImagePlane> goalPlane = m_goalState ? m_goalPlane : std::nullopt;
+    m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch, lastForecast, step, goalPlane] {
         const int side = agent->config().observationSize;
         const eval::ReadingFn read = [agent, searchFrom](const cv::Mat& o, const cv::Mat& g) { return agent->guideHybrid(o.data, g.data, searchFrom); };
         EpochGuidance out{read(eval::trainerObservation(*ctx, s, side), goal), epoch, s, lastForecast};
-        if (forecast) {
-            if (!out.forecast || !out.forecast->covers(s))
-                out.forecast = std::make_shared<const eval::GuidanceForecast>(eval::forecastGuidance(*ctx, s, goal, read, step, side));
-            out.forecast->fill(out.reading);
-        }
+        if (!out.forecast || !out.forecast->covers(s))
+            out.forecast = std::make_shared<const eval::GuidanceForecast>(
+                eval::forecastGuidance(*ctx, s, goal, read, step, side, goalPlane ? &*goalPlane : nullptr));
+        out.forecast->fill(out.reading);
         return out;
     }));
 }
@@ -722,11 +722,23 @@ void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const
     case eval::ShownKind::Unsure:
         recordGuidance(std::nullopt);
         m_anatomy->setGuidance(std::nullopt);
-        m_guidance->setUnsure(shown.unsureReason == eval::UnsureReason::Reversing
-                                  ? QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
-                                                   "try one small move yourself, or tick \"Exact hint\".")
-                                  : QStringLiteral("The policy is unsure here: it does not recognise this view as on a way to "
-                                                   "the goal. Move back towards a standard view you know, or tick \"Exact hint\"."));
+        switch (shown.unsureReason) {
+        case eval::UnsureReason::Reversing:
+            m_guidance->setUnsure(QStringLiteral("The policy is unsure here: its suggestion keeps reversing. Hold the probe, "
+                                                 "try one small move yourself, or tick \"Exact hint\"."));
+            break;
+        case eval::UnsureReason::ForecastMisses: {
+            const double mm = m_lastReading ? m_lastReading->forecastClosestMm : 0, deg = m_lastReading ? m_lastReading->forecastClosestDeg : 0;
+            m_guidance->setUnsure(QStringLiteral("The policy is unsure here: followed from here, its guidance comes no closer than "
+                                                 "%1 mm / %2° to the goal. Move towards a standard view you know, or tick \"Exact hint\".")
+                                      .arg(mm, 0, 'f', 0)
+                                      .arg(deg, 0, 'f', 0));
+            break;
+        }
+        default:
+            m_guidance->setUnsure(QStringLiteral("The policy is unsure here: it does not recognise this view as on a way to "
+                                                 "the goal. Move back towards a standard view you know, or tick \"Exact hint\"."));
+        }
         break;
     }
     m_guidance->setConfidence(shown.band ? int(*shown.band) : -1);

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <limits>
+#include <optional>
 
 namespace teesim::env {
 
@@ -24,6 +25,11 @@ struct PolicyReading {
     // How much the forecast still moves at its end: the mean largest action component of its
     // last suggestions (0: it settled).
     double forecastEndMotion = std::numeric_limits<double>::quiet_NaN();
+    // For a goal with a pose: whether the forecast reaches it (within the success thresholds
+    // at some step: where the autopilot would stop), and how close it comes (mm, deg).
+    std::optional<bool> forecastReachesGoal;
+    double forecastClosestMm = std::numeric_limits<double>::quiet_NaN();
+    double forecastClosestDeg = std::numeric_limits<double>::quiet_NaN();
 };
 
 } // namespace teesim::env

@@ -329,7 +329,8 @@ public:
                         r.startMeter = meterOfCode(e.at(5).get<int>());
                         r.endMeter = meterOfCode(e.at(6).get<int>());
                     }
-                    if (e.size() > 7) r.startReading = readingOfJson(e.at(7));
+                    if (e.size() > 7) r.firstReachedStep = e.at(7).get<int>();
+                    if (e.size() > 8) r.startReading = readingOfJson(e.at(8));
                     ran[j * P.size() + p] = 1;
                 }
             done[c0 / kChunk] = 1;
@@ -347,7 +348,7 @@ public:
             const size_t c1 = std::min(jobs.size(), c0 + kChunk);
             if (journal && done[c0 / kChunk]) continue;
             for (size_t p = 0; p < P.size(); ++p) {
-                if (P[p].batch && !P[p].stopAtGoal && !P[p].makeWithState)
+                if (P[p].batch && !P[p].makeWithState)
                     runLockstep(p, c0, c1);
                 else
                     pool.parallelFor(int(c1 - c0), [&](int i) { runEpisode(p, c0 + size_t(i)); });
@@ -376,7 +377,8 @@ private:
                     out.push_back(Json());
                     continue;
                 }
-                Json e = Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached, int(r.startMeter), int(r.endMeter)});
+                Json e = Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached, int(r.startMeter), int(r.endMeter),
+                                      r.firstReachedStep});
                 if (r.startReading) e.push_back(readingToJson(*r.startReading));
                 out.push_back(e);
             }
@@ -426,8 +428,12 @@ private:
         const cv::Mat& goal = e.goalImage();
         EpisodeRecord rec = recordOf(p, j, 0, 0, r.error.positionMm, r.error.angleDeg, false);
         rec.startMeter = meterOf(p, r, goal);
-        if (P[p].read) rec.startReading = P[p].read(e.context(), r.observation.state, r.observation.image, goal);
+        if (P[p].read) rec.startReading = P[p].read(e.context(), r.observation.state, e.goalPlane(), r.observation.image, goal);
+        if (r.reached) rec.firstReachedStep = 0;
         return rec;
+    }
+    static void noteReached(EpisodeRecord& rec, const env::StepResult& r) {
+        if (r.reached && rec.firstReachedStep < 0) rec.firstReachedStep = r.step;
     }
     void finish(size_t p, size_t j, EpisodeRecord rec, const env::StepResult& r, const cv::Mat& goal) {
         rec.positionMm = r.error.positionMm;
@@ -444,11 +450,13 @@ private:
         if (!act) return;
         auto e = environment(p, j);
         env::StepResult r = e->reset(jobs[j].spec);
-        const EpisodeRecord rec = started(p, j, *e, r);
+        EpisodeRecord rec = started(p, j, *e, r);
         const NamedPolicy::StatePolicyFn withState = P[p].makeWithState ? P[p].makeWithState(C.seed * 31 + uint64_t(j), jobs[j].view) : nullptr;
-        while (!r.truncated && !(P[p].stopAtGoal && r.reached))
-            r = e->step(withState ? withState(e->context(), r.observation.state, r.observation.image, e->goalImage())
+        while (!r.truncated && !(P[p].stopAtGoal && r.reached)) {
+            r = e->step(withState ? withState(e->context(), r.observation.state, e->goalPlane(), r.observation.image, e->goalImage())
                                   : act(r.observation.image, e->goalImage()));
+            noteReached(rec, r);
+        }
         finish(p, j, rec, r, e->goalImage());
     }
 
@@ -468,9 +476,10 @@ private:
             res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
             recs[size_t(i)] = started(p, js[size_t(i)], *envs[size_t(i)], res[size_t(i)]);
         });
+        auto ended = [&](size_t i) { return res[i].truncated || (P[p].stopAtGoal && res[i].reached); };
         std::vector<size_t> live;
         for (size_t i = 0; i < n; ++i)
-            if (!res[i].truncated) live.push_back(i);
+            if (!ended(i)) live.push_back(i);
         while (!live.empty()) {
             std::vector<std::string> views;
             std::vector<cv::Mat> obs, goals;
@@ -487,8 +496,9 @@ private:
             pool.parallelFor(int(live.size()), [&](int k) {
                 const size_t i = live[size_t(k)];
                 res[i] = envs[i]->step(actions[i]);
+                noteReached(recs[i], res[i]);
             });
-            live.erase(std::remove_if(live.begin(), live.end(), [&](size_t i) { return res[i].truncated; }), live.end());
+            live.erase(std::remove_if(live.begin(), live.end(), ended), live.end());
         }
         for (size_t i = 0; i < n; ++i) finish(p, js[i], recs[i], res[i], envs[i]->goalImage());
     }

@@ -58,17 +58,18 @@ struct NamedPolicy {
     // Optional, for a CRL model: what it reads at each episode's first observation
     // (EpisodeRecord::startReading; the data the trainer's unsure rule is fitted on). It sees
     // the episode's patient and probe state, for a forecast (eval/guidance_forecast.h).
-    std::function<PolicyReading(const env::PatientContext& patient, const probe::ProbeState& state, const cv::Mat& observation,
-                                const cv::Mat& goal)>
+    std::function<PolicyReading(const env::PatientContext& patient, const probe::ProbeState& state, const probe::ImagePlane& goalPlane,
+                                const cv::Mat& observation, const cv::Mat& goal)>
         read;
     // Optional, in place of make()'s policy: one that also sees the episode's patient and probe
     // state (the trainer's pipeline renders as the window does and forecasts its guidance).
     // make() still says which views the policy covers.
     using StatePolicyFn = std::function<std::array<double, 5>(const env::PatientContext& patient, const probe::ProbeState& state,
-                                                              const cv::Mat& observation, const cv::Mat& goal)>;
+                                                              const probe::ImagePlane& goalPlane, const cv::Mat& observation,
+                                                              const cv::Mat& goal)>;
     std::function<StatePolicyFn(uint64_t seed, const std::string& goalView)> makeWithState;
     // The trainer's autopilot: the episode ends where it first reaches the goal (the probe
-    // stops there), instead of running to the step limit. Needs make(), not batch.
+    // stops there), instead of running to the step limit.
     bool stopAtGoal = false;
 };
 
@@ -106,6 +107,10 @@ struct EpisodeRecord {
     bool reached = false;
     MeterReading startMeter = MeterReading::None, endMeter = MeterReading::None;  // the policy's meter, if it has one
     std::optional<PolicyReading> startReading;  // NamedPolicy::read at the first observation, if it has one
+    // The step at which the episode first came within the success thresholds (0: at the start;
+    // -1: never): where the trainer's autopilot would have stopped.
+    int firstReachedStep = -1;
+    bool everReached() const { return firstReachedStep >= 0; }
 };
 
 struct EvalResult {

@@ -103,15 +103,22 @@ double unsureFeatureValue(UnsureFeature f, const PolicyReading& r) {
 }
 
 std::string UnsureRule::summary() const {
-    char buf[320];
-    std::snprintf(buf, sizeof buf, "unsure when %s < %.3f (validation view-to-view starts: %.1f %% of %d reached, %.1f %% of %d missed)",
-                  unsureFeatureKey(feature), threshold, 100 * reachedUnsureShare, reachedStarts, 100 * missedUnsureShare, missedStarts);
+    char buf[480];
+    int n = std::snprintf(buf, sizeof buf,
+                          "image-only goals: unsure when %s < %.3f (validation view-to-view starts: %.1f %% of %d reached, %.1f %% of %d missed)",
+                          unsureFeatureKey(feature), threshold, 100 * reachedUnsureShare, reachedStarts, 100 * missedUnsureShare, missedStarts);
+    if (!std::isnan(poseCheckReachedUnsureShare) && n > 0 && size_t(n) < sizeof buf)
+        std::snprintf(buf + n, sizeof buf - size_t(n), "; goals with a pose: unsure when the forecast does not reach the goal (%.1f %% of the "
+                      "reached, %.1f %% of the missed)", 100 * poseCheckReachedUnsureShare, 100 * poseCheckMissedUnsureShare);
     return buf;
 }
 
 Json UnsureRule::toJson() const {
-    return {{"feature", unsureFeatureKey(feature)}, {"threshold", threshold}, {"reached_starts", reachedStarts},
-            {"missed_starts", missedStarts}, {"reached_unsure_share", reachedUnsureShare}, {"missed_unsure_share", missedUnsureShare}};
+    Json j = {{"feature", unsureFeatureKey(feature)}, {"threshold", threshold}, {"reached_starts", reachedStarts},
+              {"missed_starts", missedStarts}, {"reached_unsure_share", reachedUnsureShare}, {"missed_unsure_share", missedUnsureShare}};
+    if (!std::isnan(poseCheckReachedUnsureShare))
+        j["pose_check"] = {{"reached_unsure_share", poseCheckReachedUnsureShare}, {"missed_unsure_share", poseCheckMissedUnsureShare}};
+    return j;
 }
 
 UnsureRule UnsureRule::fromJson(const Json& j, const std::string& ctx) {
@@ -124,6 +131,10 @@ UnsureRule UnsureRule::fromJson(const Json& j, const std::string& ctx) {
     optionalField(j, "missed_starts", r.missedStarts, ctx);
     optionalField(j, "reached_unsure_share", r.reachedUnsureShare, ctx);
     optionalField(j, "missed_unsure_share", r.missedUnsureShare, ctx);
+    if (j.contains("pose_check")) {
+        r.poseCheckReachedUnsureShare = requireField<double>(j["pose_check"], "reached_unsure_share", ctx + ": pose_check");
+        r.poseCheckMissedUnsureShare = requireField<double>(j["pose_check"], "missed_unsure_share", ctx + ": pose_check");
+    }
     return r;
 }
 

@@ -15,6 +15,7 @@
 #include <array>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -56,6 +57,10 @@ struct UnsureRule {
     int reachedStarts = 0, missedStarts = 0;  // episodes the actor went on to reach / not
     double reachedUnsureShare = 0;            // share of the reached episodes' starts called unsure
     double missedUnsureShare = 0;             // share of the missed episodes' starts called unsure
+    // The check goals with a pose get instead (eval/trainer_guidance.h: the forecast does not
+    // reach the goal), measured on the same starts; NaN when not measured.
+    double poseCheckReachedUnsureShare = std::numeric_limits<double>::quiet_NaN();
+    double poseCheckMissedUnsureShare = std::numeric_limits<double>::quiet_NaN();
     // A feature the reading lacks (NaN: no forecast made) is no reason to be unsure.
     bool unsure(const PolicyReading& r) const { return unsureFeatureValue(feature, r) < threshold; }
     bool needsForecast() const { return std::isnan(unsureFeatureValue(feature, PolicyReading{})); }

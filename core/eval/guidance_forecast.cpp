@@ -27,12 +27,28 @@ double imageMatch(const cv::Mat& a, const cv::Mat& b) {
 }
 
 GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::ProbeState& start, const cv::Mat& goal,
-                                  const ReadingFn& read, const probe::ActionScale& step, int side, int steps) {
+                                  const ReadingFn& read, const probe::ActionScale& step, int side, const probe::ImagePlane* goalPlane,
+                                  int steps) {
     GuidanceForecast f;
     probe::ProbeState s = ctx.limits.clamp(start);
     f.path.push_back(s);
     std::vector<double> motion;  // each suggestion's largest component
+    auto overThresholds = [](const probe::PoseError& e) {
+        return std::max(e.positionMm / probe::kReachedPositionMm, e.angleDeg / probe::kReachedAngleDeg);
+    };
+    if (goalPlane) f.reachesGoal = false;
     for (int i = 0;; ++i) {
+        if (goalPlane) {
+            const probe::PoseError e = probe::poseError(ctx.kinematics->forward(s).plane, *goalPlane);
+            if (overThresholds(e) < overThresholds(f.closest)) f.closest = e;
+            if (probe::reached(e)) {
+                const cv::Mat obs = trainerObservation(ctx, s, side);
+                f.reachesGoal = true;  // the autopilot stops here
+                f.endScore = read(obs, goal).goalScore;
+                f.endImageMatch = imageMatch(obs, goal);
+                break;
+            }
+        }
         const cv::Mat obs = trainerObservation(ctx, s, side);
         const env::PolicyReading r = read(obs, goal);
         f.endScore = r.goalScore;

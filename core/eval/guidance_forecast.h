@@ -8,11 +8,14 @@
 
 #include "env/patient_bank.h"
 #include "env/policy_reading.h"
+#include "probe/kinematics.h"
 #include "probe/probe_state.h"
 
 #include <opencv2/core.hpp>
 
 #include <functional>
+#include <limits>
+#include <optional>
 #include <vector>
 
 namespace teesim::eval {
@@ -35,23 +38,31 @@ struct GuidanceForecast {
     double endScore = 0;                  // the goal score read at the path's end
     double endImageMatch = 0;             // the end observation against the goal image (normalised cross-correlation)
     double endMotion = 0;                 // the mean largest component of the last kForecastSettleSteps suggestions
+    // With a goal pose: whether the path reaches it (it then ends there, as the autopilot
+    // stops), and its closest approach (by the larger of the errors over their thresholds).
+    std::optional<bool> reachesGoal;
+    probe::PoseError closest{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
     // The forecast's figures into a reading (PolicyReading::forecast*).
     void fill(env::PolicyReading& r) const {
         r.forecastScore = endScore;
         r.forecastImageMatch = endImageMatch;
         r.forecastEndMotion = endMotion;
+        r.forecastReachesGoal = reachesGoal;
+        if (reachesGoal) r.forecastClosestMm = closest.positionMm, r.forecastClosestDeg = closest.angleDeg;
     }
     // `s` is on the path: the forecast from it ends where this one does (the trainee or the
     // autopilot followed the guidance), so it need not be run again.
     bool covers(const probe::ProbeState& s) const;
 };
 
-// Follows `read`'s suggestions from `start` for up to `steps` steps (stopping early where a
-// suggestion no longer moves the probe), rendering as the trainer does.
 // Normalised cross-correlation of two images of the same size (0 for a constant one).
 double imageMatch(const cv::Mat& a, const cv::Mat& b);
 
+// Follows `read`'s suggestions from `start` for up to `steps` steps (stopping early where a
+// suggestion no longer moves the probe, or where it reaches `goalPlane` when given: a goal
+// with a pose, which the trainer checks its guidance against), rendering as the trainer does.
 GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::ProbeState& start, const cv::Mat& goal,
-                                  const ReadingFn& read, const probe::ActionScale& step, int side, int steps = kForecastSteps);
+                                  const ReadingFn& read, const probe::ActionScale& step, int side,
+                                  const probe::ImagePlane* goalPlane = nullptr, int steps = kForecastSteps);
 
 } // namespace teesim::eval

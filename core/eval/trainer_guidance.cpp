@@ -12,6 +12,15 @@ ShownGuidance TrainerGuidance::next(const PolicyReading& reading, std::optional<
         return shown;
     }
     m_stability.add(reading.action);
+    if (!atGoal && reading.forecastReachesGoal) {
+        if (!*reading.forecastReachesGoal) {
+            shown.kind = ShownKind::Unsure;
+            shown.unsureReason = UnsureReason::ForecastMisses;
+        } else {
+            shown.action = reading.action;
+        }
+        return shown;
+    }
     if (!atGoal && m_calibration && m_calibration->unsure(reading)) {
         shown.kind = ShownKind::Unsure;
         shown.unsureReason = UnsureReason::NotRecognised;

@@ -4,9 +4,12 @@
 // The window and `tee-cli eval --as-trainer` run this one pipeline, so the evaluation's
 // figures are of the guidance a trainee sees, gating included.
 //
-// - Unsure: the calibration's rule (GoalConfidence::unsure: the fitted UnsureRule, or the old
-//   quantile of the goal score), or the suggestion keeps reversing (training::GuidanceStability).
-//   No arrows; the autopilot does not move.
+// - Unsure: for a goal with a pose, the trainer checks the guidance against it: its forecast
+//   (eval/guidance_forecast.h, the suggestions followed through the simulated patient) does
+//   not reach the goal. A forecast that reaches it is shown whatever else the readings say.
+//   For an image-only goal: the calibration's rule (GoalConfidence::unsure: the fitted
+//   UnsureRule, or the old quantile of the goal score), or the suggestion keeps reversing
+//   (training::GuidanceStability). No arrows; the autopilot does not move.
 // - Hold still: at the goal the arrows give way to "hold still" unless the suggested move is
 //   clearly better than holding still (its critic score at least kHoldStillMarginScore above
 //   holding still's). "At the goal" is the pose's word where the goal has one (within the
@@ -27,7 +30,7 @@ namespace teesim::eval {
 constexpr double kHoldStillMarginScore = 1.0;
 
 enum class ShownKind { Arrows, HoldStill, Unsure };
-enum class UnsureReason { None, NotRecognised, Reversing };
+enum class UnsureReason { None, NotRecognised, Reversing, ForecastMisses };
 
 struct ShownGuidance {
     ShownKind kind = ShownKind::Arrows;

@@ -5,6 +5,9 @@
 #include "common/rng.h"
 #include "eval/goal_confidence.h"
 #include "eval/trainer_guidance.h"
+#include "eval/guidance_forecast.h"
+#include "anatomy/cohort.h"
+#include "probe/kinematics.h"
 
 #include <QtTest>
 
@@ -86,6 +89,70 @@ private Q_SLOTS:
         QVERIFY(s.unsureReason == UnsureReason::Reversing);
         p.reset();  // a new goal forgets the history
         QVERIFY(p.next(reading(5, 2, 4), false).kind == ShownKind::Arrows);
+    }
+
+    void aGoalWithAPoseIsCheckedAgainstTheForecast() {
+        // The legacy rule would call every reading unsure, the fitted one none: for a goal with a
+        // pose the forecast decides.
+        GoalConfidence c = calibration();
+        c.unsureScore = 1e9;
+        TrainerGuidance p(c);
+        PolicyReading r = reading(5, 2, 4);
+        r.forecastReachesGoal = true;
+        QVERIFY(p.next(r, false).kind == ShownKind::Arrows);
+        r.forecastReachesGoal = false;
+        const ShownGuidance s = p.next(r, false);
+        QVERIFY(s.kind == ShownKind::Unsure);
+        QVERIFY(s.unsureReason == UnsureReason::ForecastMisses);
+        // At the goal it holds still whatever the forecast says (no move clearly better here).
+        PolicyReading there = reading(5, 4.9, 5.0);
+        there.forecastReachesGoal = false;
+        QVERIFY(p.next(there, true).kind == ShownKind::HoldStill);
+        // Without a pose check the calibration's rule speaks (here: the legacy quantile, unsure).
+        r.forecastReachesGoal.reset();
+        QVERIFY(p.next(r, std::nullopt).unsureReason == UnsureReason::NotRecognised);
+    }
+
+    void theForecastFollowsTheSuggestionsThroughThePatient() {
+        auto cohort = anatomy::Cohort::byName("default");
+        const env::PatientBank bank(cohort, {}, 1, {"me_4ch"});
+        const env::PatientContextPtr ctx = bank.get(cohort->defaultPatientId());
+        const probe::ProbeState start = ctx->viewStates.at("me_4ch");
+        probe::ProbeState goalState = start;
+        goalState.omniplaneDeg += 40;
+        const probe::ImagePlane goalPlane = ctx->kinematics->forward(goalState).plane;
+        const int side = 64;
+        const cv::Mat goal = trainerObservation(*ctx, goalState, side);
+        auto constant = [](std::array<double, 5> action) {
+            return ReadingFn([action](const cv::Mat& o, const cv::Mat& g) {
+                PolicyReading r;
+                r.action = action;
+                r.goalScore = imageMatch(o, g);
+                return r;
+            });
+        };
+        const probe::ActionScale step;
+        // Towards the goal (5 degrees of omniplane a step): it reaches it and ends there.
+        const GuidanceForecast towards = forecastGuidance(*ctx, start, goal, constant({0, 0, 1, 0, 0}), step, side, &goalPlane);
+        QVERIFY(towards.reachesGoal.value_or(false));
+        QVERIFY(probe::reached(probe::poseError(ctx->kinematics->forward(towards.path.back()).plane, goalPlane)));
+        QVERIFY2(towards.path.size() >= 6 && towards.path.size() <= 8, qPrintable(QString::number(towards.path.size())));
+        QVERIFY(towards.covers(towards.path[2]) && !towards.covers(goalState));
+        QVERIFY(towards.endImageMatch > 0.5);
+        QCOMPARE(towards.endScore, towards.endImageMatch);  // the reading at the path's end
+        // Away from it: it never reaches, and came closest at the start.
+        const GuidanceForecast away = forecastGuidance(*ctx, start, goal, constant({0, 0, -1, 0, 0}), step, side, &goalPlane);
+        QVERIFY(away.reachesGoal.has_value() && !*away.reachesGoal);
+        QCOMPARE(away.closest.angleDeg, probe::poseError(ctx->kinematics->forward(start).plane, goalPlane).angleDeg);
+        QVERIFY(away.endImageMatch < towards.endImageMatch);
+        // A suggestion that holds still ends it at once; without a goal pose it makes no claim.
+        const GuidanceForecast still = forecastGuidance(*ctx, start, goal, constant({0, 0, 0, 0, 0}), step, side);
+        QCOMPARE(int(still.path.size()), 1);
+        QVERIFY(!still.reachesGoal.has_value());
+        QCOMPARE(still.endMotion, 0.0);
+        const GuidanceForecast far = forecastGuidance(*ctx, start, goal, constant({1, 0, 0, 0, 0}), step, side, nullptr, 10);
+        QCOMPARE(int(far.path.size()), 11);  // the start and ten steps
+        QCOMPARE(far.endMotion, 1.0);
     }
 
     void theRuleIsFittedToMissAtMostFivePercentOfTheReachedStarts() {
