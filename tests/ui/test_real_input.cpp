@@ -65,22 +65,22 @@ class RealInputTest : public QObject {
         }
     }
 
-    void xdo(const QStringList& args) {
+    // Runs xdotool on the test's display; its standard output.
+    QString xdoOutput(const QStringList& args, bool* ok = nullptr) {
         QProcess p;
         QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
         env.insert("DISPLAY", m_display);
         p.setProcessEnvironment(env);
         p.start(m_xdotool, args);
-        QVERIFY2(p.waitForFinished(30000) && p.exitCode() == 0, qPrintable("xdotool " + args.join(' ') + ": " + p.readAllStandardError()));
-    }
-    QString xdoOutput(const QStringList& args) {
-        QProcess p;
-        QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
-        env.insert("DISPLAY", m_display);
-        p.setProcessEnvironment(env);
-        p.start(m_xdotool, args);
-        p.waitForFinished(30000);
+        const bool done = p.waitForFinished(30000) && p.exitCode() == 0;
+        if (ok) *ok = done;
+        if (!done) qWarning("xdotool %s: %s", qPrintable(args.join(' ')), p.readAllStandardError().constData());
         return QString::fromUtf8(p.readAllStandardOutput()).trimmed();
+    }
+    void xdo(const QStringList& args) {
+        bool ok = false;
+        xdoOutput(args, &ok);
+        QVERIFY2(ok, qPrintable("xdotool " + args.join(' ') + " failed"));
     }
     // A click at the middle of a widget's rectangle on the screen ([x, y, w, h]).
     void click(const Json& rect) {
