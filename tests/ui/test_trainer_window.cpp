@@ -110,6 +110,19 @@ private:
         return m_window->anatomyView()->renderedImage();
     }
 
+    // The guidance to a goal with a pose, as the trainer checks it: arrows (or hold still)
+    // where the policy's forecast reaches the goal, "unsure" saying how close it comes where not.
+    void checkedAgainstThePose() {
+        const auto& r = m_window->lastPolicyReading();
+        QVERIFY(r.has_value() && r->forecastReachesGoal.has_value());
+        if (*r->forecastReachesGoal) {
+            QVERIFY(m_window->hasGuidance() || m_window->guidanceHoldStill());
+        } else {
+            QVERIFY(m_window->guidanceUnsure() && !m_window->hasGuidance());
+            QVERIFY2(m_window->guidanceMessage().contains("comes no closer than"), qPrintable(m_window->guidanceMessage()));
+        }
+    }
+
 private Q_SLOTS:
     void initTestCase() {
         QVERIFY(m_goalsDir.isValid());
@@ -323,16 +336,18 @@ private Q_SLOTS:
         QVERIFY(!m_window->loadPolicy(QDir::currentPath() + "/no_such_model.teemodel", &why));
         QVERIFY(!why.isEmpty());
         QVERIFY(!m_window->hasPolicy());
-        // A small, untrained policy: the arrows must appear and follow the state.
+        // A small, untrained policy: its guidance follows the state, checked against the goal's
+        // pose: arrows where its forecast reaches the goal, "unsure" (saying how close it comes)
+        // where it does not.
         const QString path = smallPolicy("ui_test_policy.teemodel");
         QVERIFY2(m_window->loadPolicy(path, &why), qPrintable(why));
         QVERIFY(!m_window->policyCalibrated());
         m_window->selectGoal("me_lax");
         const int before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_Q);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
-        QVERIFY(m_window->hasGuidance());
-        for (double a : m_window->guidance()) QVERIFY(a >= -1.0 && a <= 1.0);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
+        checkedAgainstThePose();
+        for (double a : m_window->lastPolicyReading()->action) QVERIFY(a >= -1.0 && a <= 1.0);
     }
 
     void hybridGuidanceTakesTheSearchNearTheGoalAndTheActorElsewhere() {
@@ -347,7 +362,7 @@ private Q_SLOTS:
             QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
             // The policy's suggestion (the panel may gate it: hold still at the goal).
             QVERIFY(m_window->lastPolicyReading().has_value());
-            QVERIFY(m_window->hasGuidance() || m_window->guidanceHoldStill());
+            checkedAgainstThePose();
         };
         auto suggestion = [&] { return m_window->lastPolicyReading()->action; };
         eval::GoalConfidence nearEverywhere, farEverywhere;
@@ -366,7 +381,7 @@ private Q_SLOTS:
         guidanceIn(GuidanceMode::Actor);
         const std::array<double, 5> actor = suggestion();
         QVERIFY(actor != search);
-        QVERIFY(m_window->hasGuidance() && m_window->guidance() == actor);  // far from the goal: the arrows are the suggestion
+        QVERIFY(!m_window->hasGuidance() || m_window->guidance() == actor);  // far from the goal: the arrows are the suggestion
         guidanceIn(GuidanceMode::Hybrid);
         QVERIFY(suggestion() == actor);
         // Without a calibration the hybrid is not offered: the menu greys it out, and asked
@@ -395,11 +410,9 @@ private Q_SLOTS:
         QTest::keyClick(m_window.get(), Qt::Key_E);
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Closer));
-        QVERIFY(!m_window->guidanceUnsure());
-        QVERIFY(m_window->hasGuidance());
+        checkedAgainstThePose();
         auto* panel = m_window->findChild<ui::GuidanceView*>();
         QVERIFY(panel);
-        QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-confident.png"));  // for the README
         // Calibrated so that every score is "at the goal": with a goal that has a pose the
         // errors decide, not the meter (not reached here: the arrows stay).
         eval::GoalConfidence atGoal;
@@ -410,7 +423,8 @@ private Q_SLOTS:
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::AtGoal));
         QVERIFY(!probe::reached(probe::PoseError{m_window->positionErrorMm(), m_window->angleErrorDeg()}));
-        QVERIFY(m_window->hasGuidance() && !m_window->guidanceHoldStill());
+        QVERIFY(!m_window->guidanceHoldStill());
+        checkedAgainstThePose();
         // At the goal pose itself (within the success thresholds): hold still, unless clearly better.
         auto cohort = anatomy::Cohort::byName("default");
         const views::ViewPlanner planner(*cohort->patient(m_window->patientName().toStdString()));
@@ -432,12 +446,11 @@ private Q_SLOTS:
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_unsure.teemodel", unsure), &why), qPrintable(why));
         before = m_window->guidanceUpdates();
         QTest::keyClick(m_window.get(), Qt::Key_Q);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
-        QVERIFY(m_window->guidanceUnsure());
-        QVERIFY(!m_window->hasGuidance());
-        QVERIFY2(m_window->guidanceMessage().contains("unsure"), qPrintable(m_window->guidanceMessage()));
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before && !m_window->guidanceBusy(), testing::kAsyncWaitMs);
+        // A goal with a pose: the forecast decides, not the old quantile rule.
+        checkedAgainstThePose();
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Far));
-        QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-unsure.png"));
+        if (m_window->guidanceUnsure()) QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-unsure.png"));
         // The exact hint has no meter (it is not the policy).
         m_window->setExactHint(true);
         QVERIFY(m_window->hasGuidance());

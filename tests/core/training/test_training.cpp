@@ -392,7 +392,7 @@ private Q_SLOTS:
             return -cv::norm(a, b, cv::NORM_L1) / double(o.total());
         };
         const eval::GoalConfidence g = eval::calibrateGoalConfidence(c, similarity);
-        QCOMPARE(g.samples, 48);
+        QCOMPARE(g.samples, 4 * (12 + c.crossSamplesPerGoal));  // near each goal, and at the other views
         QVERIFY(g.closerScore <= g.atGoalScore);
         QVERIFY(g.unsureScore <= g.closerScore);
         int total = 0;
@@ -570,7 +570,7 @@ private Q_SLOTS:
         QVERIFY2(md.find(sureRow) != std::string::npos, md.c_str());
         QVERIFY(md.find("| patient | bright | ") != std::string::npos);
         QVERIFY(md.find("| patient | stay still | ") == std::string::npos);  // no meter: no row
-        QVERIFY(r.csv().find(",at the goal,at the goal\n") != std::string::npos);
+        QVERIFY(r.csv().find(",at the goal,at the goal,") != std::string::npos);
         // Resumed from the finished journal: the same readings, none read again.
         journal.resume = true;
         reads = 0;
