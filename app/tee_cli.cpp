@@ -236,7 +236,8 @@ const char* kEvalUsage =
     "and two trivial policies (stay still, uniformly random) on the same episodes; writes\n"
     "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
     "For a calibrated model (tee-cli calibrate) it also tables what the trainer's goal-confidence\n"
-    "meter showed at each episode's first and last step (far, closer, at the goal, or unsure), and\n"
+    "meter showed at each episode's first and last step (far, closer, at the goal, or unsure where the\n"
+    "model's unsure rule reads no forecast; the trainer's forecast check is in the --as-trainer rows), and\n"
     "how often it said \"at the goal\" where the episode missed, or ended far (more than 15 mm or 30 deg\n"
     "off; episodes.csv: start_meter, end_meter).\n"
     "Every finished chunk of 32 episodes goes to DIR/journal.jsonl as it ends: --resume continues\n"
@@ -259,7 +260,7 @@ const char* kEvalUsage =
     "                      shows it (observations rendered as the window renders them, the trainer's\n"
     "                      gating: no move while the policy is unsure, hold still at the goal), the\n"
     "                      episode ending where the probe first reaches the goal, as the trainer's\n"
-    "                      autopilot stops there; and \"..., stopping at the goal\", the same policy\n"
+    "                      autopilot stops there; and \"... stopping at the goal\", the same policy\n"
     "                      ungated with that stop, so the two rows' difference is what the gating costs\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
@@ -1086,7 +1087,9 @@ eval::MeterFn modelMeter(const SharedModel& model, const Json& extra, const std:
     return [model, crl, cal](const cv::Mat& o, const cv::Mat& g) {
         std::lock_guard lock(*model.mutex);
         const rl::CrlAgent::Guidance r = crl->guide(o.data, g.data, true);
-        return cal.unsure(r) ? eval::MeterReading::Unsure : eval::MeterReading(int(cal.band(r.goalScore)));
+        // A rule that reads the forecast is the trainer's (the --as-trainer rows): the meter is its band.
+        const bool readsForecast = cal.unsureRule && cal.unsureRule->needsForecast();
+        return !readsForecast && cal.unsure(r) ? eval::MeterReading::Unsure : eval::MeterReading(int(cal.band(r.goalScore)));
     };
 }
 
@@ -1203,7 +1206,7 @@ int cmdEval(const std::vector<std::string>& argv) {
                     const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, extra, path, "--guidance hybrid") : 0;
                     const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
                     // The same suggestions ungated but stopping at the goal: what the gating costs.
-                    policies.push_back(modelPolicy(row + ", stopping at the goal", {{"", model}}, g, nearScore));
+                    policies.push_back(modelPolicy(row + " stopping at the goal", {{"", model}}, g, nearScore));
                     policies.back().stopAtGoal = true;
                     policies.back().meter = meter;
                     policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));

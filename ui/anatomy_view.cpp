@@ -560,7 +560,9 @@ void AnatomyView::paintEvent(QPaintEvent*) {
                    QStringLiteral("The 3D view needs an X display (%1).").arg(m_unavailableReason));
         return;
     }
+    // The widget paints opaquely: before the first render its background, not what was there.
     if (!m_image.isNull()) p.drawImage(QPoint(0, 0), m_image);
+    else p.fillRect(rect(), QColor::fromRgbF(float(kBackground[0]), float(kBackground[1]), float(kBackground[2])));
     p.setRenderHint(QPainter::Antialiasing);
     QFont bold = font();
     bold.setBold(true);

@@ -2,6 +2,7 @@
 
 #include "common/atomic_file.h"
 #include "probe/kinematics.h"
+#include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 
 #include <QAbstractItemView>
@@ -51,6 +52,7 @@ Json uiStateOf(const TrainerWindow& w) {
     s["patient_ready"] = w.patientReady();
     s["frames"] = w.framesShown();
     s["policy"] = w.hasPolicy();
+    s["anatomy_ready"] = w.anatomyView() && w.anatomyView()->anatomyReady();
     const QWidget* focus = QApplication::focusWidget();
     s["focus"] = focus ? focus->objectName().toStdString() : std::string();
     s["focus_in_text"] = qobject_cast<const QLineEdit*>(focus) != nullptr;

@@ -725,14 +725,25 @@ std::string EvalResult::markdown() const {
     return md + perViewTable(episodes);
 }
 
+namespace {
+// A CSV field: quoted (quotes doubled) when it holds a comma, a quote or a line break.
+std::string csvField(const std::string& s) {
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+}
+} // namespace
+
 std::string EvalResult::csv() const {
     std::string out =
         "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached,"
         "start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score\n";
     char buf[640];
     for (const auto& e : episodes) {
-        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s", e.policy.c_str(), e.goalType.c_str(), e.view.c_str(),
-                      e.patient.c_str(), e.startView.c_str(), e.run, e.startPositionMm, e.startAngleDeg, e.positionMm, e.angleDeg,
+        std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s", csvField(e.policy).c_str(), e.goalType.c_str(),
+                      csvField(e.view).c_str(), csvField(e.patient).c_str(), csvField(e.startView).c_str(), e.run, e.startPositionMm,
+                      e.startAngleDeg, e.positionMm, e.angleDeg,
                       int(e.reached), meterName(e.startMeter), meterName(e.endMeter));
         out += buf;
         if (const auto& r = e.startReading) {

@@ -23,6 +23,12 @@
 
 using teesim::Json;
 
+// A step's check: on failure a screenshot of the screen and the window's last state join the message.
+#define CHECK_STEP(condition, step, what)                            \
+    do {                                                             \
+        if (!(condition)) QFAIL(qPrintable(failure((step), (what)))); \
+    } while (false)
+
 namespace {
 constexpr int kScreenWidthPx = 1700, kScreenHeightPx = 800;  // the screen the first minute is lived on
 constexpr int kStartTimeoutMs = 240000;   // a patient generated, the model loaded, the first frame shown
@@ -117,7 +123,6 @@ class RealInputTest : public QObject {
 
     double probe(int dof) const { return m_state.at("probe").at(size_t(dof)).get<double>(); }
 
-private Q_SLOTS:
     // Xvfb with a screen of `size`, the trainer on it (default patient, shipped model) with its
     // first frame shown, and the X input focus on its window (what a window manager does).
     void launch(QSize size) {
@@ -149,9 +154,8 @@ private Q_SLOTS:
         m_app.setProcessChannelMode(QProcess::ForwardedChannels);
         m_app.start(QStringLiteral(TEE_TRAINER_EXE), {"--ui-state", statePath()});
         QVERIFY2(m_app.waitForStarted(10000), "cannot start tee-trainer");
-        QVERIFY2(waitFor([](const Json& s) { return s["patient_ready"].get<bool>() && s["frames"].get<int>() > 0 && s["policy"].get<bool>(); },
-                         kStartTimeoutMs),
-                 qPrintable(failure("start", "the trainer did not show its first frame with the shipped model")));
+        CHECK_STEP(waitFor([](const Json& s) { return s["patient_ready"].get<bool>() && s["frames"].get<int>() > 0 && s["policy"].get<bool>(); },
+                         kStartTimeoutMs), "start", "the trainer did not show its first frame with the shipped model");
         const QString window = xdoOutput({"search", "--sync", "--name", "TEE navigation trainer"}).split('\n').value(0);
         QVERIFY2(!window.isEmpty(), "the trainer's window is not on the X server");
         xdo({"windowfocus", "--sync", window});
@@ -173,15 +177,16 @@ private Q_SLOTS:
     void checkLayout(const QString& step) {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["guidance"].is_null(); }, kStepTimeoutMs));
         for (const char* w : {"guidance", "autopilot", "live_view", "goal_view"})
-            QVERIFY2(m_state["wholly_shown"][w].get<bool>(), qPrintable(failure(step, QString(w) + " is cut off")));
+            CHECK_STEP(m_state["wholly_shown"][w].get<bool>(), step, QString(w) + " is cut off");
         const Json& g = m_state["widgets"]["guidance"];
         const Json& a = m_state["widgets"]["autopilot"];
         const Json& win = m_state["window"];
         const QRect guidance(g[0], g[1], g[2], g[3]), autopilot(a[0], a[1], a[2], a[3]), window(win[0], win[1], win[2], win[3]);
-        QVERIFY2(!guidance.intersects(autopilot), qPrintable(failure(step, "the Autopilot button covers the guidance panel")));
-        QVERIFY2(QRect(QPoint(0, 0), m_screen).contains(window), qPrintable(failure(step, "the window is larger than the screen")));
+        CHECK_STEP(!guidance.intersects(autopilot), step, "the Autopilot button covers the guidance panel");
+        CHECK_STEP(QRect(QPoint(0, 0), m_screen).contains(window), step, "the window is larger than the screen");
     }
 
+private Q_SLOTS:
     void initTestCase() {
         QVERIFY(m_dir.isValid());
         launch({kScreenWidthPx, kScreenHeightPx});
@@ -192,30 +197,27 @@ private Q_SLOTS:
 
     void theProbeKeysWorkAtStart() {
         QVERIFY(waitFor([](const Json&) { return true; }, kStepTimeoutMs));
-        QVERIFY2(!m_state["focus_in_text"].get<bool>(), qPrintable(failure("start-focus", "the keyboard focus starts in a text field")));
+        CHECK_STEP(!m_state["focus_in_text"].get<bool>(), "start-focus", "the keyboard focus starts in a text field");
         const double omniplane = probe(2);
         keys({"e", "e", "e"});
-        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs),
-                 qPrintable(failure("keys-at-start", "E did not turn the omniplane at start")));
+        CHECK_STEP(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs), "keys-at-start", "E did not turn the omniplane at start");
     }
 
     void pickingAGoalWithTheMouseStartsTheGuidance() {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["goal"].is_null(); }, kStepTimeoutMs));
         click(m_state["widgets"]["goal"]);
-        QVERIFY2(waitFor([](const Json& s) { return s["goal_menu"].contains("me_2ch"); }, kStepTimeoutMs),
-                 qPrintable(failure("goal-menu", "the goal menu did not open with ME 2CH in it")));
+        CHECK_STEP(waitFor([](const Json& s) { return s["goal_menu"].contains("me_2ch"); }, kStepTimeoutMs), "goal-menu", "the goal menu did not open with ME 2CH in it");
         click(m_state["goal_menu"]["me_2ch"]);
-        QVERIFY2(waitFor([](const Json& s) { return s["goal"] == "me_2ch"; }, kStepTimeoutMs),
-                 qPrintable(failure("goal-pick", "clicking ME 2CH did not choose it")));
+        CHECK_STEP(waitFor([](const Json& s) { return s["goal"] == "me_2ch"; }, kStepTimeoutMs), "goal-pick", "clicking ME 2CH did not choose it");
         const bool shown = waitFor(
             [](const Json& s) { return s["guidance"]["arrows"].get<bool>() || s["guidance"]["hold_still"].get<bool>(); }, kGuidanceTimeoutMs);
-        QVERIFY2(shown, qPrintable(failure("goal-guidance", "no arrows (or hold still) 2 s after picking the goal")));
-        screenshot("me_2ch-picked");  // the README's picture of the window at 1700x800
-        QVERIFY2(!m_state["focus_in_text"].get<bool>(), qPrintable(failure("goal-focus", "picking a goal put the focus in a text field")));
+        CHECK_STEP(shown, "goal-guidance", "no arrows (or hold still) 2 s after picking the goal");
+        if (waitFor([](const Json& s) { return s["anatomy_ready"].get<bool>(); }, kStepTimeoutMs))
+            screenshot("me_2ch-picked");  // the README's picture of the window at 1700x800
+        CHECK_STEP(!m_state["focus_in_text"].get<bool>(), "goal-focus", "picking a goal put the focus in a text field");
         const double omniplane = probe(2);
         keys({"e"});
-        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs),
-                 qPrintable(failure("keys-after-goal", "E did not turn the omniplane after picking a goal")));
+        CHECK_STEP(waitFor([&](const Json& s) { return s["probe"][2].get<double>() > omniplane + 1e-6; }, kStepTimeoutMs), "keys-after-goal", "E did not turn the omniplane after picking a goal");
     }
 
     void theGuidancePanelIsWhollyShown() { checkLayout("layout-1700x800"); }
@@ -229,29 +231,25 @@ private Q_SLOTS:
                 return !s["autopilot"].get<bool>() && (s["reached"].get<bool>() || said);
             },
             kAutopilotTimeoutMs);
-        QVERIFY2(ended, qPrintable(failure("autopilot", "the autopilot neither reached the goal nor said why it stopped")));
-        QVERIFY2(m_state["reached"].get<bool>() || !m_state["status"].get<std::string>().empty(),
-                 qPrintable(failure("autopilot", "the autopilot stopped silently")));
+        CHECK_STEP(ended, "autopilot", "the autopilot neither reached the goal nor said why it stopped");
+        CHECK_STEP(m_state["reached"].get<bool>() || !m_state["status"].get<std::string>().empty(), "autopilot", "the autopilot stopped silently");
         qInfo("autopilot: %s — %s", m_state["errors"].get<std::string>().c_str(), m_state["status"].get<std::string>().c_str());
+        screenshot("autopilot-ended");  // the README's picture of the window at the goal
     }
 
     void escapeLeavesThePatientField() {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["patient"].is_null(); }, kStepTimeoutMs));
         const std::string patient = m_state["patient_text"];
         click(m_state["widgets"]["patient"]);
-        QVERIFY2(waitFor([](const Json& s) { return s["focus_in_text"].get<bool>(); }, kStepTimeoutMs),
-                 qPrintable(failure("patient-click", "clicking the Patient field did not focus it")));
+        CHECK_STEP(waitFor([](const Json& s) { return s["focus_in_text"].get<bool>(); }, kStepTimeoutMs), "patient-click", "clicking the Patient field did not focus it");
         type("ww");
-        QVERIFY2(waitFor([&](const Json& s) { return s["patient_text"] != patient; }, kStepTimeoutMs),
-                 qPrintable(failure("patient-type", "typing did not reach the Patient field")));
+        CHECK_STEP(waitFor([&](const Json& s) { return s["patient_text"] != patient; }, kStepTimeoutMs), "patient-type", "typing did not reach the Patient field");
         const double advance = probe(0);
         keys({"Escape"});
-        QVERIFY2(waitFor([&](const Json& s) { return !s["focus_in_text"].get<bool>() && s["patient_text"] == patient; }, kStepTimeoutMs),
-                 qPrintable(failure("patient-escape", "Escape did not leave the Patient field (or kept the typed text)")));
+        CHECK_STEP(waitFor([&](const Json& s) { return !s["focus_in_text"].get<bool>() && s["patient_text"] == patient; }, kStepTimeoutMs), "patient-escape", "Escape did not leave the Patient field (or kept the typed text)");
         QCOMPARE(probe(0), advance);  // typing into the field moved no probe
         keys({"w"});
-        QVERIFY2(waitFor([&](const Json& s) { return s["probe"][0].get<double>() > advance + 1e-6; }, kStepTimeoutMs),
-                 qPrintable(failure("keys-after-escape", "W did not advance the probe after Escape")));
+        CHECK_STEP(waitFor([&](const Json& s) { return s["probe"][0].get<double>() > advance + 1e-6; }, kStepTimeoutMs), "keys-after-escape", "W did not advance the probe after Escape");
     }
 
     // Last: each launch is a fresh trainer on a fresh screen.

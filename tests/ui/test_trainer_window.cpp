@@ -450,7 +450,7 @@ private Q_SLOTS:
         // A goal with a pose: the forecast decides, not the old quantile rule.
         checkedAgainstThePose();
         QCOMPARE(m_window->goalConfidence(), std::optional(eval::GoalBand::Far));
-        if (m_window->guidanceUnsure()) QVERIFY(panel->grab().save(QDir::currentPath() + "/guidance-unsure.png"));
+
         // The exact hint has no meter (it is not the policy).
         m_window->setExactHint(true);
         QVERIFY(m_window->hasGuidance());
