@@ -55,7 +55,7 @@ using anatomy::labels::kVentricleRight;
 
 // How each displayed structure is drawn. Lungs, spine and soft tissue are left out: they
 // would hide the heart and cost most of the triangles. Budgets keep the whole scene near 25k
-// triangles, interactive on a software renderer (DESIGN.md section 5).
+// triangles, interactive on a software renderer (docs/ARCHITECTURE.md §5).
 struct Style {
     uint8_t label;
     double opacity;

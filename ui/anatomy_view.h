@@ -4,7 +4,7 @@
 // pose and at the goal pose in another colour, and the guidance arrows on the probe.
 //
 // VTK renders offscreen into an image that paintEvent draws (Debian's VTK Qt module is built
-// against Qt 5; see DESIGN.md section 5). Renders happen on the GUI thread, only on demand:
+// against Qt 5; see docs/ARCHITECTURE.md §5). Renders happen on the GUI thread, only on demand:
 // when the probe, goal, guidance, patient, size or camera changes, coalesced to one render per
 // event-loop pass. Mouse: left drag rotates, the wheel zooms, right or middle drag pans.
 // VTK needs an X display (Xvfb headless); without one the view says so and stays empty.

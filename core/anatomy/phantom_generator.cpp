@@ -180,7 +180,7 @@ private:
     // sits): the LA directly in front of the oesophagus, the LV's long axis running from
     // behind the LA through the mitral valve to the apex, anterior, left and slightly down,
     // so the four-chamber, commissural, two-chamber and long-axis planes share one probe
-    // position and differ by the omniplane angle (DESIGN.md section 3b).
+    // position and differ by the omniplane angle (docs/ARCHITECTURE.md §2).
     void sampleHeart() {
         PhantomParameters& P = m_out.parameters;
         m_o = Vec3(U(-4, 2), U(-3, 3), 0.0);

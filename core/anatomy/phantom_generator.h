@@ -1,7 +1,7 @@
 #pragma once
 // Procedural patients: an anatomically plausible thorax label map built from analytic
 // shapes (ellipsoids, tapered tubes, valve sheets) whose sizes and relations vary per seed
-// within adult normal ranges (DESIGN.md section 3). Same seed, same patient, bit for bit.
+// within adult normal ranges (docs/ARCHITECTURE.md §3). Same seed, same patient, bit for bit.
 
 #include "anatomy/label_volume.h"
 #include "anatomy/landmarks.h"

@@ -1,5 +1,5 @@
 #pragma once
-// The goal-conditioned TEE navigation environment (DESIGN.md section 6).
+// The goal-conditioned TEE navigation environment (docs/ARCHITECTURE.md §6).
 //
 // reset() picks a patient (from the configured list) and a start view, perturbs the view's
 // probe state randomly, and perturbs it again for the goal pose. step(action) applies a

@@ -11,7 +11,7 @@ namespace teesim::rl {
 //  "cnn" (CPU default): a patch-merging CNN of convolutions whose stride equals their kernel
 //     (4x4/4, then 2x2/2 twice), computed as GEMMs on non-overlapping patches in NHWC. Forward
 //     and backward are plain matrix products, which libtorch runs fast on a CPU; overlapping
-//     3x3 convolutions pay a slow input-gradient path there (DESIGN.md section 5).
+//     3x3 convolutions pay a slow input-gradient path there (docs/ARCHITECTURE.md §5).
 //  "conv3x3": four 3x3 stride-2 convolutions (channels_last), the classic small encoder.
 //  "resnet18": ResNet-18 with a one-channel stem, for GPUs.
 struct EncoderImpl : torch::nn::Module {

@@ -1,6 +1,6 @@
 #pragma once
-// A replay buffer of whole trajectories for goal-conditioned contrastive RL (DESIGN.md
-// section 6), tagged by patient so that batches can be drawn with contrastive patient
+// A replay buffer of whole trajectories for goal-conditioned contrastive RL (docs/ARCHITECTURE.md
+// §6), tagged by patient so that batches can be drawn with contrastive patient
 // batching (CPB).
 //
 // Life of a trajectory: beginTrajectory() -> addStep() x L -> endTrajectory(). Steps of an

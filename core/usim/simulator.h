@@ -1,5 +1,5 @@
 #pragma once
-// Ray-traced B-mode simulation of a phased-array TEE sector (DESIGN.md section 4).
+// Ray-traced B-mode simulation of a phased-array TEE sector (docs/ARCHITECTURE.md §4).
 //
 // One Embree scene per patient (built once, in the constructor) holds every structure's
 // mesh; each scan line is traced through all interfaces; between interfaces the medium

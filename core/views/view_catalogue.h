@@ -1,7 +1,7 @@
 #pragma once
 // The standard-view catalogue (resources/views.json): the ASE/SCA views, grouped, each defined
 // from landmarks and its guideline omniplane range, with the structures it must (not) show and
-// the manoeuvre that reaches it from a neighbouring view (DESIGN.md section 3b).
+// the manoeuvre that reaches it from a neighbouring view (docs/ARCHITECTURE.md §2).
 
 #include <array>
 #include <map>

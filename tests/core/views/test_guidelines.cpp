@@ -1,6 +1,6 @@
 // The view library against the ASE/SCA guidelines on a sample of the cohort: each view shows
 // its structures, its omniplane lies in the guideline range, and the planned states differ
-// between neighbouring views by the textbook manoeuvres (DESIGN.md section 3b).
+// between neighbouring views by the textbook manoeuvres (docs/ARCHITECTURE.md §2).
 
 #include "anatomy/cohort.h"
 #include "anatomy/tissue_table.h"
