@@ -347,10 +347,12 @@ const char* kCalibrateUsage =
     "(view to view) with the actor, the critic search and their hybrid (the search where the new\n"
     "calibration says \"at the goal\", the actor elsewhere); the one that reaches the most goals\n"
     "(a tie: the lower angle error) is recorded beside the calibration. On the actor's view-to-view\n"
-    "starts it fits the trainer's \"unsure\" rule: of the critic's scores there (the best move's,\n"
-    "holding still's, the actor's move's), the comparison and threshold that call at most 5 % of the\n"
-    "starts the actor goes on to reach unsure and the most of those it misses; recorded with its\n"
-    "figures. With --guidance-runs 0 the recorded rule is kept.\n"
+    "starts it fits the trainer's \"unsure\" rule for image-only goals: of the policy's signals there\n"
+    "(the critic's scores of the best move, of holding still and of the actor's move; the end of the\n"
+    "forecast of its guidance: score, image against the goal, settling), the one and its threshold\n"
+    "that call at most 5 % of the starts the actor goes on to reach (at some step) unsure and the most\n"
+    "of those it misses; and it measures the check goals with a pose get (the forecast does not reach\n"
+    "the goal). Both are recorded with their figures. With --guidance-runs 0 the recorded rule is kept.\n"
     "\n"
     "options:\n"
     "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
@@ -887,6 +889,20 @@ double searchFromScoreOf(eval::GuidanceMode mode, const Json& extra, const std::
     return eval::searchFromScore(mode, &cal);
 }
 
+// The near score guideHybrid takes for `mode`'s suggestion (nearScore: the hybrid's).
+double nearScoreOf(eval::GuidanceMode mode, double nearScore) {
+    if (mode == eval::GuidanceMode::Search) return -std::numeric_limits<double>::infinity();
+    return mode == eval::GuidanceMode::Hybrid ? nearScore : std::numeric_limits<double>::infinity();
+}
+
+// A CRL model's reading, one call at a time.
+eval::ReadingFn modelReading(const SharedModel& model, const std::shared_ptr<rl::CrlAgent>& crl, double near) {
+    return [model, crl, near](const cv::Mat& o, const cv::Mat& g) {
+        std::lock_guard lock(*model.mutex);
+        return crl->guideHybrid(o.data, g.data, near);
+    };
+}
+
 // Models as one evaluation policy: `byView` maps a goal view to its model ("" for every
 // view: a goal-conditioned model). `mode`: the actor, the critic-guided action selection, or
 // the hybrid of both (the search from goal score `nearScore` up). It acts for one episode
@@ -942,29 +958,11 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
     // What a goal-conditioned CRL model reads at each episode's start (the unsure rule's data).
     if (byView.size() == 1 && byView.count(""))
         if (const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(byView.at("").agent)) {
-            const SharedModel m = byView.at("");
-            const double near = search ? -std::numeric_limits<double>::infinity() : hybrid ? nearScore : std::numeric_limits<double>::infinity();
-            p.read = [m, crl, near](const env::PatientContext&, const probe::ProbeState&, const probe::ImagePlane&, const cv::Mat& o,
-                                    const cv::Mat& g) {
-                std::lock_guard lock(*m.mutex);
-                return crl->guideHybrid(o.data, g.data, near);
-            };
+            const eval::ReadingFn read = modelReading(byView.at(""), crl, nearScoreOf(mode, nearScore));
+            p.read = [read](const env::PatientContext&, const probe::ProbeState&, const probe::ImagePlane&, const cv::Mat& o,
+                            const cv::Mat& g) { return read(o, g); };
         }
     return p;
-}
-
-// The near score guideHybrid takes for `mode`'s suggestion (nearScore: the hybrid's).
-double nearScoreOf(eval::GuidanceMode mode, double nearScore) {
-    if (mode == eval::GuidanceMode::Search) return -std::numeric_limits<double>::infinity();
-    return mode == eval::GuidanceMode::Hybrid ? nearScore : std::numeric_limits<double>::infinity();
-}
-
-// A CRL model's reading, one call at a time.
-eval::ReadingFn modelReading(const SharedModel& model, const std::shared_ptr<rl::CrlAgent>& crl, double near) {
-    return [model, crl, near](const cv::Mat& o, const cv::Mat& g) {
-        std::lock_guard lock(*model.mutex);
-        return crl->guideHybrid(o.data, g.data, near);
-    };
 }
 
 // The model's reading at an episode's start with the forecasts of its guidance from there (the
@@ -980,11 +978,8 @@ void readWithForecast(eval::NamedPolicy& p, const SharedModel& model, const prob
     p.read = [read, step, side](const env::PatientContext& ctx, const probe::ProbeState& s, const probe::ImagePlane& goalPlane,
                                 const cv::Mat& o, const cv::Mat& g) {
         env::PolicyReading r = read(o, g);
-        eval::forecastGuidance(ctx, s, g, read, step, side).fill(r);
-        const eval::GuidanceForecast checked = eval::forecastGuidance(ctx, s, g, read, step, side, &goalPlane);
-        r.forecastReachesGoal = checked.reachesGoal;
-        r.forecastClosestMm = checked.closest.positionMm;
-        r.forecastClosestDeg = checked.closest.angleDeg;
+        eval::forecastGuidance(ctx, s, g, read, step, side).fillEnd(r);
+        eval::forecastGuidance(ctx, s, g, read, step, side, &goalPlane).fillPoseCheck(r);
         return r;
     };
 }
@@ -1007,14 +1002,13 @@ eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& mode
     p.makeWithState = [read, side, step, calibration](uint64_t, const std::string&) {
         // Every goal here has a pose, not reached while the episode runs (it ends there: stopAtGoal).
         auto pipeline = std::make_shared<eval::TrainerGuidance>(calibration);
-        auto path = std::make_shared<eval::GuidanceForecast>();
-        return eval::NamedPolicy::StatePolicyFn([read, side, step, pipeline, path](const env::PatientContext& ctx, const probe::ProbeState& s,
-                                                                                  const probe::ImagePlane& goalPlane, const cv::Mat&,
-                                                                                  const cv::Mat& g) {
-            env::PolicyReading r = read(eval::trainerObservation(ctx, s, side), g);
-            if (!path->covers(s)) *path = eval::forecastGuidance(ctx, s, g, read, step, side, &goalPlane);
-            path->fill(r);
-            return pipeline->next(r, false).action;
+        auto forecast = std::make_shared<std::shared_ptr<const eval::GuidanceForecast>>();  // the episode's last forecast
+        return eval::NamedPolicy::StatePolicyFn([read, side, step, pipeline, forecast](const env::PatientContext& ctx, const probe::ProbeState& s,
+                                                                                      const probe::ImagePlane& goalPlane, const cv::Mat&,
+                                                                                      const cv::Mat& g) {
+            eval::TrainerReading r = eval::readAsTrainer(ctx, s, g, read, step, side, &goalPlane, *forecast);
+            *forecast = r.forecast;
+            return pipeline->next(r.reading, false).action;
         });
     };
     return p;
@@ -1456,6 +1450,47 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
     return choice;
 }
 
+// The trainer's unsure rule (eval/goal_confidence.h) fitted on the actor's view-to-view starts
+// of `episodes` into `g`, with the forecast check's figures for goals with a pose; the starts
+// also go to `csvPath` when given. Too few starts (or a policy that reaches all or none) keep
+// the quantile rule, and say so.
+void fitTrainerUnsureRule(const eval::EvalResult& episodes, eval::GoalConfidence& g, const std::string& csvPath) {
+    std::vector<eval::UnsureSample> starts;
+    // An episode is reached where the trainer's autopilot would have stopped: within the
+    // success thresholds at some step (the raw episode may go on past the goal).
+    std::string csv = "patient,start_view,view,reached_at_end,reached,goal_score,hold_score,actor_score,mean_score,forecast_score,"
+                      "forecast_image_match,forecast_end_motion,forecast_reaches_goal,forecast_closest_mm,forecast_closest_deg\n";
+    int poseFlagged[2] = {0, 0}, poseStarts[2] = {0, 0};  // [missed, reached]
+    for (const auto& e : episodes.episodes) {
+        if (e.policy != "actor" || e.goalType != "cross" || !e.startReading) continue;
+        const bool reached = e.everReached();
+        starts.push_back({*e.startReading, reached});
+        const env::PolicyReading& x = *e.startReading;
+        char row[512];
+        std::snprintf(row, sizeof row, "%s,%s,%s,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%.3f,%.3f\n", e.patient.c_str(),
+                      e.startView.c_str(), e.view.c_str(), int(e.reached), int(reached), x.goalScore, x.holdScore, x.actorScore, x.meanScore,
+                      x.forecastScore, x.forecastImageMatch, x.forecastEndMotion, x.forecastReachesGoal ? int(*x.forecastReachesGoal) : -1,
+                      x.forecastClosestMm, x.forecastClosestDeg);
+        csv += row;
+        if (x.forecastReachesGoal) ++poseStarts[reached], poseFlagged[reached] += !*x.forecastReachesGoal;
+    }
+    if (!csvPath.empty()) writeFileAtomic(csvPath, csv);
+    std::vector<eval::UnsureRule> candidates;
+    try {
+        g.unsureRule = eval::fitUnsureRule(starts, &candidates);
+    } catch (const Error& e) {
+        std::printf("\nno unsure rule fitted (%s); the trainer calls scores below %.3f unsure\n", e.what(), g.unsureScore);
+        return;
+    }
+    if (poseStarts[0] > 0 && poseStarts[1] > 0) {
+        g.unsureRule->poseCheckReachedUnsureShare = double(poseFlagged[1]) / poseStarts[1];
+        g.unsureRule->poseCheckMissedUnsureShare = double(poseFlagged[0]) / poseStarts[0];
+    }
+    std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
+    for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
+    std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());
+}
+
 int cmdCalibrate(const std::vector<std::string>& argv) {
     const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed", "starts-csv"},
                          {"help"});
@@ -1492,40 +1527,7 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
         // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
-        std::vector<eval::UnsureSample> starts;
-        // An episode is reached where the trainer's autopilot would have stopped: within the
-        // success thresholds at some step (the raw episode may go on past the goal).
-        std::string csv = "patient,start_view,view,reached_at_end,reached,goal_score,hold_score,actor_score,mean_score,forecast_score,"
-                          "forecast_image_match,forecast_end_motion,forecast_reaches_goal,forecast_closest_mm,forecast_closest_deg\n";
-        int poseFlagged[2] = {0, 0}, poseStarts[2] = {0, 0};  // [missed, reached]
-        for (const auto& e : episodes.episodes) {
-            if (e.policy != "actor" || e.goalType != "cross" || !e.startReading) continue;
-            const bool reached = e.everReached();
-            starts.push_back({*e.startReading, reached});
-            const env::PolicyReading& x = *e.startReading;
-            char row[512];
-            std::snprintf(row, sizeof row, "%s,%s,%s,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%.3f,%.3f\n", e.patient.c_str(),
-                          e.startView.c_str(), e.view.c_str(), int(e.reached), int(reached), x.goalScore, x.holdScore, x.actorScore, x.meanScore,
-                          x.forecastScore, x.forecastImageMatch, x.forecastEndMotion, x.forecastReachesGoal ? int(*x.forecastReachesGoal) : -1,
-                          x.forecastClosestMm, x.forecastClosestDeg);
-            csv += row;
-            if (x.forecastReachesGoal) ++poseStarts[reached], poseFlagged[reached] += !*x.forecastReachesGoal;
-        }
-        if (args.has("starts-csv")) writeFileAtomic(args.get("starts-csv"), csv);
-        std::vector<eval::UnsureRule> candidates;
-        try {
-            g.unsureRule = eval::fitUnsureRule(starts, &candidates);
-            if (poseStarts[0] > 0 && poseStarts[1] > 0) {
-                g.unsureRule->poseCheckReachedUnsureShare = double(poseFlagged[1]) / poseStarts[1];
-                g.unsureRule->poseCheckMissedUnsureShare = double(poseFlagged[0]) / poseStarts[0];
-            }
-            std::printf("\nunsure rules compared on %zu view-to-view starts of the actor:\n", starts.size());
-            for (const auto& r : candidates) std::printf("  %s\n", r.summary().c_str());
-            std::printf("the trainer's unsure rule: %s\n", g.unsureRule->summary().c_str());
-        } catch (const Error& e) {
-            // Too few episodes (or a policy that reaches all or none): the quantile rule stays.
-            std::printf("\nno unsure rule fitted (%s); the trainer calls scores below %.3f unsure\n", e.what(), g.unsureScore);
-        }
+        fitTrainerUnsureRule(episodes, g, args.get("starts-csv", ""));
     } else if (policy.extra.contains(eval::kGoalConfidenceKey)) {
         g.unsureRule = eval::GoalConfidence::fromJson(policy.extra.at(eval::kGoalConfidenceKey), modelPath + ": goal_confidence").unsureRule;
     }

@@ -672,12 +672,8 @@ void TrainerWindow::requestGuidance() {
     m_guideWatcher.setFuture(QtConcurrent::run([ctx, goal, agent, s, searchFrom, epoch, lastForecast, step, goalPlane] {
         const int side = agent->config().observationSize;
         const eval::ReadingFn read = [agent, searchFrom](const cv::Mat& o, const cv::Mat& g) { return agent->guideHybrid(o.data, g.data, searchFrom); };
-        EpochGuidance out{read(eval::trainerObservation(*ctx, s, side), goal), epoch, s, lastForecast};
-        if (!out.forecast || !out.forecast->covers(s))
-            out.forecast = std::make_shared<const eval::GuidanceForecast>(
-                eval::forecastGuidance(*ctx, s, goal, read, step, side, goalPlane ? &*goalPlane : nullptr));
-        out.forecast->fill(out.reading);
-        return out;
+        eval::TrainerReading r = eval::readAsTrainer(*ctx, s, goal, read, step, side, goalPlane ? &*goalPlane : nullptr, lastForecast);
+        return EpochGuidance{r.reading, epoch, s, std::move(r.forecast)};
     }));
 }
 
@@ -705,13 +701,14 @@ void TrainerWindow::onGuidanceFinished() {
         const eval::ShownGuidance shown =
             m_pipeline.next(result.reading, m_goalState ? std::optional<bool>(poseReached) : std::nullopt);
         m_lastReading = result.reading;
-        showPipelineGuidance(shown, result.reading.searched ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"));
+        showPipelineGuidance(shown, result.reading.searched ? QStringLiteral("policy: critic's best move") : QStringLiteral("policy"),
+                             &result.reading);
         ++m_guidanceUpdates;
     }
     if (m_guidancePending || !current) requestGuidance();
 }
 
-void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source) {
+void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source, const env::PolicyReading* reading) {
     switch (shown.kind) {
     case eval::ShownKind::Arrows: showGuidance(shown.action, source); break;
     case eval::ShownKind::HoldStill:
@@ -728,7 +725,7 @@ void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const
                                                  "try one small move yourself, or tick \"Exact hint\"."));
             break;
         case eval::UnsureReason::ForecastMisses: {
-            const double mm = m_lastReading ? m_lastReading->forecastClosestMm : 0, deg = m_lastReading ? m_lastReading->forecastClosestDeg : 0;
+            const double mm = reading ? reading->forecastClosestMm : 0, deg = reading ? reading->forecastClosestDeg : 0;
             m_guidance->setUnsure(QStringLiteral("The policy is unsure here: followed from here, its guidance comes no closer than "
                                                  "%1 mm / %2° to the goal. Move towards a standard view you know, or tick \"Exact hint\".")
                                       .arg(mm, 0, 'f', 0)

@@ -276,7 +276,8 @@ private:
     // a result in flight is dropped, the panel says "computing…" and the guidance is asked anew.
     void invalidateGuidance();
     void onGuidanceFinished();
-    void showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source);
+    // `reading`: the policy's, whose forecast an "unsure" message quotes (none for the exact hint).
+    void showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source, const env::PolicyReading* reading = nullptr);
     // The autopilot stops, saying why in the status bar.
     void stopAutopilot(const QString& why);
     void focusImages();  // the keyboard focus to the image area (probe keys)

@@ -23,7 +23,7 @@ Json screenRect(const QWidget* w) {
 }
 
 // The shown part of a widget is all of it (no sibling, scroll or window edge hides a row).
-bool wholyShown(const QWidget* w) {
+bool whollyShown(const QWidget* w) {
     if (!w || !w->isVisible()) return false;
     const QRect inWindow(w->mapTo(w->window(), QPoint(0, 0)), w->size());
     return w->visibleRegion().boundingRect() == w->rect() && w->window()->rect().contains(inWindow);
@@ -75,7 +75,7 @@ Json uiStateOf(const TrainerWindow& w) {
     for (const char* name : {"live_view", "goal_view", "anatomy_view", "goal", "goal_source", "guide_mode", "autopilot", "patient", "guidance"}) {
         const auto* widget = w.findChild<const QWidget*>(name);
         rects[name] = screenRect(widget);
-        whole[name] = wholyShown(widget);
+        whole[name] = whollyShown(widget);
     }
     s["widgets"] = rects;
     s["wholly_shown"] = whole;

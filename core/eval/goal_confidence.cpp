@@ -84,9 +84,12 @@ constexpr UnsureFeature kUnsureFeatures[] = {UnsureFeature::GoalScore, UnsureFea
 } // namespace
 
 UnsureFeature unsureFeatureFromKey(const std::string& key, const std::string& context) {
-    for (UnsureFeature f : kUnsureFeatures)
+    std::string known;
+    for (UnsureFeature f : kUnsureFeatures) {
         if (key == unsureFeatureKey(f)) return f;
-    throw Error(context + ": unknown unsure feature '" + key + "' (goal_score, actor_advantage, search_margin or spread)");
+        known += (known.empty() ? "" : ", ") + std::string(unsureFeatureKey(f));
+    }
+    throw Error(context + ": unknown unsure feature '" + key + "' (one of " + known + ")");
 }
 
 double unsureFeatureValue(UnsureFeature f, const PolicyReading& r) {

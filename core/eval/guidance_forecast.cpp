@@ -38,21 +38,18 @@ GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::P
     };
     if (goalPlane) f.reachesGoal = false;
     for (int i = 0;; ++i) {
-        if (goalPlane) {
-            const probe::PoseError e = probe::poseError(ctx.kinematics->forward(s).plane, *goalPlane);
-            if (overThresholds(e) < overThresholds(f.closest)) f.closest = e;
-            if (probe::reached(e)) {
-                const cv::Mat obs = trainerObservation(ctx, s, side);
-                f.reachesGoal = true;  // the autopilot stops here
-                f.endScore = read(obs, goal).goalScore;
-                f.endImageMatch = imageMatch(obs, goal);
-                break;
-            }
-        }
         const cv::Mat obs = trainerObservation(ctx, s, side);
         const env::PolicyReading r = read(obs, goal);
         f.endScore = r.goalScore;
         f.endImageMatch = imageMatch(obs, goal);
+        if (goalPlane) {
+            const probe::PoseError e = probe::poseError(ctx.kinematics->forward(s).plane, *goalPlane);
+            if (overThresholds(e) < overThresholds(f.closest)) f.closest = e;
+            if (probe::reached(e)) {
+                f.reachesGoal = true;  // the autopilot stops here
+                break;
+            }
+        }
         if (i == steps) break;
         double largest = 0;
         for (double v : r.action) largest = std::max(largest, std::abs(v));
@@ -65,6 +62,16 @@ GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::P
     const size_t n = std::min<size_t>(motion.size(), kForecastSettleSteps);
     for (size_t k = motion.size() - n; k < motion.size(); ++k) f.endMotion += motion[k] / double(n);
     return f;
+}
+
+TrainerReading readAsTrainer(const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat& goal, const ReadingFn& read,
+                             const probe::ActionScale& step, int side, const probe::ImagePlane* goalPlane,
+                             std::shared_ptr<const GuidanceForecast> last) {
+    TrainerReading out{read(trainerObservation(ctx, s, side), goal), std::move(last)};
+    if (!out.forecast || !out.forecast->covers(s))
+        out.forecast = std::make_shared<const GuidanceForecast>(forecastGuidance(ctx, s, goal, read, step, side, goalPlane));
+    out.forecast->fill(out.reading);
+    return out;
 }
 
 } // namespace teesim::eval

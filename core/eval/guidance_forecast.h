@@ -15,6 +15,7 @@
 
 #include <functional>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -42,11 +43,18 @@ struct GuidanceForecast {
     // stops), and its closest approach (by the larger of the errors over their thresholds).
     std::optional<bool> reachesGoal;
     probe::PoseError closest{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-    // The forecast's figures into a reading (PolicyReading::forecast*).
+    // The forecast's figures into a reading (PolicyReading::forecast*): those of its end, and
+    // those of the check against the goal's pose.
     void fill(env::PolicyReading& r) const {
+        fillEnd(r);
+        fillPoseCheck(r);
+    }
+    void fillEnd(env::PolicyReading& r) const {
         r.forecastScore = endScore;
         r.forecastImageMatch = endImageMatch;
         r.forecastEndMotion = endMotion;
+    }
+    void fillPoseCheck(env::PolicyReading& r) const {
         r.forecastReachesGoal = reachesGoal;
         if (reachesGoal) r.forecastClosestMm = closest.positionMm, r.forecastClosestDeg = closest.angleDeg;
     }
@@ -64,5 +72,16 @@ double imageMatch(const cv::Mat& a, const cv::Mat& b);
 GuidanceForecast forecastGuidance(const env::PatientContext& ctx, const probe::ProbeState& start, const cv::Mat& goal,
                                   const ReadingFn& read, const probe::ActionScale& step, int side,
                                   const probe::ImagePlane* goalPlane = nullptr, int steps = kForecastSteps);
+
+// What the trainer's guidance reads at a probe state: the policy's reading of the trainer's
+// observation there, with the forecast from there (`last`, when the state is on its path, else
+// a new one, checked against `goalPlane` when the goal has a pose) filled in.
+struct TrainerReading {
+    env::PolicyReading reading;
+    std::shared_ptr<const GuidanceForecast> forecast;
+};
+TrainerReading readAsTrainer(const env::PatientContext& ctx, const probe::ProbeState& s, const cv::Mat& goal, const ReadingFn& read,
+                             const probe::ActionScale& step, int side, const probe::ImagePlane* goalPlane,
+                             std::shared_ptr<const GuidanceForecast> last);
 
 } // namespace teesim::eval

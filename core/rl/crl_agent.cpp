@@ -381,6 +381,11 @@ const std::vector<float>& searchCandidates() {
 } // namespace
 
 namespace {
+// The critic's score f(o, a, g) of one action per row of features: [n].
+torch::Tensor criticScores(CrlAgent::Impl& m, const torch::Tensor& fo, const torch::Tensor& fg, const torch::Tensor& actions) {
+    return (m.phi(fo, actions) * m.psi(fg)).sum(1) / m.logTemperature.exp();
+}
+
 // The critic's score of every search candidate for n observations' and goals' features:
 // [n, candidates], row i's candidates at the phi rows i * candidates + c.
 torch::Tensor searchScores(CrlAgent::Impl& m, const torch::Tensor& fo, const torch::Tensor& fg) {
@@ -409,7 +414,7 @@ CrlAgent::Guidance CrlAgent::guideHybrid(const uint8_t* observation, const uint8
     g.holdScore = scores[0].item<double>();
     g.meanScore = scores.mean().item<double>();
     const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first;  // [1, 5]
-    g.actorScore = ((m.phi(fo, a) * m.psi(fg)).sum(1) / m.logTemperature.exp()).item<double>();
+    g.actorScore = criticScores(m, fo, fg, a).item<double>();
     const auto aCpu = a.to(torch::kCPU);
     for (int d = 0; d < 5; ++d) g.actorAction[size_t(d)] = aCpu[0][d].item<double>();
     g.searched = g.goalScore >= nearScore;
@@ -461,7 +466,7 @@ double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& a
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto a = torch::from_blob(const_cast<float*>(action.data()), {1, 5}, torch::kFloat).to(m.device);
-    return ((m.phi(fo, a) * m.psi(fg)).sum(1) / m.logTemperature.exp()).item<double>();
+    return criticScores(m, fo, fg, a).item<double>();
 }
 
 // ---- Files -------------------------------------------------------------------------------
