@@ -854,22 +854,20 @@ int cmdBench(const std::vector<std::string>& argv) {
 
 // Episodes as the model's training run had them: its action scale, observation size, episode
 // length and simulator, and (unless the user gave --cross-views) cross goals between its start views.
-void evaluateAsTrained(eval::EvalConfig& c, const Json& extra, int observationSize, const usim::SimulatorConfig& sim,
-                       bool crossViewsFromModel) {
-    const Json e = extra.value("train_config", Json::object()).value("env", Json::object());
-    if (e.contains("action_scale")) {
-        const auto a = e["action_scale"].get<std::vector<double>>();
-        if (a.size() == 5) c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+void evaluateAsTrained(eval::EvalConfig& c, const rl::ModelInfo& model, bool crossViewsFromModel) {
+    if (model.actionScale) {
+        const std::array<double, 5>& a = *model.actionScale;
+        c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
     }
-    if (crossViewsFromModel && e.contains("start_views") && e["start_views"].is_array()) {
+    if (crossViewsFromModel) {
         std::vector<std::string> trained;
-        for (const auto& v : e["start_views"])
-            if (v.is_string() && v.get<std::string>() != "me_5ch") trained.push_back(v.get<std::string>());
+        for (const auto& v : model.startViews)
+            if (v != "me_5ch") trained.push_back(v);
         if (trained.size() >= 2) c.crossViews = trained;
     }
-    c.env.observationSize = observationSize;
-    c.env.episodeLength = e.value("episode_length", c.env.episodeLength);
-    c.sim = sim;
+    c.env.observationSize = model.agent.observationSize;
+    c.env.episodeLength = model.episodeLength.value_or(c.env.episodeLength);
+    c.sim = model.simulator;
 }
 
 // A model the evaluator's worker threads share, one call at a time.
@@ -879,14 +877,13 @@ struct SharedModel {
 };
 
 // The goal score from which `mode` takes the critic search's move for the model at `path`
-// (eval::searchFromScore with the calibration in its header `extra`); the hybrid without a
-// calibration is a usage error naming the remedy.
-double searchFromScoreOf(eval::GuidanceMode mode, const Json& extra, const std::string& path, const std::string& option) {
+// (eval::searchFromScore with the model's calibration); the hybrid without a calibration is a
+// usage error naming the remedy.
+double searchFromScoreOf(eval::GuidanceMode mode, const rl::ModelInfo& model, const std::string& option) {
     if (mode != eval::GuidanceMode::Hybrid) return eval::searchFromScore(mode, nullptr);
-    if (!extra.contains(eval::kGoalConfidenceKey))
-        throw UsageError(path + ": " + option + " needs a calibrated model (tee-cli calibrate --model " + path + ")");
-    const eval::GoalConfidence cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
-    return eval::searchFromScore(mode, &cal);
+    if (!model.calibration)
+        throw UsageError(model.path + ": " + option + " needs a calibrated model (tee-cli calibrate --model " + model.path + ")");
+    return eval::searchFromScore(mode, &*model.calibration);
 }
 
 // The near score guideHybrid takes for `mode`'s suggestion (nearScore: the hybrid's).
@@ -1074,10 +1071,10 @@ std::vector<eval::GuidanceMode> guidanceModesOf(const app::Args& args) {
 
 // The trainer's goal-confidence meter of a calibrated CRL model, read the way the trainer
 // reads it (the critic's goal score over the search's candidates); none for other models.
-eval::MeterFn modelMeter(const SharedModel& model, const Json& extra, const std::string& path) {
+eval::MeterFn modelMeter(const SharedModel& model, const rl::ModelInfo& info) {
     const auto crl = std::dynamic_pointer_cast<rl::CrlAgent>(model.agent);
-    if (!crl || !extra.contains(eval::kGoalConfidenceKey)) return {};
-    const eval::GoalConfidence cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
+    if (!crl || !info.calibration) return {};
+    const eval::GoalConfidence cal = *info.calibration;
     return [model, crl, cal](const cv::Mat& o, const cv::Mat& g) {
         std::lock_guard lock(*model.mutex);
         const rl::CrlAgent::Guidance r = crl->guide(o.data, g.data, true);
@@ -1129,31 +1126,26 @@ int cmdEval(const std::vector<std::string>& argv) {
         return Json{{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()}, {"digest", Digest().add(bytes.data(), bytes.size()).hex()}};
     };
     auto load = [&](const std::string& path, const char* option) {
-        Json extra;
+        rl::ModelInfo info;
         const Json digest = fileDigest(path);
-        std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &extra);
+        std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &info);
         if (fileDigest(path) != digest)
             throw Error(path + ": the file changed while it was read (is a training run writing it?); evaluate a copy of it");
         modelFiles[option].push_back(digest);
-        const Json e = extra.value("train_config", Json::object()).value("env", Json::object());
-        if (e.contains("action_scale")) {
-            const auto a = e["action_scale"].get<std::vector<double>>();
-            if (a.size() == 5) {
-                const std::array<double, 5> scale{a[0], a[1], a[2], a[3], a[4]};
-                if (actionScale && *actionScale != scale)
-                    throw Error(path + ": trained with another action scale than the other models; they cannot share episodes");
-                actionScale = scale;
-            }
+        if (info.actionScale) {
+            if (actionScale && *actionScale != *info.actionScale)
+                throw Error(path + ": trained with another action scale than the other models; they cannot share episodes");
+            actionScale = info.actionScale;
         }
         // Observations rendered as in the model's training run (its simulator config); the
         // patients are this build's, so a model of another anatomy version gets a warning.
-        const usim::SimulatorConfig sim = rl::simulatorOfModel(extra, path);
-        if (const std::string w = rl::anatomyMismatchWarning(extra, path); !w.empty()) {
+        const usim::SimulatorConfig& sim = info.simulator;
+        if (const std::string w = info.anatomyWarning(); !w.empty()) {
             std::cerr << "tee-cli: warning: " << w << "\n";
             warnings.push_back(w);
         }
         if (!haveEnv) {
-            evaluateAsTrained(c, extra, agent->config().observationSize, sim, !args.has("cross-views"));
+            evaluateAsTrained(c, info, !args.has("cross-views"));
             haveEnv = true;
         } else if (agent->config().observationSize != c.env.observationSize) {
             throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
@@ -1161,11 +1153,11 @@ int cmdEval(const std::vector<std::string>& argv) {
             throw Error(path + ": trained with another simulator configuration than the other models (polar grid \"" +
                         sim.sector.polarGrid + "\" vs \"" + c.sim.sector.polarGrid + "\"); evaluate them apart");
         }
-        return std::make_pair(agent, extra);
+        return std::make_pair(agent, info);
     };
     // A model of another anatomy version is marked in its rows too (beside the warning above the tables).
-    auto marked = [](std::string name, const Json& extra) {
-        const int v = rl::anatomyVersionOfModel(extra);
+    auto marked = [](std::string name, const rl::ModelInfo& info) {
+        const int v = info.anatomyVersion;
         return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
     };
     if ((args.has("search") || args.has("guidance") || args.has("as-trainer")) && !args.has("model"))
@@ -1175,29 +1167,27 @@ int cmdEval(const std::vector<std::string>& argv) {
         const std::vector<std::string> paths = args.getList("model");
         if (paths.empty()) throw UsageError("--model needs a file");
         for (const auto& path : paths) {
-            auto [agent, extra] = load(path, "model");
+            auto [agent, info] = load(path, "model");
             if (!agent->goalConditioned())
                 throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
             // Several models: each row names its file.
             const std::string name = marked(
-                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), extra);
+                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), info);
             const SharedModel model{agent};
-            const eval::MeterFn meter = modelMeter(model, extra, path);
+            const eval::MeterFn meter = modelMeter(model, info);
             for (const eval::GuidanceMode g : guidances) {
                 if (g == eval::GuidanceMode::Actor) {
                     policies.push_back(modelPolicy(name, {{"", model}}));
                 } else {
-                    const double nearScore = searchFromScoreOf(g, extra, path, "--guidance hybrid");
+                    const double nearScore = searchFromScoreOf(g, info, "--guidance hybrid");
                     policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
                 }
                 policies.back().meter = meter;
             }
             if (args.has("as-trainer")) {
-                std::optional<eval::GoalConfidence> cal;
-                if (extra.contains(eval::kGoalConfidenceKey))
-                    cal = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), path + ": goal_confidence");
+                const std::optional<eval::GoalConfidence>& cal = info.calibration;
                 for (const eval::GuidanceMode g : guidances) {
-                    const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, extra, path, "--guidance hybrid") : 0;
+                    const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, info, "--guidance hybrid") : 0;
                     const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
                     // The same suggestions ungated but stopping at the goal: what the gating costs.
                     policies.push_back(modelPolicy(row + " stopping at the goal", {{"", model}}, g, nearScore));
@@ -1213,8 +1203,8 @@ int cmdEval(const std::vector<std::string>& argv) {
         std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
         std::vector<std::string> order;
         for (const auto& path : args.getList("baselines")) {
-            auto [agent, extra] = load(path, "baselines");
-            const std::string kind = marked(agent->config().preset, extra), view = extra.value("view", "");
+            auto [agent, info] = load(path, "baselines");
+            const std::string kind = marked(agent->config().preset, info), view = info.view;
             if (agent->goalConditioned() || view.empty())
                 throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
             if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
@@ -1410,10 +1400,16 @@ int cmdTrain(const std::vector<std::string>& argv) {
     return 0;
 }
 
-// A goal-conditioned policy, with a warning on stderr for a model of another anatomy version.
-rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
-    rl::GoalPolicy p = rl::loadGoalPolicy(modelPath);
-    if (const std::string w = rl::anatomyMismatchWarning(p.extra, modelPath); !w.empty()) std::fprintf(stderr, "warning: %s\n", w.c_str());
+// A goal-conditioned model (its agent and what its file says), with a warning on stderr for a
+// model of another anatomy version.
+struct GoalModel {
+    std::shared_ptr<rl::CrlAgent> agent;
+    rl::ModelInfo info;
+};
+GoalModel loadGoalPolicy(const std::string& modelPath) {
+    const rl::ModelFile file = rl::ModelFile::read(modelPath);
+    GoalModel p{rl::loadCrlAgent(file), file.info};
+    if (const std::string w = p.info.anatomyWarning(); !w.empty()) std::fprintf(stderr, "warning: %s\n", w.c_str());
     return p;
 }
 
@@ -1421,7 +1417,7 @@ rl::GoalPolicy loadGoalPolicy(const std::string& modelPath) {
 // their hybrid (with `calibration`'s thresholds) on the calibration's patients, Patient goals
 // and view to view, as trained (eval/guidance_choice.h).
 // `episodes`: the episodes it ran (the unsure rule is fitted on the actor's view-to-view starts).
-eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const eval::CalibrationConfig& c,
+eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::CalibrationConfig& c,
                                            const eval::GoalConfidence& calibration, int runs, int threads,
                                            const std::function<void(const std::string&)>& progress, eval::EvalResult* episodes) {
     eval::EvalConfig e;
@@ -1432,7 +1428,7 @@ eval::GuidanceChoice chooseDefaultGuidance(const rl::GoalPolicy& policy, const e
     e.threads = threads;
     e.seed = c.seed;
     e.goalTypes = eval::guidanceChoiceGoalTypes();
-    evaluateAsTrained(e, policy.extra, c.observationSize, policy.sim, true);
+    evaluateAsTrained(e, policy.info, true);
     const SharedModel model{policy.agent};
     const double near = eval::searchFromScore(eval::GuidanceMode::Hybrid, &calibration);
     eval::NamedPolicy actor = modelPolicy("actor", {{"", model}});
@@ -1514,13 +1510,13 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         throw UsageError(e.what());
     }
     const std::string modelPath = args.get("model"), out = args.get("out", modelPath);
-    rl::GoalPolicy policy = loadGoalPolicy(modelPath);
+    const GoalModel policy = loadGoalPolicy(modelPath);
     c.observationSize = policy.agent->config().observationSize;
-    c.sim = policy.sim;
+    c.sim = policy.info.simulator;
     auto progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
     eval::GoalConfidence g = eval::calibrateGoalConfidence(
         c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
-    Json extra = policy.extra;
+    Json extra = policy.info.extra;
     if (guidanceRuns > 0) {
         eval::EvalResult episodes;
         const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress, &episodes);
@@ -1528,8 +1524,8 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         extra[eval::kDefaultGuidanceKey] = choice.toJson();
         // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
         fitTrainerUnsureRule(episodes, g, args.get("starts-csv", ""));
-    } else if (policy.extra.contains(eval::kGoalConfidenceKey)) {
-        g.unsureRule = eval::GoalConfidence::fromJson(policy.extra.at(eval::kGoalConfidenceKey), modelPath + ": goal_confidence").unsureRule;
+    } else if (policy.info.calibration) {
+        g.unsureRule = policy.info.calibration->unsureRule;
     }
     extra[eval::kGoalConfidenceKey] = g.toJson();
     std::printf("\n%s", g.markdown().c_str());
@@ -1561,16 +1557,16 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     double searchFrom = 0;  // the goal score from which the guidance takes the search's move
     if (!args.has("exact-hint")) {
         const std::string modelPath = args.get("model", shippedModelPath(args.get("cohort", "default")));
-        rl::GoalPolicy policy = loadGoalPolicy(modelPath);
+        const GoalModel policy = loadGoalPolicy(modelPath);
         agent = policy.agent;
-        sim = policy.sim;
-        const std::optional<eval::GuidanceChoice> recorded = eval::recordedGuidance(policy.extra, modelPath);
+        sim = policy.info.simulator;
+        const std::optional<eval::GuidanceChoice>& recorded = policy.info.defaultGuidance;
         const eval::GuidanceMode mode = args.has("search")   ? eval::GuidanceMode::Search
                                         : args.has("actor")  ? eval::GuidanceMode::Actor
                                         : args.has("hybrid") ? eval::GuidanceMode::Hybrid
                                         : recorded           ? recorded->mode
                                                              : eval::GuidanceMode::Search;
-        searchFrom = searchFromScoreOf(mode, policy.extra, modelPath, "--hybrid");
+        searchFrom = searchFromScoreOf(mode, policy.info, "--hybrid");
         guide = std::string("the policy's ") + eval::guidanceModeName(mode) + " (" + modelPath + ")";
     }
     const LoadedPatient lp = loadPatient(args);

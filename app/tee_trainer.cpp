@@ -3,8 +3,7 @@
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "common/resources.h"
-#include "rl/crl_agent.h"
-#include "rl/trainer.h"
+#include "rl/model_info.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 #include "ui/ui_state.h"
@@ -151,10 +150,12 @@ int main(int argc, char** argv) {
         const std::string modelPath = parser.isSet("model") ? parser.value("model").toStdString()
                                       : parser.isSet("no-model") ? std::string()
                                                                  : teesim::shippedModelPath(cohort->config().name);
+        // The model file is read once: for its simulator here and its weights in the window.
+        std::optional<teesim::rl::ModelFile> model;
         if (!modelPath.empty() && std::filesystem::exists(modelPath)) {
             try {
-                sim = teesim::rl::simulatorOfModel(teesim::rl::CrlAgent::readHeader(modelPath).value("extra", teesim::Json::object()),
-                                                   modelPath);
+                model = teesim::rl::ModelFile::read(modelPath);
+                sim = model->info.simulator;
             } catch (const teesim::Error&) {
                 // An unreadable model is reported when the window loads it.
             }
@@ -190,12 +191,13 @@ int main(int argc, char** argv) {
         }
         if (parser.isSet("model")) {
             QString why;
-            if (!window.loadPolicy(parser.value("model"), &why))
+            if (!(model ? window.usePolicy(*model, &why) : window.loadPolicy(parser.value("model"), &why)))
                 QMessageBox::warning(&window, "Guidance model", "Cannot use the guidance model:\n" + why +
                                                                      "\n\nThe trainer works without guidance (manual training).");
         } else if (!parser.isSet("no-model")) {
-            window.loadShippedPolicy();
+            window.loadShippedPolicy(model ? &*model : nullptr);
         }
+        model.reset();  // its weights are the window's now
         return app.exec();
     } catch (const teesim::Error& e) {
         std::cerr << "tee-trainer: " << e.what() << "\n";

@@ -13,7 +13,6 @@
 #include "common/error.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
-#include "rl/crl_agent.h"
 #include "training/expert_path.h"
 #include "video/navigation_video.h"
 

@@ -5,8 +5,6 @@
 #include "common/error.h"
 #include "common/resources.h"
 
-#include "rl/crl_agent.h"
-#include "rl/trainer.h"
 #include "eval/guidance_choice.h"
 #include "eval/guidance_forecast.h"
 #include "ui/anatomy_view.h"
@@ -524,22 +522,39 @@ TrainerWindow::~TrainerWindow() {
 }
 
 bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
-    m_policyIsShipped = false;
+    std::optional<rl::ModelFile> file;
     try {
-        const rl::GoalPolicy policy = rl::loadGoalPolicy(path.toStdString());
-        const Json& extra = policy.extra;
-        std::optional<eval::GoalConfidence> confidence;
-        if (extra.contains(eval::kGoalConfidenceKey))
-            confidence = eval::GoalConfidence::fromJson(extra[eval::kGoalConfidenceKey], path.toStdString() + ": goal_confidence");
-        const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, path.toStdString());
+        file = rl::ModelFile::read(path.toStdString());
+    } catch (const std::exception& e) {
+        return policyUnusable(e.what(), error);
+    }
+    return usePolicy(*file, error);
+}
+
+bool TrainerWindow::policyUnusable(const std::string& why, QString* error) {
+    m_policyIsShipped = false;
+    m_agent.reset();
+    m_confidence.reset();
+    m_policyLabel->setText(QStringLiteral("No usable guidance model (%1): manual training.").arg(QString::fromStdString(why)));
+    if (error) *error = QString::fromStdString(why);
+    return false;
+}
+
+bool TrainerWindow::usePolicy(const rl::ModelFile& file, QString* error) {
+    m_policyIsShipped = false;
+    const QString path = QString::fromStdString(file.info.path);
+    try {
+        const rl::LoadedPolicy policy = rl::loadGuidancePolicy(file);
+        const std::optional<eval::GoalConfidence>& confidence = policy.info.calibration;
+        const std::optional<eval::GuidanceChoice>& choice = policy.info.defaultGuidance;
         m_guideWatcher.waitForFinished();
-        m_agent = policy.agent;
+        m_agent = policy.policy;
         m_confidence = confidence;
         m_pipeline = eval::TrainerGuidance(confidence);
-        QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(policy.agent->config().preset), path);
+        QString label = QStringLiteral("%1 policy from %2").arg(QString::fromStdString(policy.policy->config().preset), path);
         // The images this window renders come from the patient bank's simulator; a model
         // trained on other images guides worse: say so.
-        const usim::SimulatorConfig& trained = policy.sim;
+        const usim::SimulatorConfig& trained = policy.info.simulator;
         if (trained.toJson() != m_bank->simulatorConfig().toJson())
             label += QStringLiteral(" — warning: trained on another simulator configuration (polar grid \"%1\", this window "
                                     "renders \"%2\"); start tee-trainer with --model for matching images")
@@ -547,14 +562,14 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
                               QString::fromStdString(m_bank->simulatorConfig().sector.polarGrid));
         if (!m_confidence) label += QStringLiteral(" — no confidence meter (calibrate it: tee-cli calibrate --model)");
         if (choice) label += QStringLiteral(" — default guidance: ") + QString::fromStdString(choice->summary());
-        if (const std::string w = rl::anatomyMismatchWarning(extra, path.toStdString()); !w.empty()) {
+        if (const std::string w = policy.info.anatomyWarning(); !w.empty()) {
             label += QStringLiteral(" — warning: ") + QString::fromStdString(w);
             m_policyWarning = QString::fromStdString(w);
         } else {
             m_policyWarning.clear();
         }
         // The line says which model and any warning; the tooltip has the whole story.
-        QString shown = QStringLiteral("%1 (%2)").arg(QString::fromStdString(policy.agent->config().preset), QFileInfo(path).fileName());
+        QString shown = QStringLiteral("%1 (%2)").arg(QString::fromStdString(policy.policy->config().preset), QFileInfo(path).fileName());
         if (choice) shown += QStringLiteral(" — default guidance: ") + QString::fromLatin1(choice->modeName());
         if (!m_confidence) shown += QStringLiteral(" — no confidence meter");
         if (!m_policyWarning.isEmpty()) shown += QStringLiteral(" — warning: ") + m_policyWarning;
@@ -565,22 +580,18 @@ bool TrainerWindow::loadPolicy(const QString& path, QString* error) {
         setGuidanceMode(choice ? choice->mode : eval::GuidanceMode::Search);
         return true;
     } catch (const std::exception& e) {
-        m_agent.reset();
-        m_confidence.reset();
-        m_policyLabel->setText(QStringLiteral("No usable guidance model (%1): manual training.").arg(QString::fromUtf8(e.what())));
-        if (error) *error = QString::fromUtf8(e.what());
-        return false;
+        return policyUnusable(e.what(), error);
     }
 }
 
-bool TrainerWindow::loadShippedPolicy() {
+bool TrainerWindow::loadShippedPolicy(const rl::ModelFile* preread) {
     const QString path = QString::fromStdString(shippedModelPath(m_bank->cohort().config().name));
     if (!QFileInfo::exists(path)) {
         m_agent.reset();
         m_policyLabel->setText(QStringLiteral("No shipped guidance model (%1): manual training.").arg(path));
         return false;
     }
-    m_policyIsShipped = loadPolicy(path);
+    m_policyIsShipped = preread && preread->info.path == path.toStdString() ? usePolicy(*preread) : loadPolicy(path);
     return m_policyIsShipped;
 }
 

@@ -12,7 +12,7 @@
 #include "eval/trainer_guidance.h"
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
-#include "rl/crl_agent.h"
+#include "rl/policy.h"
 #include "training/curriculum.h"
 #include "training/custom_goals.h"
 
@@ -121,9 +121,11 @@ public:
     // Loads the guidance policy (a tee-cli train model file). On failure returns false with
     // the reason and keeps working without guidance (manual training).
     bool loadPolicy(const QString& path, QString* error = nullptr);
+    // The same from a model file already read (tee-trainer reads it once, for its simulator too).
+    bool usePolicy(const rl::ModelFile& file, QString* error = nullptr);
     // The shipped policy (models/crl-ba.teemodel); without it the window says so and runs
-    // manual training. Returns whether a policy was loaded.
-    bool loadShippedPolicy();
+    // manual training. Returns whether a policy was loaded. `preread`: that file, already read.
+    bool loadShippedPolicy(const rl::ModelFile* preread = nullptr);
     bool hasPolicy() const { return m_agent != nullptr; }
     // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
     void setExactHint(bool on);
@@ -250,6 +252,8 @@ protected:
     void resizeEvent(QResizeEvent* event) override;  // the live image renders at its new size
 
 private:
+    // No guidance from here on (manual training): the panel and `error` say why.
+    bool policyUnusable(const std::string& why, QString* error);
     void onPatientLoaded();
     void onTemplateLoaded();
     struct Loaded {
@@ -367,7 +371,7 @@ private:
     QFutureWatcher<RenderedFrame> m_renderWatcher;
     QFutureWatcher<RenderedFrame> m_goalWatcher;
 
-    std::shared_ptr<rl::CrlAgent> m_agent;
+    std::shared_ptr<rl::GuidancePolicy> m_agent;
     std::optional<probe::ProbeState> m_goalState;
     bool m_exactHint = false;
     eval::GuidanceMode m_guideMode = eval::GuidanceMode::Search;
@@ -390,7 +394,7 @@ private:
     int m_autoLimit = 300;
     // A policy reading with the guidance epoch it was asked in and the probe state it read.
     struct EpochGuidance {
-        rl::CrlAgent::Guidance reading;
+        rl::GuidancePolicy::Guidance reading;
         int epoch = 0;
         probe::ProbeState state;
         std::shared_ptr<const eval::GuidanceForecast> forecast;  // the forecast the reading's score comes from, if any

@@ -1,11 +1,13 @@
 #pragma once
-// The interface every trainable navigation agent implements (CRL and the per-view baselines),
-// so that one trainer, one evaluator and one model-file format serve them all. Free of
-// libtorch: the app and the UI include it.
+// The learner's interface every trainable navigation agent implements (CRL and the per-view
+// baselines) beside what it does as a policy (rl/policy.h), so that one trainer, one evaluator
+// and one model-file format serve them all. Free of libtorch.
 
 #include "common/json_util.h"
 #include "common/rng.h"
 #include "rl/crl_config.h"
+#include "rl/model_info.h"
+#include "rl/policy.h"
 
 #include <array>
 #include <cstdint>
@@ -22,26 +24,13 @@ class DataParallel;
 // Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
 using Metrics = std::map<std::string, double>;
 
-// Model file format: "TEEMODEL" magic, format version, a JSON header (kind, config, extra),
-// the weights archive and (from version 2) a CRC-32 of everything before it. Versions 1 and
-// 2 hold libtorch's serialised module; version 3 the validated tensor table of
-// tensor_archive.h. Version 1 files (no checksum) still load, with a warning.
-constexpr uint32_t kModelFormatVersion = 3;
-
-class Agent {
+class Agent : public virtual Policy {
 public:
-    virtual ~Agent() = default;
+    ~Agent() override = default;
 
     // One learner update on a batch sampled by the replay buffer with samplePatients() and
     // sampleGamma().
     virtual Metrics update(const CrlBatch& batch) = 0;
-    // The action for an observation and a goal image (observationSize^2 bytes each; per-view
-    // agents ignore the goal: theirs is fixed). Stochastic actions explore (training).
-    virtual std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;
-    // Actions for several observations and goals at once (the trainer's actors: one forward
-    // pass for all environments). The default calls act() for each.
-    virtual std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
-                                                       const std::vector<const uint8_t*>& goals, bool deterministic);
     // An action of the initial random-exploration phase, in this agent's action space.
     virtual std::array<float, 5> randomAction(Rng& rng) const;
 
@@ -49,17 +38,15 @@ public:
     // geometric goal offset (0 = the next observation, as the TD baselines need).
     virtual int samplePatients() const = 0;
     virtual double sampleGamma() const = 0;
-    // Goal-conditioned agents take any goal image; per-view agents know one view only.
-    virtual bool goalConditioned() const = 0;
-
     // Whole learner state (networks, optimisers, update counter, RNG) or the inference model
     // only. Atomic. `extra` goes into the header (action scaling, step counters, view, ...).
     virtual void saveCheckpoint(const std::string& path, const Json& extra = {}) const = 0;
     virtual void saveModel(const std::string& path, const Json& extra = {}) const = 0;
     // Loads weights (and, for a checkpoint unless weightsOnly, the learner state) into this
-    // agent; throws teesim::Error for a foreign, truncated or mismatched file. Returns the
-    // header's extra.
-    virtual Json load(const std::string& path, bool weightsOnly = false) = 0;
+    // agent from a file read once; throws teesim::Error for a foreign, truncated or mismatched
+    // file. Returns the header's extra.
+    virtual Json load(const ModelFile& file, bool weightsOnly = false) = 0;
+    Json load(const std::string& path, bool weightsOnly = false) { return load(ModelFile::read(path), weightsOnly); }
 
     // Asynchronous collection: actors act with a copy of the learner's policy, refreshed
     // from it between learner phases, with exploration noise drawn from a seed the trainer
@@ -76,7 +63,7 @@ public:
 
     virtual int64_t updates() const = 0;
     virtual int64_t parameterCount() const = 0;
-    const CrlConfig& config() const { return m_config; }
+    const CrlConfig& config() const override { return m_config; }
 
     // Data-parallel training (rl/distributed.h): with a process group set, every optimiser
     // step first averages its gradients over the ranks (one allreduce per optimiser), and
@@ -94,10 +81,10 @@ protected:
 // rl-tee -> RlTeeAgent.
 std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& device = "cpu", uint64_t seed = 0);
 
-// Reads a model or checkpoint file's header (validated) and builds the matching agent with
-// its weights loaded (inference; optimiser state skipped). Throws teesim::Error naming the
-// problem for a bad file.
-std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra = nullptr);
+// Reads a model or checkpoint file once and builds the matching agent with its weights loaded
+// (inference; optimiser state skipped). Throws teesim::Error naming the problem for a bad file.
+// `info` (if not null) receives what the file says.
+std::unique_ptr<Agent> loadAgent(const std::string& path, ModelInfo* info = nullptr);
 
 // Averages the weights of model or checkpoint files of one agent kind and config (checkpoints
 // late in one run: stochastic weight averaging) and writes the result to `out` as a model

@@ -104,9 +104,9 @@ void BaselineAgent::saveCheckpoint(const std::string& path, const Json& extra) c
 void BaselineAgent::saveModel(const std::string& path, const Json& extra) const {
     saveAgentFile(path, m_config, m_state->torchState(), extra, false);
 }
-Json BaselineAgent::load(const std::string& path, bool weightsOnly) {
+Json BaselineAgent::load(const ModelFile& file, bool weightsOnly) {
     TorchState st = m_state->torchState();
-    return loadAgentFile(path, m_config, st, m_state->device, weightsOnly);
+    return loadAgentFile(file, m_config, st, m_state->device, weightsOnly);
 }
 void BaselineAgent::copyPolicyFrom(const Agent& other) {
     const auto* o = dynamic_cast<const BaselineAgent*>(&other);
@@ -333,7 +333,7 @@ std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVec
 
 // ---- Factory -----------------------------------------------------------------------------
 
-std::vector<std::array<float, 5>> Agent::actBatch(const std::vector<const uint8_t*>& observations,
+std::vector<std::array<float, 5>> Policy::actBatch(const std::vector<const uint8_t*>& observations,
                                                    const std::vector<const uint8_t*>& goals, bool deterministic) {
     TEE_CHECK_EQ(observations.size(), goals.size());
     std::vector<std::array<float, 5>> out;
@@ -354,12 +354,11 @@ std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& dev
     return std::make_unique<CrlAgent>(config, device, seed);
 }
 
-std::unique_ptr<Agent> loadAgent(const std::string& path, Json* extra) {
-    const Json header = parseModelFile(path, nullptr);
-    const CrlConfig config = CrlConfig::fromJson(header["config"], path + ": config");
-    auto agent = makeAgent(config, "cpu", 0);
-    const Json e = agent->load(path, /*weightsOnly=*/true);
-    if (extra) *extra = e;
+std::unique_ptr<Agent> loadAgent(const std::string& path, ModelInfo* info) {
+    const ModelFile file = ModelFile::read(path);
+    auto agent = makeAgent(file.info.agent, "cpu", 0);
+    agent->load(file, /*weightsOnly=*/true);
+    if (info) *info = file.info;
     return agent;
 }
 
@@ -384,8 +383,9 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
             }
     };
     for (const auto& path : inputs) {
-        Json e;
-        agents.push_back(loadAgent(path, &e));
+        ModelInfo info;
+        agents.push_back(loadAgent(path, &info));
+        const Json& e = info.extra;
         if (agents.back()->config().toJson() != agents.front()->config().toJson())
             throw Error(path + ": its config differs from " + inputs.front() + "'s (only models of one kind and config can be averaged)");
         describe(path, e);
@@ -393,10 +393,10 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
         from.push_back({{"file", fs::path(path).filename().string()}, {"env_steps", e.value("env_steps", Json())}});
     }
     if (!describedBy.empty()) {
-        const Json header = parseModelFile(describedBy, nullptr);
-        if (CrlConfig::fromJson(header["config"], describedBy + ": config").toJson() != agents.front()->config().toJson())
+        const ModelInfo described = ModelInfo::read(describedBy);
+        if (described.agent.toJson() != agents.front()->config().toJson())
             throw Error(describedBy + ": its config differs from " + inputs.front() + "'s");
-        describe(describedBy, header.value("extra", Json::object()));
+        describe(describedBy, described.extra);
     }
     std::vector<const Agent*> raw;
     for (const auto& a : agents) raw.push_back(a.get());

@@ -25,7 +25,8 @@ public:
     bool goalConditioned() const override { return false; }
     void saveCheckpoint(const std::string& path, const Json& extra = {}) const override;
     void saveModel(const std::string& path, const Json& extra = {}) const override;
-    Json load(const std::string& path, bool weightsOnly = false) override;
+    Json load(const ModelFile& file, bool weightsOnly = false) override;
+    using Agent::load;
     void copyPolicyFrom(const Agent& other) override;
     void averageOf(const std::vector<const Agent*>& agents) override;
     void reseed(uint64_t seed) override;

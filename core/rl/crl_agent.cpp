@@ -485,12 +485,23 @@ void CrlAgent::write(const std::string& path, const Json& extra, bool checkpoint
 void CrlAgent::saveCheckpoint(const std::string& path, const Json& extra) const { write(path, extra, true); }
 void CrlAgent::saveModel(const std::string& path, const Json& extra) const { write(path, extra, false); }
 
-Json CrlAgent::readHeader(const std::string& path) { return parseModelFile(path, nullptr); }
-
-Json CrlAgent::load(const std::string& path, bool weightsOnly) {
+Json CrlAgent::load(const ModelFile& file, bool weightsOnly) {
     TorchState st = stateOf(*m_impl);
-    return loadAgentFile(path, m_config, st, m_impl->device, weightsOnly);
+    return loadAgentFile(file, m_config, st, m_impl->device, weightsOnly);
 }
+
+std::shared_ptr<CrlAgent> loadCrlAgent(const ModelFile& file) {
+    const ModelInfo& info = file.info;
+    if (!info.goalConditioned())
+        throw Error(info.path + ": a per-view " + info.agent.preset + " baseline, not a goal-conditioned guidance policy");
+    auto agent = std::make_shared<CrlAgent>(info.agent, "cpu", 0);
+    agent->load(file, true);
+    return agent;
+}
+
+LoadedPolicy loadGuidancePolicy(const ModelFile& file) { return {loadCrlAgent(file), file.info}; }
+
+LoadedPolicy loadGuidancePolicy(const std::string& path) { return loadGuidancePolicy(ModelFile::read(path)); }
 
 CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed) {
     Rng rng(seed);

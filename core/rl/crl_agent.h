@@ -2,7 +2,8 @@
 // The Contrastive RL agent (Amadou et al., MICCAI 2024; Eysenbach et al. 2022): critic
 // f(o, a, g) = <phi(o, a), psi(g)> / temperature with normalised psi, InfoNCE over the N x N
 // batch matrix, optional K^2-augmented logits, and a tanh-Gaussian actor maximising f with
-// automatic entropy tuning. The header is free of libtorch (pimpl): the app and UI include it.
+// automatic entropy tuning: a learner (rl/agent.h) and a guidance policy (rl/policy.h). The
+// header is free of libtorch (pimpl); the window needs only rl/policy.h.
 
 #include "common/json_util.h"
 #include "env/policy_reading.h"
@@ -19,7 +20,7 @@
 
 namespace teesim::rl {
 
-class CrlAgent : public Agent {
+class CrlAgent : public Agent, public GuidancePolicy {
 public:
     // device: "cpu" or "cuda" (throws teesim::Error when CUDA is unavailable).
     CrlAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
@@ -42,31 +43,15 @@ public:
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
                                                const std::vector<const uint8_t*>& goals, bool deterministic) override;
-    // Critic-guided action selection (an inference-time option, not the seed's policy): the
-    // candidate with the highest critic score among holding still and single-DOF moves of
-    // +-1/4, +-1/2 and +-1.
-    std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal);
-    // actBySearch for several observations and goals at once (the evaluator's lockstep episodes).
+    // GuidancePolicy (rl/policy.h): the critic search, the trainer's guidance and the critic's score.
+    std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal) override;
     std::vector<std::array<float, 5>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
-                                                       const std::vector<const uint8_t*>& goals);
-    // The trainer's guidance: actBySearch's move (search) or the deterministic actor's, in
-    // action units, and the goal score: the critic's best score over the search's candidates
-    // (higher: the critic expects the goal sooner from here), what the confidence meter
-    // calibrates (eval/goal_confidence.h).
-    // Beside it, what the trainer's "unsure" and hold-still rules read (eval/trainer_guidance.h):
-    // the critic's scores of holding still, of the actor's action and their mean over the
-    // search's candidates, all in the goal score's units.
-    using Guidance = env::PolicyReading;
-    Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search);
-    // Hybrid guidance: the search's move where the goal score is at least nearScore (the
-    // goal is near: the search's short single-DOF moves end closer there), else the actor's
-    // action (the long manoeuvres, which one step's critic score does not see the end of).
-    Guidance guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore);
-    // guideHybrid's actions for several observations and goals at once.
+                                                       const std::vector<const uint8_t*>& goals) override;
+    Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search) override;
+    Guidance guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore) override;
     std::vector<std::array<float, 5>> actHybridBatch(const std::vector<const uint8_t*>& observations,
-                                                     const std::vector<const uint8_t*>& goals, double nearScore);
-    // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
-    double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal);
+                                                     const std::vector<const uint8_t*>& goals, double nearScore) override;
+    double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) override;
 
     // Whole learner state (networks, optimisers, update counter) or the inference model only.
     // Both atomic. `extra` is stored in the header (action scaling, step counters, ...).
@@ -75,9 +60,8 @@ public:
     // Loads weights (and, for a checkpoint unless weightsOnly, optimisers, update counter and
     // RNG) into this agent; throws teesim::Error for a foreign, truncated or mismatched
     // file. Returns the header's extra. Fine-tuning (--init) loads weights only.
-    Json load(const std::string& path, bool weightsOnly = false) override;
-    // Reads only the header of a model or checkpoint file (validating it).
-    static Json readHeader(const std::string& path);
+    Json load(const ModelFile& file, bool weightsOnly = false) override;
+    using Agent::load;
 
     int samplePatients() const override { return m_config.patientsPerBatch; }
     double sampleGamma() const override { return m_config.gamma; }
@@ -98,6 +82,11 @@ private:
     void write(const std::string& path, const Json& extra, bool checkpoint) const;
     std::unique_ptr<Impl> m_impl;
 };
+
+// A goal-conditioned model's agent (weights only: inference, or a model rewritten with a new
+// header); loadGuidancePolicy (rl/policy.h) without the learner. Throws teesim::Error naming the
+// file for a per-view baseline or a bad file.
+std::shared_ptr<CrlAgent> loadCrlAgent(const ModelFile& file);
 
 struct LearnerBenchFigures {
     double updatesPerSec = 0;

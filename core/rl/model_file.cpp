@@ -3,7 +3,6 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/memory.h"
-#include "rl/agent.h"
 
 #include <cstdio>
 #include <cstring>

@@ -216,11 +216,12 @@ void saveAgentFile(const std::string& path, const CrlConfig& config, const Torch
     writeModelFile(path, {{"kind", checkpoint ? "checkpoint" : "model"}, {"config", config.toJson()}, {"extra", extra}}, a.encode());
 }
 
-Json loadAgentFile(const std::string& path, const CrlConfig& config, TorchState& s, torch::Device device, bool weightsOnly) {
-    std::string archiveBytes;
-    uint32_t version = 0;
-    const Json header = parseModelFile(path, &archiveBytes, &version);
-    const CrlConfig fileConfig = CrlConfig::fromJson(header["config"], path + ": config");
+Json loadAgentFile(const ModelFile& file, const CrlConfig& config, TorchState& s, torch::Device device, bool weightsOnly) {
+    const std::string& path = file.info.path;
+    const std::string& archiveBytes = file.archive;
+    const uint32_t version = file.info.formatVersion;
+    const Json& header = file.info.header;
+    const CrlConfig& fileConfig = file.info.agent;
     if (agentFamily(fileConfig.preset) != agentFamily(config.preset))
         throw Error(path + ": a " + fileConfig.preset + " model, expected a " + config.preset + " model");
     // The network shapes must match this agent's.
@@ -239,7 +240,7 @@ Json loadAgentFile(const std::string& path, const CrlConfig& config, TorchState&
         why = why.substr(0, why.find('\n'));
         throw Error(path + ": truncated or corrupt model weights (" + why.substr(0, 160) + ")");
     }
-    return header.value("extra", Json::object());
+    return file.info.extra;
 }
 
 // ---- TensorArchive (tensor_archive.h): here, to keep libtorch in few translation units ----

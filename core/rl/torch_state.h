@@ -5,6 +5,7 @@
 
 #include "common/json_util.h"
 #include "rl/crl_config.h"
+#include "rl/model_info.h"
 
 #include <torch/torch.h>
 
@@ -46,7 +47,7 @@ void saveAgentFile(const std::string& path, const CrlConfig& config, const Torch
                    bool checkpoint);
 // Validates the header against `config` (agent family and network shapes must match), loads
 // the weights and, for a checkpoint unless weightsOnly, the rest. Returns the header's extra.
-Json loadAgentFile(const std::string& path, const CrlConfig& config, TorchState& state, torch::Device device,
+Json loadAgentFile(const ModelFile& file, const CrlConfig& config, TorchState& state, torch::Device device,
                    bool weightsOnly);
 
 } // namespace teesim::rl

@@ -165,41 +165,6 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     return c;
 }
 
-GoalPolicy loadGoalPolicy(const std::string& path) {
-    const Json header = CrlAgent::readHeader(path);
-    const CrlConfig cfg = CrlConfig::fromJson(header.value("config", Json::object()), path + ": config");
-    if (agentFamily(cfg.preset) != "crl")
-        throw Error(path + ": a per-view " + cfg.preset + " baseline, not a goal-conditioned guidance policy");
-    GoalPolicy p;
-    p.extra = header.value("extra", Json::object());
-    p.sim = simulatorOfModel(p.extra, path);
-    p.agent = std::make_shared<CrlAgent>(cfg, "cpu", 0);
-    p.agent->load(path, true);
-    return p;
-}
-
-usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context) {
-    if (!extra.is_object()) return usim::SimulatorConfig::legacy();
-    const Json tc = extra.value("train_config", Json::object());
-    if (!tc.is_object() || !tc.contains("simulator")) return usim::SimulatorConfig::legacy();
-    return usim::SimulatorConfig::fromJson(tc["simulator"], context + ": train_config: simulator");
-}
-
-int anatomyVersionOfModel(const Json& extra) {
-    if (!extra.is_object()) return 1;
-    const Json tc = extra.value("train_config", Json::object());
-    if (!tc.is_object() || !tc.contains("anatomy_version") || !tc["anatomy_version"].is_number_integer()) return 1;
-    return tc["anatomy_version"].get<int>();
-}
-
-std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath) {
-    const int trained = anatomyVersionOfModel(extra);
-    if (trained == anatomy::kAnatomyVersion) return "";
-    return modelPath + ": trained on anatomy version " + std::to_string(trained) + ", but this build's patients are version " +
-           std::to_string(anatomy::kAnatomyVersion) +
-           " (the heart, oesophagus and abdomen changed with the 22-view library); its guidance is unreliable until it is "
-           "retrained";
-}
 
 Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     : m_config(std::move(config)), m_dir(std::move(outDir)), m_init(std::move(initModel)) {
@@ -300,7 +265,7 @@ Trainer Trainer::resume(const std::string& outDir, bool refillReplay) {
                     RunFiles::checkpoint(outDir) + " starts from its weights)");
     // Rank 0's replay (the other ranks' shards are checked when they load): refused before
     // anything starts, unless it is to be collected again.
-    const Json extra = parseModelFile(RunFiles::checkpoint(outDir), nullptr).value("extra", Json::object());
+    const Json extra = ModelInfo::read(RunFiles::checkpoint(outDir)).extra;
     const std::string replayPath = outDir + "/" + extra.value("replay_file", std::string());
     if (!refillReplay && !fs::is_regular_file(replayPath))
         throw Error(replayPath + ": missing replay buffer of the checkpoint (a run folder moved without it resumes with "
@@ -579,7 +544,7 @@ void Trainer::Session::loadCheckpoint() {
     // Rank 0's checkpoint is the commit: its step and world size decide what every rank loads.
     int64_t committed = 0, committedWorld = 1;
     if (master()) {
-        const Json header = parseModelFile(RunFiles::checkpoint(dir), nullptr).value("extra", Json::object());
+        const Json header = ModelInfo::read(RunFiles::checkpoint(dir)).extra;
         committed = header.at("env_steps").get<int64_t>();
         committedWorld = header.value("world_size", int64_t(1));
     }

@@ -9,6 +9,7 @@
 #include "env/navigation_env.h"
 #include "rl/crl_config.h"
 #include "rl/distributed.h"
+#include "rl/model_info.h"
 #include "usim/simulator.h"
 
 #include <cstdint>
@@ -75,29 +76,6 @@ struct TrainConfig {
     static Json trainingPart(Json recorded);
 };
 
-// The simulator configuration a model was trained with, from its header's extra (its
-// training run's config); SimulatorConfig::legacy() for models that recorded none. Throws
-// teesim::Error for a malformed record.
-usim::SimulatorConfig simulatorOfModel(const Json& extra, const std::string& context);
-
-// The anatomy version a model was trained on (its training run's config); 1 for models that
-// recorded none (releases before the 22-view library).
-int anatomyVersionOfModel(const Json& extra);
-// A warning for a model trained on another anatomy version than this build's patients, or
-// "" when it matches. Names the model file and both versions.
-std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath);
-
-class CrlAgent;
-// A goal-conditioned policy (crl-d, crl-b, crl-ba) loaded for inference (weights only), with
-// its header's extra and the simulator it was trained with: what the trainer, navigate and
-// calibrate guide with. Throws teesim::Error naming the file for a per-view baseline or a bad
-// file; the caller reports anatomyMismatchWarning(extra, path).
-struct GoalPolicy {
-    std::shared_ptr<CrlAgent> agent;
-    usim::SimulatorConfig sim;
-    Json extra;
-};
-GoalPolicy loadGoalPolicy(const std::string& path);
 
 // Files in a run directory.
 struct RunFiles {

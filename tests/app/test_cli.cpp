@@ -302,7 +302,7 @@ private Q_SLOTS:
         r = run_({"calibrate", "--model", run + "/model.teemodel", "--patients", "1", "--samples", "4", "--out", calibrated});
         QVERIFY2(r.code == 0, qPrintable(r.err));
         QVERIFY2(r.out.contains("| at the goal |") && r.out.contains("Thresholds"), qPrintable(r.out));
-        const Json extra = rl::CrlAgent::readHeader(calibrated.toStdString()).at("extra");
+        const Json extra = rl::ModelInfo::read(calibrated.toStdString()).extra;
         const eval::GoalConfidence conf = eval::GoalConfidence::fromJson(extra.at(eval::kGoalConfidenceKey), "calibrated");
         QCOMPARE(conf.split, std::string("val"));
         QVERIFY(conf.samples > 0 && conf.closerScore <= conf.atGoalScore);
@@ -312,7 +312,7 @@ private Q_SLOTS:
         const bool fitted = r.out.contains("the trainer's unsure rule: unsure when ");
         QVERIFY2(fitted || r.out.contains("no unsure rule fitted"), qPrintable(r.out));
         QCOMPARE(conf.unsureRule.has_value(), fitted);
-        QVERIFY(!rl::CrlAgent::readHeader((run + "/model.teemodel").toStdString()).at("extra").contains(eval::kGoalConfidenceKey));
+        QVERIFY(!rl::ModelInfo::read((run + "/model.teemodel").toStdString()).extra.contains(eval::kGoalConfidenceKey));
         // ... and the default guidance chosen on the same patients' episodes, by the rule.
         QVERIFY2(r.out.contains("default guidance: ") && r.out.contains("| critic search"), qPrintable(r.out));
         const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, "calibrated");
@@ -333,7 +333,7 @@ private Q_SLOTS:
         // Navigate follows the recorded choice unless told otherwise.
         {
             const std::string src = calibrated.toStdString(), actorFirst = dir.filePath("actor-first.teemodel").toStdString();
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(src).at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(src, true);
             e[eval::kDefaultGuidanceKey]["mode"] = "actor";
             a.saveModel(actorFirst, e);
@@ -378,12 +378,12 @@ private Q_SLOTS:
         // --guidance-runs 0 keeps the recorded choice.
         r = run_({"calibrate", "--model", calibrated, "--patients", "1", "--samples", "4", "--guidance-runs", "0", "--out", dir.filePath("again.teemodel")});
         QVERIFY2(r.code == 0 && !r.out.contains("default guidance: "), qPrintable(r.out + r.err));
-        QCOMPARE(rl::CrlAgent::readHeader(dir.filePath("again.teemodel").toStdString()).at("extra").at(eval::kDefaultGuidanceKey),
+        QCOMPARE(rl::ModelInfo::read(dir.filePath("again.teemodel").toStdString()).extra.at(eval::kDefaultGuidanceKey),
                  extra.at(eval::kDefaultGuidanceKey));
         // A model of another anatomy version: warned about, and its rows are marked.
         {
             const std::string src = (run + "/model.teemodel").toStdString(), old = dir.filePath("v1.teemodel").toStdString();
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(src).at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(src, true);
             e["train_config"]["anatomy_version"] = 1;
             a.saveModel(old, e);

@@ -89,7 +89,7 @@ private Q_SLOTS:
         QVERIFY(log0.contains("(2 ranks)"));
         // 0.25 updates per rank step from step 80 of 400 per rank: 80 updates, each averaging
         // both ranks' gradients; the weights stay identical bit for bit.
-        const auto h = rl::CrlAgent::readHeader(d + "/checkpoint.teemodel");
+        const Json h = rl::ModelInfo::read(d + "/checkpoint.teemodel").header;
         QVERIFY(h.at("extra").at("env_steps").get<int64_t>() == 800);
         const auto f0 = fingerprint(d + "/checkpoint.teemodel"), f1 = fingerprint(d + "/rank1-800.teemodel");
         QCOMPARE(f0.first, f1.first);

@@ -461,7 +461,7 @@ private Q_SLOTS:
         bad.erase("at_goal_score");
         const QString badPath = smallPolicy("ui_badcal.teemodel");
         {
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(badPath.toStdString()).at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(badPath.toStdString()).header.at("config"), "c"), "cpu", 0);
             a.load(badPath.toStdString(), true);
             a.saveModel(badPath.toStdString(), Json{{eval::kGoalConfidenceKey, bad}});
         }
@@ -476,7 +476,7 @@ private Q_SLOTS:
         actorFirst.critic = {0.6, 7, 2, 10};
         const QString choicePath = smallPolicy("ui_actor_first.teemodel", sure);
         auto rewrite = [&](const Json& choice) {
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::CrlAgent::readHeader(choicePath.toStdString()).at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(choicePath.toStdString()).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(choicePath.toStdString(), true);
             e[eval::kDefaultGuidanceKey] = choice;
             a.saveModel(choicePath.toStdString(), e);
@@ -573,7 +573,7 @@ private Q_SLOTS:
         QVERIFY(m_window->loadShippedPolicy());
         QVERIFY(m_window->hasPolicy());
         // A model trained on another anatomy version: the window keeps using it and says so.
-        const Json header = rl::CrlAgent::readHeader(shipped.toStdString());
+        const Json header = rl::ModelInfo::read(shipped.toStdString()).header;
         if (rl::anatomyVersionOfModel(header.value("extra", Json::object())) != anatomy::kAnatomyVersion)
             QVERIFY2(m_window->policyWarning().contains("anatomy version"), qPrintable(m_window->policyWarning()));
         else

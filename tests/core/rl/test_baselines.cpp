@@ -145,10 +145,11 @@ private Q_SLOTS:
             QVERIFY(!agent->goalConditioned());
             const std::string path = tempFile((std::string(preset) + ".teemodel").c_str());
             agent->saveModel(path, {{"view", "me_4ch"}});
-            Json extra;
-            auto loaded = loadAgent(path, &extra);
+            ModelInfo info;
+            auto loaded = loadAgent(path, &info);
             QCOMPARE(loaded->config().preset, std::string(preset));
-            QCOMPARE(extra.value("view", ""), std::string("me_4ch"));
+            QCOMPARE(info.view, std::string("me_4ch"));
+            QVERIFY(!info.goalConditioned());
             QVERIFY(loaded->act(img.data(), img.data(), true) == agent->act(img.data(), img.data(), true));
             // The actors' copy acts exactly like the learner.
             auto copy = makeAgent(smallConfig(preset), "cpu", 99);

@@ -4,6 +4,7 @@
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
 #include "rl/losses.h"
+#include "rl/model_file.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
 #include "rl/torch_state.h"

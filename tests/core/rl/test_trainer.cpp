@@ -49,13 +49,13 @@ void runUntilCheckpointAt80(const TrainConfig& c, const std::string& dir) {
 int runWholeAndResumed(const TrainConfig& c, const std::string& full, const std::string& split) {
     Trainer(c, full).run();
     runUntilCheckpointAt80(c, split);
-    const int resumedAt = CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>();
+    const int resumedAt = ModelInfo::read(RunFiles::checkpoint(split)).extra.at("env_steps").get<int>();
     Trainer::resume(split).run();
     return resumedAt;
 }
 
 std::array<float, 5> probeAction(const std::string& model) {
-    const Json h = CrlAgent::readHeader(model);
+    const Json h = ModelInfo::read(model).header;
     CrlAgent agent(CrlConfig::fromJson(h.at("config"), model), "cpu", 0);
     agent.load(model);
     std::vector<uint8_t> obs(64 * 64), goal(64 * 64);
@@ -75,7 +75,7 @@ private Q_SLOTS:
         for (const auto& f : {RunFiles::config(dir), RunFiles::checkpoint(dir), RunFiles::model(dir), RunFiles::metrics(dir),
                               RunFiles::curve(dir)})
             QVERIFY2(fs::exists(f), f.c_str());
-        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(dir));
+        const Json ck = ModelInfo::read(RunFiles::checkpoint(dir)).header;
         QCOMPARE(ck.at("extra").at("env_steps").get<int>(), 160);
         QVERIFY(fs::exists(dir + "/" + ck.at("extra").at("replay_file").get<std::string>()));
         int replays = 0;
@@ -99,7 +99,7 @@ private Q_SLOTS:
         QVERIFY(last.at("perf/actor_wait_s").get<double>() >= 0);
         QVERIFY2(lines.back().find("ms/update") != std::string::npos, lines.back().c_str());
         // The model file carries its config, the action scaling and the format header.
-        const Json h = CrlAgent::readHeader(RunFiles::model(dir));
+        const Json h = ModelInfo::read(RunFiles::model(dir)).header;
         QCOMPARE(h.at("kind").get<std::string>(), std::string("model"));
         QCOMPARE(h.at("config").at("observation_size").get<int>(), 64);
         QCOMPARE(h.at("extra").at("action_scale").size(), size_t(5));
@@ -122,7 +122,7 @@ private Q_SLOTS:
         const std::string full = freshDir("full"), split = freshDir("split");
         QCOMPARE(runWholeAndResumed(tinyConfig(), full, split), 80);
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
-        const Json a = CrlAgent::readHeader(RunFiles::checkpoint(full)), b = CrlAgent::readHeader(RunFiles::checkpoint(split));
+        const Json a = ModelInfo::read(RunFiles::checkpoint(full)).header, b = ModelInfo::read(RunFiles::checkpoint(split)).header;
         QCOMPARE(a.at("extra").at("env_steps").get<int>(), 160);
         QCOMPARE(b.at("extra").at("env_steps").get<int>(), 160);
         QVERIFY_THROWS_EXCEPTION(Error, Trainer::resume(freshDir("nothing")));
@@ -132,7 +132,7 @@ private Q_SLOTS:
         // step target and records the refill.
         const std::string moved = freshDir("moved");
         runUntilCheckpointAt80(tinyConfig(), moved);
-        const Json movedCk = CrlAgent::readHeader(RunFiles::checkpoint(moved));
+        const Json movedCk = ModelInfo::read(RunFiles::checkpoint(moved)).header;
         const std::string replayFile = movedCk.at("extra").at("replay_file").get<std::string>();
         fs::remove(moved + "/" + replayFile);
         const std::string refused = testing::errorOf([&] { Trainer::resume(moved); });
@@ -141,7 +141,7 @@ private Q_SLOTS:
         std::vector<std::string> lines;
         Trainer::resume(moved, /*refillReplay=*/true).run({}, [&](const std::string& l) { lines.push_back(l); });
         QVERIFY(!lines.empty() && lines.front().find("replay buffer is missing") != std::string::npos);
-        const Json refilled = CrlAgent::readHeader(RunFiles::checkpoint(moved)).at("extra");
+        const Json refilled = ModelInfo::read(RunFiles::checkpoint(moved)).extra;
         QCOMPARE(refilled.at("env_steps").get<int>(), 160);
         QCOMPARE(refilled.at("replay_refills"), Json::array({80}));
         QVERIFY(fs::exists(moved + "/" + refilled.at("replay_file").get<std::string>()));
@@ -157,12 +157,12 @@ private Q_SLOTS:
         QVERIFY2(updatesAt(moved, 96) >= 0 && updatesAt(moved, 96) < updatesAt(full, 96),
                  (std::to_string(updatesAt(moved, 96)) + " vs " + std::to_string(updatesAt(full, 96))).c_str());
         QCOMPARE(updatesAt(moved, 160), updatesAt(full, 160));
-        QVERIFY(CrlAgent::readHeader(RunFiles::model(moved)).at("extra").contains("replay_refills"));
+        QVERIFY(ModelInfo::read(RunFiles::model(moved)).extra.contains("replay_refills"));
 
         // The model and run config record the anatomy they trained on; a run of another
         // anatomy version is not resumed (its replay holds other patients), and nothing in
         // the folder changes.
-        const Json h = CrlAgent::readHeader(RunFiles::model(full));
+        const Json h = ModelInfo::read(RunFiles::model(full)).header;
         QCOMPARE(h.at("extra").at("train_config").at("anatomy_version").get<int>(), anatomy::kAnatomyVersion);
         QVERIFY(anatomyMismatchWarning(h.at("extra"), "m").empty());
         Json cfg = loadJsonFile(RunFiles::config(split));
@@ -193,7 +193,7 @@ private Q_SLOTS:
         for (const auto& e : fs::directory_iterator(full + "/snapshots")) names.push_back(e.path().filename().string());
         std::sort(names.begin(), names.end());
         QCOMPARE(names, (std::vector<std::string>{"model-128.teemodel", "model-160.teemodel", "model-64.teemodel", "model-96.teemodel"}));
-        QCOMPARE(CrlAgent::readHeader(Trainer::snapshotPath(full, 96)).at("extra").at("env_steps").get<int>(), 96);
+        QCOMPARE(ModelInfo::read(Trainer::snapshotPath(full, 96)).extra.at("env_steps").get<int>(), 96);
         QVERIFY(probeAction(Trainer::snapshotPath(full, 160)) == probeAction(RunFiles::model(full)));
         QVERIFY(probeAction(Trainer::snapshotPath(full, 64)) != probeAction(Trainer::snapshotPath(full, 160)));
         runUntilCheckpointAt80(c, split);
@@ -300,7 +300,7 @@ private Q_SLOTS:
         std::string line, last;
         while (std::getline(in, line)) last = line;
         QVERIFY(std::abs(Json::parse(last).at("learner/lr_scale").get<double>() - 0.1) < 1e-12);
-        QCOMPARE(CrlAgent::readHeader(RunFiles::model(decayed)).at("extra").at("train_config").at("lr_decay_from_steps").get<int>(), 80);
+        QCOMPARE(ModelInfo::read(RunFiles::model(decayed)).extra.at("train_config").at("lr_decay_from_steps").get<int>(), 80);
 
         // Killed after its checkpoint at 80, in the middle of its decay (from 40), and resumed, a
         // decaying run ends as the one that went on.
@@ -347,10 +347,10 @@ private Q_SLOTS:
             QCOMPARE(readText(RunFiles::config(dir)), configBefore);
             const std::string running = testing::errorOf([&] { second.run(); });
             QVERIFY2(running.find("another process") != std::string::npos, running.c_str());
-            QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(dir)).at("extra").at("env_steps").get<int>(), 80);
+            QCOMPARE(ModelInfo::read(RunFiles::checkpoint(dir)).extra.at("env_steps").get<int>(), 80);
         }
         Trainer::resume(dir).run();
-        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(dir)).at("extra").at("env_steps").get<int>(), 160);
+        QCOMPARE(ModelInfo::read(RunFiles::checkpoint(dir)).extra.at("env_steps").get<int>(), 160);
     }
 
     void rotatingRunVisitsEveryPatientAndResumesExactly() {
@@ -364,7 +364,7 @@ private Q_SLOTS:
         const std::string full = freshDir("rot_full"), split = freshDir("rot_split");
         QCOMPARE(runWholeAndResumed(c, full, split), 80);
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
-        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(full));
+        const Json ck = ModelInfo::read(RunFiles::checkpoint(full)).header;
         std::ifstream in(full + "/" + ck.at("extra").at("replay_file").get<std::string>(), std::ios::binary);
         QCOMPARE(int(ReplayBuffer::load(in).patientCount()), 4);
         const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
@@ -385,12 +385,12 @@ private Q_SLOTS:
         QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
         Trainer(tinyConfig(), plain).run();
         QVERIFY(probeAction(RunFiles::model(full)) != probeAction(RunFiles::model(plain)));  // the goals differ
-        const Json ck = CrlAgent::readHeader(RunFiles::checkpoint(full));
+        const Json ck = ModelInfo::read(RunFiles::checkpoint(full)).header;
         std::ifstream in(full + "/" + ck.at("extra").at("replay_file").get<std::string>(), std::ios::binary);
         QVERIFY(ReplayBuffer::load(in).config().twinImages);
         const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
         QCOMPARE(back.crl.twinGoalShare, 0.5);
-        QCOMPARE(CrlConfig::fromJson(CrlAgent::readHeader(RunFiles::model(full)).at("config"), "model").twinGoalShare, 0.5);
+        QCOMPARE(CrlConfig::fromJson(ModelInfo::read(RunFiles::model(full)).header.at("config"), "model").twinGoalShare, 0.5);
         // Without it the configs read as before (no field), and bad shares are refused.
         QVERIFY(!tinyConfig().crl.toJson().contains("twin_goal_share"));
         CrlConfig bad = CrlConfig::fromPreset("crl-ba");
@@ -421,10 +421,11 @@ private Q_SLOTS:
         QCOMPARE(cfg.at("view").get<std::string>(), std::string("me_4ch"));
         QCOMPARE(cfg.at("env").at("start_views"), Json::array({"me_4ch"}));
         QVERIFY(cfg.at("env").at("goal_at_view").get<bool>());
-        Json extra;
-        auto model = loadAgent(RunFiles::model(full), &extra);
+        ModelInfo info;
+        auto model = loadAgent(RunFiles::model(full), &info);
         QCOMPARE(model->config().preset, std::string("rl-tee"));
-        QCOMPARE(extra.at("view").get<std::string>(), std::string("me_4ch"));
+        QCOMPARE(info.extra.at("view").get<std::string>(), std::string("me_4ch"));
+        QCOMPARE(info.view, std::string("me_4ch"));
         QVERIFY(model->updates() == 0);  // a model file carries weights only
         runUntilCheckpointAt80(c, split);
         Trainer::resume(split).run();
@@ -434,7 +435,7 @@ private Q_SLOTS:
         // and the learner took the same number of updates.
         auto a = loadAgent(RunFiles::checkpoint(full)), b = loadAgent(RunFiles::checkpoint(split));
         QVERIFY(a->act(obs.data(), obs.data(), true) == b->act(obs.data(), obs.data(), true));
-        QCOMPARE(CrlAgent::readHeader(RunFiles::checkpoint(split)).at("extra").at("env_steps").get<int>(), 160);
+        QCOMPARE(ModelInfo::read(RunFiles::checkpoint(split)).extra.at("env_steps").get<int>(), 160);
     }
 };
 
