@@ -36,7 +36,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     uint32_t version = 0;
     if (input.size() >= 12) std::memcpy(&version, input.data() + 8, 4);
     teesim::fuzz::expectAcceptOrRefuse(path, [&] {
-        const teesim::Json header = teesim::rl::parseModelFile(path, nullptr);
+        const teesim::Json header = teesim::rl::ModelInfo::read(path).header;
         // Archives of formats 1 and 2 are libtorch's own (see above): not handed to it here.
         if (version < teesim::rl::kFirstTensorTableVersion) return;
         auto agent = teesim::rl::loadAgent(path);

@@ -152,7 +152,7 @@ private:
     void verifyCommitted(const std::string& dir, int64_t* steps) {
         *steps = -1;
         if (!fs::exists(RunFiles::checkpoint(dir))) return;
-        const Json extra = parseModelFile(RunFiles::checkpoint(dir), nullptr).at("extra");  // checksum verified
+        const Json extra = ModelInfo::read(RunFiles::checkpoint(dir)).extra;  // checksum verified
         *steps = extra.at("env_steps").get<int64_t>();
         QVERIFY2(m_reference.count(*steps), ("no reference checkpoint at step " + std::to_string(*steps)).c_str());
         const auto& [refCheckpoint, refReplay] = m_reference.at(*steps);
@@ -168,7 +168,7 @@ private Q_SLOTS:
         Trainer t(killConfig(), dir);
         auto keep = [&] {
             if (!fs::exists(RunFiles::checkpoint(dir))) return;
-            const Json extra = parseModelFile(RunFiles::checkpoint(dir), nullptr).at("extra");
+            const Json extra = ModelInfo::read(RunFiles::checkpoint(dir)).extra;
             const int64_t steps = extra.at("env_steps").get<int64_t>();
             if (!m_reference.count(steps))
                 m_reference[steps] = {readAll(RunFiles::checkpoint(dir)), readAll(dir + "/" + extra.at("replay_file").get<std::string>())};
@@ -263,7 +263,7 @@ private Q_SLOTS:
             midWrite += hasTempFile(dir) ? 1 : 0;
             std::string archive;
             QVERIFY2(!fs::is_fifo(path), "a write completed into the FIFO");
-            const Json header = parseModelFile(path, &archive);  // throws on a broken file
+            const Json header = ModelInfo::read(path, &archive).header;  // throws on a broken file
             const int64_t seq = header.at("seq").get<int64_t>();
             QVERIFY(seq >= last);
             if (blockMidWrite) QCOMPARE(seq, last);  // killed in its first write: still the model before

@@ -1,4 +1,4 @@
-#include "cli_goals.h"
+#include "commands.h"
 
 #include "cli_args.h"
 #include "common/error.h"
@@ -58,7 +58,7 @@ const std::vector<std::string>& heldOutGoalViews() {
 
 } // namespace
 
-const char* kGoalsUsage =
+const char* const kGoalsUsage =
     "usage: tee-cli goals --out GOALS.json [--cohort NAME] [--split NAME] [--patients N] [--views LIST] [--threads N]\n"
     "\n"
     "Writes a goals file in the trainer's \"Save as goal\" format: on every patient of the split, a\n"

@@ -1,4 +1,4 @@
-#include "cli_report.h"
+#include "commands.h"
 
 #include "cli_args.h"
 #include "common/error.h"
@@ -15,7 +15,7 @@
 
 namespace teesim::app {
 
-const char* kReportUsage =
+const char* const kReportUsage =
     "usage: tee-cli report --trainee NAME --out REPORT.pdf [--db PATH] [--curricula DIRS]\n"
     "       tee-cli report --list [--db PATH]\n"
     "\n"

@@ -1,0 +1,125 @@
+// tee-cli calibrate: a policy's goal-confidence meter, default guidance and unsure rule.
+
+#include "commands.h"
+
+#include "cli_args.h"
+#include "cli_common.h"
+#include "common/error.h"
+#include "common/json_util.h"
+#include "guidance/calibration_fit.h"
+#include "guidance/model_rows.h"
+#include "rl/crl_agent.h"
+#include "eval/evaluator.h"
+#include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
+#include "eval/guidance_forecast.h"
+#include "eval/trainer_guidance.h"
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace teesim::app {
+
+using namespace guidance;  // the model's rows and calibration (core/guidance)
+
+const char* const kCalibrateUsage =
+    "usage: tee-cli calibrate --model PATH [--out PATH] [options]\n"
+    "\n"
+    "Calibrates the trainer's goal-confidence meter for a guidance policy: on the validation\n"
+    "split, observations from each view's own pose to three times the training perturbation away\n"
+    "are scored by the critic (its best score over the critic search's moves); the thresholds\n"
+    "that best separate 'at the goal' (within 5 mm and 10 degrees), 'closer' (within 15 mm and\n"
+    "30 degrees) and 'far' are written into the model file (atomically), with the confusion table\n"
+    "printed. The observations include the trainer's starts: each goal seen from other views of the\n"
+    "library, slightly perturbed.\n"
+    "\n"
+    "It also chooses the guidance the trainer and navigate use by default: on the same patients,\n"
+    "--guidance-runs episodes per Patient goal and per ordered pair of the model's start views\n"
+    "(view to view) with the actor, the critic search and their hybrid (the search where the new\n"
+    "calibration says \"at the goal\", the actor elsewhere); the one that reaches the most goals\n"
+    "(a tie: the lower angle error) is recorded beside the calibration. On the actor's view-to-view\n"
+    "starts it fits the trainer's \"unsure\" rule for image-only goals: of the policy's signals there\n"
+    "(the critic's scores of the best move, of holding still and of the actor's move; the end of the\n"
+    "forecast of its guidance: score, image against the goal, settling), the one and its threshold\n"
+    "that call at most 5 % of the starts the actor goes on to reach (at some step) unsure and the most\n"
+    "of those it misses; and it measures the check goals with a pose get (the forecast does not reach\n"
+    "the goal). Both are recorded with their figures. With --guidance-runs 0 the recorded rule is kept.\n"
+    "\n"
+    "options:\n"
+    "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
+    "  --out PATH          where to write the calibrated model [the model itself]\n"
+    "  --cohort NAME       default or laa [default]\n"
+    "  --split NAME        train, val or test [val]\n"
+    "  --patients N        the first N patients of the split (0: all) [24]\n"
+    "  --samples N         observations per patient and view [16]\n"
+    "  --guidance-runs N   episodes per patient and goal for the choice of the default guidance;\n"
+    "                      0 keeps the model's recorded choice [1]\n"
+    "  --starts-csv PATH   also write the view-to-view starts the unsure rule is fitted on (one row\n"
+    "                      each: the critic's scores, the forecast's, whether the actor reached)\n"
+    "  --threads N         episodes in parallel [2]\n"
+    "  --seed N            [7]\n";
+
+
+int cmdCalibrate(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed", "starts-csv"},
+                         {"help"});
+    if (args.has("help")) {
+        std::cout << kCalibrateUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("model")) throw UsageError("calibrate needs --model MODEL");
+    eval::CalibrationConfig c;
+    c.cohort = args.get("cohort", c.cohort);
+    c.split = args.get("split", c.split);
+    c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
+    c.samplesPerGoal = int(args.getInt("samples", c.samplesPerGoal, 1, 100000));
+    c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    const int guidanceRuns = int(args.getInt("guidance-runs", 1, 0, 1000));
+    const int threads = int(args.getInt("threads", 2, 1, 64));
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    const std::string modelPath = args.get("model"), out = args.get("out", modelPath);
+    const GoalModel policy = loadGoalModel(modelPath);
+    c.observationSize = policy.agent->config().observationSize;
+    c.sim = policy.info.simulator;
+    auto progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+    eval::GoalConfidence g = eval::calibrateGoalConfidence(
+        c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
+    Json extra = policy.info.extra;
+    if (guidanceRuns > 0) {
+        eval::EvalResult episodes;
+        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress, &episodes);
+        std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
+        extra[eval::kDefaultGuidanceKey] = choice.toJson();
+        // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
+        std::printf("%s", fitTrainerUnsureRule(episodes, g, args.get("starts-csv", "")).c_str());
+    } else if (policy.info.calibration) {
+        g.unsureRule = policy.info.calibration->unsureRule;
+    }
+    extra[eval::kGoalConfidenceKey] = g.toJson();
+    std::printf("\n%s", g.markdown().c_str());
+    policy.agent->saveModel(out, extra);
+    std::printf("calibration written to %s\n", out.c_str());
+    return 0;
+}
+
+} // namespace teesim::app

@@ -1,0 +1,324 @@
+// tee-cli eval: the evaluation protocol.
+
+#include "commands.h"
+
+#include "cli_args.h"
+#include "cli_common.h"
+#include "common/error.h"
+#include "common/json_util.h"
+#include "guidance/calibration_fit.h"
+#include "guidance/model_rows.h"
+#include "anatomy/cohort.h"
+#include "anatomy/nifti_io.h"
+#include "anatomy/segmentation_export.h"
+#include "anatomy/segmentation_import.h"
+#include "anatomy/tissue_table.h"
+#include "rl/agent.h"
+#include "rl/crl_agent.h"
+#include "rl/trainer.h"
+#include "eval/evaluator.h"
+#include "eval/goal_confidence.h"
+#include "eval/guidance_choice.h"
+#include "eval/guidance_forecast.h"
+#include "eval/trainer_guidance.h"
+#include "usim/benchmark.h"
+#include "usim/image_io.h"
+#include "usim/simulator.h"
+#include "views/view_planner.h"
+#include "common/digest.h"
+#include "common/atomic_file.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace teesim::app {
+
+using namespace guidance;  // the model's rows and calibration (core/guidance)
+
+const char* const kEvalUsage =
+    "usage: tee-cli eval [--model FILES] [--baselines FILES] --out DIR [options]\n"
+    "\n"
+    "Runs the evaluation protocol: for each test patient and goal, N episodes from random starts;\n"
+    "prints mean +- std of the final angle and position errors as Markdown tables for the model\n"
+    "and two trivial policies (stay still, uniformly random) on the same episodes; writes\n"
+    "DIR/results.md, DIR/episodes.csv and error-distribution plots DIR/errors_<goals>_*.png.\n"
+    "For a calibrated model (tee-cli calibrate) it also tables what the trainer's goal-confidence\n"
+    "meter showed at each episode's first and last step (far, closer, at the goal, or unsure where the\n"
+    "model's unsure rule reads no forecast; the trainer's forecast check is in the --as-trainer rows), and\n"
+    "how often it said \"at the goal\" where the episode missed, or ended far (more than 15 mm or 30 deg\n"
+    "off; episodes.csv: start_meter, end_meter).\n"
+    "Every finished chunk of 32 episodes goes to DIR/journal.jsonl as it ends: --resume continues\n"
+    "a stopped evaluation from there (the same command again, with --resume) and ends with the\n"
+    "results of one that never stopped.\n"
+    "\n"
+    "options:\n"
+    "  --resume            continue the evaluation whose journal is in DIR (none there: start it);\n"
+    "                      refused, naming what differs, when its options (but --threads), the model\n"
+    "                      files or the patients differ\n"
+    "  --model FILES       comma-separated goal-conditioned model files (tee-cli train writes\n"
+    "                      DIR/model.teemodel), one row each (named by file when more than one);\n"
+    "                      without it (and without --baselines) only the trivial policies\n"
+    "  --search            also evaluate the model with critic-guided action selection (best critic score\n"
+    "                      among holding still and single-DOF moves of +-1/4, +-1/2, +-1 steps)\n"
+    "  --guidance LIST     the model's rows, comma-separated: actor, search, hybrid (the critic search\n"
+    "                      where the calibrated goal score says \"at the goal\", the actor elsewhere;\n"
+    "                      needs a calibrated model) [actor; actor,search with --search]\n"
+    "  --as-trainer        also two rows per guidance: \"... as the trainer\", the guidance as the trainer\n"
+    "                      shows it (observations rendered as the window renders them, the trainer's\n"
+    "                      gating: no move while the policy is unsure, hold still at the goal), the\n"
+    "                      episode ending where the probe first reaches the goal, as the trainer's\n"
+    "                      autopilot stops there; and \"... stopping at the goal\", the same policy\n"
+    "                      ungated with that stop, so the two rows' difference is what the gating costs\n"
+    "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
+    "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
+    "  --cohort NAME       default or laa [default]\n"
+    "  --split NAME        [test]\n"
+    "  --patients N        the first N patients of the split [all]\n"
+    "  --runs N            episodes per patient and goal [10]\n"
+    "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross, custom\n"
+    "                      [patient,5ch,template; laa for --cohort laa]\n"
+    "                      cross: view to view, from near one view (+-2 mm / +-3 deg) to another view of\n"
+    "                      the same patient, every ordered pair, ME 5CH as a goal only; a table per pair\n"
+    "  --cross-views LIST  the views cross goals pair up [the model's training start views, else\n"
+    "                      me_4ch,me_2ch,me_lax,me_av_sax]\n"
+    "  --cross-steps N     steps per cross episode [64]\n"
+    "  --goal-file PATH    the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
+    "                      (~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
+    "                      own patient, episodes from starts around it; image-only goals are listed, not run;\n"
+    "                      bookmarks at library views (tee-cli goals) are tabled per view, the goal's name\n"
+    "                      in episodes.csv's start_view\n"
+    "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
+    "  --threads N         episodes in parallel [2]\n"
+    "  --seed N            [2024]\n";
+
+
+namespace {
+
+// The evaluation's options (but the models and the output): goals, patients, cross views.
+eval::EvalConfig evalConfigOf(const app::Args& args) {
+    eval::EvalConfig c;
+    c.cohort = args.get("cohort", "default");
+    anatomy::Cohort::byName(c.cohort);
+    c.split = args.get("split", "test");
+    anatomy::parseSplit(c.split);
+    c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
+    c.runs = int(args.getInt("runs", 10, 1, 10000));
+    c.threads = int(args.getInt("threads", 2, 1, 64));
+    c.seed = uint64_t(args.getInt("seed", 2024, 0, 1L << 62));
+    if (c.cohort == "laa") c.goalTypes = {"laa"};
+    if (args.has("goals")) {
+        c.goalTypes.clear();
+        std::stringstream ss(args.get("goals"));
+        std::string g;
+        while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
+    }
+    c.crossSteps = int(args.getInt("cross-steps", c.crossSteps, 1, 100000));
+    c.goalFile = args.get("goal-file", "");
+    if (!c.goalFile.empty() && !std::count(c.goalTypes.begin(), c.goalTypes.end(), "custom"))
+        throw UsageError("--goal-file is for --goals custom");
+    if (args.has("cross-views")) {
+        c.crossViews.clear();
+        const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+        for (const auto& v : args.getList("cross-views")) {
+            try {
+                c.crossViews.push_back(catalogue.find(v).id);
+            } catch (const Error& e) {
+                throw UsageError(std::string("--cross-views: ") + e.what());
+            }
+        }
+        if (std::count(c.crossViews.begin(), c.crossViews.end(), "me_5ch"))
+            throw UsageError("--cross-views: me_5ch is a goal only (never a start: it is the unseen view)");
+    }
+    return c;
+}
+
+// The model's rows: its actor unless --guidance says otherwise, and the search with --search.
+std::vector<eval::GuidanceMode> guidanceModesOf(const app::Args& args) {
+    std::vector<eval::GuidanceMode> guidances;
+    for (const auto& key : args.has("guidance") ? args.getList("guidance") : std::vector<std::string>{"actor"}) {
+        try {
+            const eval::GuidanceMode m = eval::guidanceModeFromKey(key);
+            if (std::find(guidances.begin(), guidances.end(), m) != guidances.end()) throw UsageError("--guidance: " + key + " twice");
+            guidances.push_back(m);
+        } catch (const UsageError&) {
+            throw;
+        } catch (const Error& e) {
+            throw UsageError(std::string("--guidance: ") + e.what());
+        }
+    }
+    if (guidances.empty()) throw UsageError("--guidance needs at least one of actor, search, hybrid");
+    if (args.has("search") && std::find(guidances.begin(), guidances.end(), eval::GuidanceMode::Search) == guidances.end())
+        guidances.push_back(eval::GuidanceMode::Search);
+    return guidances;
+}
+
+// results.md (the tables, under the warnings and the goals left out), episodes.csv and the plots.
+void writeEvalResults(const eval::EvalResult& r, const std::vector<std::string>& warnings, const std::string& out) {
+    std::string md = r.markdown();
+    if (!r.skippedGoals.empty()) {
+        std::string list;
+        for (const auto& g : r.skippedGoals) list += (list.empty() ? "" : ", ") + g;
+        md = "> Not evaluated (no ground-truth pose on this cohort's patients): " + list + ".\n\n" + md;
+    }
+    for (const auto& w : warnings) md = "> **Warning:** " + w + ".\n\n" + md;
+    std::printf("\n%s", md.c_str());
+    writeFileAtomic(out + "/results.md", md);
+    writeFileAtomic(out + "/episodes.csv", r.csv());
+    r.writePlots(out + "/errors_");
+}
+
+} // namespace
+
+int cmdEval(const std::vector<std::string>& argv) {
+    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
+                                "cross-views", "cross-steps", "goal-file", "guidance"},
+                         {"help", "search", "resume", "as-trainer"});
+    if (args.has("help")) {
+        std::cout << kEvalUsage;
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("out")) throw UsageError("eval needs --out DIR");
+    eval::EvalConfig c = evalConfigOf(args);
+    std::vector<eval::NamedPolicy> policies;
+    rl::setTorchThreads(1);
+    // The environment of the first model's training run (episode length, action scale); every
+    // model compared on the same episodes must share the action scale.
+    std::optional<std::array<double, 5>> actionScale;
+    bool haveEnv = false;
+    std::vector<std::string> warnings;  // models trained on another anatomy version
+    // The evaluation's journal knows the model files by the bytes that were loaded (a training
+    // run rewrites its model.teemodel: the same path may hold another model on --resume).
+    Json modelFiles = Json::object();
+    auto fileDigest = [](const std::string& path) {
+        std::ifstream in(path, std::ios::binary);
+        const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+        return Json{{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()}, {"digest", Digest().add(bytes.data(), bytes.size()).hex()}};
+    };
+    auto load = [&](const std::string& path, const char* option) {
+        rl::ModelInfo info;
+        const Json digest = fileDigest(path);
+        std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &info);
+        if (fileDigest(path) != digest)
+            throw Error(path + ": the file changed while it was read (is a training run writing it?); evaluate a copy of it");
+        modelFiles[option].push_back(digest);
+        if (info.actionScale) {
+            if (actionScale && *actionScale != *info.actionScale)
+                throw Error(path + ": trained with another action scale than the other models; they cannot share episodes");
+            actionScale = info.actionScale;
+        }
+        // Observations rendered as in the model's training run (its simulator config); the
+        // patients are this build's, so a model of another anatomy version gets a warning.
+        const usim::SimulatorConfig& sim = info.simulator;
+        if (const std::string w = info.anatomyWarning(); !w.empty()) {
+            std::cerr << "tee-cli: warning: " << w << "\n";
+            warnings.push_back(w);
+        }
+        if (!haveEnv) {
+            evaluateAsTrained(c, info, !args.has("cross-views"));
+            haveEnv = true;
+        } else if (agent->config().observationSize != c.env.observationSize) {
+            throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
+        } else if (sim.toJson() != c.sim.toJson()) {
+            throw Error(path + ": trained with another simulator configuration than the other models (polar grid \"" +
+                        sim.sector.polarGrid + "\" vs \"" + c.sim.sector.polarGrid + "\"); evaluate them apart");
+        }
+        return std::make_pair(agent, info);
+    };
+    // A model of another anatomy version is marked in its rows too (beside the warning above the tables).
+    auto marked = [](std::string name, const rl::ModelInfo& info) {
+        const int v = info.anatomyVersion;
+        return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
+    };
+    if ((args.has("search") || args.has("guidance") || args.has("as-trainer")) && !args.has("model"))
+        throw UsageError("--search, --guidance and --as-trainer need --model");
+    const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
+    if (args.has("model")) {
+        const std::vector<std::string> paths = args.getList("model");
+        if (paths.empty()) throw UsageError("--model needs a file");
+        for (const auto& path : paths) {
+            auto [agent, info] = load(path, "model");
+            if (!agent->goalConditioned())
+                throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
+            // Several models: each row names its file.
+            const std::string name = marked(
+                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), info);
+            const SharedModel model{agent};
+            const eval::MeterFn meter = modelMeter(model, info);
+            for (const eval::GuidanceMode g : guidances) {
+                if (g == eval::GuidanceMode::Actor) {
+                    policies.push_back(modelPolicy(name, {{"", model}}));
+                } else {
+                    const double nearScore = searchFromScoreOf(g, info, "--guidance hybrid");
+                    policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
+                }
+                policies.back().meter = meter;
+            }
+            if (args.has("as-trainer")) {
+                const std::optional<eval::GoalConfidence>& cal = info.calibration;
+                for (const eval::GuidanceMode g : guidances) {
+                    const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, info, "--guidance hybrid") : 0;
+                    const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
+                    // The same suggestions ungated but stopping at the goal: what the gating costs.
+                    policies.push_back(modelPolicy(row + " stopping at the goal", {{"", model}}, g, nearScore));
+                    policies.back().stopAtGoal = true;
+                    policies.back().meter = meter;
+                    policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));
+                    policies.back().meter = meter;
+                }
+            }
+        }
+    }
+    if (args.has("baselines")) {
+        std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
+        std::vector<std::string> order;
+        for (const auto& path : args.getList("baselines")) {
+            auto [agent, info] = load(path, "baselines");
+            const std::string kind = marked(agent->config().preset, info), view = info.view;
+            if (agent->goalConditioned() || view.empty())
+                throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
+            if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
+            if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
+            byKind[kind][view] = SharedModel{agent};
+        }
+        for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind]));
+    }
+    c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
+    policies.push_back(eval::stayStillPolicy());
+    policies.push_back(eval::randomPolicy());
+    try {
+        c.validate();
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    const std::string out = args.get("out");
+    fs::create_directories(out);
+    eval::EvalJournal journal{out + "/journal.jsonl", modelFiles, args.has("resume")};
+    eval::EvalResult r;
+    try {
+        r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); }, &journal);
+    } catch (const eval::GoalTypeError& e) {
+        throw UsageError(std::string(e.what()) + "; goal types: " + eval::goalTypeList());
+    } catch (const eval::JournalMismatchError& e) {
+        throw UsageError(e.what());
+    }
+    writeEvalResults(r, warnings, out);
+    std::printf("\nwritten: %s/results.md, %s/episodes.csv, %s/errors_*.png\n", out.c_str(), out.c_str(), out.c_str());
+    return 0;
+}
+
+} // namespace teesim::app

@@ -1,0 +1,139 @@
+// tee-cli simulate: a B-mode image, its label image and the pose JSON.
+
+#include "commands.h"
+
+#include "cli_args.h"
+#include "cli_common.h"
+#include "common/error.h"
+#include "common/json_util.h"
+#include "anatomy/cohort.h"
+#include "anatomy/nifti_io.h"
+#include "anatomy/segmentation_export.h"
+#include "anatomy/segmentation_import.h"
+#include "anatomy/tissue_table.h"
+#include "usim/benchmark.h"
+#include "usim/image_io.h"
+#include "usim/simulator.h"
+#include "views/view_planner.h"
+#include "probe/kinematics.h"
+#include "common/atomic_file.h"
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace teesim::app {
+
+const char* const kSimulateUsage =
+    "usage: tee-cli simulate [patient options] (--view ID | --all-views | --state A,R,O,F,L) [options]\n"
+    "\n"
+    "Renders the simulated TEE image at a standard view or an explicit probe state and writes\n"
+    "<prefix>_bmode.png, <prefix>_labels.png (pixel = label ID), <prefix>_overlay.png and <prefix>.json.\n"
+    "\n"
+    "patient options:\n%s"
+    "options:\n"
+    "  --view ID           a view of the library (tee-cli plan lists them): me_4ch, me_2ch, tg_mid_sax,\n"
+    "                      ue_aortic_arch_lax, ... (or its name: 'ME 4CH', 'TG Mid SAX', ...)\n"
+    "  --all-views         every standard view, plus a montage (views.png)\n"
+    "  --state A,R,O,F,L   advance mm, rotation deg, omniplane deg, anteflex deg, lateral flex deg\n"
+    "  --size WxH          output size, 64..512 each [256x256]\n"
+    "  --seed N            noise seed [0]\n"
+    "  --out DIR           output folder [out/simulate]\n"
+    "  --prefix NAME       file-name prefix [the view id, or 'state']\n";
+
+
+int cmdSimulate(const std::vector<std::string>& argv) {
+    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix"}), {"all-views", "help"});
+    if (args.has("help")) {
+        std::cout << withPatientOptions(kSimulateUsage);
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    const int modes = int(args.has("view")) + int(args.has("all-views")) + int(args.has("state"));
+    if (modes != 1) throw UsageError("give exactly one of --view, --all-views or --state");
+    int width = 256, height = 256;
+    if (args.has("size")) app::parseSize(args.get("size"), width, height, 64, 512);
+    const uint64_t seed = uint64_t(args.getInt("seed", 0, 0, 1L << 62));
+    const std::string outDir = args.get("out", "out/simulate");
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    std::vector<const views::ViewDefinition*> wanted;
+    if (args.has("view")) wanted.push_back(&catalogue.find(args.get("view")));
+    if (args.has("all-views"))
+        for (const auto& v : catalogue.views()) wanted.push_back(&v);
+    const probe::ProbeState explicitState = args.has("state") ? parseState(args.get("state")) : probe::ProbeState{};
+
+    const LoadedPatient lp = loadPatient(args);
+    fs::create_directories(outDir);
+    const usim::Simulator sim(lp.patient);
+    const views::ViewPlanner planner(*lp.patient);
+    const auto& tissues = anatomy::TissueTable::defaultTable();
+
+    struct Job {
+        std::string prefix, viewId, caption;
+        probe::ProbeState state;
+    };
+    std::vector<Job> jobs;
+    for (const auto* v : wanted) {
+        const views::PlannedView pv = planner.plan(*v);
+        if (!pv.available()) {
+            std::cerr << "tee-cli: " << v->name << " is unavailable for " << lp.patient->id() << ": " << pv.reason << "\n";
+            if (!args.has("all-views")) return 1;
+            continue;
+        }
+        if (!pv.ok()) std::cerr << "tee-cli: note: " << v->name << " is unreachable for " << lp.patient->id() << " (" << pv.reason << "); rendering the closest pose\n";
+        jobs.push_back({args.get("prefix", "") .empty() || wanted.size() > 1 ? v->id : args.get("prefix"), v->id, v->name, pv.state});
+    }
+    if (args.has("state")) {
+        const probe::ProbeState s = planner.kinematics().limits().clamp(explicitState);
+        if (!(s == explicitState)) std::cerr << "tee-cli: note: state clamped to the probe limits: " << probe::toString(s) << "\n";
+        jobs.push_back({args.get("prefix", "state"), "", "state", s});
+    }
+    std::vector<cv::Mat> tiles;
+    std::vector<std::string> captions;
+    for (const Job& job : jobs) {
+        const probe::ProbePose pose = planner.kinematics().forward(job.state);
+        const usim::UltrasoundImage img = sim.render(pose.plane, width, height, seed);
+        const cv::Mat overlay = usim::labelOverlay(img.bmode, img.labels, tissues);
+        const std::string base = (fs::path(outDir) / job.prefix).string();
+        usim::writePngAtomic(base + "_bmode.png", img.bmode);
+        usim::writePngAtomic(base + "_labels.png", img.labels);
+        usim::writePngAtomic(base + "_overlay.png", overlay);
+        const usim::SectorLayout layout = usim::SectorLayout::make(sim.config().sector, width, height);
+        Json j = {{"patient", lp.patient->id()}, {"source", lp.source}, {"view", job.viewId}, {"state", stateJson(job.state)},
+                  {"plane", planeJson(pose.plane)}, {"pressed_on_wall", pose.pressedOnWall},
+                  {"image", {{"width", width}, {"height", height}, {"mm_per_pixel", layout.mmPerPixel},
+                             {"sector_angle_deg", sim.config().sector.sectorAngleDeg}, {"depth_mm", sim.config().sector.depthMm},
+                             {"seed", seed}}},
+                  {"files", {{"bmode", base + "_bmode.png"}, {"labels", base + "_labels.png"}, {"overlay", base + "_overlay.png"}}}};
+        writeFileAtomic(base + ".json", j.dump(2) + "\n");
+        std::cout << (job.viewId.empty() ? "state" : job.caption) << ": " << base << "_bmode.png, _labels.png, _overlay.png, .json\n";
+        cv::Mat bgr;
+        cv::cvtColor(img.bmode, bgr, cv::COLOR_GRAY2BGR);
+        tiles.push_back(bgr);
+        tiles.push_back(overlay);
+        captions.push_back(job.caption + " B-mode");
+        captions.push_back(job.caption + " labels");
+    }
+    if (jobs.size() > 1) {
+        const std::string path = (fs::path(outDir) / "views.png").string();
+        usim::writePngAtomic(path, usim::montage(tiles, captions, 4));
+        std::cout << "montage of " << jobs.size() << " views: " << path << "\n";
+    }
+    return 0;
+}
+
+} // namespace teesim::app
