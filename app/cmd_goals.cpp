@@ -4,7 +4,7 @@
 #include "common/error.h"
 #include "common/thread_pool.h"
 #include "env/patient_bank.h"
-#include "training/custom_goals.h"
+#include "curriculum/custom_goals.h"
 #include "views/view_catalogue.h"
 
 #include <cstdio>
@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 namespace {
 
 struct PatientGoals {
-    std::vector<training::CustomGoal> goals;
+    std::vector<curriculum::CustomGoal> goals;
     std::vector<cv::Mat> images;
     std::vector<std::string> skipped;  // "view (why)"
 };
@@ -36,15 +36,15 @@ PatientGoals patientGoals(const env::PatientBank& bank, const std::string& cohor
             out.skipped.push_back(v->name + " (" + (problem != ctx->viewProblems.end() ? problem->second : "not planned") + ")");
             continue;
         }
-        training::CustomGoal g;
+        curriculum::CustomGoal g;
         g.name = v->name + " " + patientId;
         g.cohort = cohort;
         g.patient = patientId;
         g.pose = state->second;
         g.view = v->id;
         out.goals.push_back(g);
-        out.images.push_back(ctx->simulator->renderBmode(ctx->kinematics->forward(state->second).plane, training::kBookmarkImagePx,
-                                                         training::kBookmarkImagePx, 0));
+        out.images.push_back(ctx->simulator->renderBmode(ctx->kinematics->forward(state->second).plane, curriculum::kBookmarkImagePx,
+                                                         curriculum::kBookmarkImagePx, 0));
     }
     return out;
 }
@@ -107,7 +107,7 @@ int cmdGoals(const std::vector<std::string>& argv) {
     ThreadPool pool(threads - 1);
     pool.parallelFor(int(ids.size()), [&](int i) { perPatient[size_t(i)] = patientGoals(bank, cohort->config().name, ids[size_t(i)], viewList); });
 
-    std::vector<training::CustomGoal> all;
+    std::vector<curriculum::CustomGoal> all;
     std::vector<cv::Mat> images;
     size_t skipped = 0;
     for (size_t i = 0; i < ids.size(); ++i) {
@@ -117,9 +117,9 @@ int cmdGoals(const std::vector<std::string>& argv) {
         skipped += perPatient[i].skipped.size();
     }
     if (all.empty()) throw Error("no patient of the split can show any of the views named; nothing written");
-    training::CustomGoals goals;
+    curriculum::CustomGoals goals;
     goals.path = out;
-    training::addCustomGoals(goals, std::move(all), images);
+    curriculum::addCustomGoals(goals, std::move(all), images);
     std::printf("%zu goals on %zu patients of the %s cohort's %s split (%zu left out) -> %s\n", goals.goals.size(), ids.size(),
                 cohort->config().name.c_str(), split.c_str(), skipped, out.c_str());
     return 0;

@@ -4,7 +4,7 @@
 #include "common/error.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
-#include "training/curriculum.h"
+#include "curriculum/curriculum.h"
 
 #include <QFileInfo>
 #include <QGuiApplication>
@@ -56,7 +56,7 @@ int cmdReport(const std::vector<std::string>& argv) {
     o.trainee = args.get("trainee");
     o.outPath = args.get("out");
     std::vector<std::string> errors;
-    o.curricula = training::loadCurricula(args.has("curricula") ? args.getList("curricula") : progress::defaultCurriculaDirs(), errors);
+    o.curricula = curriculum::loadCurricula(args.has("curricula") ? args.getList("curricula") : progress::defaultCurriculaDirs(), errors);
     for (const auto& e : errors) std::fprintf(stderr, "tee-cli report: curriculum not used: %s\n", e.c_str());
     const report::ReportResult r = report::writeInstructorReport(db, o);
     std::printf("report of %s: %d sessions, %d attempts, %d pages -> %s\n", o.trainee.c_str(), r.sessions, r.attempts, r.pages, o.outPath.c_str());

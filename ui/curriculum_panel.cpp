@@ -115,7 +115,7 @@ CurriculumPanel::CurriculumPanel(QWidget* parent) : QWidget(parent) {
     connect(m_replay, &QPushButton::clicked, this, [this] { Q_EMIT replayRequested(); });
 }
 
-void CurriculumPanel::setCurricula(const std::vector<training::Curriculum>& curricula, const QStringList& loadErrors) {
+void CurriculumPanel::setCurricula(const std::vector<curriculum::Curriculum>& curricula, const QStringList& loadErrors) {
     m_curricula = curricula;
     {
         const QSignalBlocker block(m_curriculum);
@@ -129,7 +129,7 @@ void CurriculumPanel::setCurricula(const std::vector<training::Curriculum>& curr
     setStandings({});
 }
 
-const training::Curriculum* CurriculumPanel::curriculum() const {
+const curriculum::Curriculum* CurriculumPanel::curriculum() const {
     const int i = m_curriculum->currentIndex();
     return i >= 0 && i < int(m_curricula.size()) ? &m_curricula[size_t(i)] : nullptr;
 }
@@ -158,11 +158,11 @@ void CurriculumPanel::selectTask(int index) { m_tasks->setCurrentRow(index); }
 QString CurriculumPanel::taskText(int index) const {
     const auto* c = curriculum();
     if (!c || index < 0 || index >= int(c->tasks.size())) return {};
-    const training::CurriculumTask& t = c->tasks[size_t(index)];
+    const curriculum::CurriculumTask& t = c->tasks[size_t(index)];
     const TaskStanding s = index < int(m_standings.size()) ? m_standings[size_t(index)] : TaskStanding{};
     const bool passed = assessment() ? s.passedAssessment : (s.passedPractice || s.passedAssessment);
     QString mark = passed ? QStringLiteral("✓") : s.attempts > 0 ? QStringLiteral("✗") : QStringLiteral("·");
-    QString text = QStringLiteral("%1 %2. %3").arg(mark).arg(index + 1).arg(QString::fromStdString(training::taskTitle(t)));
+    QString text = QStringLiteral("%1 %2. %3").arg(mark).arg(index + 1).arg(QString::fromStdString(curriculum::taskTitle(t)));
     if (!t.guidance) text += QStringLiteral(" (unguided)");
     if (s.attempts > 0)
         text += QStringLiteral("\n      best %1 mm / %2°, %3 attempt%4")
@@ -218,7 +218,7 @@ QString CurriculumPanel::progressText() const {
         .arg(passed)
         .arg(c->tasks.size())
         .arg(assessment() ? QStringLiteral(" in assessment") : QString())
-        .arg(next >= 0 ? QString::fromStdString(training::taskTitle(c->tasks[size_t(next)])) : QStringLiteral("none, the curriculum is complete"));
+        .arg(next >= 0 ? QString::fromStdString(curriculum::taskTitle(c->tasks[size_t(next)])) : QStringLiteral("none, the curriculum is complete"));
 }
 
 void CurriculumPanel::setDatabaseStatus(const QString& text, bool problem) {

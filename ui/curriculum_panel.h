@@ -4,7 +4,7 @@
 // the task bar above the images while a task runs (its time left, "This is my view", the result).
 // Both are views: the trainer window runs the tasks and stores the attempts.
 
-#include "training/curriculum.h"
+#include "curriculum/curriculum.h"
 
 #include <QWidget>
 
@@ -24,7 +24,7 @@ struct TaskStanding {
     int attempts = 0;
     bool passedPractice = false;
     bool passedAssessment = false;
-    double bestPositionMm = 0, bestAngleDeg = 0;  // of the best attempt (training::betterScore; when attempts > 0)
+    double bestPositionMm = 0, bestAngleDeg = 0;  // of the best attempt (curriculum::betterScore; when attempts > 0)
 };
 
 class CurriculumPanel : public QWidget {
@@ -32,10 +32,10 @@ class CurriculumPanel : public QWidget {
 public:
     explicit CurriculumPanel(QWidget* parent = nullptr);
 
-    void setCurricula(const std::vector<training::Curriculum>& curricula, const QStringList& loadErrors);
-    const std::vector<training::Curriculum>& curricula() const { return m_curricula; }
+    void setCurricula(const std::vector<curriculum::Curriculum>& curricula, const QStringList& loadErrors);
+    const std::vector<curriculum::Curriculum>& curricula() const { return m_curricula; }
     // The chosen curriculum (nullptr when none is loaded).
-    const training::Curriculum* curriculum() const;
+    const curriculum::Curriculum* curriculum() const;
     void setCurriculum(const QString& id);
 
     QString trainee() const;
@@ -69,7 +69,7 @@ Q_SIGNALS:
     void replayRequested();
 
 private:
-    std::vector<training::Curriculum> m_curricula;
+    std::vector<curriculum::Curriculum> m_curricula;
     std::vector<TaskStanding> m_standings;
     QLineEdit* m_trainee = nullptr;
     QComboBox* m_curriculum = nullptr;

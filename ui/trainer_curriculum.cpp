@@ -13,7 +13,7 @@
 #include "common/error.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
-#include "training/expert_path.h"
+#include "curriculum/expert_path.h"
 #include "video/navigation_video.h"
 
 #include <QCheckBox>
@@ -40,7 +40,7 @@ QString modeName(bool assessment) { return assessment ? QStringLiteral("assessme
 void TrainerWindow::setCurriculaDirs(const QStringList& dirs) {
     std::vector<std::string> paths, messages;
     for (const QString& dir : dirs) paths.push_back(dir.toStdString());
-    const std::vector<training::Curriculum> all = training::loadCurricula(paths, messages);
+    const std::vector<curriculum::Curriculum> all = curriculum::loadCurricula(paths, messages);
     QStringList errors;
     for (const auto& m : messages) errors << QString::fromStdString(m);
     m_curriculumPanel->setCurricula(all, errors);
@@ -114,7 +114,7 @@ void TrainerWindow::endSession() {
 }
 
 // The database session for the panel's trainee, curriculum and mode (a new one when they change).
-int64_t TrainerWindow::sessionFor(const training::Curriculum& c, bool assessment) {
+int64_t TrainerWindow::sessionFor(const curriculum::Curriculum& c, bool assessment) {
     if (!m_db || m_db->readOnly()) return 0;
     const std::string key = m_curriculumPanel->trainee().toStdString() + "\n" + c.id + "\n" + modeName(assessment).toStdString();
     if (m_sessionId && key == m_sessionKey) return m_sessionId;
@@ -126,7 +126,7 @@ int64_t TrainerWindow::sessionFor(const training::Curriculum& c, bool assessment
 }
 
 void TrainerWindow::refreshStandings() {
-    const training::Curriculum* c = m_curriculumPanel->curriculum();
+    const curriculum::Curriculum* c = m_curriculumPanel->curriculum();
     if (!c) return;
     std::vector<progress::AttemptRecord> history;
     const std::string trainee = m_curriculumPanel->trainee().toStdString();
@@ -146,7 +146,7 @@ void TrainerWindow::refreshStandings() {
         const int i = c->taskIndex(a.taskId);
         if (i < 0) continue;  // a task since removed from the curriculum
         TaskStanding& s = standings[size_t(i)];
-        if (!best[size_t(i)] || training::betterScore(a.score, best[size_t(i)]->score)) {
+        if (!best[size_t(i)] || curriculum::betterScore(a.score, best[size_t(i)]->score)) {
             best[size_t(i)] = &a;
             s.bestPositionMm = a.score.finalError.positionMm;
             s.bestAngleDeg = a.score.finalError.angleDeg;
@@ -165,13 +165,13 @@ void TrainerWindow::useCohort(const std::string& name) {
 }
 
 void TrainerWindow::startTask(int index) {
-    const training::Curriculum* c = m_curriculumPanel->curriculum();
+    const curriculum::Curriculum* c = m_curriculumPanel->curriculum();
     if (!c || index < 0 || index >= int(c->tasks.size()) || m_task || m_replay) return;
     if (m_curriculumPanel->trainee().isEmpty() && m_db) {
         showError(QStringLiteral("Who is training?"), QStringLiteral("Enter your name in the curriculum panel: your progress is kept under it."));
         return;
     }
-    const training::CurriculumTask& t = c->tasks[size_t(index)];
+    const curriculum::CurriculumTask& t = c->tasks[size_t(index)];
     try {
         useCohort(c->cohort);
     } catch (const std::exception& e) {
@@ -186,14 +186,14 @@ void TrainerWindow::startTask(int index) {
     m_task->assessment = m_curriculumPanel->assessment();
     m_curriculumPanel->setRunning(true);
     setSessionControlsEnabled(false);
-    m_taskBar->showTask(QString::fromStdString(training::taskTitle(t)), QStringLiteral("loading patient %1…").arg(QString::fromStdString(t.patient)), t.timeLimitS);
+    m_taskBar->showTask(QString::fromStdString(curriculum::taskTitle(t)), QStringLiteral("loading patient %1…").arg(QString::fromStdString(t.patient)), t.timeLimitS);
     showPatientAndTemplate(t.patient, t.templatePatient);
     tryBeginTask();
 }
 
 void TrainerWindow::tryBeginTask() {
     if (!m_task || m_task->started) return;
-    const training::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
+    const curriculum::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
     if (!shownPatientAndTemplate(t.patient, t.templatePatient)) return;
     auto refuse = [&](const QString& why) {
         showError(QStringLiteral("Cannot start the task"), why);
@@ -205,7 +205,7 @@ void TrainerWindow::tryBeginTask() {
     if (goal == m_ctx->viewStates.end() || (m_templateCtx && !m_templateCtx->viewStates.count(t.goalView)))
         return refuse(QString::fromStdString(t.goalView + " cannot be shown for patient " + t.patient));
     probe::ProbeState start;
-    if (t.start == training::kNeutralStart) {
+    if (t.start == curriculum::kNeutralStart) {
         const auto lo = m_ctx->limits.lower(), hi = m_ctx->limits.upper();
         const auto me4 = m_ctx->viewStates.find("me_4ch");
         start = probe::ProbeState{me4 != m_ctx->viewStates.end() ? me4->second.advanceMm : 0.5 * (lo[0] + hi[0]), 0, 0, 0, 0};
@@ -237,11 +237,11 @@ void TrainerWindow::tryBeginTask() {
     r.goalState = goal->second;
     m_task->started = true;
     m_task->startS = m_clock();
-    training::TrajectorySample first;
+    curriculum::TrajectorySample first;
     first.state = m_state;
     first.tipMm = m_ctx->kinematics->forward(m_state).plane.originMm;
     r.trajectory.push_back(first);
-    m_taskBar->showTask(QString::fromStdString(training::taskTitle(t)),
+    m_taskBar->showTask(QString::fromStdString(curriculum::taskTitle(t)),
                         m_task->assessment ? QStringLiteral("assessment: no guidance, errors hidden")
                         : t.guidance       ? QStringLiteral("practice")
                                            : QStringLiteral("practice without guidance"),
@@ -302,7 +302,7 @@ void TrainerWindow::recordInput(const probe::ProbeState& before, const probe::Pr
     int changed = 0, dof = -1;
     for (int i = 0; i < probe::ProbeState::kDof; ++i)
         if (a[size_t(i)] != b[size_t(i)]) ++changed, dof = i;
-    training::TrajectorySample s;
+    curriculum::TrajectorySample s;
     s.tS = m_clock() - m_task->startS;
     s.state = after;
     s.tipMm = m_ctx->kinematics->forward(after).plane.originMm;
@@ -317,7 +317,7 @@ void TrainerWindow::recordInput(const probe::ProbeState& before, const probe::Pr
 void TrainerWindow::recordGuidance(const std::optional<std::array<double, 5>>& g) {
     if (!taskRunning() || g == m_task->lastGuidance) return;
     m_task->lastGuidance = g;
-    training::TrajectorySample s = m_task->record.trajectory.back();
+    curriculum::TrajectorySample s = m_task->record.trajectory.back();
     s.tS = m_clock() - m_task->startS;
     s.inputDof = -1;
     s.autopilot = false;
@@ -326,11 +326,11 @@ void TrainerWindow::recordGuidance(const std::optional<std::array<double, 5>>& g
 }
 
 void TrainerWindow::submitView() {
-    if (taskRunning()) endTask(training::AttemptEnd::Submitted);
+    if (taskRunning()) endTask(curriculum::AttemptEnd::Submitted);
 }
 
 void TrainerWindow::giveUpTask() {
-    if (taskRunning()) endTask(training::AttemptEnd::Abandoned);
+    if (taskRunning()) endTask(curriculum::AttemptEnd::Abandoned);
     else if (m_task) {  // still loading
         m_task.reset();
         restoreAfterTask();
@@ -340,21 +340,21 @@ void TrainerWindow::giveUpTask() {
 
 void TrainerWindow::tickTask() {
     if (!taskRunning()) return;
-    const training::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
+    const curriculum::CurriculumTask& t = m_task->curriculum.tasks[size_t(m_task->index)];
     const double elapsed = m_clock() - m_task->startS;
-    if (elapsed >= t.timeLimitS) return endTask(training::AttemptEnd::TimedOut);
+    if (elapsed >= t.timeLimitS) return endTask(curriculum::AttemptEnd::TimedOut);
     m_taskBar->setRemaining(t.timeLimitS - elapsed);
 }
 
-void TrainerWindow::endTask(training::AttemptEnd end) {
-    const training::CurriculumTask t = m_task->curriculum.tasks[size_t(m_task->index)];
+void TrainerWindow::endTask(curriculum::AttemptEnd end) {
+    const curriculum::CurriculumTask t = m_task->curriculum.tasks[size_t(m_task->index)];
     progress::AttemptRecord r = std::move(m_task->record);
-    const double seconds = end == training::AttemptEnd::TimedOut ? t.timeLimitS : std::min(m_clock() - m_task->startS, t.timeLimitS);
+    const double seconds = end == curriculum::AttemptEnd::TimedOut ? t.timeLimitS : std::min(m_clock() - m_task->startS, t.timeLimitS);
     // Against the planned (expert) pose, from the probe's state now (not the last frame shown).
     const probe::PoseError error =
         probe::poseError(m_ctx->kinematics->forward(m_state).plane, m_ctx->kinematics->forward(r.goalState).plane);
-    r.score = training::scoreAttempt(t, training::kinematicMetrics(r.trajectory, seconds), error, end);
-    const training::Curriculum curriculum = m_task->curriculum;
+    r.score = curriculum::scoreAttempt(t, curriculum::kinematicMetrics(r.trajectory, seconds), error, end);
+    const curriculum::Curriculum curriculum = m_task->curriculum;
     const bool assessment = m_task->assessment;
     m_task.reset();
     QString saved;
@@ -471,7 +471,7 @@ void TrainerWindow::setReplayMoment(int index) {
     const auto& t = m_replay->record.trajectory;
     index = std::clamp(index, 0, int(t.size()) - 1);
     m_replay->index = index;
-    const training::TrajectorySample& s = t[size_t(index)];
+    const curriculum::TrajectorySample& s = t[size_t(index)];
     setState(s.state);
     if (s.guidance) showGuidance(*s.guidance, QStringLiteral("recorded guidance"));
     else clearGuidance(m_replay->record.guidance ? QStringLiteral("No guidance was shown at this moment.") : QStringLiteral("The attempt was made without guidance."));
@@ -595,7 +595,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
         const std::string view = m_goalBox->currentData().toString().toStdString();
         goalCtx = goalImageContext(view);
         goalImage = goalImageState(view, *m_goalState);
-        training::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return training::exactHintAction(s, goal, m_step); };
+        curriculum::Guide guide = [this, goal = *m_goalState](const probe::ProbeState& s) { return curriculum::exactHintAction(s, goal, m_step); };
         if (m_agent && !m_exactHint) {
             const int side = m_agent->config().observationSize;
             const cv::Mat goalObs = goalObservation(side);
@@ -606,7 +606,7 @@ QString TrainerWindow::recordVideo(const QString& path, QString* written) {
             };
         }
         QGuiApplication::setOverrideCursor(Qt::WaitCursor);
-        const training::ExpertPath run = training::autopilotPath(*m_ctx->kinematics, m_ctx->limits, m_state, goalPose, guide, m_step, m_autoLimit);
+        const curriculum::ExpertPath run = curriculum::autopilotPath(*m_ctx->kinematics, m_ctx->limits, m_state, goalPose, guide, m_step, m_autoLimit);
         QGuiApplication::restoreOverrideCursor();
         const probe::ImagePlane goalPlane = m_ctx->kinematics->forward(goalPose).plane;
         for (size_t i = 0; i < run.states.size(); ++i) {

@@ -72,11 +72,11 @@ QToolButton* TrainerWindow::buildCustomGoalButton(QWidget* parent) {
 void TrainerWindow::loadCustomGoalsFile() {
     const std::string path = progress::defaultGoalsPath();
     try {
-        m_customGoals = training::loadCustomGoals(path);
+        m_customGoals = curriculum::loadCustomGoals(path);
         m_customGoalsError.clear();
     } catch (const std::exception& e) {
         // Kept as it is on disk: saving is refused until the file is mended or moved.
-        m_customGoals = training::CustomGoals{};
+        m_customGoals = curriculum::CustomGoals{};
         m_customGoals.path = path;
         m_customGoalsError = QString::fromUtf8(e.what());
         statusBar()->showMessage(QStringLiteral("Saved goals not loaded: %1").arg(m_customGoalsError), 30000);
@@ -135,15 +135,15 @@ bool TrainerWindow::saveCurrentAsGoal(const QString& name, QString* error) {
     } catch (const Error&) {
         return fail(QStringLiteral("Goals are saved on the cohort's patients; %1 was opened from a file.").arg(QString::fromStdString(m_patientId)));
     }
-    training::CustomGoal g;
+    curriculum::CustomGoal g;
     g.name = name.toStdString();
     g.cohort = cohort;
     g.patient = m_patientId;
     g.pose = m_state;
     try {
         const cv::Mat image =
-            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, training::kBookmarkImagePx, training::kBookmarkImagePx, 0);
-        training::addCustomGoal(m_customGoals, g, image);
+            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, curriculum::kBookmarkImagePx, curriculum::kBookmarkImagePx, 0);
+        curriculum::addCustomGoal(m_customGoals, g, image);
     } catch (const std::exception& e) {
         return fail(QString::fromUtf8(e.what()));
     }
@@ -158,15 +158,15 @@ bool TrainerWindow::openGoalImage(const QString& path, QString* error) {
         return false;
     };
     if (const QString refusal = customGoalsRefusal(); !refusal.isEmpty()) return fail(refusal);
-    training::CustomGoal g;
+    curriculum::CustomGoal g;
     try {
-        const cv::Mat image = training::readGoalImage(path.toStdString());  // refuses before anything changes
-        std::string base = QFileInfo(path).completeBaseName().left(int(training::kMaxGoalNameChars) - 4).toStdString();
+        const cv::Mat image = curriculum::readGoalImage(path.toStdString());  // refuses before anything changes
+        std::string base = QFileInfo(path).completeBaseName().left(int(curriculum::kMaxGoalNameChars) - 4).toStdString();
         if (base.empty()) base = "image";
         g.name = base;
         for (int n = 2; m_customGoals.find(g.name); ++n) g.name = base + " " + std::to_string(n);
         g.source = QFileInfo(path).absoluteFilePath().toStdString();
-        g = training::addCustomGoal(m_customGoals, g, image);
+        g = curriculum::addCustomGoal(m_customGoals, g, image);
     } catch (const std::exception& e) {
         return fail(QString::fromUtf8(e.what()));
     }
@@ -176,7 +176,7 @@ bool TrainerWindow::openGoalImage(const QString& path, QString* error) {
 }
 
 void TrainerWindow::selectCustomGoal(const QString& name) {
-    const training::CustomGoal* g = m_customGoals.find(name.toStdString());
+    const curriculum::CustomGoal* g = m_customGoals.find(name.toStdString());
     if (!g) {
         showError(QStringLiteral("Goal not found"), QStringLiteral("No saved goal is named \"%1\".").arg(name));
         return selectGoal(QString());
@@ -187,7 +187,7 @@ void TrainerWindow::selectCustomGoal(const QString& name) {
     }
     cv::Mat image;
     try {
-        image = training::readGoalImage(m_customGoals.imagePath(*g));
+        image = curriculum::readGoalImage(m_customGoals.imagePath(*g));
     } catch (const std::exception& e) {
         showError(QStringLiteral("Cannot use this goal image"), QString::fromUtf8(e.what()));
         return selectGoal(QString());

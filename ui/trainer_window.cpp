@@ -13,7 +13,7 @@
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
 #include "usim/image_io.h"
-#include "training/expert_path.h"
+#include "curriculum/expert_path.h"
 #include "views/view_catalogue.h"
 
 #include "anatomy/nifti_io.h"
@@ -654,7 +654,7 @@ void TrainerWindow::requestGuidance() {
             hold.kind = eval::ShownKind::HoldStill;
             showPipelineGuidance(hold, QStringLiteral("exact hint"));
         } else {
-            showGuidance(training::exactHintAction(m_state, *m_goalState, m_step), QStringLiteral("exact hint"));
+            showGuidance(curriculum::exactHintAction(m_state, *m_goalState, m_step), QStringLiteral("exact hint"));
         }
         ++m_guidanceUpdates;
         return;
@@ -801,7 +801,7 @@ QString TrainerWindow::shortcutHelp() {
 
 void TrainerWindow::onPatientLoaded() {
     const Loaded loaded = m_loadWatcher.result();
-    if (taskRunning() && loaded.ctx) endTask(training::AttemptEnd::Abandoned);  // another patient replaces the task's
+    if (taskRunning() && loaded.ctx) endTask(curriculum::AttemptEnd::Abandoned);  // another patient replaces the task's
     if (replaying() && loaded.ctx) stopReplay();
     // A load asked for meanwhile starts after this one is shown (a timer event comes after the
     // repaint this one posts, so two patient switches never run back to back unpainted).
@@ -1030,7 +1030,7 @@ env::PatientContextPtr TrainerWindow::goalImageContext(const std::string& viewId
 }
 
 cv::Mat TrainerWindow::goalObservation(int side) const {
-    if (!m_goalImageOnly.empty()) return training::goalObservation(m_goalImageOnly, side);
+    if (!m_goalImageOnly.empty()) return curriculum::goalObservation(m_goalImageOnly, side);
     const std::string id = m_goalBox->currentData().toString().toStdString();
     const env::PatientContextPtr ctx = goalImageContext(id);
     const probe::ProbeState s = goalImageState(id, *m_goalState);
@@ -1126,7 +1126,7 @@ void TrainerWindow::updateErrors() {
         return;
     }
     // Practice: reaching the goal ends a curriculum task's attempt, as it does a free one.
-    if (reached && taskRunning() && frameCurrent) return endTask(training::AttemptEnd::Reached);
+    if (reached && taskRunning() && frameCurrent) return endTask(curriculum::AttemptEnd::Reached);
     m_errors->setText(QStringLiteral("Position %1 mm · angle %2°%3")
                           .arg(e.positionMm, 0, 'f', 1)
                           .arg(e.angleDeg, 0, 'f', 1)

@@ -13,8 +13,8 @@
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
 #include "rl/policy.h"
-#include "training/curriculum.h"
-#include "training/custom_goals.h"
+#include "curriculum/curriculum.h"
+#include "curriculum/custom_goals.h"
 
 #include <QElapsedTimer>
 #include <QFutureWatcher>
@@ -92,7 +92,7 @@ public:
     QString errorText() const;
     void selectGoal(const QString& viewId);  // "" = no goal; "goal:NAME" = a saved goal (customGoalId)
 
-    // Goals of one's own (training::CustomGoals in progress::defaultGoalsPath(), JSON with PNGs
+    // Goals of one's own (curriculum::CustomGoals in progress::defaultGoalsPath(), JSON with PNGs
     // beside it), listed in the goal menu under "Saved goals": pose goals of this patient and
     // every image-only goal.
     // "Save as goal": the current pose and image on this patient, named. Refused (false, with
@@ -307,7 +307,7 @@ private:
     void showGoalPose(const QString& goalId, const probe::ProbeState& goal);     // a pose goal: attempt, 3D, image, errors
     // Curriculum tasks (trainer_curriculum.cpp).
     struct RunningTask {
-        training::Curriculum curriculum;
+        curriculum::Curriculum curriculum;
         int index = 0;
         bool assessment = false;
         bool started = false;  // its patient and template are shown
@@ -317,7 +317,7 @@ private:
     };
     void offerFreshProgressDb(const QString& message);
     void endSession();
-    int64_t sessionFor(const training::Curriculum& c, bool assessment);
+    int64_t sessionFor(const curriculum::Curriculum& c, bool assessment);
     void refreshStandings();
     void useCohort(const std::string& name);
     // Loads the patient and template a task or replay needs (those not already shown), and
@@ -332,7 +332,7 @@ private:
     // setState for a trainee's input on one DOF (a key or a slider).
     void setStateByInput(const probe::ProbeState& s, int dof);
     void recordGuidance(const std::optional<std::array<double, 5>>& g);
-    void endTask(training::AttemptEnd end);
+    void endTask(curriculum::AttemptEnd end);
     struct Replay {
         progress::AttemptRecord record;
         bool started = false;
@@ -433,7 +433,7 @@ private:
     std::optional<progress::AttemptRecord> m_lastTaskAttempt;
     std::vector<std::pair<std::string, progress::AttemptRecord>> m_unsavedAttempts;  // (trainee, attempt) without a database
     bool m_guidanceHidden = false;
-    training::CustomGoals m_customGoals;
+    curriculum::CustomGoals m_customGoals;
     QString m_customGoalsError;  // why the goals file could not be read ("" when it was)
     cv::Mat m_goalImageOnly;     // an image-only goal's image (grey, its own size); empty otherwise
     struct GoalObservationCache {

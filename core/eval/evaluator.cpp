@@ -8,7 +8,7 @@
 #include "common/json_diff.h"
 #include "common/thread_pool.h"
 #include "eval/goal_confidence.h"
-#include "training/custom_goals.h"
+#include "curriculum/custom_goals.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -174,7 +174,7 @@ void addSplitJobs(const EvalConfig& config, const std::shared_ptr<const env::Pat
 
 // Custom goals: each on its own patient (any split), starts around the saved pose; goals
 // without a pose or on another cohort are listed in `skipped`.
-void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::PatientBank>& bank, const training::CustomGoals& goals,
+void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::PatientBank>& bank, const curriculum::CustomGoals& goals,
                    Rng& rng, std::vector<Job>& jobs, std::vector<std::string>& skipped) {
     int measurable = 0;
     for (const auto& g : goals.goals) {
@@ -532,7 +532,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     const bool splitGoals = std::any_of(config.goalTypes.begin(), config.goalTypes.end(), [](const std::string& t) { return t != "custom"; });
     const bool customGoals = std::count(config.goalTypes.begin(), config.goalTypes.end(), "custom") > 0;
     if (customGoals && !fs::exists(config.goalFile)) throw Error(config.goalFile + ": no such goals file");
-    const training::CustomGoals goals = customGoals ? training::loadCustomGoals(config.goalFile) : training::CustomGoals{};
+    const curriculum::CustomGoals goals = customGoals ? curriculum::loadCustomGoals(config.goalFile) : curriculum::CustomGoals{};
     if (splitGoals) addSplitJobs(config, bank, ids, templateImages, rng, jobs);
     EvalResult result;
     if (customGoals) addCustomJobs(config, bank, goals, rng, jobs, result.skippedGoals);

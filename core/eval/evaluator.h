@@ -88,7 +88,7 @@ struct EvalConfig {
     int crossSteps = 64;              // episode length of "cross" episodes
     std::array<double, 5> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
-    // "custom": the goals file's goals with a pose (training::CustomGoals, saved in the
+    // "custom": the goals file's goals with a pose (curriculum::CustomGoals, saved in the
     // trainer), each on its own patient, `runs` episodes from starts around it; image-only
     // goals have no ground truth to measure and are left out (listed in `skippedGoals`).
     std::string goalFile;

@@ -9,7 +9,7 @@
 //   not reach the goal. A forecast that reaches it is shown whatever else the readings say.
 //   For an image-only goal: the calibration's rule (GoalConfidence::unsure: the fitted
 //   UnsureRule, or the old quantile of the goal score), or the suggestion keeps reversing
-//   (training::GuidanceStability). No arrows; the autopilot does not move.
+//   (curriculum::GuidanceStability). No arrows; the autopilot does not move.
 // - Hold still: at the goal the arrows give way to "hold still" unless the suggested move is
 //   clearly better than holding still (its critic score at least kHoldStillMarginScore above
 //   holding still's). "At the goal" is the pose's word where the goal has one (within the
@@ -18,7 +18,7 @@
 // - Otherwise the suggestion's arrows.
 
 #include "eval/goal_confidence.h"
-#include "training/guidance_stability.h"
+#include "curriculum/guidance_stability.h"
 
 #include <array>
 #include <optional>
@@ -53,7 +53,7 @@ public:
 
 private:
     std::optional<GoalConfidence> m_calibration;
-    training::GuidanceStability m_stability;
+    curriculum::GuidanceStability m_stability;
 };
 
 // The suggestion's critic score: the search's move scores goalScore, the actor's actorScore.

@@ -2,4 +2,4 @@
 find_package(Qt6 6.4 REQUIRED COMPONENTS Core Sql)
 tee_module(progress
   SOURCES progress_db.cpp
-  LINKS tee_training Qt6::Core Qt6::Sql)
+  LINKS tee_curriculum Qt6::Core Qt6::Sql)

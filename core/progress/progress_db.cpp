@@ -108,7 +108,7 @@ QString userDataDir() {
 }
 
 std::vector<std::string> defaultCurriculaDirs() {
-    std::vector<std::string> dirs = {training::shippedCurriculaDir()};
+    std::vector<std::string> dirs = {curriculum::shippedCurriculaDir()};
     const QString user = userDataDir() + "/curricula";
     if (QDir(user).exists()) dirs.push_back(user.toStdString());
     return dirs;
@@ -312,7 +312,7 @@ int64_t ProgressDb::addAttempt(const AttemptRecord& a) {
                                   QVariant(q(stateJson(a.goalState).dump())), QVariant(m.seconds), QVariant(m.pathMm),
                                   QVariant(m.movements), QVariant(m.peakMovements), QVariant(m.idleS),
                                   QVariant(a.score.finalError.positionMm), QVariant(a.score.finalError.angleDeg),
-                                  QVariant(QString(training::toString(a.score.end))), QVariant(int(a.score.passed)),
+                                  QVariant(QString(curriculum::toString(a.score.end))), QVariant(int(a.score.passed)),
                                   QVariant(q(a.score.verdict)), QVariant(qlonglong(a.trajectory.size()))})
             query.addBindValue(v);
         if (!query.exec()) fail(m_path, "cannot store the attempt", query.lastError());
@@ -379,7 +379,7 @@ AttemptRecord attemptFrom(const QSqlQuery& r, const std::string& path) {
     a.score.finalError.positionMm = r.value(c++).toDouble();
     a.score.finalError.angleDeg = r.value(c++).toDouble();
     try {
-        a.score.end = training::parseAttemptEnd(s(r.value(c++)));
+        a.score.end = curriculum::parseAttemptEnd(s(r.value(c++)));
     } catch (const Error& e) {
         throw ProgressDbError(Kind::Corrupt, context + ": " + e.what());
     }
@@ -416,7 +416,7 @@ AttemptRecord ProgressDb::attempt(int64_t attemptId) const {
     samples.addBindValue(qlonglong(attemptId));
     if (!samples.exec()) fail(m_path, "cannot read the attempt's trajectory", samples.lastError());
     while (samples.next()) {
-        training::TrajectorySample p;
+        curriculum::TrajectorySample p;
         p.tS = samples.value(0).toDouble();
         p.state = probe::ProbeState::fromArray({samples.value(1).toDouble(), samples.value(2).toDouble(), samples.value(3).toDouble(),
                                                 samples.value(4).toDouble(), samples.value(5).toDouble()});

@@ -10,7 +10,7 @@
 
 #include "common/error.h"
 #include "probe/probe_state.h"
-#include "training/attempt_metrics.h"
+#include "curriculum/attempt_metrics.h"
 
 #include <QString>
 
@@ -67,11 +67,11 @@ struct AttemptRecord {
     bool autopilot = false;       // the autopilot moved the probe
     std::string started;          // ISO 8601, UTC
     double timeLimitS = 0;
-    training::PassThresholds pass;
+    curriculum::PassThresholds pass;
     probe::ProbeState startState;
     probe::ProbeState goalState;  // the planned (expert) pose the errors are measured against
-    training::AttemptScore score;
-    std::vector<training::TrajectorySample> trajectory;
+    curriculum::AttemptScore score;
+    std::vector<curriculum::TrajectorySample> trajectory;
 };
 
 class ProgressDb {
@@ -130,7 +130,7 @@ QString userDataDir();
 // Where curricula are read from: the shipped ones, then the user's own (userDataDir()/curricula,
 // when that folder exists).
 std::vector<std::string> defaultCurriculaDirs();
-// The trainer's saved goals (training::CustomGoals): userDataDir()/goals/goals.json, with
+// The trainer's saved goals (curriculum::CustomGoals): userDataDir()/goals/goals.json, with
 // their images beside it; $TEE_GOALS_FILE overrides it.
 std::string defaultGoalsPath();
 

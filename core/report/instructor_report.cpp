@@ -4,7 +4,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
-#include "training/expert_path.h"
+#include "curriculum/expert_path.h"
 #include "usim/simulator.h"
 
 #include <QBuffer>
@@ -133,7 +133,7 @@ private:
 
 struct Context {
     const ReportOptions& options;
-    std::map<std::string, const training::Curriculum*> curricula;
+    std::map<std::string, const curriculum::Curriculum*> curricula;
     QTextDocument& doc;
     Patients patients;
     int images = 0;
@@ -147,7 +147,7 @@ struct Context {
         const auto c = curricula.find(a.curriculum);
         if (c != curricula.end()) {
             const int i = c->second->taskIndex(a.taskId);
-            if (i >= 0) return h(training::taskTitle(c->second->tasks[size_t(i)]));
+            if (i >= 0) return h(curriculum::taskTitle(c->second->tasks[size_t(i)]));
         }
         return h(a.taskId.empty() ? a.goalView : a.taskId);
     }
@@ -171,7 +171,7 @@ QString summarySection(Context& c, const std::vector<progress::AttemptRecord>& a
             if (a.curriculum != id) continue;
             auto& [best, last] = byTask[a.taskId];
             if (!best) tasks.push_back(a.taskId);
-            if (!best || training::betterScore(a.score, best->score)) best = &a;
+            if (!best || curriculum::betterScore(a.score, best->score)) best = &a;
             last = &a;
         }
         if (tasks.empty()) continue;
@@ -249,7 +249,7 @@ QString attemptBlock(Context& c, const progress::ProgressDb& db, const progress:
                      .arg(c.addImage(finalImage), c.addImage(goalImage),
                           a.templatePatient.empty() ? QString() : QStringLiteral(" (template %1)").arg(h(a.templatePatient)))
                      .arg(kImagePx + 6);
-        const training::ExpertPath e = training::expertPath(*ctx->kinematics, ctx->limits, a.startState, a.goalState);
+        const curriculum::ExpertPath e = curriculum::expertPath(*ctx->kinematics, ctx->limits, a.startState, a.goalState);
         expert = QStringLiteral("Expert reference (autopilot on the exact hint, same start): %1 moves, path %2 mm, %3 — the trainee: %4 inputs, path %5 mm.")
                      .arg(e.moves())
                      .arg(fixed(e.pathMm, 0))

@@ -8,7 +8,7 @@
 // Written atomically.
 
 #include "progress/progress_db.h"
-#include "training/curriculum.h"
+#include "curriculum/curriculum.h"
 
 #include <string>
 #include <vector>
@@ -20,7 +20,7 @@ inline constexpr int kAttemptsPerPage = 3;  // section 3's layout: one page per 
 struct ReportOptions {
     std::string trainee;                              // as stored in the database
     std::string outPath;                              // the PDF
-    std::vector<training::Curriculum> curricula;      // names the tasks (attempts of unknown curricula are listed by ID)
+    std::vector<curriculum::Curriculum> curricula;      // names the tasks (attempts of unknown curricula are listed by ID)
 };
 
 struct ReportResult {

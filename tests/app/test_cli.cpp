@@ -5,7 +5,7 @@
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
 #include "rl/crl_agent.h"
-#include "training/custom_goals.h"
+#include "curriculum/custom_goals.h"
 
 #include <opencv2/core.hpp>
 
@@ -265,22 +265,22 @@ private Q_SLOTS:
         // Custom goals: the trainer's saved goals file; goals with a pose are run on their
         // patient, image-only goals are listed as not evaluated.
         {
-            training::CustomGoals goals;
+            curriculum::CustomGoals goals;
             goals.path = dir.filePath("goals/goals.json").toStdString();
             cv::Mat img(64, 64, CV_8UC1);
             cv::randu(img, 0, 255);
-            training::CustomGoal g;
+            curriculum::CustomGoal g;
             g.name = "bookmark";
             g.patient = "P006";
             g.pose = probe::ProbeState{40, 10, 30, 5, 0};
-            training::addCustomGoal(goals, g, img);
-            training::CustomGoal atView = g;  // a protocol bookmark (tee-cli goals): tabled under its view
+            curriculum::addCustomGoal(goals, g, img);
+            curriculum::CustomGoal atView = g;  // a protocol bookmark (tee-cli goals): tabled under its view
             atView.name = "ME 2CH P006";
             atView.view = "me_2ch";
-            training::addCustomGoal(goals, atView, img);
-            training::CustomGoal shot;
+            curriculum::addCustomGoal(goals, atView, img);
+            curriculum::CustomGoal shot;
             shot.name = "screenshot";
-            training::addCustomGoal(goals, shot, img);
+            curriculum::addCustomGoal(goals, shot, img);
         }
         const QString custom = dir.filePath("custom");
         r = run_({"eval", "--model", run + "/model.teemodel", "--runs", "2", "--goals", "custom", "--goal-file",
@@ -474,7 +474,7 @@ private Q_SLOTS:
         QVERIFY2(r.code == 0 && r.out.contains("2 goals on 1 patients"), qPrintable(r.out + r.err));
         // The trainer's format, read as eval reads it: each goal at its view's planned pose on the
         // split's first patient, with a saved-goal-sized image.
-        const training::CustomGoals goals = training::loadCustomGoals(file.toStdString());
+        const curriculum::CustomGoals goals = curriculum::loadCustomGoals(file.toStdString());
         QCOMPARE(int(goals.goals.size()), 2);
         r = run({"plan", "--json", dir.filePath("plan.json")});
         QVERIFY2(r.code == 0, qPrintable(r.err));
@@ -483,7 +483,7 @@ private Q_SLOTS:
         for (const auto& row : plan["views"].toArray()) planned[row.toObject()["name"].toString().toStdString()] = row.toObject()["state"].toObject();
         const char* names[] = {"ME LAA", "TG Mid SAX"};
         for (int i = 0; i < 2; ++i) {
-            const training::CustomGoal& g = goals.goals[size_t(i)];
+            const curriculum::CustomGoal& g = goals.goals[size_t(i)];
             QCOMPARE(g.patient, std::string("P006"));
             QCOMPARE(g.name, std::string(names[i]) + " P006");
             QCOMPARE(g.view, std::string(i == 0 ? "me_laa" : "tg_mid_sax"));

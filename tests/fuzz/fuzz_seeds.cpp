@@ -14,8 +14,8 @@
 #include "rl/replay_buffer.h"
 #include "rl/trainer.h"
 #include "progress/progress_db.h"
-#include "training/curriculum.h"
-#include "training/custom_goals.h"
+#include "curriculum/curriculum.h"
+#include "curriculum/custom_goals.h"
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -151,7 +151,7 @@ void writeProgressDb(const fs::path& dir) {
     a.score.passed = true;
     a.score.verdict = "passed";
     for (int i = 0; i < 6; ++i) {
-        training::TrajectorySample s;
+        curriculum::TrajectorySample s;
         s.tS = 0.5 * i;
         s.state = probe::ProbeState{100.0 + i, 0, 10.0 * i, 0, 0};
         s.tipMm = Vec3(1.0 * i, 0, 0);
@@ -161,7 +161,7 @@ void writeProgressDb(const fs::path& dir) {
     }
     db.addAttempt(a);
     a.trajectory.clear();
-    a.score.end = training::AttemptEnd::TimedOut;
+    a.score.end = curriculum::AttemptEnd::TimedOut;
     db.addAttempt(a);
 }
 
@@ -170,17 +170,17 @@ void writeGoals(const fs::path& dir) {
     cv::Mat img(48, 64, CV_8UC1);
     for (int y = 0; y < img.rows; ++y)
         for (int x = 0; x < img.cols; ++x) img.at<uint8_t>(y, x) = uint8_t((x * 7 + y * 13) % 256);
-    training::CustomGoals goals;
+    curriculum::CustomGoals goals;
     goals.path = (dir / "goals" / "goals.json").string();
-    training::CustomGoal pose;
+    curriculum::CustomGoal pose;
     pose.name = "bookmark";
     pose.patient = "P006";
     pose.pose = probe::ProbeState{40, 10, 30, 5, 0};
-    training::addCustomGoal(goals, pose, img);
-    training::CustomGoal shot;
+    curriculum::addCustomGoal(goals, pose, img);
+    curriculum::CustomGoal shot;
     shot.name = "screenshot";
     shot.source = "/tmp/shot.png";
-    training::addCustomGoal(goals, shot, img);
+    curriculum::addCustomGoal(goals, shot, img);
     for (const char* ext : {".png", ".jpg", ".bmp"}) {
         std::vector<unsigned char> bytes;
         cv::imencode(ext, img, bytes);
@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
                           fs::copy_options::overwrite_existing);
         writeFileAtomic((dir / "class_map" / "plain.json").string(), "{\"1\": \"heart\", \"2\": \"aorta\", \"7\": \"esophagus\"}");
         writeDicom(dir);
-        for (const auto& e : fs::directory_iterator(training::shippedCurriculaDir()))
+        for (const auto& e : fs::directory_iterator(curriculum::shippedCurriculaDir()))
             fs::copy_file(e.path(), dir / "curriculum" / e.path().filename(), fs::copy_options::overwrite_existing);
         writeProgressDb(dir);
         writeGoals(dir);

@@ -115,7 +115,7 @@ private Q_SLOTS:
         const auto a = m_window->lastTaskAttempt();
         QVERIFY(a && a->id > 0);
         m_practiceId = a->id;
-        QCOMPARE(a->score.end, training::AttemptEnd::Reached);
+        QCOMPARE(a->score.end, curriculum::AttemptEnd::Reached);
         QVERIFY(a->score.passed);
         QCOMPARE(a->mode, std::string("practice"));
         QVERIFY(a->guidance);
@@ -170,7 +170,7 @@ private Q_SLOTS:
         for (size_t i = 1; i < states.size(); ++i) {
             const double d = (m_ctx->kinematics->forward(states[i]).plane.originMm - m_ctx->kinematics->forward(states[i - 1]).plane.originMm).norm();
             path += d;
-            fast += d / 0.1 > training::kPeakSpeedMmPerS;  // each input alone in its 0.1 s interval
+            fast += d / 0.1 > curriculum::kPeakSpeedMmPerS;  // each input alone in its 0.1 s interval
         }
         const probe::PoseError error =
             probe::poseError(m_ctx->kinematics->forward(states.back()).plane, m_ctx->kinematics->forward(m_ctx->viewStates.at("me_2ch")).plane);
@@ -180,7 +180,7 @@ private Q_SLOTS:
         m_assessmentId = a->id;
         QCOMPARE(a->mode, std::string("assessment"));
         QVERIFY(!a->guidance);
-        QCOMPARE(a->score.end, training::AttemptEnd::Submitted);
+        QCOMPARE(a->score.end, curriculum::AttemptEnd::Submitted);
         QVERIFY(std::abs(a->score.metrics.seconds - 6.0) < 1e-9);
         QCOMPARE(a->score.metrics.movements, 2);
         QCOMPARE(a->score.metrics.peakMovements, fast);
@@ -267,7 +267,7 @@ private Q_SLOTS:
         m_window->tickTask();
         QVERIFY(!m_window->taskRunning());
         const auto a = m_window->lastTaskAttempt();
-        QCOMPARE(a->score.end, training::AttemptEnd::TimedOut);
+        QCOMPARE(a->score.end, curriculum::AttemptEnd::TimedOut);
         QVERIFY(!a->score.passed);
         QVERIFY(a->score.verdict.find("time limit of 30 s reached") != std::string::npos);
         QCOMPARE(a->score.metrics.seconds, 30.0);

@@ -11,7 +11,7 @@
 #include "rl/crl_agent.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
-#include "training/custom_goals.h"
+#include "curriculum/custom_goals.h"
 #include "rl/trainer.h"
 #include "ui/anatomy_view.h"
 #include "ui/guidance_view.h"
@@ -560,7 +560,7 @@ private Q_SLOTS:
         QTRY_VERIFY_WITH_TIMEOUT(m_window->guidanceUpdates() > before, testing::kAsyncWaitMs);
         QVERIFY(m_window->hasGuidance() || m_window->guidanceUnsure());
         // Both goals are on disk and come back in a new window.
-        const training::CustomGoals onDisk = training::loadCustomGoals(m_goalsDir.filePath("goals.json").toStdString());
+        const curriculum::CustomGoals onDisk = curriculum::loadCustomGoals(m_goalsDir.filePath("goals.json").toStdString());
         QCOMPARE(int(onDisk.goals.size()), 2);
         QVERIFY(onDisk.find("my view")->hasPose() && !onDisk.find("screenshot")->hasPose());
         m_window->selectGoal("");

@@ -84,7 +84,7 @@ private Q_SLOTS:
     void aReversingSuggestionIsUnsure() {
         TrainerGuidance p(calibration());
         ShownGuidance s;
-        for (int i = 0; i < training::kReversalWindow; ++i) s = p.next(reading(5, 2, 4, {0, 0, i % 2 ? 0.9 : -0.9, 0, 0}), false);
+        for (int i = 0; i < curriculum::kReversalWindow; ++i) s = p.next(reading(5, 2, 4, {0, 0, i % 2 ? 0.9 : -0.9, 0, 0}), false);
         QVERIFY(s.kind == ShownKind::Unsure);
         QVERIFY(s.unsureReason == UnsureReason::Reversing);
         p.reset();  // a new goal forgets the history

@@ -52,11 +52,11 @@ AttemptRecord anAttempt(int64_t session, int samples, double seed) {
     a.goalState = probe::ProbeState{101, -5, 60, 1.5, -2};
     a.score.metrics = {33.5, 120.25, 7, 4, 3.5};
     a.score.finalError = {2.5, 6.75};
-    a.score.end = training::AttemptEnd::Submitted;
+    a.score.end = curriculum::AttemptEnd::Submitted;
     a.score.passed = true;
     a.score.verdict = "passed";
     for (int i = 0; i < samples; ++i) {
-        training::TrajectorySample s;
+        curriculum::TrajectorySample s;
         s.tS = 0.1 * i;
         s.state = probe::ProbeState{100 + 0.5 * i, double(i % 7), 40.0 + i % 3, 0, -1};
         s.tipMm = Vec3(seed + i, 2.0 * i, -0.5 * i);
@@ -139,7 +139,7 @@ private Q_SLOTS:
         QCOMPARE(out.score.metrics.idleS, 3.5);
         QCOMPARE(out.score.finalError.positionMm, 2.5);
         QCOMPARE(out.score.finalError.angleDeg, 6.75);
-        QCOMPARE(out.score.end, training::AttemptEnd::Submitted);
+        QCOMPARE(out.score.end, curriculum::AttemptEnd::Submitted);
         QVERIFY(out.score.passed);
         QCOMPARE(out.score.verdict, std::string("passed"));
         QCOMPARE(out.trajectory.size(), in.trajectory.size());

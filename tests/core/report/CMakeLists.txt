@@ -1,1 +1,1 @@
-tee_test(test_report SOURCE test_report.cpp LINKS tee_report tee_training)
+tee_test(test_report SOURCE test_report.cpp LINKS tee_report tee_curriculum)

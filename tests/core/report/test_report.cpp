@@ -8,9 +8,9 @@
 #include "env/patient_bank.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
-#include "training/attempt_metrics.h"
-#include "training/curriculum.h"
-#include "training/expert_path.h"
+#include "curriculum/attempt_metrics.h"
+#include "curriculum/curriculum.h"
+#include "curriculum/expert_path.h"
 
 #include <QProcess>
 #include <QStandardPaths>
@@ -43,18 +43,18 @@ progress::AttemptRecord attemptAt(const env::PatientContext& ctx, int64_t sessio
     probe::ProbeState s = a.startState;
     const probe::ActionScale step;
     for (int i = 0; i <= steps; ++i) {
-        training::TrajectorySample t;
+        curriculum::TrajectorySample t;
         t.tS = 0.5 * i;
         t.state = s;
         t.tipMm = ctx.kinematics->forward(s).plane.originMm;
         t.inputDof = i == 0 ? -1 : 5;
         a.trajectory.push_back(t);
-        s = probe::applyAction(s, training::exactHintAction(s, a.goalState, step), step, ctx.limits);
+        s = probe::applyAction(s, curriculum::exactHintAction(s, a.goalState, step), step, ctx.limits);
     }
     const double end = 0.5 * steps + 1;
     const probe::PoseError e = probe::poseError(ctx.kinematics->forward(a.trajectory.back().state).plane, ctx.kinematics->forward(a.goalState).plane);
-    training::CurriculumTask task;
-    a.score = training::scoreAttempt(task, training::kinematicMetrics(a.trajectory, end), e, training::AttemptEnd::Submitted);
+    curriculum::CurriculumTask task;
+    a.score = curriculum::scoreAttempt(task, curriculum::kinematicMetrics(a.trajectory, end), e, curriculum::AttemptEnd::Submitted);
     return a;
 }
 
@@ -90,7 +90,7 @@ private Q_SLOTS:
         report::ReportOptions o;
         o.trainee = "Ada Lovelace";
         o.outPath = dir.filePath("ada.pdf").toStdString();
-        o.curricula = training::loadCurricula({training::shippedCurriculaDir()}, errors);
+        o.curricula = curriculum::loadCurricula({curriculum::shippedCurriculaDir()}, errors);
         std::ofstream(o.outPath) << "an older report";
         const report::ReportResult r = report::writeInstructorReport(db, o);
         QCOMPARE(r.attempts, 4);

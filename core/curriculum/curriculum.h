@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 inline constexpr const char* kCurriculumFormat = "tee-curriculum";
 inline constexpr int kCurriculumFormatVersion = 1;
@@ -70,4 +70,4 @@ std::string shippedCurriculaDir();
 // A task's display title: its own, or the goal view's "ME 4CH — Mid-oesophageal four-chamber".
 std::string taskTitle(const CurriculumTask& t);
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

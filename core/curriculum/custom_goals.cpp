@@ -1,4 +1,4 @@
-#include "training/custom_goals.h"
+#include "curriculum/custom_goals.h"
 
 #include "anatomy/cohort.h"
 #include "common/atomic_file.h"
@@ -12,7 +12,7 @@
 #include <filesystem>
 #include <set>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 namespace fs = std::filesystem;
 
@@ -213,4 +213,4 @@ cv::Mat goalObservation(const cv::Mat& image, int side) {
     return out;
 }
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 inline constexpr const char* kGoalsFormat = "tee-goals";
 inline constexpr int kGoalsFormatVersion = 1;
@@ -83,4 +83,4 @@ cv::Mat readGoalImage(const std::string& path);
 // A goal image as an observation: the centred square crop resized to side x side (INTER_AREA).
 cv::Mat goalObservation(const cv::Mat& image, int side);
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

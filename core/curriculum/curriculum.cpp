@@ -1,4 +1,4 @@
-#include "training/curriculum.h"
+#include "curriculum/curriculum.h"
 
 #include "anatomy/cohort.h"
 #include "common/error.h"
@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <set>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 namespace {
 
@@ -180,4 +180,4 @@ std::string taskTitle(const CurriculumTask& t) {
     return v.name + " — " + v.title;
 }
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

@@ -1,8 +1,8 @@
-#include "training/expert_path.h"
+#include "curriculum/expert_path.h"
 
 #include <algorithm>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 std::array<double, 5> exactHintAction(const probe::ProbeState& current, const probe::ProbeState& goal, const probe::ActionScale& step) {
     const auto cur = current.toArray(), g = goal.toArray(), s = step.toArray();
@@ -39,4 +39,4 @@ ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::Probe
     return p;
 }
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

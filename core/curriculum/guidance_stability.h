@@ -7,7 +7,7 @@
 #include <array>
 #include <deque>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 // Recent guidance updates looked at, and the reversals among them that make it "reversing".
 inline constexpr int kReversalWindow = 8;
@@ -30,4 +30,4 @@ private:
     std::deque<std::array<double, 5>> m_history;
 };
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

@@ -5,10 +5,10 @@
 #include "common/error.h"
 #include "common/resources.h"
 #include "env/patient_bank.h"
-#include "training/attempt_metrics.h"
-#include "training/curriculum.h"
-#include "training/custom_goals.h"
-#include "training/guidance_stability.h"
+#include "curriculum/attempt_metrics.h"
+#include "curriculum/curriculum.h"
+#include "curriculum/custom_goals.h"
+#include "curriculum/guidance_stability.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
 #include "test_util.h"
@@ -29,7 +29,7 @@
 #include <set>
 
 using namespace teesim;
-using namespace teesim::training;
+using namespace teesim::curriculum;
 namespace fs = std::filesystem;
 
 namespace {
@@ -754,4 +754,4 @@ private Q_SLOTS:
 };
 
 QTEST_GUILESS_MAIN(TestTraining)
-#include "test_training.moc"
+#include "test_trainee.moc"

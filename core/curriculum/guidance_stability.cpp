@@ -1,9 +1,9 @@
-#include "training/guidance_stability.h"
+#include "curriculum/guidance_stability.h"
 
 #include <cmath>
 #include <utility>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 namespace {
 // The strongest component's DOF and sign (0 when no component reaches kReversalMinAction).
@@ -31,4 +31,4 @@ int GuidanceStability::reversals() const {
     return n;
 }
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

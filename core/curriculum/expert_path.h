@@ -10,7 +10,7 @@
 #include <functional>
 #include <vector>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 inline constexpr int kExpertMaxSteps = 300;  // as the trainer's autopilot
 
@@ -35,4 +35,4 @@ ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::Probe
                          const probe::ProbeState& goal, const Guide& guide, const probe::ActionScale& step = {},
                          int maxSteps = kExpertMaxSteps);
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

@@ -16,14 +16,14 @@
 
 #include "common/geometry.h"
 #include "probe/kinematics.h"
-#include "training/curriculum.h"
+#include "curriculum/curriculum.h"
 
 #include <array>
 #include <optional>
 #include <string>
 #include <vector>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 inline constexpr double kTrajectorySampleHz = 10.0;
 inline constexpr double kMovementGapS = 0.5;
@@ -72,4 +72,4 @@ AttemptScore scoreAttempt(const CurriculumTask& task, const KinematicMetrics& me
 // sum of the final position (mm) and angle (degrees) errors.
 bool betterScore(const AttemptScore& a, const AttemptScore& b);
 
-} // namespace teesim::training
+} // namespace teesim::curriculum

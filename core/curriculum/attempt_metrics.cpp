@@ -1,4 +1,4 @@
-#include "training/attempt_metrics.h"
+#include "curriculum/attempt_metrics.h"
 
 #include "common/error.h"
 
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstdio>
 
-namespace teesim::training {
+namespace teesim::curriculum {
 
 namespace {
 
@@ -125,4 +125,4 @@ bool betterScore(const AttemptScore& a, const AttemptScore& b) {
     return a.finalError.positionMm + a.finalError.angleDeg < b.finalError.positionMm + b.finalError.angleDeg;
 }
 
-} // namespace teesim::training
+} // namespace teesim::curriculum
