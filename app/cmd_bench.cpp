@@ -158,7 +158,7 @@ int cmdBench(const std::vector<std::string>& argv) {
     }
     if (args.has("train")) return benchTraining(args);
     if (args.has("learner")) {
-        rl::CrlConfig cfg = rl::CrlConfig::fromPreset(args.get("preset", "crl-ba"));
+        rl::AgentConfig cfg = rl::AgentConfig::fromPreset(args.get("preset", "crl-ba"));
         cfg.encoder = args.get("encoder", cfg.encoder);
         cfg.validate();
         const int threads = int(args.getInt("threads", 1, 1, 64));

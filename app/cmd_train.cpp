@@ -139,7 +139,7 @@ rl::DistConfig distConfigOf(const app::Args& args) {
 void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     if (args.has("preset")) {
         try {
-            c.crl = rl::CrlConfig::fromPreset(args.get("preset"));
+            c.crl = rl::AgentConfig::fromPreset(args.get("preset"));
         } catch (const Error& e) {
             throw UsageError(e.what());
         }

@@ -4,12 +4,12 @@ target_link_libraries(tee_rl_data PRIVATE ZLIB::ZLIB)
 
 # What a model file says (its container and header: agent config, run description,
 # calibration), without libtorch: the window, the CLI and the evaluator read it.
-tee_module(model SOURCES crl_config.cpp model_file.cpp model_info.cpp LINKS tee_common tee_usim tee_eval)
+tee_module(model SOURCES agent_config.cpp model_file.cpp model_info.cpp LINKS tee_common tee_usim tee_eval)
 target_link_libraries(tee_model PRIVATE ZLIB::ZLIB)
 
 # The learning core: the only module that includes libtorch (few translation units).
 tee_module(rl
-  SOURCES losses.cpp networks.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp distributed.cpp baselines.cpp trainer.cpp
+  SOURCES agent.cpp losses.cpp networks.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp distributed.cpp baselines.cpp trainer.cpp
   LINKS tee_rl_data tee_model tee_env opencv_imgcodecs ${TORCH_LIBRARIES})
 target_compile_options(tee_rl PRIVATE -Wno-sign-compare)
 # ATen's parallel_for is an OpenMP region compiled in the caller's translation unit.

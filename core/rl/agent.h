@@ -5,7 +5,7 @@
 
 #include "common/json_util.h"
 #include "common/rng.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "rl/model_info.h"
 #include "rl/policy.h"
 
@@ -18,7 +18,7 @@
 
 namespace teesim::rl {
 
-struct CrlBatch;
+struct ReplayBatch;
 class DataParallel;
 
 // Namespaced metrics of one update ("critic/loss", "critic/accuracy", "actor/loss", ...).
@@ -30,7 +30,7 @@ public:
 
     // One learner update on a batch sampled by the replay buffer with samplePatients() and
     // sampleGamma().
-    virtual Metrics update(const CrlBatch& batch) = 0;
+    virtual Metrics update(const ReplayBatch& batch) = 0;
     // An action of the initial random-exploration phase, in this agent's action space.
     virtual std::array<float, 5> randomAction(Rng& rng) const;
 
@@ -63,7 +63,7 @@ public:
 
     virtual int64_t updates() const = 0;
     virtual int64_t parameterCount() const = 0;
-    const CrlConfig& config() const override { return m_config; }
+    const AgentConfig& config() const override { return m_config; }
 
     // Data-parallel training (rl/distributed.h): with a process group set, every optimiser
     // step first averages its gradients over the ranks (one allreduce per optimiser), and
@@ -72,14 +72,14 @@ public:
     virtual void synchroniseWeights() = 0;
 
 protected:
-    explicit Agent(CrlConfig config) : m_config(std::move(config)) {}
-    CrlConfig m_config;
+    explicit Agent(AgentConfig config) : m_config(std::move(config)) {}
+    AgentConfig m_config;
     std::shared_ptr<DataParallel> m_dp;
 };
 
 // The agent class for a config's preset: crl-d / crl-b / crl-ba -> CrlAgent, sac -> SacAgent,
 // rl-tee -> RlTeeAgent.
-std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& device = "cpu", uint64_t seed = 0);
+std::unique_ptr<Agent> makeAgent(const AgentConfig& config, const std::string& device = "cpu", uint64_t seed = 0);
 
 // Reads a model or checkpoint file once and builds the matching agent with its weights loaded
 // (inference; optimiser state skipped). Throws teesim::Error naming the problem for a bad file.

@@ -34,7 +34,7 @@ torch::Device deviceOf(const std::string& device) {
 
 // Rewards of a batch of (o_t, a_t, o_t+1) rows (sampled with gamma = 0: the goal columns hold
 // o_t+1), from the stored poses.
-torch::Tensor batchRewards(const CrlBatch& b, torch::Device device) {
+torch::Tensor batchRewards(const ReplayBatch& b, torch::Device device) {
     std::vector<float> r(static_cast<size_t>(b.size));
     for (int i = 0; i < b.size; ++i)
         r[size_t(i)] = float(improvementReward(&b.poses[size_t(i) * kPoseDim], &b.nextPoses[size_t(i) * kPoseDim],
@@ -47,7 +47,7 @@ torch::Tensor batchRewards(const CrlBatch& b, torch::Device device) {
 struct Transitions {
     torch::Tensor obs, next, reward;
 };
-Transitions transitionsOf(const CrlBatch& b, int64_t side, torch::Device device) {
+Transitions transitionsOf(const ReplayBatch& b, int64_t side, torch::Device device) {
     TEE_CHECK_GE(b.size, 2);
     for (int i = 0; i < b.size; ++i)
         if (b.T[size_t(i)] != b.t[size_t(i)] + 1)
@@ -80,11 +80,11 @@ struct BaselineAgent::State {
     Encoder enc{nullptr}, encTarget{nullptr};
     virtual std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() = 0;
     // The critic's and actor's (Q learner's) rates: the config's times `scale`.
-    virtual void setLearningRateScale(const CrlConfig& c, double scale) = 0;
+    virtual void setLearningRateScale(const AgentConfig& c, double scale) = 0;
     TorchState torchState() { return {root.get(), optimizers(), &updates, &gen}; }
 };
 
-BaselineAgent::BaselineAgent(CrlConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
+BaselineAgent::BaselineAgent(AgentConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
                              uint64_t seed)
     : Agent(std::move(config)), m_state(std::move(state)) {
     m_config.validate();
@@ -145,7 +145,7 @@ struct SacAgent::Impl : BaselineAgent::State {
     std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override {
         return {{"opt_critic", criticOpt.get()}, {"opt_actor", actorOpt.get()}, {"opt_alpha", alphaOpt.get()}};
     }
-    void setLearningRateScale(const CrlConfig& c, double scale) override {
+    void setLearningRateScale(const AgentConfig& c, double scale) override {
         setAdamLearningRate(*criticOpt, c.criticLr * scale);
         setAdamLearningRate(*actorOpt, c.actorLr * scale);
     }
@@ -154,7 +154,7 @@ struct SacAgent::Impl : BaselineAgent::State {
     }
 };
 
-SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed)
+SacAgent::SacAgent(AgentConfig config, const std::string& device, uint64_t seed)
     : BaselineAgent(std::move(config), std::make_unique<Impl>(), "sac", device, seed) {
     Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
@@ -177,7 +177,7 @@ SacAgent::SacAgent(CrlConfig config, const std::string& device, uint64_t seed)
     m.alphaOpt = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.logAlpha}, torch::optim::AdamOptions(c.alphaLr));
 }
 
-Metrics SacAgent::update(const CrlBatch& batch) {
+Metrics SacAgent::update(const ReplayBatch& batch) {
     Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
     const auto [obs, next, reward] = transitionsOf(batch, c.observationSize, m.device);
@@ -259,14 +259,14 @@ struct RlTeeAgent::Impl : BaselineAgent::State {
     std::unique_ptr<torch::optim::Adam> opt;
 
     std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers() override { return {{"opt_q", opt.get()}}; }
-    void setLearningRateScale(const CrlConfig& c, double scale) override { setAdamLearningRate(*opt, c.criticLr * scale); }
+    void setLearningRateScale(const AgentConfig& c, double scale) override { setAdamLearningRate(*opt, c.criticLr * scale); }
     static torch::Tensor dueling(const torch::Tensor& out) {
         const auto v = out.slice(1, 0, 1), adv = out.slice(1, 1, 1 + kActions);
         return v + adv - adv.mean(1, true);
     }
 };
 
-RlTeeAgent::RlTeeAgent(CrlConfig config, const std::string& device, uint64_t seed)
+RlTeeAgent::RlTeeAgent(AgentConfig config, const std::string& device, uint64_t seed)
     : BaselineAgent(std::move(config), std::make_unique<Impl>(), "rl-tee", device, seed) {
     Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
@@ -286,7 +286,7 @@ double RlTeeAgent::epsilon() const {
     return 1.0 + f * (kFinalEpsilon - 1.0);
 }
 
-Metrics RlTeeAgent::update(const CrlBatch& batch) {
+Metrics RlTeeAgent::update(const ReplayBatch& batch) {
     Impl& m = static_cast<Impl&>(*m_state);
     const auto& c = m_config;
     const auto [obs, next, reward] = transitionsOf(batch, c.observationSize, m.device);
@@ -333,80 +333,6 @@ std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVec
 
 // ---- Factory -----------------------------------------------------------------------------
 
-std::vector<std::array<float, 5>> Policy::actBatch(const std::vector<const uint8_t*>& observations,
-                                                   const std::vector<const uint8_t*>& goals, bool deterministic) {
-    TEE_CHECK_EQ(observations.size(), goals.size());
-    std::vector<std::array<float, 5>> out;
-    for (size_t i = 0; i < observations.size(); ++i) out.push_back(act(observations[i], goals[i], deterministic));
-    return out;
-}
-
-std::array<float, 5> Agent::randomAction(Rng& rng) const {
-    std::array<float, 5> a;
-    for (auto& x : a) x = float(rng.uniform(-1, 1));
-    return a;
-}
-
-std::unique_ptr<Agent> makeAgent(const CrlConfig& config, const std::string& device, uint64_t seed) {
-    const std::string family = agentFamily(config.preset);
-    if (family == "sac") return std::make_unique<SacAgent>(config, device, seed);
-    if (family == "rl-tee") return std::make_unique<RlTeeAgent>(config, device, seed);
-    return std::make_unique<CrlAgent>(config, device, seed);
-}
-
-std::unique_ptr<Agent> loadAgent(const std::string& path, ModelInfo* info) {
-    const ModelFile file = ModelFile::read(path);
-    auto agent = makeAgent(file.info.agent, "cpu", 0);
-    agent->load(file, /*weightsOnly=*/true);
-    if (info) *info = file.info;
-    return agent;
-}
-
-namespace fs = std::filesystem;
-
-Json averageModelFiles(const std::vector<std::string>& inputs, const std::string& out, const std::string& describedBy) {
-    if (inputs.empty()) throw Error("averaging needs at least one model file");
-    std::vector<std::unique_ptr<Agent>> agents;
-    // The output's extra: what describes the policy's environment, which every input that
-    // records it must agree on (checkpoints of older runs may lack it), and the latest step.
-    Json extra = Json::object(), from = Json::array();
-    int64_t envSteps = -1;
-    auto describe = [&](const std::string& path, const Json& e) {
-        for (const char* key : {"action_scale", "cohort", "view", "train_config"})
-            if (e.contains(key)) {
-                // Run configs are compared without what a resumed run may change (snapshots).
-                const bool config = std::string(key) == "train_config";
-                if (extra.contains(key) &&
-                    (config ? TrainConfig::trainingPart(extra[key]) != TrainConfig::trainingPart(e[key]) : extra[key] != e[key]))
-                    throw Error(path + ": its " + std::string(key) + " differs from the other inputs'");
-                extra[key] = e[key];
-            }
-    };
-    for (const auto& path : inputs) {
-        ModelInfo info;
-        agents.push_back(loadAgent(path, &info));
-        const Json& e = info.extra;
-        if (agents.back()->config().toJson() != agents.front()->config().toJson())
-            throw Error(path + ": its config differs from " + inputs.front() + "'s (only models of one kind and config can be averaged)");
-        describe(path, e);
-        if (e.contains("env_steps")) envSteps = std::max(envSteps, e["env_steps"].get<int64_t>());
-        from.push_back({{"file", fs::path(path).filename().string()}, {"env_steps", e.value("env_steps", Json())}});
-    }
-    if (!describedBy.empty()) {
-        const ModelInfo described = ModelInfo::read(describedBy);
-        if (described.agent.toJson() != agents.front()->config().toJson())
-            throw Error(describedBy + ": its config differs from " + inputs.front() + "'s");
-        describe(describedBy, described.extra);
-    }
-    std::vector<const Agent*> raw;
-    for (const auto& a : agents) raw.push_back(a.get());
-    auto result = makeAgent(agents.front()->config(), "cpu", 0);
-    result->averageOf(raw);
-    if (envSteps >= 0) extra["env_steps"] = envSteps;
-    extra["averaged_from"] = from;
-    result->saveModel(out, extra);
-    return extra;
-}
 
 void setTorchThreads(int threads) {
     installCachingCpuAllocator();

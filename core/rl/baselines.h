@@ -39,15 +39,15 @@ public:
 protected:
     // Validates the config (its preset must be `preset`), picks the device, seeds, and builds
     // the image encoder and its target copy.
-    BaselineAgent(CrlConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
+    BaselineAgent(AgentConfig config, std::unique_ptr<State> state, const std::string& preset, const std::string& device,
                   uint64_t seed);
     std::unique_ptr<State> m_state;
 };
 
 class SacAgent : public BaselineAgent {
 public:
-    SacAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
-    Metrics update(const CrlBatch& batch) override;
+    SacAgent(AgentConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    Metrics update(const ReplayBatch& batch) override;
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     struct Impl;
 };
@@ -63,8 +63,8 @@ public:
     static constexpr double kFinalEpsilon = 0.05;
     static constexpr int kEpsilonUpdates = 4000;
 
-    RlTeeAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
-    Metrics update(const CrlBatch& batch) override;
+    RlTeeAgent(AgentConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    Metrics update(const ReplayBatch& batch) override;
     std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     std::array<float, 5> randomAction(Rng& rng) const override;
     double epsilon() const;

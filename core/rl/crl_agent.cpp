@@ -52,7 +52,7 @@ struct CrlAgent::Impl {
         torch::Tensor loss, logits, temperature, featObs0, featGoal0;
         torch::Tensor phis, psis, phisLeaf, psisLeaf;  // fast pass: branch outputs and the loss's detached copies
     };
-    CriticPass criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference);
+    CriticPass criticPass(const AgentConfig& c, const ReplayBatch& batch, bool reference);
     // Gradients of the critic's loss into every critic parameter.
     void backwardCritic(const CriticPass& cp);
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
@@ -61,7 +61,7 @@ struct CrlAgent::Impl {
     }
 };
 
-CrlAgent::CrlAgent(CrlConfig config, const std::string& device, uint64_t seed) : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
+CrlAgent::CrlAgent(AgentConfig config, const std::string& device, uint64_t seed) : Agent(std::move(config)), m_impl(std::make_unique<Impl>()) {
     m_config.validate();
     if (agentFamily(m_config.preset) != "crl") throw Error("CrlAgent: preset '" + m_config.preset + "' is not a CRL preset");
     Impl& m = *m_impl;
@@ -168,7 +168,7 @@ void CrlAgent::Impl::backwardCritic(const CriticPass& cp) {
     });
 }
 
-CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const CrlBatch& batch, bool reference) {
+CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const AgentConfig& c, const ReplayBatch& batch, bool reference) {
     const int64_t n = int64_t(batch.patient.size()), side = c.observationSize;
     TEE_CHECK_GE(n, 2);
     TEE_CHECK_EQ(int64_t(batch.observations.size()), n * side * side);
@@ -248,7 +248,7 @@ CrlAgent::Impl::CriticPass CrlAgent::Impl::criticPass(const CrlConfig& c, const 
     return out;
 }
 
-Metrics CrlAgent::update(const CrlBatch& batch) {
+Metrics CrlAgent::update(const ReplayBatch& batch) {
     Impl& m = *m_impl;
     m.root->train();
     const auto& c = m_config;
@@ -303,7 +303,7 @@ Metrics CrlAgent::update(const CrlBatch& batch) {
 
 void CrlAgent::useReferenceCriticPass(bool reference) { m_impl->referenceCriticPass = reference; }
 
-std::pair<double, std::vector<float>> CrlAgent::criticLossAndGradients(const CrlBatch& batch, bool reference) {
+std::pair<double, std::vector<float>> CrlAgent::criticLossAndGradients(const ReplayBatch& batch, bool reference) {
     Impl& m = *m_impl;
     m.root->train();
     m.criticOpt->zero_grad();
@@ -503,9 +503,9 @@ LoadedPolicy loadGuidancePolicy(const ModelFile& file) { return {loadCrlAgent(fi
 
 LoadedPolicy loadGuidancePolicy(const std::string& path) { return loadGuidancePolicy(ModelFile::read(path)); }
 
-CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed) {
+ReplayBatch syntheticBatch(const AgentConfig& config, uint64_t seed) {
     Rng rng(seed);
-    CrlBatch b;
+    ReplayBatch b;
     const int n = config.batchSize, s = config.observationSize;
     b.size = n;
     b.imageSide = s;

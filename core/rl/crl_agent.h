@@ -8,7 +8,7 @@
 #include "common/json_util.h"
 #include "env/policy_reading.h"
 #include "rl/agent.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 
 #include <array>
 #include <cstdint>
@@ -23,19 +23,19 @@ namespace teesim::rl {
 class CrlAgent : public Agent, public GuidancePolicy {
 public:
     // device: "cpu" or "cuda" (throws teesim::Error when CUDA is unavailable).
-    CrlAgent(CrlConfig config, const std::string& device = "cpu", uint64_t seed = 0);
+    CrlAgent(AgentConfig config, const std::string& device = "cpu", uint64_t seed = 0);
     ~CrlAgent() override;
     CrlAgent(const CrlAgent&) = delete;
     CrlAgent& operator=(const CrlAgent&) = delete;
 
     // One critic + actor + temperature update on a batch sampled by the replay buffer.
-    Metrics update(const CrlBatch& batch) override;
+    Metrics update(const ReplayBatch& batch) override;
 
     // The critic's loss on a batch and the gradient of every critic parameter (flattened in
     // optimiser order), without a step. `reference` computes it with the previous
     // implementation of the critic pass; both draw the same random shifts from the agent's
     // generator (reseed between the two calls to compare them).
-    std::pair<double, std::vector<float>> criticLossAndGradients(const CrlBatch& batch, bool reference);
+    std::pair<double, std::vector<float>> criticLossAndGradients(const ReplayBatch& batch, bool reference);
     // update() with the previous implementation of the critic pass (benchmarks compare both).
     void useReferenceCriticPass(bool reference);
 
@@ -98,18 +98,18 @@ struct LearnerBenchFigures {
     double gemmPeakGflops = 0;   // torch::mm of that shape on the same threads (measureGemmPeakGflops): the roofline
 };
 // A batch of uniform-noise images and random actions (benchmarks, tests).
-CrlBatch syntheticBatch(const CrlConfig& config, uint64_t seed);
+ReplayBatch syntheticBatch(const AgentConfig& config, uint64_t seed);
 
 // Updates per second of a CRL agent on synthetic batches (after two warm-up updates), with
 // the FLOPs of an update and the GEMM roofline measured on the same threads.
-LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds, bool reference = false);
+LearnerBenchFigures benchmarkLearner(const AgentConfig& config, int threads, double seconds, bool reference = false);
 // FLOPs of one CRL update (forward and backward of every matrix product; elementwise ops,
 // the optimiser and the loss's softmax not counted), from the layer shapes.
-double updateFlops(const CrlConfig& config);
+double updateFlops(const AgentConfig& config);
 // GFLOP/s of torch::mm on the encoder's largest GEMM shape with `threads` intra-op threads:
 // the faster of one product on all threads and one single-threaded product per thread.
-double measureGemmPeakGflops(const CrlConfig& config, int threads, double seconds);
+double measureGemmPeakGflops(const AgentConfig& config, int threads, double seconds);
 // A per-op table (self and total ms per update, calls) from libtorch's autograd profiler.
-std::string profileLearner(const CrlConfig& config, int threads, int updates);
+std::string profileLearner(const AgentConfig& config, int threads, int updates);
 
 } // namespace teesim::rl

@@ -31,7 +31,7 @@ struct Gemm {
 };
 
 // The encoder's layers for `images` images: (rows, in, out) per layer, first layer first.
-std::vector<Gemm> encoderGemms(const CrlConfig& c, double images, bool backward) {
+std::vector<Gemm> encoderGemms(const AgentConfig& c, double images, bool backward) {
     std::vector<Gemm> g;
     const double s = c.observationSize, ch = c.encoderChannels;
     if (c.encoder == "cnn") {
@@ -63,7 +63,7 @@ void addMlp(std::vector<Gemm>& g, double rows, double in, double hidden, double 
 // Every matrix product of one CRL update (CrlAgent::update): the critic's K augmented passes
 // through both encoders and MLPs with the N x N logits, then the actor's pass (the actor
 // network, phi on the sampled actions, psi forward only).
-std::vector<Gemm> updateGemms(const CrlConfig& c) {
+std::vector<Gemm> updateGemms(const AgentConfig& c) {
     std::vector<Gemm> g;
     const double n = c.batchSize, f = c.featureDim, h = c.hiddenDim, d = c.reprDim;
     for (int k = 0; k < c.augmentations; ++k) {
@@ -80,7 +80,7 @@ std::vector<Gemm> updateGemms(const CrlConfig& c) {
 }
 
 // The encoder GEMM with the most FLOPs, the shape the roofline is measured on.
-Gemm largestEncoderGemm(const CrlConfig& c) {
+Gemm largestEncoderGemm(const AgentConfig& c) {
     const auto g = encoderGemms(c, c.batchSize * 2.0, false);
     if (g.empty()) return {0, 0, 0, false, false};
     return *std::max_element(g.begin(), g.end(), [](const Gemm& a, const Gemm& b) { return a.flops() < b.flops(); });
@@ -92,13 +92,13 @@ double secondsSince(std::chrono::steady_clock::time_point t0) {
 
 } // namespace
 
-double updateFlops(const CrlConfig& config) {
+double updateFlops(const AgentConfig& config) {
     double total = 0;
     for (const auto& g : updateGemms(config)) total += g.flops();
     return total;
 }
 
-double measureGemmPeakGflops(const CrlConfig& config, int threads, double seconds) {
+double measureGemmPeakGflops(const AgentConfig& config, int threads, double seconds) {
     setTorchThreads(threads);
     const Gemm g = largestEncoderGemm(config);
     if (g.m <= 0) return 0;
@@ -129,18 +129,18 @@ double measureGemmPeakGflops(const CrlConfig& config, int threads, double second
     return std::max(shared, apart);
 }
 
-std::string largestGemmShape(const CrlConfig& config) {
+std::string largestGemmShape(const AgentConfig& config) {
     const Gemm g = largestEncoderGemm(config);
     char buf[96];
     std::snprintf(buf, sizeof buf, "[%.0f x %.0f] x [%.0f x %.0f]", g.m, g.k, g.k, g.n);
     return buf;
 }
 
-LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, double seconds, bool reference) {
+LearnerBenchFigures benchmarkLearner(const AgentConfig& config, int threads, double seconds, bool reference) {
     CrlAgent::setThreads(threads);
     CrlAgent agent(config, "cpu", 1);
     agent.useReferenceCriticPass(reference);
-    const CrlBatch b = syntheticBatch(config, 1);
+    const ReplayBatch b = syntheticBatch(config, 1);
     for (int i = 0; i < 2; ++i) agent.update(b);
     LearnerBenchFigures f;
     f.parameters = agent.parameterCount();
@@ -159,11 +159,11 @@ LearnerBenchFigures benchmarkLearner(const CrlConfig& config, int threads, doubl
     return f;
 }
 
-std::string profileLearner(const CrlConfig& config, int threads, int updates) {
+std::string profileLearner(const AgentConfig& config, int threads, int updates) {
     namespace prof = torch::autograd::profiler;
     CrlAgent::setThreads(threads);
     CrlAgent agent(config, "cpu", 1);
-    const CrlBatch b = syntheticBatch(config, 1);
+    const ReplayBatch b = syntheticBatch(config, 1);
     for (int i = 0; i < 2; ++i) agent.update(b);
     prof::enableProfilerLegacy(torch::profiler::impl::ProfilerConfig(torch::profiler::impl::ProfilerState::CPU, /*report_input_shapes=*/true));
     const auto t0 = std::chrono::steady_clock::now();

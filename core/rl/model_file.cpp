@@ -94,10 +94,5 @@ Json parseModelFile(const std::string& path, std::string* archive, uint32_t* ver
     return header;
 }
 
-std::string agentFamily(const std::string& preset) {
-    if (preset == "crl-d" || preset == "crl-b" || preset == "crl-ba") return "crl";
-    if (preset == "sac" || preset == "rl-tee") return preset;
-    throw Error("unknown preset '" + preset + "' (expected crl-d, crl-b, crl-ba, sac or rl-tee)");
-}
 
 } // namespace teesim::rl

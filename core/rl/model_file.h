@@ -27,7 +27,5 @@ constexpr uint32_t kModelFormatVersion = 3;
 // libtorch's serialised module).
 constexpr uint32_t kFirstTensorTableVersion = 3;
 
-// The agent family of a preset: "crl" (crl-d, crl-b, crl-ba), "sac" or "rl-tee".
-std::string agentFamily(const std::string& preset);
 
 } // namespace teesim::rl

@@ -41,7 +41,7 @@ ModelInfo ModelInfo::fromHeader(Json header, const std::string& path, uint32_t v
     m.path = path;
     m.formatVersion = version;
     m.kind = header.value("kind", "model");
-    m.agent = CrlConfig::fromJson(header.at("config"), path + ": config");
+    m.agent = AgentConfig::fromJson(header.at("config"), path + ": config");
     m.extra = header.value("extra", Json::object());
     readRunDescription(m);
     if (m.extra.contains(eval::kGoalConfidenceKey))

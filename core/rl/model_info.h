@@ -8,7 +8,7 @@
 #include "common/json_util.h"
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "usim/simulator.h"
 
 #include <array>
@@ -24,7 +24,7 @@ struct ModelInfo {
     uint32_t formatVersion = 0;
     Json header;                 // the validated header as written: kind, config, extra
     std::string kind = "model";  // "model" or "checkpoint"
-    CrlConfig agent;             // the agent's preset and network (the header's config)
+    AgentConfig agent;             // the agent's preset and network (the header's config)
     Json extra = Json::object(); // the header's extra: the run's description, counters, calibration
     // The training run's description (extra.train_config; absent in files before it was recorded).
     std::string view;                              // a per-view baseline's view; "" for goal-conditioned models

@@ -53,7 +53,7 @@ TORCH_MODULE(BasicBlock);
 
 } // namespace
 
-EncoderImpl::EncoderImpl(const CrlConfig& c) : kind(c.encoder) {
+EncoderImpl::EncoderImpl(const AgentConfig& c) : kind(c.encoder) {
     int64_t flat = 0;
     if (c.encoder == "cnn") {
         // Stages: 4x4 patches -> C, then 2x2 merges -> 2C, 2C. S must be divisible by 16.

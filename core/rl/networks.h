@@ -1,7 +1,7 @@
 #pragma once
 // Networks of the CRL agent (internal to core/rl: includes libtorch).
 
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 
 #include <torch/torch.h>
 
@@ -15,7 +15,7 @@ namespace teesim::rl {
 //  "conv3x3": four 3x3 stride-2 convolutions (channels_last), the classic small encoder.
 //  "resnet18": ResNet-18 with a one-channel stem, for GPUs.
 struct EncoderImpl : torch::nn::Module {
-    explicit EncoderImpl(const CrlConfig& c);
+    explicit EncoderImpl(const AgentConfig& c);
     torch::Tensor forward(torch::Tensor x);
     // "cnn" only: the same network on its first layer's input as produced by cnnPatchRows,
     // [N * (S/4)^2, 16] rows in hierarchical patch order. Every later patch merge is then a

@@ -4,7 +4,7 @@
 // the programs include it; the agents implement it in core/rl.
 
 #include "env/policy_reading.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "rl/model_info.h"
 
 #include <array>
@@ -19,7 +19,7 @@ class Policy {
 public:
     virtual ~Policy() = default;
     // The preset and the network (observationSize: the side of the images it reads).
-    virtual const CrlConfig& config() const = 0;
+    virtual const AgentConfig& config() const = 0;
     // The action for an observation and a goal image (observationSize^2 bytes each; per-view
     // policies ignore the goal: theirs is fixed). Stochastic actions explore (training).
     virtual std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;

@@ -340,7 +340,7 @@ const ReplayBuffer::Trajectory& ReplayBuffer::trajectoryBySeqLocked(uint64_t seq
 
 // ---- sampling -----------------------------------------------------------------------------
 
-void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int t, double gamma, double twinGoalShare,
+void ReplayBuffer::fillRowLocked(ReplayBatch& b, int row, const Trajectory& tr, int t, double gamma, double twinGoalShare,
                                  Rng& rng) const {
     const int last = tr.length - 1;
     TEE_CHECK(t >= 0 && t < last);
@@ -372,7 +372,7 @@ void ReplayBuffer::fillRowLocked(CrlBatch& b, int row, const Trajectory& tr, int
     b.T[r] = T;
 }
 
-CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare) const {
+ReplayBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare) const {
     if (batchSize < 1) throw Error("ReplayBuffer::sample: batch size must be >= 1, got " + std::to_string(batchSize));
     if (patientsPerBatch < 0)
         throw Error("ReplayBuffer::sample: patients per batch must be >= 0, got " + std::to_string(patientsPerBatch));
@@ -387,7 +387,7 @@ CrlBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gamma,
         throw Error("ReplayBuffer::sample: twin goals requested from a buffer without twin images");
 
     // Allocate outside the lock.
-    CrlBatch b;
+    ReplayBatch b;
     const size_t n = size_t(batchSize), px = pixels();
     b.size = batchSize;
     b.imageSide = m_config.observationSize;

@@ -41,7 +41,7 @@ struct ReplayConfig {
 };
 
 // One CRL training batch of N rows; row i is (o_t, a_t, o_T) from one trajectory.
-struct CrlBatch {
+struct ReplayBatch {
     int size = 0;                        // N
     int imageSide = 0;                   // S
     std::vector<uint8_t> observations;   // [N, S, S] o_t
@@ -107,7 +107,7 @@ public:
     // Throws teesim::Error for batchSize < 1, gamma outside [0, 1), batchSize not divisible
     // by P, fewer than P patients stored, a twin share outside [0, 1] or without twin images,
     // or an empty buffer. Same buffer contents and same rng state give the same batch.
-    CrlBatch sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare = 0.0) const;
+    ReplayBatch sample(int batchSize, int patientsPerBatch, double gamma, Rng& rng, double twinGoalShare = 0.0) const;
 
     // Binary checkpoint of the config, the id counter and every stored trajectory (open
     // trajectories are not saved: actors restart their episodes on resume). Holds the lock
@@ -162,7 +162,7 @@ private:
     void evictOldestLocked();
     const Trajectory& trajectoryBySeqLocked(uint64_t seq) const;
     const Trajectory* findLocked(uint64_t id) const;
-    void fillRowLocked(CrlBatch& batch, int row, const Trajectory& traj, int t, double gamma, double twinGoalShare,
+    void fillRowLocked(ReplayBatch& batch, int row, const Trajectory& traj, int t, double gamma, double twinGoalShare,
                        Rng& rng) const;
 
     ReplayConfig m_config;

@@ -205,7 +205,7 @@ void loadTensorArchive(const std::string& path, const std::string& bytes, const 
 }
 } // namespace
 
-void saveAgentFile(const std::string& path, const CrlConfig& config, const TorchState& s, const Json& extra, bool checkpoint) {
+void saveAgentFile(const std::string& path, const AgentConfig& config, const TorchState& s, const Json& extra, bool checkpoint) {
     TensorArchive a;
     for (const auto& [name, t] : moduleTensors(*s.root)) a.put("module/" + name, t);
     if (checkpoint) {
@@ -216,12 +216,12 @@ void saveAgentFile(const std::string& path, const CrlConfig& config, const Torch
     writeModelFile(path, {{"kind", checkpoint ? "checkpoint" : "model"}, {"config", config.toJson()}, {"extra", extra}}, a.encode());
 }
 
-Json loadAgentFile(const ModelFile& file, const CrlConfig& config, TorchState& s, torch::Device device, bool weightsOnly) {
+Json loadAgentFile(const ModelFile& file, const AgentConfig& config, TorchState& s, torch::Device device, bool weightsOnly) {
     const std::string& path = file.info.path;
     const std::string& archiveBytes = file.archive;
     const uint32_t version = file.info.formatVersion;
     const Json& header = file.info.header;
-    const CrlConfig& fileConfig = file.info.agent;
+    const AgentConfig& fileConfig = file.info.agent;
     if (agentFamily(fileConfig.preset) != agentFamily(config.preset))
         throw Error(path + ": a " + fileConfig.preset + " model, expected a " + config.preset + " model");
     // The network shapes must match this agent's.

@@ -4,7 +4,7 @@
 // counter, generator) inside the common model-file container.
 
 #include "common/json_util.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "rl/model_info.h"
 
 #include <torch/torch.h>
@@ -43,11 +43,11 @@ struct TorchState {
     torch::Generator* generator = nullptr;
 };
 
-void saveAgentFile(const std::string& path, const CrlConfig& config, const TorchState& state, const Json& extra,
+void saveAgentFile(const std::string& path, const AgentConfig& config, const TorchState& state, const Json& extra,
                    bool checkpoint);
 // Validates the header against `config` (agent family and network shapes must match), loads
 // the weights and, for a checkpoint unless weightsOnly, the rest. Returns the header's extra.
-Json loadAgentFile(const ModelFile& file, const CrlConfig& config, TorchState& state, torch::Device device,
+Json loadAgentFile(const ModelFile& file, const AgentConfig& config, TorchState& state, torch::Device device,
                    bool weightsOnly);
 
 } // namespace teesim::rl

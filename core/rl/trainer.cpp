@@ -109,7 +109,7 @@ Json TrainConfig::toJson() const {
 
 TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     TrainConfig c;
-    c.crl = CrlConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
+    c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
     const Json e = requireField<Json>(j, "env", ctx);
     optionalField(e, "episode_length", c.env.episodeLength, ctx);
     optionalField(e, "start_views", c.env.startViews, ctx);

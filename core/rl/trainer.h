@@ -7,7 +7,7 @@
 
 #include "anatomy/phantom_generator.h"
 #include "env/navigation_env.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "rl/distributed.h"
 #include "rl/model_info.h"
 #include "usim/simulator.h"
@@ -24,7 +24,7 @@ class FileLock;
 namespace teesim::rl {
 
 struct TrainConfig {
-    CrlConfig crl = CrlConfig::fromPreset("crl-ba");  // agent and loss settings (preset sac / rl-tee: a baseline)
+    AgentConfig crl = AgentConfig::fromPreset("crl-ba");  // agent and loss settings (preset sac / rl-tee: a baseline)
     std::string view;                   // per-view baselines: the view they learn to reach (start = its perturbation)
     env::EnvConfig env;                 // environment (observation size follows crl.observationSize)
     usim::SimulatorConfig sim;          // the simulator that renders the observations (a run config without it: SimulatorConfig::legacy())

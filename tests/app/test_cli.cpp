@@ -333,7 +333,7 @@ private Q_SLOTS:
         // Navigate follows the recorded choice unless told otherwise.
         {
             const std::string src = calibrated.toStdString(), actorFirst = dir.filePath("actor-first.teemodel").toStdString();
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::AgentConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(src, true);
             e[eval::kDefaultGuidanceKey]["mode"] = "actor";
             a.saveModel(actorFirst, e);
@@ -383,7 +383,7 @@ private Q_SLOTS:
         // A model of another anatomy version: warned about, and its rows are marked.
         {
             const std::string src = (run + "/model.teemodel").toStdString(), old = dir.filePath("v1.teemodel").toStdString();
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::AgentConfig::fromJson(rl::ModelInfo::read(src).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(src, true);
             e["train_config"]["anatomy_version"] = 1;
             a.saveModel(old, e);

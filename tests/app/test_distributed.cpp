@@ -57,7 +57,7 @@ std::pair<int, int> runBoth(const QStringList& common, const QString& port, QStr
 // The critic's loss and gradients on a fixed batch and the deterministic actions: equal
 // bit for bit exactly when two agents hold the same weights.
 std::pair<double, std::vector<float>> fingerprint(const std::string& checkpoint) {
-    rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
+    rl::AgentConfig c = rl::AgentConfig::fromPreset("crl-ba");
     c.batchSize = 16;
     rl::CrlAgent a(c);
     a.load(checkpoint, /*weightsOnly=*/true);
@@ -95,7 +95,7 @@ private Q_SLOTS:
         QCOMPARE(f0.first, f1.first);
         QVERIFY(f0.second == f1.second);
         // And they are trained weights: a fresh agent differs.
-        rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
+        rl::AgentConfig c = rl::AgentConfig::fromPreset("crl-ba");
         c.batchSize = 16;
         rl::CrlAgent fresh(c);
         fresh.reseed(9);

@@ -3,7 +3,7 @@
 // goals are 32x32 images of a blob at its position, and actions 0-1 move it (the other three
 // are ignored).
 
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 
 #include <algorithm>
 #include <array>
@@ -32,8 +32,8 @@ inline void moveBlob(double& x, double& y, const std::array<float, 5>& a) {
 }
 
 // A small network for the blob images, fast learning rates, gamma 0.9.
-inline rl::CrlConfig blobConfig(const std::string& preset) {
-    rl::CrlConfig c = rl::CrlConfig::fromPreset(preset);
+inline rl::AgentConfig blobConfig(const std::string& preset) {
+    rl::AgentConfig c = rl::AgentConfig::fromPreset(preset);
     c.observationSize = kBlobSide;
     c.batchSize = 64;
     c.encoderChannels = 8;

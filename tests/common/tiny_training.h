@@ -8,7 +8,7 @@ namespace teesim::testing {
 
 inline rl::TrainConfig tinyTrainConfig() {
     rl::TrainConfig c;
-    c.crl = rl::CrlConfig::fromPreset("crl-ba");
+    c.crl = rl::AgentConfig::fromPreset("crl-ba");
     c.crl.batchSize = 16;
     c.crl.encoderChannels = 8;
     c.crl.featureDim = 32;

@@ -10,7 +10,7 @@
 #include "common/error.h"
 #include "common/resources.h"
 #include "rl/agent.h"
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 #include "rl/replay_buffer.h"
 #include "rl/trainer.h"
 #include "progress/progress_db.h"
@@ -75,8 +75,8 @@ void writeDicom(const fs::path& dir) {
     fs::remove(tmp);
 }
 
-rl::CrlConfig tinyConfig(const std::string& preset) {
-    rl::CrlConfig c = rl::CrlConfig::fromPreset(preset);
+rl::AgentConfig tinyConfig(const std::string& preset) {
+    rl::AgentConfig c = rl::AgentConfig::fromPreset(preset);
     c.batchSize = 16;
     c.encoderChannels = 4;
     c.featureDim = 8;

@@ -79,7 +79,7 @@ private:
     QTemporaryDir m_goalsDir;  // the saved goals of this test ($TEE_GOALS_FILE)
     // A small untrained policy, with a goal-confidence calibration when `confidence` is given.
     QString smallPolicy(const QString& name, std::optional<eval::GoalConfidence> confidence = std::nullopt) {
-        rl::CrlConfig c = rl::CrlConfig::fromPreset("crl-ba");
+        rl::AgentConfig c = rl::AgentConfig::fromPreset("crl-ba");
         c.encoderChannels = 8;
         c.featureDim = 32;
         c.hiddenDim = 32;
@@ -461,7 +461,7 @@ private Q_SLOTS:
         bad.erase("at_goal_score");
         const QString badPath = smallPolicy("ui_badcal.teemodel");
         {
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(badPath.toStdString()).header.at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::AgentConfig::fromJson(rl::ModelInfo::read(badPath.toStdString()).header.at("config"), "c"), "cpu", 0);
             a.load(badPath.toStdString(), true);
             a.saveModel(badPath.toStdString(), Json{{eval::kGoalConfidenceKey, bad}});
         }
@@ -476,7 +476,7 @@ private Q_SLOTS:
         actorFirst.critic = {0.6, 7, 2, 10};
         const QString choicePath = smallPolicy("ui_actor_first.teemodel", sure);
         auto rewrite = [&](const Json& choice) {
-            rl::CrlAgent a(rl::CrlConfig::fromJson(rl::ModelInfo::read(choicePath.toStdString()).header.at("config"), "c"), "cpu", 0);
+            rl::CrlAgent a(rl::AgentConfig::fromJson(rl::ModelInfo::read(choicePath.toStdString()).header.at("config"), "c"), "cpu", 0);
             Json e = a.load(choicePath.toStdString(), true);
             e[eval::kDefaultGuidanceKey] = choice;
             a.saveModel(choicePath.toStdString(), e);

@@ -33,8 +33,8 @@ void poseOf(double x, double y, float pose[kPoseDim]) {
     pose[0] = float(x * kMmPerUnit), pose[1] = float(y * kMmPerUnit);
     pose[3] = pose[7] = pose[11] = 1.0f;  // identity rotation
 }
-CrlConfig smallConfig(const std::string& preset) {
-    CrlConfig c = testing::blobConfig(preset);
+AgentConfig smallConfig(const std::string& preset) {
+    AgentConfig c = testing::blobConfig(preset);
     c.targetEntropy = -2.0;
     return c;
 }
@@ -164,7 +164,7 @@ private Q_SLOTS:
             QVERIFY(QString::fromStdString(testing::errorOf([&] { agent->load(crlPath); })).contains("crl-ba"));
         }
         QVERIFY_THROWS_EXCEPTION(Error, SacAgent(smallConfig("crl-ba")));
-        QVERIFY_THROWS_EXCEPTION(Error, CrlConfig::fromPreset("dqn"));
+        QVERIFY_THROWS_EXCEPTION(Error, AgentConfig::fromPreset("dqn"));
     }
 
     void sacReachesTheTargetBetterThanChance() {

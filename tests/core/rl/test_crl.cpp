@@ -26,8 +26,8 @@ using teesim::testing::errorOf;
 namespace fs = std::filesystem;
 
 namespace {
-CrlConfig smallConfig() {
-    CrlConfig c = CrlConfig::fromPreset("crl-ba");
+AgentConfig smallConfig() {
+    AgentConfig c = AgentConfig::fromPreset("crl-ba");
     c.batchSize = 16;
     c.encoderChannels = 8;
     c.featureDim = 32;
@@ -36,7 +36,7 @@ CrlConfig smallConfig() {
     return c;
 }
 
-CrlBatch randomBatch(const CrlConfig& c, uint64_t seed) { return syntheticBatch(c, seed); }
+ReplayBatch randomBatch(const AgentConfig& c, uint64_t seed) { return syntheticBatch(c, seed); }
 
 std::string tempPath(const char* name) {
     const fs::path d = fs::temp_directory_path() / "tee_test_crl";
@@ -108,12 +108,12 @@ private Q_SLOTS:
             for (const std::string preset : {"crl-ba", "crl-b"})
                 for (int size : {32, 64}) {
                     setTorchThreads(threads);
-                    CrlConfig c = CrlConfig::fromPreset(preset);
+                    AgentConfig c = AgentConfig::fromPreset(preset);
                     c.encoder = encoder;
                     c.observationSize = size;
                     c.batchSize = 24;
                     c.encoderChannels = size == 64 ? 32 : 8;
-                    const CrlBatch b = randomBatch(c, 11);
+                    const ReplayBatch b = randomBatch(c, 11);
                     CrlAgent agent(c, "cpu", 5);
                     agent.reseed(77);
                     const auto [lossRef, gradRef] = agent.criticLossAndGradients(b, true);
@@ -147,7 +147,7 @@ private Q_SLOTS:
         // Inference and the baselines call forward() on image tensors: the same function as the
         // previous implementation, at 32 and 64 pixels.
         for (int size : {32, 64}) {
-            CrlConfig c = CrlConfig::fromPreset("crl-ba");
+            AgentConfig c = AgentConfig::fromPreset("crl-ba");
             c.observationSize = size;
             Encoder enc(c);
             const auto x = torch::rand({5, 1, size, size});
@@ -197,10 +197,10 @@ private Q_SLOTS:
     void batchedActionsEqualOneAtATime() {
         // The evaluator's lockstep episodes act through actBatch and actBySearchBatch: each
         // row is the action the agent gives that observation and goal alone.
-        CrlConfig c = smallConfig();
+        AgentConfig c = smallConfig();
         CrlAgent agent(c, "cpu", 3);
         for (int i = 0; i < 3; ++i) agent.update(randomBatch(c, 10 + i));  // away from the initial weights
-        const CrlBatch b = randomBatch(c, 7);
+        const ReplayBatch b = randomBatch(c, 7);
         const size_t side2 = size_t(c.observationSize) * c.observationSize;
         std::vector<const uint8_t*> obs, goals;
         for (int i = 0; i < 9; ++i) {
@@ -248,19 +248,19 @@ private Q_SLOTS:
     }
 
     void presetsDiffer() {
-        QCOMPARE(CrlConfig::fromPreset("crl-d").patientsPerBatch, 0);
-        QCOMPARE(CrlConfig::fromPreset("crl-b").patientsPerBatch, 2);
-        QCOMPARE(CrlConfig::fromPreset("crl-b").augmentations, 1);
-        QCOMPARE(CrlConfig::fromPreset("crl-ba").augmentations, 2);
-        QVERIFY_THROWS_EXCEPTION(Error, CrlConfig::fromPreset("crl-x"));
+        QCOMPARE(AgentConfig::fromPreset("crl-d").patientsPerBatch, 0);
+        QCOMPARE(AgentConfig::fromPreset("crl-b").patientsPerBatch, 2);
+        QCOMPARE(AgentConfig::fromPreset("crl-b").augmentations, 1);
+        QCOMPARE(AgentConfig::fromPreset("crl-ba").augmentations, 2);
+        QVERIFY_THROWS_EXCEPTION(Error, AgentConfig::fromPreset("crl-x"));
     }
 
     void updateReducesTheLossOnAFixedBatch() {
-        CrlConfig c = smallConfig();
+        AgentConfig c = smallConfig();
         c.augmentations = 1;
         c.criticLr = 1e-3;
         CrlAgent agent(c, "cpu", 1);
-        const CrlBatch b = randomBatch(c, 2);
+        const ReplayBatch b = randomBatch(c, 2);
         const double first = agent.update(b).at("critic/loss");
         Metrics m;
         for (int i = 0; i < 150; ++i) m = agent.update(b);
@@ -271,7 +271,7 @@ private Q_SLOTS:
     }
 
     void checkpointResumesExactly() {
-        const CrlConfig c = smallConfig();
+        const AgentConfig c = smallConfig();
         CrlAgent a(c, "cpu", 7);
         a.update(randomBatch(c, 1));
         a.update(randomBatch(c, 2));
@@ -281,7 +281,7 @@ private Q_SLOTS:
         const Json extra = b.load(path);
         QCOMPARE(extra.at("env_steps").get<int>(), 123);
         QCOMPARE(b.updates(), a.updates());
-        const CrlBatch next = randomBatch(c, 3);
+        const ReplayBatch next = randomBatch(c, 3);
         const Metrics ma = a.update(next), mb = b.update(next);
         for (const auto& [k, v] : ma) QVERIFY2(v == mb.at(k), k.c_str());
         const auto& obs = next.observations;
@@ -295,12 +295,12 @@ private Q_SLOTS:
         QVERIFY(torch::allclose(avg->weight, (x->weight + y->weight) / 2));
         QVERIFY(torch::allclose(avg->bias, (x->bias + y->bias) / 2));
 
-        const CrlConfig c = smallConfig();
+        const AgentConfig c = smallConfig();
         CrlAgent a(c, "cpu", 1), b(c, "cpu", 2);
         const std::string pa = tempPath("avg_a.teemodel"), pb = tempPath("avg_b.teemodel"), out = tempPath("avg.teemodel");
         a.saveModel(pa, {{"env_steps", 100}, {"view", ""}});
         b.saveModel(pb, {{"env_steps", 200}, {"view", ""}});
-        const CrlBatch probe = randomBatch(c, 5);
+        const ReplayBatch probe = randomBatch(c, 5);
         const uint8_t *o = probe.observations.data(), *g = probe.goals.data();
         // The mean of a model with itself is that model.
         averageModelFiles({pa, pa}, out);
@@ -314,7 +314,7 @@ private Q_SLOTS:
         QVERIFY(mixed != a.act(o, g) && mixed != b.act(o, g));
         // Models of another config or view are refused by name, and the output is untouched.
         const auto before = fs::last_write_time(out);
-        CrlConfig other = c;
+        AgentConfig other = c;
         other.featureDim = 48;
         const std::string po = tempPath("avg_other.teemodel");
         CrlAgent(other, "cpu", 3).saveModel(po, {{"view", ""}});
@@ -337,7 +337,7 @@ private Q_SLOTS:
     }
 
     void badModelFilesAreRefused() {
-        const CrlConfig c = smallConfig();
+        const AgentConfig c = smallConfig();
         CrlAgent a(c, "cpu", 1);
         const std::string good = tempPath("model.teemodel");
         a.saveModel(good);
@@ -360,7 +360,7 @@ private Q_SLOTS:
         versioned[8] = char(42);
         const std::string future = writeBytes("future.teemodel", versioned);
         QVERIFY(errorOf([&] { b.load(future); }).find("version 42") != std::string::npos);
-        CrlConfig other = c;
+        AgentConfig other = c;
         other.featureDim = 48;
         CrlAgent mismatched(other, "cpu", 3);
         QVERIFY(errorOf([&] { mismatched.load(good); }).find("feature_dim") != std::string::npos);

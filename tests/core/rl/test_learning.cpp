@@ -23,8 +23,8 @@ constexpr int kSide = testing::kBlobSide;
 const auto& render = testing::renderBlob;
 const auto& move = testing::moveBlob;
 
-CrlConfig blobConfig() {
-    CrlConfig c = testing::blobConfig("crl-d");
+AgentConfig blobConfig() {
+    AgentConfig c = testing::blobConfig("crl-d");
     c.shiftPixels = 2;
     c.reprDim = 32;
     return c;
@@ -90,7 +90,7 @@ class TestLearning : public QObject {
 private Q_SLOTS:
     void crlReachesGoalsBetterThanChance() {
         CrlAgent::setThreads(1);
-        const CrlConfig c = blobConfig();
+        const AgentConfig c = blobConfig();
         CrlAgent agent(c, "cpu", 3);
         ReplayBuffer replay(ReplayConfig{kSide, 100000});
         Rng rng(11);
@@ -113,7 +113,7 @@ private Q_SLOTS:
         // exploration data in its own replay buffer: gradients averaged after every backward,
         // the same weights on both, and the policy reaches goals as the single process does.
         CrlAgent::setThreads(1);
-        const CrlConfig c = blobConfig();
+        const AgentConfig c = blobConfig();
         std::unique_ptr<CrlAgent> agents[2];
         std::exception_ptr errors[2];
         double accuracy[2] = {0, 0};

@@ -71,7 +71,7 @@ struct Writer {
 };
 
 // Empty if row i of b is consistent with what Writer stored; otherwise what is wrong.
-QString checkRow(const CrlBatch& b, int i, const Writer* w) {
+QString checkRow(const ReplayBatch& b, int i, const Writer* w) {
     const size_t px = size_t(b.imageSide * b.imageSide), r = size_t(i);
     const Marker o = decode(b.observations.data() + r * px), g = decode(b.goals.data() + r * px);
     const uint64_t id = b.trajectory[r];
@@ -98,7 +98,7 @@ QString checkRow(const CrlBatch& b, int i, const Writer* w) {
     return {};
 }
 
-bool sameBatch(const CrlBatch& a, const CrlBatch& b) {
+bool sameBatch(const ReplayBatch& a, const ReplayBatch& b) {
     return a.size == b.size && a.imageSide == b.imageSide && a.observations == b.observations && a.goals == b.goals &&
            a.actions == b.actions && a.poses == b.poses && a.nextPoses == b.nextPoses && a.goalPoses == b.goalPoses &&
            a.patient == b.patient && a.trajectory == b.trajectory && a.t == b.t && a.T == b.T && a.twinGoal == b.twinGoal;
@@ -181,7 +181,7 @@ private Q_SLOTS:
         Rng rng(3);
         std::set<int> everChosen;
         for (int rep = 0; rep < 40; ++rep) {
-            const CrlBatch b = rb.sample(256, 2, 0.9, rng);
+            const ReplayBatch b = rb.sample(256, 2, 0.9, rng);
             QCOMPARE(b.size, 256);
             QCOMPARE(int(b.patient.size()), 256);
             const int first = b.patient[0], second = b.patient[128];
@@ -197,13 +197,13 @@ private Q_SLOTS:
         }
         QCOMPARE(everChosen.size(), size_t(5));  // every patient gets drawn
 
-        const CrlBatch b4 = rb.sample(256, 4, 0.9, rng);
+        const ReplayBatch b4 = rb.sample(256, 4, 0.9, rng);
         std::set<int> distinct4(b4.patient.begin(), b4.patient.end());
         QCOMPARE(distinct4.size(), size_t(4));
         for (int g = 0; g < 4; ++g)
             for (int i = 0; i < 64; ++i) QCOMPARE(b4.patient[size_t(g * 64 + i)], b4.patient[size_t(g * 64)]);
 
-        const CrlBatch b0 = rb.sample(256, 0, 0.9, rng);
+        const ReplayBatch b0 = rb.sample(256, 0, 0.9, rng);
         std::set<int> distinct0(b0.patient.begin(), b0.patient.end());
         QCOMPARE(distinct0.size(), size_t(5));
 
@@ -223,7 +223,7 @@ private Q_SLOTS:
         Rng rng(4);
         int zero = 0, rows = 0;
         for (int rep = 0; rep < 40; ++rep) {
-            const CrlBatch b = rb.sample(256, 0, 0.5, rng);
+            const ReplayBatch b = rb.sample(256, 0, 0.5, rng);
             for (int p : b.patient) zero += p == 0;
             rows += 256;
         }
@@ -232,7 +232,7 @@ private Q_SLOTS:
         // trajectory (mean 149.5), or t = 0 in each of patient 1's.
         int seen[2] = {0, 0};
         for (int rep = 0; rep < 12; ++rep) {
-            const CrlBatch b = rb.sample(4096, 1, 0.5, rng);
+            const ReplayBatch b = rb.sample(4096, 1, 0.5, rng);
             const int p = b.patient[0];
             ++seen[p];
             double meanT = 0;
@@ -255,7 +255,7 @@ private Q_SLOTS:
         double sum = 0;
         int ones = 0, rows = 0;
         for (int rep = 0; rep < 100; ++rep) {
-            const CrlBatch b = rb.sample(256, 0, 0.9, rng);
+            const ReplayBatch b = rb.sample(256, 0, 0.9, rng);
             for (int i = 0; i < 256; ++i) {
                 const QString err = checkRow(b, i, &w);
                 QVERIFY2(err.isEmpty(), qPrintable(err));
@@ -277,7 +277,7 @@ private Q_SLOTS:
         for (int k = 0; k < 30; ++k) ws.add(shortRb, k % 3, 2 + k % 4);
         int atLast = 0;
         for (int rep = 0; rep < 20; ++rep) {
-            const CrlBatch b = shortRb.sample(120, 3, 0.99, rng);
+            const ReplayBatch b = shortRb.sample(120, 3, 0.99, rng);
             for (int i = 0; i < 120; ++i) {
                 const QString err = checkRow(b, i, &ws);
                 QVERIFY2(err.isEmpty(), qPrintable(err));
@@ -286,7 +286,7 @@ private Q_SLOTS:
         }
         QVERIFY(atLast > 20 * 120 * 9 / 10);
         // gamma = 0: the goal is always the next step.
-        const CrlBatch b0 = rb.sample(256, 0, 0.0, rng);
+        const ReplayBatch b0 = rb.sample(256, 0, 0.0, rng);
         for (int i = 0; i < 256; ++i) QCOMPARE(b0.T[size_t(i)], b0.t[size_t(i)] + 1);
     }
 
@@ -306,7 +306,7 @@ private Q_SLOTS:
         Rng rng(6);
         // d wraps around the end of the ring: its rows must still be intact.
         for (int rep = 0; rep < 20; ++rep) {
-            const CrlBatch s = rb.sample(64, 0, 0.8, rng);
+            const ReplayBatch s = rb.sample(64, 0, 0.8, rng);
             for (int i = 0; i < 64; ++i) {
                 QVERIFY(s.trajectory[size_t(i)] != a);
                 const QString err = checkRow(s, i, &w);
@@ -318,7 +318,7 @@ private Q_SLOTS:
         const uint64_t e = w.add(rb, 4, 100);
         QCOMPARE(rb.size(), size_t(100));
         QCOMPARE(rb.trajectoryCount(), size_t(1));
-        const CrlBatch s = rb.sample(32, 1, 0.9, rng);
+        const ReplayBatch s = rb.sample(32, 1, 0.9, rng);
         for (int i = 0; i < 32; ++i) {
             QCOMPARE(s.trajectory[size_t(i)], e);
             QVERIFY(checkRow(s, i, &w).isEmpty());
@@ -349,7 +349,7 @@ private Q_SLOTS:
         QCOMPARE(rb.trajectoryCount(), count);
         Rng rng(8);
         for (int rep = 0; rep < 10; ++rep) {
-            const CrlBatch b = rb.sample(128, 2, 0.95, rng);
+            const ReplayBatch b = rb.sample(128, 2, 0.95, rng);
             for (int i = 0; i < 128; ++i) {
                 const QString err = checkRow(b, i, &w);
                 QVERIFY2(err.isEmpty(), qPrintable(err));
@@ -371,7 +371,7 @@ private Q_SLOTS:
         Rng rng(9);
         QVERIFY_THROWS_EXCEPTION(Error, rb.sample(16, 2, 0.9, rng));
         for (int rep = 0; rep < 20; ++rep) {
-            const CrlBatch b = rb.sample(64, 0, 0.9, rng);
+            const ReplayBatch b = rb.sample(64, 0, 0.9, rng);
             for (int i = 0; i < 64; ++i) {
                 QVERIFY(b.trajectory[size_t(i)] != open && b.patient[size_t(i)] == 0);
                 QVERIFY(checkRow(b, i, &w).isEmpty());
@@ -413,7 +413,7 @@ private Q_SLOTS:
                     continue;
                 }
                 try {
-                    const CrlBatch b = rb.sample(64, samples.load() % 2 == 0 ? 0 : 2, 0.9, r);
+                    const ReplayBatch b = rb.sample(64, samples.load() % 2 == 0 ? 0 : 2, 0.9, r);
                     for (int i = 0; i < b.size; ++i)
                         if (!checkRow(b, i, nullptr).isEmpty()) ++badRows;
                     ++samples;
@@ -461,7 +461,7 @@ private Q_SLOTS:
         auto a = build(), b = build();
         for (int p : {0, 2, 5}) {
             Rng r1(42), r2(42), r3(43);
-            const CrlBatch x = a->sample(100, p, 0.9, r1), y = b->sample(100, p, 0.9, r2), z = a->sample(100, p, 0.9, r3);
+            const ReplayBatch x = a->sample(100, p, 0.9, r1), y = b->sample(100, p, 0.9, r2), z = a->sample(100, p, 0.9, r3);
             QVERIFY(sameBatch(x, y));
             QVERIFY(!sameBatch(x, z));
             QCOMPARE(r1.nextU64(), r2.nextU64());  // same number of draws
@@ -480,7 +480,7 @@ private Q_SLOTS:
             wp.add(plain, k % 3, 6 + k % 9);
         }
         const size_t px = 64;
-        auto twinRows = [&](const CrlBatch& b) {
+        auto twinRows = [&](const ReplayBatch& b) {
             int n = 0;
             for (int i = 0; i < b.size; ++i) {
                 const bool isTwin = b.goals[size_t(i) * px + 12] == 1;
@@ -492,11 +492,11 @@ private Q_SLOTS:
         for (int p : {0, 2}) {
             Rng r1(5), r2(5), r3(5);
             // Share 0: no draw for it, the batches of a buffer without twins.
-            const CrlBatch none = twins.sample(240, p, 0.9, r1), same = plain.sample(240, p, 0.9, r2);
+            const ReplayBatch none = twins.sample(240, p, 0.9, r1), same = plain.sample(240, p, 0.9, r2);
             QVERIFY(sameBatch(none, same));
             QCOMPARE(twinRows(none), 0);
             // Share 1: every goal is the twin of the row's own o_T.
-            const CrlBatch all = twins.sample(240, p, 0.9, r3, 1.0);
+            const ReplayBatch all = twins.sample(240, p, 0.9, r3, 1.0);
             QCOMPARE(twinRows(all), 240);
             for (int i = 0; i < 240; ++i) {
                 const Marker g = decode(all.goals.data() + size_t(i) * px);
@@ -539,7 +539,7 @@ private Q_SLOTS:
         QCOMPARE(back.openTrajectoryCount(), size_t(0));  // open trajectories are not saved
         for (int p : {0, 1, 3}) {
             Rng r1(11), r2(11);
-            const CrlBatch x = rb.sample(120, p, 0.9, r1), y = back.sample(120, p, 0.9, r2);
+            const ReplayBatch x = rb.sample(120, p, 0.9, r1), y = back.sample(120, p, 0.9, r2);
             QVERIFY(sameBatch(x, y));
             for (int i = 0; i < 120; ++i) QVERIFY(checkRow(y, i, &w).isEmpty());
         }
@@ -559,7 +559,7 @@ private Q_SLOTS:
         for (int k = 0; k < 10; ++k) w2.add(back, 9, 30);
         QCOMPARE(back.size(), size_t(300));
         Rng r(12);
-        const CrlBatch b = back.sample(64, 1, 0.9, r);
+        const ReplayBatch b = back.sample(64, 1, 0.9, r);
         for (int i = 0; i < 64; ++i) QVERIFY(checkRow(b, i, &w2).isEmpty());
 
         // Empty buffers round-trip too.

@@ -56,7 +56,7 @@ int runWholeAndResumed(const TrainConfig& c, const std::string& full, const std:
 
 std::array<float, 5> probeAction(const std::string& model) {
     const Json h = ModelInfo::read(model).header;
-    CrlAgent agent(CrlConfig::fromJson(h.at("config"), model), "cpu", 0);
+    CrlAgent agent(AgentConfig::fromJson(h.at("config"), model), "cpu", 0);
     agent.load(model);
     std::vector<uint8_t> obs(64 * 64), goal(64 * 64);
     for (size_t i = 0; i < obs.size(); ++i) obs[i] = uint8_t(i * 7), goal[i] = uint8_t(i * 13);
@@ -239,7 +239,7 @@ private Q_SLOTS:
             if (k == 0) bad.env.extraStartViews = {"me_5ch"};
             if (k == 1) bad.env.extraStartViews.clear(), bad.env.extraStartShare = 0;
             if (k == 2) bad.extraStartRampSteps = -1;
-            if (k == 3) bad.crl = CrlConfig::fromPreset("sac"), bad.view = "me_4ch";
+            if (k == 3) bad.crl = AgentConfig::fromPreset("sac"), bad.view = "me_4ch";
             const std::string message = testing::errorOf([&] { bad.validate(); });
             QVERIFY2(message.find("extra") != std::string::npos || message.find("me_5ch") != std::string::npos, message.c_str());
         }
@@ -390,20 +390,20 @@ private Q_SLOTS:
         QVERIFY(ReplayBuffer::load(in).config().twinImages);
         const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
         QCOMPARE(back.crl.twinGoalShare, 0.5);
-        QCOMPARE(CrlConfig::fromJson(ModelInfo::read(RunFiles::model(full)).header.at("config"), "model").twinGoalShare, 0.5);
+        QCOMPARE(AgentConfig::fromJson(ModelInfo::read(RunFiles::model(full)).header.at("config"), "model").twinGoalShare, 0.5);
         // Without it the configs read as before (no field), and bad shares are refused.
         QVERIFY(!tinyConfig().crl.toJson().contains("twin_goal_share"));
-        CrlConfig bad = CrlConfig::fromPreset("crl-ba");
+        AgentConfig bad = AgentConfig::fromPreset("crl-ba");
         bad.twinGoalShare = 1.5;
         QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
-        bad = CrlConfig::fromPreset("sac");
+        bad = AgentConfig::fromPreset("sac");
         bad.twinGoalShare = 0.5;
         QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
     }
 
     void baselineRunsLearnOneViewAndResumeExactly() {
         TrainConfig c = tinyConfig();
-        c.crl = CrlConfig::fromPreset("rl-tee");
+        c.crl = AgentConfig::fromPreset("rl-tee");
         c.crl.batchSize = 16;
         c.crl.encoderChannels = 8;
         c.crl.featureDim = 32;

@@ -1,5 +1,6 @@
 #pragma once
-// Configuration of the Contrastive RL agent and its named presets (no torch here).
+// The configuration of every agent family (Contrastive RL: crl-d, crl-b, crl-ba; the per-view
+// baselines: sac, rl-tee) and its named presets (no torch here).
 
 #include "common/json_util.h"
 
@@ -7,7 +8,7 @@
 
 namespace teesim::rl {
 
-struct CrlConfig {
+struct AgentConfig {
     std::string preset = "crl-ba";    // name of the preset this config started from
     int observationSize = 64;         // square B-mode input, pixels
     int batchSize = 256;              // N: rows of the N x N contrastive matrix
@@ -39,10 +40,13 @@ struct CrlConfig {
     // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss);
     // the baselines "sac" and "rl-tee" share the encoder, MLP and optimiser settings
     // (criticLr for their Q networks; gamma is their TD discount).
-    static CrlConfig fromPreset(const std::string& name);
+    static AgentConfig fromPreset(const std::string& name);
     void validate() const;
     Json toJson() const;
-    static CrlConfig fromJson(const Json& j, const std::string& context);
+    static AgentConfig fromJson(const Json& j, const std::string& context);
 };
+
+// The agent family of a preset: "crl" (crl-d, crl-b, crl-ba), "sac" or "rl-tee".
+std::string agentFamily(const std::string& preset);
 
 } // namespace teesim::rl

@@ -1,11 +1,11 @@
-#include "rl/crl_config.h"
+#include "rl/agent_config.h"
 
 #include "common/error.h"
 
 namespace teesim::rl {
 
-CrlConfig CrlConfig::fromPreset(const std::string& name) {
-    CrlConfig c;
+AgentConfig AgentConfig::fromPreset(const std::string& name) {
+    AgentConfig c;
     c.preset = name;
     if (name == "crl-d") {
         c.patientsPerBatch = 0;
@@ -28,8 +28,8 @@ CrlConfig CrlConfig::fromPreset(const std::string& name) {
     return c;
 }
 
-void CrlConfig::validate() const {
-    auto bad = [](const char* field, const std::string& why) { throw Error(std::string("CrlConfig: field '") + field + "' " + why); };
+void AgentConfig::validate() const {
+    auto bad = [](const char* field, const std::string& why) { throw Error(std::string("AgentConfig: field '") + field + "' " + why); };
     if (observationSize < 32 || observationSize > 256) bad("observationSize", "must be in 32..256");
     if (batchSize < 2) bad("batchSize", "must be >= 2");
     if (patientsPerBatch < 0) bad("patientsPerBatch", "must be >= 0");
@@ -48,7 +48,7 @@ void CrlConfig::validate() const {
     if (encoder == "cnn" && observationSize % 16 != 0) bad("observationSize", "must be a multiple of 16 for the cnn encoder");
 }
 
-Json CrlConfig::toJson() const {
+Json AgentConfig::toJson() const {
     Json j = {{"preset", preset}, {"observation_size", observationSize}, {"batch_size", batchSize},
             {"patients_per_batch", patientsPerBatch}, {"augmentations", augmentations}, {"shift_pixels", shiftPixels},
             {"encoder_channels", encoderChannels}, {"feature_dim", featureDim}, {"hidden_dim", hiddenDim},
@@ -60,9 +60,9 @@ Json CrlConfig::toJson() const {
     return j;
 }
 
-CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
+AgentConfig AgentConfig::fromJson(const Json& j, const std::string& context) {
     const std::string preset = requireField<std::string>(j, "preset", context);
-    CrlConfig c;
+    AgentConfig c;
     try {
         c = fromPreset(preset);
     } catch (const Error& e) {
@@ -93,6 +93,12 @@ CrlConfig CrlConfig::fromJson(const Json& j, const std::string& context) {
         throw Error(context + ": " + e.what());
     }
     return c;
+}
+
+std::string agentFamily(const std::string& preset) {
+    if (preset == "crl-d" || preset == "crl-b" || preset == "crl-ba") return "crl";
+    if (preset == "sac" || preset == "rl-tee") return preset;
+    throw Error("unknown preset '" + preset + "' (expected crl-d, crl-b, crl-ba, sac or rl-tee)");
 }
 
 } // namespace teesim::rl
