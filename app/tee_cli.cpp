@@ -224,6 +224,8 @@ const char* kTrainUsage =
     "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
     "  --rank R            this process, 0..N-1; rank 0 is the master and writes the run's files [RANK]\n"
     "  --master HOST:PORT  rank 0's address [MASTER_ADDR:MASTER_PORT, else 127.0.0.1:29500]\n"
+    "  --master-port-file FILE rank 0 writes the port it listens on to FILE; with --master HOST:0 it\n"
+    "                      listens on a port the system picks and the others read it there\n"
     "  --dist-timeout S    rendezvous and collective timeout; a rank that dies or never joins\n"
     "                      stops the others within it, naming the rank [300]\n"
     "  --steps counts the run's steps over all ranks; rank r trains on patients r, r+N, ...\n";
@@ -1283,6 +1285,7 @@ rl::DistConfig distConfigOf(const app::Args& args) {
             throw UsageError("--master must be HOST:PORT with a numeric port (got '" + m + "')");
         }
     }
+    d.portFile = args.get("master-port-file", d.portFile);
     d.timeoutS = args.getDouble("dist-timeout", d.timeoutS);
     d.validate();
     return d;
@@ -1340,7 +1343,7 @@ int cmdTrain(const std::vector<std::string>& argv) {
                                 "cross-goals", "random-goals", "random-starts", "extra-start-views", "extra-start-share",
                                 "extra-start-ramp", "twin-goals", "patient-window", "rotate-every", "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
                                 "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
-                                "dist-timeout", "lr-decay-from", "lr-final"},
+                                "master-port-file", "dist-timeout", "lr-decay-from", "lr-final"},
                          {"help", "refill-replay"});
     if (args.has("help")) {
         std::cout << kTrainUsage;

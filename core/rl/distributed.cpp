@@ -1,13 +1,17 @@
 #include "rl/distributed.h"
 
+#include "common/atomic_file.h"
 #include "common/error.h"
 #include "rl/data_parallel.h"
 
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <sstream>
 #include <thread>
 
@@ -38,6 +42,21 @@ long envLong(const char* name, long fallback, long lo, long hi) {
     return x;
 }
 
+// The port in a port file, 0 when the file is missing or holds no port (yet).
+int portInFile(const std::string& file) {
+    std::ifstream in(file);
+    long port = 0;
+    if (!(in >> port) || port < 1 || port > 65535) return 0;
+    return int(port);
+}
+
+// Rank 0's port file, removed when it still names `port` (a later run may have replaced it).
+void removePortFile(const std::string& file, int port) {
+    if (portInFile(file) == port) std::remove(file.c_str());
+}
+
+std::string firstLine(const std::string& s) { return s.substr(0, s.find('\n')); }
+
 } // namespace
 
 void DistConfig::validate() const {
@@ -45,7 +64,10 @@ void DistConfig::validate() const {
     if (rank < 0 || rank >= worldSize)
         throw UsageError("--rank must be in 0.." + std::to_string(worldSize - 1) + " (got " + std::to_string(rank) + ")");
     if (masterAddr.empty()) throw UsageError("--master needs a host");
-    if (masterPort < 1 || masterPort > 65535) throw UsageError("--master port must be in 1..65535");
+    if (masterPort < 0 || masterPort > 65535) throw UsageError("--master port must be in 0..65535");
+    if (masterPort == 0 && portFile.empty())
+        throw UsageError("--master HOST:0 (a port the system picks) needs --master-port-file FILE, where rank 0 writes the "
+                         "port for the other ranks");
     if (!(timeoutS > 0 && timeoutS <= 86400)) throw UsageError("--dist-timeout must be in (0, 86400] seconds");
 }
 
@@ -54,7 +76,7 @@ DistConfig DistConfig::fromEnvironment() {
     c.worldSize = int(envLong("WORLD_SIZE", 1, -1000000, 1000000));
     c.rank = int(envLong("RANK", 0, -1000000, 1000000));
     if (const char* a = std::getenv("MASTER_ADDR"); a && *a) c.masterAddr = a;
-    c.masterPort = int(envLong("MASTER_PORT", c.masterPort, 1, 65535));
+    c.masterPort = int(envLong("MASTER_PORT", c.masterPort, 0, 65535));
     return c;
 }
 
@@ -180,38 +202,79 @@ void DataParallel::barrier(const std::string& what) {
 Distributed::Distributed(const DistConfig& config, const std::string& configHash) : m_config(config) {
     m_config.validate();
     const auto timeout = millis(m_config.timeoutS);
-    const std::string where = m_config.masterAddr + ":" + std::to_string(m_config.masterPort);
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
     const std::string me = "rank " + std::to_string(m_config.rank) + " of " + std::to_string(m_config.worldSize);
-    c10::intrusive_ptr<c10d::Store> store;
-    try {
+    const std::string within = " within " + std::to_string(int(m_config.timeoutS)) + " s";
+    auto where = [this] { return m_config.masterAddr + ":" + std::to_string(m_config.masterPort); };
+    auto connect = [&](int port, std::chrono::milliseconds t) {
         c10d::TCPStoreOptions o;
-        o.port = uint16_t(m_config.masterPort);
+        o.port = uint16_t(port);
         o.isServer = m_config.rank == 0;
         o.numWorkers = size_t(m_config.worldSize);
         o.waitWorkers = false;  // joining is checked below, naming who is missing
-        o.timeout = timeout;
-        store = c10::make_intrusive<c10d::TCPStore>(m_config.masterAddr, o);
-    } catch (const std::exception& e) {
-        std::string detail = e.what();
-        detail = detail.substr(0, detail.find('\n'));
-        if (m_config.rank == 0)
-            throw Error(me + ": cannot listen on " + where + " (is the port in use?): " + detail);
-        throw Error(me + ": cannot reach the master at " + where + " within " + std::to_string(int(m_config.timeoutS)) +
-                    " s: " + detail);
+        o.timeout = t;
+        return c10::make_intrusive<c10d::TCPStore>(m_config.masterAddr, o);
+    };
+    c10::intrusive_ptr<c10d::TCPStore> store;
+    if (m_config.rank != 0 && m_config.masterPort == 0) {
+        // The port rank 0 writes once it listens. A file an earlier run left names a port no
+        // one listens on: short connection attempts, reading the file again after each.
+        for (;;) {
+            const int port = portInFile(m_config.portFile);
+            const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+            if (port) {
+                try {
+                    store = connect(port, std::clamp(left, std::chrono::milliseconds(100), std::chrono::milliseconds(2000)));
+                    m_config.masterPort = port;
+                    break;
+                } catch (const std::exception& e) {
+                    if (left.count() <= 0)
+                        throw Error(me + ": cannot reach the master at " + m_config.masterAddr + ":" + std::to_string(port) +
+                                    " (from " + m_config.portFile + ")" + within + ": " + firstLine(e.what()));
+                }
+            } else if (left.count() <= 0) {
+                throw Error(me + ": rank 0 wrote no port to " + m_config.portFile + within +
+                            " (is rank 0 running, and does this machine see that file?)");
+            }
+            std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        }
+        store->setTimeout(timeout);
+    } else {
+        try {
+            store = connect(m_config.masterPort, timeout);
+        } catch (const std::exception& e) {
+            if (m_config.rank == 0)
+                throw Error(me + ": cannot listen on " + where() + " (is the port in use?): " + firstLine(e.what()));
+            throw Error(me + ": cannot reach the master at " + where() + within + ": " + firstLine(e.what()));
+        }
+    }
+    // Rank 0 removes its port file again if the rendezvous fails (and when it leaves the run).
+    struct PortFileGuard {
+        std::string file;
+        int port = 0;
+        ~PortFileGuard() {
+            if (port) removePortFile(file, port);
+        }
+    } portFileGuard;
+    if (m_config.rank == 0) {
+        m_config.masterPort = store->getPort();
+        if (!m_config.portFile.empty()) {
+            writeFileAtomic(m_config.portFile, std::to_string(m_config.masterPort) + "\n");
+            portFileGuard.file = m_config.portFile;
+            portFileGuard.port = m_config.masterPort;
+        }
     }
     try {
         store->set("config/" + std::to_string(m_config.rank), bytesOf(configHash));
         // Every rank waits for every other; on timeout, name the ranks that never came.
         std::vector<std::string> keys;
         for (int r = 0; r < m_config.worldSize; ++r) keys.push_back("config/" + std::to_string(r));
-        const auto deadline = std::chrono::steady_clock::now() + timeout;
         while (!store->check(keys)) {
             if (std::chrono::steady_clock::now() > deadline) {
                 std::string missing;
                 for (int r = 0; r < m_config.worldSize; ++r)
                     if (!store->check({keys[size_t(r)]})) missing += (missing.empty() ? "" : ", ") + std::to_string(r);
-                throw Error(me + ": rank " + missing + " did not join the run at " + where + " within " +
-                            std::to_string(int(m_config.timeoutS)) + " s");
+                throw Error(me + ": rank " + missing + " did not join the run at " + where() + within);
             }
             std::this_thread::sleep_for(std::chrono::milliseconds(50));
         }
@@ -223,7 +286,7 @@ Distributed::Distributed(const DistConfig& config, const std::string& configHash
         throw;
     } catch (const std::exception& e) {
         std::string detail = e.what();
-        throw Error(me + ": rendezvous at " + where + " failed: " + detail.substr(0, detail.find('\n')));
+        throw Error(me + ": rendezvous at " + where() + " failed: " + detail.substr(0, detail.find('\n')));
     }
     try {
         auto options = c10d::ProcessGroupGloo::Options::create(timeout);
@@ -232,13 +295,17 @@ Distributed::Distributed(const DistConfig& config, const std::string& configHash
         options->threads = 1;
         auto group = c10::make_intrusive<c10d::ProcessGroupGloo>(store, m_config.rank, m_config.worldSize, options);
         m_dp = std::make_shared<DataParallel>(store, group, m_config.rank, m_config.worldSize, m_config.timeoutS);
+        m_wrotePortFile = portFileGuard.port != 0;
+        portFileGuard.port = 0;
     } catch (const std::exception& e) {
         std::string detail = e.what();
         throw Error(me + ": could not connect to the other ranks (Gloo): " + detail.substr(0, detail.find('\n')));
     }
 }
 
-Distributed::~Distributed() = default;
+Distributed::~Distributed() {
+    if (m_wrotePortFile) removePortFile(m_config.portFile, m_config.masterPort);
+}
 
 bool Distributed::allOf(bool flag) {
     auto t = torch::full({1}, flag ? 1.0f : 0.0f);

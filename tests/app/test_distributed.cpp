@@ -1,19 +1,23 @@
 // Data-parallel training on localhost: tee-cli train with --world-size 2, one process per
-// rank, as a user launches it.
+// rank, as a user launches it. Every run's master listens on a port the system picks
+// (--master 127.0.0.1:0) and tells the other rank through --master-port-file.
 
 #include "common/rng.h"
 #include "rl/crl_agent.h"
 #include "rl/replay_buffer.h"
+#include "test_util.h"
 
 #include <QtTest/QtTest>
 
+#include <QFile>
 #include <QProcess>
+#include <QRegularExpression>
+#include <QTcpServer>
 #include <QTemporaryDir>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
-#include <thread>
 
 using namespace teesim;
 namespace fs = std::filesystem;
@@ -21,12 +25,19 @@ namespace fs = std::filesystem;
 namespace {
 
 // A small run: 2 patients per rank, 2 environments, 10-step episodes, a checkpoint every
-// 160 run steps, one thread per rank (bit-reproducible).
-QStringList smallRun(const QString& port) {
+// 160 run steps, one thread per rank (bit-reproducible); rank 0 writes its port to portFile.
+QStringList smallRun(const QString& portFile) {
     return {"--patients", "4", "--steps", "800", "--envs", "2", "--threads", "1", "--learner-threads", "1",
             "--learning-starts", "80", "--batch", "16", "--episode-length", "10", "--checkpoint-every", "160",
-            "--log-every", "160", "--updates-per-step", "0.25", "--world-size", "2", "--master", "127.0.0.1:" + port,
-            "--dist-timeout", "20"};
+            "--log-every", "160", "--updates-per-step", "0.25", "--world-size", "2", "--master", "127.0.0.1:0",
+            "--master-port-file", portFile, "--dist-timeout", "20"};
+}
+
+// A port no process listens on (the system's pick, released again).
+quint16 freePort() {
+    QTcpServer s;
+    if (!s.listen(QHostAddress::LocalHost, 0)) return 0;
+    return s.serverPort();
 }
 
 struct Rank {
@@ -43,11 +54,11 @@ struct Rank {
     QString output() { return QString::fromUtf8(p->readAll()); }
 };
 
-// Both ranks of one run; returns each rank's exit code.
-std::pair<int, int> runBoth(const QStringList& common, const QString& port, QString* out0 = nullptr, QString* out1 = nullptr) {
+// Both ranks of one run (rank 1 started first); returns each rank's exit code.
+std::pair<int, int> runBoth(const QStringList& common, const QString& portFile, QString* out0 = nullptr, QString* out1 = nullptr) {
     Rank r0, r1;
-    r1.start(common + smallRun(port) + QStringList{"--rank", "1"});
-    r0.start(common + smallRun(port) + QStringList{"--rank", "0"});
+    r1.start(common + smallRun(portFile) + QStringList{"--rank", "1"});
+    r0.start(common + smallRun(portFile) + QStringList{"--rank", "0"});
     const int c0 = r0.finish(), c1 = r1.finish();
     if (out0) *out0 = r0.output();
     if (out1) *out1 = r1.output();
@@ -78,10 +89,21 @@ private Q_SLOTS:
 
     void twoRanksHoldTheSameWeights() {
         QTemporaryDir dir;
-        const QString out = dir.path() + "/run";
+        QVERIFY(dir.isValid());
+        const QString out = dir.path() + "/run", portFile = dir.filePath("master-port");
+        // A port file an earlier run left behind, naming a port no one listens on: rank 1
+        // (started first) reads it, cannot connect, and reads again until rank 0 replaced it.
+        const quint16 stale = freePort();
+        QVERIFY(stale != 0);
+        {
+            QFile f(portFile);
+            QVERIFY(f.open(QIODevice::WriteOnly));
+            f.write(QByteArray::number(stale) + "\n");
+        }
         QString log0, log1;
-        const auto [c0, c1] = runBoth({"train", "--out", out}, "29701", &log0, &log1);
+        const auto [c0, c1] = runBoth({"train", "--out", out}, portFile, &log0, &log1);
         QVERIFY2(c0 == 0 && c1 == 0, qPrintable(log0 + log1));
+        QVERIFY2(!QFile::exists(portFile), "rank 0 removes its port file when it leaves the run");
         // Rank 0 writes the run's files; rank 1 its shard of the last checkpoint.
         const std::string d = out.toStdString();
         QVERIFY(fs::exists(d + "/checkpoint.teemodel") && fs::exists(d + "/model.teemodel"));
@@ -106,32 +128,35 @@ private Q_SLOTS:
         QTemporaryDir dir;
         const QString straight = dir.path() + "/straight", killed = dir.path() + "/killed";
         QString log0, log1;
-        auto [a0, a1] = runBoth({"train", "--out", straight}, "29702", &log0, &log1);
+        auto [a0, a1] = runBoth({"train", "--out", straight}, dir.filePath("port-straight"), &log0, &log1);
         QVERIFY2(a0 == 0 && a1 == 0, qPrintable(log0 + log1));
 
         // The same run, rank 1 killed once the first checkpoint is committed.
         Rank r0, r1;
-        r1.start(QStringList{"train", "--out", killed} + smallRun("29703") + QStringList{"--rank", "1"});
-        r0.start(QStringList{"train", "--out", killed} + smallRun("29703") + QStringList{"--rank", "0"});
+        const QString portFile = dir.filePath("port-killed");
+        r1.start(QStringList{"train", "--out", killed} + smallRun(portFile) + QStringList{"--rank", "1"});
+        r0.start(QStringList{"train", "--out", killed} + smallRun(portFile) + QStringList{"--rank", "0"});
         const std::string k = killed.toStdString();
-        const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(180);
+        // A hang guard only: the wait ends when the checkpoint is there.
+        const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(testing::kAsyncWaitMs);
         while (!fs::exists(k + "/rank1-160.teemodel") || !fs::exists(k + "/checkpoint.teemodel")) {
             QVERIFY2(std::chrono::steady_clock::now() < deadline, "no checkpoint");
-            std::this_thread::sleep_for(std::chrono::milliseconds(20));
+            const bool ended = r0.p->waitForFinished(10) || r1.p->waitForFinished(10);
+            QVERIFY2(!ended, qPrintable("a rank ended before the first checkpoint:\n" + r0.output() + r1.output()));
         }
         r1.p->kill();
         r1.finish();
-        // Rank 0 stops by itself (well within --dist-timeout) and names the rank.
-        const auto t0 = std::chrono::steady_clock::now();
-        const int code0 = r0.finish(60000);
-        const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        // Rank 0 stops by itself, with an error naming the rank that died (not on its own
+        // timeout: --dist-timeout 20 s; the wait is a hang guard, not a measure of speed).
+        const int code0 = r0.finish(testing::kAsyncWaitMs);
         const QString out0 = r0.output();
         QVERIFY2(code0 == 1, qPrintable(out0));
-        QVERIFY2(out0.contains("rank 1") && out0.contains("stopped"), qPrintable(out0));
-        QVERIFY2(secs < 25, qPrintable(QString::number(secs)));
+        QVERIFY2(out0.contains("rank 0: rank 1 stopped or became unreachable"), qPrintable(out0));
+        // ... because it saw the connection to rank 1 go, not because a collective timed out.
+        QVERIFY2(!out0.contains("Timed out") && !out0.contains("timed out"), qPrintable(out0));
         // The committed checkpoint is valid: both ranks resume and finish the run, and end
         // with the uninterrupted run's weights.
-        auto [b0, b1] = runBoth({"train", "--resume", killed}, "29704", &log0, &log1);
+        auto [b0, b1] = runBoth({"train", "--resume", killed}, dir.filePath("port-resumed"), &log0, &log1);
         QVERIFY2(b0 == 0 && b1 == 0, qPrintable(log0 + log1));
         const auto fs0 = fingerprint(straight.toStdString() + "/checkpoint.teemodel");
         const auto fk0 = fingerprint(k + "/checkpoint.teemodel");
@@ -150,7 +175,7 @@ private Q_SLOTS:
         QTemporaryDir dir;
         const QString out = dir.path() + "/run";
         QString log0, log1;
-        auto [a0, a1] = runBoth({"train", "--out", out}, "29705", &log0, &log1);
+        auto [a0, a1] = runBoth({"train", "--out", out}, dir.filePath("master-port"), &log0, &log1);
         QVERIFY2(a0 == 0 && a1 == 0, qPrintable(log0 + log1));
         QProcess p;
         p.setProcessChannelMode(QProcess::MergedChannels);
@@ -162,21 +187,30 @@ private Q_SLOTS:
 
     void missingRankAndBadOptionsGiveClearErrors() {
         QTemporaryDir dir;
-        auto run = [&](const QStringList& args, int ms = 60000) {
+        QVERIFY(dir.isValid());
+        auto run = [&](const QStringList& args) {
             QProcess p;
             p.setProcessChannelMode(QProcess::MergedChannels);
             p.start(TEE_CLI_PATH, args);
-            p.waitForFinished(ms);
-            return std::make_pair(p.exitCode(), QString::fromUtf8(p.readAll()));
+            if (!p.waitForFinished(testing::kAsyncWaitMs)) return std::make_pair(-1, QString("did not finish: ") + args.join(' '));
+            return std::make_pair(p.exitStatus() == QProcess::NormalExit ? p.exitCode() : -1, QString::fromUtf8(p.readAll()));
         };
         const QStringList base = {"train", "--out", dir.path() + "/r", "--patients", "4", "--steps", "100", "--envs", "2"};
-        // Rank 1 never starts: rank 0 names it within the timeout, writes no checkpoint.
-        const auto t0 = std::chrono::steady_clock::now();
-        auto [code, out] = run(base + QStringList{"--world-size", "2", "--rank", "0", "--master", "127.0.0.1:29706", "--dist-timeout", "3"});
+        const QString portFile = dir.filePath("master-port");
+        // Rank 1 never starts: rank 0 names it and the port it listened on once the timeout
+        // has passed, writes no checkpoint and removes its port file.
+        auto [code, out] = run(base + QStringList{"--world-size", "2", "--rank", "0", "--master", "127.0.0.1:0", "--master-port-file",
+                                                  portFile, "--dist-timeout", "3"});
         QCOMPARE(code, 1);
-        QVERIFY2(out.contains("rank 1 did not join") && out.contains("127.0.0.1:29706"), qPrintable(out));
-        QVERIFY(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(30));
+        const auto where = QRegularExpression("rank 1 did not join the run at 127\\.0\\.0\\.1:(\\d+) within 3 s").match(out);
+        QVERIFY2(where.hasMatch() && where.captured(1).toInt() > 0, qPrintable(out));
         QVERIFY(!fs::exists(dir.path().toStdString() + "/r/checkpoint.teemodel"));
+        QVERIFY(!QFile::exists(portFile));
+        // Rank 0 never starts: rank 1 says it found no port in the file.
+        std::tie(code, out) = run(base + QStringList{"--world-size", "2", "--rank", "1", "--master", "127.0.0.1:0", "--master-port-file",
+                                                     portFile, "--dist-timeout", "2"});
+        QCOMPARE(code, 1);
+        QVERIFY2(out.contains("rank 1 of 2: rank 0 wrote no port to " + portFile + " within 2 s"), qPrintable(out));
         // Usage errors: exit 2 with the option named.
         std::tie(code, out) = run(base + QStringList{"--world-size", "0"});
         QCOMPARE(code, 2);
@@ -187,18 +221,17 @@ private Q_SLOTS:
         std::tie(code, out) = run(base + QStringList{"--world-size", "2", "--master", "nohostport"});
         QCOMPARE(code, 2);
         QVERIFY(out.contains("HOST:PORT"));
-        // The master's port taken by another process.
-        QProcess holder;
-        holder.start(TEE_CLI_PATH, base + QStringList{"--world-size", "2", "--rank", "0", "--master", "127.0.0.1:29707", "--dist-timeout", "20"});
-        QVERIFY(holder.waitForStarted());
-        std::this_thread::sleep_for(std::chrono::seconds(2));
-        std::tie(code, out) =
-            run({"train", "--out", dir.path() + "/q", "--patients", "4", "--steps", "100", "--world-size", "2", "--rank", "0",
-                 "--master", "127.0.0.1:29707", "--dist-timeout", "3"});
-        holder.kill();
-        holder.waitForFinished();
+        std::tie(code, out) = run(base + QStringList{"--world-size", "2", "--master", "127.0.0.1:0"});
+        QCOMPARE(code, 2);
+        QVERIFY2(out.contains("--master HOST:0") && out.contains("needs --master-port-file"), qPrintable(out));
+        // The master's port taken by another listener.
+        QTcpServer holder;
+        QVERIFY(holder.listen(QHostAddress::Any, 0));
+        const QString taken = "127.0.0.1:" + QString::number(holder.serverPort());
+        std::tie(code, out) = run({"train", "--out", dir.path() + "/q", "--patients", "4", "--steps", "100", "--world-size", "2",
+                                   "--rank", "0", "--master", taken, "--dist-timeout", "3"});
         QCOMPARE(code, 1);
-        QVERIFY2(out.contains("cannot listen on 127.0.0.1:29707"), qPrintable(out));
+        QVERIFY2(out.contains("cannot listen on " + taken), qPrintable(out));
     }
 };
 

@@ -11,6 +11,8 @@
 
 #include <QtTest/QtTest>
 
+#include <QTemporaryDir>
+
 #include <cmath>
 #include <exception>
 #include <thread>
@@ -117,12 +119,17 @@ private Q_SLOTS:
         std::unique_ptr<CrlAgent> agents[2];
         std::exception_ptr errors[2];
         double accuracy[2] = {0, 0};
+        // Rank 0 listens on a port the system picks and tells rank 1 through a file.
+        QTemporaryDir dir;
+        QVERIFY(dir.isValid());
+        const std::string portFile = dir.filePath("master-port").toStdString();
         auto rank = [&](int r) {
             try {
                 DistConfig d;
                 d.worldSize = 2;
                 d.rank = r;
-                d.masterPort = 29721;
+                d.masterPort = 0;
+                d.portFile = portFile;
                 d.timeoutS = 60;
                 Distributed dist(d, "blob task");
                 agents[r] = std::make_unique<CrlAgent>(c, "cpu", 3 + uint64_t(r));
