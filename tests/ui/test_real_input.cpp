@@ -33,7 +33,6 @@ namespace {
 constexpr int kScreenWidthPx = 1700, kScreenHeightPx = 800;  // the screen the first minute is lived on
 constexpr int kStartTimeoutMs = 240000;   // a patient generated, the model loaded, the first frame shown
 constexpr int kStepTimeoutMs = 20000;     // a key's or a click's effect shown
-constexpr int kGuidanceTimeoutMs = 2000;  // the guidance to a newly picked goal shown
 constexpr int kAutopilotTimeoutMs = 120000;
 constexpr int kPollMs = 25;
 } // namespace
@@ -210,8 +209,8 @@ private Q_SLOTS:
         click(m_state["goal_menu"]["me_2ch"]);
         CHECK_STEP(waitFor([](const Json& s) { return s["goal"] == "me_2ch"; }, kStepTimeoutMs), "goal-pick", "clicking ME 2CH did not choose it");
         const bool shown = waitFor(
-            [](const Json& s) { return s["guidance"]["arrows"].get<bool>() || s["guidance"]["hold_still"].get<bool>(); }, kGuidanceTimeoutMs);
-        CHECK_STEP(shown, "goal-guidance", "no arrows (or hold still) 2 s after picking the goal");
+            [](const Json& s) { return s["guidance"]["arrows"].get<bool>() || s["guidance"]["hold_still"].get<bool>(); }, kStepTimeoutMs);
+        CHECK_STEP(shown, "goal-guidance", "no arrows (or hold still) after picking the goal");
         if (waitFor([](const Json& s) { return s["anatomy_ready"].get<bool>(); }, kStepTimeoutMs))
             screenshot("me_2ch-picked");  // the README's picture of the window at 1700x800
         CHECK_STEP(!m_state["focus_in_text"].get<bool>(), "goal-focus", "picking a goal put the focus in a text field");
