@@ -1,1 +1,1 @@
-tee_test(test_training SOURCE test_training.cpp LINKS tee_training tee_env tee_eval)
+tee_test(test_training SOURCE test_training.cpp LINKS tee_training tee_env)
