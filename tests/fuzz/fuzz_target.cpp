@@ -1,5 +1,7 @@
 #include "fuzz_target.h"
 
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
@@ -11,9 +13,13 @@ std::string scratchDir() {
     static const std::string* dir = [] {
         namespace fs = std::filesystem;
         const fs::path base = fs::exists("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
-        const fs::path d = base / ("tee-fuzz-" + std::to_string(::getpid()));
-        fs::create_directories(d);
-        auto* path = new std::string(d.string());
+        // A new folder with a unique name (mkdtemp), never one an earlier run left behind.
+        std::string pattern = (base / "tee-fuzz-XXXXXX").string();
+        if (!::mkdtemp(pattern.data())) {
+            std::perror(("fuzz: cannot create a folder like " + pattern).c_str());
+            std::abort();
+        }
+        auto* path = new std::string(pattern);
         // Removed at exit; a crashed run leaves it for inspection.
         std::atexit([] { std::error_code ec; std::filesystem::remove_all(scratchDir(), ec); });
         return path;

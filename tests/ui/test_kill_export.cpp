@@ -11,6 +11,7 @@
 
 #include <QCoreApplication>
 #include <QProcess>
+#include <QTemporaryDir>
 #include <QtTest/QtTest>
 
 #include <chrono>
@@ -86,9 +87,9 @@ private Q_SLOTS:
 
     void exportKilledMidWriteLeavesACompleteFile() {
         QFETCH(QString, name);
-        const fs::path dir = fs::temp_directory_path() / "tee_test_kill_export";
-        fs::remove_all(dir);
-        fs::create_directories(dir);
+        QTemporaryDir tmp;
+        QVERIFY(tmp.isValid());
+        const fs::path dir = tmp.path().toStdString();
         const std::string path = (dir / name.toStdString()).string();
         ui::writeSessionFile(QString::fromStdString(path), session(0));
         const char* s = std::getenv("TEE_KILL_SEED");

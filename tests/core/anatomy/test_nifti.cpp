@@ -18,11 +18,7 @@ using teesim::testing::errorOf;
 namespace fs = std::filesystem;
 
 namespace {
-fs::path tempDir() {
-    const fs::path d = fs::temp_directory_path() / "tee_test_nifti";
-    fs::create_directories(d);
-    return d;
-}
+fs::path tempDir() { return testing::processTempDir(); }
 
 // A small synthetic label map with every required structure.
 LabelVolume smallMap() {

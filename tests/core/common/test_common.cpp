@@ -8,6 +8,8 @@
 
 #include <QtTest/QtTest>
 
+#include <QTemporaryDir>
+
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -34,10 +36,9 @@ private Q_SLOTS:
     }
 
     void staleTempFilesOfKilledWritersAreRemoved() {
-        namespace fs = std::filesystem;
-        const fs::path d = fs::temp_directory_path() / "tee_test_stale_temps";
-        fs::remove_all(d);
-        fs::create_directories(d);
+        QTemporaryDir tmp;
+        QVERIFY(tmp.isValid());
+        const fs::path d = tmp.path().toStdString();
         // pid 1 runs (init); a pid beyond the kernel's limit cannot.
         for (const char* name : {"a.json.tmp.1", "b.bin.tmp.99999999", "c.teemodel", "d.tmp.x"}) std::ofstream(d / name) << "x";
         QCOMPARE(removeStaleTempFiles(d.string()), 1);
@@ -77,8 +78,9 @@ private Q_SLOTS:
         QCOMPARE(b.normal(), expect);
     }
     void jsonErrorsNameFileAndField() {
-        const fs::path dir = fs::temp_directory_path() / "tee_test_common";
-        fs::create_directories(dir);
+        QTemporaryDir tmp;
+        QVERIFY(tmp.isValid());
+        const fs::path dir = tmp.path().toStdString();
         const std::string bad = (dir / "bad.json").string();
         std::ofstream(bad) << "{ \"a\": 1, ";
         try {
@@ -102,8 +104,9 @@ private Q_SLOTS:
         }
     }
     void atomicWriteReplacesWholeFile() {
-        const fs::path dir = fs::temp_directory_path() / "tee_test_common";
-        fs::create_directories(dir);
+        QTemporaryDir tmp;
+        QVERIFY(tmp.isValid());
+        const fs::path dir = tmp.path().toStdString();
         const std::string path = (dir / "out.txt").string();
         writeFileAtomic(path, std::string("first version, long"));
         writeFileAtomic(path, std::string("second"));
@@ -117,8 +120,9 @@ private Q_SLOTS:
 
     void shippedModelFollowsTheCohort() {
         // A resources/ folder with models/ beside it, as in the source tree and the package.
-        const std::filesystem::path root = std::filesystem::temp_directory_path() / "tee_test_shipped";
-        std::filesystem::remove_all(root);
+        QTemporaryDir tmp;
+        QVERIFY(tmp.isValid());
+        const std::filesystem::path root = tmp.path().toStdString();
         std::filesystem::create_directories(root / "resources");
         std::filesystem::create_directories(root / "models");
         qputenv("TEE_RESOURCE_DIR", (root / "resources").string().c_str());
@@ -129,7 +133,6 @@ private Q_SLOTS:
         QCOMPARE(teesim::shippedModelPath("laa"), laa);
         QCOMPARE(teesim::shippedModelPath("default"), base);
         qunsetenv("TEE_RESOURCE_DIR");
-        std::filesystem::remove_all(root);
     }
 
     void lruCacheBuildsOnceAndEvictsTheLeastRecent() {

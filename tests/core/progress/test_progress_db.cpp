@@ -7,6 +7,7 @@
 #include "common/time_stamp.h"
 #include "common/rng.h"
 #include "progress/progress_db.h"
+#include "test_util.h"
 
 #include <QCoreApplication>
 #include <QProcess>
@@ -28,7 +29,7 @@ namespace {
 constexpr int kChildSamples = 400;  // trajectory length of the killed writers' attempts
 
 fs::path freshDir(const std::string& name) {
-    const fs::path dir = fs::temp_directory_path() / name;
+    const fs::path dir = testing::processTempDir() / name;
     fs::remove_all(dir);
     fs::create_directories(dir);
     return dir;

@@ -85,11 +85,7 @@ std::pair<double, double> reachTarget(Agent& agent, Rng& rng) {
     return {policyDist / episodes, randomDist / episodes};
 }
 
-std::string tempFile(const char* name) {
-    const fs::path d = fs::temp_directory_path() / "tee_test_baselines";
-    fs::create_directories(d);
-    return (d / name).string();
-}
+std::string tempFile(const char* name) { return (testing::processTempDir() / name).string(); }
 } // namespace
 
 class TestBaselines : public QObject {

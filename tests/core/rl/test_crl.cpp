@@ -37,11 +37,7 @@ CrlConfig smallConfig() {
 
 CrlBatch randomBatch(const CrlConfig& c, uint64_t seed) { return syntheticBatch(c, seed); }
 
-std::string tempPath(const char* name) {
-    const fs::path d = fs::temp_directory_path() / "tee_test_crl";
-    fs::create_directories(d);
-    return (d / name).string();
-}
+std::string tempPath(const char* name) { return (testing::processTempDir() / name).string(); }
 
 } // namespace
 

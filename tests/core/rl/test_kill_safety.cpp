@@ -48,7 +48,7 @@ std::string readAll(const fs::path& p) {
 }
 
 std::string freshDir(const char* name) {
-    const fs::path d = fs::temp_directory_path() / "tee_test_kill" / name;
+    const fs::path d = testing::processTempDir() / name;
     fs::remove_all(d);
     fs::create_directories(d);
     return d.string();

@@ -27,7 +27,7 @@ namespace {
 TrainConfig tinyConfig() { return testing::tinyTrainConfig(); }
 
 std::string freshDir(const char* name) {
-    const fs::path d = fs::temp_directory_path() / "tee_test_trainer" / name;
+    const fs::path d = testing::processTempDir() / name;
     fs::remove_all(d);
     return d.string();
 }

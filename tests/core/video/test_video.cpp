@@ -78,10 +78,14 @@ private Q_SLOTS:
 
     void badRequestsAreRefused() {
         const auto goal = m_ctx->viewStates.at("me_lax");
-        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo("/tmp/x.avi", *m_ctx, *m_ctx, goal, goal, m_frames, 8));
-        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo("/tmp/x.png", *m_ctx, *m_ctx, goal, goal, {}, 8));
-        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo("/tmp/x.png", *m_ctx, *m_ctx, goal, goal, m_frames, 0));
-        QCOMPARE(video::apngFrameCount("/nonexistent.png"), -1);
+        QTemporaryDir dir;
+        QVERIFY(dir.isValid());
+        const std::string avi = dir.filePath("x.avi").toStdString(), png = dir.filePath("x.png").toStdString();
+        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo(avi, *m_ctx, *m_ctx, goal, goal, m_frames, 8));
+        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo(png, *m_ctx, *m_ctx, goal, goal, {}, 8));
+        QVERIFY_THROWS_EXCEPTION(Error, video::writeNavigationVideo(png, *m_ctx, *m_ctx, goal, goal, m_frames, 0));
+        QVERIFY(QDir(dir.path()).isEmpty());  // refused before anything is written
+        QCOMPARE(video::apngFrameCount(dir.filePath("none.png").toStdString()), -1);
     }
 };
 
