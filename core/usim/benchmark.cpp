@@ -9,8 +9,13 @@ namespace teesim::usim {
 
 namespace {
 
-// Mean seconds per render at one size.
-double timeRenders(const Simulator& sim, const std::vector<probe::ImagePlane>& planes, int size, double seconds) {
+// Timed renders at one size and the wall time they took.
+struct Timed {
+    long renders = 0;
+    double seconds = 0.0;
+};
+
+Timed timeRenders(const Simulator& sim, const std::vector<probe::ImagePlane>& planes, int size, double seconds) {
     using Clock = std::chrono::steady_clock;
     volatile int sink = 0;  // keeps the renders observable
     sink = sink + sim.render(planes.front(), size, size, 0).bmode.at<uint8_t>(size / 2, size / 2);
@@ -25,7 +30,7 @@ double timeRenders(const Simulator& sim, const std::vector<probe::ImagePlane>& p
         ++count;
         elapsed = Clock::now() - start;
     } while (elapsed < budget);
-    return elapsed.count() / static_cast<double>(count);
+    return {count, elapsed.count()};
 }
 
 } // namespace
@@ -36,12 +41,16 @@ SimBenchFigures benchmarkSimulator(const Simulator& sim, const std::vector<probe
     if (!(secondsPerSize > 0.0 && std::isfinite(secondsPerSize)))
         throw Error("benchmarkSimulator: secondsPerSize must be positive");
     SimBenchFigures f;
-    const double s128 = timeRenders(sim, planes, 128, secondsPerSize);
-    const double s512 = timeRenders(sim, planes, 512, secondsPerSize);
-    f.imagesPerSec128 = 1.0 / s128;
-    f.framesPerSec512 = 1.0 / s512;
-    f.msPer128 = 1000.0 * s128;
-    f.msPer512 = 1000.0 * s512;
+    const Timed t128 = timeRenders(sim, planes, 128, secondsPerSize);
+    const Timed t512 = timeRenders(sim, planes, 512, secondsPerSize);
+    f.renders128 = t128.renders;
+    f.renders512 = t512.renders;
+    f.seconds128 = t128.seconds;
+    f.seconds512 = t512.seconds;
+    f.imagesPerSec128 = double(t128.renders) / t128.seconds;
+    f.framesPerSec512 = double(t512.renders) / t512.seconds;
+    f.msPer128 = 1000.0 * t128.seconds / double(t128.renders);
+    f.msPer512 = 1000.0 * t512.seconds / double(t512.renders);
     f.triangles = static_cast<int>(sim.patient().triangleCount());
     return f;
 }

@@ -550,11 +550,21 @@ private Q_SLOTS:
     }
 
     void benchmarkRuns() {
-        const SimBenchFigures f = benchmarkSimulator(*m_sim, {basePlane()}, 0.05);
-        QVERIFY(f.imagesPerSec128 > 0 && f.framesPerSec512 > 0);
-        QVERIFY(std::abs(f.msPer128 * f.imagesPerSec128 - 1000.0) < 1e-6);
+        // The bench renders each size for at least its budget and reports what it timed: the
+        // rates are its render counts over its measured times (no assertion on the speed).
+        const double budget = 0.05;
+        const SimBenchFigures f = benchmarkSimulator(*m_sim, {basePlane()}, budget);
+        QVERIFY(f.renders128 >= 1 && f.renders512 >= 1);
+        QVERIFY2(f.seconds128 >= budget && f.seconds512 >= budget && std::isfinite(f.seconds128) && std::isfinite(f.seconds512),
+                 qPrintable(QString("timed %1 s and %2 s for a budget of %3 s").arg(f.seconds128).arg(f.seconds512).arg(budget)));
+        QCOMPARE(f.imagesPerSec128, double(f.renders128) / f.seconds128);
+        QCOMPARE(f.framesPerSec512, double(f.renders512) / f.seconds512);
+        QCOMPARE(f.msPer128, 1000.0 * f.seconds128 / double(f.renders128));
+        QCOMPARE(f.msPer512, 1000.0 * f.seconds512 / double(f.renders512));
         QCOMPARE(f.triangles, static_cast<int>(m_patient->triangleCount()));
         QVERIFY_THROWS_EXCEPTION(teesim::Error, benchmarkSimulator(*m_sim, {}, 0.05));
+        QVERIFY_THROWS_EXCEPTION(teesim::Error, benchmarkSimulator(*m_sim, {basePlane()}, 0.0));
+        QVERIFY_THROWS_EXCEPTION(teesim::Error, benchmarkSimulator(*m_sim, {basePlane()}, std::nan("")));
     }
 
     void ctIntensitiesModulateTheEcho() {
