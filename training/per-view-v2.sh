@@ -6,8 +6,9 @@
 # checkpoint averaging (the last sixth of the run). Runs one after another; run it again to
 # continue: a run with a checkpoint resumes from it (exactly, while its replay-<steps>.bin is
 # there; else with --refill-replay), a finished one (its metrics reach the last step) is not
-# trained again. Then average each run's snapshots into models/<kind>-<view>.teemodel; a view
-# and kind whose model is there is done (delete the model to train it again).
+# trained again. Then average each run's snapshots into results/per-view/<kind>-<view>.teemodel
+# (research models: not committed, results/README.md); a view and kind whose model is there is
+# done (delete the model to train it again).
 #   usage: training/per-view-v2.sh [tee-cli]   (from the repository root)
 set -euo pipefail
 cli=${1:-./build/app/tee-cli}
@@ -22,7 +23,7 @@ logged_steps() {
 for kind in sac rl-tee; do
   for view in me_4ch me_2ch me_lax me_av_sax; do
     run=runs/$kind-$view-v2
-    if [[ -f models/$kind-$view.teemodel ]]; then continue; fi
+    if [[ -f results/per-view/$kind-$view.teemodel ]]; then continue; fi
     if [[ -f training/$kind-$view-v2/checkpoint.teemodel && ! -f $run/checkpoint.teemodel ]]; then
       mkdir -p runs && cp -r training/$kind-$view-v2 runs/
     fi
@@ -41,6 +42,6 @@ for kind in sac rl-tee; do
       fi
       (( $(logged_steps "$run") >= steps )) || { echo "$run stopped before its end; run this script again to continue" >&2; exit 1; }
     fi
-    "$cli" average --out "models/$kind-$view.teemodel" --described-by "$run/model.teemodel" "$run"/snapshots/model-*.teemodel
+    "$cli" average --out "results/per-view/$kind-$view.teemodel" --described-by "$run/model.teemodel" "$run"/snapshots/model-*.teemodel
   done
 done
