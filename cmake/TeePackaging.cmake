@@ -2,9 +2,9 @@
 #
 #   bin/tee-trainer, bin/tee-cli
 #   share/tee-trainer/resources/   found by the binaries as <exe>/../share/tee-trainer/resources
-#   share/tee-trainer/models/      shipped policies and their cards (when models/ holds any); the
-#                                  per-view baselines (sac-*, rl-tee-*) are research artifacts of
-#                                  the repository, not installed
+#   share/tee-trainer/models/      the shipped policies and their card, an explicit list
+#                                  (TEE_SHIPPED_MODEL_FILES); nothing else of models/ and nothing
+#                                  of results/ (research models, tables, curves) is installed
 #   share/applications/org.teesim.TeeTrainer.desktop, share/icons/hicolor/{scalable,256x256}/apps/tee-trainer.{svg,png},
 #   share/metainfo/org.teesim.TeeTrainer.metainfo.xml, share/doc/tee-trainer/README.md
 #
@@ -14,10 +14,16 @@ include(GNUInstallDirs)
 
 install(TARGETS tee-trainer tee-cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/resources/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/resources)
-if(EXISTS ${PROJECT_SOURCE_DIR}/models)
-  install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/models
-          PATTERN ".git*" EXCLUDE PATTERN "sac-*" EXCLUDE PATTERN "rl-tee-*" EXCLUDE)
-endif()
+# The default policy, the LAA cohort's, and their model card. packaging/check-package.sh checks
+# that the package holds exactly these.
+set(TEE_SHIPPED_MODEL_FILES crl-ba.teemodel crl-ba-laa.teemodel README.md)
+foreach(f IN LISTS TEE_SHIPPED_MODEL_FILES)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/models/${f})
+    install(FILES ${PROJECT_SOURCE_DIR}/models/${f} DESTINATION ${CMAKE_INSTALL_DATADIR}/tee-trainer/models)
+  else()
+    message(WARNING "models/${f} is missing: the package will lack it (the trainer then runs without guidance)")
+  endif()
+endforeach()
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.desktop
         DESTINATION ${CMAKE_INSTALL_DATADIR}/applications RENAME org.teesim.TeeTrainer.desktop)
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/tee-trainer.svg

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Builds the .deb from a build tree, unpacks it into a staging directory and checks it: control
-# fields and dependencies, the installed layout, the desktop entry's keys, and that the staged
+# fields and dependencies, the installed layout, exactly the shipped models and their card (no
+# research model or result from results/), the desktop entry's keys, and that the staged
 # binaries run and find the staged resources (not the source tree's).
 # Usage: packaging/check-package.sh BUILD_DIR
 set -euo pipefail
 build=$(cd "$1" && pwd)
+src=$(cd "$(dirname "$0")/.." && pwd)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail() { echo "check-package: $*" >&2; exit 1; }
@@ -31,9 +33,26 @@ for f in usr/share/tee-trainer/resources/tissues.json usr/share/tee-trainer/reso
          usr/share/metainfo/org.teesim.TeeTrainer.metainfo.xml; do
   [ -s "$root/$f" ] || fail "missing $f"
 done
-[ -s "$root/usr/share/tee-trainer/models/crl-ba.teemodel" ] || fail "missing the shipped policy usr/share/tee-trainer/models/crl-ba.teemodel"
-[ -s "$root/usr/share/tee-trainer/models/README.md" ] || fail "missing the model card usr/share/tee-trainer/models/README.md"
-[ -s "$root/usr/share/tee-trainer/models/crl-ba-laa.teemodel" ] || fail "missing the LAA policy usr/share/tee-trainer/models/crl-ba-laa.teemodel"
+# The models: exactly the shipped policies and their card, each the repository's file.
+shipped="README.md crl-ba-laa.teemodel crl-ba.teemodel"
+models="$root/usr/share/tee-trainer/models"
+for f in $shipped; do
+  [ -s "$models/$f" ] || fail "missing usr/share/tee-trainer/models/$f"
+  cmp -s "$models/$f" "$src/models/$f" || fail "usr/share/tee-trainer/models/$f is not the repository's models/$f"
+done
+found=$(cd "$models" && find . -mindepth 1 | sed 's|^\./||' | LC_ALL=C sort | tr '\n' ' ' | sed 's/ $//')
+[ "$found" = "$shipped" ] || fail "usr/share/tee-trainer/models/ holds '$found', expected exactly '$shipped'"
+others=$(cd "$root" && find . -name '*.teemodel' ! -path "./usr/share/tee-trainer/models/*" | sed 's|^\./||')
+[ -z "$others" ] || fail "model files outside the shipped list: $others"
+# Nothing of results/ (research models, tables, curves, metrics), under any name or place.
+if [ -d "$src/results" ]; then
+  while IFS= read -r f; do
+    name=$(basename "$f")
+    [ "$name" = README.md ] && continue
+    hit=$(find "$root" -name "$name" | head -1)
+    [ -z "$hit" ] || fail "the package holds ${hit#"$root"/}, a file of results/"
+  done < <(cd "$src/results" && find . -type f)
+fi
 grep -q '<svg' "$root/usr/share/icons/hicolor/scalable/apps/tee-trainer.svg" || fail "the icon is not an SVG"
 png="$root/usr/share/icons/hicolor/256x256/apps/tee-trainer.png"
 [ "$(head -c 8 "$png" 2>/dev/null | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "missing or bad 256x256 PNG icon"
