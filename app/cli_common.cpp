@@ -19,8 +19,8 @@ namespace teesim::app {
 
 // libgomp's worker threads spin between parallel regions by default (its wait policy, read
 // once when the library loads). On a small machine shared with other busy processes the
-// spinning takes the cores those processes need and slows everyone: beside a two-job build and
-// a training run, a learner update took 456-577 ms spinning and 175-196 ms sleeping (README).
+// spinning takes the cores those processes need and slows everyone (README, "Training
+// throughput": beside a build and a training run a learner update took three times as long).
 // So the commands that run libtorch start themselves again with OMP_WAIT_POLICY=PASSIVE
 // unless the user chose a policy; kOmpDefaultMarker tells the new process it was tee-cli's choice.
 constexpr const char* kOmpDefaultMarker = "TEE_OMP_WAIT_POLICY_DEFAULT";

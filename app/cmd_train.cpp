@@ -4,6 +4,7 @@
 
 #include "cli_args.h"
 #include "cli_common.h"
+#include "cli_settings.h"
 #include "common/error.h"
 #include "common/json_diff.h"
 #include "common/json_util.h"
@@ -35,7 +36,7 @@ namespace fs = std::filesystem;
 
 namespace teesim::app {
 
-const char* const kTrainUsage =
+const char* const kTrainUsageHead =
     "usage: tee-cli train --out DIR [options]\n"
     "       tee-cli train --resume DIR [--refill-replay] [--snapshot-every N] [--snapshot-from STEPS]\n"
     "                     [--lr-decay-from STEPS [--lr-final X]]\n"
@@ -51,53 +52,17 @@ const char* const kTrainUsage =
     "checkpoint's policy before learning goes on (no longer bit-identical from there; the model\n"
     "records the step).\n"
     "\n"
-    "options:\n"
-    "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n"
-    "  --view NAME         the view a per-view baseline learns: me_4ch, me_2ch, me_lax or me_av_sax\n"
-    "  --cohort NAME       default or laa [default]\n"
-    "  --start-views LIST  comma-separated views episodes start (and goals lie) around; never me_5ch\n"
-    "                      [me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa]\n"
-    "  --split NAME        train, val or test [train]\n"
-    "  --patients N        use the first N patients of the split [all]\n"
-    "  --patient-window N  patients active at a time, rotating through all of them: one in, one out\n"
-    "                      every --rotate-every steps (bounds memory: ~73 MB per built patient) [all]\n"
-    "  --rotate-every N    environment steps between patient rotations [2000]\n"
-    "  --steps N           environment steps [100000]\n"
-    "  --envs N            parallel environments [8]\n"
-    "  --threads N         environment worker threads [2]\n"
-    "  --batch N           batch size (rows of the contrastive matrix) [256]\n"
-    "  --gamma X           discount; CRL's positive goals lie Geom(1 - gamma) steps ahead [0.99]\n"
-    "  --episode-length N  steps per episode [50]\n"
-    "  --cross-goals X     share of episodes whose goal is another start view of the patient [0]\n"
-    "  --random-goals X    share of episodes whose goal is a random reachable pose (never near ME 5CH) [0]\n"
-    "  --random-starts X   share of episodes that start at a random reachable pose [0]\n"
-    "  --extra-start-views LIST more views episodes start around (stations beyond the start views;\n"
-    "                      never me_5ch), drawn for --extra-start-share of the view-started episodes;\n"
-    "                      view-to-view and random goals range over both lists\n"
-    "  --extra-start-share X share of the view-started episodes that start around an extra view [0]\n"
-    "  --extra-start-ramp S a near-to-far curriculum: that share grows linearly from 0 over the first\n"
-    "                      S steps [0: the whole share from the start]\n"
-    "  --twin-goals X      share of CRL training rows whose positive goal is seen in another of the\n"
-    "                      active patients, at the same offset from the same library view (for goal\n"
-    "                      images of another patient, as Template goals are; renders each step twice) [0]\n"
-    "  --updates-per-step X learner updates per environment step [0.125]\n"
-    "  --learning-starts N random-action steps before learning [2000]\n"
-    "  --replay N          replay capacity in steps [50000]\n"
-    "  --log-every N       progress / metrics interval in steps [2000]\n"
-    "  --checkpoint-every N checkpoint interval in steps [20000]\n"
-    "  --device NAME       cpu or cuda [cpu]\n"
-    "  --seed N            run seed [1]\n"
-    "  --init MODEL        start from a model's weights (fine-tuning)\n"
-    "  --learner-threads N libtorch threads of the learner [2]\n"
-    "  --snapshot-every N  also keep the policy every N steps (at the next episode boundary) as\n"
-    "                      DIR/snapshots/model-<steps>.teemodel, for `tee-cli average` [0: none]\n"
-    "  --snapshot-from S   the first snapshot at or after step S [0]. Both may be given with\n"
-    "                      --resume (they change nothing in the training)\n"
-    "  --lr-decay-from S   from step S the critic's and actor's learning rates fall linearly to\n"
-    "                      --lr-final times their value at --steps [0: constant rates]\n"
-    "  --lr-final X        the rates' final fraction, in (0, 1] [0.1]. Both may be given with\n"
-    "                      --resume while neither the run's decay nor the new one has started;\n"
-    "                      other options given with --resume must equal the run's settings\n"
+    "options:\n";
+
+// The options in the order the usage lists them: the declared ones (rl/train_config.h,
+// rl/agent_config.h) with their help and defaults; --preset and --init are the command's own.
+const char* const kTrainOptionOrder[] = {"preset", "view", "cohort", "start-views", "split", "patients", "patient-window", "rotate-every",
+                                          "steps", "envs", "threads", "batch", "gamma", "episode-length", "cross-goals", "random-goals",
+                                          "random-starts", "extra-start-views", "extra-start-share", "extra-start-ramp", "twin-goals",
+                                          "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device", "seed",
+                                          "init", "learner-threads", "snapshot-every", "snapshot-from", "lr-decay-from", "lr-final"};
+
+const char* const kTrainUsageTail =
     "\n"
     "data-parallel training (c10d, Gloo): start one process per rank, same options on each\n"
     "  --world-size N      ranks in the run [1; else WORLD_SIZE]\n"
@@ -109,6 +74,33 @@ const char* const kTrainUsage =
     "                      stops the others within it, naming the rank [300]\n"
     "  --steps counts the run's steps over all ranks; rank r trains on patients r, r+N, ...\n";
 
+
+
+// A declared option's usage line, from whichever table declares it.
+std::string declaredOptionLine(const std::string& flag) {
+    const rl::TrainConfig defaults;
+    std::string line = usageLineOf(rl::TrainConfig::fields(), flag, defaults);
+    if (line.empty()) line = usageLineOf(rl::envFields(), flag, defaults.env);
+    if (line.empty()) line = usageLineOf(rl::AgentConfig::fields(), flag, defaults.crl);
+    return line;
+}
+
+std::string trainUsage() {
+    static const std::string usage = [] {
+        std::string u = kTrainUsageHead;
+        for (const std::string flag : kTrainOptionOrder) {
+            if (flag == "preset") u += "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n";
+            else if (flag == "init") u += "  --init MODEL        start from a model's weights (fine-tuning)\n";
+            else u += declaredOptionLine(flag);
+        }
+        u += "  --snapshot-every, --snapshot-from, --lr-decay-from and --lr-final may be given with --resume\n"
+             "                      (the snapshots change nothing in the training; the decay while neither\n"
+             "                      the run's decay nor the new one has started); other options given with\n"
+             "                      --resume must equal the run's settings\n";
+        return u + kTrainUsageTail;
+    }();
+    return usage;
+}
 
 namespace {
 
@@ -147,40 +139,11 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
             throw UsageError(e.what());
         }
     }
-    c.view = args.get("view", c.view);
-    c.cohort = args.get("cohort", c.cohort);
+    applyFlags(args, rl::TrainConfig::fields(), c);
+    applyFlags(args, rl::envFields(), c.env);
+    applyFlags(args, rl::AgentConfig::fields(), c.crl);
     anatomy::Cohort::byName(c.cohort);
-    c.split = args.get("split", c.split);
     anatomy::parseSplit(c.split);
-    if (args.has("start-views")) c.env.startViews = args.getList("start-views");
-    c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
-    c.patientWindow = int(args.getInt("patient-window", c.patientWindow, 0, 100000));
-    c.rotateEverySteps = args.getInt("rotate-every", c.rotateEverySteps, 1, 1L << 40);
-    c.totalSteps = args.getInt("steps", c.totalSteps, 1, 1L << 40);
-    c.numEnvs = int(args.getInt("envs", c.numEnvs, 1, 256));
-    c.threads = int(args.getInt("threads", c.threads, 1, 64));
-    c.crl.batchSize = int(args.getInt("batch", c.crl.batchSize, 2, 65536));
-    c.crl.gamma = args.getDouble("gamma", c.crl.gamma);
-    c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 2, 100000));
-    c.env.crossViewGoalShare = args.getDouble("cross-goals", c.env.crossViewGoalShare);
-    c.env.randomGoalShare = args.getDouble("random-goals", c.env.randomGoalShare);
-    c.env.randomStartShare = args.getDouble("random-starts", c.env.randomStartShare);
-    if (args.has("extra-start-views")) c.env.extraStartViews = args.getList("extra-start-views");
-    c.env.extraStartShare = args.getDouble("extra-start-share", c.env.extraStartShare);
-    c.extraStartRampSteps = args.getInt("extra-start-ramp", c.extraStartRampSteps, 0, 1L << 40);
-    c.crl.twinGoalShare = args.getDouble("twin-goals", c.crl.twinGoalShare);
-    c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
-    c.learningStarts = args.getInt("learning-starts", c.learningStarts, 0, 1L << 40);
-    c.replayCapacity = size_t(args.getInt("replay", long(c.replayCapacity), 2, 1L << 32));
-    c.logEverySteps = args.getInt("log-every", c.logEverySteps, 1, 1L << 40);
-    c.checkpointEverySteps = args.getInt("checkpoint-every", c.checkpointEverySteps, 1, 1L << 40);
-    c.device = args.get("device", c.device);
-    c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
-    c.learnerThreads = int(args.getInt("learner-threads", c.learnerThreads, 1, 64));
-    c.snapshotEverySteps = args.getInt("snapshot-every", c.snapshotEverySteps, 0, 1L << 40);
-    c.snapshotFromSteps = args.getInt("snapshot-from", c.snapshotFromSteps, 0, 1L << 40);
-    c.lrDecayFromSteps = args.getInt("lr-decay-from", c.lrDecayFromSteps, 0, 1L << 40);
-    c.lrFinalFraction = args.getDouble("lr-final", c.lrFinalFraction);
     if (args.has("lr-final") && c.lrDecayFromSteps == 0)
         throw UsageError("--lr-final is the final fraction of a learning-rate decay: give --lr-decay-from S too");
 }
@@ -188,14 +151,13 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
 } // namespace
 
 int cmdTrain(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"preset", "view", "start-views", "cohort", "split", "patients", "steps", "envs", "threads", "batch", "gamma", "episode-length",
-                                "cross-goals", "random-goals", "random-starts", "extra-start-views", "extra-start-share",
-                                "extra-start-ramp", "twin-goals", "patient-window", "rotate-every", "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device",
-                                "seed", "init", "out", "resume", "learner-threads", "snapshot-every", "snapshot-from", "world-size", "rank", "master",
-                                "master-port-file", "dist-timeout", "lr-decay-from", "lr-final"},
-                         {"help", "refill-replay"});
+    std::set<std::string> options = {"preset", "init", "out", "resume", "world-size", "rank", "master", "master-port-file", "dist-timeout"};
+    addFlagNames(rl::TrainConfig::fields(), options);
+    addFlagNames(rl::envFields(), options);
+    addFlagNames(rl::AgentConfig::fields(), options);
+    const app::Args args(argv, options, {"help", "refill-replay"});
     if (args.has("help")) {
-        std::cout << kTrainUsage;
+        std::cout << trainUsage();
         return 0;
     }
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");

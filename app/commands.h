@@ -26,7 +26,7 @@ int cmdReport(const std::vector<std::string>& argv);
 extern const char* const kSimulateUsage;
 extern const char* const kPlanUsage;
 extern const char* const kCohortUsage;
-extern const char* const kTrainUsage;
+std::string trainUsage();  // from the declared settings
 extern const char* const kEvalUsage;
 extern const char* const kAverageUsage;
 extern const char* const kBenchUsage;

@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
         {"simulate", {cmdSimulate, withPatientOptions(kSimulateUsage)}},
         {"plan", {cmdPlan, withPatientOptions(kPlanUsage)}},
         {"cohort", {cmdCohort, kCohortUsage}},
-        {"train", {cmdTrain, kTrainUsage}},
+        {"train", {cmdTrain, trainUsage()}},
         {"eval", {cmdEval, kEvalUsage}},
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},

@@ -226,7 +226,7 @@ std::vector<TriangleMesh> extractMeshes(const LabelVolume& v, const MeshOptions&
         vtkSmartPointer<vtkPolyData> result = surface;
         if (options.clusterSpacingMm > 0 && surface->GetNumberOfPolys() > options.keepBelowTriangles) {
             // Quadric clustering: one representative vertex per cell of a clusterSpacingMm
-            // grid; linear time (quadric edge collapse took ~4 s per patient here).
+            // grid; linear time (quadric edge collapse was several times slower on these meshes).
             auto decimate = vtkSmartPointer<vtkQuadricClustering>::New();
             decimate->SetInputData(surface);
             decimate->AutoAdjustNumberOfDivisionsOff();

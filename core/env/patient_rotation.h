@@ -1,6 +1,6 @@
 #pragma once
-// Patient rotation for runs over more patients than fit in memory at once (each built
-// patient with its ray-tracing scene is ~73 MB, and building one takes ~1.2 s): a window of
+// Patient rotation for runs over more patients than fit in memory at once (a built patient
+// holds its ray-tracing scene and takes about a second to build: the README's figures): a window of
 // patients is active at a time and slides through a fixed shuffled order of all of them,
 // one patient in and one out per rotation. The window is a function of the rotation index
 // alone, so a run resumed at a step has the same patients active as the run that went on.

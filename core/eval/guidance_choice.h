@@ -44,7 +44,7 @@ GuidanceMode guidanceModeFromKey(const std::string& key);
 // "at the goal" threshold (within 5 mm and 10 degrees), where the search's single-DOF moves
 // of at most one step finish the approach; farther out the actor makes the long manoeuvres.
 // (From the "closer" threshold instead, 15 mm and 30 degrees, the shipped model's hybrid
-// reached fewer validation goals on the standard views: 67 % against 73 %.)
+// reached fewer validation goals on the standard views: the model card, models/README.md.)
 inline double hybridNearScore(const GoalConfidence& calibration) { return calibration.atGoalScore; }
 // The goal score from which a guidance takes the critic search's move (the nearScore of
 // rl::CrlAgent::guideHybrid): never for the actor, always for the search, from

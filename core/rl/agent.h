@@ -100,7 +100,7 @@ Json averageModelFiles(const std::vector<std::string>& inputs, const std::string
 // more threads can be slower).
 void setTorchThreads(int threads);
 // Makes libtorch keep freed large CPU blocks for reuse instead of returning them to the
-// system (cpu_allocator.cpp: fresh pages made an update 3x slower). Idempotent; called by
+// system (cpu_allocator.cpp: fresh pages made an update several times slower). Idempotent; called by
 // setTorchThreads.
 void installCachingCpuAllocator();
 

@@ -28,35 +28,50 @@ AgentConfig AgentConfig::fromPreset(const std::string& name) {
     return c;
 }
 
+const settings::Table<AgentConfig>& AgentConfig::fields() {
+    using settings::atLeast, settings::between, settings::above, settings::strictlyBetween, settings::any;
+    using C = AgentConfig;
+    static const settings::Table<C> table = {
+        {"observation_size", &C::observationSize, between(32, 256), "px", "side of the square B-mode input"},
+        {"batch_size", &C::batchSize, between(2, 65536), "rows", "batch size (rows of the contrastive matrix)", "batch", "N"},
+        {"patients_per_batch", &C::patientsPerBatch, atLeast(0), "patients", "contrastive patient batching: patients per batch (0: random batches)"},
+        {"augmentations", &C::augmentations, between(1, 8), "", "K random shifts of observation and goal (1: no augmented loss)"},
+        {"shift_pixels", &C::shiftPixels, atLeast(0), "px", "largest random shift"},
+        {"encoder_channels", &C::encoderChannels, atLeast(4), "channels", "channels of the image encoder's first layers"},
+        {"feature_dim", &C::featureDim, atLeast(8), "", "encoder output size"},
+        {"hidden_dim", &C::hiddenDim, atLeast(8), "", "MLP width"},
+        {"repr_dim", &C::reprDim, atLeast(2), "", "dimension of phi(o, a) and psi(g)"},
+        {"gamma", &C::gamma, strictlyBetween(0, 1), "", "discount; CRL's positive goals lie Geom(1 - gamma) steps ahead", "gamma", "X"},
+        {"critic_lr", &C::criticLr, above(0), "", "the critic's (a baseline's Q networks') Adam learning rate"},
+        {"actor_lr", &C::actorLr, above(0), "", "the actor's Adam learning rate"},
+        {"alpha_lr", &C::alphaLr, above(0), "", "the entropy temperature's Adam learning rate"},
+        {"initial_temperature", &C::initialTemperature, above(0), "", "learned temperature dividing the logits, at the start"},
+        {"repr_l2", &C::reprL2, atLeast(0), "", "L2 regularisation of phi(o, a)"},
+        {"target_entropy", &C::targetEntropy, any(), "nats", "automatic entropy tuning target"},
+        {"actor_random_goals", &C::actorRandomGoals, between(0, 1), "", "share of actor-training rows with a random goal"},
+        {"twin_goal_share", &C::twinGoalShare, between(0, 1), "",
+         "share of CRL training rows whose positive goal is seen in another of the\n"
+         "active patients, at the same offset from the same library view (for goal\n"
+         "images of another patient, as Template goals are; renders each step twice)",
+         "twin-goals", "X", nullptr, false, /*omitWhenDefault=*/true},
+        {"encoder", &C::encoder, any(), "", "cnn, conv3x3 or resnet18"},
+    };
+    return table;
+}
+
 void AgentConfig::validate() const {
+    settings::validate(*this, fields(), "AgentConfig");
     auto bad = [](const char* field, const std::string& why) { throw Error(std::string("AgentConfig: field '") + field + "' " + why); };
-    if (observationSize < 32 || observationSize > 256) bad("observationSize", "must be in 32..256");
-    if (batchSize < 2) bad("batchSize", "must be >= 2");
-    if (patientsPerBatch < 0) bad("patientsPerBatch", "must be >= 0");
-    if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0) bad("patientsPerBatch", "must divide batchSize");
-    if (augmentations < 1 || augmentations > 8) bad("augmentations", "must be in 1..8");
-    if (shiftPixels < 0 || shiftPixels > observationSize / 4) bad("shiftPixels", "must be in 0..observationSize/4");
-    if (encoderChannels < 4 || featureDim < 8 || hiddenDim < 8 || reprDim < 2) bad("encoderChannels", "network sizes too small");
-    if (!(gamma > 0 && gamma < 1)) bad("gamma", "must be in (0, 1)");
-    if (!(criticLr > 0 && actorLr > 0 && alphaLr > 0)) bad("criticLr", "learning rates must be > 0");
-    if (!(initialTemperature > 0)) bad("initialTemperature", "must be > 0");
-    if (!(reprL2 >= 0)) bad("reprL2", "must be >= 0");
-    if (!(actorRandomGoals >= 0 && actorRandomGoals <= 1)) bad("actorRandomGoals", "must be in [0, 1]");
-    if (!(twinGoalShare >= 0 && twinGoalShare <= 1)) bad("twinGoalShare", "must be in [0, 1]");
-    if (twinGoalShare > 0 && (preset == "sac" || preset == "rl-tee")) bad("twinGoalShare", "is for goal-conditioned agents (crl-*), not " + preset);
+    if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0) bad("patients_per_batch", "must divide batch_size");
+    if (shiftPixels > observationSize / 4) bad("shift_pixels", "must be at most observation_size / 4");
+    if (twinGoalShare > 0 && (preset == "sac" || preset == "rl-tee")) bad("twin_goal_share", "is for goal-conditioned agents (crl-*), not " + preset);
     if (encoder != "cnn" && encoder != "conv3x3" && encoder != "resnet18") bad("encoder", "must be cnn, conv3x3 or resnet18");
-    if (encoder == "cnn" && observationSize % 16 != 0) bad("observationSize", "must be a multiple of 16 for the cnn encoder");
+    if (encoder == "cnn" && observationSize % 16 != 0) bad("observation_size", "must be a multiple of 16 for the cnn encoder");
 }
 
 Json AgentConfig::toJson() const {
-    Json j = {{"preset", preset}, {"observation_size", observationSize}, {"batch_size", batchSize},
-            {"patients_per_batch", patientsPerBatch}, {"augmentations", augmentations}, {"shift_pixels", shiftPixels},
-            {"encoder_channels", encoderChannels}, {"feature_dim", featureDim}, {"hidden_dim", hiddenDim},
-            {"repr_dim", reprDim}, {"gamma", gamma}, {"critic_lr", criticLr}, {"actor_lr", actorLr},
-            {"alpha_lr", alphaLr}, {"initial_temperature", initialTemperature}, {"repr_l2", reprL2},
-            {"target_entropy", targetEntropy}, {"actor_random_goals", actorRandomGoals}, {"encoder", encoder}};
-    // Only when used, so that the configs of runs and models without it read as before.
-    if (twinGoalShare > 0) j["twin_goal_share"] = twinGoalShare;
+    Json j = {{"preset", preset}};
+    settings::write(*this, fields(), j);
     return j;
 }
 
@@ -68,25 +83,7 @@ AgentConfig AgentConfig::fromJson(const Json& j, const std::string& context) {
     } catch (const Error& e) {
         throw Error(context + ": field 'preset': " + e.what());
     }
-    optionalField(j, "observation_size", c.observationSize, context);
-    optionalField(j, "batch_size", c.batchSize, context);
-    optionalField(j, "patients_per_batch", c.patientsPerBatch, context);
-    optionalField(j, "augmentations", c.augmentations, context);
-    optionalField(j, "shift_pixels", c.shiftPixels, context);
-    optionalField(j, "encoder_channels", c.encoderChannels, context);
-    optionalField(j, "feature_dim", c.featureDim, context);
-    optionalField(j, "hidden_dim", c.hiddenDim, context);
-    optionalField(j, "repr_dim", c.reprDim, context);
-    optionalField(j, "gamma", c.gamma, context);
-    optionalField(j, "critic_lr", c.criticLr, context);
-    optionalField(j, "actor_lr", c.actorLr, context);
-    optionalField(j, "alpha_lr", c.alphaLr, context);
-    optionalField(j, "initial_temperature", c.initialTemperature, context);
-    optionalField(j, "repr_l2", c.reprL2, context);
-    optionalField(j, "target_entropy", c.targetEntropy, context);
-    optionalField(j, "actor_random_goals", c.actorRandomGoals, context);
-    optionalField(j, "twin_goal_share", c.twinGoalShare, context);
-    optionalField(j, "encoder", c.encoder, context);
+    settings::read(c, fields(), j, context);
     try {
         c.validate();
     } catch (const Error& e) {

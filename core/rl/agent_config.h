@@ -3,6 +3,7 @@
 // baselines: sac, rl-tee) and its named presets (no torch here).
 
 #include "common/json_util.h"
+#include "common/settings.h"
 
 #include <string>
 
@@ -44,6 +45,8 @@ struct AgentConfig {
     void validate() const;
     Json toJson() const;
     static AgentConfig fromJson(const Json& j, const std::string& context);
+    // Every field but the preset, declared once (common/settings.h).
+    static const settings::Table<AgentConfig>& fields();
 };
 
 // The agent family of a preset: "crl" (crl-d, crl-b, crl-ba), "sac" or "rl-tee".

@@ -3,8 +3,8 @@
 // A learner update allocates and frees the same large activation and gradient buffers (up
 // to ~17 MB each at batch 256) every time. glibc serves blocks that large with fresh mmap()s
 // unless its dynamic threshold has risen, and every fresh block costs a page fault per 4 KiB
-// on first touch: measured here, the same update took 392 ms with glibc's defaults and
-// 127 ms with glibc's thresholds raised (2 threads). Keeping freed large blocks by size and
+// on first touch: the same update took three times as long with glibc's defaults as with its
+// thresholds raised (README, "Learner speed"). Keeping freed large blocks by size and
 // handing them out again makes the update independent of that history.
 
 #include "rl/agent.h"

@@ -34,8 +34,8 @@ torch::Tensor randomShift(const torch::Tensor& images, int pad, torch::Generator
     const int64_t n = images.size(0), h = images.size(2), w = images.size(3);
     // Offsets drawn on the CPU generator (reproducible on any device). Each image is cropped
     // from its edge-replicated extension by clamped row/column indices, one image at a time:
-    // batched pad and gather kernels took 10-20 ms per call in this libtorch build, the
-    // per-image index_select loop ~3 ms.
+    // batched pad and gather kernels were several times slower per call in this libtorch build
+    // than the per-image index_select loop.
     const auto cpuLong = torch::TensorOptions().dtype(torch::kLong);
     const auto dy = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);
     const auto dx = torch::randint(0, 2 * pad + 1, {n}, gen, cpuLong);

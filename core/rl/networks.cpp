@@ -9,10 +9,10 @@ namespace teesim::rl {
 
 namespace nn = torch::nn;
 
-// ReLU as torch::relu, whose backward is threshold_backward: 0.47 ms for 4.2M floats on 2
-// threads, where clamp_min's backward (ge + where) took 10.6 ms (measured). The 25 ms that
-// torch::relu once took here were page faults on freshly mapped memory, which the caching
-// CPU allocator (cpu_allocator.cpp) removed.
+// ReLU as torch::relu, whose backward is threshold_backward: about twenty times faster than
+// clamp_min's backward (ge + where; README, "Learner speed"). What torch::relu once cost here
+// were page faults on freshly mapped memory, which the caching CPU allocator
+// (cpu_allocator.cpp) removed.
 namespace {
 torch::Tensor fastRelu(const torch::Tensor& x) { return torch::relu(x); }
 } // namespace
@@ -20,7 +20,7 @@ torch::Tensor fastRelu(const torch::Tensor& x) { return torch::relu(x); }
 nn::Functional reluModule() { return nn::Functional([](torch::Tensor x) { return fastRelu(x); }); }
 
 // Linear over the last dimension, computed on a 2-D view: the same product on a 4-D tensor
-// took 23x longer here (33 ms vs 1.5 ms).
+// took more than ten times longer in this libtorch build.
 torch::Tensor linearLastDim(nn::Linear& layer, const torch::Tensor& x) {
     auto sizes = x.sizes().vec();
     const auto flat = layer->forward(x.reshape({-1, sizes.back()}));

@@ -35,137 +35,6 @@ namespace teesim::rl {
 
 namespace fs = std::filesystem;
 
-void TrainConfig::validate() const {
-    crl.validate();
-    if (anatomyVersion < 1) throw Error("TrainConfig: field 'anatomy_version' must be >= 1");
-    env::EnvConfig e = env;
-    e.observationSize = crl.observationSize;
-    e.validate();
-    sim.validate();
-    auto bad = [](const char* f, const char* why) { throw Error(std::string("TrainConfig: field '") + f + "' " + why); };
-    if (totalSteps < 1) bad("totalSteps", "must be >= 1");
-    if (numEnvs < 1 || numEnvs > 256) bad("numEnvs", "must be in 1..256");
-    if (threads < 1 || threads > 64) bad("threads", "must be in 1..64");
-    if (learnerThreads < 1 || learnerThreads > 64) bad("learnerThreads", "must be in 1..64");
-    if (learningStarts < 0) bad("learningStarts", "must be >= 0");
-    if (!(updatesPerStep > 0 && updatesPerStep <= 16)) bad("updatesPerStep", "must be in (0, 16]");
-    if (replayCapacity < size_t(2 * env.episodeLength)) bad("replayCapacity", "must hold at least two episodes");
-    if (logEverySteps < 1 || checkpointEverySteps < 1) bad("logEverySteps", "intervals must be >= 1");
-    if (snapshotEverySteps < 0) bad("snapshot_every_steps", "must be >= 0 (0: no snapshots)");
-    if (snapshotFromSteps < 0) bad("snapshot_from_steps", "must be >= 0");
-    if (lrDecayFromSteps < 0 || (lrDecayFromSteps > 0 && lrDecayFromSteps >= totalSteps))
-        bad("lr_decay_from_steps", "must be 0 (no decay) or below total_steps");
-    if (!(lrFinalFraction > 0 && lrFinalFraction <= 1)) bad("lr_final_fraction", "must be in (0, 1]");
-    if (maxPatients < 0) bad("maxPatients", "must be >= 0");
-    if (patientWindow < 0) bad("patientWindow", "must be >= 0 (0: all patients active)");
-    if (rotateEverySteps < 1) bad("rotateEverySteps", "must be >= 1");
-    if (crl.patientsPerBatch > 0 && patientWindow > 0 && patientWindow < crl.patientsPerBatch)
-        bad("patientWindow", "must be at least patientsPerBatch");
-    if (worldSize < 1) bad("worldSize", "must be >= 1");
-    if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
-        bad("maxPatients", "must be at least patientsPerBatch");
-    const bool perView = agentFamily(crl.preset) != "crl";
-    if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
-    if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
-    auto checkViews = [&](const std::vector<std::string>& list, const char* field) {
-        for (const auto& v : list) {
-            std::string id;
-            try {
-                id = views::ViewCatalogue::defaultCatalogue().find(v).id;
-            } catch (const Error& e) {
-                throw Error(std::string("TrainConfig: field '") + field + "': " + e.what());
-            }
-            if (id != v) bad(field, ("names '" + v + "': use view ids such as me_4ch").c_str());
-            if (v == "me_5ch") bad(field, "must not include me_5ch (held out of training: the unseen-view test)");
-        }
-    };
-    checkViews(env.startViews, "env.startViews");
-    checkViews(env.extraStartViews, "env.extraStartViews");
-    if (perView && !env.extraStartViews.empty()) bad("env.extraStartViews", "is for goal-conditioned runs; a per-view baseline starts around its view");
-    if (extraStartRampSteps < 0 || (extraStartRampSteps > 0 && env.extraStartViews.empty()))
-        bad("extra_start_ramp_steps", "must be >= 0, and 0 without extra start views");
-}
-
-Json TrainConfig::toJson() const {
-    const auto& p = env.startPerturbation;
-    const auto& g = env.goalPerturbation;
-    const auto& a = env.actionScale;
-    return {{"crl", crl.toJson()},
-            {"env", {{"episode_length", env.episodeLength}, {"start_views", env.startViews},
-                     {"start_perturbation", p.toArray()}, {"goal_perturbation", g.toArray()}, {"action_scale", a.toArray()},
-                     {"success_position_mm", env.successPositionMm}, {"success_angle_deg", env.successAngleDeg},
-                     {"goal_at_view", env.goalAtView}, {"cross_view_goal_share", env.crossViewGoalShare},
-                     {"random_goal_share", env.randomGoalShare}, {"random_start_share", env.randomStartShare},
-                     {"extra_start_views", env.extraStartViews}, {"extra_start_share", env.extraStartShare}}},
-            {"extra_start_ramp_steps", extraStartRampSteps},
-            {"simulator", sim.toJson()}, {"anatomy_version", anatomyVersion}, {"view", view}, {"cohort", cohort}, {"split", split}, {"max_patients", maxPatients},
-            {"patient_window", patientWindow}, {"rotate_every_steps", rotateEverySteps}, {"total_steps", totalSteps},
-            {"num_envs", numEnvs}, {"threads", threads}, {"learner_threads", learnerThreads}, {"learning_starts", learningStarts},
-            {"updates_per_step", updatesPerStep}, {"replay_capacity", replayCapacity}, {"log_every_steps", logEverySteps},
-            {"checkpoint_every_steps", checkpointEverySteps}, {"snapshot_every_steps", snapshotEverySteps},
-            {"snapshot_from_steps", snapshotFromSteps}, {"lr_decay_from_steps", lrDecayFromSteps},
-            {"lr_final_fraction", lrFinalFraction}, {"device", device}, {"seed", seed}, {"world_size", worldSize}};
-}
-
-TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
-    TrainConfig c;
-    c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
-    const Json e = requireField<Json>(j, "env", ctx);
-    optionalField(e, "episode_length", c.env.episodeLength, ctx);
-    optionalField(e, "start_views", c.env.startViews, ctx);
-    auto arr = [&](const char* key, auto setter) {
-        if (!e.contains(key)) return;
-        const auto v = requireField<std::vector<double>>(e, key, ctx);
-        if (v.size() != 5) throwFieldError(ctx, key, "must have 5 entries");
-        setter(v);
-    };
-    arr("start_perturbation", [&](const std::vector<double>& v) { c.env.startPerturbation = {v[0], v[1], v[2], v[3], v[4]}; });
-    arr("goal_perturbation", [&](const std::vector<double>& v) { c.env.goalPerturbation = {v[0], v[1], v[2], v[3], v[4]}; });
-    arr("action_scale", [&](const std::vector<double>& v) { c.env.actionScale = {v[0], v[1], v[2], v[3], v[4]}; });
-    optionalField(e, "success_position_mm", c.env.successPositionMm, ctx);
-    optionalField(e, "success_angle_deg", c.env.successAngleDeg, ctx);
-    optionalField(e, "goal_at_view", c.env.goalAtView, ctx);
-    optionalField(e, "cross_view_goal_share", c.env.crossViewGoalShare, ctx);
-    optionalField(e, "random_goal_share", c.env.randomGoalShare, ctx);
-    optionalField(e, "random_start_share", c.env.randomStartShare, ctx);
-    optionalField(e, "extra_start_views", c.env.extraStartViews, ctx);
-    optionalField(e, "extra_start_share", c.env.extraStartShare, ctx);
-    optionalField(j, "extra_start_ramp_steps", c.extraStartRampSteps, ctx);
-    c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
-                                    : usim::SimulatorConfig::legacy();
-    c.anatomyVersion = 1;  // run configs written before the record
-    optionalField(j, "anatomy_version", c.anatomyVersion, ctx);
-    optionalField(j, "view", c.view, ctx);
-    optionalField(j, "cohort", c.cohort, ctx);
-    optionalField(j, "split", c.split, ctx);
-    optionalField(j, "max_patients", c.maxPatients, ctx);
-    optionalField(j, "patient_window", c.patientWindow, ctx);
-    optionalField(j, "rotate_every_steps", c.rotateEverySteps, ctx);
-    optionalField(j, "total_steps", c.totalSteps, ctx);
-    optionalField(j, "num_envs", c.numEnvs, ctx);
-    optionalField(j, "threads", c.threads, ctx);
-    optionalField(j, "learner_threads", c.learnerThreads, ctx);
-    optionalField(j, "learning_starts", c.learningStarts, ctx);
-    optionalField(j, "updates_per_step", c.updatesPerStep, ctx);
-    optionalField(j, "replay_capacity", c.replayCapacity, ctx);
-    optionalField(j, "log_every_steps", c.logEverySteps, ctx);
-    optionalField(j, "checkpoint_every_steps", c.checkpointEverySteps, ctx);
-    optionalField(j, "snapshot_every_steps", c.snapshotEverySteps, ctx);
-    optionalField(j, "snapshot_from_steps", c.snapshotFromSteps, ctx);
-    optionalField(j, "lr_decay_from_steps", c.lrDecayFromSteps, ctx);
-    optionalField(j, "lr_final_fraction", c.lrFinalFraction, ctx);
-    optionalField(j, "device", c.device, ctx);
-    optionalField(j, "seed", c.seed, ctx);
-    optionalField(j, "world_size", c.worldSize, ctx);
-    try {
-        c.validate();
-    } catch (const Error& err) {
-        throw Error(ctx + ": " + err.what());
-    }
-    return c;
-}
-
-
 Trainer::Trainer(TrainConfig config, std::string outDir, std::string initModel)
     : m_config(std::move(config)), m_dir(std::move(outDir)), m_init(std::move(initModel)) {
     m_config.env.observationSize = m_config.crl.observationSize;
@@ -206,24 +75,6 @@ void Trainer::setDistributed(const DistConfig& dist) {
         m_config.worldSize = dist.worldSize;
         writeConfig();
     }
-}
-
-double TrainConfig::extraStartShareAt(int64_t runSteps) const {
-    if (extraStartRampSteps <= 0) return env.extraStartShare;
-    return env.extraStartShare * std::clamp(double(runSteps) / double(extraStartRampSteps), 0.0, 1.0);
-}
-
-double TrainConfig::lrScaleAt(int64_t runSteps) const {
-    if (lrDecayFromSteps <= 0 || runSteps <= lrDecayFromSteps) return 1.0;
-    const double f = std::min(1.0, double(runSteps - lrDecayFromSteps) / double(totalSteps - lrDecayFromSteps));
-    return 1.0 - f * (1.0 - lrFinalFraction);
-}
-
-Json TrainConfig::trainingPart(Json recorded) {
-    if (recorded.is_object())
-        for (const char* key : {"snapshot_every_steps", "snapshot_from_steps", "lr_decay_from_steps", "lr_final_fraction"})
-            recorded.erase(key);
-    return recorded;
 }
 
 void Trainer::setSnapshots(int64_t everySteps, int64_t fromSteps) {
@@ -481,8 +332,8 @@ void Trainer::Session::buildPatientsAndEnvironments() {
         throw Error("cohort '" + C.cohort + "' has no patients in split '" + C.split + "'" +
                     (world > 1 ? " for rank " + std::to_string(rank) + " of " + std::to_string(world) : std::string()));
     for (size_t i = 0; i < all.size(); ++i) patientIndex[all[i]] = int(i);
-    // Without rotation keeps up to 64 patients built (~73 MB each with their ray-tracing
-    // scenes); beyond that resets rebuild patients (~1.2 s each). With rotation the window and
+    // Without rotation keeps up to 64 patients built (each with its ray-tracing scene: the
+    // README's memory figures); beyond that resets rebuild patients. With rotation the window and
     // the patient built ahead of it stay built. Each plans its start views only (and ME 5CH,
     // which random goals keep away from).
     std::vector<std::string> planned = C.env.allStartViews();

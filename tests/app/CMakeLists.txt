@@ -7,3 +7,8 @@ find_package(Qt6 REQUIRED COMPONENTS Network)
 tee_test(test_distributed SOURCE test_distributed.cpp LINKS tee_rl Qt6::Core Qt6::Network)
 target_compile_definitions(test_distributed PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
 add_dependencies(test_distributed tee-cli)
+
+# The declared settings: JSON, validation, flags and usage agree for every field.
+tee_test(test_settings SOURCE test_settings.cpp LINKS tee_rl tee_cli_args Qt6::Core)
+target_compile_definitions(test_settings PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
+add_dependencies(test_settings tee-cli)

@@ -263,7 +263,7 @@ private Q_SLOTS:
             midWrite += hasTempFile(dir) ? 1 : 0;
             std::string archive;
             QVERIFY2(!fs::is_fifo(path), "a write completed into the FIFO");
-            const Json header = ModelInfo::read(path, &archive).header;  // throws on a broken file
+            const Json header = parseModelFile(path, &archive);  // the container alone (its header is no agent): throws on a broken file
             const int64_t seq = header.at("seq").get<int64_t>();
             QVERIFY(seq >= last);
             if (blockMidWrite) QCOMPARE(seq, last);  // killed in its first write: still the model before

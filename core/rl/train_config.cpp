@@ -1,0 +1,203 @@
+#include "rl/train_config.h"
+
+#include "common/error.h"
+#include "views/view_catalogue.h"
+
+#include <algorithm>
+
+namespace teesim::rl {
+
+namespace {
+constexpr double kMaxSteps = double(int64_t(1) << 40);  // beyond any run: a guard against typos
+constexpr double kMaxPatients = 100000;
+constexpr double kMaxEpisodeSteps = 100000;
+constexpr double kMaxThreads = 64;
+constexpr double kMaxEnvs = 256;
+} // namespace
+
+const settings::Table<TrainConfig>& TrainConfig::fields() {
+    using settings::atLeast, settings::between, settings::aboveUpTo, settings::any;
+    using C = TrainConfig;
+    static const settings::Table<C> table = {
+        {"view", &C::view, any(), "", "the view a per-view baseline learns: me_4ch, me_2ch, me_lax or me_av_sax", "view", "NAME", ""},
+        {"cohort", &C::cohort, any(), "", "default or laa", "cohort", "NAME"},
+        {"split", &C::split, any(), "", "train, val or test", "split", "NAME"},
+        {"max_patients", &C::maxPatients, between(0, kMaxPatients), "patients", "use the first N patients of the split", "patients", "N", "all"},
+        {"patient_window", &C::patientWindow, between(0, kMaxPatients), "patients",
+         "patients active at a time, rotating through all of them: one in, one out\n"
+         "every --rotate-every steps (bounds the memory the built patients hold)",
+         "patient-window", "N", "all"},
+        {"rotate_every_steps", &C::rotateEverySteps, between(1, kMaxSteps), "steps", "environment steps between patient rotations",
+         "rotate-every", "N"},
+        {"total_steps", &C::totalSteps, between(1, kMaxSteps), "steps", "environment steps", "steps", "N"},
+        {"num_envs", &C::numEnvs, between(1, kMaxEnvs), "", "parallel environments", "envs", "N"},
+        {"threads", &C::threads, between(1, kMaxThreads), "threads", "environment worker threads", "threads", "N"},
+        {"extra_start_ramp_steps", &C::extraStartRampSteps, between(0, kMaxSteps), "steps",
+         "a near-to-far curriculum: that share grows linearly from 0 over the first\nS steps", "extra-start-ramp", "S",
+         "0: the whole share from the start"},
+        {"updates_per_step", &C::updatesPerStep, aboveUpTo(0, 16), "updates/step", "learner updates per environment step",
+         "updates-per-step", "X"},
+        {"learning_starts", &C::learningStarts, between(0, kMaxSteps), "steps", "random-action steps before learning",
+         "learning-starts", "N"},
+        {"replay_capacity", &C::replayCapacity, between(2, double(int64_t(1) << 32)), "steps", "replay capacity in steps", "replay", "N"},
+        {"log_every_steps", &C::logEverySteps, between(1, kMaxSteps), "steps", "progress / metrics interval in steps", "log-every", "N"},
+        {"checkpoint_every_steps", &C::checkpointEverySteps, between(1, kMaxSteps), "steps", "checkpoint interval in steps",
+         "checkpoint-every", "N"},
+        {"device", &C::device, any(), "", "cpu or cuda", "device", "NAME"},
+        {"seed", &C::seed, between(0, double(int64_t(1) << 62)), "", "run seed", "seed", "N"},
+        {"learner_threads", &C::learnerThreads, between(1, kMaxThreads), "threads", "libtorch threads of the learner",
+         "learner-threads", "N"},
+        {"snapshot_every_steps", &C::snapshotEverySteps, between(0, kMaxSteps), "steps",
+         "also keep the policy every N steps (at the next episode boundary) as\n"
+         "DIR/snapshots/model-<steps>.teemodel, for `tee-cli average`",
+         "snapshot-every", "N", "0: none", true},
+        {"snapshot_from_steps", &C::snapshotFromSteps, between(0, kMaxSteps), "steps",
+         "the first snapshot at or after step S", "snapshot-from", "S", nullptr, true},
+        {"lr_decay_from_steps", &C::lrDecayFromSteps, between(0, kMaxSteps), "steps",
+         "from step S the critic's and actor's learning rates fall linearly to\n--lr-final times their value at --steps",
+         "lr-decay-from", "S", "0: constant rates", true},
+        {"lr_final_fraction", &C::lrFinalFraction, aboveUpTo(0, 1), "", "the rates' final fraction, in (0, 1]", "lr-final", "X", nullptr,
+         true},
+        {"anatomy_version", &C::anatomyVersion, atLeast(1), "", "the procedural anatomy the run trains on"},
+        {"world_size", &C::worldSize, atLeast(1), "ranks", "data-parallel ranks the run was started with"},
+    };
+    return table;
+}
+
+const settings::Table<env::EnvConfig>& envFields() {
+    using settings::between, settings::above, settings::any;
+    using E = env::EnvConfig;
+    static const settings::Table<E> table = {
+        {"start_views", &E::startViews, any(), "",
+         "comma-separated views episodes start (and goals lie) around; never me_5ch", "start-views", "LIST",
+         "me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa"},
+        {"episode_length", &E::episodeLength, between(1, kMaxEpisodeSteps), "steps", "steps per episode", "episode-length", "N"},
+        {"cross_view_goal_share", &E::crossViewGoalShare, between(0, 1), "",
+         "share of episodes whose goal is another start view of the patient", "cross-goals", "X"},
+        {"random_goal_share", &E::randomGoalShare, between(0, 1), "",
+         "share of episodes whose goal is a random reachable pose (never near ME 5CH)", "random-goals", "X"},
+        {"random_start_share", &E::randomStartShare, between(0, 1), "", "share of episodes that start at a random reachable pose",
+         "random-starts", "X"},
+        {"extra_start_views", &E::extraStartViews, any(), "",
+         "more views episodes start around (stations beyond the start views;\n"
+         "never me_5ch), drawn for --extra-start-share of the view-started episodes;\n"
+         "view-to-view and random goals range over both lists",
+         "extra-start-views", "LIST", ""},
+        {"extra_start_share", &E::extraStartShare, between(0, 1), "", "share of the view-started episodes that start around an extra view",
+         "extra-start-share", "X"},
+        {"success_position_mm", &E::successPositionMm, above(0), "mm", "a goal is reached within this distance"},
+        {"success_angle_deg", &E::successAngleDeg, above(0), "deg", "and within this angle"},
+        {"goal_at_view", &E::goalAtView, settings::any(), "", "the goal is the start view's own pose (per-view baselines)"},
+    };
+    return table;
+}
+
+namespace {
+// The per-DOF arrays of a run config's "env" (five numbers each).
+void readDofArray(const Json& e, const char* key, std::array<double, probe::ProbeState::kDof>& out, const std::string& ctx) {
+    if (!e.contains(key)) return;
+    const auto v = requireField<std::vector<double>>(e, key, ctx);
+    if (v.size() != probe::ProbeState::kDof) throwFieldError(ctx, key, "must have 5 entries");
+    std::copy(v.begin(), v.end(), out.begin());
+}
+
+// The cross-field rules the tables' ranges do not say.
+void checkViewLists(const TrainConfig& c, bool perView) {
+    auto bad = [](const std::string& f, const std::string& why) { throw Error("TrainConfig: field '" + f + "' " + why); };
+    auto checkViews = [&](const std::vector<std::string>& list, const char* field) {
+        for (const auto& v : list) {
+            std::string id;
+            try {
+                id = views::ViewCatalogue::defaultCatalogue().find(v).id;
+            } catch (const Error& e) {
+                throw Error(std::string("TrainConfig: field '") + field + "': " + e.what());
+            }
+            if (id != v) bad(field, "names '" + v + "': use view ids such as me_4ch");
+            if (v == "me_5ch") bad(field, "must not include me_5ch (held out of training: the unseen-view test)");
+        }
+    };
+    checkViews(c.env.startViews, "env.start_views");
+    checkViews(c.env.extraStartViews, "env.extra_start_views");
+    if (perView && !c.env.extraStartViews.empty())
+        bad("env.extra_start_views", "is for goal-conditioned runs; a per-view baseline starts around its view");
+    if (c.extraStartRampSteps > 0 && c.env.extraStartViews.empty()) bad("extra_start_ramp_steps", "must be 0 without extra start views");
+}
+} // namespace
+
+void TrainConfig::validate() const {
+    crl.validate();
+    settings::validate(*this, fields(), "TrainConfig");
+    settings::validate(env, envFields(), "TrainConfig: env");
+    env::EnvConfig e = env;
+    e.observationSize = crl.observationSize;
+    e.validate();
+    sim.validate();
+    auto bad = [](const std::string& f, const std::string& why) { throw Error("TrainConfig: field '" + f + "' " + why); };
+    if (env.episodeLength < 2) bad("env.episode_length", "must be at least 2 in training (a goal lies after the start)");
+    if (replayCapacity < size_t(2 * env.episodeLength)) bad("replay_capacity", "must hold at least two episodes");
+    if (lrDecayFromSteps > 0 && lrDecayFromSteps >= totalSteps) bad("lr_decay_from_steps", "must be 0 (no decay) or below total_steps");
+    if (crl.patientsPerBatch > 0 && patientWindow > 0 && patientWindow < crl.patientsPerBatch)
+        bad("patient_window", "must be at least the agent's patients_per_batch");
+    if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
+        bad("max_patients", "must be at least the agent's patients_per_batch");
+    const bool perView = agentFamily(crl.preset) != "crl";
+    if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
+    if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
+    checkViewLists(*this, perView);
+}
+
+Json TrainConfig::toJson() const {
+    Json e = Json::object();
+    settings::write(env, envFields(), e);
+    e["start_perturbation"] = env.startPerturbation.toArray();
+    e["goal_perturbation"] = env.goalPerturbation.toArray();
+    e["action_scale"] = env.actionScale.toArray();
+    Json j = {{"crl", crl.toJson()}, {"env", e}, {"simulator", sim.toJson()}};
+    settings::write(*this, fields(), j);
+    return j;
+}
+
+TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
+    TrainConfig c;
+    c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
+    const Json e = requireField<Json>(j, "env", ctx);
+    settings::read(c.env, envFields(), e, ctx + ": env");
+    std::array<double, probe::ProbeState::kDof> a = c.env.startPerturbation.toArray();
+    readDofArray(e, "start_perturbation", a, ctx);
+    c.env.startPerturbation = {a[0], a[1], a[2], a[3], a[4]};
+    a = c.env.goalPerturbation.toArray();
+    readDofArray(e, "goal_perturbation", a, ctx);
+    c.env.goalPerturbation = {a[0], a[1], a[2], a[3], a[4]};
+    a = c.env.actionScale.toArray();
+    readDofArray(e, "action_scale", a, ctx);
+    c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+    c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
+                                    : usim::SimulatorConfig::legacy();
+    c.anatomyVersion = 1;  // run configs written before the record
+    settings::read(c, fields(), j, ctx);
+    try {
+        c.validate();
+    } catch (const Error& err) {
+        throw Error(ctx + ": " + err.what());
+    }
+    return c;
+}
+
+double TrainConfig::extraStartShareAt(int64_t runSteps) const {
+    if (extraStartRampSteps <= 0) return env.extraStartShare;
+    return env.extraStartShare * std::clamp(double(runSteps) / double(extraStartRampSteps), 0.0, 1.0);
+}
+
+double TrainConfig::lrScaleAt(int64_t runSteps) const {
+    if (lrDecayFromSteps <= 0 || runSteps <= lrDecayFromSteps) return 1.0;
+    const double f = std::min(1.0, double(runSteps - lrDecayFromSteps) / double(totalSteps - lrDecayFromSteps));
+    return 1.0 - f * (1.0 - lrFinalFraction);
+}
+
+Json TrainConfig::trainingPart(Json recorded) {
+    if (recorded.is_object())
+        for (const std::string& key : settings::resumableKeys(fields())) recorded.erase(key);
+    return recorded;
+}
+
+} // namespace teesim::rl
