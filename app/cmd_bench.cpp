@@ -21,6 +21,7 @@
 #include "env/vector_env.h"
 #include "probe/kinematics.h"
 #include "common/rng.h"
+#include "probe/probe_state.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -141,7 +142,7 @@ int cmdBench(const std::vector<std::string>& argv) {
             env::VectorEnv venv(bank, ids, env::EnvConfig{}, 8, 1, threads);
             venv.resetAll();
             Rng rng(1);
-            std::vector<std::array<double, 5>> acts(8);
+            std::vector<std::array<double, probe::kDof>> acts(8);
             long steps = 0;
             const auto t0 = std::chrono::steady_clock::now();
             double elapsed = 0;

@@ -27,6 +27,7 @@
 #include "views/view_planner.h"
 #include "common/digest.h"
 #include "common/atomic_file.h"
+#include "probe/probe_state.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -198,7 +199,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     rl::setTorchThreads(1);
     // The environment of the first model's training run (episode length, action scale); every
     // model compared on the same episodes must share the action scale.
-    std::optional<std::array<double, 5>> actionScale;
+    std::optional<std::array<double, probe::kDof>> actionScale;
     bool haveEnv = false;
     std::vector<std::string> warnings;  // models trained on another anatomy version
     // The evaluation's journal knows the model files by the bytes that were loaded (a training

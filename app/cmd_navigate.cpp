@@ -25,6 +25,7 @@
 #include "env/vector_env.h"
 #include "probe/kinematics.h"
 #include "common/resources.h"
+#include "probe/probe_state.h"
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -116,7 +117,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     const int side = agent ? agent->config().observationSize : 0;
     const cv::Mat goalObs = agent ? ctx->simulator->renderBmode(goalPlane, side, side, 0) : cv::Mat();
     const probe::ActionScale step;
-    curriculum::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, 5> {
+    curriculum::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, probe::kDof> {
         if (!agent) return curriculum::exactHintAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
         return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;

@@ -7,6 +7,7 @@
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
 #include "ui/ui_state.h"
+#include "probe/probe_state.h"
 
 #include <QApplication>
 #include <QCommandLineParser>
@@ -76,7 +77,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     const probe::ActionScale step;
     std::vector<double> frameMs;
     for (int i = 0; i < n; ++i) {
-        std::array<double, 5> a{};
+        std::array<double, probe::kDof> a{};
         a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
         const probe::ProbeState s = probe::applyAction(start, a, step, ctx->limits);
         QElapsedTimer clock;
@@ -92,7 +93,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     std::vector<double> liveMs, bothMs;
     probe::ProbeState s = start;
     for (int i = 0; i < n; ++i) {
-        std::array<double, 5> a{};
+        std::array<double, probe::kDof> a{};
         a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
         s = probe::applyAction(s, a, step, ctx->limits);
         const int frames = window.framesShown();

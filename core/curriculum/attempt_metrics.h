@@ -17,6 +17,7 @@
 #include "common/geometry.h"
 #include "probe/kinematics.h"
 #include "curriculum/curriculum.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <optional>
@@ -37,7 +38,7 @@ struct TrajectorySample {
     Vec3 tipMm = Vec3::Zero();      // the transducer's position (world, mm)
     int inputDof = -1;              // the DOF this input moved (0..4); -1: no input (a guidance change), 5: several (autopilot, slider jump)
     bool autopilot = false;         // the move was the autopilot's
-    std::optional<std::array<double, 5>> guidance;  // the arrows shown after this moment (none: hidden or none yet)
+    std::optional<std::array<double, probe::kDof>> guidance;  // the arrows shown after this moment (none: hidden or none yet)
 };
 
 struct KinematicMetrics {

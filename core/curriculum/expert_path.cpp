@@ -1,13 +1,14 @@
 #include "curriculum/expert_path.h"
+#include "probe/probe_state.h"
 
 #include <algorithm>
 
 namespace teesim::curriculum {
 
-std::array<double, 5> exactHintAction(const probe::ProbeState& current, const probe::ProbeState& goal, const probe::ActionScale& step) {
+std::array<double, probe::kDof> exactHintAction(const probe::ProbeState& current, const probe::ProbeState& goal, const probe::ActionScale& step) {
     const auto cur = current.toArray(), g = goal.toArray(), s = step.toArray();
-    std::array<double, 5> a;
-    for (size_t i = 0; i < 5; ++i) a[i] = std::clamp((g[i] - cur[i]) / s[i], -1.0, 1.0);
+    std::array<double, probe::kDof> a;
+    for (size_t i = 0; i < size_t(probe::kDof); ++i) a[i] = std::clamp((g[i] - cur[i]) / s[i], -1.0, 1.0);
     return a;
 }
 

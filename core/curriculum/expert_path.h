@@ -15,7 +15,7 @@ namespace teesim::curriculum {
 inline constexpr int kExpertMaxSteps = 300;  // as the trainer's autopilot
 
 // Per DOF, the step towards the goal in action units, clamped to [-1, 1].
-std::array<double, 5> exactHintAction(const probe::ProbeState& current, const probe::ProbeState& goal, const probe::ActionScale& step);
+std::array<double, probe::kDof> exactHintAction(const probe::ProbeState& current, const probe::ProbeState& goal, const probe::ActionScale& step);
 
 struct ExpertPath {
     std::vector<probe::ProbeState> states;  // from the start, one per move
@@ -30,7 +30,7 @@ ExpertPath expertPath(const probe::Kinematics& kinematics, const probe::ProbeLim
 
 // The autopilot on any guide (the action for the probe's state, in [-1, 1] per DOF): one move
 // per step until the goal pose is reached, the probe is held at a limit, or the step limit.
-using Guide = std::function<std::array<double, 5>(const probe::ProbeState&)>;
+using Guide = std::function<std::array<double, probe::kDof>(const probe::ProbeState&)>;
 ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::ProbeLimits& limits, const probe::ProbeState& start,
                          const probe::ProbeState& goal, const Guide& guide, const probe::ActionScale& step = {},
                          int maxSteps = kExpertMaxSteps);

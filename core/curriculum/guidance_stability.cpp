@@ -1,4 +1,5 @@
 #include "curriculum/guidance_stability.h"
+#include "probe/probe_state.h"
 
 #include <cmath>
 #include <utility>
@@ -7,16 +8,16 @@ namespace teesim::curriculum {
 
 namespace {
 // The strongest component's DOF and sign (0 when no component reaches kReversalMinAction).
-std::pair<int, int> dominant(const std::array<double, 5>& a) {
+std::pair<int, int> dominant(const std::array<double, probe::kDof>& a) {
     int best = -1;
-    for (int d = 0; d < 5; ++d)
+    for (int d = 0; d < probe::kDof; ++d)
         if (std::abs(a[size_t(d)]) >= kReversalMinAction && (best < 0 || std::abs(a[size_t(d)]) > std::abs(a[size_t(best)]))) best = d;
     if (best < 0) return {-1, 0};
     return {best, a[size_t(best)] > 0 ? 1 : -1};
 }
 } // namespace
 
-void GuidanceStability::add(const std::array<double, 5>& action) {
+void GuidanceStability::add(const std::array<double, probe::kDof>& action) {
     m_history.push_back(action);
     while (int(m_history.size()) > kReversalWindow) m_history.pop_front();
 }

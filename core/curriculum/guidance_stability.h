@@ -1,4 +1,5 @@
 #pragma once
+#include "probe/probe_state.h"
 // Whether the guidance keeps reversing: the suggested move along a degree of freedom flips
 // direction again and again while the trainee follows it (the policy oscillates around
 // something it cannot resolve). The trainer then says the policy is unsure instead of
@@ -18,7 +19,7 @@ inline constexpr double kReversalMinAction = 0.2;
 class GuidanceStability {
 public:
     // A new suggestion (action units, [-1, 1] per DOF).
-    void add(const std::array<double, 5>& action);
+    void add(const std::array<double, probe::kDof>& action);
     // Forgets the history (a new goal, patient or guidance source).
     void reset() { m_history.clear(); }
     // Reversals in the window: consecutive suggestions whose strongest component is on the
@@ -27,7 +28,7 @@ public:
     bool reversing() const { return reversals() >= kReversalsUnsure; }
 
 private:
-    std::deque<std::array<double, 5>> m_history;
+    std::deque<std::array<double, probe::kDof>> m_history;
 };
 
 } // namespace teesim::curriculum

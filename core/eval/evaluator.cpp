@@ -9,6 +9,7 @@
 #include "common/thread_pool.h"
 #include "eval/goal_confidence.h"
 #include "curriculum/custom_goals.h"
+#include "probe/probe_state.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -76,7 +77,7 @@ const char* meterName(MeterReading m) {
 }
 
 NamedPolicy stayStillPolicy() {
-    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, 5>{}; }); },
+    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, probe::kDof>{}; }); },
             /*blind=*/true, {}};
 }
 
@@ -84,7 +85,7 @@ NamedPolicy randomPolicy() {
     return {"random", [](uint64_t seed, const std::string&) {
                 auto rng = std::make_shared<Rng>(seed);
                 return PolicyFn([rng](const cv::Mat&, const cv::Mat&) {
-                    std::array<double, 5> a;
+                    std::array<double, probe::kDof> a;
                     for (auto& x : a) x = rng->uniform(-1, 1);
                     return a;
                 });
@@ -418,7 +419,7 @@ private:
     static PolicyReading readingOfJson(const Json& a) {
         if (!a.is_array() || a.size() != 10) throw std::runtime_error("a start reading must have 10 fields");
         PolicyReading r;
-        for (size_t d = 0; d < 5; ++d) r.action[d] = a.at(d).get<double>();
+        for (size_t d = 0; d < size_t(probe::kDof); ++d) r.action[d] = a.at(d).get<double>();
         r.searched = a.at(5).get<bool>();
         r.goalScore = a.at(6).get<double>(), r.holdScore = a.at(7).get<double>();
         r.actorScore = a.at(8).get<double>(), r.meanScore = a.at(9).get<double>();
@@ -470,7 +471,7 @@ private:
         std::vector<std::unique_ptr<env::NavigationEnv>> envs(n);
         std::vector<env::StepResult> res(n);
         std::vector<EpisodeRecord> recs(n);
-        std::vector<std::array<double, 5>> actions(n);
+        std::vector<std::array<double, probe::kDof>> actions(n);
         pool.parallelFor(int(n), [&](int i) {
             envs[size_t(i)] = environment(p, js[size_t(i)]);
             res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
@@ -488,7 +489,7 @@ private:
                 obs.push_back(res[i].observation.image);
                 goals.push_back(envs[i]->goalImage());
             }
-            const std::vector<std::array<double, 5>> a = P[p].batch(views, obs, goals);
+            const std::vector<std::array<double, probe::kDof>> a = P[p].batch(views, obs, goals);
             if (a.size() != live.size())
                 throw Error("policy '" + P[p].name + "' returned " + std::to_string(a.size()) + " actions for " +
                             std::to_string(live.size()) + " episodes");

@@ -9,6 +9,7 @@
 #include "common/json_util.h"
 #include "env/navigation_env.h"
 #include "eval/goal_confidence.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <functional>
@@ -20,10 +21,10 @@
 namespace teesim::eval {
 
 // A policy: (observation, goal image) -> action in [-1, 1]^5.
-using PolicyFn = std::function<std::array<double, 5>(const cv::Mat& observation, const cv::Mat& goal)>;
+using PolicyFn = std::function<std::array<double, probe::kDof>(const cv::Mat& observation, const cv::Mat& goal)>;
 // A stateless policy acting for several episodes at once: their goal views, observations and
 // goal images -> their actions, in order (one batched forward pass of a model).
-using BatchPolicyFn = std::function<std::vector<std::array<double, 5>>(
+using BatchPolicyFn = std::function<std::vector<std::array<double, probe::kDof>>(
     const std::vector<std::string>& goalViews, const std::vector<cv::Mat>& observations, const std::vector<cv::Mat>& goals)>;
 
 // Episodes a batched policy steps in lockstep (consecutive episodes of the list).
@@ -64,7 +65,7 @@ struct NamedPolicy {
     // Optional, in place of make()'s policy: one that also sees the episode's patient and probe
     // state (the trainer's pipeline renders as the window does and forecasts its guidance).
     // make() still says which views the policy covers.
-    using StatePolicyFn = std::function<std::array<double, 5>(const env::PatientContext& patient, const probe::ProbeState& state,
+    using StatePolicyFn = std::function<std::array<double, probe::kDof>(const env::PatientContext& patient, const probe::ProbeState& state,
                                                               const probe::ImagePlane& goalPlane, const cv::Mat& observation,
                                                               const cv::Mat& goal)>;
     std::function<StatePolicyFn(uint64_t seed, const std::string& goalView)> makeWithState;
@@ -86,7 +87,7 @@ struct EvalConfig {
     std::vector<std::string> crossViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};  // "cross" starts and goals
     std::vector<std::string> crossGoalOnly = {"me_5ch"};  // "cross" goals never used as starts (unseen in training)
     int crossSteps = 64;              // episode length of "cross" episodes
-    std::array<double, 5> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
+    std::array<double, probe::kDof> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
     // "custom": the goals file's goals with a pose (curriculum::CustomGoals, saved in the
     // trainer), each on its own patient, `runs` episodes from starts around it; image-only

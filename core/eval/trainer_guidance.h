@@ -19,6 +19,7 @@
 
 #include "eval/goal_confidence.h"
 #include "curriculum/guidance_stability.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <optional>
@@ -34,7 +35,7 @@ enum class UnsureReason { None, NotRecognised, Reversing, ForecastMisses };
 
 struct ShownGuidance {
     ShownKind kind = ShownKind::Arrows;
-    std::array<double, 5> action{};   // what the autopilot applies: the arrows, else zero
+    std::array<double, probe::kDof> action{};   // what the autopilot applies: the arrows, else zero
     std::optional<GoalBand> band;     // the meter (a calibrated policy only)
     UnsureReason unsureReason = UnsureReason::None;
     bool moves() const { return kind == ShownKind::Arrows; }

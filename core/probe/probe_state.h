@@ -14,6 +14,10 @@
 
 namespace teesim::probe {
 
+// The probe's degrees of freedom: advance, rotation, omniplane, anteflex, lateral flex
+// (docs/ARCHITECTURE.md §2). Every per-DOF array is this long.
+inline constexpr int kDof = 5;
+
 struct ProbeState {
     double advanceMm = 0.0;
     double rotationDeg = 0.0;
@@ -21,7 +25,7 @@ struct ProbeState {
     double anteflexDeg = 0.0;
     double lateralFlexDeg = 0.0;
 
-    static constexpr int kDof = 5;
+    static constexpr int kDof = probe::kDof;
     std::array<double, kDof> toArray() const {
         return {advanceMm, rotationDeg, omniplaneDeg, anteflexDeg, lateralFlexDeg};
     }

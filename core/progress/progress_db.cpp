@@ -3,6 +3,7 @@
 #include "common/time_stamp.h"
 
 #include "common/json_util.h"
+#include "probe/probe_state.h"
 
 #include <QDateTime>
 #include <QDir>
@@ -325,7 +326,7 @@ int64_t ProgressDb::addAttempt(const AttemptRecord& a) {
                 cols[0] << qlonglong(id);
                 cols[1] << qlonglong(i);
                 cols[2] << p.tS;
-                for (int k = 0; k < 5; ++k) cols[3 + k] << st[size_t(k)];
+                for (int k = 0; k < probe::kDof; ++k) cols[3 + k] << st[size_t(k)];
                 for (int k = 0; k < 3; ++k) cols[8 + k] << p.tipMm[k];
                 cols[11] << p.inputDof;
                 cols[12] << int(p.autopilot);
@@ -426,8 +427,8 @@ AttemptRecord ProgressDb::attempt(int64_t attemptId) const {
         if (!samples.value(11).isNull()) {
             try {
                 const auto g = Json::parse(s(samples.value(11))).get<std::vector<double>>();
-                if (g.size() != 5) throw Error("expected 5 values");
-                p.guidance = std::array<double, 5>{g[0], g[1], g[2], g[3], g[4]};
+                if (g.size() != size_t(probe::kDof)) throw Error("expected 5 values");
+                p.guidance = std::array<double, probe::kDof>{g[0], g[1], g[2], g[3], g[4]};
             } catch (const std::exception& e) {
                 throw ProgressDbError(Kind::Corrupt, m_path + ": attempt " + std::to_string(attemptId) + ": guidance that cannot be read");
             }

@@ -8,6 +8,7 @@
 #include "rl/baselines.h"
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
+#include "probe/probe_state.h"
 
 #include <algorithm>
 #include <filesystem>
@@ -16,16 +17,16 @@ namespace fs = std::filesystem;
 
 namespace teesim::rl {
 
-std::vector<std::array<float, 5>> Policy::actBatch(const std::vector<const uint8_t*>& observations,
+std::vector<std::array<float, probe::kDof>> Policy::actBatch(const std::vector<const uint8_t*>& observations,
                                                    const std::vector<const uint8_t*>& goals, bool deterministic) {
     TEE_CHECK_EQ(observations.size(), goals.size());
-    std::vector<std::array<float, 5>> out;
+    std::vector<std::array<float, probe::kDof>> out;
     for (size_t i = 0; i < observations.size(); ++i) out.push_back(act(observations[i], goals[i], deterministic));
     return out;
 }
 
-std::array<float, 5> Agent::randomAction(Rng& rng) const {
-    std::array<float, 5> a;
+std::array<float, probe::kDof> Agent::randomAction(Rng& rng) const {
+    std::array<float, probe::kDof> a;
     for (auto& x : a) x = float(rng.uniform(-1, 1));
     return a;
 }

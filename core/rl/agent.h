@@ -8,6 +8,7 @@
 #include "rl/agent_config.h"
 #include "rl/model_info.h"
 #include "rl/policy.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <cstdint>
@@ -32,7 +33,7 @@ public:
     // sampleGamma().
     virtual Metrics update(const ReplayBatch& batch) = 0;
     // An action of the initial random-exploration phase, in this agent's action space.
-    virtual std::array<float, 5> randomAction(Rng& rng) const;
+    virtual std::array<float, probe::kDof> randomAction(Rng& rng) const;
 
     // How the trainer samples this agent's batches: patients per batch (0 = uniform) and the
     // geometric goal offset (0 = the next observation, as the TD baselines need).

@@ -10,6 +10,7 @@
 #include "rl/rewards.h"
 #include "rl/torch_state.h"
 #include "rl/trainer.h"
+#include "probe/probe_state.h"
 
 #include <cstring>
 #include <filesystem>
@@ -62,7 +63,7 @@ int64_t countParameters(torch::nn::Module& m) {
     return n;
 }
 
-void copyAction(const torch::Tensor& a, std::array<float, 5>& out) {
+void copyAction(const torch::Tensor& a, std::array<float, probe::kDof>& out) {
     const auto c = a.to(torch::kCPU).contiguous();
     std::memcpy(out.data(), c.data_ptr<float>(), sizeof out);
 }
@@ -223,21 +224,21 @@ Metrics SacAgent::update(const ReplayBatch& batch) {
             {"actor/alpha", m.logAlpha.exp().item<double>()}};
 }
 
-std::array<float, 5> SacAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
+std::array<float, probe::kDof> SacAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
     Impl& m = static_cast<Impl&>(*m_state);
     torch::NoGradGuard ng;
     m.root->eval();
     const auto f = m.enc->forward(imagesToTensor(observation, 1, m_config.observationSize, m.device));
-    std::array<float, 5> out;
+    std::array<float, probe::kDof> out;
     copyAction(m.actor->sample(f, deterministic, m.gen).first, out);
     return out;
 }
 
 // ---- RL-TEE style (dueling double DQN, 3 DOF) --------------------------------------------
 
-std::array<float, 5> RlTeeAgent::actionVector(int index) {
+std::array<float, probe::kDof> RlTeeAgent::actionVector(int index) {
     TEE_CHECK(index >= 0 && index < kActions);
-    std::array<float, 5> a{0, 0, 0, 0, 0};
+    std::array<float, probe::kDof> a{0, 0, 0, 0, 0};
     if (index > 0) a[size_t((index - 1) / 2)] = (index % 2 == 1) ? 1.0f : -1.0f;  // DOF 0 advance, 1 rotation, 2 omniplane
     return a;
 }
@@ -248,7 +249,7 @@ int RlTeeAgent::actionIndex(const float* action) {
     for (int k = 0; k < kActions; ++k) {
         const auto v = actionVector(k);
         double d = 0;
-        for (int i = 0; i < 5; ++i) d += (double(action[i]) - v[size_t(i)]) * (double(action[i]) - v[size_t(i)]);
+        for (int i = 0; i < probe::kDof; ++i) d += (double(action[i]) - v[size_t(i)]) * (double(action[i]) - v[size_t(i)]);
         if (d < bestD) bestD = d, best = k;
     }
     return best;
@@ -317,7 +318,7 @@ Metrics RlTeeAgent::update(const ReplayBatch& batch) {
             {"actor/epsilon", epsilon()}};
 }
 
-std::array<float, 5> RlTeeAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
+std::array<float, probe::kDof> RlTeeAgent::act(const uint8_t* observation, const uint8_t*, bool deterministic) {
     Impl& m = static_cast<Impl&>(*m_state);
     torch::NoGradGuard ng;
     if (!deterministic) {
@@ -329,7 +330,7 @@ std::array<float, 5> RlTeeAgent::act(const uint8_t* observation, const uint8_t*,
     return actionVector(int(Impl::dueling(m.head->forward(f)).argmax(1).item<int64_t>()));
 }
 
-std::array<float, 5> RlTeeAgent::randomAction(Rng& rng) const { return actionVector(int(rng.below(kActions))); }
+std::array<float, probe::kDof> RlTeeAgent::randomAction(Rng& rng) const { return actionVector(int(rng.below(kActions))); }
 
 // ---- Factory -----------------------------------------------------------------------------
 

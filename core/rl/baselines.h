@@ -12,6 +12,7 @@
 //    encoder is the common one and the reward is rewards.h's.
 
 #include "rl/agent.h"
+#include "probe/probe_state.h"
 
 namespace teesim::rl {
 
@@ -48,7 +49,7 @@ class SacAgent : public BaselineAgent {
 public:
     SacAgent(AgentConfig config, const std::string& device = "cpu", uint64_t seed = 0);
     Metrics update(const ReplayBatch& batch) override;
-    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    std::array<float, probe::kDof> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
     struct Impl;
 };
 
@@ -56,7 +57,7 @@ class RlTeeAgent : public BaselineAgent {
 public:
     // Discrete actions: 0 = hold still, then +/- one step of advance, rotation, omniplane.
     static constexpr int kActions = 7;
-    static std::array<float, 5> actionVector(int index);
+    static std::array<float, probe::kDof> actionVector(int index);
     // The discrete action nearest to a stored action vector.
     static int actionIndex(const float* action);
     // Exploration: epsilon falls linearly from 1 to kFinalEpsilon over kEpsilonUpdates updates.
@@ -65,8 +66,8 @@ public:
 
     RlTeeAgent(AgentConfig config, const std::string& device = "cpu", uint64_t seed = 0);
     Metrics update(const ReplayBatch& batch) override;
-    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
-    std::array<float, 5> randomAction(Rng& rng) const override;
+    std::array<float, probe::kDof> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    std::array<float, probe::kDof> randomAction(Rng& rng) const override;
     double epsilon() const;
     struct Impl;
 };

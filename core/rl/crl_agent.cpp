@@ -9,6 +9,7 @@
 #include "rl/torch_state.h"
 #include "rl/networks.h"
 #include "rl/replay_buffer.h"
+#include "probe/probe_state.h"
 
 #include <chrono>
 #include <cstring>
@@ -319,12 +320,12 @@ std::pair<double, std::vector<float>> CrlAgent::criticLossAndGradients(const Rep
     return {cp.loss.item<double>(), grads};
 }
 
-std::array<float, 5> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
+std::array<float, probe::kDof> CrlAgent::act(const uint8_t* observation, const uint8_t* goal, bool deterministic) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);
     const auto a = m.actor->sample(torch::cat({fo, fg}, 1), deterministic, m.gen).first.to(torch::kCPU);
-    std::array<float, 5> out;
+    std::array<float, probe::kDof> out;
     std::memcpy(out.data(), a.data_ptr<float>(), sizeof out);
     return out;
 }
@@ -344,15 +345,15 @@ std::pair<torch::Tensor, torch::Tensor> batchFeatures(CrlAgent::Impl& m, const s
     return {m.encPhi->forward(m.images(o, n, side)), m.encPsi->forward(m.images(g, n, side))};
 }
 
-std::vector<std::array<float, 5>> rowsOf(const torch::Tensor& actions) {
+std::vector<std::array<float, probe::kDof>> rowsOf(const torch::Tensor& actions) {
     const auto a = actions.to(torch::kCPU).contiguous();
-    std::vector<std::array<float, 5>> out(static_cast<size_t>(a.size(0)));
+    std::vector<std::array<float, probe::kDof>> out(static_cast<size_t>(a.size(0)));
     for (int64_t i = 0; i < a.size(0); ++i) std::memcpy(out[size_t(i)].data(), a.data_ptr<float>() + i * 5, sizeof(float) * 5);
     return out;
 }
 } // namespace
 
-std::vector<std::array<float, 5>> CrlAgent::actBatch(const std::vector<const uint8_t*>& observations,
+std::vector<std::array<float, probe::kDof>> CrlAgent::actBatch(const std::vector<const uint8_t*>& observations,
                                                       const std::vector<const uint8_t*>& goals, bool deterministic) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
@@ -368,9 +369,9 @@ namespace {
 const std::vector<float>& searchCandidates() {
     static const std::vector<float> cand = [] {
         std::vector<float> c(5, 0.0f);
-        for (int d = 0; d < 5; ++d)
+        for (int d = 0; d < probe::kDof; ++d)
             for (float v : {-1.0f, -0.5f, -0.25f, 0.25f, 0.5f, 1.0f}) {
-                std::array<float, 5> a{0, 0, 0, 0, 0};
+                std::array<float, probe::kDof> a{0, 0, 0, 0, 0};
                 a[size_t(d)] = v;
                 c.insert(c.end(), a.begin(), a.end());
             }
@@ -416,22 +417,22 @@ CrlAgent::Guidance CrlAgent::guideHybrid(const uint8_t* observation, const uint8
     const auto a = m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first;  // [1, 5]
     g.actorScore = criticScores(m, fo, fg, a).item<double>();
     const auto aCpu = a.to(torch::kCPU);
-    for (int d = 0; d < 5; ++d) g.actorAction[size_t(d)] = aCpu[0][d].item<double>();
+    for (int d = 0; d < probe::kDof; ++d) g.actorAction[size_t(d)] = aCpu[0][d].item<double>();
     g.searched = g.goalScore >= nearScore;
     if (g.searched) {
-        for (int d = 0; d < 5; ++d) g.action[size_t(d)] = cand[size_t(best * 5 + d)];
+        for (int d = 0; d < probe::kDof; ++d) g.action[size_t(d)] = cand[size_t(best * probe::kDof + d)];
     } else {
         g.action = g.actorAction;
     }
     return g;
 }
 
-std::array<float, 5> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
+std::array<float, probe::kDof> CrlAgent::actBySearch(const uint8_t* observation, const uint8_t* goal) {
     const auto g = guide(observation, goal, true);
     return {float(g.action[0]), float(g.action[1]), float(g.action[2]), float(g.action[3]), float(g.action[4])};
 }
 
-std::vector<std::array<float, 5>> CrlAgent::actBySearchBatch(const std::vector<const uint8_t*>& observations,
+std::vector<std::array<float, probe::kDof>> CrlAgent::actBySearchBatch(const std::vector<const uint8_t*>& observations,
                                                               const std::vector<const uint8_t*>& goals) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
@@ -439,12 +440,12 @@ std::vector<std::array<float, 5>> CrlAgent::actBySearchBatch(const std::vector<c
     const auto best = searchScores(m, fo, fg).argmax(1).to(torch::kCPU).contiguous();
     const int64_t* bestRow = best.data_ptr<int64_t>();
     const auto& cand = searchCandidates();
-    std::vector<std::array<float, 5>> out(observations.size());
+    std::vector<std::array<float, probe::kDof>> out(observations.size());
     for (size_t i = 0; i < out.size(); ++i) std::memcpy(out[i].data(), cand.data() + bestRow[i] * 5, sizeof(float) * 5);
     return out;
 }
 
-std::vector<std::array<float, 5>> CrlAgent::actHybridBatch(const std::vector<const uint8_t*>& observations,
+std::vector<std::array<float, probe::kDof>> CrlAgent::actHybridBatch(const std::vector<const uint8_t*>& observations,
                                                              const std::vector<const uint8_t*>& goals, double nearScore) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
@@ -454,14 +455,14 @@ std::vector<std::array<float, 5>> CrlAgent::actHybridBatch(const std::vector<con
     const float* s = scoreCpu.data_ptr<float>();
     const int64_t* bestRow = bestCpu.data_ptr<int64_t>();
     // The actor's actions for every row (one forward pass), kept where the goal is not near.
-    std::vector<std::array<float, 5>> out = rowsOf(m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first);
+    std::vector<std::array<float, probe::kDof>> out = rowsOf(m.actor->sample(torch::cat({fo, fg}, 1), true, m.gen).first);
     const auto& cand = searchCandidates();
     for (size_t i = 0; i < out.size(); ++i)
         if (double(s[i]) >= nearScore) std::memcpy(out[i].data(), cand.data() + bestRow[i] * 5, sizeof(float) * 5);
     return out;
 }
 
-double CrlAgent::score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) {
+double CrlAgent::score(const uint8_t* observation, const std::array<float, probe::kDof>& action, const uint8_t* goal) {
     Impl& m = *m_impl;
     torch::NoGradGuard ng;
     const auto [fo, fg] = m.inferenceFeatures(observation, goal, m_config.observationSize);

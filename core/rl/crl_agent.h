@@ -9,6 +9,7 @@
 #include "env/policy_reading.h"
 #include "rl/agent.h"
 #include "rl/agent_config.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <cstdint>
@@ -40,18 +41,18 @@ public:
     void useReferenceCriticPass(bool reference);
 
     // The policy's action for an observation and a goal image (observationSize^2 bytes each).
-    std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
-    std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
+    std::array<float, probe::kDof> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) override;
+    std::vector<std::array<float, probe::kDof>> actBatch(const std::vector<const uint8_t*>& observations,
                                                const std::vector<const uint8_t*>& goals, bool deterministic) override;
     // GuidancePolicy (rl/policy.h): the critic search, the trainer's guidance and the critic's score.
-    std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal) override;
-    std::vector<std::array<float, 5>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
+    std::array<float, probe::kDof> actBySearch(const uint8_t* observation, const uint8_t* goal) override;
+    std::vector<std::array<float, probe::kDof>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
                                                        const std::vector<const uint8_t*>& goals) override;
     Guidance guide(const uint8_t* observation, const uint8_t* goal, bool search) override;
     Guidance guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore) override;
-    std::vector<std::array<float, 5>> actHybridBatch(const std::vector<const uint8_t*>& observations,
+    std::vector<std::array<float, probe::kDof>> actHybridBatch(const std::vector<const uint8_t*>& observations,
                                                      const std::vector<const uint8_t*>& goals, double nearScore) override;
-    double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) override;
+    double score(const uint8_t* observation, const std::array<float, probe::kDof>& action, const uint8_t* goal) override;
 
     // Whole learner state (networks, optimisers, update counter) or the inference model only.
     // Both atomic. `extra` is stored in the header (action scaling, step counters, ...).

@@ -6,6 +6,7 @@
 #include "env/policy_reading.h"
 #include "rl/agent_config.h"
 #include "rl/model_info.h"
+#include "probe/probe_state.h"
 
 #include <array>
 #include <cstdint>
@@ -22,10 +23,10 @@ public:
     virtual const AgentConfig& config() const = 0;
     // The action for an observation and a goal image (observationSize^2 bytes each; per-view
     // policies ignore the goal: theirs is fixed). Stochastic actions explore (training).
-    virtual std::array<float, 5> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;
+    virtual std::array<float, probe::kDof> act(const uint8_t* observation, const uint8_t* goal, bool deterministic = true) = 0;
     // Actions for several observations and goals at once (one forward pass where the policy
     // can). The default calls act() for each.
-    virtual std::vector<std::array<float, 5>> actBatch(const std::vector<const uint8_t*>& observations,
+    virtual std::vector<std::array<float, probe::kDof>> actBatch(const std::vector<const uint8_t*>& observations,
                                                        const std::vector<const uint8_t*>& goals, bool deterministic);
     // Goal-conditioned policies take any goal image; per-view policies know one view only.
     virtual bool goalConditioned() const = 0;
@@ -39,8 +40,8 @@ public:
     // Critic-guided action selection (an inference-time option, not the seed's policy): the
     // candidate with the highest critic score among holding still and single-DOF moves of
     // +-1/4, +-1/2 and +-1.
-    virtual std::array<float, 5> actBySearch(const uint8_t* observation, const uint8_t* goal) = 0;
-    virtual std::vector<std::array<float, 5>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
+    virtual std::array<float, probe::kDof> actBySearch(const uint8_t* observation, const uint8_t* goal) = 0;
+    virtual std::vector<std::array<float, probe::kDof>> actBySearchBatch(const std::vector<const uint8_t*>& observations,
                                                                const std::vector<const uint8_t*>& goals) = 0;
     // The trainer's guidance: the search's move (search) or the deterministic actor's, in action
     // units, with the goal score (the critic's best score over the search's candidates: what the
@@ -50,10 +51,10 @@ public:
     // The search's move where the goal score is at least nearScore (the goal is near), else the
     // actor's action (the long manoeuvres one step's critic score does not see the end of).
     virtual Guidance guideHybrid(const uint8_t* observation, const uint8_t* goal, double nearScore) = 0;
-    virtual std::vector<std::array<float, 5>> actHybridBatch(const std::vector<const uint8_t*>& observations,
+    virtual std::vector<std::array<float, probe::kDof>> actHybridBatch(const std::vector<const uint8_t*>& observations,
                                                              const std::vector<const uint8_t*>& goals, double nearScore) = 0;
     // The critic's score f(o, a, g) for one action (higher: the action leads towards g).
-    virtual double score(const uint8_t* observation, const std::array<float, 5>& action, const uint8_t* goal) = 0;
+    virtual double score(const uint8_t* observation, const std::array<float, probe::kDof>& action, const uint8_t* goal) = 0;
 };
 
 // A goal-conditioned policy loaded for inference (weights only) and what its file says.

@@ -11,6 +11,7 @@
 #include "rl/model_file.h"
 #include "rl/replay_buffer.h"
 #include "views/view_catalogue.h"
+#include "probe/probe_state.h"
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -539,10 +540,10 @@ void Trainer::Session::collectAndLearn() {
     const auto actorsStart = Clock::now();
 
     const int n = venv->size();
-    std::vector<std::array<double, 5>> actions(static_cast<size_t>(n));
+    std::vector<std::array<double, probe::kDof>> actions(static_cast<size_t>(n));
     try {
         actor->reseed(rng.nextU64());
-        std::vector<std::array<float, 5>> a(static_cast<size_t>(n));
+        std::vector<std::array<float, probe::kDof>> a(static_cast<size_t>(n));
         if (envSteps < C.learningStarts) {
             for (auto& x : a) x = actor->randomAction(rng);
         } else {
@@ -559,7 +560,7 @@ void Trainer::Session::collectAndLearn() {
             poseOf(res[size_t(i)].observation.plane, pose);
             replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose,
                            twinOf(res[size_t(i)].observation));
-            for (int d = 0; d < 5; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
+            for (int d = 0; d < probe::kDof; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
         }
         res = venv->stepAll(actions);
         phaseTimes.actorSecs += std::chrono::duration<double>(Clock::now() - actorsStart).count();
@@ -590,7 +591,7 @@ void Trainer::Session::endEpisodes() {
         if (res[size_t(i)].truncated) {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
-            const float zero[5] = {0, 0, 0, 0, 0};
+            const float zero[probe::kDof] = {};
             replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose, twinOf(res[size_t(i)].observation));
             replay.endTrajectory(traj[size_t(i)]);
             ended[size_t(i)] = anyEnded = true;

@@ -4,6 +4,7 @@
 // are ignored).
 
 #include "rl/agent_config.h"
+#include "probe/probe_state.h"
 
 #include <algorithm>
 #include <array>
@@ -26,7 +27,7 @@ inline void renderBlob(double x, double y, std::vector<uint8_t>& img) {
         }
 }
 
-inline void moveBlob(double& x, double& y, const std::array<float, 5>& a) {
+inline void moveBlob(double& x, double& y, const std::array<float, probe::kDof>& a) {
     x = std::clamp(x + kBlobStep * std::clamp(double(a[0]), -1.0, 1.0), 0.0, 1.0);
     y = std::clamp(y + kBlobStep * std::clamp(double(a[1]), -1.0, 1.0), 0.0, 1.0);
 }

@@ -13,6 +13,7 @@
 #include "ui/trainer_window.h"
 #include "video/navigation_video.h"
 #include "test_util.h"
+#include "probe/probe_state.h"
 
 #include <QDir>
 #include <QApplication>
@@ -162,8 +163,8 @@ private Q_SLOTS:
         // The same inputs by hand.
         const probe::ActionScale step;
         std::vector<probe::ProbeState> states = {start};
-        for (const auto& a : {std::array<double, 5>{1, 0, 0, 0, 0}, std::array<double, 5>{1, 0, 0, 0, 0},
-                              std::array<double, 5>{0, 0, -1, 0, 0}, std::array<double, 5>{0, 0, -1, 0, 0}})
+        for (const auto& a : {std::array<double, probe::kDof>{1, 0, 0, 0, 0}, std::array<double, probe::kDof>{1, 0, 0, 0, 0},
+                              std::array<double, probe::kDof>{0, 0, -1, 0, 0}, std::array<double, probe::kDof>{0, 0, -1, 0, 0}})
             states.push_back(probe::applyAction(states.back(), a, step, m_ctx->limits));
         double path = 0;
         int fast = 0;

@@ -2,6 +2,7 @@
 #include "common/thread_pool.h"
 #include "env/patient_rotation.h"
 #include "env/vector_env.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 
@@ -180,7 +181,7 @@ private Q_SLOTS:
         auto ra = a.resetAll(), rb = b.resetAll();
         Rng actions(5);
         for (int t = 0; t < 6; ++t) {
-            std::vector<std::array<double, 5>> acts(4);
+            std::vector<std::array<double, probe::kDof>> acts(4);
             for (auto& x : acts)
                 for (auto& v : x) v = actions.uniform(-1, 1);
             ra = a.stepAll(acts);

@@ -10,6 +10,7 @@
 #include "eval/goal_confidence.h"
 #include "eval/guidance_choice.h"
 #include "test_util.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 
@@ -142,7 +143,7 @@ private Q_SLOTS:
             const int h = o.cols / 2;
             const double l = (cv::mean(o.colRange(0, h))[0] - cv::mean(g.colRange(0, h))[0]) / 40.0;
             const double r = (cv::mean(o.colRange(h, o.cols))[0] - cv::mean(g.colRange(h, g.cols))[0]) / 40.0;
-            return std::array<double, 5>{std::clamp(l, -1.0, 1.0), std::clamp(r, -1.0, 1.0), std::clamp(l - r, -1.0, 1.0), 0.3,
+            return std::array<double, probe::kDof>{std::clamp(l, -1.0, 1.0), std::clamp(r, -1.0, 1.0), std::clamp(l - r, -1.0, 1.0), 0.3,
                                          std::clamp(-l, -1.0, 1.0)};
         };
         eval::NamedPolicy one{"one at a time", [act](uint64_t, const std::string& view) {
@@ -156,7 +157,7 @@ private Q_SLOTS:
         batched.batch = [&](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs, const std::vector<cv::Mat>& goals) {
             ++calls;
             largest = std::max(largest, views.size());
-            std::vector<std::array<double, 5>> a;
+            std::vector<std::array<double, probe::kDof>> a;
             for (size_t i = 0; i < views.size(); ++i) {
                 uncovered = uncovered || views[i] == "me_lax";
                 a.push_back(act(obs[i], goals[i]));
@@ -263,7 +264,7 @@ private Q_SLOTS:
                                       ++episodesRun;
                                       return eval::PolicyFn([](const cv::Mat& o, const cv::Mat& g) {
                                           const double d = (cv::mean(o)[0] - cv::mean(g)[0]) / 30.0;
-                                          return std::array<double, 5>{std::clamp(d, -1.0, 1.0), 0.5, std::clamp(-d, -1.0, 1.0), 0, 0.2};
+                                          return std::array<double, probe::kDof>{std::clamp(d, -1.0, 1.0), 0.5, std::clamp(-d, -1.0, 1.0), 0, 0.2};
                                       });
                                   },
                                   false, {}};

@@ -1,5 +1,6 @@
 #include "common/rng.h"
 #include "probe/kinematics.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 
@@ -62,7 +63,7 @@ private Q_SLOTS:
         int pressed = 0;
         for (int i = 0; i < 2000; ++i) {
             const auto lo = lim.lower(), hi = lim.upper();
-            std::array<double, 5> a;
+            std::array<double, probe::kDof> a;
             for (int d = 0; d < 5; ++d) a[d] = rng.uniform(lo[d], hi[d]);
             const ProbePose p = k.forward(ProbeState::fromArray(a));
             QVERIFY(c.distanceTo(p.plane.originMm) <= k.maxRadialOffsetMm() + 0.5);

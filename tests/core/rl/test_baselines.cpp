@@ -11,6 +11,7 @@
 #include "rl/rewards.h"
 #include "blob_task.h"
 #include "test_util.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 
@@ -41,7 +42,7 @@ AgentConfig smallConfig(const std::string& preset) {
 
 // Exploration data: random walks with persistent actions from random starts, towards the
 // fixed target pose. `draw` gives a fresh exploratory action.
-void collect(ReplayBuffer& replay, Rng& rng, const std::function<std::array<float, 5>()>& draw) {
+void collect(ReplayBuffer& replay, Rng& rng, const std::function<std::array<float, probe::kDof>()>& draw) {
     std::vector<uint8_t> img;
     float goal[kPoseDim], pose[kPoseDim];
     poseOf(kTargetX, kTargetY, goal);
@@ -49,7 +50,7 @@ void collect(ReplayBuffer& replay, Rng& rng, const std::function<std::array<floa
     for (int ep = 0; ep < 300; ++ep) {
         double x = rng.uniform(), y = rng.uniform();
         const uint64_t id = replay.beginTrajectory(0, img.data(), goal);
-        std::array<float, 5> a = draw();
+        std::array<float, probe::kDof> a = draw();
         for (int t = 0; t < 20; ++t) {
             if (rng.uniform() < 0.3) a = draw();
             render(x, y, img);

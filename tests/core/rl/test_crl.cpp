@@ -9,6 +9,7 @@
 #include "rl/replay_buffer.h"
 #include "rl/torch_state.h"
 #include "test_util.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 #include <zlib.h>
@@ -206,7 +207,7 @@ private Q_SLOTS:
         const auto actor = agent.actBatch(obs, goals, true), search = agent.actBySearchBatch(obs, goals);
         QCOMPARE(actor.size(), obs.size());
         QCOMPARE(search.size(), obs.size());
-        std::set<std::array<float, 5>> distinct;
+        std::set<std::array<float, probe::kDof>> distinct;
         for (size_t i = 0; i < obs.size(); ++i) {
             const auto one = agent.act(obs[i], goals[i], true);
             for (int d = 0; d < 5; ++d) QVERIFY2(std::abs(actor[i][size_t(d)] - one[size_t(d)]) < 1e-5f, qPrintable(QString::number(i)));

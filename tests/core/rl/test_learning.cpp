@@ -8,6 +8,7 @@
 #include "rl/distributed.h"
 #include "rl/replay_buffer.h"
 #include "blob_task.h"
+#include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
 
@@ -40,7 +41,7 @@ void explore(ReplayBuffer& replay, Rng& rng, int episodes) {
         double x = rng.uniform(), y = rng.uniform();
         render(x, y, img);
         const uint64_t id = replay.beginTrajectory(0, img.data(), pose);
-        std::array<float, 5> a{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
+        std::array<float, probe::kDof> a{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
         for (int t = 0; t < 20; ++t) {
             if (rng.uniform() < 0.3) a = {float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0};
             render(x, y, img);
@@ -72,9 +73,9 @@ Reach reachGoals(CrlAgent& agent, Rng& rng) {
             double x = sx, y = sy;
             for (int t = 0; t < 15; ++t) {
                 render(x, y, img);
-                std::array<float, 5> a =
+                std::array<float, probe::kDof> a =
                     policy == 0   ? agent.act(img.data(), goal.data(), true)
-                    : policy == 1 ? std::array<float, 5>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0}
+                    : policy == 1 ? std::array<float, probe::kDof>{float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), 0, 0, 0}
                                   : agent.actBySearch(img.data(), goal.data());
                 move(x, y, a);
             }

@@ -11,6 +11,7 @@
 #include "tiny_training.h"
 
 #include "common/atomic_file.h"
+#include "probe/probe_state.h"
 #include <QtTest/QtTest>
 
 #include <algorithm>
@@ -54,7 +55,7 @@ int runWholeAndResumed(const TrainConfig& c, const std::string& full, const std:
     return resumedAt;
 }
 
-std::array<float, 5> probeAction(const std::string& model) {
+std::array<float, probe::kDof> probeAction(const std::string& model) {
     const Json h = ModelInfo::read(model).header;
     CrlAgent agent(AgentConfig::fromJson(h.at("config"), model), "cpu", 0);
     agent.load(model);
