@@ -6,7 +6,9 @@
 #include "cli_args.h"
 #include "common/settings.h"
 
+#include <algorithm>
 #include <climits>
+#include <functional>
 #include <cmath>
 #include <set>
 #include <string>
@@ -74,6 +76,26 @@ std::string usageLineOf(const settings::Table<C>& table, const std::string& flag
     for (const auto& f : table)
         if (f.flag && flag == f.flag) return usageLine(f, defaults);
     return "";
+}
+
+// A usage text whose lines "@<flag>" become that declared option's usage line, lineOf(flag);
+// lineOf returns "" for a flag no table declares, which is refused (a usage names what exists).
+inline std::string withDeclaredOptions(const std::string& text, const std::function<std::string(const std::string&)>& lineOf) {
+    std::string out;
+    size_t at = 0;
+    while (at < text.size()) {
+        const size_t end = std::min(text.find('\n', at), text.size());
+        const std::string line = text.substr(at, end - at);
+        if (!line.empty() && line[0] == '@') {
+            const std::string declared = lineOf(line.substr(1));
+            if (declared.empty()) throw Error("usage text: --" + line.substr(1) + " is not a declared option");
+            out += declared;
+        } else {
+            out += line + (end < text.size() ? "\n" : "");
+        }
+        at = end + 1;
+    }
+    return out;
 }
 
 } // namespace teesim::app

@@ -4,6 +4,7 @@
 
 #include "cli_args.h"
 #include "cli_common.h"
+#include "cli_settings.h"
 #include "common/error.h"
 #include "common/json_util.h"
 #include "guidance/calibration_fit.h"
@@ -50,7 +51,7 @@ namespace teesim::app {
 
 using namespace guidance;  // the model's rows and calibration (core/guidance)
 
-const char* const kEvalUsage =
+const char* const kEvalUsageTemplate =
     "usage: tee-cli eval [--model FILES] [--baselines FILES] --out DIR [options]\n"
     "\n"
     "Runs the evaluation protocol: for each test patient and goal, N episodes from random starts;\n"
@@ -86,25 +87,32 @@ const char* const kEvalUsage =
     "                      ungated with that stop, so the two rows' difference is what the gating costs\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
-    "  --cohort NAME       default or laa [default]\n"
-    "  --split NAME        [test]\n"
-    "  --patients N        the first N patients of the split [all]\n"
-    "  --runs N            episodes per patient and goal [10]\n"
+    "@cohort\n"
+    "@split\n"
+    "@patients\n"
+    "@runs\n"
     "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross, custom\n"
     "                      [patient,5ch,template; laa for --cohort laa]\n"
     "                      cross: view to view, from near one view (+-2 mm / +-3 deg) to another view of\n"
     "                      the same patient, every ordered pair, ME 5CH as a goal only; a table per pair\n"
     "  --cross-views LIST  the views cross goals pair up [the model's training start views, else\n"
     "                      me_4ch,me_2ch,me_lax,me_av_sax]\n"
-    "  --cross-steps N     steps per cross episode [64]\n"
+    "@cross-steps\n"
     "  --goal-file PATH    the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
     "                      (~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
     "                      own patient, episodes from starts around it; image-only goals are listed, not run;\n"
     "                      bookmarks at library views (tee-cli goals) are tabled per view, the goal's name\n"
     "                      in episodes.csv's start_view\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
-    "  --threads N         episodes in parallel [2]\n"
-    "  --seed N            [2024]\n";
+    "@threads\n"
+    "@seed\n";
+
+std::string evalUsage() {
+    static const std::string usage = withDeclaredOptions(kEvalUsageTemplate, [](const std::string& flag) {
+        return usageLineOf(eval::EvalConfig::fields(), flag, eval::EvalConfig{});
+    });
+    return usage;
+}
 
 
 namespace {
@@ -112,14 +120,9 @@ namespace {
 // The evaluation's options (but the models and the output): goals, patients, cross views.
 eval::EvalConfig evalConfigOf(const app::Args& args) {
     eval::EvalConfig c;
-    c.cohort = args.get("cohort", "default");
+    applyFlags(args, eval::EvalConfig::fields(), c);
     anatomy::Cohort::byName(c.cohort);
-    c.split = args.get("split", "test");
     anatomy::parseSplit(c.split);
-    c.maxPatients = int(args.getInt("patients", 0, 0, 100000));
-    c.runs = int(args.getInt("runs", 10, 1, 10000));
-    c.threads = int(args.getInt("threads", 2, 1, 64));
-    c.seed = uint64_t(args.getInt("seed", 2024, 0, 1L << 62));
     if (c.cohort == "laa") c.goalTypes = {"laa"};
     if (args.has("goals")) {
         c.goalTypes.clear();
@@ -127,7 +130,6 @@ eval::EvalConfig evalConfigOf(const app::Args& args) {
         std::string g;
         while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
     }
-    c.crossSteps = int(args.getInt("cross-steps", c.crossSteps, 1, 100000));
     c.goalFile = args.get("goal-file", "");
     if (!c.goalFile.empty() && !std::count(c.goalTypes.begin(), c.goalTypes.end(), "custom"))
         throw UsageError("--goal-file is for --goals custom");
@@ -185,11 +187,11 @@ void writeEvalResults(const eval::EvalResult& r, const std::vector<std::string>&
 } // namespace
 
 int cmdEval(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "baselines", "cohort", "split", "patients", "runs", "goals", "episode-length", "threads", "seed", "out",
-                                "cross-views", "cross-steps", "goal-file", "guidance"},
-                         {"help", "search", "resume", "as-trainer"});
+    std::set<std::string> options = {"model", "baselines", "goals", "episode-length", "out", "cross-views", "goal-file", "guidance"};
+    addFlagNames(eval::EvalConfig::fields(), options);
+    const app::Args args(argv, options, {"help", "search", "resume", "as-trainer"});
     if (args.has("help")) {
-        std::cout << kEvalUsage;
+        std::cout << evalUsage();
         return 0;
     }
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");

@@ -27,7 +27,7 @@ extern const char* const kSimulateUsage;
 extern const char* const kPlanUsage;
 extern const char* const kCohortUsage;
 std::string trainUsage();  // from the declared settings
-extern const char* const kEvalUsage;
+std::string evalUsage();  // with the declared options
 extern const char* const kAverageUsage;
 extern const char* const kBenchUsage;
 extern const char* const kNavigateUsage;

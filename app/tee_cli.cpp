@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
         {"plan", {cmdPlan, withPatientOptions(kPlanUsage)}},
         {"cohort", {cmdCohort, kCohortUsage}},
         {"train", {cmdTrain, trainUsage()}},
-        {"eval", {cmdEval, kEvalUsage}},
+        {"eval", {cmdEval, evalUsage()}},
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},

@@ -48,17 +48,35 @@ std::string goalTypeList() {
     return out;
 }
 
+const settings::Table<EvalConfig>& EvalConfig::fields() {
+    using settings::between, settings::any;
+    using C = EvalConfig;
+    constexpr double kMaxPatients = 100000, kMaxRuns = 10000, kMaxSteps = 100000, kMaxThreads = 64;
+    static const settings::Table<C> table = {
+        {"cohort", &C::cohort, any(), "", "default or laa", "cohort", "NAME"},
+        {"split", &C::split, any(), "", "train, val or test", "split", "NAME"},
+        {"patients", &C::maxPatients, between(0, kMaxPatients), "patients", "the first N patients of the split", "patients", "N", "all"},
+        {"runs", &C::runs, between(1, kMaxRuns), "episodes", "episodes per patient and goal", "runs", "N"},
+        {"goals", &C::goalTypes, any(), "", "goal types (patient, 5ch, template, laa, cross, custom)"},
+        {"cross_views", &C::crossViews, any(), "", "the views view-to-view goals pair up"},
+        {"cross_goal_only", &C::crossGoalOnly, any(), "", "views that are view-to-view goals only, never starts"},
+        {"cross_steps", &C::crossSteps, between(1, kMaxSteps), "steps", "steps per cross episode", "cross-steps", "N"},
+        {"template_patient", &C::templatePatient, any(), "", "the template goals' patient (\"\": the first validation patient)"},
+        {"goal_file", &C::goalFile, any(), "", "the goals file of --goals custom"},
+        {"threads", &C::threads, between(1, kMaxThreads), "threads", "episodes in parallel", "threads", "N", nullptr, /*resumable=*/true},
+        {"seed", &C::seed, between(0, double(int64_t(1) << 62)), "", "the episodes' seed (the same episodes for every policy)", "seed", "N"},
+    };
+    return table;
+}
+
 void EvalConfig::validate() const {
-    if (runs < 1) throw Error("EvalConfig: field 'runs' must be >= 1");
-    if (maxPatients < 0) throw Error("EvalConfig: field 'maxPatients' must be >= 0");
-    if (threads < 1) throw Error("EvalConfig: field 'threads' must be >= 1");
+    settings::validate(*this, fields(), "EvalConfig");
     if (goalTypes.empty()) throw Error("EvalConfig: no goal types");
     for (const auto& g : goalTypes)
         if (std::find(goalTypeNames().begin(), goalTypeNames().end(), g) == goalTypeNames().end())
             throw Error("EvalConfig: unknown goal type '" + g + "' (expected " + goalTypeList() + ")");
     if (std::count(goalTypes.begin(), goalTypes.end(), "custom") && goalFile.empty())
         throw Error("EvalConfig: goal type 'custom' needs a goals file (--goal-file)");
-    if (crossSteps < 1) throw Error("EvalConfig: field 'crossSteps' must be >= 1");
     if (std::count(goalTypes.begin(), goalTypes.end(), "cross") && crossViews.size() < 2)
         throw Error("EvalConfig: field 'crossViews' needs two views or more for view-to-view goals");
     for (double x : crossStartPerturbation)
@@ -217,15 +235,16 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
         for (const auto& pose : {j.spec.start.toArray(), j.spec.goal.toArray()}) digest.add(pose.data(), sizeof(double) * pose.size());
     }
     const env::EnvConfig& e = c.env;
-    Json id = {{"cohort", c.cohort}, {"split", c.split}, {"patients", c.maxPatients}, {"runs", c.runs}, {"goals", c.goalTypes},
-            {"cross_views", c.crossViews}, {"cross_goal_only", c.crossGoalOnly}, {"cross_steps", c.crossSteps},
-            {"cross_start_perturbation", c.crossStartPerturbation}, {"template_patient", c.templatePatient}, {"goal_file", c.goalFile},
+    Json id = Json::object();
+    settings::write(c, EvalConfig::fields(), id);
+    for (const std::string& key : settings::resumableKeys(EvalConfig::fields())) id.erase(key);
+    id.update(Json{{"cross_start_perturbation", c.crossStartPerturbation},
             {"env", {{"observation_size", e.observationSize}, {"episode_length", e.episodeLength},
                      {"start_perturbation", e.startPerturbation.toArray()}, {"action_scale", e.actionScale.toArray()},
                      {"success_position_mm", e.successPositionMm}, {"success_angle_deg", e.successAngleDeg}}},
-            {"simulator", c.sim.toJson()}, {"anatomy_version", anatomy::kAnatomyVersion}, {"seed", c.seed}, {"policies", names},
+            {"simulator", c.sim.toJson()}, {"anatomy_version", anatomy::kAnatomyVersion}, {"policies", names},
             {"episodes", jobs.size()},
-            {"episode_digest", digest.hex()}, {"caller", caller}};
+            {"episode_digest", digest.hex()}, {"caller", caller}});
     // Which policies read their meter (only when one does: journals from before meters resume).
     if (std::any_of(policies.begin(), policies.end(), [](const NamedPolicy& p) { return bool(p.meter); })) {
         std::vector<bool> meters;

@@ -7,6 +7,7 @@
 
 #include "common/error.h"
 #include "common/json_util.h"
+#include "common/settings.h"
 #include "env/navigation_env.h"
 #include "eval/goal_confidence.h"
 #include "probe/probe_state.h"
@@ -98,6 +99,10 @@ struct EvalConfig {
     int threads = 2;                  // episodes evaluated in parallel
     uint64_t seed = 2024;             // the same episodes for every policy
     void validate() const;
+    // The fields but the per-DOF perturbation, the environment and the simulator, declared once
+    // (common/settings.h); their keys are the evaluation journal's (a resumed evaluation must
+    // match all but the resumable ones).
+    static const settings::Table<EvalConfig>& fields();
 };
 
 struct EpisodeRecord {
