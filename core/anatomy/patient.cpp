@@ -16,6 +16,8 @@
 #include <vtkSmartPointer.h>
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <map>
 
 namespace teesim::anatomy {
@@ -174,9 +176,10 @@ Centreline extractCentreline(const LabelVolume& v) {
     return Centreline(std::move(resampled), lumenRadius);
 }
 
-std::vector<TriangleMesh> extractMeshes(const LabelVolume& v, const MeshOptions& options) {
-    // Bounding boxes of every label in one pass.
-    std::array<Vec3i, 256> lo, hi;
+namespace {
+
+// The bounding box of every label's voxels, in one pass (hi.x() < 0: the label is absent).
+void labelBoxes(const LabelVolume& v, std::array<Vec3i, 256>& lo, std::array<Vec3i, 256>& hi) {
     lo.fill(Vec3i::Constant(INT32_MAX));
     hi.fill(Vec3i::Constant(-1));
     for (int k = 0; k < v.dims.z(); ++k)
@@ -186,80 +189,104 @@ std::vector<TriangleMesh> extractMeshes(const LabelVolume& v, const MeshOptions&
                 lo[l] = lo[l].cwiseMin(Vec3i(i, j, k));
                 hi[l] = hi[l].cwiseMax(Vec3i(i, j, k));
             }
+}
 
+// A label's mask over voxels [a, b] (1 inside the label, 0 elsewhere and outside the volume),
+// placed in world millimetres.
+vtkSmartPointer<vtkImageData> labelMask(const LabelVolume& v, int label, const Vec3i& a, const Vec3i& b) {
+    const Vec3i n = b - a + Vec3i::Ones();
+    auto image = vtkSmartPointer<vtkImageData>::New();
+    image->SetDimensions(n.x(), n.y(), n.z());
+    image->SetSpacing(v.spacingMm.x(), v.spacingMm.y(), v.spacingMm.z());
+    const Vec3 origin = v.worldOf(a.x(), a.y(), a.z());
+    image->SetOrigin(origin.x(), origin.y(), origin.z());
+    auto scalars = vtkSmartPointer<vtkFloatArray>::New();
+    scalars->SetNumberOfTuples(vtkIdType(n.x()) * n.y() * n.z());
+    float* out = scalars->GetPointer(0);
+    size_t idx = 0;
+    for (int k = a.z(); k <= b.z(); ++k)
+        for (int j = a.y(); j <= b.y(); ++j)
+            for (int i = a.x(); i <= b.x(); ++i)
+                out[idx++] = (v.inside(i, j, k) && v.at(i, j, k) == label) ? 1.0f : 0.0f;
+    image->GetPointData()->SetScalars(scalars);
+    return image;
+}
+
+// The mask's surface: Gaussian-smoothed by `sigmaVoxels`, then its 0.5 isosurface.
+vtkSmartPointer<vtkPolyData> smoothSurface(vtkImageData* image, double sigmaVoxels) {
+    auto smooth = vtkSmartPointer<vtkImageGaussianSmooth>::New();
+    smooth->SetInputData(image);
+    const double s = sigmaVoxels;
+    smooth->SetStandardDeviations(s, s, s);
+    smooth->SetRadiusFactors(1.6, 1.6, 1.6);
+    auto iso = vtkSmartPointer<vtkFlyingEdges3D>::New();
+    iso->SetInputConnection(smooth->GetOutputPort());
+    iso->SetValue(0, 0.5);
+    iso->ComputeNormalsOff();
+    iso->ComputeGradientsOff();
+    iso->ComputeScalarsOff();
+    iso->Update();
+    return iso->GetOutput();
+}
+
+// Quadric clustering: one representative vertex per cell of a clusterSpacingMm grid; linear
+// time (quadric edge collapse was several times slower on these meshes).
+vtkSmartPointer<vtkPolyData> decimated(vtkPolyData* surface, double clusterSpacingMm) {
+    auto decimate = vtkSmartPointer<vtkQuadricClustering>::New();
+    decimate->SetInputData(surface);
+    decimate->AutoAdjustNumberOfDivisionsOff();
+    double bounds[6];
+    surface->GetBounds(bounds);
+    const double cs = clusterSpacingMm;
+    decimate->SetNumberOfDivisions(std::max(2, int(std::ceil((bounds[1] - bounds[0]) / cs)) + 1),
+                                   std::max(2, int(std::ceil((bounds[3] - bounds[2]) / cs)) + 1),
+                                   std::max(2, int(std::ceil((bounds[5] - bounds[4]) / cs)) + 1));
+    decimate->UseInputPointsOff();
+    decimate->UseFeatureEdgesOff();
+    decimate->Update();
+    return decimate->GetOutput();
+}
+
+// A VTK surface's vertices and triangles as the label's mesh.
+TriangleMesh meshOf(vtkPolyData* surface, uint8_t label) {
+    TriangleMesh mesh;
+    mesh.label = label;
+    vtkPoints* pts = surface->GetPoints();
+    mesh.verticesMm.resize(pts->GetNumberOfPoints());
+    for (vtkIdType p = 0; p < pts->GetNumberOfPoints(); ++p) {
+        double x[3];
+        pts->GetPoint(p, x);
+        mesh.verticesMm[p] = Vec3f(float(x[0]), float(x[1]), float(x[2]));
+    }
+    vtkCellArray* polys = surface->GetPolys();
+    mesh.triangles.reserve(polys->GetNumberOfCells());
+    auto iter = vtk::TakeSmartPointer(polys->NewIterator());
+    for (iter->GoToFirstCell(); !iter->IsDoneWithTraversal(); iter->GoToNextCell()) {
+        vtkIdType count;
+        const vtkIdType* ids;
+        iter->GetCurrentCell(count, ids);
+        if (count == 3) mesh.triangles.emplace_back(int(ids[0]), int(ids[1]), int(ids[2]));
+    }
+    return mesh;
+}
+
+} // namespace
+
+std::vector<TriangleMesh> extractMeshes(const LabelVolume& v, const MeshOptions& options) {
+    std::array<Vec3i, 256> lo, hi;
+    labelBoxes(v, lo, hi);
     std::vector<TriangleMesh> meshes;
     for (int label = 2; label < 256; ++label) {
         if (hi[label].x() < 0) continue;
         const int pad = 2;
         const Vec3i a = (lo[label] - Vec3i::Constant(pad));
         const Vec3i b = (hi[label] + Vec3i::Constant(pad));
-        const Vec3i n = b - a + Vec3i::Ones();
-        auto image = vtkSmartPointer<vtkImageData>::New();
-        image->SetDimensions(n.x(), n.y(), n.z());
-        image->SetSpacing(v.spacingMm.x(), v.spacingMm.y(), v.spacingMm.z());
-        const Vec3 origin = v.worldOf(a.x(), a.y(), a.z());
-        image->SetOrigin(origin.x(), origin.y(), origin.z());
-        auto scalars = vtkSmartPointer<vtkFloatArray>::New();
-        scalars->SetNumberOfTuples(vtkIdType(n.x()) * n.y() * n.z());
-        float* out = scalars->GetPointer(0);
-        size_t idx = 0;
-        for (int k = a.z(); k <= b.z(); ++k)
-            for (int j = a.y(); j <= b.y(); ++j)
-                for (int i = a.x(); i <= b.x(); ++i)
-                    out[idx++] = (v.inside(i, j, k) && v.at(i, j, k) == label) ? 1.0f : 0.0f;
-        image->GetPointData()->SetScalars(scalars);
-
-        auto smooth = vtkSmartPointer<vtkImageGaussianSmooth>::New();
-        smooth->SetInputData(image);
-        const double s = options.smoothingSigmaVoxels;
-        smooth->SetStandardDeviations(s, s, s);
-        smooth->SetRadiusFactors(1.6, 1.6, 1.6);
-        auto iso = vtkSmartPointer<vtkFlyingEdges3D>::New();
-        iso->SetInputConnection(smooth->GetOutputPort());
-        iso->SetValue(0, 0.5);
-        iso->ComputeNormalsOff();
-        iso->ComputeGradientsOff();
-        iso->ComputeScalarsOff();
-        iso->Update();
-        vtkPolyData* surface = iso->GetOutput();
+        const vtkSmartPointer<vtkPolyData> surface = smoothSurface(labelMask(v, label, a, b), options.smoothingSigmaVoxels);
         if (surface->GetNumberOfPolys() == 0) continue;
         vtkSmartPointer<vtkPolyData> result = surface;
-        if (options.clusterSpacingMm > 0 && surface->GetNumberOfPolys() > options.keepBelowTriangles) {
-            // Quadric clustering: one representative vertex per cell of a clusterSpacingMm
-            // grid; linear time (quadric edge collapse was several times slower on these meshes).
-            auto decimate = vtkSmartPointer<vtkQuadricClustering>::New();
-            decimate->SetInputData(surface);
-            decimate->AutoAdjustNumberOfDivisionsOff();
-            double bounds[6];
-            surface->GetBounds(bounds);
-            const double cs = options.clusterSpacingMm;
-            decimate->SetNumberOfDivisions(std::max(2, int(std::ceil((bounds[1] - bounds[0]) / cs)) + 1),
-                                           std::max(2, int(std::ceil((bounds[3] - bounds[2]) / cs)) + 1),
-                                           std::max(2, int(std::ceil((bounds[5] - bounds[4]) / cs)) + 1));
-            decimate->UseInputPointsOff();
-            decimate->UseFeatureEdgesOff();
-            decimate->Update();
-            result = decimate->GetOutput();
-        }
-        TriangleMesh mesh;
-        mesh.label = static_cast<uint8_t>(label);
-        vtkPoints* pts = result->GetPoints();
-        mesh.verticesMm.resize(pts->GetNumberOfPoints());
-        for (vtkIdType p = 0; p < pts->GetNumberOfPoints(); ++p) {
-            double x[3];
-            pts->GetPoint(p, x);
-            mesh.verticesMm[p] = Vec3f(float(x[0]), float(x[1]), float(x[2]));
-        }
-        vtkCellArray* polys = result->GetPolys();
-        mesh.triangles.reserve(polys->GetNumberOfCells());
-        auto iter = vtk::TakeSmartPointer(polys->NewIterator());
-        for (iter->GoToFirstCell(); !iter->IsDoneWithTraversal(); iter->GoToNextCell()) {
-            vtkIdType count;
-            const vtkIdType* ids;
-            iter->GetCurrentCell(count, ids);
-            if (count == 3) mesh.triangles.emplace_back(int(ids[0]), int(ids[1]), int(ids[2]));
-        }
-        meshes.push_back(std::move(mesh));
+        if (options.clusterSpacingMm > 0 && surface->GetNumberOfPolys() > options.keepBelowTriangles)
+            result = decimated(surface, options.clusterSpacingMm);
+        meshes.push_back(meshOf(result, static_cast<uint8_t>(label)));
     }
     return meshes;
 }
