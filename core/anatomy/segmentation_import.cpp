@@ -1,6 +1,7 @@
 #include "anatomy/segmentation_import.h"
 
 #include "anatomy/dicom_io.h"
+#include "anatomy/segmentation_internal.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/patient.h"
 #include "anatomy/tissue_table.h"
@@ -8,8 +9,6 @@
 #include "common/json_util.h"
 #include "common/memory.h"
 #include "common/resources.h"
-
-#include <Eigen/Eigenvalues>
 
 #include <algorithm>
 #include <array>
@@ -25,6 +24,7 @@
 namespace teesim::anatomy {
 
 namespace fs = std::filesystem;
+using namespace import_detail;
 
 // ---------------------------------------------------------------- class maps
 
@@ -81,15 +81,8 @@ ClassMap ClassMap::load(const std::string& nameOrPath) {
 
 namespace {
 
-// Internal label of TotalSegmentator's whole-heart mask: the heart's voxels that no chamber,
-// myocardium, vessel or valve claims (its walls and septa); heart_wall in the end.
-constexpr uint8_t kHeartRemainder = 254;
 constexpr double kMinStructureMl = 1.0;        // a structure smaller than this counts as absent
-constexpr double kAtrialWallMm = 2.0;          // derived atrial wall thickness
-constexpr double kRvWallMm = 4.0;              // derived RV free-wall thickness
 constexpr size_t kMaxListedOrigins = 3;        // files named per structure in its origin; more are counted
-constexpr double kValveAvoidMm = 9.0;          // the mitral valve keeps this far from the aorta (the LVOT lies there)
-constexpr double kValveHalfThicknessMm = 3.0;  // a derived valve keeps the junction voxels this close to its plane
 constexpr double kMinOesophagusSpanMm = 80.0;  // head-to-foot extent of a real oesophagus label
 constexpr double kMinCtCoverage = 0.5;         // the CT must cover this fraction of the labelled voxels
 constexpr int kCtMinHu = -1024, kCtMaxHu = 3071;
@@ -105,10 +98,14 @@ std::string stemOf(const std::string& file) {
     return file;
 }
 
-const std::string& nameOfLabel(int label) {
+} // namespace
+
+const std::string& import_detail::nameOfLabel(int label) {
     static const std::string heart = "heart";
     return label == kHeartRemainder ? heart : TissueTable::defaultTable()[label].name;
 }
+
+namespace {
 
 // The TotalSegmentator task that gives a required structure, for the messages.
 std::string taskHint(uint8_t label) {
@@ -241,37 +238,6 @@ void forEachResampled(const LabelVolume& grid, const NiftiImage& src, F&& f) {
             }
         }
 }
-
-// Box dilation by n voxels (Chebyshev distance), separable.
-std::vector<uint8_t> dilate(const std::vector<uint8_t>& mask, const Vec3i& d, int n) {
-    std::vector<uint8_t> a = mask, b(mask.size());
-    const size_t stride[3] = {1, size_t(d.x()), size_t(d.x()) * d.y()};
-    for (int axis = 0; axis < 3; ++axis) {
-        const int len = d[axis];
-        for (size_t base = 0; base < a.size(); ++base) {
-            // base runs over every voxel; each voxel's own coordinate along the axis:
-            const int c = int((base / stride[axis]) % size_t(len));
-            uint8_t v = 0;
-            for (int o = -n; o <= n && !v; ++o) {
-                const int q = c + o;
-                if (q >= 0 && q < len) v = a[base + size_t(q - c) * stride[axis]];
-            }
-            b[base] = v;
-        }
-        std::swap(a, b);
-    }
-    return a;
-}
-
-std::vector<uint8_t> maskOf(const LabelVolume& v, std::initializer_list<uint8_t> ls) {
-    std::vector<uint8_t> m(v.voxelCount(), 0);
-    for (size_t n = 0; n < m.size(); ++n)
-        for (uint8_t l : ls)
-            if (v.voxels[n] == l) m[n] = 1;
-    return m;
-}
-
-bool isGap(uint8_t l) { return l == labels::kBackground || l == labels::kSoftTissue || l == kHeartRemainder; }
 
 // One input image and what its values mean.
 struct Input {
@@ -416,72 +382,6 @@ void classifySingleFile(const NiftiImage& img) {
                     "or --labels MAP.json with {\"1\": \"name\", ...}), or TotalSegmentator's mask folders instead");
 }
 
-// ---------------------------------------------------------------- derivations
-
-// Valve annulus and closed leaflets where two blood pools meet: the voxels of each within a
-// voxel of the other, and the gap voxels (unlabelled, or the heart's unclaimed voxels)
-// within two voxels of both, which bridges a thin gap the segmentation left between them.
-size_t deriveValve(LabelVolume& v, uint8_t a, uint8_t b, uint8_t valve, int avoid = -1) {
-    const auto ma = maskOf(v, {a}), mb = maskOf(v, {b});
-    const auto da1 = dilate(ma, v.dims, 1), db1 = dilate(mb, v.dims, 1);
-    const auto da2 = dilate(da1, v.dims, 1), db2 = dilate(db1, v.dims, 1);
-    // The mitral valve is the LA-LV junction away from the LVOT: where the LA touches the
-    // outflow tract under the aortic root (the aorto-mitral curtain) is no valve.
-    std::vector<uint8_t> avoided;
-    if (avoid >= 0)
-        avoided = dilate(maskOf(v, {uint8_t(avoid)}), v.dims, std::max(1, int(std::lround(kValveAvoidMm / v.spacingMm.minCoeff()))));
-    std::vector<size_t> junction;
-    for (size_t i = 0; i < v.voxelCount(); ++i) {
-        const uint8_t l = v.voxels[i];
-        if (!avoided.empty() && avoided[i]) continue;
-        if ((l == a && db1[i]) || (l == b && da1[i]) || (isGap(l) && da2[i] && db2[i])) junction.push_back(i);
-    }
-    if (junction.empty()) return 0;
-    // The valve is a disc: where the two pools also touch elsewhere (a seam along a wall the
-    // segmentation left out), those voxels lie off the disc's plane. Fit the plane to the
-    // junction (its thinnest principal direction), then keep what lies near it, twice.
-    auto worldOfIndex = [&](size_t i) {
-        const int x = int(i % size_t(v.dims.x())), y = int((i / size_t(v.dims.x())) % size_t(v.dims.y())),
-                  z = int(i / (size_t(v.dims.x()) * size_t(v.dims.y())));
-        return v.worldOf(x, y, z);
-    };
-    for (int pass = 0; pass < 2 && junction.size() >= 8; ++pass) {
-        Vec3 c = Vec3::Zero();
-        for (size_t i : junction) c += worldOfIndex(i);
-        c /= double(junction.size());
-        Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-        for (size_t i : junction) {
-            const Vec3 d = worldOfIndex(i) - c;
-            cov += d * d.transpose();
-        }
-        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-        const Vec3 normal = eig.eigenvectors().col(0);
-        std::vector<size_t> kept;
-        for (size_t i : junction)
-            if (std::abs((worldOfIndex(i) - c).dot(normal)) <= kValveHalfThicknessMm) kept.push_back(i);
-        if (kept.size() < 8) break;
-        junction.swap(kept);
-    }
-    for (size_t i : junction) v.voxels[i] = valve;
-    return junction.size();
-}
-
-// Atrial and RV walls as shells: gap voxels within the wall thickness of the chamber.
-size_t deriveWalls(LabelVolume& v) {
-    const double s = v.spacingMm.minCoeff();
-    const int atrialN = std::max(1, int(std::lround(kAtrialWallMm / s)));
-    const int rvN = std::max(1, int(std::lround(kRvWallMm / s)));
-    const auto atria = dilate(maskOf(v, {labels::kAtriumLeft, labels::kAtriumRight, labels::kAtrialAppendageLeft}), v.dims, atrialN);
-    const auto rv = dilate(maskOf(v, {labels::kVentricleRight}), v.dims, rvN);
-    size_t n = 0;
-    for (size_t i = 0; i < v.voxelCount(); ++i)
-        if (isGap(v.voxels[i]) && v.voxels[i] != kHeartRemainder && (atria[i] || rv[i])) {
-            v.voxels[i] = labels::kHeartWall;
-            ++n;
-        }
-    return n;
-}
-
 std::string joinPaths(const std::vector<std::string>& paths) {
     std::string s;
     for (const auto& p : paths) s += (s.empty() ? "" : ",") + p;
@@ -578,21 +478,11 @@ ImportedSegmentation importProjectMap(const std::string& path, const ImportOptio
     return out;
 }
 
-// Masks and multilabel maps onto one grid, by priority; then what the segmentation lacks.
-ImportedSegmentation importSegmentations(const ImportOptions& options) {
-    const std::vector<std::string> labelMaps = splitList(options.labels);
+// The inputs the paths give: each folder's masks named after a structure the trainer uses (the
+// other names go to `notUsed`), each multilabel file with its class map. `format`: what they are.
+std::vector<Input> gatherInputs(const ImportOptions& options, const std::vector<std::string>& labelMaps, std::string& format,
+                                std::vector<std::string>& notUsed) {
     std::vector<Input> inputs;
-    std::vector<std::string> files;
-    for (const auto& p : options.paths)
-        if (!fs::is_directory(p)) files.push_back(p);
-    if (!files.empty() && labelMaps.size() != 1 && labelMaps.size() != files.size())
-        throw Error("--labels: give one class map for all multilabel files, or one per file (" + std::to_string(files.size()) +
-                    " files, " + std::to_string(labelMaps.size()) + " class maps)");
-    if (files.empty() && !labelMaps.empty())
-        throw Error("--labels " + options.labels + ": a class map applies to a multilabel file, not to a mask folder (" +
-                    joinPaths(options.paths) + "): the folder's file names name the structures");
-    ImportedSegmentation out;
-    std::vector<std::string> notUsed;
     size_t fileIndex = 0;
     for (const auto& p : options.paths) {
         if (!fs::exists(p)) throw Error(p + ": no such file or folder");
@@ -619,115 +509,135 @@ ImportedSegmentation importSegmentations(const ImportOptions& options) {
             in.shortName = fs::path(p).filename().string();
             in.classNames = map.classes;
             inputs.push_back(in);
-            out.format = "multilabel map (class map " + map.name + ")";
+            format = "multilabel map (class map " + map.name + ")";
         }
     }
     if (inputs.empty())
         throw Error(joinPaths(options.paths) + ": none of its files is named after a structure the trainer uses (" +
                     "esophagus.nii.gz, heart_atrium_left.nii.gz, aorta.nii.gz, ...): is this a TotalSegmentator output folder?");
-    if (out.format.empty()) out.format = "TotalSegmentator mask folder(s)";
+    if (format.empty()) format = "TotalSegmentator mask folder(s)";
+    return inputs;
+}
 
-    // The grid: the first input's extent at the import voxel size. Images without
-    // orientation must share one grid: nothing says how they lie relative to each other.
-    std::optional<NiftiImage> reference;
+// The inputs painted onto one grid. Not moved once painting starts: the painter refers to the grid.
+struct Painting {
+    std::optional<NiftiImage> reference;  // the first input's header: the grid covers it
     std::optional<LabelVolume> grid;
     std::unique_ptr<Painter> painter;
     std::map<int, std::string> originOf;
     std::set<std::string> gridsSeen;
     std::optional<NiftiImage> firstNoOrientationHeader;
     std::vector<std::string> emptyRequired, emptyOptional;
+};
+
+// A mask: 0 and one other value, the structure.
+void paintMask(const Input& in, const NiftiImage& img, Painting& p) {
+    std::vector<int> lut;
+    float other = 0;
+    for (float v : img.values) {
+        if (v == 0) continue;
+        if (other == 0) other = v;
+        else if (v != other)
+            throw Error(in.path + ": not a mask (it holds several nonzero values, e.g. " + std::to_string(int(other)) + " and " +
+                        std::to_string(int(v)) + "); a multilabel map needs --labels");
+    }
+    if (other != 0) {
+        if (other < 0 || other != std::floor(other) || other > 65535) throw Error(in.path + ": not a mask (value " + std::to_string(other) + ")");
+        lut.assign(size_t(other) + 1, -1);
+        lut[size_t(other)] = in.maskLabel;
+    }
+    std::array<std::string, 256> origin;
+    origin[size_t(in.maskLabel)] = "file " + in.shortName;
+    const size_t used = other != 0 ? p.painter->paint(img, lut, origin, p.originOf)[size_t(in.maskLabel)] : 0;
+    if (used == 0) {
+        const bool required = std::count(requiredStructures().begin(), requiredStructures().end(), uint8_t(in.maskLabel)) > 0;
+        if (required) p.emptyRequired.push_back(in.path);
+        else p.emptyOptional.push_back(in.shortName);
+    }
+}
+
+// A multilabel map: class ids, each named by the class map `mapName`.
+void paintMultilabel(const Input& in, const NiftiImage& img, const std::string& mapName, Painting& p) {
+    std::vector<int> lut;
+    int maxValue = 0;
+    std::set<int> unknown;
+    for (float v : img.values) {
+        if (v < 0 || v != std::floor(v) || v > 65535)
+            throw Error(in.path + ": value " + std::to_string(v) + " is not a class id (a multilabel map holds integers 0..65535)");
+        const int iv = int(v);
+        maxValue = std::max(maxValue, iv);
+        if (iv > 0 && !in.classNames.count(iv)) unknown.insert(iv);
+    }
+    if (!unknown.empty()) {
+        std::string list;
+        for (int u : unknown) list += (list.empty() ? "" : ", ") + std::to_string(u);
+        throw Error(in.path + ": label(s) " + list + " are not in the class map " + mapName +
+                    " (is it the map of the task that wrote this file?)");
+    }
+    lut.assign(size_t(maxValue) + 1, -1);
+    std::array<std::string, 256> ids, names;
+    for (const auto& [id, name] : in.classNames) {
+        if (id > maxValue) continue;
+        const int l = projectLabelOfStructure(name);
+        lut[size_t(id)] = l;
+        if (l < 0) continue;
+        ids[size_t(l)] += (ids[size_t(l)].empty() ? "" : ", ") + std::to_string(id);
+        names[size_t(l)] += (names[size_t(l)].empty() ? "" : ", ") + name;
+    }
+    std::array<std::string, 256> origin;
+    for (size_t l = 0; l < 256; ++l)
+        if (!ids[l].empty())
+            origin[l] = (ids[l].find(',') == std::string::npos ? "label " : "labels ") + ids[l] + " of " + in.shortName + " (" + names[l] + ")";
+    p.painter->paint(img, lut, origin, p.originOf);
+}
+
+// The grid: the first input's extent at the import voxel size. Images without
+// orientation must share one grid: nothing says how they lie relative to each other.
+void paintInputs(const std::vector<Input>& inputs, const ImportOptions& options, const std::vector<std::string>& labelMaps,
+                 Painting& p) {
     for (const Input& in : inputs) {
         NiftiImage img = readNiftiImage(in.path);
-        if (!grid) {
-            grid = gridCovering(img, options.voxelMm);
-            painter = std::make_unique<Painter>(*grid);
-            reference = img;
-            reference->values.clear();
+        if (!p.grid) {
+            p.grid = gridCovering(img, options.voxelMm);
+            p.painter = std::make_unique<Painter>(*p.grid);
+            p.reference = img;
+            p.reference->values.clear();
         }
-        gridsSeen.insert(gridText(img));
+        p.gridsSeen.insert(gridText(img));
         if (!img.hasOrientation) {
-            if (!firstNoOrientationHeader) {
-                firstNoOrientationHeader = img;
-                firstNoOrientationHeader->values.clear();
-            } else if (!sameGrid(img, *firstNoOrientationHeader)) {
-                throw Error(in.path + " and " + firstNoOrientationHeader->path +
+            if (!p.firstNoOrientationHeader) {
+                p.firstNoOrientationHeader = img;
+                p.firstNoOrientationHeader->values.clear();
+            } else if (!sameGrid(img, *p.firstNoOrientationHeader)) {
+                throw Error(in.path + " and " + p.firstNoOrientationHeader->path +
                             ": on different grids and without orientation (qform and sform codes are 0), so they cannot be aligned");
             }
         }
-        std::vector<int> lut;
-        if (in.mask) {
-            // A mask holds 0 and one other value.
-            float other = 0;
-            for (float v : img.values) {
-                if (v == 0) continue;
-                if (other == 0) other = v;
-                else if (v != other)
-                    throw Error(in.path + ": not a mask (it holds several nonzero values, e.g. " + std::to_string(int(other)) + " and " +
-                                std::to_string(int(v)) + "); a multilabel map needs --labels");
-            }
-            if (other != 0) {
-                if (other < 0 || other != std::floor(other) || other > 65535) throw Error(in.path + ": not a mask (value " + std::to_string(other) + ")");
-                lut.assign(size_t(other) + 1, -1);
-                lut[size_t(other)] = in.maskLabel;
-            }
-            std::array<std::string, 256> origin;
-            origin[size_t(in.maskLabel)] = "file " + in.shortName;
-            const size_t used = other != 0 ? painter->paint(img, lut, origin, originOf)[size_t(in.maskLabel)] : 0;
-            if (used == 0) {
-                const bool required = std::count(requiredStructures().begin(), requiredStructures().end(), uint8_t(in.maskLabel)) > 0;
-                if (required) emptyRequired.push_back(in.path);
-                else emptyOptional.push_back(in.shortName);
-            }
-        } else {
-            int maxValue = 0;
-            std::set<int> unknown;
-            for (float v : img.values) {
-                if (v < 0 || v != std::floor(v) || v > 65535)
-                    throw Error(in.path + ": value " + std::to_string(v) + " is not a class id (a multilabel map holds integers 0..65535)");
-                const int iv = int(v);
-                maxValue = std::max(maxValue, iv);
-                if (iv > 0 && !in.classNames.count(iv)) unknown.insert(iv);
-            }
-            if (!unknown.empty()) {
-                std::string list;
-                for (int u : unknown) list += (list.empty() ? "" : ", ") + std::to_string(u);
-                throw Error(in.path + ": label(s) " + list + " are not in the class map " + labelMaps.front() +
-                            " (is it the map of the task that wrote this file?)");
-            }
-            lut.assign(size_t(maxValue) + 1, -1);
-            std::array<std::string, 256> ids, names;
-            for (const auto& [id, name] : in.classNames) {
-                if (id > maxValue) continue;
-                const int l = projectLabelOfStructure(name);
-                lut[size_t(id)] = l;
-                if (l < 0) continue;
-                ids[size_t(l)] += (ids[size_t(l)].empty() ? "" : ", ") + std::to_string(id);
-                names[size_t(l)] += (names[size_t(l)].empty() ? "" : ", ") + name;
-            }
-            std::array<std::string, 256> origin;
-            for (size_t l = 0; l < 256; ++l)
-                if (!ids[l].empty())
-                    origin[l] = (ids[l].find(',') == std::string::npos ? "label " : "labels ") + ids[l] + " of " + in.shortName + " (" + names[l] + ")";
-            painter->paint(img, lut, origin, originOf);
-        }
+        if (in.mask) paintMask(in, img, p);
+        else paintMultilabel(in, img, labelMaps.front(), p);
     }
-    painter->checkOverlaps();
-    painter->countFiles(originOf);
-    if (!emptyOptional.empty()) {
-        std::string list;
-        for (size_t i = 0; i < emptyOptional.size() && i < kMaxListedOrigins; ++i) list += (i ? ", " : "") + emptyOptional[i];
-        out.warnings.push_back(std::to_string(emptyOptional.size()) + " empty mask(s) ignored (" + list +
-                               (emptyOptional.size() > kMaxListedOrigins ? ", ..." : "") + ")");
-    }
-    if (gridsSeen.size() > 1)
-        out.warnings.push_back("masks on " + std::to_string(gridsSeen.size()) + " different grids were resampled onto one grid");
-    if (!notUsed.empty())
-        out.warnings.push_back(std::to_string(notUsed.size()) + " file(s) name structures the trainer does not use (e.g. " + notUsed.front() +
-                               "), ignored");
+}
 
-    LabelVolume& v = *grid;
-    const double ml = v.voxelVolumeMl();
-    auto present = [&](uint8_t l) { return double(painter->count(l)) * ml >= kMinStructureMl; };
+void addPaintingWarnings(const Painting& p, const std::vector<std::string>& notUsed, std::vector<std::string>& warnings) {
+    if (!p.emptyOptional.empty()) {
+        std::string list;
+        for (size_t i = 0; i < p.emptyOptional.size() && i < kMaxListedOrigins; ++i) list += (i ? ", " : "") + p.emptyOptional[i];
+        warnings.push_back(std::to_string(p.emptyOptional.size()) + " empty mask(s) ignored (" + list +
+                           (p.emptyOptional.size() > kMaxListedOrigins ? ", ..." : "") + ")");
+    }
+    if (p.gridsSeen.size() > 1)
+        warnings.push_back("masks on " + std::to_string(p.gridsSeen.size()) + " different grids were resampled onto one grid");
+    if (!notUsed.empty())
+        warnings.push_back(std::to_string(notUsed.size()) + " file(s) name structures the trainer does not use (e.g. " + notUsed.front() +
+                           "), ignored");
+}
+
+// Whether the painting gave label l at least kMinStructureMl (voxels of `ml` millilitres).
+bool painted(const Painting& p, double ml, uint8_t l) { return double(p.painter->count(l)) * ml >= kMinStructureMl; }
+
+// Refuses a segmentation without the structures the trainer needs, saying where they come from.
+void requireStructures(const ImportOptions& options, const Painting& p, double ml) {
+    auto present = [&](uint8_t l) { return painted(p, ml, l); };
     const bool anyChamber = present(labels::kAtriumLeft) || present(labels::kAtriumRight) || present(labels::kVentricleLeft) ||
                             present(labels::kVentricleRight);
     if (!anyChamber && present(kHeartRemainder))
@@ -735,50 +645,48 @@ ImportedSegmentation importSegmentations(const ImportOptions& options) {
                     ": the heart is one mask (TotalSegmentator's 'total' task, heart.nii.gz); the chambers come from its "
                     "'heartchambers_highres' task: TotalSegmentator -i CT.nii.gz -o seg_heart --task heartchambers_highres, then "
                     "give both: --nifti seg_total,seg_heart");
-    if (!emptyRequired.empty())
-        throw Error(emptyRequired.front() + ": empty mask (no voxel set), but the trainer needs " +
-                    nameOfLabel(projectLabelOfStructure(stemOf(fs::path(emptyRequired.front()).filename().string()))));
+    if (!p.emptyRequired.empty())
+        throw Error(p.emptyRequired.front() + ": empty mask (no voxel set), but the trainer needs " +
+                    nameOfLabel(projectLabelOfStructure(stemOf(fs::path(p.emptyRequired.front()).filename().string()))));
     std::string missing;
     for (uint8_t l : requiredStructures())
         if (!present(l)) missing += (missing.empty() ? "" : "; ") + nameOfLabel(l) + " (" + taskHint(l) + ")";
     if (!missing.empty()) throw Error(joinPaths(options.paths) + ": the segmentation lacks " + missing);
+}
 
-    // What a CT segmentation lacks, derived and recorded.
-    const auto hist = v.histogram();
-    const bool givenWall = hist[labels::kHeartWall] > 0;
-    struct ValveJunction {
-        uint8_t a, b, valve;
-        int avoid;
-        const char* what;
-    };
-    for (const ValveJunction& j :
-         {ValveJunction{labels::kAtriumLeft, labels::kVentricleLeft, labels::kValveMitral, labels::kAorta, "the LA-LV junction"},
-          ValveJunction{labels::kAtriumRight, labels::kVentricleRight, labels::kValveTricuspid, -1, "the RA-RV junction"},
-          ValveJunction{labels::kVentricleLeft, labels::kAorta, labels::kValveAortic, -1, "the LV-aorta junction"}}) {
-        if (hist[j.valve] > 0) continue;
-        if (deriveValve(v, j.a, j.b, j.valve, j.avoid) > 0)
-            originOf[j.valve] = std::string("derived: annulus and closed leaflets at ") + j.what;
-        else
-            out.warnings.push_back(std::string("no ") + nameOfLabel(j.valve) + ": " + nameOfLabel(j.a) + " and " + nameOfLabel(j.b) +
-                                   " do not meet");
-    }
-    std::string wallOrigin = givenWall ? originOf[labels::kHeartWall] : "";
-    if (!givenWall && deriveWalls(v) > 0)
-        wallOrigin = "derived: shells of " + numberText(kAtrialWallMm) + " mm around the atria and " + numberText(kRvWallMm) + " mm around the RV";
-    if (hist[kHeartRemainder] > 0) {
-        for (auto& l : v.voxels)
-            if (l == kHeartRemainder) l = labels::kHeartWall;
-        wallOrigin += (wallOrigin.empty() ? "" : "; ") + std::string("the heart's voxels no chamber, myocardium or vessel claims (") +
-                      originOf[kHeartRemainder] + ")";
-    }
-    if (!wallOrigin.empty()) originOf[labels::kHeartWall] = wallOrigin;
-    if (!present(labels::kAtrialAppendageLeft)) {
+// Masks and multilabel maps onto one grid, by priority; then what the segmentation lacks.
+ImportedSegmentation importSegmentations(const ImportOptions& options) {
+    const std::vector<std::string> labelMaps = splitList(options.labels);
+    std::vector<std::string> files;
+    for (const auto& p : options.paths)
+        if (!fs::is_directory(p)) files.push_back(p);
+    if (!files.empty() && labelMaps.size() != 1 && labelMaps.size() != files.size())
+        throw Error("--labels: give one class map for all multilabel files, or one per file (" + std::to_string(files.size()) +
+                    " files, " + std::to_string(labelMaps.size()) + " class maps)");
+    if (files.empty() && !labelMaps.empty())
+        throw Error("--labels " + options.labels + ": a class map applies to a multilabel file, not to a mask folder (" +
+                    joinPaths(options.paths) + "): the folder's file names name the structures");
+    ImportedSegmentation out;
+    std::vector<std::string> notUsed;
+    const std::vector<Input> inputs = gatherInputs(options, labelMaps, out.format, notUsed);
+
+    Painting painting;
+    paintInputs(inputs, options, labelMaps, painting);
+    painting.painter->checkOverlaps();
+    painting.painter->countFiles(painting.originOf);
+    addPaintingWarnings(painting, notUsed, out.warnings);
+
+    LabelVolume& v = *painting.grid;
+    const double ml = v.voxelVolumeMl();
+    requireStructures(options, painting, ml);
+    deriveMissingStructures(v, painting.originOf, out.warnings);
+    if (!painted(painting, ml, labels::kAtrialAppendageLeft)) {
         // Without atrial_appendage_left the appendage is part of the LA, as in the seed's data.
-        originOf[labels::kAtriumLeft] += " (the LAA is part of it: no atrial_appendage_left given)";
+        painting.originOf[labels::kAtriumLeft] += " (the LAA is part of it: no atrial_appendage_left given)";
     }
     out.volume = std::move(v);
-    collectSources(out, originOf);
-    if (!options.ctPath.empty()) attachCt(options.ctPath, &*reference, out);
+    collectSources(out, painting.originOf);
+    if (!options.ctPath.empty()) attachCt(options.ctPath, &*painting.reference, out);
     return out;
 }
 
