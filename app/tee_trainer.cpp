@@ -21,6 +21,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <memory>
+#include <optional>
 #include <vector>
 
 namespace {
@@ -119,14 +121,8 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     return 0;
 }
 
-} // namespace
-
-int main(int argc, char** argv) {
-    QApplication app(argc, argv);
-    QApplication::setApplicationName("tee-trainer");
-    QApplication::setDesktopFileName("org.teesim.TeeTrainer");
-    QApplication::setWindowIcon(QIcon::fromTheme("tee-trainer"));  // found once the package is installed
-    QCommandLineParser parser;
+// The command line's options.
+void addOptions(QCommandLineParser& parser) {
     parser.setApplicationDescription("TEE navigation trainer: steer a simulated TEE probe to the standard views.");
     parser.addHelpOption();
     parser.addOption({"cohort", "Cohort: default or laa.", "name", "default"});
@@ -139,6 +135,69 @@ int main(int argc, char** argv) {
     parser.addOption({"bench", "Measure the window's responsiveness (N runs each), print the figures and exit.", "N"});
     parser.addOption({"screenshot", "With --bench: save a picture of the window here.", "png"});
     parser.addOption({"ui-state", "Keep the window's state (probe, keyboard focus, guidance, status bar, where the controls are on the screen) in this JSON file, rewritten as it changes: for scripts and tests that drive the trainer with real input events.", "path"});
+}
+
+// The model file at `path`, read once: for its simulator here and its weights in the window.
+// None for no path, a missing file or an unreadable one (reported when the window loads it).
+std::optional<teesim::rl::ModelFile> readModelFile(const std::string& path) {
+    std::optional<teesim::rl::ModelFile> model;
+    if (!path.empty() && std::filesystem::exists(path)) {
+        try {
+            model = teesim::rl::ModelFile::read(path);
+        } catch (const teesim::Error&) {
+            // An unreadable model is reported when the window loads it.
+        }
+    }
+    return model;
+}
+
+// Inside the screen (a window manager would keep it there; without one it would be cut).
+void fitToScreen(QWidget& window) {
+    if (const QScreen* screen = QGuiApplication::primaryScreen()) {
+        const QRect avail = screen->availableGeometry();
+        window.resize(std::min(window.width(), avail.width()), std::min(window.height(), avail.height()));
+    }
+}
+
+// --nifti (with --labels and --ct): a patient of one's own. False, saying why, for --labels
+// or --ct without --nifti.
+bool openOwnPatient(const QCommandLineParser& parser, teesim::ui::TrainerWindow& window) {
+    if (parser.isSet("nifti")) {
+        teesim::anatomy::ImportOptions o;
+        for (const QString& p : parser.value("nifti").split(',', Qt::SkipEmptyParts)) o.paths.push_back(p.toStdString());
+        o.labels = parser.value("labels").toStdString();
+        o.ctPath = parser.value("ct").toStdString();
+        window.openSegmentation(o);
+    } else if (parser.isSet("labels") || parser.isSet("ct")) {
+        std::cerr << "tee-trainer: --labels and --ct go with --nifti\n";
+        return false;
+    }
+    return true;
+}
+
+// The guidance policy: --model's (a dialog says when it cannot be used), none with
+// --no-model, else the shipped one. `model`: the file already read, if it was.
+void loadGuidancePolicy(const QCommandLineParser& parser, teesim::ui::TrainerWindow& window,
+                        const std::optional<teesim::rl::ModelFile>& model) {
+    if (parser.isSet("model")) {
+        QString why;
+        if (!(model ? window.usePolicy(*model, &why) : window.loadPolicy(parser.value("model"), &why)))
+            QMessageBox::warning(&window, "Guidance model", "Cannot use the guidance model:\n" + why +
+                                                                 "\n\nThe trainer works without guidance (manual training).");
+    } else if (!parser.isSet("no-model")) {
+        window.loadShippedPolicy(model ? &*model : nullptr);
+    }
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    QApplication app(argc, argv);
+    QApplication::setApplicationName("tee-trainer");
+    QApplication::setDesktopFileName("org.teesim.TeeTrainer");
+    QApplication::setWindowIcon(QIcon::fromTheme("tee-trainer"));  // found once the package is installed
+    QCommandLineParser parser;
+    addOptions(parser);
     parser.process(app);
     try {
         auto cohort = teesim::anatomy::Cohort::byName(parser.value("cohort").toStdString());
@@ -150,36 +209,15 @@ int main(int argc, char** argv) {
         const std::string modelPath = parser.isSet("model") ? parser.value("model").toStdString()
                                       : parser.isSet("no-model") ? std::string()
                                                                  : teesim::shippedModelPath(cohort->config().name);
-        // The model file is read once: for its simulator here and its weights in the window.
-        std::optional<teesim::rl::ModelFile> model;
-        if (!modelPath.empty() && std::filesystem::exists(modelPath)) {
-            try {
-                model = teesim::rl::ModelFile::read(modelPath);
-                sim = model->info.simulator;
-            } catch (const teesim::Error&) {
-                // An unreadable model is reported when the window loads it.
-            }
-        }
+        std::optional<teesim::rl::ModelFile> model = readModelFile(modelPath);
+        if (model) sim = model->info.simulator;
         auto bank = std::make_shared<const teesim::env::PatientBank>(cohort, sim);
         teesim::ui::TrainerWindow window(bank, id);
-        // Inside the screen (a window manager would keep it there; without one it would be cut).
-        if (const QScreen* screen = QGuiApplication::primaryScreen()) {
-            const QRect avail = screen->availableGeometry();
-            window.resize(std::min(window.width(), avail.width()), std::min(window.height(), avail.height()));
-        }
+        fitToScreen(window);
         std::unique_ptr<teesim::ui::UiStateWriter> uiState;
         if (parser.isSet("ui-state")) uiState = std::make_unique<teesim::ui::UiStateWriter>(window, parser.value("ui-state"));
         window.show();
-        if (parser.isSet("nifti")) {
-            teesim::anatomy::ImportOptions o;
-            for (const QString& p : parser.value("nifti").split(',', Qt::SkipEmptyParts)) o.paths.push_back(p.toStdString());
-            o.labels = parser.value("labels").toStdString();
-            o.ctPath = parser.value("ct").toStdString();
-            window.openSegmentation(o);
-        } else if (parser.isSet("labels") || parser.isSet("ct")) {
-            std::cerr << "tee-trainer: --labels and --ct go with --nifti\n";
-            return 2;
-        }
+        if (!openOwnPatient(parser, window)) return 2;
         if (parser.isSet("bench")) {
             bool ok = false;
             const int n = parser.value("bench").toInt(&ok);
@@ -189,14 +227,7 @@ int main(int argc, char** argv) {
             }
             return runBench(window, *bank, id, n, parser.value("screenshot"));
         }
-        if (parser.isSet("model")) {
-            QString why;
-            if (!(model ? window.usePolicy(*model, &why) : window.loadPolicy(parser.value("model"), &why)))
-                QMessageBox::warning(&window, "Guidance model", "Cannot use the guidance model:\n" + why +
-                                                                     "\n\nThe trainer works without guidance (manual training).");
-        } else if (!parser.isSet("no-model")) {
-            window.loadShippedPolicy(model ? &*model : nullptr);
-        }
+        loadGuidancePolicy(parser, window, model);
         model.reset();  // its weights are the window's now
         return app.exec();
     } catch (const teesim::Error& e) {
