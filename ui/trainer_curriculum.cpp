@@ -314,7 +314,7 @@ void TrainerWindow::recordInput(const probe::ProbeState& before, const probe::Pr
     m_task->record.trajectory.push_back(s);
 }
 
-void TrainerWindow::recordGuidance(const std::optional<std::array<double, 5>>& g) {
+void TrainerWindow::recordGuidance(const std::optional<std::array<double, probe::kDof>>& g) {
     if (!taskRunning() || g == m_task->lastGuidance) return;
     m_task->lastGuidance = g;
     curriculum::TrajectorySample s = m_task->record.trajectory.back();

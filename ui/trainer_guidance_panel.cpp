@@ -125,7 +125,7 @@ void TrainerWindow::setGuidanceMode(eval::GuidanceMode mode) {
 }
 
 bool TrainerWindow::hasGuidance() const { return m_guidance->hasGuidance(); }
-std::array<double, 5> TrainerWindow::guidance() const { return m_guidance->action(); }
+std::array<double, probe::kDof> TrainerWindow::guidance() const { return m_guidance->action(); }
 
 void TrainerWindow::invalidateGuidance() {
     ++m_guidanceEpoch;
@@ -194,7 +194,7 @@ void TrainerWindow::requestGuidance() {
     }));
 }
 
-void TrainerWindow::showGuidance(const std::array<double, 5>& action, const QString& source) {
+void TrainerWindow::showGuidance(const std::array<double, probe::kDof>& action, const QString& source) {
     recordGuidance(action);
     m_guidance->setGuidance(action, source);
     m_guidance->setConfidence(-1);  // the policy's own guidance sets it after this
@@ -229,7 +229,7 @@ void TrainerWindow::showPipelineGuidance(const eval::ShownGuidance& shown, const
     switch (shown.kind) {
     case eval::ShownKind::Arrows: showGuidance(shown.action, source); break;
     case eval::ShownKind::HoldStill:
-        recordGuidance(std::array<double, 5>{});
+        recordGuidance(std::array<double, probe::kDof>{});
         m_anatomy->setGuidance(std::nullopt);
         m_guidance->setHoldStill(QStringLiteral("Hold still: you are at the goal."));
         break;

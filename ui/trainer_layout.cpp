@@ -334,7 +334,7 @@ void TrainerWindow::buildGuidanceControls(QFormLayout* form) {
     connect(m_autopilotButton, &QPushButton::toggled, this, [this](bool on) { setAutopilot(on); });
     m_autoTimer.setInterval(120);
     connect(&m_autoTimer, &QTimer::timeout, this, &TrainerWindow::autopilotStep);
-    connect(&m_guideWatcher, &QFutureWatcher<std::array<double, 5>>::finished, this, &TrainerWindow::onGuidanceFinished);
+    connect(&m_guideWatcher, &QFutureWatcher<std::array<double, probe::kDof>>::finished, this, &TrainerWindow::onGuidanceFinished);
 }
 
 void TrainerWindow::buildSessionControls(QFormLayout* form) {

@@ -471,7 +471,7 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     }
     if (event->key() == Qt::Key_Escape) return focusImages();
     setAutopilot(false);  // the trainee takes over
-    std::array<double, 5> a{};
+    std::array<double, probe::kDof> a{};
     switch (event->key()) {
     case Qt::Key_W: a[0] = 1; break;
     case Qt::Key_S: a[0] = -1; break;

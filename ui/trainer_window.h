@@ -141,7 +141,7 @@ public:
     void setAutopilotStepLimit(int steps) { m_autoLimit = steps; }
     bool autopilotRunning() const { return m_autoTimer.isActive(); }
     bool hasGuidance() const;
-    std::array<double, 5> guidance() const;
+    std::array<double, probe::kDof> guidance() const;
     // Guidance results computed so far, and whether one is being computed or asked for (test hooks).
     int guidanceUpdates() const { return m_guidanceUpdates; }
     bool guidanceBusy() const { return m_guideWatcher.isRunning() || m_guidancePending; }
@@ -273,7 +273,7 @@ private:
     void onRenderFinished();
     void updateErrors();
     void syncSliders();
-    void showGuidance(const std::array<double, 5>& action, const QString& source);
+    void showGuidance(const std::array<double, probe::kDof>& action, const QString& source);
     void clearGuidance(const QString& message);
     void requestGuidance();
     // A change that alters the guidance (goal, goal source, patient, model, mode, exact hint):
@@ -313,7 +313,7 @@ private:
         bool started = false;  // its patient and template are shown
         double startS = 0;
         progress::AttemptRecord record;
-        std::optional<std::array<double, 5>> lastGuidance;
+        std::optional<std::array<double, probe::kDof>> lastGuidance;
     };
     void offerFreshProgressDb(const QString& message);
     void endSession();
@@ -331,7 +331,7 @@ private:
     void recordInput(const probe::ProbeState& before, const probe::ProbeState& after);
     // setState for a trainee's input on one DOF (a key or a slider).
     void setStateByInput(const probe::ProbeState& s, int dof);
-    void recordGuidance(const std::optional<std::array<double, 5>>& g);
+    void recordGuidance(const std::optional<std::array<double, probe::kDof>>& g);
     void endTask(curriculum::AttemptEnd end);
     struct Replay {
         progress::AttemptRecord record;

@@ -1,3 +1,3 @@
 tee_module(eval
-  SOURCES evaluator.cpp goal_confidence.cpp guidance_choice.cpp trainer_guidance.cpp guidance_forecast.cpp
+  SOURCES evaluator.cpp eval_config.cpp goal_confidence.cpp guidance_choice.cpp trainer_guidance.cpp guidance_forecast.cpp
   LINKS tee_env tee_curriculum opencv_imgcodecs)
