@@ -186,33 +186,28 @@ void writeEvalResults(const eval::EvalResult& r, const std::vector<std::string>&
 
 } // namespace
 
-int cmdEval(const std::vector<std::string>& argv) {
-    std::set<std::string> options = {"model", "baselines", "goals", "episode-length", "out", "cross-views", "goal-file", "guidance"};
-    addFlagNames(eval::EvalConfig::fields(), options);
-    const app::Args args(argv, options, {"help", "search", "resume", "as-trainer"});
-    if (args.has("help")) {
-        std::cout << evalUsage();
-        return 0;
-    }
-    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
-    if (!args.has("out")) throw UsageError("eval needs --out DIR");
-    eval::EvalConfig c = evalConfigOf(args);
-    std::vector<eval::NamedPolicy> policies;
-    rl::setTorchThreads(1);
-    // The environment of the first model's training run (episode length, action scale); every
-    // model compared on the same episodes must share the action scale.
+namespace {
+
+// The models of one evaluation: each loaded once, known to the journal by the bytes loaded (a
+// training run rewrites its model.teemodel: the same path may hold another model on --resume),
+// and checked against the others (one action scale, observation size and simulator: they share
+// the episodes). The first model's training run sets the episodes' environment.
+struct EvalModels {
+    EvalModels(eval::EvalConfig& config, bool crossViewsFromModel) : c(config), crossViewsFromModel(crossViewsFromModel) {}
+    eval::EvalConfig& c;
+    bool crossViewsFromModel;
     std::optional<std::array<double, probe::kDof>> actionScale;
     bool haveEnv = false;
     std::vector<std::string> warnings;  // models trained on another anatomy version
-    // The evaluation's journal knows the model files by the bytes that were loaded (a training
-    // run rewrites its model.teemodel: the same path may hold another model on --resume).
     Json modelFiles = Json::object();
-    auto fileDigest = [](const std::string& path) {
+
+    static Json fileDigest(const std::string& path) {
         std::ifstream in(path, std::ios::binary);
         const std::string bytes((std::istreambuf_iterator<char>(in)), {});
         return Json{{"file", fs::path(path).filename().string()}, {"bytes", bytes.size()}, {"digest", Digest().add(bytes.data(), bytes.size()).hex()}};
-    };
-    auto load = [&](const std::string& path, const char* option) {
+    }
+
+    std::pair<std::shared_ptr<rl::Agent>, rl::ModelInfo> load(const std::string& path, const char* option) {
         rl::ModelInfo info;
         const Json digest = fileDigest(path);
         std::shared_ptr<rl::Agent> agent = rl::loadAgent(path, &info);
@@ -232,7 +227,7 @@ int cmdEval(const std::vector<std::string>& argv) {
             warnings.push_back(w);
         }
         if (!haveEnv) {
-            evaluateAsTrained(c, info, !args.has("cross-views"));
+            evaluateAsTrained(c, info, crossViewsFromModel);
             haveEnv = true;
         } else if (agent->config().observationSize != c.env.observationSize) {
             throw Error(path + ": observation size " + std::to_string(agent->config().observationSize) + " differs from the other models'");
@@ -240,66 +235,94 @@ int cmdEval(const std::vector<std::string>& argv) {
             throw Error(path + ": trained with another simulator configuration than the other models (polar grid \"" +
                         sim.sector.polarGrid + "\" vs \"" + c.sim.sector.polarGrid + "\"); evaluate them apart");
         }
-        return std::make_pair(agent, info);
-    };
-    // A model of another anatomy version is marked in its rows too (beside the warning above the tables).
-    auto marked = [](std::string name, const rl::ModelInfo& info) {
-        const int v = info.anatomyVersion;
-        return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
-    };
+        return {agent, info};
+    }
+};
+
+// A model of another anatomy version is marked in its rows too (beside the warning above the tables).
+std::string marked(std::string name, const rl::ModelInfo& info) {
+    const int v = info.anatomyVersion;
+    return v == anatomy::kAnatomyVersion ? name : name + " (anatomy v" + std::to_string(v) + ")";
+}
+
+// The rows of --model: each model's guidances, and with --as-trainer each also as the trainer
+// shows it and ungated but stopping at the goal.
+void addModelRows(const app::Args& args, EvalModels& models, const std::vector<eval::GuidanceMode>& guidances,
+                  std::vector<eval::NamedPolicy>& policies) {
+    const eval::EvalConfig& c = models.c;
+    const std::vector<std::string> paths = args.getList("model");
+    if (paths.empty()) throw UsageError("--model needs a file");
+    for (const auto& path : paths) {
+        auto [agent, info] = models.load(path, "model");
+        if (!agent->goalConditioned())
+            throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
+        // Several models: each row names its file.
+        const std::string name = marked(
+            agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), info);
+        const SharedModel model{agent};
+        const eval::MeterFn meter = modelMeter(model, info);
+        for (const eval::GuidanceMode g : guidances) {
+            if (g == eval::GuidanceMode::Actor) {
+                policies.push_back(modelPolicy(name, {{"", model}}));
+            } else {
+                const double nearScore = searchFromScoreOf(g, info, "--guidance hybrid");
+                policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
+            }
+            policies.back().meter = meter;
+        }
+        if (args.has("as-trainer")) {
+            const std::optional<eval::GoalConfidence>& cal = info.calibration;
+            for (const eval::GuidanceMode g : guidances) {
+                const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, info, "--guidance hybrid") : 0;
+                const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
+                // The same suggestions ungated but stopping at the goal: what the gating costs.
+                policies.push_back(modelPolicy(row + " stopping at the goal", {{"", model}}, g, nearScore));
+                policies.back().stopAtGoal = true;
+                policies.back().meter = meter;
+                policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));
+                policies.back().meter = meter;
+            }
+        }
+    }
+}
+
+// The rows of --baselines: one per kind, its models by goal view.
+void addBaselineRows(const app::Args& args, EvalModels& models, std::vector<eval::NamedPolicy>& policies) {
+    std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
+    std::vector<std::string> order;
+    for (const auto& path : args.getList("baselines")) {
+        auto [agent, info] = models.load(path, "baselines");
+        const std::string kind = marked(agent->config().preset, info), view = info.view;
+        if (agent->goalConditioned() || view.empty())
+            throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
+        if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
+        if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
+        byKind[kind][view] = SharedModel{agent};
+    }
+    for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind]));
+}
+
+} // namespace
+
+int cmdEval(const std::vector<std::string>& argv) {
+    std::set<std::string> options = {"model", "baselines", "goals", "episode-length", "out", "cross-views", "goal-file", "guidance"};
+    addFlagNames(eval::EvalConfig::fields(), options);
+    const app::Args args(argv, options, {"help", "search", "resume", "as-trainer"});
+    if (args.has("help")) {
+        std::cout << evalUsage();
+        return 0;
+    }
+    if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
+    if (!args.has("out")) throw UsageError("eval needs --out DIR");
+    eval::EvalConfig c = evalConfigOf(args);
+    std::vector<eval::NamedPolicy> policies;
+    rl::setTorchThreads(1);
+    EvalModels models{c, !args.has("cross-views")};
     if ((args.has("search") || args.has("guidance") || args.has("as-trainer")) && !args.has("model"))
         throw UsageError("--search, --guidance and --as-trainer need --model");
     const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
-    if (args.has("model")) {
-        const std::vector<std::string> paths = args.getList("model");
-        if (paths.empty()) throw UsageError("--model needs a file");
-        for (const auto& path : paths) {
-            auto [agent, info] = load(path, "model");
-            if (!agent->goalConditioned())
-                throw UsageError(path + ": a per-view " + agent->config().preset + " model; pass it with --baselines");
-            // Several models: each row names its file.
-            const std::string name = marked(
-                agent->config().preset + (paths.size() > 1 ? " [" + fs::path(path).stem().string() + "]" : std::string()), info);
-            const SharedModel model{agent};
-            const eval::MeterFn meter = modelMeter(model, info);
-            for (const eval::GuidanceMode g : guidances) {
-                if (g == eval::GuidanceMode::Actor) {
-                    policies.push_back(modelPolicy(name, {{"", model}}));
-                } else {
-                    const double nearScore = searchFromScoreOf(g, info, "--guidance hybrid");
-                    policies.push_back(modelPolicy(name + " + " + eval::guidanceModeName(g), {{"", model}}, g, nearScore));
-                }
-                policies.back().meter = meter;
-            }
-            if (args.has("as-trainer")) {
-                const std::optional<eval::GoalConfidence>& cal = info.calibration;
-                for (const eval::GuidanceMode g : guidances) {
-                    const double nearScore = g == eval::GuidanceMode::Hybrid ? searchFromScoreOf(g, info, "--guidance hybrid") : 0;
-                    const std::string row = g == eval::GuidanceMode::Actor ? name : name + " + " + eval::guidanceModeName(g);
-                    // The same suggestions ungated but stopping at the goal: what the gating costs.
-                    policies.push_back(modelPolicy(row + " stopping at the goal", {{"", model}}, g, nearScore));
-                    policies.back().stopAtGoal = true;
-                    policies.back().meter = meter;
-                    policies.push_back(trainerPolicy(row + " as the trainer", model, g, nearScore, cal, c.env.actionScale));
-                    policies.back().meter = meter;
-                }
-            }
-        }
-    }
-    if (args.has("baselines")) {
-        std::map<std::string, std::map<std::string, SharedModel>> byKind;  // kind -> view -> model
-        std::vector<std::string> order;
-        for (const auto& path : args.getList("baselines")) {
-            auto [agent, info] = load(path, "baselines");
-            const std::string kind = marked(agent->config().preset, info), view = info.view;
-            if (agent->goalConditioned() || view.empty())
-                throw UsageError(path + ": not a per-view baseline model (pass goal-conditioned models with --model)");
-            if (byKind[kind].count(view)) throw UsageError(path + ": a second " + kind + " model for " + view);
-            if (std::find(order.begin(), order.end(), kind) == order.end()) order.push_back(kind);
-            byKind[kind][view] = SharedModel{agent};
-        }
-        for (const auto& kind : order) policies.push_back(modelPolicy(kind, byKind[kind]));
-    }
+    if (args.has("model")) addModelRows(args, models, guidances, policies);
+    if (args.has("baselines")) addBaselineRows(args, models, policies);
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
     policies.push_back(eval::stayStillPolicy());
     policies.push_back(eval::randomPolicy());
@@ -310,7 +333,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     }
     const std::string out = args.get("out");
     fs::create_directories(out);
-    eval::EvalJournal journal{out + "/journal.jsonl", modelFiles, args.has("resume")};
+    eval::EvalJournal journal{out + "/journal.jsonl", models.modelFiles, args.has("resume")};
     eval::EvalResult r;
     try {
         r = eval::evaluate(c, policies, [](const std::string& l) { std::printf("%s\n", l.c_str()); std::fflush(stdout); }, &journal);
@@ -319,7 +342,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     } catch (const eval::JournalMismatchError& e) {
         throw UsageError(e.what());
     }
-    writeEvalResults(r, warnings, out);
+    writeEvalResults(r, models.warnings, out);
     std::printf("\nwritten: %s/results.md, %s/episodes.csv, %s/errors_*.png\n", out.c_str(), out.c_str(), out.c_str());
     return 0;
 }
