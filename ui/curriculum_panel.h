@@ -5,6 +5,7 @@
 // Both are views: the trainer window runs the tasks and stores the attempts.
 
 #include "curriculum/curriculum.h"
+#include "ui/trainer_controller.h"  // TaskStanding
 
 #include <QWidget>
 
@@ -18,14 +19,6 @@ class QPushButton;
 class QSlider;
 
 namespace teesim::ui {
-
-// One task's standing for the trainee, from the progress database.
-struct TaskStanding {
-    int attempts = 0;
-    bool passedPractice = false;
-    bool passedAssessment = false;
-    double bestPositionMm = 0, bestAngleDeg = 0;  // of the best attempt (curriculum::betterScore; when attempts > 0)
-};
 
 class CurriculumPanel : public QWidget {
     Q_OBJECT

@@ -48,9 +48,9 @@ QToolButton* TrainerWindow::buildCustomGoalButton(QWidget* parent) {
     menu->setToolTipsVisible(true);
     button->setMenu(menu);
     connect(save, &QAction::triggered, this, [this] {
-        if (!m_ctx) return;
+        if (!m_c.patient()) return;
         bool ok = false;
-        const QString suggested = QStringLiteral("%1 %2").arg(QString::fromStdString(m_patientId),
+        const QString suggested = QStringLiteral("%1 %2").arg(QString::fromStdString(m_c.patientId()),
                                                             QDateTime::currentDateTime().toString(QStringLiteral("yyyy-MM-dd HH:mm")));
         const QString name = QInputDialog::getText(this, QStringLiteral("Save as goal"), QStringLiteral("Name of the goal:"),
                                                    QLineEdit::Normal, suggested, &ok);
@@ -100,8 +100,8 @@ void TrainerWindow::refreshCustomGoalItems() {
         if (isCustomGoalId(m_goalBox->itemData(i).toString()) ||
             m_goalBox->itemText(i) == QString::fromUtf8(kSavedGoalsHeading))
             m_goalBox->removeItem(i);
-    if (!m_ctx) return;
-    const auto goals = m_customGoals.forPatient(m_bank->cohort().config().name, m_patientId);
+    if (!m_c.patient()) return;
+    const auto goals = m_customGoals.forPatient(m_bank->cohort().config().name, m_c.patientId());
     if (goals.empty()) return;
     m_goalBox->addItem(QString::fromUtf8(kSavedGoalsHeading), QString());
     if (auto* model = qobject_cast<QStandardItemModel*>(m_goalBox->model())) model->item(m_goalBox->count() - 1)->setFlags(Qt::NoItemFlags);
@@ -118,7 +118,7 @@ void TrainerWindow::refreshCustomGoalItems() {
 }
 
 QString TrainerWindow::customGoalsRefusal() const {
-    if (!m_ctx) return QStringLiteral("No patient is loaded.");
+    if (!m_c.patient()) return QStringLiteral("No patient is loaded.");
     if (!m_customGoalsError.isEmpty()) return QStringLiteral("The saved goals file could not be read, so it is left as it is: %1").arg(m_customGoalsError);
     return {};
 }
@@ -131,18 +131,19 @@ bool TrainerWindow::saveCurrentAsGoal(const QString& name, QString* error) {
     if (const QString refusal = customGoalsRefusal(); !refusal.isEmpty()) return fail(refusal);
     const std::string cohort = m_bank->cohort().config().name;
     try {
-        m_bank->cohort().entry(m_patientId);
+        m_bank->cohort().entry(m_c.patientId());
     } catch (const Error&) {
-        return fail(QStringLiteral("Goals are saved on the cohort's patients; %1 was opened from a file.").arg(QString::fromStdString(m_patientId)));
+        return fail(QStringLiteral("Goals are saved on the cohort's patients; %1 was opened from a file.").arg(QString::fromStdString(m_c.patientId())));
     }
     curriculum::CustomGoal g;
     g.name = name.toStdString();
     g.cohort = cohort;
-    g.patient = m_patientId;
-    g.pose = m_state;
+    g.patient = m_c.patientId();
+    g.pose = m_c.state();
     try {
+        const env::PatientContext& ctx = *m_c.patient();
         const cv::Mat image =
-            m_ctx->simulator->renderBmode(m_ctx->kinematics->forward(m_state).plane, curriculum::kBookmarkImagePx, curriculum::kBookmarkImagePx, 0);
+            ctx.simulator->renderBmode(ctx.kinematics->forward(m_c.state()).plane, curriculum::kBookmarkImagePx, curriculum::kBookmarkImagePx, 0);
         curriculum::addCustomGoal(m_customGoals, g, image);
     } catch (const std::exception& e) {
         return fail(QString::fromUtf8(e.what()));
@@ -182,7 +183,7 @@ void TrainerWindow::selectCustomGoal(const QString& name) {
         return selectGoal(QString());
     }
     if (g->hasPose()) {
-        showGoalPose(customGoalId(name), m_ctx->limits.clamp(*g->pose));
+        showGoalPose(customGoalId(name), m_c.patient()->limits.clamp(*g->pose));
         return;
     }
     cv::Mat image;
@@ -192,9 +193,7 @@ void TrainerWindow::selectCustomGoal(const QString& name) {
         showError(QStringLiteral("Cannot use this goal image"), QString::fromUtf8(e.what()));
         return selectGoal(QString());
     }
-    m_goalImageOnly = image;
-    m_goalState.reset();
-    m_goalPlane.reset();
+    m_c.setImageGoal(customGoalId(name).toStdString(), image);
     m_anatomy->setGoal(std::nullopt);
     m_goalWatcher.waitForFinished();
     m_goal->setPlainImage(toQImage(image), QStringLiteral("no ground-truth pose"));

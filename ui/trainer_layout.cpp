@@ -41,10 +41,8 @@ constexpr int kPanelComboChars = 28;  // the side panel's drop-downs show at lea
 } // namespace
 
 TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const std::string& patientId, QWidget* parent)
-    : QMainWindow(parent), m_bank(std::move(bank)), m_patientId(patientId) {
+    : QMainWindow(parent), m_bank(std::move(bank)) {
     m_loadPool.setMaxThreadCount(2);  // a patient and a template at once
-    m_clockBase.start();
-    m_clock = [this] { return double(m_clockBase.nsecsElapsed()) * 1e-9; };
     setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(patientId)));
     auto* central = new QWidget(this);
     auto* outer = new QVBoxLayout(central);
@@ -119,7 +117,8 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     });
     auto b = m_bank;
-    auto id = m_patientId;
+    m_patientEdit->setText(QString::fromStdString(patientId));  // loading
+    auto id = patientId;
     loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
 }
 
@@ -132,10 +131,9 @@ void TrainerWindow::fillTemplateChoices() {
         if (++n > 8) break;
         m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(e.id)), QString::fromStdString(e.id));
     }
-    if (!m_templateId.empty()) {
-        if (m_templateBox->findData(QString::fromStdString(m_templateId)) < 0)
-            m_templateBox->addItem(QStringLiteral("Template patient %1").arg(QString::fromStdString(m_templateId)), QString::fromStdString(m_templateId));
-        m_templateBox->setCurrentIndex(m_templateBox->findData(QString::fromStdString(m_templateId)));
+    if (const QString id = QString::fromStdString(m_c.templateId()); !id.isEmpty()) {
+        if (m_templateBox->findData(id) < 0) m_templateBox->addItem(QStringLiteral("Template patient %1").arg(id), id);
+        m_templateBox->setCurrentIndex(m_templateBox->findData(id));
     }
 }
 
@@ -172,8 +170,8 @@ void TrainerWindow::buildCurriculumPanel() {
     connect(m_replayBar, &ReplayBar::recordRequested, this, &TrainerWindow::chooseVideoFile);
     connect(m_replayBar, &ReplayBar::playToggled, this, [this](bool on) {
         if (!replaying()) return;
-        if (on && m_replay->index + 1 >= replayMoments()) setReplayMoment(0);
-        m_replay->playFromS = m_replay->record.trajectory[size_t(m_replay->index)].tS;
+        if (on && replayMoment() + 1 >= replayMoments()) setReplayMoment(0);
+        m_replayPlayFromS = m_c.replayRecord()->trajectory[size_t(replayMoment())].tS;
         m_replayClock.start();
         if (on) m_replayTimer.start(40);
         else m_replayTimer.stop();
@@ -190,7 +188,7 @@ void TrainerWindow::buildPatientControls(QFormLayout* form) {
         auto* row = new QWidget(form->parentWidget());
         auto* h = new QHBoxLayout(row);
         h->setContentsMargins(0, 0, 0, 0);
-        m_patientEdit = new QLineEdit(QString::fromStdString(m_patientId), row);
+        m_patientEdit = new QLineEdit(row);
         m_patientEdit->setObjectName("patient");
         auto* open = new QPushButton(QStringLiteral("Open"), row);
         auto* nifti = new QPushButton(QStringLiteral("Label map…"), row);
@@ -229,7 +227,7 @@ void TrainerWindow::buildProbeControls(QFormLayout* form) {
         h->addWidget(m_values[i]);
         form->addRow(QString("%1 (%2)").arg(labels[i], units[i]), row);
         connect(m_sliders[i], &QSlider::valueChanged, this, [this, i](int v) {
-            auto a = m_state.toArray();
+            auto a = m_c.state().toArray();
             if (std::abs(a[i] * kSliderScale - v) < 0.5) return;  // our own sync
             a[i] = v / kSliderScale;
             setStateByInput(probe::ProbeState::fromArray(a), i);

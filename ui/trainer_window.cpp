@@ -27,6 +27,7 @@
 #include <QLineEdit>
 #include <QMessageBox>
 #include <QSlider>
+#include <QTableWidget>
 #include <QStandardItemModel>
 #include <QStatusBar>
 #include <QTimer>
@@ -133,39 +134,32 @@ void TrainerWindow::onPatientLoaded() {
         });
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the patient"), QString::fromStdString(loaded.error));
-        if (!m_ctx) m_live->setMessage(QString::fromStdString(loaded.error));
-        if (m_task && !m_task->started) giveUpTask();
+        if (!m_c.patient()) m_live->setMessage(QString::fromStdString(loaded.error));
+        if (m_c.taskPending() && !m_c.taskRunning()) giveUpTask();
         return;
     }
-    const env::PatientContextPtr ctx = loaded.ctx;
     m_importNotes.clear();
     for (const auto& w : loaded.warnings) m_importNotes += (m_importNotes.isEmpty() ? "" : "; ") + QString::fromStdString(w);
     if (!m_importNotes.isEmpty()) statusBar()->showMessage(m_importNotes, 30000);
-    finishAttempt(false);
     setAutopilot(false);
     m_renderWatcher.waitForFinished();
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
-    ++m_guidanceEpoch;  // a reading of the old patient still to be delivered is dropped
-    m_forecast.reset();
-    m_ctx = ctx;
-    m_patientId = loaded.name;
-    m_patientEdit->setText(QString::fromStdString(m_patientId));
-    setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(QString::fromStdString(m_patientId)));
-    m_lastOrigin.reset();
-    m_anatomy->setPatient(m_ctx);
+    m_c.setPatient(loaded.ctx, loaded.name);  // the attempt ends, the goal clears, the probe starts at ME 4CH
+    refreshSessionTable();
+    const QString name = QString::fromStdString(m_c.patientId());
+    m_patientEdit->setText(name);
+    setWindowTitle(QStringLiteral("TEE navigation trainer — %1").arg(name));
+    m_anatomy->setPatient(m_c.patient());
     selectGoal(QString());
-    const auto lo = m_ctx->limits.lower(), hi = m_ctx->limits.upper();
-    for (int i = 0; i < 5; ++i) {
+    const auto lo = m_c.patient()->limits.lower(), hi = m_c.patient()->limits.upper();
+    for (int i = 0; i < probe::kDof; ++i) {
         m_sliders[i]->setRange(int(std::ceil(lo[i] * kSliderScale)), int(std::floor(hi[i] * kSliderScale)));
         m_sliders[i]->setEnabled(true);
     }
     refreshGoalAvailability();
     refreshCustomGoalItems();
-    // Start at ME 4CH (or the first view this patient has, for a label map lacking its structures).
-    const auto start = m_ctx->viewStates.count("me_4ch") ? m_ctx->viewStates.find("me_4ch") : m_ctx->viewStates.begin();
-    if (start != m_ctx->viewStates.end()) setState(start->second);
-    else setState(probe::ProbeState{0.5 * (lo[0] + hi[0]), 0, 0, 0, 0});
+    applyState(m_c.state(), -1);
     tryBeginTask();
     tryBeginReplay();
 }
@@ -174,7 +168,7 @@ void TrainerWindow::refreshGoalAvailability() {
     // Views this patient (and the template patient, when goals come from one) cannot show are
     // greyed out with the reason; views it shows only approximately say so.
     auto* model = qobject_cast<QStandardItemModel*>(m_goalBox->model());
-    if (!model || !m_ctx) return;
+    if (!model || !m_c.patient()) return;
     const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
     for (int i = 0; i < m_goalBox->count(); ++i) {
         const std::string id = m_goalBox->itemData(i).toString().toStdString();
@@ -182,7 +176,7 @@ void TrainerWindow::refreshGoalAvailability() {
         const views::ViewDefinition& v = catalogue.find(id);
         QString text = goalItemText(v), tip;
         bool usable = true;
-        for (const auto& ctx : {m_ctx, m_templateCtx}) {
+        for (const auto& ctx : {m_c.patient(), m_c.templatePatient()}) {
             if (!ctx) continue;
             const auto problem = ctx->viewProblems.find(id);
             if (problem != ctx->viewProblems.end()) tip += QString::fromStdString(ctx->patient->id() + ": " + problem->second + "\n");
@@ -197,29 +191,21 @@ void TrainerWindow::refreshGoalAvailability() {
     }
 }
 
-void TrainerWindow::setState(const probe::ProbeState& s) {
-    if (!m_ctx) return;
-    const probe::ProbeState next = m_ctx->limits.clamp(s);
-    if (m_attempt && !(next == m_state)) {
-        ++m_attempt->moves;
-        m_attempt->autopilot |= m_autoTimer.isActive();
-    }
-    recordInput(m_state, next);
-    m_state = next;
+void TrainerWindow::setState(const probe::ProbeState& s) { applyState(s, -1); }
+
+void TrainerWindow::applyState(const probe::ProbeState& s, int inputDof) {
+    if (!m_c.patient()) return;
+    m_c.setState(s, inputDof);
     syncSliders();
     requestRender();
 }
 
-void TrainerWindow::setStateByInput(const probe::ProbeState& s, int dof) {
-    m_inputDof = dof;
-    setState(s);
-    m_inputDof = -1;
-}
+void TrainerWindow::setStateByInput(const probe::ProbeState& s, int dof) { applyState(s, dof); }
 
 void TrainerWindow::syncSliders() {
-    const auto a = m_state.toArray();
+    const auto a = m_c.state().toArray();
     const auto& units = probe::dofUnits();
-    for (int i = 0; i < 5; ++i) {
+    for (int i = 0; i < probe::kDof; ++i) {
         const QSignalBlocker block(m_sliders[i]);
         m_sliders[i]->setValue(int(std::lround(a[i] * kSliderScale)));
         m_values[i]->setText(QString("%1 %2").arg(a[i], 0, 'f', 1).arg(units[i]));
@@ -245,7 +231,7 @@ void TrainerWindow::setPanelVisible(bool visible) {
     m_panelButton->setToolTip(visible ? QStringLiteral("Hide the side panel for larger images (F9)") : QStringLiteral("Show the side panel (F9)"));
     // Re-render at the new size once the layout has settled.
     QTimer::singleShot(0, this, [this] {
-        if (m_ctx) requestRender();
+        if (m_c.patient()) requestRender();
     });
 }
 
@@ -253,33 +239,31 @@ bool TrainerWindow::panelVisible() const { return !m_panel->isHidden(); }
 
 void TrainerWindow::resizeEvent(QResizeEvent* event) {
     QMainWindow::resizeEvent(event);
-    if (m_ctx) requestRender();
+    if (m_c.patient()) requestRender();
 }
 
 void TrainerWindow::requestRender() {
     if (m_renderWatcher.isRunning()) {
         m_renderPending = true;  // coalesce: render the latest state when this one is done
+        m_c.setRenderPending(true);
         return;
     }
     m_renderPending = false;
-    const probe::ProbeState s = m_state;
+    m_c.setRenderPending(false);
+    const probe::ProbeState s = m_c.state();
     const bool overlay = m_overlay;
-    auto ctx = m_ctx;
+    auto ctx = m_c.patient();
     const int side = m_live->renderSide(kMinImageSize, kMaxImageSize);
     m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay, side] { return renderFrame(*ctx, s, overlay, side); }));
 }
 
 void TrainerWindow::onRenderFinished() {
     const RenderedFrame f = m_renderWatcher.result();
-    m_livePlane = f.plane;
-    m_shownState = f.state;
-    if (m_attempt && m_lastOrigin) m_attempt->pathMm += (f.plane.originMm - *m_lastOrigin).norm();
-    m_lastOrigin = f.plane.originMm;
+    m_c.frameShown(f.state, f.plane);
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     // The 3D probe follows the shown image: both show the same state, and the live image of a
     // move reaches the screen before the 3D view's render takes the GUI thread.
     m_anatomy->setProbe(f.state);
-    ++m_framesShown;
     updateErrors();
     requestGuidance();
     Q_EMIT frameShown();
@@ -292,12 +276,9 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         m_goalBox->setCurrentIndex(std::max(0, m_goalBox->findData(viewId)));
     }
     finishAttempt(false);
-    m_pipeline.reset();
-    m_goalImageOnly.release();
-    if (isCustomGoalId(viewId) && m_ctx) return selectCustomGoal(customGoalName(viewId));
-    if (viewId.isEmpty() || !m_ctx) {
-        m_goalPlane.reset();
-        m_goalState.reset();
+    m_c.clearGoal();
+    if (isCustomGoalId(viewId) && m_c.patient()) return selectCustomGoal(customGoalName(viewId));
+    if (viewId.isEmpty() || !m_c.patient()) {
         m_anatomy->setGoal(std::nullopt);
         setAutopilot(false);
         requestGuidance();
@@ -306,58 +287,25 @@ void TrainerWindow::selectGoal(const QString& viewId) {
         updateErrors();
         return;
     }
-    const auto planned = m_ctx->viewStates.find(viewId.toStdString());
-    if (planned == m_ctx->viewStates.end() || (m_templateCtx && !m_templateCtx->viewStates.count(viewId.toStdString()))) {
-        const auto problem = m_ctx->viewProblems.find(viewId.toStdString());
-        showError(QStringLiteral("View not available"),
-                  QStringLiteral("%1 cannot be shown for this patient%2.")
-                      .arg(viewId, problem == m_ctx->viewProblems.end() ? QString() : QStringLiteral(" (%1)").arg(QString::fromStdString(problem->second))));
+    if (const std::string why = m_c.goalUnavailable(viewId.toStdString()); !why.empty()) {
+        showError(QStringLiteral("View not available"), QString::fromStdString(why));
         selectGoal(QString());
         return;
     }
-    showGoalPose(viewId, planned->second);
+    showGoalPose(viewId, m_c.patient()->viewStates.at(viewId.toStdString()));
 }
 
 void TrainerWindow::showGoalPose(const QString& viewId, const probe::ProbeState& goal) {
-    m_goalState = goal;
+    m_c.setPoseGoal(viewId.toStdString(), goal);
     m_anatomy->setGoal(goal);
-    if (!m_task && !m_replay) {  // a curriculum task records its own attempt; a replay is none
-        Attempt a;
-        a.patient = QString::fromStdString(m_patientId);
-        a.goal = viewId;
-        m_attempt = a;
-        m_attemptClock.start();
-    }
-    m_goalPlane = m_ctx->kinematics->forward(goal).plane;
     m_goalWatcher.waitForFinished();
     // The goal image: this patient's view, or the template patient's own pose for the view.
-    auto imageCtx = goalImageContext(viewId.toStdString());
-    const probe::ProbeState imageState = goalImageState(viewId.toStdString(), goal);
+    auto imageCtx = m_c.goalImageContext(viewId.toStdString());
+    const probe::ProbeState imageState = m_c.goalImageState(viewId.toStdString(), goal);
     const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
     m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
     updateErrors();
     invalidateGuidance();  // the guidance to the new goal, now, not at the probe's next move
-}
-
-probe::ProbeState TrainerWindow::goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const {
-    return goalImageContext(viewId) != m_ctx ? m_templateCtx->viewStates.at(viewId) : goalPose;
-}
-
-env::PatientContextPtr TrainerWindow::goalImageContext(const std::string& viewId) const {
-    // A saved goal is this patient's own; a library view's image may come from the template.
-    return m_templateCtx && !isCustomGoalId(QString::fromStdString(viewId)) ? m_templateCtx : m_ctx;
-}
-
-cv::Mat TrainerWindow::goalObservation(int side) const {
-    if (!m_goalImageOnly.empty()) return curriculum::goalObservation(m_goalImageOnly, side);
-    const std::string id = m_goalBox->currentData().toString().toStdString();
-    const env::PatientContextPtr ctx = goalImageContext(id);
-    const probe::ProbeState s = goalImageState(id, *m_goalState);
-    // Rendered once per goal (guidance asks for it on every frame).
-    auto& c = m_goalObservationCache;
-    if (c.image.empty() || c.ctx != ctx || c.state != s || c.side != side)
-        c = {ctx, s, side, ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0)};
-    return c.image;
 }
 
 void TrainerWindow::setTemplatePatient(const QString& id) {
@@ -368,8 +316,7 @@ void TrainerWindow::setTemplatePatient(const QString& id) {
         m_templateBox->setCurrentIndex(m_templateBox->findData(id));
     }
     auto useOwnImages = [this] {
-        m_templateId.clear();
-        m_templateCtx.reset();
+        m_c.setTemplate(nullptr, {});
         refreshGoalAvailability();
         selectGoal(m_goalBox->currentData().toString());
     };
@@ -409,11 +356,10 @@ void TrainerWindow::onTemplateLoaded() {
     }
     if (!loaded.ctx) {
         showError(QStringLiteral("Cannot load the template patient"), QString::fromStdString(loaded.error));
-        if (m_task && !m_task->started) giveUpTask();
+        if (m_c.taskPending() && !m_c.taskRunning()) giveUpTask();
         return;
     }
-    m_templateCtx = loaded.ctx;
-    m_templateId = m_templateLoading;
+    m_c.setTemplate(loaded.ctx, m_templateLoading);
     refreshGoalAvailability();
     selectGoal(m_goalBox->currentData().toString());
     tryBeginTask();
@@ -427,30 +373,10 @@ void TrainerWindow::setTeachingOverlay(bool on) {
 }
 
 void TrainerWindow::updateErrors() {
-    if (goalIsImageOnly()) {
-        m_errors->setText(QStringLiteral("No ground-truth pose for this goal image: errors hidden. Follow the guidance and the confidence meter."));
-        return;
-    }
-    if (!m_goalPlane || m_framesShown == 0) {
-        m_errors->setText(QStringLiteral("Pick a goal view to see the errors."));
-        return;
-    }
-    const probe::PoseError e = probe::poseError(m_livePlane, *m_goalPlane);
-    m_lastError = e;
-    const bool reached = probe::reached(e);
-    // The errors are of the frame shown; they count only when it shows the probe's state.
-    const bool frameCurrent = m_shownState && *m_shownState == m_state && !m_renderPending;
-    if (m_errorsHidden) {
-        m_errors->setText(QStringLiteral("Hidden during the assessment."));
-        return;
-    }
-    // Practice: reaching the goal ends a curriculum task's attempt, as it does a free one.
-    if (reached && taskRunning() && frameCurrent) return endTask(curriculum::AttemptEnd::Reached);
-    m_errors->setText(QStringLiteral("Position %1 mm · angle %2°%3")
-                          .arg(e.positionMm, 0, 'f', 1)
-                          .arg(e.angleDeg, 0, 'f', 1)
-                          .arg(reached ? QStringLiteral(" — goal reached!") : QString()));
-    if (reached && m_attempt && frameCurrent) finishAttempt(true);
+    const TrainerController::Errors e = m_c.updateErrors();
+    if (int(m_c.attempts().size()) != m_sessionTable->rowCount()) refreshSessionTable();  // a reached goal ended the attempt
+    if (e.taskReached) return endTask(curriculum::AttemptEnd::Reached);
+    m_errors->setText(QString::fromStdString(e.text));
 }
 
 QString TrainerWindow::errorText() const { return m_errors->text(); }
@@ -462,7 +388,7 @@ QString TrainerWindow::shortcutHelp() {
 }
 
 void TrainerWindow::keyPressEvent(QKeyEvent* event) {
-    if (!m_ctx) return QMainWindow::keyPressEvent(event);
+    if (!m_c.patient()) return QMainWindow::keyPressEvent(event);
     if (replaying()) {  // the probe is the recording's: keys step through it
         if (event->key() == Qt::Key_Right) setReplayMoment(replayMoment() + 1);
         else if (event->key() == Qt::Key_Left) setReplayMoment(replayMoment() - 1);
@@ -496,7 +422,7 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     }
     int dof = 0;
     while (a[size_t(dof)] == 0) ++dof;
-    setStateByInput(probe::applyAction(m_state, a, m_step, m_ctx->limits), dof);
+    setStateByInput(m_c.moved(a), dof);
 }
 
 void TrainerWindow::focusImages() { m_live->setFocus(Qt::OtherFocusReason); }
@@ -508,7 +434,7 @@ void TrainerWindow::showEvent(QShowEvent* event) {
 
 bool TrainerWindow::eventFilter(QObject* watched, QEvent* event) {
     if (event->type() == QEvent::KeyPress && static_cast<QKeyEvent*>(event)->key() == Qt::Key_Escape && qobject_cast<QLineEdit*>(watched)) {
-        if (watched == m_patientEdit) m_patientEdit->setText(QString::fromStdString(m_patientId));  // the edit is dropped
+        if (watched == m_patientEdit) m_patientEdit->setText(QString::fromStdString(m_c.patientId()));  // the edit is dropped
         focusImages();
         return true;
     }

@@ -13,6 +13,7 @@
 #include "probe/probe_state.h"
 #include "progress/progress_db.h"
 #include "rl/policy.h"
+#include "ui/trainer_controller.h"
 #include "curriculum/curriculum.h"
 #include "curriculum/custom_goals.h"
 
@@ -48,21 +49,6 @@ class ReplayBar;
 class SectorView;
 class TaskBar;
 
-// One attempt of a training session: from picking a goal to reaching it (or giving up).
-struct Attempt {
-    QString patient, goal;
-    double seconds = 0;        // time to goal (or until abandoned)
-    double pathMm = 0;         // distance travelled by the transducer
-    int moves = 0;             // probe moves (keys, sliders, autopilot steps)
-    double finalPositionMm = 0, finalAngleDeg = 0;
-    bool reached = false;
-    bool autopilot = false;    // the autopilot moved the probe during the attempt
-};
-
-// A session's attempts as .csv (one row each) or .json ("tee-training-session"), written
-// atomically: a kill mid-write leaves the previous file.
-void writeSessionFile(const QString& path, const std::vector<Attempt>& attempts);
-
 struct RenderedFrame {
     QImage image;
     probe::ImagePlane plane;
@@ -79,14 +65,14 @@ public:
                            QWidget* parent = nullptr);
     ~TrainerWindow() override;
 
-    bool patientReady() const { return m_ctx != nullptr; }
-    const probe::ProbeState& state() const { return m_state; }
+    bool patientReady() const { return m_c.patient() != nullptr; }
+    const probe::ProbeState& state() const { return m_c.state(); }
     void setState(const probe::ProbeState& s);
     // Frames shown so far in the live view (a test hook: each finished render counts).
-    int framesShown() const { return m_framesShown; }
+    int framesShown() const { return m_c.framesShown(); }
     // The live frame shown is of the probe's current state (no render in flight); true
     // without a patient. Errors and the goal check count only then.
-    bool showsCurrentState() const { return !m_ctx || (m_shownState && *m_shownState == m_state && !m_renderPending); }
+    bool showsCurrentState() const { return m_c.showsCurrentState(); }
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
@@ -105,17 +91,17 @@ public:
     // the reason (a dialog in the window) and the current goal stays.
     bool openGoalImage(const QString& path, QString* error = nullptr);
     // A saved goal's entry in the goal menu: its name behind kCustomGoalPrefix.
-    static constexpr const char* kCustomGoalPrefix = "goal:";
+    static constexpr const char* kCustomGoalPrefix = ui::kCustomGoalPrefix;
     static QString customGoalId(const QString& name) { return QString::fromLatin1(kCustomGoalPrefix) + name; }
-    static bool isCustomGoalId(const QString& id) { return id.startsWith(QLatin1String(kCustomGoalPrefix)); }
+    static bool isCustomGoalId(const QString& id) { return ui::isCustomGoalId(id.toStdString()); }
     static QString customGoalName(const QString& id) { return id.mid(int(std::char_traits<char>::length(kCustomGoalPrefix))); }
     QStringList customGoalNames() const;  // in the goal menu now
-    bool goalIsImageOnly() const { return !m_goalImageOnly.empty(); }
+    bool goalIsImageOnly() const { return m_c.goalIsImageOnly(); }
     // Template goals: the goal image shows the view in another (template) patient; the errors
     // are measured against this patient's own pose for the view. "" = this patient's images.
     // The template is generated on a worker thread; its image follows when it is ready.
     void setTemplatePatient(const QString& id);
-    QString templatePatient() const { return QString::fromStdString(m_templateId); }
+    QString templatePatient() const { return QString::fromStdString(m_c.templateId()); }
     void setTeachingOverlay(bool on);
 
     // Loads the guidance policy (a tee-cli train model file). On failure returns false with
@@ -126,7 +112,7 @@ public:
     // The shipped policy (models/crl-ba.teemodel); without it the window says so and runs
     // manual training. Returns whether a policy was loaded. `preread`: that file, already read.
     bool loadShippedPolicy(const rl::ModelFile* preread = nullptr);
-    bool hasPolicy() const { return m_agent != nullptr; }
+    bool hasPolicy() const { return m_c.policy() != nullptr; }
     // "Exact hint": guidance computed from the known goal pose (a teaching aid, not the policy).
     void setExactHint(bool on);
     // How the model guides: the move its critic scores best among holding still and
@@ -135,15 +121,15 @@ public:
     // actor elsewhere; needs a calibrated model, else the search). A loaded model starts with
     // the guidance its calibration chose (models/README.md), else the critic search.
     void setGuidanceMode(eval::GuidanceMode mode);
-    eval::GuidanceMode guidanceMode() const { return m_guideMode; }
+    eval::GuidanceMode guidanceMode() const { return m_c.guidanceMode(); }
     void setAutopilot(bool on);
     // The autopilot stops at the goal or after this many steps (default 300).
-    void setAutopilotStepLimit(int steps) { m_autoLimit = steps; }
+    void setAutopilotStepLimit(int steps) { m_c.setAutopilotStepLimit(steps); }
     bool autopilotRunning() const { return m_autoTimer.isActive(); }
     bool hasGuidance() const;
     std::array<double, probe::kDof> guidance() const;
     // Guidance results computed so far, and whether one is being computed or asked for (test hooks).
-    int guidanceUpdates() const { return m_guidanceUpdates; }
+    int guidanceUpdates() const { return m_c.guidanceUpdates(); }
     bool guidanceBusy() const { return m_guideWatcher.isRunning() || m_guidancePending; }
     // The goal-confidence meter: the band it shows (none without a calibrated policy, or
     // when no policy guidance is shown), whether the policy is called unsure (its calibrated
@@ -154,11 +140,11 @@ public:
     // "Hold still": at the goal, no move clearly better than holding still (eval/trainer_guidance.h).
     bool guidanceHoldStill() const;
     // The policy's last reading shown (its suggestion before the panel's gating), if any.
-    const std::optional<env::PolicyReading>& lastPolicyReading() const { return m_lastReading; }
+    const std::optional<env::PolicyReading>& lastPolicyReading() const { return m_c.lastReading(); }
     QString guidanceMessage() const;
-    bool policyCalibrated() const { return m_confidence.has_value(); }
-    double positionErrorMm() const { return m_lastError.positionMm; }
-    double angleErrorDeg() const { return m_lastError.angleDeg; }
+    bool policyCalibrated() const { return m_c.calibration().has_value(); }
+    double positionErrorMm() const { return m_c.lastError().positionMm; }
+    double angleErrorDeg() const { return m_c.lastError().angleDeg; }
 
     // Patients: a cohort patient by ID, or a patient of one's own from disk (a label map,
     // TotalSegmentator's mask folders or a multilabel map with its class map, and optionally
@@ -175,13 +161,13 @@ public:
     bool panelVisible() const;
     const SectorView* liveView() const { return m_live; }
     const SectorView* goalView() const { return m_goal; }
-    QString patientName() const { return QString::fromStdString(m_patientId); }
+    QString patientName() const { return QString::fromStdString(m_c.patientId()); }
     QString lastError() const { return m_lastError2; }
     // The loaded guidance model's warning (trained on another anatomy version), or "".
     QString policyWarning() const { return m_policyWarning; }
 
     // The session's attempts, and their export as .csv or .json (atomic write).
-    const std::vector<Attempt>& attempts() const { return m_attempts; }
+    const std::vector<Attempt>& attempts() const { return m_c.attempts(); }
     void exportSession(const QString& path) const;
 
     // The 3D anatomy view (a test and benchmark hook).
@@ -197,7 +183,7 @@ public:
     // Moves the damaged database aside (kept, renamed) and opens a fresh one; returns the kept
     // file's name ("" on failure).
     QString startFreshProgressDb();
-    const progress::ProgressDb* progressDb() const { return m_db.get(); }
+    const progress::ProgressDb* progressDb() const { return m_c.progressDb(); }
     // Runs task `index` of the panel's curriculum in the panel's mode: loads its patient (and
     // template), sets the start pose and the goal, and hides what the mode hides. The attempt
     // ends with "this is my view" (Enter), at the time limit, by giving up, or in practice on
@@ -207,8 +193,8 @@ public:
     void giveUpTask();
     bool taskPending() const;   // asked for, its patient still loading
     bool taskRunning() const;
-    bool guidanceHidden() const { return m_guidanceHidden; }
-    bool errorsHidden() const { return m_errorsHidden; }
+    bool guidanceHidden() const { return m_c.guidanceHidden(); }
+    bool errorsHidden() const { return m_c.errorsHidden(); }
     QString taskBarText() const;
     // The last finished task attempt, as stored (id 0 when it could not be saved).
     std::optional<progress::AttemptRecord> lastTaskAttempt() const;
@@ -230,6 +216,9 @@ public:
     // Test hooks: the clock attempts are timed with (seconds), and the time-limit check.
     void setClockForTest(std::function<double()> secondsNow);
     void tickTask();
+
+    // The window's state without its widgets (a test hook: it is what the panels show).
+    const TrainerController& controller() const { return m_c; }
 
     static constexpr int kMinImageSize = 256;  // displayed images render at their screen size, within these
     static constexpr int kMaxImageSize = 512;
@@ -266,22 +255,25 @@ private:
     // Loads in the background; a request made while one runs waits for it (the latest wins).
     void loadPatientAsync(std::string name, LoadFunction load);
     void showError(const QString& title, const QString& message);
-    void finishAttempt(bool reached);
+    void finishAttempt(bool reached);  // the controller's, and the session table
     void refreshGoalAvailability();
     void refreshSessionTable();
     void requestRender();
     void onRenderFinished();
     void updateErrors();
     void syncSliders();
-    void showGuidance(const std::array<double, probe::kDof>& action, const QString& source);
+    // The probe set (clamped, counted, recorded), its sliders and its image following.
+    void applyState(const probe::ProbeState& s, int inputDof);
+    // setState for a trainee's input on one DOF (a key or a slider).
+    void setStateByInput(const probe::ProbeState& s, int dof);
+    // What the guidance panel and the 3D view's arrows show (the controller's shown guidance).
+    void paintGuidance(const PanelGuidance& g);
     void clearGuidance(const QString& message);
     void requestGuidance();
     // A change that alters the guidance (goal, goal source, patient, model, mode, exact hint):
     // a result in flight is dropped, the panel says "computing…" and the guidance is asked anew.
     void invalidateGuidance();
     void onGuidanceFinished();
-    // `reading`: the policy's, whose forecast an "unsure" message quotes (none for the exact hint).
-    void showPipelineGuidance(const eval::ShownGuidance& shown, const QString& source, const env::PolicyReading* reading = nullptr);
     // The autopilot stops, saying why in the status bar.
     void stopAutopilot(const QString& why);
     void focusImages();  // the keyboard focus to the image area (probe keys)
@@ -295,29 +287,14 @@ private:
     void refreshCustomGoalItems();                   // the goal menu's saved goals for this patient
     void selectCustomGoal(const QString& name);      // selectGoal for "goal:NAME"
     QString customGoalsRefusal() const;              // why goals cannot be stored now ("" when they can)
-    bool hasGoal() const { return m_goalState.has_value() || !m_goalImageOnly.empty(); }
-    cv::Mat goalObservation(int side) const;         // the goal image the policy sees (pose or image goals)
     void buildGuidanceControls(QFormLayout* form);
     void buildSessionControls(QFormLayout* form);
     void buildCurriculumPanel();
     void fillTemplateChoices();
-    // The state the goal image shows: the template patient's own pose for the view, or goalPose.
-    probe::ProbeState goalImageState(const std::string& viewId, const probe::ProbeState& goalPose) const;
-    env::PatientContextPtr goalImageContext(const std::string& viewId) const;  // whose image shows the goal
     void showGoalPose(const QString& goalId, const probe::ProbeState& goal);     // a pose goal: attempt, 3D, image, errors
     // Curriculum tasks (trainer_curriculum.cpp).
-    struct RunningTask {
-        curriculum::Curriculum curriculum;
-        int index = 0;
-        bool assessment = false;
-        bool started = false;  // its patient and template are shown
-        double startS = 0;
-        progress::AttemptRecord record;
-        std::optional<std::array<double, probe::kDof>> lastGuidance;
-    };
     void offerFreshProgressDb(const QString& message);
     void endSession();
-    int64_t sessionFor(const curriculum::Curriculum& c, bool assessment);
     void refreshStandings();
     void useCohort(const std::string& name);
     // Loads the patient and template a task or replay needs (those not already shown), and
@@ -328,39 +305,22 @@ private:
     void applyTaskRestrictions();
     void setSessionControlsEnabled(bool on);
     void restoreAfterTask();
-    void recordInput(const probe::ProbeState& before, const probe::ProbeState& after);
-    // setState for a trainee's input on one DOF (a key or a slider).
-    void setStateByInput(const probe::ProbeState& s, int dof);
-    void recordGuidance(const std::optional<std::array<double, probe::kDof>>& g);
     void endTask(curriculum::AttemptEnd end);
-    struct Replay {
-        progress::AttemptRecord record;
-        bool started = false;
-        int index = 0;
-        double playFromS = 0;  // the moment's time when play started
-    };
     void tryBeginReplay();
     void replayTick();
     void chooseReplayAttempt();
     void chooseVideoFile();
     std::string cohortOfCurriculum(const std::string& curriculum, const std::string& patient) const;
 
+    TrainerController m_c;  // the patient, probe, goal, attempts, guidance, task and replay
     std::shared_ptr<const env::PatientBank> m_bank;
-    std::string m_patientId;
-    env::PatientContextPtr m_ctx;
-    probe::ProbeState m_state;
-    probe::ActionScale m_step;
     bool m_overlay = false;
     bool m_renderPending = false;
-    int m_framesShown = 0;
-    std::optional<probe::ImagePlane> m_goalPlane;
-    probe::ImagePlane m_livePlane;
-    std::optional<probe::ProbeState> m_shownState;  // the state of the live frame shown
 
     SectorView* m_live = nullptr;
     SectorView* m_goal = nullptr;
-    std::array<QSlider*, 5> m_sliders{};
-    std::array<QLabel*, 5> m_values{};
+    std::array<QSlider*, probe::kDof> m_sliders{};
+    std::array<QLabel*, probe::kDof> m_values{};
     QComboBox* m_goalBox = nullptr;
     QCheckBox* m_overlayBox = nullptr;
     QLabel* m_errors = nullptr;
@@ -371,44 +331,22 @@ private:
     QFutureWatcher<RenderedFrame> m_renderWatcher;
     QFutureWatcher<RenderedFrame> m_goalWatcher;
 
-    std::shared_ptr<rl::GuidancePolicy> m_agent;
-    std::optional<probe::ProbeState> m_goalState;
-    bool m_exactHint = false;
-    eval::GuidanceMode m_guideMode = eval::GuidanceMode::Search;
     QComboBox* m_guideModeBox = nullptr;
     bool m_guidancePending = false;
-    int m_guidanceUpdates = 0;
-    probe::PoseError m_lastError;
     GuidanceView* m_guidance = nullptr;
     AnatomyView* m_anatomy = nullptr;
     QCheckBox* m_exactHintBox = nullptr;
     QPushButton* m_autopilotButton = nullptr;
     QPushButton* m_recordButton = nullptr;
     QLabel* m_policyLabel = nullptr;
-    QString m_policyWarning;
+    QString m_policyWarning;  // the loaded model's anatomy-version warning ("" when it matches)
     QString m_importNotes;
     QWidget* m_panel = nullptr;
-    QToolButton* m_panelButton = nullptr;  // the loaded model's anatomy-version warning ("" when it matches)
+    QToolButton* m_panelButton = nullptr;
     QTimer m_autoTimer;
-    int m_autoSteps = 0;
-    int m_autoLimit = 300;
-    // A policy reading with the guidance epoch it was asked in and the probe state it read.
-    struct EpochGuidance {
-        rl::GuidancePolicy::Guidance reading;
-        int epoch = 0;
-        probe::ProbeState state;
-        std::shared_ptr<const eval::GuidanceForecast> forecast;  // the forecast the reading's score comes from, if any
-    };
-    std::shared_ptr<const eval::GuidanceForecast> m_forecast;  // the guidance's last forecast (this epoch's)
-    QFutureWatcher<EpochGuidance> m_guideWatcher;
-    std::optional<eval::GoalConfidence> m_confidence;  // the loaded policy's calibration, if it has one
-    eval::TrainerGuidance m_pipeline;                  // what the panel shows for each reading (gating, hold still)
-    int m_guidanceEpoch = 0;                           // bumped by every change that alters the guidance
-    std::optional<env::PolicyReading> m_lastReading;   // the policy's last reading shown
+    QFutureWatcher<GuidanceReading> m_guideWatcher;
 
     QString m_lastError2;
-    std::string m_templateId;
-    env::PatientContextPtr m_templateCtx;
     QFutureWatcher<Loaded> m_templateWatcher;
     std::string m_templateLoading;              // the template patient being generated
     std::optional<QString> m_pendingTemplate;   // chosen while another was loading
@@ -416,42 +354,19 @@ private:
     std::optional<std::pair<std::string, LoadFunction>> m_pendingLoad;
     QLineEdit* m_patientEdit = nullptr;
     QTableWidget* m_sessionTable = nullptr;
-    std::vector<Attempt> m_attempts;
-    std::optional<Attempt> m_attempt;
-    QElapsedTimer m_attemptClock;
-    std::optional<Vec3> m_lastOrigin;
 
     QWidget* m_patientRow = nullptr;
     bool m_policyIsShipped = false;
     CurriculumPanel* m_curriculumPanel = nullptr;
     TaskBar* m_taskBar = nullptr;
-    std::unique_ptr<progress::ProgressDb> m_db;
     QString m_dbPath;
-    int64_t m_sessionId = 0;
-    std::string m_sessionKey;  // trainee, curriculum and mode of m_sessionId
-    std::optional<RunningTask> m_task;
-    std::optional<progress::AttemptRecord> m_lastTaskAttempt;
-    std::vector<std::pair<std::string, progress::AttemptRecord>> m_unsavedAttempts;  // (trainee, attempt) without a database
-    bool m_guidanceHidden = false;
     curriculum::CustomGoals m_customGoals;
     QString m_customGoalsError;  // why the goals file could not be read ("" when it was)
-    cv::Mat m_goalImageOnly;     // an image-only goal's image (grey, its own size); empty otherwise
-    struct GoalObservationCache {
-        env::PatientContextPtr ctx;
-        probe::ProbeState state;
-        int side = 0;
-        cv::Mat image;
-    };
-    mutable GoalObservationCache m_goalObservationCache;  // goalObservation()'s last render
-    bool m_errorsHidden = false;
-    int m_inputDof = -1;  // the DOF of the input being applied (-1: not a trainee's single-DOF input)
     QTimer m_taskTimer;
-    std::optional<Replay> m_replay;
     ReplayBar* m_replayBar = nullptr;
     QTimer m_replayTimer;
     QElapsedTimer m_replayClock;
-    QElapsedTimer m_clockBase;
-    std::function<double()> m_clock;
+    double m_replayPlayFromS = 0;  // the replayed moment's time when play started
 };
 
 } // namespace teesim::ui
