@@ -1,5 +1,6 @@
 add_library(tee_cli_args STATIC cli_args.cpp)
-target_link_libraries(tee_cli_args PUBLIC tee_common PRIVATE tee_warnings)
+find_package(Qt6 6.4 REQUIRED COMPONENTS Core)
+target_link_libraries(tee_cli_args PUBLIC tee_common PRIVATE Qt6::Core tee_warnings)
 target_include_directories(tee_cli_args PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 # tee-cli: one file per subcommand (commands.h); tee_cli.cpp dispatches.

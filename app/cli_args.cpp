@@ -1,5 +1,8 @@
 #include "cli_args.h"
 
+#include <QCommandLineParser>
+#include <QStringList>
+
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -8,32 +11,23 @@
 namespace teesim::app {
 
 Args::Args(const std::vector<std::string>& argv, const std::set<std::string>& options, const std::set<std::string>& flags) {
-    for (size_t i = 0; i < argv.size(); ++i) {
-        const std::string& a = argv[i];
-        if (a.rfind("--", 0) == 0) {
-            std::string key = a.substr(2), value;
-            const auto eq = key.find('=');
-            const bool inlineValue = eq != std::string::npos;
-            if (inlineValue) {
-                value = key.substr(eq + 1);
-                key = key.substr(0, eq);
-            }
-            if (flags.count(key)) {
-                if (inlineValue) throw UsageError("option --" + key + " takes no value");
-                m_flags.insert(key);
-            } else if (options.count(key)) {
-                if (!inlineValue) {
-                    if (i + 1 >= argv.size()) throw UsageError("option --" + key + " needs a value");
-                    value = argv[++i];
-                }
-                m_values[key] = value;
-            } else {
-                throw UsageError("unknown option --" + key);
-            }
-        } else {
-            m_positional.push_back(a);
-        }
+    // Qt's parser, as tee-trainer's: "--key value", "--key=value", "--flag"; "--" ends the options.
+    QCommandLineParser parser;
+    parser.setSingleDashWordOptionMode(QCommandLineParser::ParseAsLongOptions);
+    for (const std::string& o : options) parser.addOption(QCommandLineOption(QString::fromStdString(o), QString(), QStringLiteral("value")));
+    for (const std::string& f : flags) parser.addOption(QCommandLineOption(QString::fromStdString(f)));
+    QStringList list{QStringLiteral("tee-cli")};  // the program's name first, as Qt expects
+    for (const std::string& a : argv) list << QString::fromStdString(a);
+    if (!parser.parse(list)) {
+        const QStringList unknown = parser.unknownOptionNames();
+        if (!unknown.isEmpty()) throw UsageError("unknown option --" + unknown.front().toStdString());
+        throw UsageError(parser.errorText().toStdString());
     }
+    for (const std::string& o : options)
+        if (parser.isSet(QString::fromStdString(o))) m_values[o] = parser.value(QString::fromStdString(o)).toStdString();
+    for (const std::string& f : flags)
+        if (parser.isSet(QString::fromStdString(f))) m_flags.insert(f);
+    for (const QString& p : parser.positionalArguments()) m_positional.push_back(p.toStdString());
 }
 
 std::string Args::get(const std::string& key, const std::string& fallback) const {

@@ -1,6 +1,7 @@
 #pragma once
-// A small command-line parser for tee-cli: "--key value" options and "--flag" switches.
-// Unknown options, missing values and malformed numbers raise teesim::UsageError.
+// tee-cli's command line, read by Qt's parser (QCommandLineParser, as tee-trainer's): "--key value"
+// or "--key=value" options and "--flag" switches, typed and range-checked here. Unknown options,
+// missing values and malformed numbers raise teesim::UsageError.
 
 #include "common/error.h"
 
