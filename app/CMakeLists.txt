@@ -5,7 +5,7 @@ target_include_directories(tee_cli_args PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 # tee-cli: one file per subcommand (commands.h); tee_cli.cpp dispatches.
 add_executable(tee-cli tee_cli.cpp cli_common.cpp cmd_simulate.cpp cmd_plan.cpp cmd_cohort.cpp cmd_train.cpp cmd_eval.cpp
-  cmd_average.cpp cmd_bench.cpp cmd_navigate.cpp cmd_calibrate.cpp cmd_goals.cpp cmd_report.cpp)
+  cmd_average.cpp cmd_bench.cpp cmd_navigate.cpp cmd_calibrate.cpp cmd_goals.cpp cmd_report.cpp cmd_expert.cpp)
 target_link_libraries(tee-cli PRIVATE tee_cli_args tee_usim tee_views tee_rl tee_guidance tee_eval tee_report tee_video tee_warnings)
 
 if(TEE_BUILD_UI)

@@ -118,7 +118,7 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     const cv::Mat goalObs = agent ? ctx->simulator->renderBmode(goalPlane, side, side, 0) : cv::Mat();
     const probe::ActionScale step;
     curriculum::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, probe::kDof> {
-        if (!agent) return curriculum::exactHintAction(s, goal, step);
+        if (!agent) return curriculum::expertAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
         return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;
     };

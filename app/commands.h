@@ -20,6 +20,7 @@ int cmdNavigate(const std::vector<std::string>& argv);
 int cmdCalibrate(const std::vector<std::string>& argv);
 int cmdGoals(const std::vector<std::string>& argv);
 int cmdReport(const std::vector<std::string>& argv);
+int cmdExpert(const std::vector<std::string>& argv);
 
 // Their usage texts (simulate, plan and navigate with "%s" where the patient options go:
 // withPatientOptions in cli_common.h).
@@ -34,5 +35,6 @@ extern const char* const kNavigateUsage;
 extern const char* const kCalibrateUsage;
 extern const char* const kGoalsUsage;
 extern const char* const kReportUsage;
+extern const char* const kExpertUsage;
 
 } // namespace teesim::app

@@ -32,6 +32,7 @@ const char* const kMainUsage =
     "  calibrate  calibrate a policy's goal-confidence meter on the validation split\n"
     "  goals      a goals file of bookmarks at held-out views on a split's patients (eval --goals custom)\n"
     "  report     a trainee's instructor report (PDF) from the trainer's progress database\n"
+    "  expert     the simulator's expert (the exact hint) from every view to every other on a split\n"
     "\n"
     "Run 'tee-cli <command> --help' for the options of a command.\n";
 
@@ -55,7 +56,8 @@ int main(int argc, char** argv) {
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
         {"calibrate", {cmdCalibrate, kCalibrateUsage}},
         {"goals", {cmdGoals, kGoalsUsage}},
-        {"report", {cmdReport, kReportUsage}}};
+        {"report", {cmdReport, kReportUsage}},
+        {"expert", {cmdExpert, kExpertUsage}}};
     auto it = commands.find(args[0]);
     if (it == commands.end()) {
         std::cerr << "tee-cli: unknown command '" << args[0] << "'\n\n" << kMainUsage;

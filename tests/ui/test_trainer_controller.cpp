@@ -203,7 +203,7 @@ private Q_SLOTS:
         c.setExactHint(true);
         const std::optional<ui::PanelGuidance> hint = c.immediateGuidance();
         QVERIFY(hint && hint->kind == ui::PanelGuidance::Kind::Arrows);
-        const auto expected = curriculum::exactHintAction(c.state(), goal, c.step());
+        const auto expected = curriculum::expertAction(c.state(), goal, c.step());
         QVERIFY(hint->action == expected);
         c.setState(goal);
         showFrame(c);
