@@ -85,6 +85,8 @@ const char* const kEvalUsageTemplate =
     "                      episode ending where the probe first reaches the goal, as the trainer's\n"
     "                      autopilot stops there; and \"... stopping at the goal\", the same policy\n"
     "                      ungated with that stop, so the two rows' difference is what the gating costs\n"
+    "  --expert            also a row for the simulator's expert (the trainer's exact hint: it knows the\n"
+    "                      goal's pose and reads no image), the reference for the policies\n"
     "  --baselines FILES   comma-separated per-view baseline models (sac, rl-tee; one per view); each\n"
     "                      kind becomes a row, evaluated on the goals of the views it has models for\n"
     "@cohort\n"
@@ -307,7 +309,7 @@ void addBaselineRows(const app::Args& args, EvalModels& models, std::vector<eval
 int cmdEval(const std::vector<std::string>& argv) {
     std::set<std::string> options = {"model", "baselines", "goals", "episode-length", "out", "cross-views", "goal-file", "guidance"};
     addFlagNames(eval::EvalConfig::fields(), options);
-    const app::Args args(argv, options, {"help", "search", "resume", "as-trainer"});
+    const app::Args args(argv, options, {"help", "search", "resume", "as-trainer", "expert"});
     if (args.has("help")) {
         std::cout << evalUsage();
         return 0;
@@ -324,6 +326,7 @@ int cmdEval(const std::vector<std::string>& argv) {
     if (args.has("model")) addModelRows(args, models, guidances, policies);
     if (args.has("baselines")) addBaselineRows(args, models, policies);
     c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
+    if (args.has("expert")) policies.push_back(eval::expertPolicy(c.env.actionScale));
     policies.push_back(eval::stayStillPolicy());
     policies.push_back(eval::randomPolicy());
     try {

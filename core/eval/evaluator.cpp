@@ -4,6 +4,7 @@
 
 #include "common/atomic_file.h"
 #include "common/digest.h"
+#include "curriculum/expert_path.h"
 #include "common/error.h"
 #include "common/json_diff.h"
 #include "common/thread_pool.h"
@@ -73,6 +74,13 @@ NamedPolicy randomPolicy() {
                 });
             },
             /*blind=*/true, {}};
+}
+
+NamedPolicy expertPolicy(const probe::ActionScale& step) {
+    NamedPolicy p{"expert (exact hint)", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, probe::kDof>{}; }); },
+                  /*blind=*/true, {}};
+    p.withPose = [step](const probe::ProbeState& s, const probe::ProbeState& goal) { return curriculum::expertAction(s, goal, step); };
+    return p;
 }
 
 namespace {
@@ -437,8 +445,9 @@ private:
         EpisodeRecord rec = started(p, j, *e, r);
         const NamedPolicy::StatePolicyFn withState = P[p].makeWithState ? P[p].makeWithState(C.seed * 31 + uint64_t(j), jobs[j].view) : nullptr;
         while (!r.truncated && !(P[p].stopAtGoal && r.reached)) {
-            r = e->step(withState ? withState(e->context(), r.observation.state, e->goalPlane(), r.observation.image, e->goalImage())
-                                  : act(r.observation.image, e->goalImage()));
+            r = e->step(P[p].withPose ? P[p].withPose(r.observation.state, jobs[j].spec.goal)
+                        : withState   ? withState(e->context(), r.observation.state, e->goalPlane(), r.observation.image, e->goalImage())
+                                      : act(r.observation.image, e->goalImage()));
             noteReached(rec, r);
         }
         finish(p, j, rec, r, e->goalImage());

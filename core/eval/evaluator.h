@@ -73,6 +73,10 @@ struct NamedPolicy {
     // The trainer's autopilot: the episode ends where it first reaches the goal (the probe
     // stops there), instead of running to the step limit.
     bool stopAtGoal = false;
+    // Optional, in place of make()'s policy: one that knows the probe's state and the goal's pose
+    // (the simulator's expert; it reads no image, so it is blind). make() still says which views
+    // it covers.
+    std::function<std::array<double, probe::kDof>(const probe::ProbeState& state, const probe::ProbeState& goalPose)> withPose;
 };
 
 struct EvalConfig {
@@ -167,5 +171,8 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
 // The two trivial policies.
 NamedPolicy stayStillPolicy();
 NamedPolicy randomPolicy();
+// The simulator's expert (curriculum::expertAction, the trainer's exact hint) on the episodes:
+// the reference a policy that sees only images is measured against.
+NamedPolicy expertPolicy(const probe::ActionScale& step);
 
 } // namespace teesim::eval

@@ -4,6 +4,7 @@
 
 #include "anatomy/cohort.h"
 #include "curriculum/expert_path.h"
+#include "eval/evaluator.h"
 #include "eval/expert_table.h"
 
 #include <QtTest/QtTest>
@@ -71,6 +72,28 @@ private Q_SLOTS:
         // The same episodes, the same digest; others, another.
         QCOMPARE(eval::runExpertTable(*m_bank, {"P006"}, {"me_4ch", "me_2ch", "tg_mid_sax"}, 1000, 2).digest, t.digest);
         QVERIFY(eval::runExpertTable(*m_bank, {"P006"}, {"me_4ch", "me_2ch"}, 1000, 1).digest != t.digest);
+    }
+
+    // The expert as an evaluation row: on the protocol's episodes (starts perturbed around the
+    // training start views) it reaches every goal, where staying still reaches none.
+    void theExpertRowReachesEveryGoal() {
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 2;
+        c.goalTypes = {"patient", "5ch"};
+        const eval::EvalResult r = eval::evaluate(c, {eval::expertPolicy(c.env.actionScale), eval::stayStillPolicy()});
+        int expert = 0, still = 0;
+        for (const auto& e : r.episodes) {
+            if (e.policy == "expert (exact hint)") {
+                ++expert;
+                QVERIFY2(e.everReached(), qPrintable(QString::fromStdString(e.view + " from " + e.startView)));
+            } else {
+                still += e.reached;
+            }
+        }
+        QVERIFY(expert >= 8);
+        QVERIFY(still < expert);
+        QVERIFY(r.markdown().find("expert (exact hint)") != std::string::npos);
     }
 };
 
