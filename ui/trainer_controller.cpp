@@ -217,7 +217,7 @@ std::optional<PanelGuidance> TrainerController::immediateGuidance() {
         hold.kind = eval::ShownKind::HoldStill;
         g = panelFor(hold, "exact hint", nullptr);
     } else {
-        g = {PanelGuidance::Kind::Arrows, curriculum::exactHintAction(m_state, *m_goalState, m_step), "exact hint", std::nullopt};
+        g = {PanelGuidance::Kind::Arrows, curriculum::expertAction(m_state, *m_goalState, m_step), "exact hint", std::nullopt};
     }
     show(g);
     ++m_guidanceUpdates;

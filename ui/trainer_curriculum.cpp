@@ -422,7 +422,7 @@ std::vector<video::VideoFrame> replayFrames(const progress::AttemptRecord& r, do
 std::vector<video::VideoFrame> autopilotFrames(const TrainerController& c, const probe::ProbeState& goalPose) {
     const env::PatientContextPtr ctx = c.patient();
     const probe::ActionScale step = c.step();
-    curriculum::Guide guide = [step, goalPose](const probe::ProbeState& s) { return curriculum::exactHintAction(s, goalPose, step); };
+    curriculum::Guide guide = [step, goalPose](const probe::ProbeState& s) { return curriculum::expertAction(s, goalPose, step); };
     const bool byPolicy = c.policy() && !c.exactHint();
     if (byPolicy) {
         const int side = c.policy()->config().observationSize;
