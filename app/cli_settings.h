@@ -38,13 +38,17 @@ void applyFlags(const Args& args, const settings::Table<C>& table, C& c) {
                 } else if constexpr (std::is_same_v<T, bool>) {
                     throw UsageError(std::string("option --") + f.flag + " is a switch");
                 } else {
-                    // The error names the flag and the JSON key it sets, and the range.
+                    // Parsed once, as the field's kind of number; out of range the error names the
+                    // flag, the JSON key it sets and the range.
                     constexpr bool integer = !std::is_same_v<T, double>;
-                    const double v = integer ? double(args.getInt(f.flag, 0, LONG_MIN, LONG_MAX)) : args.getDouble(f.flag, 0);
-                    if (!f.range.contains(v))
-                        throw UsageError(std::string("option --") + f.flag + " (" + f.key + "): " + args.get(f.flag) + " is outside " +
-                                         f.range.text(integer));
-                    c.*m = integer ? T(args.getInt(f.flag, 0, LONG_MIN, LONG_MAX)) : T(v);
+                    auto checked = [&](auto v) {
+                        if (!f.range.contains(double(v)))
+                            throw UsageError(std::string("option --") + f.flag + " (" + f.key + "): " + args.get(f.flag) +
+                                             " is outside " + f.range.text(integer));
+                        return T(v);
+                    };
+                    if constexpr (integer) c.*m = checked(args.getInt(f.flag, 0, LONG_MIN, LONG_MAX));
+                    else c.*m = checked(args.getDouble(f.flag, 0));
                 }
             },
             f.member);

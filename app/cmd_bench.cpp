@@ -4,6 +4,7 @@
 
 #include "cli_args.h"
 #include "cli_common.h"
+#include "cli_settings.h"
 #include "common/error.h"
 #include "common/json_util.h"
 #include "anatomy/cohort.h"
@@ -80,6 +81,8 @@ int benchTraining(const app::Args& args) {
     const double seconds = args.getDouble("seconds", 120.0);
     if (!(seconds > 0 && seconds <= 3600)) throw UsageError("--seconds must be in (0, 3600]");
     rl::TrainConfig c;
+    // bench's own options, not train's declared flags: its --patients (2..653, default 8) and
+    // --threads (the learner's) mean other things than train's.
     c.maxPatients = int(args.getInt("patients", 8, 2, 653));
     c.updatesPerStep = args.getDouble("updates-per-step", 0.1);
     c.learnerThreads = int(args.getInt("threads", c.learnerThreads, 1, 64));
@@ -123,7 +126,7 @@ int cmdBench(const std::vector<std::string>& argv) {
     const double seconds = args.getDouble("seconds", 3.0);
     if (!(seconds > 0 && seconds <= 600)) throw UsageError("--seconds must be in (0, 600]");
     usim::SimulatorConfig simConfig;  // the image benchmark's
-    simConfig.sector.polarGrid = args.get("polar-grid", simConfig.sector.polarGrid);
+    applyFlags(args, usim::SectorConfig::fields(), simConfig.sector);  // --polar-grid
     try {
         simConfig.validate();
     } catch (const Error& e) {

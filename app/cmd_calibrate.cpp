@@ -4,6 +4,7 @@
 
 #include "cli_args.h"
 #include "cli_common.h"
+#include "cli_settings.h"
 #include "common/error.h"
 #include "common/json_util.h"
 #include "guidance/calibration_fit.h"
@@ -29,6 +30,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -37,7 +39,7 @@ namespace teesim::app {
 
 using namespace guidance;  // the model's rows and calibration (core/guidance)
 
-const char* const kCalibrateUsage =
+const char* const kCalibrateUsageTemplate =
     "usage: tee-cli calibrate --model PATH [--out PATH] [options]\n"
     "\n"
     "Calibrates the trainer's goal-confidence meter for a guidance policy: on the validation\n"
@@ -63,33 +65,37 @@ const char* const kCalibrateUsage =
     "options:\n"
     "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
     "  --out PATH          where to write the calibrated model [the model itself]\n"
-    "  --cohort NAME       default or laa [default]\n"
-    "  --split NAME        train, val or test [val]\n"
-    "  --patients N        the first N patients of the split (0: all) [24]\n"
-    "  --samples N         observations per patient and view [16]\n"
+    "@cohort\n"
+    "@split\n"
+    "@patients\n"
+    "@samples\n"
     "  --guidance-runs N   episodes per patient and goal for the choice of the default guidance;\n"
     "                      0 keeps the model's recorded choice [1]\n"
     "  --starts-csv PATH   also write the view-to-view starts the unsure rule is fitted on (one row\n"
     "                      each: the critic's scores, the forecast's, whether the actor reached)\n"
     "  --threads N         episodes in parallel [2]\n"
-    "  --seed N            [7]\n";
+    "@seed\n";
+
+std::string calibrateUsage() {
+    static const std::string usage = withDeclaredOptions(kCalibrateUsageTemplate, [](const std::string& flag) {
+        return usageLineOf(eval::CalibrationConfig::fields(), flag, eval::CalibrationConfig{});
+    });
+    return usage;
+}
 
 
 int cmdCalibrate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"model", "out", "cohort", "split", "patients", "samples", "guidance-runs", "threads", "seed", "starts-csv"},
-                         {"help"});
+    std::set<std::string> options = {"model", "out", "guidance-runs", "threads", "starts-csv"};
+    addFlagNames(eval::CalibrationConfig::fields(), options);
+    const app::Args args(argv, options, {"help"});
     if (args.has("help")) {
-        std::cout << kCalibrateUsage;
+        std::cout << calibrateUsage();
         return 0;
     }
     if (!args.positional().empty()) throw UsageError("unexpected argument '" + args.positional().front() + "'");
     if (!args.has("model")) throw UsageError("calibrate needs --model MODEL");
     eval::CalibrationConfig c;
-    c.cohort = args.get("cohort", c.cohort);
-    c.split = args.get("split", c.split);
-    c.maxPatients = int(args.getInt("patients", c.maxPatients, 0, 100000));
-    c.samplesPerGoal = int(args.getInt("samples", c.samplesPerGoal, 1, 100000));
-    c.seed = uint64_t(args.getInt("seed", long(c.seed), 0, 1L << 62));
+    applyFlags(args, eval::CalibrationConfig::fields(), c);
     const int guidanceRuns = int(args.getInt("guidance-runs", 1, 0, 1000));
     const int threads = int(args.getInt("threads", 2, 1, 64));
     try {

@@ -43,7 +43,6 @@
 #include <map>
 #include <mutex>
 #include <optional>
-#include <sstream>
 
 namespace fs = std::filesystem;
 
@@ -91,18 +90,13 @@ const char* const kEvalUsageTemplate =
     "@split\n"
     "@patients\n"
     "@runs\n"
-    "  --goals LIST        comma-separated: patient, 5ch, template, laa, cross, custom\n"
-    "                      [patient,5ch,template; laa for --cohort laa]\n"
+    "@goals\n"
     "                      cross: view to view, from near one view (+-2 mm / +-3 deg) to another view of\n"
     "                      the same patient, every ordered pair, ME 5CH as a goal only; a table per pair\n"
     "  --cross-views LIST  the views cross goals pair up [the model's training start views, else\n"
     "                      me_4ch,me_2ch,me_lax,me_av_sax]\n"
     "@cross-steps\n"
-    "  --goal-file PATH    the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
-    "                      (~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
-    "                      own patient, episodes from starts around it; image-only goals are listed, not run;\n"
-    "                      bookmarks at library views (tee-cli goals) are tabled per view, the goal's name\n"
-    "                      in episodes.csv's start_view\n"
+    "@goal-file\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
     "@threads\n"
     "@seed\n";
@@ -123,16 +117,11 @@ eval::EvalConfig evalConfigOf(const app::Args& args) {
     applyFlags(args, eval::EvalConfig::fields(), c);
     anatomy::Cohort::byName(c.cohort);
     anatomy::parseSplit(c.split);
-    if (c.cohort == "laa") c.goalTypes = {"laa"};
-    if (args.has("goals")) {
-        c.goalTypes.clear();
-        std::stringstream ss(args.get("goals"));
-        std::string g;
-        while (std::getline(ss, g, ',')) c.goalTypes.push_back(g);
-    }
-    c.goalFile = args.get("goal-file", "");
+    if (c.cohort == "laa" && !args.has("goals")) c.goalTypes = {"laa"};
     if (!c.goalFile.empty() && !std::count(c.goalTypes.begin(), c.goalTypes.end(), "custom"))
         throw UsageError("--goal-file is for --goals custom");
+    // --cross-views by hand: its names become view ids, and its default is the model's (its usage
+    // line is written out in the usage text).
     if (args.has("cross-views")) {
         c.crossViews.clear();
         const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
@@ -305,7 +294,7 @@ void addBaselineRows(const app::Args& args, EvalModels& models, std::vector<eval
 } // namespace
 
 int cmdEval(const std::vector<std::string>& argv) {
-    std::set<std::string> options = {"model", "baselines", "goals", "episode-length", "out", "cross-views", "goal-file", "guidance"};
+    std::set<std::string> options = {"model", "baselines", "episode-length", "out", "cross-views", "guidance"};
     addFlagNames(eval::EvalConfig::fields(), options);
     const app::Args args(argv, options, {"help", "search", "resume", "as-trainer"});
     if (args.has("help")) {
@@ -323,7 +312,9 @@ int cmdEval(const std::vector<std::string>& argv) {
     const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
     if (args.has("model")) addModelRows(args, models, guidances, policies);
     if (args.has("baselines")) addBaselineRows(args, models, policies);
-    c.env.episodeLength = int(args.getInt("episode-length", c.env.episodeLength, 1, 100000));
+    // The environment's --episode-length (of its flags the one eval takes), over the models' own
+    // episode length; its usage line is written out (its default is the model's).
+    applyFlags(args, env::EnvConfig::fields(), c.env);
     policies.push_back(eval::stayStillPolicy());
     policies.push_back(eval::randomPolicy());
     try {

@@ -80,7 +80,7 @@ const char* const kTrainUsageTail =
 std::string declaredOptionLine(const std::string& flag) {
     const rl::TrainConfig defaults;
     std::string line = usageLineOf(rl::TrainConfig::fields(), flag, defaults);
-    if (line.empty()) line = usageLineOf(rl::envFields(), flag, defaults.env);
+    if (line.empty()) line = usageLineOf(env::EnvConfig::fields(), flag, defaults.env);
     if (line.empty()) line = usageLineOf(rl::AgentConfig::fields(), flag, defaults.crl);
     return line;
 }
@@ -140,7 +140,7 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
         }
     }
     applyFlags(args, rl::TrainConfig::fields(), c);
-    applyFlags(args, rl::envFields(), c.env);
+    applyFlags(args, env::EnvConfig::fields(), c.env);
     applyFlags(args, rl::AgentConfig::fields(), c.crl);
     anatomy::Cohort::byName(c.cohort);
     anatomy::parseSplit(c.split);
@@ -153,7 +153,7 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
 int cmdTrain(const std::vector<std::string>& argv) {
     std::set<std::string> options = {"preset", "init", "out", "resume", "world-size", "rank", "master", "master-port-file", "dist-timeout"};
     addFlagNames(rl::TrainConfig::fields(), options);
-    addFlagNames(rl::envFields(), options);
+    addFlagNames(env::EnvConfig::fields(), options);
     addFlagNames(rl::AgentConfig::fields(), options);
     const app::Args args(argv, options, {"help", "refill-replay"});
     if (args.has("help")) {

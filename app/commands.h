@@ -31,7 +31,7 @@ std::string evalUsage();  // with the declared options
 extern const char* const kAverageUsage;
 extern const char* const kBenchUsage;
 extern const char* const kNavigateUsage;
-extern const char* const kCalibrateUsage;
+std::string calibrateUsage();  // with the declared options
 extern const char* const kGoalsUsage;
 extern const char* const kReportUsage;
 

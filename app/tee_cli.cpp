@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
-        {"calibrate", {cmdCalibrate, kCalibrateUsage}},
+        {"calibrate", {cmdCalibrate, calibrateUsage()}},
         {"goals", {cmdGoals, kGoalsUsage}},
         {"report", {cmdReport, kReportUsage}}};
     auto it = commands.find(args[0]);

@@ -38,6 +38,8 @@ inline Range above(double lo) { return {lo, std::numeric_limits<double>::infinit
 inline Range between(double lo, double hi) { return {lo, hi, false, false}; }
 inline Range aboveUpTo(double lo, double hi) { return {lo, hi, true, false}; }
 inline Range strictlyBetween(double lo, double hi) { return {lo, hi, true, true}; }
+// Any number but an infinity (a threshold, a score).
+inline Range finite() { return {-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), true, true}; }
 
 static_assert(std::is_same_v<size_t, uint64_t>, "a size_t setting needs its own alternative on this platform");
 
@@ -56,6 +58,7 @@ struct Field {
     const char* defaultText = nullptr;  // the usage's "[...]" where the value alone would mislead ("all" for 0)
     bool resumable = false;       // a resumed run may change it (it changes nothing in the training)
     bool omitWhenDefault = false; // written only when it differs from the default (older files read as before)
+    bool required = false;        // a JSON object without it is refused (else an absent field keeps its default)
 };
 template <class C>
 using Table = std::vector<Field<C>>;
@@ -127,13 +130,14 @@ void write(const C& c, const Table<C>& table, Json& j, const C& defaults = C{}) 
     }
 }
 
-// The fields present in `j` into `c` (an absent field keeps c's value): types and ranges
-// checked, errors naming `context` and the JSON key.
+// The fields present in `j` into `c` (an absent field keeps c's value; an absent required one is
+// refused): types checked, errors naming `context` and the JSON key. The ranges are validate's:
+// a reader reads, then validates what it read.
 template <class C>
 void read(C& c, const Table<C>& table, const Json& j, const std::string& context) {
     for (const auto& f : table) {
+        if (f.required && !(j.is_object() && j.contains(f.key))) throwFieldError(context, f.key, "is missing");
         std::visit([&](auto m) { optionalField(j, f.key, c.*m, context); }, f.member);
-        checkRange(c, f, context);
     }
 }
 
@@ -159,7 +163,7 @@ inline std::string Range::text(bool integer) const {
     }
     if (std::isfinite(lo)) return (loOpen ? "> " : ">= ") + num(lo);
     if (std::isfinite(hi)) return (hiOpen ? "< " : "<= ") + num(hi);
-    return "any value";
+    return loOpen && hiOpen ? "any finite value" : "any value";
 }
 
 } // namespace teesim::settings

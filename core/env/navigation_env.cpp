@@ -10,34 +10,6 @@
 
 namespace teesim::env {
 
-void EnvConfig::validate() const {
-    if (observationSize < 64 || observationSize > 512) throw Error("EnvConfig: field 'observationSize' must be in 64..512");
-    if (episodeLength < 1) throw Error("EnvConfig: field 'episodeLength' must be >= 1");
-    if (startViews.empty()) throw Error("EnvConfig: field 'startViews' must name at least one view");
-    for (const auto& p : {startPerturbation.toArray(), goalPerturbation.toArray()})
-        for (double x : p)
-            if (!(x >= 0)) throw Error("EnvConfig: perturbation half-widths must be >= 0");
-    actionScale.validate();
-    if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
-    for (const auto& [name, share] : {std::pair{"crossViewGoalShare", crossViewGoalShare}, std::pair{"randomGoalShare", randomGoalShare},
-                                      std::pair{"randomStartShare", randomStartShare}, std::pair{"extraStartShare", extraStartShare}})
-        if (!(share >= 0 && share <= 1)) throw Error(std::string("EnvConfig: field '") + name + "' must be in [0, 1]");
-    if (crossViewGoalShare + randomGoalShare > 1 + 1e-12)
-        throw Error("EnvConfig: fields 'crossViewGoalShare' + 'randomGoalShare' must be at most 1");
-    if (crossViewGoalShare > 0 && allStartViews().size() < 2)
-        throw Error("EnvConfig: field 'crossViewGoalShare' needs two start views or more");
-    if (extraStartShare > 0 && extraStartViews.empty()) throw Error("EnvConfig: field 'extraStartShare' needs extraStartViews");
-    std::set<std::string> seen(startViews.begin(), startViews.end());
-    for (const auto& v : extraStartViews)
-        if (!seen.insert(v).second) throw Error("EnvConfig: field 'extraStartViews' names '" + v + "' twice or as a start view too");
-}
-
-std::vector<std::string> EnvConfig::allStartViews() const {
-    std::vector<std::string> all = startViews;
-    all.insert(all.end(), extraStartViews.begin(), extraStartViews.end());
-    return all;
-}
-
 namespace {
 
 // Held out of training goals: a random goal this close to ME 5CH is redrawn.

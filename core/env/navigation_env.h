@@ -7,6 +7,7 @@
 // goal. Observations are square B-mode images of observationSize pixels.
 
 #include "common/rng.h"
+#include "common/settings.h"
 #include "env/patient_bank.h"
 #include "probe/kinematics.h"
 
@@ -79,7 +80,13 @@ struct EnvConfig {
     bool twinImages = false;
     double successPositionMm = probe::kReachedPositionMm;  // "reached" thresholds, reported in StepResult
     double successAngleDeg = probe::kReachedAngleDeg;
-    void validate() const;
+    // The table's ranges and the rules between fields; errors name `context` and the JSON key (a
+    // run config's "env" object).
+    void validate(const std::string& context = "EnvConfig") const;
+    // The fields of a run config's "env" object, declared once (common/settings.h), but the three
+    // per-DOF arrays (start_perturbation, goal_perturbation, action_scale: five numbers each,
+    // which rl::TrainConfig reads and writes) and observationSize (the agent's observation_size).
+    static const settings::Table<EnvConfig>& fields();
 };
 
 struct Observation {

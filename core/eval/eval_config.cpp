@@ -18,12 +18,19 @@ const settings::Table<EvalConfig>& EvalConfig::fields() {
         {"split", &C::split, any(), "", "train, val or test", "split", "NAME"},
         {"patients", &C::maxPatients, between(0, kMaxPatients), "patients", "the first N patients of the split", "patients", "N", "all"},
         {"runs", &C::runs, between(1, kMaxRuns), "episodes", "episodes per patient and goal", "runs", "N"},
-        {"goals", &C::goalTypes, any(), "", "goal types (patient, 5ch, template, laa, cross, custom)"},
+        {"goals", &C::goalTypes, any(), "", "comma-separated: patient, 5ch, template, laa, cross, custom", "goals", "LIST",
+         "patient,5ch,template; laa for --cohort laa"},
         {"cross_views", &C::crossViews, any(), "", "the views view-to-view goals pair up"},
         {"cross_goal_only", &C::crossGoalOnly, any(), "", "views that are view-to-view goals only, never starts"},
         {"cross_steps", &C::crossSteps, between(1, kMaxSteps), "steps", "steps per cross episode", "cross-steps", "N"},
         {"template_patient", &C::templatePatient, any(), "", "the template goals' patient (\"\": the first validation patient)"},
-        {"goal_file", &C::goalFile, any(), "", "the goals file of --goals custom"},
+        {"goal_file", &C::goalFile, any(), "",
+         "the goals for --goals custom: a goals file of the trainer's \"Save as goal\"\n"
+         "(~/.local/share/tee-trainer/goals/goals.json); goals with a pose, each on its\n"
+         "own patient, episodes from starts around it; image-only goals are listed, not run;\n"
+         "bookmarks at library views (tee-cli goals) are tabled per view, the goal's name\n"
+         "in episodes.csv's start_view",
+         "goal-file", "PATH", ""},
         {"threads", &C::threads, between(1, kMaxThreads), "threads", "episodes in parallel", "threads", "N", nullptr, /*resumable=*/true},
         {"seed", &C::seed, between(0, double(int64_t(1) << 62)), "", "the episodes' seed (the same episodes for every policy)", "seed", "N"},
     };
@@ -39,7 +46,7 @@ void EvalConfig::validate() const {
     if (std::count(goalTypes.begin(), goalTypes.end(), "custom") && goalFile.empty())
         throw Error("EvalConfig: goal type 'custom' needs a goals file (--goal-file)");
     if (std::count(goalTypes.begin(), goalTypes.end(), "cross") && crossViews.size() < 2)
-        throw Error("EvalConfig: field 'crossViews' needs two views or more for view-to-view goals");
+        throw Error("EvalConfig: field 'cross_views' needs two views or more for view-to-view goals");
     for (double x : crossStartPerturbation)
         if (!(x >= 0)) throw Error("EvalConfig: field 'crossStartPerturbation' must be >= 0");
     env.validate();

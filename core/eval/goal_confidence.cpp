@@ -116,9 +116,27 @@ std::string UnsureRule::summary() const {
     return buf;
 }
 
+const settings::Table<UnsureRule>& UnsureRule::fields() {
+    using settings::atLeast, settings::between;
+    using C = UnsureRule;
+    static const settings::Table<C> table = {
+        {.key = "threshold", .member = &C::threshold, .range = settings::finite(), .unit = "",
+         .help = "unsure when the feature is below this", .required = true},
+        {"reached_starts", &C::reachedStarts, atLeast(0), "episodes", "validation episodes the actor went on to reach"},
+        {"missed_starts", &C::missedStarts, atLeast(0), "episodes", "validation episodes the actor did not reach"},
+        {"reached_unsure_share", &C::reachedUnsureShare, between(0, 1), "", "share of the reached episodes' starts called unsure"},
+        {"missed_unsure_share", &C::missedUnsureShare, between(0, 1), "", "share of the missed episodes' starts called unsure"},
+    };
+    return table;
+}
+
+void UnsureRule::validate(const std::string& context) const { settings::validate(*this, fields(), context); }
+
+// The feature (a key) and the pose check's figures (an object, absent where not measured) are
+// written beside the table: neither is a plain number or string.
 Json UnsureRule::toJson() const {
-    Json j = {{"feature", unsureFeatureKey(feature)}, {"threshold", threshold}, {"reached_starts", reachedStarts},
-              {"missed_starts", missedStarts}, {"reached_unsure_share", reachedUnsureShare}, {"missed_unsure_share", missedUnsureShare}};
+    Json j = {{"feature", unsureFeatureKey(feature)}};
+    settings::write(*this, fields(), j);
     if (!std::isnan(poseCheckReachedUnsureShare))
         j["pose_check"] = {{"reached_unsure_share", poseCheckReachedUnsureShare}, {"missed_unsure_share", poseCheckMissedUnsureShare}};
     return j;
@@ -128,12 +146,8 @@ UnsureRule UnsureRule::fromJson(const Json& j, const std::string& ctx) {
     if (!j.is_object()) throw Error(ctx + ": the unsure rule must be an object");
     UnsureRule r;
     r.feature = unsureFeatureFromKey(requireField<std::string>(j, "feature", ctx), ctx + ": feature");
-    r.threshold = requireField<double>(j, "threshold", ctx);
-    if (!std::isfinite(r.threshold)) throwFieldError(ctx, "threshold", "must be finite");
-    optionalField(j, "reached_starts", r.reachedStarts, ctx);
-    optionalField(j, "missed_starts", r.missedStarts, ctx);
-    optionalField(j, "reached_unsure_share", r.reachedUnsureShare, ctx);
-    optionalField(j, "missed_unsure_share", r.missedUnsureShare, ctx);
+    settings::read(r, fields(), j, ctx);
+    r.validate(ctx);
     if (j.contains("pose_check")) {
         r.poseCheckReachedUnsureShare = requireField<double>(j["pose_check"], "reached_unsure_share", ctx + ": pose_check");
         r.poseCheckMissedUnsureShare = requireField<double>(j["pose_check"], "missed_unsure_share", ctx + ": pose_check");
@@ -212,13 +226,43 @@ std::string GoalConfidence::markdown() const {
     return out;
 }
 
+const settings::Table<GoalConfidence>& GoalConfidence::fields() {
+    using settings::atLeast, settings::any, settings::finite;
+    using C = GoalConfidence;
+    static const settings::Table<C> table = {
+        {.key = "closer_score", .member = &C::closerScore, .range = finite(), .unit = "",
+         .help = "goal score from which the meter says closer", .required = true},
+        {.key = "at_goal_score", .member = &C::atGoalScore, .range = finite(), .unit = "",
+         .help = "goal score from which the meter says at the goal", .required = true},
+        {.key = "unsure_score", .member = &C::unsureScore, .range = finite(), .unit = "",
+         .help = "goal score below which the critic is unsure (the quantile rule)", .required = true},
+        {"cohort", &C::cohort, any(), "", "the cohort calibrated on"},
+        {"split", &C::split, any(), "", "the split calibrated on"},
+        {"patients", &C::patients, atLeast(0), "patients", "patients calibrated on"},
+        {"samples", &C::samples, atLeast(0), "observations", "observations scored"},
+        {"seed", &C::seed, any(), "", "the calibration's seed"},
+    };
+    return table;
+}
+
+void GoalConfidence::validate(const std::string& context) const {
+    settings::validate(*this, fields(), context);
+    if (closerScore > atGoalScore) throwFieldError(context, "closer_score", "must not exceed at_goal_score");
+    for (const auto& row : confusion)
+        for (int n : row)
+            if (n < 0) throwFieldError(context, "confusion", "counts must be >= 0");
+    if (unsureRule) unsureRule->validate(context + ": unsure_rule");
+}
+
+// Beside the table: the bands' definitions (constants of this build, recorded for the reader),
+// the confusion matrix (3 x 3 counts) and the unsure rule (an object of its own, absent for a
+// model calibrated before it).
 Json GoalConfidence::toJson() const {
     Json c = Json::array();
     for (const auto& row : confusion) c.push_back(row);
-    Json j = {{"closer_score", closerScore}, {"at_goal_score", atGoalScore}, {"unsure_score", unsureScore},
-            {"closer_position_mm", kCloserPositionMm}, {"closer_angle_deg", kCloserAngleDeg},
-            {"at_goal_position_mm", probe::kReachedPositionMm}, {"at_goal_angle_deg", probe::kReachedAngleDeg},
-            {"cohort", cohort}, {"split", split}, {"patients", patients}, {"samples", samples}, {"seed", seed}, {"confusion", c}};
+    Json j = {{"closer_position_mm", kCloserPositionMm}, {"closer_angle_deg", kCloserAngleDeg},
+              {"at_goal_position_mm", probe::kReachedPositionMm}, {"at_goal_angle_deg", probe::kReachedAngleDeg}, {"confusion", c}};
+    settings::write(*this, fields(), j);
     if (unsureRule) j["unsure_rule"] = unsureRule->toJson();
     return j;
 }
@@ -226,39 +270,43 @@ Json GoalConfidence::toJson() const {
 GoalConfidence GoalConfidence::fromJson(const Json& j, const std::string& ctx) {
     if (!j.is_object()) throw Error(ctx + ": the goal-confidence calibration must be an object");
     GoalConfidence g;
-    g.closerScore = requireField<double>(j, "closer_score", ctx);
-    g.atGoalScore = requireField<double>(j, "at_goal_score", ctx);
-    g.unsureScore = requireField<double>(j, "unsure_score", ctx);
-    for (double v : {g.closerScore, g.atGoalScore, g.unsureScore})
-        if (!std::isfinite(v)) throw Error(ctx + ": the goal-confidence thresholds must be finite");
-    if (g.closerScore > g.atGoalScore) throwFieldError(ctx, "closer_score", "must not exceed at_goal_score");
-    optionalField(j, "cohort", g.cohort, ctx);
-    optionalField(j, "split", g.split, ctx);
-    optionalField(j, "patients", g.patients, ctx);
-    optionalField(j, "samples", g.samples, ctx);
-    optionalField(j, "seed", g.seed, ctx);
+    settings::read(g, fields(), j, ctx);
     if (j.contains("unsure_rule")) g.unsureRule = UnsureRule::fromJson(j["unsure_rule"], ctx + ": unsure_rule");
     if (j.contains("confusion")) {
         const auto rows = requireField<std::vector<std::vector<int>>>(j, "confusion", ctx);
         if (rows.size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");
         for (size_t t = 0; t < 3; ++t) {
             if (rows[t].size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");
-            for (size_t p = 0; p < 3; ++p) {
-                if (rows[t][p] < 0) throwFieldError(ctx, "confusion", "counts must be >= 0");
-                g.confusion[t][p] = rows[t][p];
-            }
+            std::copy(rows[t].begin(), rows[t].end(), g.confusion[t].begin());
         }
     }
+    g.validate(ctx);
     return g;
+}
+
+const settings::Table<CalibrationConfig>& CalibrationConfig::fields() {
+    using settings::between, settings::atLeast, settings::any;
+    using C = CalibrationConfig;
+    constexpr double kMaxPatients = 100000, kMaxSamples = 100000, kMinObservationPx = 16;
+    static const settings::Table<C> table = {
+        {"cohort", &C::cohort, any(), "", "default or laa", "cohort", "NAME"},
+        {"split", &C::split, any(), "", "train, val or test", "split", "NAME"},
+        {"max_patients", &C::maxPatients, between(0, kMaxPatients), "patients", "the first N patients of the split (0: all)", "patients", "N"},
+        {"samples_per_goal", &C::samplesPerGoal, between(1, kMaxSamples), "observations", "observations per patient and view", "samples",
+         "N"},
+        {"goal_views", &C::goalViews, any(), "", "the goal views (none: every view the patient shows)"},
+        {"cross_samples_per_goal", &C::crossSamplesPerGoal, between(0, kMaxSamples), "observations",
+         "observations per patient and goal view at the library's other views (the trainer's starts)"},
+        {"observation_size", &C::observationSize, atLeast(kMinObservationPx), "px", "side of the square observation (the model's)"},
+        {"seed", &C::seed, between(0, double(int64_t(1) << 62)), "", "the seed of the sampled observations", "seed", "N"},
+    };
+    return table;
 }
 
 void CalibrationConfig::validate() const {
     anatomy::Cohort::byName(cohort);
     anatomy::parseSplit(split);
-    if (maxPatients < 0) throw Error("calibration: --patients must be >= 0");
-    if (samplesPerGoal < 1) throw Error("calibration: --samples must be >= 1");
-    if (crossSamplesPerGoal < 0) throw Error("calibration: the cross samples per goal must be >= 0");
-    if (observationSize < 16) throw Error("calibration: the observation size must be >= 16");
+    settings::validate(*this, fields(), "calibration");
 }
 
 GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const GoalScoreFn& score,

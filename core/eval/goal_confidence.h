@@ -6,6 +6,7 @@
 // separate them best on sampled (observation, goal) pairs and records how well they do.
 
 #include "common/json_util.h"
+#include "common/settings.h"
 #include "env/policy_reading.h"
 #include "probe/kinematics.h"
 #include "usim/simulator.h"
@@ -65,8 +66,12 @@ struct UnsureRule {
     bool unsure(const PolicyReading& r) const { return unsureFeatureValue(feature, r) < threshold; }
     bool needsForecast() const { return std::isnan(unsureFeatureValue(feature, PolicyReading{})); }
     std::string summary() const;  // one line for people
+    void validate(const std::string& context = "UnsureRule") const;  // the table's ranges
     Json toJson() const;
     static UnsureRule fromJson(const Json& j, const std::string& context);
+    // The threshold and the figures, declared once (common/settings.h); the feature and the pose
+    // check's figures are written beside them.
+    static const settings::Table<UnsureRule>& fields();
 };
 
 // The most the fitted rule may call unsure among the starts the actor goes on to reach, and
@@ -105,9 +110,14 @@ struct GoalConfidence {
     bool unsure(const PolicyReading& r) const { return unsureRule ? unsureRule->unsure(r) : r.goalScore < unsureScore; }
     // A Markdown table of the confusion matrix with per-band recall.
     std::string markdown() const;
+    // The table's ranges, the thresholds' order and the counts; errors name `context` and the key.
+    void validate(const std::string& context = "GoalConfidence") const;
     Json toJson() const;
     // Throws teesim::Error naming `context` and the field for a malformed record.
     static GoalConfidence fromJson(const Json& j, const std::string& context);
+    // The thresholds and how they were calibrated, declared once (common/settings.h); the bands'
+    // definitions, the confusion matrix and the unsure rule are written beside them.
+    static const settings::Table<GoalConfidence>& fields();
 };
 
 // The key of the calibration in a model file's header extra.
@@ -128,7 +138,11 @@ struct CalibrationConfig {
     int observationSize = 64;
     usim::SimulatorConfig sim;       // the model's (rl::simulatorOfModel)
     uint64_t seed = 7;
-    void validate() const;
+    void validate() const;  // the cohort, the split and the table's ranges
+    // Every field but the simulator (the model's), declared once (common/settings.h): the flags
+    // of `tee-cli calibrate` and their usage lines. No file records it: the calibration's own
+    // record is GoalConfidence.
+    static const settings::Table<CalibrationConfig>& fields();
 };
 
 // Samples, for every patient and goal view, observations from the goal itself to far from it

@@ -10,7 +10,6 @@ namespace teesim::rl {
 namespace {
 constexpr double kMaxSteps = double(int64_t(1) << 40);  // beyond any run: a guard against typos
 constexpr double kMaxPatients = 100000;
-constexpr double kMaxEpisodeSteps = 100000;
 constexpr double kMaxThreads = 64;
 constexpr double kMaxEnvs = 256;
 } // namespace
@@ -64,41 +63,14 @@ const settings::Table<TrainConfig>& TrainConfig::fields() {
     return table;
 }
 
-const settings::Table<env::EnvConfig>& envFields() {
-    using settings::between, settings::above, settings::any;
-    using E = env::EnvConfig;
-    static const settings::Table<E> table = {
-        {"start_views", &E::startViews, any(), "",
-         "comma-separated views episodes start (and goals lie) around; never me_5ch", "start-views", "LIST",
-         "me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa"},
-        {"episode_length", &E::episodeLength, between(1, kMaxEpisodeSteps), "steps", "steps per episode", "episode-length", "N"},
-        {"cross_view_goal_share", &E::crossViewGoalShare, between(0, 1), "",
-         "share of episodes whose goal is another start view of the patient", "cross-goals", "X"},
-        {"random_goal_share", &E::randomGoalShare, between(0, 1), "",
-         "share of episodes whose goal is a random reachable pose (never near ME 5CH)", "random-goals", "X"},
-        {"random_start_share", &E::randomStartShare, between(0, 1), "", "share of episodes that start at a random reachable pose",
-         "random-starts", "X"},
-        {"extra_start_views", &E::extraStartViews, any(), "",
-         "more views episodes start around (stations beyond the start views;\n"
-         "never me_5ch), drawn for --extra-start-share of the view-started episodes;\n"
-         "view-to-view and random goals range over both lists",
-         "extra-start-views", "LIST", ""},
-        {"extra_start_share", &E::extraStartShare, between(0, 1), "", "share of the view-started episodes that start around an extra view",
-         "extra-start-share", "X"},
-        {"success_position_mm", &E::successPositionMm, above(0), "mm", "a goal is reached within this distance"},
-        {"success_angle_deg", &E::successAngleDeg, above(0), "deg", "and within this angle"},
-        {"goal_at_view", &E::goalAtView, settings::any(), "", "the goal is the start view's own pose (per-view baselines)"},
-    };
-    return table;
-}
-
 namespace {
-// The per-DOF arrays of a run config's "env" (five numbers each).
-void readDofArray(const Json& e, const char* key, std::array<double, probe::ProbeState::kDof>& out, const std::string& ctx) {
+// A per-DOF array of a run config's "env" (five numbers) into `out`, if present.
+template <class PerDof>
+void readDofArray(const Json& e, const char* key, PerDof& out, const std::string& ctx) {
     if (!e.contains(key)) return;
     const auto v = requireField<std::vector<double>>(e, key, ctx);
     if (v.size() != probe::ProbeState::kDof) throwFieldError(ctx, key, "must have 5 entries");
-    std::copy(v.begin(), v.end(), out.begin());
+    out = {v[0], v[1], v[2], v[3], v[4]};
 }
 
 // The cross-field rules the tables' ranges do not say.
@@ -127,10 +99,9 @@ void checkViewLists(const TrainConfig& c, bool perView) {
 void TrainConfig::validate() const {
     crl.validate();
     settings::validate(*this, fields(), "TrainConfig");
-    settings::validate(env, envFields(), "TrainConfig: env");
     env::EnvConfig e = env;
     e.observationSize = crl.observationSize;
-    e.validate();
+    e.validate("TrainConfig: env");
     sim.validate();
     auto bad = [](const std::string& f, const std::string& why) { throw Error("TrainConfig: field '" + f + "' " + why); };
     if (env.episodeLength < 2) bad("env.episode_length", "must be at least 2 in training (a goal lies after the start)");
@@ -148,7 +119,7 @@ void TrainConfig::validate() const {
 
 Json TrainConfig::toJson() const {
     Json e = Json::object();
-    settings::write(env, envFields(), e);
+    settings::write(env, env::EnvConfig::fields(), e);
     e["start_perturbation"] = env.startPerturbation.toArray();
     e["goal_perturbation"] = env.goalPerturbation.toArray();
     e["action_scale"] = env.actionScale.toArray();
@@ -161,16 +132,10 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     TrainConfig c;
     c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
     const Json e = requireField<Json>(j, "env", ctx);
-    settings::read(c.env, envFields(), e, ctx + ": env");
-    std::array<double, probe::ProbeState::kDof> a = c.env.startPerturbation.toArray();
-    readDofArray(e, "start_perturbation", a, ctx);
-    c.env.startPerturbation = {a[0], a[1], a[2], a[3], a[4]};
-    a = c.env.goalPerturbation.toArray();
-    readDofArray(e, "goal_perturbation", a, ctx);
-    c.env.goalPerturbation = {a[0], a[1], a[2], a[3], a[4]};
-    a = c.env.actionScale.toArray();
-    readDofArray(e, "action_scale", a, ctx);
-    c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+    settings::read(c.env, env::EnvConfig::fields(), e, ctx + ": env");
+    readDofArray(e, "start_perturbation", c.env.startPerturbation, ctx);
+    readDofArray(e, "goal_perturbation", c.env.goalPerturbation, ctx);
+    readDofArray(e, "action_scale", c.env.actionScale, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
     c.anatomyVersion = 1;  // run configs written before the record

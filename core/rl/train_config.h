@@ -63,16 +63,12 @@ struct TrainConfig {
     Json toJson() const;
     static TrainConfig fromJson(const Json& j, const std::string& context);
     // Every top-level field, declared once (common/settings.h); the agent's (AgentConfig::fields),
-    // the environment's (envFields) and the simulator's are theirs.
+    // the environment's (env::EnvConfig::fields, but its per-DOF arrays: five numbers each) and the
+    // simulator's (usim::SectorConfig::fields, usim::EchoConfig::fields) are theirs.
     static const settings::Table<TrainConfig>& fields();
     // A recorded run config (toJson) without the fields a resumed run may change because
     // they change nothing in the training (the snapshots): what two models of one run agree on.
     static Json trainingPart(Json recorded);
 };
-
-// The environment's fields of a run config (its "env" object) but the three per-DOF arrays
-// (start_perturbation, goal_perturbation, action_scale), which TrainConfig reads and writes as
-// five numbers each.
-const settings::Table<env::EnvConfig>& envFields();
 
 } // namespace teesim::rl

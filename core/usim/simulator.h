@@ -9,6 +9,7 @@
 #include "anatomy/patient.h"
 #include "anatomy/tissue_table.h"
 #include "common/json_util.h"
+#include "common/settings.h"
 #include "probe/kinematics.h"
 
 #include <opencv2/core.hpp>
@@ -30,7 +31,10 @@ struct SectorConfig {
     // (at least 128 lines and 128 samples at any size), kept so that they see what they
     // were trained on.
     std::string polarGrid = "matched";
-    void validate() const;
+    // The table's ranges and the polar grid's name; errors name `context` and the JSON key.
+    void validate(const std::string& context = "SectorConfig") const;
+    // Every field, declared once (common/settings.h): a simulator config's "sector" object.
+    static const settings::Table<SectorConfig>& fields();
 };
 
 struct EchoConfig {
@@ -43,14 +47,17 @@ struct EchoConfig {
     double interfaceStrength = 1.0;   // scale of specular reflections
     double scatterStrength = 1.0;     // scale of tissue speckle
     double blurSigmaPx = 0.7;         // point-spread blur of the output image, pixels at 256 px
-    void validate() const;
+    void validate(const std::string& context = "EchoConfig") const;  // the table's ranges
+    // Every field, declared once (common/settings.h): a simulator config's "echo" object.
+    static const settings::Table<EchoConfig>& fields();
 };
 
 struct SimulatorConfig {
     SectorConfig sector;
     EchoConfig echo;
     void validate() const;
-    // Recorded in run configs and model files: every field that changes the images.
+    // Recorded in run configs and model files: every field that changes the images, as the
+    // objects "sector" and "echo" (their tables).
     Json toJson() const;
     // Missing fields keep their defaults, except polarGrid: a config written before it
     // existed is "fixed128" (`legacyDefaults`). Throws teesim::Error naming the bad field.

@@ -7,67 +7,66 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 #include <string>
 
 namespace teesim::usim {
 
 using sim_detail::kTopMarginPx;
 
-namespace {
-
-std::string fmt(double v) {
-    std::ostringstream os;
-    os << v;
-    return os.str();
-}
-
-void requireRange(const char* config, const char* field, double v, double lo, double hi) {
-    if (!(v >= lo && v <= hi))
-        throw Error(std::string(config) + ": field '" + field + "' = " + fmt(v) + " must be in [" + fmt(lo) +
-                    ", " + fmt(hi) + "]");
-}
-
-} // namespace
-
 // ---------------------------------------------------------------------------------------
 // Configs
 
-void SectorConfig::validate() const {
-    requireRange("SectorConfig", "sectorAngleDeg", sectorAngleDeg, 10.0, 180.0);
-    requireRange("SectorConfig", "depthMm", depthMm, 20.0, 300.0);
-    requireRange("SectorConfig", "scanLines", scanLines, 128, 1024);
-    requireRange("SectorConfig", "samplesPerLine", samplesPerLine, 128, 4096);
-    requireRange("SectorConfig", "frequencyMhz", frequencyMhz, 1.0, 15.0);
-    if (polarGrid != "matched" && polarGrid != "fixed128")
-        throw Error("SectorConfig: field 'polarGrid' must be \"matched\" or \"fixed128\" (got \"" + polarGrid + "\")");
+const settings::Table<SectorConfig>& SectorConfig::fields() {
+    using settings::between, settings::any;
+    using C = SectorConfig;
+    static const settings::Table<C> table = {
+        {"sector_angle_deg", &C::sectorAngleDeg, between(10, 180), "deg", "full opening angle of the sector"},
+        {"depth_mm", &C::depthMm, between(20, 300), "mm", "imaging depth"},
+        {"scan_lines", &C::scanLines, between(128, 1024), "lines", "lines across the sector"},
+        {"samples_per_line", &C::samplesPerLine, between(128, 4096), "samples", "axial samples of the polar image"},
+        {"frequency_mhz", &C::frequencyMhz, between(1, 15), "MHz", "centre frequency (attenuation, speckle size)"},
+        {"polar_grid", &C::polarGrid, any(), "",
+         "polar resolution: matched (follows the output size) or fixed128 (the grid of earlier models)", "polar-grid",
+         "matched|fixed128"},
+    };
+    return table;
 }
 
-void EchoConfig::validate() const {
-    requireRange("EchoConfig", "gainDb", gainDb, -60.0, 60.0);
-    requireRange("EchoConfig", "dynamicRangeDb", dynamicRangeDb, 10.0, 120.0);
-    requireRange("EchoConfig", "tgcDbPerCm", tgcDbPerCm, -10.0, 10.0);
-    requireRange("EchoConfig", "subRays", subRays, 1, 16);
-    requireRange("EchoConfig", "beamWidthMm", beamWidthMm, 0.0, 10.0);
-    requireRange("EchoConfig", "elevationThicknessMm", elevationThicknessMm, 0.0, 10.0);
-    requireRange("EchoConfig", "interfaceStrength", interfaceStrength, 0.0, 100.0);
-    requireRange("EchoConfig", "scatterStrength", scatterStrength, 0.0, 100.0);
-    requireRange("EchoConfig", "blurSigmaPx", blurSigmaPx, 0.0, 5.0);
+const settings::Table<EchoConfig>& EchoConfig::fields() {
+    using settings::between;
+    using C = EchoConfig;
+    static const settings::Table<C> table = {
+        {"gain_db", &C::gainDb, between(-60, 60), "dB", "overall gain"},
+        {"dynamic_range_db", &C::dynamicRangeDb, between(10, 120), "dB", "log-compression range"},
+        {"tgc_db_per_cm", &C::tgcDbPerCm, between(-10, 10), "dB/cm", "extra time-gain compensation (on top of the automatic one)"},
+        {"sub_rays", &C::subRays, between(1, 16), "rays", "jittered sub-rays per line (beam width / elevation)"},
+        {"beam_width_mm", &C::beamWidthMm, between(0, 10), "mm", "lateral jitter of the sub-rays at 50 mm"},
+        {"elevation_thickness_mm", &C::elevationThicknessMm, between(0, 10), "mm", "elevation jitter of the sub-rays"},
+        {"interface_strength", &C::interfaceStrength, between(0, 100), "", "scale of specular reflections"},
+        {"scatter_strength", &C::scatterStrength, between(0, 100), "", "scale of tissue speckle"},
+        {"blur_sigma_px", &C::blurSigmaPx, between(0, 5), "px", "point-spread blur of the output image, pixels at 256 px"},
+    };
+    return table;
 }
+
+void SectorConfig::validate(const std::string& context) const {
+    settings::validate(*this, fields(), context);
+    if (polarGrid != "matched" && polarGrid != "fixed128")
+        throwFieldError(context, "polar_grid", "must be \"matched\" or \"fixed128\" (got \"" + polarGrid + "\")");
+}
+
+void EchoConfig::validate(const std::string& context) const { settings::validate(*this, fields(), context); }
 
 void SimulatorConfig::validate() const {
-    sector.validate();
-    echo.validate();
+    sector.validate("SimulatorConfig: sector");
+    echo.validate("SimulatorConfig: echo");
 }
 
 Json SimulatorConfig::toJson() const {
-    return {{"sector", {{"sector_angle_deg", sector.sectorAngleDeg}, {"depth_mm", sector.depthMm}, {"scan_lines", sector.scanLines},
-                        {"samples_per_line", sector.samplesPerLine}, {"frequency_mhz", sector.frequencyMhz},
-                        {"polar_grid", sector.polarGrid}}},
-            {"echo", {{"gain_db", echo.gainDb}, {"dynamic_range_db", echo.dynamicRangeDb}, {"tgc_db_per_cm", echo.tgcDbPerCm},
-                      {"sub_rays", echo.subRays}, {"beam_width_mm", echo.beamWidthMm},
-                      {"elevation_thickness_mm", echo.elevationThicknessMm}, {"interface_strength", echo.interfaceStrength},
-                      {"scatter_strength", echo.scatterStrength}, {"blur_sigma_px", echo.blurSigmaPx}}}};
+    Json s = Json::object(), e = Json::object();
+    settings::write(sector, SectorConfig::fields(), s);
+    settings::write(echo, EchoConfig::fields(), e);
+    return {{"sector", s}, {"echo", e}};
 }
 
 SimulatorConfig SimulatorConfig::legacy() {
@@ -78,29 +77,8 @@ SimulatorConfig SimulatorConfig::legacy() {
 
 SimulatorConfig SimulatorConfig::fromJson(const Json& j, const std::string& ctx) {
     SimulatorConfig c = legacy();
-    if (j.contains("sector")) {
-        const Json& s = requireField<Json>(j, "sector", ctx);
-        const std::string sc = ctx + ": sector";
-        optionalField(s, "sector_angle_deg", c.sector.sectorAngleDeg, sc);
-        optionalField(s, "depth_mm", c.sector.depthMm, sc);
-        optionalField(s, "scan_lines", c.sector.scanLines, sc);
-        optionalField(s, "samples_per_line", c.sector.samplesPerLine, sc);
-        optionalField(s, "frequency_mhz", c.sector.frequencyMhz, sc);
-        optionalField(s, "polar_grid", c.sector.polarGrid, sc);
-    }
-    if (j.contains("echo")) {
-        const Json& e = requireField<Json>(j, "echo", ctx);
-        const std::string ec = ctx + ": echo";
-        optionalField(e, "gain_db", c.echo.gainDb, ec);
-        optionalField(e, "dynamic_range_db", c.echo.dynamicRangeDb, ec);
-        optionalField(e, "tgc_db_per_cm", c.echo.tgcDbPerCm, ec);
-        optionalField(e, "sub_rays", c.echo.subRays, ec);
-        optionalField(e, "beam_width_mm", c.echo.beamWidthMm, ec);
-        optionalField(e, "elevation_thickness_mm", c.echo.elevationThicknessMm, ec);
-        optionalField(e, "interface_strength", c.echo.interfaceStrength, ec);
-        optionalField(e, "scatter_strength", c.echo.scatterStrength, ec);
-        optionalField(e, "blur_sigma_px", c.echo.blurSigmaPx, ec);
-    }
+    if (j.contains("sector")) settings::read(c.sector, SectorConfig::fields(), requireField<Json>(j, "sector", ctx), ctx + ": sector");
+    if (j.contains("echo")) settings::read(c.echo, EchoConfig::fields(), requireField<Json>(j, "echo", ctx), ctx + ": echo");
     try {
         c.validate();
     } catch (const Error& e) {

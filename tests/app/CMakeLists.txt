@@ -9,6 +9,6 @@ target_compile_definitions(test_distributed PRIVATE TEE_CLI_PATH="$<TARGET_FILE:
 add_dependencies(test_distributed tee-cli)
 
 # The declared settings: JSON, validation, flags and usage agree for every field.
-tee_test(test_settings SOURCE test_settings.cpp LINKS tee_rl tee_cli_args Qt6::Core)
-target_compile_definitions(test_settings PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>")
+tee_test(test_settings SOURCE test_settings.cpp LINKS tee_eval tee_rl tee_cli_args Qt6::Core)
+target_compile_definitions(test_settings PRIVATE TEE_CLI_PATH="$<TARGET_FILE:tee-cli>" TEE_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(test_settings tee-cli)

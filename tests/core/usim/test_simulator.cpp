@@ -500,7 +500,7 @@ private Q_SLOTS:
             SimulatorConfig::fromJson(bad, "model.teemodel");
         } catch (const Error& e) {
             QVERIFY(std::string(e.what()).find("model.teemodel") != std::string::npos);
-            QVERIFY(std::string(e.what()).find("polarGrid") != std::string::npos);
+            QVERIFY(std::string(e.what()).find("polar_grid") != std::string::npos);  // the JSON key
         }
         // The two grids render the same plane differently at 64x64 (35 vs 128 scan lines)
         // and identically in the label image.
