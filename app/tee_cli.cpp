@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
         {"average", {cmdAverage, kAverageUsage}},
         {"bench", {cmdBench, kBenchUsage}},
         {"navigate", {cmdNavigate, withPatientOptions(kNavigateUsage)}},
-        {"calibrate", {cmdCalibrate, kCalibrateUsage}},
+        {"calibrate", {cmdCalibrate, calibrateUsage()}},
         {"goals", {cmdGoals, kGoalsUsage}},
         {"report", {cmdReport, kReportUsage}},
         {"expert", {cmdExpert, kExpertUsage}}};
