@@ -107,7 +107,7 @@ LoadedPatient loadPatient(const app::Args& args) {
 }
 
 probe::ProbeState parseState(const std::string& text) {
-    std::array<double, probe::ProbeState::kDof> a{};
+    probe::DofVector a{};
     std::stringstream ss(text);
     std::string item;
     int n = 0;

@@ -142,7 +142,7 @@ int cmdBench(const std::vector<std::string>& argv) {
             env::VectorEnv venv(bank, ids, env::EnvConfig{}, 8, 1, threads);
             venv.resetAll();
             Rng rng(1);
-            std::vector<std::array<double, probe::kDof>> acts(8);
+            std::vector<probe::DofVector> acts(8);
             long steps = 0;
             const auto t0 = std::chrono::steady_clock::now();
             double elapsed = 0;

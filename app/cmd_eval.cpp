@@ -196,7 +196,7 @@ struct EvalModels {
     EvalModels(eval::EvalConfig& config, bool crossViewsFromModel) : c(config), crossViewsFromModel(crossViewsFromModel) {}
     eval::EvalConfig& c;
     bool crossViewsFromModel;
-    std::optional<std::array<double, probe::kDof>> actionScale;
+    std::optional<probe::DofVector> actionScale;
     bool haveEnv = false;
     std::vector<std::string> warnings;  // models trained on another anatomy version
     Json modelFiles = Json::object();

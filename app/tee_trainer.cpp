@@ -79,7 +79,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     const probe::ActionScale step;
     std::vector<double> frameMs;
     for (int i = 0; i < n; ++i) {
-        std::array<double, probe::kDof> a{};
+        probe::DofVector a{};
         a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
         const probe::ProbeState s = probe::applyAction(start, a, step, ctx->limits);
         QElapsedTimer clock;
@@ -95,7 +95,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
     std::vector<double> liveMs, bothMs;
     probe::ProbeState s = start;
     for (int i = 0; i < n; ++i) {
-        std::array<double, probe::kDof> a{};
+        probe::DofVector a{};
         a[size_t(i % 5)] = (i / 5) % 2 ? -1.0 : 1.0;
         s = probe::applyAction(s, a, step, ctx->limits);
         const int frames = window.framesShown();

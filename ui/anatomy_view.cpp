@@ -384,7 +384,7 @@ void AnatomyView::setGoal(const std::optional<probe::ProbeState>& goal) {
     scheduleRender();
 }
 
-void AnatomyView::setGuidance(const std::optional<std::array<double, probe::kDof>>& action) {
+void AnatomyView::setGuidance(const std::optional<probe::DofVector>& action) {
     if (action == m_action) return;
     m_action = action;
     rebuildGuidance();

@@ -37,7 +37,7 @@ public:
     void setProbe(const probe::ProbeState& s);
     void setGoal(const std::optional<probe::ProbeState>& goal);
     // Guidance per DOF (action components in [-1, 1]) drawn as arrows on the probe; nullopt hides.
-    void setGuidance(const std::optional<std::array<double, probe::kDof>>& action);
+    void setGuidance(const std::optional<probe::DofVector>& action);
     void resetCamera();
 
     // False when VTK cannot render here (no X display).
@@ -87,7 +87,7 @@ private:
     bool m_cameraSet = false;
     env::PatientContextPtr m_ctx;
     std::optional<probe::ProbeState> m_probe, m_goal;
-    std::optional<std::array<double, probe::kDof>> m_action;
+    std::optional<probe::DofVector> m_action;
     QImage m_image;
     int m_renders = 0;
     double m_lastRenderMs = 0;

@@ -18,7 +18,7 @@ const char* kWords[5][2] = {{"withdraw", "advance"},
 
 GuidanceView::GuidanceView(QWidget* parent) : QWidget(parent) { setMinimumHeight(140); }
 
-void GuidanceView::setGuidance(const std::array<double, probe::kDof>& action, const QString& source) {
+void GuidanceView::setGuidance(const probe::DofVector& action, const QString& source) {
     m_action = action;
     m_valid = true;
     m_unsure = m_holdStill = false;

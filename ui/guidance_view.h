@@ -19,7 +19,7 @@ class GuidanceView : public QWidget {
     Q_OBJECT
 public:
     explicit GuidanceView(QWidget* parent = nullptr);
-    void setGuidance(const std::array<double, probe::kDof>& action, const QString& source);
+    void setGuidance(const probe::DofVector& action, const QString& source);
     void clear(const QString& message);
     // The meter's lit band: 0 far, 1 closer, 2 at the goal; -1 hides the meter.
     void setConfidence(int band);
@@ -32,14 +32,14 @@ public:
     bool holdStill() const { return m_holdStill; }
     QString message() const { return m_valid ? QString() : m_message; }
     bool hasGuidance() const { return m_valid; }
-    const std::array<double, probe::kDof>& action() const { return m_action; }
+    const probe::DofVector& action() const { return m_action; }
     QSize sizeHint() const override { return {360, 150}; }
 
 protected:
     void paintEvent(QPaintEvent*) override;
 
 private:
-    std::array<double, probe::kDof> m_action{};
+    probe::DofVector m_action{};
     bool m_valid = false, m_unsure = false, m_holdStill = false;
     int m_band = -1;
     QString m_message, m_source;

@@ -38,7 +38,7 @@ struct TrajectorySample {
     Vec3 tipMm = Vec3::Zero();      // the transducer's position (world, mm)
     int inputDof = -1;              // the DOF this input moved (0..4); -1: no input (a guidance change), 5: several (autopilot, slider jump)
     bool autopilot = false;         // the move was the autopilot's
-    std::optional<std::array<double, probe::kDof>> guidance;  // the arrows shown after this moment (none: hidden or none yet)
+    std::optional<probe::DofVector> guidance;  // the arrows shown after this moment (none: hidden or none yet)
 };
 
 struct KinematicMetrics {

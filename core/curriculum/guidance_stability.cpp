@@ -8,7 +8,7 @@ namespace teesim::curriculum {
 
 namespace {
 // The strongest component's DOF and sign (0 when no component reaches kReversalMinAction).
-std::pair<int, int> dominant(const std::array<double, probe::kDof>& a) {
+std::pair<int, int> dominant(const probe::DofVector& a) {
     int best = -1;
     for (int d = 0; d < probe::kDof; ++d)
         if (std::abs(a[size_t(d)]) >= kReversalMinAction && (best < 0 || std::abs(a[size_t(d)]) > std::abs(a[size_t(best)]))) best = d;
@@ -17,7 +17,7 @@ std::pair<int, int> dominant(const std::array<double, probe::kDof>& a) {
 }
 } // namespace
 
-void GuidanceStability::add(const std::array<double, probe::kDof>& action) {
+void GuidanceStability::add(const probe::DofVector& action) {
     m_history.push_back(action);
     while (int(m_history.size()) > kReversalWindow) m_history.pop_front();
 }

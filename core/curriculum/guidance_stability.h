@@ -19,7 +19,7 @@ inline constexpr double kReversalMinAction = 0.2;
 class GuidanceStability {
 public:
     // A new suggestion (action units, [-1, 1] per DOF).
-    void add(const std::array<double, probe::kDof>& action);
+    void add(const probe::DofVector& action);
     // Forgets the history (a new goal, patient or guidance source).
     void reset() { m_history.clear(); }
     // Reversals in the window: consecutive suggestions whose strongest component is on the
@@ -28,7 +28,7 @@ public:
     bool reversing() const { return reversals() >= kReversalsUnsure; }
 
 private:
-    std::deque<std::array<double, probe::kDof>> m_history;
+    std::deque<probe::DofVector> m_history;
 };
 
 } // namespace teesim::curriculum

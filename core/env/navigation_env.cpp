@@ -14,9 +14,9 @@ void EnvConfig::validate() const {
     if (observationSize < 64 || observationSize > 512) throw Error("EnvConfig: field 'observationSize' must be in 64..512");
     if (episodeLength < 1) throw Error("EnvConfig: field 'episodeLength' must be >= 1");
     if (startViews.empty()) throw Error("EnvConfig: field 'startViews' must name at least one view");
-    for (const auto& p : {startPerturbation.toArray(), goalPerturbation.toArray()})
-        for (double x : p)
-            if (!(x >= 0)) throw Error("EnvConfig: perturbation half-widths must be >= 0");
+    for (const Perturbation& p : {startPerturbation, goalPerturbation})
+        for (int d = 0; d < probe::kDof; ++d)
+            if (!(p[d] >= 0)) throw Error("EnvConfig: perturbation half-widths must be >= 0");
     actionScale.validate();
     if (!(successPositionMm > 0 && successAngleDeg > 0)) throw Error("EnvConfig: success thresholds must be > 0");
     for (const auto& [name, share] : {std::pair{"crossViewGoalShare", crossViewGoalShare}, std::pair{"randomGoalShare", randomGoalShare},
@@ -56,13 +56,13 @@ probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
     for (const auto& v : m_config.allStartViews()) {
         const auto it = ctx.viewStates.find(v);
         if (it == ctx.viewStates.end()) continue;
-        const auto a = it->second.toArray();
-        for (int d = 0; d < probe::ProbeState::kDof; ++d) lo[d] = std::min(lo[d], a[d]), hi[d] = std::max(hi[d], a[d]);
+        const probe::ProbeState& a = it->second;
+        for (int d = 0; d < probe::kDof; ++d) lo[d] = std::min(lo[d], a[d]), hi[d] = std::max(hi[d], a[d]);
     }
-    const auto widen = m_config.startPerturbation.toArray();
-    std::array<double, probe::ProbeState::kDof> x{};
-    for (int d = 0; d < probe::ProbeState::kDof; ++d) x[d] = m_rng.uniform(lo[d] - 2 * widen[d], hi[d] + 2 * widen[d]);
-    return ctx.limits.clamp(probe::ProbeState::fromArray(x));
+    const Perturbation& widen = m_config.startPerturbation;
+    probe::ProbeState x;
+    for (int d = 0; d < probe::kDof; ++d) x[d] = m_rng.uniform(lo[d] - 2 * widen[d], hi[d] + 2 * widen[d]);
+    return ctx.limits.clamp(x);
 }
 
 bool NavigationEnv::withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const {
@@ -70,17 +70,15 @@ bool NavigationEnv::withinReach(const probe::ProbeState& from, const probe::Prob
 }
 
 int stepsBetween(const probe::ProbeState& from, const probe::ProbeState& to, const probe::ActionScale& scale) {
-    const auto a = from.toArray(), b = to.toArray(), step = scale.toArray();
     double steps = 0;
-    for (int d = 0; d < probe::ProbeState::kDof; ++d) steps = std::max(steps, std::abs(b[d] - a[d]) / step[d]);
+    for (int d = 0; d < probe::kDof; ++d) steps = std::max(steps, std::abs(to[d] - from[d]) / scale[d]);
     return int(std::ceil(steps - 1e-9));
 }
 
 probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng) {
-    auto a = s.toArray();
-    const auto r = p.toArray();
-    for (int i = 0; i < probe::ProbeState::kDof; ++i) a[i] += rng.uniform(-r[i], r[i]);
-    return limits.clamp(probe::ProbeState::fromArray(a));
+    probe::ProbeState x = s;
+    for (int i = 0; i < probe::kDof; ++i) x[i] += rng.uniform(-p[i], p[i]);
+    return limits.clamp(x);
 }
 
 NavigationEnv::NavigationEnv(std::shared_ptr<const PatientBank> bank, std::vector<std::string> patientIds,
@@ -173,7 +171,7 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     return result(observe(m_state, m_rng.nextU64()));
 }
 
-StepResult NavigationEnv::step(const std::array<double, probe::ProbeState::kDof>& action) {
+StepResult NavigationEnv::step(const probe::DofVector& action) {
     TEE_CHECK(m_ctx != nullptr);
     m_state = probe::applyAction(m_state, action, m_config.actionScale, m_ctx->limits);
     ++m_step;
@@ -194,14 +192,15 @@ void NavigationEnv::pickTwin(uint64_t episodeSeed) {
     auto both = [&](const std::string& v) { return m_ctx->viewStates.count(v) && m_twinCtx->viewStates.count(v); };
     m_twinView = both(m_episode.startView) ? m_episode.startView : std::string();
     if (m_twinView.empty()) {
-        const auto s = m_episode.start.toArray(), scale = m_config.startPerturbation.toArray();
+        const probe::ProbeState& s = m_episode.start;
+        const Perturbation& scale = m_config.startPerturbation;
         double best = std::numeric_limits<double>::infinity();
         for (const auto& v : m_config.allStartViews()) {
             if (!both(v)) continue;
-            const auto a = m_ctx->viewStates.at(v).toArray();
+            const probe::ProbeState& a = m_ctx->viewStates.at(v);
             double d2 = 0;
-            for (int d = 0; d < probe::ProbeState::kDof; ++d) {
-                const double z = (s[size_t(d)] - a[size_t(d)]) / std::max(scale[size_t(d)], 1.0);
+            for (int d = 0; d < probe::kDof; ++d) {
+                const double z = (s[d] - a[d]) / std::max(scale[d], 1.0);
                 d2 += z * z;
             }
             if (d2 < best) best = d2, m_twinView = v;
@@ -212,10 +211,10 @@ void NavigationEnv::pickTwin(uint64_t episodeSeed) {
 }
 
 probe::ProbeState NavigationEnv::twinState(const probe::ProbeState& s) const {
-    auto x = s.toArray();
-    const auto own = m_ctx->viewStates.at(m_twinView).toArray(), twin = m_twinCtx->viewStates.at(m_twinView).toArray();
-    for (int d = 0; d < probe::ProbeState::kDof; ++d) x[size_t(d)] += twin[size_t(d)] - own[size_t(d)];
-    return m_twinCtx->limits.clamp(probe::ProbeState::fromArray(x));
+    probe::ProbeState x = s;
+    const probe::ProbeState &own = m_ctx->viewStates.at(m_twinView), &twin = m_twinCtx->viewStates.at(m_twinView);
+    for (int d = 0; d < probe::kDof; ++d) x[d] += twin[d] - own[d];
+    return m_twinCtx->limits.clamp(x);
 }
 
 Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin) const {

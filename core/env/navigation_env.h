@@ -19,15 +19,8 @@
 namespace teesim::env {
 
 // Half-widths of a uniform perturbation per DOF.
-struct Perturbation {
-    double advanceMm = 10.0;
-    double rotationDeg = 15.0;
-    double omniplaneDeg = 20.0;
-    double anteflexDeg = 15.0;
-    double lateralFlexDeg = 10.0;
-    std::array<double, probe::ProbeState::kDof> toArray() const {
-        return {advanceMm, rotationDeg, omniplaneDeg, anteflexDeg, lateralFlexDeg};
-    }
+struct Perturbation : probe::DofFields<Perturbation> {
+    static constexpr probe::DofVector kDefaults = {10.0, 15.0, 20.0, 15.0, 10.0};  // mm, then deg
 };
 
 // The fewest steps from one state to another (all DOFs move at once, each by at most its
@@ -117,7 +110,7 @@ public:
     StepResult reset();
     // A given episode (evaluation, tests).
     StepResult reset(const EpisodeSpec& spec);
-    StepResult step(const std::array<double, probe::ProbeState::kDof>& action);
+    StepResult step(const probe::DofVector& action);
 
     const EpisodeSpec& episode() const { return m_episode; }
     const cv::Mat& goalImage() const { return m_goalImage; }

@@ -11,13 +11,13 @@
 namespace teesim::env {
 
 struct PolicyReading {
-    std::array<double, probe::kDof> action{};       // the guidance's suggestion (action units, [-1, 1] per DOF)
+    probe::DofVector action{};            // the guidance's suggestion (action units, [-1, 1] per DOF)
     bool searched = false;                // the suggestion is the critic search's move (else the actor's)
     double goalScore = 0;                 // the best critic score over the search's candidates (the meter's score)
     double holdScore = 0;                 // the critic score of holding still
     double actorScore = 0;                // the critic score of the deterministic actor's action
     double meanScore = 0;                 // the mean critic score over the search's candidates
-    std::array<double, probe::kDof> actorAction{};  // the deterministic actor's action (also when the search's move is suggested)
+    probe::DofVector actorAction{};       // the deterministic actor's action (also when the search's move is suggested)
     // The goal score where following this guidance ends (eval/guidance_forecast.h); NaN when
     // no forecast was made. Filled by the trainer's pipeline, not by the policy.
     double forecastScore = std::numeric_limits<double>::quiet_NaN();

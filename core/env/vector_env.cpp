@@ -39,7 +39,7 @@ void VectorEnv::setExtraStartShare(double share) {
     for (auto& e : m_envs) e->setExtraStartShare(share);
 }
 
-std::vector<StepResult> VectorEnv::stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions) {
+std::vector<StepResult> VectorEnv::stepAll(const std::vector<probe::DofVector>& actions) {
     TEE_CHECK_EQ(actions.size(), m_envs.size());
     std::vector<StepResult> out(m_envs.size());
     m_pool.parallelFor(size(), [&](int i) {

@@ -28,7 +28,7 @@ public:
     void setPatients(const std::vector<std::string>& patientIds);
     // Every environment's share of starts around an extra start view (NavigationEnv::setExtraStartShare).
     void setExtraStartShare(double share);
-    std::vector<StepResult> stepAll(const std::vector<std::array<double, probe::ProbeState::kDof>>& actions);
+    std::vector<StepResult> stepAll(const std::vector<probe::DofVector>& actions);
 
 private:
     std::vector<std::unique_ptr<NavigationEnv>> m_envs;

@@ -40,8 +40,8 @@ void EvalConfig::validate() const {
         throw Error("EvalConfig: goal type 'custom' needs a goals file (--goal-file)");
     if (std::count(goalTypes.begin(), goalTypes.end(), "cross") && crossViews.size() < 2)
         throw Error("EvalConfig: field 'crossViews' needs two views or more for view-to-view goals");
-    for (double x : crossStartPerturbation)
-        if (!(x >= 0)) throw Error("EvalConfig: field 'crossStartPerturbation' must be >= 0");
+    for (int d = 0; d < probe::kDof; ++d)
+        if (!(crossStartPerturbation[d] >= 0)) throw Error("EvalConfig: field 'crossStartPerturbation' must be >= 0");
     env.validate();
 }
 

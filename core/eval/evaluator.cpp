@@ -59,7 +59,7 @@ const char* meterName(MeterReading m) {
 }
 
 NamedPolicy stayStillPolicy() {
-    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, probe::kDof>{}; }); },
+    return {"stay still", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return probe::DofVector{}; }); },
             /*blind=*/true, {}};
 }
 
@@ -67,7 +67,7 @@ NamedPolicy randomPolicy() {
     return {"random", [](uint64_t seed, const std::string&) {
                 auto rng = std::make_shared<Rng>(seed);
                 return PolicyFn([rng](const cv::Mat&, const cv::Mat&) {
-                    std::array<double, probe::kDof> a;
+                    probe::DofVector a;
                     for (auto& x : a) x = rng->uniform(-1, 1);
                     return a;
                 });
@@ -127,9 +127,7 @@ void addSplitJobs(const EvalConfig& config, const std::shared_ptr<const env::Pat
                             spec.patientId = pid;
                             spec.startView = from;
                             spec.goal = ctx->viewStates.at(to);
-                            const auto& c = config.crossStartPerturbation;
-                            const env::Perturbation around{c[0], c[1], c[2], c[3], c[4]};
-                            spec.start = env::perturb(ctx->viewStates.at(from), around, ctx->limits, rng);
+                            spec.start = env::perturb(ctx->viewStates.at(from), config.crossStartPerturbation, ctx->limits, rng);
                             jobs.push_back({type, to, pid, r, spec});
                         }
                     }
@@ -202,7 +200,7 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
     Json id = Json::object();
     settings::write(c, EvalConfig::fields(), id);
     for (const std::string& key : settings::resumableKeys(EvalConfig::fields())) id.erase(key);
-    id.update(Json{{"cross_start_perturbation", c.crossStartPerturbation},
+    id.update(Json{{"cross_start_perturbation", c.crossStartPerturbation.toArray()},
             {"env", {{"observation_size", e.observationSize}, {"episode_length", e.episodeLength},
                      {"start_perturbation", e.startPerturbation.toArray()}, {"action_scale", e.actionScale.toArray()},
                      {"success_position_mm", e.successPositionMm}, {"success_angle_deg", e.successAngleDeg}}},
@@ -454,7 +452,7 @@ private:
         std::vector<std::unique_ptr<env::NavigationEnv>> envs(n);
         std::vector<env::StepResult> res(n);
         std::vector<EpisodeRecord> recs(n);
-        std::vector<std::array<double, probe::kDof>> actions(n);
+        std::vector<probe::DofVector> actions(n);
         pool.parallelFor(int(n), [&](int i) {
             envs[size_t(i)] = environment(p, js[size_t(i)]);
             res[size_t(i)] = envs[size_t(i)]->reset(jobs[js[size_t(i)]].spec);
@@ -472,7 +470,7 @@ private:
                 obs.push_back(res[i].observation.image);
                 goals.push_back(envs[i]->goalImage());
             }
-            const std::vector<std::array<double, probe::kDof>> a = P[p].batch(views, obs, goals);
+            const std::vector<probe::DofVector> a = P[p].batch(views, obs, goals);
             if (a.size() != live.size())
                 throw Error("policy '" + P[p].name + "' returned " + std::to_string(a.size()) + " actions for " +
                             std::to_string(live.size()) + " episodes");

@@ -22,10 +22,10 @@
 namespace teesim::eval {
 
 // A policy: (observation, goal image) -> action in [-1, 1]^5.
-using PolicyFn = std::function<std::array<double, probe::kDof>(const cv::Mat& observation, const cv::Mat& goal)>;
+using PolicyFn = std::function<probe::DofVector(const cv::Mat& observation, const cv::Mat& goal)>;
 // A stateless policy acting for several episodes at once: their goal views, observations and
 // goal images -> their actions, in order (one batched forward pass of a model).
-using BatchPolicyFn = std::function<std::vector<std::array<double, probe::kDof>>(
+using BatchPolicyFn = std::function<std::vector<probe::DofVector>(
     const std::vector<std::string>& goalViews, const std::vector<cv::Mat>& observations, const std::vector<cv::Mat>& goals)>;
 
 // Episodes a batched policy steps in lockstep (consecutive episodes of the list).
@@ -66,9 +66,9 @@ struct NamedPolicy {
     // Optional, in place of make()'s policy: one that also sees the episode's patient and probe
     // state (the trainer's pipeline renders as the window does and forecasts its guidance).
     // make() still says which views the policy covers.
-    using StatePolicyFn = std::function<std::array<double, probe::kDof>(const env::PatientContext& patient, const probe::ProbeState& state,
-                                                              const probe::ImagePlane& goalPlane, const cv::Mat& observation,
-                                                              const cv::Mat& goal)>;
+    using StatePolicyFn = std::function<probe::DofVector(const env::PatientContext& patient, const probe::ProbeState& state,
+                                                         const probe::ImagePlane& goalPlane, const cv::Mat& observation,
+                                                         const cv::Mat& goal)>;
     std::function<StatePolicyFn(uint64_t seed, const std::string& goalView)> makeWithState;
     // The trainer's autopilot: the episode ends where it first reaches the goal (the probe
     // stops there), instead of running to the step limit.
@@ -88,7 +88,7 @@ struct EvalConfig {
     std::vector<std::string> crossViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};  // "cross" starts and goals
     std::vector<std::string> crossGoalOnly = {"me_5ch"};  // "cross" goals never used as starts (unseen in training)
     int crossSteps = 64;              // episode length of "cross" episodes
-    std::array<double, probe::kDof> crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
+    env::Perturbation crossStartPerturbation = {2, 3, 3, 3, 3};  // advance mm, then deg: uniform around the start view
     std::string templatePatient;      // template for "template" goals ("" = first validation patient)
     // "custom": the goals file's goals with a pose (curriculum::CustomGoals, saved in the
     // trainer), each on its own patient, `runs` episodes from starts around it; image-only

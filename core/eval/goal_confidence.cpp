@@ -281,9 +281,7 @@ GoalConfidence calibrateGoalConfidence(const CalibrationConfig& config, const Go
             // The samples spread over the distances, each goal starting at another one.
             for (int i = 0; i < config.samplesPerGoal; ++i) {
                 const double k = kDistanceScales[(i * kScaleCount / config.samplesPerGoal + goals) % kScaleCount];
-                const env::Perturbation scaled{reach.advanceMm * k, reach.rotationDeg * k, reach.omniplaneDeg * k, reach.anteflexDeg * k,
-                                               reach.lateralFlexDeg * k};
-                const probe::ProbeState s = env::perturb(goal, scaled, ctx->limits, rng);
+                const probe::ProbeState s = env::perturb(goal, reach * k, ctx->limits, rng);
                 const probe::ImagePlane plane = ctx->kinematics->forward(s).plane;
                 const cv::Mat obs = ctx->simulator->renderBmode(plane, side, side, rng.nextU64());
                 samples.push_back({score(obs, goalImage), bandOfError(probe::poseError(plane, goalPlane))});

@@ -35,7 +35,7 @@ enum class UnsureReason { None, NotRecognised, Reversing, ForecastMisses };
 
 struct ShownGuidance {
     ShownKind kind = ShownKind::Arrows;
-    std::array<double, probe::kDof> action{};   // what the autopilot applies: the arrows, else zero
+    probe::DofVector action{};        // what the autopilot applies: the arrows, else zero
     std::optional<GoalBand> band;     // the meter (a calibrated policy only)
     UnsureReason unsureReason = UnsureReason::None;
     bool moves() const { return kind == ShownKind::Arrows; }

@@ -16,7 +16,7 @@ namespace teesim::guidance {
 
 void evaluateAsTrained(eval::EvalConfig& c, const rl::ModelInfo& model, bool crossViewsFromModel) {
     if (model.actionScale) {
-        const std::array<double, probe::kDof>& a = *model.actionScale;
+        const probe::DofVector& a = *model.actionScale;
         c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
     }
     if (crossViewsFromModel) {
@@ -62,7 +62,7 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
         if (it == byView.end()) return std::nullopt;
         return it->second;
     };
-    auto toDouble = [](const std::array<float, probe::kDof>& a) { return std::array<double, probe::kDof>{a[0], a[1], a[2], a[3], a[4]}; };
+    auto toDouble = [](const std::array<float, probe::kDof>& a) { return probe::DofVector{a[0], a[1], a[2], a[3], a[4]}; };
     eval::NamedPolicy p;
     p.name = name;
     p.make = [find, search, hybrid, nearScore, toDouble](uint64_t, const std::string& view) {
@@ -85,7 +85,7 @@ eval::NamedPolicy modelPolicy(const std::string& name, const std::map<std::strin
             group.first = *m;
             group.second.push_back(i);
         }
-        std::vector<std::array<double, probe::kDof>> out(views.size());
+        std::vector<probe::DofVector> out(views.size());
         for (const auto& [agent, group] : groups) {
             const auto& [m, idx] = group;
             std::vector<const uint8_t*> o, g;
@@ -130,7 +130,7 @@ eval::NamedPolicy trainerPolicy(const std::string& name, const SharedModel& mode
     eval::NamedPolicy p;
     p.name = name;
     p.stopAtGoal = true;
-    p.make = [](uint64_t, const std::string&) { return eval::PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, probe::kDof>{}; }); };
+    p.make = [](uint64_t, const std::string&) { return eval::PolicyFn([](const cv::Mat&, const cv::Mat&) { return probe::DofVector{}; }); };
     p.makeWithState = [read, side, step, calibration](uint64_t, const std::string&) {
         // Every goal here has a pose, not reached while the episode runs (it ends there: stopAtGoal).
         auto pipeline = std::make_shared<eval::TrainerGuidance>(calibration);

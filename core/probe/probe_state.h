@@ -9,35 +9,21 @@
 //  anteflexDeg    tip flexion (+ = anteflexion towards the transducer face, - = retroflexion)
 //  lateralFlexDeg tip flexion sideways (+ = towards the patient's right, - = left)
 
+#include "probe/dof_fields.h"
+
 #include <array>
 #include <string>
 
 namespace teesim::probe {
 
-// The probe's degrees of freedom: advance, rotation, omniplane, anteflex, lateral flex
-// (docs/ARCHITECTURE.md §2). Every per-DOF array is this long.
-inline constexpr int kDof = 5;
-
-struct ProbeState {
-    double advanceMm = 0.0;
-    double rotationDeg = 0.0;
-    double omniplaneDeg = 0.0;
-    double anteflexDeg = 0.0;
-    double lateralFlexDeg = 0.0;
-
-    static constexpr int kDof = probe::kDof;
-    std::array<double, kDof> toArray() const {
-        return {advanceMm, rotationDeg, omniplaneDeg, anteflexDeg, lateralFlexDeg};
-    }
-    static ProbeState fromArray(const std::array<double, kDof>& a) {
-        return {a[0], a[1], a[2], a[3], a[4]};
-    }
+struct ProbeState : DofFields<ProbeState> {
+    static constexpr DofVector kDefaults{};
     bool operator==(const ProbeState&) const = default;
 };
 
 // Names and units of the DOFs, in toArray() order.
-const std::array<const char*, ProbeState::kDof>& dofNames();
-const std::array<const char*, ProbeState::kDof>& dofUnits();
+const std::array<const char*, kDof>& dofNames();
+const std::array<const char*, kDof>& dofUnits();
 
 // Mechanical limits of each DOF (adult multiplane TEE probe; advance range from the
 // patient's centreline). Values are inclusive bounds.
@@ -55,27 +41,19 @@ struct ProbeLimits {
 
     ProbeState clamp(const ProbeState& s) const;
     bool contains(const ProbeState& s) const;
-    std::array<double, ProbeState::kDof> lower() const;
-    std::array<double, ProbeState::kDof> upper() const;
+    DofVector lower() const;
+    DofVector upper() const;
     void validate() const;
 };
 
 // Largest step per DOF for an action component of +-1.
-struct ActionScale {
-    double advanceMm = 2.0;
-    double rotationDeg = 3.0;
-    double omniplaneDeg = 5.0;
-    double anteflexDeg = 3.0;
-    double lateralFlexDeg = 3.0;
-    std::array<double, ProbeState::kDof> toArray() const {
-        return {advanceMm, rotationDeg, omniplaneDeg, anteflexDeg, lateralFlexDeg};
-    }
+struct ActionScale : DofFields<ActionScale> {
+    static constexpr DofVector kDefaults = {2.0, 3.0, 5.0, 3.0, 3.0};  // mm, then deg
     void validate() const;
 };
 
 // Applies an action (each component clipped to [-1, 1], scaled) and clamps to the limits.
-ProbeState applyAction(const ProbeState& s, const std::array<double, ProbeState::kDof>& action,
-                       const ActionScale& scale, const ProbeLimits& limits);
+ProbeState applyAction(const ProbeState& s, const DofVector& action, const ActionScale& scale, const ProbeLimits& limits);
 
 std::string toString(const ProbeState& s);
 

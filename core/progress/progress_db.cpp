@@ -322,11 +322,10 @@ int64_t ProgressDb::addAttempt(const AttemptRecord& a) {
             QVariantList cols[14];
             for (size_t i = 0; i < a.trajectory.size(); ++i) {
                 const auto& p = a.trajectory[i];
-                const auto st = p.state.toArray();
                 cols[0] << qlonglong(id);
                 cols[1] << qlonglong(i);
                 cols[2] << p.tS;
-                for (int k = 0; k < probe::kDof; ++k) cols[3 + k] << st[size_t(k)];
+                for (int k = 0; k < probe::kDof; ++k) cols[3 + k] << p.state[k];
                 for (int k = 0; k < 3; ++k) cols[8 + k] << p.tipMm[k];
                 cols[11] << p.inputDof;
                 cols[12] << int(p.autopilot);
@@ -419,8 +418,7 @@ AttemptRecord ProgressDb::attempt(int64_t attemptId) const {
     while (samples.next()) {
         curriculum::TrajectorySample p;
         p.tS = samples.value(0).toDouble();
-        p.state = probe::ProbeState::fromArray({samples.value(1).toDouble(), samples.value(2).toDouble(), samples.value(3).toDouble(),
-                                                samples.value(4).toDouble(), samples.value(5).toDouble()});
+        for (int k = 0; k < probe::kDof; ++k) p.state[k] = samples.value(1 + k).toDouble();
         p.tipMm = Vec3(samples.value(6).toDouble(), samples.value(7).toDouble(), samples.value(8).toDouble());
         p.inputDof = samples.value(9).toInt();
         p.autopilot = samples.value(10).toBool();
@@ -428,7 +426,7 @@ AttemptRecord ProgressDb::attempt(int64_t attemptId) const {
             try {
                 const auto g = Json::parse(s(samples.value(11))).get<std::vector<double>>();
                 if (g.size() != size_t(probe::kDof)) throw Error("expected 5 values");
-                p.guidance = std::array<double, probe::kDof>{g[0], g[1], g[2], g[3], g[4]};
+                p.guidance = probe::DofVector{g[0], g[1], g[2], g[3], g[4]};
             } catch (const std::exception& e) {
                 throw ProgressDbError(Kind::Corrupt, m_path + ": attempt " + std::to_string(attemptId) + ": guidance that cannot be read");
             }

@@ -20,7 +20,7 @@ void readRunDescription(ModelInfo& m) {
     const Json e = envRecord(m.extra);
     if (e.contains("action_scale") && e["action_scale"].is_array()) {
         const auto a = e["action_scale"].get<std::vector<double>>();
-        if (a.size() == 5) m.actionScale = std::array<double, probe::kDof>{a[0], a[1], a[2], a[3], a[4]};
+        if (a.size() == 5) m.actionScale = probe::DofVector{a[0], a[1], a[2], a[3], a[4]};
     }
     if (e.contains("episode_length") && e["episode_length"].is_number_integer()) m.episodeLength = e["episode_length"].get<int>();
     if (e.contains("start_views") && e["start_views"].is_array())

@@ -30,7 +30,7 @@ struct ModelInfo {
     // The training run's description (extra.train_config; absent in files before it was recorded).
     std::string view;                              // a per-view baseline's view; "" for goal-conditioned models
     std::string cohort;                            // "" when not recorded
-    std::optional<std::array<double, probe::kDof>> actionScale;
+    std::optional<probe::DofVector> actionScale;
     std::optional<int> episodeLength;
     std::vector<std::string> startViews;           // the run's start views (and goals' views)
     usim::SimulatorConfig simulator;               // what its observations were rendered with

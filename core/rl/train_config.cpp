@@ -93,12 +93,13 @@ const settings::Table<env::EnvConfig>& envFields() {
 }
 
 namespace {
-// The per-DOF arrays of a run config's "env" (five numbers each).
-void readDofArray(const Json& e, const char* key, std::array<double, probe::ProbeState::kDof>& out, const std::string& ctx) {
+// The per-DOF arrays of a run config's "env" (five numbers each; an absent one keeps `out`).
+template <class Fields>
+void readDofFields(const Json& e, const char* key, Fields& out, const std::string& ctx) {
     if (!e.contains(key)) return;
     const auto v = requireField<std::vector<double>>(e, key, ctx);
-    if (v.size() != probe::ProbeState::kDof) throwFieldError(ctx, key, "must have 5 entries");
-    std::copy(v.begin(), v.end(), out.begin());
+    if (v.size() != probe::kDof) throwFieldError(ctx, key, "must have 5 entries");
+    for (int d = 0; d < probe::kDof; ++d) out[d] = v[size_t(d)];
 }
 
 // The cross-field rules the tables' ranges do not say.
@@ -162,15 +163,9 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
     const Json e = requireField<Json>(j, "env", ctx);
     settings::read(c.env, envFields(), e, ctx + ": env");
-    std::array<double, probe::ProbeState::kDof> a = c.env.startPerturbation.toArray();
-    readDofArray(e, "start_perturbation", a, ctx);
-    c.env.startPerturbation = {a[0], a[1], a[2], a[3], a[4]};
-    a = c.env.goalPerturbation.toArray();
-    readDofArray(e, "goal_perturbation", a, ctx);
-    c.env.goalPerturbation = {a[0], a[1], a[2], a[3], a[4]};
-    a = c.env.actionScale.toArray();
-    readDofArray(e, "action_scale", a, ctx);
-    c.env.actionScale = {a[0], a[1], a[2], a[3], a[4]};
+    readDofFields(e, "start_perturbation", c.env.startPerturbation, ctx);
+    readDofFields(e, "goal_perturbation", c.env.goalPerturbation, ctx);
+    readDofFields(e, "action_scale", c.env.actionScale, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
     c.anatomyVersion = 1;  // run configs written before the record

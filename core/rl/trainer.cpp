@@ -540,7 +540,7 @@ void Trainer::Session::collectAndLearn() {
     const auto actorsStart = Clock::now();
 
     const int n = venv->size();
-    std::vector<std::array<double, probe::kDof>> actions(static_cast<size_t>(n));
+    std::vector<probe::DofVector> actions(static_cast<size_t>(n));
     try {
         actor->reseed(rng.nextU64());
         std::vector<std::array<float, probe::kDof>> a(static_cast<size_t>(n));

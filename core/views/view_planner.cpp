@@ -88,7 +88,7 @@ struct ViewPlanner::Resolved {
     bool hasNormal = false, hasAxis = false;
     Vec3 normal = Vec3::UnitZ(), axis = Vec3::UnitZ();
     std::vector<std::pair<Vec3, double>> away, level, near;
-    std::vector<std::pair<std::array<double, ProbeState::kDof>, bool>> refs;  // reference states (and whether from `from`)
+    std::vector<std::pair<probe::DofVector, bool>> refs;  // reference states (and whether from `from`)
 };
 
 ViewPlanner::ViewPlanner(const anatomy::Patient& patient, probe::KinematicsConfig kinematics, PlannerConfig config,
@@ -135,8 +135,7 @@ double ViewPlanner::cost(const Resolved& r, const ProbeState& s) const {
     c += kAnteflexWeight * s.anteflexDeg * s.anteflexDeg + kLateralWeight * s.lateralFlexDeg * s.lateralFlexDeg;
     for (const auto& [ref, isFrom] : r.refs) {
         if (!isFrom) continue;
-        const auto x = s.toArray();
-        const double da = x[0] - ref[0], dr = x[1] - ref[1], df = x[3] - ref[3], dl = x[4] - ref[4];
+        const double da = s[0] - ref[0], dr = s[1] - ref[1], df = s[3] - ref[3], dl = s[4] - ref[4];
         c += kDeltaAdvanceWeight * da * da + kDeltaRotationWeight * dr * dr + kDeltaAnteflexWeight * df * df +
              kDeltaLateralWeight * dl * dl;
     }
@@ -229,7 +228,7 @@ probe::ProbeLimits ViewPlanner::searchBox(const ViewDefinition& view, std::strin
 
 namespace {
 
-using V = std::array<double, ProbeState::kDof>;
+using V = probe::DofVector;
 
 // Nelder-Mead minimisation of f from `start` with initial simplex steps `step`.
 template <class F>

@@ -157,7 +157,7 @@ void writeProgressDb(const fs::path& dir) {
         s.state = probe::ProbeState{100.0 + i, 0, 10.0 * i, 0, 0};
         s.tipMm = Vec3(1.0 * i, 0, 0);
         s.inputDof = i % 2 ? 0 : 2;
-        if (i > 2) s.guidance = std::array<double, probe::kDof>{1, 0, 0, 0, 0};
+        if (i > 2) s.guidance = probe::DofVector{1, 0, 0, 0, 0};
         a.trajectory.push_back(s);
     }
     db.addAttempt(a);

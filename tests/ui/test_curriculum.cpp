@@ -163,8 +163,8 @@ private Q_SLOTS:
         // The same inputs by hand.
         const probe::ActionScale step;
         std::vector<probe::ProbeState> states = {start};
-        for (const auto& a : {std::array<double, probe::kDof>{1, 0, 0, 0, 0}, std::array<double, probe::kDof>{1, 0, 0, 0, 0},
-                              std::array<double, probe::kDof>{0, 0, -1, 0, 0}, std::array<double, probe::kDof>{0, 0, -1, 0, 0}})
+        for (const auto& a : {probe::DofVector{1, 0, 0, 0, 0}, probe::DofVector{1, 0, 0, 0, 0},
+                              probe::DofVector{0, 0, -1, 0, 0}, probe::DofVector{0, 0, -1, 0, 0}})
             states.push_back(probe::applyAction(states.back(), a, step, m_ctx->limits));
         double path = 0;
         int fast = 0;

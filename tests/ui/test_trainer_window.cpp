@@ -374,13 +374,13 @@ private Q_SLOTS:
         m_window->selectGoal("me_2ch");
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_near.teemodel", nearEverywhere), &why), qPrintable(why));
         guidanceIn(GuidanceMode::Search);
-        const std::array<double, probe::kDof> search = suggestion();
+        const probe::DofVector search = suggestion();
         QVERIFY(std::count(search.begin(), search.end(), 0.0) >= std::ptrdiff_t(4));  // one DOF at a time (or holding still)
         guidanceIn(GuidanceMode::Hybrid);
         QVERIFY(suggestion() == search);
         QVERIFY2(m_window->loadPolicy(smallPolicy("ui_far.teemodel", farEverywhere), &why), qPrintable(why));
         guidanceIn(GuidanceMode::Actor);
-        const std::array<double, probe::kDof> actor = suggestion();
+        const probe::DofVector actor = suggestion();
         QVERIFY(actor != search);
         QVERIFY(!m_window->hasGuidance() || m_window->guidance() == actor);  // far from the goal: the arrows are the suggestion
         guidanceIn(GuidanceMode::Hybrid);
@@ -586,7 +586,7 @@ private Q_SLOTS:
         // in the evaluation: the autopilot's steps (the model's training episode length, as
         // the evaluation gives it) must end closer to the goals than they started, on average.
         const auto ctx = m_bank->get(m_window->patientName().toStdString());
-        const std::array<std::array<double, probe::kDof>, 2> offsets = {{{6, -8, 12, 6, 4}, {-6, 10, -12, -8, -5}}};
+        const std::array<probe::DofVector, 2> offsets = {{{6, -8, 12, 6, 4}, {-6, 10, -12, -8, -5}}};
         double startSum = 0, endSum = 0;
         const Json trained = header.value("extra", Json::object()).value("train_config", Json::object());
         const int episodeSteps = trained.value("env", Json::object()).value("episode_length", 32);

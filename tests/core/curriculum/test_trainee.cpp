@@ -361,7 +361,7 @@ private Q_SLOTS:
         for (int i = 0; i < 8; ++i) s.add({0, (i % 2 ? 1 : -1) * (kReversalMinAction / 2), 0, 0, 0});
         QCOMPARE(s.reversals(), 0);
         s.reset();
-        for (int i = 0; i < 8; ++i) s.add(i % 2 ? std::array<double, probe::kDof>{0.8, 0, 0, 0, 0} : std::array<double, probe::kDof>{0, -0.8, 0, 0, 0});
+        for (int i = 0; i < 8; ++i) s.add(i % 2 ? probe::DofVector{0.8, 0, 0, 0, 0} : probe::DofVector{0, -0.8, 0, 0, 0});
         QCOMPARE(s.reversals(), 0);
         // Only the window counts: steady moves after the oscillation clear it.
         s.reset();

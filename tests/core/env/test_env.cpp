@@ -181,7 +181,7 @@ private Q_SLOTS:
         auto ra = a.resetAll(), rb = b.resetAll();
         Rng actions(5);
         for (int t = 0; t < 6; ++t) {
-            std::vector<std::array<double, probe::kDof>> acts(4);
+            std::vector<probe::DofVector> acts(4);
             for (auto& x : acts)
                 for (auto& v : x) v = actions.uniform(-1, 1);
             ra = a.stepAll(acts);

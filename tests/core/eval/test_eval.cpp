@@ -143,8 +143,8 @@ private Q_SLOTS:
             const int h = o.cols / 2;
             const double l = (cv::mean(o.colRange(0, h))[0] - cv::mean(g.colRange(0, h))[0]) / 40.0;
             const double r = (cv::mean(o.colRange(h, o.cols))[0] - cv::mean(g.colRange(h, g.cols))[0]) / 40.0;
-            return std::array<double, probe::kDof>{std::clamp(l, -1.0, 1.0), std::clamp(r, -1.0, 1.0), std::clamp(l - r, -1.0, 1.0), 0.3,
-                                         std::clamp(-l, -1.0, 1.0)};
+            return probe::DofVector{std::clamp(l, -1.0, 1.0), std::clamp(r, -1.0, 1.0), std::clamp(l - r, -1.0, 1.0), 0.3,
+                                    std::clamp(-l, -1.0, 1.0)};
         };
         eval::NamedPolicy one{"one at a time", [act](uint64_t, const std::string& view) {
                                   return view == "me_lax" ? eval::PolicyFn() : eval::PolicyFn(act);
@@ -157,7 +157,7 @@ private Q_SLOTS:
         batched.batch = [&](const std::vector<std::string>& views, const std::vector<cv::Mat>& obs, const std::vector<cv::Mat>& goals) {
             ++calls;
             largest = std::max(largest, views.size());
-            std::vector<std::array<double, probe::kDof>> a;
+            std::vector<probe::DofVector> a;
             for (size_t i = 0; i < views.size(); ++i) {
                 uncovered = uncovered || views[i] == "me_lax";
                 a.push_back(act(obs[i], goals[i]));
@@ -264,7 +264,7 @@ private Q_SLOTS:
                                       ++episodesRun;
                                       return eval::PolicyFn([](const cv::Mat& o, const cv::Mat& g) {
                                           const double d = (cv::mean(o)[0] - cv::mean(g)[0]) / 30.0;
-                                          return std::array<double, probe::kDof>{std::clamp(d, -1.0, 1.0), 0.5, std::clamp(-d, -1.0, 1.0), 0, 0.2};
+                                          return probe::DofVector{std::clamp(d, -1.0, 1.0), 0.5, std::clamp(-d, -1.0, 1.0), 0, 0.2};
                                       });
                                   },
                                   false, {}};

@@ -23,7 +23,7 @@ GoalConfidence calibration() {
     c.unsureScore = -100;  // the old quantile rule: never, here
     return c;
 }
-PolicyReading reading(double goal, double hold, double actor, std::array<double, probe::kDof> action = {0, 0, 0.8, 0, 0}) {
+PolicyReading reading(double goal, double hold, double actor, probe::DofVector action = {0, 0, 0.8, 0, 0}) {
     PolicyReading r;
     r.action = r.actorAction = action;
     r.goalScore = goal, r.holdScore = hold, r.actorScore = actor, r.meanScore = hold - 1;
@@ -48,7 +48,7 @@ private Q_SLOTS:
         // An image-only goal: the meter says "at the goal" and the move is no better than holding still.
         ShownGuidance s = p.next(reading(16, 15.9, 16.0), std::nullopt);
         QVERIFY(s.kind == ShownKind::HoldStill);
-        QCOMPARE(s.action, (std::array<double, probe::kDof>{}));
+        QCOMPARE(s.action, (probe::DofVector{}));
         QVERIFY(s.band == GoalBand::AtGoal);
         // A move kHoldStillMarginScore better than holding still is still shown.
         s = p.next(reading(17, 15, 15 + kHoldStillMarginScore + 0.1), std::nullopt);
@@ -78,7 +78,7 @@ private Q_SLOTS:
         const ShownGuidance s = p.next(reading(5, 4.8, 5.0), false);  // advantage 0.2 < 0.5
         QVERIFY(s.kind == ShownKind::Unsure);
         QVERIFY(s.unsureReason == UnsureReason::NotRecognised);
-        QCOMPARE(s.action, (std::array<double, probe::kDof>{}));
+        QCOMPARE(s.action, (probe::DofVector{}));
         QVERIFY(!s.moves());
     }
 
@@ -124,7 +124,7 @@ private Q_SLOTS:
         const probe::ImagePlane goalPlane = ctx->kinematics->forward(goalState).plane;
         const int side = 64;
         const cv::Mat goal = trainerObservation(*ctx, goalState, side);
-        auto constant = [](std::array<double, probe::kDof> action) {
+        auto constant = [](probe::DofVector action) {
             return ReadingFn([action](const cv::Mat& o, const cv::Mat& g) {
                 PolicyReading r;
                 r.action = action;

@@ -19,6 +19,19 @@ anatomy::Centreline makeCentreline() {
 class TestKinematics : public QObject {
     Q_OBJECT
 private Q_SLOTS:
+    void namedDofsAreOneVector() {
+        ProbeState s{40, -20, 30, -10, 5};  // the DOFs in order
+        QCOMPARE(s.toArray(), (DofVector{40, -20, 30, -10, 5}));
+        QVERIFY(ProbeState::fromArray(s.toArray()) == s);
+        const std::array<const double*, kDof> named = {&s.advanceMm, &s.rotationDeg, &s.omniplaneDeg, &s.anteflexDeg, &s.lateralFlexDeg};
+        for (int d = 0; d < kDof; ++d) QCOMPARE(&s[d], named[size_t(d)]);
+        s[2] = 90;
+        QCOMPARE(s.omniplaneDeg, 90.0);
+        QCOMPARE(ProbeState{}.toArray(), DofVector{});
+        QCOMPARE(ActionScale{}.toArray(), (DofVector{2, 3, 5, 3, 3}));
+        QCOMPARE((ActionScale{} * 0.5).toArray(), (DofVector{1, 1.5, 2.5, 1.5, 1.5}));
+    }
+
     void limitsClampEveryDof() {
         const anatomy::Centreline c = makeCentreline();
         const Kinematics k(c);
@@ -63,7 +76,7 @@ private Q_SLOTS:
         int pressed = 0;
         for (int i = 0; i < 2000; ++i) {
             const auto lo = lim.lower(), hi = lim.upper();
-            std::array<double, probe::kDof> a;
+            probe::DofVector a;
             for (int d = 0; d < 5; ++d) a[d] = rng.uniform(lo[d], hi[d]);
             const ProbePose p = k.forward(ProbeState::fromArray(a));
             QVERIFY(c.distanceTo(p.plane.originMm) <= k.maxRadialOffsetMm() + 0.5);

@@ -64,7 +64,7 @@ AttemptRecord anAttempt(int64_t session, int samples, double seed) {
         s.tipMm = Vec3(seed + i, 2.0 * i, -0.5 * i);
         s.inputDof = i % 6 - 1;
         s.autopilot = i % 2;
-        if (i % 3) s.guidance = std::array<double, probe::kDof>{0.1 * i, -1, 0, 1, 0.5};
+        if (i % 3) s.guidance = probe::DofVector{0.1 * i, -1, 0, 1, 0.5};
         a.trajectory.push_back(s);
     }
     return a;
