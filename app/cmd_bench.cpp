@@ -5,7 +5,6 @@
 #include "cli_args.h"
 #include "cli_common.h"
 #include "common/error.h"
-#include "common/json_util.h"
 #include "anatomy/cohort.h"
 #include "anatomy/nifti_io.h"
 #include "anatomy/segmentation_export.h"
@@ -13,7 +12,7 @@
 #include "anatomy/tissue_table.h"
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
-#include "rl/trainer.h"
+#include "rl/train_bench.h"
 #include "usim/benchmark.h"
 #include "usim/image_io.h"
 #include "usim/simulator.h"
@@ -29,8 +28,6 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -38,8 +35,6 @@
 #include <optional>
 #include <sstream>
 #include <unistd.h>
-
-namespace fs = std::filesystem;
 
 namespace teesim::app {
 
@@ -72,42 +67,22 @@ double residentMb() {
 }
 
 
-// tee-cli bench --train: real training (crl-ba, 8 environments on 8 training patients, 0.1
-// updates per step, the trainer's default threads) for --seconds (default 120) in a scratch
-// run directory; prints the environment steps and updates per second of the learning phase
-// (after the random-action warm-up), from the run's metrics.
+// tee-cli bench --train: real training (rl::trainBenchConfig, its patients, updates per step
+// and learner threads from the options) for --seconds (default 120); prints the environment
+// steps and updates per second of the learning phase (rl::benchmarkTraining).
 int benchTraining(const app::Args& args) {
     const double seconds = args.getDouble("seconds", 120.0);
     if (!(seconds > 0 && seconds <= 3600)) throw UsageError("--seconds must be in (0, 3600]");
-    rl::TrainConfig c;
-    c.maxPatients = int(args.getInt("patients", 8, 2, 653));
-    c.updatesPerStep = args.getDouble("updates-per-step", 0.1);
+    rl::TrainConfig c = rl::trainBenchConfig();
+    c.maxPatients = int(args.getInt("patients", c.maxPatients, 2, 653));
+    c.updatesPerStep = args.getDouble("updates-per-step", c.updatesPerStep);
     c.learnerThreads = int(args.getInt("threads", c.learnerThreads, 1, 64));
-    c.totalSteps = 1L << 40;
-    c.logEverySteps = 400;
-    c.validate();
-    const fs::path dir = fs::temp_directory_path() / ("tee-bench-train-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
-    rl::Trainer t(c, dir.string());
-    const auto t0 = std::chrono::steady_clock::now();
-    t.run([&] { return g_stop != 0 || std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > seconds; }, {});
-    std::vector<Json> recs;
-    std::ifstream in(rl::RunFiles::metrics(dir.string()));
-    for (std::string line; std::getline(in, line);)
-        if (!line.empty()) recs.push_back(Json::parse(line));
-    fs::remove_all(dir);
-    // The learning phase: from the first record with updates to the last.
-    auto first = std::find_if(recs.begin(), recs.end(), [](const Json& r) { return r.value("updates", 0) > 0; });
-    if (first == recs.end() || first + 1 >= recs.end()) throw Error("bench --train: the run did not reach its learning phase; give more --seconds");
-    const Json& a = *first;
-    const Json& b = recs.back();
-    const double dt = b["time_s"].get<double>() - a["time_s"].get<double>();
-    const double steps = double(b["env_steps"].get<int64_t>() - a["env_steps"].get<int64_t>());
-    const double updates = double(b["updates"].get<int64_t>() - a["updates"].get<int64_t>());
+    const auto f = rl::benchmarkTraining(c, seconds, [] { return g_stop != 0; });
+    if (!f) throw Error("bench --train: the run did not reach its learning phase; give more --seconds");
     std::printf("training crl-ba, %d environments on %d patients, %d environment thread(s), %d learner thread(s), %.2f updates/step:\n",
                 c.numEnvs, c.maxPatients, c.threads, c.learnerThreads, c.updatesPerStep);
     std::printf("  %.1f environment steps/s, %.2f updates/s over %.0f s of learning (%.0f s in all, warm-up %lld random steps)\n",
-                steps / dt, updates / dt, dt, b["time_s"].get<double>(), (long long)c.learningStarts);
+                f->envStepsPerSec, f->updatesPerSec, f->learningSeconds, f->totalSeconds, (long long)c.learningStarts);
     return 0;
 }
 

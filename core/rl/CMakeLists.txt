@@ -9,7 +9,7 @@ target_link_libraries(tee_model PRIVATE ZLIB::ZLIB)
 
 # The learning core: the only module that includes libtorch (few translation units).
 tee_module(rl
-  SOURCES agent.cpp train_config.cpp losses.cpp networks.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp distributed.cpp baselines.cpp trainer.cpp
+  SOURCES agent.cpp train_config.cpp losses.cpp networks.cpp torch_state.cpp crl_agent.cpp learner_bench.cpp cpu_allocator.cpp distributed.cpp baselines.cpp trainer.cpp train_bench.cpp
   LINKS tee_rl_data tee_model tee_env opencv_imgcodecs ${TORCH_LIBRARIES})
 target_compile_options(tee_rl PRIVATE -Wno-sign-compare)
 # ATen's parallel_for is an OpenMP region compiled in the caller's translation unit.
