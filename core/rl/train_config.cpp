@@ -64,13 +64,13 @@ const settings::Table<TrainConfig>& TrainConfig::fields() {
 }
 
 namespace {
-// A per-DOF array of a run config's "env" (five numbers) into `out`, if present.
-template <class PerDof>
-void readDofArray(const Json& e, const char* key, PerDof& out, const std::string& ctx) {
+// The per-DOF arrays of a run config's "env" (five numbers each; an absent one keeps `out`).
+template <class Fields>
+void readDofFields(const Json& e, const char* key, Fields& out, const std::string& ctx) {
     if (!e.contains(key)) return;
     const auto v = requireField<std::vector<double>>(e, key, ctx);
-    if (v.size() != probe::ProbeState::kDof) throwFieldError(ctx, key, "must have 5 entries");
-    out = {v[0], v[1], v[2], v[3], v[4]};
+    if (v.size() != probe::kDof) throwFieldError(ctx, key, "must have 5 entries");
+    for (int d = 0; d < probe::kDof; ++d) out[d] = v[size_t(d)];
 }
 
 // The cross-field rules the tables' ranges do not say.
@@ -133,9 +133,9 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
     c.crl = AgentConfig::fromJson(requireField<Json>(j, "crl", ctx), ctx + ": crl");
     const Json e = requireField<Json>(j, "env", ctx);
     settings::read(c.env, env::EnvConfig::fields(), e, ctx + ": env");
-    readDofArray(e, "start_perturbation", c.env.startPerturbation, ctx);
-    readDofArray(e, "goal_perturbation", c.env.goalPerturbation, ctx);
-    readDofArray(e, "action_scale", c.env.actionScale, ctx);
+    readDofFields(e, "start_perturbation", c.env.startPerturbation, ctx);
+    readDofFields(e, "goal_perturbation", c.env.goalPerturbation, ctx);
+    readDofFields(e, "action_scale", c.env.actionScale, ctx);
     c.sim = j.contains("simulator") ? usim::SimulatorConfig::fromJson(j["simulator"], ctx + ": simulator")
                                     : usim::SimulatorConfig::legacy();
     c.anatomyVersion = 1;  // run configs written before the record
