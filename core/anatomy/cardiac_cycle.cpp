@@ -56,6 +56,7 @@ Json CardiacParameters::toJson() const {
 CardiacParameters CardiacParameters::fromJson(const Json& j, const std::string& context) {
     CardiacParameters p;
     settings::read(p, fields(), j, context);
+    p.validate(context);
     return p;
 }
 
