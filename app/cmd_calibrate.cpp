@@ -62,6 +62,11 @@ const char* const kCalibrateUsageTemplate =
     "of those it misses; and it measures the check goals with a pose get (the forecast does not reach\n"
     "the goal). Both are recorded with their figures. With --guidance-runs 0 the recorded rule is kept.\n"
     "\n"
+    "Last, it measures where the default guidance leads: --reach-runs episodes per patient at every\n"
+    "library view as a bookmark (starts around the view), at Template goals and at random reachable\n"
+    "poses. The reached share per goal is recorded; the trainer shows \"guidance not available for\n"
+    "this goal\" in place of arrows for a goal below 50 %.\n"
+    "\n"
     "options:\n"
     "  --model PATH        the policy (crl-d, crl-b, crl-ba)\n"
     "  --out PATH          where to write the calibrated model [the model itself]\n"
@@ -71,6 +76,8 @@ const char* const kCalibrateUsageTemplate =
     "@samples\n"
     "  --guidance-runs N   episodes per patient and goal for the choice of the default guidance;\n"
     "                      0 keeps the model's recorded choice [1]\n"
+    "  --reach-runs N      episodes per patient and goal for the reached shares; 0 keeps the\n"
+    "                      model's recorded shares [1]\n"
     "  --starts-csv PATH   also write the view-to-view starts the unsure rule is fitted on (one row\n"
     "                      each: the critic's scores, the forecast's, whether the actor reached)\n"
     "  --threads N         episodes in parallel [2]\n"
@@ -85,7 +92,7 @@ std::string calibrateUsage() {
 
 
 int cmdCalibrate(const std::vector<std::string>& argv) {
-    std::set<std::string> options = {"model", "out", "guidance-runs", "threads", "starts-csv"};
+    std::set<std::string> options = {"model", "out", "guidance-runs", "reach-runs", "threads", "starts-csv"};
     addFlagNames(eval::CalibrationConfig::fields(), options);
     const app::Args args(argv, options, {"help"});
     if (args.has("help")) {
@@ -97,6 +104,7 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     eval::CalibrationConfig c;
     applyFlags(args, eval::CalibrationConfig::fields(), c);
     const int guidanceRuns = int(args.getInt("guidance-runs", 1, 0, 1000));
+    const int reachRuns = int(args.getInt("reach-runs", 1, 0, 1000));
     const int threads = int(args.getInt("threads", 2, 1, 64));
     try {
         c.validate();
@@ -120,6 +128,16 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
         std::printf("%s", fitTrainerUnsureRule(episodes, g, args.get("starts-csv", "")).c_str());
     } else if (policy.info.calibration) {
         g.unsureRule = policy.info.calibration->unsureRule;
+    }
+    if (reachRuns > 0) {
+        // Where the default guidance leads a trainee: per goal, on the same patients.
+        const eval::GuidanceMode mode = extra.contains(eval::kDefaultGuidanceKey)
+                                            ? eval::GuidanceChoice::fromJson(extra[eval::kDefaultGuidanceKey], out).mode
+                                            : eval::GuidanceMode::Actor;  // the trainer's default without a choice
+        g.reach = measureGoalReach(policy, c, g, mode, reachRuns, threads, progress);
+        std::printf("\nwhere the default guidance reaches the goal (%s):\n\n%s", c.split.c_str(), g.reach->markdown().c_str());
+    } else if (policy.info.calibration) {
+        g.reach = policy.info.calibration->reach;
     }
     extra[eval::kGoalConfidenceKey] = g.toJson();
     std::printf("\n%s", g.markdown().c_str());

@@ -21,7 +21,7 @@
 #include "usim/simulator.h"
 #include "views/view_planner.h"
 #include "video/navigation_video.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "env/vector_env.h"
 #include "probe/kinematics.h"
 #include "common/resources.h"
@@ -117,12 +117,12 @@ int cmdNavigate(const std::vector<std::string>& argv) {
     const int side = agent ? agent->config().observationSize : 0;
     const cv::Mat goalObs = agent ? ctx->simulator->renderBmode(goalPlane, side, side, 0) : cv::Mat();
     const probe::ActionScale step;
-    curriculum::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, probe::kDof> {
-        if (!agent) return curriculum::expertAction(s, goal, step);
+    probe::Guide guideFn = [&](const probe::ProbeState& s) -> std::array<double, probe::kDof> {
+        if (!agent) return probe::expertAction(s, goal, step);
         const cv::Mat obs = ctx->simulator->renderBmode(ctx->kinematics->forward(s).plane, side, side, 0);
         return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;
     };
-    const curriculum::ExpertPath run = curriculum::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
+    const probe::ExpertPath run = probe::autopilotPath(*ctx->kinematics, ctx->limits, ctx->viewStates.at(startId), goal, guideFn, step, steps);
     std::vector<video::VideoFrame> frames;
     for (size_t i = 0; i < run.states.size(); ++i) {
         const probe::PoseError e = probe::poseError(ctx->kinematics->forward(run.states[i]).plane, goalPlane);

@@ -16,6 +16,7 @@
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
 #include "rl/trainer.h"
+#include "views/view_catalogue.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -58,7 +59,9 @@ const char* const kTrainUsageHead =
 // rl/agent_config.h) with their help and defaults; --preset and --init are the command's own.
 const char* const kTrainOptionOrder[] = {"preset", "view", "cohort", "start-views", "split", "patients", "patient-window", "rotate-every",
                                           "steps", "envs", "threads", "batch", "gamma", "episode-length", "cross-goals", "random-goals",
-                                          "random-starts", "extra-start-views", "extra-start-share", "extra-start-ramp", "twin-goals",
+                                          "random-starts", "template-goals", "horizon-factor", "extra-start-views", "extra-start-share", "extra-start-ramp", "twin-goals",
+                                          "imitation-weight", "critic-actor-weight", "critic-actor-from", "imitation-until", "expert-share",
+                                          "expert-share-until",
                                           "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device", "seed",
                                           "init", "learner-threads", "snapshot-every", "snapshot-from", "lr-decay-from", "lr-final"};
 
@@ -89,7 +92,8 @@ std::string trainUsage() {
     static const std::string usage = [] {
         std::string u = kTrainUsageHead;
         for (const std::string flag : kTrainOptionOrder) {
-            if (flag == "preset") u += "  --preset NAME       crl-d, crl-b, crl-ba, sac or rl-tee [crl-ba]\n";
+            if (flag == "preset") u += "  --preset NAME       crl-d, crl-b, crl-ba; from the expert crl-il, crl-bc, crl-ilft;\n"
+                                         "                      per-view sac or rl-tee [crl-ba]\n";
             else if (flag == "init") u += "  --init MODEL        start from a model's weights (fine-tuning)\n";
             else u += declaredOptionLine(flag);
         }
@@ -142,6 +146,11 @@ void applyTrainOptions(const app::Args& args, rl::TrainConfig& c) {
     applyFlags(args, rl::TrainConfig::fields(), c);
     applyFlags(args, env::EnvConfig::fields(), c.env);
     applyFlags(args, rl::AgentConfig::fields(), c.crl);
+    if (c.env.startViews == std::vector<std::string>{"all"}) {  // every library view but the held-out ME 5CH
+        c.env.startViews.clear();
+        for (const auto& v : views::ViewCatalogue::defaultCatalogue().views())
+            if (v.id != "me_5ch") c.env.startViews.push_back(v.id);
+    }
     anatomy::Cohort::byName(c.cohort);
     anatomy::parseSplit(c.split);
     if (args.has("lr-final") && c.lrDecayFromSteps == 0)

@@ -24,7 +24,7 @@ const char* const kMainUsage =
     "  simulate   render a B-mode image, its label image and the pose JSON\n"
     "  plan       the standard-view table of a patient\n"
     "  cohort     list patients and splits; export a patient's label map to NIfTI\n"
-    "  train      train a CRL policy (crl-d, crl-b, crl-ba) or a per-view baseline (sac, rl-tee) headless\n"
+    "  train      train a CRL policy (crl-d, crl-b, crl-ba; crl-il, crl-bc, crl-ilft from the expert) or a per-view baseline (sac, rl-tee) headless\n"
     "  eval       the seed paper's evaluation protocol on the test split\n"
     "  average    average the weights of checkpoints of one run into a model\n"
     "  bench      simulation and learner speed figures\n"

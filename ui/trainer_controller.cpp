@@ -5,7 +5,7 @@
 #include "ui/trainer_controller.h"
 
 #include "curriculum/custom_goals.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 
 #include <chrono>
 #include <cstdio>
@@ -200,6 +200,33 @@ std::optional<PanelGuidance> TrainerController::hiddenOrUnusableGuidance() const
                                       : "This task is done without guidance.");
     if (m_exactHint && !m_goalState) return message("The exact hint needs the goal's pose: this goal is an image with no ground-truth pose.");
     if (!m_exactHint && !m_agent) return message("No guidance model loaded. Tick \"Exact hint\" for a teaching hint.");
+    if (!m_exactHint) {
+        const std::optional<double> share = unreachedGoalShare();
+        if (share) {
+            char text[256];
+            std::snprintf(text, sizeof text,
+                          "Guidance not available for this goal: on the validation patients the policy reached it in %.0f %% of "
+                          "the attempts. Tick \"Exact hint\" for a teaching hint.",
+                          100 * *share);
+            return message(text);
+        }
+    }
+    return std::nullopt;
+}
+
+std::vector<std::string> TrainerController::goalReachKeys() const {
+    // A library view (its image the template's, when one is shown), another image, or a saved pose.
+    if (!m_goalImageOnly.empty()) return {eval::kTemplateGoalKey};
+    if (isCustomGoalId(m_goalId)) return {eval::kRandomGoalKey};
+    std::vector<std::string> keys = {m_goalId};
+    if (goalImageContext(m_goalId) != m_ctx) keys.push_back(eval::kTemplateGoalKey);
+    return keys;
+}
+
+std::optional<double> TrainerController::unreachedGoalShare() const {
+    if (!m_confidence || !m_confidence->reach || !hasGoal()) return std::nullopt;
+    for (const std::string& key : goalReachKeys())
+        if (!m_confidence->reach->available(key)) return m_confidence->reach->share(key);
     return std::nullopt;
 }
 
@@ -217,7 +244,7 @@ std::optional<PanelGuidance> TrainerController::immediateGuidance() {
         hold.kind = eval::ShownKind::HoldStill;
         g = panelFor(hold, "exact hint", nullptr);
     } else {
-        g = {PanelGuidance::Kind::Arrows, curriculum::expertAction(m_state, *m_goalState, m_step), "exact hint", std::nullopt};
+        g = {PanelGuidance::Kind::Arrows, probe::expertAction(m_state, *m_goalState, m_step), "exact hint", std::nullopt};
     }
     show(g);
     ++m_guidanceUpdates;

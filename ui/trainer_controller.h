@@ -194,6 +194,9 @@ public:
     int guidanceUpdates() const { return m_guidanceUpdates; }
     const std::optional<env::PolicyReading>& lastReading() const { return m_lastReading; }
     bool guidanceHidden() const { return m_guidanceHidden; }
+    // The validation reached share of the goal when the model's calibration says its guidance
+    // is not available for it (under eval::kGuidanceAvailableShare); none otherwise.
+    std::optional<double> unreachedGoalShare() const;
     bool errorsHidden() const { return m_errorsHidden; }
 
     // --- The autopilot: one step along the shown guidance per tick; it stops at the goal (an
@@ -259,6 +262,9 @@ private:
     void recordGuidance(const std::optional<std::array<double, probe::kDof>>& g);
     PanelGuidance panelFor(const eval::ShownGuidance& shown, const std::string& source, const env::PolicyReading* reading) const;
     std::optional<PanelGuidance> hiddenOrUnusableGuidance() const;
+    // The goal's keys in the model's validation reach table (eval/goal_reach.h), and the reached
+    // share of the first one below eval::kGuidanceAvailableShare (none: guidance is offered).
+    std::vector<std::string> goalReachKeys() const;
     int64_t sessionFor(const curriculum::Curriculum& c, bool assessment, const std::string& trainee);
     void storeTaskAttempt(TaskOutcome& out, const curriculum::Curriculum& c, bool assessment, const std::string& trainee);
 

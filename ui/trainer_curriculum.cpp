@@ -13,7 +13,7 @@
 #include "common/error.h"
 #include "progress/progress_db.h"
 #include "report/instructor_report.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "video/navigation_video.h"
 
 #include <QCheckBox>
@@ -422,7 +422,7 @@ std::vector<video::VideoFrame> replayFrames(const progress::AttemptRecord& r, do
 std::vector<video::VideoFrame> autopilotFrames(const TrainerController& c, const probe::ProbeState& goalPose) {
     const env::PatientContextPtr ctx = c.patient();
     const probe::ActionScale step = c.step();
-    curriculum::Guide guide = [step, goalPose](const probe::ProbeState& s) { return curriculum::expertAction(s, goalPose, step); };
+    probe::Guide guide = [step, goalPose](const probe::ProbeState& s) { return probe::expertAction(s, goalPose, step); };
     const bool byPolicy = c.policy() && !c.exactHint();
     if (byPolicy) {
         const int side = c.policy()->config().observationSize;
@@ -433,8 +433,8 @@ std::vector<video::VideoFrame> autopilotFrames(const TrainerController& c, const
             return agent->guideHybrid(obs.data, goalObs.data, searchFrom).action;
         };
     }
-    const curriculum::ExpertPath run =
-        curriculum::autopilotPath(*ctx->kinematics, ctx->limits, c.state(), goalPose, guide, step, c.autopilotStepLimit());
+    const probe::ExpertPath run =
+        probe::autopilotPath(*ctx->kinematics, ctx->limits, c.state(), goalPose, guide, step, c.autopilotStepLimit());
     const probe::ImagePlane goalPlane = ctx->kinematics->forward(goalPose).plane;
     std::vector<video::VideoFrame> frames;
     for (size_t i = 0; i < run.states.size(); ++i) {

@@ -10,7 +10,7 @@
 #include "ui/trainer_window_internal.h"
 
 #include "common/resources.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "eval/guidance_choice.h"
 #include "eval/guidance_forecast.h"
 

@@ -33,7 +33,8 @@ const settings::Table<EnvConfig>& EnvConfig::fields() {
     using E = EnvConfig;
     static const settings::Table<E> table = {
         {"start_views", &E::startViews, any(), "",
-         "comma-separated views episodes start (and goals lie) around; never me_5ch", "start-views", "LIST",
+         "comma-separated views episodes start (and goals lie) around, or all (every\n"
+         "library view but me_5ch); never me_5ch", "start-views", "LIST",
          "me_4ch,me_2ch,me_lax,me_av_sax; plus me_laa for --cohort laa"},
         {"episode_length", &E::episodeLength, between(1, kMaxEpisodeSteps), "steps", "steps per episode", "episode-length", "N"},
         {"cross_view_goal_share", &E::crossViewGoalShare, between(0, 1), "",
@@ -49,6 +50,13 @@ const settings::Table<EnvConfig>& EnvConfig::fields() {
          "extra-start-views", "LIST", ""},
         {"extra_start_share", &E::extraStartShare, between(0, 1), "", "share of the view-started episodes that start around an extra view",
          "extra-start-share", "X"},
+        {"template_goal_share", &E::templateGoalShare, between(0, 1), "",
+         "share of episodes whose goal is another start view as another patient shows it", "template-goals", "X", nullptr, false,
+         /*omitWhenDefault=*/true},
+        {"horizon_factor", &E::horizonFactor, between(0, 100), "",
+         "episodes last this many times the expert's moves to the goal, at least\n"
+         "--episode-length (0: every episode --episode-length steps)",
+         "horizon-factor", "X", nullptr, false, /*omitWhenDefault=*/true},
         {"success_position_mm", &E::successPositionMm, above(0), "mm", "a goal is reached within this distance"},
         {"success_angle_deg", &E::successAngleDeg, above(0), "deg", "and within this angle"},
         {"goal_at_view", &E::goalAtView, settings::any(), "", "the goal is the start view's own pose (per-view baselines)"},
@@ -68,8 +76,9 @@ void EnvConfig::validate(const std::string& context) const {
     checkDofArray(context, "start_perturbation", startPerturbation.toArray(), settings::atLeast(0));
     checkDofArray(context, "goal_perturbation", goalPerturbation.toArray(), settings::atLeast(0));
     checkDofArray(context, "action_scale", actionScale.toArray(), settings::above(0));
-    if (crossViewGoalShare + randomGoalShare > 1 + kShareTolerance)
-        bad("fields 'cross_view_goal_share' + 'random_goal_share' must be at most 1");
+    if (crossViewGoalShare + randomGoalShare + templateGoalShare > 1 + kShareTolerance)
+        bad("fields 'cross_view_goal_share' + 'random_goal_share' + 'template_goal_share' must be at most 1");
+    if (templateGoalShare > 0 && allStartViews().size() < 2) bad("field 'template_goal_share' needs two start views or more");
     if (crossViewGoalShare > 0 && allStartViews().size() < 2) bad("field 'cross_view_goal_share' needs two start views or more");
     if (extraStartShare > 0 && extraStartViews.empty()) bad("field 'extra_start_share' needs extra_start_views");
     std::set<std::string> seen(startViews.begin(), startViews.end());

@@ -1,6 +1,7 @@
 #include "env/navigation_env.h"
 
 #include "common/error.h"
+#include "probe/expert.h"
 
 #include <algorithm>
 #include <cmath>
@@ -22,22 +23,26 @@ constexpr uint64_t kTwinNoiseSalt = 0x7457696e496d6731ull;
 
 } // namespace
 
-probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
-    // Uniform over the box the start views span, widened by twice the start perturbation.
+probe::ProbeState randomReachable(const PatientContext& ctx, const std::vector<std::string>& views, const Perturbation& widen, Rng& rng) {
     auto lo = ctx.limits.upper(), hi = ctx.limits.lower();
-    for (const auto& v : m_config.allStartViews()) {
+    for (const auto& v : views) {
         const auto it = ctx.viewStates.find(v);
         if (it == ctx.viewStates.end()) continue;
         const probe::ProbeState& a = it->second;
         for (int d = 0; d < probe::kDof; ++d) lo[d] = std::min(lo[d], a[d]), hi[d] = std::max(hi[d], a[d]);
     }
-    const Perturbation& widen = m_config.startPerturbation;
     probe::ProbeState x;
-    for (int d = 0; d < probe::kDof; ++d) x[d] = m_rng.uniform(lo[d] - 2 * widen[d], hi[d] + 2 * widen[d]);
+    for (int d = 0; d < probe::kDof; ++d) x[d] = rng.uniform(lo[d] - 2 * widen[d], hi[d] + 2 * widen[d]);
     return ctx.limits.clamp(x);
 }
 
+probe::ProbeState NavigationEnv::randomReachable(const PatientContext& ctx) {
+    // Uniform over the box the start views span, widened by twice the start perturbation.
+    return env::randomReachable(ctx, m_config.allStartViews(), m_config.startPerturbation, m_rng);
+}
+
 bool NavigationEnv::withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const {
+    if (m_config.horizonFactor > 0) return true;  // the episode lasts as long as its manoeuvre needs
     return stepsBetween(from, to, m_config.actionScale) <= m_config.episodeLength;
 }
 
@@ -101,8 +106,11 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
         spec.start = perturb(it->second, m_config.startPerturbation, ctx->limits, m_rng);
     }
     // (No draw when the mixture is off: the seed's episodes stay as they were.)
-    const double u = m_config.crossViewGoalShare + m_config.randomGoalShare > 0 ? m_rng.uniform() : 1.0;
-    if (u < m_config.crossViewGoalShare) {
+    const double mixture = m_config.crossViewGoalShare + m_config.randomGoalShare + m_config.templateGoalShare;
+    const double u = mixture > 0 ? m_rng.uniform() : 1.0;
+    if (u >= m_config.crossViewGoalShare + m_config.randomGoalShare && u < mixture) {
+        templateGoal(spec, *ctx);
+    } else if (u < m_config.crossViewGoalShare) {
         // Another start view of the same patient, one the episode can reach.
         std::vector<std::string> others;
         for (const auto& v : m_config.allStartViews())
@@ -125,6 +133,36 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     return spec;
 }
 
+void NavigationEnv::templateGoal(EpisodeSpec& spec, const PatientContext& ctx) {
+    std::vector<std::string> others;
+    for (const auto& id : m_patientIds)
+        if (id != spec.patientId && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+    const std::string other = others.empty() ? std::string() : others[m_rng.below(others.size())];
+    const PatientContextPtr twin = other.empty() ? nullptr : m_bank->get(other);
+    std::vector<std::string> views;
+    for (const auto& v : m_config.allStartViews())
+        if (v != spec.startView && ctx.viewStates.count(v) && twin && twin->viewStates.count(v)) views.push_back(v);
+    const uint64_t noiseSeed = m_rng.nextU64();
+    if (views.empty()) {  // one patient, or no view in common: the seed's near goal
+        spec.goal = perturb(spec.start, m_config.goalPerturbation, ctx.limits, m_rng);
+        return;
+    }
+    const std::string& view = views[m_rng.below(views.size())];
+    spec.goal = ctx.viewStates.at(view);
+    spec.goalImagePatient = other;
+    if (!m_render) return;
+    const int side = m_config.observationSize;
+    spec.goalImageOverride =
+        twin->simulator->renderBmode(twin->kinematics->forward(twin->viewStates.at(view)).plane, side, side, noiseSeed);
+}
+
+void NavigationEnv::setEpisodeLength(int steps) {
+    if (steps < m_neededLength || steps <= m_step)
+        throw Error("NavigationEnv::setEpisodeLength: " + std::to_string(steps) + " steps is shorter than the episode needs (" +
+                    std::to_string(std::max(m_neededLength, m_step + 1)) + ")");
+    m_episodeLength = steps;
+}
+
 StepResult NavigationEnv::reset() { return reset(sampleEpisode()); }
 
 StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
@@ -133,6 +171,12 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     m_episode.start = m_ctx->limits.clamp(spec.start);
     m_episode.goal = m_ctx->limits.clamp(spec.goal);
     m_step = 0;
+    m_neededLength = m_config.episodeLength;
+    if (m_config.horizonFactor > 0) {
+        const int moves = probe::expertPath(*m_ctx->kinematics, m_ctx->limits, m_episode.start, m_episode.goal, m_config.actionScale).moves();
+        m_neededLength = std::max(m_neededLength, int(std::ceil(m_config.horizonFactor * moves)));
+    }
+    m_episodeLength = m_neededLength;
     const uint64_t goalSeed = m_rng.nextU64();
     if (m_config.twinImages) pickTwin(goalSeed);
     const Observation goal = observe(m_episode.goal, goalSeed, false);
@@ -209,7 +253,9 @@ StepResult NavigationEnv::result(Observation obs) const {
     r.observation = std::move(obs);
     r.step = m_step;
     r.reached = r.error.positionMm <= m_config.successPositionMm && r.error.angleDeg <= m_config.successAngleDeg;
-    r.truncated = m_step >= m_config.episodeLength;
+    r.truncated = m_step >= m_episodeLength;
+    const auto a = probe::expertAction(r.observation.state, m_episode.goal, m_config.actionScale);
+    std::copy(a.begin(), a.end(), r.expertAction.begin());
     return r;
 }
 

@@ -28,6 +28,10 @@ struct Perturbation : probe::DofFields<Perturbation> {
 // action scale per step).
 int stepsBetween(const probe::ProbeState& from, const probe::ProbeState& to, const probe::ActionScale& scale);
 
+// A random reachable pose: uniform over the box the patient's states of `views` span, widened by
+// twice `widen` per DOF, clamped to the limits (views the patient lacks are skipped).
+probe::ProbeState randomReachable(const PatientContext& ctx, const std::vector<std::string>& views, const Perturbation& widen, Rng& rng);
+
 // s + U(-p, p) per DOF, clamped to the limits.
 probe::ProbeState perturb(const probe::ProbeState& s, const Perturbation& p, const probe::ProbeLimits& limits, Rng& rng);
 
@@ -71,6 +75,15 @@ struct EnvConfig {
     // start view, or the start view nearest to a random start). At a library view the twin
     // image is the twin patient's own image of that view, as a Template goal shows it.
     bool twinImages = false;
+    // The share of episodes whose goal is another start view (as crossViewGoalShare) shown as
+    // another of the env's patients sees it (that patient's planned state of the view, rendered
+    // there): a Template goal. The expert's label and the errors are still this patient's pose.
+    double templateGoalShare = 0.0;
+    // Episodes long enough for their manoeuvre: with a factor > 0 an episode lasts
+    // max(episodeLength, ceil(horizonFactor x the simulator's expert's moves from its start to its
+    // goal)) steps (NavigationEnv::neededLength; a trainer may lengthen it further to keep its
+    // environments in step), and every start view is a reachable goal. 0: episodeLength steps.
+    double horizonFactor = 0.0;
     double successPositionMm = probe::kReachedPositionMm;  // "reached" thresholds, reported in StepResult
     double successAngleDeg = probe::kReachedAngleDeg;
     // The table's ranges and the rules between fields; errors name `context` and the JSON key (a
@@ -96,6 +109,9 @@ struct StepResult {
     int step = 0;               // steps taken in this episode
     bool reached = false;       // within the success thresholds
     bool truncated = false;     // episode length reached
+    // The simulator's expert's action from this state towards the episode's goal pose
+    // (probe::expertAction at the env's action scale, each DOF in [-1, 1]): the imitation label.
+    probe::DofVector expertAction{};
 };
 
 struct EpisodeSpec {
@@ -106,6 +122,7 @@ struct EpisodeSpec {
     // Optional goal image shown instead of this patient's image at `goal` (Template goals:
     // the view as seen in another patient); errors are still measured against `goal`.
     cv::Mat goalImageOverride;
+    std::string goalImagePatient;  // whose image the override is (a Template goal's patient), or ""
 };
 
 class NavigationEnv {
@@ -120,6 +137,12 @@ public:
     StepResult step(const probe::DofVector& action);
 
     const EpisodeSpec& episode() const { return m_episode; }
+    // The current episode's length in steps (EnvConfig::horizonFactor), and a longer one for it
+    // (a trainer keeping its environments' episodes in step); throws teesim::Error below the
+    // needed length or at or below the steps taken.
+    int episodeLength() const { return m_episodeLength; }
+    int neededLength() const { return m_neededLength; }
+    void setEpisodeLength(int steps);
     const cv::Mat& goalImage() const { return m_goalImage; }
     const probe::ImagePlane& goalPlane() const { return m_goalPlane; }
     const EnvConfig& config() const { return m_config; }
@@ -148,6 +171,7 @@ public:
 private:
     std::string pickStartView();
     probe::ProbeState randomReachable(const PatientContext& ctx);
+    void templateGoal(EpisodeSpec& spec, const PatientContext& ctx);
     bool withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const;
     void pickTwin(uint64_t episodeSeed);
     probe::ProbeState twinState(const probe::ProbeState& s) const;
@@ -166,6 +190,7 @@ private:
     cv::Mat m_goalImage;
     probe::ImagePlane m_goalPlane;
     int m_step = 0;
+    int m_episodeLength = 0, m_neededLength = 0;
     uint64_t m_frame = 0;
     bool m_render = true;
 };

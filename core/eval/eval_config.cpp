@@ -18,7 +18,8 @@ const settings::Table<EvalConfig>& EvalConfig::fields() {
         {"split", &C::split, any(), "", "train, val or test", "split", "NAME"},
         {"patients", &C::maxPatients, between(0, kMaxPatients), "patients", "the first N patients of the split", "patients", "N", "all"},
         {"runs", &C::runs, between(1, kMaxRuns), "episodes", "episodes per patient and goal", "runs", "N"},
-        {"goals", &C::goalTypes, any(), "", "comma-separated: patient, 5ch, template, laa, cross, custom", "goals", "LIST",
+        {"goals", &C::goalTypes, any(), "", "comma-separated: patient, 5ch, template, laa, cross, bookmarks (every library\n"
+         "view, starts around it), random (random reachable poses), custom", "goals", "LIST",
          "patient,5ch,template; laa for --cohort laa"},
         {"cross_views", &C::crossViews, any(), "", "the views view-to-view goals pair up"},
         {"cross_goal_only", &C::crossGoalOnly, any(), "", "views that are view-to-view goals only, never starts"},

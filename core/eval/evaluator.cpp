@@ -4,13 +4,14 @@
 
 #include "common/atomic_file.h"
 #include "common/digest.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "common/error.h"
 #include "common/json_diff.h"
 #include "common/thread_pool.h"
 #include "eval/goal_confidence.h"
 #include "curriculum/custom_goals.h"
 #include "probe/probe_state.h"
+#include "views/view_catalogue.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -38,7 +39,7 @@ namespace teesim::eval {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& goalTypeNames() {
-    static const std::vector<std::string> names = {"patient", "5ch", "template", "laa", "cross", "custom"};
+    static const std::vector<std::string> names = {"patient", "5ch", "template", "laa", "cross", "bookmarks", "random", "custom"};
     return names;
 }
 
@@ -57,6 +58,16 @@ const char* meterName(MeterReading m) {
     case MeterReading::Unsure: return "unsure";
     default: return "";
     }
+}
+
+bool betweenGroups(const std::string& startView, const std::string& goalView) {
+    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
+    return catalogue.find(startView).group != catalogue.find(goalView).group;
+}
+
+bool heldTheTaughtWay(const probe::ProbeState& final, const probe::ProbeState& goal) {
+    return std::abs(final.omniplaneDeg - goal.omniplaneDeg) <= kTaughtOmniplaneDeg &&
+           std::abs(final.anteflexDeg - goal.anteflexDeg) <= kTaughtFlexDeg && std::abs(final.lateralFlexDeg - goal.lateralFlexDeg) <= kTaughtFlexDeg;
 }
 
 NamedPolicy stayStillPolicy() {
@@ -79,7 +90,7 @@ NamedPolicy randomPolicy() {
 NamedPolicy expertPolicy(const probe::ActionScale& step) {
     NamedPolicy p{"expert (exact hint)", [](uint64_t, const std::string&) { return PolicyFn([](const cv::Mat&, const cv::Mat&) { return std::array<double, probe::kDof>{}; }); },
                   /*blind=*/true, {}};
-    p.withPose = [step](const probe::ProbeState& s, const probe::ProbeState& goal) { return curriculum::expertAction(s, goal, step); };
+    p.withPose = [step](const probe::ProbeState& s, const probe::ProbeState& goal) { return probe::expertAction(s, goal, step); };
     return p;
 }
 
@@ -117,6 +128,25 @@ std::map<std::string, cv::Mat> renderTemplateImages(const EvalConfig& config, co
 }
 
 // The split's episodes: per patient, per goal type, `runs` each (ordered by patient).
+// Random reachable goals: a start around one of the cross views, the goal a random pose of the
+// box the library's views span (as the training's random goals), the episode as long as the
+// expert needs plus half again.
+void addRandomGoalJobs(const EvalConfig& config, const env::PatientContext& ctx, const std::string& pid, Rng& rng, std::vector<Job>& jobs) {
+    std::vector<std::string> starts, library;
+    for (const auto& v : config.crossViews)
+        if (ctx.viewStates.count(v)) starts.push_back(v);
+    for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) library.push_back(v.id);
+    if (starts.empty()) return;
+    for (int r = 0; r < config.runs; ++r) {
+        env::EpisodeSpec spec;
+        spec.patientId = pid;
+        spec.startView = starts[rng.below(starts.size())];
+        spec.start = env::perturb(ctx.viewStates.at(spec.startView), config.env.startPerturbation, ctx.limits, rng);
+        spec.goal = env::randomReachable(ctx, library, config.env.startPerturbation, rng);
+        jobs.push_back({"random", "random pose", pid, r, spec});
+    }
+}
+
 void addSplitJobs(const EvalConfig& config, const std::shared_ptr<const env::PatientBank>& bank, const std::vector<std::string>& ids,
                   const std::map<std::string, cv::Mat>& templateImages, Rng& rng, std::vector<Job>& jobs) {
     for (const auto& pid : ids) {
@@ -141,8 +171,15 @@ void addSplitJobs(const EvalConfig& config, const std::shared_ptr<const env::Pat
                     }
                 continue;
             }
+            if (type == "random") {
+                addRandomGoalJobs(config, *ctx, pid, rng, jobs);
+                continue;
+            }
             std::vector<std::string> goalViews;
             if (type == "patient") goalViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};
+            if (type == "bookmarks")
+                for (const auto& v : views::ViewCatalogue::defaultCatalogue().views())
+                    if (ctx->viewStates.count(v.id)) goalViews.push_back(v.id);
             if (type == "5ch") goalViews = {"me_5ch"};
             if (type == "template") goalViews = {"me_2ch", "me_4ch"};
             if (type == "laa") goalViews = {"me_laa"};
@@ -320,7 +357,8 @@ public:
                         r.endMeter = meterOfCode(e.at(6).get<int>());
                     }
                     if (e.size() > 7) r.firstReachedStep = e.at(7).get<int>();
-                    if (e.size() > 8) r.startReading = readingOfJson(e.at(8));
+                    if (e.size() > 8 && !e.at(8).is_null()) r.startReading = readingOfJson(e.at(8));
+                    if (e.size() > 9) r.taughtWay = e.at(9).get<bool>();
                     ran[j * P.size() + p] = 1;
                 }
             done[c0 / kChunk] = 1;
@@ -369,7 +407,8 @@ private:
                 }
                 Json e = Json::array({r.positionMm, r.angleDeg, r.startPositionMm, r.startAngleDeg, r.reached, int(r.startMeter), int(r.endMeter),
                                       r.firstReachedStep});
-                if (r.startReading) e.push_back(readingToJson(*r.startReading));
+                e.push_back(r.startReading ? readingToJson(*r.startReading) : Json());
+                e.push_back(r.taughtWay.value_or(false));
                 out.push_back(e);
             }
         return out;
@@ -379,6 +418,11 @@ private:
         const Job& job = jobs[j];
         env::EnvConfig ec = C.env;
         if (job.goalType == "cross") ec.episodeLength = C.crossSteps;
+        if (job.goalType == "random" || (job.goalType == "cross" && betweenGroups(job.spec.startView, job.view))) {
+            // Between groups and to random poses: as many steps as the expert needs plus half again.
+            ec.episodeLength = 1;
+            ec.horizonFactor = kBetweenGroupsHorizon;
+        }
         auto e = std::make_unique<env::NavigationEnv>(bank, std::vector<std::string>{job.patient}, ec, C.seed + uint64_t(j));
         e->setRendering(!P[p].blind);
         return e;
@@ -429,6 +473,7 @@ private:
         rec.positionMm = r.error.positionMm;
         rec.angleDeg = r.error.angleDeg;
         rec.reached = r.reached;
+        rec.taughtWay = heldTheTaughtWay(r.observation.state, jobs[j].spec.goal);
         rec.endMeter = meterOf(p, r, goal);
         records[j * P.size() + p] = rec;
         ran[j * P.size() + p] = 1;
@@ -554,25 +599,36 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
 
 namespace {
 struct Stats {
-    double meanP = 0, stdP = 0, meanA = 0, stdA = 0, reached = 0;
-    size_t n = 0;
+    double meanP = 0, stdP = 0, meanA = 0, stdA = 0, reached = 0, harm = 0;
+    size_t n = 0, taughtKnown = 0, taught = 0;  // of the reached episodes
 };
 Stats statsOf(const std::vector<const EpisodeRecord*>& rs) {
     Stats s;
     s.n = rs.size();
     if (rs.empty()) return s;
-    for (const auto* r : rs) s.meanP += r->positionMm, s.meanA += r->angleDeg, s.reached += r->reached;
-    s.meanP /= s.n, s.meanA /= s.n, s.reached /= s.n;
+    for (const auto* r : rs) {
+        s.meanP += r->positionMm, s.meanA += r->angleDeg, s.reached += r->reached, s.harm += r->harmed();
+        if (r->reached && r->taughtWay) ++s.taughtKnown, s.taught += *r->taughtWay;
+    }
+    s.meanP /= s.n, s.meanA /= s.n, s.reached /= s.n, s.harm /= s.n;
     for (const auto* r : rs) s.stdP += std::pow(r->positionMm - s.meanP, 2), s.stdA += std::pow(r->angleDeg - s.meanA, 2);
     s.stdP = std::sqrt(s.stdP / s.n), s.stdA = std::sqrt(s.stdA / s.n);
     return s;
+}
+// The table an episode's row is in: its goal type, view to view split by whether the two views
+// are of one group.
+std::string tableOf(const EpisodeRecord& e) {
+    return e.goalType == "cross" && betweenGroups(e.startView, e.view) ? "cross-groups" : e.goalType;
 }
 const char* goalTitle(const std::string& t) {
     if (t == "patient") return "Standard views (ME AV SAX, 2CH, 4CH, LAX), Patient goals";
     if (t == "5ch") return "ME 5CH (unseen), Patient goals";
     if (t == "template") return "ME 2CH / 4CH, Template goals";
-    if (t == "cross") return "View to view (start at one view, the goal another view of the same patient)";
+    if (t == "cross") return "View to view (start at one view, the goal another view of the same patient, of its group)";
+    if (t == "cross-groups") return "View to view between groups (the steps the expert needs plus 50 %)";
     if (t == "custom") return "Custom goals (saved in the trainer, each on its patient)";
+    if (t == "bookmarks") return "Bookmarks at every library view (starts around the view)";
+    if (t == "random") return "Random reachable goals (the steps the expert needs plus 50 %)";
     return "ME LAA";
 }
 } // namespace
@@ -583,6 +639,13 @@ std::vector<std::string> distinct(const std::vector<EpisodeRecord>& episodes, st
     std::vector<std::string> out;
     for (const auto& e : episodes)
         if (std::find(out.begin(), out.end(), e.*field) == out.end()) out.push_back(e.*field);
+    return out;
+}
+
+std::vector<std::string> distinctTables(const std::vector<EpisodeRecord>& episodes) {
+    std::vector<std::string> out;
+    for (const auto& e : episodes)
+        if (std::find(out.begin(), out.end(), tableOf(e)) == out.end()) out.push_back(tableOf(e));
     return out;
 }
 
@@ -598,14 +661,17 @@ std::string goalTypeTables(const std::vector<EpisodeRecord>& episodes) {
     std::string md;
     char buf[512];
     const auto policies = distinct(episodes, &EpisodeRecord::policy);
-    for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
-        md += std::string("### ") + goalTitle(t) + "\n\n| policy | angle error (deg) | position error (mm) | reached | episodes |\n|---|---|---|---|---|\n";
+    for (const auto& t : distinctTables(episodes)) {
+        md += std::string("### ") + goalTitle(t) +
+              "\n\n| policy | angle error (deg) | position error (mm) | reached | harm | reached the taught way | episodes |\n"
+              "|---|---|---|---|---|---|---|\n";
         for (const auto& p : policies) {
-            const auto rs = select(episodes, [&](const EpisodeRecord& e) { return e.goalType == t && e.policy == p; });
+            const auto rs = select(episodes, [&](const EpisodeRecord& e) { return tableOf(e) == t && e.policy == p; });
             if (rs.empty()) continue;  // a per-view policy without a model for these goals
             const Stats s = statsOf(rs);
-            std::snprintf(buf, sizeof buf, "| %s | %.2f ± %.2f | %.2f ± %.2f | %.0f %% | %zu |\n", p.c_str(), s.meanA, s.stdA, s.meanP,
-                          s.stdP, 100 * s.reached, s.n);
+            const std::string taught = s.taughtKnown ? std::to_string(int(std::lround(100.0 * double(s.taught) / double(s.taughtKnown)))) + " %" : "–";
+            std::snprintf(buf, sizeof buf, "| %s | %.2f ± %.2f | %.2f ± %.2f | %.0f %% | %.1f %% | %s | %zu |\n", p.c_str(), s.meanA, s.stdA,
+                          s.meanP, s.stdP, 100 * s.reached, 100 * s.harm, taught.c_str(), s.n);
             md += buf;
         }
         md += "\n";
@@ -690,7 +756,7 @@ std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
         "| goals | policy | at the start | at the end | \"at the goal\" at the end of a miss | \"at the goal\" at the end of one ending far | "
         "episodes |\n|---|---|---|---|---|---|---|\n";
     const auto policies = distinct(episodes, &EpisodeRecord::policy);
-    for (const auto& t : distinct(episodes, &EpisodeRecord::goalType)) {
+    for (const auto& t : distinctTables(episodes)) {
         std::vector<std::string> labels = {""};
         if (t == "custom") {
             const auto views = distinct(episodes, &EpisodeRecord::view);
@@ -699,7 +765,7 @@ std::string meterTable(const std::vector<EpisodeRecord>& episodes) {
         for (const auto& v : labels)
             for (const auto& p : policies) {
                 const auto rs = select(episodes, [&](const EpisodeRecord& e) {
-                    return e.goalType == t && (v.empty() || e.view == v) && e.policy == p && e.startMeter != MeterReading::None;
+                    return tableOf(e) == t && (v.empty() || e.view == v) && e.policy == p && e.startMeter != MeterReading::None;
                 });
                 if (!rs.empty()) md += meterRow(v.empty() ? t : t + ": " + v, p, rs);
             }
@@ -729,7 +795,7 @@ std::string csvField(const std::string& s) {
 std::string EvalResult::csv() const {
     std::string out =
         "policy,goal_type,view,patient,start_view,run,start_position_mm,start_angle_deg,final_position_mm,final_angle_deg,reached,"
-        "start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score\n";
+        "start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score,taught_way\n";
     char buf[640];
     for (const auto& e : episodes) {
         std::snprintf(buf, sizeof buf, "%s,%s,%s,%s,%s,%d,%.4f,%.4f,%.4f,%.4f,%d,%s,%s", csvField(e.policy).c_str(), e.goalType.c_str(),
@@ -738,11 +804,12 @@ std::string EvalResult::csv() const {
                       int(e.reached), meterName(e.startMeter), meterName(e.endMeter));
         out += buf;
         if (const auto& r = e.startReading) {
-            std::snprintf(buf, sizeof buf, ",%.4f,%.4f,%.4f,%.4f\n", r->goalScore, r->holdScore, r->actorScore, r->meanScore);
+            std::snprintf(buf, sizeof buf, ",%.4f,%.4f,%.4f,%.4f", r->goalScore, r->holdScore, r->actorScore, r->meanScore);
             out += buf;
         } else {
-            out += ",,,,\n";
+            out += ",,,,";
         }
+        out += e.taughtWay ? (*e.taughtWay ? ",1\n" : ",0\n") : ",\n";
     }
     return out;
 }

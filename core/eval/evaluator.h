@@ -87,7 +87,11 @@ struct EvalConfig {
     // Goal types: "patient" (ME 4CH, 2CH, LAX, AV SAX of the same patient), "5ch" (ME 5CH,
     // unseen as a training start), "template" (ME 2CH / 4CH images of a template patient),
     // "laa" (ME LAA; use with the LAA cohort), "cross" (view to view: start at one of
-    // crossViews, slightly perturbed, the goal another one's image of the same patient).
+    // crossViews, slightly perturbed, the goal another one's image of the same patient; tabled
+    // apart when the two views are of different groups, with kBetweenGroupsHorizon times the
+    // expert's moves), "bookmarks" (every library view the patient has, starts around it),
+    // "random" (a start around a cross view, the goal a random reachable pose, as long as
+    // between groups).
     std::vector<std::string> goalTypes = {"patient", "5ch", "template"};
     std::vector<std::string> crossViews = {"me_4ch", "me_2ch", "me_lax", "me_av_sax"};  // "cross" starts and goals
     std::vector<std::string> crossGoalOnly = {"me_5ch"};  // "cross" goals never used as starts (unseen in training)
@@ -121,7 +125,19 @@ struct EpisodeRecord {
     // -1: never): where the trainer's autopilot would have stopped.
     int firstReachedStep = -1;
     bool everReached() const { return firstReachedStep >= 0; }
+    // Whether the final probe state holds the goal's hand position: its omniplane within
+    // kTaughtOmniplaneDeg and both flexions within kTaughtFlexDeg of the goal pose's (the same
+    // image plane can be reached with odd hand positions). Unknown in journals of earlier builds.
+    std::optional<bool> taughtWay;
+    // The episode ended farther from the goal than it started, in position or in angle.
+    bool harmed() const { return positionMm > startPositionMm || angleDeg > startAngleDeg; }
 };
+// View-to-view episodes between the view groups last this many times the expert's moves.
+inline constexpr double kBetweenGroupsHorizon = 1.5;
+bool betweenGroups(const std::string& startView, const std::string& goalView);
+inline constexpr double kTaughtOmniplaneDeg = 15.0;
+inline constexpr double kTaughtFlexDeg = 10.0;
+bool heldTheTaughtWay(const probe::ProbeState& final, const probe::ProbeState& goal);
 
 struct EvalResult {
     std::vector<EpisodeRecord> episodes;
@@ -171,7 +187,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
 // The two trivial policies.
 NamedPolicy stayStillPolicy();
 NamedPolicy randomPolicy();
-// The simulator's expert (curriculum::expertAction, the trainer's exact hint) on the episodes:
+// The simulator's expert (probe::expertAction, the trainer's exact hint) on the episodes:
 // the reference a policy that sees only images is measured against.
 NamedPolicy expertPolicy(const probe::ActionScale& step);
 

@@ -2,7 +2,7 @@
 
 #include "common/digest.h"
 #include "common/thread_pool.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "views/view_catalogue.h"
 
 #include <algorithm>
@@ -22,8 +22,8 @@ std::vector<ExpertEpisode> patientEpisodes(const env::PatientContext& ctx, const
         for (const auto* to : viewList) {
             const auto goal = ctx.viewStates.find(to->id);
             if (to == from || goal == ctx.viewStates.end()) continue;
-            const curriculum::ExpertPath p = curriculum::expertPath(*ctx.kinematics, ctx.limits, start->second, goal->second, {}, maxMoves);
-            ExpertEpisode e{patient, from->id, to->id, from->group, to->group};
+            const probe::ExpertPath p = probe::expertPath(*ctx.kinematics, ctx.limits, start->second, goal->second, {}, maxMoves);
+            ExpertEpisode e{patient, from->id, to->id, from->group, to->group, start->second.toArray(), goal->second.toArray()};
             e.reached = p.reached;
             e.moves = p.moves();
             e.pathMm = p.pathMm;
@@ -74,11 +74,9 @@ ExpertTable runExpertTable(const env::PatientBank& bank, const std::vector<std::
     ExpertTable t;
     Digest digest;
     for (size_t i = 0; i < patients.size(); ++i) {
-        const auto ctx = bank.get(patients[i]);
         for (const auto& e : perPatient[i]) {
             for (const std::string* s : {&e.patient, &e.startView, &e.goalView}) digest.add(*s);
-            for (const auto& pose : {ctx->viewStates.at(e.startView).toArray(), ctx->viewStates.at(e.goalView).toArray()})
-                digest.add(pose.data(), sizeof(double) * pose.size());
+            for (const auto& pose : {e.start, e.goal}) digest.add(pose.data(), sizeof(double) * pose.size());
             t.episodes.push_back(e);
         }
     }

@@ -1,5 +1,5 @@
 #pragma once
-// The simulator's expert (curriculum::expertAction: what the exact hint shows and the autopilot
+// The simulator's expert (probe::expertAction: what the exact hint shows and the autopilot
 // follows) measured on a split: on each patient, from every library view it can show to every
 // other, whether it reaches the goal, in how many moves, and the transducer tip's path against
 // the straight distance between the two views' tips. Kinematics only: nothing is rendered.
@@ -13,6 +13,7 @@ namespace teesim::eval {
 
 struct ExpertEpisode {
     std::string patient, startView, goalView, startGroup, goalGroup;
+    probe::DofVector start{}, goal{};  // the two views' planned states
     bool reached = false;
     int moves = 0;
     double pathMm = 0;      // the tip's path

@@ -264,6 +264,7 @@ Json GoalConfidence::toJson() const {
               {"at_goal_position_mm", probe::kReachedPositionMm}, {"at_goal_angle_deg", probe::kReachedAngleDeg}, {"confusion", c}};
     settings::write(*this, fields(), j);
     if (unsureRule) j["unsure_rule"] = unsureRule->toJson();
+    if (reach) j["goal_reach"] = reach->toJson();
     return j;
 }
 
@@ -272,6 +273,7 @@ GoalConfidence GoalConfidence::fromJson(const Json& j, const std::string& ctx) {
     GoalConfidence g;
     settings::read(g, fields(), j, ctx);
     if (j.contains("unsure_rule")) g.unsureRule = UnsureRule::fromJson(j["unsure_rule"], ctx + ": unsure_rule");
+    if (j.contains("goal_reach")) g.reach = GoalReach::fromJson(j["goal_reach"], ctx + ": goal_reach");
     if (j.contains("confusion")) {
         const auto rows = requireField<std::vector<std::vector<int>>>(j, "confusion", ctx);
         if (rows.size() != 3) throwFieldError(ctx, "confusion", "must be 3 x 3");

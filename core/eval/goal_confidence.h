@@ -8,6 +8,7 @@
 #include "common/json_util.h"
 #include "common/settings.h"
 #include "env/policy_reading.h"
+#include "eval/goal_reach.h"
 #include "probe/kinematics.h"
 #include "usim/simulator.h"
 
@@ -108,6 +109,8 @@ struct GoalConfidence {
     // The fitted rule, when the model was calibrated with one; else unsureScore's quantile rule.
     std::optional<UnsureRule> unsureRule;
     bool unsure(const PolicyReading& r) const { return unsureRule ? unsureRule->unsure(r) : r.goalScore < unsureScore; }
+    // How often the default guidance reached each kind of goal on the split, when measured.
+    std::optional<GoalReach> reach;
     // A Markdown table of the confusion matrix with per-band recall.
     std::string markdown() const;
     // The table's ranges, the thresholds' order and the counts; errors name `context` and the key.

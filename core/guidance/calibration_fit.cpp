@@ -50,6 +50,30 @@ eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::
     return choice;
 }
 
+eval::GoalReach measureGoalReach(const GoalModel& policy, const eval::CalibrationConfig& c, const eval::GoalConfidence& calibration,
+                                 eval::GuidanceMode mode, int runs, int threads, const std::function<void(const std::string&)>& progress) {
+    eval::EvalConfig e;
+    e.cohort = c.cohort;
+    e.split = c.split;
+    e.maxPatients = c.maxPatients;
+    e.runs = runs;
+    e.threads = threads;
+    e.seed = c.seed;
+    e.goalTypes = {"bookmarks", "template", "random"};
+    evaluateAsTrained(e, policy.info, true);
+    const SharedModel model{policy.agent};
+    const std::string name = eval::guidanceModeName(mode);
+    const eval::EvalResult r =
+        eval::evaluate(e, {modelPolicy(name, {{"", model}}, mode, eval::searchFromScore(mode, &calibration))}, progress);
+    eval::GoalReach g = eval::GoalReach::fromEpisodes(r, name);
+    g.cohort = e.cohort;
+    g.split = e.split;
+    g.patients = e.maxPatients;
+    g.runs = runs;
+    g.seed = e.seed;
+    return g;
+}
+
 std::string fitTrainerUnsureRule(const eval::EvalResult& episodes, eval::GoalConfidence& g, const std::string& csvPath) {
     std::string report;
     char line[512];

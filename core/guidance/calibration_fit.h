@@ -35,6 +35,13 @@ eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::
                                            const eval::GoalConfidence& calibration, int runs, int threads,
                                            const std::function<void(const std::string&)>& progress, eval::EvalResult* episodes);
 
+// How often `mode` (the model's default guidance, with `calibration`'s thresholds) reaches
+// each kind of goal on the calibration's patients: every library view as a bookmark, Template
+// goals and random reachable poses, `runs` episodes each (the trainer's "guidance not
+// available for this goal" below eval::kGuidanceAvailableShare).
+eval::GoalReach measureGoalReach(const GoalModel& policy, const eval::CalibrationConfig& c, const eval::GoalConfidence& calibration,
+                                 eval::GuidanceMode mode, int runs, int threads, const std::function<void(const std::string&)>& progress);
+
 // The trainer's unsure rule (eval/goal_confidence.h) fitted on the actor's view-to-view starts
 // of `episodes` into `g`, with the forecast check's figures for goals with a pose; the starts
 // also go to `csvPath` when given. Too few starts (or a policy that reaches all or none) keep

@@ -1,3 +1,3 @@
 tee_module(probe
-  SOURCES probe_state.cpp kinematics.cpp
+  SOURCES probe_state.cpp kinematics.cpp expert.cpp
   LINKS tee_anatomy)

@@ -4,7 +4,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "usim/simulator.h"
 
 #include <QBuffer>
@@ -249,7 +249,7 @@ QString attemptBlock(Context& c, const progress::ProgressDb& db, const progress:
                      .arg(c.addImage(finalImage), c.addImage(goalImage),
                           a.templatePatient.empty() ? QString() : QStringLiteral(" (template %1)").arg(h(a.templatePatient)))
                      .arg(kImagePx + 6);
-        const curriculum::ExpertPath e = curriculum::expertPath(*ctx->kinematics, ctx->limits, a.startState, a.goalState);
+        const probe::ExpertPath e = probe::expertPath(*ctx->kinematics, ctx->limits, a.startState, a.goalState);
         expert = QStringLiteral("Expert reference (autopilot on the exact hint, same start): %1 moves, path %2 mm, %3 — the trainee: %4 inputs, path %5 mm.")
                      .arg(e.moves())
                      .arg(fixed(e.pathMm, 0))

@@ -4,6 +4,10 @@
 
 namespace teesim::rl {
 
+namespace {
+constexpr const char* kPresetList = "crl-d, crl-b, crl-ba, crl-il, crl-bc, crl-ilft, sac or rl-tee";
+}
+
 AgentConfig AgentConfig::fromPreset(const std::string& name) {
     AgentConfig c;
     c.preset = name;
@@ -16,6 +20,12 @@ AgentConfig AgentConfig::fromPreset(const std::string& name) {
     } else if (name == "crl-ba") {
         c.patientsPerBatch = 2;
         c.augmentations = 2;
+    } else if (name == "crl-il" || name == "crl-bc" || name == "crl-ilft") {
+        c.patientsPerBatch = 2;
+        c.augmentations = 2;
+        c.imitationWeight = 1.0;
+        if (name == "crl-il") c.criticActorWeight = 0.0;
+        if (name == "crl-ilft") c.criticActorFromUpdates = c.imitationUntilUpdates = kImitationFirstUpdates;
     } else if (name == "sac" || name == "rl-tee") {
         // Per-view baselines: uniform batches of (o_t, a_t, o_t+1) transitions, TD targets
         // discounted by gamma over the short navigation episodes.
@@ -23,7 +33,7 @@ AgentConfig AgentConfig::fromPreset(const std::string& name) {
         c.augmentations = 1;
         c.gamma = 0.95;
     } else {
-        throw Error("unknown preset '" + name + "' (expected crl-d, crl-b, crl-ba, sac or rl-tee)");
+        throw Error("unknown preset '" + name + "' (expected " + kPresetList + ")");
     }
     return c;
 }
@@ -55,6 +65,18 @@ const settings::Table<AgentConfig>& AgentConfig::fields() {
          "images of another patient, as Template goals are; renders each step twice)",
          "twin-goals", "X", nullptr, false, /*omitWhenDefault=*/true},
         {"encoder", &C::encoder, any(), "", "cnn, conv3x3 or resnet18"},
+        {"imitation_weight", &C::imitationWeight, atLeast(0), "",
+         "weight of the actor's imitation of the simulator's expert (0: none, the seed method)",
+         "imitation-weight", "X", nullptr, false, /*omitWhenDefault=*/true},
+        {"critic_actor_weight", &C::criticActorWeight, atLeast(0), "",
+         "weight of the CRL actor objective (0: the actor imitates the expert only)",
+         "critic-actor-weight", "X", nullptr, false, /*omitWhenDefault=*/true},
+        {"critic_actor_from_updates", &C::criticActorFromUpdates, atLeast(0), "updates",
+         "the CRL actor objective is off before this many learner updates (imitation first)",
+         "critic-actor-from", "N", nullptr, false, /*omitWhenDefault=*/true},
+        {"imitation_until_updates", &C::imitationUntilUpdates, atLeast(0), "updates",
+         "the imitation term is off from this many learner updates on (0: never)",
+         "imitation-until", "N", nullptr, false, /*omitWhenDefault=*/true},
     };
     return table;
 }
@@ -65,6 +87,11 @@ void AgentConfig::validate() const {
     if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0) bad("patients_per_batch", "must divide batch_size");
     if (shiftPixels > observationSize / 4) bad("shift_pixels", "must be at most observation_size / 4");
     if (twinGoalShare > 0 && (preset == "sac" || preset == "rl-tee")) bad("twin_goal_share", "is for goal-conditioned agents (crl-*), not " + preset);
+    const bool perView = preset == "sac" || preset == "rl-tee";
+    if (imitationWeight > 0 && perView) bad("imitation_weight", "is for goal-conditioned agents (crl-*), not " + preset);
+    if (criticActorWeight == 0 && imitationWeight == 0) bad("critic_actor_weight", "is 0 and so is imitation_weight: the actor would learn nothing");
+    if (imitationUntilUpdates > 0 && (criticActorWeight == 0 || criticActorFromUpdates > imitationUntilUpdates))
+        bad("imitation_until_updates", "leaves updates with neither actor term (the critic's starts at critic_actor_from_updates, weight critic_actor_weight)");
     if (encoder != "cnn" && encoder != "conv3x3" && encoder != "resnet18") bad("encoder", "must be cnn, conv3x3 or resnet18");
     if (encoder == "cnn" && observationSize % 16 != 0) bad("observation_size", "must be a multiple of 16 for the cnn encoder");
 }
@@ -92,10 +119,19 @@ AgentConfig AgentConfig::fromJson(const Json& j, const std::string& context) {
     return c;
 }
 
+AgentConfig::ActorTerms AgentConfig::actorTermsAt(int64_t updates) const {
+    ActorTerms t;
+    t.critic = updates < criticActorFromUpdates ? 0.0 : criticActorWeight;
+    t.imitation = imitationUntilUpdates > 0 && updates >= imitationUntilUpdates ? 0.0 : imitationWeight;
+    return t;
+}
+
 std::string agentFamily(const std::string& preset) {
-    if (preset == "crl-d" || preset == "crl-b" || preset == "crl-ba") return "crl";
+    if (preset == "crl-d" || preset == "crl-b" || preset == "crl-ba" || preset == "crl-il" || preset == "crl-bc" ||
+        preset == "crl-ilft")
+        return "crl";
     if (preset == "sac" || preset == "rl-tee") return preset;
-    throw Error("unknown preset '" + preset + "' (expected crl-d, crl-b, crl-ba, sac or rl-tee)");
+    throw Error("unknown preset '" + preset + "' (expected " + kPresetList + ")");
 }
 
 } // namespace teesim::rl

@@ -37,8 +37,32 @@ struct AgentConfig {
     // goal) means this patient's own pose of that view. 0: the seed method's goals only.
     double twinGoalShare = 0.0;
     std::string encoder = "cnn";      // "cnn" (patch-merging CNN, CPU default), "conv3x3" or "resnet18"
+    // Learning from the simulator's expert (docs/ARCHITECTURE.md §6): the actor's loss is
+    //   alpha log pi - criticActorWeight * q' + imitationWeight * |pi_det(o, g_cmd) - a_expert|^2
+    // (the seed method: criticActorWeight 1, no imitation term),
+    // where a_expert is the expert's action from o towards the trajectory's commanded goal g_cmd
+    // (replay expert labels, collected DAgger-style) and, with an imitation term, q' is the
+    // critic's score over its batch mean magnitude times kImitationCriticScale (as TD3+BC
+    // normalises Q); without one, q' is the score itself (the seed method). The critic is trained
+    // contrastively on the same data either way. Schedules, in learner updates: the critic's term
+    // is off before criticActorFromUpdates (imitation first), the imitation term off from
+    // imitationUntilUpdates on (0: never off).
+    double imitationWeight = 0.0;
+    double criticActorWeight = 1.0;
+    int64_t criticActorFromUpdates = 0;
+    int64_t imitationUntilUpdates = 0;
+    // The weights of the actor's two terms at a learner update.
+    struct ActorTerms {
+        double critic = 1.0, imitation = 0.0;
+    };
+    ActorTerms actorTermsAt(int64_t updates) const;
+    // Whether any update uses the expert's labels (the replay then stores them).
+    bool usesExpert() const { return imitationWeight > 0; }
 
     // "crl-d" (random batches), "crl-b" (+ patient batching), "crl-ba" (+ augmented loss);
+    // learning from the expert, each on crl-ba's critic: "crl-il" (the actor imitates the expert
+    // only), "crl-bc" (the CRL actor objective plus an imitation term, as in TD3+BC) and
+    // "crl-ilft" (imitation for kImitationFirstUpdates updates, then the CRL objective alone);
     // the baselines "sac" and "rl-tee" share the encoder, MLP and optimiser settings
     // (criticLr for their Q networks; gamma is their TD discount).
     static AgentConfig fromPreset(const std::string& name);
@@ -49,7 +73,11 @@ struct AgentConfig {
     static const settings::Table<AgentConfig>& fields();
 };
 
-// The agent family of a preset: "crl" (crl-d, crl-b, crl-ba), "sac" or "rl-tee".
+inline constexpr int64_t kImitationFirstUpdates = 100000;  // crl-ilft's imitation phase, learner updates
+inline constexpr double kImitationCriticScale = 2.5;  // TD3+BC's alpha: the critic term's scale against the imitation term
+
+// The agent family of a preset: "crl" (crl-d, crl-b, crl-ba and the expert's crl-il, crl-bc,
+// crl-ilft), "sac" or "rl-tee".
 std::string agentFamily(const std::string& preset);
 
 } // namespace teesim::rl

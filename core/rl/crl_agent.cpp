@@ -56,6 +56,21 @@ struct CrlAgent::Impl {
     CriticPass criticPass(const AgentConfig& c, const ReplayBatch& batch, bool reference);
     // Gradients of the critic's loss into every critic parameter.
     void backwardCritic(const CriticPass& cp);
+    // The imitation term: the squared distance (summed over the DOFs, averaged over the rows)
+    // between the actor's deterministic action from o towards the commanded goal and the
+    // expert's; o's features are the actor's (detached), the goal's are encoded without a graph.
+    torch::Tensor imitationLoss(const ReplayBatch& batch, const torch::Tensor& featObs) {
+        if (batch.expertActions.size() != size_t(batch.size) * probe::kDof)
+            throw Error("CrlAgent::update: the imitation term needs a batch with expert labels (a replay that stores them)");
+        torch::Tensor fgc;
+        {
+            torch::NoGradGuard ng;
+            fgc = encPsi->forward(images(batch.commandGoals, batch.size, batch.imageSide));
+        }
+        const auto expert = torch::from_blob(const_cast<float*>(batch.expertActions.data()), {batch.size, probe::kDof}).to(device);
+        const auto a = actor->sample(torch::cat({featObs, fgc}, 1), true, gen).first;
+        return (a - expert).pow(2).sum(1).mean();
+    }
     torch::Tensor psi(const torch::Tensor& features) { return F::normalize(psiMlp->forward(features), F::NormalizeFuncOptions().dim(1)); }
     torch::Tensor phi(const torch::Tensor& features, const torch::Tensor& actions) {
         return phiMlp->forward(torch::cat({features, actions}, 1));
@@ -280,7 +295,17 @@ Metrics CrlAgent::update(const ReplayBatch& batch) {
     const auto psiG = m.psi(fg).detach();
     const auto q = (m.phi(fo, a) * psiG).sum(1) / temperature.detach();           // [N]
     const auto alpha = m.logAlpha.exp().detach();
-    const auto actorLoss = (alpha * logp - q).mean();
+    const AgentConfig::ActorTerms terms = c.actorTermsAt(m.updates);
+    torch::Tensor actorLoss, imitation;
+    if (terms.imitation == 0) {
+        actorLoss = terms.critic == 1.0 ? (alpha * logp - q).mean()  // the seed method
+                                        : (alpha * logp - terms.critic * q).mean();
+    } else {
+        // TD3+BC: the critic's term at a fixed scale against the imitation term.
+        const auto qScale = kImitationCriticScale / q.abs().mean().detach().clamp_min(1e-6);
+        imitation = m.imitationLoss(batch, fo);
+        actorLoss = (alpha * logp - terms.critic * qScale * q).mean() + terms.imitation * imitation;
+    }
     minimise(*m.actorOpt, actorLoss, m_dp.get());
     // The actor's backward also reached phi/psi parameters; their grads are cleared by the
     // critic optimiser's zero_grad before the next critic step.
@@ -292,7 +317,7 @@ Metrics CrlAgent::update(const ReplayBatch& batch) {
     torch::NoGradGuard ng;
     const auto diag = logits.diagonal();
     const double offMean = ((logits.sum() - diag.sum()) / double(n * (n - 1))).item<double>();
-    return {{"critic/loss", criticLoss.item<double>()},
+    Metrics metrics = {{"critic/loss", criticLoss.item<double>()},
             {"critic/accuracy", criticAccuracy(logits)},
             {"critic/logits_pos", diag.mean().item<double>()},
             {"critic/logits_neg", offMean},
@@ -300,6 +325,8 @@ Metrics CrlAgent::update(const ReplayBatch& batch) {
             {"actor/loss", actorLoss.item<double>()},
             {"actor/entropy", -logp.mean().item<double>()},
             {"actor/alpha", m.logAlpha.exp().item<double>()}};
+    if (imitation.defined()) metrics["actor/imitation"] = imitation.item<double>();
+    return metrics;
 }
 
 void CrlAgent::useReferenceCriticPass(bool reference) { m_impl->referenceCriticPass = reference; }

@@ -22,9 +22,11 @@ static_assert(std::endian::native == std::endian::little, "replay checkpoints ar
 
 constexpr char kMagic[8] = {'T', 'E', 'E', 'R', 'P', 'L', 'A', 'Y'};
 // 1: no checksum (still read, with a warning); 2: a CRC-32 of everything before it ends the file;
-// 3: a twin-image flag after the capacity, and with it a twin image after each step's image.
-constexpr uint32_t kFormatVersion = 3;
+// 3: a twin-image flag after the capacity, and with it a twin image after each step's image;
+// 4: an expert-label flag after it, and with it the expert's action after each step's pose.
+constexpr uint32_t kFormatVersion = 4;
 constexpr uint32_t kFirstTwinVersion = 3;
+constexpr uint32_t kFirstExpertVersion = 4;
 constexpr uint32_t kFirstChecksummedVersion = 2;
 // Ring blocks of about this many bytes of images: large contiguous allocations, made only
 // when the ring first reaches them, so a big capacity costs nothing until it fills.
@@ -80,11 +82,17 @@ void put(std::ostream& out, const T& v) {
     out.write(reinterpret_cast<const char*>(&v), sizeof v);
 }
 
-void checkAction(const float action[kActionDim]) {
+void checkAction(const float action[kActionDim], const char* what = "action") {
     for (int d = 0; d < kActionDim; ++d)
         if (!(action[d] >= -1.0f && action[d] <= 1.0f))
-            throw Error("ReplayBuffer::addStep: action[" + std::to_string(d) + "] = " + std::to_string(action[d]) +
-                        " is outside [-1, 1]");
+            throw Error(std::string("ReplayBuffer::addStep: ") + what + "[" + std::to_string(d) + "] = " +
+                        std::to_string(action[d]) + " is outside [-1, 1]");
+}
+
+// A flag byte of a replay checkpoint's header (0 or 1).
+bool readFlag(uint8_t v, const char* what) {
+    if (v > 1) throw Error(std::string("replay checkpoint: bad ") + what + " flag");
+    return v == 1;
 }
 
 } // namespace
@@ -99,6 +107,7 @@ struct ReplayBuffer::Open {
     std::vector<float> actions;   // [length, 5]
     std::vector<float> poses;     // [length, 12]
     std::vector<uint8_t> twins;   // [length, S, S] with twin images
+    std::vector<float> experts;   // [length, 5] with expert labels
 };
 
 void ReplayConfig::validate() const {
@@ -152,6 +161,7 @@ ReplayBuffer::Block& ReplayBuffer::blockForWrite(size_t slot) {
         b->actions.resize(steps * kActionDim);
         b->poses.resize(steps * kPoseDim);
         if (m_config.twinImages) b->twins.resize(steps * pixels());
+        if (m_config.expertLabels) b->experts.resize(steps * kActionDim);
     }
     return *b;
 }
@@ -167,6 +177,12 @@ const float* ReplayBuffer::poseAt(size_t slot) const {
 }
 const uint8_t* ReplayBuffer::twinAt(size_t slot) const {
     return m_blocks[slot / m_blockSteps]->twins.data() + (slot % m_blockSteps) * pixels();
+}
+const float* ReplayBuffer::expertAt(size_t slot) const {
+    return m_blocks[slot / m_blockSteps]->experts.data() + (slot % m_blockSteps) * kActionDim;
+}
+float* ReplayBuffer::expertForWrite(size_t slot) {
+    return blockForWrite(slot).experts.data() + (slot % m_blockSteps) * kActionDim;
 }
 uint8_t* ReplayBuffer::twinForWrite(size_t slot) {
     return blockForWrite(slot).twins.data() + (slot % m_blockSteps) * pixels();
@@ -202,6 +218,7 @@ uint64_t ReplayBuffer::beginTrajectory(int patient, const uint8_t* goalImage, co
     open->actions.clear();
     open->poses.clear();
     open->twins.clear();
+    open->experts.clear();
 
     std::lock_guard lock(m_mutex);
     const uint64_t id = m_nextId++;
@@ -210,12 +227,16 @@ uint64_t ReplayBuffer::beginTrajectory(int patient, const uint8_t* goalImage, co
 }
 
 void ReplayBuffer::addStep(uint64_t trajectory, const uint8_t* image, const float action[kActionDim],
-                           const float pose[kPoseDim], const uint8_t* twinImage) {
+                           const float pose[kPoseDim], const uint8_t* twinImage, const float* expertAction) {
     if (!image || !action || !pose) throw Error("ReplayBuffer::addStep: null image, action or pose");
     if (m_config.twinImages != (twinImage != nullptr))
         throw Error(m_config.twinImages ? "ReplayBuffer::addStep: this buffer stores twin images and none was given"
                                         : "ReplayBuffer::addStep: a twin image was given to a buffer without twin images");
+    if (m_config.expertLabels != (expertAction != nullptr))
+        throw Error(m_config.expertLabels ? "ReplayBuffer::addStep: this buffer stores expert labels and none was given"
+                                          : "ReplayBuffer::addStep: an expert label was given to a buffer without expert labels");
     checkAction(action);
+    if (expertAction) checkAction(expertAction, "expert action");
     std::lock_guard lock(m_mutex);
     auto it = m_open.find(trajectory);
     if (it == m_open.end())
@@ -228,6 +249,7 @@ void ReplayBuffer::addStep(uint64_t trajectory, const uint8_t* image, const floa
     o.actions.insert(o.actions.end(), action, action + kActionDim);
     o.poses.insert(o.poses.end(), pose, pose + kPoseDim);
     if (twinImage) o.twins.insert(o.twins.end(), twinImage, twinImage + pixels());
+    if (expertAction) o.experts.insert(o.experts.end(), expertAction, expertAction + kActionDim);
     ++o.length;
 }
 
@@ -247,6 +269,8 @@ void ReplayBuffer::endTrajectory(uint64_t trajectory) {
             std::memcpy(actionForWrite(slot), o->actions.data() + size_t(i) * kActionDim, sizeof(float) * kActionDim);
             std::memcpy(poseForWrite(slot), o->poses.data() + size_t(i) * kPoseDim, sizeof(float) * kPoseDim);
             if (m_config.twinImages) std::memcpy(twinForWrite(slot), o->twins.data() + size_t(i) * px, px);
+            if (m_config.expertLabels)
+                std::memcpy(expertForWrite(slot), o->experts.data() + size_t(i) * kActionDim, sizeof(float) * kActionDim);
         }
     }
     // Recycle the staging buffers so that steady-state actors stop allocating.
@@ -366,6 +390,10 @@ void ReplayBuffer::fillRowLocked(ReplayBatch& b, int row, const Trajectory& tr, 
     std::memcpy(b.poses.data() + r * kPoseDim, poseAt(slotT), sizeof(float) * kPoseDim);
     std::memcpy(b.nextPoses.data() + r * kPoseDim, poseAt(slotNext), sizeof(float) * kPoseDim);
     std::memcpy(b.goalPoses.data() + r * kPoseDim, tr.goalPose, sizeof(float) * kPoseDim);
+    if (m_config.expertLabels) {
+        std::memcpy(b.commandGoals.data() + r * px, tr.goalImage.data(), px);
+        std::memcpy(b.expertActions.data() + r * kActionDim, expertAt(slotT), sizeof(float) * kActionDim);
+    }
     b.patient[r] = tr.patient;
     b.trajectory[r] = tr.id;
     b.t[r] = t;
@@ -402,6 +430,10 @@ ReplayBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gam
     b.t.resize(n);
     b.T.resize(n);
     b.twinGoal.assign(n, 0);
+    if (m_config.expertLabels) {
+        b.commandGoals.resize(n * px);
+        b.expertActions.resize(n * kActionDim);
+    }
 
     std::lock_guard lock(m_mutex);
     if (m_trajectories.empty()) throw Error("ReplayBuffer::sample: the buffer holds no ended trajectories");
@@ -448,9 +480,10 @@ ReplayBatch ReplayBuffer::sample(int batchSize, int patientsPerBatch, double gam
 
 // ---- checkpoints --------------------------------------------------------------------------
 // Layout: magic[8] | u32 version | i32 observationSize | u64 capacitySteps | u8 twinImages
-// (version 3 on) | u64 nextId | u64 trajectoryCount | per trajectory (oldest first): u64 id,
-// i32 patient, i32 length, f32 goalPose[12], u8 goalImage[S*S], then per step: u8 image[S*S],
-// u8 twin[S*S] (with twin images), f32 action[5], f32 pose[12] | u32 CRC-32 (version 2 on).
+// (version 3 on) | u8 expertLabels (version 4 on) | u64 nextId | u64 trajectoryCount | per
+// trajectory (oldest first): u64 id, i32 patient, i32 length, f32 goalPose[12], u8
+// goalImage[S*S], then per step: u8 image[S*S], u8 twin[S*S] (with twin images), f32 action[5],
+// f32 pose[12], f32 expert[5] (with expert labels) | u32 CRC-32 (version 2 on).
 
 void ReplayBuffer::save(std::ostream& out) const {
     std::lock_guard lock(m_mutex);
@@ -461,6 +494,7 @@ void ReplayBuffer::save(std::ostream& out) const {
     w.put(int32_t(m_config.observationSize));
     w.put(uint64_t(m_config.capacitySteps));
     w.put(uint8_t(m_config.twinImages));
+    w.put(uint8_t(m_config.expertLabels));
     w.put(uint64_t(m_nextId));
     w.put(uint64_t(m_trajectories.size()));
     for (const Trajectory& tr : m_trajectories) {
@@ -475,6 +509,7 @@ void ReplayBuffer::save(std::ostream& out) const {
             if (m_config.twinImages) w.bytes(twinAt(slot), px);
             w.bytes(actionAt(slot), sizeof(float) * kActionDim);
             w.bytes(poseAt(slot), sizeof(float) * kPoseDim);
+            if (m_config.expertLabels) w.bytes(expertAt(slot), sizeof(float) * kActionDim);
         }
     }
     const uint32_t crc = w.crc();
@@ -496,11 +531,8 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
     const uint64_t capacity = r.get<uint64_t>();
     if (capacity > kMaxCapacitySteps) throw Error("replay checkpoint: capacitySteps out of range");
     cfg.capacitySteps = size_t(capacity);
-    if (version >= kFirstTwinVersion) {
-        const uint8_t twins = r.get<uint8_t>();
-        if (twins > 1) throw Error("replay checkpoint: bad twin-image flag");
-        cfg.twinImages = twins == 1;
-    }
+    if (version >= kFirstTwinVersion) cfg.twinImages = readFlag(r.get<uint8_t>(), "twin-image");
+    if (version >= kFirstExpertVersion) cfg.expertLabels = readFlag(r.get<uint8_t>(), "expert-label");
     try {
         cfg.validate();
     } catch (const Error& e) {
@@ -536,6 +568,7 @@ ReplayBuffer ReplayBuffer::load(std::istream& in) {
             if (cfg.twinImages) r.bytes(buf.twinForWrite(slot), px);
             r.bytes(buf.actionForWrite(slot), sizeof(float) * kActionDim);
             r.bytes(buf.poseForWrite(slot), sizeof(float) * kPoseDim);
+            if (cfg.expertLabels) r.bytes(buf.expertForWrite(slot), sizeof(float) * kActionDim);
         }
         goalImage = {};
     }

@@ -37,6 +37,10 @@ struct ReplayConfig {
     // Each step also stores a twin image: the same probe state seen in another patient
     // (env::EnvConfig::twinImages), which sample() can put in place of a row's positive goal.
     bool twinImages = false;
+    // Each step also stores the simulator's expert's action towards the trajectory's commanded
+    // goal (probe::expertAction, in action units): the imitation label of the state the
+    // policy visited (DAgger), which sample() returns with the trajectory's goal image.
+    bool expertLabels = false;
     void validate() const;
 };
 
@@ -55,6 +59,10 @@ struct ReplayBatch {
     std::vector<int> t;                  // [N] step of o_t within its trajectory
     std::vector<int> T;                  // [N] step of o_T, t < T <= last step of the same trajectory
     std::vector<uint8_t> twinGoal;       // [N] 1 where the goal is o_T's twin image (another patient's), else 0
+    // With ReplayConfig::expertLabels (else empty): the trajectory's commanded goal image and the
+    // expert's action from o_t towards it.
+    std::vector<uint8_t> commandGoals;   // [N, S, S]
+    std::vector<float> expertActions;    // [N, 5]
 };
 
 class ReplayBuffer {
@@ -74,11 +82,12 @@ public:
     uint64_t beginTrajectory(int patient, const uint8_t* goalImage, const float goalPose[kPoseDim]);
     // Appends step t = (number of steps so far): image o_t (S*S bytes), the action a_t taken
     // from it (each component in [-1, 1]), the transducer pose at o_t and, with
-    // ReplayConfig::twinImages (then required, else it must be null), o_t's twin image.
-    // Throws teesim::Error for an unknown or ended id, a bad action, a missing or unexpected
-    // twin image, or a trajectory longer than capacitySteps.
+    // ReplayConfig::twinImages (then required, else it must be null), o_t's twin image, and
+    // with ReplayConfig::expertLabels (likewise) the expert's action from o_t towards the
+    // commanded goal. Throws teesim::Error for an unknown or ended id, a bad action or label, a
+    // missing or unexpected twin image or label, or a trajectory longer than capacitySteps.
     void addStep(uint64_t trajectory, const uint8_t* image, const float action[kActionDim],
-                 const float pose[kPoseDim], const uint8_t* twinImage = nullptr);
+                 const float pose[kPoseDim], const uint8_t* twinImage = nullptr, const float* expertAction = nullptr);
     // Closes the trajectory and makes it sampleable (evicting the oldest ones as needed);
     // one with fewer than 2 steps is dropped. Throws teesim::Error for an unknown id.
     void endTrajectory(uint64_t trajectory);
@@ -140,6 +149,7 @@ private:
         std::vector<float> actions;   // [blockSteps, 5]
         std::vector<float> poses;     // [blockSteps, 12]
         std::vector<uint8_t> twins;   // [blockSteps, S, S] with ReplayConfig::twinImages
+        std::vector<float> experts;   // [blockSteps, 5] with ReplayConfig::expertLabels
     };
 
     size_t pixels() const { return size_t(m_config.observationSize) * size_t(m_config.observationSize); }
@@ -149,6 +159,8 @@ private:
     const float* actionAt(size_t slot) const;
     const float* poseAt(size_t slot) const;
     const uint8_t* twinAt(size_t slot) const;
+    const float* expertAt(size_t slot) const;
+    float* expertForWrite(size_t slot);
     uint8_t* twinForWrite(size_t slot);
     uint8_t* imageForWrite(size_t slot);
     float* actionForWrite(size_t slot);

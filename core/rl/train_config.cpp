@@ -42,6 +42,12 @@ const settings::Table<TrainConfig>& TrainConfig::fields() {
         {"log_every_steps", &C::logEverySteps, between(1, kMaxSteps), "steps", "progress / metrics interval in steps", "log-every", "N"},
         {"checkpoint_every_steps", &C::checkpointEverySteps, between(1, kMaxSteps), "steps", "checkpoint interval in steps",
          "checkpoint-every", "N"},
+        {"expert_share", &C::expertShare, between(0, 1), "",
+         "share of the steps the simulator's expert drives (DAgger's mixing; every\n"
+         "step is labelled with the expert's action for the imitation presets)",
+         "expert-share", "X"},
+        {"expert_share_until_steps", &C::expertShareUntilSteps, between(0, kMaxSteps), "steps",
+         "that share falls linearly to 0 at step S", "expert-share-until", "S", "0: constant"},
         {"device", &C::device, any(), "", "cpu or cuda", "device", "NAME"},
         {"seed", &C::seed, between(0, double(int64_t(1) << 62)), "", "run seed", "seed", "N"},
         {"learner_threads", &C::learnerThreads, between(1, kMaxThreads), "threads", "libtorch threads of the learner",
@@ -112,6 +118,9 @@ void TrainConfig::validate() const {
     if (crl.patientsPerBatch > 0 && maxPatients > 0 && maxPatients < crl.patientsPerBatch)
         bad("max_patients", "must be at least the agent's patients_per_batch");
     const bool perView = agentFamily(crl.preset) != "crl";
+    if (perView && (expertShare > 0 || env.horizonFactor > 0 || env.templateGoalShare > 0))
+        bad(expertShare > 0 ? "expert_share" : env.horizonFactor > 0 ? "env.horizon_factor" : "env.template_goal_share",
+            "is for goal-conditioned runs; a per-view baseline learns from its own reward");
     if (perView && view.empty()) bad("view", "must name the view a per-view baseline learns (e.g. me_4ch)");
     if (!perView && !view.empty()) bad("view", "is for the per-view baselines; CRL is goal-conditioned");
     checkViewLists(*this, perView);
@@ -151,6 +160,11 @@ TrainConfig TrainConfig::fromJson(const Json& j, const std::string& ctx) {
 double TrainConfig::extraStartShareAt(int64_t runSteps) const {
     if (extraStartRampSteps <= 0) return env.extraStartShare;
     return env.extraStartShare * std::clamp(double(runSteps) / double(extraStartRampSteps), 0.0, 1.0);
+}
+
+double TrainConfig::expertShareAt(int64_t runSteps) const {
+    if (expertShareUntilSteps <= 0) return expertShare;
+    return expertShare * std::max(0.0, 1.0 - double(runSteps) / double(expertShareUntilSteps));
 }
 
 double TrainConfig::lrScaleAt(int64_t runSteps) const {

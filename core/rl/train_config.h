@@ -56,6 +56,15 @@ struct TrainConfig {
     int64_t extraStartRampSteps = 0;
     // The share of starts around an extra start view at `runSteps`.
     double extraStartShareAt(int64_t runSteps) const;
+    // DAgger's collection schedule: the share of environment steps the simulator's expert drives
+    // (its action taken in place of the policy's; every step still stores the expert's label),
+    // falling linearly from expertShare at the start to 0 at expertShareUntilSteps run steps
+    // (0: the whole share throughout). 0: the policy (or, before learningStarts, random
+    // actions) drives every step.
+    double expertShare = 0.0;
+    int64_t expertShareUntilSteps = 0;
+    // The share of expert-driven steps at `runSteps`.
+    double expertShareAt(int64_t runSteps) const;
     std::string device = "cpu";         // "cpu" or "cuda"
     uint64_t seed = 1;                  // makes the run reproducible
     int worldSize = 1;                  // data-parallel ranks the run was started with (its --world-size)

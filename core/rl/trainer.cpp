@@ -152,6 +152,26 @@ void poseOf(const probe::ImagePlane& p, float out[kPoseDim]) {
 // The observation's twin image for the replay (null without twin images).
 const uint8_t* twinOf(const env::Observation& o) { return o.twin.empty() ? nullptr : o.twin.data; }
 
+// A step's expert label for the replay (a buffer with expert labels), else null.
+struct ExpertLabel {
+    std::array<float, probe::kDof> a{};
+    const float* of(const env::StepResult& r, bool labelled) {
+        if (!labelled) return nullptr;
+        for (int d = 0; d < probe::kDof; ++d) a[size_t(d)] = float(r.expertAction[size_t(d)]);
+        return a.data();
+    }
+};
+
+// Episodes that last as long as their manoeuvre (EnvConfig::horizonFactor) end together: every
+// environment's new episode is lengthened to the longest one's, so the run still reaches
+// boundaries where all have ended (checkpoints are taken there).
+void keepEpisodesInStep(env::VectorEnv& venv, const env::EnvConfig& c) {
+    if (c.horizonFactor <= 0) return;
+    int longest = 0;
+    for (int i = 0; i < venv.size(); ++i) longest = std::max(longest, venv.env(i).neededLength());
+    for (int i = 0; i < venv.size(); ++i) venv.env(i).setEpisodeLength(longest);
+}
+
 // A small learning-curve plot: one panel per key, x = environment steps.
 void plotCurves(const std::vector<Json>& records, const std::vector<std::string>& keys, const std::string& path) {
     const int w = 640, panelH = 180;
@@ -292,7 +312,7 @@ struct Trainer::Session {
     int64_t stepsAtStart = 0, updatesAtStart = 0, lastLineSteps = 0, lastLineUpdates = 0;
 
     Session(const TrainConfig& config, const std::string& runDir, Distributed* d)
-        : C(config), dir(runDir), dist(d), replay(ReplayConfig{config.crl.observationSize, config.replayCapacity, config.crl.twinGoalShare > 0}),
+        : C(config), dir(runDir), dist(d), replay(ReplayConfig{config.crl.observationSize, config.replayCapacity, config.crl.twinGoalShare > 0, config.crl.usesExpert()}),
           rng(config.seed ^ 0xC0FFEEull), learnerRng(config.seed ^ 0x1EA4E4ull) {
         if (dist) {
             rank = dist->rank();
@@ -503,6 +523,7 @@ void Trainer::Session::beginEpisodes() {
     if (C.snapshotEverySteps > 0) nextSnapshot = nextMultipleAfter(runSteps(), C.snapshotEverySteps, C.snapshotFromSteps);
     applyRunSchedule();
     res = venv->resetAll();
+    keepEpisodesInStep(*venv, C.env);
     traj.assign(size_t(venv->size()), 0);
     for (int i = 0; i < venv->size(); ++i) {
         float goalPose[kPoseDim];
@@ -555,11 +576,17 @@ void Trainer::Session::collectAndLearn() {
             }
             a = actor->actBatch(obs, goals, false);
         }
+        // DAgger's mixing: the expert drives a share of the steps (no draw without one).
+        const double expertShare = C.expertShareAt(runSteps());
+        for (int i = 0; i < n && expertShare > 0; ++i)
+            if (rng.uniform() < expertShare)
+                for (int d = 0; d < probe::kDof; ++d) a[size_t(i)][size_t(d)] = float(res[size_t(i)].expertAction[size_t(d)]);
         for (int i = 0; i < n; ++i) {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
+            ExpertLabel label;
             replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose,
-                           twinOf(res[size_t(i)].observation));
+                           twinOf(res[size_t(i)].observation), label.of(res[size_t(i)], replay.config().expertLabels));
             for (int d = 0; d < probe::kDof; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
         }
         res = venv->stepAll(actions);
@@ -592,7 +619,9 @@ void Trainer::Session::endEpisodes() {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
             const float zero[probe::kDof] = {};
-            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose, twinOf(res[size_t(i)].observation));
+            ExpertLabel label;
+            replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose, twinOf(res[size_t(i)].observation),
+                           label.of(res[size_t(i)], replay.config().expertLabels));
             replay.endTrajectory(traj[size_t(i)]);
             ended[size_t(i)] = anyEnded = true;
             finalPos += res[size_t(i)].error.positionMm;
@@ -615,6 +644,7 @@ void Trainer::Session::endEpisodes() {
     if (atBoundary) applyRunSchedule();
     if (anyEnded) {
         venv->resetSome(ended, res);
+        if (atBoundary) keepEpisodesInStep(*venv, C.env);
         for (int i = 0; i < venv->size(); ++i)
             if (ended[size_t(i)]) {
                 float goalPose[kPoseDim];

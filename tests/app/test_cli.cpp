@@ -365,7 +365,7 @@ private Q_SLOTS:
             // the uncalibrated model has no meter to read.
             QVERIFY2(r.out.contains("### Goal-confidence meter") && r.out.contains("| 5ch | crl-ba + hybrid | "), qPrintable(r.out));
             const QStringList rows = QString(readAll(dir.filePath("hybrid-eval") + "/episodes.csv")).split('\n', Qt::SkipEmptyParts);
-            QVERIFY(rows.front().endsWith(",reached,start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score"));
+            QVERIFY(rows.front().endsWith(",reached,start_meter,end_meter,start_goal_score,start_hold_score,start_actor_score,start_mean_score,taught_way"));
             for (const QString& row : rows.mid(1)) {
                 const QStringList f = row.split(',');
                 const bool model = f[0].startsWith("crl-ba");

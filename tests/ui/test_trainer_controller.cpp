@@ -8,7 +8,7 @@
 
 #include "anatomy/cohort.h"
 #include "common/json_util.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "test_util.h"
 
 #include <QCoreApplication>
@@ -194,6 +194,52 @@ private Q_SLOTS:
         QCOMPARE(int(c.setGuidanceMode(eval::GuidanceMode::Hybrid)), int(eval::GuidanceMode::Search));
     }
 
+    void noArrowsForGoalsTheValidationSaysItCannotReach() {
+        // A model whose calibration records where its guidance reaches the goal on the
+        // validation split: a goal under half shows "guidance not available" in place of arrows
+        // (the exact hint still works); the others get the policy's arrows.
+        ui::TrainerController c;
+        makeController(c);
+        showFrame(c);
+        eval::GoalConfidence calibration;
+        calibration.atGoalScore = 2;
+        calibration.closerScore = 1;
+        eval::GoalReach reach;
+        reach.guidance = "actor";
+        reach.goals["me_2ch"] = {20, 0.85};
+        reach.goals["tg_mid_sax"] = {20, 0.10};
+        reach.goals[eval::kTemplateGoalKey] = {20, 0.30};
+        calibration.reach = reach;
+        c.setPolicy(std::make_shared<FixedPolicy>(std::array<double, probe::kDof>{0, 0, 1, 0, 0}), calibration);
+
+        c.setPoseGoal("tg_mid_sax", m_ctx->viewStates.at("tg_mid_sax"));
+        const std::optional<ui::PanelGuidance> none = c.immediateGuidance();
+        QVERIFY(none && none->kind == ui::PanelGuidance::Kind::Message);
+        QVERIFY2(none->text.find("Guidance not available for this goal") != std::string::npos && none->text.find("10 %") != std::string::npos,
+                 none->text.c_str());
+        QCOMPARE(*c.unreachedGoalShare(), 0.10);
+        c.setExactHint(true);
+        const std::optional<ui::PanelGuidance> hint = c.immediateGuidance();
+        QVERIFY(hint && hint->kind == ui::PanelGuidance::Kind::Arrows && hint->text == "exact hint");
+        c.setExactHint(false);
+
+        c.setPoseGoal("me_2ch", m_ctx->viewStates.at("me_2ch"));
+        QVERIFY(!c.unreachedGoalShare());
+        QVERIFY(!c.immediateGuidance());  // the policy reads
+        const std::optional<ui::PanelGuidance> arrows = c.acceptReading(c.readingJob()());
+        QVERIFY(arrows && arrows->kind == ui::PanelGuidance::Kind::Arrows);
+        // Not measured: offered. Another patient's image of a view: the template share counts.
+        c.setPoseGoal("me_lax", m_ctx->viewStates.at("me_lax"));
+        QVERIFY(!c.unreachedGoalShare());
+        c.setImageGoal("an image", cv::Mat(64, 64, CV_8UC1, cv::Scalar(40)));
+        QCOMPARE(*c.unreachedGoalShare(), 0.30);
+        // A model without the table offers guidance everywhere.
+        calibration.reach.reset();
+        c.setPolicy(std::make_shared<FixedPolicy>(std::array<double, probe::kDof>{0, 0, 1, 0, 0}), calibration);
+        c.setPoseGoal("tg_mid_sax", m_ctx->viewStates.at("tg_mid_sax"));
+        QVERIFY(!c.unreachedGoalShare());
+    }
+
     void exactHintPointsToTheGoalAndHoldsStillThere() {
         ui::TrainerController c;
         makeController(c);
@@ -203,7 +249,7 @@ private Q_SLOTS:
         c.setExactHint(true);
         const std::optional<ui::PanelGuidance> hint = c.immediateGuidance();
         QVERIFY(hint && hint->kind == ui::PanelGuidance::Kind::Arrows);
-        const auto expected = curriculum::expertAction(c.state(), goal, c.step());
+        const auto expected = probe::expertAction(c.state(), goal, c.step());
         QVERIFY(hint->action == expected);
         c.setState(goal);
         showFrame(c);

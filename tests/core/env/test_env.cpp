@@ -2,6 +2,7 @@
 #include "common/thread_pool.h"
 #include "env/patient_rotation.h"
 #include "env/vector_env.h"
+#include "probe/expert.h"
 #include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
@@ -414,6 +415,74 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, env.setPatients({}));
         QVERIFY_THROWS_EXCEPTION(Error, env.setPatients({"P99999"}));
         QVERIFY(env.patients() == std::vector<std::string>{two[1]});  // a refused list changes nothing
+    }
+
+    void episodesLastAsLongAsTheirManoeuvreAndCarryTheExpertsLabel() {
+        // With a horizon factor, view-to-view goals between stations are all reachable goals and
+        // an episode lasts the factor times the expert's moves (at least --episode-length);
+        // every step's result carries the expert's action from its state towards the goal.
+        EnvConfig cfg;
+        cfg.startViews = {"me_4ch", "tg_mid_sax", "ue_aortic_arch_lax"};
+        cfg.crossViewGoalShare = 1.0;
+        cfg.episodeLength = 20;
+        cfg.horizonFactor = 1.5;
+        NavigationEnv env(bank(), twoPatients(), cfg, 5);
+        int lengthened = 0, between = 0;
+        for (int ep = 0; ep < 12; ++ep) {
+            StepResult r = env.reset();
+            const auto& e = env.episode();
+            const auto ctx = bank()->get(e.patientId);
+            const int moves = probe::expertPath(*ctx->kinematics, ctx->limits, e.start, e.goal, cfg.actionScale).moves();
+            QCOMPARE(env.neededLength(), std::max(cfg.episodeLength, int(std::ceil(1.5 * moves))));
+            QCOMPARE(env.episodeLength(), env.neededLength());
+            lengthened += env.episodeLength() > cfg.episodeLength;
+            between += e.goal == ctx->viewStates.at("tg_mid_sax") && e.startView != "tg_mid_sax";
+            // The expert's label, followed, reaches the goal within the episode.
+            while (!r.truncated) {
+                const auto want = probe::expertAction(r.observation.state, e.goal, cfg.actionScale);
+                for (int d = 0; d < probe::kDof; ++d) QCOMPARE(r.expertAction[size_t(d)], want[size_t(d)]);
+                r = env.step(r.expertAction);
+            }
+            QCOMPARE(r.step, env.episodeLength());
+            QVERIFY2(r.reached, qPrintable(QString("%1 -> goal: %2 mm").arg(e.startView.c_str()).arg(r.error.positionMm)));
+        }
+        QVERIFY(lengthened > 0 && between > 0);
+        // A trainer may lengthen an episode, never shorten it below its need.
+        env.reset();
+        QVERIFY_THROWS_EXCEPTION(Error, env.setEpisodeLength(env.neededLength() - 1));
+        env.setEpisodeLength(env.neededLength() + 7);
+        QCOMPARE(env.episodeLength(), env.neededLength() + 7);
+    }
+
+    void templateGoalsShowAnotherPatientsView() {
+        // A Template goal: one of this patient's start views as its pose, shown as another
+        // patient's image of it; with rendering off the episodes are the same.
+        EnvConfig cfg;
+        cfg.startViews = {"me_4ch", "me_2ch", "me_lax"};
+        cfg.templateGoalShare = 1.0;
+        NavigationEnv env(bank(), twoPatients(), cfg, 8), quiet(bank(), twoPatients(), cfg, 8);
+        quiet.setRendering(false);
+        for (int ep = 0; ep < 6; ++ep) {
+            const EpisodeSpec e = env.sampleEpisode(), q = quiet.sampleEpisode();
+            QVERIFY(e.goal == q.goal && e.start == q.start && e.patientId == q.patientId);
+            QVERIFY(q.goalImageOverride.empty());
+            const auto ctx = bank()->get(e.patientId);
+            std::string view;
+            for (const auto& v : cfg.startViews)
+                if (ctx->viewStates.at(v) == e.goal) view = v;
+            QVERIFY2(!view.empty() && view != e.startView, e.startView.c_str());
+            QCOMPARE(e.goalImageOverride.rows, cfg.observationSize);
+            // The other patient's image of the view.
+            QVERIFY(e.goalImagePatient != e.patientId && e.goalImagePatient == q.goalImagePatient);
+            QVERIFY(e.goalImagePatient == twoPatients()[0] || e.goalImagePatient == twoPatients()[1]);
+            env.reset(e);
+            quiet.reset(q);
+            QVERIFY(cv::norm(env.goalImage(), e.goalImageOverride, cv::NORM_L1) == 0);
+        }
+        EnvConfig bad = cfg;
+        bad.templateGoalShare = 0.6;
+        bad.crossViewGoalShare = 0.6;
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
     }
 
     void badConfigIsRefused() {

@@ -8,6 +8,7 @@
 #include "env/patient_bank.h"
 #include "eval/evaluator.h"
 #include "eval/goal_confidence.h"
+#include "eval/goal_reach.h"
 #include "eval/guidance_choice.h"
 #include "test_util.h"
 #include "probe/probe_state.h"
@@ -125,6 +126,52 @@ private Q_SLOTS:
         a = blindEnv.step({1, 0, 0, 0, 0});
         b = seeingEnv.step({1, 0, 0, 0, 0});
         QCOMPARE(a.error.positionMm, b.error.positionMm);
+    }
+
+    void everyKindOfGoalIsTabledWithItsHarmAndHorizon() {
+        // Bookmarks at every library view, random reachable poses and view to view between
+        // groups (as long as the expert needs plus half again): the expert reaches them all,
+        // staying still harms none, and the reach table the trainer gates its arrows on counts
+        // each kind of goal.
+        eval::EvalConfig c;
+        c.maxPatients = 1;
+        c.runs = 1;
+        c.goalTypes = {"bookmarks", "random", "cross"};
+        c.crossViews = {"me_4ch", "tg_mid_sax"};
+        c.crossGoalOnly = {};
+        const eval::EvalResult r = eval::evaluate(c, {eval::expertPolicy(c.env.actionScale), eval::stayStillPolicy()});
+        std::set<std::string> bookmarked;
+        int random = 0, between = 0, harmedStill = 0;
+        for (const auto& e : r.episodes) {
+            if (e.policy == "stay still") {
+                harmedStill += e.harmed();
+                continue;
+            }
+            QVERIFY2(e.everReached(), qPrintable(QString::fromStdString(e.goalType + " " + e.view + " from " + e.startView)));
+            if (e.goalType == "bookmarks") bookmarked.insert(e.view);
+            random += e.goalType == "random";
+            between += e.goalType == "cross" && eval::betweenGroups(e.startView, e.view);
+        }
+        QVERIFY2(bookmarked.size() >= 20, qPrintable(QString::number(bookmarked.size())));  // the library's 22 views, as planned on the patient
+        QCOMPARE(random, 1);
+        QCOMPARE(between, 2);  // me_4ch <-> tg_mid_sax, 100 mm apart: reached within 1.5 x the expert's moves
+        QCOMPARE(harmedStill, 0);
+        const std::string md = r.markdown();
+        QVERIFY(md.find("### View to view between groups") != std::string::npos && md.find("### Bookmarks at every library view") != std::string::npos &&
+                md.find("### Random reachable goals") != std::string::npos);
+        const eval::GoalReach reach = eval::GoalReach::fromEpisodes(r, "expert (exact hint)");
+        QCOMPARE(reach.goals.size(), bookmarked.size() + 1);
+        QCOMPARE(*reach.share("me_4ch"), 1.0);
+        QVERIFY(reach.available(eval::kRandomGoalKey) && reach.available("not measured"));
+        const eval::GoalReach still = eval::GoalReach::fromEpisodes(r, "stay still");
+        QVERIFY(!still.available(eval::kRandomGoalKey));
+        // The record round-trips and a bad one is refused, naming the field.
+        eval::GoalReach back = eval::GoalReach::fromJson(still.toJson(), "reach");
+        QCOMPARE(back.toJson().dump(), still.toJson().dump());
+        Json bad = still.toJson();
+        bad["goals"]["me_4ch"]["reached"] = 1.5;
+        const std::string e = testing::errorOf([&] { eval::GoalReach::fromJson(bad, "reach"); });
+        QVERIFY2(e.find("'goals'") != std::string::npos && e.find("me_4ch") != std::string::npos, e.c_str());
     }
 
     void batchedPoliciesEndWhereTheyWouldOneEpisodeAtATime() {

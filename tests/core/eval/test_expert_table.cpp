@@ -3,7 +3,7 @@
 // straightened before the probe travels; the flexion is set last); its table counts what it did.
 
 #include "anatomy/cohort.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "eval/evaluator.h"
 #include "eval/expert_table.h"
 
@@ -32,18 +32,18 @@ private Q_SLOTS:
         for (const auto& [fromId, from] : m_ctx->viewStates)
             for (const auto& [toId, to] : m_ctx->viewStates) {
                 if (fromId == toId) continue;
-                const curriculum::ExpertPath p = curriculum::expertPath(*m_ctx->kinematics, m_ctx->limits, from, to, step, 1000);
+                const probe::ExpertPath p = probe::expertPath(*m_ctx->kinematics, m_ctx->limits, from, to, step, 1000);
                 QVERIFY2(p.reached, qPrintable(QString::fromStdString(fromId + " -> " + toId)));
                 for (size_t k = 1; k < p.states.size(); ++k) {
                     const auto a = p.states[k - 1].toArray(), b = p.states[k].toArray(), g = to.toArray();
                     for (size_t i = 0; i < size_t(probe::kDof); ++i) QVERIFY(std::abs(b[i] - a[i]) <= s[i] + 1e-9);
                     // Travelling along the oesophagus only with a straight tip.
-                    if (b[0] != a[0] && std::abs(g[0] - a[0]) > curriculum::kTravelMm)
-                        QVERIFY(std::abs(a[3]) <= curriculum::kTravelFlexDeg && std::abs(a[4]) <= curriculum::kTravelFlexDeg);
+                    if (b[0] != a[0] && std::abs(g[0] - a[0]) > probe::kTravelMm)
+                        QVERIFY(std::abs(a[3]) <= probe::kTravelFlexDeg && std::abs(a[4]) <= probe::kTravelFlexDeg);
                     // The flexion moves towards the goal only once the rotation and omniplane are there
                     // (or to straighten the tip for a journey).
                     const bool flexTowardsGoal = (b[3] != a[3] && std::abs(g[3] - b[3]) < std::abs(g[3] - a[3]));
-                    if (flexTowardsGoal && std::abs(g[0] - a[0]) <= curriculum::kTravelMm)
+                    if (flexTowardsGoal && std::abs(g[0] - a[0]) <= probe::kTravelMm)
                         QVERIFY(std::abs(g[1] - a[1]) <= s[1] + 1e-9 && std::abs(g[2] - a[2]) <= s[2] + 1e-9);
                 }
             }
@@ -53,8 +53,8 @@ private Q_SLOTS:
         // Deep TG LAX (deep, strongly anteflexed) back to ME 4CH: the first moves relax the tip, the depth
         // stays until it is straight.
         const probe::ProbeState tg = m_ctx->viewStates.at("deep_tg_lax"), me = m_ctx->viewStates.at("me_4ch");
-        QVERIFY(std::abs(tg.anteflexDeg) > curriculum::kTravelFlexDeg);
-        const auto a = curriculum::expertAction(tg, me, {});
+        QVERIFY(std::abs(tg.anteflexDeg) > probe::kTravelFlexDeg);
+        const auto a = probe::expertAction(tg, me, {});
         QCOMPARE(a[0], 0.0);
         QVERIFY(a[3] * tg.anteflexDeg < 0);
     }
@@ -84,16 +84,28 @@ private Q_SLOTS:
         const eval::EvalResult r = eval::evaluate(c, {eval::expertPolicy(c.env.actionScale), eval::stayStillPolicy()});
         int expert = 0, still = 0;
         for (const auto& e : r.episodes) {
+            QVERIFY(e.taughtWay.has_value());
             if (e.policy == "expert (exact hint)") {
                 ++expert;
                 QVERIFY2(e.everReached(), qPrintable(QString::fromStdString(e.view + " from " + e.startView)));
+                // The expert ends at the goal's own hand position, never farther than it started.
+                QVERIFY(!e.reached || *e.taughtWay);
+                QVERIFY(!e.harmed());
             } else {
                 still += e.reached;
+                QVERIFY(!e.harmed());  // staying still never moves away
             }
         }
         QVERIFY(expert >= 8);
         QVERIFY(still < expert);
-        QVERIFY(r.markdown().find("expert (exact hint)") != std::string::npos);
+        const std::string md = r.markdown();
+        QVERIFY(md.find("| reached | harm | reached the taught way |") != std::string::npos);
+        QVERIFY2(md.find("| 0.0 % | 100 % |") != std::string::npos, md.c_str());  // the expert's row: no harm, all the taught way
+        // The taught way: the omniplane within 15 deg and each flexion within 10 deg of the goal's.
+        const probe::ProbeState goal{100, 0, 80, 0, 0};
+        QVERIFY(eval::heldTheTaughtWay({104, 9, 94, 9, -9}, goal));
+        QVERIFY(!eval::heldTheTaughtWay({100, 0, 54, 0, 0}, goal));
+        QVERIFY(!eval::heldTheTaughtWay({100, 0, 80, 0, -17}, goal));
     }
 };
 

@@ -10,7 +10,7 @@
 #include "report/instructor_report.h"
 #include "curriculum/attempt_metrics.h"
 #include "curriculum/curriculum.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 
 #include <QProcess>
 #include <QStandardPaths>
@@ -49,7 +49,7 @@ progress::AttemptRecord attemptAt(const env::PatientContext& ctx, int64_t sessio
         t.tipMm = ctx.kinematics->forward(s).plane.originMm;
         t.inputDof = i == 0 ? -1 : 5;
         a.trajectory.push_back(t);
-        s = probe::applyAction(s, curriculum::expertAction(s, a.goalState, step), step, ctx.limits);
+        s = probe::applyAction(s, probe::expertAction(s, a.goalState, step), step, ctx.limits);
     }
     const double end = 0.5 * steps + 1;
     const probe::PoseError e = probe::poseError(ctx.kinematics->forward(a.trajectory.back().state).plane, ctx.kinematics->forward(a.goalState).plane);

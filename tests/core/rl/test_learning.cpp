@@ -1,13 +1,15 @@
-// A learning test on a small task: a point moves in the unit square, observations and goals
+// Learning tests on a small task: a point moves in the unit square, observations and goals
 // are 32x32 images of a blob at its position, and actions 0-1 move it (the other three are
 // ignored). After training on exploratory data, CRL must reach goals clearly better than a
-// random policy.
+// random policy; trained by DAgger on an expert's labels, the imitation presets must beat
+// staying still.
 
 #include "common/rng.h"
 #include "rl/crl_agent.h"
 #include "rl/distributed.h"
 #include "rl/replay_buffer.h"
 #include "blob_task.h"
+#include "test_util.h"
 #include "probe/probe_state.h"
 
 #include <QtTest/QtTest>
@@ -86,6 +88,34 @@ Reach reachGoals(CrlAgent& agent, Rng& rng) {
     return d;
 }
 
+// The task's expert: straight towards the goal, one step at most per axis.
+std::array<float, probe::kDof> blobExpert(double x, double y, double gx, double gy) {
+    auto toward = [](double d) { return float(std::clamp(d / testing::kBlobStep, -1.0, 1.0)); };
+    return {toward(gx - x), toward(gy - y), 0, 0, 0};
+}
+
+// One DAgger round: episodes towards random goals driven by the agent's own (sampled) actions,
+// or by the expert's with probability `expertShare`, every step labelled with the expert's action.
+void daggerRound(CrlAgent& agent, ReplayBuffer& replay, Rng& rng, int episodes, double expertShare) {
+    std::vector<uint8_t> img, goal;
+    const float pose[kPoseDim] = {};
+    for (int ep = 0; ep < episodes; ++ep) {
+        double x = rng.uniform(), y = rng.uniform();
+        const double gx = rng.uniform(0.1, 0.9), gy = rng.uniform(0.1, 0.9);
+        render(gx, gy, goal);
+        const uint64_t id = replay.beginTrajectory(0, goal.data(), pose);
+        for (int t = 0; t <= 15; ++t) {
+            render(x, y, img);
+            const auto expert = blobExpert(x, y, gx, gy);
+            std::array<float, probe::kDof> a{};
+            if (t < 15) a = rng.uniform() < expertShare ? expert : agent.act(img.data(), goal.data(), false);
+            replay.addStep(id, img.data(), a.data(), pose, nullptr, expert.data());
+            move(x, y, a);
+        }
+        replay.endTrajectory(id);
+    }
+}
+
 } // namespace
 
 class TestLearning : public QObject {
@@ -109,6 +139,47 @@ private Q_SLOTS:
         QVERIFY2(d.policy < 0.5 * d.random, qPrintable(QString("CRL %1 vs random %2").arg(d.policy).arg(d.random)));
         // The critic alone (greedy search over single-axis moves) also steers to the goals.
         QVERIFY2(d.search < 0.5 * d.random, qPrintable(QString("search %1 vs random %2").arg(d.search).arg(d.random)));
+    }
+
+    void imitationByDaggerBeatsStayingStill() {
+        // DAgger on the task's expert: rounds of the policy's own episodes (the expert driving a
+        // share that falls from all to none), every state labelled, the data aggregated, the
+        // actor retrained. Imitation alone and the CRL objective with an imitation term both
+        // learn to steer to goal images, far better than staying still.
+        CrlAgent::setThreads(1);
+        for (const char* preset : {"crl-il", "crl-bc"}) {
+            AgentConfig c = testing::blobConfig(preset);
+            c.shiftPixels = 2;
+            c.reprDim = 32;
+            c.patientsPerBatch = 0;  // one "patient"
+            CrlAgent agent(c, "cpu", 3);
+            ReplayBuffer replay(ReplayConfig{kSide, 100000, false, /*expertLabels=*/true});
+            Rng rng(21);
+            Metrics m;
+            const double shares[] = {1.0, 0.5, 0.25, 0.0};
+            for (double share : shares) {
+                daggerRound(agent, replay, rng, 60, share);
+                for (int u = 0; u < 300; ++u) m = agent.update(replay.sample(c.batchSize, 0, c.gamma, rng));
+            }
+            QVERIFY(m.count("actor/imitation"));
+            const Reach d = reachGoals(agent, rng);
+            qInfo("%s: mean distance to the goal: staying still %.3f, policy %.3f, imitation loss %.3f", preset, d.start, d.policy,
+                  m.at("actor/imitation"));
+            QVERIFY2(d.policy < 0.4 * d.start, qPrintable(QString("%1: policy %2 vs staying still %3").arg(preset).arg(d.policy).arg(d.start)));
+        }
+    }
+
+    void imitationNeedsExpertLabels() {
+        // A batch from a replay without labels is refused by the imitation presets, naming why.
+        CrlAgent::setThreads(1);
+        AgentConfig c = testing::blobConfig("crl-il");
+        c.patientsPerBatch = 0;
+        CrlAgent agent(c, "cpu", 3);
+        ReplayBuffer replay(ReplayConfig{kSide, 10000});
+        Rng rng(2);
+        explore(replay, rng, 10);
+        const std::string e = testing::errorOf([&] { agent.update(replay.sample(c.batchSize, 0, c.gamma, rng)); });
+        QVERIFY2(e.find("expert labels") != std::string::npos, e.c_str());
     }
 
     void crlLearnsWithTwoDataParallelRanks() {

@@ -3,6 +3,7 @@
 
 #include <QtTest/QtTest>
 
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -48,6 +49,10 @@ struct Writer {
         img[12] = 1;
         return img;
     }
+    // The expert label of a step: its step and id, scaled into [-1, 1].
+    std::array<float, kActionDim> expert(uint64_t id, uint32_t step) const {
+        return {float(step % 50) / 50.0f, -float(id % 20) / 20.0f, 0.5f, 0, -1};
+    }
     // Writes a trajectory; returns its id. end = false leaves it open.
     uint64_t add(ReplayBuffer& rb, int patient, int length, bool end = true) {
         const std::vector<uint8_t> goal(size_t(side * side), uint8_t(patient));
@@ -61,7 +66,9 @@ struct Writer {
             float pose[kPoseDim] = {};
             pose[0] = float(s);
             pose[1] = float(id);
-            rb.addStep(id, img.data(), action, pose, rb.config().twinImages ? twin(id, uint32_t(s)).data() : nullptr);
+            const auto label = expert(id, uint32_t(s));
+            rb.addStep(id, img.data(), action, pose, rb.config().twinImages ? twin(id, uint32_t(s)).data() : nullptr,
+                       rb.config().expertLabels ? label.data() : nullptr);
         }
         if (end) rb.endTrajectory(id);
         lengths[id] = length;
@@ -101,7 +108,8 @@ QString checkRow(const ReplayBatch& b, int i, const Writer* w) {
 bool sameBatch(const ReplayBatch& a, const ReplayBatch& b) {
     return a.size == b.size && a.imageSide == b.imageSide && a.observations == b.observations && a.goals == b.goals &&
            a.actions == b.actions && a.poses == b.poses && a.nextPoses == b.nextPoses && a.goalPoses == b.goalPoses &&
-           a.patient == b.patient && a.trajectory == b.trajectory && a.t == b.t && a.T == b.T && a.twinGoal == b.twinGoal;
+           a.patient == b.patient && a.trajectory == b.trajectory && a.t == b.t && a.T == b.T && a.twinGoal == b.twinGoal &&
+           a.commandGoals == b.commandGoals && a.expertActions == b.expertActions;
 }
 
 ReplayConfig smallConfig(size_t capacity, int side = 8) {
@@ -523,6 +531,42 @@ private Q_SLOTS:
         QVERIFY(errorMessage([&] { twins.sample(8, 0, 0.9, r, 1.5); }).contains("twin goal share"));
     }
 
+    void expertLabelsTravelWithTheirSteps() {
+        // A buffer with expert labels returns each row's label of o_t and its trajectory's
+        // commanded goal image, keeps both through a checkpoint, and refuses a step without a
+        // label (or a label to a buffer without them, or one outside [-1, 1]).
+        ReplayConfig cfg = smallConfig(400);
+        cfg.expertLabels = true;
+        ReplayBuffer rb(cfg);
+        Writer w;
+        for (int k = 0; k < 20; ++k) w.add(rb, k % 3, 5 + k % 7);
+        Rng r(4);
+        const ReplayBatch b = rb.sample(120, 3, 0.9, r);
+        const size_t px = size_t(b.imageSide * b.imageSide);
+        for (int i = 0; i < b.size; ++i) {
+            QCOMPARE(checkRow(b, i, &w), QString());
+            const auto want = w.expert(b.trajectory[size_t(i)], uint32_t(b.t[size_t(i)]));
+            for (int d = 0; d < kActionDim; ++d) QCOMPARE(b.expertActions[size_t(i * kActionDim + d)], want[size_t(d)]);
+            for (size_t p = 0; p < px; ++p) QCOMPARE(int(b.commandGoals[size_t(i) * px + p]), b.patient[size_t(i)]);
+        }
+        std::stringstream ss;
+        rb.save(ss);
+        const ReplayBuffer back = ReplayBuffer::load(ss);
+        QVERIFY(back.config().expertLabels);
+        Rng a(9), c(9);
+        QVERIFY(sameBatch(rb.sample(64, 2, 0.9, a), back.sample(64, 2, 0.9, c)));
+
+        ReplayBuffer plain(smallConfig(100));
+        w.add(plain, 0, 4);
+        QVERIFY(plain.sample(8, 0, 0.9, r).expertActions.empty());
+        std::vector<uint8_t> img(64, 0);
+        const float action[kActionDim] = {}, pose[kPoseDim] = {}, label[kActionDim] = {0, 0, 1.5f, 0, 0};
+        const uint64_t t1 = rb.beginTrajectory(0, img.data(), pose), t2 = plain.beginTrajectory(0, img.data(), pose);
+        QVERIFY(errorMessage([&] { rb.addStep(t1, img.data(), action, pose); }).contains("expert labels and none was given"));
+        QVERIFY(errorMessage([&] { plain.addStep(t2, img.data(), action, pose, nullptr, action); }).contains("without expert labels"));
+        QVERIFY(errorMessage([&] { rb.addStep(t1, img.data(), action, pose, nullptr, label); }).contains("expert action[2]"));
+    }
+
     void saveLoadRoundTrip() {
         ReplayBuffer rb(smallConfig(300));
         Writer w;
@@ -597,11 +641,11 @@ private Q_SLOTS:
         badVersion[8] = 7;
         std::istringstream v(badVersion);
         QVERIFY(errorMessage([&] { ReplayBuffer::load(v); }).contains("version"));
-        // A corrupt trajectory length (the first trajectory's, after the 41-byte header, its
+        // A corrupt trajectory length (the first trajectory's, after the 42-byte header, its
         // id and patient) is rejected rather than read past.
         std::string badLength = bytes;
         const int32_t huge = 1 << 30;
-        std::memcpy(badLength.data() + 41 + 8 + 4, &huge, 4);
+        std::memcpy(badLength.data() + 42 + 8 + 4, &huge, 4);
         std::istringstream l(badLength);
         QVERIFY(!errorMessage([&] { ReplayBuffer::load(l); }).isEmpty());
         std::istringstream garbage(std::string(200, '\x5a'));
@@ -622,9 +666,13 @@ private Q_SLOTS:
         badFlag[24] = 2;
         std::istringstream bf(badFlag);
         QVERIFY(errorMessage([&] { ReplayBuffer::load(bf); }).contains("twin-image flag"));
-        // Format 1 (no twin-image flag, no checksum) still loads.
+        std::string badExpertFlag = bytes;
+        badExpertFlag[25] = 3;
+        std::istringstream bef(badExpertFlag);
+        QVERIFY(errorMessage([&] { ReplayBuffer::load(bef); }).contains("expert-label flag"));
+        // Format 1 (no twin-image or expert-label flag, no checksum) still loads.
         std::string v1 = bytes.substr(0, bytes.size() - 4);
-        v1.erase(24, 1);
+        v1.erase(24, 2);
         v1[8] = 1;
         std::istringstream old(v1);
         QCOMPARE(ReplayBuffer::load(old).size(), size_t(7));

@@ -402,6 +402,78 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
     }
 
+    void daggerRunsLabelEveryStepAndResumeExactly() {
+        // An imitation preset with DAgger's mixing, view-to-view and Template goals and episodes
+        // as long as their manoeuvre: every stored step carries the expert's label, episodes grow
+        // past --episode-length, the settings are recorded, and a run killed after a checkpoint
+        // and resumed ends with the same policy and the same aggregated data.
+        TrainConfig c = tinyConfig();
+        const AgentConfig tiny = c.crl;
+        c.crl = AgentConfig::fromPreset("crl-bc");
+        c.crl.batchSize = tiny.batchSize;
+        c.crl.encoderChannels = tiny.encoderChannels;
+        c.crl.featureDim = tiny.featureDim;
+        c.crl.hiddenDim = tiny.hiddenDim;
+        c.crl.reprDim = tiny.reprDim;
+        c.env.startViews = {"me_4ch", "me_2ch", "me_lax"};
+        c.env.crossViewGoalShare = 0.5;
+        c.env.templateGoalShare = 0.25;
+        c.env.horizonFactor = 1.5;
+        c.expertShare = 0.5;
+        c.expertShareUntilSteps = 120;
+        c.checkpointEverySteps = 40;
+        c.totalSteps = 200;
+        const std::string full = freshDir("dagger_full"), split = freshDir("dagger_split");
+        Trainer(c, full).run();
+        // Killed just after its first checkpoint (episodes end where their round's longest does).
+        Trainer(c, split).run([&] { return fs::exists(RunFiles::checkpoint(split)); });
+        const int resumedAt = ModelInfo::read(RunFiles::checkpoint(split)).extra.at("env_steps").get<int>();
+        const int endedAt = ModelInfo::read(RunFiles::checkpoint(full)).extra.at("env_steps").get<int>();
+        QVERIFY2(resumedAt >= 40 && resumedAt < endedAt, qPrintable(QString("%1 of %2").arg(resumedAt).arg(endedAt)));
+        Trainer::resume(split).run();
+        QVERIFY(probeAction(RunFiles::model(full)) == probeAction(RunFiles::model(split)));
+        auto replayOf = [](const std::string& dir) {
+            const Json ck = ModelInfo::read(RunFiles::checkpoint(dir)).header;
+            return dir + "/" + ck.at("extra").at("replay_file").get<std::string>();
+        };
+        QVERIFY(readText(replayOf(full)) == readText(replayOf(split)));
+
+        std::ifstream in(replayOf(full), std::ios::binary);
+        const ReplayBuffer replay = ReplayBuffer::load(in);
+        QVERIFY(replay.config().expertLabels);
+        Rng rng(3);
+        const ReplayBatch b = replay.sample(256, 0, 0.99, rng);
+        QCOMPARE(b.expertActions.size(), size_t(256 * probe::kDof));
+        QCOMPARE(b.commandGoals.size(), b.goals.size());
+        int moving = 0, longest = 0;
+        for (int r = 0; r < b.size; ++r) {
+            longest = std::max(longest, b.T[size_t(r)]);
+            bool any = false;
+            for (int d = 0; d < probe::kDof; ++d) {
+                const float v = b.expertActions[size_t(r * probe::kDof + d)];
+                QVERIFY(v >= -1 && v <= 1);
+                any = any || v != 0;
+            }
+            moving += any;
+        }
+        QVERIFY2(moving > b.size / 4, qPrintable(QString::number(moving)));  // the goals lie away from most states
+        QVERIFY2(longest >= c.env.episodeLength, qPrintable(QString::number(longest)));  // an episode outgrew --episode-length
+
+        const TrainConfig back = TrainConfig::fromJson(loadJsonFile(RunFiles::config(full)), "config");
+        QCOMPARE(back.expertShare, 0.5);
+        QCOMPARE(back.env.horizonFactor, 1.5);
+        QCOMPARE(back.env.templateGoalShare, 0.25);
+        QCOMPARE(back.crl.preset, std::string("crl-bc"));
+        QCOMPARE(AgentConfig::fromJson(ModelInfo::read(RunFiles::model(full)).header.at("config"), "model").imitationWeight, 1.0);
+        // Without them the configs read as before (no fields).
+        const Json plain = tinyConfig().toJson();
+        QVERIFY(!plain.at("env").contains("horizon_factor") && !plain.at("crl").contains("imitation_weight"));
+        QCOMPARE(plain.at("expert_share").get<double>(), 0.0);
+        TrainConfig bad = c;
+        bad.expertShare = 1.5;
+        QVERIFY_THROWS_EXCEPTION(Error, bad.validate());
+    }
+
     void baselineRunsLearnOneViewAndResumeExactly() {
         TrainConfig c = tinyConfig();
         c.crl = AgentConfig::fromPreset("rl-tee");

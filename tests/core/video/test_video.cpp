@@ -4,7 +4,7 @@
 
 #include "common/error.h"
 #include "env/patient_bank.h"
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "video/navigation_video.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -32,7 +32,7 @@ private Q_SLOTS:
     void initTestCase() {
         env::PatientBank bank(anatomy::Cohort::byName("default"));
         m_ctx = bank.get("P006");
-        const auto run = curriculum::expertPath(*m_ctx->kinematics, m_ctx->limits, m_ctx->viewStates.at("me_4ch"), m_ctx->viewStates.at("me_lax"));
+        const auto run = probe::expertPath(*m_ctx->kinematics, m_ctx->limits, m_ctx->viewStates.at("me_4ch"), m_ctx->viewStates.at("me_lax"));
         QVERIFY(run.reached);
         QVERIFY(run.moves() >= 5);
         for (size_t i = 0; i < run.states.size(); ++i) m_frames.push_back({run.states[i], "step " + std::to_string(i)});

@@ -1,10 +1,10 @@
-#include "curriculum/expert_path.h"
+#include "probe/expert.h"
 #include "probe/probe_state.h"
 
 #include <algorithm>
 #include <cmath>
 
-namespace teesim::curriculum {
+namespace teesim::probe {
 
 namespace {
 // The DOFs in ProbeState::toArray's order.
@@ -64,4 +64,4 @@ ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::Probe
     return p;
 }
 
-} // namespace teesim::curriculum
+} // namespace teesim::probe

@@ -11,7 +11,7 @@
 #include <functional>
 #include <vector>
 
-namespace teesim::curriculum {
+namespace teesim::probe {
 
 inline constexpr int kExpertMaxSteps = 300;  // as the trainer's autopilot
 
@@ -44,4 +44,4 @@ ExpertPath autopilotPath(const probe::Kinematics& kinematics, const probe::Probe
                          const probe::ProbeState& goal, const Guide& guide, const probe::ActionScale& step = {},
                          int maxSteps = kExpertMaxSteps);
 
-} // namespace teesim::curriculum
+} // namespace teesim::probe
