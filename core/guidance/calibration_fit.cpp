@@ -21,9 +21,10 @@ GoalModel loadGoalModel(const std::string& modelPath) {
     return p;
 }
 
-eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::CalibrationConfig& c,
-                                           const eval::GoalConfidence& calibration, int runs, int threads,
-                                           const std::function<void(const std::string&)>& progress, eval::EvalResult* episodes) {
+namespace {
+// The calibration's patients as an evaluation of `goalTypes`, `runs` episodes each, as trained.
+eval::EvalConfig calibrationEpisodes(const GoalModel& policy, const eval::CalibrationConfig& c, int runs, int threads,
+                                     std::vector<std::string> goalTypes) {
     eval::EvalConfig e;
     e.cohort = c.cohort;
     e.split = c.split;
@@ -31,8 +32,16 @@ eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::
     e.runs = runs;
     e.threads = threads;
     e.seed = c.seed;
-    e.goalTypes = eval::guidanceChoiceGoalTypes();
+    e.goalTypes = std::move(goalTypes);
     evaluateAsTrained(e, policy.info, true);
+    return e;
+}
+} // namespace
+
+eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::CalibrationConfig& c,
+                                           const eval::GoalConfidence& calibration, int runs, int threads,
+                                           const std::function<void(const std::string&)>& progress, eval::EvalResult* episodes) {
+    eval::EvalConfig e = calibrationEpisodes(policy, c, runs, threads, eval::guidanceChoiceGoalTypes());
     const SharedModel model{policy.agent};
     const double near = eval::searchFromScore(eval::GuidanceMode::Hybrid, &calibration);
     eval::NamedPolicy actor = modelPolicy("actor", {{"", model}});
@@ -52,15 +61,7 @@ eval::GuidanceChoice chooseDefaultGuidance(const GoalModel& policy, const eval::
 
 eval::GoalReach measureGoalReach(const GoalModel& policy, const eval::CalibrationConfig& c, const eval::GoalConfidence& calibration,
                                  eval::GuidanceMode mode, int runs, int threads, const std::function<void(const std::string&)>& progress) {
-    eval::EvalConfig e;
-    e.cohort = c.cohort;
-    e.split = c.split;
-    e.maxPatients = c.maxPatients;
-    e.runs = runs;
-    e.threads = threads;
-    e.seed = c.seed;
-    e.goalTypes = {"bookmarks", "template", "random"};
-    evaluateAsTrained(e, policy.info, true);
+    const eval::EvalConfig e = calibrationEpisodes(policy, c, runs, threads, {"bookmarks", "template", "random"});
     const SharedModel model{policy.agent};
     const std::string name = eval::guidanceModeName(mode);
     const eval::EvalResult r =

@@ -261,7 +261,7 @@ private Q_SLOTS:
         // Unknown goal types: exit 2 with the valid ones listed.
         r = run_({"eval", "--model", run + "/model.teemodel", "--goals", "patient,views", "--out", cross});
         QCOMPARE(r.code, 2);
-        QVERIFY2(r.err.contains("'views'") && r.err.contains("cross or custom"), qPrintable(r.err));
+        QVERIFY2(r.err.contains("'views'") && r.err.contains("cross, bookmarks, random or custom"), qPrintable(r.err));
         // Custom goals: the trainer's saved goals file; goals with a pose are run on their
         // patient, image-only goals are listed as not evaluated.
         {
