@@ -78,6 +78,8 @@ const char* const kCalibrateUsageTemplate =
     "                      0 keeps the model's recorded choice [1]\n"
     "  --reach-runs N      episodes per patient and goal for the reached shares; 0 keeps the\n"
     "                      model's recorded shares [1]\n"
+    "  --reach-only        keep the model's calibration and default guidance; measure the reached\n"
+    "                      shares only\n"
     "  --starts-csv PATH   also write the view-to-view starts the unsure rule is fitted on (one row\n"
     "                      each: the critic's scores, the forecast's, whether the actor reached)\n"
     "  --threads N         episodes in parallel [2]\n"
@@ -91,10 +93,29 @@ std::string calibrateUsage() {
 }
 
 
+namespace {
+// --reach-only: the model's calibration and default guidance kept, the reach table measured anew.
+int measureReachOnly(const GoalModel& policy, const eval::CalibrationConfig& c, int reachRuns, int threads, const std::string& out,
+                     const std::function<void(const std::string&)>& progress) {
+    if (!policy.info.calibration) throw UsageError("--reach-only keeps the model's calibration, and this model has none: calibrate it first");
+    if (reachRuns < 1) throw UsageError("--reach-only measures the reach table: --reach-runs must be 1 or more");
+    eval::GoalConfidence g = *policy.info.calibration;
+    const eval::GuidanceMode mode = policy.info.defaultGuidance ? policy.info.defaultGuidance->mode : eval::GuidanceMode::Actor;
+    g.reach = measureGoalReach(policy, c, g, mode, reachRuns, threads, progress);
+    std::printf("where the default guidance (%s) reaches the goal (%s):\n\n%s", eval::guidanceModeName(mode), c.split.c_str(),
+                g.reach->markdown().c_str());
+    Json extra = policy.info.extra;
+    extra[eval::kGoalConfidenceKey] = g.toJson();
+    policy.agent->saveModel(out, extra);
+    std::printf("reach table written to %s\n", out.c_str());
+    return 0;
+}
+} // namespace
+
 int cmdCalibrate(const std::vector<std::string>& argv) {
     std::set<std::string> options = {"model", "out", "guidance-runs", "reach-runs", "threads", "starts-csv"};
     addFlagNames(eval::CalibrationConfig::fields(), options);
-    const app::Args args(argv, options, {"help"});
+    const app::Args args(argv, options, {"help", "reach-only"});
     if (args.has("help")) {
         std::cout << calibrateUsage();
         return 0;
@@ -116,6 +137,7 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     c.observationSize = policy.agent->config().observationSize;
     c.sim = policy.info.simulator;
     auto progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+    if (args.has("reach-only")) return measureReachOnly(policy, c, reachRuns, threads, out, progress);
     eval::GoalConfidence g = eval::calibrateGoalConfidence(
         c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
     Json extra = policy.info.extra;

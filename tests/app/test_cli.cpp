@@ -318,6 +318,23 @@ private Q_SLOTS:
         const std::optional<eval::GuidanceChoice> choice = eval::recordedGuidance(extra, "calibrated");
         QVERIFY(choice && choice->actor.episodes > 0 && choice->actor.episodes == choice->critic.episodes);
         QVERIFY(choice->hybrid && choice->hybrid->episodes == choice->actor.episodes);
+        // ... and where that guidance reaches each kind of goal (the trainer's "guidance not
+        // available"): every library view as a bookmark, Template goals, random poses.
+        QVERIFY2(r.out.contains("where the default guidance reaches the goal"), qPrintable(r.out));
+        QVERIFY(conf.reach && conf.reach->goals.count("me_4ch") && conf.reach->goals.count(eval::kTemplateGoalKey) &&
+                conf.reach->goals.count(eval::kRandomGoalKey) && conf.reach->goals.size() >= 20);
+        QCOMPARE(conf.reach->guidance, std::string(choice->modeName()));
+        // --reach-only measures it again and keeps the rest; a model without a calibration is refused.
+        const QString reachOnly = dir.filePath("reach-only.teemodel");
+        {
+            Result again = run_({"calibrate", "--model", calibrated, "--patients", "1", "--reach-only", "--out", reachOnly});
+            QVERIFY2(again.code == 0, qPrintable(again.err));
+            const Json kept = rl::ModelInfo::read(reachOnly.toStdString()).extra;
+            QCOMPARE(kept.at(eval::kGoalConfidenceKey).dump(), extra.at(eval::kGoalConfidenceKey).dump());  // same patients, same episodes
+            QCOMPARE(kept.at(eval::kDefaultGuidanceKey), extra.at(eval::kDefaultGuidanceKey));
+            again = run_({"calibrate", "--model", run + "/model.teemodel", "--reach-only", "--out", reachOnly});
+            QVERIFY2(again.code == 2 && again.err.contains("has none"), qPrintable(again.err));
+        }
         QVERIFY2(r.out.contains("| hybrid"), qPrintable(r.out));
         QCOMPARE(choice->patients, 1);
         {
