@@ -1,0 +1,102 @@
+#pragma once
+// What HeartMotion measures on an end-diastolic label map (internal to heart_motion.cpp and
+// heart_motion_geometry.cpp): the LV's frame and radius profiles, the chambers' volumes and
+// anchors, and a coarse grid of the fields' blending weights (docs/ARCHITECTURE.md §3).
+
+#include "anatomy/heart_motion.h"
+
+#include <algorithm>
+#include <memory>
+#include <vector>
+
+namespace teesim::anatomy {
+
+// The chambers whose volumes the motion controls (indices of fieldVolumes' array).
+inline constexpr int kLv = 0, kRv = 1, kLa = 2, kRa = 3;
+// The chamber a label counts in (the LAA with the LA), or -1.
+int chamberOf(uint8_t label);
+
+inline constexpr double kMinAreaRatio = 0.05;  // no chamber collapses below this share of its ED size
+inline constexpr int kCalibrationRounds = 5;
+
+// Cubic ease 0 -> 1 on [0, 1] (zero slope at both ends), and its fall 1 -> 0.
+inline double smoothstep(double u) {
+    u = std::clamp(u, 0.0, 1.0);
+    return u * u * (3 - 2 * u);
+}
+inline double fall(double u) { return 1 - smoothstep(u); }
+
+struct HeartCalibration {
+    double lvGain = 1;  // on the cavity's cross-sectional scaling
+    double rvBeta = 0, laBeta = 0, raBeta = 0;  // each chamber's volume change at full contraction without its own scaling
+};
+
+// The blending weights at a node of the coarse grid.
+struct WeightNode {
+    float g = 0;    // the pericardial region (1 in the heart, 0 far from it and near the static structures)
+    float wl = 0;   // the LV's myocardium and cavity
+    float wrv = 0, wla = 0, wra = 0;
+};
+
+struct HeartGeometry {
+    LabelVolume ed;
+    // The LV's frame: u from the mitral centre to the apex; h = (apex - p).u, the height above it.
+    Vec3 apex{0, 0, 0}, u{0, 0, 1}, mv{0, 0, 0};
+    double lengthMm = 0;       // apex to mitral centre
+    double hCapMm = 0;         // the epicardial apex (lowest LV myocardium), h < 0
+    double hTopMm = 0;         // the base: the linear descent ends here
+    double leftFadeMm = 0;     // above the base, the LV's descent fades to zero over this (the LA's far wall)
+    double hRvApexMm = 0, hTvMm = 0, hRightTopMm = 0, rightFadeMm = 0;
+    Vec3 lateral{1, 0, 0};     // from the mitral towards the tricuspid centre, across the axis
+    double lateralSpanMm = 1;
+    // Endocardial and epicardial radii against h (bins of profileStepMm from profileH0Mm).
+    double profileH0Mm = 0, profileStepMm = 1;
+    std::vector<double> rEndo, rEpi;
+    double lvInsideShare = 1;  // of the LV's cavity voxels, those inside r_e(h) below the base
+    Vec3 anchorRv{0, 0, 0}, anchorLa{0, 0, 0}, anchorRa{0, 0, 0};
+    double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
+    HeartCalibration calibration;
+    // The weights' grid (trilinear between nodes; outside it everything is still).
+    Vec3 gridOrigin{0, 0, 0};
+    double gridStepMm = 3;
+    Vec3i gridDims{0, 0, 0};
+    std::vector<WeightNode> nodes;
+    HeartMotion::Box box;
+    HeartMotion::Measured measured;
+
+    double endoRadius(double h) const { return profileAt(rEndo, h); }
+    double epiRadius(double h) const { return profileAt(rEpi, h); }
+    double profileAt(const std::vector<double>& prof, double h) const {
+        const double x = std::clamp((h - profileH0Mm) / profileStepMm, 0.0, double(prof.size() - 1));
+        const size_t i = std::min(size_t(x), prof.size() - 2);
+        const double a = x - double(i);
+        return prof[i] + a * (prof[i + 1] - prof[i]);
+    }
+};
+
+// Trilinear weights at a point (all zero outside the grid).
+inline WeightNode sampleWeights(const HeartGeometry& g, const Vec3& p) {
+    const Vec3 x = (p - g.gridOrigin) / g.gridStepMm;
+    const int i = int(std::floor(x.x())), j = int(std::floor(x.y())), k = int(std::floor(x.z()));
+    if (i < 0 || j < 0 || k < 0 || i >= g.gridDims.x() - 1 || j >= g.gridDims.y() - 1 || k >= g.gridDims.z() - 1) return {};
+    const float fx = float(x.x() - i), fy = float(x.y() - j), fz = float(x.z() - k);
+    const size_t sx = 1, sy = size_t(g.gridDims.x()), sz = sy * size_t(g.gridDims.y());
+    const size_t base = size_t(k) * sz + size_t(j) * sy + size_t(i);
+    WeightNode out;
+    for (int c = 0; c < 8; ++c) {
+        const int dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
+        const float wgt = (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * (dz ? fz : 1 - fz);
+        const WeightNode& n = g.nodes[base + size_t(dx) * sx + size_t(dy) * sy + size_t(dz) * sz];
+        out.g += wgt * n.g;
+        out.wl += wgt * n.wl;
+        out.wrv += wgt * n.wrv;
+        out.wla += wgt * n.wla;
+        out.wra += wgt * n.wra;
+    }
+    return out;
+}
+
+std::string heartRefusal(const LabelVolume& ed, const Landmarks& landmarks);
+std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmarks& landmarks);
+
+} // namespace teesim::anatomy
