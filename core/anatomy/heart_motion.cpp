@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace teesim::anatomy {
 
@@ -71,7 +72,8 @@ Vec3 HeartMotion::Frame::displace(const Vec3& p) const {
             ratio = dA / ((std::sqrt(r * r + dA) + r) * r);
         } else {
             const double dA = wallAreaChange(m_c2, invL, rE, rO);
-            const double drO = dA / (std::sqrt(rO * rO + dA) + rO);
+            const double sum = std::sqrt(rO * rO + dA) + rO;
+            const double drO = sum > 0 ? dA / sum : 0.0;
             ratio = drO * fall((r - rO) / kLvSpillMm) / r;
         }
         const double taper = h <= g.hTopMm ? 1.0 : fall((h - g.hTopMm) / kBaseTaperMm);
@@ -146,9 +148,11 @@ HeartMotion::Frame HeartMotion::frameWith(double phase, const HeartCalibration& 
 }
 
 double HeartMotion::lvTarget(double phase) const { return m_cycle.lvVolume(phase); }
-double HeartMotion::rvTarget(double phase) const { return m_cycle.rvVolume(phase, m_g->rvOverLv); }
+double HeartMotion::rvTarget(double phase) const { return 1 - m_g->rightStrokeScale * (1 - m_cycle.rvVolume(phase, m_g->rvOverLv)); }
 double HeartMotion::laTarget(double phase) const { return m_cycle.laVolume(phase, m_g->laOverLv); }
-double HeartMotion::raTarget(double phase) const { return m_cycle.raVolume(phase, m_g->raOverRv, m_g->rvOverLv); }
+double HeartMotion::raTarget(double phase) const {
+    return 1 + m_g->rightStrokeScale * (m_cycle.raVolume(phase, m_g->raOverRv, m_g->rvOverLv) - 1);
+}
 
 // ---------------------------------------------------------------------------------------------
 // Construction
@@ -162,6 +166,8 @@ HeartMotion::HeartMotion(const LabelVolume& ed, const Landmarks& landmarks, cons
     : m_cycle(parameters) {
     if (const std::string why = refusal(ed, landmarks); !why.empty()) throw Error(why);
     m_g = measureHeart(ed, landmarks);
+    const double rvEjected = 1 - m_cycle.rvVolume(m_cycle.timing().ejectionEndS / m_cycle.cycleS(), m_g->rvOverLv);
+    m_g->rightStrokeScale = rvEjected > kMaxRvEjection ? kMaxRvEjection / rvEjected : 1.0;
     calibrate();
 }
 
@@ -183,7 +189,9 @@ std::array<double, 4> HeartMotion::fieldVolumes(const Frame& f) const {
             for (int i = b.lo.x(); i <= b.hi.x(); i += 2) {
                 const int c = chamberOf(g.ed.at(i, j, k));
                 if (c < 0) continue;
-                sum[size_t(c)] += f.jacobian(g.ed.worldOf(i, j, k));
+                const double jd = f.jacobian(g.ed.worldOf(i, j, k));
+                if (!std::isfinite(jd)) { const Vec3 p = g.ed.worldOf(i, j, k); const Vec3 y = f.displace(p); std::fprintf(stderr, "NaN at %d %d %d chamber %d: %g %g %g c2 %g l %g s %g %g %g\n", i, j, k, c, y.x(), y.y(), y.z(), f.m_c2, f.m_l, f.m_sRv, f.m_sLa, f.m_sRa); std::abort(); }
+                sum[size_t(c)] += jd;
                 n[size_t(c)] += 1;
             }
     for (size_t c = 0; c < sum.size(); ++c) sum[c] = n[c] > 0 ? sum[c] / n[c] : 1.0;

@@ -153,9 +153,11 @@ void measureProfiles(HeartGeometry& g) {
         const double hb = std::round((heightOf(g, p) - hLo) / step), rb = std::floor(radiusOf(g, p) / step);
         if (hb < 0 || hb >= double(nh) || rb >= double(nr)) return;
         const size_t c = size_t(hb) * nr + size_t(rb);
+        // The valves' leaflets lie in the lumen: they count as cavity here.
+        const bool cavity = l == kVentricleLeft || l == kValveMitral || l == kValveAortic;
         total[c] += 1;
-        lv[c] += l == kVentricleLeft;
-        in[c] += l == kVentricleLeft || l == kMyocardium;
+        lv[c] += cavity;
+        in[c] += cavity || l == kMyocardium;
     });
     std::vector<double> endo(nh), epi(nh), shareLv(nr), shareIn(nr);
     for (size_t b = 0; b < nh; ++b) {
@@ -174,6 +176,11 @@ void measureProfiles(HeartGeometry& g) {
         g.rEndo[b] = 0.25 * (endo[a] + 2 * endo[b] + endo[c]);
         g.rEpi[b] = std::max(g.rEndo[b], 0.25 * (epi[a] + 2 * epi[b] + epi[c]));
     }
+    // Above the mitral centre the radii hold their value there (the cavity's clip and the
+    // annulus would otherwise make the radial motion change abruptly with height).
+    const double atBase = std::clamp((g.lengthMm - hLo) / step, 0.0, double(nh - 1));
+    const size_t b0 = size_t(atBase);
+    for (size_t b = b0 + 1; b < nh; ++b) g.rEndo[b] = g.rEndo[b0], g.rEpi[b] = g.rEpi[b0];
     if (nh < 2) g.rEndo.resize(2, 0), g.rEpi.resize(2, 0);
 }
 

@@ -18,6 +18,10 @@ int chamberOf(uint8_t label);
 
 inline constexpr double kMinAreaRatio = 0.05;  // no chamber collapses below this share of its ED size
 inline constexpr int kCalibrationRounds = 5;
+// The most of its ED volume the RV ejects: a map whose RV is smaller than the LV's stroke volume
+// allows (the phantom's RV cavity lacks the trabeculated volume) ejects this share, and the RA's
+// excursion shrinks with it.
+inline constexpr double kMaxRvEjection = 0.55;
 
 // Cubic ease 0 -> 1 on [0, 1] (zero slope at both ends), and its fall 1 -> 0.
 inline double smoothstep(double u) {
@@ -55,6 +59,7 @@ struct HeartGeometry {
     double lvInsideShare = 1;  // of the LV's cavity voxels, those inside r_e(h) below the base
     Vec3 anchorRv{0, 0, 0}, anchorLa{0, 0, 0}, anchorRa{0, 0, 0};
     double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
+    double rightStrokeScale = 1;  // the right heart's excursions over the cycle's (the RV ejects at most kMaxRvEjection)
     HeartCalibration calibration;
     // The weights' grid (trilinear between nodes; outside it everything is still).
     Vec3 gridOrigin{0, 0, 0};
