@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 
 namespace teesim::anatomy {
 
@@ -81,15 +80,20 @@ Vec3 HeartMotion::Frame::displace(const Vec3& p) const {
     }
     const double dl = leftDescent(g, m_mapseMm, h);
     Vec3 d = dl * g.u + w.wl * lv;
+    if (w.wrv > 0 && r > 1e-9) {
+        // The RV's free wall moves towards the LV's epicardium (the RV wraps the LV): the gap
+        // between them scales by sRv. Zero on the epicardium, so the LV's wall keeps its own map;
+        // fading outwards with the RV's weight, so the tissue outside follows without folding.
+        // It stops at the tricuspid annulus: the RA above it does not take part.
+        const double gap = std::max(0.0, r - g.epiRadius(h));
+        const double below = h <= g.hTvMm ? 1.0 : fall((h - g.hTvMm) / kBaseTaperMm);
+        d += below * w.wrv * (m_sRv - 1) * (gap / r) * perp;
+    }
 
     // Outside the LV's myocardium: the right heart's descent and the chambers' own scaling.
     if (w.wl < 1) {
         const double lambda = smoothstep((p - g.mv).dot(g.lateral) / g.lateralSpanMm);
         Vec3 rest = lambda * (rightDescent(g, m_tapseMm, h) - dl) * g.u;
-        if (w.wrv > 0) {
-            const Vec3 a = p - g.anchorRv;
-            rest += w.wrv * (m_sRv - 1) * (a - a.dot(g.u) * g.u);
-        }
         if (w.wla > 0) rest += w.wla * (m_sLa - 1) * (p - g.anchorLa);
         if (w.wra > 0) rest += w.wra * (m_sRa - 1) * (p - g.anchorRa);
         d += (1 - w.wl) * rest;
@@ -104,20 +108,31 @@ Vec3 HeartMotion::Frame::edPointOf(const Vec3& target) const {
 
 // The ED point x with displace(x) = target, from a first guess: fixed-point steps (the field's
 // gradient is mostly well below 1), then Newton steps where they stall.
+// Where the field folds (it may, in the fat around the base at end-systole) the iterate closest
+// to an answer is kept; one that lands where nothing moves but not on the target is refused for
+// the target itself (a still point maps onto itself only).
 Vec3 HeartMotion::Frame::invertNear(const Vec3& target, Vec3 x) const {
-    for (int i = 0; i < kFixedPointSteps; ++i) {
+    const double tol2 = kInverseTolMm * kInverseTolMm;
+    Vec3 best = target;
+    double bestErr2 = (displace(target) - target).squaredNorm();
+    auto keep = [&](const Vec3& candidate, double err2) {
+        if (err2 < bestErr2 && std::isfinite(err2)) best = candidate, bestErr2 = err2;
+    };
+    for (int i = 0; i < kFixedPointSteps && bestErr2 >= tol2; ++i) {
         const Vec3 residual = displace(x) - target;
-        if (residual.squaredNorm() < kInverseTolMm * kInverseTolMm) return x;
+        keep(x, residual.squaredNorm());
         x -= residual;
     }
-    for (int i = 0; i < kNewtonSteps; ++i) {
+    for (int i = 0; i < kNewtonSteps && bestErr2 >= tol2; ++i) {
         const Vec3 y = displace(x), residual = y - target;
-        if (residual.squaredNorm() < kInverseTolMm * kInverseTolMm) return x;
+        keep(x, residual.squaredNorm());
         Mat3 j;
         for (int a = 0; a < 3; ++a) j.col(a) = (displace(x + kJacobianStepMm * Vec3::Unit(a)) - y) / kJacobianStepMm;
         x -= j.partialPivLu().solve(residual);
     }
-    return x;
+    if (bestErr2 >= tol2) keep(x, (displace(x) - target).squaredNorm());
+    if (!moves(best) && (best - target).squaredNorm() > tol2) return target;
+    return best;
 }
 
 double HeartMotion::Frame::jacobian(const Vec3& x) const {
@@ -140,9 +155,9 @@ HeartMotion::Frame HeartMotion::frameWith(double phase, const HeartCalibration& 
     f.m_l = (g.lengthMm - f.m_mapseMm) / g.lengthMm;
     f.m_c2 = std::max(kMinAreaRatio, (1 + cal.lvGain * (lvTarget(f.m_phase) - 1) / g.lvInsideShare) / f.m_l);
     f.m_c = std::sqrt(f.m_c2);
-    f.m_sRv = std::sqrt(std::max(kMinAreaRatio, rvTarget(f.m_phase) / (1 + cal.rvBeta * t)));
-    f.m_sLa = std::cbrt(std::max(kMinAreaRatio, laTarget(f.m_phase) / (1 + cal.laBeta * t)));
-    f.m_sRa = std::cbrt(std::max(kMinAreaRatio, raTarget(f.m_phase) / (1 + cal.raBeta * t)));
+    f.m_sRv = std::max(kMinAreaRatio, rvTarget(f.m_phase) / cal.base(kRv, t));
+    f.m_sLa = std::cbrt(std::max(kMinAreaRatio, laTarget(f.m_phase) / cal.base(kLa, t)));
+    f.m_sRa = std::cbrt(std::max(kMinAreaRatio, raTarget(f.m_phase) / cal.base(kRa, t)));
     f.m_atRest = f.m_mapseMm == 0 && f.m_tapseMm == 0 && f.m_c2 == 1 && f.m_sRv == 1 && f.m_sLa == 1 && f.m_sRa == 1;
     return f;
 }
@@ -189,37 +204,54 @@ std::array<double, 4> HeartMotion::fieldVolumes(const Frame& f) const {
             for (int i = b.lo.x(); i <= b.hi.x(); i += 2) {
                 const int c = chamberOf(g.ed.at(i, j, k));
                 if (c < 0) continue;
-                const double jd = f.jacobian(g.ed.worldOf(i, j, k));
-                if (!std::isfinite(jd)) { const Vec3 p = g.ed.worldOf(i, j, k); const Vec3 y = f.displace(p); std::fprintf(stderr, "NaN at %d %d %d chamber %d: %g %g %g c2 %g l %g s %g %g %g\n", i, j, k, c, y.x(), y.y(), y.z(), f.m_c2, f.m_l, f.m_sRv, f.m_sLa, f.m_sRa); std::abort(); }
-                sum[size_t(c)] += jd;
+                sum[size_t(c)] += f.jacobian(g.ed.worldOf(i, j, k));
                 n[size_t(c)] += 1;
             }
     for (size_t c = 0; c < sum.size(); ++c) sum[c] = n[c] > 0 ? sum[c] / n[c] : 1.0;
     return sum;
 }
 
-// Calibrates the chambers' drives at end-systole: the LV's gain on its cavity's scaling and the
-// other chambers' share of volume change that the descent and their neighbours give them, so
-// that each chamber's field volume meets its target there (a few joint fixed-point rounds).
+// The phase in diastole at which the LV's contraction has fallen to t (0 < t < 1).
+double HeartMotion::diastolicPhaseAt(double t) const {
+    const CardiacTiming& tm = m_cycle.timing();
+    double lo = tm.relaxationEndS / tm.cycleS, hi = 1;
+    for (int i = 0; i < 60; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        (m_cycle.contraction(mid) > t ? lo : hi) = mid;
+    }
+    return 0.5 * (lo + hi);
+}
+
+// Calibrates the chambers' drives: the LV's gain on its cavity's scaling that meets its volume at
+// end-systole, and for the others the volume that the descent and the neighbours give them (their
+// field volume over their own scaling), at end-systole and at two moments of diastole, so that
+// each chamber's field volume meets its target there (joint fixed-point rounds, as the chambers'
+// fields overlap a little); other phases follow by interpolation in the contraction.
 void HeartMotion::calibrate() {
     HeartGeometry& g = *m_g;
     const double es = m_cycle.timing().ejectionEndS / m_cycle.cycleS();
-    const double t = m_cycle.contraction(es);
-    const double lvT = lvTarget(es), rvT = rvTarget(es), laT = laTarget(es), raT = raTarget(es);
+    std::array<double, kCalibrationKnots> phases{};
+    for (size_t i = 0; i < kCalibrationKnots; ++i)
+        phases[i] = kCalibrationContractions[i] >= 1 ? es : diastolicPhaseAt(kCalibrationContractions[i]);
+    const double lvT = lvTarget(es);
+    auto own = [](const Frame& f, int c) {
+        return c == kRv ? f.m_sRv : c == kLa ? f.m_sLa * f.m_sLa * f.m_sLa : f.m_sRa * f.m_sRa * f.m_sRa;
+    };
     HeartCalibration cal;
-    std::array<double, 4> v{};
     for (int round = 0; round < kCalibrationRounds; ++round) {
-        const Frame f = frameWith(es, cal);
-        v = fieldVolumes(f);
-        cal.lvGain += (lvT - v[kLv]) / (lvT - 1);
-        cal.rvBeta = (v[kRv] / (f.m_sRv * f.m_sRv) - 1) / t;
-        cal.laBeta = (v[kLa] / (f.m_sLa * f.m_sLa * f.m_sLa) - 1) / t;
-        cal.raBeta = (v[kRa] / (f.m_sRa * f.m_sRa * f.m_sRa) - 1) / t;
+        HeartCalibration next = cal;
+        for (size_t i = 0; i < kCalibrationKnots; ++i) {
+            const Frame f = frameWith(phases[i], cal);
+            const std::array<double, 4> v = fieldVolumes(f);
+            if (phases[i] == es) next.lvGain += (lvT - v[kLv]) / (lvT - 1);
+            for (const int c : {kRv, kLa, kRa}) next.knots[size_t(c)][i] = v[size_t(c)] / own(f, c) - 1;
+        }
+        cal = next;
     }
     g.calibration = cal;
-    v = fieldVolumes(frame(es));
+    const std::array<double, 4> v = fieldVolumes(frame(es));
     Measured& m = g.measured;
-    m.lvEsTarget = lvT, m.rvEsTarget = rvT, m.laEsTarget = laT, m.raEsTarget = raT;
+    m.lvEsTarget = lvT, m.rvEsTarget = rvTarget(es), m.laEsTarget = laTarget(es), m.raEsTarget = raTarget(es);
     m.lvEsField = v[kLv], m.rvEsField = v[kRv], m.laEsField = v[kLa], m.raEsField = v[kRa];
 }
 

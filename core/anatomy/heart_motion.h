@@ -126,6 +126,7 @@ public:
 private:
     Frame frameWith(double phase, const HeartCalibration& calibration) const;
     std::array<double, 4> fieldVolumes(const Frame& f) const;
+    double diastolicPhaseAt(double contraction) const;
     void calibrate();
     CardiacCycle m_cycle;
     std::unique_ptr<HeartGeometry> m_g;  // holds a copy of the ED map

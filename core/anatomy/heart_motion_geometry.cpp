@@ -16,17 +16,18 @@ constexpr double kMinChamberMl = 5.0;        // a chamber smaller than this coun
 constexpr double kMinLvLengthMm = 20.0;
 constexpr double kGridStepMm = 3.0;          // the weights' grid
 constexpr double kPericardiumInnerMm = 4.0;  // the heart's walls: fully moving this far outside its cavities and myocardium
-constexpr double kPericardiumFadeMm = 15.0;  // then the motion fades to nothing over this
+constexpr double kPericardiumFadeMm = 28.0;  // then the motion fades to nothing over this
 constexpr double kGridMarginMm = kPericardiumInnerMm + kPericardiumFadeMm + 2 * kGridStepMm;
-// Still within this of the oesophagus, the spine and the aorta beyond its root: a trilinear
-// cell (3 mm) and a voxel's rounding together reach 6.5 mm, so the ED labels there stay exactly.
-constexpr double kStaticClearMm = 7.0;
-constexpr double kStaticRampMm = 8.0;
-constexpr double kRootReachMm = 45.0;        // the aorta within this of the aortic valve moves with the heart
+// Still within this of the oesophagus, the spine and the aorta nearer to the oesophagus than to
+// the aortic valve (the descending aorta and the arch's far side): a trilinear
+// cell's diagonal (5.2 mm), a voxel's rounding (1.3 mm) and a voxel's distance to the node that
+// flags it (2.6 mm) together reach 9.1 mm, so the ED labels there stay exactly.
+constexpr double kStaticClearMm = 9.5;
+constexpr double kStaticRampMm = 12.0;
 constexpr double kLvMarginMm = 5.5;          // the LV's weight is exactly 1 over its myocardium (a cell's diagonal, 5.2 mm)
-constexpr double kLvRampMm = 10.0;
+constexpr double kLvRampMm = 15.0;
 constexpr double kChamberMarginMm = 2.0;     // the other chambers' weights: 1 in the cavity, fading across the wall
-constexpr double kChamberRampMm = 15.0;
+constexpr double kChamberRampMm = 25.0;
 constexpr double kBaseBandMm = 3.0;          // above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus)
 constexpr double kMinFadeMm = 10.0;
 constexpr double kProfileMaxRadiusMm = 80.0;
@@ -254,13 +255,20 @@ void buildWeights(HeartGeometry& g, const Landmarks& lm) {
     for (int a = 0; a < 3; ++a) g.gridDims[a] = int(std::ceil((hi[a] - lo[a]) / kGridStepMm)) + 2;
     const size_t nodes = size_t(g.gridDims.x()) * size_t(g.gridDims.y()) * size_t(g.gridDims.z());
     std::vector<uint8_t> mask(nodes, 0);
+    auto nodeOf = [&](const Vec3& p) {
+        const Vec3 x = ((p - g.gridOrigin) / kGridStepMm).array().round();
+        return (size_t(x.z()) * size_t(g.gridDims.y()) + size_t(x.y())) * size_t(g.gridDims.x()) + size_t(x.x());
+    };
+    forEachVoxel(g, [&](int i, int j, int k, uint8_t l) {
+        if (l == kEsophagus) mask[nodeOf(g.ed.worldOf(i, j, k))] |= kBitStatic;
+    });
+    const std::vector<float> oesophagus = distanceField(mask, kBitStatic, g.gridDims, kGridStepMm);
     forEachVoxel(g, [&](int i, int j, int k, uint8_t l) {
         const Vec3 p = g.ed.worldOf(i, j, k);
-        const Vec3 x = ((p - g.gridOrigin) / kGridStepMm).array().round();
-        const size_t n = (size_t(x.z()) * size_t(g.gridDims.y()) + size_t(x.y())) * size_t(g.gridDims.x()) + size_t(x.x());
+        const size_t n = nodeOf(p);
         uint8_t bits = 0;
         if (isHeart(l)) bits |= kBitHeart;
-        if (l == kEsophagus || l == kSpine || (l == kAorta && (p - lm.aorticValveCentre).norm() > kRootReachMm)) bits |= kBitStatic;
+        if (l == kSpine || (l == kAorta && oesophagus[n] < (p - lm.aorticValveCentre).norm())) bits |= kBitStatic;
         if (l == kVentricleLeft || l == kMyocardium) bits |= kBitLv;
         const int c = chamberOf(l);
         if (c == kRv) bits |= kBitRv;

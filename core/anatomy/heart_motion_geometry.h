@@ -6,6 +6,7 @@
 #include "anatomy/heart_motion.h"
 
 #include <algorithm>
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -17,7 +18,11 @@ inline constexpr int kLv = 0, kRv = 1, kLa = 2, kRa = 3;
 int chamberOf(uint8_t label);
 
 inline constexpr double kMinAreaRatio = 0.05;  // no chamber collapses below this share of its ED size
-inline constexpr int kCalibrationRounds = 5;
+inline constexpr int kCalibrationRounds = 10;
+// The contractions at which the chambers are calibrated: end-systole (1) and two moments of
+// diastole, when the LV has refilled half and three quarters of its stroke volume.
+inline constexpr size_t kCalibrationKnots = 3;
+inline constexpr double kCalibrationContractions[kCalibrationKnots] = {0.25, 0.5, 1.0};
 // The most of its ED volume the RV ejects: a map whose RV is smaller than the LV's stroke volume
 // allows (the phantom's RV cavity lacks the trabeculated volume) ejects this share, and the RA's
 // excursion shrinks with it.
@@ -32,7 +37,20 @@ inline double fall(double u) { return 1 - smoothstep(u); }
 
 struct HeartCalibration {
     double lvGain = 1;  // on the cavity's cross-sectional scaling
-    double rvBeta = 0, laBeta = 0, raBeta = 0;  // each chamber's volume change at full contraction without its own scaling
+    // Each chamber's relative volume without its own scaling (what the descent and the
+    // neighbours give it), piecewise linear in the contraction t through knots at
+    // kCalibrationContractions, by chamber index.
+    std::array<std::array<double, kCalibrationKnots>, 4> knots{};
+    double base(int chamber, double t) const {
+        const auto& y = knots[size_t(chamber)];
+        double t0 = 0, y0 = 0;
+        for (size_t i = 0; i < kCalibrationKnots; ++i) {
+            const double t1 = kCalibrationContractions[i];
+            if (t <= t1 || i + 1 == kCalibrationKnots) return 1 + y0 + (y[i] - y0) * (t - t0) / (t1 - t0);
+            t0 = t1, y0 = y[i];
+        }
+        return 1;
+    }
 };
 
 // The blending weights at a node of the coarse grid.
