@@ -263,6 +263,7 @@ LabelVolume HeartMotion::labelsAt(double phase) const {
     LabelVolume out = g.ed;
     const Frame f = frame(phase);
     if (f.m_atRest) return out;
+    const ValveAngles valves = valveAnglesAt(g, m_cycle, f.m_phase);
     const Box& b = g.box;
     for (int k = b.lo.z(); k <= b.hi.z(); ++k)
         for (int j = b.lo.y(); j <= b.hi.y(); ++j) {
@@ -275,7 +276,7 @@ LabelVolume HeartMotion::labelsAt(double phase) const {
                 }
                 const Vec3 x = f.invertNear(q, q - shift);
                 shift = q - x;
-                out.at(i, j, k) = g.ed.atWorld(x, g.ed.at(i, j, k));
+                out.at(i, j, k) = g.ed.atWorld(valveSource(g, valves, x), g.ed.at(i, j, k));
             }
         }
     return out;

@@ -335,6 +335,7 @@ std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmar
     measureProfiles(*g);
     measureChambers(*g, lm);
     buildWeights(*g, lm);
+    measureValves(*g, lm);
     return g;
 }
 

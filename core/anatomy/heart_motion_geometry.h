@@ -60,6 +60,18 @@ struct WeightNode {
     float wrv = 0, wla = 0, wra = 0;
 };
 
+// A valve as the ED map draws it: its annulus (centre, normal from the upstream chamber into the
+// downstream one, radius) and its leaflets' length and angle from the annulus plane (towards the
+// normal), measured in each meridian plane about the annulus ring (the leaflets' hinge).
+struct ValveGeometry {
+    bool present = false;
+    uint8_t label = 0;
+    Vec3 centre{0, 0, 0};
+    Mat3 frame = Mat3::Identity();  // columns: two in-plane axes and the normal
+    double ringRadiusMm = 0, leafletLengthMm = 0, edAngleRad = 0;
+};
+inline constexpr int kMitral = 0, kTricuspid = 1, kAortic = 2;
+
 struct HeartGeometry {
     LabelVolume ed;
     // The LV's frame: u from the mitral centre to the apex; h = (apex - p).u, the height above it.
@@ -85,6 +97,7 @@ struct HeartGeometry {
     Vec3i gridDims{0, 0, 0};
     std::vector<WeightNode> nodes;
     HeartMotion::Box box;
+    std::array<ValveGeometry, 3> valves;  // mitral, tricuspid, aortic
     HeartMotion::Measured measured;
 
     double endoRadius(double h) const { return profileAt(rEndo, h); }
@@ -121,5 +134,14 @@ inline WeightNode sampleWeights(const HeartGeometry& g, const Vec3& p) {
 
 std::string heartRefusal(const LabelVolume& ed, const Landmarks& landmarks);
 std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmarks& landmarks);
+
+// The valves (heart_motion_valves.cpp): measured on the ED map, and the ED point that the valves'
+// swing about their annuli brings to a point (the label map's warp applies it before the field's).
+void measureValves(HeartGeometry& g, const Landmarks& landmarks);
+struct ValveAngles {
+    double mitral = 0, tricuspid = 0, aortic = 0;  // the leaflets' angle from the annulus plane at a phase (rad)
+};
+ValveAngles valveAnglesAt(const HeartGeometry& g, const CardiacCycle& cycle, double phase);
+Vec3 valveSource(const HeartGeometry& g, const ValveAngles& angles, const Vec3& edPointMm);
 
 } // namespace teesim::anatomy

@@ -2,8 +2,9 @@
 // its set EF with ejection ending on time, its myocardium keeps its volume while it thickens,
 // the mitral annulus descends by MAPSE while the apex stays, the RV and the atria follow their
 // curves (the LA largest at end-systole), the oesophagus and the descending aorta never move, the
-// loop closes without a jump, φ = 0 is the identity and the output is the same bit for bit; a
-// map without an LV is refused.
+// loop closes without a jump, the mitral leaflets shut in systole and open in E and the aortic
+// cusps open in ejection, φ = 0 is the identity and the output is the same bit for bit; a map
+// without an LV is refused.
 
 #include "anatomy/heart_motion.h"
 #include "anatomy/phantom_generator.h"
@@ -242,6 +243,45 @@ private Q_SLOTS:
               wrapMm, frameMm, jumpMm);
         QVERIFY(wrapMm <= frameMm);
         QVERIFY(jumpMm < 0.05);
+    }
+
+    void theValvesOpenAndClose() {
+        Case& c = caseFor("3");
+        const CardiacCycle& cycle = c.motion->cycle();
+        const CardiacTiming& t = cycle.timing();
+        const Landmarks& lm = c.phantom.landmarks;
+        const double midSystole = phaseOfSeconds(cycle, 0.5 * (t.contractionEndS + t.ejectionEndS));
+        const double midE = phaseOfSeconds(cycle, 0.5 * (t.relaxationEndS + t.rapidFillingEndS));
+        const double diastasis = phaseOfSeconds(cycle, 0.5 * (t.rapidFillingEndS + t.atrialStartS));
+        // The mean height of a valve's voxels above its (moved) annulus centre, along its normal,
+        // and the number of them near its axis (the orifice).
+        auto valve = [&](const LabelVolume& v, uint8_t label, const Vec3& centre, const Vec3& normal, double phase, double axisMm) {
+            const Vec3 c0 = c.motion->displace(centre, phase);
+            double sum = 0, n = 0, nearAxis = 0;
+            for (int k = 0; k < v.dims.z(); ++k)
+                for (int j = 0; j < v.dims.y(); ++j)
+                    for (int i = 0; i < v.dims.x(); ++i) {
+                        if (v.at(i, j, k) != label) continue;
+                        const Vec3 q = v.worldOf(i, j, k) - c0;
+                        if (q.norm() > 30) continue;
+                        const double h = q.dot(normal);
+                        sum += h, n += 1;
+                        nearAxis += (q - h * normal).norm() < axisMm && std::abs(h) < 4;
+                    }
+            return std::make_pair(sum / std::max(n, 1.0), nearAxis);
+        };
+        const double mvAxisMm = 0.3 * c.phantom.parameters.mitralRadiusMm, avAxisMm = 0.35 * c.phantom.parameters.aorticAnnulusRadiusMm;
+        const auto mvShut = valve(c.motion->labelsAt(midSystole), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midSystole, mvAxisMm);
+        const auto mvOpen = valve(c.motion->labelsAt(midE), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midE, mvAxisMm);
+        const auto avShut = valve(c.motion->labelsAt(diastasis), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis, diastasis, avAxisMm);
+        const auto avOpen = valve(c.motion->labelsAt(midSystole), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis, midSystole, avAxisMm);
+        qInfo("mitral leaflets %.1f mm into the LV in systole, %.1f mm in E (near the axis: %.0f, %.0f voxels); aortic cusps %.1f mm "
+              "above the annulus in diastole, %.1f mm in ejection (near the axis: %.0f, %.0f voxels)",
+              mvShut.first, mvOpen.first, mvShut.second, mvOpen.second, avShut.first, avOpen.first, avShut.second, avOpen.second);
+        QVERIFY(mvOpen.first - mvShut.first > 2.0);   // open towards the ventricle in E, flat when shut
+        QVERIFY(mvShut.second > mvOpen.second);        // the shut leaflets meet near the axis
+        QVERIFY(avOpen.first - avShut.first > 2.0);   // the cusps swing up into the root in ejection
+        QVERIFY(avOpen.second < 0.5 * avShut.second);  // and leave the orifice
     }
 
     void theSameInputGivesTheSameOutput() {
