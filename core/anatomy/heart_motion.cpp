@@ -276,7 +276,7 @@ LabelVolume HeartMotion::labelsAt(double phase) const {
                 }
                 const Vec3 x = f.invertNear(q, q - shift);
                 shift = q - x;
-                out.at(i, j, k) = g.ed.atWorld(valveSource(g, valves, x), g.ed.at(i, j, k));
+                out.at(i, j, k) = valveLabelAt(g, valves, x, g.ed.at(i, j, k));
             }
         }
     return out;

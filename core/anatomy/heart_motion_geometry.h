@@ -135,13 +135,14 @@ inline WeightNode sampleWeights(const HeartGeometry& g, const Vec3& p) {
 std::string heartRefusal(const LabelVolume& ed, const Landmarks& landmarks);
 std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmarks& landmarks);
 
-// The valves (heart_motion_valves.cpp): measured on the ED map, and the ED point that the valves'
-// swing about their annuli brings to a point (the label map's warp applies it before the field's).
+// The valves (heart_motion_valves.cpp): measured on the ED map, and the label that the valves'
+// swing about their annuli brings to an ED point (the label map's warp applies it before the
+// field's); `outside` beyond the map.
 void measureValves(HeartGeometry& g, const Landmarks& landmarks);
 struct ValveAngles {
     double mitral = 0, tricuspid = 0, aortic = 0;  // the leaflets' angle from the annulus plane at a phase (rad)
 };
 ValveAngles valveAnglesAt(const HeartGeometry& g, const CardiacCycle& cycle, double phase);
-Vec3 valveSource(const HeartGeometry& g, const ValveAngles& angles, const Vec3& edPointMm);
+uint8_t valveLabelAt(const HeartGeometry& g, const ValveAngles& angles, const Vec3& edPointMm, uint8_t outside);
 
 } // namespace teesim::anatomy

@@ -101,7 +101,7 @@ double closure(const CardiacCycle& c, double phase) {
     return 0;
 }
 
-// The ED point that one valve's swing brings to x, or x outside the valve's sector.
+// The ED point that one valve's swing brings to x (x itself outside the valve's sector).
 Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
     if (!v.present || angle == v.edAngleRad) return x;
     const Vec3 q = v.frame.transpose() * (x - v.centre);
@@ -120,6 +120,15 @@ Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
     const Vec3 q0(q.x() * rho0 / rho, q.y() * rho0 / rho, z0);
     return v.centre + v.frame * q0;
 }
+
+// The cavities on either side of each valve: blood the swing carries across the annulus plane
+// takes the label of the side it arrives in.
+struct Sides {
+    uint8_t upstream, downstream;
+};
+constexpr Sides kSides[3] = {{labels::kAtriumLeft, labels::kVentricleLeft},
+                             {labels::kAtriumRight, labels::kVentricleRight},
+                             {labels::kVentricleLeft, labels::kAorta}};
 
 } // namespace
 
@@ -143,7 +152,7 @@ ValveAngles valveAnglesAt(const HeartGeometry& g, const CardiacCycle& cycle, dou
 
 // Only the valve whose centre is nearest swings a point (the aortic valve lies next to the mitral
 // valve's anterior leaflet).
-Vec3 valveSource(const HeartGeometry& g, const ValveAngles& angles, const Vec3& x) {
+uint8_t valveLabelAt(const HeartGeometry& g, const ValveAngles& angles, const Vec3& x, uint8_t outside) {
     const double angle[3] = {angles.mitral, angles.tricuspid, angles.aortic};
     int nearest = -1;
     double best = 0;
@@ -153,7 +162,17 @@ Vec3 valveSource(const HeartGeometry& g, const ValveAngles& angles, const Vec3& 
         const double d = (x - v.centre).squaredNorm();
         if (nearest < 0 || d < best) nearest = i, best = d;
     }
-    return nearest < 0 ? x : swingSource(g.valves[size_t(nearest)], angle[nearest], x);
+    if (nearest < 0) return g.ed.atWorld(x, outside);
+    const ValveGeometry& v = g.valves[size_t(nearest)];
+    const Vec3 src = swingSource(v, angle[nearest], x);
+    const uint8_t l = g.ed.atWorld(src, outside);
+    if (src == x) return l;
+    const Sides& side = kSides[nearest];
+    if (l != side.upstream && l != side.downstream) return l;
+    const double hzSrc = (src - v.centre).dot(v.frame.col(2)), hz = (x - v.centre).dot(v.frame.col(2));
+    if (hz < 0 && hzSrc >= 0) return side.upstream;
+    if (hz > 0 && hzSrc <= 0) return side.downstream;
+    return l;
 }
 
 } // namespace teesim::anatomy
