@@ -7,7 +7,7 @@
 //
 // In a meridian plane the hinge is the ring; a point lies at a distance from it and an angle from
 // the annulus plane (towards the normal). The swing maps the angles of the sector between the
-// upstream axis and the ring's outside monotonically, taking the ED leaflets' angle to the
+// upstream and the downstream axis monotonically, taking the ED leaflets' angle to the
 // phase's, and fades with the distance beyond the leaflets' length: one-to-one in each plane, so
 // the label map's warp inverts it exactly.
 
@@ -30,7 +30,7 @@ constexpr size_t kMinLeafletVoxels = 20;
 constexpr double kValveFadeMm = 3.0;          // beyond the leaflets' length the swing fades over this
 constexpr double kAorticOpenRad = 80.0 * kPi / 180.0;   // open cusps lie almost along the root's wall
 constexpr double kSectorLowRad = -0.5 * kPi;  // the swing's sector: from the upstream axis ...
-constexpr double kSectorHighRad = 0.9 * kPi;  // ... to almost the ring's outside
+constexpr double kSectorHighRad = 0.5 * kPi;  // ... to the downstream axis (the walls beyond the ring stay)
 
 double percentile(std::vector<double> v, double q) {
     if (v.empty()) return 0;
