@@ -14,9 +14,11 @@
 //    the cavity's voxels at end-systole).
 //  - The right heart descends towards the RV's apex by tricuspidAnnulusMm(φ) (TAPSE); above the
 //    atrioventricular plane the descent fades to nothing at the atria's far walls, which
-//    stretches the atria as the base descends. Each of RV, LA and RA also scales about an anchor
-//    (the RV towards the septum in cross-section, the LA about its posterior wall, the RA about
-//    its caval side), calibrated so that their volumes follow rvVolume / laVolume / raVolume.
+//    stretches the atria as the base descends. The RV's free wall also moves towards the LV's
+//    epicardium (the gap between them scales), and each atrium scales about its centroid,
+//    calibrated so that their volumes follow rvVolume / laVolume / raVolume (an RV too small to
+//    eject the LV's stroke volume ejects at most kMaxRvEjection of its own, and the RA's
+//    excursion shrinks with it).
 //  - The fields are blended with smooth weights (1 inside a chamber, falling off across its
 //    wall): the LV's own field alone inside its myocardium, the others outside it. The sum falls
 //    smoothly to zero outside the pericardial region, and is exactly zero near the oesophagus,

@@ -192,16 +192,7 @@ struct ChamberStats {
     Vec3 centroid() const { return sum / std::max(count, 1.0); }
 };
 
-// A chamber's extreme point from its centroid along a direction (the farthest voxel's projection).
-double extentAlong(const HeartGeometry& g, int chamber, const Vec3& c, const Vec3& dir) {
-    double best = 0;
-    forEachVoxel(g, [&](int i, int j, int k, uint8_t l) {
-        if (chamberOf(l) == chamber) best = std::max(best, (g.ed.worldOf(i, j, k) - c).dot(dir));
-    });
-    return best;
-}
-
-// The chambers' ED volumes, the right heart's heights and the anchors each chamber scales about.
+// The chambers' ED volumes, the right heart's heights and the anchors the atria scale about.
 void measureChambers(HeartGeometry& g, const Landmarks& lm) {
     std::array<ChamberStats, 4> s;
     double myo = 0, lvInside = 0;
@@ -232,15 +223,10 @@ void measureChambers(HeartGeometry& g, const Landmarks& lm) {
     g.lateralSpanMm = std::max(kMinFadeMm, across.norm());
     g.lateral = across.norm() > 1e-6 ? Vec3(across.normalized()) : anyPerpendicular(g.u);
 
-    // The LA about its far (posterior) wall, the RA about its caval side away from the
-    // tricuspid valve, the RV towards the septum (the LV's axis).
-    const Vec3 la = s[kLa].centroid(), ra = s[kRa].centroid(), rv = s[kRv].centroid();
-    g.anchorLa = la - g.u * extentAlong(g, kLa, la, -g.u);
-    const Vec3 awayFromTv = (ra - lm.tricuspidCentre).normalized();
-    g.anchorRa = ra + awayFromTv * extentAlong(g, kRa, ra, awayFromTv);
-    const Vec3 q = rv - g.apex;
-    const Vec3 toAxis = -(q - q.dot(g.u) * g.u).normalized();
-    g.anchorRv = rv + toAxis * extentAlong(g, kRv, rv, toAxis);
+    // The atria scale about their centroids (about a far wall, their expansion would reach too
+    // far into the tissue around them for the fields to fade without folding).
+    g.anchorLa = s[kLa].centroid();
+    g.anchorRa = s[kRa].centroid();
 }
 
 enum : uint8_t { kBitHeart = 1, kBitStatic = 2, kBitLv = 4, kBitRv = 8, kBitLa = 16, kBitRa = 32 };

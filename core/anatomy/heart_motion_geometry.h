@@ -87,7 +87,7 @@ struct HeartGeometry {
     double profileH0Mm = 0, profileStepMm = 1;
     std::vector<double> rEndo, rEpi;
     double lvInsideShare = 1;  // of the LV's cavity voxels, those inside r_e(h) below the base
-    Vec3 anchorRv{0, 0, 0}, anchorLa{0, 0, 0}, anchorRa{0, 0, 0};
+    Vec3 anchorLa{0, 0, 0}, anchorRa{0, 0, 0};  // the atria scale about these
     double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
     double rightStrokeScale = 1;  // the right heart's excursions over the cycle's (the RV ejects at most kMaxRvEjection)
     HeartCalibration calibration;
