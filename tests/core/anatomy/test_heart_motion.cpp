@@ -284,6 +284,32 @@ private Q_SLOTS:
         QVERIFY(avOpen.second < 0.5 * avShut.second);  // and leave the orifice
     }
 
+    // Where the forward map folds (its Jacobian's determinant not positive: a mesh would turn inside
+    // out there) at end-systole, when the heart has moved most: in under 1 % of the moving region.
+    void theFieldHardlyFolds_data() { addCases(); }
+    void theFieldHardlyFolds() {
+        QFETCH(QString, name);
+        Case& c = caseFor(name);
+        const CardiacCycle& cycle = c.motion->cycle();
+        const HeartMotion::Frame f = c.motion->frame(cycle.timing().ejectionEndS / cycle.cycleS());
+        const LabelVolume& ed = c.phantom.volume;
+        const HeartMotion::Box b = c.motion->movingBox();
+        double moving = 0, folded = 0, heart = 0, heartFolded = 0;
+        for (int k = b.lo.z(); k <= b.hi.z(); k += 2)
+            for (int j = b.lo.y(); j <= b.hi.y(); j += 2)
+                for (int i = b.lo.x(); i <= b.hi.x(); i += 2) {
+                    const Vec3 p = ed.worldOf(i, j, k);
+                    if (!f.moves(p)) continue;
+                    const bool fold = f.jacobian(p) <= 0;
+                    const uint8_t l = ed.at(i, j, k);
+                    const bool inHeart = l >= labels::kAtriumLeft && l <= labels::kMyocardium;
+                    moving += 1, folded += fold, heart += inHeart, heartFolded += fold && inHeart;
+                }
+        qInfo("%s: the field folds at end-systole in %.3f %% of the moving region, %.3f %% of the chambers and the LV's myocardium",
+              qPrintable(name), 100 * folded / moving, 100 * heartFolded / heart);
+        QVERIFY(folded < 0.01 * moving);
+    }
+
     void theSameInputGivesTheSameOutput() {
         Case& c = caseFor("3");
         const HeartMotion again(c.phantom.volume, c.phantom.landmarks, c.parameters);
