@@ -2,6 +2,7 @@
 
 #include "anatomy/heart_motion_geometry.h"
 #include "anatomy/patient.h"
+#include "anatomy/tissue_table.h"
 #include "common/error.h"
 
 #include <algorithm>
@@ -223,7 +224,7 @@ double HeartMotion::diastolicPhaseAt(double t) const {
 }
 
 // Calibrates the chambers' drives: the LV's gain on its cavity's scaling that meets its volume at
-// end-systole, and for the others the volume that the descent and the neighbours give them (their
+// end-systole (in the field, then in the label map), and for the others the volume that the descent and the neighbours give them (their
 // field volume over their own scaling), at end-systole and at two moments of diastole, so that
 // each chamber's field volume meets its target there (joint fixed-point rounds, as the chambers'
 // fields overlap a little); other phases follow by interpolation in the contraction.
@@ -249,6 +250,11 @@ void HeartMotion::calibrate() {
         cal = next;
     }
     g.calibration = cal;
+    // The label map's LV at end-systole differs a little from the field's volume (the voxels'
+    // rounding, the mitral leaflets closing over the inflow): one step more on the map itself.
+    const double edLv = double(g.ed.histogram()[labels::kVentricleLeft]);
+    const double esLv = double(labelsAt(es).histogram()[labels::kVentricleLeft]) / edLv;
+    g.calibration.lvGain += (lvT - esLv) / (lvT - 1);
     const std::array<double, 4> v = fieldVolumes(frame(es));
     Measured& m = g.measured;
     m.lvEsTarget = lvT, m.rvEsTarget = rvTarget(es), m.laEsTarget = laTarget(es), m.raEsTarget = raTarget(es);
