@@ -11,7 +11,7 @@
 //    incompressible: r'^2 = c^2 r_e^2 + (r^2 - r_e^2) / l (a wall ring keeps its area times
 //    its height), so it thickens as the cavity empties. c is set so that the cavity's volume
 //    follows lvVolume(φ), calibrated once on the ED map (the Jacobian of the field summed over
-//    the cavity's voxels at end-systole).
+//    the cavity's voxels at end-systole, then one step on the warped label map).
 //  - The right heart descends towards the RV's apex by tricuspidAnnulusMm(φ) (TAPSE); above the
 //    atrioventricular plane the descent fades to nothing at the atria's far walls, which
 //    stretches the atria as the base descends. The RV's free wall also moves towards the LV's
@@ -24,10 +24,15 @@
 //    smoothly to zero outside the pericardial region, and is exactly zero near the oesophagus,
 //    the spine and the aorta away from its root (the descending aorta does not move).
 //  - The valves: the mitral and tricuspid leaflets swing about their annulus from the ED
-//    map's open funnel to a closed, flat sheet over isovolumic contraction and open again in E
-//    and A (mitralOpening); the aortic cusps swing up towards the root's wall in ejection
-//    (aorticOpening). (The valves' motion lives in labelsAt only; displace moves them with the
-//    surrounding field.)
+//    map's open funnel to a closed, flat sheet over isovolumic contraction (the first heart
+//    sound; the cycle's mitralOpening closes them just before the R wave, but φ = 0 must be the
+//    ED map) and open again with mitralOpening in E and A; the aortic cusps swing up towards
+//    the root's wall with aorticOpening in ejection. The valves' swing lives in labelsAt only:
+//    displace moves the valves' meshes with the surrounding field.
+//  - Where the field folds (its Jacobian not positive: a few tenths of a per cent of the moving
+//    region at end-systole at most, in the fat and lung around the atria, none inside the
+//    chambers and the LV's myocardium on the cohort's phantoms) the backward warp takes the
+//    nearest answer it finds.
 //
 // How a renderer uses it: build one HeartMotion per patient (it measures the map; about a
 // second), then per displayed frame take `frame(phase)` once and
