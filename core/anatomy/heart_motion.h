@@ -29,9 +29,9 @@
 //    ED map) and open again with mitralOpening in E and A; the aortic cusps swing up towards
 //    the root's wall with aorticOpening in ejection. The valves' swing lives in labelsAt only:
 //    displace moves the valves' meshes with the surrounding field.
-//  - Where the field folds (its Jacobian not positive: a few tenths of a per cent of the moving
-//    region at end-systole at most, in the fat and lung around the atria, none inside the
-//    chambers and the LV's myocardium on the cohort's phantoms) the backward warp takes the
+//  - Where the field folds (its Jacobian not positive: under half a per cent of the moving
+//    region in systole on the cohort's first phantoms, in the fat and lung around the atria,
+//    and almost never inside the chambers and the LV's myocardium) the backward warp takes the
 //    nearest answer it finds.
 //
 // How a renderer uses it: build one HeartMotion per patient (it measures the map; about a
