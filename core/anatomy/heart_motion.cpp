@@ -38,6 +38,21 @@ double rightDescent(const HeartGeometry& g, double tapseMm, double h) {
     return slope * (g.hRightTopMm - g.hRvApexMm) * fall((h - g.hRightTopMm) / g.rightFadeMm);
 }
 
+// The bump's weight (per unit contraction t) that thickens the wall at mid-ventricle by `ratio`
+// when the cavity's mean cross-sectional scaling is c2 and the LV shortens to l: from
+// (c r_e + ratio w)^2 = c^2 r_e^2 + (r_o^2 - r_e^2) / l at half the length, kept such that every
+// height's scaling stays within [kMinAreaRatio, 1].
+double thickeningShapeFor(const HeartGeometry& g, double c2, double l, double ratio, double t) {
+    const double h = 0.5 * g.lengthMm, rE = g.endoRadius(h), rO = g.epiRadius(h), w = rO - rE, b = g.bumpMean;
+    if (rE <= 0 || w <= 0 || t <= 0 || b <= 0 || b >= 1) return 0;
+    const double cMid = ((rO * rO - rE * rE) / l - ratio * ratio * w * w) / (2 * rE * ratio * w);
+    const double lo = std::max((kMinAreaRatio / c2 - 1) / (1 - b), (1 - 1 / c2) / b);
+    const double hi = std::min((1 / c2 - 1) / (1 - b), (1 - kMinAreaRatio / c2) / b);
+    if (lo > hi) return 0;
+    const double a = cMid > 0 ? (cMid * cMid / c2 - 1) / (1 - b) : lo;
+    return std::clamp(a, lo, hi) / t;
+}
+
 // r'^2 - r^2 of the LV's cross-sectional map at radius r (the cavity scaled by c, the wall
 // incompressible), for r >= rE.
 double wallAreaChange(double c2, double invL, double rE, double r) { return (c2 - 1) * rE * rE + (r * r - rE * rE) * (invL - 1); }
@@ -64,14 +79,16 @@ Vec3 HeartMotion::Frame::displace(const Vec3& p) const {
     if (r > 1e-9 && w.wl > 0) {
         const double rE = g.endoRadius(h), rO = std::max(rE, g.epiRadius(h));
         const double invL = 1 / m_l;
+        // The cavity's cross-sectional scaling at this height.
+        const double c2 = m_shape == 0 ? m_c2 : std::max(kMinAreaRatio, m_c2 * (1 + m_shape * (g.bump(h) - g.bumpMean)));
         double ratio;  // radial displacement over r
         if (r <= rE) {
-            ratio = m_c - 1;
+            ratio = (m_shape == 0 ? m_c : std::sqrt(c2)) - 1;
         } else if (r <= rO) {
-            const double dA = wallAreaChange(m_c2, invL, rE, r);
+            const double dA = wallAreaChange(c2, invL, rE, r);
             ratio = dA / ((std::sqrt(r * r + dA) + r) * r);
         } else {
-            const double dA = wallAreaChange(m_c2, invL, rE, rO);
+            const double dA = wallAreaChange(c2, invL, rE, rO);
             const double sum = std::sqrt(rO * rO + dA) + rO;
             const double drO = sum > 0 ? dA / sum : 0.0;
             ratio = drO * fall((r - rO) / kLvSpillMm) / r;
@@ -156,6 +173,7 @@ HeartMotion::Frame HeartMotion::frameWith(double phase, const HeartCalibration& 
     f.m_l = (g.lengthMm - f.m_mapseMm) / g.lengthMm;
     f.m_c2 = std::max(kMinAreaRatio, (1 + cal.lvGain * (lvTarget(f.m_phase) - 1) / g.lvInsideShare) / f.m_l);
     f.m_c = std::sqrt(f.m_c2);
+    f.m_shape = cal.thickeningShape * t;
     f.m_sRv = std::max(kMinAreaRatio, rvTarget(f.m_phase) / cal.base(kRv, t));
     f.m_sLa = std::cbrt(std::max(kMinAreaRatio, laTarget(f.m_phase) / cal.base(kLa, t)));
     f.m_sRa = std::cbrt(std::max(kMinAreaRatio, raTarget(f.m_phase) / cal.base(kRa, t)));
@@ -244,7 +262,10 @@ void HeartMotion::calibrate() {
         for (size_t i = 0; i < kCalibrationKnots; ++i) {
             const Frame f = frameWith(phases[i], cal);
             const std::array<double, 4> v = fieldVolumes(f);
-            if (phases[i] == es) next.lvGain += (lvT - v[kLv]) / (lvT - 1);
+            if (phases[i] == es) {
+                next.lvGain += (lvT - v[kLv]) / (lvT - 1);
+                next.thickeningShape = thickeningShapeFor(g, f.m_c2, f.m_l, m_cycle.wallThicknessRatio(es), m_cycle.contraction(es));
+            }
             for (const int c : {kRv, kLa, kRa}) next.knots[size_t(c)][i] = v[size_t(c)] / own(f, c) - 1;
         }
         cal = next;

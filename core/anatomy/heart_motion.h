@@ -97,7 +97,7 @@ public:
         const HeartGeometry* m_g = nullptr;
         double m_phase = 0;
         bool m_atRest = true;
-        double m_mapseMm = 0, m_tapseMm = 0, m_l = 1, m_c = 1, m_c2 = 1;
+        double m_mapseMm = 0, m_tapseMm = 0, m_l = 1, m_c = 1, m_c2 = 1, m_shape = 0;
         double m_sRv = 1, m_sLa = 1, m_sRa = 1;
     };
     Frame frame(double phase) const;

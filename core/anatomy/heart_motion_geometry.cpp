@@ -195,7 +195,7 @@ struct ChamberStats {
 // The chambers' ED volumes, the right heart's heights and the anchors the atria scale about.
 void measureChambers(HeartGeometry& g, const Landmarks& lm) {
     std::array<ChamberStats, 4> s;
-    double myo = 0, lvInside = 0;
+    double myo = 0, lvInside = 0, bumpSum = 0;
     forEachVoxel(g, [&](int i, int j, int k, uint8_t l) {
         if (l == kMyocardium) myo += 1;
         const int c = chamberOf(l);
@@ -204,7 +204,7 @@ void measureChambers(HeartGeometry& g, const Landmarks& lm) {
         const double h = heightOf(g, p);
         ChamberStats& st = s[size_t(c)];
         st.count += 1, st.sum += p, st.hMin = std::min(st.hMin, h), st.hMax = std::max(st.hMax, h);
-        if (c == kLv && h <= g.hTopMm && radiusOf(g, p) <= g.endoRadius(h)) lvInside += 1;
+        if (c == kLv && h <= g.hTopMm && radiusOf(g, p) <= g.endoRadius(h)) lvInside += 1, bumpSum += g.bump(h);
     });
     const double ml = g.ed.voxelVolumeMl();
     HeartMotion::Measured& m = g.measured;
@@ -212,6 +212,7 @@ void measureChambers(HeartGeometry& g, const Landmarks& lm) {
     m.myocardiumMl = myo * ml;
     g.rvOverLv = m.rvMl / m.lvMl, g.laOverLv = m.laMl / m.lvMl, g.raOverRv = m.raMl / m.rvMl;
     g.lvInsideShare = std::max(0.1, lvInside / s[kLv].count);
+    g.bumpMean = lvInside > 0 ? bumpSum / lvInside : 0;
 
     g.leftFadeMm = std::max(kMinFadeMm, s[kLa].hMax - g.hTopMm);
     g.hTvMm = heightOf(g, lm.tricuspidCentre);

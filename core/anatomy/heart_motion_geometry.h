@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <memory>
 #include <vector>
 
@@ -37,6 +38,7 @@ inline double fall(double u) { return 1 - smoothstep(u); }
 
 struct HeartCalibration {
     double lvGain = 1;  // on the cavity's cross-sectional scaling
+    double thickeningShape = 0;  // the bump's weight in the cavity's scaling, per unit contraction
     // Each chamber's relative volume without its own scaling (what the descent and the
     // neighbours give it), piecewise linear in the contraction t through knots at
     // kCalibrationContractions, by chamber index.
@@ -87,6 +89,15 @@ struct HeartGeometry {
     double profileH0Mm = 0, profileStepMm = 1;
     std::vector<double> rEndo, rEpi;
     double lvInsideShare = 1;  // of the LV's cavity voxels, those inside r_e(h) below the base
+    // The cavity's scaling varies with height by a bump (0 at the apex and the base, 1 half-way)
+    // so that the wall thickens by the set share at mid-ventricle; its mean over the cavity's
+    // voxels, so that the cavity's volume does not depend on it.
+    double bumpMean = 0;
+    double bump(double h) const {
+        if (h <= 0 || h >= lengthMm) return 0;
+        const double s = std::sin(kPi * h / lengthMm);
+        return s * s;
+    }
     Vec3 anchorLa{0, 0, 0}, anchorRa{0, 0, 0};  // the atria scale about these
     double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
     double rightStrokeScale = 1;  // the right heart's excursions over the cycle's (the RV ejects at most kMaxRvEjection)

@@ -7,6 +7,7 @@
 // without an LV is refused.
 
 #include "anatomy/heart_motion.h"
+#include "anatomy/patient.h"
 #include "anatomy/phantom_generator.h"
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
@@ -152,7 +153,8 @@ private Q_SLOTS:
         const double after = wallThicknessMm(c.motion->labelsAt(es), lm, f.displace(lm.lvApex), f.displace(lm.mitralCentre));
         qInfo("%s: mid-ventricular wall %.1f -> %.1f mm at end-systole (x%.2f; set thickening x%.2f)", qPrintable(name), before, after,
               after / before, 1 + c.parameters.wallThickening);
-        QVERIFY(after / before > 1.2);
+        // Thickening by the set share, within the measure's resolution (a 1.5 mm voxel in ~10 mm).
+        QVERIFY(std::abs(after / before - (1 + c.parameters.wallThickening)) < 0.1);
     }
 
     void theOtherChambersFollowTheirCurves_data() { addCases(); }
@@ -312,7 +314,9 @@ private Q_SLOTS:
 
     void theSameInputGivesTheSameOutput() {
         Case& c = caseFor("3");
-        const HeartMotion again(c.phantom.volume, c.phantom.landmarks, c.parameters);
+        // A patient's map and landmarks give the same motion as the bare map and landmarks.
+        const Patient patient("phantom-3", c.phantom.volume, {}, Centreline(), c.phantom.landmarks);
+        const HeartMotion again(patient, c.parameters);
         const double phase = 0.3;
         QVERIFY(again.labelsAt(phase) == c.motion->labelsAt(phase));
         const Vec3 p = c.phantom.landmarks.lvCentre + Vec3(3.3, -2.1, 1.7);
