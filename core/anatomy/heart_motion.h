@@ -9,9 +9,12 @@
 //    so the mitral annulus descends by mitralAnnulusMm(φ). Its cavity scales in cross-section,
 //    r' = c r inside the endocardial radius r_e(h) measured on the map, and the myocardium is
 //    incompressible: r'^2 = c^2 r_e^2 + (r^2 - r_e^2) / l (a wall ring keeps its area times
-//    its height), so it thickens as the cavity empties. c is set so that the cavity's volume
-//    follows lvVolume(φ), calibrated once on the ED map (the Jacobian of the field summed over
-//    the cavity's voxels at end-systole, then one step on the warped label map).
+//    its height), so it thickens as the cavity empties. c's mean is set so that the cavity's
+//    volume follows lvVolume(φ), calibrated once on the ED map (the Jacobian of the field summed
+//    over the cavity's voxels at end-systole, then one step on the warped label map); c varies
+//    with height by a bump (0 at the apex and the base, largest half-way, its mean over the
+//    cavity zero so the volume stays) weighted so that the wall thickens at mid-ventricle by
+//    the set wallThickening at end-systole.
 //  - The right heart descends towards the RV's apex by tricuspidAnnulusMm(φ) (TAPSE); above the
 //    atrioventricular plane the descent fades to nothing at the atria's far walls, which
 //    stretches the atria as the base descends. The RV's free wall also moves towards the LV's
