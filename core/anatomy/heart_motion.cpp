@@ -147,8 +147,9 @@ Vec3 HeartMotion::Frame::invertNear(const Vec3& target, Vec3 x) const {
         Mat3 j;
         for (int a = 0; a < 3; ++a) j.col(a) = (displace(x + kJacobianStepMm * Vec3::Unit(a)) - y) / kJacobianStepMm;
         x -= j.partialPivLu().solve(residual);
+        if (!x.allFinite()) break;  // a singular Jacobian: keep the best so far
     }
-    if (bestErr2 >= tol2) keep(x, (displace(x) - target).squaredNorm());
+    if (bestErr2 >= tol2 && x.allFinite()) keep(x, (displace(x) - target).squaredNorm());
     if (!moves(best) && (best - target).squaredNorm() > tol2) return target;
     return best;
 }

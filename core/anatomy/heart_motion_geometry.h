@@ -124,8 +124,10 @@ struct HeartGeometry {
 // Trilinear weights at a point (all zero outside the grid).
 inline WeightNode sampleWeights(const HeartGeometry& g, const Vec3& p) {
     const Vec3 x = (p - g.gridOrigin) / g.gridStepMm;
-    const int i = int(std::floor(x.x())), j = int(std::floor(x.y())), k = int(std::floor(x.z()));
-    if (i < 0 || j < 0 || k < 0 || i >= g.gridDims.x() - 1 || j >= g.gridDims.y() - 1 || k >= g.gridDims.z() - 1) return {};
+    // (Checked before the conversion to int: NaN and far points are outside.)
+    if (!(x.x() >= 0 && x.y() >= 0 && x.z() >= 0 && x.x() < g.gridDims.x() - 1 && x.y() < g.gridDims.y() - 1 && x.z() < g.gridDims.z() - 1))
+        return {};
+    const int i = int(x.x()), j = int(x.y()), k = int(x.z());
     const float fx = float(x.x() - i), fy = float(x.y() - j), fz = float(x.z() - k);
     const size_t sx = 1, sy = size_t(g.gridDims.x()), sz = sy * size_t(g.gridDims.y());
     const size_t base = size_t(k) * sz + size_t(j) * sy + size_t(i);

@@ -44,10 +44,9 @@ double phaseOfSeconds(const CardiacCycle& c, double s) { return s / c.cycleS(); 
 
 // The LV's mean wall thickness at mid-ventricle: myocardium voxels along rays across the long axis
 // through the point at half the (current) length, in eight directions.
-double wallThicknessMm(const LabelVolume& v, const Landmarks& lm, const Vec3& apex, const Vec3& mitral) {
+double wallThicknessMm(const LabelVolume& v, const Vec3& apex, const Vec3& mitral) {
     const Vec3 u = (apex - mitral).normalized(), mid = 0.5 * (apex + mitral);
     const Vec3 e1 = anyPerpendicular(u), e2 = u.cross(e1);
-    (void)lm;
     const double step = 0.25;
     double total = 0;
     for (int a = 0; a < 8; ++a) {
@@ -149,8 +148,8 @@ private Q_SLOTS:
         }
         const double es = cycle.timing().ejectionEndS / cycle.cycleS();
         const HeartMotion::Frame f = c.motion->frame(es);
-        const double before = wallThicknessMm(c.phantom.volume, lm, lm.lvApex, lm.mitralCentre);
-        const double after = wallThicknessMm(c.motion->labelsAt(es), lm, f.displace(lm.lvApex), f.displace(lm.mitralCentre));
+        const double before = wallThicknessMm(c.phantom.volume, lm.lvApex, lm.mitralCentre);
+        const double after = wallThicknessMm(c.motion->labelsAt(es), f.displace(lm.lvApex), f.displace(lm.mitralCentre));
         qInfo("%s: mid-ventricular wall %.1f -> %.1f mm at end-systole (x%.2f; set thickening x%.2f)", qPrintable(name), before, after,
               after / before, 1 + c.parameters.wallThickening);
         // Thickening by the set share, within the measure's resolution (a 1.5 mm voxel in ~10 mm).
