@@ -12,11 +12,11 @@ namespace teesim::anatomy {
 
 namespace {
 
-constexpr double kApexTaperMm = 10.0;     // below the epicardial apex, the LV's descent fades over this
-constexpr double kBaseTaperMm = 12.0;     // above the base, the LV's radial motion fades over this
-constexpr double kLvSpillMm = 10.0;       // outside the epicardium, the LV's radial motion fades over this
-constexpr double kInverseTolMm = 0.02;    // the backward warp's residual
-constexpr int kFixedPointSteps = 8;       // before Newton takes over
+constexpr double kApexTaperMm = 10.0;   // below the epicardial apex, the LV's descent fades over this
+constexpr double kBaseTaperMm = 12.0;   // above the base, the LV's radial motion fades over this
+constexpr double kLvSpillMm = 10.0;     // outside the epicardium, the LV's radial motion fades over this
+constexpr double kInverseTolMm = 0.02;  // the backward warp's residual
+constexpr int kFixedPointSteps = 8;     // before Newton takes over
 constexpr int kNewtonSteps = 6;
 constexpr double kJacobianStepMm = 0.25;  // finite differences of the field
 
@@ -57,7 +57,7 @@ double thickeningShapeFor(const HeartGeometry& g, double c2, double l, double ra
 // incompressible), for r >= rE.
 double wallAreaChange(double c2, double invL, double rE, double r) { return (c2 - 1) * rE * rE + (r * r - rE * rE) * (invL - 1); }
 
-} // namespace
+}  // namespace
 
 // ---------------------------------------------------------------------------------------------
 // The field
@@ -183,7 +183,9 @@ HeartMotion::Frame HeartMotion::frameWith(double phase, const HeartCalibration& 
 }
 
 double HeartMotion::lvTarget(double phase) const { return m_cycle.lvVolume(phase); }
-double HeartMotion::rvTarget(double phase) const { return 1 - m_g->rightStrokeScale * (1 - m_cycle.rvVolume(phase, m_g->rvOverLv)); }
+double HeartMotion::rvTarget(double phase) const {
+    return 1 - m_g->rightStrokeScale * (1 - m_cycle.rvVolume(phase, m_g->rvOverLv));
+}
 double HeartMotion::laTarget(double phase) const { return m_cycle.laVolume(phase, m_g->laOverLv); }
 double HeartMotion::raTarget(double phase) const {
     return 1 + m_g->rightStrokeScale * (m_cycle.raVolume(phase, m_g->raOverRv, m_g->rvOverLv) - 1);
@@ -242,11 +244,13 @@ double HeartMotion::diastolicPhaseAt(double t) const {
     return 0.5 * (lo + hi);
 }
 
-// Calibrates the chambers' drives: the LV's gain on its cavity's scaling that meets its volume at
-// end-systole (in the field, then in the label map), and for the others the volume that the descent and the neighbours give them (their
-// field volume over their own scaling), at end-systole and at two moments of diastole, so that
-// each chamber's field volume meets its target there (joint fixed-point rounds, as the chambers'
-// fields overlap a little); other phases follow by interpolation in the contraction.
+// Calibrates the chambers' drives: the LV's gain on its cavity's scaling that meets its volume
+// at end-systole (in the field, then in the label map) and the bump's weight that thickens its
+// wall by the set share; for the others the volume that the descent and the neighbours give
+// them (their field volume over their own scaling) at end-systole and at two moments of
+// diastole, so that each chamber's field volume meets its target there (joint fixed-point
+// rounds, as the chambers' fields overlap a little); other phases follow by interpolation in
+// the contraction.
 void HeartMotion::calibrate() {
     HeartGeometry& g = *m_g;
     const double es = m_cycle.timing().ejectionEndS / m_cycle.cycleS();
@@ -265,7 +269,8 @@ void HeartMotion::calibrate() {
             const std::array<double, 4> v = fieldVolumes(f);
             if (phases[i] == es) {
                 next.lvGain += (lvT - v[kLv]) / (lvT - 1);
-                next.thickeningShape = thickeningShapeFor(g, f.m_c2, f.m_l, m_cycle.wallThicknessRatio(es), m_cycle.contraction(es));
+                next.thickeningShape =
+                    thickeningShapeFor(g, f.m_c2, f.m_l, m_cycle.wallThicknessRatio(es), m_cycle.contraction(es));
             }
             for (const int c : {kRv, kLa, kRa}) next.knots[size_t(c)][i] = v[size_t(c)] / own(f, c) - 1;
         }
@@ -310,4 +315,4 @@ LabelVolume HeartMotion::labelsAt(double phase) const {
     return out;
 }
 
-} // namespace teesim::anatomy
+}  // namespace teesim::anatomy

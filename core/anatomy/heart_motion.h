@@ -142,4 +142,4 @@ private:
     std::unique_ptr<HeartGeometry> m_g;  // holds a copy of the ED map
 };
 
-} // namespace teesim::anatomy
+}  // namespace teesim::anatomy

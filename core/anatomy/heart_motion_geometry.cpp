@@ -12,7 +12,7 @@ using namespace labels;
 
 namespace {
 
-constexpr double kMinChamberMl = 5.0;        // a chamber smaller than this counts as missing
+constexpr double kMinChamberMl = 5.0;  // a chamber smaller than this counts as missing
 constexpr double kMinLvLengthMm = 20.0;
 constexpr double kGridStepMm = 3.0;          // the weights' grid
 constexpr double kPericardiumInnerMm = 4.0;  // the heart's walls: fully moving this far outside its cavities and myocardium
@@ -24,11 +24,12 @@ constexpr double kGridMarginMm = kPericardiumInnerMm + kPericardiumFadeMm + 2 * 
 // flags it (2.6 mm) together reach 9.1 mm, so the ED labels there stay exactly.
 constexpr double kStaticClearMm = 9.5;
 constexpr double kStaticRampMm = 12.0;
-constexpr double kLvMarginMm = 5.5;          // the LV's weight is exactly 1 over its myocardium (a cell's diagonal, 5.2 mm)
+constexpr double kLvMarginMm = 5.5;  // the LV's weight is exactly 1 over its myocardium (a cell's diagonal, 5.2 mm)
 constexpr double kLvRampMm = 15.0;
-constexpr double kChamberMarginMm = 2.0;     // the other chambers' weights: 1 in the cavity, fading across the wall
+constexpr double kChamberMarginMm = 2.0;  // the other chambers' weights: 1 in the cavity, fading across the wall
 constexpr double kChamberRampMm = 35.0;
-constexpr double kBaseBandMm = 3.0;          // above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus)
+constexpr double kBaseBandMm =
+    3.0;  // above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus)
 constexpr double kMinFadeMm = 10.0;
 constexpr double kProfileMaxRadiusMm = 80.0;
 
@@ -270,7 +271,8 @@ void buildWeights(HeartGeometry& g, const Landmarks& lm) {
     g.nodes.assign(nodes, {});
     for (size_t n = 0; n < nodes; ++n) {
         WeightNode& w = g.nodes[n];
-        w.g = weight(heart[n], kPericardiumInnerMm, kPericardiumFadeMm) * float(smoothstep((still[n] - kStaticClearMm) / kStaticRampMm));
+        w.g = weight(heart[n], kPericardiumInnerMm, kPericardiumFadeMm) *
+              float(smoothstep((still[n] - kStaticClearMm) / kStaticRampMm));
         w.wl = weight(lv[n], kLvMarginMm, kLvRampMm);
         w.wrv = weight(rv[n], kChamberMarginMm, kChamberRampMm);
         w.wla = weight(la[n], kChamberMarginMm, kChamberRampMm);
@@ -284,7 +286,7 @@ void buildWeights(HeartGeometry& g, const Landmarks& lm) {
                     g.nodes[(size_t(k) * size_t(g.gridDims.y()) + size_t(j)) * size_t(g.gridDims.x()) + size_t(i)].g = 0;
 }
 
-} // namespace
+}  // namespace
 
 int chamberOf(uint8_t l) {
     switch (l) {
@@ -301,12 +303,15 @@ std::string heartRefusal(const LabelVolume& ed, const Landmarks& lm) {
     const auto hist = ed.histogram();
     std::string missing;
     for (const uint8_t l : {kVentricleLeft, kMyocardium, kVentricleRight, kAtriumLeft, kAtriumRight})
-        if (double(hist[l]) * ed.voxelVolumeMl() < kMinChamberMl) missing += (missing.empty() ? "" : ", ") + TissueTable::defaultTable()[l].name;
+        if (double(hist[l]) * ed.voxelVolumeMl() < kMinChamberMl)
+            missing += (missing.empty() ? "" : ", ") + TissueTable::defaultTable()[l].name;
     if (!missing.empty()) return "heart motion: the label map lacks " + missing + "; the heart stays static";
-    if (!lm.lvApex.allFinite() || !lm.mitralCentre.allFinite() || !lm.tricuspidCentre.allFinite() || !lm.aorticValveCentre.allFinite())
+    if (!lm.lvApex.allFinite() || !lm.mitralCentre.allFinite() || !lm.tricuspidCentre.allFinite() ||
+        !lm.aorticValveCentre.allFinite())
         return "heart motion: the LV apex, the mitral, tricuspid or aortic valve centre is unknown; the heart stays static";
     if ((lm.lvApex - lm.mitralCentre).norm() < kMinLvLengthMm)
-        return "heart motion: the LV's long axis (apex to mitral centre) is shorter than " + numberText(kMinLvLengthMm) + " mm; the heart stays static";
+        return "heart motion: the LV's long axis (apex to mitral centre) is shorter than " + numberText(kMinLvLengthMm) +
+               " mm; the heart stays static";
     return {};
 }
 
@@ -326,4 +331,4 @@ std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmar
     return g;
 }
 
-} // namespace teesim::anatomy
+}  // namespace teesim::anatomy

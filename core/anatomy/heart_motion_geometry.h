@@ -37,7 +37,7 @@ inline double smoothstep(double u) {
 inline double fall(double u) { return 1 - smoothstep(u); }
 
 struct HeartCalibration {
-    double lvGain = 1;  // on the cavity's cross-sectional scaling
+    double lvGain = 1;           // on the cavity's cross-sectional scaling
     double thickeningShape = 0;  // the bump's weight in the cavity's scaling, per unit contraction
     // Each chamber's relative volume without its own scaling (what the descent and the
     // neighbours give it), piecewise linear in the contraction t through knots at
@@ -57,8 +57,8 @@ struct HeartCalibration {
 
 // The blending weights at a node of the coarse grid.
 struct WeightNode {
-    float g = 0;    // the pericardial region (1 in the heart, 0 far from it and near the static structures)
-    float wl = 0;   // the LV's myocardium and cavity
+    float g = 0;   // the pericardial region (1 in the heart, 0 far from it and near the static structures)
+    float wl = 0;  // the LV's myocardium and cavity
     float wrv = 0, wla = 0, wra = 0;
 };
 
@@ -78,12 +78,12 @@ struct HeartGeometry {
     LabelVolume ed;
     // The LV's frame: u from the mitral centre to the apex; h = (apex - p).u, the height above it.
     Vec3 apex{0, 0, 0}, u{0, 0, 1}, mv{0, 0, 0};
-    double lengthMm = 0;       // apex to mitral centre
-    double hCapMm = 0;         // the epicardial apex (lowest LV myocardium), h < 0
-    double hTopMm = 0;         // the base: the linear descent ends here
-    double leftFadeMm = 0;     // above the base, the LV's descent fades to zero over this (the LA's far wall)
+    double lengthMm = 0;    // apex to mitral centre
+    double hCapMm = 0;      // the epicardial apex (lowest LV myocardium), h < 0
+    double hTopMm = 0;      // the base: the linear descent ends here
+    double leftFadeMm = 0;  // above the base, the LV's descent fades to zero over this (the LA's far wall)
     double hRvApexMm = 0, hTvMm = 0, hRightTopMm = 0, rightFadeMm = 0;
-    Vec3 lateral{1, 0, 0};     // from the mitral towards the tricuspid centre, across the axis
+    Vec3 lateral{1, 0, 0};  // from the mitral towards the tricuspid centre, across the axis
     double lateralSpanMm = 1;
     // Endocardial and epicardial radii against h (bins of profileStepMm from profileH0Mm).
     double profileH0Mm = 0, profileStepMm = 1;
@@ -98,7 +98,7 @@ struct HeartGeometry {
         const double s = std::sin(kPi * h / lengthMm);
         return s * s;
     }
-    Vec3 anchorLa{0, 0, 0}, anchorRa{0, 0, 0};  // the atria scale about these
+    Vec3 anchorLa{0, 0, 0}, anchorRa{0, 0, 0};        // the atria scale about these
     double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
     double rightStrokeScale = 1;  // the right heart's excursions over the cycle's (the RV ejects at most kMaxRvEjection)
     HeartCalibration calibration;
@@ -125,7 +125,8 @@ struct HeartGeometry {
 inline WeightNode sampleWeights(const HeartGeometry& g, const Vec3& p) {
     const Vec3 x = (p - g.gridOrigin) / g.gridStepMm;
     // (Checked before the conversion to int: NaN and far points are outside.)
-    if (!(x.x() >= 0 && x.y() >= 0 && x.z() >= 0 && x.x() < g.gridDims.x() - 1 && x.y() < g.gridDims.y() - 1 && x.z() < g.gridDims.z() - 1))
+    if (!(x.x() >= 0 && x.y() >= 0 && x.z() >= 0 && x.x() < g.gridDims.x() - 1 && x.y() < g.gridDims.y() - 1 &&
+          x.z() < g.gridDims.z() - 1))
         return {};
     const int i = int(x.x()), j = int(x.y()), k = int(x.z());
     const float fx = float(x.x() - i), fy = float(x.y() - j), fz = float(x.z() - k);
@@ -158,4 +159,4 @@ struct ValveAngles {
 ValveAngles valveAnglesAt(const HeartGeometry& g, const CardiacCycle& cycle, double phase);
 uint8_t valveLabelAt(const HeartGeometry& g, const ValveAngles& angles, const Vec3& edPointMm, uint8_t outside);
 
-} // namespace teesim::anatomy
+}  // namespace teesim::anatomy

@@ -23,14 +23,14 @@ namespace teesim::anatomy {
 
 namespace {
 
-constexpr double kValveReachMm = 40.0;        // valve voxels this far from its centre count
-constexpr double kRingHalfMm = 2.5;           // the annulus ring's half-thickness
-constexpr double kNearPlaneMm = 1.5;          // the ring's radius: from voxels this near the annulus plane
+constexpr double kValveReachMm = 40.0;  // valve voxels this far from its centre count
+constexpr double kRingHalfMm = 2.5;     // the annulus ring's half-thickness
+constexpr double kNearPlaneMm = 1.5;    // the ring's radius: from voxels this near the annulus plane
 constexpr size_t kMinLeafletVoxels = 20;
-constexpr double kValveFadeMm = 3.0;          // beyond the leaflets' length the swing fades over this
-constexpr double kAorticOpenRad = 80.0 * kPi / 180.0;   // open cusps lie almost along the root's wall
-constexpr double kSectorLowRad = -0.5 * kPi;  // the swing's sector: from the upstream axis ...
-constexpr double kSectorHighRad = 0.5 * kPi;  // ... to the downstream axis (the walls beyond the ring stay)
+constexpr double kValveFadeMm = 3.0;                   // beyond the leaflets' length the swing fades over this
+constexpr double kAorticOpenRad = 80.0 * kPi / 180.0;  // open cusps lie almost along the root's wall
+constexpr double kSectorLowRad = -0.5 * kPi;           // the swing's sector: from the upstream axis ...
+constexpr double kSectorHighRad = 0.5 * kPi;           // ... to the downstream axis (the walls beyond the ring stay)
 
 double percentile(std::vector<double> v, double q) {
     if (v.empty()) return 0;
@@ -67,7 +67,8 @@ ValveGeometry measureValve(const HeartGeometry& g, uint8_t label, const Vec3& ce
     for (int k = b.lo.z(); k <= b.hi.z(); ++k)
         for (int j = b.lo.y(); j <= b.hi.y(); ++j)
             for (int i = b.lo.x(); i <= b.hi.x(); ++i)
-                if (g.ed.at(i, j, k) == label && (g.ed.worldOf(i, j, k) - centre).norm() <= kValveReachMm) pts.push_back(g.ed.worldOf(i, j, k));
+                if (g.ed.at(i, j, k) == label && (g.ed.worldOf(i, j, k) - centre).norm() <= kValveReachMm)
+                    pts.push_back(g.ed.worldOf(i, j, k));
     if (pts.size() < kMinLeafletVoxels || !centre.allFinite()) return v;
     if (!normal.allFinite() || normal.norm() < 1e-9) normal = planeNormal(pts, g.u);
     v.frame = frameAbout(normal.normalized());
@@ -130,7 +131,7 @@ constexpr Sides kSides[3] = {{labels::kAtriumLeft, labels::kVentricleLeft},
                              {labels::kAtriumRight, labels::kVentricleRight},
                              {labels::kVentricleLeft, labels::kAorta}};
 
-} // namespace
+}  // namespace
 
 void measureValves(HeartGeometry& g, const Landmarks& lm) {
     using namespace labels;
@@ -175,4 +176,4 @@ uint8_t valveLabelAt(const HeartGeometry& g, const ValveAngles& angles, const Ve
     return l;
 }
 
-} // namespace teesim::anatomy
+}  // namespace teesim::anatomy

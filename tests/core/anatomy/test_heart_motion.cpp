@@ -59,7 +59,7 @@ double wallThicknessMm(const LabelVolume& v, const Vec3& apex, const Vec3& mitra
     return total / 8;
 }
 
-} // namespace
+}  // namespace
 
 class TestHeartMotion : public QObject {
     Q_OBJECT
@@ -78,9 +78,10 @@ class TestHeartMotion : public QObject {
         c.motion = std::make_unique<HeartMotion>(c.phantom.volume, c.phantom.landmarks, c.parameters);
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         const HeartMotion::Measured& m = c.motion->measured();
-        qInfo("%s: construction %.2f s; ED LV %.1f RV %.1f LA %.1f RA %.1f myocardium %.1f mL; ES field/target LV %.3f/%.3f RV %.3f/%.3f LA %.3f/%.3f RA %.3f/%.3f",
-              qPrintable(name), s, m.lvMl, m.rvMl, m.laMl, m.raMl, m.myocardiumMl, m.lvEsField, m.lvEsTarget, m.rvEsField, m.rvEsTarget,
-              m.laEsField, m.laEsTarget, m.raEsField, m.raEsTarget);
+        qInfo("%s: construction %.2f s; ED LV %.1f RV %.1f LA %.1f RA %.1f myocardium %.1f mL; ES field/target LV %.3f/%.3f RV "
+              "%.3f/%.3f LA %.3f/%.3f RA %.3f/%.3f",
+              qPrintable(name), s, m.lvMl, m.rvMl, m.laMl, m.raMl, m.myocardiumMl, m.lvEsField, m.lvEsTarget, m.rvEsField,
+              m.rvEsTarget, m.laEsField, m.laEsTarget, m.raEsField, m.raEsTarget);
         return m_cases.emplace(name, std::move(c)).first->second;
     }
 
@@ -123,8 +124,10 @@ private Q_SLOTS:
         int first = 0;
         while (lv[size_t(first)] - lo > 0.005 * ed) ++first;
         const double esPhase = cycle.timing().ejectionEndS / cycle.cycleS();
-        const double myoLo = *std::min_element(myo.begin(), myo.end()) / myoEd, myoHi = *std::max_element(myo.begin(), myo.end()) / myoEd;
-        qInfo("%s: EF set %.3f measured %.3f (error %+.2f points); ejection ends at %.3f, measured %.3f; myocardium %.3f..%.3f of ED; %.3f s per phase",
+        const double myoLo = *std::min_element(myo.begin(), myo.end()) / myoEd,
+                     myoHi = *std::max_element(myo.begin(), myo.end()) / myoEd;
+        qInfo("%s: EF set %.3f measured %.3f (error %+.2f points); ejection ends at %.3f, measured %.3f; myocardium %.3f..%.3f "
+              "of ED; %.3f s per phase",
               qPrintable(name), c.parameters.ejectionFraction, ef, 100 * (ef - c.parameters.ejectionFraction), esPhase,
               first / double(kPhases), myoLo, myoHi, seconds / kPhases);
         QVERIFY(std::abs(ef - c.parameters.ejectionFraction) <= 0.02);
@@ -143,15 +146,16 @@ private Q_SLOTS:
             const double phase = i / 100.0;
             const HeartMotion::Frame f = c.motion->frame(phase);
             const double descent = (f.displace(lm.mitralCentre) - lm.mitralCentre).dot(u);
-            QVERIFY2(std::abs(descent - cycle.mitralAnnulusMm(phase)) <= 1.0, qPrintable(QString("%1 at %2").arg(descent).arg(phase)));
+            QVERIFY2(std::abs(descent - cycle.mitralAnnulusMm(phase)) <= 1.0,
+                     qPrintable(QString("%1 at %2").arg(descent).arg(phase)));
             QVERIFY((f.displace(lm.lvApex) - lm.lvApex).norm() < 3.0);
         }
         const double es = cycle.timing().ejectionEndS / cycle.cycleS();
         const HeartMotion::Frame f = c.motion->frame(es);
         const double before = wallThicknessMm(c.phantom.volume, lm.lvApex, lm.mitralCentre);
         const double after = wallThicknessMm(c.motion->labelsAt(es), f.displace(lm.lvApex), f.displace(lm.mitralCentre));
-        qInfo("%s: mid-ventricular wall %.1f -> %.1f mm at end-systole (x%.2f; set thickening x%.2f)", qPrintable(name), before, after,
-              after / before, 1 + c.parameters.wallThickening);
+        qInfo("%s: mid-ventricular wall %.1f -> %.1f mm at end-systole (x%.2f; set thickening x%.2f)", qPrintable(name), before,
+              after, after / before, 1 + c.parameters.wallThickening);
         // Thickening by the set share, within the measure's resolution (a 1.5 mm voxel in ~10 mm).
         QVERIFY(std::abs(after / before - (1 + c.parameters.wallThickening)) < 0.1);
     }
@@ -163,15 +167,19 @@ private Q_SLOTS:
         const CardiacCycle& cycle = c.motion->cycle();
         const CardiacTiming& t = cycle.timing();
         const LabelVolume& ed = c.phantom.volume;
-        const double rv0 = count(ed, {labels::kVentricleRight}), la0 = count(ed, {labels::kAtriumLeft, labels::kAtrialAppendageLeft}),
+        const double rv0 = count(ed, {labels::kVentricleRight}),
+                     la0 = count(ed, {labels::kAtriumLeft, labels::kAtrialAppendageLeft}),
                      ra0 = count(ed, {labels::kAtriumRight});
-        const double es = phaseOfSeconds(cycle, t.ejectionEndS), midDiastole = phaseOfSeconds(cycle, 0.5 * (t.rapidFillingEndS + t.atrialStartS));
+        const double es = phaseOfSeconds(cycle, t.ejectionEndS),
+                     midDiastole = phaseOfSeconds(cycle, 0.5 * (t.rapidFillingEndS + t.atrialStartS));
         for (const double phase : {es, midDiastole}) {
             const LabelVolume v = c.motion->labelsAt(phase);
-            const double rv = count(v, {labels::kVentricleRight}) / rv0, la = count(v, {labels::kAtriumLeft, labels::kAtrialAppendageLeft}) / la0,
+            const double rv = count(v, {labels::kVentricleRight}) / rv0,
+                         la = count(v, {labels::kAtriumLeft, labels::kAtrialAppendageLeft}) / la0,
                          ra = count(v, {labels::kAtriumRight}) / ra0;
             const double rvT = c.motion->rvTarget(phase), laT = c.motion->laTarget(phase), raT = c.motion->raTarget(phase);
-            qInfo("%s at %.3f: RV %.3f (target %.3f) LA %.3f (%.3f) RA %.3f (%.3f)", qPrintable(name), phase, rv, rvT, la, laT, ra, raT);
+            qInfo("%s at %.3f: RV %.3f (target %.3f) LA %.3f (%.3f) RA %.3f (%.3f)", qPrintable(name), phase, rv, rvT, la, laT,
+                  ra, raT);
             QVERIFY(std::abs(rv / rvT - 1) <= 0.10);
             QVERIFY(std::abs(la / laT - 1) <= 0.10);
             QVERIFY(std::abs(ra / raT - 1) <= 0.10);
@@ -183,7 +191,8 @@ private Q_SLOTS:
             const double la = count(c.motion->labelsAt(phase), {labels::kAtriumLeft, labels::kAtrialAppendageLeft});
             if (la > best) best = la, bestPhase = phase;
         }
-        QVERIFY2(bestPhase >= es - 0.05 && bestPhase <= phaseOfSeconds(cycle, t.relaxationEndS) + 0.05, qPrintable(QString::number(bestPhase)));
+        QVERIFY2(bestPhase >= es - 0.05 && bestPhase <= phaseOfSeconds(cycle, t.relaxationEndS) + 0.05,
+                 qPrintable(QString::number(bestPhase)));
     }
 
     void theOesophagusAndTheDescendingAortaStayStill() {
@@ -197,7 +206,8 @@ private Q_SLOTS:
                 for (int i = 0; i < ed.dims.x(); ++i) {
                     const uint8_t l = ed.at(i, j, k);
                     const Vec3 p = ed.worldOf(i, j, k);
-                    if (l == labels::kEsophagus || (l == labels::kAorta && p.y() < lm.laCentre.y() - 20 && p.z() < lm.laCentre.z() + 30))
+                    if (l == labels::kEsophagus ||
+                        (l == labels::kAorta && p.y() < lm.laCentre.y() - 20 && p.z() < lm.laCentre.z() + 30))
                         still.push_back(ed.index(i, j, k));
                 }
         QVERIFY(still.size() > 1000);
@@ -256,7 +266,8 @@ private Q_SLOTS:
         const double diastasis = phaseOfSeconds(cycle, 0.5 * (t.rapidFillingEndS + t.atrialStartS));
         // The mean height of a valve's voxels above its (moved) annulus centre, along its normal,
         // and the number of them near its axis (the orifice).
-        auto valve = [&](const LabelVolume& v, uint8_t label, const Vec3& centre, const Vec3& normal, double phase, double axisMm) {
+        auto valve = [&](const LabelVolume& v, uint8_t label, const Vec3& centre, const Vec3& normal, double phase,
+                         double axisMm) {
             const Vec3 c0 = c.motion->displace(centre, phase);
             double sum = 0, n = 0, nearAxis = 0;
             for (int k = 0; k < v.dims.z(); ++k)
@@ -271,17 +282,23 @@ private Q_SLOTS:
                     }
             return std::make_pair(sum / std::max(n, 1.0), nearAxis);
         };
-        const double mvAxisMm = 0.3 * c.phantom.parameters.mitralRadiusMm, avAxisMm = 0.35 * c.phantom.parameters.aorticAnnulusRadiusMm;
-        const auto mvShut = valve(c.motion->labelsAt(midSystole), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midSystole, mvAxisMm);
-        const auto mvOpen = valve(c.motion->labelsAt(midE), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midE, mvAxisMm);
-        const auto avShut = valve(c.motion->labelsAt(diastasis), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis, diastasis, avAxisMm);
-        const auto avOpen = valve(c.motion->labelsAt(midSystole), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis, midSystole, avAxisMm);
-        qInfo("mitral leaflets %.1f mm into the LV in systole, %.1f mm in E (near the axis: %.0f, %.0f voxels); aortic cusps %.1f mm "
+        const double mvAxisMm = 0.3 * c.phantom.parameters.mitralRadiusMm,
+                     avAxisMm = 0.35 * c.phantom.parameters.aorticAnnulusRadiusMm;
+        const auto mvShut =
+            valve(c.motion->labelsAt(midSystole), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midSystole, mvAxisMm);
+        const auto mvOpen =
+            valve(c.motion->labelsAt(midE), labels::kValveMitral, lm.mitralCentre, lm.mitralNormal, midE, mvAxisMm);
+        const auto avShut = valve(c.motion->labelsAt(diastasis), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis,
+                                  diastasis, avAxisMm);
+        const auto avOpen = valve(c.motion->labelsAt(midSystole), labels::kValveAortic, lm.aorticValveCentre, lm.aorticRootAxis,
+                                  midSystole, avAxisMm);
+        qInfo("mitral leaflets %.1f mm into the LV in systole, %.1f mm in E (near the axis: %.0f, %.0f voxels); aortic cusps "
+              "%.1f mm "
               "above the annulus in diastole, %.1f mm in ejection (near the axis: %.0f, %.0f voxels)",
               mvShut.first, mvOpen.first, mvShut.second, mvOpen.second, avShut.first, avOpen.first, avShut.second, avOpen.second);
-        QVERIFY(mvOpen.first - mvShut.first > 2.0);   // open towards the ventricle in E, flat when shut
+        QVERIFY(mvOpen.first - mvShut.first > 2.0);    // open towards the ventricle in E, flat when shut
         QVERIFY(mvShut.second > mvOpen.second);        // the shut leaflets meet near the axis
-        QVERIFY(avOpen.first - avShut.first > 2.0);   // the cusps swing up into the root in ejection
+        QVERIFY(avOpen.first - avShut.first > 2.0);    // the cusps swing up into the root in ejection
         QVERIFY(avOpen.second < 0.5 * avShut.second);  // and leave the orifice
     }
 
@@ -306,8 +323,9 @@ private Q_SLOTS:
                     const bool inHeart = l >= labels::kAtriumLeft && l <= labels::kMyocardium;
                     moving += 1, folded += fold, heart += inHeart, heartFolded += fold && inHeart;
                 }
-        qInfo("%s: the field folds at end-systole in %.3f %% of the moving region, %.3f %% of the chambers and the LV's myocardium",
-              qPrintable(name), 100 * folded / moving, 100 * heartFolded / heart);
+        qInfo(
+            "%s: the field folds at end-systole in %.3f %% of the moving region, %.3f %% of the chambers and the LV's myocardium",
+            qPrintable(name), 100 * folded / moving, 100 * heartFolded / heart);
         QVERIFY(folded < 0.01 * moving);
     }
 
