@@ -219,6 +219,13 @@ private Q_SLOTS:
                 if (v.voxels[n] == labels::kEsophagus) QCOMPARE(ed.voxels[n], uint8_t(labels::kEsophagus));
             const HeartMotion::Frame f = c.motion->frame(phase);
             QCOMPARE(f.displace(lm.descendingAorta), lm.descendingAorta);
+            // Their meshes' vertices stay too (a voxel's corner is as near as a vertex comes).
+            for (size_t n = 0; n < still.size(); n += 7) {
+                const size_t i = still[n] % size_t(ed.dims.x()), j = still[n] / size_t(ed.dims.x()) % size_t(ed.dims.y()),
+                             k = still[n] / (size_t(ed.dims.x()) * size_t(ed.dims.y()));
+                const Vec3 corner = ed.worldOf(int(i), int(j), int(k)) + 0.5 * ed.spacingMm;
+                QCOMPARE(f.displace(corner), corner);
+            }
         }
     }
 
