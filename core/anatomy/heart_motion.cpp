@@ -112,8 +112,15 @@ Vec3 HeartMotion::Frame::displace(const Vec3& p) const {
     if (w.wl < 1) {
         const double lambda = smoothstep((p - g.mv).dot(g.lateral) / g.lateralSpanMm);
         Vec3 rest = lambda * (rightDescent(g, m_tapseMm, h) - dl) * g.u;
-        if (w.wla > 0) rest += w.wla * (m_sLa - 1) * (p - g.anchorLa);
-        if (w.wra > 0) rest += w.wra * (m_sRa - 1) * (p - g.anchorRa);
+        // The atria's scaling, whose lever stops growing beyond their reach (the tissue around
+        // them then follows a displacement that fades with their weight).
+        auto scaling = [&](double s, const Vec3& anchor, double reachMm) {
+            const Vec3 a = p - anchor;
+            const double n = a.norm();
+            return Vec3((s - 1) * (n > reachMm ? reachMm / n : 1.0) * a);
+        };
+        if (w.wla > 0) rest += w.wla * scaling(m_sLa, g.anchorLa, g.laReachMm);
+        if (w.wra > 0) rest += w.wra * scaling(m_sRa, g.anchorRa, g.raReachMm);
         d += (1 - w.wl) * rest;
     }
     return p + w.g * d;

@@ -18,10 +18,10 @@
 //  - The right heart descends towards the RV's apex by tricuspidAnnulusMm(φ) (TAPSE); above the
 //    atrioventricular plane the descent fades to nothing at the atria's far walls, which
 //    stretches the atria as the base descends. The RV's free wall also moves towards the LV's
-//    epicardium (the gap between them scales), and each atrium scales about its centroid,
-//    calibrated so that their volumes follow rvVolume / laVolume / raVolume (an RV too small to
-//    eject the LV's stroke volume ejects at most kMaxRvEjection of its own, and the RA's
-//    excursion shrinks with it).
+//    epicardium (the gap between them scales), and each atrium scales about its centroid (the
+//    lever capped at 1.5 times its equivalent sphere's radius), calibrated so that their volumes
+//    follow rvVolume / laVolume / raVolume (an RV too small to eject the LV's stroke volume
+//    ejects at most kMaxRvEjection of its own, and the RA's excursion shrinks with it).
 //  - The fields are blended with smooth weights (1 inside a chamber, falling off across its
 //    wall): the LV's own field alone inside its myocardium, the others outside it. The sum falls
 //    smoothly to zero outside the pericardial region, and is exactly zero near the oesophagus,
@@ -32,9 +32,9 @@
 //    ED map) and open again with mitralOpening in E and A; the aortic cusps swing up towards
 //    the root's wall with aorticOpening in ejection. The valves' swing lives in labelsAt only:
 //    displace moves the valves' meshes with the surrounding field.
-//  - Where the field folds (its Jacobian not positive: under half a per cent of the moving
-//    region in systole on the cohort's first phantoms, in the fat and lung around the atria,
-//    and almost never inside the chambers and the LV's myocardium) the backward warp takes the
+//  - Where the field folds (its Jacobian not positive: under 0.15 % of the moving region in
+//    systole on the cohort's first 16 phantoms, in the fat and lung around the atria, and
+//    almost never inside the chambers and the LV's myocardium) the backward warp takes the
 //    nearest answer it finds.
 //
 // How a renderer uses it: build one HeartMotion per patient (it measures the map; about a
@@ -42,7 +42,8 @@
 //  - move mesh vertices and speckle scatterers (anchored in ED patient space) by
 //    Frame::displace — the forward map ED -> φ;
 //  - take label images (the medium between interfaces) from labelsAt(phase), the backward warp
-//    of the ED map, which changes only inside movingBox().
+//    of the ED map, which changes only inside movingBox() (about a quarter of a second per phase
+//    on one core for a default phantom: a renderer computes a cycle's frames once and keeps them).
 // Everything is const, deterministic (same map, landmarks, parameters and phase give the same
 // output bit for bit) and thread-safe; φ = 0 is the identity exactly and φ -> 1 returns to it.
 

@@ -32,6 +32,7 @@ constexpr double kBaseBandMm =
     3.0;  // above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus)
 constexpr double kMinFadeMm = 10.0;
 constexpr double kProfileMaxRadiusMm = 80.0;
+constexpr double kAtrialReachShare = 1.5;
 
 bool isHeart(uint8_t l) {
     return l == kAtriumLeft || l == kAtriumRight || l == kVentricleLeft || l == kVentricleRight || l == kMyocardium ||
@@ -226,9 +227,13 @@ void measureChambers(HeartGeometry& g, const Landmarks& lm) {
     g.lateral = across.norm() > 1e-6 ? Vec3(across.normalized()) : anyPerpendicular(g.u);
 
     // The atria scale about their centroids (about a far wall, their expansion would reach too
-    // far into the tissue around them for the fields to fade without folding).
+    // far into the tissue around them for the fields to fade without folding), up to a lever of
+    // kAtrialReachShare of their equivalent sphere's radius.
     g.anchorLa = s[kLa].centroid();
     g.anchorRa = s[kRa].centroid();
+    const double mm3 = g.ed.spacingMm.prod();
+    g.laReachMm = kAtrialReachShare * std::cbrt(3 * s[kLa].count * mm3 / (4 * kPi));
+    g.raReachMm = kAtrialReachShare * std::cbrt(3 * s[kRa].count * mm3 / (4 * kPi));
 }
 
 enum : uint8_t { kBitHeart = 1, kBitStatic = 2, kBitLv = 4, kBitRv = 8, kBitLa = 16, kBitRa = 32 };

@@ -99,6 +99,7 @@ struct HeartGeometry {
         return s * s;
     }
     Vec3 anchorLa{0, 0, 0}, anchorRa{0, 0, 0};        // the atria scale about these
+    double laReachMm = 1, raReachMm = 1;              // ... and beyond this distance the scaling's lever stops growing
     double rvOverLv = 1, laOverLv = 1, raOverRv = 1;  // ED volume ratios
     double rightStrokeScale = 1;  // the right heart's excursions over the cycle's (the RV ejects at most kMaxRvEjection)
     HeartCalibration calibration;
