@@ -19,20 +19,20 @@ constexpr double kPericardiumInnerMm = 4.0;  // the heart's walls: fully moving 
 constexpr double kPericardiumFadeMm = 28.0;  // then the motion fades to nothing over this
 constexpr double kGridMarginMm = kPericardiumInnerMm + kPericardiumFadeMm + 2 * kGridStepMm;
 // Still within this of the oesophagus, the spine and the aorta nearer to the oesophagus than to
-// the aortic valve (the descending aorta and the arch's far side): a trilinear
-// cell's diagonal (5.2 mm), a voxel's rounding (1.3 mm) and a voxel's distance to the node that
-// flags it (2.6 mm) together reach 9.1 mm, so the ED labels there stay exactly.
+// the aortic valve (the descending aorta and the arch's far side): a trilinear cell's diagonal
+// (5.2 mm), a voxel's rounding (1.3 mm) and a voxel's distance to the node that flags it
+// (2.6 mm) together reach 9.1 mm, so the ED labels there stay exactly.
 constexpr double kStaticClearMm = 9.5;
 constexpr double kStaticRampMm = 12.0;
 constexpr double kLvMarginMm = 5.5;  // the LV's weight is exactly 1 over its myocardium (a cell's diagonal, 5.2 mm)
 constexpr double kLvRampMm = 15.0;
 constexpr double kChamberMarginMm = 2.0;  // the other chambers' weights: 1 in the cavity, fading across the wall
 constexpr double kChamberRampMm = 35.0;
-constexpr double kBaseBandMm =
-    3.0;  // above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus)
+// Above the mitral centre the LV's descent stays linear this far (the cavity's clip, the aortic annulus).
+constexpr double kBaseBandMm = 3.0;
 constexpr double kMinFadeMm = 10.0;
 constexpr double kProfileMaxRadiusMm = 80.0;
-constexpr double kAtrialReachShare = 1.5;
+constexpr double kAtrialReachShare = 1.5;  // the atria's scaling lever, in radii of their equivalent sphere
 
 bool isHeart(uint8_t l) {
     return l == kAtriumLeft || l == kAtriumRight || l == kVentricleLeft || l == kVentricleRight || l == kMyocardium ||
