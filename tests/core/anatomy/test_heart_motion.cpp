@@ -142,6 +142,7 @@ private Q_SLOTS:
         const CardiacCycle& cycle = c.motion->cycle();
         const Landmarks& lm = c.phantom.landmarks;
         const Vec3 u = (lm.lvApex - lm.mitralCentre).normalized();
+        double mapseErrorMm = 0, apexMm = 0;
         for (int i = 0; i <= 100; ++i) {
             const double phase = i / 100.0;
             const HeartMotion::Frame f = c.motion->frame(phase);
@@ -149,8 +150,32 @@ private Q_SLOTS:
             QVERIFY2(std::abs(descent - cycle.mitralAnnulusMm(phase)) <= 1.0,
                      qPrintable(QString("%1 at %2").arg(descent).arg(phase)));
             QVERIFY((f.displace(lm.lvApex) - lm.lvApex).norm() < 3.0);
+            mapseErrorMm = std::max(mapseErrorMm, std::abs(descent - cycle.mitralAnnulusMm(phase)));
+            apexMm = std::max(apexMm, (f.displace(lm.lvApex) - lm.lvApex).norm());
         }
+        qInfo(
+            "%s: the mitral centre's descent off MAPSE(phase) by at most %.2g mm (MAPSE %.1f mm); the apex moves at most %.2g mm",
+            qPrintable(name), mapseErrorMm, c.parameters.mapseMm, apexMm);
         const double es = cycle.timing().ejectionEndS / cycle.cycleS();
+        // On the label maps: the shut mitral valve (a flat sheet across the annulus) when ejection
+        // starts and at its end lies lower towards the apex by MAPSE.
+        auto valveHeightMm = [&](double phase) {
+            const LabelVolume v = c.motion->labelsAt(phase);
+            double sum = 0, n = 0;
+            for (int k = 0; k < v.dims.z(); ++k)
+                for (int j = 0; j < v.dims.y(); ++j)
+                    for (int i = 0; i < v.dims.x(); ++i) {
+                        const Vec3 q = v.worldOf(i, j, k) - lm.mitralCentre;
+                        if (v.at(i, j, k) == labels::kValveMitral && q.norm() < 30) sum += q.dot(u), n += 1;
+                    }
+            return sum / n;
+        };
+        const double start = cycle.timing().contractionEndS / cycle.cycleS();
+        const double labelMapse = valveHeightMm(es) - valveHeightMm(start);
+        const double labelMapseSet = cycle.mitralAnnulusMm(es) - cycle.mitralAnnulusMm(start);
+        qInfo("%s: on the label maps the shut mitral valve descends %.2f mm over ejection (MAPSE %.2f mm)", qPrintable(name),
+              labelMapse, labelMapseSet);
+        QVERIFY(std::abs(labelMapse - labelMapseSet) <= 1.0);
         const HeartMotion::Frame f = c.motion->frame(es);
         const double before = wallThicknessMm(c.phantom.volume, lm.lvApex, lm.mitralCentre);
         const double after = wallThicknessMm(c.motion->labelsAt(es), f.displace(lm.lvApex), f.displace(lm.mitralCentre));
