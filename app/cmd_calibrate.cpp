@@ -94,16 +94,24 @@ std::string calibrateUsage() {
 
 
 namespace {
+// Where the default guidance (the trainer's for `recorded`) leads a trainee, per goal, printed.
+eval::GoalReach reportGoalReach(const GoalModel& policy, const eval::CalibrationConfig& c, const eval::GoalConfidence& g,
+                                const std::optional<eval::GuidanceChoice>& recorded, int runs, int threads,
+                                const std::function<void(const std::string&)>& progress) {
+    const eval::GuidanceMode mode = eval::defaultGuidanceMode(recorded);
+    eval::GoalReach reach = measureGoalReach(policy, c, g, mode, runs, threads, progress);
+    std::printf("\nwhere the default guidance reaches the goal (%s, on %s):\n\n%s", eval::guidanceModeName(mode), c.split.c_str(),
+                reach.markdown().c_str());
+    return reach;
+}
+
 // --reach-only: the model's calibration and default guidance kept, the reach table measured anew.
 int measureReachOnly(const GoalModel& policy, const eval::CalibrationConfig& c, int reachRuns, int threads, const std::string& out,
                      const std::function<void(const std::string&)>& progress) {
     if (!policy.info.calibration) throw UsageError("--reach-only keeps the model's calibration, and this model has none: calibrate it first");
     if (reachRuns < 1) throw UsageError("--reach-only measures the reach table: --reach-runs must be 1 or more");
     eval::GoalConfidence g = *policy.info.calibration;
-    const eval::GuidanceMode mode = policy.info.defaultGuidance ? policy.info.defaultGuidance->mode : eval::GuidanceMode::Actor;
-    g.reach = measureGoalReach(policy, c, g, mode, reachRuns, threads, progress);
-    std::printf("where the default guidance (%s) reaches the goal (%s):\n\n%s", eval::guidanceModeName(mode), c.split.c_str(),
-                g.reach->markdown().c_str());
+    g.reach = reportGoalReach(policy, c, g, policy.info.defaultGuidance, reachRuns, threads, progress);
     Json extra = policy.info.extra;
     extra[eval::kGoalConfidenceKey] = g.toJson();
     policy.agent->saveModel(out, extra);
@@ -141,23 +149,19 @@ int cmdCalibrate(const std::vector<std::string>& argv) {
     eval::GoalConfidence g = eval::calibrateGoalConfidence(
         c, [&](const cv::Mat& o, const cv::Mat& goal) { return policy.agent->guide(o.data, goal.data, true).goalScore; }, progress);
     Json extra = policy.info.extra;
+    std::optional<eval::GuidanceChoice> choice = policy.info.defaultGuidance;
     if (guidanceRuns > 0) {
         eval::EvalResult episodes;
-        const eval::GuidanceChoice choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress, &episodes);
-        std::printf("\ndefault guidance: %s\n\n%s", choice.summary().c_str(), choice.markdown().c_str());
-        extra[eval::kDefaultGuidanceKey] = choice.toJson();
+        choice = chooseDefaultGuidance(policy, c, g, guidanceRuns, threads, progress, &episodes);
+        std::printf("\ndefault guidance: %s\n\n%s", choice->summary().c_str(), choice->markdown().c_str());
+        extra[eval::kDefaultGuidanceKey] = choice->toJson();
         // The unsure rule, fitted on where the trainer's view-to-view starts lead the actor.
         std::printf("%s", fitTrainerUnsureRule(episodes, g, args.get("starts-csv", "")).c_str());
     } else if (policy.info.calibration) {
         g.unsureRule = policy.info.calibration->unsureRule;
     }
     if (reachRuns > 0) {
-        // Where the default guidance leads a trainee: per goal, on the same patients.
-        const eval::GuidanceMode mode = extra.contains(eval::kDefaultGuidanceKey)
-                                            ? eval::GuidanceChoice::fromJson(extra[eval::kDefaultGuidanceKey], out).mode
-                                            : eval::GuidanceMode::Actor;  // the trainer's default without a choice
-        g.reach = measureGoalReach(policy, c, g, mode, reachRuns, threads, progress);
-        std::printf("\nwhere the default guidance reaches the goal (%s):\n\n%s", c.split.c_str(), g.reach->markdown().c_str());
+        g.reach = reportGoalReach(policy, c, g, choice, reachRuns, threads, progress);  // on the same patients
     } else if (policy.info.calibration) {
         g.reach = policy.info.calibration->reach;
     }

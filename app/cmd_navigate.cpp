@@ -98,12 +98,10 @@ int cmdNavigate(const std::vector<std::string>& argv) {
         const GoalModel policy = loadGoalModel(modelPath);
         agent = policy.agent;
         sim = policy.info.simulator;
-        const std::optional<eval::GuidanceChoice>& recorded = policy.info.defaultGuidance;
         const eval::GuidanceMode mode = args.has("search")   ? eval::GuidanceMode::Search
                                         : args.has("actor")  ? eval::GuidanceMode::Actor
                                         : args.has("hybrid") ? eval::GuidanceMode::Hybrid
-                                        : recorded           ? recorded->mode
-                                                             : eval::GuidanceMode::Search;
+                                                             : eval::defaultGuidanceMode(policy.info.defaultGuidance);
         searchFrom = searchFromScoreOf(mode, policy.info, "--hybrid");
         guide = std::string("the policy's ") + eval::guidanceModeName(mode) + " (" + modelPath + ")";
     }

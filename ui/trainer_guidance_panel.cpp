@@ -80,7 +80,7 @@ bool TrainerWindow::usePolicy(const rl::ModelFile& file, QString* error) {
         m_policyLabel->setText(shown);
         m_policyLabel->setToolTip(label);
         // The guidance the calibration found best for this model (the critic search without one).
-        setGuidanceMode(choice ? choice->mode : eval::GuidanceMode::Search);
+        setGuidanceMode(eval::defaultGuidanceMode(choice));
         return true;
     } catch (const std::exception& e) {
         return policyUnusable(e.what(), error);

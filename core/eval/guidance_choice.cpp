@@ -181,4 +181,6 @@ std::optional<GuidanceChoice> recordedGuidance(const Json& extra, const std::str
     return GuidanceChoice::fromJson(extra.at(kDefaultGuidanceKey), context + ": " + kDefaultGuidanceKey);
 }
 
+GuidanceMode defaultGuidanceMode(const std::optional<GuidanceChoice>& recorded) { return recorded ? recorded->mode : GuidanceMode::Search; }
+
 } // namespace teesim::eval

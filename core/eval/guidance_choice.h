@@ -78,5 +78,7 @@ GuidanceChoice chooseGuidance(const EvalResult& result, const std::string& actor
 // The choice a model file records (its header extra), if any; throws teesim::Error naming
 // `context` for a malformed record.
 std::optional<GuidanceChoice> recordedGuidance(const Json& extra, const std::string& context);
+// The guidance the trainer and navigate use for a model: its recorded choice, else the critic search.
+GuidanceMode defaultGuidanceMode(const std::optional<GuidanceChoice>& recorded);
 
 } // namespace teesim::eval
