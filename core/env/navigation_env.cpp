@@ -133,10 +133,15 @@ EpisodeSpec NavigationEnv::sampleEpisode() {
     return spec;
 }
 
-void NavigationEnv::templateGoal(EpisodeSpec& spec, const PatientContext& ctx) {
+std::vector<std::string> NavigationEnv::otherPatients(const std::string& patientId) const {
     std::vector<std::string> others;
     for (const auto& id : m_patientIds)
-        if (id != spec.patientId && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+        if (id != patientId && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+    return others;
+}
+
+void NavigationEnv::templateGoal(EpisodeSpec& spec, const PatientContext& ctx) {
+    const std::vector<std::string> others = otherPatients(spec.patientId);
     const std::string other = others.empty() ? std::string() : others[m_rng.below(others.size())];
     const PatientContextPtr twin = other.empty() ? nullptr : m_bank->get(other);
     std::vector<std::string> views;
@@ -195,9 +200,7 @@ StepResult NavigationEnv::step(const probe::DofVector& action) {
 }
 
 void NavigationEnv::pickTwin(uint64_t episodeSeed) {
-    std::vector<std::string> others;
-    for (const auto& id : m_patientIds)
-        if (id != m_episode.patientId && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+    const std::vector<std::string> others = otherPatients(m_episode.patientId);
     TEE_CHECK(!others.empty());  // setPatients() requires two patients
     // Drawn from a seed the episode already has, so that twins take nothing from the
     // episode's random stream (and a resumed run picks the same twins).
@@ -254,8 +257,7 @@ StepResult NavigationEnv::result(Observation obs) const {
     r.step = m_step;
     r.reached = r.error.positionMm <= m_config.successPositionMm && r.error.angleDeg <= m_config.successAngleDeg;
     r.truncated = m_step >= m_episodeLength;
-    const auto a = probe::expertAction(r.observation.state, m_episode.goal, m_config.actionScale);
-    std::copy(a.begin(), a.end(), r.expertAction.begin());
+    r.expertAction = probe::expertAction(r.observation.state, m_episode.goal, m_config.actionScale);
     return r;
 }
 

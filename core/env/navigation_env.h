@@ -172,6 +172,8 @@ private:
     std::string pickStartView();
     probe::ProbeState randomReachable(const PatientContext& ctx);
     void templateGoal(EpisodeSpec& spec, const PatientContext& ctx);
+    // The env's patients but `patientId`, each once, in list order.
+    std::vector<std::string> otherPatients(const std::string& patientId) const;
     bool withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const;
     void pickTwin(uint64_t episodeSeed);
     probe::ProbeState twinState(const probe::ProbeState& s) const;

@@ -61,8 +61,16 @@ const char* meterName(MeterReading m) {
 }
 
 bool betweenGroups(const std::string& startView, const std::string& goalView) {
-    const auto& catalogue = views::ViewCatalogue::defaultCatalogue();
-    return catalogue.find(startView).group != catalogue.find(goalView).group;
+    // By view id, looked up once (the tables ask for every record).
+    static const std::map<std::string, std::string> groupOf = [] {
+        std::map<std::string, std::string> m;
+        for (const auto& v : views::ViewCatalogue::defaultCatalogue().views()) m[v.id] = v.group;
+        return m;
+    }();
+    const auto a = groupOf.find(startView), b = groupOf.find(goalView);
+    if (a == groupOf.end() || b == groupOf.end())
+        throw Error("betweenGroups: unknown view '" + (a == groupOf.end() ? startView : goalView) + "'");
+    return a->second != b->second;
 }
 
 bool heldTheTaughtWay(const probe::ProbeState& final, const probe::ProbeState& goal) {

@@ -86,8 +86,8 @@ void AgentConfig::validate() const {
     auto bad = [](const char* field, const std::string& why) { throw Error(std::string("AgentConfig: field '") + field + "' " + why); };
     if (patientsPerBatch > 0 && batchSize % patientsPerBatch != 0) bad("patients_per_batch", "must divide batch_size");
     if (shiftPixels > observationSize / 4) bad("shift_pixels", "must be at most observation_size / 4");
-    if (twinGoalShare > 0 && (preset == "sac" || preset == "rl-tee")) bad("twin_goal_share", "is for goal-conditioned agents (crl-*), not " + preset);
-    const bool perView = preset == "sac" || preset == "rl-tee";
+    const bool perView = agentFamily(preset) != "crl";
+    if (twinGoalShare > 0 && perView) bad("twin_goal_share", "is for goal-conditioned agents (crl-*), not " + preset);
     if (imitationWeight > 0 && perView) bad("imitation_weight", "is for goal-conditioned agents (crl-*), not " + preset);
     if (criticActorWeight == 0 && imitationWeight == 0) bad("critic_actor_weight", "is 0 and so is imitation_weight: the actor would learn nothing");
     if (imitationUntilUpdates > 0 && (criticActorWeight == 0 || criticActorFromUpdates > imitationUntilUpdates))
@@ -127,11 +127,9 @@ AgentConfig::ActorTerms AgentConfig::actorTermsAt(int64_t updates) const {
 }
 
 std::string agentFamily(const std::string& preset) {
-    if (preset == "crl-d" || preset == "crl-b" || preset == "crl-ba" || preset == "crl-il" || preset == "crl-bc" ||
-        preset == "crl-ilft")
-        return "crl";
     if (preset == "sac" || preset == "rl-tee") return preset;
-    throw Error("unknown preset '" + preset + "' (expected " + kPresetList + ")");
+    AgentConfig::fromPreset(preset);  // every other known preset is a CRL one; an unknown one is refused
+    return "crl";
 }
 
 } // namespace teesim::rl

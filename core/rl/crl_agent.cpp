@@ -298,8 +298,7 @@ Metrics CrlAgent::update(const ReplayBatch& batch) {
     const AgentConfig::ActorTerms terms = c.actorTermsAt(m.updates);
     torch::Tensor actorLoss, imitation;
     if (terms.imitation == 0) {
-        actorLoss = terms.critic == 1.0 ? (alpha * logp - q).mean()  // the seed method
-                                        : (alpha * logp - terms.critic * q).mean();
+        actorLoss = (alpha * logp - terms.critic * q).mean();  // the seed method at critic weight 1
     } else {
         // TD3+BC: the critic's term at a fixed scale against the imitation term.
         const auto qScale = kImitationCriticScale / q.abs().mean().detach().clamp_min(1e-6);

@@ -152,15 +152,12 @@ void poseOf(const probe::ImagePlane& p, float out[kPoseDim]) {
 // The observation's twin image for the replay (null without twin images).
 const uint8_t* twinOf(const env::Observation& o) { return o.twin.empty() ? nullptr : o.twin.data; }
 
-// A step's expert label for the replay (a buffer with expert labels), else null.
-struct ExpertLabel {
-    std::array<float, probe::kDof> a{};
-    const float* of(const env::StepResult& r, bool labelled) {
-        if (!labelled) return nullptr;
-        for (int d = 0; d < probe::kDof; ++d) a[size_t(d)] = float(r.expertAction[size_t(d)]);
-        return a.data();
-    }
-};
+// A step's expert label as the replay and the actors hold actions.
+std::array<float, probe::kDof> expertLabelOf(const env::StepResult& r) {
+    std::array<float, probe::kDof> a;
+    for (int d = 0; d < probe::kDof; ++d) a[size_t(d)] = float(r.expertAction[size_t(d)]);
+    return a;
+}
 
 // Episodes that last as long as their manoeuvre (EnvConfig::horizonFactor) end together: every
 // environment's new episode is lengthened to the longest one's, so the run still reaches
@@ -576,17 +573,15 @@ void Trainer::Session::collectAndLearn() {
             }
             a = actor->actBatch(obs, goals, false);
         }
-        // DAgger's mixing: the expert drives a share of the steps (no draw without one).
         const double expertShare = C.expertShareAt(runSteps());
-        for (int i = 0; i < n && expertShare > 0; ++i)
-            if (rng.uniform() < expertShare)
-                for (int d = 0; d < probe::kDof; ++d) a[size_t(i)][size_t(d)] = float(res[size_t(i)].expertAction[size_t(d)]);
         for (int i = 0; i < n; ++i) {
+            const std::array<float, probe::kDof> expert = expertLabelOf(res[size_t(i)]);
+            // DAgger's mixing: the expert drives a share of the steps (no draw without one).
+            if (expertShare > 0 && rng.uniform() < expertShare) a[size_t(i)] = expert;
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
-            ExpertLabel label;
             replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, a[size_t(i)].data(), pose,
-                           twinOf(res[size_t(i)].observation), label.of(res[size_t(i)], replay.config().expertLabels));
+                           twinOf(res[size_t(i)].observation), replay.config().expertLabels ? expert.data() : nullptr);
             for (int d = 0; d < probe::kDof; ++d) actions[size_t(i)][size_t(d)] = a[size_t(i)][size_t(d)];
         }
         res = venv->stepAll(actions);
@@ -619,9 +614,9 @@ void Trainer::Session::endEpisodes() {
             float pose[kPoseDim];
             poseOf(res[size_t(i)].observation.plane, pose);
             const float zero[probe::kDof] = {};
-            ExpertLabel label;
+            const std::array<float, probe::kDof> expert = expertLabelOf(res[size_t(i)]);
             replay.addStep(traj[size_t(i)], res[size_t(i)].observation.image.data, zero, pose, twinOf(res[size_t(i)].observation),
-                           label.of(res[size_t(i)], replay.config().expertLabels));
+                           replay.config().expertLabels ? expert.data() : nullptr);
             replay.endTrajectory(traj[size_t(i)]);
             ended[size_t(i)] = anyEnded = true;
             finalPos += res[size_t(i)].error.positionMm;
