@@ -131,11 +131,12 @@ void TrainerWindow::invalidateGuidance() {
 void TrainerWindow::requestGuidance() {
     if (replaying()) return;  // the replay shows the guidance as it was
     if (const std::optional<PanelGuidance> now = m_c.immediateGuidance()) return paintGuidance(*now);
-    if (m_guideWatcher.isRunning()) {
+    if (m_guidanceInFlight) {
         m_guidancePending = true;
         return;
     }
     m_guidancePending = false;
+    m_guidanceInFlight = true;
     m_guideWatcher.setFuture(QtConcurrent::run(m_c.readingJob()));
 }
 
@@ -159,6 +160,7 @@ void TrainerWindow::clearGuidance(const QString& message) {
 }
 
 void TrainerWindow::onGuidanceFinished() {
+    m_guidanceInFlight = false;
     bool current = false;
     if (const std::optional<PanelGuidance> shown = m_c.acceptReading(m_guideWatcher.result(), &current)) paintGuidance(*shown);
     if (m_guidancePending || !current) requestGuidance();

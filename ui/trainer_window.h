@@ -130,7 +130,7 @@ public:
     std::array<double, probe::kDof> guidance() const;
     // Guidance results computed so far, and whether one is being computed or asked for (test hooks).
     int guidanceUpdates() const { return m_c.guidanceUpdates(); }
-    bool guidanceBusy() const { return m_guideWatcher.isRunning() || m_guidancePending; }
+    bool guidanceBusy() const { return m_guidanceInFlight || m_guidancePending; }
     // The goal-confidence meter: the band it shows (none without a calibrated policy, or
     // when no policy guidance is shown), whether the policy is called unsure (its calibrated
     // score below the calibration's lowest, or its suggestions reversing), and the panel's
@@ -333,6 +333,9 @@ private:
 
     QComboBox* m_guideModeBox = nullptr;
     bool m_guidancePending = false;
+    // A reading is in flight from its start until its result is handled: the worker finishing
+    // comes before the window hears of it, and a new reading started in between would drop it.
+    bool m_guidanceInFlight = false;
     GuidanceView* m_guidance = nullptr;
     AnatomyView* m_anatomy = nullptr;
     QCheckBox* m_exactHintBox = nullptr;
