@@ -114,4 +114,6 @@ PatientPtr Cohort::patient(const std::string& id) const {
     });
 }
 
+CardiacParameters Cohort::cardiacParameters(const std::string& id) const { return cohortCardiacParameters(entry(id).seed); }
+
 } // namespace teesim::anatomy

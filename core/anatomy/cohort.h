@@ -2,6 +2,7 @@
 // Cohorts of procedural patients with stable IDs and the seed paper's splits; patients are
 // generated on demand and kept in a small thread-safe cache.
 
+#include "anatomy/cardiac_cycle.h"
 #include "anatomy/patient.h"
 #include "anatomy/phantom_generator.h"
 #include "common/lru_cache.h"
@@ -58,6 +59,8 @@ public:
     Phantom phantom(const std::string& id) const;
     // The patient, from the cache or generated (thread-safe).
     PatientPtr patient(const std::string& id) const;
+    // The patient's heart: its rate, EF, MAPSE, TAPSE and thickening (cohortCardiacParameters of its seed).
+    CardiacParameters cardiacParameters(const std::string& id) const;
 
 private:
     CohortConfig m_config;

@@ -85,7 +85,7 @@ void EmbreeScene::throwIfError(const char* what) {
     if (!msg.empty()) throw Error(std::string("building the ultrasound scene (") + what + "): " + msg);
 }
 
-EmbreeScene::EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes) : m_h(std::make_unique<Handles>()) {
+EmbreeScene::EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality) : m_h(std::make_unique<Handles>()) {
     m_h->device = rtcNewDevice(nullptr);
     if (!m_h->device)
         throw Error("building the ultrasound scene: rtcNewDevice failed (error " +
@@ -97,7 +97,7 @@ EmbreeScene::EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes) : m_h
     try {
         m_h->scene = rtcNewScene(m_h->device);
         throwIfError("rtcNewScene");
-        rtcSetSceneBuildQuality(m_h->scene, RTC_BUILD_QUALITY_HIGH);
+        rtcSetSceneBuildQuality(m_h->scene, quality == SceneQuality::High ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM);
         for (size_t mi = 0; mi < meshes.size(); ++mi) {
             const auto& mesh = meshes[mi];
             if (mesh.triangles.empty() || mesh.verticesMm.empty()) continue;

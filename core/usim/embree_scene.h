@@ -3,6 +3,7 @@
 // Private to usim (only usim includes Embree headers; this header keeps them out too).
 
 #include "anatomy/mesh.h"
+#include "usim/simulator.h"
 
 #include <memory>
 #include <mutex>
@@ -20,7 +21,7 @@ struct RayHit {
 class EmbreeScene {
 public:
     // Throws teesim::Error on a malformed mesh or an Embree error (reported by its callback).
-    explicit EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes);
+    explicit EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality = SceneQuality::High);
     ~EmbreeScene();
     EmbreeScene(const EmbreeScene&) = delete;
     EmbreeScene& operator=(const EmbreeScene&) = delete;

@@ -27,7 +27,7 @@ void checkImageSize(int width, int height) {
 
 } // namespace sim_detail
 
-Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues)
+Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues, SceneQuality quality)
     : m_patient(std::move(patient)), m_config(config), m_impl(std::make_unique<Impl>()) {
     if (!m_patient) throw Error("Simulator: no patient");
     m_config.validate();
@@ -59,7 +59,7 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
     }
     im.speckle = &SpeckleField::instance();
     im.noise = &NoiseTable::instance();
-    im.scene = std::make_unique<EmbreeScene>(m_patient->meshes());
+    im.scene = std::make_unique<EmbreeScene>(m_patient->meshes(), quality);
 }
 
 Simulator::~Simulator() = default;

@@ -83,10 +83,16 @@ struct SectorLayout {
     bool insideSector(const SectorConfig& sector, double px, double py) const;
 };
 
+// How carefully the scene's BVH is built: High for a patient's scene (built once, traced
+// most), Medium for the scenes of a beating heart's phases (about a sixth of the build time,
+// traced about as fast).
+enum class SceneQuality { High, Medium };
+
 class Simulator {
 public:
     Simulator(anatomy::PatientPtr patient, SimulatorConfig config = {},
-              const anatomy::TissueTable& tissues = anatomy::TissueTable::defaultTable());
+              const anatomy::TissueTable& tissues = anatomy::TissueTable::defaultTable(),
+              SceneQuality quality = SceneQuality::High);
     ~Simulator();
     Simulator(const Simulator&) = delete;
     Simulator& operator=(const Simulator&) = delete;

@@ -1,0 +1,114 @@
+// Tests of the simulator at keyframe phases of a cohort patient's cardiac cycle: the keyframes
+// cover the cycle with end-diastole and end-systole among them, phase 0 is the static patient bit
+// for bit, the heart empties in the ME 4CH image at end-systole while the structures outside it
+// stay, and the keyframes are the same whatever the thread count.
+#include "usim/beating_heart.h"
+
+#include "anatomy/cohort.h"
+#include "anatomy/tissue_table.h"
+#include "common/error.h"
+#include "views/view_planner.h"
+
+#include <QtTest/QtTest>
+
+#include <opencv2/core.hpp>
+
+#include <memory>
+
+using namespace teesim;
+
+namespace {
+constexpr int kSidePx = 192;
+
+int pixelsOf(const cv::Mat& labels, uint8_t label) { return cv::countNonZero(labels == label); }
+}  // namespace
+
+class TestBeatingHeart : public QObject {
+    Q_OBJECT
+    std::shared_ptr<anatomy::Cohort> m_cohort = anatomy::Cohort::byName("default");
+    std::string m_id;
+    std::shared_ptr<const usim::Simulator> m_ed;
+    std::unique_ptr<usim::BeatingHeart> m_heart;
+    probe::ImagePlane m_me4ch;
+
+private Q_SLOTS:
+    void initTestCase() {
+        m_id = m_cohort->defaultPatientId();
+        auto patient = m_cohort->patient(m_id);
+        m_ed = std::make_shared<const usim::Simulator>(patient);
+        QElapsedTimer t;
+        t.start();
+        m_heart = std::make_unique<usim::BeatingHeart>(m_ed, m_cohort->cardiacParameters(m_id));
+        qInfo("%d keyframes built in %.2f s, %.1f MB besides the static patient", m_heart->keyframes(), t.elapsed() / 1000.0,
+              m_heart->memoryBytes() / 1e6);
+        const views::ViewPlanner planner(*patient);
+        const views::PlannedView pv = planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_4ch"));
+        QVERIFY(pv.ok());
+        m_me4ch = planner.kinematics().forward(pv.state).plane;
+    }
+
+    void keyframesCoverTheCycleWithEndDiastoleAndEndSystole() {
+        const usim::BeatingHeart& h = *m_heart;
+        QCOMPARE(h.keyframes(), usim::kDefaultHeartKeyframes);
+        QCOMPARE(h.keyframePhase(0), 0.0);
+        const double es = h.cycle().phaseAt(h.cycle().timing().ejectionEndS);
+        bool hasEs = false;
+        for (int k = 1; k < h.keyframes(); ++k) {
+            QVERIFY(h.keyframePhase(k) > h.keyframePhase(k - 1));
+            QVERIFY(h.keyframePhase(k) < 1.0);
+            hasEs |= h.keyframePhase(k) == es;
+            QCOMPARE(h.keyframeAt(h.keyframePhase(k)), k);
+        }
+        QVERIFY(hasEs);
+        // The heart moves most in ejection and rapid filling: systole (37 % of the cycle) holds
+        // at least a third of the keyframes.
+        int inSystole = 0;
+        for (int k = 0; k < h.keyframes(); ++k) inSystole += h.keyframePhase(k) < es;
+        QVERIFY2(inSystole >= h.keyframes() / 3, qPrintable(QString::number(inSystole)));
+        // The cycle wraps: just before the next R wave is end-diastole.
+        QCOMPARE(h.keyframeAt(0.9999), 0);
+        QCOMPARE(h.keyframeAt(1.0), 0);
+        QCOMPARE(h.keyframeAt(-0.0001), 0);
+        QVERIFY(&h.at(0.0) == m_ed.get());
+        QVERIFY_THROWS_EXCEPTION(Error, h.keyframeAt(std::nan("")));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::BeatingHeart(m_ed, {}, 1));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::BeatingHeart(m_ed, {}, usim::kMaxHeartKeyframes + 1));
+    }
+
+    void theHeartEmptiesAtEndSystoleAndTheRestStays() {
+        const usim::BeatingHeart& h = *m_heart;
+        const double es = h.cycle().phaseAt(h.cycle().timing().ejectionEndS);
+        const usim::UltrasoundImage ed = m_ed->render(m_me4ch, kSidePx, kSidePx, 1);
+        const usim::UltrasoundImage atEs = h.at(es).render(m_me4ch, kSidePx, kSidePx, 1);
+        const int lvEd = pixelsOf(ed.labels, anatomy::labels::kVentricleLeft);
+        const int lvEs = pixelsOf(atEs.labels, anatomy::labels::kVentricleLeft);
+        const double ef = m_cohort->cardiacParameters(m_id).ejectionFraction;
+        qInfo("ME 4CH LV cavity: %d px at ED, %d at ES (EF %.2f)", lvEd, lvEs, ef);
+        QVERIFY(lvEd > 500);
+        // A slice of a cavity that loses EF of its volume loses about (1 - EF)^(2/3) of its area.
+        QVERIFY(lvEs < 0.8 * lvEd);
+        QVERIFY(lvEs > 0.2 * lvEd);
+        QVERIFY(pixelsOf(atEs.labels, anatomy::labels::kMyocardium) > pixelsOf(ed.labels, anatomy::labels::kMyocardium));
+        QVERIFY(cv::norm(ed.bmode, atEs.bmode, cv::NORM_L1) > 0);
+        // The oesophagus and the spine do not move.
+        for (uint8_t still : {anatomy::labels::kEsophagus, anatomy::labels::kSpine}) {
+            const cv::Mat a = ed.labels == still, b = atEs.labels == still;
+            QCOMPARE(cv::countNonZero(a != b), 0);
+        }
+    }
+
+    void phaseZeroIsTheStaticPatientAndKeyframesDoNotDependOnThreads() {
+        const cv::Mat still = m_ed->renderBmode(m_me4ch, kSidePx, kSidePx, 3);
+        QCOMPARE(cv::countNonZero(m_heart->at(0.0).renderBmode(m_me4ch, kSidePx, kSidePx, 3) != still), 0);
+        const usim::BeatingHeart oneThread(m_ed, m_cohort->cardiacParameters(m_id), usim::kDefaultHeartKeyframes, 1);
+        for (int k = 0; k < oneThread.keyframes(); ++k) QCOMPARE(oneThread.keyframePhase(k), m_heart->keyframePhase(k));
+        for (double phase : {0.2, 0.5, 0.8}) {
+            const cv::Mat a = m_heart->at(phase).renderBmode(m_me4ch, kSidePx, kSidePx, 3);
+            const cv::Mat b = oneThread.at(phase).renderBmode(m_me4ch, kSidePx, kSidePx, 3);
+            QCOMPARE(cv::countNonZero(a != b), 0);
+        }
+    }
+};
+
+QTEST_GUILESS_MAIN(TestBeatingHeart)
+#include "test_beating_heart.moc"
