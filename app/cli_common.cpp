@@ -103,7 +103,7 @@ LoadedPatient loadPatient(const app::Args& args) {
     if (args.has("labels")) throw UsageError("--labels needs --nifti (the multilabel file it describes)");
     auto cohort = anatomy::Cohort::byName(args.get("cohort", "default"));
     const std::string id = args.get("patient", cohort->defaultPatientId());
-    return {cohort->patient(id), "cohort " + cohort->config().name, {}};
+    return {cohort->patient(id), "cohort " + cohort->config().name, {}, cohort->cardiacParameters(id)};
 }
 
 probe::ProbeState parseState(const std::string& text) {

@@ -2,6 +2,7 @@
 // What tee-cli's subcommands share: the patient options, probe states as text and JSON, the
 // OpenMP wait policy of the commands that run libtorch, and Ctrl-C.
 
+#include "anatomy/cardiac_cycle.h"
 #include "anatomy/patient.h"
 #include "anatomy/segmentation_import.h"
 #include "cli_args.h"
@@ -32,6 +33,7 @@ struct LoadedPatient {
     anatomy::PatientPtr patient;
     std::string source;
     anatomy::ImportedSegmentation imported;  // for --nifti: where each structure came from (volume moved out)
+    anatomy::CardiacParameters cardiac;       // a cohort patient's heart; an imported one's the defaults
 };
 // The patient the options name: a cohort's (--cohort, --patient) or an imported one (--nifti).
 LoadedPatient loadPatient(const Args& args);

@@ -14,6 +14,7 @@
 #include "rl/agent.h"
 #include "rl/crl_agent.h"
 #include "rl/train_bench.h"
+#include "usim/beating_heart.h"
 #include "usim/benchmark.h"
 #include "usim/image_io.h"
 #include "usim/simulator.h"
@@ -40,7 +41,7 @@
 namespace teesim::app {
 
 const char* const kBenchUsage =
-    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--polar-grid matched|fixed128] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env] [--train [--patients N] [--updates-per-step X]]\n"
+    "usage: tee-cli bench [--cohort NAME] [--patient ID] [--seconds S] [--polar-grid matched|fixed128] [--learner [--preset NAME] [--encoder E] [--threads N] [--profile [--updates N]] [--reference]] [--env] [--train [--patients N] [--updates-per-step X]] [--cine [--keyframes K]]\n"
     "\n"
     "Measures single-thread simulation speed at 128x128 and 512x512 over the standard views,\n"
     "and the patient's generation time and size; --polar-grid fixed128 renders on the earlier\n"
@@ -52,7 +53,8 @@ const char* const kBenchUsage =
     "also times the previous implementation of the critic pass first. --env measures\n"
     "environment steps per second on one and on two threads. --train runs real training for\n"
     "--seconds [120] (crl-ba, 8 environments, 0.1 updates per step) and prints the environment\n"
-    "steps and updates per second of its learning phase.\n";
+    "steps and updates per second of its learning phase. --cine also builds the patient's beating heart\n"
+    "(K keyframes [8]: time, memory) and measures the images/s at several phases beside the static figure.\n";
 
 
 namespace {
@@ -89,10 +91,38 @@ int benchTraining(const app::Args& args) {
     return 0;
 }
 
+// tee-cli bench --cine: the beating heart's build time and memory, and its images/s at several
+// phases of the cycle, in the same run as the static figure `still`.
+void benchCine(const std::shared_ptr<const usim::Simulator>& sim, const anatomy::CardiacParameters& cardiac, int keyframes,
+               const std::vector<probe::ImagePlane>& planes, double seconds, const usim::SimBenchFigures& still) {
+    const double rssBefore = residentMb();
+    const auto t0 = std::chrono::steady_clock::now();
+    const usim::BeatingHeart heart(sim, cardiac, keyframes);
+    const double buildS = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("beating heart (%.0f bpm, EF %.0f %%): %d keyframes built in %.3f s (all threads); keyframes' data %.1f MB, resident growth "
+                "%.1f MB\n",
+                cardiac.heartRateBpm, 100 * cardiac.ejectionFraction, heart.keyframes(), buildS, heart.memoryBytes() / 1e6,
+                residentMb() - rssBefore);
+    const double es = heart.cycle().phaseAt(heart.cycle().timing().ejectionEndS);
+    std::printf("  static (above): 128x128 %8.1f images/s, 512x512 %6.1f frames/s; each phase beside the static patient re-measured "
+                "just before it (a shared machine drifts)\n",
+                still.imagesPerSec128, still.framesPerSec512);
+    for (double phase : {0.1, 0.2, es, 0.55, 0.8, 0.95}) {
+        const usim::SimBenchFigures s = usim::benchmarkSimulator(heart.keyframe(0), planes, seconds);
+        const usim::SimBenchFigures f = usim::benchmarkSimulator(heart.at(phase), planes, seconds);
+        std::printf("  phase %.3f (keyframe %.3f): 128x128 %7.1f images/s (static %7.1f: %3.0f %%), 512x512 %6.1f frames/s (static %6.1f: "
+                    "%3.0f %%)\n",
+                    phase, heart.keyframePhase(heart.keyframeAt(phase)), f.imagesPerSec128, s.imagesPerSec128,
+                    100 * f.imagesPerSec128 / s.imagesPerSec128, f.framesPerSec512, s.framesPerSec512,
+                    100 * f.framesPerSec512 / s.framesPerSec512);
+    }
+}
+
 } // namespace
 
 int cmdBench(const std::vector<std::string>& argv) {
-    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates", "patients", "updates-per-step", "polar-grid"}, {"help", "learner", "env", "profile", "reference", "train"});
+    const app::Args args(argv, {"cohort", "patient", "seconds", "preset", "threads", "encoder", "updates", "patients", "updates-per-step", "polar-grid", "keyframes"},
+                         {"help", "learner", "env", "profile", "reference", "train", "cine"});
     if (args.has("help")) {
         std::cout << kBenchUsage;
         return 0;
@@ -174,7 +204,8 @@ int cmdBench(const std::vector<std::string>& argv) {
     const auto t1 = std::chrono::steady_clock::now();
     auto patient = anatomy::Patient::fromLabelVolume(id, std::move(ph.volume), ph.landmarks);
     const auto t2 = std::chrono::steady_clock::now();
-    const usim::Simulator sim(patient, simConfig);
+    const auto simPtr = std::make_shared<const usim::Simulator>(patient, simConfig);
+    const usim::Simulator& sim = *simPtr;
     const auto t3 = std::chrono::steady_clock::now();
     const double rssPatient = residentMb() - rssBefore;
 
@@ -195,6 +226,10 @@ int cmdBench(const std::vector<std::string>& argv) {
                 f.msPer128, g128.lines, g128.samples, g128.subRays);
     std::printf("  512x512: %8.1f frames/s (%.3f ms/frame; %d lines x %d samples, %d sub-rays per line)\n", f.framesPerSec512,
                 f.msPer512, g512.lines, g512.samples, g512.subRays);
+    if (args.has("cine"))
+        benchCine(simPtr, cohort->cardiacParameters(id),
+                  int(args.getInt("keyframes", usim::kDefaultHeartKeyframes, usim::kMinHeartKeyframes, usim::kMaxHeartKeyframes)), planes,
+                  seconds, f);
     return 0;
 }
 

@@ -11,6 +11,7 @@
 #include "anatomy/segmentation_export.h"
 #include "anatomy/segmentation_import.h"
 #include "anatomy/tissue_table.h"
+#include "usim/beating_heart.h"
 #include "usim/benchmark.h"
 #include "usim/image_io.h"
 #include "usim/simulator.h"
@@ -53,11 +54,72 @@ const char* const kSimulateUsage =
     "  --size WxH          output size, 64..512 each [256x256]\n"
     "  --seed N            noise seed [0]\n"
     "  --out DIR           output folder [out/simulate]\n"
-    "  --prefix NAME       file-name prefix [the view id, or 'state']\n";
+    "  --prefix NAME       file-name prefix [the view id, or 'state']\n"
+    "the beating heart (a cohort patient's own rate and EF; an imported patient's 70 bpm, 62 %%):\n"
+    "  --phase P           the cardiac phase in [0, 1) from the R wave, or 'ed' / 'es' [static: end-diastole]\n"
+    "  --cine              also a loop of one cycle, <prefix>_cine.png (an animated PNG, played at the heart rate)\n"
+    "  --frames N          frames of the loop, 2..240 [30 per second of the cycle]\n"
+    "  --heart-rate BPM    40..150 [the patient's]\n"
+    "  --ef PERCENT        the LV's ejection fraction, 10..80 [the patient's]\n"
+    "  --keyframes K       phases the heart is built at, 2..32 (a phase shows its nearest) [8]\n";
+
+namespace {
+
+struct HeartOptions {
+    bool beating = false;  // --phase or --cine
+    bool cine = false;
+    std::string phaseText;
+    int frames = 0;
+    int keyframes = usim::kDefaultHeartKeyframes;
+    anatomy::CardiacParameters cardiac;
+};
+
+HeartOptions parseHeartOptions(const Args& args, const anatomy::CardiacParameters& patients) {
+    HeartOptions h;
+    h.cine = args.has("cine");
+    h.phaseText = args.get("phase", "");
+    h.beating = h.cine || args.has("phase") || args.has("frames") || args.has("heart-rate") || args.has("ef") || args.has("keyframes");
+    h.cardiac = patients;
+    h.cardiac.heartRateBpm = args.getDouble("heart-rate", patients.heartRateBpm);
+    if (args.has("ef")) h.cardiac.ejectionFraction = args.getDouble("ef", 0) / 100.0;
+    try {
+        h.cardiac.validate("the heart");
+    } catch (const Error& e) {
+        throw UsageError(std::string(e.what()) + " (--heart-rate 40..150, --ef 10..80)");
+    }
+    h.keyframes = int(args.getInt("keyframes", usim::kDefaultHeartKeyframes, usim::kMinHeartKeyframes, usim::kMaxHeartKeyframes));
+    const double cycleS = anatomy::CardiacCycle(h.cardiac).cycleS();
+    h.frames = int(args.getInt("frames", std::clamp(long(std::lround(cycleS * 30)), 2L, 240L), 2, 240));
+    if (args.has("frames") && !h.cine) throw UsageError("--frames needs --cine");
+    return h;
+}
+
+double parsePhase(const std::string& text, const anatomy::CardiacCycle& cycle) {
+    if (text.empty() || text == "ed") return 0.0;
+    if (text == "es") return cycle.phaseAt(cycle.timing().ejectionEndS);
+    char* end = nullptr;
+    const double p = std::strtod(text.c_str(), &end);
+    if (end == text.c_str() || *end != '\0' || !(p >= 0 && p < 1))
+        throw UsageError("--phase '" + text + "': give a number in [0, 1) or 'ed' / 'es'");
+    return p;
+}
+
+// One cycle of B-mode frames at the plane, written as <base>_cine.png; its record for the JSON.
+Json writeCine(const usim::BeatingHeart& heart, const probe::ImagePlane& plane, int width, int height, uint64_t seed, int frames,
+               const std::string& base) {
+    std::vector<cv::Mat> loop;
+    for (int i = 0; i < frames; ++i) loop.push_back(heart.at(double(i) / frames).renderBmode(plane, width, height, seed + uint64_t(i)));
+    const int frameMs = std::max(1, int(std::lround(1000.0 * heart.cycle().cycleS() / frames)));
+    usim::writeAnimatedPngAtomic(base + "_cine.png", loop, frameMs);
+    return {{"file", base + "_cine.png"}, {"frames", frames}, {"frame_ms", frameMs}};
+}
+
+} // namespace
 
 
 int cmdSimulate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix"}), {"all-views", "help"});
+    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix", "phase", "frames", "heart-rate", "ef", "keyframes"}),
+                     {"all-views", "help", "cine"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kSimulateUsage);
         return 0;
@@ -77,8 +139,14 @@ int cmdSimulate(const std::vector<std::string>& argv) {
     const probe::ProbeState explicitState = args.has("state") ? parseState(args.get("state")) : probe::ProbeState{};
 
     const LoadedPatient lp = loadPatient(args);
+    const HeartOptions heartOptions = parseHeartOptions(args, lp.cardiac);
+    const double phase = parsePhase(heartOptions.phaseText, anatomy::CardiacCycle(heartOptions.cardiac));
     fs::create_directories(outDir);
-    const usim::Simulator sim(lp.patient);
+    const auto staticSim = std::make_shared<const usim::Simulator>(lp.patient);
+    // The heart's keyframes (about 2.5 s) only when a phase or a loop is asked for.
+    const std::unique_ptr<const usim::BeatingHeart> heart =
+        heartOptions.beating ? std::make_unique<const usim::BeatingHeart>(staticSim, heartOptions.cardiac, heartOptions.keyframes) : nullptr;
+    const usim::Simulator& sim = heart ? heart->at(phase) : *staticSim;
     const views::ViewPlanner planner(*lp.patient);
     const auto& tissues = anatomy::TissueTable::defaultTable();
 
@@ -119,8 +187,13 @@ int cmdSimulate(const std::vector<std::string>& argv) {
                              {"sector_angle_deg", sim.config().sector.sectorAngleDeg}, {"depth_mm", sim.config().sector.depthMm},
                              {"seed", seed}}},
                   {"files", {{"bmode", base + "_bmode.png"}, {"labels", base + "_labels.png"}, {"overlay", base + "_overlay.png"}}}};
+        if (heart) {
+            j["heart"] = {{"parameters", heartOptions.cardiac.toJson()}, {"phase", phase},
+                          {"keyframe_phase", heart->keyframePhase(heart->keyframeAt(phase))}, {"keyframes", heart->keyframes()}};
+            if (heartOptions.cine) j["heart"]["cine"] = writeCine(*heart, pose.plane, width, height, seed, heartOptions.frames, base);
+        }
         writeFileAtomic(base + ".json", j.dump(2) + "\n");
-        std::cout << (job.viewId.empty() ? "state" : job.caption) << ": " << base << "_bmode.png, _labels.png, _overlay.png, .json\n";
+        std::cout << (job.viewId.empty() ? "state" : job.caption) << ": " << base << "_bmode.png, _labels.png, _overlay.png, .json" << (heartOptions.cine ? ", _cine.png" : "") << "\n";
         cv::Mat bgr;
         cv::cvtColor(img.bmode, bgr, cv::COLOR_GRAY2BGR);
         tiles.push_back(bgr);

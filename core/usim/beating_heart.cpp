@@ -2,6 +2,7 @@
 #include "usim/beating_heart.h"
 
 #include "common/error.h"
+#include "usim/embree_scene.h"
 
 #include <algorithm>
 #include <atomic>
@@ -35,6 +36,7 @@ BeatingHeart::BeatingHeart(std::shared_ptr<const Simulator> ed, const anatomy::C
     m_keyframes.resize(phases.size());
     for (size_t k = 0; k < phases.size(); ++k) m_keyframes[k] = {phases[k], motionAt(phases[k]), nullptr};
     m_keyframes[0].simulator = ed;
+    splitStillSurfaces(patient);
     // Each keyframe is built on its own: the same whatever the thread count.
     const int workers = std::clamp(threads > 0 ? threads : int(std::thread::hardware_concurrency()), 1, keyframes - 1);
     std::atomic<size_t> next{1};
@@ -116,16 +118,37 @@ int BeatingHeart::keyframeAt(double phase) const {
     return best;
 }
 
+void BeatingHeart::splitStillSurfaces(const anatomy::Patient& patient) {
+    std::vector<anatomy::HeartMotion::Frame> frames;
+    for (size_t k = 1; k < m_keyframes.size(); ++k) frames.push_back(m_motion->frame(m_keyframes[k].phase));
+    std::vector<anatomy::TriangleMesh> still;
+    m_movingTriangles.clear();
+    for (const auto& mesh : patient.meshes()) {
+        std::vector<char> moves(mesh.verticesMm.size(), 0);
+        for (size_t v = 0; v < moves.size(); ++v)
+            for (const auto& f : frames) moves[v] |= char(f.moves(mesh.verticesMm[v].cast<double>()));
+        anatomy::TriangleMesh s{mesh.label, mesh.verticesMm, {}};
+        auto& moving = m_movingTriangles.emplace_back();
+        for (const auto& t : mesh.triangles) (moves[size_t(t[0])] || moves[size_t(t[1])] || moves[size_t(t[2])] ? moving : s.triangles).push_back(t);
+        if (!s.triangles.empty()) still.push_back(std::move(s));
+    }
+    m_stillScene = std::make_shared<const EmbreeScene>(still, SceneQuality::Medium);
+}
+
 std::shared_ptr<const Simulator> BeatingHeart::buildKeyframe(const Simulator& ed, double phase) const {
     const anatomy::Patient& p = ed.patient();
     const anatomy::HeartMotion::Frame f = m_motion->frame(phase);
-    std::vector<anatomy::TriangleMesh> meshes = p.meshes();
-    for (auto& mesh : meshes)
-        for (auto& v : mesh.verticesMm)
+    std::vector<anatomy::TriangleMesh> meshes = p.meshes(), moving;
+    for (size_t m = 0; m < meshes.size(); ++m) {
+        for (auto& v : meshes[m].verticesMm)
             if (const Vec3 e = v.cast<double>(); f.moves(e)) v = f.displace(e).cast<float>();
+        if (!m_movingTriangles[m].empty()) moving.push_back({meshes[m].label, meshes[m].verticesMm, m_movingTriangles[m]});
+    }
+    auto scene = std::make_shared<const EmbreeScene>(moving, SceneQuality::Medium, m_stillScene);
+    moving.clear();
     auto atPhase = std::make_shared<const anatomy::Patient>(p.id(), m_motion->labelsAt(phase), std::move(meshes), p.oesophagus(),
                                                             p.landmarks(), p.huVoxels());
-    return std::make_shared<const Simulator>(std::move(atPhase), ed.config(), anatomy::TissueTable::defaultTable(), SceneQuality::Medium);
+    return std::make_shared<const Simulator>(std::move(atPhase), ed.config(), anatomy::TissueTable::defaultTable(), std::move(scene));
 }
 
 size_t BeatingHeart::memoryBytes() const {

@@ -6,6 +6,8 @@
 // patient's own simulator. The keyframes are spaced by motion, not by time (the heart moves
 // most in ejection and rapid filling), and one of them is end-systole.
 //
+// The surfaces that never move (every triangle with no vertex inside the moving region at any
+// keyframe) are one scene shared by the keyframes; each keyframe's own scene holds the rest.
 // A phase renders as its nearest keyframe (by motion). Same patient, parameters, keyframe count
 // and phase: the same images, bit for bit. The speckle is anchored in the patient's space, not
 // yet in the moving tissue.
@@ -59,11 +61,15 @@ private:
     double motionAt(double phase) const;
     void measureMotion(const anatomy::Patient& patient);
     std::vector<double> placeKeyframes(int count) const;
+    // The still surfaces' scene, and the triangles of each mesh that may move.
+    void splitStillSurfaces(const anatomy::Patient& patient);
     std::shared_ptr<const Simulator> buildKeyframe(const Simulator& ed, double phase) const;
 
     std::unique_ptr<anatomy::HeartMotion> m_motion;
     std::vector<double> m_motionTable;  // motionAt at the grid's phases, the last the whole cycle's
     std::vector<Keyframe> m_keyframes;
+    std::shared_ptr<const EmbreeScene> m_stillScene;
+    std::vector<std::vector<Eigen::Vector3i>> m_movingTriangles;  // per mesh of the patient
 };
 
 } // namespace teesim::usim

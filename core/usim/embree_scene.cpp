@@ -85,7 +85,8 @@ void EmbreeScene::throwIfError(const char* what) {
     if (!msg.empty()) throw Error(std::string("building the ultrasound scene (") + what + "): " + msg);
 }
 
-EmbreeScene::EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality) : m_h(std::make_unique<Handles>()) {
+EmbreeScene::EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality, std::shared_ptr<const EmbreeScene> under)
+    : m_h(std::make_unique<Handles>()), m_under(std::move(under)) {
     m_h->device = rtcNewDevice(nullptr);
     if (!m_h->device)
         throw Error("building the ultrasound scene: rtcNewDevice failed (error " +
@@ -150,15 +151,9 @@ EmbreeScene::~EmbreeScene() {
     if (m_h->device) rtcReleaseDevice(m_h->device);
 }
 
-int EmbreeScene::traceAll(const float org[3], const float dir[3], float tMaxMm, float mergeMm,
-                          RayHit* out, int capacity) const {
-    RawHit raw[kMaxRawHits];
-    CollectContext ctx;
-    rtcInitIntersectContext(&ctx.context);
-    ctx.hits = raw;
-    ctx.count = 0;
-    ctx.capacity = kMaxRawHits;
-
+void EmbreeScene::collect(void* context, const float org[3], const float dir[3], float tMaxMm) const {
+    if (m_under) m_under->collect(context, org, dir, tMaxMm);
+    auto& ctx = *static_cast<CollectContext*>(context);
     RTCRayHit rh;
     auto setRay = [&](float tnear) {
         rh.ray.org_x = org[0];
@@ -176,21 +171,31 @@ int EmbreeScene::traceAll(const float org[3], const float dir[3], float tMaxMm, 
         rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
         rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     };
-
     if (m_useFilter) {
         setRay(0.0f);
         rtcIntersect1(m_h->scene, &ctx.context, &rh);
-    } else {
-        // No filter support in this Embree build: restart just beyond each hit.
-        float tnear = 0.0f;
-        while (ctx.count < ctx.capacity) {
-            setRay(tnear);
-            rtcIntersect1(m_h->scene, &ctx.context, &rh);
-            if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) break;
-            recordHit(ctx, rh.ray.tfar, incidenceCos(dir, rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z));
-            tnear = rh.ray.tfar + 1e-3f;
-        }
+        return;
     }
+    // No filter support in this Embree build: restart just beyond each hit.
+    float tnear = 0.0f;
+    while (ctx.count < ctx.capacity) {
+        setRay(tnear);
+        rtcIntersect1(m_h->scene, &ctx.context, &rh);
+        if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) break;
+        recordHit(ctx, rh.ray.tfar, incidenceCos(dir, rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z));
+        tnear = rh.ray.tfar + 1e-3f;
+    }
+}
+
+int EmbreeScene::traceAll(const float org[3], const float dir[3], float tMaxMm, float mergeMm,
+                          RayHit* out, int capacity) const {
+    RawHit raw[kMaxRawHits];
+    CollectContext ctx;
+    rtcInitIntersectContext(&ctx.context);
+    ctx.hits = raw;
+    ctx.count = 0;
+    ctx.capacity = kMaxRawHits;
+    collect(&ctx, org, dir, tMaxMm);
 
     // Sort (few hits: insertion sort) and merge crossings closer than mergeMm.
     const int n = ctx.count;

@@ -21,7 +21,10 @@ struct RayHit {
 class EmbreeScene {
 public:
     // Throws teesim::Error on a malformed mesh or an Embree error (reported by its callback).
-    explicit EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality = SceneQuality::High);
+    // `under`, when given, is traced with this scene as if its surfaces were part of it: the
+    // scenes of a beating heart's phases hold the moving surfaces and share one of the still ones.
+    explicit EmbreeScene(const std::vector<anatomy::TriangleMesh>& meshes, SceneQuality quality = SceneQuality::High,
+                         std::shared_ptr<const EmbreeScene> under = nullptr);
     ~EmbreeScene();
     EmbreeScene(const EmbreeScene&) = delete;
     EmbreeScene& operator=(const EmbreeScene&) = delete;
@@ -33,7 +36,7 @@ public:
     int traceAll(const float org[3], const float dir[3], float tMaxMm, float mergeMm,
                  RayHit* out, int capacity) const;
 
-    int triangleCount() const { return m_triangles; }
+    int triangleCount() const { return m_triangles + (m_under ? m_under->triangleCount() : 0); }
     bool usesFilterFunction() const { return m_useFilter; }
 
     // Called by Embree's device error callback.
@@ -41,9 +44,12 @@ public:
 
 private:
     void throwIfError(const char* what);
+    // This scene's raw crossings (and `under`'s) into the collecting context (embree_scene.cpp).
+    void collect(void* context, const float org[3], const float dir[3], float tMaxMm) const;
 
     struct Handles;
     std::unique_ptr<Handles> m_h;
+    std::shared_ptr<const EmbreeScene> m_under;
     int m_triangles = 0;
     bool m_useFilter = true;
     std::mutex m_errorMutex;

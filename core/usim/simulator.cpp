@@ -28,6 +28,10 @@ void checkImageSize(int width, int height) {
 } // namespace sim_detail
 
 Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues, SceneQuality quality)
+    : Simulator(patient, config, tissues, patient ? std::make_shared<const EmbreeScene>(patient->meshes(), quality) : nullptr) {}
+
+Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues,
+                     std::shared_ptr<const EmbreeScene> scene)
     : m_patient(std::move(patient)), m_config(config), m_impl(std::make_unique<Impl>()) {
     if (!m_patient) throw Error("Simulator: no patient");
     m_config.validate();
@@ -59,7 +63,8 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
     }
     im.speckle = &SpeckleField::instance();
     im.noise = &NoiseTable::instance();
-    im.scene = std::make_unique<EmbreeScene>(m_patient->meshes(), quality);
+    im.scene = std::move(scene);
+    if (!im.scene) throw Error("Simulator: no ray-tracing scene for patient '" + m_patient->id() + "'");
 }
 
 Simulator::~Simulator() = default;

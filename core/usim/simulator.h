@@ -88,11 +88,17 @@ struct SectorLayout {
 // traced about as fast).
 enum class SceneQuality { High, Medium };
 
+class EmbreeScene;  // the ray-tracing scene (private to usim)
+
 class Simulator {
 public:
     Simulator(anatomy::PatientPtr patient, SimulatorConfig config = {},
               const anatomy::TissueTable& tissues = anatomy::TissueTable::defaultTable(),
               SceneQuality quality = SceneQuality::High);
+    // With a scene built for the patient's meshes elsewhere (a beating heart's phase: its
+    // moving surfaces over the shared still ones).
+    Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues,
+              std::shared_ptr<const EmbreeScene> scene);
     ~Simulator();
     Simulator(const Simulator&) = delete;
     Simulator& operator=(const Simulator&) = delete;

@@ -107,7 +107,7 @@ struct WalkParams;  // what one ray walk needs, fixed for a frame (simulator_ech
 } // namespace sim_detail
 
 struct Simulator::Impl {
-    std::unique_ptr<EmbreeScene> scene;
+    std::shared_ptr<const EmbreeScene> scene;
     const SpeckleField* speckle = nullptr;
     const NoiseTable* noise = nullptr;
 

@@ -55,6 +55,12 @@ private Q_SLOTS:
                                         QStringList{"simulate", "--view", "me_4ch", "--state", "1,2,3,4,5"},
                                         QStringList{"simulate", "--state", "1,2,x,4,5"},
                                         QStringList{"simulate", "--view"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--phase", "1.5"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--phase", "systole"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--heart-rate", "200"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--ef", "95"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--frames", "10"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--cine", "--keyframes", "1"},
                                         QStringList{"bench", "--seconds", "-1"}, QStringList{"bench", "--polar-grid", "fine"},
                                         QStringList{"cohort"},
                                         QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
@@ -117,6 +123,42 @@ private Q_SLOTS:
         for (int y = 0; y < g.height(); ++y)
             for (int x = 0; x < g.width(); ++x) ids.insert(g.pixelColor(x, y).red());
         for (int id : {3, 4, 5, 6}) QVERIFY2(ids.contains(id), qPrintable(QString("label %1 missing").arg(id)));
+    }
+
+    void simulateShowsAPhaseAndALoopOfTheCycle() {
+        QTemporaryDir dir;
+        Result r = run({"simulate", "--view", "me_4ch", "--size", "128x128", "--out", dir.filePath("ed")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        r = run({"simulate", "--view", "me_4ch", "--size", "128x128", "--phase", "es", "--out", dir.filePath("es")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QJsonObject heart = QJsonDocument::fromJson(readAll(dir.filePath("es/me_4ch.json"))).object()["heart"].toObject();
+        const double es = heart["phase"].toDouble();
+        QVERIFY2(es > 0.3 && es < 0.45, qPrintable(QString::number(es)));
+        QCOMPARE(heart["keyframe_phase"].toDouble(), es);  // end-systole is a keyframe
+        QVERIFY(heart["parameters"].toObject()["ejection_fraction"].toDouble() > 0.5);
+        // The LV (label 5) is smaller at end-systole.
+        auto lvPixels = [&](const QString& path) {
+            const QImage g = QImage(path).convertToFormat(QImage::Format_Grayscale8);
+            int n = 0;
+            for (int y = 0; y < g.height(); ++y)
+                for (int x = 0; x < g.width(); ++x) n += g.pixelColor(x, y).red() == 5;
+            return n;
+        };
+        const int lvEd = lvPixels(dir.filePath("ed/me_4ch_labels.png")), lvEs = lvPixels(dir.filePath("es/me_4ch_labels.png"));
+        QVERIFY2(lvEs < 0.8 * lvEd, qPrintable(QString("%1 -> %2").arg(lvEd).arg(lvEs)));
+        // A loop of one cycle at 90 bpm in 10 frames: 67 ms each, an animated PNG.
+        r = run({"simulate", "--view", "me_4ch", "--size", "96x96", "--cine", "--frames", "10", "--heart-rate", "90", "--out",
+                 dir.filePath("cine")});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QJsonObject cine =
+            QJsonDocument::fromJson(readAll(dir.filePath("cine/me_4ch.json"))).object()["heart"].toObject()["cine"].toObject();
+        QCOMPARE(cine["frames"].toInt(), 10);
+        QCOMPARE(cine["frame_ms"].toInt(), 67);
+        const QByteArray png = readAll(dir.filePath("cine/me_4ch_cine.png"));
+        QVERIFY(png.startsWith("\x89PNG"));
+        QVERIFY(png.contains("acTL"));
+        QCOMPARE(int(png.count("fcTL")), 10);
+        QCOMPARE(QImage(dir.filePath("cine/me_4ch_cine.png")).size(), QSize(96, 96));  // a viewer without APNG shows the first frame
     }
 
     void explicitStateRenders() {

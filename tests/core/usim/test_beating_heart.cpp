@@ -7,11 +7,13 @@
 #include "anatomy/cohort.h"
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
+#include "usim/image_io.h"
 #include "views/view_planner.h"
 
 #include <QtTest/QtTest>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include <memory>
 
@@ -107,6 +109,39 @@ private Q_SLOTS:
             const cv::Mat b = oneThread.at(phase).renderBmode(m_me4ch, kSidePx, kSidePx, 3);
             QCOMPARE(cv::countNonZero(a != b), 0);
         }
+    }
+
+    void aLoopOfOneCycleIsAnAnimatedPngThatPlaysAndCloses() {
+        constexpr int kFrames = 16;
+        std::vector<cv::Mat> loop;
+        for (int i = 0; i < kFrames; ++i) loop.push_back(m_heart->at(double(i) / kFrames).renderBmode(m_me4ch, 128, 128, 0));
+        const std::vector<unsigned char> png = usim::encodeAnimatedPng(loop, 50);
+        const std::vector<cv::Mat> back = usim::decodeAnimatedPng(png);
+        QCOMPARE(int(back.size()), kFrames);
+        for (int i = 0; i < kFrames; ++i) QCOMPARE(cv::countNonZero(back[size_t(i)] != loop[size_t(i)]), 0);
+        // The heart moves through the loop, and the loop has no jump: its last frame is no
+        // further from its first than the largest step between neighbouring frames.
+        double largestStep = 0;
+        int moving = 0;
+        for (int i = 1; i < kFrames; ++i) {
+            const double d = cv::norm(loop[size_t(i)], loop[size_t(i - 1)], cv::NORM_L1);
+            largestStep = std::max(largestStep, d);
+            moving += d > 0;
+        }
+        QVERIFY2(moving >= usim::kDefaultHeartKeyframes - 1, qPrintable(QString::number(moving)));
+        QVERIFY(cv::norm(loop.back(), loop.front(), cv::NORM_L1) <= largestStep);
+        // A damaged file is refused, naming the problem; so are mismatched frames.
+        std::vector<unsigned char> bad = png;
+        bad[bad.size() / 2] ^= 0x55;
+        QVERIFY_THROWS_EXCEPTION(Error, usim::decodeAnimatedPng(bad));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::decodeAnimatedPng(std::vector<unsigned char>(png.begin(), png.begin() + 40)));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::encodeAnimatedPng({loop[0], cv::Mat(64, 64, CV_8UC1, cv::Scalar(0))}, 50));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::encodeAnimatedPng({}, 50));
+        QVERIFY_THROWS_EXCEPTION(Error, usim::encodeAnimatedPng(loop, 0));
+        // A plain PNG is one frame.
+        std::vector<unsigned char> single;
+        QVERIFY(cv::imencode(".png", loop[3], single));
+        QCOMPARE(int(usim::decodeAnimatedPng(single).size()), 1);
     }
 };
 
