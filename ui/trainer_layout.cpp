@@ -4,6 +4,7 @@
 #include "ui/trainer_window.h"
 
 #include "ui/anatomy_view.h"
+#include "ui/ecg_strip.h"
 #include "ui/curriculum_panel.h"
 #include "ui/guidance_view.h"
 #include "ui/import_dialog.h"
@@ -59,7 +60,15 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_live->setMessage(QStringLiteral("Loading patient %1…").arg(QString::fromStdString(patientId)));
     m_goal->setMessage(QStringLiteral("No goal selected"));
     m_anatomy = new AnatomyView(images);
-    images->addWidget(m_live);
+    auto* liveColumn = new QWidget(images);
+    auto* liveLayout = new QVBoxLayout(liveColumn);
+    liveLayout->setContentsMargins(0, 0, 0, 0);
+    liveLayout->setSpacing(2);
+    m_live->setParent(liveColumn);
+    liveLayout->addWidget(m_live, 1);
+    buildCinePanel(liveColumn);
+    liveLayout->addWidget(m_ecg);
+    images->addWidget(liveColumn);
     images->addWidget(m_goal);
     images->addWidget(m_anatomy);
     images->setSizes({400, 400, 560});
@@ -281,6 +290,12 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_overlayBox);
     connect(m_overlayBox, &QCheckBox::toggled, this, [this](bool on) { setTeachingOverlay(on); });
+    m_heartBox = new QCheckBox(QStringLiteral("Beating heart (Space: freeze; frozen, ←/→ step through the loop)"), form->parentWidget());
+    m_heartBox->setObjectName("heart_beats");
+    m_heartBox->setFocusPolicy(Qt::NoFocus);
+    m_heartBox->setChecked(m_heartBeats);
+    form->addRow(m_heartBox);
+    connect(m_heartBox, &QCheckBox::toggled, this, [this](bool on) { setHeartBeats(on); });
 }
 
 void TrainerWindow::buildGuidanceControls(QFormLayout* form) {

@@ -6,6 +6,8 @@
 
 #include "ui/trainer_window.h"
 
+#include "usim/beating_heart.h"
+
 #include "ui/anatomy_view.h"
 #include "ui/image_convert.h"
 #include "ui/sector_view.h"
@@ -62,6 +64,7 @@ TrainerWindow::~TrainerWindow() {
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
     m_templateWatcher.waitForFinished();
+    m_heartWatcher.waitForFinished();
 }
 
 void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
@@ -160,6 +163,7 @@ void TrainerWindow::onPatientLoaded() {
     refreshGoalAvailability();
     refreshCustomGoalItems();
     applyState(m_c.state(), -1);
+    startHeart();
     tryBeginTask();
     tryBeginReplay();
 }
@@ -200,7 +204,10 @@ void TrainerWindow::applyState(const probe::ProbeState& s, int inputDof) {
     requestRender();
 }
 
-void TrainerWindow::setStateByInput(const probe::ProbeState& s, int dof) { applyState(s, dof); }
+void TrainerWindow::setStateByInput(const probe::ProbeState& s, int dof) {
+    setFrozen(false);  // moving the probe returns to live
+    applyState(s, dof);
+}
 
 void TrainerWindow::syncSliders() {
     const auto a = m_c.state().toArray();
@@ -212,11 +219,14 @@ void TrainerWindow::syncSliders() {
     }
 }
 
-RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side) {
+RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side,
+                                         const usim::BeatingHeart* heart, double phase) {
     RenderedFrame f;
     f.state = s;
     f.plane = ctx.kinematics->forward(s).plane;
-    const usim::UltrasoundImage img = ctx.simulator->render(f.plane, side, side, 0);
+    f.phase = heart ? phase : 0.0;
+    const usim::Simulator& sim = heart ? heart->at(phase) : *ctx.simulator;
+    const usim::UltrasoundImage img = sim.render(f.plane, side, side, 0);
     f.image = toQImage(overlay ? usim::labelOverlay(img.bmode, img.labels, anatomy::TissueTable::defaultTable()) : img.bmode);
     const usim::SectorLayout layout = usim::SectorLayout::make(ctx.simulator->config().sector, side, side);
     f.mmPerPixel = layout.mmPerPixel;
@@ -254,18 +264,25 @@ void TrainerWindow::requestRender() {
     const bool overlay = m_overlay;
     auto ctx = m_c.patient();
     const int side = m_live->renderSide(kMinImageSize, kMaxImageSize);
-    m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay, side] { return renderFrame(*ctx, s, overlay, side); }));
+    auto heart = heartBeating() ? m_heart : nullptr;
+    const double phase = m_phase;
+    m_renderWatcher.setFuture(
+        QtConcurrent::run([ctx, s, overlay, side, heart, phase] { return renderFrame(*ctx, s, overlay, side, heart.get(), phase); }));
 }
 
 void TrainerWindow::onRenderFinished() {
     const RenderedFrame f = m_renderWatcher.result();
+    // A frame of the loop at the same probe state changes neither the 3D view nor the guidance.
+    const bool moved = !m_lastFrameState || !(*m_lastFrameState == f.state);
+    m_lastFrameState = f.state;
     m_c.frameShown(f.state, f.plane);
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+    keepCineFrame(f);
     // The 3D probe follows the shown image: both show the same state, and the live image of a
     // move reaches the screen before the 3D view's render takes the GUI thread.
-    m_anatomy->setProbe(f.state);
+    if (moved) m_anatomy->setProbe(f.state);
     updateErrors();
-    requestGuidance();
+    if (moved || !heartBeating()) requestGuidance();
     Q_EMIT frameShown();
     if (m_renderPending) requestRender();
 }
@@ -396,6 +413,7 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
         return;
     }
     if (event->key() == Qt::Key_Escape) return focusImages();
+    if (cineKey(event->key())) return;
     setAutopilot(false);  // the trainee takes over
     std::array<double, probe::kDof> a{};
     switch (event->key()) {

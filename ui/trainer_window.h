@@ -24,6 +24,7 @@
 #include <QTimer>
 
 #include <array>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -40,9 +41,15 @@ class QTableWidget;
 
 class QToolButton;
 
+namespace teesim::usim {
+class BeatingHeart;
+class Simulator;
+} // namespace teesim::usim
+
 namespace teesim::ui {
 
 class AnatomyView;
+class EcgStrip;
 class CurriculumPanel;
 class GuidanceView;
 class ReplayBar;
@@ -56,6 +63,7 @@ struct RenderedFrame {
     double mmPerPixel = 1;
     double depthMm = 140;  // the sector's depth
     double apexYPx = 0;    // the sector apex's image row
+    double phase = 0;      // the cardiac phase shown (0: end-diastole, and a still heart)
 };
 
 class TrainerWindow : public QMainWindow {
@@ -73,6 +81,20 @@ public:
     // The live frame shown is of the probe's current state (no render in flight); true
     // without a patient. Errors and the goal check count only then.
     bool showsCurrentState() const { return m_c.showsCurrentState(); }
+
+    // The beating heart (trainer_cine.cpp). Once the patient's keyframes are built (in the
+    // background, after the patient shows) the live image plays the loop at the heart rate with
+    // the ECG strip under it. Space freezes it; frozen, Left / Right step through the frames of
+    // the last seconds; Space, or moving the probe, returns to live.
+    bool heartBeating() const;            // the loop plays (or is frozen)
+    void setHeartBeats(bool on);          // the "Beating heart" box: off shows end-diastole
+    bool frozen() const { return m_frozen; }
+    void setFrozen(bool frozen);
+    void stepCine(int frames);            // frozen: that many kept frames later (+) or earlier (-)
+    int cineFrameCount() const { return int(m_cine.size()); }
+    int cineIndex() const { return m_cineIndex; }
+    double cardiacPhase() const;          // the phase of the live image on screen
+    double ecgMarkerPhase() const;
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
@@ -224,7 +246,9 @@ public:
     static constexpr int kMaxImageSize = 512;
     // One live frame: the simulated image of a state (the label overlay in teaching mode) as
     // shown in the window. Thread-safe; what a probe move costs before painting.
-    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side = kMinImageSize);
+    // `heart`, when given, renders the heart at `phase`; else the patient's still heart.
+    static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side = kMinImageSize,
+                                     const usim::BeatingHeart* heart = nullptr, double phase = 0);
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
     static QString shortcutHelp();
@@ -260,6 +284,13 @@ private:
     void refreshSessionTable();
     void requestRender();
     void onRenderFinished();
+    // The beating heart's steps (trainer_cine.cpp).
+    void buildCinePanel(QWidget* parent);
+    void startHeart();               // after a patient shows: the keyframes built in the background
+    void onHeartBuilt();
+    void cineTick();                 // the loop's clock: the next phase's render
+    void keepCineFrame(const RenderedFrame& f);
+    bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
     void updateErrors();
     void syncSliders();
     // The probe set (clamped, counted, recorded), its sliders and its image following.
@@ -370,6 +401,32 @@ private:
     QTimer m_replayTimer;
     QElapsedTimer m_replayClock;
     double m_replayPlayFromS = 0;  // the replayed moment's time when play started
+
+    // The beating heart (trainer_cine.cpp).
+    struct HeartBuild {
+        env::PatientContextPtr ctx;  // the patient it was built for
+        std::shared_ptr<const usim::BeatingHeart> heart;
+        std::string error;           // why this heart cannot beat
+    };
+    struct CineFrame {
+        RenderedFrame frame;
+        qint64 shownMs = 0;  // on the loop's clock
+    };
+    QFutureWatcher<HeartBuild> m_heartWatcher;
+    bool m_heartPending = false;     // a patient showed while another's heart was being built
+    std::shared_ptr<const usim::BeatingHeart> m_heart;  // the shown patient's, once built
+    bool m_heartBeats = true;
+    QCheckBox* m_heartBox = nullptr;
+    EcgStrip* m_ecg = nullptr;
+    QTimer m_cineTimer;
+    QElapsedTimer m_cineClock;
+    double m_phaseAtClock = 0;       // the phase when the clock started
+    double m_phase = 0;              // the phase the next render shows
+    double m_shownPhase = 0;         // the phase on screen
+    bool m_frozen = false;
+    std::deque<CineFrame> m_cine;    // the last seconds' frames, oldest first
+    int m_cineIndex = -1;            // frozen: the kept frame on screen
+    std::optional<probe::ProbeState> m_lastFrameState;  // the state of the last live frame
 };
 
 } // namespace teesim::ui

@@ -1,0 +1,172 @@
+// The trainer's beating heart: the patient's keyframes built in the background, the loop's
+// clock, the ECG strip, freeze and cine review (docs/ARCHITECTURE.md §4).
+#include "ui/trainer_window.h"
+
+#include "ui/ecg_strip.h"
+#include "ui/sector_view.h"
+#include "usim/beating_heart.h"
+
+#include <QCheckBox>
+#include <QStatusBar>
+#include <QtConcurrent/QtConcurrent>
+
+#include <cmath>
+
+namespace teesim::ui {
+
+namespace {
+constexpr int kCineFrameMs = 33;       // the loop's clock: about 30 frames per second
+constexpr qint64 kCineKeepMs = 3000;   // frames kept for review when frozen, as a machine keeps its last seconds
+
+double wrapped(double phase) { return phase - std::floor(phase); }
+
+// A cohort patient's own heart; an imported one's the defaults.
+anatomy::CardiacParameters heartOf(const env::PatientBank& bank, const std::string& id) {
+    try {
+        return bank.cohort().cardiacParameters(id);
+    } catch (const std::exception&) {
+        return {};
+    }
+}
+} // namespace
+
+void TrainerWindow::buildCinePanel(QWidget* parent) {
+    m_ecg = new EcgStrip(parent);
+    m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still until the patient's beating heart is built"));
+    m_cineTimer.setInterval(kCineFrameMs);
+    connect(&m_cineTimer, &QTimer::timeout, this, &TrainerWindow::cineTick);
+    connect(&m_heartWatcher, &QFutureWatcher<HeartBuild>::finished, this, &TrainerWindow::onHeartBuilt);
+}
+
+bool TrainerWindow::heartBeating() const { return m_heart && m_heartBeats; }
+
+double TrainerWindow::cardiacPhase() const { return m_shownPhase; }
+
+double TrainerWindow::ecgMarkerPhase() const { return m_ecg->phase(); }
+
+void TrainerWindow::startHeart() {
+    m_cineTimer.stop();
+    m_heart.reset();
+    m_cine.clear();
+    m_cineIndex = -1;
+    m_frozen = false;
+    m_phase = m_shownPhase = 0;
+    m_ecg->setPhase(0);
+    const env::PatientContextPtr ctx = m_c.patient();
+    if (!ctx || !m_heartBeats) {
+        m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still (\"Beating heart\" is off)"));
+        return;
+    }
+    if (m_heartWatcher.isRunning()) {  // another patient's: this one follows it
+        m_heartPending = true;
+        return;
+    }
+    m_heartPending = false;
+    m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: building the beating heart…"));
+    const anatomy::CardiacParameters cardiac = heartOf(*m_bank, ctx->patient->id());
+    m_heartWatcher.setFuture(QtConcurrent::run(&m_loadPool, [ctx, cardiac]() -> HeartBuild {
+        HeartBuild b;
+        b.ctx = ctx;
+        try {
+            // The static simulator is the heart's end-diastole; it lives as long as the context.
+            b.heart = std::make_shared<const usim::BeatingHeart>(std::shared_ptr<const usim::Simulator>(ctx, ctx->simulator.get()), cardiac);
+        } catch (const std::exception& e) {
+            b.error = e.what();
+        }
+        return b;
+    }));
+}
+
+void TrainerWindow::onHeartBuilt() {
+    const HeartBuild b = m_heartWatcher.result();
+    if (m_heartPending || b.ctx != m_c.patient()) return startHeart();  // built for a patient no longer shown
+    if (!b.heart) {
+        m_ecg->setCycle(std::nullopt, QStringLiteral("This patient's heart cannot beat: %1 The image stays still.").arg(QString::fromStdString(b.error)));
+        statusBar()->showMessage(QStringLiteral("This patient's heart cannot beat (%1): the image stays still.").arg(QString::fromStdString(b.error)), 15000);
+        return;
+    }
+    m_heart = b.heart;
+    if (!m_heartBeats) return;
+    m_ecg->setCycle(m_heart->cycle());
+    m_phaseAtClock = 0;
+    m_cineClock.start();
+    m_cineTimer.start();
+}
+
+void TrainerWindow::setHeartBeats(bool on) {
+    if (m_heartBox && m_heartBox->isChecked() != on) {
+        const QSignalBlocker block(m_heartBox);
+        m_heartBox->setChecked(on);
+    }
+    if (on == m_heartBeats) return;
+    m_heartBeats = on;
+    if (!on) {
+        m_cineTimer.stop();
+        m_frozen = false;
+        m_cine.clear();
+        m_cineIndex = -1;
+        m_phase = 0;
+        m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still (\"Beating heart\" is off)"));
+        if (m_c.patient()) requestRender();  // end-diastole
+        return;
+    }
+    if (!m_heart) return startHeart();
+    m_ecg->setCycle(m_heart->cycle());
+    m_phaseAtClock = m_phase;
+    m_cineClock.start();
+    m_cineTimer.start();
+}
+
+void TrainerWindow::cineTick() {
+    if (!heartBeating() || m_frozen || replaying()) return;
+    m_phase = wrapped(m_phaseAtClock + m_cineClock.elapsed() / 1000.0 / m_heart->cycle().cycleS());
+    requestRender();
+}
+
+void TrainerWindow::keepCineFrame(const RenderedFrame& f) {
+    m_shownPhase = f.phase;
+    m_ecg->setPhase(f.phase);
+    if (!heartBeating() || m_frozen) return;
+    const qint64 now = m_cineClock.elapsed();
+    m_cine.push_back({f, now});
+    while (!m_cine.empty() && now - m_cine.front().shownMs > kCineKeepMs) m_cine.pop_front();
+}
+
+void TrainerWindow::setFrozen(bool frozen) {
+    if (frozen == m_frozen) return;
+    if (frozen && !heartBeating()) return;  // a still heart has nothing to freeze
+    m_frozen = frozen;
+    if (frozen) {
+        m_cineIndex = int(m_cine.size()) - 1;
+        statusBar()->showMessage(QStringLiteral("Frozen: ←/→ step through the last %1 frames; Space returns to live.").arg(m_cine.size()), 5000);
+        return;
+    }
+    m_cineIndex = -1;
+    m_phaseAtClock = m_phase;
+    m_cineClock.start();
+    m_cine.clear();  // the kept frames were of the probe's last position; the clock starts again
+    requestRender();
+}
+
+void TrainerWindow::stepCine(int frames) {
+    if (!m_frozen || m_cine.empty()) return;
+    m_cineIndex = std::clamp(m_cineIndex + frames, 0, int(m_cine.size()) - 1);
+    const RenderedFrame& f = m_cine[size_t(m_cineIndex)].frame;
+    m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+    m_phase = m_shownPhase = f.phase;  // a re-render while frozen (a resize) shows this phase
+    m_ecg->setPhase(f.phase);
+}
+
+bool TrainerWindow::cineKey(int key) {
+    if (key == Qt::Key_Space) {
+        setFrozen(!m_frozen);
+        return true;
+    }
+    if (!m_frozen) return false;
+    if (key == Qt::Key_Left) stepCine(-1);
+    else if (key == Qt::Key_Right) stepCine(1);
+    else return false;
+    return true;
+}
+
+} // namespace teesim::ui
