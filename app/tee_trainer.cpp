@@ -23,7 +23,9 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <functional>
 #include <optional>
+#include <set>
 #include <vector>
 
 namespace {
@@ -47,9 +49,31 @@ bool waitFor(F done, int timeoutMs) {
     return true;
 }
 
+// --bench, last: the beating heart's loop on screen with the policy's guidance running towards
+// ME 2CH (loaded by `loadPolicy`): the frames shown per second over 5 s, and the phases they showed.
+void benchCine(teesim::ui::TrainerWindow& window, const std::function<void()>& loadPolicy) {
+    constexpr double kCineSeconds = 5.0;
+    loadPolicy();
+    window.selectGoal("me_2ch");
+    if (!waitFor([&] { return window.heartBeating(); }, 60000)) {
+        std::printf("| beating heart | did not build | |\n");
+        return;
+    }
+    waitFor([] { return false; }, 500);
+    const int frames = window.framesShown();
+    std::set<double> phases;
+    QElapsedTimer clock;
+    clock.start();
+    waitFor([&] { return phases.insert(window.cardiacPhase()), clock.elapsed() >= kCineSeconds * 1000; }, 60000);
+    const double fps = (window.framesShown() - frames) / (clock.elapsed() / 1000.0);
+    std::printf("| beating heart: live %dx%d frames shown per second, guidance %s, over %.0f s (%zu phases shown) | %.1f /s | 1 |\n",
+                window.liveImage().width(), window.liveImage().height(), window.hasPolicy() ? "running" : "off (no model)",
+                kCineSeconds, phases.size(), fps);
+}
+
 // --bench: the window's responsiveness figures (median ms), printed as a Markdown table.
 int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& bank, const std::string& id, int n,
-             const QString& screenshot) {
+             const QString& screenshot, const std::function<void()>& loadPolicy) {
     using namespace teesim;
     if (!waitFor([&] { return window.patientReady() && window.framesShown() > 0; }, 120000)) {
         std::cerr << "tee-trainer --bench: the patient did not load\n";
@@ -118,6 +142,7 @@ int runBench(teesim::ui::TrainerWindow& window, const teesim::env::PatientBank& 
                 median(liveMs), n);
     if (view->available())
         std::printf("| probe move in the window -> 3D view redrawn too | %.1f ms | %d |\n", median(bothMs), n);
+    benchCine(window, loadPolicy);
     if (!screenshot.isEmpty()) window.grab().save(screenshot);
     return 0;
 }
@@ -226,7 +251,7 @@ int main(int argc, char** argv) {
                 std::cerr << "tee-trainer: --bench needs a positive number of runs\n";
                 return 2;
             }
-            return runBench(window, *bank, id, n, parser.value("screenshot"));
+            return runBench(window, *bank, id, n, parser.value("screenshot"), [&] { loadGuidancePolicy(parser, window, model); });
         }
         loadGuidancePolicy(parser, window, model);
         model.reset();  // its weights are the window's now

@@ -15,7 +15,7 @@
 namespace teesim::ui {
 
 namespace {
-constexpr int kCineFrameMs = 33;       // the loop's clock: about 30 frames per second
+constexpr int kCineFrameMs = 30;       // the loop's clock: up to 33 frames per second
 constexpr qint64 kCineKeepMs = 3000;   // frames kept for review when frozen, as a machine keeps its last seconds
 
 double wrapped(double phase) { return phase - std::floor(phase); }

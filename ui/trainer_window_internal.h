@@ -13,7 +13,7 @@ namespace teesim::ui::trainer_detail {
 inline constexpr double kSliderScale = 10.0;  // slider units per mm or degree
 
 inline constexpr const char* kProbeKeys = "Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
-                                          "R/F anteflex/retroflex · Z/C lateral flex left/right";
+                                          "R/F anteflex/retroflex · Z/C lateral flex left/right · Space freeze/live (frozen: ←/→ step)";
 
 // Reflects a state set from code in its check box / button without re-entering its handler.
 inline void setCheckedQuietly(QAbstractButton* b, bool on) {

@@ -66,6 +66,8 @@ Json uiStateOf(const TrainerWindow& w) {
     s["errors"] = w.errorText().toStdString();
     s["reached"] = w.showsCurrentState() && w.errorText().contains("goal reached");
     s["autopilot"] = w.autopilotRunning();
+    s["heart"] = {{"beating", w.heartBeating()}, {"frozen", w.frozen()}, {"phase", w.cardiacPhase()}, {"ecg_phase", w.ecgMarkerPhase()},
+                  {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}};
     s["status"] = w.statusBar()->currentMessage().toStdString();
     const auto* patient = w.findChild<const QLineEdit*>("patient");
     s["patient_text"] = patient ? patient->text().toStdString() : std::string();

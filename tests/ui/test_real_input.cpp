@@ -221,6 +221,29 @@ private Q_SLOTS:
 
     void theGuidancePanelIsWhollyShown() { checkLayout("layout-1700x800"); }
 
+    void theSpaceBarFreezesTheBeatingHeartAndTheArrowsStepThroughIt() {
+        // The loop plays once the heart is built: the phase on screen moves on by itself.
+        CHECK_STEP(waitFor([](const Json& s) { return s["heart"]["beating"].get<bool>(); }, 3 * kStepTimeoutMs), "heart-built",
+                   "the heart did not start beating");
+        const double phase = m_state["heart"]["phase"].get<double>();
+        CHECK_STEP(waitFor([&](const Json& s) { return s["heart"]["phase"].get<double>() != phase; }, kStepTimeoutMs), "heart-beats",
+                   "the cardiac phase on screen did not move");
+        screenshot("heart-beating");
+        keys({"space"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["heart"]["frozen"].get<bool>(); }, kStepTimeoutMs), "freeze",
+                   "Space did not freeze the image");
+        const int index = m_state["heart"]["cine_index"].get<int>();
+        CHECK_STEP(index >= 1, "freeze-kept", "fewer than two frames kept for review");
+        keys({"Left", "Left"});
+        CHECK_STEP(waitFor([&](const Json& s) { return s["heart"]["cine_index"].get<int>() == index - 2; }, kStepTimeoutMs), "cine-step",
+                   "Left did not step back through the kept frames");
+        CHECK_STEP(m_state["heart"]["ecg_phase"].get<double>() == m_state["heart"]["phase"].get<double>(), "cine-ecg",
+                   "the ECG marker is not at the frame's phase");
+        keys({"space"});
+        CHECK_STEP(waitFor([](const Json& s) { return !s["heart"]["frozen"].get<bool>(); }, kStepTimeoutMs), "unfreeze",
+                   "Space did not return to live");
+    }
+
     void theAutopilotReachesTheGoalOrSaysWhyNot() {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["autopilot"].is_null(); }, kStepTimeoutMs));
         click(m_state["widgets"]["autopilot"]);
