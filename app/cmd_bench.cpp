@@ -104,12 +104,20 @@ void benchCine(const std::shared_ptr<const usim::Simulator>& sim, const anatomy:
                 cardiac.heartRateBpm, 100 * cardiac.ejectionFraction, heart.keyframes(), buildS, heart.memoryBytes() / 1e6,
                 residentMb() - rssBefore);
     const double es = heart.cycle().phaseAt(heart.cycle().timing().ejectionEndS);
-    std::printf("  static (above): 128x128 %8.1f images/s, 512x512 %6.1f frames/s; each phase beside the static patient re-measured "
-                "just before it (a shared machine drifts)\n",
+    std::printf("  static (above): 128x128 %8.1f images/s, 512x512 %6.1f frames/s; each phase beside the static patient, the best "
+                "of 5 alternating rounds of each (a shared machine drifts)\n",
                 still.imagesPerSec128, still.framesPerSec512);
+    // The machine is shared: each phase and the static patient alternate over kCineRounds short
+    // rounds, and the best round of each is compared.
+    constexpr int kCineRounds = 5;
     for (double phase : {0.1, 0.2, es, 0.55, 0.8, 0.95}) {
-        const usim::SimBenchFigures s = usim::benchmarkSimulator(heart.keyframe(0), planes, seconds);
-        const usim::SimBenchFigures f = usim::benchmarkSimulator(heart.at(phase), planes, seconds);
+        usim::SimBenchFigures s, f;
+        for (int r = 0; r < kCineRounds; ++r) {
+            const usim::SimBenchFigures a = usim::benchmarkSimulator(heart.keyframe(0), planes, seconds / kCineRounds);
+            const usim::SimBenchFigures b = usim::benchmarkSimulator(heart.at(phase), planes, seconds / kCineRounds);
+            s.imagesPerSec128 = std::max(s.imagesPerSec128, a.imagesPerSec128), s.framesPerSec512 = std::max(s.framesPerSec512, a.framesPerSec512);
+            f.imagesPerSec128 = std::max(f.imagesPerSec128, b.imagesPerSec128), f.framesPerSec512 = std::max(f.framesPerSec512, b.framesPerSec512);
+        }
         std::printf("  phase %.3f (keyframe %.3f): 128x128 %7.1f images/s (static %7.1f: %3.0f %%), 512x512 %6.1f frames/s (static %6.1f: "
                     "%3.0f %%)\n",
                     phase, heart.keyframePhase(heart.keyframeAt(phase)), f.imagesPerSec128, s.imagesPerSec128,

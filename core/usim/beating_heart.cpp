@@ -3,6 +3,7 @@
 
 #include "common/error.h"
 #include "usim/embree_scene.h"
+#include "usim/tissue_anchor.h"
 
 #include <algorithm>
 #include <atomic>
@@ -135,8 +136,8 @@ void BeatingHeart::splitStillSurfaces(const anatomy::Patient& patient) {
     m_stillScene = std::make_shared<const EmbreeScene>(still, SceneQuality::Medium);
 }
 
-std::shared_ptr<const Simulator> BeatingHeart::buildKeyframe(const Simulator& ed, double phase) const {
-    const anatomy::Patient& p = ed.patient();
+std::shared_ptr<const Simulator> BeatingHeart::buildKeyframe(const Simulator& edSim, double phase) const {
+    const anatomy::Patient& p = edSim.patient();
     const anatomy::HeartMotion::Frame f = m_motion->frame(phase);
     std::vector<anatomy::TriangleMesh> meshes = p.meshes(), moving;
     for (size_t m = 0; m < meshes.size(); ++m) {
@@ -146,9 +147,16 @@ std::shared_ptr<const Simulator> BeatingHeart::buildKeyframe(const Simulator& ed
     }
     auto scene = std::make_shared<const EmbreeScene>(moving, SceneQuality::Medium, m_stillScene);
     moving.clear();
+    // The speckle rides with the tissue: over the moving region, each point's end-diastolic one.
+    const anatomy::HeartMotion::Box box = m_motion->movingBox();
+    const anatomy::LabelVolume& ed = p.labels();
+    const Vec3 lo = ed.originMm + box.lo.cast<double>().cwiseProduct(ed.spacingMm);
+    const Vec3 hi = ed.originMm + box.hi.cast<double>().cwiseProduct(ed.spacingMm);
+    auto anchor = std::make_shared<const TissueAnchor>(lo, hi, kTissueAnchorSpacingMm, [&f](const Vec3& q, const Vec3& guess) { return f.invertNear(q, guess); });
     auto atPhase = std::make_shared<const anatomy::Patient>(p.id(), m_motion->labelsAt(phase), std::move(meshes), p.oesophagus(),
                                                             p.landmarks(), p.huVoxels());
-    return std::make_shared<const Simulator>(std::move(atPhase), ed.config(), anatomy::TissueTable::defaultTable(), std::move(scene));
+    return std::make_shared<const Simulator>(std::move(atPhase), edSim.config(), anatomy::TissueTable::defaultTable(), std::move(scene),
+                                             std::move(anchor));
 }
 
 size_t BeatingHeart::memoryBytes() const {

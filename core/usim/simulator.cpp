@@ -31,7 +31,7 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
     : Simulator(patient, config, tissues, patient ? std::make_shared<const EmbreeScene>(patient->meshes(), quality) : nullptr) {}
 
 Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues,
-                     std::shared_ptr<const EmbreeScene> scene)
+                     std::shared_ptr<const EmbreeScene> scene, std::shared_ptr<const TissueAnchor> anchor)
     : m_patient(std::move(patient)), m_config(config), m_impl(std::make_unique<Impl>()) {
     if (!m_patient) throw Error("Simulator: no patient");
     m_config.validate();
@@ -64,10 +64,19 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
     im.speckle = &SpeckleField::instance();
     im.noise = &NoiseTable::instance();
     im.scene = std::move(scene);
+    im.anchor = std::move(anchor);
     if (!im.scene) throw Error("Simulator: no ray-tracing scene for patient '" + m_patient->id() + "'");
 }
 
 Simulator::~Simulator() = default;
+
+Vec3 Simulator::speckleSourceOf(const Vec3& pointMm) const {
+    if (!m_impl->anchor) return pointMm;
+    const float p[3] = {float(pointMm.x()), float(pointMm.y()), float(pointMm.z())};
+    float e[3];
+    m_impl->anchor->map(p, e);
+    return Vec3(e[0], e[1], e[2]);
+}
 
 Simulator::PolarGrid Simulator::polarGrid(int width, int height) const {
     checkImageSize(width, height);

@@ -88,7 +88,8 @@ struct SectorLayout {
 // traced about as fast).
 enum class SceneQuality { High, Medium };
 
-class EmbreeScene;  // the ray-tracing scene (private to usim)
+class EmbreeScene;   // the ray-tracing scene (private to usim)
+class TissueAnchor;  // a beating heart's phase: the end-diastolic point of its tissue (tissue_anchor.h)
 
 class Simulator {
 public:
@@ -97,8 +98,9 @@ public:
               SceneQuality quality = SceneQuality::High);
     // With a scene built for the patient's meshes elsewhere (a beating heart's phase: its
     // moving surfaces over the shared still ones).
+    // `anchor`, when given, takes each point's speckle from the end-diastolic point of its tissue.
     Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues,
-              std::shared_ptr<const EmbreeScene> scene);
+              std::shared_ptr<const EmbreeScene> scene, std::shared_ptr<const TissueAnchor> anchor = nullptr);
     ~Simulator();
     Simulator(const Simulator&) = delete;
     Simulator& operator=(const Simulator&) = delete;
@@ -117,6 +119,10 @@ public:
         int lines = 0, samples = 0, subRays = 0;
     };
     PolarGrid polarGrid(int width, int height) const;
+
+    // The point whose speckle a point shows: itself, or at a beating heart's phase the
+    // end-diastolic point of the tissue there.
+    Vec3 speckleSourceOf(const Vec3& pointMm) const;
 
     const SimulatorConfig& config() const { return m_config; }
     const anatomy::Patient& patient() const { return *m_patient; }

@@ -373,30 +373,29 @@ void Simulator::Impl::speckleAlongPiece(const WalkParams& wp, const float org[3]
     const float qa = dbToAmplitude(-kAtt * dr);
     const float mu0 = scatterMean[m] * wp.scatterAmpScale;
     const float sg = scatterSpread[m] * SpeckleField::kGaussianScale * wp.scatterAmpScale;
+    const float muCa = kCalciumScatterMean * wp.scatterAmpScale;
     const float cs = wp.invCell;
-    const float cx0 = (org[0] + r0 * dir[0]) * cs + kCellOffset;
-    const float cy0 = (org[1] + r0 * dir[1]) * cs + kCellOffset;
-    const float cz0 = (org[2] + r0 * dir[2]) * cs + kCellOffset;
-    const float sx = dir[0] * dr * cs, sy = dir[1] * dr * cs, sz = dir[2] * dr * cs;
-    if (!hu) {
-        for (int j = j0, n = 0; j < j1; ++j, ++n) {
-            // The field (4 MB) is mostly out of cache: fetch the cell a few samples ahead.
-            const int na = n + kSpecklePrefetchSamples;
-            __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
-                                                           static_cast<int>(cz0 + na * sz)));
-            const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
-                                                            static_cast<int>(cy0 + n * sy),
-                                                            static_cast<int>(cz0 + n * sz))];
-            const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
-            const float signedAmp = (cell & 0x100u) ? -amp : amp;
-            row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
-            ampA *= qa;
+    // Samples [ja, jb) from the speckle cell (cx0, cy0, cz0), one step (sx, sy, sz) per sample.
+    auto run = [&](float cx0, float cy0, float cz0, float sx, float sy, float sz, int ja, int jb) {
+        if (!hu) {
+            for (int j = ja, n = 0; j < jb; ++j, ++n) {
+                // The field (4 MB) is mostly out of cache: fetch the cell a few samples ahead.
+                const int na = n + kSpecklePrefetchSamples;
+                __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
+                                                               static_cast<int>(cz0 + na * sz)));
+                const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
+                                                                static_cast<int>(cy0 + n * sy),
+                                                                static_cast<int>(cz0 + n * sz))];
+                const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
+                const float signedAmp = (cell & 0x100u) ? -amp : amp;
+                row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
+                ampA *= qa;
+            }
+            return;
         }
-    } else {
         // With a CT: the tissue's scattering scaled by its local density; calcium
         // scatters wherever it is, brightly, and attenuates what lies behind it.
-        const float muCa = kCalciumScatterMean * wp.scatterAmpScale;
-        for (int j = j0, n = 0; j < j1; ++j, ++n) {
+        for (int j = ja, n = 0; j < jb; ++j, ++n) {
             const int na = n + kSpecklePrefetchSamples;
             __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
                                                            static_cast<int>(cz0 + na * sz)));
@@ -410,6 +409,29 @@ void Simulator::Impl::speckleAlongPiece(const WalkParams& wp, const float org[3]
             row[j] += (g < 0.0f || static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
             ampA *= qa * s.ctQ[j];
         }
+    };
+    if (!anchor) {
+        run((org[0] + r0 * dir[0]) * cs + kCellOffset, (org[1] + r0 * dir[1]) * cs + kCellOffset, (org[2] + r0 * dir[2]) * cs + kCellOffset,
+            dir[0] * dr * cs, dir[1] * dr * cs, dir[2] * dr * cs, j0, j1);
+        return;
+    }
+    // A beating heart: the cells of the tissue's end-diastolic points (TissueAnchor), taken at
+    // chunk ends a few mm apart and stepped linearly in between.
+    const int chunk = std::max(1, static_cast<int>(kAnchorChunkMm / dr));
+    auto edCell = [&](int j, float c[3]) {
+        const float r = (j + 0.5f) * dr;
+        const float p[3] = {org[0] + r * dir[0], org[1] + r * dir[1], org[2] + r * dir[2]};
+        anchor->map(p, c);
+        for (int a = 0; a < 3; ++a) c[a] = c[a] * cs + kCellOffset;
+    };
+    float ca[3], cb[3];
+    edCell(j0, ca);
+    for (int ja = j0; ja < j1; ja += chunk) {
+        const int jb = std::min(j1, ja + chunk);
+        edCell(jb, cb);
+        const float inv = 1.0f / static_cast<float>(jb - ja);
+        run(ca[0], ca[1], ca[2], (cb[0] - ca[0]) * inv, (cb[1] - ca[1]) * inv, (cb[2] - ca[2]) * inv, ja, jb);
+        std::copy(cb, cb + 3, ca);
     }
 }
 

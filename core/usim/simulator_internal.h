@@ -11,6 +11,7 @@
 #include "usim/psf_filter.h"
 #include "usim/simulator.h"
 #include "usim/speckle_field.h"
+#include "usim/tissue_anchor.h"
 
 #include <opencv2/core.hpp>
 
@@ -55,6 +56,7 @@ inline constexpr double kRefineStepMm = 8.0;       // label sampling inside long
                                                    // each lookup is a likely cache miss in a large volume
 inline constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
 inline constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
+inline constexpr float kAnchorChunkMm = 6.0f;      // a beating heart's speckle: its tissue anchor taken this often along a ray
 inline constexpr int kSpecklePrefetchSamples = 8;   // speckle cells fetched this many samples ahead of their use
 inline constexpr float kCellOffset = 65536.0f;     // keeps speckle cell coordinates positive (multiple of 128)
 // A patient's CT, where it has one: inside each tissue the scattering follows the local HU.
@@ -108,6 +110,7 @@ struct WalkParams;  // what one ray walk needs, fixed for a frame (simulator_ech
 
 struct Simulator::Impl {
     std::shared_ptr<const EmbreeScene> scene;
+    std::shared_ptr<const TissueAnchor> anchor;  // a beating heart's phase: where its speckle comes from
     const SpeckleField* speckle = nullptr;
     const NoiseTable* noise = nullptr;
 

@@ -99,6 +99,35 @@ private Q_SLOTS:
         }
     }
 
+    void theSpeckleRidesWithTheTissue() {
+        // A point of myocardium shows at end-systole the speckle it showed at end-diastole:
+        // the keyframe takes each point's speckle from the end-diastolic point of its tissue.
+        const usim::BeatingHeart& h = *m_heart;
+        const double es = h.cycle().phaseAt(h.cycle().timing().ejectionEndS);
+        const usim::Simulator& atEs = h.at(es);
+        const anatomy::HeartMotion::Frame f = h.motion().frame(es);
+        const anatomy::LabelVolume& ed = m_ed->patient().labels();
+        std::vector<double> moved, missed;
+        for (size_t i = 0; i < ed.voxels.size(); i += 7) {
+            if (ed.voxels[i] != anatomy::labels::kMyocardium) continue;
+            const int x = int(i % size_t(ed.dims.x())), y = int(i / size_t(ed.dims.x()) % size_t(ed.dims.y())),
+                      z = int(i / (size_t(ed.dims.x()) * size_t(ed.dims.y())));
+            const Vec3 p = ed.originMm + Vec3(x, y, z).cwiseProduct(ed.spacingMm);
+            const Vec3 q = f.displace(p);
+            moved.push_back((q - p).norm());
+            missed.push_back((atEs.speckleSourceOf(q) - p).norm());
+            QCOMPARE(m_ed->speckleSourceOf(q), q);  // the still heart's speckle is where it is
+        }
+        QVERIFY(moved.size() > 500);
+        std::sort(moved.begin(), moved.end());
+        std::sort(missed.begin(), missed.end());
+        const double movedMedian = moved[moved.size() / 2], missed95 = missed[missed.size() * 95 / 100];
+        qInfo("%zu myocardium points at ES: moved %.2f mm (median), speckle source off by %.2f mm (95th percentile), %.2f (median)",
+              moved.size(), movedMedian, missed95, missed[missed.size() / 2]);
+        QVERIFY(movedMedian > 3.0);
+        QVERIFY(missed95 < 0.75);  // the 3 mm grid's interpolation, under two speckle cells
+    }
+
     void phaseZeroIsTheStaticPatientAndKeyframesDoNotDependOnThreads() {
         const cv::Mat still = m_ed->renderBmode(m_me4ch, kSidePx, kSidePx, 3);
         QCOMPARE(cv::countNonZero(m_heart->at(0.0).renderBmode(m_me4ch, kSidePx, kSidePx, 3) != still), 0);
