@@ -114,8 +114,44 @@ Json writeCine(const usim::BeatingHeart& heart, const probe::ImagePlane& plane, 
     return {{"file", base + "_cine.png"}, {"frames", frames}, {"frame_ms", frameMs}};
 }
 
-} // namespace
+// The JSON's "heart": the parameters, the phase and the keyframe shown, and the loop when asked for.
+Json heartRecord(const usim::BeatingHeart& heart, const HeartOptions& o, double phase, const probe::ImagePlane& plane, int width,
+                 int height, uint64_t seed, const std::string& base) {
+    Json j = {{"parameters", o.cardiac.toJson()}, {"phase", phase}, {"keyframe_phase", heart.keyframePhase(heart.keyframeAt(phase))},
+              {"keyframes", heart.keyframes()}};
+    if (o.cine) j["cine"] = writeCine(heart, plane, width, height, seed, o.frames, base);
+    return j;
+}
 
+struct Job {
+    std::string prefix, viewId, caption;
+    probe::ProbeState state;
+};
+
+// The views (or the state) to render; none when a single view asked for is unavailable.
+std::optional<std::vector<Job>> planJobs(const Args& args, const std::vector<const views::ViewDefinition*>& wanted,
+                                         const views::ViewPlanner& planner, const std::string& patientId,
+                                         const probe::ProbeState& explicitState) {
+    std::vector<Job> jobs;
+    for (const auto* v : wanted) {
+        const views::PlannedView pv = planner.plan(*v);
+        if (!pv.available()) {
+            std::cerr << "tee-cli: " << v->name << " is unavailable for " << patientId << ": " << pv.reason << "\n";
+            if (!args.has("all-views")) return std::nullopt;
+            continue;
+        }
+        if (!pv.ok()) std::cerr << "tee-cli: note: " << v->name << " is unreachable for " << patientId << " (" << pv.reason << "); rendering the closest pose\n";
+        jobs.push_back({args.get("prefix", "") .empty() || wanted.size() > 1 ? v->id : args.get("prefix"), v->id, v->name, pv.state});
+    }
+    if (args.has("state")) {
+        const probe::ProbeState s = planner.kinematics().limits().clamp(explicitState);
+        if (!(s == explicitState)) std::cerr << "tee-cli: note: state clamped to the probe limits: " << probe::toString(s) << "\n";
+        jobs.push_back({args.get("prefix", "state"), "", "state", s});
+    }
+    return jobs;
+}
+
+} // namespace
 
 int cmdSimulate(const std::vector<std::string>& argv) {
     const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix", "phase", "frames", "heart-rate", "ef", "keyframes"}),
@@ -150,26 +186,9 @@ int cmdSimulate(const std::vector<std::string>& argv) {
     const views::ViewPlanner planner(*lp.patient);
     const auto& tissues = anatomy::TissueTable::defaultTable();
 
-    struct Job {
-        std::string prefix, viewId, caption;
-        probe::ProbeState state;
-    };
-    std::vector<Job> jobs;
-    for (const auto* v : wanted) {
-        const views::PlannedView pv = planner.plan(*v);
-        if (!pv.available()) {
-            std::cerr << "tee-cli: " << v->name << " is unavailable for " << lp.patient->id() << ": " << pv.reason << "\n";
-            if (!args.has("all-views")) return 1;
-            continue;
-        }
-        if (!pv.ok()) std::cerr << "tee-cli: note: " << v->name << " is unreachable for " << lp.patient->id() << " (" << pv.reason << "); rendering the closest pose\n";
-        jobs.push_back({args.get("prefix", "") .empty() || wanted.size() > 1 ? v->id : args.get("prefix"), v->id, v->name, pv.state});
-    }
-    if (args.has("state")) {
-        const probe::ProbeState s = planner.kinematics().limits().clamp(explicitState);
-        if (!(s == explicitState)) std::cerr << "tee-cli: note: state clamped to the probe limits: " << probe::toString(s) << "\n";
-        jobs.push_back({args.get("prefix", "state"), "", "state", s});
-    }
+    const std::optional<std::vector<Job>> planned = planJobs(args, wanted, planner, lp.patient->id(), explicitState);
+    if (!planned) return 1;
+    const std::vector<Job>& jobs = *planned;
     std::vector<cv::Mat> tiles;
     std::vector<std::string> captions;
     for (const Job& job : jobs) {
@@ -187,11 +206,7 @@ int cmdSimulate(const std::vector<std::string>& argv) {
                              {"sector_angle_deg", sim.config().sector.sectorAngleDeg}, {"depth_mm", sim.config().sector.depthMm},
                              {"seed", seed}}},
                   {"files", {{"bmode", base + "_bmode.png"}, {"labels", base + "_labels.png"}, {"overlay", base + "_overlay.png"}}}};
-        if (heart) {
-            j["heart"] = {{"parameters", heartOptions.cardiac.toJson()}, {"phase", phase},
-                          {"keyframe_phase", heart->keyframePhase(heart->keyframeAt(phase))}, {"keyframes", heart->keyframes()}};
-            if (heartOptions.cine) j["heart"]["cine"] = writeCine(*heart, pose.plane, width, height, seed, heartOptions.frames, base);
-        }
+        if (heart) j["heart"] = heartRecord(*heart, heartOptions, phase, pose.plane, width, height, seed, base);
         writeFileAtomic(base + ".json", j.dump(2) + "\n");
         std::cout << (job.viewId.empty() ? "state" : job.caption) << ": " << base << "_bmode.png, _labels.png, _overlay.png, .json" << (heartOptions.cine ? ", _cine.png" : "") << "\n";
         cv::Mat bgr;

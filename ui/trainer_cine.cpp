@@ -8,6 +8,7 @@
 
 #include <QCheckBox>
 #include <QStatusBar>
+#include <QVBoxLayout>
 #include <QtConcurrent/QtConcurrent>
 
 #include <cmath>
@@ -30,12 +31,20 @@ anatomy::CardiacParameters heartOf(const env::PatientBank& bank, const std::stri
 }
 } // namespace
 
-void TrainerWindow::buildCinePanel(QWidget* parent) {
-    m_ecg = new EcgStrip(parent);
+QWidget* TrainerWindow::buildLiveColumn(QWidget* parent) {
+    auto* column = new QWidget(parent);
+    auto* layout = new QVBoxLayout(column);
+    layout->setContentsMargins(0, 0, 0, 0);
+    layout->setSpacing(2);
+    m_live->setParent(column);
+    layout->addWidget(m_live, 1);
+    m_ecg = new EcgStrip(column);
+    layout->addWidget(m_ecg);
     m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still until the patient's beating heart is built"));
     m_cineTimer.setInterval(kCineFrameMs);
     connect(&m_cineTimer, &QTimer::timeout, this, &TrainerWindow::cineTick);
     connect(&m_heartWatcher, &QFutureWatcher<HeartBuild>::finished, this, &TrainerWindow::onHeartBuilt);
+    return column;
 }
 
 bool TrainerWindow::heartBeating() const { return m_heart && m_heartBeats; }

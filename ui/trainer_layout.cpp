@@ -60,15 +60,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     m_live->setMessage(QStringLiteral("Loading patient %1…").arg(QString::fromStdString(patientId)));
     m_goal->setMessage(QStringLiteral("No goal selected"));
     m_anatomy = new AnatomyView(images);
-    auto* liveColumn = new QWidget(images);
-    auto* liveLayout = new QVBoxLayout(liveColumn);
-    liveLayout->setContentsMargins(0, 0, 0, 0);
-    liveLayout->setSpacing(2);
-    m_live->setParent(liveColumn);
-    liveLayout->addWidget(m_live, 1);
-    buildCinePanel(liveColumn);
-    liveLayout->addWidget(m_ecg);
-    images->addWidget(liveColumn);
+    images->addWidget(buildLiveColumn(images));
     images->addWidget(m_goal);
     images->addWidget(m_anatomy);
     images->setSizes({400, 400, 560});

@@ -285,7 +285,7 @@ private:
     void requestRender();
     void onRenderFinished();
     // The beating heart's steps (trainer_cine.cpp).
-    void buildCinePanel(QWidget* parent);
+    QWidget* buildLiveColumn(QWidget* parent);  // the live image with the ECG strip under it
     void startHeart();               // after a patient shows: the keyframes built in the background
     void onHeartBuilt();
     void cineTick();                 // the loop's clock: the next phase's render

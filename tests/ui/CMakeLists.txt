@@ -1,4 +1,5 @@
 tee_test(test_trainer_window SOURCE test_trainer_window.cpp LINKS tee_ui XVFB)
+tee_test(test_trainer_cine SOURCE test_trainer_cine.cpp LINKS tee_ui XVFB)
 tee_test(test_curriculum SOURCE test_curriculum.cpp LINKS tee_ui XVFB)
 tee_test(test_monkey SOURCE test_monkey.cpp LINKS tee_ui XVFB)
 # The controller needs no display: the window's state, driven directly.

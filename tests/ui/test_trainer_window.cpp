@@ -29,8 +29,6 @@
 #include "views/view_catalogue.h"
 
 #include <QtTest/QtTest>
-
-#include <set>
 #include <QComboBox>
 #include <QLabel>
 #include <QStandardItemModel>
@@ -133,8 +131,8 @@ private Q_SLOTS:
         auto cohort = anatomy::Cohort::byName("default");
         m_bank = std::make_shared<const env::PatientBank>(cohort);
         m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
-        // The heart stays still for the tests that wait for the frames to stop; the last test
-        // makes it beat (test_real_input and test_monkey run with it beating).
+        // The heart stays still for these tests, which wait for the frames to stop
+        // (test_trainer_cine, test_real_input and test_monkey run with it beating).
         m_window->setHeartBeats(false);
         m_window->show();
         QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady(), testing::kAsyncWaitMs);
@@ -782,68 +780,6 @@ private Q_SLOTS:
             QTRY_VERIFY_WITH_TIMEOUT(live->imageRect().width() * live->imageRect().height() == shownWith, testing::kAsyncWaitMs);
         }
         m_window->resize(before);
-    }
-
-    void theHeartBeatsWithTheEcgAndFreezesForReview() {
-        auto cohort = anatomy::Cohort::byName("default");
-        const QString id = QString::fromStdString(cohort->defaultPatientId());
-        if (m_window->patientName() != id) {  // the tests before opened imported patients
-            m_window->openCohortPatient(id);
-            QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == id && m_window->showsCurrentState(), testing::kAsyncWaitMs);
-        }
-        QVERIFY(!m_window->heartBeating());
-        m_window->setHeartBeats(true);
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartBeating(), 3 * testing::kAsyncWaitMs);  // the keyframes build in the background
-        // The loop plays: with the probe still, the live image and the ECG marker move on
-        // through the cycle's phases.
-        const probe::ProbeState still = m_window->state();
-        std::set<double> phases;
-        std::set<qint64> images;
-        QTRY_VERIFY_WITH_TIMEOUT((phases.insert(m_window->cardiacPhase()), images.insert(m_window->liveImage().cacheKey()),
-                                  phases.size() >= 6 && images.size() >= 4),
-                                 3 * testing::kAsyncWaitMs);
-        QVERIFY(m_window->state() == still);
-        QCOMPARE(m_window->ecgMarkerPhase(), m_window->cardiacPhase());
-        // Space freezes the image; frozen, nothing moves.
-        QTest::keyClick(m_window.get(), Qt::Key_Space);
-        QVERIFY(m_window->frozen());
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), testing::kAsyncWaitMs);
-        const int kept = m_window->cineFrameCount();
-        QVERIFY2(kept >= 4, qPrintable(QString::number(kept)));
-        const QImage frozen = m_window->liveImage();
-        const double frozenPhase = m_window->cardiacPhase();
-        QTest::qWait(300);
-        QVERIFY(m_window->liveImage() == frozen);
-        QCOMPARE(m_window->cardiacPhase(), frozenPhase);
-        // Left steps back through the kept frames (the ECG marker with them), Right forward.
-        QCOMPARE(m_window->cineIndex(), kept - 1);
-        bool earlierDiffers = false;
-        for (int i = 1; i < kept && !earlierDiffers; ++i) {
-            QTest::keyClick(m_window.get(), Qt::Key_Left);
-            QCOMPARE(m_window->cineIndex(), kept - 1 - i);
-            QCOMPARE(m_window->ecgMarkerPhase(), m_window->cardiacPhase());
-            earlierDiffers = m_window->liveImage() != frozen;
-        }
-        QVERIFY(earlierDiffers);
-        const int at = m_window->cineIndex();
-        QTest::keyClick(m_window.get(), Qt::Key_Right);
-        QCOMPARE(m_window->cineIndex(), at + 1);
-        QVERIFY(m_window->state() == still);  // the arrows step the loop, not the probe
-        // Space returns to live: the loop plays again.
-        QTest::keyClick(m_window.get(), Qt::Key_Space);
-        QVERIFY(!m_window->frozen());
-        phases.clear();
-        QTRY_VERIFY_WITH_TIMEOUT((phases.insert(m_window->cardiacPhase()), phases.size() >= 3), 3 * testing::kAsyncWaitMs);
-        // Freezing, then moving the probe: live again at the new state.
-        QTest::keyClick(m_window.get(), Qt::Key_Space);
-        QVERIFY(m_window->frozen());
-        QTest::keyClick(m_window.get(), Qt::Key_E);
-        QVERIFY(!m_window->frozen());
-        QVERIFY(!(m_window->state() == still));
-        // Off: the still end-diastolic heart.
-        m_window->setHeartBeats(false);
-        QVERIFY(!m_window->heartBeating());
-        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState() && m_window->cardiacPhase() == 0.0, testing::kAsyncWaitMs);
     }
 };
 

@@ -1,0 +1,91 @@
+// The trainer's beating heart under Xvfb: the loop plays with the ECG strip, Space freezes it,
+// the arrows step through the kept frames, Space or a probe move returns to live, and the box
+// turns it off (test_real_input drives the same through XTest key events).
+#include "anatomy/cohort.h"
+#include "env/patient_bank.h"
+#include "probe/probe_state.h"
+#include "ui/trainer_window.h"
+#include "test_util.h"
+
+#include <QtTest/QtTest>
+
+#include <memory>
+#include <set>
+
+using namespace teesim;
+
+class TestTrainerCine : public QObject {
+    Q_OBJECT
+    std::shared_ptr<const env::PatientBank> m_bank;
+    std::unique_ptr<ui::TrainerWindow> m_window;
+
+private Q_SLOTS:
+    void initTestCase() {
+        auto cohort = anatomy::Cohort::byName("default");
+        m_bank = std::make_shared<const env::PatientBank>(cohort);
+        m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
+        m_window->setHeartBeats(false);
+        m_window->show();
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientReady() && m_window->showsCurrentState(), testing::kAsyncWaitMs);
+    }
+
+    void theHeartBeatsWithTheEcgAndFreezesForReview() {
+        // The window opens still ("Beating heart" off here); ticked, the heart is built and beats.
+        QVERIFY(!m_window->heartBeating());
+        m_window->setHeartBeats(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartBeating(), 3 * testing::kAsyncWaitMs);  // the keyframes build in the background
+        // The loop plays: with the probe still, the live image and the ECG marker move on
+        // through the cycle's phases.
+        const probe::ProbeState still = m_window->state();
+        std::set<double> phases;
+        std::set<qint64> images;
+        QTRY_VERIFY_WITH_TIMEOUT((phases.insert(m_window->cardiacPhase()), images.insert(m_window->liveImage().cacheKey()),
+                                  phases.size() >= 6 && images.size() >= 4),
+                                 3 * testing::kAsyncWaitMs);
+        QVERIFY(m_window->state() == still);
+        QCOMPARE(m_window->ecgMarkerPhase(), m_window->cardiacPhase());
+        // Space freezes the image; frozen, nothing moves.
+        QTest::keyClick(m_window.get(), Qt::Key_Space);
+        QVERIFY(m_window->frozen());
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), testing::kAsyncWaitMs);
+        const int kept = m_window->cineFrameCount();
+        QVERIFY2(kept >= 4, qPrintable(QString::number(kept)));
+        const QImage frozen = m_window->liveImage();
+        const double frozenPhase = m_window->cardiacPhase();
+        QTest::qWait(300);
+        QVERIFY(m_window->liveImage() == frozen);
+        QCOMPARE(m_window->cardiacPhase(), frozenPhase);
+        // Left steps back through the kept frames (the ECG marker with them), Right forward.
+        QCOMPARE(m_window->cineIndex(), kept - 1);
+        bool earlierDiffers = false;
+        for (int i = 1; i < kept && !earlierDiffers; ++i) {
+            QTest::keyClick(m_window.get(), Qt::Key_Left);
+            QCOMPARE(m_window->cineIndex(), kept - 1 - i);
+            QCOMPARE(m_window->ecgMarkerPhase(), m_window->cardiacPhase());
+            earlierDiffers = m_window->liveImage() != frozen;
+        }
+        QVERIFY(earlierDiffers);
+        const int at = m_window->cineIndex();
+        QTest::keyClick(m_window.get(), Qt::Key_Right);
+        QCOMPARE(m_window->cineIndex(), at + 1);
+        QVERIFY(m_window->state() == still);  // the arrows step the loop, not the probe
+        // Space returns to live: the loop plays again.
+        QTest::keyClick(m_window.get(), Qt::Key_Space);
+        QVERIFY(!m_window->frozen());
+        phases.clear();
+        QTRY_VERIFY_WITH_TIMEOUT((phases.insert(m_window->cardiacPhase()), phases.size() >= 3), 3 * testing::kAsyncWaitMs);
+        // Freezing, then moving the probe: live again at the new state.
+        QTest::keyClick(m_window.get(), Qt::Key_Space);
+        QVERIFY(m_window->frozen());
+        QTest::keyClick(m_window.get(), Qt::Key_E);
+        QVERIFY(!m_window->frozen());
+        QVERIFY(!(m_window->state() == still));
+        // Off: the still end-diastolic heart.
+        m_window->setHeartBeats(false);
+        QVERIFY(!m_window->heartBeating());
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState() && m_window->cardiacPhase() == 0.0, testing::kAsyncWaitMs);
+    }
+};
+
+QTEST_MAIN(TestTrainerCine)
+#include "test_trainer_cine.moc"
