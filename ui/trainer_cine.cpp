@@ -146,6 +146,7 @@ void TrainerWindow::setFrozen(bool frozen) {
     if (frozen && !heartBeating()) return;  // a still heart has nothing to freeze
     m_frozen = frozen;
     if (frozen) {
+        m_phase = m_shownPhase;  // renders from now on (a resize) show the frozen frame's phase
         m_cineIndex = int(m_cine.size()) - 1;
         statusBar()->showMessage(QStringLiteral("Frozen: ←/→ step through the last %1 frames; Space returns to live.").arg(m_cine.size()), 5000);
         return;

@@ -274,6 +274,11 @@ void TrainerWindow::onRenderFinished() {
     const RenderedFrame f = m_renderWatcher.result();
     // A frame of the loop at the same probe state changes neither the 3D view nor the guidance.
     const bool moved = !m_lastFrameState || !(*m_lastFrameState == f.state);
+    // Frozen, a frame of another phase (asked for before the freeze) is not shown.
+    if (m_frozen && !moved && f.phase != m_phase) {
+        if (m_renderPending) requestRender();
+        return;
+    }
     m_lastFrameState = f.state;
     m_c.frameShown(f.state, f.plane);
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
