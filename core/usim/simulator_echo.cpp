@@ -377,15 +377,17 @@ void Simulator::Impl::speckleAlongPiece(const WalkParams& wp, const float org[3]
     const float cs = wp.invCell;
     // Samples [ja, jb) from the speckle cell (cx0, cy0, cz0), one step (sx, sy, sz) per sample.
     auto run = [&](float cx0, float cy0, float cz0, float sx, float sy, float sz, int ja, int jb) {
+        // The n-th sample's cell. The field (4 MB) is mostly out of cache: the cell a few samples
+        // ahead is fetched meanwhile.
+        auto cellAt = [&](int n) -> uint32_t {
+            const int na = n + kSpecklePrefetchSamples;
+            __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
+                                                           static_cast<int>(cz0 + na * sz)));
+            return field[SpeckleField::index(static_cast<int>(cx0 + n * sx), static_cast<int>(cy0 + n * sy), static_cast<int>(cz0 + n * sz))];
+        };
         if (!hu) {
             for (int j = ja, n = 0; j < jb; ++j, ++n) {
-                // The field (4 MB) is mostly out of cache: fetch the cell a few samples ahead.
-                const int na = n + kSpecklePrefetchSamples;
-                __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
-                                                               static_cast<int>(cz0 + na * sz)));
-                const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
-                                                                static_cast<int>(cy0 + n * sy),
-                                                                static_cast<int>(cz0 + n * sz))];
+                const uint32_t cell = cellAt(n);
                 const float amp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
                 const float signedAmp = (cell & 0x100u) ? -amp : amp;
                 row[j] += (static_cast<int>(cell >> 9) < thr ? signedAmp : 0.0f) * ampA;
@@ -396,12 +398,7 @@ void Simulator::Impl::speckleAlongPiece(const WalkParams& wp, const float org[3]
         // With a CT: the tissue's scattering scaled by its local density; calcium
         // scatters wherever it is, brightly, and attenuates what lies behind it.
         for (int j = ja, n = 0; j < jb; ++j, ++n) {
-            const int na = n + kSpecklePrefetchSamples;
-            __builtin_prefetch(field + SpeckleField::index(static_cast<int>(cx0 + na * sx), static_cast<int>(cy0 + na * sy),
-                                                           static_cast<int>(cz0 + na * sz)));
-            const uint32_t cell = field[SpeckleField::index(static_cast<int>(cx0 + n * sx),
-                                                            static_cast<int>(cy0 + n * sy),
-                                                            static_cast<int>(cz0 + n * sz))];
+            const uint32_t cell = cellAt(n);
             const float g = s.ctGain[j];
             const float tissueAmp = mu0 + sg * static_cast<float>(static_cast<int8_t>(cell & 0xFFu));
             const float amp = g < 0.0f ? muCa + (tissueAmp - mu0) : tissueAmp * g;
