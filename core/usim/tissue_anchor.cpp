@@ -13,7 +13,7 @@ TissueAnchor::TissueAnchor(const Vec3& loMm, const Vec3& hiMm, double spacingMm,
     m_inv = float(1.0 / spacingMm);
     for (int a = 0; a < 3; ++a) {
         m_origin[a] = float(loMm[a]);
-        m_n[a] = int(std::ceil((hiMm[a] - loMm[a]) / spacingMm)) + 1;
+        m_n[a] = std::max(2, int(std::ceil((hiMm[a] - loMm[a]) / spacingMm)) + 1);  // a flat box still has two layers of nodes
     }
     m_ed.resize(size_t(m_n[0]) * m_n[1] * m_n[2] * 3);
     size_t i = 0;

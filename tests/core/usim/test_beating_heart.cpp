@@ -8,6 +8,7 @@
 #include "anatomy/tissue_table.h"
 #include "common/error.h"
 #include "usim/image_io.h"
+#include "usim/tissue_anchor.h"
 #include "views/view_planner.h"
 
 #include <QtTest/QtTest>
@@ -126,6 +127,18 @@ private Q_SLOTS:
               moved.size(), movedMedian, missed95, missed[missed.size() / 2]);
         QVERIFY(movedMedian > 3.0);
         QVERIFY(missed95 < 0.75);  // the 3 mm grid's interpolation, under two speckle cells
+        // A flat box (no extent along an axis) still anchors its points, and outside a point is its own.
+        const Vec3 lo(10, 20, 30);
+        const usim::TissueAnchor flat(lo, lo + Vec3(6, 0, 6), usim::kTissueAnchorSpacingMm,
+                                      [](const Vec3& q, const Vec3&) -> Vec3 { return q + Vec3(1, 0, 0); });
+        const float inside[3] = {13, 20, 33}, outside[3] = {13, 25, 33};
+        float e[3];
+        flat.map(inside, e);
+        QCOMPARE(e[0], 14.0f);
+        QCOMPARE(e[1], 20.0f);
+        flat.map(outside, e);
+        QCOMPARE(e[0], 13.0f);
+        QVERIFY_THROWS_EXCEPTION(Error, usim::TissueAnchor(lo, lo - Vec3(1, 0, 0), 3.0, [](const Vec3& q, const Vec3&) -> Vec3 { return q; }));
     }
 
     void phaseZeroIsTheStaticPatientAndKeyframesDoNotDependOnThreads() {
