@@ -21,6 +21,8 @@ constexpr qint64 kCineKeepMs = 3000;   // frames kept for review when frozen, as
 
 double wrapped(double phase) { return phase - std::floor(phase); }
 
+const QString kStillHeartText = QStringLiteral("ECG: the heart is still (\"Beating heart\" is off)");
+
 // A cohort patient's own heart; an imported one's the defaults.
 anatomy::CardiacParameters heartOf(const env::PatientBank& bank, const std::string& id) {
     try {
@@ -63,7 +65,7 @@ void TrainerWindow::startHeart() {
     m_ecg->setPhase(0);
     const env::PatientContextPtr ctx = m_c.patient();
     if (!ctx || !m_heartBeats) {
-        m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still (\"Beating heart\" is off)"));
+        m_ecg->setCycle(std::nullopt, kStillHeartText);
         return;
     }
     if (m_heartWatcher.isRunning()) {  // another patient's: this one follows it
@@ -95,9 +97,12 @@ void TrainerWindow::onHeartBuilt() {
         return;
     }
     m_heart = b.heart;
-    if (!m_heartBeats) return;
+    if (m_heartBeats) playLoop();
+}
+
+void TrainerWindow::playLoop() {
     m_ecg->setCycle(m_heart->cycle());
-    m_phaseAtClock = 0;
+    m_phaseAtClock = m_phase;
     m_cineClock.start();
     m_cineTimer.start();
 }
@@ -115,15 +120,12 @@ void TrainerWindow::setHeartBeats(bool on) {
         m_cine.clear();
         m_cineIndex = -1;
         m_phase = 0;
-        m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still (\"Beating heart\" is off)"));
+        m_ecg->setCycle(std::nullopt, kStillHeartText);
         if (m_c.patient()) requestRender();  // end-diastole
         return;
     }
     if (!m_heart) return startHeart();
-    m_ecg->setCycle(m_heart->cycle());
-    m_phaseAtClock = m_phase;
-    m_cineClock.start();
-    m_cineTimer.start();
+    playLoop();
 }
 
 void TrainerWindow::cineTick() {

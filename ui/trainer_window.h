@@ -288,6 +288,7 @@ private:
     QWidget* buildLiveColumn(QWidget* parent);  // the live image with the ECG strip under it
     void startHeart();               // after a patient shows: the keyframes built in the background
     void onHeartBuilt();
+    void playLoop();                 // the loop's clock and the ECG, from the phase now shown
     void cineTick();                 // the loop's clock: the next phase's render
     void keepCineFrame(const RenderedFrame& f);
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
