@@ -100,6 +100,10 @@ const char* const kEvalUsageTemplate =
     "@cross-steps\n"
     "@goal-file\n"
     "  --episode-length N  steps per episode [the model's training episode length, else 50]\n"
+    "  --cardiac-phase MODE the heart's phase in the images: still (the static patient), episode or\n"
+    "                      step (random phases, drawn per episode or per step; the goal's its own),\n"
+    "                      or one phase for all: ed, es or a number in [0, 1) [still]\n"
+    "  --heart-keyframes N keyframes of each patient's beating heart [8]\n"
     "@threads\n"
     "@seed\n";
 
@@ -296,7 +300,8 @@ void addBaselineRows(const app::Args& args, EvalModels& models, std::vector<eval
 } // namespace
 
 int cmdEval(const std::vector<std::string>& argv) {
-    std::set<std::string> options = {"model", "baselines", "episode-length", "out", "cross-views", "guidance"};
+    std::set<std::string> options = {"model",         "baselines",       "episode-length", "cardiac-phase",
+                                     "heart-keyframes", "out", "cross-views",    "guidance"};
     addFlagNames(eval::EvalConfig::fields(), options);
     const app::Args args(argv, options, {"help", "search", "resume", "as-trainer", "expert"});
     if (args.has("help")) {
@@ -314,8 +319,8 @@ int cmdEval(const std::vector<std::string>& argv) {
     const std::vector<eval::GuidanceMode> guidances = guidanceModesOf(args);
     if (args.has("model")) addModelRows(args, models, guidances, policies);
     if (args.has("baselines")) addBaselineRows(args, models, policies);
-    // The environment's --episode-length (of its flags the one eval takes), over the models' own
-    // episode length; its usage line is written out (its default is the model's).
+    // The environment's --episode-length, --cardiac-phase and --heart-keyframes (of its flags the
+    // ones eval takes), over the models' own; their usage lines are written out.
     applyFlags(args, env::EnvConfig::fields(), c.env);
     if (args.has("expert")) policies.push_back(eval::expertPolicy(c.env.actionScale));
     policies.push_back(eval::stayStillPolicy());

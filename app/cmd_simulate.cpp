@@ -61,7 +61,14 @@ const char* const kSimulateUsage =
     "  --frames N          frames of the loop, 2..240 [30 per second of the cycle]\n"
     "  --heart-rate BPM    40..150 [the patient's]\n"
     "  --ef PERCENT        the LV's ejection fraction, 10..80 [the patient's]\n"
-    "  --keyframes K       phases the heart is built at, 2..32 (a phase shows its nearest) [8]\n";
+    "  --keyframes K       phases the heart is built at, 2..32 (a phase shows its nearest) [8]\n"
+    "the machine's knobs (recorded in <prefix>.json with the frame rate they give):\n"
+    "  --depth MM          imaging depth, 40..200 [140]\n"
+    "  --sector-width DEG  the sector's opening, 30..90; the frame rate falls as it widens [90]\n"
+    "  --frequency MHZ     transmit frequency 3.5, 5 or 7: finer resolution, less penetration as it rises [5]\n"
+    "  --gain DB           overall gain, -30..30 [0]\n"
+    "  --dynamic-range DB  log compression's range, 30..90 (lower: more contrast) [55]\n"
+    "  --tgc LIST          the 8 TGC pots, near field to far: comma-separated dB, each -20..20 [0,...]\n";
 
 namespace {
 
@@ -94,14 +101,39 @@ HeartOptions parseHeartOptions(const Args& args, const anatomy::CardiacParameter
     return h;
 }
 
+// The simulator's config with the knobs the user turned.
+usim::SimulatorConfig imagingOf(const Args& args) {
+    usim::SimulatorConfig c;
+    c.sector.depthMm = args.getDouble("depth", c.sector.depthMm);
+    c.sector.sectorAngleDeg = args.getDouble("sector-width", c.sector.sectorAngleDeg);
+    c.sector.frequencyMhz = args.getDouble("frequency", c.sector.frequencyMhz);
+    c.echo.gainDb = args.getDouble("gain", c.echo.gainDb);
+    c.echo.dynamicRangeDb = args.getDouble("dynamic-range", c.echo.dynamicRangeDb);
+    if (args.has("tgc")) {
+        const std::vector<std::string> pots = args.getList("tgc");
+        if (pots.size() != c.echo.tgcBandsDb.size()) throw UsageError("--tgc: give " + std::to_string(usim::kTgcBands) + " comma-separated gains in dB");
+        for (size_t b = 0; b < pots.size(); ++b) {
+            char* end = nullptr;
+            c.echo.tgcBandsDb[b] = std::strtod(pots[b].c_str(), &end);
+            if (end == pots[b].c_str() || *end != '\0' || !(std::abs(c.echo.tgcBandsDb[b]) <= usim::kMaxTgcBandDb))
+                throw UsageError("--tgc: pot " + std::to_string(b + 1) + " is '" + pots[b] + "': give a gain in -20..20 dB");
+        }
+    }
+    try {
+        usim::knobs::check(c, "simulate");
+    } catch (const Error& e) {
+        throw UsageError(e.what());
+    }
+    return c;
+}
+
 double parsePhase(const std::string& text, const anatomy::CardiacCycle& cycle) {
-    if (text.empty() || text == "ed") return 0.0;
-    if (text == "es") return cycle.phaseAt(cycle.timing().ejectionEndS);
-    char* end = nullptr;
-    const double p = std::strtod(text.c_str(), &end);
-    if (end == text.c_str() || *end != '\0' || !(p >= 0 && p < 1))
-        throw UsageError("--phase '" + text + "': give a number in [0, 1) or 'ed' / 'es'");
-    return p;
+    if (text.empty()) return 0.0;
+    try {
+        return cycle.phaseOfText(text);
+    } catch (const Error& e) {
+        throw UsageError(std::string("--phase: ") + e.what());
+    }
 }
 
 // One cycle of B-mode frames at the plane, written as <base>_cine.png; its record for the JSON.
@@ -154,7 +186,8 @@ std::optional<std::vector<Job>> planJobs(const Args& args, const std::vector<con
 } // namespace
 
 int cmdSimulate(const std::vector<std::string>& argv) {
-    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix", "phase", "frames", "heart-rate", "ef", "keyframes"}),
+    const app::Args args(argv, withPatientOptionNames({"view", "state", "size", "seed", "out", "prefix", "phase", "frames", "heart-rate", "ef", "keyframes",
+                                                   "depth", "sector-width", "frequency", "gain", "dynamic-range", "tgc"}),
                      {"all-views", "help", "cine"});
     if (args.has("help")) {
         std::cout << withPatientOptions(kSimulateUsage);
@@ -177,8 +210,9 @@ int cmdSimulate(const std::vector<std::string>& argv) {
     const LoadedPatient lp = loadPatient(args);
     const HeartOptions heartOptions = parseHeartOptions(args, lp.cardiac);
     const double phase = parsePhase(heartOptions.phaseText, anatomy::CardiacCycle(heartOptions.cardiac));
+    const usim::SimulatorConfig imaging = imagingOf(args);
     fs::create_directories(outDir);
-    const auto staticSim = std::make_shared<const usim::Simulator>(lp.patient);
+    const auto staticSim = std::make_shared<const usim::Simulator>(lp.patient, imaging);
     // The heart's keyframes (about 2.5 s) only when a phase or a loop is asked for.
     const std::unique_ptr<const usim::BeatingHeart> heart =
         heartOptions.beating ? std::make_unique<const usim::BeatingHeart>(staticSim, heartOptions.cardiac, heartOptions.keyframes) : nullptr;
@@ -204,7 +238,7 @@ int cmdSimulate(const std::vector<std::string>& argv) {
                   {"plane", planeJson(pose.plane)}, {"pressed_on_wall", pose.pressedOnWall},
                   {"image", {{"width", width}, {"height", height}, {"mm_per_pixel", layout.mmPerPixel},
                              {"sector_angle_deg", sim.config().sector.sectorAngleDeg}, {"depth_mm", sim.config().sector.depthMm},
-                             {"seed", seed}}},
+                             {"seed", seed}, {"imaging", usim::knobs::record(imaging)}}},
                   {"files", {{"bmode", base + "_bmode.png"}, {"labels", base + "_labels.png"}, {"overlay", base + "_overlay.png"}}}};
         if (heart) j["heart"] = heartRecord(*heart, heartOptions, phase, pose.plane, width, height, seed, base);
         writeFileAtomic(base + ".json", j.dump(2) + "\n");

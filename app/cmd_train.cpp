@@ -59,7 +59,7 @@ const char* const kTrainUsageHead =
 // rl/agent_config.h) with their help and defaults; --preset and --init are the command's own.
 const char* const kTrainOptionOrder[] = {"preset", "view", "cohort", "start-views", "split", "patients", "patient-window", "rotate-every",
                                           "steps", "envs", "threads", "batch", "gamma", "episode-length", "cross-goals", "random-goals",
-                                          "random-starts", "template-goals", "horizon-factor", "extra-start-views", "extra-start-share", "extra-start-ramp", "twin-goals",
+                                          "random-starts", "template-goals", "horizon-factor", "cardiac-phase", "heart-keyframes", "extra-start-views", "extra-start-share", "extra-start-ramp", "twin-goals",
                                           "imitation-weight", "critic-actor-weight", "critic-actor-from", "imitation-until", "expert-share",
                                           "expert-share-until",
                                           "updates-per-step", "learning-starts", "replay", "log-every", "checkpoint-every", "device", "seed",

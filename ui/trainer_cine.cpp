@@ -80,7 +80,7 @@ void TrainerWindow::startHeart() {
         b.ctx = ctx;
         try {
             // The static simulator is the heart's end-diastole; it lives as long as the context.
-            b.heart = std::make_shared<const usim::BeatingHeart>(std::shared_ptr<const usim::Simulator>(ctx, ctx->simulator.get()), cardiac);
+            b.heart = std::make_shared<const usim::BeatingHeart>(ctx->simulator, cardiac);
         } catch (const std::exception& e) {
             b.error = e.what();
         }

@@ -1,9 +1,11 @@
 #include "anatomy/cardiac_cycle.h"
 
+#include "common/error.h"
 #include "common/rng.h"
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 namespace teesim::anatomy {
 
@@ -94,6 +96,16 @@ CardiacCycle::CardiacCycle(const CardiacParameters& p) : m_p(p), m_t(cardiacTimi
 
 double CardiacCycle::phaseAt(double seconds) const { return frac(seconds / m_t.cycleS); }
 double CardiacCycle::secondsOf(double phase) const { return frac(phase) * m_t.cycleS; }
+
+double CardiacCycle::phaseOfText(const std::string& text) const {
+    if (text == "ed") return 0.0;
+    if (text == "es") return phaseAt(m_t.ejectionEndS);
+    char* end = nullptr;
+    const double p = std::strtod(text.c_str(), &end);
+    if (text.empty() || end == text.c_str() || *end != '\0' || !(p >= 0 && p < 1))
+        throw Error("cardiac phase '" + text + "': give a number in [0, 1) or 'ed' / 'es'");
+    return p;
+}
 
 CardiacStage CardiacCycle::stage(double phase) const {
     const double t = secondsOf(phase);

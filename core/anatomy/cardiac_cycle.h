@@ -15,6 +15,8 @@
 
 #include <cstdint>
 
+#include <string>
+
 namespace teesim::anatomy {
 
 enum class CardiacStage { IsovolumicContraction, Ejection, IsovolumicRelaxation, RapidFilling, Diastasis, AtrialContraction };
@@ -72,6 +74,9 @@ public:
     double phaseAt(double seconds) const;
     double secondsOf(double phase) const;
     CardiacStage stage(double phase) const;
+    // A phase as a user writes it: "ed" (0), "es" (the end of ejection) or a number in [0, 1).
+    // Throws teesim::Error naming the text otherwise.
+    double phaseOfText(const std::string& text) const;
 
     // Volumes over their end-diastolic values (1 at φ = 0). The LV falls to 1 − EF at
     // end-systole and stays through isovolumic relaxation; the RV ejects rvStrokeRatio times the

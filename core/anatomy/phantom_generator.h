@@ -23,7 +23,9 @@ struct PhantomConfig {
 //  2: the oesophagus directly behind the LA, the heart's long axis pointing away from the
 //     mid-oesophageal probe, stomach, liver, diaphragm, aortic arch and venae cavae placed
 //     for the 22-view library.
-inline constexpr int kAnatomyVersion = 2;
+//  3: the heart beats (anatomy::HeartMotion over the cardiac cycle); version 2's anatomy is
+//     its end-diastole, and a still patient's images are version 2's.
+inline constexpr int kAnatomyVersion = 3;
 
 // The sampled anatomical parameters of one phantom (for tests and the model card).
 struct PhantomParameters {

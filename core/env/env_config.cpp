@@ -3,6 +3,7 @@
 
 #include "env/navigation_env.h"
 
+#include "anatomy/cardiac_cycle.h"
 #include "common/error.h"
 
 #include <cstdio>
@@ -57,6 +58,14 @@ const settings::Table<EnvConfig>& EnvConfig::fields() {
          "episodes last this many times the expert's moves to the goal, at least\n"
          "--episode-length (0: every episode --episode-length steps)",
          "horizon-factor", "X", nullptr, false, /*omitWhenDefault=*/true},
+        {"cardiac_phase", &E::cardiacPhase, any(), "",
+         "the heart's phase in the images: still (the static patient), episode (a\n"
+         "random phase per episode, the goal's its own), step (a random phase per\n"
+         "step), or one phase for all: ed, es or a number in [0, 1)",
+         "cardiac-phase", "MODE", nullptr, false, /*omitWhenDefault=*/true},
+        {"heart_keyframes", &E::heartKeyframes, between(usim::kMinHeartKeyframes, usim::kMaxHeartKeyframes), "",
+         "keyframes of each patient's beating heart (--cardiac-phase but still)", "heart-keyframes", "N", nullptr, false,
+         /*omitWhenDefault=*/true},
         {"success_position_mm", &E::successPositionMm, above(0), "mm", "a goal is reached within this distance"},
         {"success_angle_deg", &E::successAngleDeg, above(0), "deg", "and within this angle"},
         {"goal_at_view", &E::goalAtView, settings::any(), "", "the goal is the start view's own pose (per-view baselines)"},
@@ -81,6 +90,13 @@ void EnvConfig::validate(const std::string& context) const {
     if (templateGoalShare > 0 && allStartViews().size() < 2) bad("field 'template_goal_share' needs two start views or more");
     if (crossViewGoalShare > 0 && allStartViews().size() < 2) bad("field 'cross_view_goal_share' needs two start views or more");
     if (extraStartShare > 0 && extraStartViews.empty()) bad("field 'extra_start_share' needs extra_start_views");
+    if (cardiacPhase != "still" && cardiacPhase != "episode" && cardiacPhase != "step") {
+        try {
+            anatomy::CardiacCycle().phaseOfText(cardiacPhase);
+        } catch (const Error&) {
+            bad("field 'cardiac_phase' is '" + cardiacPhase + "': give still, episode, step, ed, es or a number in [0, 1)");
+        }
+    }
     std::set<std::string> seen(startViews.begin(), startViews.end());
     for (const auto& v : extraStartViews)
         if (!seen.insert(v).second) bad("field 'extra_start_views' names '" + v + "' twice or as a start view too");

@@ -20,6 +20,9 @@ constexpr int kMaxGoalDraws = 32;
 // Twin images get their own speckle stream (the observation's seed with these bits flipped),
 // so that turning them on leaves the episode's random stream and observations as they were.
 constexpr uint64_t kTwinNoiseSalt = 0x7457696e496d6731ull;
+// Random cardiac phases come from their own stream (the episode's goal seed with these bits
+// flipped), so that a beating heart leaves the episodes' poses as a still one draws them.
+constexpr uint64_t kPhaseSalt = 0x4865617274426561ull;
 
 } // namespace
 
@@ -155,10 +158,11 @@ void NavigationEnv::templateGoal(EpisodeSpec& spec, const PatientContext& ctx) {
     const std::string& view = views[m_rng.below(views.size())];
     spec.goal = ctx.viewStates.at(view);
     spec.goalImagePatient = other;
+    if (m_config.heartBeats()) spec.goalPhase = setOrRandomPhase(*twin, m_rng);
     if (!m_render) return;
     const int side = m_config.observationSize;
     spec.goalImageOverride =
-        twin->simulator->renderBmode(twin->kinematics->forward(twin->viewStates.at(view)).plane, side, side, noiseSeed);
+        twin->simulatorAt(spec.goalPhase).renderBmode(twin->kinematics->forward(twin->viewStates.at(view)).plane, side, side, noiseSeed);
 }
 
 void NavigationEnv::setEpisodeLength(int steps) {
@@ -183,20 +187,40 @@ StepResult NavigationEnv::reset(const EpisodeSpec& spec) {
     }
     m_episodeLength = m_neededLength;
     const uint64_t goalSeed = m_rng.nextU64();
+    m_phaseRng = Rng(goalSeed ^ kPhaseSalt);
+    pickPhases(spec);
     if (m_config.twinImages) pickTwin(goalSeed);
-    const Observation goal = observe(m_episode.goal, goalSeed, false);
+    const Observation goal = observe(m_episode.goal, goalSeed, m_goalPhase, false);
     m_goalImage = spec.goalImageOverride.empty() ? goal.image : spec.goalImageOverride;
     m_goalPlane = goal.plane;
     TEE_CHECK(!m_render || (m_goalImage.rows == m_config.observationSize && m_goalImage.cols == m_config.observationSize));
     m_state = m_episode.start;
-    return result(observe(m_state, m_rng.nextU64()));
+    return result(observe(m_state, m_rng.nextU64(), m_phase));
+}
+
+void NavigationEnv::pickPhases(const EpisodeSpec& spec) {
+    m_phase = m_goalPhase = -1;
+    if (m_config.heartBeats()) {
+        m_phase = spec.phase >= 0 ? spec.phase : setOrRandomPhase(*m_ctx, m_phaseRng);
+        m_goalPhase = spec.goalPhase >= 0 ? spec.goalPhase : setOrRandomPhase(*m_ctx, m_phaseRng);
+    }
+    m_episode.phase = m_phase;
+    m_episode.goalPhase = m_goalPhase;
+}
+
+double NavigationEnv::setOrRandomPhase(const PatientContext& ctx, Rng& rng) const {
+    const std::string& mode = m_config.cardiacPhase;
+    if (!ctx.heart) throw Error("NavigationEnv: cardiac phase '" + mode + "' needs patients whose hearts beat (a bank with heart keyframes)");
+    if (mode == "episode" || mode == "step") return rng.uniform();
+    return ctx.heart->cycle().phaseOfText(mode);
 }
 
 StepResult NavigationEnv::step(const probe::DofVector& action) {
     TEE_CHECK(m_ctx != nullptr);
     m_state = probe::applyAction(m_state, action, m_config.actionScale, m_ctx->limits);
     ++m_step;
-    return result(observe(m_state, m_rng.nextU64()));
+    if (m_config.cardiacPhase == "step") m_phase = m_phaseRng.uniform();
+    return result(observe(m_state, m_rng.nextU64(), m_phase));
 }
 
 void NavigationEnv::pickTwin(uint64_t episodeSeed) {
@@ -236,16 +260,16 @@ probe::ProbeState NavigationEnv::twinState(const probe::ProbeState& s) const {
     return m_twinCtx->limits.clamp(x);
 }
 
-Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin) const {
+Observation NavigationEnv::observe(const probe::ProbeState& s, uint64_t noiseSeed, double phase, bool withTwin) const {
     Observation o;
     o.state = s;
     o.plane = m_ctx->kinematics->forward(s).plane;
     if (!m_render) return o;
     const int side = m_config.observationSize;
-    o.image = m_ctx->simulator->renderBmode(o.plane, side, side, noiseSeed);
+    o.image = m_ctx->simulatorAt(phase).renderBmode(o.plane, side, side, noiseSeed);
     if (withTwin && m_config.twinImages) {
         o.twinPlane = m_twinCtx->kinematics->forward(twinState(s)).plane;
-        o.twin = m_twinCtx->simulator->renderBmode(o.twinPlane, side, side, noiseSeed ^ kTwinNoiseSalt);
+        o.twin = m_twinCtx->simulatorAt(phase).renderBmode(o.twinPlane, side, side, noiseSeed ^ kTwinNoiseSalt);
     }
     return o;
 }

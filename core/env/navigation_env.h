@@ -84,6 +84,15 @@ struct EnvConfig {
     // goal)) steps (NavigationEnv::neededLength; a trainer may lengthen it further to keep its
     // environments in step), and every start view is a reachable goal. 0: episodeLength steps.
     double horizonFactor = 0.0;
+    // The heart's phase in the images (anatomy version 3): "still" (the static end-diastolic
+    // patient, as before the heart beat), "episode" (a random phase per episode, the goal image
+    // at a phase of its own), "step" (a random phase at every step, the goal's per episode), or
+    // one phase for every image: "ed", "es" or a number in [0, 1) (evaluation at a set phase).
+    // Random phases are uniform in time. Other than "still", the bank's patients beat
+    // (PatientBank's heartKeyframes: heartKeyframes here).
+    std::string cardiacPhase = "still";
+    int heartKeyframes = usim::kDefaultHeartKeyframes;
+    bool heartBeats() const { return cardiacPhase != "still"; }
     double successPositionMm = probe::kReachedPositionMm;  // "reached" thresholds, reported in StepResult
     double successAngleDeg = probe::kReachedAngleDeg;
     // The table's ranges and the rules between fields; errors name `context` and the JSON key (a
@@ -123,6 +132,9 @@ struct EpisodeSpec {
     // the view as seen in another patient); errors are still measured against `goal`.
     cv::Mat goalImageOverride;
     std::string goalImagePatient;  // whose image the override is (a Template goal's patient), or ""
+    // The cardiac phases of the observations (in "step" mode the first's) and of the goal image;
+    // negative: the env's EnvConfig::cardiacPhase decides (reset draws random ones).
+    double phase = -1, goalPhase = -1;
 };
 
 class NavigationEnv {
@@ -144,6 +156,8 @@ public:
     int neededLength() const { return m_neededLength; }
     void setEpisodeLength(int steps);
     const cv::Mat& goalImage() const { return m_goalImage; }
+    // The cardiac phase of the current observation (-1 for a still heart).
+    double phase() const { return m_phase; }
     const probe::ImagePlane& goalPlane() const { return m_goalPlane; }
     const EnvConfig& config() const { return m_config; }
     const PatientContext& context() const { return *m_ctx; }
@@ -177,7 +191,11 @@ private:
     bool withinReach(const probe::ProbeState& from, const probe::ProbeState& to) const;
     void pickTwin(uint64_t episodeSeed);
     probe::ProbeState twinState(const probe::ProbeState& s) const;
-    Observation observe(const probe::ProbeState& s, uint64_t noiseSeed, bool withTwin = true) const;
+    Observation observe(const probe::ProbeState& s, uint64_t noiseSeed, double phase, bool withTwin = true) const;
+    // The episode's phases: the spec's, else drawn or set by EnvConfig::cardiacPhase (-1: still).
+    void pickPhases(const EpisodeSpec& spec);
+    // A phase for an image of `ctx`: EnvConfig::cardiacPhase's set phase, or a random one from `rng`.
+    double setOrRandomPhase(const PatientContext& ctx, Rng& rng) const;
     StepResult result(Observation obs) const;
 
     std::shared_ptr<const PatientBank> m_bank;
@@ -195,6 +213,8 @@ private:
     int m_episodeLength = 0, m_neededLength = 0;
     uint64_t m_frame = 0;
     bool m_render = true;
+    double m_phase = -1, m_goalPhase = -1;
+    Rng m_phaseRng{0};  // the episode's random phases
 };
 
 } // namespace teesim::env

@@ -104,6 +104,8 @@ NamedPolicy expertPolicy(const probe::ActionScale& step) {
 
 namespace {
 
+constexpr uint64_t kPhaseSeedSalt = 0x50686173655365edull;  // the episodes' random cardiac phases
+
 // One episode of the list, identical for every policy.
 struct Job {
     std::string goalType, view, patient;
@@ -238,6 +240,18 @@ void addCustomJobs(const EvalConfig& config, const std::shared_ptr<const env::Pa
                     " cohort's patients to evaluate (image-only goals have no ground truth)");
 }
 
+// Random cardiac phases (EnvConfig::cardiacPhase "episode" or "step"): each episode's observation
+// and goal phases, drawn in list order from their own stream (the episodes' poses stay as a
+// still heart's). A set phase is the environment's to resolve per patient (end-systole's varies).
+void drawPhases(const env::EnvConfig& env, uint64_t seed, std::vector<Job>& jobs) {
+    if (env.cardiacPhase != "episode" && env.cardiacPhase != "step") return;
+    Rng rng(seed ^ kPhaseSeedSalt);
+    for (Job& j : jobs) {
+        j.spec.phase = rng.uniform();
+        j.spec.goalPhase = rng.uniform();
+    }
+}
+
 // The evaluation's identity in a journal: everything that decides its episodes and their
 // outcomes, with a digest of the episode list itself (patients, goals, start and goal poses).
 Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& policies, const std::vector<Job>& jobs, const Json& caller) {
@@ -248,6 +262,8 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
         for (const std::string* s : {&j.goalType, &j.view, &j.patient, &j.spec.startView}) digest.add(*s);
         digest.add(&j.run, sizeof j.run);
         for (const auto& pose : {j.spec.start.toArray(), j.spec.goal.toArray()}) digest.add(pose.data(), sizeof(double) * pose.size());
+        if (j.spec.phase >= 0 || j.spec.goalPhase >= 0)  // a beating heart's episodes (still ones digest as before)
+            for (const double* p : {&j.spec.phase, &j.spec.goalPhase}) digest.add(p, sizeof *p);
     }
     const env::EnvConfig& e = c.env;
     Json id = Json::object();
@@ -260,6 +276,7 @@ Json journalIdentity(const EvalConfig& c, const std::vector<NamedPolicy>& polici
             {"simulator", c.sim.toJson()}, {"anatomy_version", anatomy::kAnatomyVersion}, {"policies", names},
             {"episodes", jobs.size()},
             {"episode_digest", digest.hex()}, {"caller", caller}});
+    if (e.heartBeats()) id["env"].update(Json{{"cardiac_phase", e.cardiacPhase}, {"heart_keyframes", e.heartKeyframes}});
     // Which policies read their meter (only when one does: journals from before meters resume).
     if (std::any_of(policies.begin(), policies.end(), [](const NamedPolicy& p) { return bool(p.meter); })) {
         std::vector<bool> meters;
@@ -565,7 +582,8 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     std::vector<std::string> ids = cohort->splitIds(anatomy::parseSplit(config.split), config.maxPatients);
     if (ids.empty()) throw Error("no patients in split '" + config.split + "' of cohort '" + config.cohort + "'");
 
-    auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8);
+    auto bank = std::make_shared<const env::PatientBank>(cohort, config.sim, 8, std::vector<std::string>{},
+                                                         config.env.heartBeats() ? config.env.heartKeyframes : 0);
     const std::map<std::string, cv::Mat> templateImages = renderTemplateImages(config, *cohort, bank, ids);
 
     // The episode list: identical for every policy. Custom goals are on their own patients:
@@ -580,6 +598,7 @@ EvalResult evaluate(const EvalConfig& config, const std::vector<NamedPolicy>& po
     if (splitGoals) addSplitJobs(config, bank, ids, templateImages, rng, jobs);
     EvalResult result;
     if (customGoals) addCustomJobs(config, bank, goals, rng, jobs, result.skippedGoals);
+    drawPhases(config.env, config.seed, jobs);
 
     // A goal type none of the patients can pose (their views missing) is a wrong request.
     for (const auto& type : config.goalTypes)

@@ -359,7 +359,7 @@ void Trainer::Session::buildPatientsAndEnvironments() {
     rotation = std::make_unique<env::PatientRotation>(ids, C.patientWindow, C.seed ^ 0x5107A7E5ull);
     if (!rotation->rotates()) rotation.reset();
     const size_t capacity = rotation ? size_t(rotation->window()) + 2 : std::clamp<size_t>(ids.size(), size_t(C.numEnvs) * 2, 64);
-    bank = std::make_shared<const env::PatientBank>(cohort, C.sim, capacity, planned);
+    bank = std::make_shared<const env::PatientBank>(cohort, C.sim, capacity, planned, C.env.heartBeats() ? C.env.heartKeyframes : 0);
     env::EnvConfig envConfig = C.env;
     envConfig.twinImages = C.crl.twinGoalShare > 0;  // cross-patient goals need every step's twin image
     venv = std::make_unique<env::VectorEnv>(bank, rotation ? rotation->active(0) : ids, envConfig, C.numEnvs,

@@ -31,7 +31,7 @@ BeatingHeart::BeatingHeart(std::shared_ptr<const Simulator> ed, const anatomy::C
         throw Error("heart keyframes " + std::to_string(keyframes) + ": must be in [" + std::to_string(kMinHeartKeyframes) + ", " +
                     std::to_string(kMaxHeartKeyframes) + "]");
     const anatomy::Patient& patient = ed->patient();
-    m_motion = std::make_unique<anatomy::HeartMotion>(patient, parameters);  // throws the refusal's reason
+    m_motion = std::make_shared<const anatomy::HeartMotion>(patient, parameters);  // throws the refusal's reason
     measureMotion(patient);
     const std::vector<double> phases = placeKeyframes(keyframes);
     m_keyframes.resize(phases.size());
@@ -57,6 +57,17 @@ BeatingHeart::BeatingHeart(std::shared_ptr<const Simulator> ed, const anatomy::C
     work();
     for (auto& t : pool) t.join();
     if (failure) std::rethrow_exception(failure);
+    m_movingTriangles.clear();
+}
+
+std::shared_ptr<const BeatingHeart> BeatingHeart::withConfig(const SimulatorConfig& config) const {
+    std::shared_ptr<BeatingHeart> h(new BeatingHeart());
+    h->m_motion = m_motion;
+    h->m_motionTable = m_motionTable;
+    h->m_stillScene = m_stillScene;
+    h->m_keyframes = m_keyframes;
+    for (Keyframe& k : h->m_keyframes) k.simulator = k.simulator->withConfig(config);
+    return h;
 }
 
 BeatingHeart::~BeatingHeart() = default;

@@ -50,7 +50,12 @@ public:
     // The keyframes' own data besides the end-diastolic patient's (label maps, meshes), bytes.
     size_t memoryBytes() const;
 
+    // The same heart imaged with other settings (Simulator::withConfig for every keyframe):
+    // nothing is rebuilt. Throws teesim::Error for a config out of range.
+    std::shared_ptr<const BeatingHeart> withConfig(const SimulatorConfig& config) const;
+
 private:
+    BeatingHeart() = default;
     struct Keyframe {
         double phase = 0;
         double motionMm = 0;  // where it lies on the cycle's motion (motionAt)
@@ -65,11 +70,11 @@ private:
     void splitStillSurfaces(const anatomy::Patient& patient);
     std::shared_ptr<const Simulator> buildKeyframe(const Simulator& ed, double phase) const;
 
-    std::unique_ptr<anatomy::HeartMotion> m_motion;
+    std::shared_ptr<const anatomy::HeartMotion> m_motion;
     std::vector<double> m_motionTable;  // motionAt at the grid's phases, the last the whole cycle's
     std::vector<Keyframe> m_keyframes;
     std::shared_ptr<const EmbreeScene> m_stillScene;
-    std::vector<std::vector<Eigen::Vector3i>> m_movingTriangles;  // per mesh of the patient
+    std::vector<std::vector<Eigen::Vector3i>> m_movingTriangles;  // per mesh of the patient (while the keyframes are built)
 };
 
 } // namespace teesim::usim

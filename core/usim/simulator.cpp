@@ -32,7 +32,8 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
 
 Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const anatomy::TissueTable& tissues,
                      std::shared_ptr<const EmbreeScene> scene, std::shared_ptr<const TissueAnchor> anchor)
-    : m_patient(std::move(patient)), m_config(config), m_impl(std::make_unique<Impl>()) {
+    : m_patient(std::move(patient)), m_config(config), m_tissues(std::make_shared<const anatomy::TissueTable>(tissues)),
+      m_impl(std::make_unique<Impl>()) {
     if (!m_patient) throw Error("Simulator: no patient");
     m_config.validate();
     const auto& vol = m_patient->labels();
@@ -69,6 +70,10 @@ Simulator::Simulator(anatomy::PatientPtr patient, SimulatorConfig config, const 
 }
 
 Simulator::~Simulator() = default;
+
+std::shared_ptr<const Simulator> Simulator::withConfig(const SimulatorConfig& config) const {
+    return std::make_shared<const Simulator>(m_patient, config, *m_tissues, m_impl->scene, m_impl->anchor);
+}
 
 Vec3 Simulator::speckleSourceOf(const Vec3& pointMm) const {
     if (!m_impl->anchor) return pointMm;

@@ -14,6 +14,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -31,18 +32,32 @@ struct SectorConfig {
     // (at least 128 lines and 128 samples at any size), kept so that they see what they
     // were trained on.
     std::string polarGrid = "matched";
+    // The frame rate a machine scanning this sector would reach: one pulse per line, each
+    // waiting for the echo from the full depth (speed of sound kSpeedOfSoundMmPerS), with
+    // kLinesPerDegree lines per degree of the sector (a wider or deeper sector, a lower rate).
+    double frameRateHz() const;
     // The table's ranges and the polar grid's name; errors name `context` and the JSON key.
     void validate(const std::string& context = "SectorConfig") const;
     // Every field, declared once (common/settings.h): a simulator config's "sector" object.
     static const settings::Table<SectorConfig>& fields();
 };
 
+inline constexpr double kSpeedOfSoundMmPerS = 1540e3;
+inline constexpr double kLinesPerDegree = 128.0 / 90.0;  // a 90° sector scanned with 128 lines
+inline constexpr int kTgcBands = 8;                      // the machine's TGC slide pots, near field to far
+inline constexpr double kMaxTgcBandDb = 20.0;            // each pot: ± this much gain
+inline constexpr double kReferenceFrequencyMhz = 5.0;    // EchoConfig's beam width is given at this frequency
+
 struct EchoConfig {
     double gainDb = 0.0;              // overall gain
     double dynamicRangeDb = 55.0;     // log-compression range
     double tgcDbPerCm = 0.0;          // extra time-gain compensation (on top of the automatic one)
+    // The TGC pots: extra gain at kTgcBands depths evenly spaced over the sector (band b's centre
+    // at (b + 1/2) / kTgcBands of the depth), interpolated linearly between the centres.
+    // Not one of the table's fields (an array): a config's "tgc_bands_db", written when not all 0.
+    std::array<double, kTgcBands> tgcBandsDb{};
     int subRays = 3;                  // jittered sub-rays per line (beam width / elevation)
-    double beamWidthMm = 1.2;         // lateral jitter of the sub-rays at 50 mm
+    double beamWidthMm = 1.2;         // lateral jitter of the sub-rays at 50 mm and 5 MHz (narrower as the frequency rises)
     double elevationThicknessMm = 2.0;// elevation jitter of the sub-rays
     double interfaceStrength = 1.0;   // scale of specular reflections
     double scatterStrength = 1.0;     // scale of tissue speckle
@@ -65,6 +80,21 @@ struct SimulatorConfig {
     // The simulator of models that recorded none.
     static SimulatorConfig legacy();
 };
+
+// An echo machine's knobs, as the trainer's imaging controls and `tee-cli simulate` offer them:
+// the fields of a SimulatorConfig a sonographer turns, and their ranges.
+namespace knobs {
+inline constexpr double kMinDepthMm = 40, kMaxDepthMm = 200, kDepthStepMm = 10;
+inline constexpr double kMinSectorDeg = 30, kMaxSectorDeg = 90, kSectorStepDeg = 10;
+inline constexpr double kMinGainDb = -30, kMaxGainDb = 30;
+inline constexpr double kMinDynamicRangeDb = 30, kMaxDynamicRangeDb = 90;
+inline constexpr std::array<double, 3> kFrequenciesMhz = {3.5, 5.0, 7.0};  // the probe's transmit frequencies
+// Throws teesim::Error naming the knob (`context`: "--depth", the control's name) outside its range.
+void check(const SimulatorConfig& config, const std::string& context = "imaging");
+// The knobs' values (and the frame rate they give) as a record: depth_mm, sector_angle_deg,
+// frequency_mhz, frame_rate_hz, gain_db, dynamic_range_db, tgc_bands_db.
+Json record(const SimulatorConfig& config);
+} // namespace knobs
 
 struct UltrasoundImage {
     cv::Mat bmode;   // CV_8UC1, the scan-converted sector; 0 outside the sector
@@ -120,6 +150,11 @@ public:
     };
     PolarGrid polarGrid(int width, int height) const;
 
+    // The same patient, scene and tissues imaged with other settings (an echo machine's knobs:
+    // depth, sector width, frequency, gain, TGC, dynamic range); nothing is rebuilt but the
+    // per-tissue attenuation. Throws teesim::Error for a config out of range.
+    std::shared_ptr<const Simulator> withConfig(const SimulatorConfig& config) const;
+
     // The point whose speckle a point shows: itself, or at a beating heart's phase the
     // end-diastolic point of the tissue there.
     Vec3 speckleSourceOf(const Vec3& pointMm) const;
@@ -131,6 +166,7 @@ private:
     struct Impl;
     anatomy::PatientPtr m_patient;
     SimulatorConfig m_config;
+    std::shared_ptr<const anatomy::TissueTable> m_tissues;
     std::unique_ptr<Impl> m_impl;
 };
 

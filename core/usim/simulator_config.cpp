@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace teesim::usim {
@@ -55,7 +56,19 @@ void SectorConfig::validate(const std::string& context) const {
         throwFieldError(context, "polar_grid", "must be \"matched\" or \"fixed128\" (got \"" + polarGrid + "\")");
 }
 
-void EchoConfig::validate(const std::string& context) const { settings::validate(*this, fields(), context); }
+void EchoConfig::validate(const std::string& context) const {
+    settings::validate(*this, fields(), context);
+    for (size_t b = 0; b < tgcBandsDb.size(); ++b)
+        if (!(std::abs(tgcBandsDb[b]) <= kMaxTgcBandDb))
+            throwFieldError(context, "tgc_bands_db", "entry " + std::to_string(b) + " is " + std::to_string(tgcBandsDb[b]) +
+                                                         ", outside [-" + std::to_string(int(kMaxTgcBandDb)) + ", " +
+                                                         std::to_string(int(kMaxTgcBandDb)) + "]");
+}
+
+double SectorConfig::frameRateHz() const {
+    const double lines = std::max(1.0, std::ceil(kLinesPerDegree * sectorAngleDeg));
+    return kSpeedOfSoundMmPerS / (2.0 * depthMm * lines);
+}
 
 void SimulatorConfig::validate() const {
     sector.validate("SimulatorConfig: sector");
@@ -66,6 +79,7 @@ Json SimulatorConfig::toJson() const {
     Json s = Json::object(), e = Json::object();
     settings::write(sector, SectorConfig::fields(), s);
     settings::write(echo, EchoConfig::fields(), e);
+    if (echo.tgcBandsDb != EchoConfig{}.tgcBandsDb) e["tgc_bands_db"] = echo.tgcBandsDb;  // older files read as before
     return {{"sector", s}, {"echo", e}};
 }
 
@@ -78,7 +92,17 @@ SimulatorConfig SimulatorConfig::legacy() {
 SimulatorConfig SimulatorConfig::fromJson(const Json& j, const std::string& ctx) {
     SimulatorConfig c = legacy();
     if (j.contains("sector")) settings::read(c.sector, SectorConfig::fields(), requireField<Json>(j, "sector", ctx), ctx + ": sector");
-    if (j.contains("echo")) settings::read(c.echo, EchoConfig::fields(), requireField<Json>(j, "echo", ctx), ctx + ": echo");
+    if (j.contains("echo")) {
+        const Json& e = requireField<Json>(j, "echo", ctx);
+        settings::read(c.echo, EchoConfig::fields(), e, ctx + ": echo");
+        if (e.contains("tgc_bands_db")) {
+            const Json& bands = e.at("tgc_bands_db");
+            if (!bands.is_array() || bands.size() != size_t(kTgcBands) ||
+                !std::all_of(bands.begin(), bands.end(), [](const Json& x) { return x.is_number(); }))
+                throwFieldError(ctx + ": echo", "tgc_bands_db", "must be " + std::to_string(kTgcBands) + " numbers (dB)");
+            for (int b = 0; b < kTgcBands; ++b) c.echo.tgcBandsDb[size_t(b)] = bands[size_t(b)].get<double>();
+        }
+    }
     try {
         c.validate();
     } catch (const Error& e) {
@@ -86,6 +110,39 @@ SimulatorConfig SimulatorConfig::fromJson(const Json& j, const std::string& ctx)
     }
     return c;
 }
+
+// ---------------------------------------------------------------------------------------
+// The machine's knobs
+
+namespace knobs {
+
+void check(const SimulatorConfig& c, const std::string& context) {
+    auto within = [&](const char* knob, double v, double lo, double hi, const char* unit) {
+        if (v >= lo && v <= hi) return;
+        char b[160];
+        std::snprintf(b, sizeof b, "%s: %s %g %s is outside the machine's %g..%g %s", context.c_str(), knob, v, unit, lo, hi, unit);
+        throw Error(b);
+    };
+    within("depth", c.sector.depthMm, kMinDepthMm, kMaxDepthMm, "mm");
+    within("sector width", c.sector.sectorAngleDeg, kMinSectorDeg, kMaxSectorDeg, "deg");
+    within("gain", c.echo.gainDb, kMinGainDb, kMaxGainDb, "dB");
+    within("dynamic range", c.echo.dynamicRangeDb, kMinDynamicRangeDb, kMaxDynamicRangeDb, "dB");
+    if (std::find(kFrequenciesMhz.begin(), kFrequenciesMhz.end(), c.sector.frequencyMhz) == kFrequenciesMhz.end()) {
+        char b[160];
+        std::snprintf(b, sizeof b, "%s: frequency %g MHz: the probe transmits at 3.5, 5 or 7 MHz", context.c_str(), c.sector.frequencyMhz);
+        throw Error(b);
+    }
+    c.validate();
+}
+
+Json record(const SimulatorConfig& c) {
+    return {{"depth_mm", c.sector.depthMm},          {"sector_angle_deg", c.sector.sectorAngleDeg},
+            {"frequency_mhz", c.sector.frequencyMhz}, {"frame_rate_hz", c.sector.frameRateHz()},
+            {"gain_db", c.echo.gainDb},               {"dynamic_range_db", c.echo.dynamicRangeDb},
+            {"tgc_bands_db", c.echo.tgcBandsDb}};
+}
+
+} // namespace knobs
 
 // ---------------------------------------------------------------------------------------
 // Sector layout

@@ -73,6 +73,7 @@ struct Scratch {
     cv::Mat polar8;             // [lines, samples] uint8, log-compressed
     std::vector<float> tgcSum;  // [samples], sum over lines of the capped attenuation (dB)
     std::vector<float> gain;    // [samples], linear TGC gain
+    std::vector<float> noise;   // [samples], the electronic noise's intensity after that gain
     std::vector<float> pieceT;  // medium pieces along a ray: start distance
     std::vector<uint8_t> pieceLabel;
     std::vector<float> pieceCos;// |cos| of the interface at the piece start (1 if implicit)
@@ -183,15 +184,32 @@ void applyPointSpread(const FrameGeometry& geo, Scratch& s) {
     }
 }
 
+// The TGC pots' gain at a depth, a fraction of the sector's: linear between the bands' centres.
+double tgcBandDb(const EchoConfig& ec, double depthFraction) {
+    const double x = std::clamp(depthFraction * kTgcBands - 0.5, 0.0, double(kTgcBands - 1));
+    const int b = std::min(int(x), kTgcBands - 2);
+    const double t = x - b;
+    return (1 - t) * ec.tgcBandsDb[size_t(b)] + t * ec.tgcBandsDb[size_t(b + 1)];
+}
+
 // Automatic TGC: per depth, the mean two-way attenuation over the lines (each capped at
-// soft tissue's, so shadows do not blow up the gain), plus the user's dB/cm.
+// soft tissue's, so shadows do not blow up the gain) up to the receiver's range
+// (kMaxAutoTgcDb: beyond it the far field darkens, sooner at a higher frequency), plus the
+// user's dB/cm and pots. Gain beyond the receiver's range amplifies its input noise as much
+// as the echoes: the electronic noise rises above its floor.
 void automaticTgc(const EchoConfig& ec, const FrameGeometry& geo, Scratch& s) {
     const int nLines = geo.lines, nSamples = geo.samples;
+    const bool pots = ec.tgcBandsDb != EchoConfig{}.tgcBandsDb;
+    const float noiseLin = static_cast<float>(std::pow(10.0, kNoiseDb / 10.0));
     s.gain.resize(nSamples);
+    s.noise.resize(nSamples);
     for (int j = 0; j < nSamples; ++j) {
-        const double rCm = (j + 0.5) * geo.drMm / 10.0;
-        const double db = s.tgcSum[j] / nLines + ec.tgcDbPerCm * rCm;
+        const double rMm = (j + 0.5) * geo.drMm;
+        const double autoDb = std::min(double(s.tgcSum[j] / nLines), kMaxAutoTgcDb);
+        double db = autoDb + ec.tgcDbPerCm * (rMm / 10.0);
+        if (pots) db += tgcBandDb(ec, rMm / (geo.samples * geo.drMm));
         s.gain[j] = static_cast<float>(std::pow(10.0, db / 10.0));
+        s.noise[j] = db > kMaxAutoTgcDb ? static_cast<float>(noiseLin * std::pow(10.0, (db - kMaxAutoTgcDb) / 10.0)) : noiseLin;
     }
 }
 
@@ -243,7 +261,7 @@ void Simulator::Impl::traceLines(const SimulatorConfig& cfg, const FrameGeometry
     // Speckle over two elevation offsets; small outputs (pixels >= ~1 mm, far coarser than
     // the elevation offsets) use one, which saves a quarter of a 128x128 frame.
     const int speckleRays = std::min(K, geo.layout.mmPerPixel < kTwoSpeckleRaysBelowMmPerPx ? 2 : 1);
-    const double beamAngleRad = ec.beamWidthMm / kBeamReferenceDepthMm;
+    const double beamAngleRad = beamAngleRadOf(cfg);
     const WalkParams wp = frameWalkParams(cfg, geo, speckleRays);
 
     const Vec3 ax = plane.axial(), lat = plane.lateral(), elev = plane.elevation();
@@ -269,7 +287,6 @@ void Simulator::Impl::logCompress(const EchoConfig& ec, const FrameGeometry& geo
     const int nLines = geo.lines, nSamples = geo.samples;
     s.polar8.create(nLines, nSamples, CV_8UC1);
     const float* noiseData = noise->data();
-    const float noiseLin = static_cast<float>(std::pow(10.0, kNoiseDb / 10.0));
     const float a = static_cast<float>(255.0 * 10.0 * std::log10(2.0) / ec.dynamicRangeDb);
     const float b = static_cast<float>(255.0 * (ec.gainDb - (kWhiteDb - ec.dynamicRangeDb)) / ec.dynamicRangeDb);
     const auto seedLo = static_cast<int32_t>(seed & 0xFFFFFFFFu);
@@ -280,13 +297,14 @@ void Simulator::Impl::logCompress(const EchoConfig& ec, const FrameGeometry& geo
         uint8_t* o = s.polar8.ptr<uint8_t>(i);
         const uint32_t off = hash3(i, seedLo, seedHi, 0x0e1ec7u);
         const float* gain = s.gain.data();
+        const float* noiseLevel = s.noise.data();
         // In runs over which the noise table does not wrap: plain loops the compiler vectorises.
         for (int j0 = 0; j0 < nSamples;) {
             const uint32_t start = (off + static_cast<uint32_t>(j0)) & NoiseTable::kMask;
             const int j1 = j0 + std::min(nSamples - j0, static_cast<int>(NoiseTable::kSize - start));
             const float* nz = noiseData + start - j0;
             for (int j = j0; j < j1; ++j) {
-                const float x = (e[j] * e[j] + f[j]) * gain[j] + noiseLin * nz[j];
+                const float x = (e[j] * e[j] + f[j]) * gain[j] + noiseLevel[j] * nz[j];
                 const float v = x < 1e-30f ? 1e-30f : x;  // selects, not branches: the loop vectorises
                 const float pix = a * fastLog2(v) + b;
                 const float lo = pix < 0.0f ? 0.0f : pix;

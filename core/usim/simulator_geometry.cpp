@@ -59,7 +59,8 @@ void jitterSubRays(int K, FrameGeometry& g) {
 // Point-spread function. It acts on the signed speckle amplitude, so scatterers within a
 // resolution cell interfere: that interference is the speckle. Axially the pulse, but at
 // least half an output pixel (speckle finer than a pixel would alias in the scan
-// conversion); laterally the beam (FWHM beamWidthMm at 50 mm, growing with depth), again
+// conversion); laterally the beam (FWHM beamWidthMm at 50 mm and 5 MHz, growing with depth
+// and narrowing with frequency), again
 // at least half an output pixel.
 void buildPointSpread(const SimulatorConfig& cfg, double half, FrameGeometry& g) {
     const SectorConfig& sc = cfg.sector;
@@ -70,7 +71,7 @@ void buildPointSpread(const SimulatorConfig& cfg, double half, FrameGeometry& g)
     g.kAxial = halfKernelOf(kAxial);
     g.axialPeak = kAxial.at<float>(axK / 2);
     g.axialEnergy = kAxial.dot(kAxial);
-    const double beamAngleRad = cfg.echo.beamWidthMm / kBeamReferenceDepthMm;
+    const double beamAngleRad = beamAngleRadOf(cfg);
     const double lineStepRad = 2.0 * half / (g.lines - 1);
     const double edgesMm[] = {0.0, 8.0, 16.0, 28.0, 45.0, 70.0, 110.0, 1e9};
     for (size_t b = 0; b + 1 < std::size(edgesMm); ++b) {

@@ -55,6 +55,7 @@ inline constexpr double kPulseSigmaMm5Mhz = 0.25;  // axial point-spread sigma a
 inline constexpr double kRefineStepMm = 8.0;       // label sampling inside long segments (mesh-less boundaries);
                                                    // each lookup is a likely cache miss in a large volume
 inline constexpr double kBeamReferenceDepthMm = 50.0; // EchoConfig.beamWidthMm is given at this depth
+inline constexpr double kMaxAutoTgcDb = 80.0;      // the receiver's gain range for the automatic TGC (5 MHz: ~15 cm of soft tissue)
 inline constexpr float kDeadIntensity = 1e-12f;    // below: the line is shadowed, stop the echo walk
 inline constexpr float kAnchorChunkMm = 6.0f;      // a beating heart's speckle: its tissue anchor taken this often along a ray
 inline constexpr int kSpecklePrefetchSamples = 8;   // speckle cells fetched this many samples ahead of their use
@@ -66,6 +67,12 @@ inline constexpr double kCalciumAttDbPerCmMhz = 5.0; // and attenuates: a few mm
 inline constexpr float kHuPerScatterEFold = 150.0f; // tissue denser by this many HU than its typical scatters e times more
 inline constexpr float kMinHuGain = 0.5f, kMaxHuGain = 2.0f;
 inline constexpr double kBloodPoolDensity = 0.1;   // tissues scattering sparser than this are blood pools: iodine contrast does not echo
+
+// The beam's angular width: EchoConfig::beamWidthMm at kBeamReferenceDepthMm and the reference
+// frequency, narrowing in proportion to the wavelength.
+inline double beamAngleRadOf(const SimulatorConfig& c) {
+    return c.echo.beamWidthMm * (kReferenceFrequencyMhz / c.sector.frequencyMhz) / kBeamReferenceDepthMm;
+}
 
 // Throws teesim::Error unless width and height are each in [kMinImageSize, kMaxImageSize].
 void checkImageSize(int width, int height);

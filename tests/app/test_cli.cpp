@@ -61,6 +61,11 @@ private Q_SLOTS:
                                         QStringList{"simulate", "--view", "me_4ch", "--ef", "95"},
                                         QStringList{"simulate", "--view", "me_4ch", "--frames", "10"},
                                         QStringList{"simulate", "--view", "me_4ch", "--cine", "--keyframes", "1"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--depth", "300"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--frequency", "6"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--sector-width", "120"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--tgc", "1,2,3"},
+                                        QStringList{"simulate", "--view", "me_4ch", "--tgc", "0,0,0,0,0,0,0,30"},
                                         QStringList{"bench", "--seconds", "-1"}, QStringList{"bench", "--polar-grid", "fine"},
                                         QStringList{"cohort"},
                                         QStringList{"cohort", "frobnicate"}, QStringList{"cohort", "export"},
@@ -159,6 +164,24 @@ private Q_SLOTS:
         QVERIFY(png.contains("acTL"));
         QCOMPARE(int(png.count("fcTL")), 10);
         QCOMPARE(QImage(dir.filePath("cine/me_4ch_cine.png")).size(), QSize(96, 96));  // a viewer without APNG shows the first frame
+    }
+
+    void simulateTakesTheMachinesKnobs() {
+        // A shallower, narrower sector at 7 MHz with the far pots up: recorded, with its frame rate.
+        QTemporaryDir dir;
+        const Result r = run({"simulate", "--view", "me_4ch", "--size", "96x96", "--depth", "100", "--sector-width", "60", "--frequency", "7",
+                              "--gain", "5", "--dynamic-range", "45", "--tgc", "0,0,0,0,0,0,5,10", "--out", dir.path()});
+        QVERIFY2(r.code == 0, qPrintable(r.err));
+        const QJsonObject image = QJsonDocument::fromJson(readAll(dir.filePath("me_4ch.json"))).object()["image"].toObject();
+        QCOMPARE(image["depth_mm"].toDouble(), 100.0);
+        QCOMPARE(image["sector_angle_deg"].toDouble(), 60.0);
+        const QJsonObject knobs = image["imaging"].toObject();
+        QCOMPARE(knobs["frequency_mhz"].toDouble(), 7.0);
+        QCOMPARE(knobs["gain_db"].toDouble(), 5.0);
+        QCOMPARE(knobs["dynamic_range_db"].toDouble(), 45.0);
+        QCOMPARE(knobs["tgc_bands_db"].toArray().at(7).toDouble(), 10.0);
+        // 86 lines of 100 mm each: 1540 m/s / (2 x 0.1 m x 86) = 90 Hz.
+        QVERIFY2(std::abs(knobs["frame_rate_hz"].toDouble() - 1540e3 / (2 * 100.0 * 86)) < 1e-6, qPrintable(QString::number(knobs["frame_rate_hz"].toDouble())));
     }
 
     void explicitStateRenders() {

@@ -485,6 +485,80 @@ private Q_SLOTS:
         QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(bank(), twoPatients(), bad, 1));
     }
 
+    void aBeatingHeartShowsEachEpisodeAndStepAtItsPhase() {
+        // Patients whose hearts beat (4 keyframes keep the build short): the episodes' poses and
+        // noise are a still heart's; only the phase of the images comes from the mode.
+        const std::vector<std::string> views = {"me_4ch", "me_2ch"};
+        auto cohort = anatomy::Cohort::byName("default");
+        const auto beating = std::make_shared<const PatientBank>(cohort, usim::SimulatorConfig{}, 2, views, 4);
+        const auto still = std::make_shared<const PatientBank>(cohort, usim::SimulatorConfig{}, 2, views);
+        const std::vector<std::string> one = {twoPatients()[0]};
+        EnvConfig cfg;
+        cfg.startViews = views;
+        NavigationEnv stillEnv(still, one, cfg, 11);
+        const auto ctx = beating->get(one[0]);
+        QVERIFY(ctx->heart != nullptr && still->get(one[0])->heart == nullptr);
+        auto imageAt = [&](const StepResult& r, double phase) {
+            return ctx->simulatorAt(phase).renderBmode(r.observation.plane, cfg.observationSize, cfg.observationSize, 0);
+        };
+
+        cfg.cardiacPhase = "episode";
+        NavigationEnv env(beating, one, cfg, 11);
+        std::set<double> phases;
+        for (int ep = 0; ep < 4; ++ep) {
+            const StepResult s = stillEnv.reset(), r = env.reset();
+            QVERIFY(r.observation.state == s.observation.state && env.episode().goal == stillEnv.episode().goal);
+            QCOMPARE(stillEnv.phase(), -1.0);
+            const double phase = env.phase();
+            QVERIFY(phase >= 0 && phase < 1 && env.episode().goalPhase >= 0 && env.episode().goalPhase < 1);
+            QVERIFY(env.episode().goalPhase != phase);  // the goal's phase is its own
+            phases.insert(phase);
+            // The observation is the heart's image at the episode's phase, at every step.
+            for (int k = 0; k < 2; ++k) {
+                const StepResult t = env.step({1, 0, 0, 0, 0});
+                QCOMPARE(env.phase(), phase);
+                QVERIFY(cv::norm(t.observation.image, imageAt(t, phase), cv::NORM_L1) <
+                        cv::norm(t.observation.image, imageAt(t, ctx->heart->keyframePhase((ctx->heart->keyframeAt(phase) + 2) % 4)), cv::NORM_L1));
+                stillEnv.step({1, 0, 0, 0, 0});
+            }
+        }
+        QCOMPARE(int(phases.size()), 4);
+
+        // "step": a new phase at every step.
+        cfg.cardiacPhase = "step";
+        NavigationEnv stepping(beating, one, cfg, 11);
+        stepping.reset();
+        std::set<double> stepPhases = {stepping.phase()};
+        for (int k = 0; k < 4; ++k) stepping.step({0, 0, 0, 0, 0}), stepPhases.insert(stepping.phase());
+        QCOMPARE(int(stepPhases.size()), 5);
+
+        // A set phase: end-diastole is the still patient's image, bit for bit; end-systole is not.
+        for (const char* set : {"ed", "es"}) {
+            cfg.cardiacPhase = set;
+            NavigationEnv fixed(beating, one, cfg, 12), ref(still, one, EnvConfig{cfg.observationSize, cfg.episodeLength, views}, 12);
+            const StepResult r = fixed.reset(), s = ref.reset();
+            QCOMPARE(fixed.phase(), ctx->heart->cycle().phaseOfText(set));
+            QCOMPARE(fixed.episode().goalPhase, fixed.phase());
+            const double diff = cv::norm(r.observation.image, s.observation.image, cv::NORM_L1);
+            QVERIFY2(std::string(set) == "ed" ? diff == 0 : diff > 0, set);
+        }
+        // The spec's phases win (an evaluation's episodes).
+        EpisodeSpec spec = env.sampleEpisode();
+        spec.phase = 0.3;
+        spec.goalPhase = 0.6;
+        env.reset(spec);
+        QCOMPARE(env.phase(), 0.3);
+        QCOMPARE(env.episode().goalPhase, 0.6);
+
+        // A beating mode on still patients, and a phase no one can read, are refused.
+        cfg.cardiacPhase = "episode";
+        NavigationEnv noHeart(still, one, cfg, 1);
+        QVERIFY_THROWS_EXCEPTION(Error, noHeart.reset());
+        cfg.cardiacPhase = "systole";
+        QVERIFY_THROWS_EXCEPTION(Error, NavigationEnv(beating, one, cfg, 1));
+        QVERIFY_THROWS_EXCEPTION(Error, PatientBank(cohort, usim::SimulatorConfig{}, 2, views, 1));
+    }
+
     void badConfigIsRefused() {
         EnvConfig cfg;
         cfg.observationSize = 32;
