@@ -9,12 +9,22 @@
 namespace teesim::ui {
 
 namespace {
+constexpr int kHeaderGapPx = 12;  // between the title and the machine's header
+} // namespace
+
+namespace {
 constexpr double kSectorHeightFraction = 0.7;  // share of a square render the sector's depth takes (90 deg sector)
 } // namespace
 
 SectorView::SectorView(const QString& title, QWidget* parent) : QWidget(parent), m_title(title) {
     setMinimumSize(260, 220);
     setAutoFillBackground(false);
+}
+
+void SectorView::setHeader(const QString& header) {
+    if (header == m_header) return;
+    m_header = header;
+    update();
 }
 
 void SectorView::setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg, double apexYPx) {
@@ -74,6 +84,13 @@ void SectorView::paintEvent(QPaintEvent*) {
     p.setRenderHint(QPainter::Antialiasing);
     p.setPen(QColor(200, 200, 200));
     p.drawText(QRect(8, 4, width() - 16, 18), Qt::AlignLeft | Qt::AlignVCenter, m_title);
+    if (!m_header.isEmpty()) {  // beside the title, elided where the view is narrow
+        const int titleWidth = p.fontMetrics().horizontalAdvance(m_title) + kHeaderGapPx;
+        const QString shown = p.fontMetrics().elidedText(m_header, Qt::ElideRight, std::max(0, width() - 16 - titleWidth));
+        p.setPen(QColor(120, 200, 255));
+        p.drawText(QRect(8 + titleWidth, 4, width() - 16 - titleWidth, 18), Qt::AlignRight | Qt::AlignVCenter, shown);
+        p.setPen(QColor(200, 200, 200));
+    }
     if (m_image.isNull()) {
         p.drawText(rect(), Qt::AlignCenter, m_message.isEmpty() ? QStringLiteral("No image") : m_message);
         return;

@@ -15,11 +15,16 @@ public:
     // omniplane angle.
     void setImage(const QImage& image, double mmPerPixel, double depthMm, double omniplaneDeg, double apexYPx = 0);
     void setMessage(const QString& message);
+    // The machine's settings as its image header shows them (right of the title).
+    void setHeader(const QString& header);
+    const QString& header() const { return m_header; }
     // An image without a scale (a goal image from a file): drawn whole, keeping its aspect,
     // without depth scale or omniplane dial, with `caption` across its foot.
     void setPlainImage(const QImage& image, const QString& caption);
     bool plain() const { return m_plain; }
     const QImage& image() const { return m_image; }
+    double depthMm() const { return m_depthMm; }        // the shown image's scale
+    double mmPerPixel() const { return m_mmPerPixel; }
     // Where the sector is drawn (widget pixels): the image cropped to the sector's depth,
     // scaled to the free area keeping its aspect, centred; empty without an image.
     QRect imageRect() const;
@@ -33,7 +38,7 @@ protected:
 private:
     QRect imageArea() const;
     QRect sourceRect() const;  // the image's rows that hold the sector (apex margin + depth)
-    QString m_title, m_message, m_caption;
+    QString m_title, m_message, m_caption, m_header;
     bool m_plain = false;
     QImage m_image;
     double m_mmPerPixel = 1, m_depthMm = 140, m_omniplaneDeg = 0, m_apexYPx = 0;

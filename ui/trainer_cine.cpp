@@ -58,6 +58,7 @@ double TrainerWindow::ecgMarkerPhase() const { return m_ecg->phase(); }
 void TrainerWindow::startHeart() {
     m_cineTimer.stop();
     m_heart.reset();
+    refreshImagingSimulators();  // the new patient's with the knobs
     m_cine.clear();
     m_cineIndex = -1;
     m_frozen = false;
@@ -97,6 +98,7 @@ void TrainerWindow::onHeartBuilt() {
         return;
     }
     m_heart = b.heart;
+    refreshImagingSimulators();
     if (m_heartBeats) playLoop();
 }
 

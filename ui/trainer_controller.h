@@ -215,6 +215,9 @@ public:
     void closeProgressDb();
     progress::ProgressDb* progressDb() const { return m_db.get(); }
     void endSession();  // the database session of the tasks (a new one with the next task)
+    // The echo machine's knobs now (usim::knobs::record): a task's attempt stores those it ended with.
+    void setImagingRecord(Json record) { m_imagingRecord = std::move(record); }
+    const Json& imagingRecord() const { return m_imagingRecord; }
     // The panel's standings: each task's attempts and best score for the trainee (from the
     // database, else this session's unsaved attempts). `error`: the database's failure.
     std::vector<TaskStanding> standings(const curriculum::Curriculum& c, const std::string& trainee, std::string* error) const;
@@ -311,6 +314,7 @@ private:
     int m_autoSteps = 0, m_autoLimit = 300;
 
     std::unique_ptr<progress::ProgressDb> m_db;
+    Json m_imagingRecord = Json::object();
     int64_t m_sessionId = 0;
     std::string m_sessionKey;  // trainee, curriculum and mode of m_sessionId
     struct RunningTask {

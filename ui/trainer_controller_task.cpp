@@ -229,6 +229,7 @@ TaskOutcome TrainerController::endTask(curriculum::AttemptEnd end) {
 
 void TrainerController::storeTaskAttempt(TaskOutcome& out, const curriculum::Curriculum& c, bool assessment, const std::string& trainee) {
     progress::AttemptRecord& r = out.record;
+    r.imaging = m_imagingRecord;
     std::string saved;
     try {
         r.sessionId = sessionFor(c, assessment, trainee);

@@ -149,6 +149,8 @@ void TrainerWindow::onPatientLoaded() {
     m_goalWatcher.waitForFinished();
     m_guideWatcher.waitForFinished();
     m_c.setPatient(loaded.ctx, loaded.name);  // the attempt ends, the goal clears, the probe starts at ME 4CH
+    m_heart.reset();             // the last patient's (startHeart builds this one's)
+    refreshImagingSimulators();  // this patient's simulator with the knobs
     refreshSessionTable();
     const QString name = QString::fromStdString(m_c.patientId());
     m_patientEdit->setText(name);
@@ -220,18 +222,18 @@ void TrainerWindow::syncSliders() {
 }
 
 RenderedFrame TrainerWindow::renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side,
-                                         const usim::BeatingHeart* heart, double phase) {
+                                         const usim::BeatingHeart* heart, double phase, const usim::Simulator* still) {
     RenderedFrame f;
     f.state = s;
     f.plane = ctx.kinematics->forward(s).plane;
     f.phase = heart ? phase : 0.0;
-    const usim::Simulator& sim = heart ? heart->at(phase) : *ctx.simulator;
+    const usim::Simulator& sim = heart ? heart->at(phase) : still ? *still : *ctx.simulator;
     const usim::UltrasoundImage img = sim.render(f.plane, side, side, 0);
     f.image = toQImage(overlay ? usim::labelOverlay(img.bmode, img.labels, anatomy::TissueTable::defaultTable()) : img.bmode);
-    const usim::SectorLayout layout = usim::SectorLayout::make(ctx.simulator->config().sector, side, side);
+    const usim::SectorLayout layout = usim::SectorLayout::make(sim.config().sector, side, side);
     f.mmPerPixel = layout.mmPerPixel;
     f.apexYPx = layout.apexYPx;
-    f.depthMm = ctx.simulator->config().sector.depthMm;
+    f.depthMm = sim.config().sector.depthMm;
     return f;
 }
 
@@ -264,10 +266,15 @@ void TrainerWindow::requestRender() {
     const bool overlay = m_overlay;
     auto ctx = m_c.patient();
     const int side = m_live->renderSide(kMinImageSize, kMaxImageSize);
-    auto heart = heartBeating() ? m_heart : nullptr;
+    auto heart = heartBeating() ? (m_imagingHeart ? m_imagingHeart : m_heart) : nullptr;
+    auto still = m_imagingSim;
     const double phase = m_phase;
-    m_renderWatcher.setFuture(
-        QtConcurrent::run([ctx, s, overlay, side, heart, phase] { return renderFrame(*ctx, s, overlay, side, heart.get(), phase); }));
+    const int generation = m_imagingGeneration;
+    m_renderWatcher.setFuture(QtConcurrent::run([ctx, s, overlay, side, heart, phase, still, generation] {
+        RenderedFrame f = renderFrame(*ctx, s, overlay, side, heart.get(), phase, still.get());
+        f.imagingGeneration = generation;
+        return f;
+    }));
 }
 
 void TrainerWindow::onRenderFinished() {
@@ -280,6 +287,7 @@ void TrainerWindow::onRenderFinished() {
         return;
     }
     m_lastFrameState = f.state;
+    m_shownImagingGeneration = f.imagingGeneration;
     m_c.frameShown(f.state, f.plane);
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     keepCineFrame(f);
@@ -406,7 +414,8 @@ const QImage& TrainerWindow::liveImage() const { return m_live->image(); }
 const QImage& TrainerWindow::goalImage() const { return m_goal->image(); }
 
 QString TrainerWindow::shortcutHelp() {
-    return QString(kProbeKeys) + QStringLiteral(" · Enter: this is my view (curriculum task) · F9: hide/show the side panel");
+    return QString(kProbeKeys) + QStringLiteral(" · Enter: this is my view (curriculum task) · F9: hide/show the side panel\n") +
+           QStringLiteral("The machine's knobs: ") + QString(kImagingKeys).mid(6);
 }
 
 void TrainerWindow::keyPressEvent(QKeyEvent* event) {
@@ -419,6 +428,7 @@ void TrainerWindow::keyPressEvent(QKeyEvent* event) {
     }
     if (event->key() == Qt::Key_Escape) return focusImages();
     if (cineKey(event->key())) return;
+    if (imagingKey(event->key())) return;
     setAutopilot(false);  // the trainee takes over
     std::array<double, probe::kDof> a{};
     switch (event->key()) {

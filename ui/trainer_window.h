@@ -64,6 +64,7 @@ struct RenderedFrame {
     double depthMm = 140;  // the sector's depth
     double apexYPx = 0;    // the sector apex's image row
     double phase = 0;      // the cardiac phase shown (0: end-diastole, and a still heart)
+    int imagingGeneration = 0;  // the machine's knobs it was rendered with (TrainerWindow's count of their changes)
 };
 
 class TrainerWindow : public QMainWindow {
@@ -95,6 +96,16 @@ public:
     int cineIndex() const { return m_cineIndex; }
     double cardiacPhase() const;          // the phase of the live image on screen
     double ecgMarkerPhase() const;
+    // The echo machine's knobs (trainer_imaging.cpp): the live image's depth, sector width,
+    // transmit frequency, gain, dynamic range and TGC pots, over the bank's simulator settings
+    // (the Imaging tab; keys PageUp/PageDown depth, Up/Down gain, comma/period sector width,
+    // [ / ] dynamic range, M frequency). The guidance's observations keep the model's settings.
+    // A task's attempt stores them. Throws teesim::Error for knobs outside the machine's ranges.
+    const usim::SimulatorConfig& imaging() const { return m_imaging; }
+    void setImaging(const usim::SimulatorConfig& config);
+    QString imagingHeader() const;  // as the live image's header shows them
+    // The live image on screen was rendered with the knobs as they are now.
+    bool showsCurrentImaging() const { return m_shownImagingGeneration == m_imagingGeneration; }
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
@@ -247,8 +258,10 @@ public:
     // One live frame: the simulated image of a state (the label overlay in teaching mode) as
     // shown in the window. Thread-safe; what a probe move costs before painting.
     // `heart`, when given, renders the heart at `phase`; else the patient's still heart.
+    // `still`, when given, renders a still heart instead of the patient's own simulator (the
+    // machine's knobs turned).
     static RenderedFrame renderFrame(const env::PatientContext& ctx, const probe::ProbeState& s, bool overlay, int side = kMinImageSize,
-                                     const usim::BeatingHeart* heart = nullptr, double phase = 0);
+                                     const usim::BeatingHeart* heart = nullptr, double phase = 0, const usim::Simulator* still = nullptr);
     // Keys: W/S advance/withdraw, A/D rotate counter-clockwise/clockwise, Q/E omniplane -/+,
     // R/F anteflex/retroflex, Z/C lateral flex left/right; F1 help.
     static QString shortcutHelp();
@@ -292,6 +305,11 @@ private:
     void cineTick();                 // the loop's clock: the next phase's render
     void keepCineFrame(const RenderedFrame& f);
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
+    // The machine's knobs (trainer_imaging.cpp).
+    QWidget* buildImagingControls(QWidget* parent);
+    bool imagingKey(int key);           // a knob's key; true when used
+    void syncImagingControls();
+    void refreshImagingSimulators();    // the shown patient's simulator and heart with the knobs
     void updateErrors();
     void syncSliders();
     // The probe set (clamped, counted, recorded), its sliders and its image following.
@@ -428,6 +446,19 @@ private:
     std::deque<CineFrame> m_cine;    // the last seconds' frames, oldest first
     int m_cineIndex = -1;            // frozen: the kept frame on screen
     std::optional<probe::ProbeState> m_lastFrameState;  // the state of the last live frame
+
+    // The machine's knobs (trainer_imaging.cpp).
+    struct ImagingControls {
+        QSlider *depth = nullptr, *sector = nullptr, *gain = nullptr, *dynamicRange = nullptr;
+        QComboBox* frequency = nullptr;
+        std::array<QSlider*, usim::kTgcBands> tgc{};
+        QLabel *depthValue = nullptr, *sectorValue = nullptr, *gainValue = nullptr, *dynamicRangeValue = nullptr, *frameRate = nullptr;
+    };
+    ImagingControls m_knobs;
+    usim::SimulatorConfig m_imaging;
+    int m_imagingGeneration = 0, m_shownImagingGeneration = 0;  // changes of the knobs: now, and the shown frame's
+    std::shared_ptr<const usim::Simulator> m_imagingSim;       // null: the patient's own (the bank's settings)
+    std::shared_ptr<const usim::BeatingHeart> m_imagingHeart;  // null: m_heart
 };
 
 } // namespace teesim::ui

@@ -4,6 +4,7 @@
 #include "probe/kinematics.h"
 #include "ui/anatomy_view.h"
 #include "ui/trainer_window.h"
+#include "usim/simulator.h"
 
 #include <QAbstractItemView>
 #include <QApplication>
@@ -68,6 +69,8 @@ Json uiStateOf(const TrainerWindow& w) {
     s["autopilot"] = w.autopilotRunning();
     s["heart"] = {{"beating", w.heartBeating()}, {"frozen", w.frozen()}, {"phase", w.cardiacPhase()}, {"ecg_phase", w.ecgMarkerPhase()},
                   {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}};
+    s["imaging"] = usim::knobs::record(w.imaging());
+    s["imaging"]["header"] = w.imagingHeader().toStdString();
     s["status"] = w.statusBar()->currentMessage().toStdString();
     const auto* patient = w.findChild<const QLineEdit*>("patient");
     s["patient_text"] = patient ? patient->text().toStdString() : std::string();

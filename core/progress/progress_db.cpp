@@ -47,8 +47,12 @@ const std::vector<std::vector<const char*>> kMigrations = {
         " tip_z_mm REAL NOT NULL, input_dof INTEGER NOT NULL, autopilot INTEGER NOT NULL, guidance TEXT,"
         " PRIMARY KEY(attempt_id, idx)) WITHOUT ROWID",
     },
+    {
+        // 2: the echo machine's knobs of each attempt (JSON).
+        "ALTER TABLE attempts ADD COLUMN imaging TEXT NOT NULL DEFAULT '{}'",
+    },
 };
-static_assert(kSchemaVersion == 1, "add the migration step for the new schema version to kMigrations");
+static_assert(kSchemaVersion == 2, "add the migration step for the new schema version to kMigrations");
 
 QString q(const std::string& s) { return QString::fromStdString(s); }
 std::string s(const QVariant& v) { return v.toString().toStdString(); }
@@ -303,8 +307,8 @@ int64_t ProgressDb::addAttempt(const AttemptRecord& a) {
         query.prepare(
             "INSERT INTO attempts(session_id, curriculum, task_id, patient, goal_view, template_patient, mode, guidance, autopilot,"
             " started, time_limit_s, pass_position_mm, pass_angle_deg, start_state, goal_state, seconds, path_mm, movements,"
-            " peak_movements, idle_s, final_position_mm, final_angle_deg, ended_by, passed, verdict, sample_count)"
-            " VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+            " peak_movements, idle_s, final_position_mm, final_angle_deg, ended_by, passed, verdict, sample_count, imaging)"
+            " VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
         const auto& m = a.score.metrics;
         for (const QVariant& v : {QVariant(qlonglong(a.sessionId)), QVariant(q(a.curriculum)), QVariant(q(a.taskId)), QVariant(q(a.patient)),
                                   QVariant(q(a.goalView)), QVariant(q(a.templatePatient)), QVariant(q(a.mode)), QVariant(int(a.guidance)),
@@ -314,7 +318,8 @@ int64_t ProgressDb::addAttempt(const AttemptRecord& a) {
                                   QVariant(m.movements), QVariant(m.peakMovements), QVariant(m.idleS),
                                   QVariant(a.score.finalError.positionMm), QVariant(a.score.finalError.angleDeg),
                                   QVariant(QString(curriculum::toString(a.score.end))), QVariant(int(a.score.passed)),
-                                  QVariant(q(a.score.verdict)), QVariant(qlonglong(a.trajectory.size()))})
+                                  QVariant(q(a.score.verdict)), QVariant(qlonglong(a.trajectory.size())),
+                                  QVariant(q((a.imaging.is_object() ? a.imaging : Json::object()).dump()))})
             query.addBindValue(v);
         if (!query.exec()) fail(m_path, "cannot store the attempt", query.lastError());
         const int64_t id = query.lastInsertId().toLongLong();
@@ -348,7 +353,7 @@ namespace {
 const char* kAttemptColumns =
     "a.id, a.session_id, a.curriculum, a.task_id, a.patient, a.goal_view, a.template_patient, a.mode, a.guidance, a.autopilot,"
     " a.started, a.time_limit_s, a.pass_position_mm, a.pass_angle_deg, a.start_state, a.goal_state, a.seconds, a.path_mm,"
-    " a.movements, a.peak_movements, a.idle_s, a.final_position_mm, a.final_angle_deg, a.ended_by, a.passed, a.verdict";
+    " a.movements, a.peak_movements, a.idle_s, a.final_position_mm, a.final_angle_deg, a.ended_by, a.passed, a.verdict, a.imaging";
 
 AttemptRecord attemptFrom(const QSqlQuery& r, const std::string& path) {
     AttemptRecord a;
@@ -385,6 +390,12 @@ AttemptRecord attemptFrom(const QSqlQuery& r, const std::string& path) {
     }
     a.score.passed = r.value(c++).toBool();
     a.score.verdict = s(r.value(c++));
+    try {
+        a.imaging = Json::parse(s(r.value(c++)));
+    } catch (const std::exception& e) {
+        throw ProgressDbError(Kind::Corrupt, context + ": its imaging settings are not JSON (" + e.what() + ")");
+    }
+    if (!a.imaging.is_object()) throw ProgressDbError(Kind::Corrupt, context + ": its imaging settings are not a JSON object");
     return a;
 }
 } // namespace
@@ -409,7 +420,7 @@ AttemptRecord ProgressDb::attempt(int64_t attemptId) const {
     if (!query.exec()) fail(m_path, "cannot read the attempt", query.lastError());
     if (!query.next()) throw Error(m_path + ": no attempt " + std::to_string(attemptId));
     AttemptRecord a = attemptFrom(query, m_path);
-    const qlonglong expected = query.value(26).toLongLong();
+    const qlonglong expected = query.value(27).toLongLong();  // after kAttemptColumns
     QSqlQuery samples(db);
     samples.prepare("SELECT t_s, advance_mm, rotation_deg, omniplane_deg, anteflex_deg, lateral_flex_deg, tip_x_mm, tip_y_mm, tip_z_mm,"
                     " input_dof, autopilot, guidance FROM samples WHERE attempt_id = ? ORDER BY idx");

@@ -22,7 +22,7 @@
 
 namespace teesim::progress {
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 inline constexpr int kBusyTimeoutMs = 5000;  // how long a writer waits for another window's transaction
 
 class ProgressDbError : public Error {
@@ -72,6 +72,9 @@ struct AttemptRecord {
     probe::ProbeState goalState;  // the planned (expert) pose the errors are measured against
     curriculum::AttemptScore score;
     std::vector<curriculum::TrajectorySample> trajectory;
+    // The echo machine's knobs when the attempt ended (usim::knobs::record: depth, sector width,
+    // frequency, frame rate, gain, dynamic range, TGC); {} for attempts stored before schema 2.
+    Json imaging = Json::object();
 };
 
 class ProgressDb {

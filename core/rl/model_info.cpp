@@ -81,10 +81,13 @@ int anatomyVersionOfModel(const Json& extra) {
 std::string anatomyMismatchWarning(const Json& extra, const std::string& modelPath) {
     const int trained = anatomyVersionOfModel(extra);
     if (trained == anatomy::kAnatomyVersion) return "";
-    return modelPath + ": trained on anatomy version " + std::to_string(trained) + ", but this build's patients are version " +
-           std::to_string(anatomy::kAnatomyVersion) +
-           " (the heart, oesophagus and abdomen changed with the 22-view library); its guidance is unreliable until it is "
-           "retrained";
+    const std::string head = modelPath + ": trained on anatomy version " + std::to_string(trained) + " (this build's: " +
+                             std::to_string(anatomy::kAnatomyVersion) + ")";
+    // Version 3 is version 2 with the heart beating: a version-2 model saw the still heart's images.
+    if (trained == 2 && anatomy::kAnatomyVersion == 3)
+        return head + "; it saw only the still heart, so its guidance on the beating heart is untested until it is retrained";
+    return head + ": the heart, oesophagus and abdomen changed with the 22-view library; its guidance is unreliable until it is "
+                  "retrained";
 }
 
 } // namespace teesim::rl

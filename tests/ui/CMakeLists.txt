@@ -1,5 +1,6 @@
 tee_test(test_trainer_window SOURCE test_trainer_window.cpp LINKS tee_ui XVFB)
 tee_test(test_trainer_cine SOURCE test_trainer_cine.cpp LINKS tee_ui XVFB)
+tee_test(test_trainer_imaging SOURCE test_trainer_imaging.cpp LINKS tee_ui XVFB)
 tee_test(test_curriculum SOURCE test_curriculum.cpp LINKS tee_ui XVFB)
 tee_test(test_monkey SOURCE test_monkey.cpp LINKS tee_ui XVFB)
 # The controller needs no display: the window's state, driven directly.

@@ -244,6 +244,29 @@ private Q_SLOTS:
                    "Space did not return to live");
     }
 
+    void theMachinesKnobsAnswerTheirKeys() {
+        // Page Down deepens the sector, M steps the transmit frequency, Up raises the gain: the
+        // header shows each, and the keys leave the probe where it is.
+        const Json before = m_state["imaging"];
+        const double advance = probe(0);
+        keys({"Next", "m", "Up"});
+        CHECK_STEP(waitFor(
+                       [&](const Json& s) {
+                           const Json& i = s["imaging"];
+                           return i["depth_mm"].get<double>() == before["depth_mm"].get<double>() + 10 && i["frequency_mhz"].get<double>() == 7.0 &&
+                                  i["gain_db"].get<double>() == before["gain_db"].get<double>() + 2;
+                       },
+                       kStepTimeoutMs),
+                   "knob-keys", "Page Down, M and Up did not turn the depth, frequency and gain knobs");
+        const std::string header = m_state["imaging"]["header"];
+        CHECK_STEP(header.find("7 MHz") == 0 && header.find("D 15.0 cm") != std::string::npos, "knob-header", "the image header does not show the knobs");
+        QCOMPARE(probe(0), advance);
+        screenshot("knobs-turned");
+        keys({"Prior", "m", "m", "Down"});  // back: 14 cm, 3.5 then 5 MHz, 0 dB
+        CHECK_STEP(waitFor([&](const Json& s) { return s["imaging"]["header"] == before["header"]; }, kStepTimeoutMs), "knob-keys-back",
+                   "Page Up, M and Down did not turn the knobs back");
+    }
+
     void theAutopilotReachesTheGoalOrSaysWhyNot() {
         QVERIFY(waitFor([](const Json& s) { return !s["widgets"]["autopilot"].is_null(); }, kStepTimeoutMs));
         click(m_state["widgets"]["autopilot"]);

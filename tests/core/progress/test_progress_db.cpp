@@ -13,6 +13,7 @@
 #include <QCoreApplication>
 #include <QProcess>
 #include <QSqlDatabase>
+#include <QSqlError>
 #include <QSqlQuery>
 #include <QtTest/QtTest>
 
@@ -49,6 +50,7 @@ AttemptRecord anAttempt(int64_t session, int samples, double seed) {
     a.autopilot = true;
     a.started = utcTimestamp();
     a.timeLimitS = 120;
+    a.imaging = Json{{"depth_mm", 100.0}, {"frequency_mhz", 7.0}, {"tgc_bands_db", {0, 0, 0, 0, 0, 0, 5, 10}}};
     a.pass = {4.5, 9.5};
     a.startState = probe::ProbeState{100 + seed, 1, 2, 3, 4};
     a.goalState = probe::ProbeState{101, -5, 60, 1.5, -2};
@@ -144,6 +146,7 @@ private Q_SLOTS:
         QCOMPARE(out.score.end, curriculum::AttemptEnd::Submitted);
         QVERIFY(out.score.passed);
         QCOMPARE(out.score.verdict, std::string("passed"));
+        QVERIFY(out.imaging == in.imaging);
         QCOMPARE(out.trajectory.size(), in.trajectory.size());
         for (size_t i = 0; i < in.trajectory.size(); ++i) {
             const auto &a = in.trajectory[i], &b = out.trajectory[i];
@@ -179,6 +182,36 @@ private Q_SLOTS:
         QCOMPARE(again.schemaVersion(), kSchemaVersion);
         QCOMPARE(int(again.attempt(id).trajectory.size()), 10);
         QCOMPARE(int(again.trainees().size()), 1);
+    }
+
+    void aSchemaOneDatabaseIsMigratedAndKeepsItsAttempts() {
+        // A trainer before the imaging record wrote this file: reopened, its attempts read with
+        // no imaging settings, and new ones store theirs.
+        const fs::path dir = freshDir("tee_test_progress_v1");
+        const std::string path = (dir / "progress.sqlite").string();
+        int64_t trainee, old;
+        {
+            ProgressDb db(path);
+            trainee = db.addTrainee("Eve");
+            old = db.addAttempt(anAttempt(db.beginSession(trainee, "", "practice"), 3, 0));
+        }
+        {
+            QSqlDatabase raw = QSqlDatabase::addDatabase("QSQLITE", "v1");
+            raw.setDatabaseName(QString::fromStdString(path));
+            QVERIFY(raw.open());
+            QSqlQuery q(raw);
+            QVERIFY2(q.exec("ALTER TABLE attempts DROP COLUMN imaging"), qPrintable(q.lastError().text()));
+            QVERIFY(q.exec("PRAGMA user_version = 1"));
+            raw.close();
+        }
+        QSqlDatabase::removeDatabase("v1");
+        ProgressDb db(path);
+        QCOMPARE(db.schemaVersion(), kSchemaVersion);
+        QVERIFY(!db.readOnly());
+        QVERIFY(db.attempt(old).imaging == Json::object());
+        QCOMPARE(int(db.attempt(old).trajectory.size()), 3);
+        const int64_t fresh = db.addAttempt(anAttempt(db.beginSession(trainee, "", "practice"), 2, 1));
+        QCOMPARE(db.attempt(fresh).imaging.at("depth_mm").get<double>(), 100.0);
     }
 
     void aNewerSchemaOpensReadOnly() {
