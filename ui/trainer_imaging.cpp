@@ -38,6 +38,7 @@ QSlider* knobSlider(Qt::Orientation o, double lo, double hi, double step, const 
 }
 } // namespace
 
+// The Imaging tab, its controls at the bank's settings (the live view exists already).
 QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     namespace k = usim::knobs;
     auto* page = new QWidget(parent);
@@ -104,6 +105,8 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
         setImaging(cfg);
     });
     connect(reset, &QPushButton::clicked, this, [this] { setImaging(m_bank->simulatorConfig()); });
+    m_imaging = m_bank->simulatorConfig();
+    syncImagingControls();
     return page;
 }
 

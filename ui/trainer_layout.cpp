@@ -92,9 +92,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     help->setWordWrap(true);
     form->addRow(help);
     tabs->addTab(controls, QStringLiteral("Probe && guidance"));
-    m_imaging = m_bank->simulatorConfig();
     tabs->addTab(buildImagingControls(tabs), QStringLiteral("Imaging"));
-    syncImagingControls();
     buildCurriculumPanel();
     tabs->addTab(m_curriculumPanel, QStringLiteral("Curriculum"));
     // The session's attempts have a tab of their own: beside the probe and guidance controls
