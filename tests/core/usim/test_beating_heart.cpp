@@ -1,7 +1,8 @@
 // Tests of the simulator at keyframe phases of a cohort patient's cardiac cycle: the keyframes
 // cover the cycle with end-diastole and end-systole among them, phase 0 is the static patient bit
 // for bit, the heart empties in the ME 4CH image at end-systole while the structures outside it
-// stay, and the keyframes are the same whatever the thread count.
+// stay, the valves open and close in the views' label images, and the keyframes are the same
+// whatever the thread count.
 #include "usim/beating_heart.h"
 
 #include "anatomy/cohort.h"
@@ -15,6 +16,10 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
 
 #include <memory>
 
@@ -22,6 +27,7 @@ using namespace teesim;
 
 namespace {
 constexpr int kSidePx = 192;
+constexpr int kFinePx = 384;  // 0.5 mm pixels: a leaflet's thin edge resolved
 
 int pixelsOf(const cv::Mat& labels, uint8_t label) { return cv::countNonZero(labels == label); }
 }  // namespace
@@ -32,7 +38,7 @@ class TestBeatingHeart : public QObject {
     std::string m_id;
     std::shared_ptr<const usim::Simulator> m_ed;
     std::unique_ptr<usim::BeatingHeart> m_heart;
-    probe::ImagePlane m_me4ch;
+    probe::ImagePlane m_me4ch, m_avSax;
 
 private Q_SLOTS:
     void initTestCase() {
@@ -48,6 +54,9 @@ private Q_SLOTS:
         const views::PlannedView pv = planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_4ch"));
         QVERIFY(pv.ok());
         m_me4ch = planner.kinematics().forward(pv.state).plane;
+        const views::PlannedView av = planner.plan(views::ViewCatalogue::defaultCatalogue().find("me_av_sax"));
+        QVERIFY(av.ok());
+        m_avSax = planner.kinematics().forward(av.state).plane;
     }
 
     void keyframesCoverTheCycleWithEndDiastoleAndEndSystole() {
@@ -98,6 +107,66 @@ private Q_SLOTS:
             const cv::Mat a = ed.labels == still, b = atEs.labels == still;
             QCOMPARE(cv::countNonZero(a != b), 0);
         }
+    }
+
+    void theValvesOpenAndCloseInTheViewsLabelImages() {
+        // The keyframes the loop shows in early diastole (rapid filling) and mid-systole: in the
+        // ME 4CH label image the mitral leaflets' tips are apart in early diastole and touch in
+        // mid-systole; in ME AV SAX the aortic orifice is open in mid-systole and closed in
+        // diastole. Distances in mm in the image's own scale.
+        const usim::BeatingHeart& h = *m_heart;
+        const anatomy::CardiacTiming& t = h.cycle().timing();
+        const double midE = h.cycle().phaseAt(0.5 * (t.relaxationEndS + t.rapidFillingEndS));
+        const double midSystole = h.cycle().phaseAt(0.5 * (t.contractionEndS + t.ejectionEndS));
+        const double diastasis = h.cycle().phaseAt(0.5 * (t.rapidFillingEndS + t.atrialStartS));
+        const double e = h.keyframePhase(h.keyframeAt(midE)), s = h.keyframePhase(h.keyframeAt(midSystole));
+        QCOMPARE(h.cycle().stage(e), anatomy::CardiacStage::RapidFilling);
+        QCOMPARE(h.cycle().stage(s), anatomy::CardiacStage::Ejection);
+        const double mmPerPx = usim::SectorLayout::make(m_ed->config().sector, kSidePx, kSidePx).mmPerPixel;
+        const double fineMmPerPx = usim::SectorLayout::make(m_ed->config().sector, kFinePx, kFinePx).mmPerPixel;
+        // The two largest pieces of a label in an image, and the least distance between them (mm; 0
+        // when one piece: they touch).
+        auto tipGapMm = [&](const cv::Mat& labels, uint8_t label) {
+            cv::Mat pieces, stats, centroids;
+            const int n = cv::connectedComponentsWithStats(labels == label, pieces, stats, centroids, 8);
+            if (n <= 2) return 0.0;  // background and one piece
+            std::vector<int> order;
+            for (int i = 1; i < n; ++i) order.push_back(i);
+            std::sort(order.begin(), order.end(), [&](int a, int b) { return stats.at<int>(a, cv::CC_STAT_AREA) > stats.at<int>(b, cv::CC_STAT_AREA); });
+            std::vector<cv::Point> a, b;
+            for (int y = 0; y < pieces.rows; ++y)
+                for (int x = 0; x < pieces.cols; ++x) {
+                    if (pieces.at<int>(y, x) == order[0]) a.push_back({x, y});
+                    if (pieces.at<int>(y, x) == order[1]) b.push_back({x, y});
+                }
+            double best = 1e9;
+            for (const auto& p : a)
+                for (const auto& q : b) best = std::min(best, std::hypot(p.x - q.x, p.y - q.y));
+            return (best - 1) * fineMmPerPx;  // pixels between the pieces' edges
+        };
+        const double gapE = tipGapMm(h.at(e).renderLabels(m_me4ch, kFinePx, kFinePx), anatomy::labels::kValveMitral);
+        const double gapS = tipGapMm(h.at(s).renderLabels(m_me4ch, kFinePx, kFinePx), anatomy::labels::kValveMitral);
+        // The aortic orifice in ME AV SAX: how far the cusps lie from the (moved) annulus centre,
+        // mm: shut, they meet there; open, they lie back against the root's wall.
+        auto cuspDistanceMm = [&](double phase) {
+            const cv::Mat labels = h.at(phase).renderLabels(m_avSax, kSidePx, kSidePx);
+            const Vec3 c = h.motion().displace(m_ed->patient().landmarks().aorticValveCentre, phase) - m_avSax.originMm;
+            const usim::SectorLayout L = usim::SectorLayout::make(m_ed->config().sector, kSidePx, kSidePx);
+            const double cx = L.apexXPx + c.dot(m_avSax.lateral()) / mmPerPx, cy = L.apexYPx + c.dot(m_avSax.axial()) / mmPerPx;
+            double nearest = 1e9;
+            for (int y = 0; y < labels.rows; ++y)
+                for (int x = 0; x < labels.cols; ++x)
+                    if (labels.at<uint8_t>(y, x) == anatomy::labels::kValveAortic) nearest = std::min(nearest, std::hypot(x - cx, y - cy) * mmPerPx);
+            return nearest;
+        };
+        const double shut = cuspDistanceMm(h.keyframePhase(h.keyframeAt(diastasis))), open = cuspDistanceMm(s);
+        qInfo("ME 4CH mitral tips %.1f mm apart in early diastole (phase %.3f), %.1f mm in mid-systole (%.3f); ME AV SAX: the cusps "
+              "%.1f mm from the annulus centre in diastole, %.1f mm in mid-systole",
+              gapE, e, gapS, s, shut, open);
+        QVERIFY(gapE >= 8.0);
+        QCOMPARE(gapS, 0.0);
+        QVERIFY(shut < 2.0);
+        QVERIFY(open > 5.0);
     }
 
     void theSpeckleRidesWithTheTissue() {
