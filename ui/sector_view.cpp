@@ -1,5 +1,6 @@
 #include "ui/sector_view.h"
 
+#include <QMouseEvent>
 #include <QPainter>
 #include <QtMath>
 
@@ -9,7 +10,8 @@
 namespace teesim::ui {
 
 namespace {
-constexpr int kHeaderGapPx = 12;  // between the title and the machine's header
+constexpr int kHeaderGapPx = 12;      // between the title and the machine's header
+constexpr double kCaliperMarkPx = 6;  // a caliper end's cross, half its size
 } // namespace
 
 namespace {
@@ -127,6 +129,74 @@ void SectorView::paintEvent(QPaintEvent*) {
     p.drawLine(c, c + QPointF(r * std::cos(a), -r * std::sin(a)));
     p.setPen(QColor(255, 210, 80));
     p.drawText(QRectF(c.x() - 30, c.y() + 2, 60, 16), Qt::AlignCenter, QString::number(qRound(m_omniplaneDeg)) + QChar(0xB0));
+    paintCalipers(p);
+}
+
+void SectorView::setMeasuring(bool on) {
+    m_measuring = on;
+    if (!on) clearCalipers();
+    setCursor(on ? Qt::CrossCursor : Qt::ArrowCursor);
+}
+
+void SectorView::clearCalipers() {
+    if (m_caliper.empty()) return;
+    m_caliper.clear();
+    update();
+    Q_EMIT caliperChanged();
+}
+
+std::optional<double> SectorView::caliperMm() const {
+    if (m_caliper.size() < 2) return std::nullopt;
+    const QPointF d = m_caliper[1] - m_caliper[0];
+    return std::hypot(d.x(), d.y());
+}
+
+// The image is drawn from sourceRect() onto imageRect(); a pixel's centre is at its index + 1/2
+// there, and the plane's origin is the apex (SectorLayout's convention: the apex column at the
+// image's centre).
+std::optional<QPointF> SectorView::planeAt(const QPointF& w) const {
+    const QRect target = imageRect(), src = sourceRect();
+    if (m_plain || target.isEmpty() || !QRectF(target).contains(w)) return std::nullopt;
+    const double px = (w.x() - target.left()) * src.width() / target.width() - 0.5;
+    const double py = (w.y() - target.top()) * src.height() / target.height() - 0.5;
+    const double apexX = 0.5 * (m_image.width() - 1);
+    return QPointF((px - apexX) * m_mmPerPixel, (py - m_apexYPx) * m_mmPerPixel);
+}
+
+QPointF SectorView::widgetAt(const QPointF& mm) const {
+    const QRect target = imageRect(), src = sourceRect();
+    const double px = mm.x() / m_mmPerPixel + 0.5 * (m_image.width() - 1), py = mm.y() / m_mmPerPixel + m_apexYPx;
+    return QPointF(target.left() + (px + 0.5) * target.width() / src.width(), target.top() + (py + 0.5) * target.height() / src.height());
+}
+
+void SectorView::mousePressEvent(QMouseEvent* event) {
+    QWidget::mousePressEvent(event);
+    if (!m_measuring || event->button() != Qt::LeftButton) return;
+    const std::optional<QPointF> at = planeAt(event->position());
+    if (!at) return;
+    if (m_caliper.size() >= 2) m_caliper.clear();
+    m_caliper.push_back(*at);
+    update();
+    Q_EMIT caliperChanged();
+}
+
+void SectorView::paintCalipers(QPainter& p) const {
+    if (m_caliper.empty() || m_plain || m_image.isNull()) return;
+    const QColor colour(120, 255, 160);
+    p.setPen(QPen(colour, 1.5));
+    std::vector<QPointF> ends;
+    for (const QPointF& mm : m_caliper) {
+        const QPointF w = widgetAt(mm);
+        ends.push_back(w);
+        p.drawLine(w - QPointF(kCaliperMarkPx, 0), w + QPointF(kCaliperMarkPx, 0));
+        p.drawLine(w - QPointF(0, kCaliperMarkPx), w + QPointF(0, kCaliperMarkPx));
+    }
+    if (ends.size() < 2) return;
+    p.setPen(QPen(colour, 1, Qt::DashLine));
+    p.drawLine(ends[0], ends[1]);
+    const QPointF mid = 0.5 * (ends[0] + ends[1]);
+    p.setPen(colour);
+    p.drawText(QRectF(mid.x() + 6, mid.y() - 18, 90, 16), Qt::AlignLeft | Qt::AlignVCenter, QStringLiteral("%1 mm").arg(*caliperMm(), 0, 'f', 1));
 }
 
 } // namespace teesim::ui

@@ -3,7 +3,11 @@
 // along the sector's edge and the omniplane angle as a dial with its value.
 
 #include <QImage>
+#include <QPointF>
 #include <QWidget>
+
+#include <optional>
+#include <vector>
 
 namespace teesim::ui {
 
@@ -32,16 +36,36 @@ public:
     int renderSide(int minSide, int maxSide) const;
     QSize sizeHint() const override { return {420, 340}; }
 
+    // Distance calipers. Measuring, a left click on the sector puts a caliper's end there; with
+    // two ends the view shows their distance in the image's true scale (mm), and a third click
+    // starts a new measurement. The ends are held in the image plane (lateral and depth mm from
+    // the apex), so they stay on the same tissue when the depth or the sector width changes.
+    void setMeasuring(bool on);  // off clears the calipers
+    bool measuring() const { return m_measuring; }
+    void clearCalipers();
+    const std::vector<QPointF>& caliperEnds() const { return m_caliper; }  // x lateral mm, y depth mm
+    std::optional<double> caliperMm() const;                              // with two ends
+    // A widget pixel's point in the image plane (none off the image or without a scaled one), and back.
+    std::optional<QPointF> planeAt(const QPointF& widgetPx) const;
+    QPointF widgetAt(const QPointF& planeMm) const;
+
+Q_SIGNALS:
+    void caliperChanged();
+
 protected:
     void paintEvent(QPaintEvent*) override;
+    void mousePressEvent(QMouseEvent* event) override;
 
 private:
     QRect imageArea() const;
     QRect sourceRect() const;  // the image's rows that hold the sector (apex margin + depth)
+    void paintCalipers(QPainter& p) const;
     QString m_title, m_message, m_caption, m_header;
     bool m_plain = false;
     QImage m_image;
     double m_mmPerPixel = 1, m_depthMm = 140, m_omniplaneDeg = 0, m_apexYPx = 0;
+    bool m_measuring = false;
+    std::vector<QPointF> m_caliper;
 };
 
 } // namespace teesim::ui

@@ -1,6 +1,6 @@
 // The trainer's echo machine knobs: depth, sector width, transmit frequency, gain, dynamic range
 // and the eight TGC pots, on the side panel's Imaging tab and on keys; the values in the live
-// image's header as a machine shows them (docs/ARCHITECTURE.md §4). The live image (still or
+// image's header as a machine shows them (docs/ARCHITECTURE.md §4); and the distance calipers. The live image (still or
 // beating) renders with them; the guidance's observations keep the model's own settings.
 #include "ui/trainer_window.h"
 
@@ -8,7 +8,9 @@
 #include "ui/trainer_window_internal.h"
 #include "usim/beating_heart.h"
 
+#include <QCheckBox>
 #include <QComboBox>
+#include <QStatusBar>
 #include <QFormLayout>
 #include <QHBoxLayout>
 #include <QLabel>
@@ -78,6 +80,19 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     form->addRow(QStringLiteral("TGC (near → far)"), pots);
     c.frameRate = new QLabel(page);
     form->addRow(QStringLiteral("Frame rate"), c.frameRate);
+    c.calipers = new QCheckBox(QStringLiteral("Calipers (K): click two points on the live image"), page);
+    c.calipers->setObjectName("imaging_calipers");
+    c.calipers->setFocusPolicy(Qt::NoFocus);
+    form->addRow(c.calipers);
+    connect(c.calipers, &QCheckBox::toggled, this, [this](bool on) {
+        m_live->setMeasuring(on);
+        statusBar()->showMessage(on ? QStringLiteral("Calipers: click the first end on the live image") : QString(), 10000);
+    });
+    connect(m_live, &SectorView::caliperChanged, this, [this] {
+        const auto mm = m_live->caliperMm();
+        if (mm) statusBar()->showMessage(QStringLiteral("Caliper: %1 mm").arg(*mm, 0, 'f', 1), 30000);
+        else if (!m_live->caliperEnds().empty()) statusBar()->showMessage(QStringLiteral("Calipers: click the second end"), 10000);
+    });
     auto* reset = new QPushButton(QStringLiteral("Reset the knobs"), page);
     reset->setObjectName("imaging_reset");
     reset->setFocusPolicy(Qt::NoFocus);
@@ -177,6 +192,7 @@ bool TrainerWindow::imagingKey(int key) {
     case Qt::Key_Comma: c.sector.sectorAngleDeg = std::max(k::kMinSectorDeg, c.sector.sectorAngleDeg - k::kSectorStepDeg); break;
     case Qt::Key_BracketRight: c.echo.dynamicRangeDb = std::min(k::kMaxDynamicRangeDb, c.echo.dynamicRangeDb + kDynamicRangeStepDb); break;
     case Qt::Key_BracketLeft: c.echo.dynamicRangeDb = std::max(k::kMinDynamicRangeDb, c.echo.dynamicRangeDb - kDynamicRangeStepDb); break;
+    case Qt::Key_K: m_knobs.calipers->toggle(); return true;
     case Qt::Key_M: {  // the next transmit frequency, round
         const auto& f = k::kFrequenciesMhz;
         const auto it = std::find(f.begin(), f.end(), c.sector.frequencyMhz);

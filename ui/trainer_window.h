@@ -99,7 +99,8 @@ public:
     // The echo machine's knobs (trainer_imaging.cpp): the live image's depth, sector width,
     // transmit frequency, gain, dynamic range and TGC pots, over the bank's simulator settings
     // (the Imaging tab; keys PageUp/PageDown depth, Up/Down gain, comma/period sector width,
-    // [ / ] dynamic range, M frequency). The guidance's observations keep the model's settings.
+    // [ / ] dynamic range, M frequency; K the distance calipers on the live image). The
+    // guidance's observations keep the model's settings.
     // A task's attempt stores them. Throws teesim::Error for knobs outside the machine's ranges.
     const usim::SimulatorConfig& imaging() const { return m_imaging; }
     void setImaging(const usim::SimulatorConfig& config);
@@ -451,6 +452,7 @@ private:
     struct ImagingControls {
         QSlider *depth = nullptr, *sector = nullptr, *gain = nullptr, *dynamicRange = nullptr;
         QComboBox* frequency = nullptr;
+        QCheckBox* calipers = nullptr;
         std::array<QSlider*, usim::kTgcBands> tgc{};
         QLabel *depthValue = nullptr, *sectorValue = nullptr, *gainValue = nullptr, *dynamicRangeValue = nullptr, *frameRate = nullptr;
     };

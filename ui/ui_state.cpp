@@ -3,6 +3,7 @@
 #include "common/atomic_file.h"
 #include "probe/kinematics.h"
 #include "ui/anatomy_view.h"
+#include "ui/sector_view.h"
 #include "ui/trainer_window.h"
 #include "usim/simulator.h"
 
@@ -71,6 +72,13 @@ Json uiStateOf(const TrainerWindow& w) {
                   {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}};
     s["imaging"] = usim::knobs::record(w.imaging());
     s["imaging"]["header"] = w.imagingHeader().toStdString();
+    if (const auto* live = w.findChild<const SectorView*>("live_view")) {
+        const auto mm = live->caliperMm();
+        const QRect r = live->imageRect();
+        const QPoint at = live->mapToGlobal(r.topLeft());
+        s["calipers"] = {{"measuring", live->measuring()}, {"ends", int(live->caliperEnds().size())}, {"mm", mm ? Json(*mm) : Json()},
+                         {"image_rect", Json::array({at.x(), at.y(), r.width(), r.height()})}};
+    }
     s["status"] = w.statusBar()->currentMessage().toStdString();
     const auto* patient = w.findChild<const QLineEdit*>("patient");
     s["patient_text"] = patient ? patient->text().toStdString() : std::string();

@@ -244,7 +244,7 @@ private Q_SLOTS:
                    "Space did not return to live");
     }
 
-    void theMachinesKnobsAnswerTheirKeys() {
+    void theMachinesKnobsAndTheCalipersAnswerTheirKeys() {
         // Page Down deepens the sector, M steps the transmit frequency, Up raises the gain: the
         // header shows each, and the keys leave the probe where it is.
         const Json before = m_state["imaging"];
@@ -265,6 +265,22 @@ private Q_SLOTS:
         keys({"Prior", "m", "m", "Down"});  // back: 14 cm, 3.5 then 5 MHz, 0 dB
         CHECK_STEP(waitFor([&](const Json& s) { return s["imaging"]["header"] == before["header"]; }, kStepTimeoutMs), "knob-keys-back",
                    "Page Up, M and Down did not turn the knobs back");
+        // K: calipers; two clicks on the live image measure between them.
+        keys({"k"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["calipers"]["measuring"].get<bool>(); }, kStepTimeoutMs), "calipers-on", "K did not turn the calipers on");
+        const Json image = m_state["calipers"]["image_rect"];  // where the sector is drawn, screen pixels
+        const int cx = image[0].get<int>() + image[2].get<int>() / 2, top = image[1].get<int>(), height = image[3].get<int>();
+        for (int y : {top + height / 4, top + 3 * height / 4}) {
+            xdo({"mousemove", "--sync", QString::number(cx), QString::number(y)});
+            xdo({"click", "1"});
+        }
+        CHECK_STEP(waitFor([](const Json& s) { return s["calipers"]["ends"].get<int>() == 2 && s["calipers"]["mm"].is_number(); }, kStepTimeoutMs),
+                   "calipers-measure", "two clicks on the live image did not measure a distance");
+        CHECK_STEP(m_state["calipers"]["mm"].get<double>() > 10, "calipers-mm", "the caliper's distance is implausibly short");
+        screenshot("caliper");
+        keys({"k"});
+        CHECK_STEP(waitFor([](const Json& s) { return !s["calipers"]["measuring"].get<bool>() && s["calipers"]["ends"].get<int>() == 0; }, kStepTimeoutMs),
+                   "calipers-off", "K did not turn the calipers off");
     }
 
     void theAutopilotReachesTheGoalOrSaysWhyNot() {

@@ -2,7 +2,8 @@
 // does on a machine (the depth and its true scale, a higher frequency losing the far field, gain
 // brightening, a far TGC pot brightening only the far field), the header shows the values, the
 // beating heart takes them, an attempt stores them, Reset returns to the bank's settings and
-// knobs outside the machine are refused (test_real_input drives the knobs' keys through XTest).
+// knobs outside the machine are refused; a caliper reads true distances (test_real_input drives
+// the knobs' keys and the calipers through XTest).
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
@@ -11,7 +12,9 @@
 #include "usim/simulator.h"
 #include "test_util.h"
 
+#include <QCheckBox>
 #include <QComboBox>
+#include <QStatusBar>
 #include <QPushButton>
 #include <QSlider>
 #include <QtTest/QtTest>
@@ -139,6 +142,40 @@ private Q_SLOTS:
         QCOMPARE(m_live->depthMm(), 100.0);  // the loop's frames at the knob's depth
         m_window->setHeartBeats(false);
         settled();
+    }
+
+    void aCaliperAlongTheSectorReadsItsDepth() {
+        // The sector's radius is its depth: a caliper from the apex to the sector's foot on its
+        // centre line (found in the image, where gain lights every pixel of the sector) reads it
+        // within 1 mm, at two depths. The clicks are mouse events at the widget's pixels.
+        control<QCheckBox>("imaging_calipers")->setChecked(true);
+        QVERIFY(m_live->measuring());
+        for (double depth : {140.0, 80.0}) {
+            usim::SimulatorConfig c = m_window->imaging();
+            c.sector.depthMm = depth;
+            c.echo.gainDb = usim::knobs::kMaxGainDb;
+            c.echo.dynamicRangeDb = usim::knobs::kMaxDynamicRangeDb;
+            m_window->setImaging(c);
+            const QImage img = settled().convertToFormat(QImage::Format_Grayscale8);
+            const int x = img.width() / 2;
+            int top = -1, foot = -1;
+            for (int y = 0; y < img.height(); ++y)
+                if (qGray(img.pixel(x, y)) > 0) foot = y, top = top < 0 ? y : top;
+            QVERIFY(top >= 0 && foot > top);
+            const QRect target = m_live->imageRect();
+            const double scale = double(target.width()) / img.width();
+            auto widgetOfRow = [&](int row) { return QPoint(target.left() + int((x + 0.5) * scale), target.top() + int((row + 0.5) * scale)); };
+            QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, widgetOfRow(top));
+            QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, widgetOfRow(foot));
+            QCOMPARE(int(m_live->caliperEnds().size()), 2);
+            const double mm = m_live->caliperMm().value();
+            qInfo("depth %.0f mm: the caliper reads %.2f mm (%dx%d image on %dx%d screen pixels)", depth, mm, img.width(), img.height(),
+                  target.width(), target.height());
+            QVERIFY(std::abs(mm - depth) <= 1.0);
+            QVERIFY(m_window->statusBar()->currentMessage().startsWith("Caliper: "));
+        }
+        control<QCheckBox>("imaging_calipers")->setChecked(false);
+        QVERIFY(m_live->caliperEnds().empty() && !m_live->measuring());
     }
 
     void resetReturnsToTheBankAndBadKnobsAreRefused() {
