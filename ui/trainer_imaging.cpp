@@ -27,7 +27,7 @@ using namespace trainer_detail;
 
 namespace {
 constexpr double kGainStepDb = 2, kDynamicRangeStepDb = 5;
-constexpr int kTgcSliderHeightPx = 90;
+constexpr int kTgcSliderHeightPx = 90, kTgcSliderMaxHeightPx = 150;  // the pots' travel on screen
 
 QSlider* knobSlider(Qt::Orientation o, double lo, double hi, double step, const char* name, QWidget* parent) {
     auto* s = new QSlider(o, parent);
@@ -44,7 +44,10 @@ QSlider* knobSlider(Qt::Orientation o, double lo, double hi, double step, const 
 QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     namespace k = usim::knobs;
     auto* page = new QWidget(parent);
-    auto* form = new QFormLayout(page);
+    auto* column = new QVBoxLayout(page);
+    auto* form = new QFormLayout();
+    column->addLayout(form);
+    column->addStretch(1);  // the rows keep their heights; the free space stays below them
     ImagingControls& c = m_knobs;
     auto row = [&](const QString& label, QWidget* control, QLabel*& value) {
         auto* line = new QHBoxLayout();
@@ -73,6 +76,7 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
         QSlider* pot = knobSlider(Qt::Vertical, -usim::kMaxTgcBandDb, usim::kMaxTgcBandDb, 1, name.c_str(), page);
         pot->setObjectName(QString::fromStdString(name));
         pot->setMinimumHeight(kTgcSliderHeightPx);
+        pot->setMaximumHeight(kTgcSliderMaxHeightPx);
         pot->setToolTip(QStringLiteral("TGC at %1–%2 of the depth").arg(b).arg(b + 1) + QStringLiteral(" eighths"));
         c.tgc[size_t(b)] = pot;
         pots->addWidget(pot);

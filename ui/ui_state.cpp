@@ -12,6 +12,8 @@
 #include <QComboBox>
 #include <QLineEdit>
 #include <QPushButton>
+#include <QTabBar>
+#include <QTabWidget>
 #include <QStatusBar>
 
 namespace teesim::ui {
@@ -92,6 +94,17 @@ Json uiStateOf(const TrainerWindow& w) {
     }
     s["widgets"] = rects;
     s["wholly_shown"] = whole;
+    // The side panel's tabs by their text, screen rectangles of their tab buttons.
+    Json tabs = Json::object();
+    if (const auto* side = w.findChild<const QTabWidget*>("side_tabs")) {
+        for (int i = 0; i < side->count(); ++i) {
+            const QRect r = side->tabBar()->tabRect(i);
+            const QPoint at = side->tabBar()->mapToGlobal(r.topLeft());
+            tabs[side->tabText(i).replace(QStringLiteral("&&"), QStringLiteral("&")).toStdString()] = Json::array({at.x(), at.y(), r.width(), r.height()});
+        }
+        s["tab"] = side->tabText(side->currentIndex()).replace(QStringLiteral("&&"), QStringLiteral("&")).toStdString();
+    }
+    s["tabs"] = tabs;
     return s;
 }
 

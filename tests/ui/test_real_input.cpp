@@ -278,6 +278,12 @@ private Q_SLOTS:
                    "calipers-measure", "two clicks on the live image did not measure a distance");
         CHECK_STEP(m_state["calipers"]["mm"].get<double>() > 10, "calipers-mm", "the caliper's distance is implausibly short");
         screenshot("caliper");
+        // The knobs on their tab, then back to the probe's.
+        click(m_state["tabs"]["Imaging"]);
+        CHECK_STEP(waitFor([](const Json& s) { return s["tab"] == "Imaging"; }, kStepTimeoutMs), "imaging-tab", "a click did not open the Imaging tab");
+        screenshot("imaging-tab");
+        click(m_state["tabs"]["Probe & guidance"]);
+        CHECK_STEP(waitFor([](const Json& s) { return s["tab"] == "Probe & guidance"; }, kStepTimeoutMs), "probe-tab", "a click did not reopen the probe's tab");
         keys({"k"});
         CHECK_STEP(waitFor([](const Json& s) { return !s["calipers"]["measuring"].get<bool>() && s["calipers"]["ends"].get<int>() == 0; }, kStepTimeoutMs),
                    "calipers-off", "K did not turn the calipers off");
