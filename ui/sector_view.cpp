@@ -169,11 +169,20 @@ QPointF SectorView::widgetAt(const QPointF& mm) const {
     return QPointF(target.left() + (px + 0.5) * target.width() / src.width(), target.top() + (py + 0.5) * target.height() / src.height());
 }
 
+void SectorView::setMmodeCursor(std::optional<double> deg) {
+    m_mmodeDeg = deg;
+    update();
+}
+
 void SectorView::mousePressEvent(QMouseEvent* event) {
     QWidget::mousePressEvent(event);
-    if (!m_measuring || event->button() != Qt::LeftButton) return;
+    if (event->button() != Qt::LeftButton) return;
     const std::optional<QPointF> at = planeAt(event->position());
     if (!at) return;
+    if (!m_measuring) {
+        Q_EMIT pressedAt(*at);
+        return;
+    }
     if (m_caliper.size() >= 2) m_caliper.clear();
     m_caliper.push_back(*at);
     update();
@@ -181,7 +190,13 @@ void SectorView::mousePressEvent(QMouseEvent* event) {
 }
 
 void SectorView::paintCalipers(QPainter& p) const {
-    if (m_caliper.empty() || m_plain || m_image.isNull()) return;
+    if (m_plain || m_image.isNull()) return;
+    if (m_mmodeDeg) {
+        const double a = qDegreesToRadians(*m_mmodeDeg);
+        p.setPen(QPen(QColor(255, 255, 255, 200), 1, Qt::DotLine));
+        p.drawLine(widgetAt(QPointF(0, 0)), widgetAt(QPointF(m_depthMm * std::sin(a), m_depthMm * std::cos(a))));
+    }
+    if (m_caliper.empty()) return;
     const QColor colour(120, 255, 160);
     p.setPen(QPen(colour, 1.5));
     std::vector<QPointF> ends;

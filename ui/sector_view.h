@@ -45,12 +45,16 @@ public:
     void clearCalipers();
     const std::vector<QPointF>& caliperEnds() const { return m_caliper; }  // x lateral mm, y depth mm
     std::optional<double> caliperMm() const;                              // with two ends
+    // The M-mode cursor: a line from the apex at an angle from the centre line (degrees, positive
+    // to the right); none: not drawn.
+    void setMmodeCursor(std::optional<double> deg);
     // A widget pixel's point in the image plane (none off the image or without a scaled one), and back.
     std::optional<QPointF> planeAt(const QPointF& widgetPx) const;
     QPointF widgetAt(const QPointF& planeMm) const;
 
 Q_SIGNALS:
     void caliperChanged();
+    void pressedAt(QPointF planeMm);  // a left click on the sector while not measuring
 
 protected:
     void paintEvent(QPaintEvent*) override;
@@ -65,6 +69,7 @@ private:
     QImage m_image;
     double m_mmPerPixel = 1, m_depthMm = 140, m_omniplaneDeg = 0, m_apexYPx = 0;
     bool m_measuring = false;
+    std::optional<double> m_mmodeDeg;
     std::vector<QPointF> m_caliper;
 };
 

@@ -3,6 +3,7 @@
 #include "ui/trainer_window.h"
 
 #include "ui/ecg_strip.h"
+#include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "usim/beating_heart.h"
 
@@ -40,6 +41,10 @@ QWidget* TrainerWindow::buildLiveColumn(QWidget* parent) {
     layout->setSpacing(2);
     m_live->setParent(column);
     layout->addWidget(m_live, 1);
+    m_mmode = new MmodeStrip(column);
+    m_mmode->setObjectName("mmode");
+    m_mmode->hide();  // the M-mode key / box shows it
+    layout->addWidget(m_mmode);
     m_ecg = new EcgStrip(column);
     layout->addWidget(m_ecg);
     m_ecg->setCycle(std::nullopt, QStringLiteral("ECG: the heart is still until the patient's beating heart is built"));

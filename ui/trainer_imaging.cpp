@@ -4,6 +4,7 @@
 // beating) renders with them; the guidance's observations keep the model's own settings.
 #include "ui/trainer_window.h"
 
+#include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window_internal.h"
 #include "usim/beating_heart.h"
@@ -17,6 +18,7 @@
 #include <QPushButton>
 #include <QSlider>
 #include <QVBoxLayout>
+#include <QtMath>
 
 #include <algorithm>
 #include <cmath>
@@ -65,7 +67,7 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     c.frequency->setObjectName("imaging_frequency");
     c.frequency->setFocusPolicy(Qt::NoFocus);
     for (double f : k::kFrequenciesMhz) c.frequency->addItem(QStringLiteral("%1 MHz").arg(f), f);
-    form->addRow(QStringLiteral("Frequency (M)"), c.frequency);
+    form->addRow(QStringLiteral("Frequency (T)"), c.frequency);
     c.gain = knobSlider(Qt::Horizontal, k::kMinGainDb, k::kMaxGainDb, kGainStepDb, "imaging_gain", page);
     row(QStringLiteral("Gain (↑/↓)"), c.gain, c.gainValue);
     c.dynamicRange = knobSlider(Qt::Horizontal, k::kMinDynamicRangeDb, k::kMaxDynamicRangeDb, kDynamicRangeStepDb, "imaging_dynamic_range", page);
@@ -96,6 +98,16 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
         const auto mm = m_live->caliperMm();
         if (mm) statusBar()->showMessage(QStringLiteral("Caliper: %1 mm").arg(*mm, 0, 'f', 1), 30000);
         else if (!m_live->caliperEnds().empty()) statusBar()->showMessage(QStringLiteral("Calipers: click the second end"), 10000);
+    });
+    c.mmode = new QCheckBox(QStringLiteral("M-mode (M): the cursor through a click on the live image"), page);
+    c.mmode->setObjectName("imaging_mmode");
+    c.mmode->setFocusPolicy(Qt::NoFocus);
+    form->addRow(c.mmode);
+    connect(c.mmode, &QCheckBox::toggled, this, [this](bool on) { setMmode(on); });
+    connect(m_live, &SectorView::pressedAt, this, [this](QPointF mm) {
+        if (!mmodeOn() || mm.y() <= 0) return;
+        m_mmode->setCursorDeg(qRadiansToDegrees(std::atan2(mm.x(), mm.y())));
+        m_live->setMmodeCursor(m_mmode->cursorDeg());
     });
     auto* reset = new QPushButton(QStringLiteral("Reset the knobs"), page);
     reset->setObjectName("imaging_reset");
@@ -184,6 +196,16 @@ void TrainerWindow::refreshImagingSimulators() {
     m_imagingHeart = m_heart && !own ? m_heart->withConfig(m_imaging) : nullptr;
 }
 
+void TrainerWindow::setMmode(bool on) {
+    setCheckedQuietly(m_knobs.mmode, on);
+    m_mmode->setVisible(on);
+    m_mmode->clear();
+    m_live->setMmodeCursor(on ? std::optional<double>(m_mmode->cursorDeg()) : std::nullopt);
+    if (on) m_mmodeClock.start();
+}
+
+bool TrainerWindow::mmodeOn() const { return m_knobs.mmode->isChecked(); }
+
 bool TrainerWindow::imagingKey(int key) {
     namespace k = usim::knobs;
     usim::SimulatorConfig c = m_imaging;
@@ -197,7 +219,8 @@ bool TrainerWindow::imagingKey(int key) {
     case Qt::Key_BracketRight: c.echo.dynamicRangeDb = std::min(k::kMaxDynamicRangeDb, c.echo.dynamicRangeDb + kDynamicRangeStepDb); break;
     case Qt::Key_BracketLeft: c.echo.dynamicRangeDb = std::max(k::kMinDynamicRangeDb, c.echo.dynamicRangeDb - kDynamicRangeStepDb); break;
     case Qt::Key_K: m_knobs.calipers->toggle(); return true;
-    case Qt::Key_M: {  // the next transmit frequency, round
+    case Qt::Key_M: m_knobs.mmode->toggle(); return true;
+    case Qt::Key_T: {  // the next transmit frequency, round
         const auto& f = k::kFrequenciesMhz;
         const auto it = std::find(f.begin(), f.end(), c.sector.frequencyMhz);
         c.sector.frequencyMhz = (it == f.end() || it + 1 == f.end()) ? f.front() : *(it + 1);

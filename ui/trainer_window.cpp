@@ -10,6 +10,7 @@
 
 #include "ui/anatomy_view.h"
 #include "ui/image_convert.h"
+#include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window_internal.h"
 
@@ -290,6 +291,7 @@ void TrainerWindow::onRenderFinished() {
     m_shownImagingGeneration = f.imagingGeneration;
     m_c.frameShown(f.state, f.plane);
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+    if (mmodeOn()) m_mmode->addFrame(f.image, f.mmPerPixel, f.apexYPx, f.depthMm, m_mmodeClock.elapsed() / 1000.0);
     keepCineFrame(f);
     // The 3D probe follows the shown image: both show the same state, and the live image of a
     // move reaches the screen before the 3D view's render takes the GUI thread.

@@ -50,6 +50,7 @@ namespace teesim::ui {
 
 class AnatomyView;
 class EcgStrip;
+class MmodeStrip;
 class CurriculumPanel;
 class GuidanceView;
 class ReplayBar;
@@ -99,7 +100,8 @@ public:
     // The echo machine's knobs (trainer_imaging.cpp): the live image's depth, sector width,
     // transmit frequency, gain, dynamic range and TGC pots, over the bank's simulator settings
     // (the Imaging tab; keys PageUp/PageDown depth, Up/Down gain, comma/period sector width,
-    // [ / ] dynamic range, M frequency; K the distance calipers on the live image). The
+    // [ / ] dynamic range, T transmit frequency; K the distance calipers on the live image; M
+    // the M-mode display, its cursor through the point clicked on the live image). The
     // guidance's observations keep the model's settings.
     // A task's attempt stores them. Throws teesim::Error for knobs outside the machine's ranges.
     const usim::SimulatorConfig& imaging() const { return m_imaging; }
@@ -107,6 +109,8 @@ public:
     QString imagingHeader() const;  // as the live image's header shows them
     // The live image on screen was rendered with the knobs as they are now.
     bool showsCurrentImaging() const { return m_shownImagingGeneration == m_imagingGeneration; }
+    void setMmode(bool on);
+    bool mmodeOn() const;
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
@@ -452,11 +456,13 @@ private:
     struct ImagingControls {
         QSlider *depth = nullptr, *sector = nullptr, *gain = nullptr, *dynamicRange = nullptr;
         QComboBox* frequency = nullptr;
-        QCheckBox* calipers = nullptr;
+        QCheckBox *calipers = nullptr, *mmode = nullptr;
         std::array<QSlider*, usim::kTgcBands> tgc{};
         QLabel *depthValue = nullptr, *sectorValue = nullptr, *gainValue = nullptr, *dynamicRangeValue = nullptr, *frameRate = nullptr;
     };
     ImagingControls m_knobs;
+    MmodeStrip* m_mmode = nullptr;
+    QElapsedTimer m_mmodeClock;  // the M-mode sweep's time
     usim::SimulatorConfig m_imaging;
     int m_imagingGeneration = 0, m_shownImagingGeneration = 0;  // changes of the knobs: now, and the shown frame's
     std::shared_ptr<const usim::Simulator> m_imagingSim;       // null: the patient's own (the bank's settings)

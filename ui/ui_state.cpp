@@ -3,6 +3,7 @@
 #include "common/atomic_file.h"
 #include "probe/kinematics.h"
 #include "ui/anatomy_view.h"
+#include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window.h"
 #include "usim/simulator.h"
@@ -81,6 +82,8 @@ Json uiStateOf(const TrainerWindow& w) {
         s["calipers"] = {{"measuring", live->measuring()}, {"ends", int(live->caliperEnds().size())}, {"mm", mm ? Json(*mm) : Json()},
                          {"image_rect", Json::array({at.x(), at.y(), r.width(), r.height()})}};
     }
+    if (const auto* mmode = w.findChild<const MmodeStrip*>("mmode"))
+        s["mmode"] = {{"on", w.mmodeOn()}, {"columns", mmode->columnsWritten()}, {"cursor_deg", mmode->cursorDeg()}};
     s["status"] = w.statusBar()->currentMessage().toStdString();
     const auto* patient = w.findChild<const QLineEdit*>("patient");
     s["patient_text"] = patient ? patient->text().toStdString() : std::string();

@@ -245,11 +245,11 @@ private Q_SLOTS:
     }
 
     void theMachinesKnobsAndTheCalipersAnswerTheirKeys() {
-        // Page Down deepens the sector, M steps the transmit frequency, Up raises the gain: the
+        // Page Down deepens the sector, T steps the transmit frequency, Up raises the gain: the
         // header shows each, and the keys leave the probe where it is.
         const Json before = m_state["imaging"];
         const double advance = probe(0);
-        keys({"Next", "m", "Up"});
+        keys({"Next", "t", "Up"});
         CHECK_STEP(waitFor(
                        [&](const Json& s) {
                            const Json& i = s["imaging"];
@@ -257,14 +257,14 @@ private Q_SLOTS:
                                   i["gain_db"].get<double>() == before["gain_db"].get<double>() + 2;
                        },
                        kStepTimeoutMs),
-                   "knob-keys", "Page Down, M and Up did not turn the depth, frequency and gain knobs");
+                   "knob-keys", "Page Down, T and Up did not turn the depth, frequency and gain knobs");
         const std::string header = m_state["imaging"]["header"];
         CHECK_STEP(header.find("7 MHz") == 0 && header.find("D 15.0 cm") != std::string::npos, "knob-header", "the image header does not show the knobs");
         QCOMPARE(probe(0), advance);
         screenshot("knobs-turned");
-        keys({"Prior", "m", "m", "Down"});  // back: 14 cm, 3.5 then 5 MHz, 0 dB
+        keys({"Prior", "t", "t", "Down"});  // back: 14 cm, 3.5 then 5 MHz, 0 dB
         CHECK_STEP(waitFor([&](const Json& s) { return s["imaging"]["header"] == before["header"]; }, kStepTimeoutMs), "knob-keys-back",
-                   "Page Up, M and Down did not turn the knobs back");
+                   "Page Up, T and Down did not turn the knobs back");
         // K: calipers; two clicks on the live image measure between them.
         keys({"k"});
         CHECK_STEP(waitFor([](const Json& s) { return s["calipers"]["measuring"].get<bool>(); }, kStepTimeoutMs), "calipers-on", "K did not turn the calipers on");
@@ -278,6 +278,13 @@ private Q_SLOTS:
                    "calipers-measure", "two clicks on the live image did not measure a distance");
         CHECK_STEP(m_state["calipers"]["mm"].get<double>() > 10, "calipers-mm", "the caliper's distance is implausibly short");
         screenshot("caliper");
+        // M: the M-mode display sweeps the beating heart along its cursor.
+        keys({"m"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["mmode"]["on"].get<bool>() && s["mmode"]["columns"].get<int>() >= 20; }, kStepTimeoutMs),
+                   "mmode", "M did not start the M-mode sweep");
+        screenshot("mmode");
+        keys({"m"});
+        CHECK_STEP(waitFor([](const Json& s) { return !s["mmode"]["on"].get<bool>(); }, kStepTimeoutMs), "mmode-off", "M did not end the M-mode");
         // The knobs on their tab, then back to the probe's.
         click(m_state["tabs"]["Imaging"]);
         CHECK_STEP(waitFor([](const Json& s) { return s["tab"] == "Imaging"; }, kStepTimeoutMs), "imaging-tab", "a click did not open the Imaging tab");

@@ -7,6 +7,7 @@
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
+#include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window.h"
 #include "usim/simulator.h"
@@ -17,6 +18,7 @@
 #include <QStatusBar>
 #include <QPushButton>
 #include <QSlider>
+#include <QtMath>
 #include <QtTest/QtTest>
 
 #include <memory>
@@ -176,6 +178,43 @@ private Q_SLOTS:
         }
         control<QCheckBox>("imaging_calipers")->setChecked(false);
         QVERIFY(m_live->caliperEnds().empty() && !m_live->measuring());
+    }
+
+    void theMmodeSweepsItsCursorsLineAndMeasuresDepthAndTime() {
+        // With the heart beating, M-mode writes a column per frame shown: the brightness along
+        // the cursor, which a click on the live image sets. Two clicks on the sweep read the
+        // depth and the time between them.
+        auto* strip = m_window->findChild<ui::MmodeStrip*>("mmode");
+        QVERIFY(strip && strip->isHidden());
+        m_window->setHeartBeats(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartBeating(), 3 * testing::kAsyncWaitMs);
+        QTest::keyClick(m_window.get(), Qt::Key_M);
+        QVERIFY(m_window->mmodeOn() && strip->isVisible());
+        // The cursor through a point 20 mm right of the centre line at 60 mm depth.
+        QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(QPointF(20, 60)).toPoint());
+        QVERIFY2(std::abs(strip->cursorDeg() - qRadiansToDegrees(std::atan2(20.0, 60.0))) < 1.0, qPrintable(QString::number(strip->cursorDeg())));
+        QTRY_VERIFY_WITH_TIMEOUT(strip->columnsWritten() >= 40, 3 * testing::kAsyncWaitMs);
+        // The heart moves under the cursor: the columns of one cycle are not all alike.
+        const QImage sweep = strip->sweep();
+        int differing = 0;
+        for (int c = 1; c < 40; ++c) {
+            int diff = 0;
+            for (int r = 0; r < ui::MmodeStrip::kSamples; ++r) diff += std::abs(int(sweep.constScanLine(r)[c]) - int(sweep.constScanLine(r)[c - 1]));
+            differing += diff > ui::MmodeStrip::kSamples;  // more than a grey level a row
+        }
+        QVERIFY2(differing >= 10, qPrintable(QString::number(differing)));
+        // Measuring: 20 mm apart in depth, 10 columns apart in time.
+        QTest::mouseClick(strip, Qt::LeftButton, Qt::NoModifier, strip->widgetAt(5, 30).toPoint());
+        QTest::mouseClick(strip, Qt::LeftButton, Qt::NoModifier, strip->widgetAt(15, 50).toPoint());
+        const auto m = strip->measurement();
+        QVERIFY(m.has_value());
+        const double rowMm = strip->depthMm() / strip->height();  // a widget pixel's depth
+        QVERIFY2(std::abs(m->first - 20.0) <= 2 * rowMm, qPrintable(QString::number(m->first)));
+        QVERIFY(m->second > 0.1 && m->second < 2.0);  // 10 frames at 30-ish frames/s
+        QTest::keyClick(m_window.get(), Qt::Key_M);
+        QVERIFY(!m_window->mmodeOn() && strip->isHidden());
+        m_window->setHeartBeats(false);
+        settled();
     }
 
     void resetReturnsToTheBankAndBadKnobsAreRefused() {
