@@ -86,6 +86,23 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     form->addRow(QStringLiteral("TGC (near → far)"), pots);
     c.frameRate = new QLabel(page);
     form->addRow(QStringLiteral("Frame rate"), c.frameRate);
+    buildMeasurementControls(form, page);
+    auto* reset = new QPushButton(QStringLiteral("Reset the knobs"), page);
+    reset->setObjectName("imaging_reset");
+    reset->setFocusPolicy(Qt::NoFocus);
+    form->addRow(reset);
+
+
+    connectKnobs();
+    connect(reset, &QPushButton::clicked, this, [this] { setImaging(m_bank->simulatorConfig()); });
+    m_imaging = m_bank->simulatorConfig();
+    syncImagingControls();
+    return page;
+}
+
+// The calipers' and the M-mode's boxes, and what a click on the live image does with them.
+void TrainerWindow::buildMeasurementControls(QFormLayout* form, QWidget* page) {
+    ImagingControls& c = m_knobs;
     c.calipers = new QCheckBox(QStringLiteral("Calipers (K): click two points on the live image"), page);
     c.calipers->setObjectName("imaging_calipers");
     c.calipers->setFocusPolicy(Qt::NoFocus);
@@ -109,13 +126,11 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
         m_mmode->setCursorDeg(qRadiansToDegrees(std::atan2(mm.x(), mm.y())));
         m_live->setMmodeCursor(m_mmode->cursorDeg());
     });
-    auto* reset = new QPushButton(QStringLiteral("Reset the knobs"), page);
-    reset->setObjectName("imaging_reset");
-    reset->setFocusPolicy(Qt::NoFocus);
-    form->addRow(reset);
+}
 
-
-    // Each control sets its knob; the others keep theirs.
+// Each knob's control sets its knob; the others keep theirs.
+void TrainerWindow::connectKnobs() {
+    ImagingControls& c = m_knobs;
     auto onSlider = [this](QSlider* s, auto apply) {
         connect(s, &QSlider::valueChanged, this, [this, apply](int v) {
             usim::SimulatorConfig cfg = m_imaging;
@@ -135,10 +150,6 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
         cfg.sector.frequencyMhz = m_knobs.frequency->itemData(i).toDouble();
         setImaging(cfg);
     });
-    connect(reset, &QPushButton::clicked, this, [this] { setImaging(m_bank->simulatorConfig()); });
-    m_imaging = m_bank->simulatorConfig();
-    syncImagingControls();
-    return page;
 }
 
 void TrainerWindow::setImaging(const usim::SimulatorConfig& config) {

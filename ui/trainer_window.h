@@ -312,6 +312,8 @@ private:
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
     // The machine's knobs (trainer_imaging.cpp).
     QWidget* buildImagingControls(QWidget* parent);
+    void buildMeasurementControls(QFormLayout* form, QWidget* page);
+    void connectKnobs();
     bool imagingKey(int key);           // a knob's key; true when used
     void syncImagingControls();
     void refreshImagingSimulators();    // the shown patient's simulator and heart with the knobs
