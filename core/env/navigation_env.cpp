@@ -158,7 +158,10 @@ void NavigationEnv::templateGoal(EpisodeSpec& spec, const PatientContext& ctx) {
     const std::string& view = views[m_rng.below(views.size())];
     spec.goal = ctx.viewStates.at(view);
     spec.goalImagePatient = other;
-    if (m_config.heartBeats()) spec.goalPhase = setOrRandomPhase(*twin, m_rng);
+    if (m_config.heartBeats()) {  // (from the phases' own stream: the episodes' draws stay a still heart's)
+        Rng phases(noiseSeed ^ kPhaseSalt);
+        spec.goalPhase = setOrRandomPhase(*twin, phases);
+    }
     if (!m_render) return;
     const int side = m_config.observationSize;
     spec.goalImageOverride =

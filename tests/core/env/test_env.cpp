@@ -550,6 +550,19 @@ private Q_SLOTS:
         QCOMPARE(env.phase(), 0.3);
         QCOMPARE(env.episode().goalPhase, 0.6);
 
+        // Template goals: the other patient's image at a phase of its own, the poses still a still heart's.
+        EnvConfig templ;
+        templ.startViews = views;
+        templ.templateGoalShare = 1.0;
+        NavigationEnv stillTemplates(still, twoPatients(), templ, 21);
+        templ.cardiacPhase = "episode";
+        NavigationEnv templates(beating, twoPatients(), templ, 21);
+        for (int ep = 0; ep < 3; ++ep) {
+            const EpisodeSpec a = templates.sampleEpisode(), b = stillTemplates.sampleEpisode();
+            QVERIFY(a.goal == b.goal && a.start == b.start && a.goalImagePatient == b.goalImagePatient);
+            QVERIFY(a.goalPhase >= 0 && a.goalPhase < 1 && b.goalPhase == -1);
+        }
+
         // A beating mode on still patients, and a phase no one can read, are refused.
         cfg.cardiacPhase = "episode";
         NavigationEnv noHeart(still, one, cfg, 1);
