@@ -158,7 +158,6 @@ void TrainerWindow::setImaging(const usim::SimulatorConfig& config) {
     const bool changed = config.toJson() != m_imaging.toJson();
     m_imaging = config;
     syncImagingControls();
-    m_c.setImagingRecord(usim::knobs::record(m_imaging));
     if (!changed) return;
     ++m_imagingGeneration;
     refreshImagingSimulators();
@@ -187,6 +186,7 @@ void TrainerWindow::syncImagingControls() {
     c.dynamicRangeValue->setText(QStringLiteral("%1 dB").arg(cfg.echo.dynamicRangeDb));
     c.frameRate->setText(QStringLiteral("%1 Hz (the sector's lines at this depth)").arg(cfg.sector.frameRateHz(), 0, 'f', 0));
     m_live->setHeader(imagingHeader());
+    m_c.setImagingRecord(usim::knobs::record(cfg));  // what a task's attempt stores
 }
 
 QString TrainerWindow::imagingHeader() const {

@@ -128,6 +128,8 @@ private Q_SLOTS:
         QCOMPARE(int(rows.size()), 1);
         QCOMPARE(rows[0].taskId, std::string("practice_4ch"));
         QVERIFY(rows[0].score.passed);
+        QCOMPARE(rows[0].imaging.at("depth_mm").get<double>(), m_window->imaging().sector.depthMm);  // the machine's knobs go with it
+        QCOMPARE(rows[0].imaging.at("frequency_mhz").get<double>(), m_window->imaging().sector.frequencyMhz);
         QCOMPARE(m_window->curriculumPanel()->nextTask(), 1);
         QVERIFY(m_window->curriculumPanel()->taskText(0).startsWith("✓"));
         QVERIFY(m_window->taskBarText().contains("Passed"));

@@ -78,6 +78,8 @@ private Q_SLOTS:
     void theHeaderShowsTheMachinesSettings() {
         QVERIFY(m_window->imaging().toJson() == m_bank->simulatorConfig().toJson());
         QCOMPARE(m_live->header(), QStringLiteral("5 MHz · FR 43 Hz · D 14.0 cm · G 0 dB · DR 55 dB"));
+        // An attempt made without touching a knob stores the defaults.
+        QVERIFY(m_window->controller().imagingRecord() == usim::knobs::record(m_bank->simulatorConfig()));
     }
 
     void theDepthKnobSetsTheSectorAndItsTrueScale() {
