@@ -1,5 +1,7 @@
 #include "ui/mmode_strip.h"
 
+#include "ui/measure_marks.h"
+
 #include <QMouseEvent>
 #include <QPainter>
 #include <QtMath>
@@ -104,14 +106,12 @@ void MmodeStrip::paintEvent(QPaintEvent*) {
     }
     p.drawText(QRect(2, r.top(), kScaleMarginPx, 14), Qt::AlignLeft, QStringLiteral("M"));
     if (m_ends.empty()) return;
-    const QColor colour(120, 255, 160);
+    const QColor colour = kMeasureColour;
     p.setPen(QPen(colour, 1.5));
     std::vector<QPointF> ends;
     for (const QPointF& e : m_ends) {
-        const QPointF w = widgetAt(int(e.x()), e.y());
-        ends.push_back(w);
-        p.drawLine(w - QPointF(kMarkPx, 0), w + QPointF(kMarkPx, 0));
-        p.drawLine(w - QPointF(0, kMarkPx), w + QPointF(0, kMarkPx));
+        ends.push_back(widgetAt(int(e.x()), e.y()));
+        drawMeasureMark(p, ends.back(), kMarkPx);
     }
     if (const auto m = measurement()) {
         p.setPen(QPen(colour, 1, Qt::DashLine));

@@ -34,7 +34,6 @@ namespace teesim::ui {
 namespace {
 constexpr int kTaskTickMs = 200;  // how often the time left is refreshed and the limit checked
 
-QString modeName(bool assessment) { return assessment ? QStringLiteral("assessment") : QStringLiteral("practice"); }
 } // namespace
 
 void TrainerWindow::setCurriculaDirs(const QStringList& dirs) {

@@ -1,6 +1,6 @@
 // The trainer's echo machine knobs: depth, sector width, transmit frequency, gain, dynamic range
 // and the eight TGC pots, on the side panel's Imaging tab and on keys; the values in the live
-// image's header as a machine shows them (docs/ARCHITECTURE.md §4); and the distance calipers. The live image (still or
+// image's header as a machine shows them (docs/ARCHITECTURE.md §4). The live image (still or
 // beating) renders with them; the guidance's observations keep the model's own settings.
 #include "ui/trainer_window.h"
 
@@ -29,6 +29,7 @@ using namespace trainer_detail;
 
 namespace {
 constexpr double kGainStepDb = 2, kDynamicRangeStepDb = 5;
+constexpr double kZoomKeyStep = 1.5;  // + / − zoom the live image by this factor
 constexpr int kTgcSliderHeightPx = 90, kTgcSliderMaxHeightPx = 150;  // the pots' travel on screen
 
 QSlider* knobSlider(Qt::Orientation o, double lo, double hi, double step, const char* name, QWidget* parent) {
@@ -100,34 +101,6 @@ QWidget* TrainerWindow::buildImagingControls(QWidget* parent) {
     return page;
 }
 
-// The calipers' and the M-mode's boxes, and what a click on the live image does with them.
-void TrainerWindow::buildMeasurementControls(QFormLayout* form, QWidget* page) {
-    ImagingControls& c = m_knobs;
-    c.calipers = new QCheckBox(QStringLiteral("Calipers (K): click two points on the live image"), page);
-    c.calipers->setObjectName("imaging_calipers");
-    c.calipers->setFocusPolicy(Qt::NoFocus);
-    form->addRow(c.calipers);
-    connect(c.calipers, &QCheckBox::toggled, this, [this](bool on) {
-        m_live->setMeasuring(on);
-        statusBar()->showMessage(on ? QStringLiteral("Calipers: click the first end on the live image") : QString(), 10000);
-    });
-    connect(m_live, &SectorView::caliperChanged, this, [this] {
-        const auto mm = m_live->caliperMm();
-        if (mm) statusBar()->showMessage(QStringLiteral("Caliper: %1 mm").arg(*mm, 0, 'f', 1), 30000);
-        else if (!m_live->caliperEnds().empty()) statusBar()->showMessage(QStringLiteral("Calipers: click the second end"), 10000);
-    });
-    c.mmode = new QCheckBox(QStringLiteral("M-mode (M): the cursor through a click on the live image"), page);
-    c.mmode->setObjectName("imaging_mmode");
-    c.mmode->setFocusPolicy(Qt::NoFocus);
-    form->addRow(c.mmode);
-    connect(c.mmode, &QCheckBox::toggled, this, [this](bool on) { setMmode(on); });
-    connect(m_live, &SectorView::pressedAt, this, [this](QPointF mm) {
-        if (!mmodeOn() || mm.y() <= 0) return;
-        m_mmode->setCursorDeg(qRadiansToDegrees(std::atan2(mm.x(), mm.y())));
-        m_live->setMmodeCursor(m_mmode->cursorDeg());
-    });
-}
-
 // Each knob's control sets its knob; the others keep theirs.
 void TrainerWindow::connectKnobs() {
     ImagingControls& c = m_knobs;
@@ -186,7 +159,13 @@ void TrainerWindow::syncImagingControls() {
     c.dynamicRangeValue->setText(QStringLiteral("%1 dB").arg(cfg.echo.dynamicRangeDb));
     c.frameRate->setText(QStringLiteral("%1 Hz (the sector's lines at this depth)").arg(cfg.sector.frameRateHz(), 0, 'f', 0));
     m_live->setHeader(imagingHeader());
-    m_c.setImagingRecord(usim::knobs::record(cfg));  // what a task's attempt stores
+    recordImaging();
+}
+
+void TrainerWindow::recordImaging() {
+    Json record = usim::knobs::record(m_imaging);  // what a task's attempt stores; the zoom when zoomed
+    if (m_live->zoom() > 1) record["zoom"] = m_live->zoom();
+    m_c.setImagingRecord(std::move(record));
 }
 
 QString TrainerWindow::imagingHeader() const {
@@ -230,6 +209,10 @@ bool TrainerWindow::imagingKey(int key) {
     case Qt::Key_BracketRight: c.echo.dynamicRangeDb = std::min(k::kMaxDynamicRangeDb, c.echo.dynamicRangeDb + kDynamicRangeStepDb); break;
     case Qt::Key_BracketLeft: c.echo.dynamicRangeDb = std::max(k::kMinDynamicRangeDb, c.echo.dynamicRangeDb - kDynamicRangeStepDb); break;
     case Qt::Key_K: m_knobs.calipers->toggle(); return true;
+    case Qt::Key_L: m_knobs.trace->toggle(); return true;
+    case Qt::Key_Plus:
+    case Qt::Key_Equal: m_live->setZoom(m_live->zoom() * kZoomKeyStep); return true;
+    case Qt::Key_Minus: m_live->setZoom(m_live->zoom() / kZoomKeyStep); return true;
     case Qt::Key_M: m_knobs.mmode->toggle(); return true;
     case Qt::Key_T: {  // the next transmit frequency, round
         const auto& f = k::kFrequenciesMhz;

@@ -27,6 +27,7 @@
 #include <QSlider>
 #include <QSplitter>
 #include <QStandardItemModel>
+#include <QScrollArea>
 #include <QTabWidget>
 #include <QTableWidget>
 #include <QTimer>
@@ -92,7 +93,12 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     help->setWordWrap(true);
     form->addRow(help);
     tabs->addTab(controls, QStringLiteral("Probe && guidance"));
-    tabs->addTab(buildImagingControls(tabs), QStringLiteral("Imaging"));
+    // The knobs and the measurements scroll where the window is short (the window fits 1280x720).
+    auto* imaging = new QScrollArea(tabs);
+    imaging->setWidgetResizable(true);
+    imaging->setFrameShape(QFrame::NoFrame);
+    imaging->setWidget(buildImagingControls(imaging));
+    tabs->addTab(imaging, QStringLiteral("Imaging"));
     buildCurriculumPanel();
     tabs->addTab(m_curriculumPanel, QStringLiteral("Curriculum"));
     // The session's attempts have a tab of their own: beside the probe and guidance controls

@@ -18,6 +18,7 @@
 #include "curriculum/custom_goals.h"
 
 #include <QElapsedTimer>
+#include <QPointF>
 #include <QFutureWatcher>
 #include <QThreadPool>
 #include <QMainWindow>
@@ -28,6 +29,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <vector>
 
 class QCheckBox;
 class QComboBox;
@@ -111,6 +113,18 @@ public:
     bool showsCurrentImaging() const { return m_shownImagingGeneration == m_imagingGeneration; }
     void setMmode(bool on);
     bool mmodeOn() const;
+    // The biplane EF (trainer_measure.cpp): the LV traced (L, the Trace box) on ME 4CH and ME 2CH,
+    // each at end-diastole and end-systole, each trace stored in its slot; with all four the
+    // volumes by the method of discs and the EF; with the 4CH pair only, the single-plane ones.
+    enum class EfSlot { FourChamberEd, FourChamberEs, TwoChamberEd, TwoChamberEs };
+    static constexpr int kEfSlots = 4;
+    bool storeEfTrace(EfSlot slot);  // the live image's finished trace; false without one
+    void clearEfTraces();
+    struct EfResult {
+        double endDiastolicMl = 0, endSystolicMl = 0, ejectionFractionPercent = 0;
+        bool biplane = false;  // false: the 4CH pair alone
+    };
+    std::optional<EfResult> efResult() const;
     const QImage& liveImage() const;
     const QImage& goalImage() const;
     QString errorText() const;
@@ -259,7 +273,7 @@ public:
     const TrainerController& controller() const { return m_c; }
 
     static constexpr int kMinImageSize = 256;  // displayed images render at their screen size, within these
-    static constexpr int kMaxImageSize = 512;
+    static constexpr int kMaxImageSize = 512;  // the simulator's largest (a zoomed live image renders finer, up to it)
     // One live frame: the simulated image of a state (the label overlay in teaching mode) as
     // shown in the window. Thread-safe; what a probe move costs before painting.
     // `heart`, when given, renders the heart at `phase`; else the patient's still heart.
@@ -312,10 +326,13 @@ private:
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
     // The machine's knobs (trainer_imaging.cpp).
     QWidget* buildImagingControls(QWidget* parent);
-    void buildMeasurementControls(QFormLayout* form, QWidget* page);
+    void buildMeasurementControls(QFormLayout* form, QWidget* page);  // trainer_measure.cpp
+    void buildEfControls(QFormLayout* form, QWidget* page);
+    void refreshEfLabel();
     void connectKnobs();
     bool imagingKey(int key);           // a knob's key; true when used
     void syncImagingControls();
+    void recordImaging();               // the knobs and the zoom, for a task's attempt
     void refreshImagingSimulators();    // the shown patient's simulator and heart with the knobs
     void updateErrors();
     void syncSliders();
@@ -458,12 +475,14 @@ private:
     struct ImagingControls {
         QSlider *depth = nullptr, *sector = nullptr, *gain = nullptr, *dynamicRange = nullptr;
         QComboBox* frequency = nullptr;
-        QCheckBox *calipers = nullptr, *mmode = nullptr;
+        QCheckBox *calipers = nullptr, *trace = nullptr, *mmode = nullptr;
+        QLabel *zoomValue = nullptr, *ef = nullptr;
         std::array<QSlider*, usim::kTgcBands> tgc{};
         QLabel *depthValue = nullptr, *sectorValue = nullptr, *gainValue = nullptr, *dynamicRangeValue = nullptr, *frameRate = nullptr;
     };
     ImagingControls m_knobs;
     MmodeStrip* m_mmode = nullptr;
+    std::array<std::vector<QPointF>, kEfSlots> m_efTraces;  // plane mm; empty: not stored
     QElapsedTimer m_mmodeClock;  // the M-mode sweep's time
     usim::SimulatorConfig m_imaging;
     int m_imagingGeneration = 0, m_shownImagingGeneration = 0;  // changes of the knobs: now, and the shown frame's

@@ -81,7 +81,13 @@ Json uiStateOf(const TrainerWindow& w) {
         const QPoint at = live->mapToGlobal(r.topLeft());
         s["calipers"] = {{"measuring", live->measuring()}, {"ends", int(live->caliperEnds().size())}, {"mm", mm ? Json(*mm) : Json()},
                          {"image_rect", Json::array({at.x(), at.y(), r.width(), r.height()})}};
+        const auto cm2 = live->traceAreaCm2();
+        s["trace"] = {{"tracing", live->tool() == SectorView::Tool::Trace}, {"points", int(live->trace().size())},
+                      {"finished", live->traceFinished()}, {"area_cm2", cm2 ? Json(*cm2) : Json()}};
+        s["zoom"] = live->zoom();
     }
+    if (const auto ef = w.efResult())
+        s["ef"] = {{"edv_ml", ef->endDiastolicMl}, {"esv_ml", ef->endSystolicMl}, {"ef_percent", ef->ejectionFractionPercent}, {"biplane", ef->biplane}};
     if (const auto* mmode = w.findChild<const MmodeStrip*>("mmode"))
         s["mmode"] = {{"on", w.mmodeOn()}, {"columns", mmode->columnsWritten()}, {"cursor_deg", mmode->cursorDeg()}};
     s["status"] = w.statusBar()->currentMessage().toStdString();

@@ -294,6 +294,31 @@ private Q_SLOTS:
         keys({"k"});
         CHECK_STEP(waitFor([](const Json& s) { return !s["calipers"]["measuring"].get<bool>() && s["calipers"]["ends"].get<int>() == 0; }, kStepTimeoutMs),
                    "calipers-off", "K did not turn the calipers off");
+        // L: the trace; three clicks and a double-click outline an area.
+        keys({"l"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["trace"]["tracing"].get<bool>(); }, kStepTimeoutMs), "trace-on", "L did not start the trace");
+        const int w = image[2].get<int>();
+        const std::vector<std::pair<int, int>> corners = {{cx - w / 8, top + height / 3}, {cx + w / 8, top + height / 3}, {cx + w / 8, top + height / 2}};
+        for (const auto& [x, y] : corners) {
+            xdo({"mousemove", "--sync", QString::number(x), QString::number(y)});
+            xdo({"click", "1"});
+        }
+        xdo({"mousemove", "--sync", QString::number(cx - w / 8), QString::number(top + height / 2)});
+        xdo({"click", "--repeat", "2", "--delay", "80", "1"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["trace"]["finished"].get<bool>() && s["trace"]["area_cm2"].is_number(); }, kStepTimeoutMs),
+                   "trace-area", "clicks and a double-click on the live image did not outline an area");
+        CHECK_STEP(m_state["trace"]["points"].get<int>() == 4 && m_state["trace"]["area_cm2"].get<double>() > 1, "trace-points",
+                   "the trace did not keep the four clicked corners");
+        screenshot("trace");
+        keys({"l"});
+        CHECK_STEP(waitFor([](const Json& s) { return !s["trace"]["tracing"].get<bool>() && s["trace"]["points"].get<int>() == 0; }, kStepTimeoutMs),
+                   "trace-off", "L did not end the trace");
+        // The mouse wheel over the live image zooms about the pointer; minus zooms back out.
+        xdo({"mousemove", "--sync", QString::number(cx), QString::number(top + height / 2)});
+        xdo({"click", "4"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["zoom"].get<double>() > 1; }, kStepTimeoutMs), "wheel-zoom", "the wheel did not zoom the live image");
+        keys({"minus"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["zoom"].get<double>() == 1; }, kStepTimeoutMs), "zoom-out", "minus did not zoom back out");
     }
 
     void theAutopilotReachesTheGoalOrSaysWhyNot() {

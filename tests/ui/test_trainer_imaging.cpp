@@ -2,8 +2,9 @@
 // does on a machine (the depth and its true scale, a higher frequency losing the far field, gain
 // brightening, a far TGC pot brightening only the far field), the header shows the values, the
 // beating heart takes them, an attempt stores them, Reset returns to the bank's settings and
-// knobs outside the machine are refused; a caliper reads true distances (test_real_input drives
-// the knobs' keys and the calipers through XTest).
+// knobs outside the machine are refused; a caliper reads true distances, zoomed too; a trace
+// reads its area and stored LV traces give the EF (test_real_input drives the knobs' keys, the
+// calipers, the trace and the wheel's zoom through XTest).
 #include "anatomy/cohort.h"
 #include "common/error.h"
 #include "env/patient_bank.h"
@@ -15,6 +16,7 @@
 
 #include <QCheckBox>
 #include <QComboBox>
+#include <QLabel>
 #include <QStatusBar>
 #include <QPushButton>
 #include <QSlider>
@@ -180,6 +182,110 @@ private Q_SLOTS:
         }
         control<QCheckBox>("imaging_calipers")->setChecked(false);
         QVERIFY(m_live->caliperEnds().empty() && !m_live->measuring());
+    }
+
+    void aZoomedCaliperReadsTheSectorsTrueSize() {
+        // Zoomed ×1.5 into a 30° sector 80 mm deep (gain lighting every pixel of it), the sector
+        // is found on the screen: across a row, its lit span runs between its edges, ±y·tan 15°
+        // at that row's depth y; down the span's middle, its lowest lit pixel is the foot, 80 mm
+        // from the apex. A caliper across the span (2·y·tan 15°) and one from the span's middle
+        // down to the foot (80 − y), each clicked at its screen pixels, together give the sector's
+        // depth within 1 mm.
+        control<QCheckBox>("imaging_calipers")->setChecked(true);
+        usim::SimulatorConfig c = m_window->imaging();
+        c.sector.depthMm = 80;
+        c.sector.sectorAngleDeg = 30;
+        c.echo.gainDb = usim::knobs::kMaxGainDb;
+        c.echo.dynamicRangeDb = usim::knobs::kMaxDynamicRangeDb;
+        m_window->setImaging(c);
+        settled();
+        m_live->setZoom(1.5, QPointF(5, 60));
+        QCOMPARE(m_live->zoom(), 1.5);
+        const int side = m_live->renderSide(ui::TrainerWindow::kMinImageSize, ui::TrainerWindow::kMaxImageSize);
+        QTRY_VERIFY_WITH_TIMEOUT(m_live->image().width() == side, testing::kAsyncWaitMs);  // the region at its own resolution
+        QVERIFY(m_window->controller().imagingRecord().at("zoom").get<double>() == 1.5);
+        const QImage shot = m_live->grab().toImage();
+        const QRect target = m_live->imageRect();
+        auto lit = [&](int x, int y) { return qGray(shot.pixel(x, y)) > 0; };
+        const int row = target.top() + target.height() * 3 / 5;  // below the dial and the zoom's label
+        int left = -1, right = -1;
+        for (int x = target.left(); x <= target.right(); ++x)
+            if (lit(x, row)) right = x, left = left < 0 ? x : left;
+        QVERIFY(left > target.left() && right < target.right());  // both edges on the screen
+        const int middle = (left + right) / 2;
+        int foot = row;
+        for (int y = row; y <= target.bottom(); ++y)
+            if (lit(middle, y)) foot = y;
+        QVERIFY(foot < target.bottom());  // the foot on the screen
+        auto caliper = [&](QPoint a, QPoint b) {
+            QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, a);
+            QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, b);
+            return m_live->caliperMm().value();
+        };
+        const double across = caliper(QPoint(left, row), QPoint(right, row)), down = caliper(QPoint(middle, row), QPoint(middle, foot));
+        const double depth = down + across / (2 * std::tan(qDegreesToRadians(15.0)));
+        qInfo("zoom 1.5: %.2f mm across the sector, %.2f mm down to its foot: the sector %.2f mm deep (its depth: 80 mm)", across, down, depth);
+        QVERIFY(std::abs(depth - 80) <= 1.0);
+        m_live->setZoom(1);
+        QVERIFY(!m_window->controller().imagingRecord().contains("zoom"));
+        control<QCheckBox>("imaging_calipers")->setChecked(false);
+        m_window->setImaging(m_bank->simulatorConfig());
+        settled();
+    }
+
+    void aTraceMeasuresItsAreaAndTheEfComesFromStoredTraces() {
+        // Trace: four clicks and a double-click on the last corner (as X delivers one: a press,
+        // then the double-click) lay a 20 x 20 mm square on the live image; the area reads 4 cm².
+        // The calipers' box and the trace's exclude each other.
+        control<QCheckBox>("imaging_calipers")->setChecked(true);
+        control<QCheckBox>("imaging_trace")->setChecked(true);
+        QVERIFY(!control<QCheckBox>("imaging_calipers")->isChecked() && m_live->tool() == ui::SectorView::Tool::Trace);
+        const std::vector<QPointF> square = {{-10, 40}, {10, 40}, {10, 60}, {-10, 60}};
+        for (const QPointF& corner : square) QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(corner).toPoint());
+        QVERIFY(!m_live->traceAreaCm2());
+        QTest::mouseDClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(square.back()).toPoint());
+        QVERIFY(m_live->traceFinished());
+        QVERIFY2(m_live->trace().size() == 4, qPrintable(QString::number(m_live->trace().size())));
+        const double cm2 = m_live->traceAreaCm2().value();
+        // Clicks land on whole screen pixels: each side is true within one pixel's mm.
+        const QPoint centre = m_live->widgetAt(QPointF(0, 50)).toPoint();
+        const double mmPerScreenPx = m_live->planeAt(centre + QPoint(1, 0))->x() - m_live->planeAt(centre)->x();
+        qInfo("the traced square: %.3f cm² (%.2f mm per screen pixel)", cm2, mmPerScreenPx);
+        QVERIFY(std::abs(cm2 - 4.0) <= 2 * 20 * mmPerScreenPx / 100);
+        QVERIFY(m_window->statusBar()->currentMessage().startsWith("Area: "));
+        // The EF: a larger outline stored at end-diastole, a smaller one at end-systole (the 4CH
+        // pair: single plane), then the 2CH pair (biplane).
+        using Slot = ui::TrainerWindow::EfSlot;
+        QVERIFY(!m_window->efResult());
+        auto traceCavity = [&](double halfWidthMm, double lengthMm) {
+            const std::vector<QPointF> cavity = {{-halfWidthMm, 30}, {-halfWidthMm, 30 + lengthMm / 2}, {0, 30 + lengthMm},
+                                                 {halfWidthMm, 30 + lengthMm / 2}, {halfWidthMm, 30}};
+            for (const QPointF& p : cavity) QTest::mouseClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(p).toPoint());
+            QTest::mouseDClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(cavity.back()).toPoint());
+            QVERIFY(m_live->traceFinished());
+        };
+        traceCavity(20, 60);
+        control<QPushButton>("ef_store_0")->click();
+        QVERIFY(!m_window->efResult());  // the end-systolic trace is missing
+        traceCavity(14, 50);
+        QVERIFY(m_window->storeEfTrace(Slot::FourChamberEs));
+        const auto single = m_window->efResult();
+        QVERIFY(single && !single->biplane);
+        QVERIFY(single->endDiastolicMl > single->endSystolicMl && single->ejectionFractionPercent > 30 && single->ejectionFractionPercent < 70);
+        traceCavity(18, 60);
+        QVERIFY(m_window->storeEfTrace(Slot::TwoChamberEd));
+        traceCavity(12, 50);
+        QVERIFY(m_window->storeEfTrace(Slot::TwoChamberEs));
+        const auto biplane = m_window->efResult();
+        QVERIFY(biplane && biplane->biplane);
+        qInfo("single plane EF %.1f %%, biplane %.1f %% (EDV %.1f ml, ESV %.1f ml)", single->ejectionFractionPercent,
+              biplane->ejectionFractionPercent, biplane->endDiastolicMl, biplane->endSystolicMl);
+        QVERIFY(biplane->ejectionFractionPercent > single->ejectionFractionPercent);  // the 2CH outlines shrink more
+        QVERIFY(control<QLabel>("ef_result")->text().startsWith("Biplane: EDV"));
+        control<QPushButton>("ef_clear")->click();
+        QVERIFY(!m_window->efResult());
+        control<QCheckBox>("imaging_trace")->setChecked(false);
+        QVERIFY(m_live->trace().empty() && m_live->tool() == ui::SectorView::Tool::None);
     }
 
     void theMmodeSweepsItsCursorsLineAndMeasuresDepthAndTime() {
