@@ -344,14 +344,9 @@ void ViewPlanner::assess(const ViewDefinition& view, PlannedView& out) const {
             radToDeg(std::acos(std::clamp(std::abs(out.plane.elevation().dot(lm.byName(view.normalAlong).normalized())), 0.0, 1.0)));
     out.coverage = sectorCoverage(m_patient.labels(), out.plane, m_config.sectorAngleDeg, m_config.depthMm);
     const auto& tissues = TissueTable::defaultTable();
-    for (const auto& name : view.mustShow) {
-        int id = tissues.idOf(name);
-        if (!m_patient.hasStructure(uint8_t(id))) {
-            out.unlabelled.push_back(name);
-            id = tissues.idOf(m_catalogue.standInFor(name));  // e.g. the LAA inside the LA label
-        }
-        if (out.coverage[size_t(id)] < view.minFraction) out.missing.push_back(name);
-    }
+    for (const auto& name : view.mustShow)
+        if (!m_patient.hasStructure(uint8_t(tissues.idOf(name)))) out.unlabelled.push_back(name);
+    out.missing = missingStructures(view, out.coverage);
     for (const auto& name : view.mustNotShow) {
         const int id = tissues.idOf(name);
         if (out.coverage[size_t(id)] > view.maxFraction) out.unexpected.push_back(name);
@@ -365,6 +360,17 @@ void ViewPlanner::assess(const ViewDefinition& view, PlannedView& out) const {
         for (const auto& m : out.unexpected) why += (why.empty() ? "" : "; ") + ("shows " + m);
         out.reason = why + " within the manoeuvre's range";
     }
+}
+
+std::vector<std::string> ViewPlanner::missingStructures(const ViewDefinition& view, const Coverage& coverage) const {
+    const auto& tissues = TissueTable::defaultTable();
+    std::vector<std::string> missing;
+    for (const auto& name : view.mustShow) {
+        int id = tissues.idOf(name);
+        if (!m_patient.hasStructure(uint8_t(id))) id = tissues.idOf(m_catalogue.standInFor(name));  // e.g. the LAA inside the LA label
+        if (coverage[size_t(id)] < view.minFraction) missing.push_back(name);
+    }
+    return missing;
 }
 
 PlannedView ViewPlanner::planUncached(const ViewDefinition& view) const {

@@ -71,6 +71,10 @@ public:
     PlannedView plan(const std::string& viewId) const { return plan(m_catalogue.find(viewId)); }
     // Every view of the catalogue, in its order.
     std::vector<PlannedView> planAll() const;
+    // The view's required structures (this patient's stand-ins where it has no label of their
+    // own) covering less than min_fraction of a sector: its plan's, or one at another cardiac
+    // phase (sectorCoverage of the label map at that phase over the same plane).
+    std::vector<std::string> missingStructures(const ViewDefinition& view, const Coverage& coverage) const;
     // The landmark cost of a state for a view (mm^2; lower is better), given the states of
     // the views it starts from (planned first).
     double cost(const ViewDefinition& view, const probe::ProbeState& s) const;

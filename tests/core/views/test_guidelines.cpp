@@ -1,8 +1,10 @@
 // The view library against the ASE/SCA guidelines on a sample of the cohort: each view shows
-// its structures, its omniplane lies in the guideline range, and the planned states differ
-// between neighbouring views by the textbook manoeuvres (docs/ARCHITECTURE.md §2).
+// its structures (at end-diastole, where it is planned; at end-systole, from the same pose, the
+// share is reported), its omniplane lies in the guideline range, and the planned
+// states differ between neighbouring views by the textbook manoeuvres (docs/ARCHITECTURE.md §2).
 
 #include "anatomy/cohort.h"
+#include "anatomy/heart_motion.h"
 #include "anatomy/tissue_table.h"
 #include "usim/simulator.h"
 #include "views/view_planner.h"
@@ -135,6 +137,8 @@ private Q_SLOTS:
         const std::vector<Check> manoeuvres = manoeuvreChecks();
         std::map<std::string, int> passes;
         std::map<std::string, std::string> firstFailure;
+        std::map<std::string, int> shownAtEs;  // patients whose view shows its structures at end-systole
+        std::map<std::string, std::string> esFailure;
         std::mutex mutex;
         auto record = [&](const std::string& check, bool ok, const std::string& why) {
             std::lock_guard<std::mutex> lock(mutex);
@@ -146,11 +150,26 @@ private Q_SLOTS:
                 anatomy::Phantom ph = cohort->phantom(ids[i]);
                 const anatomy::PatientPtr p = anatomy::Patient::fromLabelVolume(ids[i], std::move(ph.volume), ph.landmarks);
                 const views::ViewPlanner planner(*p);
+                const anatomy::HeartMotion motion(*p, cohort->cardiacParameters(ids[i]));
+                const anatomy::LabelVolume atEs = motion.labelsAt(motion.cycle().phaseAt(motion.cycle().timing().ejectionEndS));
+                const views::PlannerConfig pc;
                 Plans plans;
                 for (const auto& v : cat.views()) plans[v.id] = planner.plan(v);
                 for (const auto& v : cat.views()) {
                     const views::PlannedView& pv = plans[v.id];
                     record(v.id + ": shows its structures", pv.ok(), ids[i] + " " + pv.reason);
+                    // At end-systole, from the same pose: measured and reported, not yet held (the
+                    // base's motion through the plane takes valves, and in TG basal SAX the RV, out
+                    // of some patients' planes).
+                    std::string missing;
+                    if (pv.available())
+                        for (const auto& m : planner.missingStructures(v, views::sectorCoverage(atEs, pv.plane, pc.sectorAngleDeg, pc.depthMm)))
+                            missing += " " + m;
+                    {
+                        std::lock_guard<std::mutex> lock(mutex);
+                        shownAtEs[v.id] += pv.ok() && missing.empty() ? 1 : 0;
+                        if (!missing.empty() && !esFailure.count(v.id)) esFailure[v.id] = ids[i] + " lacks" + missing;
+                    }
                     const auto [lo, hi] = kOmniplaneDeg.at(v.id);
                     record(v.id + ": omniplane in the guideline range", pv.available() && within(pv.state.omniplaneDeg, lo, hi),
                            ids[i] + " " + std::to_string(pv.state.omniplaneDeg));
@@ -178,6 +197,10 @@ private Q_SLOTS:
                                                                                     QString::fromStdString(firstFailure.count(check) ? "; e.g. " + firstFailure[check] : ""));
         }
         qInfo().noquote() << "checks below 100 %:" << (report.isEmpty() ? " none" : report);
+        QString atEs;
+        for (const auto& [view, n] : shownAtEs)
+            if (n < kSamplePatients) atEs += QString("\n  %1/%2 %3; e.g. %4").arg(n).arg(kSamplePatients).arg(QString::fromStdString(view), QString::fromStdString(esFailure[view]));
+        qInfo().noquote() << "views showing their structures at end-systole, below 100 %:" << (atEs.isEmpty() ? " none" : atEs);
         QVERIFY2(allHold, qPrintable("guideline checks under 95 % of the sample:" + report));
     }
 };
