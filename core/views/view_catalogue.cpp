@@ -140,6 +140,12 @@ ViewDefinition parseView(const Json& v, size_t i, const std::string& path, const
     optionalField(v, "requires_labels", d.requiresLabels, ctx);
     for (const auto& s : d.requiresLabels) checkStructure(ctx, "requires_labels", s);
     optionalField(v, "min_fraction", d.minFraction, ctx);
+    optionalField(v, "min_fractions", d.minFractions, ctx);
+    for (const auto& [name, share] : d.minFractions) {
+        if (std::find(d.mustShow.begin(), d.mustShow.end(), name) == d.mustShow.end())
+            throwFieldError(ctx, "min_fractions", name + " is not one of the view's must_show structures");
+        if (!(share > 0 && share < 1)) throwFieldError(ctx, "min_fractions", name + "'s share must lie in (0, 1)");
+    }
     optionalField(v, "max_fraction", d.maxFraction, ctx);
     optionalField(v, "top_structure", d.topStructure, ctx);
     if (!d.topStructure.empty()) checkStructure(ctx, "top_structure", d.topStructure);

@@ -46,7 +46,12 @@ struct ViewDefinition {
     std::vector<std::string> mustNotShow;
     std::vector<std::string> requiresLabels;    // structures the patient must have labelled to reach the view (the stomach for transgastric views)
     double minFraction = 0.002;                 // share of the sector a shown structure covers at least
+    std::map<std::string, double> minFractions; // a shown structure's own least share (an area, where a view shows a chamber, not a sliver)
     double maxFraction = 0.01;                  // share an excluded structure may cover at most
+    double minFractionOf(const std::string& structure) const {
+        const auto it = minFractions.find(structure);
+        return it == minFractions.end() ? minFraction : it->second;
+    }
     std::string topStructure;                   // structure nearest the transducer
 
     // Every landmark the view's definition uses.

@@ -368,7 +368,7 @@ std::vector<std::string> ViewPlanner::missingStructures(const ViewDefinition& vi
     for (const auto& name : view.mustShow) {
         int id = tissues.idOf(name);
         if (!m_patient.hasStructure(uint8_t(id))) id = tissues.idOf(m_catalogue.standInFor(name));  // e.g. the LAA inside the LA label
-        if (coverage[size_t(id)] < view.minFraction) missing.push_back(name);
+        if (coverage[size_t(id)] < view.minFractionOf(name)) missing.push_back(name);
     }
     return missing;
 }
@@ -400,10 +400,11 @@ void ViewPlanner::repair(const ViewDefinition& view, const probe::ProbeLimits& b
     // The landmark optimum misses a required structure: search on from it with a term that
     // asks for the view's structures in the sector (and keeps excluded ones out).
     const auto& tissues = TissueTable::defaultTable();
-    std::vector<int> shown, excluded;
+    std::vector<std::pair<int, double>> shown;  // label, least share
+    std::vector<int> excluded;
     for (const auto& name : view.mustShow) {
         const int id = tissues.idOf(name);
-        shown.push_back(m_patient.hasStructure(uint8_t(id)) ? id : tissues.idOf(m_catalogue.standInFor(name)));
+        shown.push_back({m_patient.hasStructure(uint8_t(id)) ? id : tissues.idOf(m_catalogue.standInFor(name)), view.minFractionOf(name)});
     }
     for (const auto& name : view.mustNotShow) excluded.push_back(tissues.idOf(name));
     const Resolved r = resolve(view);
@@ -412,7 +413,7 @@ void ViewPlanner::repair(const ViewDefinition& view, const probe::ProbeLimits& b
         const Coverage cov = sectorCoverage(m_patient.labels(), m_kinematics.forward(s).plane, m_config.sectorAngleDeg, m_config.depthMm,
                                             kCoarseDepthStepMm, kCoarseAngleStepDeg);
         double penalty = 0;
-        for (int id : shown) penalty += kStructurePenalty * std::max(0.0, 1.0 - cov[size_t(id)] / (kStructureMargin * view.minFraction));
+        for (const auto& [id, least] : shown) penalty += kStructurePenalty * std::max(0.0, 1.0 - cov[size_t(id)] / (kStructureMargin * least));
         for (int id : excluded) penalty += kStructurePenalty * std::max(0.0, cov[size_t(id)] / (view.maxFraction / kStructureMargin) - 1.0);
         return cost(r, s) + penalty;
     };

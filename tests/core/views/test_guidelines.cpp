@@ -11,6 +11,7 @@
 
 #include <QtTest/QtTest>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <map>
@@ -23,8 +24,10 @@ using probe::ProbeState;
 namespace {
 
 constexpr int kSamplePatients = 50;
+constexpr size_t kLastTestPatients = 12;
 constexpr double kRequiredShare = 0.95;
 constexpr double kEps = 1e-6;
+constexpr double kChamberShare = 0.01;  // a chamber a view shows covers an area (1 % of the sector), not a sliver
 
 // The guideline omniplane ranges (Hahn 2013; Shanewise 1999), independent of views.json.
 const std::map<std::string, std::pair<double, double>> kOmniplaneDeg = {
@@ -132,8 +135,14 @@ private Q_SLOTS:
         const size_t stride = entries.size() / kSamplePatients;
         std::vector<std::string> ids;
         for (int i = 0; i < kSamplePatients; ++i) ids.push_back(entries[size_t(i) * stride].id);
+        // And the test split's last patients (where ME 5CH once showed the RA as a sliver).
+        const std::vector<std::string> test = cohort->splitIds(anatomy::Split::Test);
+        for (size_t i = test.size() - kLastTestPatients; i < test.size(); ++i)
+            if (std::find(ids.begin(), ids.end(), test[i]) == ids.end()) ids.push_back(test[i]);
+        const int sampled = int(ids.size());
 
         const auto& cat = views::ViewCatalogue::defaultCatalogue();
+        const auto& tissues = anatomy::TissueTable::defaultTable();
         const std::vector<Check> manoeuvres = manoeuvreChecks();
         std::map<std::string, int> passes;
         std::map<std::string, std::string> firstFailure;
@@ -158,6 +167,13 @@ private Q_SLOTS:
                 for (const auto& v : cat.views()) {
                     const views::PlannedView& pv = plans[v.id];
                     record(v.id + ": shows its structures", pv.ok(), ids[i] + " " + pv.reason);
+                    std::string slivers;
+                    for (const auto& name : v.mustShow)
+                        if (name.rfind("heart_atrium_", 0) == 0 || name.rfind("heart_ventricle_", 0) == 0) {
+                            const double share = pv.coverage[size_t(tissues.idOf(name))];
+                            if (share < kChamberShare) slivers += " " + name + " " + std::to_string(100 * share) + " %";
+                        }
+                    record(v.id + ": its chambers each cover 1 % of the sector", pv.ok() && slivers.empty(), ids[i] + slivers);
                     // At end-systole, from the same pose: measured and reported, not yet held (the
                     // base's motion through the plane takes valves, and in TG basal SAX the RV, out
                     // of some patients' planes).
@@ -190,16 +206,16 @@ private Q_SLOTS:
         QString report;
         bool allHold = true;
         for (const auto& [check, n] : passes) {
-            const bool holds = n >= int(std::ceil(kRequiredShare * kSamplePatients));
+            const bool holds = n >= int(std::ceil(kRequiredShare * sampled));
             allHold &= holds;
-            if (!holds || n < kSamplePatients)
-                report += QString("\n  %1/%2 %3%4").arg(n).arg(kSamplePatients).arg(QString::fromStdString(check),
+            if (!holds || n < sampled)
+                report += QString("\n  %1/%2 %3%4").arg(n).arg(sampled).arg(QString::fromStdString(check),
                                                                                     QString::fromStdString(firstFailure.count(check) ? "; e.g. " + firstFailure[check] : ""));
         }
         qInfo().noquote() << "checks below 100 %:" << (report.isEmpty() ? " none" : report);
         QString atEs;
         for (const auto& [view, n] : shownAtEs)
-            if (n < kSamplePatients) atEs += QString("\n  %1/%2 %3; e.g. %4").arg(n).arg(kSamplePatients).arg(QString::fromStdString(view), QString::fromStdString(esFailure[view]));
+            if (n < sampled) atEs += QString("\n  %1/%2 %3; e.g. %4").arg(n).arg(sampled).arg(QString::fromStdString(view), QString::fromStdString(esFailure[view]));
         qInfo().noquote() << "views showing their structures at end-systole, below 100 %:" << (atEs.isEmpty() ? " none" : atEs);
         QVERIFY2(allHold, qPrintable("guideline checks under 95 % of the sample:" + report));
     }
