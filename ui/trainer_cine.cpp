@@ -63,6 +63,7 @@ double TrainerWindow::ecgMarkerPhase() const { return m_ecg->phase(); }
 void TrainerWindow::startHeart() {
     m_cineTimer.stop();
     m_heart.reset();
+    m_goalLoop = {};  // the goal image shows the new patient's end-diastole
     refreshImagingSimulators();  // the new patient's with the knobs
     m_cine.clear();
     m_cineIndex = -1;
@@ -105,6 +106,7 @@ void TrainerWindow::onHeartBuilt() {
     m_heart = b.heart;
     refreshImagingSimulators();
     if (m_heartBeats) playLoop();
+    refreshGoalLoop();
 }
 
 void TrainerWindow::playLoop() {
@@ -128,11 +130,13 @@ void TrainerWindow::setHeartBeats(bool on) {
         m_cineIndex = -1;
         m_phase = 0;
         m_ecg->setCycle(std::nullopt, kStillHeartText);
+        refreshGoalLoop();
         if (m_c.patient()) requestRender();  // end-diastole
         return;
     }
     if (!m_heart) return startHeart();
     playLoop();
+    refreshGoalLoop();
 }
 
 void TrainerWindow::cineTick() {
@@ -144,6 +148,7 @@ void TrainerWindow::cineTick() {
 void TrainerWindow::keepCineFrame(const RenderedFrame& f) {
     m_shownPhase = f.phase;
     m_ecg->setPhase(f.phase);
+    showGoalLoopFrame(f.phase);
     if (!heartBeating() || m_frozen) return;
     const qint64 now = m_cineClock.elapsed();
     m_cine.push_back({f, now});
@@ -174,6 +179,7 @@ void TrainerWindow::stepCine(int frames) {
     m_live->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     m_phase = m_shownPhase = f.phase;  // a re-render while frozen (a resize) shows this phase
     m_ecg->setPhase(f.phase);
+    showGoalLoopFrame(f.phase);
 }
 
 bool TrainerWindow::cineKey(int key) {
@@ -186,6 +192,58 @@ bool TrainerWindow::cineKey(int key) {
     else if (key == Qt::Key_Right) stepCine(1);
     else return false;
     return true;
+}
+
+void TrainerWindow::setGoalLoops(bool on) {
+    if (m_goalLoopBox->isChecked() != on) m_goalLoopBox->setChecked(on);  // its handler refreshes
+}
+
+bool TrainerWindow::goalLoops() const { return m_goalLoopBox->isChecked(); }
+
+// The loop is the goal pose at each keyframe of the shown patient's heart, rendered in the
+// background once per goal; a Template goal (another patient's image), an image-only goal, a still
+// heart or the box off leave the goal image frozen at end-diastole.
+void TrainerWindow::refreshGoalLoop() {
+    const bool hadLoop = !m_goalLoop.frames.empty();
+    m_goalLoop = {};
+    const env::PatientContextPtr ctx = m_c.patient();
+    const auto& pose = m_c.goalPose();
+    const bool own = ctx && pose && !goalIsImageOnly() && m_c.goalImageContext(m_c.goalId()) == ctx;
+    if (!goalLoops() || !heartBeating() || !own) {
+        if (hadLoop && m_goalWatcher.isFinished() && !goalIsImageOnly() && pose) {
+            const RenderedFrame f = m_goalWatcher.result();  // back to the end-diastolic goal image
+            m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+        }
+        return;
+    }
+    if (m_goalLoopWatcher.isRunning()) {  // another goal's loop: this one follows it
+        m_goalLoopPending = true;
+        return;
+    }
+    m_goalLoopPending = false;
+    GoalLoop job{ctx, *pose, m_heart, {}};
+    const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
+    m_goalLoopWatcher.setFuture(QtConcurrent::run(&m_loadPool, [job, side]() mutable {
+        for (int k = 0; k < job.heart->keyframes(); ++k)
+            job.frames.push_back(renderFrame(*job.ctx, job.state, false, side, job.heart.get(), job.heart->keyframePhase(k)));
+        return job;
+    }));
+}
+
+void TrainerWindow::onGoalLoopRendered() {
+    GoalLoop loop = m_goalLoopWatcher.result();
+    const auto& pose = m_c.goalPose();
+    const bool current = !m_goalLoopPending && loop.ctx == m_c.patient() && loop.heart == m_heart && pose && *pose == loop.state &&
+                         goalLoops() && heartBeating() && !goalIsImageOnly();
+    if (!current) return refreshGoalLoop();  // rendered for a goal or a heart no longer shown
+    m_goalLoop = std::move(loop);
+    showGoalLoopFrame(m_shownPhase);
+}
+
+void TrainerWindow::showGoalLoopFrame(double phase) {
+    if (m_goalLoop.frames.empty() || !m_heart) return;
+    const RenderedFrame& f = m_goalLoop.frames[size_t(m_heart->keyframeAt(phase))];
+    m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
 }
 
 } // namespace teesim::ui

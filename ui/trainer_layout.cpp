@@ -124,6 +124,7 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         const RenderedFrame f = m_goalWatcher.result();
         m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     });
+    connect(&m_goalLoopWatcher, &QFutureWatcher<GoalLoop>::finished, this, &TrainerWindow::onGoalLoopRendered);
     auto b = m_bank;
     m_patientEdit->setText(QString::fromStdString(patientId));  // loading
     auto id = patientId;
@@ -293,8 +294,17 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
     m_heartBox->setObjectName("heart_beats");
     m_heartBox->setFocusPolicy(Qt::NoFocus);
     m_heartBox->setChecked(m_heartBeats);
-    form->addRow(m_heartBox);
+    m_goalLoopBox = new QCheckBox(QStringLiteral("Goal loops"), form->parentWidget());
+    m_goalLoopBox->setObjectName("goal_loops");
+    m_goalLoopBox->setFocusPolicy(Qt::NoFocus);
+    m_goalLoopBox->setToolTip(QStringLiteral("The goal image beats with the heart; off, it stays at end-diastole"));
+    m_goalLoopBox->setChecked(true);
+    auto* heartRow = new QHBoxLayout();
+    heartRow->addWidget(m_heartBox, 1);
+    heartRow->addWidget(m_goalLoopBox);
+    form->addRow(heartRow);
     connect(m_heartBox, &QCheckBox::toggled, this, [this](bool on) { setHeartBeats(on); });
+    connect(m_goalLoopBox, &QCheckBox::toggled, this, [this](bool) { refreshGoalLoop(); });
 }
 
 void TrainerWindow::buildGuidanceControls(QFormLayout* form) {

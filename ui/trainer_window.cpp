@@ -66,6 +66,7 @@ TrainerWindow::~TrainerWindow() {
     m_guideWatcher.waitForFinished();
     m_templateWatcher.waitForFinished();
     m_heartWatcher.waitForFinished();
+    m_goalLoopWatcher.waitForFinished();
 }
 
 void TrainerWindow::loadPatientAsync(std::string name, LoadFunction load) {
@@ -309,6 +310,7 @@ void TrainerWindow::selectGoal(const QString& viewId) {
     }
     finishAttempt(false);
     m_c.clearGoal();
+    refreshGoalLoop();  // none until the new goal's
     if (isCustomGoalId(viewId) && m_c.patient()) return selectCustomGoal(customGoalName(viewId));
     if (viewId.isEmpty() || !m_c.patient()) {
         m_anatomy->setGoal(std::nullopt);
@@ -336,6 +338,7 @@ void TrainerWindow::showGoalPose(const QString& viewId, const probe::ProbeState&
     const probe::ProbeState imageState = m_c.goalImageState(viewId.toStdString(), goal);
     const int side = m_goal->renderSide(kMinImageSize, kMaxImageSize);
     m_goalWatcher.setFuture(QtConcurrent::run([imageCtx, imageState, side] { return renderFrame(*imageCtx, imageState, false, side); }));
+    refreshGoalLoop();
     updateErrors();
     invalidateGuidance();  // the guidance to the new goal, now, not at the probe's next move
 }

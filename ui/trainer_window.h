@@ -113,6 +113,12 @@ public:
     bool showsCurrentImaging() const { return m_shownImagingGeneration == m_imagingGeneration; }
     void setMmode(bool on);
     bool mmodeOn() const;
+    // The goal image as a loop (the goal pose at the live image's phase, on the shown patient's
+    // beating heart) or frozen at end-diastole; a Template goal's image stays frozen (its
+    // patient's heart is not built).
+    void setGoalLoops(bool on);
+    bool goalLoops() const;                      // the box
+    int goalLoopFrames() const { return int(m_goalLoop.frames.size()); }  // 0: the goal image is frozen
     // The biplane EF (trainer_measure.cpp): the LV traced (L, the Trace box) on ME 4CH and ME 2CH,
     // each at end-diastole and end-systole, each trace stored in its slot; with all four the
     // volumes by the method of discs and the EF; with the 4CH pair only, the single-plane ones.
@@ -324,6 +330,9 @@ private:
     void cineTick();                 // the loop's clock: the next phase's render
     void keepCineFrame(const RenderedFrame& f);
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
+    void refreshGoalLoop();          // after the goal, the heart or the box changed: the loop rendered, or none
+    void onGoalLoopRendered();
+    void showGoalLoopFrame(double phase);
     // The machine's knobs (trainer_imaging.cpp).
     QWidget* buildImagingControls(QWidget* parent);
     void buildMeasurementControls(QFormLayout* form, QWidget* page);  // trainer_measure.cpp
@@ -460,6 +469,18 @@ private:
     std::shared_ptr<const usim::BeatingHeart> m_heart;  // the shown patient's, once built
     bool m_heartBeats = true;
     QCheckBox* m_heartBox = nullptr;
+    QCheckBox* m_goalLoopBox = nullptr;
+    // The goal image's loop: the goal pose at each keyframe of the shown patient's heart (the
+    // goal image frozen at end-diastole when empty).
+    struct GoalLoop {
+        env::PatientContextPtr ctx;
+        probe::ProbeState state;
+        std::shared_ptr<const usim::BeatingHeart> heart;
+        std::vector<RenderedFrame> frames;  // one per keyframe
+    };
+    QFutureWatcher<GoalLoop> m_goalLoopWatcher;
+    GoalLoop m_goalLoop;
+    bool m_goalLoopPending = false;
     EcgStrip* m_ecg = nullptr;
     QTimer m_cineTimer;
     QElapsedTimer m_cineClock;

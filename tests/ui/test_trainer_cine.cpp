@@ -1,10 +1,12 @@
 // The trainer's beating heart under Xvfb: the loop plays with the ECG strip, Space freezes it,
 // the arrows step through the kept frames, Space or a probe move returns to live, and the box
-// turns it off (test_real_input drives the same through XTest key events).
+// turns it off; the goal image loops with it or stays at end-diastole (test_real_input drives
+// the same through XTest key events).
 #include "anatomy/cohort.h"
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
 #include "ui/trainer_window.h"
+#include "usim/beating_heart.h"
 #include "test_util.h"
 
 #include <QtTest/QtTest>
@@ -84,6 +86,36 @@ private Q_SLOTS:
         m_window->setHeartBeats(false);
         QVERIFY(!m_window->heartBeating());
         QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState() && m_window->cardiacPhase() == 0.0, testing::kAsyncWaitMs);
+    }
+
+    void theGoalImageLoopsOrStaysAtEndDiastole() {
+        // With the heart beating and a goal of this patient, the goal image beats with the live
+        // image (one frame per keyframe, shown at the live phase); "Goal loops" off, it stays at
+        // end-diastole while the live loop plays on; without a goal there is no loop.
+        m_window->setHeartBeats(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartBeating(), 3 * testing::kAsyncWaitMs);
+        m_window->selectGoal("me_2ch");
+        QVERIFY(m_window->goalLoops());  // on by default
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalLoopFrames() == usim::kDefaultHeartKeyframes, 3 * testing::kAsyncWaitMs);
+        std::set<qint64> goals;
+        QTRY_VERIFY_WITH_TIMEOUT((goals.insert(m_window->goalImage().cacheKey()), goals.size() >= 3), 3 * testing::kAsyncWaitMs);
+        m_window->setGoalLoops(false);
+        QCOMPARE(m_window->goalLoopFrames(), 0);
+        QTRY_VERIFY_WITH_TIMEOUT(!m_window->goalImage().isNull(), testing::kAsyncWaitMs);
+        const QImage ed = m_window->goalImage();
+        std::set<double> phases;
+        QTRY_VERIFY_WITH_TIMEOUT((phases.insert(m_window->cardiacPhase()), phases.size() >= 4), 3 * testing::kAsyncWaitMs);
+        QVERIFY(m_window->goalImage() == ed);  // the live loop played on; the goal stayed
+        // Frozen at end-diastole is the still heart's goal image.
+        m_window->setHeartBeats(false);
+        QTest::qWait(100);
+        QVERIFY(m_window->goalImage() == ed);
+        m_window->setHeartBeats(true);
+        m_window->setGoalLoops(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->goalLoopFrames() == usim::kDefaultHeartKeyframes, 3 * testing::kAsyncWaitMs);
+        m_window->selectGoal(QString());
+        QCOMPARE(m_window->goalLoopFrames(), 0);
+        m_window->setHeartBeats(false);
     }
 };
 
