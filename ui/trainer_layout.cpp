@@ -116,6 +116,15 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
     // Escape leaves any text field of the window (the patient, the trainee's name) for the images.
     for (QLineEdit* edit : findChildren<QLineEdit*>()) edit->installEventFilter(this);
 
+    connectWorkers();
+    auto b = m_bank;
+    m_patientEdit->setText(QString::fromStdString(patientId));  // loading
+    auto id = patientId;
+    loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
+}
+
+// What the background work hands back: a patient, a template, the live and the goal images.
+void TrainerWindow::connectWorkers() {
     connect(&m_loadWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onPatientLoaded);
     connect(&m_templateWatcher, &QFutureWatcher<Loaded>::finished, this, &TrainerWindow::onTemplateLoaded);
     connect(&m_renderWatcher, &QFutureWatcher<RenderedFrame>::finished, this, &TrainerWindow::onRenderFinished);
@@ -125,10 +134,6 @@ TrainerWindow::TrainerWindow(std::shared_ptr<const env::PatientBank> bank, const
         m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
     });
     connect(&m_goalLoopWatcher, &QFutureWatcher<GoalLoop>::finished, this, &TrainerWindow::onGoalLoopRendered);
-    auto b = m_bank;
-    m_patientEdit->setText(QString::fromStdString(patientId));  // loading
-    auto id = patientId;
-    loadPatientAsync(id, [b, id](std::vector<std::string>&) { return b->get(id); });
 }
 
 void TrainerWindow::fillTemplateChoices() {

@@ -330,6 +330,7 @@ private:
     void cineTick();                 // the loop's clock: the next phase's render
     void keepCineFrame(const RenderedFrame& f);
     bool cineKey(int key);           // Space, and Left / Right when frozen; true when used
+    void connectWorkers();           // the background jobs' watchers (trainer_layout.cpp)
     void refreshGoalLoop();          // after the goal, the heart or the box changed: the loop rendered, or none
     void onGoalLoopRendered();
     void showGoalLoopFrame(double phase);
