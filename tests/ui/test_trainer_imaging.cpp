@@ -11,6 +11,7 @@
 #include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
 #include "ui/trainer_window.h"
+#include "usim/measurements.h"
 #include "usim/simulator.h"
 #include "test_util.h"
 
@@ -185,29 +186,29 @@ private Q_SLOTS:
     }
 
     void aZoomedCaliperReadsTheSectorsTrueSize() {
-        // Zoomed ×1.5 into a 30° sector 80 mm deep (gain lighting every pixel of it), the sector
-        // is found on the screen: across a row, its lit span runs between its edges, ±y·tan 15°
+        // Zoomed ×1.25 into a 60° sector 80 mm deep (gain lighting every pixel of it), the sector
+        // is found on the screen: across a row, its lit span runs between its edges, ±y·tan 30°
         // at that row's depth y; down the span's middle, its lowest lit pixel is the foot, 80 mm
-        // from the apex. A caliper across the span (2·y·tan 15°) and one from the span's middle
+        // from the apex. A caliper across the span (2·y·tan 30°) and one from the span's middle
         // down to the foot (80 − y), each clicked at its screen pixels, together give the sector's
         // depth within 1 mm.
         control<QCheckBox>("imaging_calipers")->setChecked(true);
         usim::SimulatorConfig c = m_window->imaging();
         c.sector.depthMm = 80;
-        c.sector.sectorAngleDeg = 30;
+        c.sector.sectorAngleDeg = 60;
         c.echo.gainDb = usim::knobs::kMaxGainDb;
         c.echo.dynamicRangeDb = usim::knobs::kMaxDynamicRangeDb;
         m_window->setImaging(c);
         settled();
-        m_live->setZoom(1.5, QPointF(5, 60));
-        QCOMPARE(m_live->zoom(), 1.5);
+        m_live->setZoom(1.25, QPointF(0, 50));
+        QCOMPARE(m_live->zoom(), 1.25);
         const int side = m_live->renderSide(ui::TrainerWindow::kMinImageSize, ui::TrainerWindow::kMaxImageSize);
         QTRY_VERIFY_WITH_TIMEOUT(m_live->image().width() == side, testing::kAsyncWaitMs);  // the region at its own resolution
-        QVERIFY(m_window->controller().imagingRecord().at("zoom").get<double>() == 1.5);
+        QVERIFY(m_window->controller().imagingRecord().at("zoom").get<double>() == 1.25);
         const QImage shot = m_live->grab().toImage();
         const QRect target = m_live->imageRect();
         auto lit = [&](int x, int y) { return qGray(shot.pixel(x, y)) > 0; };
-        const int row = target.top() + target.height() * 3 / 5;  // below the dial and the zoom's label
+        const int row = target.top() + target.height() * 7 / 20;  // below the dial and the zoom's label
         int left = -1, right = -1;
         for (int x = target.left(); x <= target.right(); ++x)
             if (lit(x, row)) right = x, left = left < 0 ? x : left;
@@ -223,8 +224,8 @@ private Q_SLOTS:
             return m_live->caliperMm().value();
         };
         const double across = caliper(QPoint(left, row), QPoint(right, row)), down = caliper(QPoint(middle, row), QPoint(middle, foot));
-        const double depth = down + across / (2 * std::tan(qDegreesToRadians(15.0)));
-        qInfo("zoom 1.5: %.2f mm across the sector, %.2f mm down to its foot: the sector %.2f mm deep (its depth: 80 mm)", across, down, depth);
+        const double depth = down + across / (2 * std::tan(qDegreesToRadians(30.0)));
+        qInfo("zoom 1.25: %.2f mm across the sector, %.2f mm down to its foot: the sector %.2f mm deep (its depth: 80 mm)", across, down, depth);
         QVERIFY(std::abs(depth - 80) <= 1.0);
         m_live->setZoom(1);
         QVERIFY(!m_window->controller().imagingRecord().contains("zoom"));
@@ -254,7 +255,7 @@ private Q_SLOTS:
         QVERIFY(std::abs(cm2 - 4.0) <= 2 * 20 * mmPerScreenPx / 100);
         QVERIFY(m_window->statusBar()->currentMessage().startsWith("Area: "));
         // The EF: a larger outline stored at end-diastole, a smaller one at end-systole (the 4CH
-        // pair: single plane), then the 2CH pair (biplane).
+        // pair: single plane), then the 2CH pair (biplane), the volumes those of the traces laid.
         using Slot = ui::TrainerWindow::EfSlot;
         QVERIFY(!m_window->efResult());
         auto traceCavity = [&](double halfWidthMm, double lengthMm) {
@@ -264,23 +265,39 @@ private Q_SLOTS:
             QTest::mouseDClick(m_live, Qt::LeftButton, Qt::NoModifier, m_live->widgetAt(cavity.back()).toPoint());
             QVERIFY(m_live->traceFinished());
         };
+        // The volumes the measurement package gives for the traces as laid (clicks land on whole
+        // screen pixels).
+        std::vector<std::vector<usim::measure::PlanePoint>> laid;
+        auto keep = [&] {
+            laid.emplace_back();
+            for (const QPointF& q : m_live->trace()) laid.back().emplace_back(q.x(), q.y());
+        };
+        auto discs = [&](size_t i) { return usim::measure::discProfile(laid[i], usim::measure::tracedLongAxis(laid[i])); };
         traceCavity(20, 60);
+        keep();
         control<QPushButton>("ef_store_0")->click();
         QVERIFY(!m_window->efResult());  // the end-systolic trace is missing
         traceCavity(14, 50);
+        keep();
         QVERIFY(m_window->storeEfTrace(Slot::FourChamberEs));
         const auto single = m_window->efResult();
         QVERIFY(single && !single->biplane);
+        QCOMPARE(single->endDiastolicMl, usim::measure::singlePlaneVolumeMl(discs(0)));
+        QCOMPARE(single->endSystolicMl, usim::measure::singlePlaneVolumeMl(discs(1)));
         QVERIFY(single->endDiastolicMl > single->endSystolicMl && single->ejectionFractionPercent > 30 && single->ejectionFractionPercent < 70);
         traceCavity(18, 60);
+        keep();
         QVERIFY(m_window->storeEfTrace(Slot::TwoChamberEd));
-        traceCavity(12, 50);
+        traceCavity(10, 50);
+        keep();
         QVERIFY(m_window->storeEfTrace(Slot::TwoChamberEs));
         const auto biplane = m_window->efResult();
         QVERIFY(biplane && biplane->biplane);
+        QCOMPARE(biplane->endDiastolicMl, usim::measure::biplaneVolumeMl(discs(0), discs(2)));
+        QCOMPARE(biplane->endSystolicMl, usim::measure::biplaneVolumeMl(discs(1), discs(3)));
         qInfo("single plane EF %.1f %%, biplane %.1f %% (EDV %.1f ml, ESV %.1f ml)", single->ejectionFractionPercent,
               biplane->ejectionFractionPercent, biplane->endDiastolicMl, biplane->endSystolicMl);
-        QVERIFY(biplane->ejectionFractionPercent > single->ejectionFractionPercent);  // the 2CH outlines shrink more
+        QVERIFY(biplane->ejectionFractionPercent > single->ejectionFractionPercent + 5);  // the 2CH outline shrinks far more
         QVERIFY(control<QLabel>("ef_result")->text().startsWith("Biplane: EDV"));
         control<QPushButton>("ef_clear")->click();
         QVERIFY(!m_window->efResult());
