@@ -295,7 +295,7 @@ void TrainerWindow::buildGoalControls(QFormLayout* form) {
     m_overlayBox->setFocusPolicy(Qt::NoFocus);
     form->addRow(m_overlayBox);
     connect(m_overlayBox, &QCheckBox::toggled, this, [this](bool on) { setTeachingOverlay(on); });
-    m_heartBox = new QCheckBox(QStringLiteral("Beating heart (Space: freeze; frozen, ←/→ step through the loop)"), form->parentWidget());
+    m_heartBox = new QCheckBox(QStringLiteral("Beating heart (Space: freeze, ←/→ step)"), form->parentWidget());
     m_heartBox->setObjectName("heart_beats");
     m_heartBox->setFocusPolicy(Qt::NoFocus);
     m_heartBox->setChecked(m_heartBeats);
