@@ -27,7 +27,7 @@
 //    smoothly to zero outside the pericardial region, and is exactly zero near the oesophagus,
 //    the spine and the aorta away from its root (the descending aorta does not move).
 //  - The valves: the mitral and tricuspid leaflets swing about their annulus from the ED
-//    map's open funnel to a closed, flat sheet over isovolumic contraction (the first heart
+//    map's open funnel to a closed, shallow cone over isovolumic contraction (the first heart
 //    sound; the cycle's mitralOpening closes them just before the R wave, but φ = 0 must be the
 //    ED map) and open again with mitralOpening in E and A; the aortic cusps swing up towards
 //    the root's wall with aorticOpening in ejection. The valves' swing lives in labelsAt only:

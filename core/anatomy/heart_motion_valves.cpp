@@ -1,6 +1,6 @@
 // The valves' motion (docs/ARCHITECTURE.md §3): each leaflet swings about its annulus ring in the
 // meridian plane through the valve's axis. The mitral and tricuspid leaflets, drawn open on the ED
-// map (a funnel into the ventricle), close flat across the annulus over isovolumic contraction,
+// map (a funnel into the ventricle), close to a shallow cone across the annulus over isovolumic contraction,
 // stay shut through systole and open with the cycle's mitralOpening in E and A (back to the ED
 // map's opening at the atrial kick's peak, which they keep to the R wave); the aortic cusps, drawn
 // closed, swing up towards the root's wall with aorticOpening in ejection only.
@@ -29,6 +29,10 @@ constexpr double kNearPlaneMm = 1.5;    // the ring's radius: from voxels this n
 constexpr size_t kMinLeafletVoxels = 20;
 constexpr double kValveFadeMm = 3.0;                   // beyond the leaflets' length the swing fades over this
 constexpr double kAorticOpenRad = 80.0 * kPi / 180.0;  // open cusps lie almost along the root's wall
+// Closed atrioventricular leaflets form a shallow cone into the ventricle (their coaptation lies
+// 6-8 mm below the annulus, not flat across it): a short-axis plane through the base at
+// end-systole still cuts them.
+constexpr double kClosedLeafletRad = 25.0 * kPi / 180.0;
 constexpr double kSectorLowRad = -0.5 * kPi;           // the swing's sector: from the upstream axis ...
 constexpr double kSectorHighRad = 0.5 * kPi;           // ... to the downstream axis (the walls beyond the ring stay)
 
@@ -92,7 +96,7 @@ ValveGeometry measureValve(const HeartGeometry& g, uint8_t label, const Vec3& ce
     return v;
 }
 
-// The atrioventricular leaflets' closure: 0 as on the ED map (open), 1 flat across the annulus.
+// The atrioventricular leaflets' closure: 0 as on the ED map (open), 1 closed (kClosedLeafletRad).
 double closure(const CardiacCycle& c, double phase) {
     const CardiacTiming& t = c.timing();
     const double s = c.secondsOf(phase);
@@ -102,15 +106,12 @@ double closure(const CardiacCycle& c, double phase) {
     return 0;
 }
 
-// The ED point that one valve's swing brings to x (x itself outside the valve's sector).
-Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
-    if (!v.present || angle == v.edAngleRad) return x;
-    const Vec3 q = v.frame.transpose() * (x - v.centre);
+// The ED point that one valve's swing brings to the point at signed radius rho along the radial
+// direction dir of a meridian half-plane and height b (x itself outside the valve's sector).
+Vec3 swingSourceAt(const ValveGeometry& v, double angle, const Vec3& dir, double rho, double b, const Vec3& x) {
     const double reach = v.ringRadiusMm + v.leafletLengthMm + kValveFadeMm;
-    if (q.squaredNorm() > reach * reach) return x;
-    const double rho = std::hypot(q.x(), q.y());
-    if (rho < 1e-9) return x;
-    const double a = v.ringRadiusMm - rho, b = q.z(), d = std::hypot(a, b);
+    if (rho * rho + b * b > reach * reach) return x;
+    const double a = v.ringRadiusMm - rho, d = std::hypot(a, b);
     const double w = fall((d - v.leafletLengthMm) / kValveFadeMm);
     const double th = std::atan2(b, a);
     if (w <= 0 || th <= kSectorLowRad || th >= kSectorHighRad) return x;
@@ -118,8 +119,15 @@ Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
     const double moved = ed + w * (angle - ed);  // where the ED leaflets' angle goes
     const double src = th <= moved ? lo + (th - lo) * (ed - lo) / (moved - lo) : ed + (th - moved) * (hi - ed) / (hi - moved);
     const double rho0 = v.ringRadiusMm - d * std::cos(src), z0 = d * std::sin(src);
-    const Vec3 q0(q.x() * rho0 / rho, q.y() * rho0 / rho, z0);
-    return v.centre + v.frame * q0;
+    return v.centre + v.frame * Vec3(dir.x() * rho0, dir.y() * rho0, z0);
+}
+
+Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
+    if (!v.present || angle == v.edAngleRad) return x;
+    const Vec3 q = v.frame.transpose() * (x - v.centre);
+    const double rho = std::hypot(q.x(), q.y());
+    if (rho < 1e-9) return x;
+    return swingSourceAt(v, angle, Vec3(q.x() / rho, q.y() / rho, 0), rho, q.z(), x);
 }
 
 // The cavities on either side of each valve: blood the swing carries across the annulus plane
@@ -144,8 +152,8 @@ void measureValves(HeartGeometry& g, const Landmarks& lm) {
 ValveAngles valveAnglesAt(const HeartGeometry& g, const CardiacCycle& cycle, double phase) {
     ValveAngles a;
     const double shut = closure(cycle, phase);
-    a.mitral = g.valves[kMitral].edAngleRad * (1 - shut);
-    a.tricuspid = g.valves[kTricuspid].edAngleRad * (1 - shut);
+    a.mitral = kClosedLeafletRad + (g.valves[kMitral].edAngleRad - kClosedLeafletRad) * (1 - shut);
+    a.tricuspid = kClosedLeafletRad + (g.valves[kTricuspid].edAngleRad - kClosedLeafletRad) * (1 - shut);
     const double ed = g.valves[kAortic].edAngleRad;
     a.aortic = ed + cycle.aorticOpening(phase) * (kAorticOpenRad - ed);
     return a;

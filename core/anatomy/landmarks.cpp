@@ -125,7 +125,7 @@ void deriveComprehensiveLandmarks(const LabelVolume& v, Landmarks& l) {
     const Vec3 axis = (l.lvApex - l.mitralCentre).normalized();
     const double length = (l.lvApex - l.mitralCentre).norm();
     l.lvCentre = l.mitralCentre + 0.5 * length * axis;
-    l.lvBase = l.mitralCentre + 10.0 * axis;
+    l.lvBase = l.mitralCentre + kLvBaseBelowAnnulusMm * axis;
     const Accum ra = centroidOf(v, kAtriumRight);
     if (ra.n > 0) l.raCentre = ra.mean();
     const Accum svc = interfaceCentroid(v, kSuperiorVenaCava, kAtriumRight, 3);

@@ -14,6 +14,11 @@ struct LabelVolume;
 
 inline constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
+// The basal level of the LV (the TG basal short axis): at the open mitral leaflets' tips, so that
+// a plane there still cuts the LV and the closed leaflets at end-systole, when the annulus has
+// descended by the MAPSE (12-16 mm).
+constexpr double kLvBaseBelowAnnulusMm = 16.5;
+
 struct Landmarks {
     Vec3 lvApex{0, 0, 0};             // endocardial LV apex
     Vec3 mitralCentre{0, 0, 0};       // mitral annulus centre
@@ -29,7 +34,7 @@ struct Landmarks {
     // Landmarks of the comprehensive views (anatomy version 2). Label maps or landmark files
     // that cannot provide one leave it NaN: the views that need it are then unavailable.
     Vec3 lvCentre{kNan, kNan, kNan};          // LV cavity centre on the long axis (mid-papillary level)
-    Vec3 lvBase{kNan, kNan, kNan};            // LV long axis 10 mm below the mitral annulus (basal level)
+    Vec3 lvBase{kNan, kNan, kNan};            // LV long axis kLvBaseBelowAnnulusMm below the mitral annulus (basal level)
     Vec3 raCentre{kNan, kNan, kNan};          // RA cavity centroid
     Vec3 rvot{kNan, kNan, kNan};              // RV outflow tract centre below the pulmonic valve
     Vec3 pulmonicValveCentre{kNan, kNan, kNan};

@@ -444,12 +444,21 @@ private:
         paint.tube(m_rpaPts, m_rpaR, kPulmonaryArtery);
     }
 
+    // The open atrioventricular leaflets reach this far into the ventricle, per annulus radius
+    // (the mitral 18-23 mm, as the anterior leaflet's 23-26 mm length hangs open). The closed aortic
+    // cusps coapt over a height, from their foot to kCoaptationTopCentreMm in the centre and
+    // kCommissureHeightMm at the commissures, on the wall near the sinotubular junction.
+    static constexpr double kOpenMitralDepthPerRadius = 1.3;
+    static constexpr double kOpenTricuspidDepthPerRadius = 0.85;
+    static constexpr double kCoaptationTopCentreMm = 4.0;
+    static constexpr double kCommissureHeightMm = 14.0;
+
     // Valves in diastole: atrioventricular valves open, aortic valve closed.
     void paintValves(Painter& paint) {
         const PhantomParameters& P = m_out.parameters;
-        auto openValve = [&](const Vec3& c, const Vec3& n, double radius, uint8_t label) {
+        auto openValve = [&](const Vec3& c, const Vec3& n, double radius, double depthPerRadius, uint8_t label) {
             const Mat3 f = frameFromAxis(n);
-            const double leaflet = 0.85 * radius, thick = 1.6;
+            const double leaflet = depthPerRadius * radius, thick = 1.6;
             const Vec3 ext = Vec3::Constant(radius + leaflet + 3);
             paint.paint(c - ext, c + ext, label, [&](const Vec3& p) {
                 const Vec3 q = f.transpose() * (p - c);
@@ -461,8 +470,8 @@ private:
                 return std::abs(rho - surf) <= thick;
             });
         };
-        openValve(m_mv, m_mvNormal, P.mitralRadiusMm, kValveMitral);
-        openValve(m_tv, m_tvNormal, P.tricuspidRadiusMm, kValveTricuspid);
+        openValve(m_mv, m_mvNormal, P.mitralRadiusMm, kOpenMitralDepthPerRadius, kValveMitral);
+        openValve(m_tv, m_tvNormal, P.tricuspidRadiusMm, kOpenTricuspidDepthPerRadius, kValveTricuspid);
         const Mat3 f = frameFromAxis(m_rootAxis);
         const double r = P.aorticAnnulusRadiusMm;
         const double phase = U(0, 120);
@@ -471,9 +480,11 @@ private:
             const Vec3 q = f.transpose() * (p - m_av);
             const double rho = std::hypot(q.x(), q.y());
             if (std::hypot(rho - r, q.z()) <= 2.2) return true;  // annulus
-            // Closed cusps: three coaptation lines meeting in the centre, curving towards the aorta.
-            const double hz = q.z() - 3.0 * (1.0 - std::min(rho / r, 1.0));
-            if (rho > r || std::abs(hz) > 2.5) return false;
+            // Closed cusps: three coaptation surfaces meeting in the centre, curving towards the
+            // aorta at their foot and rising to the commissures at the wall.
+            const double s = std::min(rho / r, 1.0), hz = q.z() - 3.0 * (1.0 - s);
+            if (rho > r || hz < -2.5 || q.z() > kCoaptationTopCentreMm + s * (kCommissureHeightMm - kCoaptationTopCentreMm))
+                return false;
             for (int k = 0; k < 3; ++k) {
                 const double a = degToRad(phase + 120.0 * k);
                 const double along = q.x() * std::cos(a) + q.y() * std::sin(a);
@@ -499,7 +510,7 @@ private:
         L.laCentre = m_laC;
         L.rvCentre = m_rvC;
         L.lvCentre = m_mv + 0.5 * P.lvLengthMm * m_u;
-        L.lvBase = m_mv + 10.0 * m_u;
+        L.lvBase = m_mv + kLvBaseBelowAnnulusMm * m_u;
         L.raCentre = m_raC;
         L.rvot = m_rvC - 0.2 * P.lvLengthMm * m_u + 0.6 * (m_pv - (m_rvC - 0.2 * P.lvLengthMm * m_u));
         L.pulmonicValveCentre = m_pv;

@@ -124,20 +124,26 @@ private Q_SLOTS:
         QCOMPARE(h.cycle().stage(s), anatomy::CardiacStage::Ejection);
         const double mmPerPx = usim::SectorLayout::make(m_ed->config().sector, kSidePx, kSidePx).mmPerPixel;
         const double fineMmPerPx = usim::SectorLayout::make(m_ed->config().sector, kFinePx, kFinePx).mmPerPixel;
-        // The two largest pieces of a label in an image, and the least distance between them (mm; 0
-        // when one piece: they touch).
+        // The pieces of a label holding its leftmost and its rightmost pixel (a valve seen across,
+        // its two hinges on the annulus), and the least distance between them (mm; 0 when they
+        // are one piece: the leaflets touch).
         auto tipGapMm = [&](const cv::Mat& labels, uint8_t label) {
-            cv::Mat pieces, stats, centroids;
-            const int n = cv::connectedComponentsWithStats(labels == label, pieces, stats, centroids, 8);
-            if (n <= 2) return 0.0;  // background and one piece
-            std::vector<int> order;
-            for (int i = 1; i < n; ++i) order.push_back(i);
-            std::sort(order.begin(), order.end(), [&](int a, int b) { return stats.at<int>(a, cv::CC_STAT_AREA) > stats.at<int>(b, cv::CC_STAT_AREA); });
+            cv::Mat pieces;
+            cv::connectedComponents(labels == label, pieces, 8);
+            int left = 0, right = 0, leftX = pieces.cols, rightX = -1;
+            for (int y = 0; y < pieces.rows; ++y)
+                for (int x = 0; x < pieces.cols; ++x) {
+                    const int id = pieces.at<int>(y, x);
+                    if (id == 0) continue;
+                    if (x < leftX) leftX = x, left = id;
+                    if (x > rightX) rightX = x, right = id;
+                }
+            if (left == right) return 0.0;
             std::vector<cv::Point> a, b;
             for (int y = 0; y < pieces.rows; ++y)
                 for (int x = 0; x < pieces.cols; ++x) {
-                    if (pieces.at<int>(y, x) == order[0]) a.push_back({x, y});
-                    if (pieces.at<int>(y, x) == order[1]) b.push_back({x, y});
+                    if (pieces.at<int>(y, x) == left) a.push_back({x, y});
+                    if (pieces.at<int>(y, x) == right) b.push_back({x, y});
                 }
             double best = 1e9;
             for (const auto& p : a)

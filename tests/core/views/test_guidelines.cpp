@@ -1,6 +1,6 @@
 // The view library against the ASE/SCA guidelines on a sample of the cohort: each view shows
-// its structures (at end-diastole, where it is planned; at end-systole, from the same pose, the
-// share is reported), its omniplane lies in the guideline range, and the planned
+// its structures (at end-diastole, where it is planned, and at end-systole from the same pose),
+// its omniplane lies in the guideline range, and the planned
 // states differ between neighbouring views by the textbook manoeuvres (docs/ARCHITECTURE.md §2).
 
 #include "anatomy/cohort.h"
@@ -16,6 +16,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <set>
 #include <thread>
 
 using namespace teesim;
@@ -28,6 +29,12 @@ constexpr size_t kLastTestPatients = 12;
 constexpr double kRequiredShare = 0.95;
 constexpr double kEps = 1e-6;
 constexpr double kChamberShare = 0.01;  // a chamber a view shows covers an area (1 % of the sector), not a sliver
+// Views whose structures do not yet all stay in the ED-planned plane at end-systole on 95 % of
+// the sample (measured and reported; the test fails once one of them holds, so that it moves to
+// the asserted checks): ME RV inflow-outflow loses the tricuspid valve (its annulus, 3 mm off
+// the plane at ED, moves 6-9 mm through it), TG 2CH and TG LAX the mitral and aortic valves.
+const std::set<std::string> kNotYetAtEndSystole = {"me_rv_inflow_outflow", "tg_2ch", "tg_lax"};
+const std::string kAtEndSystole = ": shows its structures at end-systole";
 
 // The guideline omniplane ranges (Hahn 2013; Shanewise 1999), independent of views.json.
 const std::map<std::string, std::pair<double, double>> kOmniplaneDeg = {
@@ -146,8 +153,6 @@ private Q_SLOTS:
         const std::vector<Check> manoeuvres = manoeuvreChecks();
         std::map<std::string, int> passes;
         std::map<std::string, std::string> firstFailure;
-        std::map<std::string, int> shownAtEs;  // patients whose view shows its structures at end-systole
-        std::map<std::string, std::string> esFailure;
         std::mutex mutex;
         auto record = [&](const std::string& check, bool ok, const std::string& why) {
             std::lock_guard<std::mutex> lock(mutex);
@@ -174,18 +179,14 @@ private Q_SLOTS:
                             if (share < kChamberShare) slivers += " " + name + " " + std::to_string(100 * share) + " %";
                         }
                     record(v.id + ": its chambers each cover 1 % of the sector", pv.ok() && slivers.empty(), ids[i] + slivers);
-                    // At end-systole, from the same pose: measured and reported, not yet held (the
-                    // base's motion through the plane takes valves, and in TG basal SAX the RV, out
-                    // of some patients' planes).
+                    // At end-systole, from the same pose (the heart moved, the probe did not).
                     std::string missing;
-                    if (pv.available())
-                        for (const auto& m : planner.missingStructures(v, views::sectorCoverage(atEs, pv.plane, pc.sectorAngleDeg, pc.depthMm)))
-                            missing += " " + m;
-                    {
-                        std::lock_guard<std::mutex> lock(mutex);
-                        shownAtEs[v.id] += pv.ok() && missing.empty() ? 1 : 0;
-                        if (!missing.empty() && !esFailure.count(v.id)) esFailure[v.id] = ids[i] + " lacks" + missing;
+                    if (pv.available()) {
+                        const views::Coverage esCoverage = views::sectorCoverage(atEs, pv.plane, pc.sectorAngleDeg, pc.depthMm);
+                        for (const auto& m : planner.missingStructures(v, esCoverage))
+                            missing += " " + m + " (" + std::to_string(100 * esCoverage[size_t(tissues.idOf(m))]) + " %)";
                     }
+                    record(v.id + kAtEndSystole, pv.ok() && missing.empty(), ids[i] + " lacks" + missing);
                     const auto [lo, hi] = kOmniplaneDeg.at(v.id);
                     record(v.id + ": omniplane in the guideline range", pv.available() && within(pv.state.omniplaneDeg, lo, hi),
                            ids[i] + " " + std::to_string(pv.state.omniplaneDeg));
@@ -207,17 +208,16 @@ private Q_SLOTS:
         bool allHold = true;
         for (const auto& [check, n] : passes) {
             const bool holds = n >= int(std::ceil(kRequiredShare * sampled));
-            allHold &= holds;
+            const std::string view = check.substr(0, check.find(':'));
+            const bool known = kNotYetAtEndSystole.count(view) && check == view + kAtEndSystole;
+            allHold &= known ? !holds : holds;
             if (!holds || n < sampled)
                 report += QString("\n  %1/%2 %3%4").arg(n).arg(sampled).arg(QString::fromStdString(check),
                                                                                     QString::fromStdString(firstFailure.count(check) ? "; e.g. " + firstFailure[check] : ""));
         }
         qInfo().noquote() << "checks below 100 %:" << (report.isEmpty() ? " none" : report);
-        QString atEs;
-        for (const auto& [view, n] : shownAtEs)
-            if (n < sampled) atEs += QString("\n  %1/%2 %3; e.g. %4").arg(n).arg(sampled).arg(QString::fromStdString(view), QString::fromStdString(esFailure[view]));
-        qInfo().noquote() << "views showing their structures at end-systole, below 100 %:" << (atEs.isEmpty() ? " none" : atEs);
-        QVERIFY2(allHold, qPrintable("guideline checks under 95 % of the sample:" + report));
+        QVERIFY2(allHold, qPrintable("guideline checks under 95 % of the sample (or a view listed as not yet held at "
+                                     "end-systole now holds):" + report));
     }
 };
 
