@@ -88,7 +88,7 @@ private Q_SLOTS:
 
     void theBiplaneEjectionFractionOfAPatientIsItsSetEf() {
         // The LV cavity traced on the ME 4CH and ME 2CH label images at end-diastole and
-        // end-systole (the cavity's outline), its long axis from the mitral annulus centre to
+        // end-systole (the cavity's outline with the mitral leaflets), its long axis from the mitral annulus centre to
         // the LV apex (the landmarks, moved with the heart, in the plane): the biplane EF is
         // the patient's EF within 5 points.
         auto cohort = anatomy::Cohort::byName("default");
@@ -104,7 +104,11 @@ private Q_SLOTS:
             const views::PlannedView pv = planner.plan(views::ViewCatalogue::defaultCatalogue().find(view));
             if (!pv.ok()) qFatal("no %s plan", view);
             const probe::ImagePlane plane = planner.kinematics().forward(pv.state).plane;
-            const cv::Mat cavity = heart.at(phase).renderLabels(plane, kFinePx, kFinePx) == anatomy::labels::kVentricleLeft;
+            // Traced as a sonographer does, along the endocardium and across the annulus: the
+            // mitral leaflets inside the ventricle (open in diastole, coapting below the annulus
+            // in systole) lie within the trace.
+            const cv::Mat labels = heart.at(phase).renderLabels(plane, kFinePx, kFinePx);
+            const cv::Mat cavity = (labels == anatomy::labels::kVentricleLeft) | (labels == anatomy::labels::kValveMitral);
             std::vector<std::vector<cv::Point>> contours;
             cv::findContours(cavity, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
             if (contours.empty()) qFatal("no LV cavity in %s", view);

@@ -31,9 +31,9 @@ constexpr double kEps = 1e-6;
 constexpr double kChamberShare = 0.01;  // a chamber a view shows covers an area (1 % of the sector), not a sliver
 // Views whose structures do not yet all stay in the ED-planned plane at end-systole on 95 % of
 // the sample (measured and reported; the test fails once one of them holds, so that it moves to
-// the asserted checks): ME RV inflow-outflow loses the tricuspid valve (its annulus, 3 mm off
-// the plane at ED, moves 6-9 mm through it), TG 2CH and TG LAX the mitral and aortic valves.
-const std::set<std::string> kNotYetAtEndSystole = {"me_rv_inflow_outflow", "tg_2ch", "tg_lax"};
+// the asserted checks): TG 2CH loses the mitral valve in a fifth of the sample, whose mitral
+// centre lies 4-16 mm off the plane already at ED (the plane catches the open leaflets only).
+const std::set<std::string> kNotYetAtEndSystole = {"tg_2ch"};
 const std::string kAtEndSystole = ": shows its structures at end-systole";
 
 // The guideline omniplane ranges (Hahn 2013; Shanewise 1999), independent of views.json.
