@@ -11,4 +11,12 @@ QImage toQImage(const cv::Mat& mat) {
     return {};
 }
 
+cv::Mat toMat(const QImage& image) {
+    if (image.isNull()) return {};
+    if (image.format() == QImage::Format_Grayscale8)
+        return cv::Mat(image.height(), image.width(), CV_8UC1, const_cast<uchar*>(image.constBits()), size_t(image.bytesPerLine())).clone();
+    const QImage bgr = image.convertToFormat(QImage::Format_BGR888);
+    return cv::Mat(bgr.height(), bgr.width(), CV_8UC3, const_cast<uchar*>(bgr.constBits()), size_t(bgr.bytesPerLine())).clone();
+}
+
 } // namespace teesim::ui

@@ -2,12 +2,21 @@
 // clock, the ECG strip, freeze and cine review (docs/ARCHITECTURE.md §4).
 #include "ui/trainer_window.h"
 
+#include "common/error.h"
+#include "progress/progress_db.h"
 #include "ui/ecg_strip.h"
+#include "ui/image_convert.h"
 #include "ui/mmode_strip.h"
 #include "ui/sector_view.h"
+#include "ui/trainer_window_internal.h"
 #include "usim/beating_heart.h"
+#include "usim/image_io.h"
 
 #include <QCheckBox>
+#include <QDateTime>
+#include <QDir>
+#include <QFormLayout>
+#include <QPushButton>
 #include <QStatusBar>
 #include <QVBoxLayout>
 #include <QtConcurrent/QtConcurrent>
@@ -15,6 +24,8 @@
 #include <cmath>
 
 namespace teesim::ui {
+
+using namespace trainer_detail;
 
 namespace {
 constexpr int kCineFrameMs = 30;       // the loop's clock: up to 33 frames per second
@@ -57,6 +68,8 @@ QWidget* TrainerWindow::buildLiveColumn(QWidget* parent) {
 bool TrainerWindow::heartBeating() const { return m_heart && m_heartBeats; }
 
 double TrainerWindow::cardiacPhase() const { return m_shownPhase; }
+
+double TrainerWindow::heartCycleS() const { return m_heart ? m_heart->cycle().cycleS() : 0.0; }
 
 double TrainerWindow::ecgMarkerPhase() const { return m_ecg->phase(); }
 
@@ -187,6 +200,10 @@ bool TrainerWindow::cineKey(int key) {
         setFrozen(!m_frozen);
         return true;
     }
+    if (key == Qt::Key_P) {
+        storeLoop();
+        return true;
+    }
     if (!m_frozen) return false;
     if (key == Qt::Key_Left) stepCine(-1);
     else if (key == Qt::Key_Right) stepCine(1);
@@ -244,6 +261,60 @@ void TrainerWindow::showGoalLoopFrame(double phase) {
     if (m_goalLoop.frames.empty() || !m_heart) return;
     const RenderedFrame& f = m_goalLoop.frames[size_t(m_heart->keyframeAt(phase))];
     m_goal->setImage(f.image, f.mmPerPixel, f.depthMm, f.state.omniplaneDeg, f.apexYPx);
+}
+
+// A button beside the measurements stores the loop (key P), as a machine stores a clip.
+void TrainerWindow::buildClipControls(QFormLayout* form, QWidget* page) {
+    auto* store = new QPushButton(QStringLiteral("Store the last heart cycle (P)"), page);
+    store->setObjectName("store_loop");
+    store->setFocusPolicy(Qt::NoFocus);
+    store->setToolTip(QStringLiteral("An animated PNG of the last cardiac cycle on the live image (frozen: the cycle up to the "
+                                     "frame shown), in the trainer's clips folder"));
+    connect(store, &QPushButton::clicked, this, [this] { storeLoop(); });
+    form->addRow(QStringLiteral("Clip"), store);
+}
+
+QString TrainerWindow::clipsDir() { return progress::userDataDir() + QStringLiteral("/clips"); }
+
+// The kept frames of one heart cycle ending at the frame on screen (live: the newest), all of
+// its size, oldest first; a machine stores its clips by the ECG the same way.
+std::vector<const TrainerWindow::CineFrame*> TrainerWindow::lastCycleFrames() const {
+    std::vector<const CineFrame*> out;
+    if (!m_heart || m_cine.empty()) return out;
+    const int end = m_frozen && m_cineIndex >= 0 ? m_cineIndex : int(m_cine.size()) - 1;
+    const CineFrame& last = m_cine[size_t(end)];
+    const qint64 cycleMs = qint64(std::lround(m_heart->cycle().cycleS() * 1000.0));
+    for (int i = end; i >= 0; --i) {
+        const CineFrame& f = m_cine[size_t(i)];
+        if (last.shownMs - f.shownMs >= cycleMs || f.frame.image.size() != last.frame.image.size()) break;
+        out.insert(out.begin(), &f);
+    }
+    return out;
+}
+
+QString TrainerWindow::storeLoop() {
+    const std::vector<const CineFrame*> cycle = lastCycleFrames();
+    if (!heartBeating() || cycle.size() < 2) {
+        statusBar()->showMessage(QStringLiteral("Nothing to store: the loop keeps frames while the heart beats"), kMessageMs);
+        return {};
+    }
+    std::vector<cv::Mat> frames;
+    for (const CineFrame* f : cycle) frames.push_back(toMat(f->frame.image));
+    const qint64 spanMs = cycle.back()->shownMs - cycle.front()->shownMs;
+    const int frameMs = std::max(1, int(std::lround(double(spanMs) / double(frames.size() - 1))));
+    const QString stamp = QDateTime::currentDateTime().toString(QStringLiteral("yyyyMMdd-HHmmss-zzz"));
+    const QString path = clipsDir() + "/" + QString::fromStdString(m_c.patient()->patient->id()) + "-" + stamp + ".png";
+    try {
+        if (!QDir().mkpath(clipsDir())) throw Error(clipsDir().toStdString() + ": cannot create the clips folder");
+        usim::writeAnimatedPngAtomic(path.toStdString(), frames, frameMs);
+    } catch (const std::exception& e) {
+        statusBar()->showMessage(QStringLiteral("The clip was not stored: %1").arg(QString::fromUtf8(e.what())), kMessageMs);
+        return {};
+    }
+    m_lastClip = {path, int(frames.size()), frameMs};
+    statusBar()->showMessage(QStringLiteral("Stored the last heart cycle (%1 frames, %2 ms each) in %3").arg(frames.size()).arg(frameMs).arg(path),
+                             kMessageMs);
+    return path;
 }
 
 } // namespace teesim::ui

@@ -23,7 +23,6 @@ namespace teesim::ui {
 using namespace trainer_detail;
 
 namespace {
-constexpr int kMessageMs = 30000;
 const char* const kEfSlotNames[TrainerWindow::kEfSlots] = {"4CH ED", "4CH ES", "2CH ED", "2CH ES"};
 
 std::vector<usim::measure::PlanePoint> planePoints(const std::vector<QPointF>& points) {
@@ -90,6 +89,7 @@ void TrainerWindow::buildMeasurementControls(QFormLayout* form, QWidget* page) {
         m_live->setMmodeCursor(m_mmode->cursorDeg());
     });
     buildEfControls(form, page);
+    buildClipControls(form, page);
 }
 
 // Four buttons store the live trace in their slot; the label shows the volumes and the EF.

@@ -97,6 +97,17 @@ public:
     void stepCine(int frames);            // frozen: that many kept frames later (+) or earlier (-)
     int cineFrameCount() const { return int(m_cine.size()); }
     int cineIndex() const { return m_cineIndex; }
+    qint64 cineSpanMs() const { return m_cine.empty() ? 0 : m_cine.back().shownMs - m_cine.front().shownMs; }
+    double heartCycleS() const;           // the beating heart's cycle length; 0 before it is built
+    // Stores the last heart cycle of the loop (frozen: up to the frame shown) as an animated PNG
+    // in clipsDir(), at the frames' own timing (key P); its path, or empty (the status bar says why).
+    QString storeLoop();
+    struct Clip {
+        QString path;
+        int frames = 0, frameMs = 0;
+    };
+    const Clip& lastClip() const { return m_lastClip; }
+    static QString clipsDir();  // <user data>/clips
     double cardiacPhase() const;          // the phase of the live image on screen
     double ecgMarkerPhase() const;
     // The echo machine's knobs (trainer_imaging.cpp): the live image's depth, sector width,
@@ -338,6 +349,7 @@ private:
     QWidget* buildImagingControls(QWidget* parent);
     void buildMeasurementControls(QFormLayout* form, QWidget* page);  // trainer_measure.cpp
     void buildEfControls(QFormLayout* form, QWidget* page);
+    void buildClipControls(QFormLayout* form, QWidget* page);
     void refreshEfLabel();
     void connectKnobs();
     bool imagingKey(int key);           // a knob's key; true when used
@@ -465,6 +477,7 @@ private:
         RenderedFrame frame;
         qint64 shownMs = 0;  // on the loop's clock
     };
+    std::vector<const CineFrame*> lastCycleFrames() const;
     QFutureWatcher<HeartBuild> m_heartWatcher;
     bool m_heartPending = false;     // a patient showed while another's heart was being built
     std::shared_ptr<const usim::BeatingHeart> m_heart;  // the shown patient's, once built
@@ -491,6 +504,7 @@ private:
     bool m_frozen = false;
     std::deque<CineFrame> m_cine;    // the last seconds' frames, oldest first
     int m_cineIndex = -1;            // frozen: the kept frame on screen
+    Clip m_lastClip;                 // the last loop stored (key P)
     std::optional<probe::ProbeState> m_lastFrameState;  // the state of the last live frame
 
     // The machine's knobs (trainer_imaging.cpp).

@@ -15,7 +15,8 @@ inline constexpr double kSliderScale = 10.0;  // slider units per mm or degree
 inline constexpr const char* kProbeKeys = "Keys: W/S advance/withdraw · A/D rotate counter-clockwise/clockwise · Q/E omniplane −/+ · "
                                           "R/F anteflex/retroflex · Z/C lateral flex left/right · Space freeze/live (frozen: ←/→ step)";
 // The machine's knobs' keys (the Imaging tab shows them; F1 lists them with the probe's).
-inline constexpr const char* kImagingKeys = "Keys: PgUp/PgDn depth · ↑/↓ gain · ,/. sector width · [/] dynamic range · T frequency · +/− zoom · K calipers · L trace · M M-mode";
+inline constexpr const char* kImagingKeys = "Keys: PgUp/PgDn depth · ↑/↓ gain · ,/. sector width · [/] dynamic range · T frequency · +/− zoom · K calipers · L trace · M M-mode · P store the loop";
+inline constexpr int kMessageMs = 30000;  // how long the status bar shows a measurement or a stored clip
 
 // Reflects a state set from code in its check box / button without re-entering its handler.
 inline void setCheckedQuietly(QAbstractButton* b, bool on) {

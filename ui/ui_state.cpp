@@ -72,7 +72,10 @@ Json uiStateOf(const TrainerWindow& w) {
     s["reached"] = w.showsCurrentState() && w.errorText().contains("goal reached");
     s["autopilot"] = w.autopilotRunning();
     s["heart"] = {{"beating", w.heartBeating()}, {"frozen", w.frozen()}, {"phase", w.cardiacPhase()}, {"ecg_phase", w.ecgMarkerPhase()},
-                  {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}};
+                  {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}, {"cine_ms", w.cineSpanMs()},
+                  {"cycle_ms", std::lround(1000 * w.heartCycleS())}};
+    if (!w.lastClip().path.isEmpty())
+        s["heart"]["clip"] = {{"path", w.lastClip().path.toStdString()}, {"frames", w.lastClip().frames}, {"frame_ms", w.lastClip().frameMs}};
     s["imaging"] = usim::knobs::record(w.imaging());
     s["imaging"]["header"] = w.imagingHeader().toStdString();
     if (const auto* live = w.findChild<const SectorView*>("live_view")) {

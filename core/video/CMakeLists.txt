@@ -2,4 +2,4 @@
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 tee_module(video
   SOURCES navigation_video.cpp
-  LINKS tee_env opencv_videoio opencv_imgcodecs opencv_imgproc ZLIB::ZLIB)
+  LINKS tee_env opencv_videoio opencv_imgcodecs opencv_imgproc)

@@ -3,6 +3,7 @@
 #include "anatomy/tissue_table.h"
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "usim/image_io.h"
 #include "usim/simulator.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -10,9 +11,8 @@
 #include <opencv2/videoio.hpp>
 #include <opencv2/videoio/registry.hpp>
 
-#include <zlib.h>
-
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -34,75 +34,6 @@ cv::Mat toBgr(const cv::Mat& grey) {
     cv::Mat bgr;
     cv::cvtColor(grey, bgr, cv::COLOR_GRAY2BGR);
     return bgr;
-}
-
-// --- animated PNG (APNG): the frames' PNG data streams as fdAT chunks --------------------------
-
-void putU32(std::string& out, uint32_t v) {
-    for (int s = 24; s >= 0; s -= 8) out.push_back(char((v >> s) & 0xff));
-}
-
-void putChunk(std::string& out, const char* type, const std::string& data) {
-    putU32(out, uint32_t(data.size()));
-    std::string typed = std::string(type, 4) + data;
-    out += typed;
-    putU32(out, uint32_t(crc32(0, reinterpret_cast<const Bytef*>(typed.data()), uInt(typed.size()))));
-}
-
-uint32_t getU32(const std::string& s, size_t at) {
-    return (uint32_t(uint8_t(s[at])) << 24) | (uint32_t(uint8_t(s[at + 1])) << 16) | (uint32_t(uint8_t(s[at + 2])) << 8) | uint8_t(s[at + 3]);
-}
-
-// The chunks of a PNG OpenCV encoded: (type, data).
-std::vector<std::pair<std::string, std::string>> chunksOf(const std::vector<uchar>& png) {
-    std::vector<std::pair<std::string, std::string>> out;
-    const std::string s(png.begin(), png.end());
-    for (size_t at = 8; at + 12 <= s.size();) {
-        const uint32_t n = getU32(s, at);
-        out.emplace_back(s.substr(at + 4, 4), s.substr(at + 8, n));
-        at += 12 + n;
-    }
-    return out;
-}
-
-std::string encodeApng(const std::vector<cv::Mat>& frames, double fps) {
-    std::string out("\x89PNG\r\n\x1a\n", 8);
-    uint32_t sequence = 0;
-    const uint16_t delayNum = 1000, delayDen = uint16_t(std::clamp(fps * 1000.0, 1.0, 65535.0));  // 1/fps s
-    for (size_t f = 0; f < frames.size(); ++f) {
-        std::vector<uchar> png;
-        cv::imencode(".png", frames[f], png);
-        const auto chunks = chunksOf(png);
-        if (f == 0) {
-            putChunk(out, "IHDR", chunks.at(0).second);
-            std::string actl;
-            putU32(actl, uint32_t(frames.size()));
-            putU32(actl, 0);  // loop forever
-            putChunk(out, "acTL", actl);
-        }
-        std::string fctl;
-        putU32(fctl, sequence++);
-        putU32(fctl, uint32_t(frames[f].cols));
-        putU32(fctl, uint32_t(frames[f].rows));
-        putU32(fctl, 0);
-        putU32(fctl, 0);
-        fctl.push_back(char(delayNum >> 8)), fctl.push_back(char(delayNum & 0xff));
-        fctl.push_back(char(delayDen >> 8)), fctl.push_back(char(delayDen & 0xff));
-        fctl.push_back(0), fctl.push_back(0);  // dispose none, blend source
-        putChunk(out, "fcTL", fctl);
-        for (const auto& [type, data] : chunks) {
-            if (type != "IDAT") continue;
-            if (f == 0) {
-                putChunk(out, "IDAT", data);
-            } else {
-                std::string fdat;
-                putU32(fdat, sequence++);
-                putChunk(out, "fdAT", fdat + data);
-            }
-        }
-    }
-    putChunk(out, "IEND", "");
-    return out;
 }
 
 } // namespace
@@ -226,21 +157,20 @@ VideoResult writeNavigationVideo(const std::string& path, const env::PatientCont
         std::filesystem::remove(tmp, ec);
     }
     r.path = ext == ".png" ? path : std::filesystem::path(path).replace_extension(".png").string();
-    writeFileAtomic(r.path, encodeApng(images, fps));
+    usim::writeAnimatedPngAtomic(r.path, images, int(std::lround(1000.0 / fps)));
     r.format = "apng";
     return r;
 }
 
 int apngFrameCount(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
-    const std::string s((std::istreambuf_iterator<char>(in)), {});
-    if (s.size() < 8 || s.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) != 0) return -1;
-    for (size_t at = 8; at + 12 <= s.size();) {
-        const uint32_t n = getU32(s, at);
-        if (s.compare(at + 4, 4, "acTL") == 0 && n >= 8 && at + 12 + n <= s.size()) return int(getU32(s, at + 8));
-        at += 12 + n;
+    if (!in) return -1;
+    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), {});
+    try {
+        return int(usim::decodeAnimatedPng(bytes).size());
+    } catch (const Error&) {
+        return -1;
     }
-    return -1;
 }
 
 } // namespace teesim::video

@@ -56,7 +56,7 @@ VideoResult writeNavigationVideo(const std::string& path, const env::PatientCont
 
 // True when OpenCV can write MP4 here.
 bool mp4Available();
-// The frame count of an animated PNG written here (its acTL chunk); -1 when it is not one.
+// The frame count of an animated PNG written here (1 for a plain PNG); -1 when the file is missing or not a PNG.
 int apngFrameCount(const std::string& path);
 
 } // namespace teesim::video

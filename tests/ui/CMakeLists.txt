@@ -11,7 +11,7 @@ set_tests_properties(test_monkey PROPERTIES RUN_SERIAL TRUE)
 # The first minute with real input events: the real tee-trainer on its own Xvfb, driven by
 # xdotool. It gets the machine to itself (it checks that guidance shows within 2 s of a pick).
 find_package(X11 REQUIRED)
-tee_test(test_real_input SOURCE test_real_input.cpp LINKS tee_common Qt6::Gui X11::X11)
+tee_test(test_real_input SOURCE test_real_input.cpp LINKS tee_common tee_usim Qt6::Gui X11::X11)
 target_compile_definitions(test_real_input PRIVATE TEE_TRAINER_EXE="$<TARGET_FILE:tee-trainer>")
 add_dependencies(test_real_input tee-trainer)
 set_tests_properties(test_real_input PROPERTIES RUN_SERIAL TRUE)

@@ -5,6 +5,7 @@
 // beside the test (real-input-<step>.png) and names it.
 
 #include "common/json_util.h"
+#include "usim/image_io.h"
 
 #include <QDir>
 #include <QElapsedTimer>
@@ -242,6 +243,28 @@ private Q_SLOTS:
         keys({"space"});
         CHECK_STEP(waitFor([](const Json& s) { return !s["heart"]["frozen"].get<bool>(); }, kStepTimeoutMs), "unfreeze",
                    "Space did not return to live");
+        // P stores the last heart cycle as an animated PNG (the README's loop of the live view).
+        CHECK_STEP(waitFor([](const Json& s) { return s["heart"]["cine_ms"].get<long>() > s["heart"]["cycle_ms"].get<long>(); }, 3 * kStepTimeoutMs),
+                   "cine-refill", "the loop kept less than a heart cycle after returning to live");
+        keys({"p"});
+        CHECK_STEP(waitFor([](const Json& s) { return s["heart"].contains("clip"); }, kStepTimeoutMs), "store-loop", "P did not store the loop");
+        const Json clip = m_state["heart"]["clip"];
+        QFile file(QString::fromStdString(clip["path"].get<std::string>()));
+        QVERIFY2(file.open(QIODevice::ReadOnly), qPrintable("the stored clip cannot be read: " + file.fileName()));
+        const QByteArray bytes = file.readAll();
+        const std::vector<cv::Mat> frames = teesim::usim::decodeAnimatedPng(std::vector<unsigned char>(bytes.begin(), bytes.end()));
+        QCOMPARE(int(frames.size()), clip["frames"].get<int>());
+        int changes = 0;  // the heart moves through the clip (its ends, a cycle apart, may show the same keyframe)
+        for (size_t i = 1; i < frames.size(); ++i) changes += cv::norm(frames[i - 1], frames[i], cv::NORM_L1) > 0 ? 1 : 0;
+        QVERIFY2(changes >= 3, qPrintable(QString("the clip's frames change %1 times").arg(changes)));
+        // One heart cycle: the frames span the cycle, less at most the interval of one frame or two
+        // (the stored delay is the mean interval in whole milliseconds: half a millisecond a frame).
+        const long frameMs = clip["frame_ms"].get<long>(), cycleMs = m_state["heart"]["cycle_ms"].get<long>();
+        const long spanMs = long(frames.size() - 1) * frameMs, roundingMs = long(frames.size()) / 2 + 1;
+        QVERIFY2(frameMs > 0 && spanMs <= cycleMs + roundingMs && spanMs >= cycleMs - 3 * frameMs - roundingMs,
+                 qPrintable(QString("%1 frames of %2 ms for a %3 ms cycle").arg(frames.size()).arg(frameMs).arg(cycleMs)));
+        QFile::remove(QDir::current().filePath("real-input-live-loop.png"));
+        QVERIFY(file.copy(QDir::current().filePath("real-input-live-loop.png")));
     }
 
     void theMachinesKnobsAndTheCalipersAnswerTheirKeys() {

@@ -1,12 +1,14 @@
 // The trainer's beating heart under Xvfb: the loop plays with the ECG strip, Space freezes it,
-// the arrows step through the kept frames, Space or a probe move returns to live, and the box
-// turns it off; the goal image loops with it or stays at end-diastole (test_real_input drives
+// the arrows step through the kept frames, Space or a probe move returns to live, the last cycle
+// stores as a clip, and the box turns it off; the goal image loops with it or stays at end-diastole (test_real_input drives
 // the same through XTest key events).
 #include "anatomy/cohort.h"
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
+#include "ui/image_convert.h"
 #include "ui/trainer_window.h"
 #include "usim/beating_heart.h"
+#include "usim/image_io.h"
 #include "test_util.h"
 
 #include <QtTest/QtTest>
@@ -20,9 +22,19 @@ class TestTrainerCine : public QObject {
     Q_OBJECT
     std::shared_ptr<const env::PatientBank> m_bank;
     std::unique_ptr<ui::TrainerWindow> m_window;
+    QTemporaryDir m_data;
 
 private Q_SLOTS:
+    static std::vector<cv::Mat> clipFrames(const QString& path) {
+        QFile f(path);
+        if (!f.open(QIODevice::ReadOnly)) return {};
+        const QByteArray bytes = f.readAll();
+        return usim::decodeAnimatedPng(std::vector<unsigned char>(bytes.begin(), bytes.end()));
+    }
+
     void initTestCase() {
+        QVERIFY(m_data.isValid());
+        qputenv("XDG_DATA_HOME", m_data.path().toLocal8Bit());  // the clips folder
         auto cohort = anatomy::Cohort::byName("default");
         m_bank = std::make_shared<const env::PatientBank>(cohort);
         m_window = std::make_unique<ui::TrainerWindow>(m_bank, cohort->defaultPatientId());
@@ -86,6 +98,34 @@ private Q_SLOTS:
         m_window->setHeartBeats(false);
         QVERIFY(!m_window->heartBeating());
         QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState() && m_window->cardiacPhase() == 0.0, testing::kAsyncWaitMs);
+    }
+
+    void aStoredLoopIsTheLastCycleUpToTheFrameShown() {
+        m_window->setHeartBeats(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartBeating() && m_window->cineFrameCount() >= 12, 3 * testing::kAsyncWaitMs);
+        // Live: the newest frames, as on screen, in the user's clips folder.
+        const QString live = m_window->storeLoop();
+        QVERIFY2(live.startsWith(m_data.path()), qPrintable(live));
+        const std::vector<cv::Mat> frames = clipFrames(live);
+        QCOMPARE(int(frames.size()), m_window->lastClip().frames);
+        QVERIFY(frames.size() >= 2 && frames.size() <= size_t(m_window->cineFrameCount()));
+        QCOMPARE(frames.back().cols, m_window->liveImage().width());
+        int changes = 0;  // the heart moves through the clip
+        for (size_t i = 1; i < frames.size(); ++i) changes += cv::norm(frames[i - 1], frames[i], cv::NORM_L1) > 0 ? 1 : 0;
+        QVERIFY2(changes >= 2, qPrintable(QString::number(changes)));
+        QVERIFY(m_window->lastClip().frameMs > 0);
+        // Frozen and stepped back: the cycle ends at the frame shown.
+        m_window->setFrozen(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->showsCurrentState(), testing::kAsyncWaitMs);
+        m_window->stepCine(-3);
+        const QString frozen = m_window->storeLoop();
+        QVERIFY(!frozen.isEmpty() && frozen != live);
+        const cv::Mat shown = ui::toMat(m_window->liveImage());
+        QCOMPARE(cv::norm(clipFrames(frozen).back(), shown, cv::NORM_L1), 0.0);
+        m_window->setFrozen(false);
+        // A still heart has no loop to store.
+        m_window->setHeartBeats(false);
+        QVERIFY(m_window->storeLoop().isEmpty());
     }
 
     void theGoalImageLoopsOrStaysAtEndDiastole() {
