@@ -15,8 +15,10 @@
 #include <QCheckBox>
 #include <QDateTime>
 #include <QDir>
+#include <QFileInfo>
 #include <QFormLayout>
 #include <QPushButton>
+#include <QRegularExpression>
 #include <QStatusBar>
 #include <QVBoxLayout>
 #include <QtConcurrent/QtConcurrent>
@@ -277,7 +279,8 @@ void TrainerWindow::buildClipControls(QFormLayout* form, QWidget* page) {
 QString TrainerWindow::clipsDir() { return progress::userDataDir() + QStringLiteral("/clips"); }
 
 // The kept frames of one heart cycle ending at the frame on screen (live: the newest), all of
-// its size, oldest first; a machine stores its clips by the ECG the same way.
+// its size and pixel format (the teaching overlay colours a frame), oldest first; a machine stores
+// its clips by the ECG the same way.
 std::vector<const TrainerWindow::CineFrame*> TrainerWindow::lastCycleFrames() const {
     std::vector<const CineFrame*> out;
     if (!m_heart || m_cine.empty()) return out;
@@ -286,7 +289,9 @@ std::vector<const TrainerWindow::CineFrame*> TrainerWindow::lastCycleFrames() co
     const qint64 cycleMs = qint64(std::lround(m_heart->cycle().cycleS() * 1000.0));
     for (int i = end; i >= 0; --i) {
         const CineFrame& f = m_cine[size_t(i)];
-        if (last.shownMs - f.shownMs >= cycleMs || f.frame.image.size() != last.frame.image.size()) break;
+        if (last.shownMs - f.shownMs >= cycleMs || f.frame.image.size() != last.frame.image.size() ||
+            f.frame.image.format() != last.frame.image.format())
+            break;
         out.insert(out.begin(), &f);
     }
     return out;
@@ -302,8 +307,13 @@ QString TrainerWindow::storeLoop() {
     for (const CineFrame* f : cycle) frames.push_back(toMat(f->frame.image));
     const qint64 spanMs = cycle.back()->shownMs - cycle.front()->shownMs;
     const int frameMs = std::max(1, int(std::lround(double(spanMs) / double(frames.size() - 1))));
-    const QString stamp = QDateTime::currentDateTime().toString(QStringLiteral("yyyyMMdd-HHmmss-zzz"));
-    const QString path = clipsDir() + "/" + QString::fromStdString(m_c.patient()->patient->id()) + "-" + stamp + ".png";
+    // The patient's ID as a file name (an imported patient's may hold any character), stamped to
+    // the millisecond; a second clip in the same millisecond gets a count.
+    QString name = QString::fromStdString(m_c.patient()->patient->id());
+    name.replace(QRegularExpression(QStringLiteral("[^A-Za-z0-9._-]")), QStringLiteral("_"));
+    const QString stem = clipsDir() + "/" + name + "-" + QDateTime::currentDateTime().toString(QStringLiteral("yyyyMMdd-HHmmss-zzz"));
+    QString path = stem + ".png";
+    for (int n = 2; QFileInfo::exists(path); ++n) path = stem + "-" + QString::number(n) + ".png";
     try {
         if (!QDir().mkpath(clipsDir())) throw Error(clipsDir().toStdString() + ": cannot create the clips folder");
         usim::writeAnimatedPngAtomic(path.toStdString(), frames, frameMs);

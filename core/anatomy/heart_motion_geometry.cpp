@@ -119,12 +119,25 @@ HeartMotion::Box heartBox(const LabelVolume& v) {
     return b;
 }
 
+// The LVOT's top, the half-ball under the aortic annulus, is fibrous (the aortomitral curtain): it
+// follows the root, not the LV's contraction, so the motion's measures read it as the root's.
+bool inOutflowTop(const HeartGeometry& g, const Vec3& p) {
+    const ValveGeometry& av = g.valves[kAortic];
+    if (!(av.ringRadiusMm > 0) || !av.centre.allFinite()) return false;
+    const Vec3 d = p - av.centre;
+    return d.dot(av.frame.col(2)) < 0 && d.norm() <= av.ringRadiusMm;
+}
+
+// Every voxel of the heart's box with its label as the motion reads it.
 template <class F>
 void forEachVoxel(const HeartGeometry& g, F&& f) {
     const HeartMotion::Box& b = g.box;
     for (int k = b.lo.z(); k <= b.hi.z(); ++k)
         for (int j = b.lo.y(); j <= b.hi.y(); ++j)
-            for (int i = b.lo.x(); i <= b.hi.x(); ++i) f(i, j, k, g.ed.at(i, j, k));
+            for (int i = b.lo.x(); i <= b.hi.x(); ++i) {
+                const uint8_t l = g.ed.at(i, j, k);
+                f(i, j, k, l == kVentricleLeft && inOutflowTop(g, g.ed.worldOf(i, j, k)) ? kAorta : l);
+            }
 }
 
 // Where a ring's share of a label drops below one half, interpolated within its radius bin.
@@ -329,10 +342,10 @@ std::unique_ptr<HeartGeometry> measureHeart(const LabelVolume& ed, const Landmar
     g->u = (lm.lvApex - lm.mitralCentre) / g->lengthMm;
     g->hTopMm = g->lengthMm + kBaseBandMm;
     g->box = heartBox(ed);
+    measureValves(*g, lm);
     measureProfiles(*g);
     measureChambers(*g, lm);
     buildWeights(*g, lm);
-    measureValves(*g, lm);
     return g;
 }
 

@@ -106,9 +106,14 @@ double closure(const CardiacCycle& c, double phase) {
     return 0;
 }
 
-// The ED point that one valve's swing brings to the point at signed radius rho along the radial
-// direction dir of a meridian half-plane and height b (x itself outside the valve's sector).
-Vec3 swingSourceAt(const ValveGeometry& v, double angle, const Vec3& dir, double rho, double b, const Vec3& x) {
+// The ED point that one valve's swing brings to x: in x's meridian half-plane of the valve (radius
+// rho from the axis, height b above the annulus plane), the leaflets' sector turns from the ED
+// angle to `angle`, fading out past the leaflets' length.
+Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
+    if (!v.present || angle == v.edAngleRad) return x;
+    const Vec3 q = v.frame.transpose() * (x - v.centre);
+    const double rho = std::hypot(q.x(), q.y()), b = q.z();
+    if (rho < 1e-9) return x;
     const double reach = v.ringRadiusMm + v.leafletLengthMm + kValveFadeMm;
     if (rho * rho + b * b > reach * reach) return x;
     const double a = v.ringRadiusMm - rho, d = std::hypot(a, b);
@@ -119,15 +124,7 @@ Vec3 swingSourceAt(const ValveGeometry& v, double angle, const Vec3& dir, double
     const double moved = ed + w * (angle - ed);  // where the ED leaflets' angle goes
     const double src = th <= moved ? lo + (th - lo) * (ed - lo) / (moved - lo) : ed + (th - moved) * (hi - ed) / (hi - moved);
     const double rho0 = v.ringRadiusMm - d * std::cos(src), z0 = d * std::sin(src);
-    return v.centre + v.frame * Vec3(dir.x() * rho0, dir.y() * rho0, z0);
-}
-
-Vec3 swingSource(const ValveGeometry& v, double angle, const Vec3& x) {
-    if (!v.present || angle == v.edAngleRad) return x;
-    const Vec3 q = v.frame.transpose() * (x - v.centre);
-    const double rho = std::hypot(q.x(), q.y());
-    if (rho < 1e-9) return x;
-    return swingSourceAt(v, angle, Vec3(q.x() / rho, q.y() / rho, 0), rho, q.z(), x);
+    return v.centre + v.frame * Vec3(q.x() / rho * rho0, q.y() / rho * rho0, z0);
 }
 
 // The cavities on either side of each valve: blood the swing carries across the annulus plane

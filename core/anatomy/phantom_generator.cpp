@@ -61,23 +61,29 @@ public:
         });
     }
 
-    // Tapered capsule from a (radius ra) to b (radius rb).
-    void capsule(const Vec3& a, const Vec3& b, double ra, double rb, uint8_t label) {
+    // Tapered capsule from a (radius ra) to b (radius rb); with Start::kFlat it ends in a disc at a
+    // (a frustum's end) rather than a half-sphere.
+    enum class Start { kRounded, kFlat };
+    void capsule(const Vec3& a, const Vec3& b, double ra, double rb, uint8_t label, Start start = Start::kRounded) {
         const double r = std::max(ra, rb);
         const Vec3 lo = a.cwiseMin(b) - Vec3::Constant(r), hi = a.cwiseMax(b) + Vec3::Constant(r);
         const Vec3 d = b - a;
         const double len2 = std::max(d.squaredNorm(), 1e-9);
         paint(lo, hi, label, [&](const Vec3& p) {
-            const double t = std::clamp((p - a).dot(d) / len2, 0.0, 1.0);
+            const double along = (p - a).dot(d) / len2;
+            if (start == Start::kFlat && along < 0) return false;
+            const double t = std::clamp(along, 0.0, 1.0);
             const double rr = ra + t * (rb - ra);
             return (a + t * d - p).squaredNorm() <= rr * rr;
         });
     }
 
-    // A tube through points with per-point radii (offset added to every radius).
-    void tube(const std::vector<Vec3>& pts, const std::vector<double>& radii, uint8_t label, double offset = 0) {
+    // A tube through points with per-point radii (offset added to every radius); `start` shapes
+    // its first end.
+    void tube(const std::vector<Vec3>& pts, const std::vector<double>& radii, uint8_t label, double offset = 0,
+              Start start = Start::kRounded) {
         for (size_t i = 0; i + 1 < pts.size(); ++i)
-            capsule(pts[i], pts[i + 1], radii[i] + offset, radii[i + 1] + offset, label);
+            capsule(pts[i], pts[i + 1], radii[i] + offset, radii[i + 1] + offset, label, i == 0 ? start : Start::kRounded);
     }
 
     // Vertical elliptic cylinder (axis along z) over the whole height.
@@ -289,7 +295,7 @@ private:
         const Vec3 d3(m_o.x() - 8, m_o.y() - 16, m_o.z() - 95);
         const Vec3 d4(m_o.x() - 4, m_o.y() - 18, -165);
         const double ra = P.ascendingAortaRadiusMm, rd = P.descendingAortaRadiusMm;
-        smoothCurve({m_av - 2.0 * m_rootAxis, m_av + 12.0 * m_rootAxis, asc1, asc2, prox, apex, dist, d1, m_descLa, d2, d3, d4},
+        smoothCurve({m_av, m_av + 12.0 * m_rootAxis, asc1, asc2, prox, apex, dist, d1, m_descLa, d2, d3, d4},
                     {P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, ra * 0.95, ra, ra * 0.95, ra * 0.9, rd, rd, rd, rd, rd * 0.95,
                      rd * 0.9},
                     2.0, m_aoPts, m_aoR);
@@ -396,8 +402,10 @@ private:
 
     void paintVessels(Painter& paint) {
         // Walls (tissue) first, lumens after.
+        // The lumen starts flat at the aortic annulus (below it is the LVOT); the wall rounds
+        // off around the LVOT's top.
         paint.tube(m_aoPts, m_aoR, kHeartWall, 2.0);
-        paint.tube(m_aoPts, m_aoR, kAorta);
+        paint.tube(m_aoPts, m_aoR, kAorta, 0.0, Painter::Start::kFlat);
         const Vec3 svcEnd = m_raTop + Vec3(2, -6, 85), ivcEnd = m_raBottom + Vec3(-4, -10, -110);
         paint.capsule(m_raTop, svcEnd, m_cavaR + 1.5, m_cavaR + 1.5, kHeartWall);
         paint.capsule(m_raTop, svcEnd, m_cavaR, m_cavaR, kSuperiorVenaCava);
@@ -434,8 +442,10 @@ private:
         }
         m_lvot = m_av - 10.0 * m_rootAxis;
         paint.capsule(m_lvot - 12.0 * m_rootAxis, m_av, P.aorticAnnulusRadiusMm - 1.0, P.aorticAnnulusRadiusMm, kVentricleLeft);
-        // The aortic root over the LVOT end, then the PA (in front of the LA and LAA).
-        paint.capsule(m_av, m_av + 12.0 * m_rootAxis, P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, kAorta);
+        // The aortic root from the annulus over the LVOT's rounded top, then the PA (in front of
+        // the LA and LAA).
+        paint.capsule(m_av, m_av + 12.0 * m_rootAxis, P.aorticAnnulusRadiusMm, P.aorticSinusRadiusMm, kAorta,
+                      Painter::Start::kFlat);
         paint.tube(m_paPts, m_paR, kHeartWall, 1.5);
         paint.tube(m_lpaPts, m_lpaR, kHeartWall, 1.5);
         paint.tube(m_rpaPts, m_rpaR, kHeartWall, 1.5);

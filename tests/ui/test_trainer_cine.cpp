@@ -122,7 +122,21 @@ private Q_SLOTS:
         QVERIFY(!frozen.isEmpty() && frozen != live);
         const cv::Mat shown = ui::toMat(m_window->liveImage());
         QCOMPARE(cv::norm(clipFrames(frozen).back(), shown, cv::NORM_L1), 0.0);
+        // A second clip of the same frames is a second file, never an overwrite.
+        const QString again = m_window->storeLoop();
+        QVERIFY(!again.isEmpty() && again != frozen && QFileInfo::exists(frozen));
         m_window->setFrozen(false);
+        // The teaching overlay switched on mid-cycle: the clip is the cycle's frames since (one
+        // format), not a refusal.
+        m_window->setTeachingOverlay(true);
+        std::set<qint64> coloured;
+        QTRY_VERIFY_WITH_TIMEOUT((m_window->liveImage().isGrayscale() || (coloured.insert(m_window->liveImage().cacheKey()), true),
+                                  coloured.size() >= 3),
+                                 3 * testing::kAsyncWaitMs);
+        const QString overlaid = m_window->storeLoop();
+        QVERIFY2(!overlaid.isEmpty(), "no clip across the overlay's switch");
+        QCOMPARE(clipFrames(overlaid).back().channels(), 3);
+        m_window->setTeachingOverlay(false);
         // A still heart has no loop to store.
         m_window->setHeartBeats(false);
         QVERIFY(m_window->storeLoop().isEmpty());

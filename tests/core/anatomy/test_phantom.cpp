@@ -101,6 +101,39 @@ private Q_SLOTS:
         QVERIFY(L.tricuspidCentre.x() > L.mitralCentre.x() + 10);
     }
 
+    // The LVOT is the LV's up to the aortic annulus, the aorta begins there: no "aorta" below the
+    // valve, where label checks and colour Doppler read the outflow tract, and the LV's blood on
+    // the root's axis in the LVOT's top.
+    void theAortaBeginsAtTheAorticAnnulus_data() { sizesArePhysiological_data(); }
+    void theAortaBeginsAtTheAorticAnnulus() {
+        QFETCH(int, seed);
+        constexpr double kLvotTopMm = 12.0;
+        const Phantom ph = PhantomGenerator(uint64_t(seed)).generate();
+        const Landmarks& L = ph.landmarks;
+        const Vec3 axis = L.aorticRootAxis.normalized();
+        const Vec3 side = axis.cross(Vec3::UnitZ()).normalized(), other = axis.cross(side);
+        const double innerMm = ph.parameters.aorticAnnulusRadiusMm - 2.0;
+        int aortaBelow = 0, lvOnAxis = 0, aortaAbove = 0, onAxis = 0;  // onAxis: points that should be LV
+        for (double belowMm = 3.0; belowMm <= 20.0; belowMm += 1.0)
+            for (double a = 0; a < 360; a += 30)
+                for (const double rho : {0.0, 0.5 * innerMm, innerMm}) {
+                    const double t = a * M_PI / 180;
+                    const Vec3 p = L.aorticValveCentre - belowMm * axis + rho * (std::cos(t) * side + std::sin(t) * other);
+                    aortaBelow += ph.volume.atWorld(p) == labels::kAorta;
+                    if (rho != 0 || a != 0 || belowMm > kLvotTopMm) continue;
+                    // Blood of the LV on the axis of the LVOT's top; the open anterior mitral
+                    // leaflet may lie in it in diastole.
+                    const uint8_t l = ph.volume.atWorld(p);
+                    onAxis += belowMm <= 5.0 || l != labels::kValveMitral;
+                    lvOnAxis += l == labels::kVentricleLeft;
+                }
+        for (double aboveMm = 6.0; aboveMm <= 12.0; aboveMm += 1.0)  // above the cusps' coaptation
+            aortaAbove += ph.volume.atWorld(L.aorticValveCentre + aboveMm * axis) == labels::kAorta;
+        QVERIFY2(aortaBelow == 0, qPrintable(QString("%1 points below the aortic annulus are labelled aorta").arg(aortaBelow)));
+        QVERIFY2(lvOnAxis == onAxis, qPrintable(QString("LV on %1 of %2 points of the LVOT's axis").arg(lvOnAxis).arg(onAxis)));
+        QCOMPARE(aortaAbove, 7);
+    }
+
     void patientsDiffer() {
         const Phantom a = PhantomGenerator(10).generate(), b = PhantomGenerator(11).generate();
         QVERIFY(std::abs(a.parameters.lvLengthMm - b.parameters.lvLengthMm) > 1e-6);

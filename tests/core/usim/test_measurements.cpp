@@ -1,7 +1,8 @@
 // Tests of the measurement package: a traced outline's area, the method of discs against shapes
 // whose volume is known, refusals, and the biplane ejection fraction of a cohort patient
 // measured from the LV cavity traced on its ME 4CH and ME 2CH label images at end-diastole and
-// end-systole, against the EF the patient's heart was set to beat with.
+// end-systole, against the EF the patient's heart was set to beat with; calipers on label
+// images (LVOT, LV wall, LAA ostium) against the sizes the patients were built with.
 #include "usim/measurements.h"
 
 #include "anatomy/cohort.h"
@@ -23,6 +24,7 @@ using usim::measure::PlanePoint;
 namespace {
 constexpr int kFinePx = 384;  // about 0.4 mm pixels at the default depth
 constexpr double kPiValue = std::numbers::pi;
+constexpr double kLvotCaliperBelowAnnulusMm = 5.0;
 
 // Half an ellipse, traced as a machine asks: from the hinge (-a, 0) round through the apex (0, c)
 // to the hinge (a, 0).
@@ -34,6 +36,47 @@ std::vector<PlanePoint> halfEllipse(double a, double c, int points = 400) {
     }
     return trace;
 }
+// A view's label image at end-diastole (the phantom as built), with calipers on it: the run of
+// a set of labels from a point along an in-plane direction.
+struct LabelImage {
+    cv::Mat labels;
+    usim::SectorLayout layout;
+    probe::ImagePlane plane;
+
+    LabelImage(const anatomy::PatientPtr& patient, const char* view) {
+        const views::ViewPlanner planner(*patient);
+        const views::PlannedView pv = planner.plan(views::ViewCatalogue::defaultCatalogue().find(view));
+        if (!pv.ok()) qFatal("no %s plan", view);
+        plane = planner.kinematics().forward(pv.state).plane;
+        const usim::Simulator sim(patient);
+        layout = usim::SectorLayout::make(sim.config().sector, kFinePx, kFinePx);
+        labels = sim.renderLabels(plane, kFinePx, kFinePx);
+    }
+    PlanePoint inPlane(const Vec3& world) const {
+        const Vec3 v = world - plane.originMm;
+        return {v.dot(plane.lateral()), v.dot(plane.axial())};
+    }
+    PlanePoint directionInPlane(const Vec3& world) const {
+        return PlanePoint(world.dot(plane.lateral()), world.dot(plane.axial())).normalized();
+    }
+    uint8_t labelAt(const PlanePoint& p) const {
+        const int px = int(std::lround(layout.apexXPx + p.x() / layout.mmPerPixel));
+        const int py = int(std::lround(layout.apexYPx + p.y() / layout.mmPerPixel));
+        if (px < 0 || py < 0 || px >= labels.cols || py >= labels.rows) return 0;
+        return labels.at<uint8_t>(py, px);
+    }
+    // How far from `from` along `dir` the labels stay in `set`, mm (0.1 mm steps).
+    template <class Set>
+    double runMm(const PlanePoint& from, const PlanePoint& dir, Set&& set, double maxMm = 80.0) const {
+        double t = 0;
+        while (t < maxMm && set(labelAt(from + t * dir))) t += 0.1;
+        return t;
+    }
+};
+
+// Patients of the shipped cohort the measurement tests caliper.
+const std::vector<std::string> kCaliperedPatients = {"P006", "P016", "P019", "P021"};
+constexpr double kCaliperToleranceMm = 1.5;
 } // namespace
 
 class TestMeasurements : public QObject {
@@ -133,6 +176,85 @@ private Q_SLOTS:
         qInfo("%s: EDV %.1f ml, ESV %.1f ml, biplane EF %.1f %% (set %.1f %%)", id.c_str(), edv, esv, ef, 100 * parameters.ejectionFraction);
         QVERIFY(edv > 40 && esv > 10);
         QVERIFY(std::abs(ef - 100 * parameters.ejectionFraction) <= 5.0);
+    }
+
+    // The LVOT's diameter in ME AV LAX, 5 mm below the aortic annulus across the root's axis
+    // (inner edge to inner edge of the LV's outflow), and the LV wall in TG mid SAX (the
+    // thinnest of 12 radial calipers from the cavity's centre, outside the papillary muscles):
+    // each within 1.5 mm of the size the patient was built with.
+    void theCohortsPatientsMeasureAsBuilt() {
+        using namespace anatomy::labels;
+        auto cohort = anatomy::Cohort::byName("default");
+        for (const std::string& id : kCaliperedPatients) {
+            auto patient = cohort->patient(id);
+            const anatomy::PhantomParameters built = cohort->phantom(id).parameters;
+            const anatomy::Landmarks& L = patient->landmarks();
+
+            // At end-diastole, the phantom as built: the open anterior mitral leaflet hangs in the
+            // outflow tract, so the caliper runs through it (in mid-systole, where the guidelines
+            // measure, the moved tricuspid valve folds into some patients' LVOT image).
+            const LabelImage lax(patient, "me_av_lax");
+            const PlanePoint c = lax.inPlane(L.aorticValveCentre - kLvotCaliperBelowAnnulusMm * L.aorticRootAxis);
+            const PlanePoint along = lax.directionInPlane(L.aorticRootAxis), across(-along.y(), along.x());
+            auto outflow = [](uint8_t l) { return l == kVentricleLeft || l == kValveMitral; };
+            const double lvotMm = lax.runMm(c, across, outflow) + lax.runMm(c, -across, outflow);
+            // The LVOT narrows from the annulus by 1 mm over its 22 mm.
+            const double builtLvotMm = 2 * (built.aorticAnnulusRadiusMm - kLvotCaliperBelowAnnulusMm / 22.0);
+
+            const LabelImage sax(patient, "tg_mid_sax");
+            cv::Moments m = cv::moments(sax.labels == kVentricleLeft, true);
+            if (m.m00 < 100) qFatal("%s: no LV cavity in TG mid SAX", id.c_str());
+            double cx, cd;
+            sax.layout.pixelToPlane(m.m10 / m.m00, m.m01 / m.m00, cx, cd);
+            double wallMm = 1e9;
+            for (int k = 0; k < 12; ++k) {
+                const double a = 2 * kPiValue * k / 12;
+                const PlanePoint dir(std::cos(a), std::sin(a));
+                double lastCavityMm = -1;  // beyond the papillary muscles, which lie in the cavity
+                for (double t = 0; t < 60; t += 0.1)
+                    if (sax.labelAt(PlanePoint(cx, cd) + t * dir) == kVentricleLeft) lastCavityMm = t;
+                if (lastCavityMm < 0) continue;
+                const PlanePoint edge = PlanePoint(cx, cd) + (lastCavityMm + 0.1) * dir;
+                // A caliper the sector's edge cuts short measures nothing.
+                const double runMm = sax.runMm(edge, dir, [](uint8_t l) { return l == kMyocardium; });
+                if (sax.labelAt(edge + (runMm + 0.1) * dir) != kBackground) wallMm = std::min(wallMm, runMm);
+            }
+            qInfo("%s: LVOT %.1f mm (built %.1f), LV wall %.1f mm (built %.1f)", id.c_str(), lvotMm, builtLvotMm, wallMm,
+                  built.lvWallMm);
+            QVERIFY2(std::abs(lvotMm - builtLvotMm) <= kCaliperToleranceMm, id.c_str());
+            QVERIFY2(std::abs(wallMm - built.lvWallMm) <= kCaliperToleranceMm, id.c_str());
+        }
+    }
+
+    // The LAA's ostium in ME LAA on the LAA cohort (which labels the appendage): the span of its
+    // edge with the LA, within 1.5 mm of the diameter it was built with.
+    void theLaaOstiumMeasuresAsBuilt() {
+        using namespace anatomy::labels;
+        auto cohort = anatomy::Cohort::byName("laa");
+        for (const anatomy::CohortEntry& entry : cohort->split(anatomy::Split::Test)) {
+            const std::string& id = entry.id;
+            auto patient = cohort->patient(id);
+            const double builtMm = 2 * cohort->phantom(id).parameters.laaBaseRadiusMm;
+            const LabelImage image(patient, "me_laa");
+            std::vector<PlanePoint> edge;  // LAA pixels beside LA pixels
+            const cv::Mat& l = image.labels;
+            for (int y = 1; y + 1 < l.rows; ++y)
+                for (int x = 1; x + 1 < l.cols; ++x) {
+                    if (l.at<uint8_t>(y, x) != kAtrialAppendageLeft) continue;
+                    const bool besideLa = l.at<uint8_t>(y - 1, x) == kAtriumLeft || l.at<uint8_t>(y + 1, x) == kAtriumLeft ||
+                                          l.at<uint8_t>(y, x - 1) == kAtriumLeft || l.at<uint8_t>(y, x + 1) == kAtriumLeft;
+                    if (!besideLa) continue;
+                    double px, pd;
+                    image.layout.pixelToPlane(x, y, px, pd);
+                    edge.emplace_back(px, pd);
+                }
+            double spanMm = 0;
+            for (const PlanePoint& a : edge)
+                for (const PlanePoint& b : edge) spanMm = std::max(spanMm, (a - b).norm());
+            qInfo("%s: LAA ostium %.1f mm (built %.1f)", id.c_str(), spanMm, builtMm);
+            QVERIFY2(!edge.empty(), id.c_str());
+            QVERIFY2(std::abs(spanMm - builtMm) <= kCaliperToleranceMm, id.c_str());
+        }
     }
 };
 
