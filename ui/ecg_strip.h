@@ -20,6 +20,7 @@ public:
     void setPhase(double phase);
     double phase() const { return m_phase; }
     bool beating() const { return m_cycle.has_value(); }
+    const QString& stillReason() const { return m_stillReason; }
     // The trace's height at a phase, in [-0.3, 1] (1 at the R wave's peak).
     double traceAt(double phase) const;
     // The marker's x in widget pixels.

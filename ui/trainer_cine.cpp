@@ -74,6 +74,7 @@ double TrainerWindow::cardiacPhase() const { return m_shownPhase; }
 double TrainerWindow::heartCycleS() const { return m_heart ? m_heart->cycle().cycleS() : 0.0; }
 
 double TrainerWindow::ecgMarkerPhase() const { return m_ecg->phase(); }
+QString TrainerWindow::heartStillReason() const { return m_ecg->stillReason(); }
 
 void TrainerWindow::startHeart() {
     m_cineTimer.stop();

@@ -110,6 +110,7 @@ public:
     static QString clipsDir();  // <user data>/clips
     double cardiacPhase() const;          // the phase of the live image on screen
     double ecgMarkerPhase() const;
+    QString heartStillReason() const;  // what the ECG strip says while the heart does not beat
     // The echo machine's knobs (trainer_imaging.cpp): the live image's depth, sector width,
     // transmit frequency, gain, dynamic range and TGC pots, over the bank's simulator settings
     // (the Imaging tab; keys PageUp/PageDown depth, Up/Down gain, comma/period sector width,

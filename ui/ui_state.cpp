@@ -72,6 +72,7 @@ Json uiStateOf(const TrainerWindow& w) {
     s["reached"] = w.showsCurrentState() && w.errorText().contains("goal reached");
     s["autopilot"] = w.autopilotRunning();
     s["heart"] = {{"beating", w.heartBeating()}, {"frozen", w.frozen()}, {"phase", w.cardiacPhase()}, {"ecg_phase", w.ecgMarkerPhase()},
+                  {"still_reason", w.heartStillReason().toStdString()},
                   {"cine_frames", w.cineFrameCount()}, {"cine_index", w.cineIndex()}, {"cine_ms", w.cineSpanMs()},
                   {"cycle_ms", std::lround(1000 * w.heartCycleS())}};
     if (!w.lastClip().path.isEmpty())

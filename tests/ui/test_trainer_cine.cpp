@@ -3,6 +3,7 @@
 // stores as a clip, and the box turns it off; the goal image loops with it or stays at end-diastole (test_real_input drives
 // the same through XTest key events).
 #include "anatomy/cohort.h"
+#include "anatomy/nifti_io.h"
 #include "env/patient_bank.h"
 #include "probe/probe_state.h"
 #include "ui/image_convert.h"
@@ -11,6 +12,7 @@
 #include "usim/image_io.h"
 #include "test_util.h"
 
+#include <QStatusBar>
 #include <QtTest/QtTest>
 
 #include <memory>
@@ -169,6 +171,34 @@ private Q_SLOTS:
         QTRY_VERIFY_WITH_TIMEOUT(m_window->goalLoopFrames() == usim::kDefaultHeartKeyframes, 3 * testing::kAsyncWaitMs);
         m_window->selectGoal(QString());
         QCOMPARE(m_window->goalLoopFrames(), 0);
+        m_window->setHeartBeats(false);
+    }
+
+    void anImportedHeartThatCannotBeatStaysStillAndSaysSo() {
+        // A label map whose segmentation lacks the LV myocardium (its voxels unnamed heart tissue)
+        // opens as the patient, but its heart cannot be animated: with "Beating heart" ticked the ECG
+        // strip and the status bar say why, and the image stays still.
+        QTemporaryDir dir;
+        auto cohort = anatomy::Cohort::byName("default");
+        anatomy::Phantom ph = cohort->phantom(cohort->split(anatomy::Split::Test).at(1).id);
+        for (int k = 0; k < ph.volume.dims.z(); ++k)
+            for (int j = 0; j < ph.volume.dims.y(); ++j)
+                for (int i = 0; i < ph.volume.dims.x(); ++i)
+                    if (ph.volume.at(i, j, k) == anatomy::labels::kMyocardium) ph.volume.at(i, j, k) = anatomy::labels::kHeartWall;
+        const QString path = dir.filePath("no-myocardium.nii.gz");
+        anatomy::writeNiftiLabels(path.toStdString(), ph.volume);
+        anatomy::writeLandmarkSidecar(path.toStdString(), ph.landmarks);
+        m_window->openNifti(path);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->patientName() == "no-myocardium.nii.gz" || !m_window->lastError().isEmpty(),
+                                 3 * testing::kAsyncWaitMs);
+        QVERIFY2(m_window->patientName() == "no-myocardium.nii.gz", qPrintable(m_window->lastError()));
+        m_window->setHeartBeats(true);
+        QTRY_VERIFY_WITH_TIMEOUT(m_window->heartStillReason().contains("cannot beat"), 3 * testing::kAsyncWaitMs);
+        QVERIFY2(m_window->heartStillReason().contains("heart_myocardium"), qPrintable(m_window->heartStillReason()));
+        QVERIFY(m_window->statusBar()->currentMessage().contains("cannot beat"));
+        QVERIFY(!m_window->heartBeating());
+        QCOMPARE(m_window->cineFrameCount(), 0);
+        QVERIFY(m_window->storeLoop().isEmpty());  // no loop to store
         m_window->setHeartBeats(false);
     }
 };
